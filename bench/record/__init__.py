@@ -1,0 +1,17 @@
+"""Recording and replay of bench runs (MCAP).
+
+* `Recorder` — write a run: raw CAN, decoded states, images, markers, shapes, events,
+  faults, scores, metadata and attachments (`bench.record.recorder`; topics in
+  `bench.record.topics.TOPICS`).
+* `open_log` / `LogReader` — read a log back, complete or truncated.
+* `ReplayBus` — python-can interface "replay" serving a log's frames; `ReplayCamera`.
+* `McapCanWriter` / `McapCanReader` — MCAP as a python-can log format (".mcap").
+"""
+
+from bench.errors import RecordingError
+from bench.record.reader import LogMessage, LogReader, open_log
+from bench.record.recorder import Recorder
+from bench.record.shutdown import stop_on_signals
+from bench.record.topics import TOPICS
+
+__all__ = ["Recorder", "open_log", "LogReader", "LogMessage", "RecordingError", "TOPICS", "stop_on_signals"]

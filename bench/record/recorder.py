@@ -1,0 +1,513 @@
+"""The bench recorder: every frame, sample, image and event of a run into MCAP.
+
+Topics and schemas: `bench.record.topics` (the TOPICS table). The recorder drives
+`mcap.writer.Writer` directly (zstd chunks, every index) and
+
+* batches raw CAN frames: one `bench.CanFrameBatch` message per bus and direction per
+  `can_batch_s` (10 ms) window of log time; the batch's log time is the window's end
+  minus 1 ns, each frame keeps its own timestamp;
+* flushes (ends the chunk and hands every byte to the OS) at least every
+  `flush_interval_s` of log time (checked on every write) and of wall time (a
+  background thread), so after `kill -9` everything older than about one interval
+  is in complete chunks that `open_log` / `bench recover` read back;
+* on a write error (full disk, I/O error) stops writing, sets `rec.error`
+  (`RecordingError` saying what was kept) and calls `on_error(error)` so the engine
+  stops the motion; the bytes already written stay readable;
+* optionally splits into parts by size or duration (`split_bytes`, `split_s`); every
+  part carries the metadata and attachments (paths: `rec.paths`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import mimetypes
+import os
+import platform
+import subprocess
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import can
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.Point2_pb2 import Point2
+from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
+from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import build_file_descriptor_set
+
+from bench.errors import RecordingError
+from bench.record import canframes
+from bench.record.topics import SCHEMA_VERSION, schema_bytes, schema_for_topic
+
+PROFILE = ""
+LIBRARY = "continuum-bench recorder"
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+_PROTO = {"foxglove.CompressedImage": CompressedImage, "foxglove.ImageAnnotations": ImageAnnotations}
+
+
+def _json_default(o):
+    if dataclasses.is_dataclass(o) and not isinstance(o, type):
+        return dataclasses.asdict(o)
+    if hasattr(o, "tolist"):  # numpy arrays and scalars
+        return o.tolist()
+    if hasattr(o, "as_dict"):
+        return o.as_dict()
+    if isinstance(o, (Path, bytes)):
+        return o.hex() if isinstance(o, bytes) else str(o)
+    if isinstance(o, (set, frozenset, tuple)):
+        return list(o)
+    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
+
+
+_encode = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_json_default).encode
+
+
+def _finite(o):
+    """Replace NaN/inf (not valid JSON, Foxglove rejects them) by null."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    if hasattr(o, "tolist") or (dataclasses.is_dataclass(o) and not isinstance(o, type)):
+        return _finite(_json_default(o))
+    return o
+
+
+def dumps(obj) -> str:
+    """Compact JSON; NaN/inf become null."""
+    try:
+        return _encode(obj)
+    except ValueError:
+        return _encode(_finite(obj))
+
+
+_software: dict | None = None
+
+
+def software_info() -> dict:
+    """bench version, git commit (None outside a checkout), python and library versions."""
+    global _software
+    if _software is None:
+        import mcap
+
+        import bench
+
+        info = {"bench_version": bench.__version__, "git_commit": None, "git_dirty": None,
+                "python": platform.python_version(), "python_can": can.__version__,
+                "mcap": getattr(mcap, "__version__", None), "platform": platform.platform()}
+        root = Path(bench.__file__).resolve().parent.parent
+        try:
+            out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                                 text=True, timeout=5)
+            if out.returncode == 0:
+                info["git_commit"] = out.stdout.strip()
+                st = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                    capture_output=True, text=True, timeout=5)
+                info["git_dirty"] = bool(st.stdout.strip()) if st.returncode == 0 else None
+        except (OSError, subprocess.SubprocessError):
+            pass
+        _software = info
+    return dict(_software)
+
+
+def part_path(path: Path, part: int) -> Path:
+    """Path of part `part` of a split recording: part 0 is `path` itself, then NAME.partNNN.mcap."""
+    if part == 0:
+        return path
+    return path.with_name(f"{path.stem}.part{part:03d}{path.suffix}")
+
+
+class Recorder:
+    """Write a bench run to MCAP (see the module docstring and `bench.record.topics`).
+
+    `metadata`: name -> JSON-able object (dicts, lists, numbers, strings, dataclasses,
+    numpy arrays); `attachments`: name -> bytes or a file path. `on_error(RecordingError)`
+    is called once when writing fails. Thread-safe (one lock).
+    """
+
+    def __init__(self, path, *, metadata: dict | None = None, attachments: dict | None = None,
+                 flush_interval_s: float = 0.5, split_bytes: int | None = None, split_s: float | None = None,
+                 can_batch_s: float = 0.01, compression: str = "zstd", chunk_size: int = 4 << 20,
+                 on_error: Callable[[RecordingError], None] | None = None, flush_thread: bool = True,
+                 fsync_on_close: bool = True):
+        if not flush_interval_s > 0:
+            raise ValueError(f"Recorder: flush_interval_s must be > 0, got {flush_interval_s}")
+        if compression not in _COMPRESSION:
+            raise ValueError(f"Recorder: compression must be one of {sorted(_COMPRESSION)}, "
+                             f"got {compression!r}")
+        if split_bytes is not None and split_bytes <= 0:
+            raise ValueError(f"Recorder: split_bytes must be > 0, got {split_bytes}")
+        if split_s is not None and split_s <= 0:
+            raise ValueError(f"Recorder: split_s must be > 0, got {split_s}")
+        self.path = Path(path)
+        self.paths: list[Path] = []
+        self.error: RecordingError | None = None
+        self.on_error = on_error
+        self.messages_written = 0
+        self.messages_dropped = 0
+        self._metadata = {"software": software_info(), **(metadata or {})}
+        for k in self._metadata:
+            if not isinstance(k, str) or not k:
+                raise ValueError(f"Recorder: metadata names must be non-empty strings, got {k!r}")
+        self._metadata_text = {k: dumps(v) for k, v in self._metadata.items()}
+        self._attachments = {}
+        for name, a in (attachments or {}).items():
+            if isinstance(a, (str, Path)):
+                try:
+                    a = Path(a).read_bytes()
+                except OSError as exc:
+                    raise RecordingError(f"attachment {name!r}: cannot read {a}: {exc}") from exc
+            elif not isinstance(a, (bytes, bytearray, memoryview)):
+                raise ValueError(f"Recorder: attachment {name!r} must be bytes or a path, "
+                                 f"got {type(a).__name__}")
+            self._attachments[name] = bytes(a)
+        self._flush_ns = int(flush_interval_s * 1e9)
+        self._flush_interval_s = float(flush_interval_s)
+        self._split_bytes = split_bytes
+        self._split_ns = int(split_s * 1e9) if split_s else None
+        self._batch_ns = int(round(can_batch_s * 1e9))
+        self._compression = _COMPRESSION[compression]
+        self._chunk_size = chunk_size
+        self._fsync_on_close = fsync_on_close
+        self._lock = threading.RLock()
+        self._closed = False
+        self._dead = False
+        self._part = -1
+        self._last_ns = 0
+        self._pending: dict[tuple[str, str], list[str]] = {}
+        self._window_end = math.inf
+        self._bus_topics: dict[str, tuple[str, str]] = {}
+        self._open_part(0)
+        self._stop_evt = threading.Event()
+        self._thread = None
+        if flush_thread:
+            self._thread = threading.Thread(target=self._flusher, name="recorder-flush", daemon=True)
+            self._thread.start()
+
+    # -- parts ---------------------------------------------------------------------------------
+    def _open_part(self, part: int) -> None:
+        path = part_path(self.path, part)
+        try:
+            if path.parent and not path.parent.exists():
+                path.parent.mkdir(parents=True, exist_ok=True)
+            self._stream = open(path, "wb")
+        except OSError as exc:
+            raise RecordingError(f"cannot create the log {path}: {exc}") from exc
+        self.paths.append(path)
+        self._part = part
+        self._writer = Writer(self._stream, chunk_size=self._chunk_size, compression=self._compression)
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._seq = 0
+        self._part_start_ns = None
+        try:
+            self._writer.start(PROFILE, LIBRARY)
+            rec = {"part": part, "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                   "schema_version": SCHEMA_VERSION, "first_part": self.path.name}
+            self._writer.add_metadata("recording", {"json": dumps(rec)})
+            for name, text in self._metadata_text.items():
+                self._writer.add_metadata(name, {"json": text})
+            for name, data in self._attachments.items():
+                media = mimetypes.guess_type(name)[0] or ("text/plain" if name.endswith(".dbc")
+                                                         else "application/octet-stream")
+                self._writer.add_attachment(0, 0, name, media, data)
+            self._stream.flush()
+        except OSError as exc:
+            self._fail(exc)
+        self._last_flush_ns = -(1 << 62)
+        self._last_flush_wall = time.monotonic()
+
+    def _finish_part(self) -> None:
+        self._writer.finish()
+        self._stream.flush()
+        if self._fsync_on_close:
+            try:
+                os.fsync(self._stream.fileno())
+            except OSError:
+                pass
+        self._stream.close()
+
+    # -- channels ------------------------------------------------------------------------------
+    def _schema_id(self, name: str) -> int:
+        sid = self._schemas.get(name)
+        if sid is None:
+            cls = _PROTO.get(name)
+            if cls is not None:
+                data = build_file_descriptor_set(cls).SerializeToString()
+                sid = self._writer.register_schema(name, "protobuf", data)
+            else:
+                sid = self._writer.register_schema(name, "jsonschema", schema_bytes(name))
+            self._schemas[name] = sid
+        return sid
+
+    def _channel(self, topic: str, schema: str | None = None) -> int:
+        schema = schema or schema_for_topic(topic)
+        encoding = "protobuf" if schema in _PROTO else "json"
+        cid = self._writer.register_channel(topic, encoding, self._schema_id(schema))
+        self._channels[topic] = cid
+        return cid
+
+    # -- writing -------------------------------------------------------------------------------
+    def _add(self, cid: int, t_ns: int, data: bytes) -> None:
+        try:
+            self._writer.add_message(cid, t_ns, data, t_ns, self._seq)
+        except OSError as exc:
+            self._fail(exc)
+            return
+        self._seq += 1
+        self.messages_written += 1
+        if t_ns > self._last_ns:
+            self._last_ns = t_ns
+        if self._part_start_ns is None:
+            self._part_start_ns = t_ns
+        if t_ns - self._last_flush_ns >= self._flush_ns:
+            self._flush()
+
+    def write(self, topic: str, payload: dict, t_s: float) -> None:
+        """A bench JSON message (schema by topic, see TOPICS); log time = t_s."""
+        t_ns = round(t_s * 1e9)
+        with self._lock:
+            if self._dead or self._closed:
+                self.messages_dropped += 1
+                return
+            if t_ns >= self._window_end:
+                self._emit_batches()
+            cid = self._channels.get(topic)
+            if cid is None:
+                cid = self._channel(topic)
+            self._add(cid, t_ns, dumps(payload).encode())
+
+    def event(self, kind: str, t_s: float, **fields) -> None:
+        """An experiment event on /events (step_start, step_end, note, ...)."""
+        self.write("/events", {"t_s": t_s, "kind": kind, **fields}, t_s)
+
+    def note(self, text: str, t_s: float) -> None:
+        """An operator note on /events."""
+        self.event("note", t_s, text=text)
+
+    def write_shape(self, topic: str, t_s: float, points_mm, *, source: str | None = None, **extra) -> None:
+        """A shape in plane coordinates: points_mm = [(x_mm, y_mm), ...] (e.g. /shape/measured)."""
+        pts = [{"x_mm": float(x), "y_mm": float(y)} for x, y in points_mm]
+        src = source or topic.rsplit("/", 1)[-1]
+        self.write(topic, {"t_s": t_s, "source": src, "points": pts, **extra}, t_s)
+
+    def write_score(self, t_s: float, name: str, value, unit: str, limit=None, verdict: str | None = None,
+                    **extra) -> None:
+        self.write("/scores", {"t_s": t_s, "name": name, "value": value, "unit": unit, "limit": limit,
+                               "verdict": verdict, **extra}, t_s)
+
+    def write_can(self, msg: can.Message, bus: str, direction: str, t_s: float | None = None) -> None:
+        """A raw frame of `bus` ("rx" or "tx"); its time is `t_s` or else `msg.timestamp`."""
+        if t_s is None:
+            t_s = msg.timestamp
+        t_ns = round(t_s * 1e9)
+        frag = canframes.frame_json(msg, t_s)
+        with self._lock:
+            if self._dead or self._closed:
+                self.messages_dropped += 1
+                return
+            if t_ns >= self._window_end:
+                self._emit_batches()
+            key = (bus, direction)
+            lst = self._pending.get(key)
+            if lst is None:
+                if direction not in ("rx", "tx"):
+                    raise ValueError(f"write_can: direction must be 'rx' or 'tx', got {direction!r}")
+                lst = self._pending[key] = []
+            if not lst and self._window_end == math.inf:
+                self._window_end = (t_ns // self._batch_ns + 1) * self._batch_ns
+            lst.append(frag)
+            if t_ns > self._last_ns:
+                self._last_ns = t_ns
+
+    def _emit_batches(self) -> None:
+        """Write every pending CAN batch (log time = end of the window - 1 ns)."""
+        t_ns = self._window_end - 1 if self._window_end != math.inf else self._last_ns
+        self._window_end = math.inf
+        for (bus, direction), frames in self._pending.items():
+            if not frames:
+                continue
+            topic = f"/can/{bus}/{direction}"
+            cid = self._channels.get(topic)
+            if cid is None:
+                cid = self._channel(topic, "bench.CanFrameBatch")
+            data = canframes.batch_json(bus, direction, frames)
+            frames.clear()
+            self._add(cid, t_ns, data)
+            if self._dead:
+                return
+
+    def write_image(self, topic: str, t_s: float, data: bytes, format: str, frame_id: str = "camera") -> None:
+        """A camera frame as foxglove.CompressedImage (format "jpeg" or "png")."""
+        t_ns = round(t_s * 1e9)
+        sec, nsec = divmod(t_ns, 1_000_000_000)
+        msg = CompressedImage(frame_id=frame_id, data=data, format=format)
+        msg.timestamp.seconds = sec
+        msg.timestamp.nanos = nsec
+        blob = msg.SerializeToString()
+        with self._lock:
+            if self._dead or self._closed:
+                self.messages_dropped += 1
+                return
+            if t_ns >= self._window_end:
+                self._emit_batches()
+            cid = self._channels.get(topic)
+            if cid is None:
+                cid = self._channel(topic, "foxglove.CompressedImage")
+            self._add(cid, t_ns, blob)
+
+    def write_annotations(self, topic: str, t_s: float, points_px, labels=None, *,
+                          color=(1.0, 0.2, 0.1, 1.0), thickness_px: float = 6.0, font_size_px: float = 14.0,
+                          lines_px=None) -> None:
+        """Detected markers as foxglove.ImageAnnotations: POINTS at points_px [(u, v) px, origin
+        top-left], optional text labels next to them and an optional LINE_STRIP (e.g. a fitted curve)."""
+        t_ns = round(t_s * 1e9)
+        sec, nsec = divmod(t_ns, 1_000_000_000)
+        ann = ImageAnnotations()
+        col = Color(r=color[0], g=color[1], b=color[2], a=color[3])
+        pa = PointsAnnotation(type=PointsAnnotation.POINTS, thickness=thickness_px, outline_color=col)
+        pa.timestamp.seconds, pa.timestamp.nanos = sec, nsec
+        pa.points.extend(Point2(x=float(u), y=float(v)) for u, v in points_px)
+        ann.points.append(pa)
+        if lines_px is not None:
+            la = PointsAnnotation(type=PointsAnnotation.LINE_STRIP, thickness=2.0, outline_color=col)
+            la.timestamp.seconds, la.timestamp.nanos = sec, nsec
+            la.points.extend(Point2(x=float(u), y=float(v)) for u, v in lines_px)
+            ann.points.append(la)
+        for (u, v), text in zip(points_px, labels or ()):
+            ta = TextAnnotation(position=Point2(x=float(u) + 6, y=float(v) - 6), text=str(text),
+                                font_size=font_size_px, text_color=col,
+                                background_color=Color(r=0, g=0, b=0, a=0.5))
+            ta.timestamp.seconds, ta.timestamp.nanos = sec, nsec
+            ann.texts.append(ta)
+        blob = ann.SerializeToString()
+        with self._lock:
+            if self._dead or self._closed:
+                self.messages_dropped += 1
+                return
+            if t_ns >= self._window_end:
+                self._emit_batches()
+            cid = self._channels.get(topic)
+            if cid is None:
+                cid = self._channel(topic, "foxglove.ImageAnnotations")
+            self._add(cid, t_ns, blob)
+
+    def on_rig_event(self, event) -> None:
+        """Route a RigEvent (docs/contracts.md) to the right writer."""
+        kind = event.kind
+        if kind == "can":
+            bd = self._bus_topics.get(event.topic)
+            if bd is None:
+                parts = event.topic.strip("/").split("/")
+                if len(parts) != 3 or parts[0] != "can" or parts[2] not in ("rx", "tx"):
+                    raise ValueError(f"on_rig_event: CAN topic must be /can/<bus>/rx|tx, got {event.topic!r}")
+                bd = self._bus_topics[event.topic] = (parts[1], parts[2])
+            self.write_can(event.payload, bd[0], bd[1], event.t_s)
+        elif kind == "image":
+            frame = event.payload
+            data, fmt = frame.encoded, frame.format
+            if data is None:
+                import cv2
+
+                ok, buf = cv2.imencode(".jpg", frame.image, [cv2.IMWRITE_JPEG_QUALITY, 90])
+                if not ok:
+                    raise RecordingError(f"cannot JPEG-encode the camera frame at t={event.t_s}")
+                data, fmt = buf.tobytes(), "jpeg"
+            self.write_image(event.topic, event.t_s, data, fmt)
+        elif kind == "fault":
+            p = event.payload
+            self.write(event.topic, p.as_dict() if hasattr(p, "as_dict") else p, event.t_s)
+        else:  # "state", "imu", "command" and anything else JSON-able
+            self.write(event.topic, event.payload, event.t_s)
+
+    # -- flushing, splitting, errors ------------------------------------------------------------
+    def _flush(self) -> None:
+        if self._pending and self._window_end != math.inf:
+            self._emit_batches()
+            if self._dead:
+                return
+        try:
+            self._writer.flush()
+        except OSError as exc:
+            self._fail(exc)
+            return
+        self._last_flush_ns = self._last_ns
+        self._last_flush_wall = time.monotonic()
+        if self._part_start_ns is not None and (
+                (self._split_bytes and self._stream.tell() >= self._split_bytes)
+                or (self._split_ns and self._last_ns - self._part_start_ns >= self._split_ns)):
+            self._split()
+
+    def _split(self) -> None:
+        try:
+            self._finish_part()
+        except OSError as exc:
+            self._fail(exc)
+            return
+        self._open_part(self._part + 1)
+
+    def flush(self) -> None:
+        """Flush now (end the chunk, hand the bytes to the OS)."""
+        with self._lock:
+            if not (self._dead or self._closed):
+                self._flush()
+
+    def _flusher(self) -> None:
+        period = self._flush_interval_s / 4
+        while not self._stop_evt.wait(period):
+            with self._lock:
+                if self._dead or self._closed:
+                    return
+                if time.monotonic() - self._last_flush_wall >= self._flush_interval_s:
+                    self._flush()
+
+    def _fail(self, exc: BaseException) -> None:
+        if self._dead:
+            return
+        self._dead = True
+        t = self._last_ns / 1e9
+        self.error = RecordingError(
+            f"writing the log {part_path(self.path, max(self._part, 0))} failed ({exc}); recording "
+            f"stopped at log time {t:.3f} s. The {self.messages_written} messages written before are "
+            f"kept in complete chunks; make the file complete and indexed with `bench recover LOG -o OUT`.")
+        try:
+            self._stream.close()
+        except OSError:
+            pass
+        if self.on_error is not None:
+            self.on_error(self.error)
+
+    def close(self) -> None:
+        """Write the pending batches, the summary and the footer; close the file. Never raises;
+        a failure sets `error` (and calls on_error)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._stop_evt.set()
+            if not self._dead:
+                try:
+                    if self._pending:
+                        self._emit_batches()
+                    if not self._dead:
+                        self._finish_part()
+                except OSError as exc:
+                    self._fail(exc)
+            self._closed = True
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2)
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close()
+        if exc_type is None and self.error is not None:
+            raise self.error
