@@ -1,0 +1,515 @@
+"""The engine: executes an experiment's plan against a rig and records it.
+
+The engine owns the clock (`rig.clock`), the recorder (subscribed to the rig,
+plus its own topics), safety, progress, and pause/abort:
+
+* **Before anything moves** the plan is walked by `bench.preflight`: missing
+  devices, travel/speed/load limit violations and (on hardware without a
+  terminal) operator prompts stop the run with a clear message.
+* **Recording.** Metadata: bench config, calibration, model parameter sets,
+  software version and git commit, experiment name and resolved parameters,
+  seed, plant truth (simulation). Topics written by the engine:
+  ``/events`` (run start/end, every step, marks, prompts, pause/resume, faults),
+  ``/capture`` (samples of a `Capture`), ``/markers`` (a measured frame),
+  ``/truth`` (after a mount, simulation). Device traffic comes from the rig.
+* **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`), a recorder
+  error or any other failure → every actuator stops, the run is marked
+  faulted, the fault is recorded, the log is closed, and the error is
+  re-raised with what happened (non-zero exit in the CLI).
+* **Pause/abort.** SIGINT once asks for a pause at the next `Checkpoint`
+  (motion stopped, log consistent); SIGINT again aborts. Abort always leaves
+  the actuators safe: stop, then the optional park moves.
+* **Progress.** tqdm bars on stderr over the plan and on every long step.
+
+After the run, the experiment's ``analyse(log)`` reads only the closed log.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench.errors import BenchError, ConfigError, SafetyFault
+from bench.plan import (
+    Capture,
+    CaptureImage,
+    CaptureResult,
+    Checkpoint,
+    Home,
+    ImageResult,
+    Mark,
+    Mount,
+    Move,
+    MoveMany,
+    Prompt,
+    Step,
+    Tare,
+    Wait,
+    WaitSettle,
+    signal_device,
+)
+from bench.preflight import Preflight, RigInfo, describe, iterate
+
+#: virtual/wall seconds above which a step gets its own progress bar
+LONG_STEP_S = 2.0
+#: the engine never blocks longer than this without checking for abort
+POLL_S = 0.25
+
+
+class RunAborted(BenchError):
+    """The operator aborted the run (second SIGINT, or 'abort' at a pause)."""
+
+    exit_code = 130
+
+
+@dataclass
+class RunResult:
+    log_path: Path
+    steps_done: int
+    duration_s: float
+    faulted: bool = False
+    aborted: bool = False
+    events: list[dict] = field(default_factory=list)
+
+
+def software_info() -> dict:
+    """Version and git commit of the running code."""
+    from bench import __version__
+
+    commit = "unknown"
+    try:
+        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                           capture_output=True, text=True, timeout=5)
+        if r.returncode == 0:
+            commit = r.stdout.strip()
+            d = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=Path(__file__).resolve().parent, capture_output=True, text=True,
+                               timeout=5)
+            if d.returncode == 0 and d.stdout.strip():
+                commit += "+dirty"
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"package": "continuum-bench", "version": __version__, "git_commit": commit,
+            "python": sys.version.split()[0]}
+
+
+class Engine:
+    """Execute plans against `rig`.
+
+    recorder: an object with the `bench.record.Recorder` write API (or None: no log).
+    interactive: operator prompts read stdin (default: stdin is a terminal).
+    pause_handler(engine) -> "resume" | "abort": called at a checkpoint after a pause
+    request (default: ask on stdin; without a terminal, wait for SIGUSR1 = resume or
+    a second SIGINT = abort).
+    park: actuator → position (mm) to move to after an abort.
+    """
+
+    def __init__(self, rig, *, recorder=None, progress: bool = True, interactive: bool | None = None,
+                 pause_handler: Callable[[Engine], str] | None = None,
+                 park: Mapping[str, float] | None = None, measure_frame: Callable | None = None,
+                 info: RigInfo | None = None):
+        self.rig = rig
+        self.rec = recorder
+        self.progress = progress
+        self.interactive = sys.stdin.isatty() if interactive is None else interactive
+        self.pause_handler = pause_handler or _default_pause_handler
+        self.park = dict(park or {})
+        self.measure_frame = measure_frame
+        self.info = info
+        self.pause_requested = False
+        self.abort_requested = False
+        self.resume_requested = False
+        self.events: list[dict] = []
+        self.step_index = -1
+        self._bar = None
+
+    # ----------------------------------------------------------------- signals
+    def handle_sigint(self, signum=None, frame=None) -> None:
+        """SIGINT: first asks for a pause at the next checkpoint, second aborts."""
+        if not self.pause_requested:
+            self.pause_requested = True
+            _say("pause requested: pausing at the next checkpoint (Ctrl-C again to abort)")
+        else:
+            self.abort_requested = True
+            _say("abort requested: stopping all actuators")
+
+    def handle_resume(self, signum=None, frame=None) -> None:
+        self.resume_requested = True
+
+    # ----------------------------------------------------------------- recording
+    def _write(self, topic: str, payload: dict) -> None:
+        if self.rec is None:
+            return
+        self.rec.write(topic, _plain(payload), self.rig.clock.now())
+        err = getattr(self.rec, "error", None)
+        if err is not None:
+            raise SafetyFault("recorder", f"recording failed: {err}", t_s=self.rig.clock.now())
+
+    def event(self, event: str, text: str = "", **data: Any) -> None:
+        """Record an event on /events (schema bench.Event: kind, step, text + fields)."""
+        payload = {"kind": event, "step": self.step_index, "text": text or event, **data}
+        self.events.append(payload)
+        self._write("/events", payload)
+
+    # ----------------------------------------------------------------- running
+    def run(self, plan, *, name: str = "plan", checked: Preflight | None = None) -> RunResult:
+        """Execute `plan` (a generator of steps). Raises SafetyFault / RunAborted / BenchError."""
+        n_steps = len(checked.steps) if checked is not None else None
+        t0 = self.rig.clock.now()
+        old_handlers = self._install_signals()
+        self._bar = _tqdm(total=n_steps, desc=name, unit="step", disable=not self.progress)
+        done = 0
+        try:
+            self.event("run_start", experiment=name, planned_steps=n_steps,
+                       estimated_s=None if checked is None else checked.duration_s)
+            for _step in iterate(plan, self._execute_and_respond):
+                done += 1
+                self._bar.update(1)
+            self.step_index = -1
+            self.event("run_end", steps=done, duration_s=self.rig.clock.now() - t0)
+            return RunResult(Path(getattr(self.rec, "path", "")), done, self.rig.clock.now() - t0,
+                             events=self.events)
+        except RunAborted:
+            self._safe_state("abort", park=True)
+            self._try_event("run_aborted", steps=done)
+            raise
+        except SafetyFault as exc:
+            self._safe_state(f"fault: {exc}", park=False)
+            self._try_event("run_faulted", fault_kind=exc.kind, device=exc.device, message=str(exc))
+            where = f"step {self.step_index}" if self.step_index >= 0 else "start"
+            raise SafetyFault(exc.kind, f"run {name!r} faulted at {where}: {exc} — all actuators stopped; "
+                              "the log is kept", device=exc.device, t_s=exc.t_s) from exc
+        except BaseException as exc:
+            self._safe_state(f"error: {exc!r}", park=False)
+            self._try_event("run_faulted", fault_kind="error", device=None,
+                            message=f"{type(exc).__name__}: {exc}")
+            raise
+        finally:
+            self._bar.close()
+            self._restore_signals(old_handlers)
+
+    def _try_event(self, event: str, **data) -> None:
+        try:
+            self.event(event, **data)
+        except Exception:  # the recorder itself may be what failed
+            pass
+
+    def _safe_state(self, reason: str, *, park: bool) -> None:
+        try:
+            self.rig.stop_all(reason)
+        except Exception as exc:  # pragma: no cover - best effort on a broken rig
+            _say(f"warning: stop_all failed: {exc}")
+        if park and self.park and not self.rig.faults:
+            try:
+                for name, pos in self.park.items():
+                    act = self.rig.actuators[name]
+                    act.move_to(pos, act.max_speed_mm_s)
+                self.rig.wait_until(lambda: all(
+                    abs(self.rig.actuators[n].state.position_mm - p) < 0.1 for n, p in self.park.items()),
+                    30.0)
+            except Exception as exc:
+                _say(f"warning: parking failed: {exc}")
+                self.rig.stop_all("park failed")
+
+    def _install_signals(self):
+        if threading.current_thread() is not threading.main_thread():
+            return None
+        old = {signal.SIGINT: signal.signal(signal.SIGINT, self.handle_sigint)}
+        if hasattr(signal, "SIGUSR1"):
+            old[signal.SIGUSR1] = signal.signal(signal.SIGUSR1, self.handle_resume)
+        return old
+
+    def _restore_signals(self, old) -> None:
+        if old:
+            for sig, h in old.items():
+                signal.signal(sig, h)
+
+    def _check(self) -> None:
+        if self.abort_requested:
+            raise RunAborted("run aborted by the operator (second Ctrl-C); actuators stopped")
+        if self.rig.faults:
+            raise self.rig.faults[0]
+        err = getattr(self.rec, "error", None) if self.rec is not None else None
+        if err is not None:
+            raise SafetyFault("recorder", f"recording failed: {err}", t_s=self.rig.clock.now())
+
+    def _wait(self, duration_s: float, label: str | None = None) -> None:
+        """Let time pass in chunks, checking for abort and faults."""
+        end = self.rig.clock.now() + duration_s
+        bar = _tqdm(total=round(duration_s, 2), desc=label, unit="s", leave=False,
+                    disable=not self.progress or label is None or duration_s < LONG_STEP_S)
+        try:
+            while True:
+                self._check()
+                left = end - self.rig.clock.now()
+                if left <= 1e-9:
+                    break
+                dt = min(POLL_S, left)
+                self.rig.wait(dt)
+                bar.update(round(dt, 2))
+        finally:
+            bar.close()
+        self._check()
+
+    def _wait_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:
+        ok = self.rig.wait_until(lambda: self.abort_requested or pred(), timeout_s)
+        self._check()
+        return ok
+
+    def _execute_and_respond(self, step: Step) -> Any:
+        self.step_index += 1
+        self._check()
+        self.event("step", text=describe(step), step_kind=step.kind)
+        out = self.execute(step)
+        self._check()
+        return out
+
+    # ----------------------------------------------------------------- steps
+    def execute(self, step: Step) -> Any:
+        if isinstance(step, Move):
+            self._moves([step], step.wait)
+        elif isinstance(step, MoveMany):
+            self._moves(list(step.moves), step.wait)
+        elif isinstance(step, Home):
+            self._home(step.actuators)
+        elif isinstance(step, Tare):
+            for s in step.sensors:
+                sensor = self.rig.tension if s == "tension" else self.rig.loadcells[s]
+                sensor.tare()
+            self._wait(0.05)
+        elif isinstance(step, Wait):
+            self._wait(step.duration_s, label="wait")
+        elif isinstance(step, WaitSettle):
+            self._settle(step)
+        elif isinstance(step, Capture):
+            return self._capture(step)
+        elif isinstance(step, CaptureImage):
+            return self._capture_image(step)
+        elif isinstance(step, Mark):
+            self.event(step.event, **dict(step.data))
+        elif isinstance(step, Prompt):
+            self._prompt(step)
+        elif isinstance(step, Mount):
+            self._mount(step.fixture)
+        elif isinstance(step, Checkpoint):
+            self._checkpoint(step)
+        else:  # pragma: no cover - preflight already refuses non-steps
+            raise TypeError(f"unknown step {step!r}")
+        return None
+
+    def _moves(self, moves: list[Move], wait: bool) -> None:
+        spans = []
+        for m in moves:
+            act = self.rig.actuators[m.actuator]
+            speed = act.max_speed_mm_s if m.speed_mm_s is None else m.speed_mm_s
+            start = act.state.position_mm
+            act.move_to(m.position_mm, speed)
+            spans.append(abs(m.position_mm - start) / speed)
+        if not wait:
+            return
+        timeout = 1.5 * max(spans or [0.0]) + 2.0
+
+        def reached() -> bool:
+            for m in moves:
+                s = self.rig.actuators[m.actuator].state
+                if s.moving or abs(s.position_mm - m.position_mm) > m.tolerance_mm:
+                    return False
+            return True
+
+        if not self._wait_until(reached, timeout):
+            late = [f"{m.actuator} at {self.rig.actuators[m.actuator].state.position_mm:.3f} mm "
+                    f"(target {m.position_mm:.3f} mm)" for m in moves]
+            raise SafetyFault("device", f"move did not complete within {timeout:.1f} s: " + ", ".join(late),
+                              device=moves[0].actuator, t_s=self.rig.clock.now())
+
+    def _home(self, names) -> None:
+        for n in names:
+            act = self.rig.actuators[n]
+            act.enable()
+        for n in names:
+            self.rig.actuators[n].home()
+        timeout = 2.0 + max(
+            (abs(self.rig.actuators[n].state.position_mm - self.rig.actuators[n].limits_mm[0])
+             / self.rig.actuators[n].max_speed_mm_s * 3.0 for n in names), default=0.0) + 30.0
+        ok = self._wait_until(lambda: all(self.rig.actuators[n].state.homed
+                                          and not self.rig.actuators[n].state.moving for n in names), timeout)
+        if not ok:
+            bad = [n for n in names if not self.rig.actuators[n].state.homed]
+            raise SafetyFault("device", f"homing did not complete within {timeout:.0f} s: {', '.join(bad)}",
+                              device=bad[0] if bad else None, t_s=self.rig.clock.now())
+
+    def _reader(self, signal_name: str) -> Callable[[], float]:
+        kind, name = signal_device(signal_name)
+        rig = self.rig
+        if kind == "actuator":
+            attr = signal_name.split(".")[2]
+            act = rig.actuators[name]
+            return lambda: float(getattr(act.state, attr))
+        if kind == "loadcell":
+            cell = rig.loadcells[name]
+            return lambda: float(cell.force_n)
+        if kind == "tension":
+            return lambda: float(rig.tension.force_n)
+        idx = {"roll": 1, "pitch": 2, "yaw": 3}[signal_name.split(".")[1]]
+        return lambda: float(rig.imu.attitude[idx])
+
+    def _settle(self, step: WaitSettle) -> None:
+        read = self._reader(step.signal)
+        clock = self.rig.clock
+        t_end = clock.now() + step.timeout_s
+        period = min(0.01, step.window_s / 5)
+        window: list[tuple[float, float]] = []
+        while True:
+            self._check()
+            t = clock.now()
+            window.append((t, read()))
+            window = [(ti, v) for ti, v in window if ti >= t - step.window_s - 1e-9]
+            vals = [v for _, v in window]
+            spread = max(vals) - min(vals)
+            if window[-1][0] - window[0][0] >= step.window_s - 1e-9 and spread <= step.tolerance:
+                self.event("settled", signal=step.signal, value=vals[-1])
+                return
+            if t >= t_end:
+                self.event("settle_timeout", signal=step.signal, value=vals[-1],
+                           spread=max(vals) - min(vals))
+                return
+            self.rig.wait(period)
+
+    def _capture(self, step: Capture) -> CaptureResult:
+        readers = {s: self._reader(s) for s in step.signals}
+        n = max(1, int(round(step.duration_s * step.rate_hz)))
+        dt = 1.0 / step.rate_hz
+        ts = np.empty(n)
+        vals = {s: np.empty(n) for s in step.signals}
+        bar = _tqdm(total=n, desc=f"capture {step.label}", unit="sample", leave=False,
+                    disable=not self.progress or step.duration_s < LONG_STEP_S)
+        try:
+            for i in range(n):
+                self.rig.wait(dt)
+                if i % 25 == 0:
+                    self._check()
+                ts[i] = self.rig.clock.now()
+                for s, r in readers.items():
+                    vals[s][i] = r()
+                bar.update(1)
+        finally:
+            bar.close()
+        self._check()
+        self._write("/capture", {
+            "label": step.label, "tags": dict(step.tags), "signals": list(step.signals),
+            "t_s": ts.tolist(), "values": {s: v.tolist() for s, v in vals.items()},
+            "mean": {s: float(np.mean(v)) for s, v in vals.items()},
+            "std": {s: float(np.std(v)) for s, v in vals.items()},
+        })
+        return CaptureResult(ts, vals)
+
+    def _capture_image(self, step: CaptureImage) -> ImageResult:
+        if self.rig.camera is None:
+            raise ConfigError("CaptureImage: the bench has no camera")
+        if self.measure_frame is None:
+            raise ConfigError("CaptureImage: no marker measurement configured for the camera")
+        results = []
+        for _ in range(max(1, step.frames)):
+            frame = self.rig.camera.grab()
+            res = self.measure_frame(frame, step.plane_offset_mm)
+            results.append(res)
+            payload = {"label": step.label, "tags": dict(step.tags), "frame_t_s": frame.t_s,
+                       "plane_mm": res.plane_mm.tolist(), "robot_mm": res.robot_mm.tolist(),
+                       "rejected": int(res.rejected)}
+            self._write("/markers", payload)
+            px = getattr(res, "pixels", None)
+            if self.rec is not None and px is not None and len(px) and hasattr(self.rec, "write_annotations"):
+                self.rec.write_annotations("/camera/markers", frame.t_s, np.asarray(px).tolist(),
+                                           [str(k) for k in range(len(px))])
+        return results[-1]
+
+    def _prompt(self, step: Prompt) -> None:
+        if self.rig.sim is not None:
+            if step.sim_action is not None:
+                action, kwargs = step.sim_action
+                self.rig.sim.operator(action, **dict(kwargs))
+            self.event("prompt", message=step.message, automated=True,
+                       action=None if step.sim_action is None else step.sim_action[0],
+                       kwargs={} if step.sim_action is None else dict(step.sim_action[1]))
+            return
+        if not self.interactive:
+            raise ConfigError(f"operator step {step.message!r} needs a person at the bench: run "
+                              "interactively (a terminal on stdin) or use --sim")
+        self.rig.stop_all("operator prompt")
+        answer = input(f"\n[operator] {step.message} — press Enter when done, or type 'abort': ")
+        if answer.strip().lower().startswith("a"):
+            self.abort_requested = True
+            self._check()
+        self.event("prompt", message=step.message, automated=False)
+
+    def _mount(self, fixture: str) -> None:
+        if self.rig.sim is not None:
+            self.rig.sim.mount(fixture)
+            self.event("mount", fixture=fixture, automated=True)
+            self._write("/truth", {"fixture": fixture, "truth": self.rig.sim.truth()})
+        else:
+            self._prompt(Prompt(f"mount the {fixture!r} fixture"))
+            self.event("mount", fixture=fixture, automated=False)
+
+    def _checkpoint(self, step: Checkpoint) -> None:
+        self.event("checkpoint", label=step.label)
+        if not self.pause_requested:
+            return
+        self.rig.stop_all("pause")
+        self.event("paused", label=step.label)
+        _say(f"paused at checkpoint {step.label!r} (step {self.step_index}); motion stopped")
+        decision = self.pause_handler(self)
+        self.pause_requested = False
+        self.resume_requested = False
+        if decision == "abort" or self.abort_requested:
+            self.abort_requested = True
+            self._check()
+        self.event("resumed", label=step.label)
+        _say("resumed")
+
+
+def _default_pause_handler(engine: Engine) -> str:
+    if engine.interactive:
+        try:
+            answer = input("paused — press Enter to resume, or type 'abort': ")
+        except EOFError:
+            return "abort"
+        return "abort" if answer.strip().lower().startswith("a") else "resume"
+    _say("paused — send SIGUSR1 to resume, SIGINT to abort")
+    while not (engine.resume_requested or engine.abort_requested):
+        engine.rig.wait(POLL_S) if not engine.rig.clock.virtual else signal.pause()
+    return "abort" if engine.abort_requested else "resume"
+
+
+def _say(msg: str) -> None:
+    print(f"bench: {msg}", file=sys.stderr, flush=True)
+
+
+def _tqdm(**kw):
+    from tqdm import tqdm
+
+    return tqdm(file=sys.stderr, dynamic_ncols=True, **kw)
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-able copy (numpy → Python, NaN → None)."""
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _plain(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _plain(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

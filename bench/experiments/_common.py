@@ -1,0 +1,149 @@
+"""What every experiment's analysis reads from a closed log, and shared plan pieces.
+
+`RunLog(log)` collects, in log order, the engine's ``/capture`` and ``/markers``
+messages and ``/events``, plus the metadata (experiment parameters, model
+parameter sets, plant truth). Analyses use only this — never the rig — so a
+live run and `bench replay` compute the same numbers from the same messages.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bench.errors import ConfigError, RecordingError
+
+
+@dataclass
+class CaptureRec:
+    t_s: float
+    label: str
+    tags: dict
+    t: np.ndarray
+    values: dict[str, np.ndarray]
+    mean: dict[str, float]
+    std: dict[str, float]
+
+    def median(self, signal: str, middle: float = 1.0) -> float:
+        """Median of the central fraction `middle` of the samples."""
+        v = self.values[signal]
+        n = len(v)
+        k = int(round(n * (1 - middle) / 2))
+        part = v[k:n - k] if n - 2 * k > 0 else v
+        return float(np.median(part))
+
+
+@dataclass
+class MarkersRec:
+    t_s: float
+    label: str
+    tags: dict
+    plane_mm: np.ndarray
+    robot_mm: np.ndarray
+    rejected: int
+
+
+class RunLog:
+    """The experiment-relevant content of a closed log."""
+
+    def __init__(self, log, params_override: dict | None = None):
+        self.log = log
+        md = log.metadata
+        if "experiment" not in md:
+            raise RecordingError(f"{getattr(log, 'path', 'log')}: no 'experiment' metadata — not a run "
+                                 "recorded by `bench run`")
+        self.experiment = md["experiment"]
+        self.name = self.experiment["name"]
+        self.params = dict(self.experiment.get("params", {}))
+        self.truth = dict(md.get("truth") or {})
+        self.model_params_raw = copy.deepcopy(md.get("model_params") or {})
+        self.rig = md.get("rig", {})
+        self.override = params_override or {}
+        self.captures: list[CaptureRec] = []
+        self.markers: list[MarkersRec] = []
+        self.events: list[dict] = []
+        self.truth_updates: list[dict] = []
+        for m in log.messages(["/capture", "/markers", "/events", "/truth"]):
+            d = m.data
+            if m.topic == "/capture":
+                self.captures.append(CaptureRec(
+                    m.t_s, d.get("label", ""), d.get("tags", {}), np.asarray(d["t_s"], float),
+                    {k: np.asarray([np.nan if x is None else x for x in v], float)
+                     for k, v in d["values"].items()},
+                    {k: (np.nan if v is None else v) for k, v in d.get("mean", {}).items()},
+                    {k: (np.nan if v is None else v) for k, v in d.get("std", {}).items()}))
+            elif m.topic == "/markers":
+                self.markers.append(MarkersRec(
+                    m.t_s, d.get("label", ""), d.get("tags", {}),
+                    np.asarray(d.get("plane_mm") or np.zeros((0, 2)), float).reshape(-1, 2),
+                    np.asarray(d.get("robot_mm") or np.zeros((0, 2)), float).reshape(-1, 2),
+                    int(d.get("rejected", 0))))
+            elif m.topic == "/events":
+                self.events.append(dict(d, t_s=m.t_s))
+            else:
+                self.truth_updates.append(d)
+        if self.truth_updates and not self.truth:
+            self.truth = dict(self.truth_updates[-1].get("truth", {}))
+        self.complete = bool(getattr(log, "complete", True))
+        self.faulted = any(e.get("kind") in ("run_faulted", "run_aborted") for e in self.events)
+        if not any(e.get("kind") == "run_end" for e in self.events):
+            why = getattr(log, "problem", None) or "the run did not finish (no run_end event)"
+            raise RecordingError(f"{getattr(log, 'path', 'log')}: cannot score an unfinished run: {why}")
+
+    def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
+        return [c for c in self.captures if (label is None or c.label == label)
+                and all(c.tags.get(k) == v for k, v in tags.items())]
+
+    def markers_with(self, label: str | None = None, **tags) -> list[MarkersRec]:
+        return [c for c in self.markers if (label is None or c.label == label)
+                and all(c.tags.get(k) == v for k, v in tags.items())]
+
+    def model_params(self, name: str) -> dict:
+        """The recorded parameter set `name` (e.g. "gccr"), with --params overrides merged in."""
+        raw = copy.deepcopy(self.model_params_raw.get(name))
+        if raw is None:
+            raise RecordingError(f"the log has no model parameter set {name!r} in its metadata")
+        over = self.override.get(name, {})
+        for k, v in over.items():
+            if k not in raw:
+                raise ConfigError(f"--params: [{name}] has no key {k!r} (known: {', '.join(sorted(raw))})")
+            raw[k] = v
+        return raw
+
+
+def truth_value(truth: dict, *keys: str, default: Any = None) -> Any:
+    """First of `keys` found in `truth` (searching nested dicts too)."""
+    for k in keys:
+        if k in truth:
+            return truth[k]
+    for v in truth.values():
+        if isinstance(v, dict):
+            r = truth_value(v, *keys, default=None)
+            if r is not None:
+                return r
+    return default
+
+
+def linear_fit(x, y) -> dict:
+    """Least-squares line y = a x + b with standard errors and R² (scipy.stats.linregress)."""
+    from scipy import stats
+
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if len(x) < 3 or np.ptp(x) == 0:
+        return {"slope": np.nan, "intercept": np.nan, "slope_stderr": np.nan, "intercept_stderr": np.nan,
+                "r2": np.nan, "n": int(len(x))}
+    r = stats.linregress(x, y)
+    return {"slope": float(r.slope), "intercept": float(r.intercept), "slope_stderr": float(r.stderr),
+            "intercept_stderr": float(r.intercept_stderr), "r2": float(r.rvalue ** 2), "n": int(len(x))}
+
+
+def rel_error_pct(value: float, reference: float) -> float:
+    if reference is None or not np.isfinite(reference) or reference == 0:
+        return float("nan")
+    return float(abs(value - reference) / abs(reference) * 100.0)

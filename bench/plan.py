@@ -1,0 +1,247 @@
+"""Plan steps: what an experiment asks the engine to do.
+
+A plan is a generator that yields these typed, immutable steps; the engine
+(`bench/engine.py`) executes them against a rig and sends results back into
+the generator (`Capture` → `CaptureResult`, `CaptureImage` → `ImageResult`).
+Plans never touch hardware, so they can be listed, limit-checked and
+duration-estimated (`--dry-run`) before anything moves, and unit-tested
+without a rig — the bluesky idea of plans as generators of messages
+(bench_anchors §1, §10.2).
+
+Signal names used by `Capture` and `WaitSettle`:
+``actuator.<name>.position_mm`` (also ``velocity_mm_s``, ``current_a``),
+``loadcell.<name>`` (N), ``tension`` (N), ``imu.roll``/``imu.pitch``/``imu.yaw`` (rad).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+
+def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    return MappingProxyType(dict(d or {}))
+
+
+@dataclass(frozen=True)
+class Step:
+    """Base class of every plan step."""
+
+    def setpoints(self) -> dict[str, Any]:
+        """The step's setpoints, for the dry-run listing and the /events log."""
+        out: dict[str, Any] = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, Mapping):
+                v = dict(v)
+            elif isinstance(v, tuple) and v and isinstance(v[0], Step):
+                v = [s.setpoints() for s in v]
+            out[k] = v
+        return out
+
+    @property
+    def kind(self) -> str:
+        return type(self).__name__
+
+
+@dataclass(frozen=True)
+class Move(Step):
+    """Move one actuator to `position_mm` at `speed_mm_s` (None: the actuator's max speed).
+
+    `wait`: block until it reached the target within `tolerance_mm`.
+    `expected_loads_n`: forces the plan expects on sensors once there (checked
+    against the config's load limits by the dry run).
+    """
+
+    actuator: str
+    position_mm: float
+    speed_mm_s: float | None = None
+    wait: bool = True
+    tolerance_mm: float = 0.05
+    expected_loads_n: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "expected_loads_n", _frozen(self.expected_loads_n))
+
+
+@dataclass(frozen=True)
+class MoveMany(Step):
+    """Start several moves together, then (if `wait`) wait for all of them."""
+
+    moves: tuple[Move, ...]
+    wait: bool = True
+
+    def __post_init__(self):
+        object.__setattr__(self, "moves", tuple(self.moves))
+
+
+@dataclass(frozen=True)
+class Home(Step):
+    """Enable and home actuators (to their limit switch)."""
+
+    actuators: tuple[str, ...]
+
+    def __post_init__(self):
+        object.__setattr__(self, "actuators", tuple(self.actuators))
+
+
+@dataclass(frozen=True)
+class Tare(Step):
+    """Tare force sensors ("tension" or load-cell names)."""
+
+    sensors: tuple[str, ...]
+
+    def __post_init__(self):
+        object.__setattr__(self, "sensors", tuple(self.sensors))
+
+
+@dataclass(frozen=True)
+class Wait(Step):
+    """Let `duration_s` pass (devices keep being serviced)."""
+
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class WaitSettle(Step):
+    """Wait until `signal` stays within `tolerance` (its units) for `window_s`, at most `timeout_s`.
+
+    Settling that times out is recorded as an event, not an error.
+    """
+
+    signal: str
+    tolerance: float
+    window_s: float = 0.2
+    timeout_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class Capture(Step):
+    """Sample `signals` at `rate_hz` for `duration_s`; the engine sends back a `CaptureResult`.
+
+    The samples are recorded on ``/capture`` with `label` and `tags`, which is
+    what the analysis reads.
+    """
+
+    signals: tuple[str, ...]
+    duration_s: float
+    rate_hz: float = 100.0
+    label: str = ""
+    tags: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "signals", tuple(self.signals))
+        object.__setattr__(self, "tags", _frozen(self.tags))
+
+
+@dataclass(frozen=True)
+class CaptureImage(Step):
+    """Grab a camera frame and measure the marker dots in the bending plane.
+
+    Recorded on ``/markers`` (plane mm and robot-frame mm) with `label`/`tags`;
+    `plane_offset_mm` None: the config's marker offset (the robot's radius).
+    The engine sends back an `ImageResult`.
+    """
+
+    label: str = ""
+    tags: Mapping[str, Any] = field(default_factory=dict)
+    plane_offset_mm: float | None = None
+    frames: int = 1
+
+    def __post_init__(self):
+        object.__setattr__(self, "tags", _frozen(self.tags))
+
+
+@dataclass(frozen=True, init=False)
+class Mark(Step):
+    """Record an experiment event on ``/events``: ``Mark("condition", length_m=0.2)``."""
+
+    event: str
+    data: Mapping[str, Any]
+
+    def __init__(self, event: str, **data: Any):
+        object.__setattr__(self, "event", event)
+        object.__setattr__(self, "data", _frozen(data))
+
+
+@dataclass(frozen=True)
+class Prompt(Step):
+    """A manual step: ask the operator on real hardware; automate it in simulation.
+
+    `sim_action` = (action, kwargs) passed to ``rig.sim.operator`` in simulation.
+    `expected_loads_n`: forces the plan expects after the step (dry-run check).
+    """
+
+    message: str
+    sim_action: tuple[str, Mapping[str, Any]] | None = None
+    expected_loads_n: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "expected_loads_n", _frozen(self.expected_loads_n))
+        if self.sim_action is not None:
+            action, kwargs = self.sim_action
+            object.__setattr__(self, "sim_action", (str(action), _frozen(kwargs)))
+
+
+@dataclass(frozen=True)
+class Mount(Step):
+    """Mount a fixture ("gccr", "notched", "friction", "cylinder", "spring")."""
+
+    fixture: str
+
+
+@dataclass(frozen=True)
+class Checkpoint(Step):
+    """A safe point: motion is complete; a requested pause happens here."""
+
+    label: str = ""
+
+
+@dataclass(frozen=True)
+class CaptureResult:
+    """Samples of one `Capture`: ``t_s`` (n,) and ``values[signal]`` (n,)."""
+
+    t_s: np.ndarray
+    values: dict[str, np.ndarray]
+
+    def mean(self, signal: str) -> float:
+        v = self.values[signal]
+        return float(np.mean(v)) if len(v) else float("nan")
+
+
+@dataclass(frozen=True)
+class ImageResult:
+    """One measured frame: markers (N, 2) in plane mm and in the robot frame (mm, x/y)."""
+
+    t_s: float
+    plane_mm: np.ndarray
+    robot_mm: np.ndarray
+    rejected: int = 0
+    pixels: np.ndarray | None = None  # (N, 2) marker centres in the image, for annotations
+
+
+Plan = Generator[Step, Any, None]
+
+
+def signal_device(signal: str) -> tuple[str, str | None]:
+    """The device kind and name a signal reads: ("actuator", "rod_1"), ("loadcell", "tip"),
+    ("tension", None), ("imu", None). Raises ValueError on a malformed name."""
+    parts = signal.split(".")
+    if parts[0] == "actuator" and len(parts) == 3 and parts[2] in (
+        "position_mm", "velocity_mm_s", "current_a"
+    ):
+        return "actuator", parts[1]
+    if parts[0] == "loadcell" and len(parts) == 2:
+        return "loadcell", parts[1]
+    if parts == ["tension"]:
+        return "tension", None
+    if parts[0] == "imu" and len(parts) == 2 and parts[1] in ("roll", "pitch", "yaw"):
+        return "imu", None
+    raise ValueError(
+        f"unknown signal {signal!r} (use actuator.<name>.position_mm|velocity_mm_s|current_a, "
+        "loadcell.<name>, tension, imu.roll|pitch|yaw)"
+    )
+

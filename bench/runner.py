@@ -1,0 +1,324 @@
+"""One experiment, end to end: parameters → rig → preflight → recorded run → scores.
+
+`run_experiment(...)` is what `bench run`, `bench demo` and the tests call:
+
+1. resolve the experiment and its parameters (unknown name / bad value → ConfigError);
+2. open the bench (simulated or from a config);
+3. preflight the plan (missing device, limits, prompts without an operator → error,
+   nothing has moved); `dry_run` stops here and returns the listing;
+4. mount the fixture (simulation) and open the recorder with the run's metadata;
+5. execute the plan with the engine; close the log;
+6. analyse the *closed log* (`experiment.analyse(open_log(path))`) and write
+   ``NAME.scores.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench import experiments
+from bench.engine import Engine
+from bench.errors import ConfigError
+from bench.plan import ImageResult
+from bench.preflight import ActuatorInfo, Preflight, RigInfo, preflight
+from bench.score import Scores
+
+
+@dataclass
+class Outcome:
+    name: str
+    params: dict
+    preflight: Preflight
+    log_path: Path | None = None
+    scores_path: Path | None = None
+    scores: Scores | None = None
+
+
+def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
+    """What a plan may know of `rig`: device names, limits, capacities, the camera frame."""
+    cfg = rig.config
+    acts = {}
+    for name, act in rig.actuators.items():
+        lo, hi = act.limits_mm
+        ac = cfg.actuators.get(name) if cfg is not None else None
+        try:
+            pos = float(act.state.position_mm)
+        except Exception:
+            pos = lo
+        acts[name] = ActuatorInfo(name, (float(lo), float(hi)), float(act.max_speed_mm_s),
+                                  pos if np.isfinite(pos) else lo,
+                                  getattr(ac, "home_speed_mm_s", None))
+    cells = {}
+    for name in rig.loadcells:
+        c = cfg.loadcells.get(name) if cfg is not None else None
+        cap = getattr(c, "overload_n", None)
+        cells[name] = cap if cap is not None and np.isfinite(cap) else None
+    tension: Any = False
+    if rig.tension is not None:
+        cap = getattr(getattr(cfg, "tension", None), "overload_n", None)
+        tension = cap if cap is not None and np.isfinite(cap) else None
+    cam = {}
+    if cfg is not None and cfg.camera is not None:
+        cam = {"base_mm": list(cfg.camera.base_mm), "base_axis_plane": list(cfg.camera.base_axis_plane),
+               "up_plane": list(cfg.camera.up_plane)}
+    is_sim = (rig.sim is not None) if sim is None else sim
+    return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=rig.camera is not None,
+                   imu=rig.imu is not None, sim=is_sim,
+                   config_path=str(getattr(cfg, "path", None) or "<sim config>"),
+                   camera_frame=cam, extra=dict(getattr(cfg, "sim", {}) or {}) if is_sim else {})
+
+
+def plane_to_robot_mm(plane_mm: np.ndarray, frame: dict) -> np.ndarray:
+    """Plane-frame points (N, 2) mm → robot frame (x along the base axis, y up), mm."""
+    p = np.asarray(plane_mm, dtype=float).reshape(-1, 2)
+    if not frame:
+        return p.copy()
+    base = np.asarray(frame["base_mm"], float)
+    ex = np.asarray(frame["base_axis_plane"], float)
+    ey = np.asarray(frame["up_plane"], float)
+    ex, ey = ex / np.linalg.norm(ex), ey / np.linalg.norm(ey)
+    d = p - base
+    # solve d = x ex + y ey (ex, ey need not be orthogonal)
+    m = np.stack([ex, ey], axis=1)
+    return np.linalg.solve(m, d.T).T
+
+
+def make_measurer(rig, info: RigInfo) -> Callable | None:
+    """frame → ImageResult, through `vision.measure` with the bench's camera calibration."""
+    if rig.camera is None:
+        return None
+    calibration = _camera_calibration(rig)
+    if calibration is None:
+        return None
+    import vision
+
+    offset_default = _marker_offset_mm(rig)
+    def measure(frame, plane_offset_mm=None) -> ImageResult:
+        off = offset_default if plane_offset_mm is None else plane_offset_mm
+        base_plane = info.camera_frame.get("base_mm") if info.camera_frame else None
+        res = vision.measure(frame.image, calibration, plane_offset_mm=off,
+                             **({"base_mm": tuple(base_plane)} if base_plane else {}))
+        plane, px, rejected = _markers_of(res)
+        robot = plane_to_robot_mm(plane, dict(info.camera_frame))
+        return ImageResult(frame.t_s, plane, robot, rejected, px)
+
+    return measure
+
+
+def _markers_of(res) -> tuple[np.ndarray, np.ndarray, int]:
+    """(plane (N,2) mm, pixels (N,2), rejected) from a vision.measure result (object or dict)."""
+    if isinstance(res, dict):
+        ms = res.get("markers", [])
+        plane = np.array([[m["x_mm"], m["y_mm"]] for m in ms], float).reshape(-1, 2)
+        px = np.array([[m["u_px"], m["v_px"]] for m in ms], float).reshape(-1, 2)
+        return plane, px, int(res.get("rejected", 0))
+    plane = getattr(res, "plane_mm", None)
+    if plane is None:
+        plane = getattr(res, "points_mm", None)
+    px = getattr(res, "pixels", None)
+    if px is None:
+        px = getattr(res, "points_px", np.zeros((0, 2)))
+    rej = getattr(res, "rejected", 0)
+    rej = len(rej) if isinstance(rej, (list, tuple)) else int(rej)
+    return (np.asarray(plane, float).reshape(-1, 2), np.asarray(px, float).reshape(-1, 2), rej)
+
+
+def _camera_calibration(rig):
+    for getter in (lambda: rig.camera.calibration, lambda: rig.sim.camera_calibration()):
+        try:
+            cal = getter()
+        except Exception:
+            continue
+        if cal is not None:
+            return cal
+    cfg_cal = getattr(getattr(rig.config, "camera", None), "calibration", None)
+    if cfg_cal:
+        import vision
+
+        return vision.load_calibration(cfg_cal)
+    return None
+
+
+def _marker_offset_mm(rig) -> float:
+    for getter in (lambda: rig.camera.marker_offset_mm, lambda: rig.sim.marker_offset_mm):
+        try:
+            v = getter()
+        except Exception:
+            continue
+        if v is not None:
+            return float(v)
+    return 0.0
+
+
+def _calibration_json(cal) -> dict | None:
+    if cal is None:
+        return None
+    for attr in ("to_dict", "as_dict"):
+        f = getattr(cal, attr, None)
+        if callable(f):
+            try:
+                return json.loads(json.dumps(f(), default=_np_default))
+            except (TypeError, ValueError):
+                pass
+    return None
+
+
+def _np_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(type(o).__name__)
+
+
+def model_param_sets() -> dict:
+    """The bundled model parameter sets (raw TOML tables) for the log's metadata."""
+    from models.params import PARAMS_DIR, read_toml
+
+    out = {}
+    for p in sorted(PARAMS_DIR.glob("*.toml")):
+        out[p.stem], _ = read_toml(p)
+    return out
+
+
+def open_bench(*, sim: bool, config: str | None, seed: int):
+    """The rig: the simulated bench (`--sim`) or the devices of a config file."""
+    from drivers import rig as rigmod
+
+    if sim:
+        return rigmod.open_rig(config, sim=_sim_options(seed))
+    if config is None:
+        raise ConfigError("give --sim or --config FILE (the bench config, see drivers/bench.example.toml)")
+    if not Path(config).exists():
+        raise ConfigError(f"bench config {config} not found")
+    from drivers.config import load_config
+
+    return rigmod.open_rig(load_config(config), sim=False)
+
+
+def _sim_options(seed: int):
+    try:
+        from drivers.rig import SimOptions  # type: ignore[attr-defined]
+    except ImportError:
+        from drivers.sim import SimOptions  # type: ignore[attr-defined]
+    return SimOptions(seed=seed)
+
+
+def default_recorder(path: Path, metadata: dict, attachments: dict):
+    from bench.record import Recorder
+
+    return Recorder(path, metadata=metadata, attachments=attachments)
+
+
+def run_experiment(name: str, *, sim: bool = True, config: str | None = None, seed: int = 1,
+                   overrides=None, out_dir: str | Path = "logs", dry_run: bool = False, demo: bool = False,
+                   progress: bool = True, rig=None, recorder_factory=None, open_log=None,
+                   pause_handler=None, interactive: bool | None = None, print_fn=print) -> Outcome:
+    """Run one experiment; see the module docstring. `rig` may be given (tests)."""
+    exp = experiments.get(name)
+    params = exp.resolve(overrides, demo=demo)
+    own_rig = rig is None
+    if own_rig:
+        rig = open_bench(sim=sim, config=config, seed=seed)
+    try:
+        info = rig_info(rig)
+        checked = preflight(exp.plan(params, info), info)
+        checked.raise_for_problems(name, info.config_path)
+        engine_interactive = sys.stdin.isatty() if interactive is None else interactive
+        if rig.sim is None and checked.prompts and not engine_interactive:
+            raise ConfigError(
+                f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
+                f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
+        outcome = Outcome(name, params, checked)
+        if dry_run:
+            print_fn(f"dry run of {name!r} ({exp.title}) on {info.config_path}")
+            print_fn(f"parameters: {json.dumps(params)}")
+            print_fn(checked.listing())
+            print_fn(f"{len(checked.steps)} steps; estimated duration {checked.duration_s:.1f} s "
+                     f"(+ operator time for {len(checked.prompts)} prompt(s)); limits OK")
+            return outcome
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        log_path = out / f"{name}.mcap"
+        if rig.sim is not None:
+            rig.sim.mount(exp.fixture)
+        measurer = make_measurer(rig, info)
+        calibration = _camera_calibration(rig) if rig.camera is not None else None
+        truth = rig.sim.truth() if rig.sim is not None else {}
+        metadata = {
+            "experiment": {"name": name, "title": exp.title, "paper": exp.paper, "fixture": exp.fixture,
+                           "params": params, "demo": demo},
+            "bench_config": _config_dict(rig.config),
+            "calibration": _calibration_json(calibration) or {},
+            "model_params": model_param_sets(),
+            "run": {"seed": seed, "sim": rig.sim is not None, "planned_steps": len(checked.steps),
+                    "estimated_s": checked.duration_s},
+            "truth": truth,
+            "rig": {"camera_frame": dict(info.camera_frame),
+                    "actuators": {n: {"limits_mm": list(a.limits_mm), "max_speed_mm_s": a.max_speed_mm_s}
+                                  for n, a in info.actuators.items()}},
+        }
+        attachments = _attachments(calibration)
+        factory = recorder_factory or default_recorder
+        rec = factory(log_path, metadata, attachments)
+        try:
+            rig.subscribe(rec.on_rig_event)
+            engine = Engine(rig, recorder=rec, progress=progress, interactive=engine_interactive,
+                            pause_handler=pause_handler, measure_frame=measurer, info=info,
+                            park=getattr(exp.module, "PARK", None))
+            if rig.sim is None:
+                plan = _with_mount(exp.fixture, exp.plan(params, info))
+            else:
+                plan = exp.plan(params, info)
+            engine.run(plan, name=name, checked=checked)
+        finally:
+            rec.close()
+        outcome.log_path = log_path
+    finally:
+        if own_rig:
+            rig.close()
+    if open_log is None:
+        from bench.record import open_log
+    scores = exp.analyse(open_log(log_path))
+    outcome.scores = scores
+    outcome.scores_path = scores.write(out)
+    return outcome
+
+
+def _with_mount(fixture, plan):
+    from bench.plan import Mount
+
+    yield Mount(fixture)
+    result = yield from plan
+    return result
+
+
+def _config_dict(cfg) -> dict:
+    if cfg is None:
+        return {}
+    f = getattr(cfg, "to_dict", None)
+    return f() if callable(f) else {}
+
+
+def _attachments(calibration) -> dict:
+    att: dict[str, Any] = {}
+    try:
+        from drivers.config import DBC_PATH
+
+        att["bench.dbc"] = Path(DBC_PATH)
+    except ImportError:
+        pass
+    cal = _calibration_json(calibration)
+    if cal:
+        att["calibration.json"] = json.dumps(cal, indent=1).encode()
+    return att
