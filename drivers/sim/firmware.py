@@ -242,16 +242,16 @@ class Firmware:
     def nmt_state(self) -> int:
         return NMT_OPERATIONAL
 
-    def _service_heartbeat(self, t_s: float) -> None:
+    def _service_heartbeat(self, t_s: float, tol_s: float) -> None:
         if self._next_hb_s is None:
             self._next_hb_s = t_s
-        if t_s + 1e-9 >= self._next_hb_s:
+        if t_s + tol_s >= self._next_hb_s:
             state = self.nmt_state() if self._hb_booted else NMT_BOOT
             self._hb_booted = True
             self.emit("HEARTBEAT", {"hb_state": state, "hb_counter": self._hb_counter}, t_s, cache=True)
             self._hb_counter = (self._hb_counter + 1) & 0xFF
             self._next_hb_s += self.heartbeat_period_s
-            if self._next_hb_s <= t_s:  # a long pause (silent): don't burst
+            if self._next_hb_s <= t_s + tol_s:  # a long pause (silent): don't burst
                 self._next_hb_s = t_s + self.heartbeat_period_s
 
     # -- interface used by the bench
@@ -336,6 +336,9 @@ class ActuatorFirmware(Firmware):
         self.jog_v_mm_s = 0.0
         self.home_phase = 0
         self._home_target = 0.0
+        self._home_side = params.home
+        self._home_speed = params.home_speed_mm_s
+        self._home_value = 0.0
         self.fault = FAULT_NONE
         self.load_n = 0.0
         self.extra_load_n = 0.0                  # fault injection: overcurrent
@@ -365,9 +368,6 @@ class ActuatorFirmware(Firmware):
     @property
     def moving(self) -> bool:
         return self.mode != "idle" or abs(self.v_mm_s) > 1e-9
-
-    def nmt_state(self) -> int:
-        return NMT_STOPPED if self.fault else NMT_OPERATIONAL
 
     # -- commands
     def on_frame(self, name: str, values: dict, t_s: float) -> None:
@@ -419,6 +419,12 @@ class ActuatorFirmware(Firmware):
             return
         speed = abs(float(values["act_speed"]))
         if cmd == CMD_HOME:
+            # toward the home switch at |act_speed| (sign: - low, + high; 0: the configured side),
+            # the position there becomes act_target_position
+            v = float(values["act_speed"])
+            self._home_side = self.p.home if v == 0 else ("low" if v < 0 else "high")
+            self._home_speed = min(abs(v), self.p.max_speed_mm_s) if v != 0 else self.p.home_speed_mm_s
+            self._home_value = float(values["act_target_position"])
             self.homed = False
             self.mode = "home"
             self.home_phase = 0
@@ -442,7 +448,7 @@ class ActuatorFirmware(Firmware):
         v = self.v_mm_s
         if self.mode == "move" or (self.mode == "home" and self.home_phase == 1):
             target = self.target_mm if self.mode == "move" else self._home_target
-            vmax = self.speed_mm_s if self.mode == "move" else self.p.home_speed_mm_s
+            vmax = self.speed_mm_s if self.mode == "move" else self._home_speed
             e = target - self.cmd_mm
             if abs(e) <= 1e-9 and abs(v) <= dv:
                 self.cmd_mm, self.v_mm_s = target, 0.0
@@ -476,8 +482,8 @@ class ActuatorFirmware(Firmware):
 
     def _home_velocity(self) -> float:
         # phase 0: seek the home switch; phase 2: slow re-approach (phase 1 = back off, a move)
-        v = self.p.home_speed_mm_s if self.home_phase == 0 else self.p.home_speed_mm_s / 4.0
-        return -v if self.p.home == "low" else v
+        v = self._home_speed if self.home_phase == 0 else self._home_speed / 4.0
+        return -v if self._home_side == "low" else v
 
     def _arrived(self) -> None:
         if self.mode == "home" and self.home_phase == 1:
@@ -487,7 +493,7 @@ class ActuatorFirmware(Firmware):
 
     def _check_switches(self) -> None:
         if self.mode == "home":
-            low = self.p.home == "low"
+            low = self._home_side == "low"
             if self.home_phase in (0, 2) and (self.limit_low if low else self.limit_high):
                 self.v_mm_s = 0.0
                 switch = self.p.low_switch_mm if low else self.p.travel_mm
@@ -496,7 +502,7 @@ class ActuatorFirmware(Firmware):
                     self.home_phase = 1
                     self._home_target = switch + (self.p.home_backoff_mm if low else -self.p.home_backoff_mm)
                 else:
-                    self.origin_mm = 0.0
+                    self.origin_mm = switch - self._home_value
                     self.homed = True
                     self.mode = "idle"
             return
@@ -551,12 +557,12 @@ class ActuatorFirmware(Firmware):
             return
         if self._next_status_s is None:
             self._next_status_s = t_s
-        if t_s + 1e-9 >= self._next_status_s:
+        if t_s + 0.5 * dt_s >= self._next_status_s:
             self._next_status_s += self._status_period_s
-            if self._next_status_s <= t_s:
+            if self._next_status_s <= t_s + 0.5 * dt_s:
                 self._next_status_s = t_s + self._status_period_s
             self.emit_status(t_s)
-        self._service_heartbeat(t_s)
+        self._service_heartbeat(t_s, 0.5 * dt_s)
 
     def status_values(self) -> dict:
         return {
@@ -666,9 +672,9 @@ class ForceSensorFirmware(Firmware):
             return
         if self._next_s is None:
             self._next_s = t_s
-        if t_s + 1e-9 >= self._next_s:
+        if t_s + 0.5 * dt_s >= self._next_s:
             self._next_s += self._period_s
-            if self._next_s <= t_s:
+            if self._next_s <= t_s + 0.5 * dt_s:
                 self._next_s = t_s + self._period_s
             raw = self.raw_counts()
             if self.stuck_counts is not None:
@@ -682,7 +688,7 @@ class ForceSensorFirmware(Firmware):
                 "force_overload": int(self.overload), "force_adc_error": int(self.adc_error),
                 "force_tared": int(self.tared)}, t_s)
             self.seq = (self.seq + 1) & 0xFF
-        self._service_heartbeat(t_s)
+        self._service_heartbeat(t_s, 0.5 * dt_s)
 
 
 @dataclass

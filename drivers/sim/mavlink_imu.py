@@ -84,10 +84,10 @@ class MavlinkImuEmulator:
             self.rates = tuple(_wrap(a - b) / dt for a, b in zip(rpy, self._last[1]))
         self._last = (t_s, rpy)
 
-    def service(self, t_s: float) -> int:
-        """Send every message due at `t_s`; returns the number of datagrams sent."""
+    def service(self, t_s: float, tol_s: float = 1e-6) -> int:
+        """Send every message due at `t_s` (within `tol_s`); returns the number of datagrams sent."""
         n = 0
-        due = [k for k, t in self._next.items() if t_s + 1e-9 >= t]
+        due = [k for k, t in self._next.items() if t_s + tol_s >= t]
         if not due:
             return 0
         rpy = tuple(float(a) for a in self._orientation())
@@ -95,7 +95,7 @@ class MavlinkImuEmulator:
         boot_ms = int(round((t_s - self.t0_s) * 1000.0)) & 0xFFFFFFFF
         for k in due:
             self._next[k] += self.periods_s[k]
-            if self._next[k] <= t_s:
+            if self._next[k] <= t_s + tol_s:
                 self._next[k] = t_s + self.periods_s[k]
             if not self.link_up:
                 continue

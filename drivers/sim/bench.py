@@ -1,0 +1,492 @@
+"""The simulated bench: emulators + plant + camera in virtual time, behind a real Rig.
+
+`open_sim_rig(config=None, *, seed=0, fixture=None, faults=()) -> Rig` builds
+
+* a `VirtualClock` (bench/clock.py) — nothing here sleeps or starts a thread;
+* one `SimCanBus` per configured CAN bus, on a channel name unique to this
+  instance (parallel tests never cross-talk); the host's Rig opens its own
+  python-can virtual bus on the same channel;
+* the firmware emulators of every configured actuator / force sensor
+  (`drivers/sim/firmware.py`), the MAVLink IMU emulator (`mavlink_imu.py`)
+  and the rendered camera (`SimCamera`, H6's renderer in `drivers/sim/camera.py`);
+* the physics plant of the mounted fixture (`drivers/sim/plants/`).
+
+One tick task on the clock (`tick_hz`, default the fastest device rate) does, in
+this order: deliver host frames to the emulators, integrate the actuators'
+motion, step the plant (`plant_hz`), sample the force sensors, emit the frames
+due, run the IMU emulator, then `rig.pump()` so the drivers consume every frame
+in the same virtual tick: the run is a pure function of the seed.
+
+`rig.sim` is a `SimControl` (docs/contracts.md "Simulated bench").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import itertools
+import math
+import os
+import pkgutil
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from bench.clock import VirtualClock
+from bench.errors import ConfigError
+from drivers.sim.faults import FaultInjector, FaultyBus
+from drivers.sim.firmware import (
+    ESTOP_ID,
+    ActuatorFirmware,
+    ActuatorParams,
+    FirmwareSet,
+    ForceParams,
+    ForceSensorFirmware,
+    FrameCodec,
+    SimCanBus,
+    device_rng,
+)
+from drivers.sim.plant import Plant
+
+FIXTURES = ("gccr", "notched", "friction", "cylinder", "spring")
+_instances = itertools.count(1)
+
+#: [sim] keys this module reads (the rest of [sim] is passed to the plants)
+SIM_KEYS = {
+    "seed", "fixture", "tick_hz", "plant_hz", "pump_hz", "devices", "actuators", "loadcells", "tension",
+    "imu", "camera", "faults", "plants",
+}
+
+
+@dataclass
+class SimOptions:
+    """How to build the simulated bench (overrides of the config's [sim] table)."""
+
+    seed: int | None = None
+    fixture: str | None = None
+    faults: Iterable[Mapping[str, Any]] = ()
+    tick_hz: float | None = None
+    plant_hz: float | None = None
+    devices: str | list[str] | None = None   # "all" | "mounted" | list of device names
+    plants: dict[str, dict] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- plants
+
+
+def plant_factory(fixture: str):
+    """The constructor of a fixture's plant from `drivers/sim/plants/` (H5's registry
+    `drivers.sim.plants.PLANTS` / `make_plant` when present, else the module
+    `drivers.sim.plants.<fixture>`'s Plant subclass)."""
+    if fixture not in FIXTURES:
+        raise ConfigError(f"sim: unknown fixture {fixture!r}; known: {', '.join(FIXTURES)}")
+    try:
+        pkg = importlib.import_module("drivers.sim.plants")
+    except ImportError as exc:
+        raise ConfigError(f"sim: the plants package drivers/sim/plants is missing ({exc})") from None
+    make = getattr(pkg, "make_plant", None)
+    if make is not None:
+        return lambda **kw: make(fixture, **kw)
+    registry = getattr(pkg, "PLANTS", None)
+    if isinstance(registry, Mapping) and fixture in registry:
+        return registry[fixture]
+    try:
+        mod = importlib.import_module(f"drivers.sim.plants.{fixture}")
+    except ImportError as exc:
+        known = [m.name for m in pkgutil.iter_modules(pkg.__path__)]
+        raise ConfigError(f"sim: no plant for fixture {fixture!r} ({exc}); plant modules: {known}") from None
+    for obj in vars(mod).values():
+        if isinstance(obj, type) and issubclass(obj, Plant) and obj is not Plant and obj.fixture == fixture:
+            return obj
+    raise ConfigError(f"sim: drivers/sim/plants/{fixture}.py defines no Plant with fixture = {fixture!r}")
+
+
+def _construct(factory, seed: int, params: dict) -> Plant:
+    """Call a plant constructor with the keyword arguments it accepts (seed, params)."""
+    import inspect
+
+    try:
+        sig = inspect.signature(factory)
+        names = set(sig.parameters)
+        var_kw = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    except (TypeError, ValueError):
+        names, var_kw = set(), True
+    kw: dict[str, Any] = {}
+    if "seed" in names or var_kw:
+        kw["seed"] = seed
+    if params:
+        if "params" in names:
+            kw["params"] = params
+        elif var_kw or set(params) <= names:
+            kw.update(params)
+        else:
+            raise ConfigError(f"sim: plant parameters {sorted(params)} not accepted by {factory!r}")
+    elif "params" in names and sig.parameters["params"].default is inspect.Parameter.empty:
+        kw["params"] = {}
+    return factory(**kw)
+
+
+# --------------------------------------------------------------------------- the bench
+
+
+def _sub(sim: Mapping, key: str, name: str) -> dict:
+    t = sim.get(key, {})
+    if not isinstance(t, Mapping):
+        raise ConfigError(f"[sim.{key}] must be a table")
+    v = t.get(name, {}) if key != "tension" else t
+    if not isinstance(v, Mapping):
+        raise ConfigError(f"[sim.{key}.{name}] must be a table")
+    return dict(v)
+
+
+def _params(cls, name: str, base: dict, overrides: dict, where: str):
+    allowed = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(overrides) - allowed
+    if unknown:
+        raise ConfigError(f"[{where}] unknown key(s) {', '.join(sorted(unknown))}; "
+                          f"allowed: {', '.join(sorted(allowed - {'node_id'}))}")
+    try:
+        return cls(**{**base, **overrides})
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"[{where}] {exc}") from None
+
+
+class SimBench:
+    """Everything simulated behind one Rig. Build with `open_sim_rig`."""
+
+    def __init__(self, config, *, seed: int = 0, clock: VirtualClock | None = None,
+                 options: SimOptions | None = None):
+        opts = options or SimOptions()
+        self.config = config
+        sim = dict(config.sim)
+        self.seed = int(opts.seed if opts.seed is not None else seed)
+        self.clock = clock if clock is not None else VirtualClock()
+        if not getattr(self.clock, "virtual", False):
+            raise ConfigError("the simulated bench needs a VirtualClock (bench.clock.VirtualClock)")
+        self.t0_s = self.clock.now()
+        self.codec = FrameCodec()
+        self.instance = f"{os.getpid()}-{next(_instances)}"
+        self._rng_faults = device_rng(self.seed, "__faults__")
+        self.faults = FaultInjector(self, self._rng_faults)
+        self.plant_params: dict[str, dict] = {**dict(sim.get("plants", {})), **opts.plants}
+
+        # buses: unique channels per instance, the host config points at them
+        self.channels: dict[str, str] = {}
+        self.buses: dict[str, SimCanBus] = {}
+        new_buses = {}
+        for name, bc in config.buses.items():
+            ch = f"{bc.channel or name}@sim-{self.instance}"
+            self.channels[name] = ch
+            self.buses[name] = SimCanBus(ch)
+            new_buses[name] = dataclasses.replace(bc, interface="virtual", channel=ch,
+                                                  kwargs={**bc.kwargs, "preserve_timestamps": True})
+        self.host_config = dataclasses.replace(config, buses=new_buses)
+
+        # firmware
+        self.fw = FirmwareSet()
+        self._by_bus_node: dict[tuple[str, int], Any] = {}
+        self._bus_of: dict[str, str] = {}
+        for name, ac in config.actuators.items():
+            lo, hi = ac.travel_mm
+            margin = max(2.0, 0.02 * (hi - lo))
+            base = dict(
+                node_id=ac.node, travel_mm=hi + margin, low_switch_mm=min(0.0, lo),
+                max_speed_mm_s=ac.max_speed_mm_s, max_accel_mm_s2=ac.max_accel_mm_s2,
+                home=ac.home, home_speed_mm_s=ac.home_speed_mm_s, status_hz=ac.status_rate_hz,
+                start_mm=min(max(lo + 0.25 * (hi - lo), lo), hi),
+            )
+            p = _params(ActuatorParams, name, base, _sub(sim, "actuators", name), f"sim.actuators.{name}")
+            fw = ActuatorFirmware(name, p, self.codec, self._tx, device_rng(self.seed, name))
+            self.fw.actuators[name] = fw
+            self._register(fw, ac.bus)
+        for name, fc in config.force_sensors.items():
+            over = fc.overload_n if math.isfinite(fc.overload_n) else 1e9
+            base = dict(node_id=fc.node, gain_n_per_count=fc.gain_n_per_count, offset_n=fc.offset_n,
+                        overload_n=over, rate_hz=fc.rate_hz,
+                        noise_n=max(2.0 * abs(fc.gain_n_per_count), 2e-4 * over if over < 1e8 else 1e-3))
+            key = "tension" if fc.kind == "tension" else "loadcells"
+            where = "sim.tension" if fc.kind == "tension" else f"sim.loadcells.{name}"
+            p = _params(ForceParams, name, base, _sub(sim, key, name), where)
+            fw = ForceSensorFirmware(name, p, self.codec, self._tx, device_rng(self.seed, name))
+            self.fw.forces[name] = fw
+            self._register(fw, fc.bus)
+
+        rates = [f.p.rate_hz for f in self.fw.forces.values()] + [a.p.status_hz for a in self.fw.actuators.values()]
+        self.tick_hz = float(opts.tick_hz or sim.get("tick_hz") or max(rates + [100.0]))
+        self.tick_s = 1.0 / self.tick_hz
+        self.plant_hz = float(opts.plant_hz or sim.get("plant_hz") or min(200.0, self.tick_hz))
+        self._plant_every = max(1, int(round(self.tick_hz / self.plant_hz)))
+        pump_hz = float(sim.get("pump_hz") or self.tick_hz)
+        self._pump_every = max(1, int(round(self.tick_hz / pump_hz)))
+        self.devices_mode = opts.devices or sim.get("devices") or "all"
+
+        self.plant: Plant | None = None
+        self.fixture: str | None = None
+        self.rig = None
+        self.imu_emulator = None
+        self.camera = None
+        self._pump = None
+        self._n = 0
+        self._cancel = None
+        self._closed = False
+        self.frames_tx = 0
+        self.frames_rx = 0
+        self.host_frames_unknown = 0
+        self._positions: dict[str, float] = {}
+        self._faults_from_config = list(sim.get("faults", [])) + list(opts.faults)
+        fixture = opts.fixture if opts.fixture is not None else sim.get("fixture")
+        if fixture:
+            self.mount(fixture)
+
+    # -- registry helpers used by the fault injector
+    def _register(self, fw, bus: str) -> None:
+        self._by_bus_node[(bus, fw.node_id)] = fw
+        self._bus_of[fw.name] = bus
+
+    def firmware(self, name: str):
+        return self.fw.actuators.get(name) or self.fw.forces.get(name)
+
+    def devices(self) -> list[str]:
+        return list(self.fw.actuators) + list(self.fw.forces)
+
+    def bus_names(self) -> list[str]:
+        return list(self.buses)
+
+    # -- plant
+    def mount(self, fixture: str | None, **params) -> Plant | None:
+        """Swap the plant (None: nothing mounted; forces and loads are zero)."""
+        if fixture is None:
+            self.plant, self.fixture = None, None
+        else:
+            factory = plant_factory(fixture)
+            merged = {**dict(self.plant_params.get(fixture, {})), **params}
+            self.plant = _construct(factory, self.seed, merged)
+            self.fixture = fixture
+            self._step_plant(self.clock.now(), 0.0)
+        self._apply_device_mode()
+        return self.plant
+
+    def _apply_device_mode(self) -> None:
+        mode = self.devices_mode
+        if mode == "all":
+            return
+        if mode == "mounted":
+            used = set(self.plant.forces_n()) | set(self.plant.actuator_loads_n()) if self.plant else set()
+            used |= set(getattr(self.plant, "devices", ()) or ())
+        elif isinstance(mode, list | tuple):
+            used = set(mode)
+        else:
+            raise ConfigError(f"[sim] devices must be 'all', 'mounted' or a list of names, got {mode!r}")
+        for fw in self.fw.all():
+            fw.silent = fw.name not in used
+
+    def _step_plant(self, t: float, dt: float) -> None:
+        plant = self.plant
+        if plant is None:
+            for fw in self.fw.forces.values():
+                fw.true_force_n = 0.0
+            for fw in self.fw.actuators.values():
+                fw.load_n = 0.0
+            return
+        pos = self._positions
+        for name, fw in self.fw.actuators.items():
+            pos[name] = fw.nut_mm
+        plant.step(t, dt, pos)
+        forces = plant.forces_n()
+        for name, fw in self.fw.forces.items():
+            fw.true_force_n = float(forces.get(name, 0.0))
+        loads = plant.actuator_loads_n()
+        for name, fw in self.fw.actuators.items():
+            fw.load_n = float(loads.get(name, 0.0))
+
+    # -- CAN tx/rx
+    def _tx(self, fw, msg: can.Message) -> None:
+        bus = self.buses[self._bus_of[fw.name]]
+        self.frames_tx += 1
+        if not self.faults.tx_faults:
+            bus.send(msg)
+            return
+        for t_deliver, m in self.faults.on_tx(fw.name, msg, msg.timestamp, self.codec):
+            if t_deliver <= self.clock.now():
+                bus.send(m)
+            else:
+                m.timestamp = t_deliver
+                self.clock.call_at(t_deliver, lambda b=bus, m=m: None if b._open is False else b.send(m))
+
+    def send_estop(self, source: int = 0) -> None:
+        """The e-stop button: ESTOP (estop_active=1) on every bus, seen by every node."""
+        t = self.clock.now()
+        for bus in self.buses.values():
+            msg = self.codec.frame("ESTOP", 0, {"estop_active": 1, "estop_source": source}, t)
+            msg.arbitration_id = ESTOP_ID
+            bus.send(msg)
+        for fw in self.fw.actuators.values():
+            fw.on_frame("ESTOP", {"estop_active": 1, "estop_source": source}, t)
+
+    def _deliver_host_frames(self, t: float) -> None:
+        for bus_name, bus in self.buses.items():
+            for msg in bus.drain():
+                self.frames_rx += 1
+                decoded = self.codec.decode(msg)
+                if decoded is None:
+                    self.host_frames_unknown += 1
+                    continue
+                name, node, values = decoded
+                if name == "ESTOP":
+                    for fw in self.fw.actuators.values():
+                        if self._bus_of[fw.name] == bus_name:
+                            fw.on_frame(name, values, t)
+                    continue
+                fw = self._by_bus_node.get((bus_name, node))
+                if fw is not None:
+                    fw.on_frame(name, values, t)
+
+    # -- the tick
+    def start(self) -> None:
+        if self._cancel is None:
+            self._cancel = self.clock.call_every(self.tick_s, self._tick, phase_s=self.tick_s)
+
+    def _tick(self) -> None:
+        if self._closed:
+            return
+        t = self.clock.now()
+        dt = self.tick_s
+        self._deliver_host_frames(t)
+        for fw in self.fw.actuators.values():
+            fw.service(t, dt)
+        self._n += 1
+        if self._n % self._plant_every == 0:
+            self._step_plant(t, dt * self._plant_every)
+        for fw in self.fw.forces.values():
+            fw.service(t, dt)
+        if self.imu_emulator is not None:
+            self.imu_emulator.service(t, 0.5 * dt)
+        if self._pump is not None and self._n % self._pump_every == 0:
+            self._pump()
+
+    # -- attaching the host side
+    def attach(self, rig) -> None:
+        """Wire a Rig opened on `host_config` to this bench: IMU target, camera, pump, faults."""
+        self.rig = rig
+        self._pump = getattr(rig, "pump", None)
+        imu = getattr(rig, "imu", None)
+        if imu is not None and self.config.imu is not None:
+            from drivers.sim.mavlink_imu import MavlinkImuEmulator
+
+            addr = getattr(imu, "local_address", None)
+            if addr is None:
+                raise ConfigError("sim: the host IMU exposes no local_address to send to")
+            isim = dict(self.config.sim.get("imu", {}))
+            self.imu_emulator = MavlinkImuEmulator(
+                (addr[0] if addr[0] not in ("", "0.0.0.0") else "127.0.0.1", int(addr[1])),
+                self.tip_rpy, device_rng(self.seed, "__imu__"), t0_s=self.t0_s,
+                system_id=self.config.imu.system_id or 1, **isim)
+        for f in self._faults_from_config:
+            f = dict(f)
+            kind = f.pop("kind", None)
+            if kind is None:
+                raise ConfigError(f"[[sim.faults]] entry {f!r} has no 'kind'")
+            self.faults.inject(kind, **f)
+        self.start()
+
+    def wrap_host_bus(self, name: str, bus: can.BusABC) -> can.BusABC:
+        """The host's bus with bus-error injection (`FaultyBus`)."""
+        return FaultyBus(bus, name, self.faults.bus_errors)
+
+    def tip_rpy(self) -> tuple[float, float, float]:
+        return self.plant.tip_rpy_rad() if self.plant is not None else (0.0, 0.0, 0.0)
+
+    def truth(self) -> dict:
+        out: dict[str, Any] = {"seed": self.seed, "fixture": self.fixture}
+        if self.plant is not None:
+            out["plant"] = self.plant.truth()
+        out["actuators"] = {n: {"backlash_mm": f.p.backlash_mm, "start_mm": f.p.start_mm,
+                                "true_nut_mm": f.nut_mm} for n, f in self.fw.actuators.items()}
+        out["force_sensors"] = {n: {"noise_n": f.p.noise_n, "gain_n_per_count": f.p.gain_n_per_count,
+                                    "offset_n": f.p.offset_n} for n, f in self.fw.forces.items()}
+        return out
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self._cancel is not None:
+            self._cancel()
+        if self.imu_emulator is not None:
+            self.imu_emulator.close()
+        for bus in self.buses.values():
+            bus.shutdown()
+
+
+class SimControl:
+    """`rig.sim`: the knobs of the simulated bench (docs/contracts.md)."""
+
+    def __init__(self, bench: SimBench):
+        self.bench = bench
+
+    @property
+    def seed(self) -> int:
+        return self.bench.seed
+
+    @property
+    def fixture(self) -> str | None:
+        return self.bench.fixture
+
+    @property
+    def plant(self) -> Plant | None:
+        return self.bench.plant
+
+    def mount(self, fixture: str | None, **params) -> None:
+        self.bench.mount(fixture, **params)
+
+    def operator(self, action: str, **kw) -> None:
+        if self.bench.plant is None:
+            raise ConfigError(f"sim operator {action!r}: no fixture mounted (rig.sim.mount(...) first)")
+        self.bench.plant.operator(action, **kw)
+
+    def truth(self) -> dict:
+        return self.bench.truth()
+
+    def inject(self, fault: str, **kw):
+        return self.bench.faults.inject(fault, **kw)
+
+    def clear_faults(self) -> None:
+        self.bench.faults.clear_all()
+
+
+def _load(config):
+    from drivers.config import BenchConfig, load_config, load_sim_config
+
+    if config is None:
+        return load_sim_config()
+    if isinstance(config, BenchConfig):
+        return config
+    if isinstance(config, str | Path):
+        return load_config(config)
+    raise ConfigError(f"open_sim_rig: config must be a path or a BenchConfig, got {type(config).__name__}")
+
+
+def open_sim_rig(config=None, *, seed: int = 0, fixture: str | None = None, faults: Iterable = (),
+                 options: SimOptions | None = None):
+    """A Rig (drivers/rig.py) on the simulated bench; `rig.sim` is its SimControl."""
+    cfg = _load(config)
+    opts = dataclasses.replace(options) if options is not None else SimOptions()
+    if opts.seed is None:
+        opts.seed = seed
+    if fixture is not None:
+        opts.fixture = fixture
+    opts.faults = list(opts.faults) + list(faults)
+    bench = SimBench(cfg, clock=VirtualClock(), options=opts)
+    from drivers import rig as rig_mod
+
+    rig = rig_mod.open_rig(bench.host_config, clock=bench.clock, sim=bench)
+    bench.attach(rig)
+    rig.sim = SimControl(bench)
+    return rig
+
+
+__all__ = ["SimBench", "SimControl", "SimOptions", "open_sim_rig", "plant_factory", "FIXTURES", "np"]

@@ -1,0 +1,112 @@
+"""Helpers of the simulated-bench tests: a SimBench driven by a bare host bus + cantools."""
+
+from __future__ import annotations
+
+import can
+import cantools
+import pytest
+
+from drivers.config import DBC_PATH, parse_config
+from drivers.sim.bench import SimBench, SimOptions
+from drivers.sim.plant import Plant
+
+
+class LinearSpringPlant(Plant):
+    """Test plant: a spring of stiffness k between actuator 'a1' and load cell 'lc'
+    (F = k * max(x - x0, 0)); the actuator feels the same force."""
+
+    fixture = "test"
+
+    def __init__(self, k_n_per_mm=0.5, x0_mm=10.0):
+        self.k, self.x0 = k_n_per_mm, x0_mm
+        self.f = 0.0
+        self.steps = 0
+
+    def step(self, t_s, dt_s, positions_mm):
+        self.steps += 1
+        self.f = self.k * max(positions_mm.get("a1", 0.0) - self.x0, 0.0)
+
+    def forces_n(self):
+        return {"lc": self.f}
+
+    def actuator_loads_n(self):
+        return {"a1": self.f}
+
+    def tip_rpy_rad(self):
+        return (0.1, -0.2, 0.3)
+
+    def truth(self):
+        return {"k_n_per_mm": self.k, "x0_mm": self.x0}
+
+
+def small_config(sim: dict | None = None, **act):
+    a1 = {"node": 3, "travel_mm": [0.0, 100.0], "max_speed_mm_s": 20.0, "max_accel_mm_s2": 100.0,
+          "home_speed_mm_s": 5.0, **act}
+    data = {
+        "buses": {"can0": {"interface": "virtual", "channel": "test"}},
+        "actuators": {"a1": a1},
+        "loadcells": {"lc": {"node": 17, "gain_n_per_count": 1e-4, "overload_n": 40.0, "rate_hz": 500.0}},
+        "sim": sim or {},
+    }
+    return parse_config(data, source="<test>")
+
+
+class Host:
+    """The host side of a SimBench without the Rig: a virtual bus + cantools."""
+
+    def __init__(self, bench: SimBench):
+        self.bench = bench
+        self.db = cantools.database.load_file(str(DBC_PATH))
+        self.bus = can.Bus(interface="virtual", channel=bench.channels["can0"], preserve_timestamps=True)
+        self.frames: list[can.Message] = []
+        bench._pump = self.pump
+
+    def pump(self):
+        while True:
+            m = self.bus.recv(0)
+            if m is None:
+                return
+            self.frames.append(m)
+
+    def send(self, name, node, **signals):
+        m = self.db.get_message_by_name(name)
+        msg = can.Message(arbitration_id=m.frame_id + node, data=m.encode(signals), is_extended_id=False,
+                          timestamp=self.bench.clock.now())
+        self.bus.send(msg)
+
+    def act(self, cmd, pos=0.0, speed=0.0, node=3):
+        self.send("ACT_CMD", node, act_command=cmd, act_seq=0, act_target_position=pos, act_speed=speed)
+
+    def decoded(self, base, node=None):
+        out = []
+        for f in self.frames:
+            if f.arbitration_id & 0x780 == base and (node is None or f.arbitration_id & 0x7F == node):
+                m = self.db.get_message_by_frame_id(base)
+                out.append((f.timestamp, m.decode(f.data, decode_choices=False)))
+        return out
+
+    def run(self, duration_s):
+        self.bench.clock.sleep(duration_s)
+
+    def close(self):
+        self.bus.shutdown()
+        self.bench.close()
+
+
+@pytest.fixture
+def host():
+    made = []
+
+    def make(sim=None, plant=True, seed=0, **act):
+        bench = SimBench(small_config(sim, **act), options=SimOptions(seed=seed))
+        if plant:
+            bench.plant = LinearSpringPlant()
+            bench.fixture = "test"
+        h = Host(bench)
+        bench.start()
+        made.append(h)
+        return h
+
+    yield make
+    for h in made:
+        h.close()
