@@ -69,6 +69,7 @@ class MavlinkImuEmulator:
         self._last: tuple[float, tuple[float, float, float]] | None = None
         self.rates = (0.0, 0.0, 0.0)
         self.counts = {"attitude": 0, "raw": 0, "heartbeat": 0}
+        self.host_datagrams = 0
 
     @property
     def source_address(self) -> tuple[str, int]:
@@ -115,6 +116,17 @@ class MavlinkImuEmulator:
             self.counts[k] += 1
             n += 1
         return n
+
+    def drain(self) -> int:
+        """Read (and discard) what the host sent us (its GCS heartbeats); returns the count."""
+        n = 0
+        while True:
+            try:
+                self._file.sock.recv(4096)
+            except (BlockingIOError, OSError):
+                self.host_datagrams += n
+                return n
+            n += 1
 
     def close(self) -> None:
         self._file.close()
