@@ -171,13 +171,14 @@ class FaultInjector:
 
     def _device(self, kind: str, name: str | None, want: str | None = None):
         if name is None:
-            raise ConfigError(f"sim fault {kind!r}: 'device' is required (one of {', '.join(self._bench.devices())})")
+            known = ", ".join(self._bench.devices())
+            raise ConfigError(f"sim fault {kind!r}: 'device' is required (one of {known})")
         fw = self._bench.firmware(name)
         if fw is None:
             raise ConfigError(f"sim fault {kind!r}: unknown device {name!r}; "
                               f"known: {', '.join(self._bench.devices())}")
         if want is not None and fw.kind != want:
-            raise ConfigError(f"sim fault {kind!r}: device {name!r} is a {fw.kind}, not a {want} sensor/actuator")
+            raise ConfigError(f"sim fault {kind!r}: device {name!r} is a {fw.kind} device, not a {want} one")
         return fw
 
     def _arm(self, kind: str, kw: dict) -> Fault:
@@ -196,7 +197,8 @@ class FaultInjector:
                 raise ConfigError("sim fault 'delay': delay_s must be > 0")
             if kind == "malformed" and kw.get("mode", "dlc") not in ("dlc", "range"):
                 raise ConfigError(f"sim fault 'malformed': mode must be 'dlc' or 'range', got {kw['mode']!r}")
-            if kind == "malformed" and kw.get("mode") == "range" and self._bench.firmware(device).kind == "force":
+            is_force = self._bench.firmware(device).kind == "force"
+            if kind == "malformed" and kw.get("mode") == "range" and is_force:
                 raise ConfigError(f"sim fault 'malformed': mode 'range' needs a signal with an out-of-range "
                                   f"encoding; FORCE_DATA of {device!r} has none (use mode 'dlc')")
             if kind == "drop" and count is None and "probability" not in kw and duration is None:

@@ -51,7 +51,8 @@ def test_messages_rates_and_content(link):
     assert types.count("RAW_IMU") == pytest.approx(100, abs=1)
     assert types.count("HEARTBEAT") == pytest.approx(2, abs=1)
     att = [m for _, m in got if m.get_type() == "ATTITUDE"]
-    assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == mavutil.mavlink.MAV_COMP_ID_IMU for m in att)
+    imu_comp = mavutil.mavlink.MAV_COMP_ID_IMU
+    assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == imu_comp for m in att)
     # MAVLink 2 framing (0xFD magic)
     assert att[0].get_msgbuf()[0] == 0xFD
     roll = np.array([m.roll for m in att])
