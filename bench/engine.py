@@ -213,9 +213,13 @@ class Engine:
                 for name, pos in self.park.items():
                     act = self.rig.actuators[name]
                     act.move_to(pos, act.max_speed_mm_s)
-                self.rig.wait_until(lambda: all(
-                    abs(self.rig.actuators[n].state.position_mm - p) < 0.1 for n, p in self.park.items()),
-                    30.0)
+                def parked() -> bool:
+                    return all(not self.rig.actuators[n].state.moving
+                               and abs(self.rig.actuators[n].state.position_mm - p) <= 0.05
+                               for n, p in self.park.items())
+
+                if not self.rig.wait_until(parked, 60.0):
+                    _say("warning: parking did not complete within 60 s")
             except Exception as exc:
                 _say(f"warning: parking failed: {exc}")
                 self.rig.stop_all("park failed")

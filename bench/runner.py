@@ -192,10 +192,12 @@ def model_param_sets() -> dict:
 
 def open_bench(*, sim: bool, config: str | None, seed: int):
     """The rig: the simulated bench (`--sim`) or the devices of a config file."""
+    if sim:
+        from drivers.sim.bench import open_sim_rig
+
+        return open_sim_rig(config, seed=seed)
     from drivers import rig as rigmod
 
-    if sim:
-        return rigmod.open_rig(config, sim=_sim_options(seed))
     if config is None:
         raise ConfigError("give --sim or --config FILE (the bench config, see drivers/bench.example.toml)")
     if not Path(config).exists():
@@ -203,14 +205,6 @@ def open_bench(*, sim: bool, config: str | None, seed: int):
     from drivers.config import load_config
 
     return rigmod.open_rig(load_config(config), sim=False)
-
-
-def _sim_options(seed: int):
-    try:
-        from drivers.rig import SimOptions  # type: ignore[attr-defined]
-    except ImportError:
-        from drivers.sim import SimOptions  # type: ignore[attr-defined]
-    return SimOptions(seed=seed)
 
 
 def default_recorder(path: Path, metadata: dict, attachments: dict):

@@ -2,15 +2,58 @@
 
 from __future__ import annotations
 
+import datetime as dt
+import sys
+import time
+from pathlib import Path
+
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="run the demo campaign on the simulated bench",
-                       description="Run the demo campaign on the simulated bench.")
+                       description="Print the models' predictions for the three prototypes, then run all "
+                                   "eight experiments on the simulated bench: logs/demo-<time>/ gets one "
+                                   "MCAP + scores per experiment, report.md, the plots and scores.json.")
     p.add_argument("--out", help="output directory (default logs/demo-<time>)")
     p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench")
+    p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     p.set_defaults(func=run)
 
 
+def _predictions() -> str:
+    """The model predictions preamble (bench/predictions.py), if available."""
+    try:
+        import bench.predictions as pred
+    except ImportError:
+        return ""
+    for attr in ("predictions_text", "render", "text", "report"):
+        fn = getattr(pred, attr, None)
+        if callable(fn):
+            return str(fn())
+    return ""
+
+
 def run(args) -> int:
-    print("continuum-bench demo: models not built yet")
-    return 0
+    from bench.campaign import demo_params_text, run_campaign
+    from bench.replaying import summary_table
+    from bench.report import write_report
+
+    t0 = time.perf_counter()
+    pre = _predictions()
+    if pre:
+        print(pre)
+        print()
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out) if args.out else Path("logs") / f"demo-{stamp}"
+    print(f"running the eight experiments on the simulated bench (seed {args.seed}) → {out}/", flush=True)
+    results = run_campaign(out, seed=args.seed, jobs=args.jobs, progress=sys.stderr.isatty())
+    preamble = demo_params_text(results)
+    report = write_report(out, title="continuum-bench demo report", preamble=preamble)
+    ok = [r for r in results if "scores" in r]
+    print()
+    print(summary_table(ok))
+    for r in results:
+        if "error" in r:
+            print(f"bench demo: {r['name']} did not run: {r['error']}", file=sys.stderr)
+    print(f"\nreport: {report}")
+    print(f"demo finished in {time.perf_counter() - t0:.0f} s")
+    return 0 if len(ok) == len(results) else 2

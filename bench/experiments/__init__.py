@@ -64,7 +64,9 @@ class Experiment:
         return self.module.plan(params, info)
 
     def analyse(self, log, params_override: dict | None = None):
-        return self.module.analyse(log, params_override=params_override)
+        scores = self.module.analyse(log, params_override=params_override)
+        scores.series.setdefault("params", dict(log.metadata.get("experiment", {}).get("params", {})))
+        return scores
 
     def resolve(self, overrides: list[str] | dict | None = None, *, demo: bool = False) -> dict:
         """Defaults (+ the demo table) + overrides, type-checked and validated."""

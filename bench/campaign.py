@@ -1,0 +1,77 @@
+"""The demo campaign: all eight experiments on the simulated bench, in parallel processes.
+
+`run_campaign(out_dir, seed, jobs)` runs every registered experiment with its
+``[demo]`` parameters (shortened: fewer cycles, shorter settle times — listed
+in the report), writes one MCAP + scores per experiment, ``scores.json``
+(all experiments, keyed by name), ``report.md`` and the plots.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from bench import experiments
+from bench.errors import BenchError
+
+#: longest first, so two workers finish together
+ORDER_HINT = ["friction", "hysteresis", "stiffness", "shape-vs-length", "notched-shape", "sam-effect",
+              "cylinder-stiffness", "spring-calibration"]
+
+
+def _one(name: str, out_dir: str, seed: int) -> dict:
+    from bench.runner import run_experiment
+
+    t0 = time.perf_counter()
+    try:
+        o = run_experiment(name, sim=True, seed=seed, out_dir=out_dir, demo=True, progress=False,
+                           interactive=False, print_fn=lambda *a: None)
+    except BenchError as exc:
+        return {"name": name, "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - t0}
+    return {"name": name, "scores": o.scores.as_dict(), "wall_s": time.perf_counter() - t0,
+            "log": str(o.log_path), "params": o.params,
+            "virtual_s": o.preflight.duration_s}
+
+
+def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = True,
+                 names: list[str] | None = None) -> list[dict]:
+    from tqdm import tqdm
+
+    names = names or experiments.names()
+    todo = sorted(names, key=lambda n: ORDER_HINT.index(n) if n in ORDER_HINT else 99)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict] = {}
+    bar = tqdm(total=len(todo), desc="demo", unit="experiment", disable=not progress)
+    if jobs <= 1:
+        for n in todo:
+            results[n] = _one(n, str(out_dir), seed)
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futs = {pool.submit(_one, n, str(out_dir), seed): n for n in todo}
+            for f in as_completed(futs):
+                r = f.result()
+                results[r["name"]] = r
+                bar.set_postfix_str(r["name"])
+                bar.update(1)
+    bar.close()
+    ordered = [results[n] for n in names]
+    combined = {r["name"]: r["scores"] for r in ordered if "scores" in r}
+    (out_dir / "scores.json").write_text(json.dumps(combined, indent=2) + "\n")
+    return ordered
+
+
+def demo_params_text(results: list[dict]) -> str:
+    lines = ["### Demo parameters", "",
+             "The demo runs every experiment with the shortened `[demo]` parameters of its TOML "
+             "(`bench/experiments/*.toml`) so the whole campaign fits in 3 minutes; everything else "
+             "is the paper's value. `bench run NAME --sim` runs the full parameter set.", "",
+             "| experiment | demo overrides | virtual time (s) | wall time (s) |", "|---|---|---|---|"]
+    for r in results:
+        exp = experiments.get(r["name"])
+        over = ", ".join(f"`{k}={json.dumps(v)}`" for k, v in exp.demo.items()) or "—"
+        vt = r.get("virtual_s")
+        lines.append(f"| {r['name']} | {over} | {'—' if vt is None else f'{vt:.0f}'} | {r['wall_s']:.1f} |")
+    return "\n".join(lines)

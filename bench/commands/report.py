@@ -1,0 +1,25 @@
+"""`bench report DIR`: Markdown + PNG plots of the scored runs in a directory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bench.errors import ConfigError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("report", help="write report.md and plots for scored runs",
+                       description="Read every NAME.scores.json in DIR and write DIR/report.md with plots "
+                                   "mirroring the papers' figures and a 'paper vs this run' table.")
+    p.add_argument("dir", metavar="DIR", help="directory with NAME.scores.json files (e.g. a demo output)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bench.report import write_report
+
+    d = Path(args.dir)
+    if not d.is_dir() or not list(d.glob("*.scores.json")):
+        raise ConfigError(f"{d}: no *.scores.json here (run `bench run` or `bench demo` first)")
+    print(f"report: {write_report(d)}")
+    return 0

@@ -1,0 +1,117 @@
+"""Replay: score recorded logs again, one or many (in parallel processes).
+
+`replay_log(path, out_dir, override)` opens the log, finds its experiment in
+the metadata and runs that experiment's ``analyse`` — the very code a live run
+uses — then writes ``NAME.scores.json``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from bench.errors import BenchError, ConfigError
+
+
+def collect_logs(items) -> list[Path]:
+    """LOG files and directories (→ their *.mcap, sorted) as paths; errors name what is missing."""
+    logs: list[Path] = []
+    for it in items:
+        p = Path(it)
+        if p.is_dir():
+            found = sorted(p.glob("*.mcap"))
+            if not found:
+                raise ConfigError(f"{p}: no *.mcap logs in this directory")
+            logs.extend(found)
+        elif p.exists():
+            logs.append(p)
+        else:
+            raise ConfigError(f"{p}: no such log")
+    return logs
+
+
+def load_override(path) -> dict:
+    """A --params TOML: tables named by model parameter set ([gccr], [notched], [arm])."""
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"--params {p}: file not found")
+    try:
+        with open(p, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"--params {p}: not valid TOML: {exc}") from exc
+    bad = [k for k, v in data.items() if not isinstance(v, dict)]
+    if bad:
+        raise ConfigError(f"--params {p}: expected tables [gccr], [notched] or [arm]; got top-level key(s) "
+                          + ", ".join(bad))
+    return data
+
+
+def analyse_log(path, override: dict | None = None):
+    """(experiment name, Scores) of one log."""
+    from bench import experiments
+    from bench.record import open_log
+
+    log = open_log(path)
+    try:
+        md = log.metadata.get("experiment")
+        if not md or "name" not in md:
+            raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+        exp = experiments.get(md["name"])
+        return md["name"], exp.analyse(log, params_override=override)
+    finally:
+        close = getattr(log, "close", None)
+        if close:
+            close()
+
+
+def replay_log(path, out_dir, override: dict | None = None, name_as: str | None = None) -> dict:
+    name, scores = analyse_log(path, override)
+    if name_as:
+        scores.experiment = name_as
+    p = scores.write(out_dir)
+    return {"log": str(path), "name": scores.experiment, "scores": scores.as_dict(), "path": str(p)}
+
+
+def _safe_replay(path, out_dir, override, name_as=None) -> dict:
+    try:
+        return replay_log(path, out_dir, override, name_as)
+    except BenchError as exc:
+        return {"log": str(path), "error": str(exc)}
+
+
+def replay_many(logs, out_dir, override=None, *, jobs: int = 2, progress: bool = True) -> list[dict]:
+    from tqdm import tqdm
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if len(logs) == 1 or jobs <= 1:
+        return [_safe_replay(p, out, override) for p in tqdm(logs, desc="replay", disable=not progress)]
+    results = []
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futs = [pool.submit(_safe_replay, p, out, override) for p in logs]
+        for f in tqdm(as_completed(futs), total=len(futs), desc="replay", disable=not progress):
+            results.append(f.result())
+    order = {str(p): i for i, p in enumerate(logs)}
+    return sorted(results, key=lambda r: order[r["log"]])
+
+
+def summary_table(results: list[dict]) -> str:
+    """Markdown table: experiment, verdict, counts, and each experiment's headline figures."""
+    rows = ["| experiment | verdict | pass | marginal | fail | headline |",
+            "|---|---|---|---|---|---|"]
+    for r in results:
+        s = r["scores"]
+        ms = s["measurements"]
+        n = {v: sum(1 for m in ms if m["verdict"] == v) for v in ("pass", "marginal", "fail")}
+        head = []
+        for m in ms:
+            if m.get("limit") is not None and len(head) < 3:
+                v = m["value"]
+                head.append(f"{m['name']}={'nan' if v is None else f'{v:.4g}'}{m['unit'] and ' ' + m['unit']}"
+                            f" ({m['verdict']})")
+        name = r.get("name", s["experiment"])
+        rows.append(f"| {name} | **{s['verdict']}** | {n['pass']} | {n['marginal']} | {n['fail']} "
+                    f"| {'; '.join(head)} |")
+    return "\n".join(rows)
