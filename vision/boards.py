@@ -51,7 +51,8 @@ class BoardSpec:
         kind, cols, rows, sq, mk, dic = m.groups()
         cols, rows, sq = int(cols), int(rows), float(sq)
         if cols < 2 or rows < 2 or sq <= 0:
-            raise ConfigError(f"bad board {text!r}: need at least 2x2 inner corners and a positive square size")
+            raise ConfigError(f"bad board {text!r}: need at least 2x2 inner corners and a positive "
+                              "square size")
         if kind == "checkerboard":
             if mk is not None:
                 raise ConfigError(f"bad board {text!r}: a checkerboard takes only COLSxROWS:SQUARE_MM")
@@ -60,7 +61,8 @@ class BoardSpec:
             raise ConfigError(f"bad board {text!r}: a ChArUco board needs MARKER_MM and DICT")
         mk = float(mk)
         if not 0 < mk < sq:
-            raise ConfigError(f"bad board {text!r}: the marker size must be positive and below the square size")
+            raise ConfigError(f"bad board {text!r}: the marker size must be positive and below the "
+                              "square size")
         aruco_dictionary(dic)
         return cls(kind, cols, rows, sq, mk, dic)
 

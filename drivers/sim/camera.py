@@ -168,6 +168,13 @@ class SimCameraModel:
             out.append([((x + xs) * cross).sum() / (6 * area), ((y + ys) * cross).sum() / (6 * area)])
         return np.array(out).reshape(-1, 2)
 
+    def calibration(self):
+        """The exact :class:`vision.Calibration` of this camera (truth, for simulation)."""
+        from vision.calibration import Calibration
+
+        return Calibration(self.image_size, self.camera_matrix, self.dist_coeffs, np.array(self.rvec),
+                           np.array(self.tvec_mm), 0.0, [], 0.0, "sim-truth", [], None)
+
     def mm_per_px(self) -> float:
         """Approximate plane scale at the image centre (mm per pixel)."""
         return float(np.linalg.norm(self.tvec_mm)) / self.fx
@@ -379,8 +386,9 @@ def render_shapes(model: SimCameraModel, shapes: Sequence[Shape], **kw) -> np.nd
     return render_markers(model, np.zeros((0, 3)), 1.0, distractors=shapes, **kw)
 
 
-def render_board(model: SimCameraModel, board, pose=None, *, supersample: int = 3, margin_squares: float = 1.0,
-                 white: float = 235.0, black: float = 25.0, background: float = 110.0,
+def render_board(model: SimCameraModel, board, pose=None, *, supersample: int = 3,
+                 margin_squares: float = 1.0, white: float = 235.0, black: float = 25.0,
+                 background: float = 110.0,
                  blur_sigma_px: float = 0.0, noise_sigma: float = 0.0, seed: int = 0,
                  texture_px_per_mm: float = 12.0) -> np.ndarray:
     """Render a checkerboard or ChArUco board (``BoardSpec`` or its string) lying in the plane
@@ -464,7 +472,8 @@ def encode_jpeg(image: np.ndarray, quality: int = 95, subsampling_444: bool = Tr
 
 
 def jpeg_roundtrip(image: np.ndarray, quality: int = 95, subsampling_444: bool = True) -> np.ndarray:
-    return cv2.imdecode(np.frombuffer(encode_jpeg(image, quality, subsampling_444), np.uint8), cv2.IMREAD_COLOR)
+    data = np.frombuffer(encode_jpeg(image, quality, subsampling_444), np.uint8)
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)
 
 
 def robot_to_plane_mm(points_robot_m, base_mm: Sequence[float], base_axis_plane: Sequence[float],

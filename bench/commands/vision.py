@@ -1,0 +1,242 @@
+"""`bench vision`: calibrate the camera and the bending plane; measure markers in mm.
+
+    bench vision calibrate --board checkerboard:COLSxROWS:SQUARE_MM [--plane PLANE_IMAGE] -o CAL.json IMAGE...
+    bench vision calibrate --board charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT ...
+    bench vision measure --calibration CAL.json [--plane-offset-mm D] [--markers red | hue:H1-H2 | aruco:DICT]
+          [--base-mm X,Y] [--overlay DIR] [--json] IMAGE_OR_VIDEO...
+
+Bad input (unreadable image, wrong size, no board, no markers) -> a clear message, a
+non-zero exit and nothing written (CAL.json and overlays are written only on success).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+VIDEO_EXTENSIONS = {".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv"}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("vision", help="calibrate the camera and measure marker points in mm",
+                       description="Camera/plane calibration and marker measurement in the bending plane "
+                                   "(replaces Kinovea / Vision Master clicking).")
+    vs = p.add_subparsers(dest="vision_command", metavar="ACTION")
+    c = vs.add_parser("calibrate", help="calibrate intrinsics and the measurement plane from board views",
+                      description="Calibrate the camera (OpenCV 5-coefficient model) from views of a "
+                                  "checkerboard or ChArUco board, and the measurement plane from one view of "
+                                  "the board lying in the bending plane (--plane; default the first IMAGE). "
+                                  "COLSxROWS counts inner corners.")
+    c.add_argument("--board", required=True,
+                   help="checkerboard:COLSxROWS:SQUARE_MM or charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT")
+    c.add_argument("--plane", metavar="PLANE_IMAGE", help="view of the board lying in the bending plane")
+    c.add_argument("-o", "--output", required=True, metavar="CAL.json", help="calibration file to write")
+    c.add_argument("images", nargs="+", metavar="IMAGE",
+                   help="board views (10-20, tilted, covering the image)")
+    c.set_defaults(func=run_calibrate)
+    m = vs.add_parser("measure", help="measure marker points (mm, ordered from the base) in images or videos",
+                      description="Detect marker dots (or ArUco markers) with sub-pixel centres, intersect "
+                                  "their rays with the plane at --plane-offset-mm toward the camera and "
+                                  "order them from the base. Videos: markers tracked with identity, one "
+                                  "entry per frame.")
+    m.add_argument("--calibration", required=True, metavar="CAL.json")
+    m.add_argument("--plane-offset-mm", type=float, default=0.0, metavar="D",
+                   help="marker plane offset toward the camera (markers on the surface: the robot radius)")
+    m.add_argument("--markers", default="red", metavar="SPEC", help="red | hue:H1-H2 (degrees) | aruco:DICT")
+    m.add_argument("--base-mm", metavar="X,Y", help="robot base in plane mm (default: the plane origin)")
+    m.add_argument("--overlay", metavar="DIR", help="write annotated overlay images to DIR")
+    m.add_argument("--json", action="store_true", help="print one JSON document to stdout")
+    m.add_argument("inputs", nargs="+", metavar="IMAGE_OR_VIDEO")
+    m.set_defaults(func=run_measure)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+# ---- calibrate ---------------------------------------------------------------------------
+def run_calibrate(args) -> int:
+    import vision
+
+    spec = vision.BoardSpec.parse(args.board)
+    out = Path(args.output)
+    if out.parent and not out.parent.is_dir():
+        from bench.errors import ConfigError
+
+        raise ConfigError(f"-o {out}: directory {out.parent} does not exist")
+    cal = vision.calibrate(list(args.images), spec, plane_image=args.plane)
+    cal.save(out)
+    k = cal.camera_matrix
+    print(f"board {spec}, {len(cal.views)} views, image {cal.image_size[0]}x{cal.image_size[1]} px")
+    print(f"reprojection RMS {cal.rms_px:.4f} px")
+    for name, e in zip(cal.views, cal.per_view_rms_px):
+        print(f"  {e:8.4f} px  {name}")
+    print(f"fx {k[0, 0]:.3f}  fy {k[1, 1]:.3f}  cx {k[0, 2]:.3f}  cy {k[1, 2]:.3f} px")
+    print("dist k1 k2 p1 p2 k3: " + " ".join(f"{d:.6g}" for d in cal.dist_coeffs))
+    print(f"plane from {cal.plane_image}: distance {float((cal.plane_tvec_mm ** 2).sum() ** 0.5):.2f} mm, "
+          f"RMS {cal.plane_rms_px:.4f} px")
+    print(f"wrote {out}")
+    return 0
+
+
+# ---- measure -----------------------------------------------------------------------------
+def _parse_base(text):
+    from bench.errors import ConfigError
+
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--base-mm {text!r}: expected X,Y in plane mm, e.g. --base-mm 12.5,-3") from None
+    return (x, y)
+
+
+def _read_image(path: str):
+    import cv2
+
+    from vision.errors import VisionError
+
+    img = cv2.imread(path, cv2.IMREAD_COLOR)
+    if img is None:
+        raise VisionError(f"cannot read image {path} (missing, unreadable or not an image)")
+    return img
+
+
+class _Overlays:
+    """Overlay images written to a temporary directory, moved into DIR only on success."""
+
+    def __init__(self, target: str | None):
+        self.target = Path(target) if target else None
+        self.tmp = None
+        self.used: set[str] = set()
+        if self.target is not None:
+            parent = self.target.parent if str(self.target.parent) else Path(".")
+            if not parent.is_dir():
+                from bench.errors import ConfigError
+
+                raise ConfigError(f"--overlay {self.target}: directory {parent} does not exist")
+            if self.target.exists() and not self.target.is_dir():
+                from bench.errors import ConfigError
+
+                raise ConfigError(f"--overlay {self.target}: exists and is not a directory")
+            self.tmp = Path(tempfile.mkdtemp(prefix=".overlay-", dir=parent))
+
+    def write(self, name: str, image) -> None:
+        if self.tmp is None:
+            return
+        import cv2
+
+        stem, k = name, 1
+        while stem in self.used:
+            k += 1
+            stem = f"{name}-{k}"
+        self.used.add(stem)
+        cv2.imwrite(str(self.tmp / f"{stem}.png"), image)
+
+    def commit(self) -> None:
+        if self.tmp is None:
+            return
+        if not self.target.exists():
+            os.replace(self.tmp, self.target)
+        else:
+            for f in self.tmp.iterdir():
+                os.replace(f, self.target / f.name)
+            self.tmp.rmdir()
+        self.tmp = None
+
+    def abort(self) -> None:
+        if self.tmp is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            self.tmp = None
+
+
+def _measure_video(path, cal, spec, args, base, overlays, progress):
+    import cv2
+    from tqdm import tqdm
+
+    import vision
+    from vision.errors import VisionError
+
+    cap = cv2.VideoCapture(path)
+    if not cap.isOpened():
+        raise VisionError(f"cannot open video {path}")
+    fps = cap.get(cv2.CAP_PROP_FPS) or 0.0
+    total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0) or None
+    tracker = vision.Tracker(spec, cal, plane_offset_mm=args.plane_offset_mm, base_mm=base)
+    entries = []
+    stem = Path(path).stem
+    with tqdm(total=total, desc=Path(path).name, unit="frame", file=sys.stderr, disable=not progress,
+              leave=False) as bar:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            i = len(entries)
+            t_s = i / fps if fps > 0 else cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+            try:
+                fr = tracker.update(frame, t_s)
+            except VisionError as exc:
+                raise VisionError(f"{path}, frame {i}: {exc}") from None
+            entries.append(fr.to_json(path))
+            if overlays.tmp is not None:
+                groups = vision.annotation_groups(fr, missing_px=tracker.pos[fr.missing],
+                                                  missing_ids=[int(j) for j in range(len(fr.missing))
+                                                               if fr.missing[j]])
+                overlays.write(f"{stem}_f{i:06d}", vision.draw_overlay(frame, groups))
+            bar.update(1)
+    cap.release()
+    if not entries:
+        raise VisionError(f"video {path} has no readable frames")
+    return entries
+
+
+def run_measure(args) -> int:
+    from tqdm import tqdm
+
+    import vision
+
+    cal = vision.Calibration.load(args.calibration)
+    spec = vision.MarkerSpec.parse(args.markers)
+    base = _parse_base(args.base_mm)
+    overlays = _Overlays(args.overlay)
+    results = []
+    try:
+        videos = [Path(p).suffix.lower() in VIDEO_EXTENSIONS for p in args.inputs]
+        many = any(videos) or len(args.inputs) >= 5
+        for path, is_video in tqdm(list(zip(args.inputs, videos)), desc="vision measure", unit="file",
+                                   file=sys.stderr, disable=not many or len(args.inputs) < 2, leave=False):
+            if is_video:
+                results.extend(_measure_video(path, cal, spec, args, base, overlays, many))
+                continue
+            img = _read_image(path)
+            res = vision.measure(img, cal, spec, plane_offset_mm=args.plane_offset_mm, base_mm=base,
+                                 what=path)
+            results.append(res.to_json(path))
+            overlays.write(Path(path).stem, vision.draw_overlay(img, vision.annotation_groups(res)))
+        overlays.commit()
+    except BaseException:
+        overlays.abort()
+        raise
+    if args.json:
+        print(json.dumps({"images": results}))
+    else:
+        _print_table(results)
+    return 0
+
+
+def _fmt(v):
+    return "       -" if v is None else f"{v:8.3f}"
+
+
+def _print_table(results) -> None:
+    for e in results:
+        head = e["file"] + (f"  frame {e['frame']}  t {e['t_s']:.3f} s" if "frame" in e else "")
+        n = sum(1 for m in e["markers"] if not m.get("missing"))
+        print(f"{head}: {n} markers, {e['rejected']} rejected" +
+              (f"  [{' '.join(e['flags'])}]" if e.get("flags") else ""))
+        print("     #     x_mm     y_mm     u_px     v_px")
+        for i, m in enumerate(e["markers"]):
+            cols = " ".join(_fmt(m[k]) for k in ("x_mm", "y_mm", "u_px", "v_px"))
+            print(f"  {m.get('id', i):4d} {cols}" + ("  missing" if m.get("missing") else ""))

@@ -1,0 +1,74 @@
+"""Pixels <-> plane millimetres through the calibrated camera and plane pose.
+
+Points are undistorted (``cv2.undistortPoints`` iterated to convergence), back-projected
+as rays and intersected with the plane *parallel* to the calibrated plane at
+``offset_mm`` toward the camera (markers on the robot's surface: offset = robot radius;
+vision_anchors.md section 3.2, parallax X*d/(Z-d)).  The result is in the plane frame
+(origin first inner corner, x along the first row, y along the columns, mm).  No single
+scale factor and no homography approximation is involved.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+_CRIT = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 60, 1e-10)
+
+
+def _pose(cal):
+    r = cv2.Rodrigues(np.asarray(cal.plane_rvec, dtype=np.float64).reshape(3, 1))[0]
+    t = np.asarray(cal.plane_tvec_mm, dtype=np.float64).reshape(3)
+    return r, t
+
+
+def toward_camera_sign(r: np.ndarray, t: np.ndarray) -> float:
+    """+1/-1: the sign of the plane-frame z axis that points toward the camera centre."""
+    return 1.0 if float(r[:, 2] @ -t) > 0 else -1.0
+
+
+def undistort_normalized(points_px, camera_matrix, dist_coeffs) -> np.ndarray:
+    p = np.asarray(points_px, dtype=np.float64).reshape(-1, 1, 2)
+    if len(p) == 0:
+        return np.zeros((0, 2))
+    return cv2.undistortPoints(p, np.asarray(camera_matrix, np.float64), np.asarray(dist_coeffs, np.float64),
+                               None, None, None, _CRIT).reshape(-1, 2)
+
+
+def pixels_to_plane(points_px, cal, offset_mm: float = 0.0) -> np.ndarray:
+    """(N, 2) pixel centres -> (N, 2) plane coordinates (mm) on the plane at ``offset_mm``
+    toward the camera."""
+    rays = undistort_normalized(points_px, cal.camera_matrix, cal.dist_coeffs)
+    if len(rays) == 0:
+        return np.zeros((0, 2))
+    r, t = _pose(cal)
+    n = r[:, 2]
+    z = offset_mm * toward_camera_sign(r, t)
+    d = np.concatenate([rays, np.ones((len(rays), 1))], axis=1)
+    denom = d @ n
+    if np.any(np.abs(denom) < 1e-9):
+        raise ValueError("a ray is parallel to the measurement plane")
+    lam = (n @ t + z) / denom
+    p = (lam[:, None] * d - t[None, :]) @ r  # R^T (X - t), row form
+    return p[:, :2]
+
+
+def plane_to_pixels(points_mm, cal, offset_mm: float = 0.0) -> np.ndarray:
+    """(N, 2) plane coordinates (mm) at ``offset_mm`` toward the camera -> (N, 2) pixels."""
+    p = np.atleast_2d(np.asarray(points_mm, dtype=np.float64))
+    if p.size == 0:
+        return np.zeros((0, 2))
+    r, t = _pose(cal)
+    obj = np.zeros((len(p), 3))
+    obj[:, :2] = p[:, :2]
+    obj[:, 2] = offset_mm * toward_camera_sign(r, t)
+    px, _ = cv2.projectPoints(obj, np.asarray(cal.plane_rvec, np.float64), t, cal.camera_matrix,
+                              cal.dist_coeffs)
+    return px.reshape(-1, 2)
+
+
+def px_per_mm(cal, offset_mm: float = 0.0) -> float:
+    """Local image scale (px per mm) at the image centre on the offset plane."""
+    w, h = cal.image_size
+    c = pixels_to_plane([[w / 2, h / 2], [w / 2 + 10, h / 2], [w / 2, h / 2 + 10]], cal, offset_mm)
+    return 20.0 / (np.linalg.norm(c[1] - c[0]) + np.linalg.norm(c[2] - c[0]))

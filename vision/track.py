@@ -1,0 +1,185 @@
+"""Tracking markers with identity across video frames (vision_anchors.md section 3.6).
+
+Every frame is *re-detected* (no template, hence no drift of a first click): the
+background-subtracted weighted centroid is recomputed in a region of interest around each
+track's constant-velocity prediction.  When a track fails there (no dot, wrong size, moved
+beyond the gate, two tracks on one dot), the whole frame is detected again and detections
+are assigned to tracks with ``scipy.optimize.linear_sum_assignment`` on the distance to the
+predictions, gated at ``gate_px`` (default 0.45 x the marker spacing).  A marker without an
+assigned detection is reported *missing* (NaN), never invented; its track keeps its last
+position and resumes when the marker reappears within the gate.
+
+Identities are assigned on the first frame by ordering the markers from the base
+(:func:`vision.order.order_from_base`, in plane mm with a calibration, else in pixels).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from vision.calibration import Calibration
+from vision.errors import VisionError
+from vision.markers import MarkerSpec, find_markers, gate, refine
+from vision.order import order_from_base
+from vision.plane import pixels_to_plane
+
+
+@dataclass
+class TrackFrame:
+    index: int
+    t_s: float
+    points_px: np.ndarray  # (K, 2) in identity order; NaN rows = missing
+    points_mm: np.ndarray | None  # (K, 2) or None without a calibration
+    missing: np.ndarray  # (K,) bool
+    rejected: int = 0  # candidate blobs rejected (full-frame detections only)
+    unassigned: int = 0  # accepted detections not assigned to a track
+    full_detection: bool = False
+    flags: list[str] = field(default_factory=list)
+
+    def to_json(self, file: str) -> dict:
+        markers = []
+        for i in range(len(self.missing)):
+            if self.missing[i]:
+                markers.append({"id": i, "x_mm": None, "y_mm": None, "u_px": None, "v_px": None,
+                                "missing": True})
+            else:
+                mm = self.points_mm[i] if self.points_mm is not None else (np.nan, np.nan)
+                markers.append({"id": i, "x_mm": _num(mm[0]), "y_mm": _num(mm[1]),
+                                "u_px": float(self.points_px[i, 0]), "v_px": float(self.points_px[i, 1]),
+                                "missing": False})
+        return {"file": file, "frame": self.index, "t_s": float(self.t_s), "markers": markers,
+                "rejected": int(self.rejected), "flags": list(self.flags)}
+
+
+def _num(x):
+    return None if not np.isfinite(x) else float(x)
+
+
+class Tracker:
+    """Track markers across frames; call :meth:`update` once per frame."""
+
+    def __init__(self, spec: MarkerSpec | str | None = "red", calibration: Calibration | None = None, *,
+                 plane_offset_mm: float = 0.0, base_mm=None, base_px=None, gate_px: float | None = None,
+                 roi_half: int | None = None):
+        self.spec = MarkerSpec.parse(spec)
+        self.cal = calibration
+        self.offset = plane_offset_mm
+        self.base_mm = base_mm
+        self.base_px = base_px
+        self.gate_px = gate_px
+        self.roi_half = roi_half
+        self.pos: np.ndarray | None = None  # (K, 2) last known positions
+        self.vel: np.ndarray | None = None  # (K, 2) px/frame
+        self.seen: np.ndarray | None = None  # (K,) bool: seen in the previous frame
+        self.radius: np.ndarray | None = None
+        self.index = -1
+
+    @property
+    def n_markers(self) -> int:
+        return 0 if self.pos is None else len(self.pos)
+
+    def _init(self, image: np.ndarray) -> TrackFrame:
+        det = find_markers(image, self.spec)
+        if len(det) == 0:
+            raise VisionError(f"no {self.spec} markers found in the first frame; cannot start tracking")
+        if self.cal is not None:
+            mm = pixels_to_plane(det.centers_px, self.cal, self.offset)
+            chain, off = order_from_base(mm, self.base_mm)
+        else:
+            chain, off = order_from_base(det.centers_px, self.base_px)
+        self.pos = det.centers_px[chain].copy()
+        self.radius = det.radii_px[chain].copy()
+        self.vel = np.zeros_like(self.pos)
+        self.seen = np.ones(len(chain), bool)
+        if self.gate_px is None:
+            if len(chain) >= 2:
+                dd = np.linalg.norm(self.pos[:, None] - self.pos[None], axis=2)
+                np.fill_diagonal(dd, np.inf)
+                self.gate_px = 0.45 * float(np.median(dd.min(axis=1)))
+            else:
+                self.gate_px = 4.0 * float(self.radius[0])
+        if self.roi_half is None:
+            rmax = float(self.radius.max())
+            self.roi_half = int(np.ceil(1.4 * rmax + min(self.gate_px, 2 * rmax) + 3))
+        fr = self._frame(self.pos.copy(), np.zeros(len(chain), bool), len(det.rejected), len(off), True)
+        return fr
+
+    def _frame(self, pts, missing, rejected, unassigned, full) -> TrackFrame:
+        pts = pts.copy()
+        pts[missing] = np.nan
+        mm = None
+        if self.cal is not None:
+            mm = np.full_like(pts, np.nan)
+            ok = ~missing
+            if ok.any():
+                mm[ok] = pixels_to_plane(pts[ok], self.cal, self.offset)
+        flags = []
+        if missing.any():
+            flags.append("missing:" + ",".join(str(i) for i in np.where(missing)[0]))
+        if full:
+            flags.append("full_detection")
+        if unassigned:
+            flags.append(f"unassigned_blobs:{unassigned}")
+        return TrackFrame(self.index, 0.0, pts, mm, missing.copy(), rejected, unassigned, full, flags)
+
+    def update(self, image: np.ndarray, t_s: float | None = None) -> TrackFrame:
+        self.index += 1
+        if self.cal is not None:
+            self.cal.check_image(image, f"frame {self.index}")
+        if self.pos is None:
+            fr = self._init(image)
+        else:
+            fr = self._track(image)
+        fr.t_s = float(self.index if t_s is None else t_s)
+        return fr
+
+    def _track(self, image: np.ndarray) -> TrackFrame:
+        pred = self.pos + np.where(self.seen[:, None], self.vel, 0.0)
+        ref = refine(image, pred, self.radius, self.spec, self.roi_half)
+        moved = np.linalg.norm(ref.centers - pred, axis=1)
+        again = moved > 1.0
+        if again.any():  # re-centre the ROI once on large prediction errors
+            r2 = refine(image, ref.centers[again], self.radius[again], self.spec, self.roi_half)
+            for name in ("centers", "radius", "contrast", "aspect", "center_ratio", "at_border"):
+                getattr(ref, name)[again] = getattr(r2, name)
+            moved = np.linalg.norm(ref.centers - pred, axis=1)
+        reasons = gate(ref, self.spec, relative=False)
+        ok = np.array([r is None for r in reasons]) & (moved <= self.gate_px)
+        ok &= np.abs(ref.radius / self.radius - 1.0) <= self.spec.size_tolerance
+        if ok.all() and len(ok) > 1:
+            dd = np.linalg.norm(ref.centers[:, None] - ref.centers[None], axis=2)
+            np.fill_diagonal(dd, np.inf)
+            if dd.min() < self.radius.min():
+                ok[:] = False  # two tracks collapsed on one dot
+        if ok.all():
+            self._commit(ref.centers, np.zeros(len(ok), bool))
+            return self._frame(ref.centers, np.zeros(len(ok), bool), 0, 0, False)
+        # fall back: full detection + gated Hungarian assignment
+        det = find_markers(image, self.spec)
+        k = len(pred)
+        pts = np.full((k, 2), np.nan)
+        missing = np.ones(k, bool)
+        unassigned = len(det)
+        if len(det):
+            cost = np.linalg.norm(pred[:, None, :] - det.centers_px[None, :, :], axis=2)
+            big = 1e6
+            rows, cols = linear_sum_assignment(np.where(cost <= self.gate_px, cost, big))
+            for r, c in zip(rows, cols):
+                if cost[r, c] <= self.gate_px:
+                    pts[r] = det.centers_px[c]
+                    missing[r] = False
+                    unassigned -= 1
+        self._commit(pts, missing)
+        return self._frame(pts, missing, len(det.rejected), unassigned, True)
+
+    def _commit(self, pts: np.ndarray, missing: np.ndarray) -> None:
+        ok = ~missing
+        newv = np.zeros_like(self.vel)
+        both = ok & self.seen
+        newv[both] = pts[both] - self.pos[both]
+        self.vel = np.where(both[:, None], newv, 0.0)
+        self.pos[ok] = pts[ok]
+        self.seen = ok.copy()
