@@ -1,0 +1,76 @@
+"""`bench info LOG`: what a log holds and whether it is whole."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from bench.record.reader import open_log
+
+
+def register(sub) -> None:
+    p = sub.add_parser("info", help="summarise a log: duration, topics, metadata, attachments, integrity",
+                       description="Summarise a bench MCAP log: duration, topics with counts and rates, "
+                                   "metadata, attachments and integrity (complete / truncated: N messages "
+                                   "recoverable). Exits 1 if the log is truncated or partly undecodable.")
+    p.add_argument("log", help="the .mcap log")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=run)
+
+
+def _utc(t: float) -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(t)) + f".{int(t % 1 * 1000):03d}Z"
+
+
+def _summary(value, width: int = 90) -> str:
+    text = json.dumps(value, separators=(", ", ": "), default=str)
+    if isinstance(value, dict) and len(text) > width:
+        keys = ", ".join(list(value)[:12]) + (", ..." if len(value) > 12 else "")
+        return f"{{{keys}}} ({len(value)} keys)"
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def info_dict(log) -> dict:
+    dur = log.duration_s
+    return {
+        "path": str(log.path), "size_bytes": log.path.stat().st_size,
+        "integrity": "complete" if log.complete else log.problems[0],
+        "problems": log.problems, "messages": log.message_count,
+        "start_s": log.start_s, "end_s": log.end_s, "duration_s": dur,
+        "topics": {t: {"schema": i.schema, "encoding": i.encoding, "count": i.count,
+                       "rate_hz": i.count / dur if dur > 0 else None} for t, i in log.topics.items()},
+        "metadata": log.metadata,
+        "attachments": {n: {"media_type": log.attachment_media.get(n, ""), "size_bytes": len(d)}
+                        for n, d in log.attachments.items()},
+    }
+
+
+def run(args) -> int:
+    with open_log(args.log) as log:
+        d = info_dict(log)
+        if args.json:
+            print(json.dumps(d, indent=2, default=str))
+        else:
+            print(f"log:          {d['path']} ({d['size_bytes'] / 1e6:.2f} MB)")
+            print(f"integrity:    {d['integrity']}")
+            if log.message_count:
+                print(f"time:         {_utc(log.start_s)} .. {_utc(log.end_s)}  ({d['duration_s']:.3f} s)")
+            print(f"messages:     {d['messages']}")
+            print("topics:")
+            w = max((len(t) for t in d["topics"]), default=5)
+            for t, i in d["topics"].items():
+                rate = f"{i['rate_hz']:10.1f} Hz" if i["rate_hz"] is not None else "         - Hz"
+                print(f"  {t:<{w}}  {i['count']:9d} msgs {rate}  {i['schema']} ({i['encoding']})")
+            print("metadata:")
+            for name, value in d["metadata"].items():
+                print(f"  {name}: {_summary(value)}")
+            print("attachments:" + ("" if d["attachments"] else " none"))
+            for name, a in d["attachments"].items():
+                print(f"  {name} ({a['media_type']}, {a['size_bytes']} bytes)")
+            for p in log.problems[0 if log.complete else 1:]:
+                print(f"problem:      {p}")
+        if log.problem:
+            print(f"bench info: {log.path}: {log.problem}", file=sys.stderr)
+            return 1
+    return 0

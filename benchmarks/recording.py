@@ -1,0 +1,195 @@
+"""Benchmark of the recorder and the reader (issue 5).
+
+Records 60 s of bench traffic — 8,000 CAN frames/s (status and force frames received,
+commands sent), 2,000 decoded samples/s, 30 fps 1280x720 JPEG (a few pre-encoded
+frames, their bytes reused) — with `bench.record.Recorder`, and reports
+
+* recorder CPU time / 60 s of traffic (target <= 50 % of one core),
+* the read-back rate of `open_log(...).messages()` (target >= 150,000 messages/s),
+  raw and with every message decoded,
+* the ratio of the recorder's CPU time to the mcap library's bare write of the same
+  message bytes (same chunking, compression and flush cadence) in the same run.
+
+Traffic is generated before the clock starts; only recorder calls are timed
+(`time.process_time`, so the flush thread counts too).
+
+    python benchmarks/recording.py [--seconds 60] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import can
+import cv2
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from bench.clock import VIRTUAL_EPOCH_S
+from bench.record import Recorder, open_log
+
+CAN_HZ = 8000
+SAMPLES_HZ = 2000
+FPS = 30
+
+
+def make_jpegs(n=4, seed=1) -> list[bytes]:
+    rng = np.random.default_rng(seed)
+    out = []
+    yy, xx = np.mgrid[0:720, 0:1280]
+    for i in range(n):
+        img = np.zeros((720, 1280, 3), np.uint8)
+        img[..., 0] = (xx * 255 // 1280).astype(np.uint8)
+        img[..., 1] = (yy * 255 // 720).astype(np.uint8)
+        img[..., 2] = 128
+        for k in range(12):  # marker dots
+            cv2.circle(img, (200 + 70 * k + 5 * i, 360 - 8 * k), 9, (255, 255, 255), -1)
+        img = np.clip(img.astype(np.int16) + rng.normal(0, 6, img.shape), 0, 255).astype(np.uint8)
+        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])
+        out.append(buf.tobytes())
+    return out
+
+
+def make_traffic(seconds: float, jpegs: list[bytes]) -> list[tuple]:
+    """(t_s, kind, args) in time order."""
+    t0 = VIRTUAL_EPOCH_S
+    ev = []
+    n_can = int(seconds * CAN_HZ)
+    for i in range(n_can):
+        t = t0 + i / CAN_HZ
+        k = i % 16
+        if k < 6:      # actuator status, 6 nodes
+            msg = can.Message(timestamp=t, arbitration_id=0x281 + k, is_extended_id=False,
+                              data=bytes(((i * 7 + j) & 0xFF) for j in range(8)))
+            ev.append((t, 0, (msg, "can0", "rx")))
+        elif k < 14:   # force samples, 4 sensors on can1
+            msg = can.Message(timestamp=t, arbitration_id=0x301 + (k - 6) % 4, is_extended_id=False,
+                              data=bytes(((i * 3 + j) & 0xFF) for j in range(6)))
+            ev.append((t, 0, (msg, "can1", "rx")))
+        else:          # commands sent
+            msg = can.Message(timestamp=t, arbitration_id=0x201 + (k - 14), is_extended_id=False,
+                              data=bytes(8))
+            ev.append((t, 0, (msg, "can0", "tx")))
+    n_s = int(seconds * SAMPLES_HZ)
+    for i in range(n_s):
+        t = t0 + (i + 0.5) / SAMPLES_HZ
+        k = i % 10
+        if k < 4:
+            ev.append((t, 1, (f"/actuators/a{k}/state", {
+                "t_s": t, "position_mm": 12.345 + i * 1e-3, "velocity_mm_s": 1.5, "current_a": 0.32,
+                "enabled": True, "homed": True, "moving": True, "limit_low": False, "limit_high": False,
+                "fault": "NONE"})))
+        elif k < 8:
+            ev.append((t, 1, (f"/loadcells/lc{k - 4}", {"t_s": t, "force_n": 0.5 + 1e-4 * i,
+                                                         "counts": 123456 + i, "overload": False})))
+        elif k == 8:
+            ev.append((t, 1, ("/tension", {"t_s": t, "force_n": 3.21, "counts": 65432})))
+        else:
+            ev.append((t, 1, ("/imu/attitude", {"t_s": t, "roll_rad": 0.01, "pitch_rad": -0.2,
+                                                "yaw_rad": 1.57})))
+    for i in range(int(seconds * FPS)):
+        t = t0 + (i + 0.25) / FPS
+        ev.append((t, 2, ("/camera/image", jpegs[i % len(jpegs)])))
+    ev.sort(key=lambda e: e[0])
+    return ev
+
+
+def record(path: Path, traffic) -> float:
+    t_cpu = time.process_time()
+    rec = Recorder(path, metadata={"experiment": {"name": "benchmark"}, "seed": 1},
+                   attachments={"bench.dbc": b"VERSION \"x\"\n"})
+    write_can, write, write_image = rec.write_can, rec.write, rec.write_image
+    for t, kind, a in traffic:
+        if kind == 0:
+            write_can(a[0], a[1], a[2])
+        elif kind == 1:
+            write(a[0], a[1], t)
+        else:
+            write_image(a[0], t, a[1], "jpeg")
+    rec.close()
+    if rec.error:
+        raise rec.error
+    return time.process_time() - t_cpu
+
+
+def bare_write(src: Path, dst: Path) -> float:
+    """The mcap library alone writing the same message bytes (same chunking and flush cadence)."""
+    log = open_log(src)
+    schemas = {sid: (s.name, s.encoding, s.data) for sid, s in log.schemas.items()}
+    chans = {cid: (c.topic, c.message_encoding, c.schema_id) for cid, c in log.channels.items()}
+    topic_cid = {c.topic: cid for cid, c in log.channels.items()}
+    msgs = [(topic_cid[m.topic], m.log_time_ns, m.raw) for m in log.messages()]
+    log.close()
+    t_cpu = time.process_time()
+    with open(dst, "wb") as f:
+        w = Writer(f, chunk_size=4 << 20, compression=CompressionType.ZSTD)
+        w.start("", "bare")
+        sid_map = {sid: w.register_schema(*v) for sid, v in schemas.items()}
+        cid_map = {cid: w.register_channel(t, e, sid_map.get(s, 0)) for cid, (t, e, s) in chans.items()}
+        last = msgs[0][1] if msgs else 0
+        for seq, (cid, t, data) in enumerate(msgs):
+            w.add_message(cid_map[cid], t, data, t, seq)
+            if t - last >= 500_000_000:
+                w.flush()
+                last = t
+        w.finish()
+    return time.process_time() - t_cpu
+
+
+def read_back(path: Path) -> tuple[int, float, float, int, float]:
+    t = time.perf_counter()
+    with open_log(path) as log:
+        n = sum(1 for _ in log.messages())
+    raw_s = time.perf_counter() - t
+    t = time.perf_counter()
+    with open_log(path) as log:
+        for m in log.messages():
+            m.data  # noqa: B018 - decode every message
+    dec_s = time.perf_counter() - t
+    t = time.perf_counter()
+    with open_log(path) as log:
+        nf = sum(1 for _ in log.can_frames(directions=("rx", "tx")))
+    fr_s = time.perf_counter() - t
+    return n, raw_s, dec_s, nf, fr_s
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="seconds of traffic (default 60)")
+    ap.add_argument("--out", type=Path, help="keep the logs in this directory")
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="bench-rec-"))
+    out = args.out or tmp
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        jpegs = make_jpegs()
+        print(f"generating {args.seconds:.0f} s of traffic: {CAN_HZ} CAN frames/s, {SAMPLES_HZ} samples/s, "
+              f"{FPS} fps JPEG ({np.mean([len(j) for j in jpegs]) / 1e3:.0f} kB each)", flush=True)
+        traffic = make_traffic(args.seconds, jpegs)
+        path = out / "recording.mcap"
+        cpu = record(path, traffic)
+        del traffic
+        size = path.stat().st_size
+        frac = cpu / args.seconds
+        bare = bare_write(path, out / "bare.mcap")
+        n, raw_s, dec_s, nf, fr_s = read_back(path)
+        print(f"recorder: {cpu:.2f} s CPU for {args.seconds:.0f} s of traffic = {100 * frac:.1f} % of one core "
+              f"(target <= 50 %): {'PASS' if frac <= 0.5 else 'FAIL'}; file {size / 1e6:.1f} MB")
+        print(f"bare mcap write of the same {n} messages: {bare:.2f} s CPU; recorder / bare = {cpu / bare:.2f}")
+        print(f"read back: {n} messages in {raw_s:.2f} s = {n / raw_s:,.0f} msg/s (target >= 150,000): "
+              f"{'PASS' if n / raw_s >= 150_000 else 'FAIL'}; decoding every message: {n / dec_s:,.0f} msg/s; "
+              f"CAN frames: {nf / fr_s:,.0f} frames/s")
+        ok = frac <= 0.5 and n / raw_s >= 150_000
+    finally:
+        if args.out is None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
