@@ -1,0 +1,238 @@
+"""Lead-screw actuator over CAN (ACT_CMD 0x200+node, ACT_STATUS 0x280+node, HEARTBEAT 0x700+node).
+
+Commands are checked on the host BEFORE they leave (`LimitError` with the
+limit, the value and the config key): soft travel limits, speed limit, homed and
+enabled. The motion commands (enable, home, move_to, jog) are refused while the
+safety layer is tripped; stop and disable always go out. Status frames
+(≥ 100 Hz) decode to `ActuatorState`; a non-zero fault code trips the safety
+layer ("device"). A jog stops at the soft travel limits once homed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+from bench.errors import LimitError, SafetyFault
+from drivers.can_link import CanLink
+from drivers.config import ActuatorConfig
+from drivers.node import CanNode
+
+
+class ActuatorState(NamedTuple):
+    """One ACT_STATUS sample, stamped with the bench clock (s)."""
+
+    t_s: float
+    position_mm: float
+    velocity_mm_s: float
+    current_a: float
+    enabled: bool
+    homed: bool
+    moving: bool
+    limit_low: bool
+    limit_high: bool
+    fault: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return self._asdict()
+
+
+class Actuator(CanNode):
+    kind = "actuator"
+
+    def __init__(self, config: ActuatorConfig, link: CanLink, rig: Any):
+        super().__init__(config.name, config, link, rig)
+        self.limits_mm: tuple[float, float] = tuple(config.travel_mm)
+        self.max_speed_mm_s: float = config.max_speed_mm_s
+        self.max_accel_mm_s2: float = config.max_accel_mm_s2
+        self.role = config.role
+        self.topic = f"/actuators/{self.name}/state"
+        #: latest status (None until the first ACT_STATUS arrives)
+        self.state: ActuatorState | None = None
+        self.target_mm: float | None = None
+        self.last_command: str | None = None
+        self.last_command_t: float = -math.inf
+        self._seq = 0
+        self._jog_velocity = 0.0
+        self._cmd_codes = {v: k for k, v in self.codec.choices("ACT_CMD", "act_command").items()}
+        self.fault_names = self.codec.choices("ACT_STATUS", "act_fault")
+        self._settle_s = 2.0 / config.status_rate_hz
+        link.register(self.codec.frame_id("ACT_STATUS", self.node), "ACT_STATUS", self._on_status, self.stats)
+
+    # ------------------------------------------------------------------ commands
+    def enable(self) -> None:
+        """Power the stage (ENABLE)."""
+        self._send("ENABLE", motion=True)
+
+    def disable(self) -> None:
+        """Power down the stage (DISABLE); always allowed."""
+        self._send("DISABLE", motion=False)
+
+    def home(self) -> None:
+        """Travel to the home limit switch ([actuators.X] home = low|high) at home_speed_mm_s."""
+        self._require_enabled("home")
+        sign = -1.0 if self.config.home == "low" else 1.0
+        self._send("HOME", 0.0, sign * self.config.home_speed_mm_s, motion=True)
+
+    def move_to(self, position_mm: float, speed_mm_s: float) -> None:
+        """Move to `position_mm` (from the home switch) at `speed_mm_s` (> 0, ≤ max_speed_mm_s).
+
+        Raises LimitError before anything is sent when the target is outside the soft
+        travel limits, the speed is out of range, or the actuator is not homed/enabled.
+        """
+        lo, hi = self.limits_mm
+        where = f"[actuators.{self.name}]"
+        if not (isinstance(position_mm, int | float) and math.isfinite(position_mm)):
+            raise LimitError(
+                f"actuator {self.name!r}: target position {position_mm!r} mm is not a finite number"
+            )
+        if not lo <= position_mm <= hi:
+            raise LimitError(
+                f"actuator {self.name!r}: target {position_mm:.3f} mm is outside the soft travel limits "
+                f"[{lo:g}, {hi:g}] mm ({where} travel_mm)"
+            )
+        self._check_speed(speed_mm_s, "move speed", positive=True)
+        self._require_enabled("move_to")
+        if self.config.require_homed and not (self.state is not None and self.state.homed):
+            raise LimitError(
+                f"actuator {self.name!r}: not homed; call home() first ({where} require_homed = true)"
+            )
+        self._send("MOVE", float(position_mm), abs(float(speed_mm_s)), motion=True)
+        self.target_mm = float(position_mm)
+
+    def jog(self, velocity_mm_s: float) -> None:
+        """Move at a signed velocity until stop(); once homed the jog stops at the soft travel limits."""
+        self._check_speed(velocity_mm_s, "jog velocity", positive=False)
+        self._require_enabled("jog")
+        st = self.state
+        lo, hi = self.limits_mm
+        if st is not None and st.homed:
+            if velocity_mm_s > 0 and st.position_mm >= hi or velocity_mm_s < 0 and st.position_mm <= lo:
+                raise LimitError(
+                    f"actuator {self.name!r}: at {st.position_mm:.3f} mm, a jog at {velocity_mm_s:g} mm/s "
+                    f"would leave the soft travel limits [{lo:g}, {hi:g}] mm "
+                    f"([actuators.{self.name}] travel_mm)"
+                )
+        self._send("JOG", 0.0, float(velocity_mm_s), motion=True)
+        self._jog_velocity = float(velocity_mm_s)
+        self.target_mm = None
+
+    def stop(self, reason: str | None = None) -> None:
+        """STOP (ramp down to rest); always allowed, also while the safety layer is tripped."""
+        self._jog_velocity = 0.0
+        self._send("STOP", motion=False, reason=reason)
+
+    def reset_fault(self) -> None:
+        """RESET_FAULT: clear the firmware's fault code."""
+        self._send("RESET_FAULT", motion=False)
+
+    # ------------------------------------------------------------------ queries
+    def idle(self) -> bool:
+        """True when a status newer than the last command (+ two status periods) reports not moving."""
+        st = self.state
+        return st is not None and not st.moving and st.t_s >= self.last_command_t + self._settle_s
+
+    def at_target(self, tolerance_mm: float | None = None) -> bool:
+        """Idle and within tolerance of the last move_to target."""
+        if self.target_mm is None or not self.idle():
+            return False
+        tol = self.config.position_tolerance_mm if tolerance_mm is None else tolerance_mm
+        return abs(self.state.position_mm - self.target_mm) <= tol
+
+    def wait_idle(self, timeout_s: float) -> bool:
+        """Let time pass (rig.wait_until) until idle(); False on timeout."""
+        return self.rig.wait_until(self.idle, timeout_s)
+
+    def estimate_move_s(self, position_mm: float, speed_mm_s: float) -> float:
+        """Duration of a trapezoidal move from the current (or lower-limit) position."""
+        start = self.state.position_mm if self.state is not None else self.limits_mm[0]
+        d = abs(position_mm - start)
+        v = min(abs(speed_mm_s), self.max_speed_mm_s)
+        a = self.max_accel_mm_s2
+        if v <= 0:
+            return math.inf
+        if d < v * v / a:
+            return 2.0 * math.sqrt(d / a)
+        return d / v + v / a
+
+    @property
+    def fault_name(self) -> str:
+        return "-" if self.state is None else self.fault_names.get(self.state.fault, str(self.state.fault))
+
+    # ------------------------------------------------------------------ internals
+    def _check_speed(self, v: float, what: str, *, positive: bool) -> None:
+        if not (isinstance(v, int | float) and math.isfinite(v)):
+            raise LimitError(f"actuator {self.name!r}: {what} {v!r} mm/s is not a finite number")
+        if positive and not v > 0:
+            raise LimitError(f"actuator {self.name!r}: {what} must be > 0 mm/s, got {v:g}")
+        if abs(v) > self.max_speed_mm_s:
+            raise LimitError(
+                f"actuator {self.name!r}: {what} {v:g} mm/s exceeds max_speed_mm_s = {self.max_speed_mm_s:g} "
+                f"([actuators.{self.name}] max_speed_mm_s)"
+            )
+
+    def _require_enabled(self, what: str) -> None:
+        if self.rig.safety.faulted:
+            return  # _send reports the fault
+        if self.state is None:
+            raise LimitError(
+                f"actuator {self.name!r}: no status received yet; cannot {what} "
+                f"(is node {self.node} on bus {self.bus!r} powered?)"
+            )
+        if not self.state.enabled:
+            raise LimitError(f"actuator {self.name!r}: not enabled; call enable() before {what}")
+
+    def _send(self, command: str, target_mm: float = 0.0, speed_mm_s: float = 0.0, *,
+              motion: bool, reason: str | None = None) -> None:
+        rig = self.rig
+        if motion and rig.safety.faulted:
+            first = rig.safety.first
+            raise SafetyFault(
+                first.kind,
+                f"{command} to actuator {self.name!r} refused: the safety layer tripped: {first}",
+                device=first.device, t_s=first.t_s,
+            )
+        self._seq = (self._seq + 1) & 0xFF
+        msg = self.codec.encode("ACT_CMD", self.node, {
+            "act_command": self._cmd_codes[command],
+            "act_seq": self._seq,
+            "act_target_position": target_mm,
+            "act_speed": speed_mm_s,
+        })
+        t = self.clock.now()
+        if self.hub.subscribers:
+            setpoints = {"position_mm": target_mm, "speed_mm_s": speed_mm_s}
+            payload = {"t_s": t, "device": self.name, "command": command, "setpoints": setpoints}
+            if reason:
+                payload["reason"] = reason
+            self.hub.emit("command", "/commands", t, payload)
+        try:
+            self.link.send(msg)
+        except Exception as exc:
+            raise SafetyFault(
+                "bus", f"{command} to actuator {self.name!r} could not be sent on bus {self.bus!r}: {exc}",
+                device=self.name, t_s=t,
+            ) from exc
+        self.last_command = command
+        self.last_command_t = t
+
+    def _on_status(self, v: dict, t: float) -> None:
+        st = ActuatorState(
+            t, v["act_position"], v["act_velocity"], v["act_current"],
+            v["act_enabled"] == 1, v["act_homed"] == 1, v["act_moving"] == 1,
+            v["act_limit_low"] == 1, v["act_limit_high"] == 1, v["act_fault"],
+        )
+        self.state = st
+        if st.fault:
+            self.rig.safety.device_fault(
+                self.name, self.describe_short(),
+                f"reports fault {self.fault_names.get(st.fault, '?')} ({st.fault}) "
+                f"at {st.position_mm:.3f} mm",
+            )
+        jv = self._jog_velocity
+        if jv and st.homed:
+            lo, hi = self.limits_mm
+            if jv > 0 and st.position_mm >= hi or jv < 0 and st.position_mm <= lo:
+                self.stop(reason=f"soft travel limit [{lo:g}, {hi:g}] mm reached while jogging")
+        if self.hub.subscribers:
+            self.hub.emit("state", self.topic, t, st._asdict())

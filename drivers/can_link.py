@@ -1,0 +1,367 @@
+"""CAN links: buses opened from the config, the DBC codec (cantools), dispatch and counters.
+
+Nothing is encoded or decoded by hand: `Codec` wraps the cantools database of
+`drivers/bench.dbc` (loaded strict). Template messages sit at a base id and the
+frame id is ``base + node`` (CANopen style, see the DBC comment), so the node is
+``frame_id & 0x7F`` and the template ``frame_id & 0x780``; ESTOP is id 1.
+
+`CanLink` owns one python-can bus: a dispatch table frame id → (cantools
+Message, range checks, handler); `poll()` drains the bus without blocking (the
+simulated bench calls `Rig.pump` from the virtual clock), `run_receive_thread`
+is the hardware receive loop. Per-bus counters: frames rx/tx, unknown ids
+(ignored, counted), frames of known messages not addressed to a configured
+device (ignored), protocol errors (wrong length, out-of-range per the DBC's
+signal min/max, NaN, undecodable: rejected, counted, never passed on), error
+frames. An exception in receive or send never dies silently: it is handed to
+`on_bus_error` (the Rig turns it into `SafetyFault("bus", ...)`).
+
+Device firmware contract (what the drivers expect; `drivers/sim` emulates it)
+----------------------------------------------------------------------------
+* Every node sends HEARTBEAT (0x700+node) at 10 Hz, ``hb_state`` OPERATIONAL (5),
+  ``hb_counter`` +1 mod 256. Silence longer than the configured timeout, or BOOT
+  (0) after OPERATIONAL (a reboot), trips the safety layer.
+* Actuator: ACT_STATUS (0x280+node) at ≥ 100 Hz. ACT_CMD (0x200+node) commands:
+  ENABLE / DISABLE the power stage; HOME: travel toward the home switch at
+  ``|act_speed|`` (sign: − = low switch, + = high switch) and set the position
+  to ``act_target_position`` (0 mm) there, ``act_homed`` = 1; MOVE: go to
+  ``act_target_position`` at ``|act_speed|`` with the firmware's ramp; JOG: move
+  at the signed ``act_speed`` until STOP / another command / a limit switch;
+  STOP: ramp down to rest; RESET_FAULT clears ``act_fault``. An ESTOP frame with
+  ``estop_active`` = 1 stops every actuator (fault ESTOP). ``act_seq`` counts
+  commands (mod 256).
+* Force sensor: FORCE_DATA (0x300+node) at the set rate with ``force_seq`` +1
+  mod 256; FORCE_CMD TARE makes later counts relative to the current reading
+  (``force_tared`` = 1), RESET clears the tare, SET_RATE sets ``force_rate`` Hz
+  (the host sends SET_RATE with the configured ``rate_hz`` when the rig opens).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+import cantools
+
+from bench.clock import Clock, LogClock
+from bench.errors import ConfigError, ProtocolError
+from drivers.config import DBC_PATH, BusConfig
+from drivers.events import EventHub
+
+TEMPLATE_MASK = 0x780
+NODE_MASK = 0x7F
+ESTOP_ID = 0x001
+
+_DB_CACHE: dict[str, Any] = {}
+
+
+def load_dbc(path: str | Path = DBC_PATH):
+    """Load the DBC with cantools (strict: overlapping signals or bad ranges are errors). Cached."""
+    key = str(Path(path).resolve())
+    db = _DB_CACHE.get(key)
+    if db is None:
+        try:
+            db = cantools.database.load_file(key, strict=True)
+        except FileNotFoundError:
+            raise ConfigError(f"DBC file {key!r} not found") from None
+        except Exception as exc:  # cantools raises several parse error types
+            raise ConfigError(f"DBC file {key!r} cannot be loaded: {exc}") from None
+        _DB_CACHE[key] = db
+    return db
+
+
+class Codec:
+    """The bench protocol through cantools: cached Message objects and range checks per template."""
+
+    def __init__(self, dbc_path: str | Path = DBC_PATH):
+        self.db = load_dbc(dbc_path)
+        self.by_name = {m.name: m for m in self.db.messages}
+        #: per message name: tuple of (signal, lo, hi) from the DBC min/max (± half a scale step)
+        self.checks: dict[str, tuple[tuple[str, float, float], ...]] = {}
+        for m in self.db.messages:
+            checks = []
+            for s in m.signals:
+                if s.minimum is None or s.maximum is None:
+                    continue
+                tol = abs(s.scale) * 0.5
+                checks.append((s.name, float(s.minimum) - tol, float(s.maximum) + tol))
+            self.checks[m.name] = tuple(checks)
+
+    def message(self, name: str):
+        try:
+            return self.by_name[name]
+        except KeyError:
+            raise ConfigError(f"the DBC has no message {name!r} (have {', '.join(self.by_name)})") from None
+
+    def frame_id(self, name: str, node: int | None = None) -> int:
+        m = self.message(name)
+        return m.frame_id if node is None else m.frame_id + node
+
+    def choices(self, message: str, signal: str) -> dict[int, str]:
+        sig = self.message(message).get_signal_by_name(signal)
+        return {int(k): str(v) for k, v in (sig.choices or {}).items()}
+
+    def encode(self, name: str, node: int | None, signals: dict[str, Any]) -> can.Message:
+        """A frame of message `name` for `node` (None: the message's own id, e.g. ESTOP)."""
+        m = self.message(name)
+        try:
+            data = m.encode(signals, strict=True)
+        except Exception as exc:  # cantools EncodeError / KeyError for a missing signal
+            raise ProtocolError(f"cannot encode {name} for node {node}: {exc}") from None
+        fid = m.frame_id if node is None else m.frame_id + node
+        return can.Message(arbitration_id=fid, data=data, is_extended_id=False)
+
+    def decode(self, msg: can.Message) -> tuple[str, int, dict[str, float]]:
+        """(message name, node, signals) of a frame, with every check of the receive path.
+
+        Raises ProtocolError for unknown ids, wrong length, undecodable or out-of-range data.
+        """
+        fid = msg.arbitration_id
+        try:
+            m = self.db.get_message_by_frame_id(ESTOP_ID if fid == ESTOP_ID else fid & TEMPLATE_MASK)
+        except KeyError:
+            raise ProtocolError(f"unknown frame id 0x{fid:03X}") from None
+        values = check_and_decode(m, self.checks[m.name], msg.data, fid)
+        node = 0 if fid == ESTOP_ID else fid & NODE_MASK
+        return m.name, node, values
+
+
+def check_and_decode(message, checks, data, fid: int) -> dict[str, float]:
+    """Decode `data` with cantools; ProtocolError on wrong length, decode failure, NaN or out of range."""
+    if len(data) != message.length:
+        raise ProtocolError(
+            f"0x{fid:03X} {message.name}: length {len(data)}, expected {message.length} bytes"
+        )
+    try:
+        values = message.decode_simple(data, decode_choices=False)
+    except Exception as exc:
+        raise ProtocolError(f"0x{fid:03X} {message.name}: undecodable: {exc}") from None
+    for name, lo, hi in checks:
+        v = values[name]
+        if not lo <= v <= hi:  # also False for NaN
+            raise ProtocolError(f"0x{fid:03X} {message.name}: {name} = {v!r} outside the DBC range")
+    return values
+
+
+@dataclass
+class BusStats:
+    """Counters of one bus (shown by `bench devices`)."""
+
+    rx: int = 0
+    tx: int = 0
+    unknown: int = 0
+    ignored: int = 0
+    protocol_errors: int = 0
+    error_frames: int = 0
+    handler_errors: int = 0
+    send_errors: int = 0
+    recv_errors: int = 0
+    last_problem: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class DeviceStats:
+    """Counters of one device's frames."""
+
+    frames: int = 0
+    protocol_errors: int = 0
+    last_problem: str | None = None
+    extra: dict[str, int] = field(default_factory=dict)
+
+
+Handler = Callable[[dict, float], None]
+
+
+class CanLink:
+    """One python-can bus of the rig: send, non-blocking poll, dispatch to device handlers."""
+
+    def __init__(
+        self,
+        name: str,
+        bus: can.BusABC,
+        codec: Codec,
+        clock: Clock,
+        hub: EventHub,
+        *,
+        owns_bus: bool = True,
+        on_bus_error: Callable[[CanLink, str, BaseException], None] | None = None,
+        on_handler_error: Callable[[CanLink, can.Message, BaseException], None] | None = None,
+    ):
+        self.name = name
+        self.bus = bus
+        self.codec = codec
+        self.clock = clock
+        self.hub = hub
+        self.owns_bus = owns_bus
+        self.stats = BusStats()
+        self.on_bus_error = on_bus_error
+        self.on_handler_error = on_handler_error
+        self.topic_rx = f"/can/{name}/rx"
+        self.topic_tx = f"/can/{name}/tx"
+        # replay: the log clock follows the recorded frame timestamps
+        self._follow_frames = isinstance(clock, LogClock)
+        self._table: dict[int, tuple[Any, tuple, Handler, DeviceStats]] = {}
+        self._known_templates = {m.frame_id for m in codec.db.messages}
+        self.closed = False
+
+    # -- set-up
+    def register(self, frame_id: int, message_name: str, handler: Handler, stats: DeviceStats) -> None:
+        if frame_id in self._table:
+            raise ConfigError(f"bus {self.name!r}: frame id 0x{frame_id:03X} registered twice")
+        m = self.codec.message(message_name)
+        self._table[frame_id] = (m, self.codec.checks[m.name], handler, stats)
+
+    # -- transmit
+    def send(self, msg: can.Message) -> None:
+        """Send a frame (stamped with the bench clock) and emit its "can" tx event.
+
+        A failing `bus.send` is counted, reported through `on_bus_error` and re-raised.
+        """
+        t = self.clock.now()
+        msg.timestamp = t
+        msg.is_rx = False
+        msg.channel = self.name
+        try:
+            self.bus.send(msg)
+        except Exception as exc:
+            self.stats.send_errors += 1
+            self.stats.last_problem = f"send 0x{msg.arbitration_id:03X}: {exc}"
+            if self.on_bus_error is not None:
+                self.on_bus_error(self, "send", exc)
+            raise
+        self.stats.tx += 1
+        if self.hub.subscribers:
+            self.hub.emit("can", self.topic_tx, t, msg)
+
+    # -- receive
+    def poll(self, max_frames: int = 100_000) -> int:
+        """Drain the bus without blocking, dispatching every frame; returns the number of frames."""
+        if self.closed:
+            return 0
+        recv = self.bus.recv
+        n = 0
+        while n < max_frames:
+            try:
+                msg = recv(0.0)
+            except Exception as exc:
+                self._recv_error(exc)
+                return n
+            if msg is None:
+                break
+            self.dispatch(msg)
+            n += 1
+        return n
+
+    def _recv_error(self, exc: BaseException) -> None:
+        self.stats.recv_errors += 1
+        self.stats.last_problem = f"recv: {exc}"
+        if self.on_bus_error is not None:
+            self.on_bus_error(self, "recv", exc)
+
+    def dispatch(self, msg: can.Message) -> None:
+        """The per-frame hot path: stamp, emit the raw frame, decode + check, hand to the device."""
+        st = self.stats
+        st.rx += 1
+        if self._follow_frames:
+            t = msg.timestamp
+            self.clock.set(t)
+        else:
+            t = self.clock.now()
+            msg.timestamp = t
+        if self.hub.subscribers:
+            self.hub.emit("can", self.topic_rx, t, msg)
+        fid = msg.arbitration_id
+        entry = self._table.get(fid)
+        if entry is None or msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            self._unhandled(msg)
+            return
+        message, checks, handler, dstats = entry
+        data = msg.data
+        if len(data) != message.length:
+            self._bad(dstats, f"0x{fid:03X} {message.name}: length {len(data)}, expected {message.length}")
+            return
+        try:
+            values = message.decode_simple(data, decode_choices=False)
+        except Exception as exc:
+            self._bad(dstats, f"0x{fid:03X} {message.name}: undecodable: {exc}")
+            return
+        for name, lo, hi in checks:
+            v = values[name]
+            if not lo <= v <= hi:  # also catches NaN
+                self._bad(dstats, f"0x{fid:03X} {message.name}: {name} = {v!r} outside [{lo:g}, {hi:g}]")
+                return
+        dstats.frames += 1
+        try:
+            handler(values, t)
+        except Exception as exc:
+            st.handler_errors += 1
+            st.last_problem = f"handler of 0x{fid:03X}: {exc!r}"
+            if self.on_handler_error is not None:
+                self.on_handler_error(self, msg, exc)
+
+    def _unhandled(self, msg: can.Message) -> None:
+        st = self.stats
+        if msg.is_error_frame:
+            st.error_frames += 1
+        elif not msg.is_extended_id and not msg.is_remote_frame and (
+            (msg.arbitration_id & TEMPLATE_MASK) in self._known_templates or msg.arbitration_id == ESTOP_ID
+        ):
+            st.ignored += 1  # a known message for a node that is not configured (or our own echo)
+        else:
+            st.unknown += 1
+
+    def _bad(self, dstats: DeviceStats, problem: str) -> None:
+        self.stats.protocol_errors += 1
+        self.stats.last_problem = problem
+        dstats.protocol_errors += 1
+        dstats.last_problem = problem
+
+    # -- hardware receive thread
+    def run_receive_thread(
+        self, stop: threading.Event, lock: threading.RLock, timeout_s: float = 0.05
+    ) -> None:
+        """Body of the hardware receive thread: recv with a timeout, dispatch under the rig lock.
+
+        A receive error is reported (→ SafetyFault "bus") and receiving is retried every 0.1 s;
+        the loop ends only when `stop` is set.
+        """
+        recv = self.bus.recv
+        while not stop.is_set():
+            try:
+                msg = recv(timeout_s)
+            except Exception as exc:
+                with lock:
+                    self._recv_error(exc)
+                stop.wait(0.1)
+                continue
+            if msg is not None:
+                with lock:
+                    self.dispatch(msg)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        if self.owns_bus:
+            try:
+                self.bus.shutdown()
+            except Exception:  # noqa: BLE001 - best effort on close
+                pass
+
+
+def open_bus(cfg: BusConfig) -> can.BusABC:
+    """`can.Bus(interface=..., channel=..., bitrate=..., **extra)` from a [buses.NAME] table."""
+    try:
+        return can.Bus(**cfg.bus_kwargs())
+    except Exception as exc:  # python-can raises CanInterfaceNotImplementedError, OSError, ...
+        raise ConfigError(
+            f"[buses.{cfg.name}]: cannot open CAN bus interface={cfg.interface!r} channel={cfg.channel!r}: "
+            f"{exc}"
+        ) from None
+

@@ -1,0 +1,151 @@
+"""The tip IMU over MAVLink 2 with pymavlink: ATTITUDE, a raw IMU message, HEARTBEAT.
+
+The connection string comes from ``[imu] connection`` (pymavlink syntax:
+``udpin:HOST:PORT`` listens — port 0 picks a free port, see `local_address` —,
+``udpout:HOST:PORT`` sends to the IMU, or a serial device with ``baud``).
+`poll()` drains the link without blocking; every message is stamped with the
+bench clock. The host sends a GCS HEARTBEAT every ``gcs_heartbeat_period_s`` so
+an emulator or a companion computer learns its address. No IMU HEARTBEAT for
+``heartbeat_timeout_s`` → the safety layer trips ("heartbeat", device "imu").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2 framing (pymavlink reads it at import)
+
+from pymavlink import mavutil  # noqa: E402
+
+from bench.clock import Clock  # noqa: E402
+from bench.errors import ConfigError  # noqa: E402
+from drivers.config import ImuConfig  # noqa: E402
+from drivers.events import EventHub  # noqa: E402
+
+RAW_TYPES = ("RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "HIGHRES_IMU")
+_RAW_FIELDS = ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag")
+
+
+class TipImu:
+    """MAVLink tip IMU. `.attitude` -> (t_s, roll, pitch, yaw) in rad, None before the first ATTITUDE."""
+
+    def __init__(self, config: ImuConfig, clock: Clock, hub: EventHub, safety: Any = None, *,
+                 connection: Any = None):
+        self.config = config
+        self.clock = clock
+        self.hub = hub
+        self.safety = safety
+        self.name = "imu"
+        if connection is None:
+            try:
+                connection = mavutil.mavlink_connection(
+                    config.connection, baud=config.baud,
+                    source_system=config.source_system, source_component=config.source_component,
+                )
+            except Exception as exc:  # socket/serial errors
+                raise ConfigError(f"[imu] connection {config.connection!r}: cannot open: {exc}") from None
+        self.conn = connection
+        self.attitude: tuple[float, float, float, float] | None = None
+        self.rates_rad_s: tuple[float, float, float] | None = None
+        #: latest raw IMU message: (t_s, type, {field: value})
+        self.raw: tuple[float, str, dict[str, float]] | None = None
+        self.last_heartbeat_t: float | None = None
+        self.messages = 0
+        self.protocol_errors = 0
+        self.ignored = 0
+        self.last_problem: str | None = None
+        self._next_gcs_hb = -math.inf
+        if safety is not None:
+            safety.watch("imu", f"tip IMU (MAVLink {config.connection})", config.heartbeat_timeout_s,
+                         lambda: self.last_heartbeat_t,
+                         hint="check the IMU's power, cable and the [imu] connection string")
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """(host, port) of the local UDP socket (the bound port for udpin:HOST:0), None for serial."""
+        port = getattr(self.conn, "port", None)
+        if port is not None and hasattr(port, "getsockname"):
+            host, p = port.getsockname()[:2]
+            return (host, int(p))
+        return None
+
+    def poll(self, max_messages: int = 1000) -> int:
+        """Receive every pending message without blocking; returns how many were handled."""
+        t = self.clock.now()
+        if t >= self._next_gcs_hb:
+            self._next_gcs_hb = t + self.config.gcs_heartbeat_period_s
+            self._send_gcs_heartbeat()
+        n = 0
+        recv = self.conn.recv_msg
+        while n < max_messages:
+            msg = recv()
+            if msg is None:
+                break
+            n += 1
+            self._handle(msg, self.clock.now())
+        return n
+
+    def _send_gcs_heartbeat(self) -> None:
+        try:
+            self.conn.mav.heartbeat_send(
+                mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0
+            )
+        except OSError:
+            pass  # udpin before any peer is known, or the peer is gone: heartbeat watch reports it
+
+    def _handle(self, msg: Any, t: float) -> None:
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.protocol_errors += 1
+            self.last_problem = "bad MAVLink data (CRC or framing)"
+            return
+        sysid = self.config.system_id
+        if sysid is not None and msg.get_srcSystem() != sysid:
+            self.ignored += 1
+            return
+        cid = self.config.component_id
+        if cid is not None and msg.get_srcComponent() != cid:
+            self.ignored += 1
+            return
+        self.messages += 1
+        if mtype == "HEARTBEAT":
+            if msg.type == mavutil.mavlink.MAV_TYPE_GCS:
+                self.ignored += 1
+                return
+            self.last_heartbeat_t = t
+        elif mtype == "ATTITUDE":
+            vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+            if not all(math.isfinite(v) for v in vals):
+                self.protocol_errors += 1
+                self.last_problem = f"ATTITUDE with non-finite values {vals}"
+                return
+            self.attitude = (t, msg.roll, msg.pitch, msg.yaw)
+            self.rates_rad_s = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+            if self.hub.subscribers:
+                self.hub.emit("imu", "/imu/attitude", t, {
+                    "t_s": t, "time_boot_ms": msg.time_boot_ms,
+                    "roll_rad": msg.roll, "pitch_rad": msg.pitch, "yaw_rad": msg.yaw,
+                    "rollspeed_rad_s": msg.rollspeed, "pitchspeed_rad_s": msg.pitchspeed,
+                    "yawspeed_rad_s": msg.yawspeed,
+                })
+        elif mtype in RAW_TYPES:
+            fields = {k: getattr(msg, k) for k in _RAW_FIELDS if hasattr(msg, k)}
+            if not all(isinstance(v, int) or math.isfinite(v) for v in fields.values()):
+                self.protocol_errors += 1
+                self.last_problem = f"{mtype} with non-finite values"
+                return
+            self.raw = (t, mtype, fields)
+            if self.hub.subscribers:
+                payload = {"t_s": t, "type": mtype}
+                payload.update(fields)
+                self.hub.emit("imu", "/imu/raw", t, payload)
+        else:
+            self.ignored += 1
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except Exception:  # noqa: BLE001 - best effort
+            pass

@@ -1,0 +1,443 @@
+"""The Rig: what the engine drives (docs/contracts.md "Rig").
+
+::
+
+    rig = open_rig(config, *, sim=False|True|SimOptions, clock=None, buses=None) -> Rig
+    rig.clock  rig.config  rig.actuators[name]  rig.loadcells[name]  rig.tension  rig.imu  rig.camera
+    rig.wait(duration_s)           time passes while devices are serviced; raises SafetyFault once tripped
+    rig.wait_until(pred, timeout_s) -> bool   (also raises SafetyFault once tripped)
+    rig.subscribe(cb) -> unsubscribe   cb(RigEvent) for every frame, state, IMU message, image, command, fault
+    rig.stop_all(reason)           every actuator gets STOP
+    rig.faults                     list[SafetyFault], the first one is why the run stopped
+    rig.sim                        SimControl | None
+    rig.close()
+
+Backends:
+
+* hardware: ``open_rig(config)`` with a `WallClock`; one receive thread per bus
+  (recv with a timeout, dispatch under one lock) and a supervisor thread (heartbeat
+  checks, IMU poll). Device states update in the background; `wait` sleeps.
+* simulation: `drivers.sim.bench.open_sim_rig` (or ``open_rig(config, sim=True)``)
+  passes its `VirtualClock` and a sim hook; it calls `Rig.pump()` from its clock
+  tick, so `wait(d)` is ``clock.sleep(d)`` (in slices, stopping at a fault).
+  Any other virtual clock without a hook: the rig schedules `pump` itself.
+* replay: a `LogClock` and e.g. ``interface = "replay"`` buses; the clock follows
+  the frames' timestamps and `wait` pumps until the log time has passed.
+
+Extensions beyond the contract: `pump()`, `safety` (the `SafetySupervisor`),
+`clear_faults()`, `links` (per-bus `CanLink` with counters), `devices()` (rows for
+`bench devices`), `attach_camera(backend)`, `hub`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import can
+
+from bench.clock import Clock, LogClock, WallClock
+from bench.errors import ConfigError, SafetyFault
+from drivers.actuator import Actuator
+from drivers.camera import Camera, CameraBackend, OpenCVBackend
+from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats, open_bus
+from drivers.config import DBC_PATH, BenchConfig, load_config, load_sim_config
+from drivers.events import EventHub, RigEvent, Subscriber
+from drivers.force import ForceSensor
+from drivers.safety import SafetySupervisor
+
+__all__ = ["Rig", "RigEvent", "open_rig"]
+
+
+class Rig:
+    """The device layer of one bench. Build with `open_rig` (or the simulated bench)."""
+
+    def __init__(
+        self,
+        config: BenchConfig | str | Path,
+        *,
+        clock: Clock | None = None,
+        buses: Mapping[str, can.BusABC] | None = None,
+        threaded: bool | None = None,
+        schedule_pump: bool | None = None,
+        pump_period_s: float = 0.001,
+        camera_backend: CameraBackend | None = None,
+        imu_connection: Any = None,
+        sim_hook: Any = None,
+        dbc_path: str | Path = DBC_PATH,
+        set_rates: bool = True,
+    ):
+        self.config: BenchConfig = load_config(config)
+        self.clock: Clock = clock if clock is not None else WallClock()
+        self.sim = None
+        self.closed = False
+        self._lock = threading.RLock()
+        self.hub = EventHub()
+        self.hub.on_error = self._subscriber_error
+        self.codec = Codec(dbc_path)
+        self.safety = SafetySupervisor(self.config.safety, self.clock, self.hub, self._stop_all_for_safety)
+        self._threads: list[threading.Thread] = []
+        self._stop_threads = threading.Event()
+        self._cancel_pump: Callable[[], None] | None = None
+        self.pump_period_s = float(pump_period_s)
+        self.estop_stats = DeviceStats()
+        self.links: dict[str, CanLink] = {}
+        self.actuators: dict[str, Actuator] = {}
+        self.loadcells: dict[str, ForceSensor] = {}
+        self.tension: ForceSensor | None = None
+        self.imu = None
+        self.camera: Camera | None = None
+        given = dict(buses or {})
+        unknown = set(given) - set(self.config.buses)
+        if unknown:
+            raise ConfigError(f"open_rig: buses {sorted(unknown)} are not in the config's [buses]")
+        try:
+            self._open_devices(given, sim_hook, camera_backend, imu_connection)
+        except BaseException:
+            self._close_links()
+            raise
+        self._link_list = list(self.links.values())
+        self._next_imu_poll = -math.inf
+        self._imu_period = self.config.imu.poll_period_s if self.config.imu else 0.005
+        if threaded is None:
+            threaded = not self.clock.virtual and not isinstance(self.clock, LogClock)
+        self.threaded = bool(threaded)
+        self.safety.arm()
+        if set_rates:
+            for s in self.force_sensors.values():
+                s.set_rate(s.config.rate_hz)
+        if self.threaded:
+            self._start_threads()
+        elif self.clock.virtual and (schedule_pump if schedule_pump is not None else sim_hook is None):
+            self._cancel_pump = self.clock.call_every(self.pump_period_s, self.pump)
+
+    # ------------------------------------------------------------------ set-up
+    def _open_devices(self, given, sim_hook, camera_backend, imu_connection) -> None:
+        cfg = self.config
+        for name, bcfg in cfg.buses.items():
+            bus = given.get(name)
+            owns = bus is None
+            if bus is None:
+                bus = open_bus(bcfg)
+            if sim_hook is not None and hasattr(sim_hook, "wrap_host_bus"):
+                bus = sim_hook.wrap_host_bus(name, bus)
+            link = CanLink(name, bus, self.codec, self.clock, self.hub, owns_bus=owns,
+                           on_bus_error=self._bus_error, on_handler_error=self._handler_error)
+            link.register(ESTOP_ID, "ESTOP", partial(self._on_estop, name), self.estop_stats)
+            self.links[name] = link
+        for name, acfg in cfg.actuators.items():
+            self.actuators[name] = Actuator(acfg, self.links[acfg.bus], self)
+        for name, fcfg in cfg.loadcells.items():
+            self.loadcells[name] = ForceSensor(fcfg, self.links[fcfg.bus], self)
+        if cfg.tension is not None:
+            self.tension = ForceSensor(cfg.tension, self.links[cfg.tension.bus], self)
+        if cfg.imu is not None:
+            from drivers.imu import TipImu
+
+            self.imu = TipImu(cfg.imu, self.clock, self.hub, self.safety, connection=imu_connection)
+        if camera_backend is not None:
+            self.attach_camera(camera_backend)
+        elif cfg.camera is not None and cfg.camera.source != "sim":
+            c = cfg.camera
+            self.attach_camera(OpenCVBackend(c.source, width=c.width, height=c.height, fps=c.fps))
+
+    def attach_camera(self, backend: CameraBackend) -> Camera:
+        """Use `backend` (read(t_s) -> Frame, or grab() -> Frame) as rig.camera."""
+        self.camera = Camera(self.config.camera, backend, self.clock, self.hub)
+        return self.camera
+
+    @property
+    def force_sensors(self) -> dict[str, ForceSensor]:
+        """Load cells and the tension sensor by name."""
+        out: dict[str, ForceSensor] = dict(self.loadcells)
+        if self.tension is not None:
+            out[self.tension.name] = self.tension
+        return out
+
+    # ------------------------------------------------------------------ servicing
+    def pump(self) -> int:
+        """Drain every bus without blocking and dispatch; poll the IMU; run the safety checks.
+
+        The simulated bench calls this from its virtual-clock tick. Returns the number of CAN frames.
+        """
+        n = 0
+        for link in self._link_list:
+            n += link.poll()
+        now = self.clock.now()
+        imu = self.imu
+        if imu is not None and now >= self._next_imu_poll:
+            self._next_imu_poll = now + self._imu_period
+            self._poll_imu()
+        self.safety.check(now)
+        return n
+
+    def _poll_imu(self) -> None:
+        try:
+            self.imu.poll()
+        except Exception as exc:
+            self.safety.trip("bus", f"tip IMU link {self.config.imu.connection!r}: receive failed: {exc}",
+                             device="imu")
+
+    def _start_threads(self) -> None:
+        for link in self._link_list:
+            th = threading.Thread(target=self._receive_thread, args=(link,), name=f"rig-rx-{link.name}",
+                                  daemon=True)
+            self._threads.append(th)
+        self._threads.append(threading.Thread(target=self._supervisor_thread, name="rig-supervisor",
+                                              daemon=True))
+        for th in self._threads:
+            th.start()
+
+    def _receive_thread(self, link: CanLink) -> None:
+        try:
+            link.run_receive_thread(self._stop_threads, self._lock)
+        except BaseException as exc:  # never die silently
+            if not self._stop_threads.is_set():
+                with self._lock:
+                    self.safety.bus_error(link.name, "receive thread", exc)
+
+    def _supervisor_thread(self) -> None:
+        period = min(self.config.safety.check_period_s, self._imu_period)
+        while not self._stop_threads.wait(period):
+            try:
+                with self._lock:
+                    if self.imu is not None:
+                        self._poll_imu()
+                    self.safety.check()
+            except BaseException as exc:  # noqa: BLE001 - report, keep supervising
+                with self._lock:
+                    self.safety.trip("bus", f"rig supervisor failed: {exc!r}", device="supervisor")
+
+    # ------------------------------------------------------------------ time
+    def wait(self, duration_s: float) -> None:
+        """Let `duration_s` pass while devices are serviced; raises SafetyFault once safety has tripped."""
+        if not (isinstance(duration_s, int | float) and duration_s >= 0 and math.isfinite(duration_s)):
+            raise ValueError(f"rig.wait: duration_s must be a finite number >= 0, got {duration_s!r}")
+        self.safety.raise_if_faulted()
+        clock = self.clock
+        end = clock.now() + duration_s
+        if self.threaded:
+            self.safety.tripped.wait(duration_s)
+        elif clock.virtual:
+            step = max(self.pump_period_s, self.config.safety.check_period_s)
+            while clock.now() < end and not self.safety.faulted:
+                clock.advance_to(min(end, clock.now() + step))
+        else:
+            self._wait_pumping(end)
+        self.safety.raise_if_faulted()
+
+    def _wait_pumping(self, end: float) -> None:
+        clock = self.clock
+        log = isinstance(clock, LogClock)
+        while clock.now() < end and not self.safety.faulted:
+            n = self.pump()
+            if n == 0:
+                if log:  # the log has no more frames for now: let its time pass
+                    clock.set(end)
+                    self.pump()
+                    break
+                time.sleep(0.0005)
+
+    def wait_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:
+        """Service devices until `pred()` is true (True) or `timeout_s` has passed (False).
+
+        Raises SafetyFault once safety has tripped.
+        """
+        if not (isinstance(timeout_s, int | float) and timeout_s >= 0):
+            raise ValueError(f"rig.wait_until: timeout_s must be >= 0, got {timeout_s!r}")
+        self.safety.raise_if_faulted()
+        if pred():
+            return True
+        clock = self.clock
+        deadline = clock.now() + timeout_s
+        step = self.pump_period_s if (clock.virtual or not self.threaded) else 0.005
+        while True:
+            remaining = deadline - clock.now()
+            if remaining <= 0:
+                return bool(pred())
+            self.wait(min(step, remaining))
+            if pred():
+                return True
+
+    # ------------------------------------------------------------------ events and safety
+    def subscribe(self, cb: Subscriber) -> Callable[[], None]:
+        """cb(RigEvent) for every raw frame, decoded state, IMU message, image, command and fault."""
+        return self.hub.subscribe(cb)
+
+    @property
+    def faults(self) -> list[SafetyFault]:
+        return self.safety.faults
+
+    def clear_faults(self) -> None:
+        """Accept new motion commands again (after the cause of the faults was fixed)."""
+        with self._lock:
+            self.safety.clear()
+
+    def stop_all(self, reason: str = "stop_all") -> list[tuple[str, BaseException]]:
+        """STOP to every actuator (each attempted even if one fails); returns the failures."""
+        return self._stop_all(reason, False)
+
+    def _stop_all(self, reason: str, disable: bool) -> list[tuple[str, BaseException]]:
+        failures: list[tuple[str, BaseException]] = []
+        with self._lock:
+            for name, act in self.actuators.items():
+                try:
+                    act.stop(reason=reason)
+                    if disable:
+                        act.disable()
+                except Exception as exc:
+                    failures.append((name, exc))
+        return failures
+
+    def _stop_all_for_safety(self, reason: str, disable: bool) -> list[tuple[str, BaseException]]:
+        return self._stop_all(reason, disable)
+
+    def _on_estop(self, bus: str, v: dict, t: float) -> None:
+        if v["estop_active"]:
+            self.safety.estop(bus, v["estop_source"])
+
+    def _bus_error(self, link: CanLink, direction: str, exc: BaseException) -> None:
+        self.safety.bus_error(link.name, direction, exc)
+
+    def _handler_error(self, link: CanLink, msg: can.Message, exc: BaseException) -> None:
+        self.safety.trip("bus", f"CAN bus {link.name!r}: handling frame 0x{msg.arbitration_id:03X} failed: "
+                         f"{type(exc).__name__}: {exc}", device=link.name)
+
+    def _subscriber_error(self, cb: Subscriber, exc: BaseException) -> None:
+        name = getattr(cb, "__qualname__", None) or repr(cb)
+        self.safety.trip("recorder", f"event subscriber {name} raised {type(exc).__name__}: {exc}; "
+                         "motion stopped", device="subscriber")
+
+    # ------------------------------------------------------------------ inspection
+    def devices(self) -> list[dict[str, Any]]:
+        """One row per configured device: name, kind, bus, node, state, value, age_s, counters."""
+        now = self.clock.now()
+        rows: list[dict[str, Any]] = []
+
+        def age(t):
+            return None if t is None else now - t
+
+        for a in self.actuators.values():
+            st = a.state
+            if st is None:
+                state, value = "no status", None
+            else:
+                flags = [f for f, on in (("enabled", st.enabled), ("homed", st.homed), ("moving", st.moving),
+                                         ("LIMIT_LOW", st.limit_low), ("LIMIT_HIGH", st.limit_high)) if on]
+                if st.fault:
+                    flags.append(f"FAULT {a.fault_name}")
+                state, value = " ".join(flags) or "idle", f"{st.position_mm:.3f} mm {st.current_a:+.2f} A"
+            rows.append(dict(name=a.name, kind="actuator", bus=a.bus, node=a.node, state=state, value=value,
+                             age_s=age(st.t_s if st else None), heartbeat=a.hb_state_name,
+                             heartbeat_age_s=age(a.last_heartbeat_t), frames=a.stats.frames,
+                             protocol_errors=a.stats.protocol_errors, last_problem=a.stats.last_problem))
+        for s in self.force_sensors.values():
+            st = s.state
+            value = None if st is None else f"{st.force_n:+.4f} N ({st.counts} counts)"
+            state = "no data" if st is None else ("OVERLOAD" if st.overload else "ok") + (
+                " tared" if st.tared or s.tare_n else "")
+            rows.append(dict(name=s.name, kind=s.kind, bus=s.bus, node=s.node, state=state, value=value,
+                             age_s=age(st.t_s if st else None), heartbeat=s.hb_state_name,
+                             heartbeat_age_s=age(s.last_heartbeat_t), frames=s.stats.frames,
+                             protocol_errors=s.stats.protocol_errors, dropped=s.dropped,
+                             duplicates=s.duplicates, last_problem=s.stats.last_problem))
+        if self.imu is not None:
+            att = self.imu.attitude
+            value = None if att is None else "rpy {:+.2f} {:+.2f} {:+.2f} deg".format(
+                *(math.degrees(x) for x in att[1:]))
+            rows.append(dict(name="imu", kind="imu", bus="mavlink", node=self.config.imu.system_id,
+                             state="no data" if att is None else "ok", value=value,
+                             age_s=age(att[0] if att else None), heartbeat="-" if
+                             self.imu.last_heartbeat_t is None else "ok",
+                             heartbeat_age_s=age(self.imu.last_heartbeat_t), frames=self.imu.messages,
+                             protocol_errors=self.imu.protocol_errors, last_problem=self.imu.last_problem))
+        if self.camera is not None:
+            lf = self.camera.last_frame
+            rows.append(dict(name="camera", kind="camera", bus="-", node=None,
+                             state="ready" if lf is None else "ok",
+                             value=None if lf is None else f"{lf.image.shape[1]}x{lf.image.shape[0]}",
+                             age_s=age(lf.t_s if lf else None), heartbeat="-", heartbeat_age_s=None,
+                             frames=self.camera.frames, protocol_errors=0, last_problem=None))
+        return rows
+
+    def bus_stats(self) -> dict[str, dict[str, Any]]:
+        return {name: link.stats.as_dict() for name, link in self.links.items()}
+
+    # ------------------------------------------------------------------ close
+    def close(self, *, stop: bool = True) -> None:
+        """STOP every actuator (best effort), stop the threads, close buses, IMU and camera."""
+        if self.closed:
+            return
+        if stop:
+            try:
+                self.stop_all("rig closed")
+            except Exception:  # noqa: BLE001 - best effort
+                pass
+        self.closed = True
+        self._stop_threads.set()
+        for th in self._threads:
+            th.join(timeout=1.0)
+        if self._cancel_pump is not None:
+            self._cancel_pump()
+        if self.imu is not None:
+            self.imu.close()
+        if self.camera is not None:
+            self.camera.close()
+        self._close_links()
+        sim = self.sim
+        bench = getattr(sim, "bench", None)
+        if bench is not None and hasattr(bench, "close"):
+            bench.close()
+
+    def _close_links(self) -> None:
+        for link in self.links.values():
+            link.close()
+
+    def __enter__(self) -> Rig:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_rig(
+    config: BenchConfig | str | Path | None = None,
+    *,
+    sim: Any = False,
+    clock: Clock | None = None,
+    buses: Mapping[str, can.BusABC] | None = None,
+    **kwargs: Any,
+) -> Rig:
+    """Open the bench of `config` (a BenchConfig or a TOML path).
+
+    * ``sim=False`` (hardware): buses from the config, a `WallClock` unless `clock` is
+      given, receive threads. ``buses={"can0": bus}`` uses already-open buses.
+    * ``sim=True`` or a `drivers.sim.bench.SimOptions`: the simulated bench
+      (`drivers.sim.bench.open_sim_rig`; config None = `drivers/bench.sim.toml`).
+    * ``sim=<sim bench object>`` (used by drivers/sim itself): the object's
+      ``wrap_host_bus(name, bus)`` wraps the host buses; it pumps the rig from its clock.
+    """
+    if sim is True or _is_sim_options(sim):
+        from drivers.sim.bench import open_sim_rig
+
+        cfg = load_sim_config() if config is None else config
+        return open_sim_rig(cfg, options=None if sim is True else sim)
+    if config is None:
+        raise ConfigError("open_rig: no bench config given (pass a TOML path, or sim=True)")
+    hook = sim if sim not in (False, None) else None
+    return Rig(config, clock=clock, buses=buses, sim_hook=hook, **kwargs)
+
+
+def _is_sim_options(obj: Any) -> bool:
+    if obj is None or obj is False or obj is True:
+        return False
+    try:
+        from drivers.sim.bench import SimOptions
+    except ImportError:
+        return False
+    return isinstance(obj, SimOptions)
