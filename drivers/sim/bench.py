@@ -242,8 +242,12 @@ class SimBench:
         self._positions: dict[str, float] = {}
         self._faults_from_config = list(sim.get("faults", [])) + list(opts.faults)
         fixture = opts.fixture if opts.fixture is not None else sim.get("fixture")
-        if fixture:
-            self.mount(fixture)
+        if fixture and fixture != "none":
+            try:
+                self.mount(fixture)
+            except BaseException:
+                self.close()
+                raise
 
     # -- registry helpers used by the fault injector
     def _register(self, fw, bus: str) -> None:
@@ -260,10 +264,15 @@ class SimBench:
         return list(self.buses)
 
     # -- plant
-    def mount(self, fixture: str | None, **params) -> Plant | None:
-        """Swap the plant (None: nothing mounted; forces and loads are zero)."""
+    def mount(self, fixture: str | Plant | None, **params) -> Plant | None:
+        """Swap the plant: a fixture name (built from drivers/sim/plants with the bench seed and
+        [sim.plants.<fixture>] + `params`), a Plant instance, or None (nothing mounted: forces
+        and loads are zero)."""
         if fixture is None:
             self.plant, self.fixture = None, None
+        elif isinstance(fixture, Plant):
+            self.plant, self.fixture = fixture, fixture.fixture
+            self._step_plant(self.clock.now(), 0.0)
         else:
             factory = plant_factory(fixture)
             merged = {**dict(self.plant_params.get(fixture, {})), **params}
@@ -395,6 +404,10 @@ class SimBench:
                 system_id=self.config.imu.system_id or 1, **isim)
             port = getattr(getattr(imu, "conn", None), "port", None)
             self._imu_sock = port if hasattr(port, "fileno") else None
+        cam = self.config.camera
+        if cam is not None and cam.source == "sim" and getattr(rig, "camera", None) is None:
+            self.camera = SimCamera(self, cam)
+            rig.attach_camera(self.camera)
         for f in self._faults_from_config:
             f = dict(f)
             kind = f.pop("kind", None)
@@ -538,7 +551,8 @@ class SimControl:
     def plant(self) -> Plant | None:
         return self.bench.plant
 
-    def mount(self, fixture: str | None, **params) -> None:
+    def mount(self, fixture, **params) -> None:
+        """Mount a fixture ("gccr" | "notched" | "friction" | "cylinder" | "spring"), a Plant, or None."""
         self.bench.mount(fixture, **params)
 
     def operator(self, action: str, **kw) -> None:
@@ -581,9 +595,17 @@ def open_sim_rig(config=None, *, seed: int = 0, fixture: str | None = None, faul
     bench = SimBench(cfg, clock=VirtualClock(), options=opts)
     from drivers import rig as rig_mod
 
-    rig = rig_mod.open_rig(bench.host_config, clock=bench.clock, sim=bench)
-    bench.attach(rig)
+    try:
+        rig = rig_mod.open_rig(bench.host_config, clock=bench.clock, sim=bench)
+    except BaseException:
+        bench.close()
+        raise
     rig.sim = SimControl(bench)
+    try:
+        bench.attach(rig)
+    except BaseException:
+        rig.close()
+        raise
     return rig
 
 

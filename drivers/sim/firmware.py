@@ -20,6 +20,7 @@ from __future__ import annotations
 import copy
 import math
 import zlib
+from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,10 +84,14 @@ class _MessageCodec:
             self.phys_range[s.name] = (max(mn, lo), min(mx, hi))
         self._cache: dict[tuple, bytes] = {}
 
-    def encode(self, values: dict[str, float], *, in_range: bool = True, cache: bool = False) -> bytes:
+    def encode(self, values: dict[str, float], *, in_range: bool = True, cache: bool = False,
+               clip: bool = True) -> bytes:
         """Encode with cantools; values are clipped to the DBC range (or, with
         `in_range=False`, only to what the signal's bits can hold: used to make
-        deliberately out-of-range frames)."""
+        deliberately out-of-range frames). `clip=False`: the caller guarantees the
+        values are in range (the hot path of the emulators)."""
+        if not clip:
+            return self.message.encode(values, strict=False)
         key = None
         if cache:
             key = tuple(values[n] for n in self.signal_names)
@@ -121,9 +126,9 @@ class FrameCodec:
         return self._by_name[name]
 
     def frame(self, name: str, node: int, values: dict, t_s: float, *, cache: bool = False,
-              in_range: bool = True) -> can.Message:
+              in_range: bool = True, clip: bool = True) -> can.Message:
         mc = self._by_name[name]
-        data = mc.encode(values, cache=cache, in_range=in_range)
+        data = mc.encode(values, cache=cache, in_range=in_range, clip=clip)
         return can.Message(arbitration_id=mc.frame_id + node, data=data, is_extended_id=False,
                            timestamp=t_s, dlc=len(data))
 
@@ -234,8 +239,8 @@ class Firmware:
         self.commands_received = 0
 
     # -- helpers
-    def emit(self, name: str, values: dict, t_s: float, *, cache: bool = False) -> None:
-        msg = self.codec.frame(name, self.node_id, values, t_s, cache=cache)
+    def emit(self, name: str, values: dict, t_s: float, *, cache: bool = False, clip: bool = True) -> None:
+        msg = self.codec.frame(name, self.node_id, values, t_s, cache=cache, clip=clip)
         self.frames_sent += 1
         self._send(self, msg)
 
@@ -243,12 +248,13 @@ class Firmware:
         return NMT_OPERATIONAL
 
     def _service_heartbeat(self, t_s: float, tol_s: float) -> None:
-        if self._next_hb_s is None:
+        if self._next_hb_s is None or self._next_hb_s == -math.inf:
             self._next_hb_s = t_s
         if t_s + tol_s >= self._next_hb_s:
             state = self.nmt_state() if self._hb_booted else NMT_BOOT
             self._hb_booted = True
-            self.emit("HEARTBEAT", {"hb_state": state, "hb_counter": self._hb_counter}, t_s, cache=True)
+            self.emit("HEARTBEAT", {"hb_state": state, "hb_counter": self._hb_counter}, t_s, cache=True,
+                      clip=False)
             self._hb_counter = (self._hb_counter + 1) & 0xFF
             self._next_hb_s += self.heartbeat_period_s
             if self._next_hb_s <= t_s + tol_s:  # a long pause (silent): don't burst
@@ -520,7 +526,13 @@ class ActuatorFirmware(Firmware):
                 for _, cmd, values in due:
                     self._apply(cmd, values)
         p = self.p
-        if self.enabled and self.mode != "idle":
+        if not self.enabled:
+            # power stage off: nothing moves, no current; only the periodic frames
+            self.current_a = 0.0
+            self._oc_time_s = 0.0
+            self._periodic(t_s, dt_s)
+            return
+        if self.mode != "idle":
             self._profile_step(dt_s)
             lo, hi = p.low_switch_mm - p.hard_stop_mm, p.travel_mm + p.hard_stop_mm
             self.cmd_mm = min(max(self.cmd_mm, lo), hi)
@@ -540,19 +552,22 @@ class ActuatorFirmware(Firmware):
         elif self.nut_mm - self.motor_mm > half:
             self.nut_mm = self.motor_mm + half
         # motor current: load (holding torque even at rest while enabled) + friction when moving
-        load = self.load_n + self.extra_load_n
-        if self.enabled:
-            i = p.amps_per_newton * load + math.copysign(p.moving_current_a, self.v_mm_s) * (
-                abs(self.v_mm_s) > 1e-9) + p.idle_current_a
-        else:
-            i = 0.0
-        self.current_a = i + p.current_noise_a * self._noise()
-        if self.enabled and abs(self.current_a) > p.overcurrent_a:
+        v = self.v_mm_s
+        i = p.amps_per_newton * (self.load_n + self.extra_load_n) + p.idle_current_a
+        if v > 1e-9:
+            i += p.moving_current_a
+        elif v < -1e-9:
+            i -= p.moving_current_a
+        self.current_a = i
+        if i > p.overcurrent_a or i < -p.overcurrent_a:
             self._oc_time_s += dt_s
             if self._oc_time_s >= p.overcurrent_time_s - 1e-12:
                 self.trip(FAULT_OVERCURRENT)
         else:
             self._oc_time_s = 0.0
+        self._periodic(t_s, dt_s)
+
+    def _periodic(self, t_s: float, dt_s: float) -> None:
         if self.silent:
             return
         if self._next_status_s is None:
@@ -568,7 +583,7 @@ class ActuatorFirmware(Firmware):
         return {
             "act_position": round(self.position_mm, 3),
             "act_velocity": round(self.v_mm_s, 2),
-            "act_current": round(self.current_a / 0.04) * 0.04,
+            "act_current": self._current_reading(),
             "act_enabled": int(self.enabled),
             "act_homed": int(self.homed),
             "act_moving": int(self.moving),
@@ -576,6 +591,13 @@ class ActuatorFirmware(Firmware):
             "act_limit_high": int(self.limit_high),
             "act_fault": self.fault,
         }
+
+    def _current_reading(self) -> float:
+        """The drive's current sense: true current + noise, in 0.04 A steps, clipped to the DBC."""
+        i = self.current_a
+        if self.enabled:
+            i += self.p.current_noise_a * self._noise()
+        return min(max(round(i / 0.04), -128), 127) * 0.04
 
     def emit_status(self, t_s: float) -> None:
         self.emit("ACT_STATUS", self.status_values(), t_s, cache=not self.moving)
@@ -626,11 +648,18 @@ class ForceSensorFirmware(Firmware):
         self.counts = 0
         self.overload = False
         self.adc_error = False
-        self._recent: list[int] = []
+        self._recent: deque[int] = deque(maxlen=params.tare_samples)
         self._pending: list[tuple[float, dict]] = []
         self._period_s = 1.0 / params.rate_hz
         self._next_s: float | None = None
+        self._next_hb_s = -math.inf
         self._noise = _Noise(rng)
+        # hot path: the cantools encoder of FORCE_DATA and a reused signal dict
+        mc = codec["FORCE_DATA"]
+        self._encode = mc.message.encode
+        self._data_id = mc.frame_id + self.node_id
+        self._data_len = mc.length
+        self._values: dict[str, int] = {}
 
     def on_frame(self, name: str, values: dict, t_s: float) -> None:
         if self.silent or name != "FORCE_CMD":
@@ -655,11 +684,16 @@ class ForceSensorFirmware(Firmware):
                 self._period_s = 1.0 / rate
 
     def raw_counts(self) -> int:
-        f = self.true_force_n + self.extra_force_n + self.p.noise_n * self._noise()
-        c = round((f - self.p.offset_n) / self.p.gain_n_per_count)
-        self.overload = abs(f) > self.p.overload_n
-        self.adc_error = not COUNTS_MIN <= c <= COUNTS_MAX
-        return min(max(c, COUNTS_MIN), COUNTS_MAX)
+        """One ADC conversion: counts = round((F_true + noise - offset) / gain), saturating."""
+        p = self.p
+        f = self.true_force_n + self.extra_force_n + p.noise_n * self._noise()
+        c = round((f - p.offset_n) / p.gain_n_per_count)
+        self.overload = f > p.overload_n or f < -p.overload_n
+        if COUNTS_MIN <= c <= COUNTS_MAX:
+            self.adc_error = False
+            return c
+        self.adc_error = True
+        return COUNTS_MAX if c > 0 else COUNTS_MIN
 
     def service(self, t_s: float, dt_s: float) -> None:
         if self._pending:
@@ -670,25 +704,34 @@ class ForceSensorFirmware(Firmware):
                     self._apply(values)
         if self.silent:
             return
-        if self._next_s is None:
-            self._next_s = t_s
-        if t_s + 0.5 * dt_s >= self._next_s:
-            self._next_s += self._period_s
-            if self._next_s <= t_s + 0.5 * dt_s:
-                self._next_s = t_s + self._period_s
+        half = 0.5 * dt_s
+        nxt = self._next_s
+        if nxt is None:
+            nxt = t_s
+        if t_s + half >= nxt:
+            nxt += self._period_s
+            if nxt <= t_s + half:
+                nxt = t_s + self._period_s
             raw = self.raw_counts()
             if self.stuck_counts is not None:
                 raw = self.stuck_counts
             self._recent.append(raw)
-            if len(self._recent) > self.p.tare_samples:
-                del self._recent[0]
-            self.counts = min(max(raw - self.tare_counts, COUNTS_MIN), COUNTS_MAX)
-            self.emit("FORCE_DATA", {
-                "force_counts": self.counts, "force_seq": self.seq,
-                "force_overload": int(self.overload), "force_adc_error": int(self.adc_error),
-                "force_tared": int(self.tared)}, t_s)
+            c = raw - self.tare_counts
+            c = COUNTS_MAX if c > COUNTS_MAX else COUNTS_MIN if c < COUNTS_MIN else c
+            self.counts = c
+            v = self._values
+            v["force_counts"] = c
+            v["force_seq"] = self.seq
+            v["force_overload"] = 1 if self.overload else 0
+            v["force_adc_error"] = 1 if self.adc_error else 0
+            v["force_tared"] = 1 if self.tared else 0
+            self.frames_sent += 1
+            self._send(self, can.Message(arbitration_id=self._data_id, data=self._encode(v, strict=False),
+                                         is_extended_id=False, timestamp=t_s, dlc=self._data_len))
             self.seq = (self.seq + 1) & 0xFF
-        self._service_heartbeat(t_s, 0.5 * dt_s)
+        self._next_s = nxt
+        if t_s + half >= self._next_hb_s:
+            self._service_heartbeat(t_s, half)
 
 
 @dataclass
