@@ -175,7 +175,7 @@ class LogReader:
         self._f = open(self.path, "rb")
         try:
             self._open_indexed()
-        except READ_ERRORS:
+        except (*READ_ERRORS, OSError):  # OSError: a file shorter than a footer
             self._summary = None
         if self._summary is None:
             self._scan()
