@@ -430,10 +430,15 @@ class Engine:
                        "plane_mm": res.plane_mm.tolist(), "robot_mm": res.robot_mm.tolist(),
                        "rejected": int(res.rejected)}
             self._write("/markers", payload)
-            px = getattr(res, "pixels", None)
-            if self.rec is not None and px is not None and len(px) and hasattr(self.rec, "write_annotations"):
-                self.rec.write_annotations("/camera/markers", frame.t_s, np.asarray(px).tolist(),
-                                           [str(k) for k in range(len(px))])
+            px = res.pixels
+            if self.rec is not None and px is not None and len(px):
+                pts = np.asarray(px, float).tolist()
+                if hasattr(self.rec, "write_annotations"):
+                    self.rec.write_annotations("/camera/markers", frame.t_s, pts,
+                                               [str(k) for k in range(len(pts))], lines_px=pts)
+                if hasattr(self.rec, "write_shape"):
+                    self.rec.write_shape("/shape/measured", frame.t_s, res.plane_mm.tolist(),
+                                         label=step.label)
         return results[-1]
 
     def _prompt(self, step: Prompt) -> None:

@@ -103,8 +103,8 @@ def make_measurer(rig, info: RigInfo) -> Callable | None:
     def measure(frame, plane_offset_mm=None) -> ImageResult:
         off = offset_default if plane_offset_mm is None else plane_offset_mm
         base_plane = info.camera_frame.get("base_mm") if info.camera_frame else None
-        res = vision.measure(frame.image, calibration, plane_offset_mm=off,
-                             **({"base_mm": tuple(base_plane)} if base_plane else {}))
+        res = vision.measure(frame.image, calibration, "red", plane_offset_mm=off,
+                             base_mm=tuple(base_plane) if base_plane else None, what="camera frame")
         plane, px, rejected = _markers_of(res)
         robot = plane_to_robot_mm(plane, dict(info.camera_frame))
         return ImageResult(frame.t_s, plane, robot, rejected, px)

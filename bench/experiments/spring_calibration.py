@@ -89,3 +89,25 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     s.series = {"extension_mm": (x_m * 1000).tolist(), "force_n": f_n.tolist(),
                 "loading": up.tolist(), "fit": fit, "k_model": k_model}
     return s
+
+
+def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
+    """bench fit --model spring --params ks: force = k_s · extension + preload (preload profiled out)."""
+    from bench.fit import Problem, truth_of
+
+    if model != "spring":
+        raise ConfigError(f"bench fit: a {NAME!r} log fits model 'spring', not {model!r}")
+    pts = run.captures_with("point")
+    x = np.array([c.mean[ACT] for c in pts]) / 1000.0
+    f = np.array([c.mean[FORCE] for c in pts])
+    use = f > run.params["min_force_n"]
+    x, f = x[use], f[use]
+
+    def residuals(v):
+        k = float(v[0])
+        pre = float(np.mean(f - k * x))  # the least-squares preload for this k
+        return (k * x + pre) - f
+
+    k0 = float(run.model_params("gccr")["spring_k_n_m"])
+    return Problem(residuals, np.array([k0]), np.array([max(k0, 1.0)]),
+                   [truth_of(run.truth, "k_n_per_m", "k_s_n_m", "spring_k_n_m", "k_n_m")])

@@ -1,0 +1,55 @@
+"""`bench fit LOG --model M --params a,b`: fit model parameters to a recorded run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def register(sub) -> None:
+    from bench.fit import PARAMS
+
+    models = "; ".join(f"{m}: {', '.join(p)}" for m, p in PARAMS.items())
+    p = sub.add_parser(
+        "fit", help="least-squares fit of model parameters to a log, with uncertainties",
+        description="Fit model parameters to the measured data of a log (scipy least_squares; standard "
+                    "errors from the covariance), compare with the plant truth of simulated runs, and "
+                    f"re-score the log with the fitted set. Models and parameters: {models}.")
+    p.add_argument("log", metavar="LOG", help="MCAP log of a `bench run`")
+    p.add_argument("--model", required=True, choices=sorted(PARAMS), help="the model to fit")
+    p.add_argument("--params", required=True, metavar="A,B", help="comma-separated parameter names")
+    p.add_argument("--shape-model", choices=("exact", "paper"), default="exact",
+                   help="GCCR shape model of the fit (default exact: the distributed-weight elastica)")
+    p.add_argument("--out", metavar="DIR", help="write NAME.fit.json, NAME.fit.toml (a --params file for "
+                                                "`bench replay`) and the re-scored NAME.scores.json here")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bench.fit import fit_log, rescore
+
+    names = [n.strip() for n in args.params.split(",") if n.strip()]
+    res = fit_log(args.log, args.model, names, shape_model=args.shape_model)
+    print(f"fit of {args.model} to {args.log} ({res.experiment}): {res.n_residuals} residuals, "
+          f"rms {res.rms:.4g}, {'converged' if res.success else 'NOT converged: ' + res.message}")
+    for p in res.params:
+        t = ""
+        if p.truth is not None:
+            err = f"{100 * (p.value - p.truth) / p.truth:+.2f} %" if p.truth else f"{p.value - p.truth:+.3g}"
+            t = f"   truth {p.truth:.6g} (error {err})"
+        print(f"  {p.name:<10} {p.table}.{p.key} = {p.value:.6g} ± {p.stderr:.2g}"
+              f"   (start {p.initial:.6g}){t}")
+    scores = rescore(args.log, res) if res.override() else None
+    if scores is not None:
+        print(f"re-scored with the fitted set: {scores.verdict}")
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        stem = res.experiment
+        (out / f"{stem}.fit.json").write_text(json.dumps(res.as_dict(), indent=2) + "\n")
+        (out / f"{stem}.fit.toml").write_text(res.toml())
+        if scores is not None:
+            scores.fits[args.model] = res.as_dict()
+            scores.write(out)
+        print(f"wrote {out}/{stem}.fit.json, {stem}.fit.toml" + (", re-scored scores" if scores else ""))
+    return 0 if res.success else 1

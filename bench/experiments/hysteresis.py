@@ -1,0 +1,98 @@
+"""hysteresis — paper 000 Fig 13 (and the 3.18 / 1.77 N/m of §5.4).
+
+At 0.75 m the end load is raised from 0 to F_max and back in equal steps, the
+tip sag measured at each; ΔX(F) = sag(F) − sag(0 at the start). With and
+without the SAM: the largest gap between the loading and unloading branches
+at equal load and the loop area (`models.metrics.hysteresis`; paper: 26.3 mm
+with SAM, 5.2 mm without), and the loading branch's linear stiffness above
+0.1 N (`models.metrics.linear_stiffness`; paper: 3.18 vs 1.77 N/m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.experiments import _gccr as g
+from bench.experiments._common import RunLog
+from bench.plan import Checkpoint, Home, Mark
+from bench.score import Limit, Scores
+
+NAME = "hysteresis"
+FIXTURE = "gccr"
+TITLE = "Load–deflection hysteresis at 0.75 m (000 Fig 13)"
+PAPER = "000"
+GAP = {"sam": 26.3, "nosam": 5.2}  # mm
+K = {"sam": 3.18, "nosam": 1.77}  # N/m
+
+
+def validate(p: dict) -> None:
+    g.check_lengths(NAME, [p["length_m"]], p)
+
+
+def loads(p: dict) -> list[tuple[str, float]]:
+    up = np.linspace(0.0, p["load_max_n"], p["load_steps"] + 1)
+    return [("up", float(f)) for f in up] + [("down", float(f)) for f in up[-2::-1]]
+
+
+def plan(p: dict, info):
+    yield Mark("experiment", name=NAME)
+    yield Home(g.RODS)
+    for engaged in (True, False):
+        yield from g.hang(0.0)
+        yield from g.set_length(p["l0_m"], p)
+        yield from g.sam(engaged)
+        yield from g.set_length(p["length_m"], p)
+        for i, (branch, f) in enumerate(loads(p)):
+            yield from g.hang(f)
+            yield from g.shape(p, "load", length_m=p["length_m"], sam=engaged, load_n=f, branch=branch,
+                               index=i)
+        yield Checkpoint(f"sam={engaged}")
+    yield from g.hang(0.0)
+    yield from g.set_length(p["l0_m"], p)
+    yield from g.sam(True)
+
+
+def analyse(log, params_override: dict | None = None) -> Scores:
+    from models.metrics import hysteresis, linear_stiffness
+
+    run = RunLog(log, params_override)
+    p = run.params
+    s = Scores(NAME)
+    series = {}
+    res = {}
+    steps = loads(p)
+    for engaged, key in ((True, "sam"), (False, "nosam")):
+        sag = np.array([g.tip_sag_m(run.markers_with("load", sam=engaged, index=i))
+                        for i in range(len(steps))])
+        dx = sag - sag[0]
+        f = np.array([fl for _, fl in steps])
+        up = np.array([b == "up" for b, _ in steps])
+        n_up = int(up.sum())
+        # the loading branch ends at F_max; the unloading branch starts there
+        lu, du = f[:n_up], dx[:n_up]
+        ld, dd = f[n_up - 1:], dx[n_up - 1:]
+        h = hysteresis(lu, du, ld[::-1], dd[::-1])
+        k, icpt, r2 = linear_stiffness(lu, du, min_load=p["min_fit_load_n"])
+        res[key] = (h, k)
+        s.add(f"max_hysteresis_{key}", float(h["max_gap"]) * 1000, "mm",
+              doc="largest deflection gap between the branches at equal load", paper=GAP[key])
+        s.add(f"loop_area_{key}", float(h["loop_area"]) * 1000, "N·mm",
+              doc="area of the load–deflection loop")
+        s.add(f"k_r_{key}", float(k), "N/m", doc=f"loading-branch slope above {p['min_fit_load_n']:g} N",
+              paper=K[key])
+        s.add(f"k_r_r2_{key}", float(r2), "", doc="R² of that fit")
+        series[key] = {"load_n": f.tolist(), "dx_m": dx.tolist(), "up": up.tolist(),
+                       "k": float(k), "intercept": float(icpt)}
+    gs, gn = res["sam"][0]["max_gap"], res["nosam"][0]["max_gap"]
+    s.add("hysteresis_ratio", float(gs / gn) if gn > 0 else float("nan"), "", Limit.at_least(1.0),
+          doc="max hysteresis with SAM / without (paper 26.3/5.2 = 5.1: the SAM's friction adds hysteresis)",
+          paper=GAP["sam"] / GAP["nosam"])
+    ks, kn = res["sam"][1], res["nosam"][1]
+    s.add("enhancement", (ks / kn - 1) * 100 if kn > 0 else float("nan"), "%", Limit.at_least(0.0),
+          doc="k_r with SAM / without − 1 (the SAM must stiffen)", paper=79.6)
+    s.truth = run.truth
+    s.series = series
+    return s
+
+
+fit_problem = g.fit_problem

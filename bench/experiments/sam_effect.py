@@ -1,0 +1,74 @@
+"""sam-effect — paper 000 §5.3, Table 4 (and 000 Fig 11).
+
+At 0.75 m, no end load, the robot is extended from L0 once with the SAM
+engaged and once disengaged. Each shape is scored against the static model of
+the same state; the compensation distance is the tip sag without SAM minus
+with SAM: CD_p from the model (`models.gccr.compensation_distance_m`), CD_e
+from the measurements (Table 4: 0.097 m [12.91 %] and 0.069 m [9.27 %]).
+"""
+
+from __future__ import annotations
+
+from bench.experiments import _gccr as g
+from bench.experiments._common import RunLog
+from bench.experiments.shape_vs_length import score_shapes
+from bench.plan import Checkpoint, Home, Mark
+from bench.score import Limit, Scores
+
+NAME = "sam-effect"
+FIXTURE = "gccr"
+TITLE = "Effect of the SAM at 0.75 m (000 §5.3, Table 4)"
+PAPER = "000"
+L_NORM = 0.75
+TABLE4 = {True: {0.75: (0.021, 2.71, 0.042, 5.56)}, False: {0.75: (0.023, 3.03, 0.051, 6.82)}}
+CD_P, CD_E = 0.097, 0.069  # m
+CD_PL, CD_EL = 12.91, 9.27  # %
+
+
+def validate(p: dict) -> None:
+    g.check_lengths(NAME, [p["length_m"]], p)
+
+
+def plan(p: dict, info):
+    yield Mark("experiment", name=NAME)
+    yield Home(g.RODS)
+    yield from g.hang(0.0)
+    for engaged in (True, False):
+        yield from g.set_length(p["l0_m"], p)
+        yield from g.sam(engaged)
+        yield from g.set_length(p["length_m"], p)
+        yield from g.shape(p, "shape", length_m=p["length_m"], sam=engaged, load_n=0.0)
+        yield Checkpoint("sam" if engaged else "no sam")
+    yield from g.set_length(p["l0_m"], p)
+    yield from g.sam(True)
+
+
+def analyse(log, params_override: dict | None = None) -> Scores:
+    from models.gccr import compensation_distance_m
+
+    run = RunLog(log, params_override)
+    p = run.params
+    L = p["length_m"]
+    s = Scores(NAME)
+    series = {}
+    for engaged, suffix in ((True, "_sam"), (False, "_nosam")):
+        series[suffix[1:]] = score_shapes(s, run, [L], engaged, p["model"], suffix=suffix,
+                                          ae_lim=p["ae_limit_pct"], ee_lim=p["ee_limit_pct"],
+                                          paper=TABLE4[engaged])
+    params = g.gccr_params(run)
+    cd_p = compensation_distance_m(L, params, model=p["model"])
+    sag_sam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=True))
+    sag_nosam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=False))
+    cd_e = sag_nosam - sag_sam
+    s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM", paper=CD_P * 1000)
+    s.add("CD_pL", cd_p / L_NORM * 100, "%", doc="CD_p / 0.75 m", paper=CD_PL)
+    s.add("CD_e", cd_e * 1000, "mm", Limit.at_least(0.0),
+          doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)", paper=CD_E * 1000)
+    s.add("CD_eL", cd_e / L_NORM * 100, "%", doc="CD_e / 0.75 m", paper=CD_EL)
+    s.add("CD_e_minus_CD_p", (cd_e - cd_p) * 1000, "mm", doc="measured − predicted compensation")
+    s.truth = run.truth
+    s.series = {**series, "cd_p_m": cd_p, "cd_e_m": cd_e, "length_m": L}
+    return s
+
+
+fit_problem = g.fit_problem

@@ -1,0 +1,95 @@
+"""shape-vs-length — paper 000 §5.2, Table 3, Fig 9–10.
+
+At each length of Table 3 (SAM engaged, no end load) the camera measures the
+marker dots; the measured shape is compared with the paper's static model
+(`models.gccr.paper_shape`, eq 8–21 corrected) by `models.metrics.shape_errors`:
+EE_d (tip error), AE_d (mean error along the arc), and both normalisations of
+the "%" columns (ERRATA: Table 3 divides by 0.75 m, the text by each L).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.experiments import _gccr as g
+from bench.experiments._common import RunLog
+from bench.plan import Checkpoint, Home, Mark
+from bench.score import Limit, Scores
+
+NAME = "shape-vs-length"
+FIXTURE = "gccr"
+TITLE = "Shape vs length with SAM, no end load (000 §5.2, Table 3, Fig 9–10)"
+PAPER = "000"
+L_NORM = 0.75
+#: Table 3: length → (EE_d m, EE_L %, AE_d m, AE_L %), "%" normalised by 0.75 m (ERRATA)
+TABLE3 = {0.20: (0.013, 1.44, 0.011, 1.53), 0.35: (0.010, 1.17, 0.009, 1.22),
+          0.45: (0.009, 1.23, 0.014, 1.81), 0.60: (0.017, 2.29, 0.029, 3.87),
+          0.75: (0.021, 2.71, 0.042, 5.57)}
+
+
+def validate(p: dict) -> None:
+    g.check_lengths(NAME, p["lengths_m"], p)
+
+
+def plan(p: dict, info):
+    yield Mark("experiment", name=NAME)
+    yield Home(g.RODS)
+    yield from g.sam(p["sam"])
+    yield from g.hang(0.0)
+    for L in p["lengths_m"]:
+        yield from g.set_length(L, p)
+        yield from g.shape(p, "shape", length_m=L, sam=p["sam"], load_n=0.0)
+        yield Checkpoint(f"L={L}")
+    yield from g.set_length(p["l0_m"], p)
+
+
+def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix: str = "",
+                 ae_lim: float = 6.0, ee_lim: float = 3.0, paper: dict | None = None) -> dict:
+    """Add EE/AE measurements for each length; returns the plot series."""
+    from models.gccr import exact_shape, paper_shape
+    from models.metrics import shape_errors
+
+    params = g.gccr_params(run)
+    shape_fn = paper_shape if model == "paper" else exact_shape
+    series = {"lengths_m": [], "measured": [], "predicted": [], "errors": []}
+    for L in lengths:
+        recs = run.markers_with("shape", length_m=L, sam=sam)
+        meas = g.measured_shape(recs)
+        pred = shape_fn(L, params, tip_load_n=0.0, sam=sam, n_points=101).points_m
+        e = shape_errors(pred, meas, L) if len(meas) >= 2 else {}
+        tag = f"{L:.2f}m{suffix}"
+        pv = (paper or {}).get(round(L, 2))
+        ee_d, ae_d = float(e.get("EE_d", np.nan)), float(e.get("AE_d", np.nan))
+        s.add(f"EE_d@{tag}", ee_d * 1000, "mm", doc="tip error |tip_measured − tip_model|",
+              paper=None if pv is None else pv[0] * 1000)
+        s.add(f"EE_L@{tag}", ee_d / L * 100, "%", Limit.at_most(ee_lim, ee_lim + 2), doc="EE_d / L")
+        s.add(f"EE_L075@{tag}", ee_d / L_NORM * 100, "%", Limit.at_most(ee_lim, ee_lim + 2),
+              doc="EE_d / 0.75 m (Table 3's normalisation)", paper=None if pv is None else pv[1])
+        s.add(f"AE_d@{tag}", ae_d * 1000, "mm", doc="mean distance between the curves, paired by arc length",
+              paper=None if pv is None else pv[2] * 1000)
+        s.add(f"AE_L@{tag}", ae_d / L * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), doc="AE_d / L")
+        s.add(f"AE_L075@{tag}", ae_d / L_NORM * 100, "%", Limit.at_most(ae_lim, ae_lim + 2),
+              doc="AE_d / 0.75 m (Table 3's normalisation)", paper=None if pv is None else pv[3])
+        series["lengths_m"].append(L)
+        series["measured"].append(meas.tolist())
+        series["predicted"].append(np.asarray(pred).tolist())
+        series["errors"].append({"EE_d": ee_d, "AE_d": ae_d})
+    return series
+
+
+def analyse(log, params_override: dict | None = None) -> Scores:
+    run = RunLog(log, params_override)
+    p = run.params
+    s = Scores(NAME)
+    series = score_shapes(s, run, p["lengths_m"], p["sam"], p["model"], ae_lim=p["ae_limit_pct"],
+                          ee_lim=p["ee_limit_pct"], paper=TABLE3)
+    ae = [e["AE_d"] / L for e, L in zip(series["errors"], series["lengths_m"])]
+    lim = p["ae_limit_pct"]
+    s.add("AE_L_max", float(np.nanmax(ae)) * 100, "%", Limit.at_most(lim, lim + 2),
+          doc="largest AE_d / L over the lengths (paper: within 5.65 %)", paper=5.65)
+    s.truth = run.truth
+    s.series = {**series, "model": p["model"], "sam": p["sam"]}
+    return s
+
+
+fit_problem = g.fit_problem

@@ -1,0 +1,103 @@
+"""stiffness — paper 000 §5.4, Fig 12.
+
+At each length, with and without the SAM: the tip sag is measured unloaded
+and with the end load F_cp; ΔX = sag(F_cp) − sag(0) and k_r = F_cp/ΔX (eq 22).
+Linear fits of ΔX and k_r against length (Fig 12a/b), the SAM's enhancement
+k_sam/k_nosam − 1 at the longest length (paper, at 0.75 m: 3.18 vs 1.77 N/m,
+79.6 %), and k_r without SAM against the static model's k_r (the model has no
+friction, so it cannot predict the SAM's stiffening — see ERRATA 000 §5.4).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.experiments import _gccr as g
+from bench.experiments._common import RunLog, linear_fit, rel_error_pct
+from bench.plan import Checkpoint, Home, Mark
+from bench.score import Limit, Scores
+
+NAME = "stiffness"
+FIXTURE = "gccr"
+TITLE = "Stiffness vs length with and without SAM (000 §5.4, Fig 12)"
+PAPER = "000"
+K_SAM, K_NOSAM, ENH = 3.18, 1.77, 79.6
+
+
+def validate(p: dict) -> None:
+    g.check_lengths(NAME, p["lengths_m"], p)
+
+
+def plan(p: dict, info):
+    yield Mark("experiment", name=NAME, load_n=p["load_n"])
+    yield Home(g.RODS)
+    for engaged in (True, False):
+        yield from g.hang(0.0)
+        yield from g.set_length(p["l0_m"], p)
+        yield from g.sam(engaged)
+        for L in p["lengths_m"]:
+            yield from g.hang(0.0)
+            yield from g.set_length(L, p)
+            yield from g.shape(p, "unloaded", length_m=L, sam=engaged, load_n=0.0)
+            yield from g.hang(p["load_n"])
+            yield from g.shape(p, "loaded", length_m=L, sam=engaged, load_n=p["load_n"])
+            yield Checkpoint(f"L={L} sam={engaged}")
+    yield from g.hang(0.0)
+    yield from g.set_length(p["l0_m"], p)
+    yield from g.sam(True)
+
+
+def _model_kr(L, params, load, sam, model):
+    from models.gccr import exact_shape, paper_shape
+
+    f = paper_shape if model == "paper" else exact_shape
+    a0 = f(L, params, tip_load_n=0.0, sam=sam, n_points=2).a_m
+    a1 = f(L, params, tip_load_n=load, sam=sam, n_points=2).a_m
+    return load / (a1 - a0)
+
+
+def analyse(log, params_override: dict | None = None) -> Scores:
+    run = RunLog(log, params_override)
+    p = run.params
+    F = p["load_n"]
+    params = g.gccr_params(run)
+    s = Scores(NAME)
+    series = {"lengths_m": list(p["lengths_m"]), "load_n": F}
+    kr = {}
+    for engaged, key in ((True, "sam"), (False, "nosam")):
+        dx, ks, km = [], [], []
+        for L in p["lengths_m"]:
+            a0 = g.tip_sag_m(run.markers_with("unloaded", length_m=L, sam=engaged))
+            a1 = g.tip_sag_m(run.markers_with("loaded", length_m=L, sam=engaged))
+            d = a1 - a0
+            k = F / d if d > 0 else float("nan")
+            k_model = _model_kr(L, params, F, engaged, p["model"])
+            dx.append(d)
+            ks.append(k)
+            km.append(k_model)
+            s.add(f"dX@{L:.2f}m_{key}", d * 1000, "mm", doc=f"tip deflection under {F:g} N")
+            lim = None
+            if not engaged:
+                t = p["model_tolerance_pct"]
+                lim = Limit.at_most(t, 2 * t)
+            s.add(f"k_r@{L:.2f}m_{key}", k, "N/m", doc="F_cp / ΔX (eq 22)",
+                  paper=(K_SAM if engaged else K_NOSAM) if abs(L - 0.75) < 1e-9 else None)
+            s.add(f"k_r_vs_model@{L:.2f}m_{key}", rel_error_pct(k, k_model), "%", lim,
+                  doc=f"|k_r − model k_r| / model k_r (model {k_model:.3g} N/m)")
+        fit_dx = linear_fit(p["lengths_m"], np.array(dx) * 1000)
+        fit_k = linear_fit(p["lengths_m"], ks)
+        s.add(f"dX_slope_{key}", fit_dx["slope"], "mm/m", doc="slope of ΔX vs length (Fig 12a)")
+        s.add(f"k_r_slope_{key}", fit_k["slope"], "N/m/m", doc="slope of k_r vs length (Fig 12b)")
+        kr[key] = ks
+        series[key] = {"dx_m": dx, "k_r": ks, "k_model": km, "fit_dx_mm": fit_dx, "fit_k": fit_k}
+    k_sam, k_nosam = kr["sam"][-1], kr["nosam"][-1]
+    enh = (k_sam / k_nosam - 1) * 100 if k_nosam > 0 else float("nan")
+    L_last = p["lengths_m"][-1]
+    s.add(f"enhancement@{L_last:.2f}m", enh, "%", Limit.at_least(0.0),
+          doc="k_r with SAM / without − 1 at the longest length (the SAM must stiffen)", paper=ENH)
+    s.truth = run.truth
+    s.series = series
+    return s
+
+
+fit_problem = g.fit_problem
