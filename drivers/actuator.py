@@ -62,6 +62,7 @@ class Actuator(CanNode):
     # ------------------------------------------------------------------ commands
     def enable(self) -> None:
         """Power the stage (ENABLE)."""
+        self._refuse_if_faulted("ENABLE")
         self._send("ENABLE", motion=True)
 
     def disable(self) -> None:
@@ -70,6 +71,7 @@ class Actuator(CanNode):
 
     def home(self) -> None:
         """Travel to the home limit switch ([actuators.X] home = low|high) at home_speed_mm_s."""
+        self._refuse_if_faulted("HOME")
         self._require_enabled("home")
         sign = -1.0 if self.config.home == "low" else 1.0
         self._send("HOME", 0.0, sign * self.config.home_speed_mm_s, motion=True)
@@ -80,6 +82,7 @@ class Actuator(CanNode):
         Raises LimitError before anything is sent when the target is outside the soft
         travel limits, the speed is out of range, or the actuator is not homed/enabled.
         """
+        self._refuse_if_faulted("MOVE")
         lo, hi = self.limits_mm
         where = f"[actuators.{self.name}]"
         if not (isinstance(position_mm, int | float) and math.isfinite(position_mm)):
@@ -102,6 +105,7 @@ class Actuator(CanNode):
 
     def jog(self, velocity_mm_s: float) -> None:
         """Move at a signed velocity until stop(); once homed the jog stops at the soft travel limits."""
+        self._refuse_if_faulted("JOG")
         self._check_speed(velocity_mm_s, "jog velocity", positive=False)
         self._require_enabled("jog")
         st = self.state
@@ -172,8 +176,6 @@ class Actuator(CanNode):
             )
 
     def _require_enabled(self, what: str) -> None:
-        if self.rig.safety.faulted:
-            return  # _send reports the fault
         if self.state is None:
             raise LimitError(
                 f"actuator {self.name!r}: no status received yet; cannot {what} "
@@ -182,16 +184,19 @@ class Actuator(CanNode):
         if not self.state.enabled:
             raise LimitError(f"actuator {self.name!r}: not enabled; call enable() before {what}")
 
-    def _send(self, command: str, target_mm: float = 0.0, speed_mm_s: float = 0.0, *,
-              motion: bool, reason: str | None = None) -> None:
-        rig = self.rig
-        if motion and rig.safety.faulted:
-            first = rig.safety.first
+    def _refuse_if_faulted(self, command: str) -> None:
+        first = self.rig.safety.first
+        if first is not None:
             raise SafetyFault(
                 first.kind,
                 f"{command} to actuator {self.name!r} refused: the safety layer tripped: {first}",
                 device=first.device, t_s=first.t_s,
             )
+
+    def _send(self, command: str, target_mm: float = 0.0, speed_mm_s: float = 0.0, *,
+              motion: bool, reason: str | None = None) -> None:
+        if motion:
+            self._refuse_if_faulted(command)
         self._seq = (self._seq + 1) & 0xFF
         msg = self.codec.encode("ACT_CMD", self.node, {
             "act_command": self._cmd_codes[command],

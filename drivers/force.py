@@ -124,6 +124,9 @@ class ForceSensor(CanNode):
                 f"(expected {self.rate_hz:g} Hz)"
             )
         self.tare_n = float(np.mean(buf[:n]))
+        st = self.state
+        if st is not None:
+            self.state = st._replace(force_n=st.raw_n - self.tare_n)
         return self.tare_n
 
     def clear_tare(self) -> None:
