@@ -10,6 +10,7 @@ Kinds (keyword arguments):
 =================  ==========================================================================
 ``silent``         device: the node stops sending and ignores frames (power / cable lost)
 ``drop``           device, count | probability: its frames are lost
+                   (frame faults take ``message`` = a DBC name, e.g. "FORCE_DATA", to hit only those)
 ``duplicate``      device, count: each frame is sent twice
 ``delay``          device, delay_s, count: frames arrive late (and out of order)
 ``malformed``      device, mode="dlc" | "range", count: wrong length / out-of-range values
@@ -43,10 +44,10 @@ FAULT_KINDS = FRAME_FAULTS + DEVICE_FAULTS + OTHER_FAULTS
 _COMMON = {"kind", "device", "at_s", "duration_s", "count"}
 _ALLOWED = {
     "silent": set(),
-    "drop": {"probability"},
-    "duplicate": set(),
-    "delay": {"delay_s"},
-    "malformed": {"mode"},
+    "drop": {"probability", "message"},
+    "duplicate": {"message"},
+    "delay": {"delay_s", "message"},
+    "malformed": {"mode", "message"},
     "stuck": set(),
     "overload": {"force_n"},
     "jam": set(),
@@ -193,6 +194,12 @@ class FaultInjector:
         f = Fault(kind, device, kw, count=count)
         if kind in FRAME_FAULTS:
             self._device(kind, device)
+            if "message" in kw:
+                try:
+                    codec = self._bench.codec
+                    codec[kw["message"]]
+                except KeyError:
+                    raise ConfigError(f"sim fault {kind!r}: unknown DBC message {kw['message']!r}") from None
             if kind == "delay" and not float(kw.get("delay_s", 0.0)) > 0:
                 raise ConfigError("sim fault 'delay': delay_s must be > 0")
             if kind == "malformed" and kw.get("mode", "dlc") not in ("dlc", "range"):
@@ -267,8 +274,12 @@ class FaultInjector:
         if not faults:
             return [(t_s, msg)]
         out = [(t_s, msg)]
+        base = msg.arbitration_id & 0x780
         for f in faults:
             if not f.active:
+                continue
+            only = f.params.get("message")
+            if only is not None and codec[only].frame_id != base:
                 continue
             if f.kind == "drop":
                 p = f.params.get("probability")

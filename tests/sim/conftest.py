@@ -39,7 +39,7 @@ class LinearSpringPlant(Plant):
         return {"k_n_per_mm": self.k, "x0_mm": self.x0}
 
 
-def small_config(sim: dict | None = None, **act):
+def small_config(sim: dict | None = None, *, imu: bool = False, **act):
     a1 = {"node": 3, "travel_mm": [0.0, 100.0], "max_speed_mm_s": 20.0, "max_accel_mm_s2": 100.0,
           "home_speed_mm_s": 5.0, **act}
     data = {
@@ -48,6 +48,8 @@ def small_config(sim: dict | None = None, **act):
         "loadcells": {"lc": {"node": 17, "gain_n_per_count": 1e-4, "overload_n": 40.0, "rate_hz": 500.0}},
         "sim": sim or {},
     }
+    if imu:
+        data["imu"] = {"connection": "udpin:127.0.0.1:0", "system_id": 1, "heartbeat_timeout_s": 2.0}
     return parse_config(data, source="<test>")
 
 
@@ -110,3 +112,23 @@ def host():
     yield make
     for h in made:
         h.close()
+
+
+@pytest.fixture
+def sim_rig():
+    """open_sim_rig on the small config with the test spring plant mounted; closed after the test."""
+    from drivers.sim.bench import open_sim_rig
+
+    made = []
+
+    def make(sim=None, *, imu=False, seed=0, plant=True, **act):
+        rig = open_sim_rig(small_config(sim, imu=imu, **act), seed=seed)
+        if plant:
+            rig.sim.mount(LinearSpringPlant())
+        made.append(rig)
+        return rig
+
+    yield make
+    for rig in made:
+        rig.close()
+

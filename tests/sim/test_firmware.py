@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import can
 import numpy as np
 import pytest
 
@@ -163,10 +164,7 @@ def test_estop_frame_stops_every_actuator(host):
     home(h)
     h.act(MOVE, 80.0, 20.0)
     h.run(1.0)
-    h.send("ESTOP", 0, estop_active=1, estop_source=5) if False else None
     m = h.db.get_message_by_name("ESTOP")
-    import can
-
     h.bus.send(can.Message(arbitration_id=1, data=m.encode({"estop_active": 1, "estop_source": 5}),
                            is_extended_id=False))
     h.run(0.05)
