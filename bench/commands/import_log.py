@@ -39,15 +39,21 @@ def run(args) -> int:
     src, dst = Path(args.file), Path(args.output)
     if dst.suffix != ".mcap":
         raise RecordingError(f"import: the output {dst} must end in .mcap")
-    reader = read_can_log(src)
     n = 0
+    try:
+        reader = read_can_log(src)
+    except RecordingError:
+        raise
+    except Exception as exc:  # python-can's parsers raise many types on a foreign file
+        raise RecordingError(f"import: {src} is not a readable {src.suffix} log ({type(exc).__name__}: "
+                             f"{exc})") from exc
     rec = Recorder(dst, metadata={"import": {"source": src.name, "format": src.suffix.lower()}},
                    flush_thread=False)
     try:
         for msg in reader:
             rec.write_can(msg, bus_name(msg.channel), "rx" if msg.is_rx else "tx")
             n += 1
-    except (ValueError, IndexError, KeyError, OSError) as exc:
+    except Exception as exc:  # noqa: BLE001 - any parse failure of the user's file
         raise RecordingError(f"import: {src} is not a readable {src.suffix} log "
                              f"(after {n} frames: {type(exc).__name__}: {exc})") from exc
     finally:
