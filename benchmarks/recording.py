@@ -178,12 +178,13 @@ def main(argv=None) -> int:
         frac = cpu / args.seconds
         bare = bare_write(path, out / "bare.mcap")
         n, raw_s, dec_s, nf, fr_s = read_back(path)
-        print(f"recorder: {cpu:.2f} s CPU for {args.seconds:.0f} s of traffic = {100 * frac:.1f} % of one core "
-              f"(target <= 50 %): {'PASS' if frac <= 0.5 else 'FAIL'}; file {size / 1e6:.1f} MB")
-        print(f"bare mcap write of the same {n} messages: {bare:.2f} s CPU; recorder / bare = {cpu / bare:.2f}")
+        print(f"recorder: {cpu:.2f} s CPU for {args.seconds:.0f} s of traffic = {100 * frac:.1f} % of one "
+              f"core (target <= 50 %): {'PASS' if frac <= 0.5 else 'FAIL'}; file {size / 1e6:.1f} MB")
+        print(f"bare mcap write of the same {n} messages: {bare:.2f} s CPU; "
+              f"recorder / bare = {cpu / bare:.2f}")
         print(f"read back: {n} messages in {raw_s:.2f} s = {n / raw_s:,.0f} msg/s (target >= 150,000): "
-              f"{'PASS' if n / raw_s >= 150_000 else 'FAIL'}; decoding every message: {n / dec_s:,.0f} msg/s; "
-              f"CAN frames: {nf / fr_s:,.0f} frames/s")
+              f"{'PASS' if n / raw_s >= 150_000 else 'FAIL'}; decoding every message: "
+              f"{n / dec_s:,.0f} msg/s; CAN frames: {nf / fr_s:,.0f} frames/s")
         ok = frac <= 0.5 and n / raw_s >= 150_000
     finally:
         if args.out is None:

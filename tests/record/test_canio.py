@@ -25,7 +25,8 @@ def frames(n=1500, seed=3):
         ext = i % 3 == 0
         bus = "can0" if i % 2 else "can1"
         if i == 500:
-            m = can.Message(timestamp=t, is_error_frame=True, arbitration_id=0, dlc=0, channel=bus, is_rx=True)
+            m = can.Message(timestamp=t, is_error_frame=True, arbitration_id=0, dlc=0, channel=bus,
+                            is_rx=True)
         elif i == 600:
             m = can.Message(timestamp=t, is_remote_frame=True, arbitration_id=0x123, is_extended_id=False,
                             dlc=4, channel=bus, is_rx=False)
@@ -34,7 +35,8 @@ def frames(n=1500, seed=3):
             m = can.Message(timestamp=t, arbitration_id=rnd.randint(0, 0x1FFFFFFF if ext else 0x7FF),
                             is_extended_id=ext, is_fd=fd, bitrate_switch=fd and i % 20 == 0,
                             error_state_indicator=fd and i % 30 == 0,
-                            data=bytes(rnd.randint(0, 255) for _ in range(size)), is_rx=i % 4 != 0, channel=bus)
+                            data=bytes(rnd.randint(0, 255) for _ in range(size)), is_rx=i % 4 != 0,
+                            channel=bus)
         out.append(m)
     return out
 
@@ -73,7 +75,10 @@ def test_round_trip_through_asc_and_blf(can_log, tmp_path, suffix, capsys):
     back = list(open_log(again).can_frames(directions=("rx", "tx")))
     assert [key(m) for m in back] == [key(m) for m in sent]
     # and the side file itself, read by python-can (ASC: absolute timestamps)
-    reader = can.ASCReader(str(side), relative_timestamp=False) if suffix == ".asc" else can.LogReader(str(side))
+    if suffix == ".asc":
+        reader = can.ASCReader(str(side), relative_timestamp=False)
+    else:
+        reader = can.LogReader(str(side))
     direct = list(reader)
     assert [key(m)[:-1] for m in direct] == [key(m)[:-1] for m in sent]
 

@@ -1,6 +1,7 @@
 """bench info / recover / export / import: output, and bad input -> clear message, non-zero exit."""
 
 import json
+
 import can
 import pytest
 from mcap.writer import Writer
@@ -101,7 +102,7 @@ def test_unknown_message_encoding(tmp_path, capsys):
     msgs = list(log.messages())
     assert len(msgs) == 10 and msgs[0].raw == b"\xa1\x01\x02"  # a partial read: kept raw
     with pytest.raises(RecordingError, match="cannot decode the messages on /thing"):
-        msgs[0].data
+        msgs[0].data  # noqa: B018
 
 
 def test_unknown_schema_encoding_and_broken_protobuf(tmp_path, capsys):
@@ -114,7 +115,7 @@ def test_unknown_schema_encoding_and_broken_protobuf(tmp_path, capsys):
     log = open_log(p2)
     assert "/thing" in log.undecodable and "cannot be loaded" in log.problem
     with pytest.raises(RecordingError):
-        next(iter(log.messages())).data
+        next(iter(log.messages())).data  # noqa: B018
 
 
 def test_bad_json_message_is_a_clear_error(tmp_path):
@@ -122,7 +123,7 @@ def test_bad_json_message_is_a_clear_error(tmp_path):
     foreign_log(path, "json")
     m = next(iter(open_log(path).messages()))
     with pytest.raises(RecordingError, match="not valid JSON"):
-        m.data
+        m.data  # noqa: B018
 
 
 def test_export_and_import_bad_arguments(good_log, tmp_path, capsys):
