@@ -71,6 +71,7 @@ class Rig:
         sim_hook: Any = None,
         dbc_path: str | Path = DBC_PATH,
         set_rates: bool = True,
+        supervise: bool | None = None,
     ):
         self.config: BenchConfig = load_config(config)
         self.clock: Clock = clock if clock is not None else WallClock()
@@ -108,6 +109,8 @@ class Rig:
             threaded = not self.clock.virtual and not isinstance(self.clock, LogClock)
         self.threaded = bool(threaded)
         self.safety.arm()
+        # replay: heartbeats are history, not supervision (the log's own faults are recorded)
+        self.safety.enabled = not isinstance(self.clock, LogClock) if supervise is None else bool(supervise)
         if set_rates:
             for s in self.force_sensors.values():
                 s.set_rate(s.config.rate_hz)

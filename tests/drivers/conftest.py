@@ -176,6 +176,7 @@ class FakeBench:
     actuators: dict[str, FakeActuator] = field(default_factory=dict)
     forces: dict[str, FakeForce] = field(default_factory=dict)
     events: list = field(default_factory=list)
+    host_bus: can.BusABC | None = None
 
     def tick_devices(self) -> None:
         while True:
@@ -207,6 +208,8 @@ class FakeBench:
     def close(self) -> None:
         if self.rig is not None:
             self.rig.close(stop=False)
+        if self.host_bus is not None:
+            self.host_bus.shutdown()
         self.dev_bus.shutdown()
 
 
@@ -227,6 +230,7 @@ def make_bench(toml: dict | None = None, *, start=True, rig_kwargs=None, wrap_bu
     if wrap_bus is not None:
         host = can.Bus(interface="virtual", channel=channel)
         buses = {"can0": wrap_bus(host)}
+        env.host_bus = buses["can0"]
     # devices: commands + status at 100 Hz, forces at 500 Hz, heartbeats at 10 Hz
     clock.call_every(0.01, env.tick_devices, phase_s=0.0005)
     for f in env.forces.values():
