@@ -27,7 +27,8 @@ class Sender:
         self.sock.sendto(bytes(buf), self.target)
 
     def heartbeat(self):
-        self.mav.heartbeat_send(mav2.MAV_TYPE_GENERIC, mav2.MAV_AUTOPILOT_INVALID, 0, 0, mav2.MAV_STATE_ACTIVE)
+        self.mav.heartbeat_send(mav2.MAV_TYPE_GENERIC, mav2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                mav2.MAV_STATE_ACTIVE)
 
     def attitude(self, roll, pitch, yaw, t_ms=1000):
         self.mav.attitude_send(t_ms, roll, pitch, yaw, 0.01, 0.02, 0.03)

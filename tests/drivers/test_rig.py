@@ -161,5 +161,5 @@ def test_open_rig_errors(tmp_path):
     with pytest.raises(ConfigError, match=r"buses \['nope'\] are not in the config"):
         open_rig(_cfg("x"), clock=VirtualClock(), buses={"nope": None})
     bad = _cfg("x", buses={"can0": {"interface": "no-such-interface"}})
-    with pytest.raises(ConfigError, match=r"\[buses.can0\]: cannot open CAN bus interface='no-such-interface'"):
+    with pytest.raises(ConfigError, match=r"\[buses.can0\]: cannot open CAN bus interface='no-such-"):
         open_rig(bad, clock=VirtualClock())
