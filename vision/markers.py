@@ -29,6 +29,7 @@ import numpy as np
 from bench.errors import ConfigError
 from vision.boards import aruco_dictionary
 
+SOFT = 0.1  # soft threshold of the centroid weights, fraction of the peak score
 _HUE_RE = re.compile(r"^hue:([0-9.]+)-([0-9.]+)$")
 
 
@@ -41,12 +42,20 @@ class MarkerSpec:
     hue_deg: tuple[float, float] | None = None
     dictionary: str | None = None
     threshold: float = 40.0  # colour score (DN) a dot must exceed
-    min_radius_px: float = 2.0
+    min_radius_px: float = 2.5
     max_radius_px: float = 40.0
     size_tolerance: float = 0.35  # relative radius deviation from the median dot
     max_aspect: float = 1.6  # sqrt(lambda1 / lambda2) of the weighted second moments
     min_center_ratio: float = 0.6  # score at the centre / peak score (rings have a hole)
-    decimation: int = 2
+    decimation: int | None = None  # candidate search step (px); None: ~1.2 x min_radius_px
+
+    @property
+    def step(self) -> int:
+        """Candidate-search decimation: a dot of radius >= min_radius_px always contains a
+        sample within step/sqrt(2) px of its centre (the covering radius of the grid)."""
+        if self.decimation is not None:
+            return max(1, int(self.decimation))
+        return max(1, min(4, int(1.2 * self.min_radius_px)))
 
     @classmethod
     def parse(cls, text: str | MarkerSpec | None, **kw) -> MarkerSpec:
@@ -139,74 +148,96 @@ class Refined:
     at_border: np.ndarray  # (M,) bool
 
 
+def _roi_score(image: np.ndarray, ys: np.ndarray, xs: np.ndarray, spec: MarkerSpec,
+               clipped: bool) -> np.ndarray:
+    """(M, k, k) float32 colour score of the ROIs (rows ``ys`` (M, k), columns ``xs`` (M, k))."""
+    m, k = ys.shape
+    if clipped:  # some ROI leaves the image: gather with clipped indices (edge replicated)
+        roi = image[ys[:, :, None], xs[:, None, :]]
+    else:  # slicing copies are much faster than an advanced-indexing gather
+        roi = np.empty((m, k, k, 3), dtype=image.dtype)
+        for i, (y0, x0) in enumerate(zip(ys[:, 0].tolist(), xs[:, 0].tolist())):
+            roi[i] = image[y0:y0 + k, x0:x0 + k]
+    if spec.kind == "hue":
+        return _hue_score(roi, spec.hue_deg)
+    mosaic = roi.reshape(m * k, k, 3)
+    b, g, r = cv2.split(mosaic)
+    return cv2.subtract(r.astype(np.float32), cv2.max(b, g).astype(np.float32)).reshape(m, k, k)
+
+
+def _moments(w: np.ndarray, c: np.ndarray):
+    """Weighted raw moments of (M, k, k) weights on coordinates ``c`` (k,) (relative px)."""
+    px = w.sum(axis=1)  # (M, k) profile along x
+    py = w.sum(axis=2)  # (M, k) profile along y
+    m00 = px.sum(axis=1) + 1e-12
+    mx = px @ c / m00
+    my = py @ c / m00
+    return px, py, m00, mx, my
+
+
 def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | float, spec: MarkerSpec,
-           half: int | None = None) -> Refined:
+           half: int | None = None, passes: int = 2) -> Refined:
     """Background-subtracted, score-weighted centroids of the dots near ``guesses`` (M, 2).
 
-    All ROIs share one size (2*half+1), so the work is a few numpy operations on an
-    (M, h, w) stack regardless of M."""
+    Each ROI (2*half+1 px square, all the same size so the work is a few numpy/OpenCV
+    operations on an (M, k, k) stack) has its background (median of the ROI border)
+    subtracted; the centre is the centroid of the positive weights inside a circular window
+    of radius 1.35 r + 2 around the current estimate, re-centred ``passes`` times.  The
+    equivalent radius is sqrt(m00 / (pi * peak)) (blur-invariant), the aspect ratio comes
+    from the weighted second moments, and ``center_ratio`` is the 3x3 mean score at the
+    centre over the peak (low for rings)."""
     g = np.asarray(guesses, dtype=np.float64).reshape(-1, 2)
     m = len(g)
-    rg = np.broadcast_to(np.asarray(radius_guess, dtype=np.float64), (m,))
+    rg = np.broadcast_to(np.asarray(radius_guess, dtype=np.float64), (m,)).astype(np.float32)
     if m == 0:
         z = np.zeros(0)
         return Refined(np.zeros((0, 2)), z, z, z, z, np.zeros(0, bool))
     hh, ww = image.shape[:2]
     if half is None:
-        half = int(np.ceil(1.5 * rg.max() + 4))
+        half = int(np.ceil(1.35 * float(rg.max()) + 4))
     k = 2 * half + 1
     ci = np.rint(g).astype(np.int64)
     ar = np.arange(-half, half + 1)
     ys = ci[:, 1:2] + ar[None, :]
     xs = ci[:, 0:1] + ar[None, :]
-    at_border = (ys.min(1) < 0) | (ys.max(1) >= hh) | (xs.min(1) < 0) | (xs.max(1) >= ww)
-    ysc = np.clip(ys, 0, hh - 1)
-    xsc = np.clip(xs, 0, ww - 1)
-    roi = image[ysc[:, :, None], xsc[:, None, :]]  # (M, k, k, 3)
-    sc = colour_score(roi, spec)
+    at_border = (ys[:, 0] < 0) | (ys[:, -1] >= hh) | (xs[:, 0] < 0) | (xs[:, -1] >= ww)
+    clipped = bool(at_border.any())
+    if clipped:
+        ys = np.clip(ys, 0, hh - 1)
+        xs = np.clip(xs, 0, ww - 1)
+    sc = _roi_score(image, ys, xs, spec, clipped)
     border = np.concatenate([sc[:, 0, :], sc[:, -1, :], sc[:, 1:-1, 0], sc[:, 1:-1, -1]], axis=1)
-    bg = np.median(border, axis=1)
+    bg = np.median(border, axis=1).astype(np.float32)
     a = sc - bg[:, None, None]
-    # pixel coordinates relative to the integer ROI centre
-    dx = ar.astype(np.float32)[None, None, :]
-    dy = ar.astype(np.float32)[None, :, None]
-    # pass 1: window of the coarse radius around the guess
-    off = (g - ci).astype(np.float32)
-    win_r = (rg + 2.0).astype(np.float32)[:, None, None]
-    d2 = (dx - off[:, 0, None, None]) ** 2 + (dy - off[:, 1, None, None]) ** 2
-    a1 = np.where(d2 <= win_r ** 2, a, 0.0)
-    peak = a1.reshape(m, -1).max(axis=1)
-    halfmax = a1 > (0.5 * peak)[:, None, None]
-    area = halfmax.reshape(m, -1).sum(axis=1)
-    r_half = np.sqrt(area / np.pi)
-    w1 = np.where(halfmax, a1, 0.0)
-    s1 = w1.reshape(m, -1).sum(axis=1) + 1e-9
-    cx1 = (w1 * dx).reshape(m, -1).sum(axis=1) / s1
-    cy1 = (w1 * dy).reshape(m, -1).sum(axis=1) / s1
-    # pass 2: every positive weight inside a window of r_half + margin around pass 1
-    r2 = (r_half + 2.0 + 0.35 * r_half).astype(np.float32)[:, None, None]
-    d2 = (dx - cx1[:, None, None]) ** 2 + (dy - cy1[:, None, None]) ** 2
-    w = np.where(d2 <= r2 ** 2, np.maximum(a, 0.0), 0.0)
-    s = w.reshape(m, -1).sum(axis=1) + 1e-9
-    cx = (w * dx).reshape(m, -1).sum(axis=1) / s
-    cy = (w * dy).reshape(m, -1).sum(axis=1) / s
-    ddx = dx - cx[:, None, None]
-    ddy = dy - cy[:, None, None]
-    mxx = (w * ddx * ddx).reshape(m, -1).sum(axis=1) / s
-    myy = (w * ddy * ddy).reshape(m, -1).sum(axis=1) / s
-    mxy = (w * ddx * ddy).reshape(m, -1).sum(axis=1) / s
+    c = ar.astype(np.float32)
+    cx = (g[:, 0] - ci[:, 0]).astype(np.float32)
+    cy = (g[:, 1] - ci[:, 1]).astype(np.float32)
+    win2 = ((1.35 * rg + 2.0) ** 2)[:, None, None]
+    peak = None
+    for _ in range(max(1, passes)):
+        d2 = ((c[None, :] - cx[:, None]) ** 2)[:, None, :] + ((c[None, :] - cy[:, None]) ** 2)[:, :, None]
+        if peak is None:
+            peak = np.where(d2 <= win2, a, 0.0).reshape(m, -1).max(axis=1)
+            # soft threshold: weights above SOFT x peak only (kills residual structured
+            # background such as the robot body under the dot, and clipped noise)
+            apos = np.maximum(a - (SOFT * peak)[:, None, None], 0.0)
+        w = np.where(d2 <= win2, apos, 0.0)
+        px, py, m00, cx, cy = _moments(w, c)
+    mxx = px @ (c * c) / m00 - cx * cx
+    myy = py @ (c * c) / m00 - cy * cy
+    mxy = ((w @ c) @ c) / m00 - cx * cy  # sum_ij w_ij y_i x_j, coordinates symmetric
     tr = mxx + myy
     disc = np.sqrt(np.maximum((mxx - myy) ** 2 / 4 + mxy ** 2, 0.0))
     l1, l2 = tr / 2 + disc, np.maximum(tr / 2 - disc, 1e-9)
     aspect = np.sqrt(l1 / l2)
-    # score at the centre (3x3 mean around the centroid) relative to the peak
+    radius = np.sqrt(m00 / (np.pi * (1.0 - SOFT) * np.maximum(peak, 1e-9)))
     ix = np.clip(np.rint(cx).astype(np.int64) + half, 1, k - 2)
     iy = np.clip(np.rint(cy).astype(np.int64) + half, 1, k - 2)
-    idx = np.arange(m)
-    cval = sum(a[idx, iy + oy, ix + ox] for oy in (-1, 0, 1) for ox in (-1, 0, 1)) / 9.0
-    ratio = cval / np.maximum(peak, 1e-9)
-    centers = np.stack([ci[:, 0] + cx, ci[:, 1] + cy], axis=1)
-    return Refined(centers, r_half, peak, aspect, ratio, at_border)
+    o = np.array([-1, 0, 1])
+    block = a[np.arange(m)[:, None, None], (iy[:, None] + o)[:, :, None], (ix[:, None] + o)[:, None, :]]
+    ratio = block.reshape(m, 9).mean(axis=1) / np.maximum(peak, 1e-9)
+    centers = np.stack([ci[:, 0] + cx.astype(np.float64), ci[:, 1] + cy.astype(np.float64)], axis=1)
+    return Refined(centers, radius.astype(np.float64), peak.astype(np.float64), aspect, ratio, at_border)
 
 
 def gate(ref: Refined, spec: MarkerSpec, relative: bool = True) -> list[str | None]:
@@ -276,35 +307,42 @@ def find_markers(image: np.ndarray, spec: MarkerSpec | str | None = None) -> Det
     check_image(image)
     if spec.kind == "aruco":
         return _detect_aruco(image, spec)
-    f = max(1, int(spec.decimation))
-    small = image[::f, ::f] if f > 1 else image
-    small = np.ascontiguousarray(small)
+    f = spec.step
+    hh, ww = image.shape[:2]
+    if f > 1:
+        dw, dh = ww // f, hh // f
+        small = cv2.resize(image, (dw, dh), interpolation=cv2.INTER_NEAREST)
+        sx, sy = ww / dw, hh / dh
+    else:
+        small, sx, sy = image, 1.0, 1.0
     bw = _score_mask_small(small, spec)
-    n, _, stats, cents = cv2.connectedComponentsWithStats(bw, connectivity=8)
+    n, _, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(bw, 8, cv2.CV_32S, cv2.CCL_GRANA)
     if n <= 1:
         return Detections(np.zeros((0, 2)), np.zeros(0), np.zeros(0), None, [])
     st = stats[1:]
-    area = st[:, cv2.CC_STAT_AREA].astype(np.float64) * f * f
+    area = st[:, cv2.CC_STAT_AREA].astype(np.float64) * (sx * sy)
     r_est = np.sqrt(area / np.pi)
-    bw_, bh_ = st[:, cv2.CC_STAT_WIDTH] * f, st[:, cv2.CC_STAT_HEIGHT] * f
-    centres = cents[1:] * f + (f - 1) / 2.0
+    bw_, bh_ = st[:, cv2.CC_STAT_WIDTH] * sx, st[:, cv2.CC_STAT_HEIGHT] * sy
+    centres = cents[1:] * (sx, sy)
+    ext = np.maximum(bw_, bh_) / np.maximum(np.minimum(bw_, bh_), 1.0)
+    too_large = r_est > 2.0 * spec.max_radius_px
+    elongated = ~too_large & (ext > 3.0) & (np.maximum(bw_, bh_) > 2 * f)
     rejected: list[Rejected] = []
-    keep = []
-    for i in range(len(st)):
-        ext = max(bw_[i], bh_[i]) / max(min(bw_[i], bh_[i]), 1)
-        c = (float(centres[i, 0]), float(centres[i, 1]))
-        if r_est[i] > 2.0 * spec.max_radius_px:
-            rejected.append(Rejected(c, float(r_est[i]), "too large"))
-        elif ext > 3.0 and max(bw_[i], bh_[i]) > 2 * f:
-            rejected.append(Rejected(c, float(r_est[i]), "elongated"))
-        elif r_est[i] < 0.4 * spec.min_radius_px:
-            rejected.append(Rejected(c, float(r_est[i]), "too small"))
-        else:
-            keep.append(i)
-    keep = np.asarray(keep, dtype=np.int64)
-    ref = refine(image, centres[keep], np.maximum(r_est[keep], 0.5 * (bw_[keep] + bh_[keep]) / 2), spec)
+    for i in np.where(too_large | elongated)[0]:
+        rejected.append(Rejected((float(centres[i, 0]), float(centres[i, 1])), float(r_est[i]),
+                                 "too large" if too_large[i] else "elongated"))
+    keep = np.where(~(too_large | elongated))[0]
+    rg = np.maximum(r_est[keep], 0.25 * (bw_[keep] + bh_[keep]))
+    ref = refine(image, centres[keep], np.maximum(rg, spec.min_radius_px), spec)
     reasons = gate(ref, spec)
     ok = np.array([r is None for r in reasons], dtype=bool)
+    idx = np.where(ok)[0]
+    if len(idx) > 1:  # one dot split into several low-resolution pieces: keep one centre
+        d = np.linalg.norm(ref.centers[idx, None] - ref.centers[None, idx], axis=2)
+        close = np.triu(d < np.maximum(ref.radius[idx, None], ref.radius[None, idx]), 1)
+        for a, b in zip(*np.where(close)):
+            if ok[idx[a]] and ok[idx[b]]:
+                ok[idx[b]] = False
     for j, r in enumerate(reasons):
         if r is not None:
             rejected.append(Rejected((float(ref.centers[j, 0]), float(ref.centers[j, 1])),

@@ -103,7 +103,7 @@ class Tracker:
                 self.gate_px = 4.0 * float(self.radius[0])
         if self.roi_half is None:
             rmax = float(self.radius.max())
-            self.roi_half = int(np.ceil(1.4 * rmax + min(self.gate_px, 2 * rmax) + 3))
+            self.roi_half = int(np.ceil(1.35 * rmax + 5))
         fr = self._frame(self.pos.copy(), np.zeros(len(chain), bool), len(det.rejected), len(off), True)
         return fr
 
@@ -138,10 +138,10 @@ class Tracker:
 
     def _track(self, image: np.ndarray) -> TrackFrame:
         pred = self.pos + np.where(self.seen[:, None], self.vel, 0.0)
-        ref = refine(image, pred, self.radius, self.spec, self.roi_half)
+        ref = refine(image, pred, self.radius, self.spec, self.roi_half, passes=1)
         moved = np.linalg.norm(ref.centers - pred, axis=1)
-        again = moved > 1.0
-        if again.any():  # re-centre the ROI once on large prediction errors
+        again = moved > 0.5
+        if again.any():  # re-centre the window on the dots the prediction missed by > 0.5 px
             r2 = refine(image, ref.centers[again], self.radius[again], self.spec, self.roi_half)
             for name in ("centers", "radius", "contrast", "aspect", "center_ratio", "at_border"):
                 getattr(ref, name)[again] = getattr(r2, name)
