@@ -1,0 +1,185 @@
+"""cylinder-stiffness — paper 004 eq 13: stiffness and backlash of a lead-screw cylinder.
+
+The cylinder actuator first searches the contact with the load cell, then
+advances in small steps up to the maximum force (loading) and back (unloading),
+the force and the actuator position sampled at each step. The loading and
+unloading branches are fitted linearly between two fractions of the maximum
+force: the slope is the axial stiffness seen from the drive (N/µm), the
+horizontal offset between the branches the backlash (µm). The stiffness is
+scored against the series model of 004 eq 13 (`models.stiffness`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.errors import ConfigError
+from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
+from bench.score import Limit, Scores
+
+NAME = "cylinder-stiffness"
+FIXTURE = "cylinder"
+TITLE = "Lead-screw cylinder stiffness and backlash (004 eq 13)"
+PAPER = "004"
+ACT = "cylinder"
+FORCE = "loadcell.cylinder"
+POS = "actuator.cylinder.position_mm"
+#: 004 eq 13 given values (N/µm): K_R, K_N, K_B of the small and the big arm cylinder
+GIVEN = {"small": (1416.0, 2210.0, 2650.0), "big": (1556.0, 2470.0, 3000.0)}
+
+
+def validate(p: dict) -> None:
+    if not 0 <= p["fit_lo"] < p["fit_hi"] <= 1:
+        raise ConfigError("cylinder-stiffness: need 0 <= fit_lo < fit_hi <= 1")
+    if p["arm"] not in GIVEN:
+        raise ConfigError(f"cylinder-stiffness: arm must be one of {', '.join(GIVEN)}")
+
+
+def plan(p: dict, info):
+    lo, hi = info.actuators[ACT].limits_mm if ACT in info.actuators else (0.0, 20.0)
+    yield Mark("experiment", name=NAME)
+    yield Home((ACT,))
+    yield Tare(("cylinder",))
+
+    def point(x, label, **tags):
+        yield Move(ACT, x, p["speed_mm_s"])
+        yield Wait(p["settle_s"])
+        r = yield Capture((FORCE, POS), p["capture_s"], p["rate_hz"], label=label, tags=tags)
+        return r.mean(FORCE)
+
+    x = p["start_mm"]
+    f = yield from point(x, "search")
+    while f < p["contact_n"] and x + p["search_step_mm"] <= hi:
+        x += p["search_step_mm"]
+        f = yield from point(x, "search")
+    x = max(lo, x - p["search_step_mm"])  # back off, then approach in fine steps
+    f = yield from point(x, "search")
+    yield Checkpoint("contact")
+    dx = p["step_um"] / 1000.0
+    for k in range(p["max_points"]):
+        if x + dx > hi:
+            break
+        x += dx
+        f = yield from point(x, "point", branch="loading", k=k)
+        if f >= p["max_force_n"]:
+            break
+    yield Checkpoint("loaded")
+    for k in range(2 * p["max_points"]):  # back down until the force is gone (past the backlash)
+        if x - dx < lo:
+            break
+        x -= dx
+        f = yield from point(x, "point", branch="unloading", k=k)
+        if f < 0.5 * p["contact_n"]:
+            break
+    yield Move(ACT, lo, p["speed_mm_s"])
+
+
+def branches(run):
+    """(x_mm, F_n) of the loading and of the unloading branch."""
+    out = {}
+    for b in ("loading", "unloading"):
+        caps = run.captures_with("point", branch=b)
+        out[b] = (np.array([c.mean[POS] for c in caps]), np.array([c.mean[FORCE] for c in caps]))
+    return out
+
+
+def model_stiffness_n_per_um(run) -> tuple[float, dict]:
+    """004 eq 13 with the given K_R, K_N, K_B and a screw term: the arm parameter set if the log
+    has one, else the given values with K_S from the plant truth when simulated."""
+    from models.stiffness import series_stiffness
+
+    p = run.params
+    kr, kn, kb = GIVEN[p["arm"]]
+    ks = truth_value(run.truth, "k_screw_n_per_um", "screw_stiffness_n_per_um", "k_s_n_per_um")
+    try:
+        arm = run.model_params("arm")
+    except Exception:
+        arm = {}
+    terms = {"K_R": kr, "K_N": kn, "K_B": kb}
+    if ks is not None:
+        terms["K_S"] = float(ks)
+    extra = {k: v for k, v in arm.items() if k.startswith("k_") and isinstance(v, (int, float))}
+    return float(series_stiffness(*terms.values())), {**terms, "arm_params": extra}
+
+
+def analyse(log, params_override: dict | None = None) -> Scores:
+    run = RunLog(log, params_override)
+    p = run.params
+    br = branches(run)
+    xl, fl = br["loading"]
+    xu, fu = br["unloading"]
+    if len(fl) < 3 or len(fu) < 3:
+        raise ConfigError("cylinder-stiffness: too few points on the branches (contact not found?)")
+    fmax = float(np.max(fl))
+    lo_f, hi_f = p["fit_lo"] * fmax, p["fit_hi"] * fmax
+    sel_l = (fl >= lo_f) & (fl <= hi_f)
+    sel_u = (fu >= lo_f) & (fu <= hi_f)
+    fit_l = linear_fit(xl[sel_l] * 1000, fl[sel_l])  # N per µm
+    fit_u = linear_fit(xu[sel_u] * 1000, fu[sel_u])
+    k = fit_l["slope"]
+    x0_l = -fit_l["intercept"] / fit_l["slope"]
+    x0_u = -fit_u["intercept"] / fit_u["slope"]
+    backlash = x0_l - x0_u
+    k_model, terms = model_stiffness_n_per_um(run)
+    tol = p["tolerance_pct"]
+    s = Scores(NAME)
+    s.add("stiffness", k, "N/µm", doc="loading-branch slope of force vs drive position")
+    s.add("stiffness_unloading", fit_u["slope"], "N/µm", doc="unloading-branch slope")
+    s.add("stiffness_model", k_model, "N/µm", doc="series model 004 eq 13: " + ", ".join(
+        f"{n}={v:.4g}" for n, v in terms.items() if n != "arm_params"))
+    s.add("stiffness_vs_model", rel_error_pct(k, k_model), "%", Limit.at_most(tol, 2 * tol),
+          doc="|K − model| / model")
+    s.add("backlash", backlash, "µm", doc="offset of the loading and unloading branches at equal force")
+    s.add("r2_loading", fit_l["r2"], "", Limit.at_least(0.99, 0.95), doc="R² of the loading fit")
+    s.add("max_force", fmax, "N", doc="largest force reached")
+    k_true = truth_value(run.truth, "stiffness_n_per_um", "k_total_n_per_um", "k_n_per_um")
+    b_true = truth_value(run.truth, "backlash_um")
+    if k_true is not None:
+        s.add("stiffness_vs_truth", rel_error_pct(k, float(k_true)), "%", Limit.at_most(2.0, 5.0),
+              doc=f"|K − plant truth {float(k_true):.4g}| / truth")
+    if b_true is not None:
+        s.add("backlash_error", abs(backlash - float(b_true)), "µm", Limit.at_most(2.0, 5.0),
+              doc=f"|backlash − plant truth {float(b_true):.4g} µm|")
+    s.fits = {"cylinder": {"stiffness_n_per_um": {"value": k, "stderr": fit_l["slope_stderr"],
+                                                  "truth": k_true},
+                           "backlash_um": {"value": backlash, "truth": b_true}}}
+    s.truth = run.truth
+    s.series = {"loading": {"x_mm": xl.tolist(), "f_n": fl.tolist()},
+                "unloading": {"x_mm": xu.tolist(), "f_n": fu.tolist()},
+                "fit_loading": fit_l, "fit_unloading": fit_u, "k_model": k_model, "backlash_um": backlash}
+    return s
+
+
+def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
+    """bench fit --model cylinder --params stiffness,backlash: both branches at once,
+    F = K·(x − x0) loading and F = K·(x − x0 + b) unloading (x0 profiled out)."""
+    from bench.fit import Problem, truth_of
+
+    if model != "cylinder":
+        raise ConfigError(f"bench fit: a {NAME!r} log fits model 'cylinder', not {model!r}")
+    names = [k for _, k, _, _ in keys]
+    p = run.params
+    br = branches(run)
+    xl, fl = br["loading"]
+    xu, fu = br["unloading"]
+    fmax = float(np.max(fl))
+    sl = (fl >= p["fit_lo"] * fmax) & (fl <= p["fit_hi"] * fmax)
+    su = (fu >= p["fit_lo"] * fmax) & (fu <= p["fit_hi"] * fmax)
+    x_um = np.r_[xl[sl], xu[su]] * 1000
+    f = np.r_[fl[sl], fu[su]]
+    unl = np.r_[np.zeros(sl.sum()), np.ones(su.sum())]
+    k0 = linear_fit(xl[sl] * 1000, fl[sl])["slope"]
+    start = {"stiffness_n_per_um": k0 if np.isfinite(k0) else 1.0, "backlash_um": 10.0}
+    fixed = dict(start)
+
+    def residuals(v):
+        q = {**fixed, **dict(zip(names, map(float, v)))}
+        u = x_um + unl * q["backlash_um"]
+        x0 = np.mean(u - f / q["stiffness_n_per_um"])
+        return q["stiffness_n_per_um"] * (u - x0) - f
+
+    x0v = np.array([start[n] for n in names])
+    truth = {"stiffness_n_per_um": truth_of(run.truth, "stiffness_n_per_um", "k_total_n_per_um"),
+             "backlash_um": truth_of(run.truth, "backlash_um")}
+    return Problem(residuals, x0v, np.maximum(np.abs(x0v), 1.0), [truth[n] for n in names])

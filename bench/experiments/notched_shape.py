@@ -1,0 +1,143 @@
+"""notched-shape — paper 002 §5.2, Fig 12–13.
+
+For each drive force the drive actuator pulls the cable until the tension
+sensor reads the target (monotonically, so the cable stays on the loading —
+"forward" — branch; the *measured* force is what the models get). The camera
+measures the feature points; they are compared with the static model
+(`models.notched.solve_static`, Algorithm 1) and with the PCC assumption of the
+same total bend (002 eq 33–37: every joint bends Θ/n), as feature-point RMSE
+(`models.metrics.feature_point_rmse`; paper: 0.1629 mm, 0.247 % of 66 mm).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bench.errors import ConfigError
+from bench.experiments._common import RunLog
+from bench.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, Tare, Wait
+from bench.score import Limit, Scores
+
+NAME = "notched-shape"
+FIXTURE = "notched"
+TITLE = "Notched robot shape under drive forces (002 §5.2, Fig 13)"
+PAPER = "002"
+RMSE_MM, RMSE_PCT = 0.1629, 0.247
+DRIVE = "notched_drive"
+TENSION = "tension"
+
+
+def validate(p: dict) -> None:
+    if any(f <= 0 for f in p["forces_n"]):
+        raise ConfigError("notched-shape: forces_n must be > 0")
+    if sorted(p["forces_n"]) != list(p["forces_n"]):
+        raise ConfigError("notched-shape: forces_n must increase (the drive stays on the loading branch)")
+
+
+def plan(p: dict, info):
+    lo, hi = info.actuators[DRIVE].limits_mm if DRIVE in info.actuators else (0.0, 50.0)
+    yield Mark("experiment", name=NAME)
+    yield Home((DRIVE,))
+    yield Tare((TENSION,))
+    x = p["start_mm"]
+    yield Move(DRIVE, x, p["drive_speed_mm_s"])
+    force = 0.0
+    comp = p["step_guess_mm_per_n"]
+    step = 0.0
+    for target in p["forces_n"]:
+        for it in range(p["max_iterations"]):
+            yield Wait(p["settle_s"])
+            r = yield Capture((TENSION,), p["capture_s"], 200.0, label="seek",
+                              tags={"target_n": target, "it": it})
+            f_new = r.mean(TENSION)
+            if it > 0 and f_new > force + 0.05:
+                comp = float(np.clip(step / (f_new - force), 0.01, 10.0))
+            force = f_new
+            if abs(target - force) <= p["force_tolerance_n"] or force > target:
+                break
+            step = min(max((target - force) * comp * 0.9, 0.005), hi - x)
+            if step <= 0:
+                break
+            x = min(x + step, hi)
+            yield Move(DRIVE, x, p["drive_speed_mm_s"], expected_loads_n={TENSION: target})
+        yield Capture((TENSION, f"actuator.{DRIVE}.position_mm"), p["capture_s"], 200.0, label="force",
+                      tags={"target_n": target})
+        yield CaptureImage(label="shape", tags={"target_n": target}, plane_offset_mm=p["marker_offset_mm"],
+                           frames=p["frames"])
+        yield Checkpoint(f"F={target}")
+    yield Move(DRIVE, lo, p["drive_speed_mm_s"])
+
+
+def model_points(points_m: np.ndarray, n_meas: int, n_joints: int) -> np.ndarray:
+    """Model feature points (lateral, axial) m paired with `n_meas` measured markers:
+    the disk centres (n+1), the disk faces (2n+2), or points equally spaced in arc length."""
+    from models.metrics import resample_by_arc_length
+
+    faces = np.asarray(points_m)[:, [0, 2]]
+    if n_meas == 2 * n_joints + 2:
+        return faces
+    centres = 0.5 * (faces[0::2] + faces[1::2])
+    if n_meas == n_joints + 1:
+        return centres
+    return resample_by_arc_length(faces, n_meas)
+
+
+def measured_points(recs) -> np.ndarray:
+    """Mean measured markers as (lateral, axial) m: axial = robot x, lateral = |robot y| side."""
+    n = len(recs[0].robot_mm)
+    r = np.mean([m.robot_mm for m in recs if len(m.robot_mm) == n], axis=0) / 1000.0
+    sign = 1.0 if r[-1, 1] >= 0 else -1.0
+    return np.column_stack([sign * r[:, 1], r[:, 0]])
+
+
+def analyse(log, params_override: dict | None = None) -> Scores:
+    from models.metrics import feature_point_rmse
+    from models.notched import chain_frames, solve_static
+
+    run = RunLog(log, params_override)
+    p = run.params
+    params = load_notched_params_from(run)
+    length = params.length_m
+    s = Scores(NAME)
+    series = {"forces": []}
+    ratios = []
+    for target in p["forces_n"]:
+        fcap = run.captures_with("force", target_n=target)
+        recs = run.markers_with("shape", target_n=target)
+        if not fcap or not recs:
+            raise ConfigError(f"notched-shape: the log has no data for F = {target} N")
+        F = fcap[-1].mean[TENSION]
+        meas = measured_points(recs)
+        st = solve_static(max(F, 0.0), params)
+        pred = model_points(st.points_m, len(meas), params.n_joints)
+        theta = st.tip_angle_rad / params.n_joints
+        l = params.beam_length_m
+        arc = (l * (1 - np.cos(theta)) / theta, l * np.sin(theta) / theta) if theta else (0.0, l)
+        pcc_frames = chain_frames(np.full(params.n_joints, theta), np.tile(arc, (params.n_joints, 1)), params)
+        pcc = model_points(pcc_frames[:, :3, 3], len(meas), params.n_joints)
+        e_static = feature_point_rmse(pred, meas)
+        e_pcc = feature_point_rmse(pcc, meas)
+        lim = p["rmse_limit_pct"]
+        s.add(f"F_measured@{target:g}N", F, "N", doc="drive force measured by the tension sensor")
+        s.add(f"rmse_static@{target:g}N", e_static * 1000, "mm", doc="feature-point RMSE vs the static model",
+              paper=RMSE_MM)
+        s.add(f"rmse_static_pct@{target:g}N", e_static / length * 100, "%", Limit.at_most(lim, 2 * lim),
+              doc="RMSE / robot length", paper=RMSE_PCT)
+        s.add(f"rmse_pcc@{target:g}N", e_pcc * 1000, "mm", doc="feature-point RMSE vs PCC of the same bend")
+        s.add(f"tip_angle_model@{target:g}N", np.degrees(st.tip_angle_rad), "deg", doc="static model Σθ_i")
+        ratios.append(e_static / e_pcc if e_pcc > 0 else np.nan)
+        series["forces"].append({"target_n": target, "force_n": F, "measured": meas.tolist(),
+                                 "static": pred.tolist(), "pcc": pcc.tolist(),
+                                 "errors_static_mm": (np.linalg.norm(pred - meas, axis=1) * 1000).tolist()})
+    s.add("rmse_static_over_pcc", float(np.nanmax(ratios)), "", Limit.at_most(1.0),
+          doc="worst RMSE(static) / RMSE(PCC): the static model must beat PCC (Fig 13A)")
+    s.truth = run.truth
+    s.series = series
+    return s
+
+
+def load_notched_params_from(run):
+    from models.notched import NotchedParams
+    from models.params import load_params
+
+    return load_params(run.model_params("notched"), NotchedParams)
