@@ -148,3 +148,176 @@ def _spring(series: dict, d: Path) -> list[str]:
     ax.set_title("Tension spring calibration (000 §5.1)")
     ax.legend()
     return [_save(fig, d, "spring-calibration.png")]
+
+
+def _ab_mm(points) -> tuple[np.ndarray, np.ndarray]:
+    """(x along the base axis, y up) in mm from model (a, b) points in m."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    return p[:, 1] * 1000, -p[:, 0] * 1000
+
+
+@plotter("shape-vs-length")
+def _shapes(series: dict, d: Path) -> list[str]:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, L in enumerate(series["lengths_m"]):
+        c = f"C{i}"
+        ax.plot(*_ab_mm(series["predicted"][i]), "-", color=c, label=f"model L={L:.2f} m")
+        ax.plot(*_ab_mm(series["measured"][i]), "o", color=c, ms=4, mfc="none", label=f"measured L={L:.2f} m")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x along the base axis (mm)")
+    ax.set_ylabel("y up (mm)")
+    ax.set_title(f"Predicted ({series.get('model', 'paper')} model) and measured shapes (000 Fig 9)")
+    ax.legend(fontsize=7, ncol=2)
+    files = [_save(fig, d, "shape-vs-length-fig9.png")]
+    L = np.asarray(series["lengths_m"])
+    ee = np.array([e["EE_d"] for e in series["errors"]])
+    ae = np.array([e["AE_d"] for e in series["errors"]])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
+    a1.plot(L, ee * 1000, "o-", label="EE_d")
+    a1.plot(L, ae * 1000, "s-", label="AE_d")
+    a1.set_xlabel("robot length (m)")
+    a1.set_ylabel("error (mm)")
+    a1.set_title("(a) absolute errors")
+    a1.legend()
+    a2.plot(L, ee / L * 100, "o-", label="EE_L (÷L)")
+    a2.plot(L, ae / L * 100, "s-", label="AE_L (÷L)")
+    a2.plot(L, ee / 0.75 * 100, "o--", label="EE_L (÷0.75 m)")
+    a2.plot(L, ae / 0.75 * 100, "s--", label="AE_L (÷0.75 m)")
+    a2.set_xlabel("robot length (m)")
+    a2.set_ylabel("relative error (%)")
+    a2.set_title("(b) relative errors")
+    a2.legend(fontsize=7)
+    files.append(_save(fig, d, "shape-vs-length-fig10.png"))
+    return files
+
+
+@plotter("sam-effect")
+def _sam(series: dict, d: Path) -> list[str]:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for key, c, lab in (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM")):
+        s = series[key]
+        ax.plot(*_ab_mm(s["predicted"][0]), "-", color=c, label=f"model {lab}")
+        ax.plot(*_ab_mm(s["measured"][0]), "o", color=c, mfc="none", label=f"measured {lab}")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x along the base axis (mm)")
+    ax.set_ylabel("y up (mm)")
+    ax.set_title(f"SAM effect at {series['length_m']:.2f} m: CD_p = {series['cd_p_m'] * 1000:.1f} mm, "
+                 f"CD_e = {series['cd_e_m'] * 1000:.1f} mm (000 Fig 11)", fontsize=9)
+    ax.legend(fontsize=8)
+    return [_save(fig, d, "sam-effect.png")]
+
+
+@plotter("stiffness")
+def _stiff(series: dict, d: Path) -> list[str]:
+    plt = _plt()
+    L = np.asarray(series["lengths_m"])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
+    for key, c, lab in (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM")):
+        s = series[key]
+        dx = np.asarray(s["dx_m"], float) * 1000
+        a1.plot(L, dx, "o", color=c, label=lab)
+        fd = s["fit_dx_mm"]
+        if np.isfinite(fd["slope"]):
+            a1.plot(L, fd["slope"] * L + fd["intercept"], "-", color=c, lw=1)
+        k = np.asarray(s["k_r"], float)
+        a2.plot(L, k, "o", color=c, label=f"measured {lab}")
+        a2.plot(L, np.asarray(s["k_model"], float), "--", color=c, label=f"model {lab}")
+        fk = s["fit_k"]
+        if np.isfinite(fk["slope"]):
+            a2.plot(L, fk["slope"] * L + fk["intercept"], "-", color=c, lw=1)
+    a1.set_xlabel("robot length (m)")
+    a1.set_ylabel(f"tip deflection ΔX under {series['load_n']:g} N (mm)")
+    a1.set_title("(a) deflection vs length")
+    a1.legend(fontsize=8)
+    a2.set_xlabel("robot length (m)")
+    a2.set_ylabel("k_r (N/m)")
+    a2.set_title("(b) stiffness vs length (000 Fig 12)")
+    a2.legend(fontsize=7)
+    return [_save(fig, d, "stiffness-fig12.png")]
+
+
+@plotter("hysteresis")
+def _hyst(series: dict, d: Path) -> list[str]:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for key, c, lab in (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM")):
+        s = series[key]
+        f = np.asarray(s["load_n"], float)
+        dx = np.asarray(s["dx_m"], float) * 1000
+        up = np.asarray(s["up"], bool)
+        n_up = int(up.sum())
+        ax.plot(f[:n_up], dx[:n_up], "o-", color=c, label=f"{lab} loading (k_r = {s['k']:.2f} N/m)")
+        ax.plot(f[n_up - 1:], dx[n_up - 1:], "s--", color=c, mfc="none", label=f"{lab} unloading")
+    ax.set_xlabel("end load F_cp (N)")
+    ax.set_ylabel("tip deflection ΔX (mm)")
+    ax.set_title("Loading / unloading at 0.75 m (000 Fig 13)")
+    ax.legend(fontsize=7)
+    return [_save(fig, d, "hysteresis-fig13.png")]
+
+
+@plotter("friction")
+def _friction(series: dict, d: Path) -> list[str]:
+    plt = _plt()
+    a = np.asarray(series["alpha_deg"], float)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
+    a1.plot(a, np.asarray(series["mu"], float), "o-", label="μ (eq 47, loading)")
+    a1.plot(a, np.asarray(series["mu_unloading"], float), "s", mfc="none", label="μ (unloading)")
+    if series.get("mu_truth"):
+        a1.plot(a, np.asarray(series["mu_truth"], float), "k--", label="plant truth")
+    a1.set_xlabel("cable angle α (deg)")
+    a1.set_ylabel("friction coefficient μ")
+    a1.legend(fontsize=8)
+    a2.plot(a, np.asarray(series["f_n"], float), "o-")
+    a2.set_xlabel("cable angle α (deg)")
+    a2.set_ylabel("friction force f (N)")
+    fig.suptitle("Friction coefficient and force vs angle (002 Fig 11)")
+    return [_save(fig, d, "friction-fig11.png")]
+
+
+@plotter("notched-shape")
+def _notched(series: dict, d: Path) -> list[str]:
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 4))
+    for i, fr in enumerate(series["forces"]):
+        c = f"C{i}"
+        m = np.asarray(fr["measured"], float) * 1000
+        st = np.asarray(fr["static"], float) * 1000
+        pc = np.asarray(fr["pcc"], float) * 1000
+        a1.plot(st[:, 0], st[:, 1], "-", color=c, label=f"static model {fr['force_n']:.2f} N")
+        a1.plot(pc[:, 0], pc[:, 1], ":", color=c, label="PCC")
+        a1.plot(m[:, 0], m[:, 1], "o", color=c, mfc="none", ms=4, label="measured")
+        a2.plot(np.arange(len(fr["errors_static_mm"])), fr["errors_static_mm"], "o-", color=c,
+                label=f"{fr['force_n']:.2f} N")
+    a1.set_aspect("equal")
+    a1.set_xlabel("lateral (mm)")
+    a1.set_ylabel("axial (mm)")
+    a1.set_title("(A) shapes", fontsize=9)
+    a1.legend(fontsize=6)
+    a2.set_xlabel("feature point (base → tip)")
+    a2.set_ylabel("error vs static model (mm)")
+    a2.set_title("(B) feature-point errors", fontsize=9)
+    a2.legend(fontsize=7)
+    fig.suptitle("Notched robot under drive forces (002 Fig 13)")
+    return [_save(fig, d, "notched-shape-fig13.png")]
+
+
+@plotter("cylinder-stiffness")
+def _cyl(series: dict, d: Path) -> list[str]:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for key, m in (("loading", "o"), ("unloading", "s")):
+        s = series[key]
+        ax.plot(np.asarray(s["x_mm"]) * 1000, s["f_n"], m, mfc="none" if key == "unloading" else None,
+                label=key)
+    fl = series["fit_loading"]
+    x = np.asarray(series["loading"]["x_mm"]) * 1000
+    if len(x) and np.isfinite(fl["slope"]):
+        ax.plot(x, fl["slope"] * x + fl["intercept"], "-",
+                label=f"fit K = {fl['slope']:.3g} N/µm (model {series['k_model']:.3g})")
+    ax.set_xlabel("drive position (µm)")
+    ax.set_ylabel("force (N)")
+    ax.set_title(f"Cylinder load–deflection, backlash {series['backlash_um']:.1f} µm (004)")
+    ax.legend(fontsize=8)
+    return [_save(fig, d, "cylinder-stiffness.png")]
