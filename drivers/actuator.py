@@ -83,8 +83,19 @@ class Actuator(CanNode):
         travel limits, the speed is out of range, or the actuator is not homed/enabled.
         """
         self._refuse_if_faulted("MOVE")
+        self.check_move(position_mm, speed_mm_s)
+        self._require_enabled("move_to")
+        if self.config.require_homed and not (self.state is not None and self.state.homed):
+            raise LimitError(
+                f"actuator {self.name!r}: not homed; call home() first "
+                f"([actuators.{self.name}] require_homed = true)"
+            )
+        self._send("MOVE", float(position_mm), abs(float(speed_mm_s)), motion=True)
+        self.target_mm = float(position_mm)
+
+    def check_move(self, position_mm: float, speed_mm_s: float) -> None:
+        """The static checks of move_to (soft travel limits, speed limit), without sending: for dry runs."""
         lo, hi = self.limits_mm
-        where = f"[actuators.{self.name}]"
         if not (isinstance(position_mm, int | float) and math.isfinite(position_mm)):
             raise LimitError(
                 f"actuator {self.name!r}: target position {position_mm!r} mm is not a finite number"
@@ -92,16 +103,9 @@ class Actuator(CanNode):
         if not lo <= position_mm <= hi:
             raise LimitError(
                 f"actuator {self.name!r}: target {position_mm:.3f} mm is outside the soft travel limits "
-                f"[{lo:g}, {hi:g}] mm ({where} travel_mm)"
+                f"[{lo:g}, {hi:g}] mm ([actuators.{self.name}] travel_mm)"
             )
         self._check_speed(speed_mm_s, "move speed", positive=True)
-        self._require_enabled("move_to")
-        if self.config.require_homed and not (self.state is not None and self.state.homed):
-            raise LimitError(
-                f"actuator {self.name!r}: not homed; call home() first ({where} require_homed = true)"
-            )
-        self._send("MOVE", float(position_mm), abs(float(speed_mm_s)), motion=True)
-        self.target_mm = float(position_mm)
 
     def jog(self, velocity_mm_s: float) -> None:
         """Move at a signed velocity until stop(); once homed the jog stops at the soft travel limits."""

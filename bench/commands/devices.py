@@ -1,0 +1,77 @@
+"""`bench devices`: every configured device with its state, like a tiny `cantools monitor`."""
+
+from __future__ import annotations
+
+import json
+
+from bench.errors import SafetyFault
+from drivers.cli_args import add_rig_arguments, open_rig_from_args, positive
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "devices", help="list every configured device with its state",
+        description="Open the bench (hardware config or --sim), listen for a moment and list every "
+                    "configured device: name, kind, bus, node, state, last value, age, heartbeat and "
+                    "error counters, then the counters of every bus.")
+    add_rig_arguments(p)
+    p.add_argument("--listen-s", type=positive, default=0.5, metavar="S",
+                   help="how long to listen before listing (default 0.5 s)")
+    p.add_argument("--json", action="store_true", help="print one JSON document instead of a table")
+    p.set_defaults(func=run)
+
+
+def _fmt_age(age):
+    if age is None:
+        return "never"
+    return f"{age * 1000:.0f} ms" if age < 10 else f"{age:.0f} s"
+
+
+def run(args) -> int:
+    rig = open_rig_from_args(args)
+    try:
+        fault: SafetyFault | None = None
+        try:
+            rig.wait(args.listen_s)
+        except SafetyFault as exc:
+            fault = exc
+        rows = rig.devices()
+        buses = rig.bus_stats()
+        faults = [f.as_dict() for f in rig.faults]
+    finally:
+        rig.close(stop=fault is not None)
+    if args.json:
+        print(json.dumps({"devices": rows, "buses": buses, "faults": faults}, indent=2, default=str))
+    else:
+        print(render_table(rows, buses, faults))
+    return 1 if fault is not None else 0
+
+
+def render_table(rows, buses, faults) -> str:
+    head = ("NAME", "KIND", "BUS", "NODE", "STATE", "VALUE", "AGE", "HEARTBEAT", "FRAMES", "ERRORS")
+    lines = []
+    for r in rows:
+        hb = r.get("heartbeat") or "-"
+        if r.get("heartbeat_age_s") is not None:
+            hb = f"{hb} ({_fmt_age(r['heartbeat_age_s'])})"
+        errors = str(r.get("protocol_errors", 0))
+        extra = [f"{k} {r[k]}" for k in ("dropped", "duplicates") if r.get(k)]
+        if extra:
+            errors += " (" + ", ".join(extra) + ")"
+        node = "-" if r["node"] is None else str(r["node"])
+        lines.append((r["name"], r["kind"], str(r["bus"]), node, r["state"], r["value"] or "-",
+                      _fmt_age(r["age_s"]), hb, str(r.get("frames", 0)), errors))
+    widths = [max(len(h), *(len(row[i]) for row in lines)) if lines else len(h) for i, h in enumerate(head)]
+    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
+    out += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in lines]
+    for r in rows:
+        if r.get("last_problem"):
+            out.append(f"  {r['name']}: last problem: {r['last_problem']}")
+    for name, st in buses.items():
+        out.append(f"bus {name}: rx {st['rx']}  tx {st['tx']}  unknown {st['unknown']}  "
+                   f"ignored {st['ignored']}  "
+                   f"protocol errors {st['protocol_errors']}  error frames {st['error_frames']}  "
+                   f"send errors {st['send_errors']}  recv errors {st['recv_errors']}")
+    for f in faults:
+        out.append(f"FAULT {f['kind']}: {f['message']}")
+    return "\n".join(out)

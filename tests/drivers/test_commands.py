@@ -1,0 +1,78 @@
+"""`bench devices`, `bench jog`, `bench tare` on the simulated bench (and a bare virtual bus)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bench.cli import main
+
+
+def test_devices_sim_table(capsys):
+    assert main(["devices", "--sim", "--listen-s", "0.3"]) == 0
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert lines[0].split()[:6] == ["NAME", "KIND", "BUS", "NODE", "STATE", "VALUE"]
+    for name in ("rod_1", "rod_2", "rod_3", "load", "notched_drive", "friction", "cylinder", "spring", "tip",
+                 "tension", "imu"):
+        assert any(line.split()[0] == name for line in lines[1:]), name
+    assert "OPERATIONAL" in out
+    assert "bus can0: rx" in out
+
+
+def test_devices_sim_json(capsys):
+    assert main(["devices", "--sim", "--listen-s", "0.3", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    rows = {(r["kind"], r["name"]): r for r in doc["devices"]}
+    assert rows[("loadcell", "tip")]["node"] == 17
+    assert rows[("actuator", "rod_1")]["heartbeat"] == "OPERATIONAL"
+    assert doc["buses"]["can0"]["protocol_errors"] == 0
+    assert doc["faults"] == []
+
+
+def test_devices_on_a_silent_bus(tmp_path, capsys, fw):
+    cfg = tmp_path / "bench.toml"
+    cfg.write_text(f'[buses.can0]\ninterface = "virtual"\nchannel = "{fw.unique_channel()}"\n'
+                   "[actuators.x]\nnode = 9\ntravel_mm = [0, 10]\nmax_speed_mm_s = 1\nmax_accel_mm_s2 = 10\n")
+    assert main(["devices", "--config", str(cfg), "--listen-s", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "no status" in out and "never" in out
+
+
+def test_jog_velocity_and_to(capsys):
+    assert main(["jog", "cylinder", "--sim", "--velocity-mm-s", "1.5", "--duration-s", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "cylinder:" in out and "after jogging at 1.5 mm/s for 1 s" in out
+    assert main(["jog", "cylinder", "--sim", "--home", "--to", "3", "--speed-mm-s", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "cylinder: homed" in out and "cylinder: at 3.000 mm" in out
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["jog", "rod_1", "--sim", "--to", "700"], "outside the soft travel limits [0, 600] mm"),
+    (["jog", "rod_1", "--sim", "--velocity-mm-s", "99", "--duration-s", "1"], "exceeds max_speed_mm_s = 20"),
+    (["jog", "rod_1", "--sim", "--velocity-mm-s", "1"], "--velocity-mm-s needs --duration-s"),
+    (["jog", "nope", "--sim", "--to", "1"], "no actuator 'nope'; configured: rod_1"),
+    (["jog", "rod_1", "--to", "1"], "use --config FILE for hardware or --sim"),
+    (["tare", "nope", "--sim"], "no force sensor 'nope'"),
+    (["devices", "--config", "/nonexistent.toml"], "not found"),
+])
+def test_user_errors_are_clear(capsys, argv, msg):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert msg in err and "Traceback" not in err
+
+
+def test_tare(capsys):
+    assert main(["tare", "tip", "--sim", "--samples", "50"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("tip: tare ")
+
+
+def test_help_for_every_command(capsys):
+    for cmd in ("devices", "jog", "tare"):
+        with pytest.raises(SystemExit) as ei:
+            main([cmd, "--help"])
+        assert ei.value.code == 0
+        assert "--sim" in capsys.readouterr().out
