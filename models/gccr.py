@@ -278,28 +278,44 @@ class TipSolution:
     case: str
 
 
-def _gl_star(theta_star, eps, intervals):
-    """Σ over θ-intervals [lo, hi] (hi ≤ θ*) of ∫ (1, sin θ, cos θ) dθ / √(sin θ* − sin θ).
+def _gl_rows(rows):
+    """Gauss–Legendre sums for rows (v_lo, v_span, 2√(2ε), ε, θ*) → arrays (J0, Js, Jc)."""
+    A = np.array(rows)
+    span = A[:, 1:2]
+    v = A[:, 0:1] + span * _GL_X
+    sh = np.sinh(v)
+    eps = A[:, 3:4]
+    h = eps * sh * sh  # = t²/2
+    wgt = (span * A[:, 2:3]) * _GL_W * np.cosh(v) / np.sqrt(np.sin(eps + h) * (np.sin(h) / h))
+    th = A[:, 4:5] - 2.0 * h
+    return wgt.sum(axis=1), (wgt * np.sin(th)).sum(axis=1), (wgt * np.cos(th)).sum(axis=1)
+
+
+def _star_row(eps, dlo, dhi, ts=None):
+    """Row of :func:`_gl_rows` for the θ-branch θ* − dhi … θ* − dlo (0 ≤ dlo < dhi), θ* = π/2 − ε
+    (pass θ* itself as ``ts`` when it is small: π/2 − ε would lose its relative accuracy)."""
+    s2e = math.sqrt(2.0 * eps)
+    vlo = math.asinh(math.sqrt(max(dlo, 0.0)) / s2e)
+    vhi = math.asinh(math.sqrt(max(dhi, 0.0)) / s2e)
+    return (vlo, vhi - vlo, 2.0 * s2e, eps, _HALF_PI - eps if ts is None else ts)
+
+
+def _gl_star(eps, dbounds):
+    """Σ over branches θ ∈ [θ* − d_hi, θ* − d_lo] of ∫ (1, sin θ, cos θ) dθ / √(sin θ* − sin θ),
+    θ* = π/2 − ε, given by their distances (d_lo, d_hi) below θ* (exact near θ*).
 
     Substitutions: θ = θ* − t² removes the square-root zero at θ*, then
-    t = √(2ε) sinh v (ε = π/2 − θ*) removes the second one at θ* → π/2:
-    sin θ* − sin θ = 2 sin(ε + t²/2) sin(t²/2), |dθ| = 2t √(2ε) cosh v dv.
-    Smooth integrand in v → fixed Gauss–Legendre.
+    t = √(2ε) sinh v removes the second one as θ* → π/2:
+    sin θ* − sin θ = 2 sin(ε + t²/2) sin(t²/2), |dθ| = 2t √(2ε) cosh v dv, and
+    2t/√(2 sin(ε + h) sin h) = 2/√(sin(ε + h) sin(h)/h) with h = t²/2 = ε sinh² v.
+    The integrand is smooth in v → fixed Gauss–Legendre (16 nodes: ≤ 1e-9 relative down
+    to ε ≈ 1e-5, tested against QUADPACK).
     """
-    intervals = [iv for iv in intervals if iv[1] > iv[0]]
-    if not intervals:
+    rows = [_star_row(eps, lo, hi) for lo, hi in dbounds if hi > lo]
+    if not rows:
         return 0.0, 0.0, 0.0
-    s2e = math.sqrt(2.0 * eps)
-    vlo = np.array([math.asinh(math.sqrt(max(theta_star - hi, 0.0)) / s2e) for lo, hi in intervals])
-    vhi = np.array([math.asinh(math.sqrt(max(theta_star - lo, 0.0)) / s2e) for lo, hi in intervals])
-    span = (vhi - vlo)[:, None]
-    v = vlo[:, None] + span * _GL_X
-    t = s2e * np.sinh(v)
-    h = 0.5 * t * t
-    g = 2.0 * np.sin(eps + h) * np.sin(h)
-    wgt = span * _GL_W * (2.0 * s2e) * t * np.cosh(v) / np.sqrt(g)
-    th = theta_star - 2.0 * h
-    return float(wgt.sum()), float((wgt * np.sin(th)).sum()), float((wgt * np.cos(th)).sum())
+    j0, js, jc = _gl_rows(rows)
+    return float(j0.sum()), float(js.sum()), float(jc.sum())
 
 
 def _gl_plain(c, lo, hi):
@@ -313,6 +329,8 @@ def _gl_over(delta, theta0):
     """∫₀^θ0 (1, sin θ, cos θ) dθ / √(c − sin θ) for c = 1 + δ > 1 (no zero on the path).
 
     θ = π/2 ∓ τ, c − sin θ = δ + 2 sin²(τ/2), τ = √(2δ) sinh v (removes the near-zero at π/2)."""
+    if not delta > 0.0:
+        return math.inf, 0.0, 0.0
     s2d = math.sqrt(2.0 * delta)
     pieces = [(_HALF_PI - min(theta0, _HALF_PI), _HALF_PI, -1.0)]  # τ-range, θ = π/2 − τ
     if theta0 > _HALF_PI:
@@ -401,13 +419,14 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
 
     if sense == "aiding" and m > 0.0:
         def integrals(th0):
-            c = math.sin(th0) + sigma
-            if c <= 1.0:
-                eps = 2.0 * math.asin(math.sqrt(max(0.0, 0.5 * (1.0 - c))))
+            one_m_c = 2.0 * math.sin(0.25 * math.pi - 0.5 * th0) ** 2 - sigma  # 1 − c without cancellation
+            if one_m_c >= 0.0:
+                eps = 2.0 * math.asin(math.sqrt(0.5 * one_m_c))
                 if eps <= 0.0:
                     return math.inf, 0.0, 0.0
-                return _gl_star(math.asin(c), eps, [(0.0, th0)])
-            return _gl_over(c - 1.0, th0)
+                d = _turn_drop(eps, sigma)  # θ* − θ0
+                return _gl_star(eps, [(d, _HALF_PI - eps)])
+            return _gl_over(-one_m_c, th0)
 
         def rvec(xs):
             out = []
@@ -495,34 +514,25 @@ def _resisting_j(xs, lam, sigma):
             th0 = math.asin(min(1.0, max(-1.0, c - sigma)))
             out.append([*_gl_plain(c, th0, 0.0), th0, _HALF_PI, k])
             continue
-        eps = 2.0 * math.asin(math.sqrt(max(0.0, 0.5 * one_m_c)))  # ε = π/2 − θ*, exact near c = 1
-        ts = _HALF_PI - eps
+        if c < 0.5:  # θ* = asin c exact for small c; ε = π/2 − θ* exact near c = 1
+            ts = math.asin(c)
+            eps = _HALF_PI - ts
+        else:
+            eps = 2.0 * math.asin(math.sqrt(max(0.0, 0.5 * one_m_c)))
+            ts = _HALF_PI - eps
         d = _turn_drop(eps, sigma)
         th0 = ts - d
         if eps <= 0.0:
             out.append([math.inf, 0.0, 0.0, th0, ts, k])
             continue
         out.append([0.0, 0.0, 0.0, th0, ts, k])
-        s2e = math.sqrt(2.0 * eps)
         bounds = ((0.0, ts), (0.0, d)) if k > 0.0 else ((ts, d),)
         for dlo, dhi in bounds:  # θ* − θ at the two ends of the branch
             if dhi > dlo:
-                vlo = math.asinh(math.sqrt(max(dlo, 0.0)) / s2e)
-                vhi = math.asinh(math.sqrt(max(dhi, 0.0)) / s2e)
-                rows.append((vlo, vhi - vlo, 2.0 * s2e, eps, ts))
+                rows.append(_star_row(eps, dlo, dhi, ts))
                 owner.append(i)
     if rows:
-        A = np.array(rows)
-        span = A[:, 1:2]
-        v = A[:, 0:1] + span * _GL_X
-        sh = np.sinh(v)
-        eps = A[:, 3:4]
-        h = eps * sh * sh
-        wgt = (span * A[:, 2:3]) * _GL_W * np.cosh(v) / np.sqrt(np.sin(eps + h) * (np.sin(h) / h))
-        th = A[:, 4:5] - 2.0 * h
-        j0 = wgt.sum(axis=1)
-        js = (wgt * np.sin(th)).sum(axis=1)
-        jc = (wgt * np.cos(th)).sum(axis=1)
+        j0, js, jc = _gl_rows(rows)
         for r, i in enumerate(owner):
             o = out[i]
             o[0] += float(j0[r])
@@ -532,22 +542,22 @@ def _resisting_j(xs, lam, sigma):
 
 
 def _turn_drop(eps, sigma):
-    """d = θ* − θ0 ≥ 0 from sin θ* − sin θ0 = σ, i.e. 2 sin(d/2) sin(ε + d/2) = σ (ε = π/2 − θ*),
-    without the cancellation of asin(sin θ* − σ) near θ* = π/2 (d = 0 exactly for σ = 0)."""
+    """d = θ* − θ0 ≥ 0 from sin θ* − sin θ0 = σ, i.e. f(d) = 2 sin(d/2) sin(ε + d/2) = σ
+    (ε = π/2 − θ*), to full *relative* accuracy: the branch [θ0, θ*] contributes ∝ √d, so the
+    cancellation of asin(sin θ* − σ) would show as noise ~1e-8 in the length (d = 0 for σ = 0).
+    f is increasing and convex (f' = sin(ε + d), f'' = cos(ε + d)), so Newton converges."""
     if sigma == 0.0:
         return 0.0
-    y = math.cos(eps) - sigma
-    d = (_HALF_PI - eps) - math.asin(max(-1.0, y))
-    if y < 0.99:  # asin is well conditioned here
-        return max(d, 0.0)
-    for _ in range(4):  # Newton: f'(d) = sin(ε + d)
-        f = 2.0 * math.sin(0.5 * d) * math.sin(eps + 0.5 * d) - sigma
+    d = (_HALF_PI - eps) - math.asin(max(-1.0, math.cos(eps) - sigma))
+    if not d > 1e-3:  # small drop: start from σ/sin ε (ε ≫ √σ) or √(2σ) (ε ≪ √σ)
+        d = sigma / (math.sin(eps) + math.sqrt(0.5 * sigma))
+    for _ in range(12):
         fp = math.sin(eps + d)
-        if fp <= 1e-300:
+        if not fp > 0.0:
             break
-        step = f / fp
+        step = (2.0 * math.sin(0.5 * d) * math.sin(eps + 0.5 * d) - sigma) / fp
         d -= step
-        if abs(step) <= 1e-16 * max(d, 1e-300):
+        if abs(step) <= 1e-15 * d:
             break
     return max(d, 0.0)
 
