@@ -11,7 +11,7 @@ from vision.centerline import Centerline
 from vision.errors import VisionError
 from vision.markers import MarkerSpec, Rejected, check_image, find_markers
 from vision.order import order_from_base
-from vision.plane import pixels_to_plane
+from vision.plane import correct_eccentricity, pixels_to_plane
 
 
 @dataclass
@@ -40,9 +40,12 @@ class Measurement:
 
 def measure(image: np.ndarray, calibration: Calibration, spec: MarkerSpec | str | None = "red", *,
             plane_offset_mm: float = 0.0, base_mm=None, gate_mm: float | None = None,
-            require_markers: bool = True, what: str = "image") -> Measurement:
+            require_markers: bool = True, what: str = "image", eccentricity: bool = True) -> Measurement:
     """Detect markers, map them to plane mm on the plane ``plane_offset_mm`` toward the camera
-    and order them from the base (``base_mm``, default the plane origin).  Markers off the
+    and order them from the base (``base_mm``, default the plane origin).  With
+    ``eccentricity`` the perspective/distortion offset of each dot's area centroid from the
+    image of its centre is removed (``vision.plane.correct_eccentricity``), so ``points_px``
+    are projections of the dot centres.  Markers off the
     chain are added to ``rejected``.  Raises :class:`VisionError` on a wrong image size or,
     with ``require_markers``, when no marker is found."""
     check_image(image)
@@ -56,6 +59,11 @@ def measure(image: np.ndarray, calibration: Calibration, spec: MarkerSpec | str 
         return Measurement(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), det.rejected, None,
                            plane_offset_mm)
     mm = pixels_to_plane(det.centers_px, calibration, plane_offset_mm)
+    if eccentricity and spec.kind != "aruco":
+        # the centroid of an imaged disc is not the image of its centre: remove the offset
+        centers = correct_eccentricity(det.centers_px, det.radii_px, calibration, plane_offset_mm)
+        det.centers_px = centers
+        mm = pixels_to_plane(centers, calibration, plane_offset_mm)
     chain, off = order_from_base(mm, base_mm, gate_mm)
     rejected = list(det.rejected) + [
         Rejected(tuple(det.centers_px[i]), float(det.radii_px[i]), "off the chain") for i in off]

@@ -72,3 +72,40 @@ def px_per_mm(cal, offset_mm: float = 0.0) -> float:
     w, h = cal.image_size
     c = pixels_to_plane([[w / 2, h / 2], [w / 2 + 10, h / 2], [w / 2, h / 2 + 10]], cal, offset_mm)
     return 20.0 / (np.linalg.norm(c[1] - c[0]) + np.linalg.norm(c[2] - c[0]))
+
+
+def disc_centroid_offset_px(centers_mm, radius_mm, cal, offset_mm: float = 0.0, n: int = 96) -> np.ndarray:
+    """(N, 2) area centroid of the imaged disc minus the projection of its centre (px).
+
+    The image of a circle under perspective and lens distortion is not centred on the
+    image of the circle's centre (vision_anchors.md section 3.2, eccentricity); a centroid
+    estimator measures the area centroid.  Computed exactly from the projected boundary
+    (shoelace centroid of an ``n``-gon)."""
+    c = np.asarray(centers_mm, dtype=np.float64).reshape(-1, 2)
+    r = np.broadcast_to(np.asarray(radius_mm, dtype=np.float64), (len(c),))
+    if len(c) == 0:
+        return np.zeros((0, 2))
+    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    ring = np.stack([c[:, None, 0] + r[:, None] * np.cos(a), c[:, None, 1] + r[:, None] * np.sin(a)], axis=2)
+    p = plane_to_pixels(ring.reshape(-1, 2), cal, offset_mm).reshape(len(c), n, 2)
+    x, y = p[..., 0], p[..., 1]
+    xs, ys = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
+    cross = x * ys - xs * y
+    area = cross.sum(axis=1) / 2
+    cen = np.stack([((x + xs) * cross).sum(1), ((y + ys) * cross).sum(1)], axis=1) / (6 * area[:, None])
+    return cen - plane_to_pixels(c, cal, offset_mm)
+
+
+def correct_eccentricity(points_px, radii_px, cal, offset_mm: float = 0.0) -> np.ndarray:
+    """Pixel centroids of dots -> pixel projections of their centres (eccentricity removed).
+
+    The physical radius of each dot is estimated from its image radius and the local scale."""
+    px = np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
+    if len(px) == 0:
+        return px
+    r = np.asarray(radii_px, dtype=np.float64).reshape(-1)
+    mm = pixels_to_plane(px, cal, offset_mm)
+    ex = pixels_to_plane(px + np.stack([r, np.zeros_like(r)], axis=1), cal, offset_mm)
+    ey = pixels_to_plane(px + np.stack([np.zeros_like(r), r], axis=1), cal, offset_mm)
+    r_mm = 0.5 * (np.linalg.norm(ex - mm, axis=1) + np.linalg.norm(ey - mm, axis=1))
+    return px - disc_centroid_offset_px(mm, r_mm, cal, offset_mm)
