@@ -364,20 +364,16 @@ class Recorder:
                 cid = self._channel(topic, "foxglove.CompressedImage")
             self._add(cid, t_ns, blob)
 
-    def write_annotations(self, topic: str, t_s: float, points_px, labels=None, *,
+    @staticmethod
+    def _annotation_group(ann: ImageAnnotations, sec: int, nsec: int, points_px, labels=None, *,
                           color=(1.0, 0.2, 0.1, 1.0), thickness_px: float = 6.0, font_size_px: float = 14.0,
                           lines_px=None) -> None:
-        """Detected markers as foxglove.ImageAnnotations: POINTS at points_px [(u, v) px, origin
-        top-left], optional text labels next to them and an optional LINE_STRIP (e.g. a fitted curve)."""
-        t_ns = round(t_s * 1e9)
-        sec, nsec = divmod(t_ns, 1_000_000_000)
-        ann = ImageAnnotations()
         col = Color(r=color[0], g=color[1], b=color[2], a=color[3])
         pa = PointsAnnotation(type=PointsAnnotation.POINTS, thickness=thickness_px, outline_color=col)
         pa.timestamp.seconds, pa.timestamp.nanos = sec, nsec
         pa.points.extend(Point2(x=float(u), y=float(v)) for u, v in points_px)
         ann.points.append(pa)
-        if lines_px is not None:
+        if lines_px is not None and len(lines_px) >= 2:
             la = PointsAnnotation(type=PointsAnnotation.LINE_STRIP, thickness=2.0, outline_color=col)
             la.timestamp.seconds, la.timestamp.nanos = sec, nsec
             la.points.extend(Point2(x=float(u), y=float(v)) for u, v in lines_px)
@@ -388,6 +384,26 @@ class Recorder:
                                 background_color=Color(r=0, g=0, b=0, a=0.5))
             ta.timestamp.seconds, ta.timestamp.nanos = sec, nsec
             ann.texts.append(ta)
+
+    def write_annotations(self, topic: str, t_s: float, points_px, labels=None, *,
+                          color=(1.0, 0.2, 0.1, 1.0), thickness_px: float = 6.0, font_size_px: float = 14.0,
+                          lines_px=None) -> None:
+        """Detected markers as foxglove.ImageAnnotations: POINTS at points_px [(u, v) px, origin
+        top-left], optional text labels next to them and an optional LINE_STRIP (e.g. a fitted curve).
+        Colours are RGBA in 0..1."""
+        self.write_annotation_groups(topic, t_s, [dict(points_px=points_px, labels=labels, color=color,
+                                                       thickness_px=thickness_px, font_size_px=font_size_px,
+                                                       lines_px=lines_px)])
+
+    def write_annotation_groups(self, topic: str, t_s: float, groups: list[dict]) -> None:
+        """Several annotation groups (each: the keyword arguments of `write_annotations`, e.g. from
+        `vision.annotation_groups`) in ONE foxglove.ImageAnnotations message — Foxglove shows the
+        latest message of a topic, so one frame's groups must travel together."""
+        t_ns = round(t_s * 1e9)
+        sec, nsec = divmod(t_ns, 1_000_000_000)
+        ann = ImageAnnotations()
+        for g in groups:
+            self._annotation_group(ann, sec, nsec, **g)
         blob = ann.SerializeToString()
         with self._lock:
             if self._dead or self._closed:

@@ -14,6 +14,10 @@ Every topic of an MCAP log written by `bench.record.Recorder`:
 | `/commands` | `bench.Command` (json) | device, command, setpoints (e.g. position_mm) |
 | `/camera/image` | `foxglove.CompressedImage` (protobuf) | JPEG/PNG camera frames |
 | `/camera/markers` | `foxglove.ImageAnnotations` (protobuf) | detected marker points (px), labels |
+| `/camera/annotations` | `foxglove.ImageAnnotations` (protobuf) | vision annotation groups |
+| `/markers` | `bench.MarkerMeasurement` (json) | markers per frame: plane_mm, robot_mm |
+| `/capture` | `bench.Capture` (json) | capture steps: averaged signals |
+| `/truth` | `bench.Truth` (json) | simulated plant truth |
 | `/shape/measured` | `bench.Shape` (json) | marker points in the plane frame (x_mm, y_mm) |
 | `/shape/model` | `bench.Shape` (json) | the model's predicted shape, plane frame |
 | `/events` | `bench.Event` (json) | step start/end, operator notes, signals |
@@ -136,6 +140,17 @@ SCHEMAS: dict[str, dict] = {
         {"t_s": _T, "name": _STR, "value": {"type": ["number", "null"]}, "unit": _STR,
          "limit": {}, "verdict": _STR},
     ),
+    "bench.Capture": _obj(
+        "bench.Capture", "A capture step of the engine: averaged signals with their units in the names.",
+        {"label": _STR}),
+    "bench.MarkerMeasurement": _obj(
+        "bench.MarkerMeasurement",
+        "Markers measured in one camera frame: plane_mm [[x_mm, y_mm], ...] (plane frame), robot_mm "
+        "(robot frame), rejected blob count.",
+        {"label": _STR, "frame_t_s": _T, "plane_mm": {"type": "array"}, "robot_mm": {"type": "array"},
+         "rejected": _INT}),
+    "bench.Truth": _obj("bench.Truth", "Simulated plant truth (parameters of the plant, SI units).",
+                        {"fixture": _STR, "truth": {"type": "object"}}),
     "bench.Message": _obj("bench.Message", "A free-form bench message.", {}),
 }
 
@@ -151,6 +166,10 @@ TOPICS: list[tuple[str, str, str]] = [
     ("/commands", "bench.Command", "commands and setpoints sent to devices"),
     ("/camera/image", "foxglove.CompressedImage", "camera frames (JPEG/PNG)"),
     ("/camera/markers", "foxglove.ImageAnnotations", "detected markers overlaid on the image"),
+    ("/camera/annotations", "foxglove.ImageAnnotations", "vision annotation groups (accepted/rejected)"),
+    ("/markers", "bench.MarkerMeasurement", "marker positions per frame, plane and robot frames, mm"),
+    ("/capture", "bench.Capture", "capture steps: averaged signals"),
+    ("/truth", "bench.Truth", "simulated plant truth at mount"),
     ("/shape/*", "bench.Shape", "measured / model shape in plane coordinates, mm"),
     ("/events", "bench.Event", "experiment events: steps, operator notes, signals"),
     ("/faults", "bench.Fault", "safety faults"),

@@ -259,3 +259,20 @@ def test_write_error_sets_error_and_calls_back(tmp_path):
     with pytest.raises(RecordingError):
         with Recorder(tmp_path / "ctx.mcap", flush_thread=False) as r2:
             r2._fail(OSError(5, "Input/output error"))
+
+
+def test_annotation_groups_travel_in_one_message(tmp_path):
+    path = tmp_path / "ann.mcap"
+    groups = [{"points_px": [(1.0, 2.0), (3.0, 4.0)], "labels": ["0", "1"], "color": (0.1, 0.9, 0.2, 1.0),
+               "lines_px": [(1.0, 2.0), (3.0, 4.0)]},
+              {"points_px": [(9.0, 9.0)], "labels": ["too small"], "color": (1.0, 0.15, 0.1, 1.0),
+               "lines_px": None}]
+    with Recorder(path, flush_thread=False) as rec:
+        rec.write_annotation_groups("/camera/annotations", T0, groups)
+    (m,) = open_log(path).messages()
+    assert m.schema == "foxglove.ImageAnnotations"
+    ann = m.data
+    assert [len(p.points) for p in ann.points] == [2, 2, 1]  # points, centreline, rejected
+    assert ann.points[1].type == ann.points[1].LINE_STRIP
+    assert [t.text for t in ann.texts] == ["0", "1", "too small"]
+    assert ann.points[2].outline_color.r == pytest.approx(1.0)
