@@ -103,7 +103,8 @@ def test_paper_rate_10_4_percent_horizontal_bending():
 
 
 def test_eq24_as_printed_does_not_depend_on_length():
-    assert gccr.cable_length_bend_vertical_m(0.3, 0.5) == pytest.approx(gccr.cable_length_bend_vertical_m(0.7, 0.5))
+    short = gccr.cable_length_bend_vertical_m(0.3, 0.5)
+    assert short == pytest.approx(gccr.cable_length_bend_vertical_m(0.7, 0.5))
 
 
 # ------------------------------------------------------------------ the paper static model
@@ -133,8 +134,12 @@ def _quad_ref(theta_star, lo, hi, f):
     D = lambda th: 2 * math.cos((theta_star + th) / 2) * math.sin((theta_star - th) / 2)  # noqa: E731
     if hi < theta_star:
         return quad(lambda th: f(th) / math.sqrt(D(th)), lo, hi, epsabs=1e-13, epsrel=1e-12)[0]
-    g = lambda th: f(th) * math.sqrt((theta_star - th) / D(th)) if theta_star - th > 1e-13 else f(th) / math.sqrt(  # noqa: E731
-        math.cos(theta_star))
+
+    def g(th):
+        if theta_star - th > 1e-13:
+            return f(th) * math.sqrt((theta_star - th) / D(th))
+        return f(th) / math.sqrt(math.cos(theta_star))
+
     return quad(g, lo, hi, weight="alg", wvar=(0, -0.5), epsabs=1e-13, epsrel=1e-12)[0]
 
 
