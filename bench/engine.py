@@ -315,7 +315,7 @@ class Engine:
         for m in moves:
             act = self.rig.actuators[m.actuator]
             speed = act.max_speed_mm_s if m.speed_mm_s is None else m.speed_mm_s
-            start = act.state.position_mm
+            start = act.state.position_mm if act.state is not None else m.position_mm
             act.move_to(m.position_mm, speed)
             spans.append(abs(m.position_mm - start) / speed)
         if not wait:
@@ -325,7 +325,7 @@ class Engine:
         def reached() -> bool:
             for m in moves:
                 s = self.rig.actuators[m.actuator].state
-                if s.moving or abs(s.position_mm - m.position_mm) > m.tolerance_mm:
+                if s is None or s.moving or abs(s.position_mm - m.position_mm) > m.tolerance_mm:
                     return False
             return True
 
@@ -336,11 +336,20 @@ class Engine:
                               device=moves[0].actuator, t_s=self.rig.clock.now())
 
     def _home(self, names) -> None:
-        for n in names:
-            act = self.rig.actuators[n]
-            act.enable()
-        for n in names:
-            self.rig.actuators[n].home()
+        acts = {n: self.rig.actuators[n] for n in names}
+        if not self._wait_until(lambda: all(a.state is not None for a in acts.values()), 2.0):
+            silent = [n for n, a in acts.items() if a.state is None]
+            raise SafetyFault("device", f"no status from actuator(s) {', '.join(silent)} within 2 s "
+                              "(powered? on the configured bus and node?)", device=silent[0],
+                              t_s=self.rig.clock.now())
+        for a in acts.values():
+            a.enable()
+        if not self._wait_until(lambda: all(a.state.enabled for a in acts.values()), 2.0):
+            bad = [n for n, a in acts.items() if not a.state.enabled]
+            raise SafetyFault("device", f"actuator(s) {', '.join(bad)} did not enable within 2 s",
+                              device=bad[0], t_s=self.rig.clock.now())
+        for a in acts.values():
+            a.home()
         timeout = 2.0 + max(
             (abs(self.rig.actuators[n].state.position_mm - self.rig.actuators[n].limits_mm[0])
              / self.rig.actuators[n].max_speed_mm_s * 3.0 for n in names), default=0.0) + 30.0

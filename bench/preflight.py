@@ -89,6 +89,7 @@ class Preflight:
     missing: list[str]
     violations: list[str]
     prompts: list[str]
+    used: dict[str, set] = field(default_factory=dict)  # actuator / loadcell / tension / camera / imu
 
     def raise_for_problems(self, experiment: str, config_path: str) -> None:
         if self.missing:
@@ -184,20 +185,24 @@ def preflight(plan, info: RigInfo) -> Preflight:
     missing: list[str] = []
     violations: list[str] = []
     prompts: list[str] = []
+    used: dict[str, set] = {"actuator": set(), "loadcell": set(), "tension": set(), "camera": set(),
+                            "imu": set()}
 
-    def need(ok: bool, what: str) -> bool:
+    def need(ok: bool, what: str, kind: str | None = None, name: str = "") -> bool:
         if not ok and what not in missing:
             missing.append(what)
+        if ok and kind is not None:
+            used[kind].add(name)
         return ok
 
     def check_loads(i: int, loads: Mapping[str, float]) -> None:
         for sensor, f in loads.items():
             if sensor == "tension":
-                if not need(info.has_tension, "tension sensor 'tension'"):
+                if not need(info.has_tension, "tension sensor 'tension'", "tension", "tension"):
                     continue
                 cap = info.tension if not isinstance(info.tension, bool) else None
             else:
-                if not need(sensor in info.loadcells, f"load cell {sensor!r}"):
+                if not need(sensor in info.loadcells, f"load cell {sensor!r}", "loadcell", sensor):
                     continue
                 cap = info.loadcells[sensor]
             if cap is not None and abs(f) > cap:
@@ -205,7 +210,7 @@ def preflight(plan, info: RigInfo) -> Preflight:
                                   f"{cap:g} N")
 
     def check_move(i: int, m: Move) -> float:
-        if not need(m.actuator in info.actuators, f"actuator {m.actuator!r}"):
+        if not need(m.actuator in info.actuators, f"actuator {m.actuator!r}", "actuator", m.actuator):
             return 0.0
         a = info.actuators[m.actuator]
         lo, hi = a.limits_mm
@@ -231,7 +236,7 @@ def preflight(plan, info: RigInfo) -> Preflight:
             dur = max([check_move(i, m) for m in step.moves] or [0.0]) if step.wait else 0.0
         elif isinstance(step, Home):
             for name in step.actuators:
-                if need(name in info.actuators, f"actuator {name!r}"):
+                if need(name in info.actuators, f"actuator {name!r}", "actuator", name):
                     a = info.actuators[name]
                     sp = a.home_speed_mm_s or a.max_speed_mm_s
                     dur = max(dur, abs(pos[name] - a.limits_mm[0]) / sp + 0.5)
@@ -240,9 +245,9 @@ def preflight(plan, info: RigInfo) -> Preflight:
         elif isinstance(step, Tare):
             for s in step.sensors:
                 if s == "tension":
-                    need(info.has_tension, "tension sensor 'tension'")
+                    need(info.has_tension, "tension sensor 'tension'", "tension", "tension")
                 else:
-                    need(s in info.loadcells, f"load cell {s!r}")
+                    need(s in info.loadcells, f"load cell {s!r}", "loadcell", s)
             dur = 0.2
         elif isinstance(step, Wait):
             if not step.duration_s >= 0:
@@ -257,13 +262,13 @@ def preflight(plan, info: RigInfo) -> Preflight:
                     violations.append(f"step {i}: {exc}")
                     continue
                 if kind == "actuator":
-                    need(name in info.actuators, f"actuator {name!r}")
+                    need(name in info.actuators, f"actuator {name!r}", "actuator", name)
                 elif kind == "loadcell":
-                    need(name in info.loadcells, f"load cell {name!r}")
+                    need(name in info.loadcells, f"load cell {name!r}", "loadcell", name)
                 elif kind == "tension":
-                    need(info.has_tension, "tension sensor 'tension'")
+                    need(info.has_tension, "tension sensor 'tension'", "tension", "tension")
                 elif kind == "imu":
-                    need(info.imu, "tip IMU")
+                    need(info.imu, "tip IMU", "imu", "imu")
             if isinstance(step, Capture):
                 if not (step.duration_s > 0 and step.rate_hz > 0):
                     violations.append(f"step {i}: Capture needs duration_s > 0 and rate_hz > 0")
@@ -271,7 +276,7 @@ def preflight(plan, info: RigInfo) -> Preflight:
             else:
                 dur = step.window_s
         elif isinstance(step, CaptureImage):
-            need(info.camera, "camera")
+            need(info.camera, "camera", "camera", "camera")
             dur = 0.05 * step.frames
         elif isinstance(step, Prompt):
             prompts.append(step.message)
@@ -282,4 +287,4 @@ def preflight(plan, info: RigInfo) -> Preflight:
                                   f"(known: {', '.join(FIXTURES)})")
         steps.append(PlannedStep(i, step, t, dur))
         t += dur
-    return Preflight(steps, t, missing, violations, prompts)
+    return Preflight(steps, t, missing, violations, prompts, used)

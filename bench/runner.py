@@ -75,6 +75,39 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
                    camera_frame=cam, extra=dict(getattr(cfg, "sim", {}) or {}) if is_sim else {})
 
 
+def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
+    """`rig_info` from a bench config alone (before any device is opened)."""
+    acts = {n: ActuatorInfo(n, tuple(map(float, a.travel_mm)), float(a.max_speed_mm_s), float(a.travel_mm[0]),
+                            a.home_speed_mm_s) for n, a in cfg.actuators.items()}
+    cells = {n: (c.overload_n if np.isfinite(c.overload_n) else None) for n, c in cfg.loadcells.items()}
+    tension: Any = False
+    if cfg.tension is not None:
+        tension = cfg.tension.overload_n if np.isfinite(cfg.tension.overload_n) else None
+    cam = {}
+    if cfg.camera is not None:
+        cam = {"base_mm": list(cfg.camera.base_mm), "base_axis_plane": list(cfg.camera.base_axis_plane),
+               "up_plane": list(cfg.camera.up_plane)}
+    return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=cfg.camera is not None,
+                   imu=cfg.imu is not None, sim=sim, config_path=str(cfg.path or "<sim config>"),
+                   camera_frame=cam, extra=dict(cfg.sim or {}) if sim else {})
+
+
+def config_subset(cfg, used: dict[str, set], label: str):
+    """The bench config with only the devices a plan uses (the simulated bench then emulates
+    only those: far fewer frames per virtual second)."""
+    from drivers.config import parse_config
+
+    raw = json.loads(json.dumps(cfg.raw, default=_np_default))
+    raw["actuators"] = {n: t for n, t in raw.get("actuators", {}).items() if n in used["actuator"]}
+    raw["loadcells"] = {n: t for n, t in raw.get("loadcells", {}).items() if n in used["loadcell"]}
+    for key, kind in (("tension", "tension"), ("camera", "camera"), ("imu", "imu")):
+        if not used[kind]:
+            raw.pop(key, None)
+    if not raw["loadcells"]:
+        raw.pop("loadcells")
+    return parse_config(raw, source=f"{cfg.path} (devices of {label})", path=cfg.path)
+
+
 def plane_to_robot_mm(plane_mm: np.ndarray, frame: dict) -> np.ndarray:
     """Plane-frame points (N, 2) mm → robot frame (x along the base axis, y up), mm."""
     p = np.asarray(plane_mm, dtype=float).reshape(-1, 2)
@@ -195,7 +228,7 @@ def open_bench(*, sim: bool, config: str | None, seed: int):
     if sim:
         from drivers.sim.bench import open_sim_rig
 
-        return open_sim_rig(config, seed=seed)
+        return open_sim_rig(config, seed=seed)  # a path, a BenchConfig or None (bench.sim.toml)
     from drivers import rig as rigmod
 
     if config is None:
@@ -221,14 +254,28 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
     exp = experiments.get(name)
     params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
-    if own_rig:
-        rig = open_bench(sim=sim, config=config, seed=seed)
+    if own_rig and sim:
+        # preflight on the config, then emulate only the devices the plan uses
+        from drivers.config import load_config, load_sim_config
+
+        base = load_sim_config() if config is None else load_config(config)
+        info0 = rig_info_from_config(base, sim=True)
+        pre = preflight(exp.plan(params, info0), info0)
+        pre.raise_for_problems(name, info0.config_path)
+        if dry_run:
+            rig, own_rig = None, False
+            info, checked = info0, pre
+        else:
+            rig = open_bench(sim=True, config=config_subset(base, pre.used, name), seed=seed)
+    elif own_rig:
+        rig = open_bench(sim=False, config=config, seed=seed)
     try:
-        info = rig_info(rig)
-        checked = preflight(exp.plan(params, info), info)
-        checked.raise_for_problems(name, info.config_path)
+        if rig is not None:
+            info = rig_info(rig)
+            checked = preflight(exp.plan(params, info), info)
+            checked.raise_for_problems(name, info.config_path)
         engine_interactive = sys.stdin.isatty() if interactive is None else interactive
-        if rig.sim is None and checked.prompts and not engine_interactive:
+        if not info.sim and checked.prompts and not engine_interactive:
             raise ConfigError(
                 f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
                 f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
