@@ -8,7 +8,8 @@ numbered 0, 1, 2, ... on /loadcells/lc0, a JPEG-like image now and then — and 
 follow its progress through the pipe. MODE:
 
 * `kill`  — run until killed (the parent sends SIGKILL);
-* `term`  — the same inside `stop_on_signals` with a stop callback that prints `STOPPED`;
+* `term`  — the same inside `stop_on_signals` with a stop callback that prints `STOPPED`
+  (SIGTERM -> exit 143, SIGINT -> KeyboardInterrupt -> `INTERRUPTED`, exit 130);
 * `full`  — the file size is limited (RLIMIT_FSIZE set by the parent): record until the
   write fails, print `ERROR <message>` from on_error and `DONE <rec.error>`, exit 0.
 """
@@ -57,8 +58,12 @@ def main() -> int:
             time.sleep(0.0005)
 
     if mode == "term":
-        with stop_on_signals(rec, stop, clock=clock):
-            loop()
+        try:
+            with stop_on_signals(rec, stop, clock=clock):
+                loop()
+        except KeyboardInterrupt:  # SIGINT: the handler closed the log, then raised this
+            print("INTERRUPTED", flush=True)
+            return 130
     else:
         loop()
     rec.close()

@@ -100,23 +100,26 @@ def test_sigkill_recovers_everything_older_than_one_second(tmp_path, capsys):
     assert rec.metadata == log.metadata and rec.attachments == log.attachments
 
 
-def test_sigterm_stops_motion_and_closes_the_file(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_sigint_stop_motion_and_close_the_file(tmp_path, sig):
     path = tmp_path / "term.mcap"
     proc = start("term", path)
     try:
         follow(proc, lambda ln: ln.startswith("P ") and int(ln.split()[1]) >= 200)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=20)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert "STOPPED SIGTERM received" in out, (out[-500:], err[-2000:])
-    assert proc.returncode == 128 + signal.SIGTERM, err[-2000:]
+    name = signal.Signals(sig).name
+    assert f"STOPPED {name} received" in out, (out[-500:], err[-2000:])
+    assert proc.returncode == 128 + sig, err[-2000:]
+    assert ("INTERRUPTED" in out) == (sig == signal.SIGINT)
     log = open_log(path)
     assert log.complete and log.problem is None
     events = [m.data for m in log.messages("/events")]
-    assert events[-1]["kind"] == "signal" and events[-1]["signal"] == "SIGTERM"
+    assert events[-1]["kind"] == "signal" and events[-1]["signal"] == name
     samples = [m.data["i"] for m in log.messages("/loadcells/lc0")]
     assert samples == list(range(len(samples))) and len(samples) >= 200
 
