@@ -1,0 +1,113 @@
+"""Every experiment's plan against the simulated bench's config: dry run, limits, devices, durations."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from bench import experiments
+from bench.cli import main
+from bench.plan import CaptureImage, Home, Move, MoveMany, Prompt
+from bench.runner import rig_info_from_config, run_experiment
+
+
+@pytest.fixture(scope="module")
+def info():
+    from drivers.config import load_sim_config
+
+    return rig_info_from_config(load_sim_config(), sim=True)
+
+
+@pytest.mark.parametrize("name", experiments.names())
+@pytest.mark.parametrize("demo", [False, True])
+def test_every_plan_passes_preflight(name, demo, tmp_path):
+    lines = []
+    out = run_experiment(name, sim=True, dry_run=True, demo=demo, out_dir=tmp_path, print_fn=lines.append)
+    pf = out.preflight
+    assert not pf.missing and not pf.violations
+    assert lines[-1].endswith("limits OK") and len(pf.steps) > 5
+    assert pf.duration_s > 1.0
+    assert not list(tmp_path.iterdir())  # nothing written, nothing opened
+    # every plan homes the actuators it moves before moving them
+    homed, moved_first = set(), []
+    for p in pf.steps:
+        if isinstance(p.step, Home):
+            homed |= set(p.step.actuators)
+        moves = p.step.moves if isinstance(p.step, MoveMany) else [p.step] if isinstance(p.step, Move) else []
+        moved_first += [m.actuator for m in moves if m.actuator not in homed]
+    assert moved_first == []
+
+
+def test_demo_parameters_are_shorter(info):
+    for name in experiments.names():
+        e = experiments.get(name)
+        full = experiments.get(name).resolve()
+        demo = e.resolve(demo=True)
+        from bench.preflight import preflight
+
+        t_full = preflight(e.plan(full, info), info).duration_s
+        t_demo = preflight(e.plan(demo, info), info).duration_s
+        assert t_demo <= t_full + 1e-9, name
+
+
+def test_plans_use_the_right_fixture_devices(info):
+    from bench.preflight import preflight
+
+    expect = {
+        "friction": {"actuator": {"friction"}, "tension": {"tension"}},
+        "spring-calibration": {"actuator": {"spring"}, "loadcell": {"spring"}},
+        "cylinder-stiffness": {"actuator": {"cylinder"}, "loadcell": {"cylinder"}},
+        "notched-shape": {"actuator": {"notched_drive"}, "tension": {"tension"}, "camera": {"camera"}},
+        "shape-vs-length": {"actuator": {"rod_1", "rod_2", "rod_3"}, "camera": {"camera"}},
+    }
+    for name, used in expect.items():
+        e = experiments.get(name)
+        pf = preflight(e.plan(e.resolve(), info), info)
+        for kind, names in used.items():
+            assert pf.used[kind] == names, (name, kind)
+        assert not pf.used["imu"]
+
+
+def test_gccr_plans_automate_the_operator_in_simulation(info):
+    from bench.preflight import preflight
+
+    e = experiments.get("hysteresis")
+    pf = preflight(e.plan(e.resolve(), info), info)
+    actions = [p.step.sim_action for p in pf.steps if isinstance(p.step, Prompt)]
+    loads = [dict(kw)["load_n"] for a, kw in actions if a == "hang_load"]
+    # 0 → 0.5 N → 0 in 0.1 N steps, twice (with and without SAM), plus the unloads between
+    assert max(loads) == pytest.approx(0.5) and loads.count(0.5) == 2
+    assert [dict(kw)["engaged"] for a, kw in actions if a == "sam"] == [True, False, True]
+    imgs = [p.step for p in pf.steps if isinstance(p.step, CaptureImage)]
+    assert len(imgs) == 2 * 11 and all({"length_m", "sam", "load_n"} <= set(i.tags) for i in imgs)
+
+
+def test_cli_dry_run_lists_setpoints(capsys):
+    assert main(["run", "shape-vs-length", "--sim", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "MoveMany rod_1 → 550.000 mm, rod_2 → 550.000 mm, rod_3 → 550.000 mm" in out
+    m = re.search(r"(\d+) steps; estimated duration ([\d.]+) s", out)
+    assert m and float(m.group(2)) > 27.5  # at least the 550 mm extension at 20 mm/s
+
+
+def test_cli_limit_violation_before_motion(capsys, tmp_path):
+    rc = main(["run", "shape-vs-length", "--sim", "--param", "lengths_m=[0.2, 0.9]", "--out", str(tmp_path)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "Move rod_1 → 700 mm is outside its travel 0…600 mm" in err and "nothing has moved" in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_cli_missing_device_before_motion(capsys, tmp_path):
+    from drivers.config import SIM_CONFIG_PATH
+
+    text = SIM_CONFIG_PATH.read_text()
+    cut = re.sub(r"\[loadcells\.spring\].*?(?=\n\[)", "", text, flags=re.S)
+    cfg = tmp_path / "bench.toml"
+    cfg.write_text(cut)
+    rc = main(["run", "spring-calibration", "--config", str(cfg), "--out", str(tmp_path / "o")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "needs device(s) the bench config" in err and "load cell 'spring'" in err
+    assert not (tmp_path / "o").exists()
