@@ -58,7 +58,7 @@ _instances = itertools.count(1)
 
 #: [sim] keys this module reads (the rest of [sim] is passed to the plants)
 SIM_KEYS = {
-    "seed", "fixture", "tick_hz", "plant_hz", "pump_hz", "devices", "actuators", "loadcells", "tension",
+    "seed", "fixture", "tick_hz", "plant_hz", "motion_hz", "pump_hz", "devices", "actuators", "loadcells", "tension",
     "imu", "camera", "faults", "plants",
 }
 
@@ -191,6 +191,7 @@ class SimBench:
         self.fw = FirmwareSet()
         self._by_bus_node: dict[tuple[str, int], Any] = {}
         self._bus_of: dict[str, str] = {}
+        self._bus_by_fw: dict[Any, SimCanBus] = {}
         for name, ac in config.actuators.items():
             lo, hi = ac.travel_mm
             margin = max(2.0, 0.02 * (hi - lo))
@@ -222,6 +223,8 @@ class SimBench:
         self.tick_s = 1.0 / self.tick_hz
         self.plant_hz = float(opts.plant_hz or sim.get("plant_hz") or min(200.0, self.tick_hz))
         self._plant_every = max(1, int(round(self.tick_hz / self.plant_hz)))
+        self.motion_hz = float(sim.get("motion_hz") or min(250.0, self.tick_hz))
+        self._motion_every = max(1, int(round(self.tick_hz / self.motion_hz)))
         pump_hz = float(sim.get("pump_hz") or self.tick_hz)
         self._pump_every = max(1, int(round(self.tick_hz / pump_hz)))
         self.devices_mode = opts.devices or sim.get("devices") or "all"
@@ -236,7 +239,6 @@ class SimBench:
         self._n = 0
         self._cancel = None
         self._closed = False
-        self.frames_tx = 0
         self.frames_rx = 0
         self.host_frames_unknown = 0
         self._positions: dict[str, float] = {}
@@ -253,6 +255,7 @@ class SimBench:
     def _register(self, fw, bus: str) -> None:
         self._by_bus_node[(bus, fw.node_id)] = fw
         self._bus_of[fw.name] = bus
+        self._bus_by_fw[fw] = self.buses[bus]
 
     def firmware(self, name: str):
         return self.fw.actuators.get(name) or self.fw.forces.get(name)
@@ -317,8 +320,7 @@ class SimBench:
 
     # -- CAN tx/rx
     def _tx(self, fw, msg: can.Message) -> None:
-        bus = self.buses[self._bus_of[fw.name]]
-        self.frames_tx += 1
+        bus = self._bus_by_fw[fw]
         if not self.faults.tx_faults:
             bus.send(msg)
             return
@@ -359,6 +361,8 @@ class SimBench:
 
     # -- the tick
     def start(self) -> None:
+        self._act_list = list(self.fw.actuators.values())
+        self._force_list = list(self.fw.forces.values())
         if self._cancel is None:
             self._cancel = self.clock.call_every(self.tick_s, self._tick, phase_s=self.tick_s)
 
@@ -368,13 +372,20 @@ class SimBench:
         t = self.clock.now()
         dt = self.tick_s
         self._deliver_host_frames(t)
-        for fw in self.fw.actuators.values():
-            fw.service(t, dt)
+        h = 0.5 * dt
+        # moving actuators integrate at motion_hz; idle ones only when a frame is due
+        motion = self._n % self._motion_every == 0
+        for fw in self._act_list:
+            if (motion and fw.mode != "idle") or t + h >= fw.next_due_s or (
+                    fw._pending and t + h >= fw._pending[0][0]):
+                last = fw.last_service_s
+                fw.service(t, dt if last is None else t - last)
         self._n += 1
         if self._n % self._plant_every == 0:
             self._step_plant(t, dt * self._plant_every)
-        for fw in self.fw.forces.values():
-            fw.service(t, dt)
+        for fw in self._force_list:
+            if fw._pending or t + h >= fw.next_due_s:
+                fw.service(t, dt)
         imu = self.imu_emulator
         if imu is not None and imu.service(t, 0.5 * dt):
             imu.drain()

@@ -90,6 +90,22 @@ class BusErrorState:
 
     def __init__(self):
         self.faults: list[Fault] = []
+        self.wrappers: list[FaultyBus] = []
+
+    def arm(self, fault: Fault) -> None:
+        self.faults.append(fault)
+        fault._on_clear.append(self.refresh)
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Point every wrapper's send/recv at the wrapped bus unless a fault is armed for it."""
+        self.faults = [f for f in self.faults if f.active]
+        for w in self.wrappers:
+            w._set_fast_paths(
+                send=not any(f.params.get("op", "send") == "send" and f.params.get("bus") in (None, w.name)
+                             for f in self.faults),
+                recv=not any(f.params.get("op", "send") == "recv" and f.params.get("bus") in (None, w.name)
+                             for f in self.faults))
 
     def check(self, bus: str, op: str) -> None:
         for f in self.faults:
@@ -108,6 +124,16 @@ class FaultyBus(can.BusABC):
         self._state = state
         self.channel_info = f"fault-injecting wrapper of {getattr(bus, 'channel_info', bus)!r}"
         super().__init__(channel=getattr(bus, "channel", None))
+        state.wrappers.append(self)
+        self._set_fast_paths(send=True, recv=True)
+
+    def _set_fast_paths(self, *, send: bool, recv: bool) -> None:
+        """No fault armed: the wrapped bus's own bound methods (no overhead on the hot path)."""
+        for name, fast in (("send", send), ("recv", recv)):
+            if fast:
+                self.__dict__[name] = getattr(self._bus, name)
+            else:
+                self.__dict__.pop(name, None)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._state.check(self.name, "send")
@@ -245,7 +271,7 @@ class FaultInjector:
             if bus is not None and bus not in self._bench.bus_names():
                 raise ConfigError(f"sim fault 'bus_error': unknown bus {bus!r}; "
                                   f"known: {', '.join(self._bench.bus_names())}")
-            self.bus_errors.faults.append(f)
+            self.bus_errors.arm(f)
         elif kind == "imu_link_lost":
             imu = self._bench.imu_emulator
             if imu is None:
@@ -272,6 +298,7 @@ class FaultInjector:
         """The frames (delivery time, frame) that reach the bus for one emitted frame."""
         faults = self.tx_faults.get(device)
         if not faults:
+            self.tx_faults.pop(device, None)
             return [(t_s, msg)]
         out = [(t_s, msg)]
         base = msg.arbitration_id & 0x780
@@ -296,7 +323,11 @@ class FaultInjector:
             elif f.kind == "malformed":
                 f.use()
                 out = [(t, _malform(m, f.params.get("mode", "dlc"), codec)) for t, m in out]
-        self.tx_faults[device] = [f for f in faults if f.active]
+        left = [f for f in faults if f.active]
+        if left:
+            self.tx_faults[device] = left
+        else:
+            del self.tx_faults[device]     # back to the bench's fast path
         return out
 
 

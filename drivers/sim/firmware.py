@@ -83,6 +83,7 @@ class _MessageCodec:
             mx = s.maximum if s.maximum is not None else hi
             self.phys_range[s.name] = (max(mn, lo), min(mx, hi))
         self._cache: dict[tuple, bytes] = {}
+        self.fast_encode = _compile_encoder(message)
 
     def encode(self, values: dict[str, float], *, in_range: bool = True, cache: bool = False,
                clip: bool = True) -> bytes:
@@ -91,7 +92,7 @@ class _MessageCodec:
         deliberately out-of-range frames). `clip=False`: the caller guarantees the
         values are in range (the hot path of the emulators)."""
         if not clip:
-            return self.message.encode(values, strict=False)
+            return self.fast_encode(values)
         key = None
         if cache:
             key = tuple(values[n] for n in self.signal_names)
@@ -112,6 +113,27 @@ class _MessageCodec:
                 self._cache.clear()
             self._cache[key] = data
         return data
+
+
+def _compile_encoder(message) -> Callable[[dict], bytes]:
+    """A precompiled cantools encoder of one (non-multiplexed) message: cantools' own
+    `encode_data` over the message's compiled bitstruct formats, skipping the per-call
+    checks of `Message.encode`; with `scaling=False` when every signal is raw (scale 1,
+    offset 0), which encodes identically. Falls back to `Message.encode(strict=False)`."""
+    codecs = getattr(message, "_codecs", None)
+    try:
+        from cantools.database.utils import encode_data
+    except ImportError:  # pragma: no cover - other cantools layout
+        encode_data = None
+    if encode_data is None or not codecs or codecs.get("multiplexers") or message.is_container:
+        return lambda values: message.encode(values, strict=False)
+    signals, formats, length = codecs["signals"], codecs["formats"], message.length
+    scaling = not all(s.scale == 1 and s.offset == 0 and not s.is_float for s in message.signals)
+
+    def encode(values: dict) -> bytes:
+        return encode_data(values, signals, formats, scaling).to_bytes(length, "big")
+
+    return encode
 
 
 class FrameCodec:
@@ -160,23 +182,33 @@ class SimCanBus(VirtualBus):
     def __init__(self, channel: str):
         super().__init__(channel=channel, receive_own_messages=False, preserve_timestamps=True)
         self.sent = 0
+        self._n_members = -1
+        self._others: list = []
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._check_if_open()
-        others = [q for q in self.channel if q is not self.queue]
+        if not self._open:
+            self._check_if_open()
+        channel = self.channel
+        if len(channel) != self._n_members:  # a bus joined or left the channel
+            self._others = [q for q in channel if q is not self.queue]
+            self._n_members = len(channel)
+        others = self._others
         msg.channel = self.channel_id
         msg.is_rx = True
-        for i, q in enumerate(others):
-            m = msg if i == len(others) - 1 else copy.copy(msg)
-            if m is not msg:
-                m.data = bytearray(msg.data)
+        for q in others[:-1]:
+            m = copy.copy(msg)
+            m.data = bytearray(msg.data)
             q.put_nowait(m)
+        if others:
+            others[-1].put_nowait(msg)
         self.sent += 1
 
     def drain(self) -> list[can.Message]:
         """Every frame received so far (non-blocking)."""
-        out = []
         q = self.queue
+        if not q.qsize():
+            return []
+        out = []
         while True:
             try:
                 out.append(q.get_nowait())
@@ -357,6 +389,9 @@ class ActuatorFirmware(Firmware):
         self._noise = _Noise(rng)
         self.rejected_commands = 0
         self.last_seq = -1
+        #: the bench's scheduling: time of the last service() and when the next frame is due
+        self.last_service_s: float | None = None
+        self.next_due_s = -math.inf
 
     # -- switches
     @property
@@ -518,7 +553,12 @@ class ActuatorFirmware(Firmware):
             self.trip(FAULT_LIMIT_HIT)
 
     def service(self, t_s: float, dt_s: float) -> None:
-        """Apply due commands, integrate the motion over `dt_s`, emit frames due at `t_s`."""
+        """Apply due commands, integrate the motion over `dt_s`, emit frames due at `t_s`.
+
+        The bench calls this every tick while moving (or with commands pending), else only
+        when `next_due_s` has come (the next status / heartbeat): dt_s is the time since
+        the previous call."""
+        self.last_service_s = t_s
         if self._pending:
             due = [c for c in self._pending if c[0] <= t_s + 1e-12]
             if due:
@@ -569,6 +609,7 @@ class ActuatorFirmware(Firmware):
 
     def _periodic(self, t_s: float, dt_s: float) -> None:
         if self.silent:
+            self.next_due_s = t_s + self._status_period_s
             return
         if self._next_status_s is None:
             self._next_status_s = t_s
@@ -578,11 +619,13 @@ class ActuatorFirmware(Firmware):
                 self._next_status_s = t_s + self._status_period_s
             self.emit_status(t_s)
         self._service_heartbeat(t_s, 0.5 * dt_s)
+        self.next_due_s = min(self._next_status_s, self._next_hb_s)
 
     def status_values(self) -> dict:
+        pos = min(max(round(self.motor_mm - self.origin_mm, 3), -1000.0), 1000.0)
         return {
-            "act_position": round(self.position_mm, 3),
-            "act_velocity": round(self.v_mm_s, 2),
+            "act_position": pos,
+            "act_velocity": min(max(round(self.v_mm_s, 2), -300.0), 300.0),
             "act_current": self._current_reading(),
             "act_enabled": int(self.enabled),
             "act_homed": int(self.homed),
@@ -600,7 +643,8 @@ class ActuatorFirmware(Firmware):
         return min(max(round(i / 0.04), -128), 127) * 0.04
 
     def emit_status(self, t_s: float) -> None:
-        self.emit("ACT_STATUS", self.status_values(), t_s, cache=not self.moving)
+        # every value is within the DBC range by construction (the config bounds travel and speed)
+        self.emit("ACT_STATUS", self.status_values(), t_s, cache=not self.moving, clip=False)
 
 
 # --------------------------------------------------------------------------- force sensor
@@ -653,10 +697,11 @@ class ForceSensorFirmware(Firmware):
         self._period_s = 1.0 / params.rate_hz
         self._next_s: float | None = None
         self._next_hb_s = -math.inf
+        self.next_due_s = -math.inf
         self._noise = _Noise(rng)
         # hot path: the cantools encoder of FORCE_DATA and a reused signal dict
         mc = codec["FORCE_DATA"]
-        self._encode = mc.message.encode
+        self._encode = mc.fast_encode
         self._data_id = mc.frame_id + self.node_id
         self._data_len = mc.length
         self._values: dict[str, int] = {}
@@ -703,6 +748,7 @@ class ForceSensorFirmware(Firmware):
                 for _, values in due:
                     self._apply(values)
         if self.silent:
+            self.next_due_s = t_s + self._period_s
             return
         half = 0.5 * dt_s
         nxt = self._next_s
@@ -726,12 +772,13 @@ class ForceSensorFirmware(Firmware):
             v["force_adc_error"] = 1 if self.adc_error else 0
             v["force_tared"] = 1 if self.tared else 0
             self.frames_sent += 1
-            self._send(self, can.Message(arbitration_id=self._data_id, data=self._encode(v, strict=False),
+            self._send(self, can.Message(arbitration_id=self._data_id, data=self._encode(v),
                                          is_extended_id=False, timestamp=t_s, dlc=self._data_len))
             self.seq = (self.seq + 1) & 0xFF
         self._next_s = nxt
         if t_s + half >= self._next_hb_s:
             self._service_heartbeat(t_s, half)
+        self.next_due_s = min(nxt, self._next_hb_s)
 
 
 @dataclass

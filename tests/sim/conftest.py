@@ -35,11 +35,17 @@ class LinearSpringPlant(Plant):
     def tip_rpy_rad(self):
         return (0.1, -0.2, 0.3)
 
+    def markers_robot_m(self):
+        import numpy as np
+
+        x = np.linspace(0.02, 0.25, 6)
+        return np.stack([x, -0.2 * x - 0.0001 * self.f, np.full_like(x, 0.005)], axis=1)
+
     def truth(self):
         return {"k_n_per_mm": self.k, "x0_mm": self.x0}
 
 
-def small_config(sim: dict | None = None, *, imu: bool = False, **act):
+def small_config(sim: dict | None = None, *, imu: bool = False, camera: bool = False, **act):
     a1 = {"node": 3, "travel_mm": [0.0, 100.0], "max_speed_mm_s": 20.0, "max_accel_mm_s2": 100.0,
           "home_speed_mm_s": 5.0, **act}
     data = {
@@ -48,6 +54,10 @@ def small_config(sim: dict | None = None, *, imu: bool = False, **act):
         "loadcells": {"lc": {"node": 17, "gain_n_per_count": 1e-4, "overload_n": 40.0, "rate_hz": 500.0}},
         "sim": sim or {},
     }
+    if camera:
+        data["camera"] = {"source": "sim", "width": 320, "height": 240, "base_mm": [20.0, 100.0],
+                          "up_plane": [0.0, -1.0], "fx": 300.0, "distance_mm": 600.0,
+                          "target_mm": [150.0, 100.0]}
     if imu:
         data["imu"] = {"connection": "udpin:127.0.0.1:0", "system_id": 1, "heartbeat_timeout_s": 2.0}
     return parse_config(data, source="<test>")
@@ -121,8 +131,8 @@ def sim_rig():
 
     made = []
 
-    def make(sim=None, *, imu=False, seed=0, plant=True, **act):
-        rig = open_sim_rig(small_config(sim, imu=imu, **act), seed=seed)
+    def make(sim=None, *, imu=False, camera=False, seed=0, plant=True, **act):
+        rig = open_sim_rig(small_config(sim, imu=imu, camera=camera, **act), seed=seed)
         if plant:
             rig.sim.mount(LinearSpringPlant())
         made.append(rig)

@@ -224,3 +224,19 @@ def test_codec_clips_to_dbc_range():
     name, node, v = c.decode(msg)
     assert (name, node) == ("ACT_STATUS", 1)
     assert v["act_position"] == 1000.0 and v["act_velocity"] == -300.0 and v["act_current"] == 5.08
+
+
+def test_precompiled_encoder_matches_cantools_for_every_message():
+    import random
+
+    c = fw.FrameCodec()
+    rnd = random.Random(4)
+    for m in c.db.messages:
+        mc = c[m.name]
+        for _ in range(200):
+            values = {}
+            for s in m.signals:
+                lo, hi = mc.phys_range[s.name]
+                raw = rnd.randint(round((lo - s.offset) / s.scale), round((hi - s.offset) / s.scale))
+                values[s.name] = raw * s.scale + s.offset
+            assert mc.fast_encode(values) == m.encode(values), (m.name, values)
