@@ -98,7 +98,8 @@ def main() -> int:
           f"({r['cpu_s']:.2f} s CPU), {r['active']} devices emitting (devices={args.devices}, "
           f"fixture={args.fixture or 'none'})")
     print(f"  real-time factor      {r['virtual_s'] / r['wall_s']:8.1f} x   (target >= 20 x)")
-    print(f"  CAN frames            {r['frames']:8d}   ({r['rx']} rx + {r['tx']} tx), {r['imu']} MAVLink msgs")
+    print(f"  CAN frames            {r['frames']:8d}   ({r['rx']} rx + {r['tx']} tx), "
+          f"{r['imu']} MAVLink msgs")
     print(f"  frames/s (wall)       {fps:8.0f}")
     if args.subscriber:
         print(f"  RigEvents delivered   {r['events']:8d}")

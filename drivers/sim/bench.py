@@ -56,10 +56,10 @@ from drivers.sim.plant import Plant
 FIXTURES = ("gccr", "notched", "friction", "cylinder", "spring")
 _instances = itertools.count(1)
 
-#: [sim] keys this module reads (the rest of [sim] is passed to the plants)
+#: the keys of the config's [sim] table
 SIM_KEYS = {
-    "seed", "fixture", "tick_hz", "plant_hz", "motion_hz", "pump_hz", "devices", "actuators", "loadcells", "tension",
-    "imu", "camera", "faults", "plants",
+    "seed", "fixture", "tick_hz", "plant_hz", "motion_hz", "pump_hz", "devices", "actuators", "loadcells",
+    "tension", "imu", "camera", "faults", "plants",
 }
 
 
@@ -159,12 +159,20 @@ def _params(cls, name: str, base: dict, overrides: dict, where: str):
 class SimBench:
     """Everything simulated behind one Rig. Build with `open_sim_rig`."""
 
-    def __init__(self, config, *, seed: int = 0, clock: VirtualClock | None = None,
+    def __init__(self, config, *, seed: int | None = None, clock: VirtualClock | None = None,
                  options: SimOptions | None = None):
         opts = options or SimOptions()
         self.config = config
         sim = dict(config.sim)
-        self.seed = int(opts.seed if opts.seed is not None else seed)
+        unknown = set(sim) - SIM_KEYS
+        if unknown:
+            where = config.path or "<config>"
+            raise ConfigError(f"{where}: [sim] unknown key(s) {', '.join(sorted(unknown))}; "
+                              f"allowed: {', '.join(sorted(SIM_KEYS))}")
+        seed = opts.seed if opts.seed is not None else seed if seed is not None else sim.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError(f"[sim] seed must be an integer >= 0, got {seed!r}")
+        self.seed = int(seed)
         self.clock = clock if clock is not None else VirtualClock()
         if not getattr(self.clock, "virtual", False):
             raise ConfigError("the simulated bench needs a VirtualClock (bench.clock.VirtualClock)")
@@ -593,9 +601,14 @@ def _load(config):
     raise ConfigError(f"open_sim_rig: config must be a path or a BenchConfig, got {type(config).__name__}")
 
 
-def open_sim_rig(config=None, *, seed: int = 0, fixture: str | None = None, faults: Iterable = (),
+def open_sim_rig(config=None, *, seed: int | None = None, fixture: str | None = None, faults: Iterable = (),
                  options: SimOptions | None = None):
-    """A Rig (drivers/rig.py) on the simulated bench; `rig.sim` is its SimControl."""
+    """A Rig (drivers/rig.py) on the simulated bench; `rig.sim` is its SimControl.
+
+    `config`: a BenchConfig, a TOML path or None (drivers/bench.sim.toml); `seed` (default the
+    config's [sim] seed, else 0) seeds every noise source; `fixture` (default [sim] fixture;
+    "none": nothing) is mounted; `faults` are armed like ``[[sim.faults]]`` entries.
+    """
     cfg = _load(config)
     opts = dataclasses.replace(options) if options is not None else SimOptions()
     if opts.seed is None:
