@@ -9,7 +9,8 @@ Topics and schemas: `bench.record.topics` (the TOPICS table). The recorder drive
 * flushes (ends the chunk and hands every byte to the OS) at least every
   `flush_interval_s` of log time (checked on every write) and of wall time (a
   background thread), so after `kill -9` everything older than about one interval
-  is in complete chunks that `open_log` / `bench recover` read back;
+  is in complete chunks that `open_log` / `bench recover` read back (`fsync=True`
+  also syncs the disk at every flush, against power loss);
 * on a write error (full disk, I/O error) stops writing, sets `rec.error`
   (`RecordingError` saying what was kept) and calls `on_error(error)` so the engine
   stops the motion; the bytes already written stay readable;
@@ -130,14 +131,15 @@ class Recorder:
 
     `metadata`: name -> JSON-able object (dicts, lists, numbers, strings, dataclasses,
     numpy arrays); `attachments`: name -> bytes or a file path. `on_error(RecordingError)`
-    is called once when writing fails. Thread-safe (one lock).
+    is called once when writing fails, outside the recorder's lock, from the thread that hit
+    the failure (possibly the flush thread). Thread-safe (one lock).
     """
 
     def __init__(self, path, *, metadata: dict | None = None, attachments: dict | None = None,
                  flush_interval_s: float = 0.5, split_bytes: int | None = None, split_s: float | None = None,
                  can_batch_s: float = 0.01, compression: str = "zstd", chunk_size: int = 4 << 20,
                  on_error: Callable[[RecordingError], None] | None = None, flush_thread: bool = True,
-                 fsync_on_close: bool = True):
+                 fsync_on_close: bool = True, fsync: bool = False):
         if not flush_interval_s > 0:
             raise ValueError(f"Recorder: flush_interval_s must be > 0, got {flush_interval_s}")
         if compression not in _COMPRESSION:
@@ -177,7 +179,9 @@ class Recorder:
         self._compression = _COMPRESSION[compression]
         self._chunk_size = chunk_size
         self._fsync_on_close = fsync_on_close
+        self._fsync = fsync
         self._lock = threading.RLock()
+        self._notify_pending = False
         self._closed = False
         self._dead = False
         self._part = -1
@@ -186,6 +190,8 @@ class Recorder:
         self._window_end = math.inf
         self._bus_topics: dict[str, tuple[str, str]] = {}
         self._open_part(0)
+        if self._notify_pending:
+            self._notify()
         self._stop_evt = threading.Event()
         self._thread = None
         if flush_thread:
@@ -284,6 +290,8 @@ class Recorder:
             if cid is None:
                 cid = self._channel(topic)
             self._add(cid, t_ns, dumps(payload).encode())
+        if self._notify_pending:
+            self._notify()
 
     def event(self, kind: str, t_s: float, **fields) -> None:
         """An experiment event on /events (step_start, step_end, note, ...)."""
@@ -327,6 +335,8 @@ class Recorder:
             lst.append(frag)
             if t_ns > self._last_ns:
                 self._last_ns = t_ns
+        if self._notify_pending:
+            self._notify()
 
     def _emit_batches(self) -> None:
         """Write every pending CAN batch (log time = end of the window - 1 ns)."""
@@ -363,6 +373,8 @@ class Recorder:
             if cid is None:
                 cid = self._channel(topic, "foxglove.CompressedImage")
             self._add(cid, t_ns, blob)
+        if self._notify_pending:
+            self._notify()
 
     @staticmethod
     def _annotation_group(ann: ImageAnnotations, sec: int, nsec: int, points_px, labels=None, *,
@@ -415,6 +427,8 @@ class Recorder:
             if cid is None:
                 cid = self._channel(topic, "foxglove.ImageAnnotations")
             self._add(cid, t_ns, blob)
+        if self._notify_pending:
+            self._notify()
 
     def on_rig_event(self, event) -> None:
         """Route a RigEvent (docs/contracts.md) to the right writer."""
@@ -452,6 +466,8 @@ class Recorder:
                 return
         try:
             self._writer.flush()
+            if self._fsync:  # also survive a power loss / kernel crash, at the cost of a disk sync
+                os.fsync(self._stream.fileno())
         except OSError as exc:
             self._fail(exc)
             return
@@ -468,22 +484,29 @@ class Recorder:
         except OSError as exc:
             self._fail(exc)
             return
-        self._open_part(self._part + 1)
+        try:
+            self._open_part(self._part + 1)
+        except RecordingError as exc:
+            self._fail(exc)
 
     def flush(self) -> None:
         """Flush now (end the chunk, hand the bytes to the OS)."""
         with self._lock:
             if not (self._dead or self._closed):
                 self._flush()
+        if self._notify_pending:
+            self._notify()
 
     def _flusher(self) -> None:
         period = self._flush_interval_s / 4
         while not self._stop_evt.wait(period):
             with self._lock:
                 if self._dead or self._closed:
-                    return
+                    break
                 if time.monotonic() - self._last_flush_wall >= self._flush_interval_s:
                     self._flush()
+        if self._notify_pending:
+            self._notify()
 
     def _fail(self, exc: BaseException) -> None:
         if self._dead:
@@ -498,6 +521,13 @@ class Recorder:
             self._stream.close()
         except OSError:
             pass
+        self._notify_pending = True  # on_error runs after the lock is released (no lock-order deadlock)
+
+    def _notify(self) -> None:
+        with self._lock:
+            if not self._notify_pending:
+                return
+            self._notify_pending = False
         if self.on_error is not None:
             self.on_error(self.error)
 
@@ -519,6 +549,8 @@ class Recorder:
             self._closed = True
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2)
+        if self._notify_pending:
+            self._notify()
 
     def __enter__(self) -> Recorder:
         return self
