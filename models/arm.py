@@ -159,7 +159,7 @@ def pose(beta1_rad: float, psi_rad: float, params: ArmParams | None = None) -> A
 def wrist_position_m(beta1_rad, psi_rad, params: ArmParams | None = None):
     """(x_G, z_G) — 004 eq 1 with β1 + β2 = ψ. Arrays broadcast."""
     p = _params(params)
-    b1, ps = np.asarray(beta1_rad, float), np.asarray(psi_rad, float)
+    b1, ps = np.broadcast_arrays(np.asarray(beta1_rad, float), np.asarray(psi_rad, float))
     x = p.big_link_length_m * np.cos(b1) + p.small_link_length_m * np.cos(ps) + p.wrist_offset_x_m
     z = p.big_link_length_m * np.sin(b1) + p.small_link_length_m * np.sin(ps) + p.wrist_offset_z_m
     return (float(x), float(z)) if np.ndim(x) == 0 else (x, z)
@@ -168,7 +168,7 @@ def wrist_position_m(beta1_rad, psi_rad, params: ArmParams | None = None):
 def cylinder_lengths_m(beta1_rad, psi_rad, params: ArmParams | None = None):
     """(L_ED, L_AC) — 004 eq 2 with the ERRATA second line (sin ψ, ψ = β1 + β2)."""
     p = _params(params)
-    b1, ps = np.asarray(beta1_rad, float), np.asarray(psi_rad, float)
+    b1, ps = np.broadcast_arrays(np.asarray(beta1_rad, float), np.asarray(psi_rad, float))
     L1, s1 = p.big_link_length_m, p.big_short_link_m
     L2, s2 = p.small_link_length_m, p.small_short_link_m
     l_ed = np.sqrt(L1 * L1 + s1 * s1 - 2.0 * L1 * s1 * np.sin(b1))
@@ -176,11 +176,16 @@ def cylinder_lengths_m(beta1_rad, psi_rad, params: ArmParams | None = None):
     return (float(l_ed), float(l_ac)) if np.ndim(l_ed) == 0 else (l_ed, l_ac)
 
 
-def inverse_kinematics(x_m: float, z_m: float, params: ArmParams | None = None) -> tuple[float, float]:
-    """(β1, ψ) placing the wrist point G at (x, z) (inverse of eq 1, elbow-up branch ψ < β1).
+def inverse_kinematics(
+    x_m: float, z_m: float, params: ArmParams | None = None, *, branch: str = "down"
+) -> tuple[float, float]:
+    """(β1, ψ) placing the wrist point G at (x, z) (inverse of eq 1).
 
+    branch "down": β2 = ψ − β1 ≤ 0 (small arm below the big arm's direction), "up": β2 ≥ 0.
     Raises ValueError when the point is out of reach or outside the joint ranges.
     """
+    if branch not in ("down", "up"):
+        raise ValueError(f"branch must be 'down' or 'up', got {branch!r}")
     p = _params(params)
     px, pz = float(x_m) - p.wrist_offset_x_m, float(z_m) - p.wrist_offset_z_m
     L1, L2 = p.big_link_length_m, p.small_link_length_m
@@ -188,7 +193,7 @@ def inverse_kinematics(x_m: float, z_m: float, params: ArmParams | None = None) 
     c = (r2 - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)  # cos β2
     if not (math.isfinite(c) and -1.0 <= c <= 1.0):
         raise ValueError(f"arm: wrist point ({x_m}, {z_m}) m is out of reach")
-    b2 = -math.acos(c)  # ψ − β1 < 0: small arm below the big arm's direction
+    b2 = -math.acos(c) if branch == "down" else math.acos(c)
     b1 = math.atan2(pz, px) - math.atan2(L2 * math.sin(b2), L1 + L2 * math.cos(b2))
     psi = b1 + b2
     _check_angles(b1, psi, p)
