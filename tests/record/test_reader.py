@@ -3,6 +3,7 @@
 import io
 import json
 import math
+import threading
 
 import can
 import numpy as np
@@ -225,9 +226,18 @@ def test_recorder_rejects_bad_arguments(tmp_path):
 
 def test_write_error_sets_error_and_calls_back(tmp_path):
     """An I/O error in the middle of a run (here: the stream fails) -> rec.error, on_error, data kept."""
-    calls = []
+    calls, other_thread_done = [], []
+
+    def on_error(err):
+        # the engine stops the motion here, which records through other threads: the
+        # recorder's lock must not be held while the callback runs
+        calls.append(err)
+        th = threading.Thread(target=lambda: (rec.write("/x", {}, T0), other_thread_done.append(1)))
+        th.start()
+        th.join(5)
+
     path = tmp_path / "err.mcap"
-    rec = Recorder(path, on_error=calls.append, flush_interval_s=0.1, flush_thread=False)
+    rec = Recorder(path, on_error=on_error, flush_interval_s=0.1, flush_thread=False)
     for i in range(1000):
         rec.write("/tension", {"i": i}, T0 + i / 1000)
     real = rec._stream
@@ -247,7 +257,7 @@ def test_write_error_sets_error_and_calls_back(tmp_path):
     rec._writer._Writer__stream = rec._stream
     for i in range(1000, 1500):
         rec.write("/tension", {"i": i}, T0 + i / 1000)
-    assert len(calls) == 1 and calls[0] is rec.error
+    assert len(calls) == 1 and calls[0] is rec.error and other_thread_done == [1]
     assert "No space left" in str(rec.error) and "kept" in str(rec.error)
     dropped = rec.messages_dropped
     assert dropped > 0
