@@ -350,3 +350,20 @@ def test_ei_must_be_positive_in_params():
     data = {f.name: getattr(P, f.name) for f in dataclasses.fields(P)}
     with pytest.raises(ValueError, match="ei_nm2"):
         gccr.paper_shape(0.5, gccr.load_gccr_params({**data, "ei_nm2": 0.0}))
+
+
+# ------------------------------------------------------------------ the predictions printout (bench demo)
+
+def test_predictions_printout_has_the_three_prototypes():
+    import io
+
+    from bench.predictions import predictions_text, print_predictions
+
+    buf = io.StringIO()
+    print_predictions(buf)
+    text = buf.getvalue()
+    assert "GCCR" in text and "Notched" in text and "cylinder" in text
+    a_mm = 1e3 * gccr.paper_shape(0.75).a_m
+    assert f"{a_mm:.1f}" in text  # the table shows the model's number
+    assert "87.1 %" in text and "10.4 %" in text
+    assert predictions_text() == text.rstrip("\n")
