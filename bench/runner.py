@@ -123,13 +123,8 @@ def plane_to_robot_mm(plane_mm: np.ndarray, frame: dict) -> np.ndarray:
     return np.linalg.solve(m, d.T).T
 
 
-def make_measurer(rig, info: RigInfo) -> Callable | None:
+def make_measurer(rig, info: RigInfo, calibration) -> Callable:
     """frame → ImageResult, through `vision.measure` with the bench's camera calibration."""
-    if rig.camera is None:
-        return None
-    calibration = _camera_calibration(rig)
-    if calibration is None:
-        return None
     import vision
 
     offset_default = _marker_offset_mm(rig)
@@ -164,29 +159,26 @@ def _markers_of(res) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 def _camera_calibration(rig):
-    for getter in (lambda: rig.camera.calibration, lambda: rig.sim.camera_calibration()):
-        try:
-            cal = getter()
-        except Exception:
-            continue
-        if cal is not None:
-            return cal
+    """The config's calibration file; on the simulated bench without one, a calibration made from
+    rendered checkerboard views (`bench.simcal`)."""
     cfg_cal = getattr(getattr(rig.config, "camera", None), "calibration", None)
     if cfg_cal:
         import vision
 
+        if not Path(cfg_cal).exists():
+            raise ConfigError(f"[camera] calibration = {cfg_cal}: file not found (make one with "
+                              "`bench vision calibrate`)")
         return vision.load_calibration(cfg_cal)
-    return None
+    if rig.sim is not None and getattr(getattr(rig.sim, "bench", None), "camera", None) is not None:
+        from bench.simcal import sim_calibration
+
+        return sim_calibration(rig)
+    raise ConfigError("the plan captures images but the bench config's [camera] has no calibration file "
+                      "(make one with `bench vision calibrate`)")
 
 
 def _marker_offset_mm(rig) -> float:
-    for getter in (lambda: rig.camera.marker_offset_mm, lambda: rig.sim.marker_offset_mm):
-        try:
-            v = getter()
-        except Exception:
-            continue
-        if v is not None:
-            return float(v)
+    """Default plane offset of the marker dots (CaptureImage steps normally give their own)."""
     return 0.0
 
 
@@ -293,8 +285,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         log_path = out / f"{name}.mcap"
         if rig.sim is not None:
             rig.sim.mount(exp.fixture)
-        measurer = make_measurer(rig, info)
-        calibration = _camera_calibration(rig) if rig.camera is not None else None
+        calibration = _camera_calibration(rig) if checked.used.get("camera") else None
+        measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         truth = rig.sim.truth() if rig.sim is not None else {}
         metadata = {
             "experiment": {"name": name, "title": exp.title, "paper": exp.paper, "fixture": exp.fixture,

@@ -1,0 +1,101 @@
+"""Camera calibration of the simulated bench, done the way an operator does it.
+
+`sim_calibration(rig)` renders checkerboard views through the simulated
+camera (`drivers.sim.camera.render_board`, poses from `calibration_poses`),
+calibrates the intrinsics with `vision.calibrate`, and sets the measurement
+plane from one view of the board lying in the bending plane. The sim camera
+looks at the robot, not at the plane frame's origin, so the plane board is
+laid at a known in-plane offset o inside the view; the plane frame is then
+moved back by o (a translation within the plane: X_origin = X_board − o), as
+an operator would after placing the board away from the origin.
+
+Calibrations are cached by camera model and board (``$BENCH_CACHE`` or
+``~/.cache/continuum-bench``), so a campaign calibrates once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+BOARD = "checkerboard:9x6:40"
+N_VIEWS = 8
+
+
+def cache_dir() -> Path:
+    d = Path(os.environ.get("BENCH_CACHE") or Path.home() / ".cache" / "continuum-bench")
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def _key(model, board: str, offset) -> str:
+    d = {"w": model.width, "h": model.height, "fx": model.fx, "fy": model.fy, "cx": model.cx, "cy": model.cy,
+         "dist": list(model.dist), "rvec": list(model.rvec), "tvec": list(model.tvec_mm), "board": board,
+         "offset": list(map(float, offset)), "n": N_VIEWS, "v": 1}
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def plane_board_offset_mm(simcam, board: str) -> np.ndarray:
+    """Where the plane board is laid (its origin in the plane frame): centred on the view's target."""
+    from vision.boards import BoardSpec
+
+    spec = BoardSpec.parse(board)
+    x0, y0, x1, y1 = spec.extent_mm()
+    # the plane point on the optical axis
+    R, t = simcam.model.R, np.asarray(simcam.model.tvec_mm, float)
+    # X_cam = R X + t; on the axis X_cam ∝ (0, 0, 1): solve for X = (x, y, 0)
+    a = np.array([[R[0, 0], R[0, 1]], [R[1, 0], R[1, 1]]])
+    xy = np.linalg.solve(a, -t[:2])
+    return np.round(xy - np.array([(x0 + x1) / 2, (y0 + y1) / 2]), 1)
+
+
+def compute(simcam, board: str = BOARD, seed: int = 3):
+    import vision
+    from drivers.sim.camera import calibration_poses, render_board
+
+    m = simcam.model
+    off = plane_board_offset_mm(simcam, board)
+    poses = calibration_poses(m, board, N_VIEWS, seed=seed, max_tilt_deg=35.0)
+    views = [render_board(m, board, p, blur_sigma_px=0.7, noise_sigma=1.0, seed=i, supersample=2)
+             for i, p in enumerate(poses)]
+    R = m.R
+    t_board = np.asarray(m.tvec_mm, float) + R @ np.array([off[0], off[1], 0.0])
+    plane = render_board(m, board, (np.asarray(m.rvec), t_board), blur_sigma_px=0.7, noise_sigma=1.0,
+                         seed=50, supersample=2)
+    cal = vision.calibrate(views, board, plane_image=plane)
+    # move the plane frame from the board's origin to the plane frame's origin (X_board = X − o)
+    Rc = _rot(cal.plane_rvec)
+    cal.plane_tvec_mm = np.asarray(cal.plane_tvec_mm, float) - Rc @ np.array([off[0], off[1], 0.0])
+    cal.plane_image = f"<sim board at plane offset {off[0]:g}, {off[1]:g} mm>"
+    return cal
+
+
+def _rot(rvec) -> np.ndarray:
+    import cv2
+
+    return cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
+
+
+def sim_calibration(rig):
+    """The calibration of `rig`'s simulated camera (computed once, then cached)."""
+    import vision
+
+    simcam = rig.sim.bench.camera
+    off = plane_board_offset_mm(simcam, BOARD)
+    path = cache_dir() / f"sim-calibration-{_key(simcam.model, BOARD, off)}.json"
+    if path.exists():
+        try:
+            return vision.Calibration.load(path)
+        except Exception:
+            path.unlink(missing_ok=True)
+    cal = compute(simcam)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
+    os.close(fd)
+    cal.save(tmp)
+    os.replace(tmp, path)
+    return cal
