@@ -159,7 +159,12 @@ class Recorder:
         for k in self._metadata:
             if not isinstance(k, str) or not k:
                 raise ValueError(f"Recorder: metadata names must be non-empty strings, got {k!r}")
-        self._metadata_text = {k: dumps(v) for k, v in self._metadata.items()}
+        self._metadata_text = {}
+        for k, v in self._metadata.items():
+            try:
+                self._metadata_text[k] = dumps(v)
+            except TypeError as exc:
+                raise ValueError(f"Recorder: metadata {k!r} is not JSON-serialisable ({exc})") from exc
         self._attachments = {}
         for name, a in (attachments or {}).items():
             if isinstance(a, (str, Path)):
@@ -224,7 +229,8 @@ class Recorder:
             for name, data in self._attachments.items():
                 media = mimetypes.guess_type(name)[0] or ("text/plain" if name.endswith(".dbc")
                                                          else "application/octet-stream")
-                self._writer.add_attachment(0, 0, name, media, data)
+                now_ns = time.time_ns()
+                self._writer.add_attachment(now_ns, now_ns, name, media, data)
             self._stream.flush()
         except OSError as exc:
             self._fail(exc)
