@@ -583,7 +583,35 @@ class SimControl:
         return self.bench.truth()
 
     def inject(self, fault: str, **kw):
+        """Arm a fault (drivers/sim/faults.py lists the kinds and their options); returns it."""
         return self.bench.faults.inject(fault, **kw)
+
+    @property
+    def camera(self) -> SimCamera | None:
+        return self.bench.camera
+
+    def camera_calibration(self, *, truth: bool = False):
+        """The simulated camera's `vision.Calibration`: calibrated from rendered checkerboard
+        views as an operator would (`bench.simcal`, cached), or with truth=True the exact one."""
+        cam = self.bench.camera
+        if cam is None:
+            return None
+        if truth:
+            return cam.model.calibration()
+        try:
+            from bench.simcal import sim_calibration
+        except ImportError:
+            return cam.model.calibration()
+        return sim_calibration(self.bench.rig)
+
+    @property
+    def marker_offset_mm(self) -> float | None:
+        """Height of the marker dots above the bending plane (mm): the plant's marker z."""
+        plant = self.bench.plant
+        if plant is None:
+            return None
+        pts = np.reshape(np.asarray(plant.markers_robot_m(), dtype=float), (-1, 3))
+        return float(pts[:, 2].mean() * 1000.0) if len(pts) else None
 
     def clear_faults(self) -> None:
         self.bench.faults.clear_all()

@@ -55,9 +55,9 @@ def small_config(sim: dict | None = None, *, imu: bool = False, camera: bool = F
         "sim": sim or {},
     }
     if camera:
-        data["camera"] = {"source": "sim", "width": 320, "height": 240, "base_mm": [20.0, 100.0],
-                          "up_plane": [0.0, -1.0], "fx": 300.0, "distance_mm": 600.0,
-                          "target_mm": [150.0, 100.0]}
+        data["camera"] = {"source": "sim", "width": 480, "height": 360, "base_mm": [20.0, 100.0],
+                          "up_plane": [0.0, -1.0], "fx": 520.0, "distance_mm": 500.0,
+                          "target_mm": [150.0, 130.0], "marker_radius_mm": 3.0}
     if imu:
         data["imu"] = {"connection": "udpin:127.0.0.1:0", "system_id": 1, "heartbeat_timeout_s": 2.0}
     return parse_config(data, source="<test>")
