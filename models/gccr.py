@@ -82,6 +82,21 @@ class GccrParams:
     sam_friction: str = field(default="mu_fc", metadata={"choices": ("mu_fc", "mu_fn")})
     sam_sense: str = field(default="resisting", metadata={"choices": ("resisting", "aiding")})
 
+    def __post_init__(self):  # also guards sets built with dataclasses.replace
+        for name in ("rod_offset_m", "outer_diameter_m", "length_min_m", "length_max_m", "rod_e_pa",
+                     "rod_i_m4", "ei_nm2", "cable_d_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"gccr params: {name} must be finite and > 0, got {v!r}")
+        for name in ("linear_density_kg_m", "gravity_m_s2", "spring_k_n_m", "mu", "cable_d1_m",
+                     "cable_d2_m", "tip_load_max_n"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"gccr params: {name} must be finite and >= 0, got {v!r}")
+        if self.length_max_m < self.length_min_m:
+            raise ValueError(f"gccr params: length_max_m ({self.length_max_m}) < length_min_m "
+                             f"({self.length_min_m})")
+
     @property
     def weight_n_per_m(self) -> float:
         """w = Ξ g."""
@@ -95,10 +110,7 @@ class GccrParams:
 
 def load_gccr_params(source="gccr") -> GccrParams:
     """Load a GCCR parameter set (bundled name, path or dict) and check its consistency."""
-    p = load_params(source, GccrParams)
-    if p.length_max_m < p.length_min_m:
-        raise ValueError(f"gccr params: length_max_m ({p.length_max_m}) < length_min_m ({p.length_min_m})")
-    return p
+    return load_params(source, GccrParams)
 
 
 @lru_cache(maxsize=1)
@@ -399,9 +411,20 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
       * resisting, θ_u(0) ≤ 0 ("reversed"): the moment beats the load everywhere, the beam
         curls upward, θ falls 0 → θ0 < 0 — one integral over [θ0, 0].
       * λ = 0: the pure-moment circle θ = ±m u ("circle").
-    The unknown (θ0, or the base curvature κ0 = θ_u(0) with c = κ0²/(2λ) for the resisting
-    sense) solves the length condition with brentq; the integrals use fixed Gauss–Legendre
-    quadrature after substitutions that remove the endpoint singularities (:func:`_gl_star`).
+    (The printed eq 18 has "+" for "×", the prefactor inverted and a stray cos θ; eq 19 lacks
+    1/√2; eq 20 has "+" for "×"; eq 12 lacks the minus sign — ERRATA, confirmed by the
+    derivation above and by the tests against the elastica.)
+
+    Solution: for the resisting sense the unknown is the base curvature κ0 = θ_u(0)
+    (c = κ0²/(2λ), θ* = asin c, θ0 from sin θ* − sin θ0 = σ), which orders all cases along
+    one increasing length: κ0 = −m is the zero-length beam, κ0 → √(2λ) the infinitely long
+    one (c → 1, the length diverges like −½ log(1 − c)); the root variable is κ0 itself for
+    κ0 ≤ 0 and √(2λ)·atanh(κ0/√(2λ)) above, which keeps 1 − c exact and the residual nearly
+    linear. For the aiding sense the unknown is θ0. A safeguarded Newton iteration
+    (finite-difference slope, bisection fallback; :func:`_safe_newton`) solves the length
+    condition to 1e-10; the integrals use fixed 16-node Gauss–Legendre quadrature after
+    substitutions that remove the endpoint singularities (:func:`_gl_star`), and the drop
+    θ* − θ0 is computed to full relative accuracy (:func:`_turn_drop`).
 
     Range: λ ≤ MAX_LOAD_FACTOR; a resisting moment that would curl the tip past vertical
     (θ0 < −π/2) or an aiding one past θ0 = π raises ValueError (use the exact elastica).

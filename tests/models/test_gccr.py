@@ -180,7 +180,7 @@ def test_all_moment_sense_cases_against_the_exact_elastica(lam, m, sense, case):
 
 
 @settings(max_examples=25, deadline=None)
-@given(lam=st.floats(0.01, 6.0), m=st.floats(0.0, 2.0), sense=st.sampled_from(["resisting", "aiding"]))
+@given(lam=st.floats(0.01, 20.0), m=st.floats(0.0, 3.0), sense=st.sampled_from(["resisting", "aiding"]))
 def test_random_loads_against_the_exact_elastica(lam, m, sense):
     try:
         s = gccr.tip_load_solution(lam, m, sense=sense)
@@ -223,7 +223,7 @@ def test_monotone_in_load(lam, dl, m):
     a2 = gccr.tip_load_solution(lam + dl, m).a_over_l
     assert a2 > a1
     # a resisting moment lowers the sag, an aiding one raises it
-    assert gccr.tip_load_solution(lam, m, sense="aiding").a_over_l >= a1 - 1e-12
+    assert gccr.tip_load_solution(lam, m, sense="aiding").a_over_l >= a1 - 1e-9  # solver tol 1e-10
 
 
 @settings(max_examples=30, deadline=None)
@@ -367,3 +367,10 @@ def test_predictions_printout_has_the_three_prototypes():
     assert f"{a_mm:.1f}" in text  # the table shows the model's number
     assert "87.1 %" in text and "10.4 %" in text
     assert predictions_text() == text.rstrip("\n")
+
+
+def test_params_built_in_code_are_checked_too():
+    with pytest.raises(ValueError, match="ei_nm2"):
+        _with(ei_nm2=-0.4)
+    with pytest.raises(ValueError, match="mu"):
+        _with(mu=float("nan"))
