@@ -281,6 +281,7 @@ class Recorder:
         if self._part_start_ns is None:
             self._part_start_ns = t_ns
         if t_ns - self._last_flush_ns >= self._flush_ns:
+            self._last_flush_ns = t_ns  # the log-time schedule depends on the data only
             self._flush()
 
     def write(self, topic: str, payload: dict, t_s: float) -> None:
@@ -465,8 +466,8 @@ class Recorder:
             self.write(event.topic, event.payload, event.t_s)
 
     # -- flushing, splitting, errors ------------------------------------------------------------
-    def _flush(self) -> None:
-        if self._pending and self._window_end != math.inf:
+    def _flush(self, emit: bool = True) -> None:
+        if emit and self._pending and self._window_end != math.inf:
             self._emit_batches()
             if self._dead:
                 return
@@ -477,7 +478,6 @@ class Recorder:
         except OSError as exc:
             self._fail(exc)
             return
-        self._last_flush_ns = self._last_ns
         self._last_flush_wall = time.monotonic()
         if self._part_start_ns is not None and (
                 (self._split_bytes and self._stream.tell() >= self._split_bytes)
@@ -504,13 +504,21 @@ class Recorder:
             self._notify()
 
     def _flusher(self) -> None:
+        """Wall-time flushes. While log time advances they only hand the complete messages to the
+        OS (the CAN batches are cut by log time alone, so a simulated run's messages do not depend
+        on wall time); once log time has stalled for a whole interval they also write the pending
+        CAN batches."""
         period = self._flush_interval_s / 4
+        seen_ns, seen_wall = None, time.monotonic()
         while not self._stop_evt.wait(period):
             with self._lock:
                 if self._dead or self._closed:
                     break
-                if time.monotonic() - self._last_flush_wall >= self._flush_interval_s:
-                    self._flush()
+                now = time.monotonic()
+                if self._last_ns != seen_ns:
+                    seen_ns, seen_wall = self._last_ns, now
+                if now - self._last_flush_wall >= self._flush_interval_s:
+                    self._flush(emit=now - seen_wall >= self._flush_interval_s)
         if self._notify_pending:
             self._notify()
 

@@ -10,6 +10,7 @@ follow its progress through the pipe. MODE:
 * `kill`  — run until killed (the parent sends SIGKILL);
 * `term`  — the same inside `stop_on_signals` with a stop callback that prints `STOPPED`
   (SIGTERM -> exit 143, SIGINT -> KeyboardInterrupt -> `INTERRUPTED`, exit 130);
+* `stall` — 300 samples, then log time stops; `WAITED` 1.5 s later (the parent kills it);
 * `full`  — the file size is limited (RLIMIT_FSIZE set by the parent): record until the
   write fails, print `ERROR <message>` from on_error and `DONE <rec.error>`, exit 0.
 """
@@ -57,6 +58,17 @@ def main() -> int:
             i += 1
             time.sleep(0.0005)
 
+    if mode == "stall":  # log time stops advancing: the flush thread must still write it all
+        for i in range(300):
+            t = clock.now()
+            rec.write_can(can.Message(timestamp=t, arbitration_id=0x281, is_extended_id=False,
+                                      data=i.to_bytes(8, "little")), "can0", "rx")
+            rec.write("/loadcells/lc0", {"t_s": t, "i": i}, t)
+        print(f"STALLED {i} {t!r}", flush=True)
+        time.sleep(1.5)
+        print("WAITED", flush=True)
+        time.sleep(60)
+        return 0
     if mode == "term":
         try:
             with stop_on_signals(rec, stop, clock=clock):

@@ -100,6 +100,23 @@ def test_sigkill_recovers_everything_older_than_one_second(tmp_path, capsys):
     assert rec.metadata == log.metadata and rec.attachments == log.attachments
 
 
+def test_stalled_log_time_is_still_flushed_by_wall_time(tmp_path):
+    path = tmp_path / "stall.mcap"
+    proc = start("stall", path)
+    try:
+        follow(proc, lambda ln: ln == "WAITED")
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    log = open_log(path)
+    assert not log.complete
+    assert [m.data["i"] for m in log.messages("/loadcells/lc0")] == list(range(300))
+    assert [int.from_bytes(f.data, "little") for f in log.can_frames()] == list(range(300))
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_sigterm_sigint_stop_motion_and_close_the_file(tmp_path, sig):
     path = tmp_path / "term.mcap"
