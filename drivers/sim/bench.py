@@ -107,7 +107,8 @@ def plant_factory(fixture: str):
 
 
 def _construct(factory, seed: int, params: dict) -> Plant:
-    """Call a plant constructor with the keyword arguments it accepts (seed, params)."""
+    """Call a plant constructor with the keyword arguments it accepts: seed, and the
+    [sim.plants.<fixture>] table as `truth` (H5's plants) or `params`."""
     import inspect
 
     try:
@@ -120,7 +121,9 @@ def _construct(factory, seed: int, params: dict) -> Plant:
     if "seed" in names or var_kw:
         kw["seed"] = seed
     if params:
-        if "params" in names:
+        if "truth" in names:
+            kw["truth"] = params
+        elif "params" in names:
             kw["params"] = params
         elif var_kw or set(params) <= names:
             kw.update(params)
@@ -305,7 +308,7 @@ class SimBench:
         else:
             raise ConfigError(f"[sim] devices must be 'all', 'mounted' or a list of names, got {mode!r}")
         for fw in self.fw.all():
-            fw.silent = fw.name not in used
+            fw.quiet = fw.name not in used
 
     def _step_plant(self, t: float, dt: float) -> None:
         plant = self.plant

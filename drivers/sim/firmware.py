@@ -249,7 +249,8 @@ class Firmware:
     """Common part of a CAN node: node id, heartbeat, periodic service, tx through a sender.
 
     The sender is the simulated bench's tx path (fault injection, then the bus).
-    `silent` makes the node stop sending and ignore frames (power loss / cut cable).
+    `silent` makes the node stop sending and ignore frames (power loss / cut cable);
+    `quiet` keeps only its heartbeat (a powered device whose fixture is not mounted).
     """
 
     kind = "node"
@@ -267,6 +268,8 @@ class Firmware:
         self._hb_counter = 0
         self._hb_booted = False
         self.silent = False
+        #: only HEARTBEAT (devices of fixtures not mounted, `[sim] devices = "mounted"`)
+        self.quiet = False
         self.frames_sent = 0
         self.commands_received = 0
 
@@ -617,7 +620,8 @@ class ActuatorFirmware(Firmware):
             self._next_status_s += self._status_period_s
             if self._next_status_s <= t_s + 0.5 * dt_s:
                 self._next_status_s = t_s + self._status_period_s
-            self.emit_status(t_s)
+            if not self.quiet:
+                self.emit_status(t_s)
         self._service_heartbeat(t_s, 0.5 * dt_s)
         self.next_due_s = min(self._next_status_s, self._next_hb_s)
 
@@ -754,7 +758,9 @@ class ForceSensorFirmware(Firmware):
         nxt = self._next_s
         if nxt is None:
             nxt = t_s
-        if t_s + half >= nxt:
+        if t_s + half >= nxt and self.quiet:
+            nxt += self._period_s
+        elif t_s + half >= nxt:
             nxt += self._period_s
             if nxt <= t_s + half:
                 nxt = t_s + self._period_s

@@ -1,0 +1,60 @@
+"""End to end on the shipped sim config: open_sim_rig, mount "spring", home and move the
+actuator through the drivers, read the load cell: the force follows the plant."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers.sim.bench import SimOptions, open_sim_rig
+
+
+@pytest.fixture
+def spring_rig():
+    rig = open_sim_rig(seed=3, fixture="spring")
+    yield rig
+    rig.close()
+
+
+def test_spring_smoke(spring_rig):
+    rig = spring_rig
+    assert rig.sim.fixture == "spring" and rig.sim.seed == 3
+    truth = rig.sim.truth()["plant"]
+    k, f0, slack = truth["k_n_per_m"], truth["preload_n"], truth["slack_mm"]
+    a, lc = rig.actuators["spring"], rig.loadcells["spring"]
+    rig.wait(0.1)
+    a.enable()
+    rig.wait(0.05)
+    a.home()
+    assert a.wait_idle(60) and a.state.homed and a.state.position_mm == pytest.approx(0.0, abs=1e-3)
+    rig.wait(0.2)
+    assert abs(lc.force_n) < 0.02                          # slack spring: no force
+    xs, fs = [], []
+    for x in (10.0, 20.0, 40.0, 60.0):
+        a.move_to(x, 10.0)
+        assert a.wait_idle(30) and a.at_target()
+        rig.wait(0.3)
+        t1 = rig.clock.now()
+        xs.append(a.state.position_mm)
+        fs.append(lc.mean_force(t1 - 0.2, t1))
+    xs, fs = np.array(xs), np.array(fs)
+    # the plant's law through backlash (the nut trails the motor by b/2 when pulling)
+    b = rig.sim.truth()["actuators"]["spring"]["backlash_mm"]
+    expected = f0 + k * (xs - b / 2 - slack) / 1000.0
+    assert fs == pytest.approx(expected, abs=0.01)
+    slope = np.polyfit(xs / 1000.0, fs, 1)[0]
+    assert slope == pytest.approx(k, rel=0.01)             # k_s comes back from the drivers' data
+    assert not rig.faults
+
+
+def test_mounted_only_mode_emits_just_the_fixture_devices():
+    rig = open_sim_rig(seed=1, options=SimOptions(fixture="spring", devices="mounted"))
+    try:
+        rig.wait(1.0)                   # longer than the heartbeat timeout: quiet nodes still beat
+        emitting = sorted(fw.name + ":" + fw.kind for fw in rig.sim.bench.fw.all() if not fw.quiet)
+        assert emitting == ["spring:actuator", "spring:force"]
+        assert rig.actuators["rod_1"].state is None and rig.actuators["spring"].state is not None
+        assert rig.loadcells["tip"].state is None and rig.loadcells["spring"].state is not None
+        assert rig.actuators["rod_1"].hb_state == 5 and not rig.faults
+    finally:
+        rig.close()
