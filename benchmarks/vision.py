@@ -47,15 +47,20 @@ def _frames(width: int, height: int, n: int = 40, n_dots: int = 15, radius_px: f
     return frames
 
 
-def _rate(fn, frames, min_s: float = 1.0) -> float:
-    n, t0 = 0, time.perf_counter()
-    while True:
-        for f in frames:
-            fn(f)
-        n += len(frames)
-        dt = time.perf_counter() - t0
-        if dt >= min_s:
-            return n / dt
+def _rate(fn, frames, repeats: int = 7, min_s: float = 0.25) -> float:
+    """Frames/s: the best of ``repeats`` runs of >= ``min_s`` each (robust to other load)."""
+    best = 0.0
+    for _ in range(repeats):
+        n, t0 = 0, time.perf_counter()
+        while True:
+            for f in frames:
+                fn(f)
+            n += len(frames)
+            dt = time.perf_counter() - t0
+            if dt >= min_s:
+                break
+        best = max(best, n / dt)
+    return best
 
 
 def main() -> None:

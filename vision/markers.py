@@ -146,6 +146,7 @@ class Refined:
     aspect: np.ndarray  # (M,)
     center_ratio: np.ndarray  # (M,)
     at_border: np.ndarray  # (M,) bool
+    shift: np.ndarray | None = None  # (M,) movement in the last pass (px): convergence
 
 
 def _roi_score(image: np.ndarray, ys: np.ndarray, xs: np.ndarray, spec: MarkerSpec,
@@ -191,7 +192,7 @@ def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | fl
     rg = np.broadcast_to(np.asarray(radius_guess, dtype=np.float64), (m,)).astype(np.float32)
     if m == 0:
         z = np.zeros(0)
-        return Refined(np.zeros((0, 2)), z, z, z, z, np.zeros(0, bool))
+        return Refined(np.zeros((0, 2)), z, z, z, z, np.zeros(0, bool), z)
     hh, ww = image.shape[:2]
     if half is None:
         half = int(np.ceil(1.35 * float(rg.max()) + 4))
@@ -213,16 +214,17 @@ def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | fl
     cx = (g[:, 0] - ci[:, 0]).astype(np.float32)
     cy = (g[:, 1] - ci[:, 1]).astype(np.float32)
     win2 = ((1.35 * rg + 2.0) ** 2)[:, None, None]
-    peak = None
+    shift = np.zeros(m, dtype=np.float32)
     for _ in range(max(1, passes)):
         d2 = ((c[None, :] - cx[:, None]) ** 2)[:, None, :] + ((c[None, :] - cy[:, None]) ** 2)[:, :, None]
-        if peak is None:
-            peak = np.where(d2 <= win2, a, 0.0).reshape(m, -1).max(axis=1)
-            # soft threshold: weights above SOFT x peak only (kills residual structured
-            # background such as the robot body under the dot, and clipped noise)
-            apos = np.maximum(a - (SOFT * peak)[:, None, None], 0.0)
-        w = np.where(d2 <= win2, apos, 0.0)
-        px, py, m00, cx, cy = _moments(w, c)
+        inside = d2 <= win2
+        peak = np.where(inside, a, 0.0).reshape(m, -1).max(axis=1)
+        # soft threshold: weights above SOFT x peak only (kills residual structured
+        # background such as the robot body under the dot, and clipped noise)
+        w = np.where(inside, np.maximum(a - (SOFT * peak)[:, None, None], 0.0), 0.0)
+        px, py, m00, ncx, ncy = _moments(w, c)
+        shift = np.hypot(ncx - cx, ncy - cy)
+        cx, cy = ncx, ncy
     mxx = px @ (c * c) / m00 - cx * cx
     myy = py @ (c * c) / m00 - cy * cy
     mxy = ((w @ c) @ c) / m00 - cx * cy  # sum_ij w_ij y_i x_j, coordinates symmetric
@@ -237,7 +239,8 @@ def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | fl
     block = a[np.arange(m)[:, None, None], (iy[:, None] + o)[:, :, None], (ix[:, None] + o)[:, None, :]]
     ratio = block.reshape(m, 9).mean(axis=1) / np.maximum(peak, 1e-9)
     centers = np.stack([ci[:, 0] + cx.astype(np.float64), ci[:, 1] + cy.astype(np.float64)], axis=1)
-    return Refined(centers, radius.astype(np.float64), peak.astype(np.float64), aspect, ratio, at_border)
+    return Refined(centers, radius.astype(np.float64), peak.astype(np.float64), aspect, ratio, at_border,
+                   shift.astype(np.float64))
 
 
 def gate(ref: Refined, spec: MarkerSpec, relative: bool = True) -> list[str | None]:

@@ -138,16 +138,19 @@ class Tracker:
 
     def _track(self, image: np.ndarray) -> TrackFrame:
         pred = self.pos + np.where(self.seen[:, None], self.vel, 0.0)
+        if not self.seen.all():  # a marker was missing: search the whole frame for it
+            return self._full(image, pred)
         ref = refine(image, pred, self.radius, self.spec, self.roi_half, passes=1)
         moved = np.linalg.norm(ref.centers - pred, axis=1)
         again = moved > 0.5
         if again.any():  # re-centre the window on the dots the prediction missed by > 0.5 px
-            r2 = refine(image, ref.centers[again], self.radius[again], self.spec, self.roi_half)
-            for name in ("centers", "radius", "contrast", "aspect", "center_ratio", "at_border"):
+            r2 = refine(image, ref.centers[again], self.radius[again], self.spec, self.roi_half, passes=3)
+            for name in ("centers", "radius", "contrast", "aspect", "center_ratio", "at_border", "shift"):
                 getattr(ref, name)[again] = getattr(r2, name)
             moved = np.linalg.norm(ref.centers - pred, axis=1)
         reasons = gate(ref, self.spec, relative=False)
-        ok = np.array([r is None for r in reasons]) & (moved <= self.gate_px)
+        converged = ~again | (ref.shift < 0.05)
+        ok = np.array([r is None for r in reasons]) & (moved <= self.gate_px) & converged
         ok &= np.abs(ref.radius / self.radius - 1.0) <= self.spec.size_tolerance
         if ok.all() and len(ok) > 1:
             dd = np.linalg.norm(ref.centers[:, None] - ref.centers[None], axis=2)
@@ -157,7 +160,10 @@ class Tracker:
         if ok.all():
             self._commit(ref.centers, np.zeros(len(ok), bool))
             return self._frame(ref.centers, np.zeros(len(ok), bool), 0, 0, False)
-        # fall back: full detection + gated Hungarian assignment
+        return self._full(image, pred)
+
+    def _full(self, image: np.ndarray, pred: np.ndarray) -> TrackFrame:
+        """Full-frame detection + gated Hungarian assignment to the predictions."""
         det = find_markers(image, self.spec)
         k = len(pred)
         pts = np.full((k, 2), np.nan)

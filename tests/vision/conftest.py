@@ -10,9 +10,10 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # vision_testlib
 
+from vision_testlib import BOARD  # noqa: E402
+
 from drivers.sim.camera import SimCameraModel, calibration_poses, render_board
 
-BOARD = "checkerboard:9x6:20"
 CAM = dict(width=640, height=480, fx=720.0, fy=722.0, cx=322.5, cy=236.0,
            dist=[-0.18, 0.06, 0.0008, -0.0004, 0.0], distance_mm=380.0, target_mm=(80.0, 50.0),
            tilt_x_deg=12.0, tilt_y_deg=-9.0, roll_deg=2.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+BOARD = "checkerboard:9x6:20"
 
 def robot_points(n: int = 9, kappa: float = 0.006, length: float = 160.0, base=(10.0, 20.0),
                  h_mm: float = 6.0) -> np.ndarray:

@@ -1,0 +1,152 @@
+"""Calibration from rendered board views and plane coordinates end to end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from vision_testlib import BOARD, match, robot_points
+
+from bench.errors import ConfigError
+from drivers.sim.camera import calibration_poses, render_board, render_markers
+from vision import BoardSpec, Calibration, VisionError, calibrate, find_markers, measure, pixels_to_plane
+from vision.plane import correct_eccentricity
+
+
+def _fov_mm(sim_cam) -> float:
+    """Width of the field of view on the plane (mm), through the image centre row."""
+    ends = pixels_to_plane([[0.0, sim_cam.cy], [sim_cam.width - 1.0, sim_cam.cy]], sim_cam.calibration())
+    return float(np.linalg.norm(ends[1] - ends[0]))
+
+
+def test_intrinsics_recovered(calibration, sim_cam):
+    k = calibration.camera_matrix
+    assert abs(k[0, 0] / sim_cam.fx - 1) < 0.003 and abs(k[1, 1] / sim_cam.fy - 1) < 0.003
+    assert abs(k[0, 2] - sim_cam.cx) < 2.0 and abs(k[1, 2] - sim_cam.cy) < 2.0
+    assert abs(calibration.dist_coeffs[0] - sim_cam.dist[0]) < 0.01
+    assert calibration.rms_px < 0.1
+    assert len(calibration.per_view_rms_px) == 7 and max(calibration.per_view_rms_px) < 0.15
+    assert calibration.image_size == (sim_cam.width, sim_cam.height)
+    assert calibration.plane_rms_px < 0.1
+
+
+def test_plane_coordinates_end_to_end(calibration, sim_cam):
+    """Calibrated from rendered views, measured on rendered markers 6 mm in front of the
+    plane over the board area: RMS error < 0.01 % of the field of view."""
+    rng = np.random.default_rng(21)
+    pts = np.c_[rng.uniform(-10, 190, 60), rng.uniform(-10, 130, 60), np.full(60, 6.0)]
+    keep = [0]
+    for i in range(1, len(pts)):
+        if np.min(np.linalg.norm(pts[keep, :2] - pts[i, :2], axis=1)) > 14:
+            keep.append(i)
+    pts = pts[keep]
+    img = render_markers(sim_cam, pts, 2.0, blur_sigma_px=0.7, noise_sigma=1.0, seed=4)
+    det = find_markers(img)
+    px = correct_eccentricity(det.centers_px, det.radii_px, calibration, 6.0)
+    mm = pixels_to_plane(px, calibration, 6.0)
+    e, missed, false = match(mm, pts[:, :2], 2.0)
+    assert (missed, false) == (0, 0)
+    fov = _fov_mm(sim_cam)
+    rms = float(np.sqrt(np.mean(e ** 2)))
+    assert rms < 1e-4 * fov, (rms, fov)
+    # negative control: ignoring the offset toward the camera is far outside the tolerance
+    e0, _, _ = match(pixels_to_plane(px, calibration, 0.0), pts[:, :2], 5.0)
+    assert np.sqrt(np.mean(e0 ** 2)) > 20 * 1e-4 * fov
+
+
+def test_measure_orders_from_base(calibration, sim_cam):
+    pts = robot_points(n=9, kappa=0.008, base=(5.0, 10.0))
+    img = render_markers(sim_cam, pts, 2.0, body_centerline_mm=pts, body_radius_mm=6.0, blur_sigma_px=0.7,
+                         noise_sigma=1.0, seed=2)
+    m = measure(img, calibration, "red", plane_offset_mm=6.0)
+    err = np.linalg.norm(m.points_mm - pts[:, :2], axis=1)  # same order as the truth
+    assert err.max() < 0.1
+    # the base given at the tip reverses the order
+    m2 = measure(img, calibration, "red", plane_offset_mm=6.0, base_mm=tuple(pts[-1, :2]))
+    assert np.linalg.norm(m2.points_mm - pts[::-1, :2], axis=1).max() < 0.1
+    j = m.to_json("x.png")
+    assert set(j) == {"file", "markers", "rejected"}
+    assert set(j["markers"][0]) == {"x_mm", "y_mm", "u_px", "v_px"}
+
+
+def test_charuco_end_to_end(sim_cam):
+    board = "charuco:8x5:18:13:DICT_5X5_100"
+    poses = calibration_poses(sim_cam, board, 6, seed=5, max_tilt_deg=35.0)
+    views = [render_board(sim_cam, board, p, blur_sigma_px=0.7, noise_sigma=1.0, seed=i)
+             for i, p in enumerate(poses)]
+    plane = render_board(sim_cam, board, None, blur_sigma_px=0.7, noise_sigma=1.0, seed=50)
+    cal = calibrate(views, board, plane_image=plane)
+    assert cal.rms_px < 0.2
+    pts = np.array([[x, y, 4.0] for x in np.linspace(0, 140, 6) for y in np.linspace(0, 75, 4)])
+    img = render_markers(sim_cam, pts, 1.8, blur_sigma_px=0.7, noise_sigma=1.0, seed=8)
+    det = find_markers(img)
+    mm = pixels_to_plane(correct_eccentricity(det.centers_px, det.radii_px, cal, 4.0), cal, 4.0)
+    e, missed, false = match(mm, pts[:, :2], 2.0)
+    assert (missed, false) == (0, 0)
+    assert np.sqrt(np.mean(e ** 2)) < 1e-4 * _fov_mm(sim_cam)
+
+
+def test_too_few_views(board_images):
+    views, _ = board_images
+    with pytest.raises(VisionError, match="at least 3"):
+        calibrate(views[:2], BOARD)
+
+
+def test_degenerate_views(board_images):
+    views, plane = board_images
+    with pytest.raises(VisionError, match="degenerate"):
+        calibrate([plane, plane, plane, plane], BOARD)
+
+
+def test_board_not_found(board_images):
+    views, _ = board_images
+    blank = np.full_like(views[0], 128)
+    with pytest.raises(VisionError, match="no checkerboard:9x6:20 board found in view-3"):
+        calibrate([("view-1", views[0]), ("view-2", views[1]), ("view-3", blank)], BOARD)
+    with pytest.raises(VisionError, match="no checkerboard:7x5:20 board"):
+        calibrate(views[:3], "checkerboard:7x5:20")
+
+
+def test_mixed_sizes(board_images):
+    views, _ = board_images
+    with pytest.raises(VisionError, match="same camera"):
+        calibrate([views[0], views[1], views[2][:400]], BOARD)
+
+
+def test_save_load_and_size_check(calibration, tmp_path, sim_cam):
+    p = tmp_path / "cal.json"
+    calibration.save(p)
+    back = Calibration.load(p)
+    assert back.image_size == calibration.image_size
+    np.testing.assert_allclose(back.camera_matrix, calibration.camera_matrix)
+    np.testing.assert_allclose(back.plane_tvec_mm, calibration.plane_tvec_mm)
+    assert json.loads(p.read_text())["per_view_rms_px"] == calibration.per_view_rms_px
+    wrong = np.zeros((sim_cam.height // 2, sim_cam.width // 2, 3), np.uint8)
+    with pytest.raises(VisionError, match="calibration is for 640x480"):
+        measure(wrong, back)
+    (tmp_path / "bad.json").write_text("{not json")
+    with pytest.raises(VisionError, match="not readable JSON"):
+        Calibration.load(tmp_path / "bad.json")
+    (tmp_path / "other.json").write_text('{"format": "something else"}')
+    with pytest.raises(VisionError, match="not a valid vision calibration"):
+        Calibration.load(tmp_path / "other.json")
+    with pytest.raises(VisionError, match="not found"):
+        Calibration.load(tmp_path / "missing.json")
+
+
+def test_no_markers_is_an_error(calibration, sim_cam):
+    img = render_markers(sim_cam, np.zeros((0, 3)), 2.0, noise_sigma=1.0)
+    with pytest.raises(VisionError, match="no red markers found"):
+        measure(img, calibration)
+
+
+def test_board_spec_parsing():
+    b = BoardSpec.parse("charuco:6x4:30:22:DICT_5X5_100")
+    assert (b.cols, b.rows, b.square_mm, b.marker_mm) == (6, 4, 30.0, 22.0)
+    assert str(b) == "charuco:6x4:30:22:DICT_5X5_100"
+    assert BoardSpec.parse("checkerboard:9x6:25").object_points()[1, 0] == 25.0
+    for bad in ("checkerboard:9x6", "charuco:6x4:30", "charuco:6x4:30:40:DICT_5X5_100",
+                "charuco:6x4:30:20:DICT_NOPE", "grid:9x6:25", "checkerboard:1x6:25"):
+        with pytest.raises(ConfigError):
+            BoardSpec.parse(bad)
