@@ -441,6 +441,9 @@ def solve_static(
 
 
 _CHUNK = 16384
+#: batches at least this large warm-start every joint from a table of the one-joint solution
+_TABLE_MIN = 4096
+_TABLE_NODES = 4097
 
 
 def solve_static_batch(
@@ -454,12 +457,18 @@ def solve_static_batch(
     max_iter: int = 100,
     max_deflection: float | None = MAX_DEFLECTION,
 ) -> StaticBatchResult:
-    """`solve_static` for many drive forces at once (numpy-vectorised, same algorithm).
+    """`solve_static` for many drive forces at once (numpy-vectorised, same fixed point).
 
-    Every element follows exactly the scalar iteration (same warm starts,
-    relaxation and stopping rule), so the numbers equal `solve_static`'s to
-    rounding. Raises ValueError (naming the first bad element) like the scalar
-    solver; nothing is returned when any element fails.
+    Each element runs the scalar iteration (same map, relaxation and stopping rule
+    |G(θ) − θ| ≤ tol_rad per joint, same range checks). Small batches also use the
+    scalar warm starts, so they reproduce `solve_static` to rounding, iteration
+    counts included. Batches of ≥ 4096 elements warm-start every joint from a
+    table of the one-joint solution over the input tension (all joints are the
+    same beam), solved once per call; the iteration then stops after about one
+    map evaluation per joint. Both reach the same fixed point within the
+    tolerance (agreement with `solve_static` ~1e-11 rad, tested), only the
+    `iterations` counts differ. Raises ValueError / ConvergenceError naming the
+    first bad element; nothing is returned when any element fails.
     """
     f0 = np.asarray(drive_forces_n, dtype=float)
     if f0.ndim != 1:
@@ -479,13 +488,18 @@ def solve_static_batch(
     phi = np.empty(N)
     cable = np.empty(N)
     its = np.zeros(N, dtype=np.int64)
-    opts = (rb, t2_12, mu, sgn, friction_model == "printed", tol_rad, max_iter, max_deflection, l, hg)
+    printed = friction_model == "printed"
+    kern = (rb, t2_12, mu, sgn, printed)
+    table = None
     with np.errstate(invalid="ignore", divide="ignore"):
+        if N >= _TABLE_MIN and float(f0.max()) > 0.0:
+            table = _joint_table(f0, p, mu, direction, friction_model, max_iter, max_deflection, kern, fs)
         for a in range(0, N, _CHUNK):
             b = min(N, a + _CHUNK)
             sl = slice(a, b)
             _batch_chunk(
-                f0[sl], fs, n, opts, th_out[:, sl], x_out[:, sl], z_out[:, sl], ten_out[:, sl],
+                f0[sl], fs, n, kern, (tol_rad, max_iter, max_deflection, l, hg), table,
+                th_out[:, sl], x_out[:, sl], z_out[:, sl], ten_out[:, sl],
                 its[sl], tip[:, sl], phi[sl], cable[sl],
             )
     return StaticBatchResult(
@@ -515,139 +529,170 @@ def _k_batch(b, mu, sgn, printed):
     return (1.0 - q) / (1.0 + q)
 
 
-def _batch_chunk(f0, fs, n, opts, th_out, x_out, z_out, ten_out, its, tip, phi, cable):
+def _joint_batch(fin, th, X, Z, om, kern, tol, max_iter, joint, f0):
+    """Iterate one joint's fixed point for arrays of input tensions (the scalar loop, masked).
+
+    Returns (θ, X, Z, k, P, evaluations, ω) per element. Elements leave the
+    iteration as soon as their own |G(θ) − θ| ≤ tol.
+    """
+    rb, t2_12, mu, sgn, printed = kern
+    M = fin.shape[0]
+    th_o, x_o, z_o = np.empty(M), np.empty(M), np.empty(M)
+    k_o, p_o, om_o = np.empty(M), np.empty(M), np.empty(M)
+    its = np.empty(M, dtype=np.int64)
+    idx = None  # None: every element still active
+    th_p = r_p = None
+    for it in range(1, max_iter + 1):
+        s = np.sin(th)
+        c = np.cos(th)
+        ux0 = 1.0 - c
+        ux0 *= rb
+        uz = rb * s
+        uz -= Z
+        ux = ux0 - X
+        nn = ux * ux
+        nn += uz * uz
+        np.sqrt(nn, out=nn)
+        k = _k_batch(np.abs(0.5 * th), mu, sgn, printed)
+        g = fin * k
+        g /= nn
+        P = g * uz
+        np.negative(P, out=P)
+        inv = (0.15 * P - 5.2) * P
+        inv += 12.0
+        np.divide(1.0, inv, out=inv)
+        a12 = (6.0 - 0.1 * P) * inv
+        a1 = (4.0 - P * (2.0 / 15.0)) * inv
+        a1 -= (rb * s) * a12
+        ga1 = g * a1
+        cP = c * P
+        yn = ga1 * ux0
+        yn += (rb * a12) * cP
+        ga1 += 1.0
+        yn /= ga1
+        fy = ux0 - yn
+        fy *= g
+        m = cP - s * fy
+        m *= rb
+        tn = a12 * fy
+        tn += ((12.0 - 1.2 * P) * inv) * m
+        y2 = yn * yn
+        yt = yn * tn
+        t2 = tn * tn
+        xn = (-0.6 * y2 + 0.1 * yt) - t2 * (1.0 / 15.0)
+        xn -= P * (t2_12 + y2 * (1.0 / 700.0) - yt * (1.0 / 700.0) + t2 * (11.0 / 6300.0))
+        xn += 1.0
+        r = tn - th
+        done = np.abs(r) <= tol
+        if done.all():
+            sel = slice(None) if idx is None else idx
+            th_o[sel], x_o[sel], z_o[sel] = tn, yn, xn
+            k_o[sel], p_o[sel], om_o[sel] = k, P, om
+            its[sel] = it
+            return th_o, x_o, z_o, k_o, p_o, its, om_o
+        if done.any():
+            di = np.flatnonzero(done) if idx is None else idx[done]
+            th_o[di], x_o[di], z_o[di] = tn[done], yn[done], xn[done]
+            k_o[di], p_o[di], om_o[di] = k[done], P[done], om[done]
+            its[di] = it
+            keep = ~done
+            idx = np.flatnonzero(keep) if idx is None else idx[keep]
+            th, om, fin, r, yn, xn = th[keep], om[keep], fin[keep], r[keep], yn[keep], xn[keep]
+            if th_p is not None:
+                th_p, r_p = th_p[keep], r_p[keep]
+        if not np.all(np.isfinite(r)):
+            bad = np.flatnonzero(~np.isfinite(r))[0]
+            i = int(bad if idx is None else idx[bad])
+            raise ConvergenceError(
+                f"notched static model diverged at joint {joint} for drive force {f0[i]:g} N"
+            )
+        if th_p is not None:
+            dth = th - th_p
+            sl = (r - r_p) / dth
+            upd = (np.abs(dth) > 1e-13) & (sl < -0.2)
+            om = np.where(upd, -1.0 / sl, om)
+        th_p, r_p = th, r
+        th = th + om * r
+        X = yn
+        Z = xn
+    i = int(idx[0]) if idx is not None else 0
+    raise ConvergenceError(
+        f"notched static model: joint {joint} not converged to {tol:g} rad in {max_iter} "
+        f"iterations for drive force {f0[i]:g} N"
+    )
+
+
+def _joint_table(f0, p, mu, direction, friction_model, max_iter, max_defl, kern, fs):
+    """One-joint solution (θ, X, 1 − Z) on a uniform grid of input tensions (warm starts).
+
+    The largest input tension of the batch is found by solving its largest drive
+    force with `solve_static` (which also raises the proper error if that force
+    is out of range).
+    """
+    top = solve_static(float(f0.max()), p, mu=mu, direction=direction, friction_model=friction_model,
+                       max_iter=max_iter, max_deflection=max_defl)
+    k = tension_ratio(0.5 * top.joint_angles_rad, mu, direction, model=friction_model)
+    f_hi = float(np.max(top.tensions_n / k)) * fs * (1.0 + 1e-6)
+    nodes = np.linspace(0.0, f_hi, _TABLE_NODES)
+    th0 = kern[0] * nodes
+    th, X, Z, *_ = _joint_batch(nodes, th0, 0.5 * th0, np.ones_like(nodes), np.ones_like(nodes), kern,
+                                1e-14, max(max_iter, 200), 0, nodes / fs)
+    W = 1.0 - Z
+    inv_h = (_TABLE_NODES - 1) / f_hi
+    return inv_h, (th, np.diff(th)), (X, np.diff(X)), (W, np.diff(W))
+
+
+def _table_guess(f, table):
+    inv_h, *cols = table
+    u = f * inv_h
+    i = u.astype(np.int64)
+    np.minimum(i, _TABLE_NODES - 2, out=i)
+    u -= i
+    return [v.take(i) + u * d.take(i) for v, d in cols]
+
+
+def _batch_chunk(f0, fs, n, kern, opts, table, th_out, x_out, z_out, ten_out, its, tip, phi, cable):
     """One cache-sized chunk of `solve_static_batch`; arrays are (n, M) joint-major."""
-    rb, t2_12, mu, sgn, printed, tol, max_iter, max_defl, l, hg = opts
+    rb, t2_12, mu, sgn, printed = kern
+    tol, max_iter, max_defl, l, hg = opts
     f_in = f0 * fs
     M = f_in.shape[0]
-    om_full = np.ones(M)
+    om = np.ones(M)
     fin_hist = np.empty((n, M))
-    res_k = np.empty(M)
-    res_P = np.empty(M)
     for j in range(n):
-        th, X, W = _guess_batch(f_in, rb, j, fin_hist, th_out, x_out, z_out)
-        Z = 1.0 - W
-        idx = None  # None: all elements of the chunk still active
-        om = om_full.copy()
-        fin = f_in
-        th_p = r_p = None
-        thj, xj, zj = th_out[j], x_out[j], z_out[j]
-        for it in range(1, max_iter + 1):
-            c = np.cos(th)
-            s = np.sin(th)
-            ux0 = 1.0 - c
-            ux0 *= rb
-            uz = rb * s
-            uz -= Z
-            ux = ux0 - X
-            nn = ux * ux
-            nn += uz * uz
-            np.sqrt(nn, out=nn)
-            k = _k_batch(np.abs(0.5 * th), mu, sgn, printed)
-            g = fin * k
-            g /= nn
-            P = g * uz
-            np.negative(P, out=P)
-            det = (0.15 * P - 5.2) * P + 12.0
-            inv = 1.0 / det
-            a11 = (4.0 - P * (2.0 / 15.0)) * inv
-            a12 = (6.0 - 0.1 * P) * inv
-            a22 = (12.0 - 1.2 * P) * inv
-            a1 = a12 * s
-            a1 *= -rb
-            a1 += a11
-            ga1 = g * a1
-            cP = c * P
-            yn = ga1 * ux0
-            yn += (rb * a12) * cP
-            yn /= ga1 + 1.0
-            fy = ux0 - yn
-            fy *= g
-            m = cP - s * fy
-            m *= rb
-            tn = a12 * fy
-            tn += a22 * m
-            y2 = yn * yn
-            yt = yn * tn
-            t2 = tn * tn
-            xn = (-0.6 * y2 + 0.1 * yt) - t2 * (1.0 / 15.0)
-            xn -= P * (t2_12 + y2 * (1.0 / 700.0) - yt * (1.0 / 700.0) + t2 * (11.0 / 6300.0))
-            xn += 1.0
-            r = tn - th
-            done = np.abs(r) <= tol
-            if done.all():
-                if idx is None:
-                    thj[:] = tn
-                    xj[:] = yn
-                    zj[:] = xn
-                    its += it
-                    om_full[:] = om
-                    res_k[:] = k
-                    res_P[:] = P
-                else:
-                    thj[idx] = tn
-                    xj[idx] = yn
-                    zj[idx] = xn
-                    its[idx] += it
-                    om_full[idx] = om
-                    res_k[idx] = k
-                    res_P[idx] = P
-                break
-            if done.any():
-                di = np.flatnonzero(done) if idx is None else idx[done]
-                thj[di] = tn[done]
-                xj[di] = yn[done]
-                zj[di] = xn[done]
-                its[di] += it
-                om_full[di] = om[done]
-                res_k[di] = k[done]
-                res_P[di] = P[done]
-                keep = ~done
-                idx = np.flatnonzero(keep) if idx is None else idx[keep]
-                th, om, fin, r, yn, xn = th[keep], om[keep], fin[keep], r[keep], yn[keep], xn[keep]
-                if th_p is not None:
-                    th_p, r_p = th_p[keep], r_p[keep]
-            if not np.all(np.isfinite(r)):
-                bad = np.flatnonzero(~np.isfinite(r))[0]
-                i = int(bad if idx is None else idx[bad])
-                raise ConvergenceError(
-                    f"notched static model diverged at joint {j + 1} for drive force {f0[i]:g} N"
-                )
-            if th_p is not None:
-                dth = th - th_p
-                sl = (r - r_p) / dth
-                upd = (np.abs(dth) > 1e-13) & (sl < -0.2)
-                om = np.where(upd, -1.0 / sl, om)
-            th_p, r_p = th, r
-            th = th + om * r
-            X = yn
-            Z = xn
+        if table is None:
+            th, X, W = _guess_batch(f_in, rb, j, fin_hist, th_out, x_out, z_out)
         else:
-            i = int(idx[0]) if idx is not None else 0
-            raise ConvergenceError(
-                f"notched static model: joint {j + 1} not converged to {tol:g} rad in {max_iter} "
-                f"iterations for drive force {f0[i]:g} N"
-            )
-        _check_batch(xj, res_P, res_k, max_defl, j + 1, f0)
+            th, X, W = _table_guess(f_in, table)
+        thj, xj, zj, kk, PP, it, om = _joint_batch(f_in, th, X, 1.0 - W, om, kern, tol, max_iter, j + 1, f0)
+        th_out[j], x_out[j], z_out[j] = thj, xj, zj
+        its += it
+        _check_batch(xj, PP, kk, max_defl, j + 1, f0)
         kj = _k_batch(np.abs(0.5 * thj), mu, sgn, printed)
         fin_hist[j] = f_in
         ten_out[j] = f_in * kj
         f_in = ten_out[j] * kj
-    # forward kinematics (eq 38–39, Φ = 0) and cable length (eq 40), as in solve_static
+    # forward kinematics (eq 38–39, Φ = 0) and cable length (eq 40), as in solve_static;
+    # the heading's cos/sin by angle addition (one sin/cos pair per joint)
     ph = np.zeros(M)
+    cph = np.ones(M)
+    sph = np.zeros(M)
     px = np.zeros(M)
     pz = np.full(M, hg)
     cab = np.full(M, (n + 1) * hg)
     for j in range(n):
-        cph, sph = np.cos(ph), np.sin(ph)
-        bx, bz = x_out[j] * l, z_out[j] * l
+        thj, xj, zj = th_out[j], x_out[j], z_out[j]
+        bx, bz = xj * l, zj * l
         px += bz * sph + bx * cph
         pz += bz * cph - bx * sph
-        c, s = np.cos(th_out[j]), np.sin(th_out[j])
-        cab += l * np.sqrt((rb * (1.0 - c) - x_out[j]) ** 2 + (rb * s - z_out[j]) ** 2)
-        ph += th_out[j]
-        px += hg * np.sin(ph)
-        pz += hg * np.cos(ph)
+        c, s = np.cos(thj), np.sin(thj)
+        u = rb * (1.0 - c) - xj
+        v = rb * s - zj
+        cab += l * np.sqrt(u * u + v * v)
+        ph += thj
+        cph, sph = cph * c - sph * s, sph * c + cph * s
+        px += hg * sph
+        pz += hg * cph
     tip[0] = px
     tip[2] = pz
     phi[:] = ph

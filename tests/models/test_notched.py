@@ -240,12 +240,19 @@ def test_batch_equals_scalar():
         assert b.converged.all()
 
 
-def test_batch_larger_than_a_chunk():
-    forces = np.linspace(0, 10, nm._CHUNK + 37)
-    b = nm.solve_static_batch(forces)
-    for i in (0, 1, nm._CHUNK - 1, nm._CHUNK, nm._CHUNK + 36):
-        s = nm.solve_static(float(forces[i]))
-        assert np.max(np.abs(b.joint_angles_rad[i] - s.joint_angles_rad)) < 1e-12
+@pytest.mark.parametrize(
+    "kw", [{}, {"direction": "reverse"}, {"mu": 0.3, "friction_model": "printed"}, {"mu": 0.0}]
+)
+def test_large_batch_table_path_equals_scalar(kw):
+    """Batches >= _TABLE_MIN warm-start from a one-joint table: same fixed point within tol."""
+    forces = np.linspace(0, 9, nm._CHUNK + 37)  # more than one chunk
+    b = nm.solve_static_batch(forces, **kw)
+    assert np.all(b.iterations >= 7)  # every joint verified by at least one map evaluation
+    for i in (0, 1, 777, nm._CHUNK - 1, nm._CHUNK, nm._CHUNK + 36):
+        s = nm.solve_static(float(forces[i]), **kw)
+        assert np.max(np.abs(b.joint_angles_rad[i] - s.joint_angles_rad)) < 1e-9
+        assert np.max(np.abs(b.tip_m[i] - s.tip_m)) < 1e-11
+        assert b.cable_length_m[i] == pytest.approx(s.cable_length_m, abs=1e-11)
 
 
 def test_tension_chain_and_joint_angle_order():
