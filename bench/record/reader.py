@@ -202,6 +202,8 @@ class LogReader:
         summary = r.get_summary()
         if summary is None or summary.statistics is None:
             return
+        if not summary.chunk_indexes and summary.statistics.message_count:
+            return  # messages outside chunks (an unchunked writer): read linearly
         self.header = r.get_header()
         for md in r.iter_metadata():
             self._add_metadata(md)

@@ -286,3 +286,46 @@ def test_annotation_groups_travel_in_one_message(tmp_path):
     assert ann.points[1].type == ann.points[1].LINE_STRIP
     assert [t.text for t in ann.texts] == ["0", "1", "too small"]
     assert ann.points[2].outline_color.r == pytest.approx(1.0)
+
+
+def test_foreign_unchunked_and_lz4_files(tmp_path):
+    from mcap.writer import CompressionType, Writer
+
+    for name, kw in {"unchunked": {"use_chunking": False}, "lz4": {"compression": CompressionType.LZ4},
+                     "plain": {"compression": CompressionType.NONE}}.items():
+        path = tmp_path / f"{name}.mcap"
+        with open(path, "wb") as f:
+            w = Writer(f, chunk_size=200, **kw)
+            w.start("", "other tool")
+            sid = w.register_schema("x", "jsonschema", b"{}")
+            cid = w.register_channel("/x", "json", sid)
+            for i in range(100):
+                w.add_message(cid, int((T0 + i / 10) * 1e9), json.dumps({"i": i}).encode(), 0)
+            w.finish()
+        log = open_log(path)
+        assert log.complete and log.problem is None, name
+        assert [m.data["i"] for m in log.messages()] == list(range(100)), name
+        assert [m.data["i"] for m in log.messages(start_s=T0 + 5, end_s=T0 + 6)] == list(range(50, 60))
+
+
+def test_corrupt_chunk_is_reported_and_recover_keeps_the_rest(tmp_path, sample):
+    from bench.record.recover import recover
+
+    path, _ = sample
+    data = bytearray(path.read_bytes())
+    with open(path, "rb") as f:
+        idx = make_reader(f).get_summary().chunk_indexes
+    victim = idx[len(idx) // 2]
+    data[victim.chunk_start_offset + victim.chunk_length - 40] ^= 0xFF  # inside the compressed data
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    log = open_log(bad)
+    with pytest.raises(RecordingError, match=f"chunk at byte {victim.chunk_start_offset} is corrupt"):
+        for _ in log.messages():
+            pass
+    res = recover(bad, tmp_path / "fixed.mcap")
+    assert res.problem is not None and ("CRC" in res.problem or "Zstd" in res.problem), res.problem
+    fixed = open_log(tmp_path / "fixed.mcap")
+    assert fixed.complete
+    before = sum(n for end, n in expected_per_cut(path) if end <= victim.chunk_start_offset)
+    assert fixed.message_count == res.messages == before > 0
