@@ -9,6 +9,7 @@ None -> `default_bus`); the direction is `msg.is_rx`.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Iterator
 
 import can
@@ -34,7 +35,8 @@ class McapCanWriter(MessageWriter):
             raise TypeError("McapCanWriter needs a file path (MCAP is written through bench.record.Recorder)")
         self.default_bus = default_bus
         md = {"python_can_logger": {"python_can": can.__version__}, **(metadata or {})}
-        self.recorder = Recorder(file, metadata=md, **kwargs)
+        known = set(inspect.signature(Recorder).parameters) - {"path", "metadata"}
+        self.recorder = Recorder(file, metadata=md, **{k: v for k, v in kwargs.items() if k in known})
 
     def on_message_received(self, msg: can.Message) -> None:
         self.recorder.write_can(msg, bus_name(msg.channel, self.default_bus), "rx" if msg.is_rx else "tx")
