@@ -50,6 +50,7 @@ __all__ = [
     "joint_rates",
     "cylinder_speeds_m_s",
     "compliance",
+    "compliance_at_wrist",
     "MEMBERS",
 ]
 
@@ -343,3 +344,12 @@ def compliance(beta1_rad: float, psi_rad: float, params: ArmParams | None = None
         cylinder_stiffness_n_per_m=kcyl,
         pose=ps,
     )
+
+
+def compliance_at_wrist(
+    x_m: float, z_m: float, params: ArmParams | None = None, *, branch: str = "down"
+) -> ArmCompliance:
+    """`compliance` at the posture placing the wrist point at (x, z) (004 Fig 12 maps)."""
+    p = _params(params)
+    b1, psi = inverse_kinematics(x_m, z_m, p, branch=branch)
+    return compliance(b1, psi, p)

@@ -26,11 +26,15 @@ of height h_g; the pulled cable runs through holes at offset r_c.
   Z_i = l·x̂ (axial), θ_i (eq 30–32 with the ERRATA denominator and axes).
   Because F_i depends only on θ_1…θ_i, the fixed point of Algorithm 1 is
   lower-triangular in the joint index: each joint's 3-unknown fixed point
-  (θ_i, X_i, Z_i) is solved in turn (same solution as iterating all joints
-  together), accelerated by a secant estimate of the map's dominant
-  eigenvalue (relaxation ω = 1/(1 − ρ)) and warm-started by extrapolating the
-  previous joints. Convergence: |G(θ) − θ| ≤ tol_rad (1e-9 default; the paper's
-  1e-5 via tol_rad=1e-5).
+  (θ_i, X_i, Z_i) is solved in turn — the same solution as iterating all joints
+  together (tested against a literal Algorithm 1). Per map evaluation the BCM's
+  linear dependence of the lateral deflection X on itself (through the cable
+  direction) is solved exactly, the remaining dominant eigenvalue ρ of the map is
+  removed by a secant relaxation ω = 1/(1 − ρ) on θ, and each joint is warm-
+  started by Lagrange extrapolation in its input tension from the joints already
+  solved (all joints are the same beam). Convergence: |G(θ) − θ| ≤ tol_rad per
+  joint (1e-9 default; the paper's 1e-5 via tol_rad=1e-5), typically after 1–4
+  evaluations; `iterations` reports the evaluations summed over the joints.
 * Kinematics: static-model chain (eq 38–39, ERRATA: Rot(Z, Φ) first, one factor
   per joint) and PCC (eq 33–37, d_c = 2 r_c); cable length eq 40 with (n + 1)·h_g;
   inverse kinematics by polynomial fitting (eq 41–43, atan2).
@@ -302,7 +306,7 @@ def solve_static(
 ) -> StaticResult:
     """Static equilibrium under the drive force F_0 (002 Algorithm 1, eq 19–32, ERRATA).
 
-    mu: cable friction (None → params.mu = 0.15); direction "forward" (loading)
+    mu: cable friction (None → params.mu, 0.15 for the bundled set); direction "forward" (loading)
     or "reverse" (unloading); friction_model "node" (ERRATA default) or
     "printed" (eq 17). Raises ValueError for a negative or non-finite force,
     bad options, loads beyond the BCM's range, and `ConvergenceError` when the
@@ -399,8 +403,13 @@ def solve_static(
                 f"iterations for drive force {f0:g} N (last step {abs(r):.3g} rad)"
             )
         total += it
-        _check_joint(yn, P, k, max_deflection, j + 1, f0)
-        kj = kr(abs(0.5 * tn))
+        if (max_deflection is not None and abs(yn) > max_deflection) or P > MAX_COMPRESSION or not k > 0.0:
+            _check_joint(yn, P, k, max_deflection, j + 1, f0)
+        if printed:
+            kj = kr(abs(0.5 * tn))
+        else:
+            q = mus * tan(0.25 * abs(tn))
+            kj = (1.0 - q) / (1.0 + q)
         fins.append(f_in)
         thetas.append(tn)
         xs.append(yn)

@@ -235,3 +235,10 @@ def test_properties_scaling_with_modulus(b1, ps, lam):
     assert c2.C_m_per_n[2, 2] == pytest.approx(base.C_m_per_n[2, 2] / lam, rel=1e-9)
     if lam > 1:
         assert np.all(np.diag(c2.C_m_per_n) <= np.diag(base.C_m_per_n) * (1 + 1e-12))
+
+
+def test_compliance_at_wrist_matches_posture():
+    b1, ps = math.radians(20), math.radians(-30)
+    x, z = arm.wrist_position_m(b1, ps)
+    a, b = arm.compliance_at_wrist(x, z), arm.compliance(b1, ps)
+    assert a.C_m_per_n == pytest.approx(b.C_m_per_n, rel=1e-9)
