@@ -58,6 +58,10 @@ class Actuator(CanNode):
         self.fault_names = self.codec.choices("ACT_STATUS", "act_fault")
         self._settle_s = 2.0 / config.status_rate_hz
         link.register(self.codec.frame_id("ACT_STATUS", self.node), "ACT_STATUS", self._on_status, self.stats)
+        rig.safety.watch(self.name, self.describe_short(), config.data_timeout_s,
+                         lambda: None if self.state is None else self.state.t_s,
+                         hint="its position is unknown; check the bus load and the node",
+                         kind="device", lost="status lost (no ACT_STATUS)")
 
     # ------------------------------------------------------------------ commands
     def enable(self) -> None:

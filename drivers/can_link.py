@@ -240,11 +240,15 @@ class CanLink:
             self.hub.emit("can", self.topic_tx, t, msg)
 
     # -- receive
-    def poll(self, max_frames: int = 100_000) -> int:
-        """Drain the bus without blocking, dispatching every frame; returns the number of frames."""
+    def poll(self, max_frames: int = 100_000, until_t: float | None = None) -> int:
+        """Drain the bus without blocking, dispatching every frame; returns the number of frames.
+
+        until_t (replay): stop once the bench clock has reached it.
+        """
         if self.closed:
             return 0
         recv = self.bus.recv
+        clock = self.clock
         n = 0
         while n < max_frames:
             try:
@@ -256,6 +260,8 @@ class CanLink:
                 break
             self.dispatch(msg)
             n += 1
+            if until_t is not None and clock.now() >= until_t:
+                break
         return n
 
     def _recv_error(self, exc: BaseException) -> None:

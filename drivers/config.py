@@ -78,6 +78,8 @@ class ActuatorConfig:
     lead_mm: float | None = None
     steps_per_mm: float | None = None
     heartbeat_timeout_s: float = 0.5
+    #: no ACT_STATUS this long (heartbeat still present) trips the safety layer
+    data_timeout_s: float = 0.5
     status_rate_hz: float = 100.0
     require_homed: bool = True
     position_tolerance_mm: float = 0.05
@@ -100,6 +102,8 @@ class ForceSensorConfig:
     overload_n: float = math.inf
     rate_hz: float = 500.0
     heartbeat_timeout_s: float = 0.5
+    #: no FORCE_DATA this long trips the safety layer (the overload protection would be blind)
+    data_timeout_s: float = 0.5
     history_s: float = 20.0
     role: str = ""
 
@@ -295,6 +299,7 @@ def _parse_actuator(name: str, data: Any, source: str, buses, safety: SafetyConf
     if lo < -1000.0 or hi > 1000.0:
         raise t._err("travel_mm", f"[{lo}, {hi}] exceeds the protocol's ±1000 mm (bench.dbc act_position)")
     home_speed = t.number("home_speed_mm_s", min(5.0, max_speed), positive=True)
+    hb = t.number("heartbeat_timeout_s", safety.heartbeat_timeout_s, positive=True)
     if home_speed > max_speed:
         raise t._err("home_speed_mm_s", f"{home_speed} exceeds max_speed_mm_s = {max_speed}")
     cfg = ActuatorConfig(
@@ -308,7 +313,8 @@ def _parse_actuator(name: str, data: Any, source: str, buses, safety: SafetyConf
         home_speed_mm_s=home_speed,
         lead_mm=t.number("lead_mm", None, positive=True),
         steps_per_mm=t.number("steps_per_mm", None, positive=True),
-        heartbeat_timeout_s=t.number("heartbeat_timeout_s", safety.heartbeat_timeout_s, positive=True),
+        heartbeat_timeout_s=hb,
+        data_timeout_s=t.number("data_timeout_s", hb, positive=True),
         status_rate_hz=t.number("status_rate_hz", 100.0, positive=True),
         require_homed=t.boolean("require_homed", True),
         position_tolerance_mm=t.number("position_tolerance_mm", 0.05, positive=True),
@@ -327,6 +333,7 @@ def _parse_force(
     if gain == 0.0:
         raise t._err("gain_n_per_count", "must not be 0")
     rate = t.number("rate_hz", 500.0, positive=True)
+    hb = t.number("heartbeat_timeout_s", safety.heartbeat_timeout_s, positive=True)
     if rate > 5000:
         raise t._err("rate_hz", f"{rate} exceeds the protocol's 5000 Hz (bench.dbc force_rate)")
     cfg = ForceSensorConfig(
@@ -338,7 +345,8 @@ def _parse_force(
         offset_n=t.number("offset_n", 0.0),
         overload_n=t.number("overload_n", math.inf, positive=True, finite=False),
         rate_hz=rate,
-        heartbeat_timeout_s=t.number("heartbeat_timeout_s", safety.heartbeat_timeout_s, positive=True),
+        heartbeat_timeout_s=hb,
+        data_timeout_s=t.number("data_timeout_s", hb, positive=True),
         history_s=t.number("history_s", 20.0, positive=True),
         role=t.string("role", ""),
     )

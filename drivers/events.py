@@ -40,7 +40,9 @@ class EventHub:
     before building an event at all.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, lock=None) -> None:
+        #: when set (hardware: the rig lock), callbacks never run concurrently
+        self.lock = lock
         self.subscribers: list[Subscriber] = []
         #: called as on_error(callback, exception) when a subscriber raises
         self.on_error: Callable[[Subscriber, BaseException], None] | None = None
@@ -65,6 +67,14 @@ class EventHub:
         if not subs:
             return
         ev = RigEvent(kind, topic, t_s, payload)
+        lock = self.lock
+        if lock is None:
+            self._deliver(subs, ev)
+        else:
+            with lock:
+                self._deliver(subs, ev)
+
+    def _deliver(self, subs: list[Subscriber], ev: RigEvent) -> None:
         for cb in subs:
             try:
                 cb(ev)

@@ -61,6 +61,10 @@ class ForceSensor(CanNode):
         self._tare_buf: list[float] | None = None
         self._cmd_codes = {v: k for k, v in self.codec.choices("FORCE_CMD", "force_command").items()}
         link.register(self.codec.frame_id("FORCE_DATA", self.node), "FORCE_DATA", self._on_data, self.stats)
+        rig.safety.watch(self.safety_device, self.describe_short(), config.data_timeout_s,
+                         lambda: None if self.state is None else self.state.t_s,
+                         hint="the overload protection is blind without samples",
+                         kind="device", lost="data lost (no FORCE_DATA)")
 
     # ------------------------------------------------------------------ readings
     @property

@@ -81,7 +81,8 @@ class Rig:
         self.hub = EventHub()
         self.hub.on_error = self._subscriber_error
         self.codec = Codec(dbc_path)
-        self.safety = SafetySupervisor(self.config.safety, self.clock, self.hub, self._stop_all_for_safety)
+        self.safety = SafetySupervisor(self.config.safety, self.clock, self.hub, self._stop_all_for_safety,
+                                       lock=self._lock)
         self._threads: list[threading.Thread] = []
         self._stop_threads = threading.Event()
         self._cancel_pump: Callable[[], None] | None = None
@@ -115,6 +116,7 @@ class Rig:
             for s in self.force_sensors.values():
                 s.set_rate(s.config.rate_hz)
         if self.threaded:
+            self.hub.lock = self._lock  # callbacks from receive threads and the engine never overlap
             self._start_threads()
         elif self.clock.virtual and (schedule_pump if schedule_pump is not None else sim_hook is None):
             self._cancel_pump = self.clock.call_every(self.pump_period_s, self.pump)
@@ -171,13 +173,15 @@ class Rig:
         n = 0
         for link in self._link_list:
             n += link.poll()
-        now = self.clock.now()
+        self._service(self.clock.now())
+        return n
+
+    def _service(self, now: float) -> None:
         imu = self.imu
         if imu is not None and now >= self._next_imu_poll:
             self._next_imu_poll = now + self._imu_period
             self._poll_imu()
         self.safety.check(now)
-        return n
 
     def _poll_imu(self) -> None:
         try:
@@ -236,14 +240,19 @@ class Rig:
 
     def _wait_pumping(self, end: float) -> None:
         clock = self.clock
-        log = isinstance(clock, LogClock)
-        while clock.now() < end and not self.safety.faulted:
-            n = self.pump()
-            if n == 0:
-                if log:  # the log has no more frames for now: let its time pass
+        if isinstance(clock, LogClock):
+            # replay: consume frames only up to the end of the wait (the clock follows them)
+            while clock.now() < end and not self.safety.faulted:
+                n = 0
+                for link in self._link_list:
+                    n += link.poll(until_t=end)
+                self._service(clock.now())
+                if n == 0:  # the log has no more frames for now: let its time pass
                     clock.set(end)
-                    self.pump()
                     break
+            return
+        while clock.now() < end and not self.safety.faulted:
+            if self.pump() == 0:
                 time.sleep(0.0005)
 
     def wait_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:

@@ -37,11 +37,15 @@ class _Watch:
     timeout_s: float
     last_seen: Callable[[], float | None]
     hint: str
+    kind: str
+    lost: str
 
 
 class SafetySupervisor:
-    def __init__(self, config: SafetyConfig, clock: Clock, hub: EventHub, stop_all: StopAll):
+    def __init__(self, config: SafetyConfig, clock: Clock, hub: EventHub, stop_all: StopAll,
+                 lock: threading.RLock | None = None):
         self.config = config
+        self.lock = lock if lock is not None else threading.RLock()
         self.clock = clock
         self.hub = hub
         self._stop_all = stop_all
@@ -79,9 +83,10 @@ class SafetySupervisor:
 
     # -- watches
     def watch(self, device: str, what: str, timeout_s: float, last_seen: Callable[[], float | None],
-              hint: str = "check power, wiring and the node id in the config") -> None:
-        """Trip "heartbeat" when `last_seen()` (bench-clock s, None = never) is older than timeout_s."""
-        self._watches.append(_Watch(device, what, float(timeout_s), last_seen, hint))
+              hint: str = "check power, wiring and the node id in the config", *,
+              kind: str = "heartbeat", lost: str = "heartbeat lost") -> None:
+        """Trip `kind` when `last_seen()` (bench-clock s, None = never) is older than timeout_s."""
+        self._watches.append(_Watch(device, what, float(timeout_s), last_seen, hint, kind, lost))
 
     def arm(self, t_s: float | None = None) -> None:
         """Start (or restart) heartbeat supervision: devices never heard of count from now."""
@@ -102,14 +107,18 @@ class SafetySupervisor:
             if age > w.timeout_s:
                 seen = "never heard from" if last is None else f"silent for {t - last:.3f} s"
                 self.trip(
-                    "heartbeat",
-                    f"{w.what}: heartbeat lost ({seen}; timeout {w.timeout_s:g} s); {w.hint}",
+                    w.kind,
+                    f"{w.what}: {w.lost} ({seen}; timeout {w.timeout_s:g} s); {w.hint}",
                     device=w.device,
                 )
 
     # -- trips
     def trip(self, kind: str, message: str, *, device: str | None = None) -> SafetyFault | None:
         """Stop everything and record a fault; None when this (kind, device) already tripped."""
+        with self.lock:
+            return self._trip(kind, message, device)
+
+    def _trip(self, kind: str, message: str, device: str | None) -> SafetyFault | None:
         key = (kind, device)
         if key in self._keys:
             return None

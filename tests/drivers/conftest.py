@@ -75,6 +75,7 @@ class FakeActuator(FakeNode):
         self.homed = False
         self.fault = 0
         self.mode = "idle"
+        self.status_silent = False  # status frames stop, heartbeats go on
 
     def on_command(self, v: dict) -> None:
         self.commands.append(v)
@@ -113,6 +114,8 @@ class FakeActuator(FakeNode):
             self.position_mm += self.velocity * dt
 
     def status(self) -> None:
+        if self.status_silent:
+            return
         self.send(frame(
             "ACT_STATUS", self.node, act_position=round(self.position_mm, 3),
             act_velocity=0.0 if self.mode == "idle" else round(self.velocity, 2), act_current=0.2,
@@ -133,6 +136,7 @@ class FakeForce(FakeNode):
         self.tare_counts = 0
         self.tared = 0
         self.rate_hz = None
+        self.data_silent = False  # samples stop, heartbeats go on
 
     def counts(self) -> int:
         return int(round((self.force_n - self.offset) / self.gain)) - self.tare_counts
@@ -148,6 +152,8 @@ class FakeForce(FakeNode):
             self.rate_hz = v["force_rate"]
 
     def sample(self) -> None:
+        if self.data_silent:
+            return
         self.send(frame("FORCE_DATA", self.node, force_counts=self.counts(), force_seq=self.seq,
                         force_overload=self.overload_flag, force_adc_error=self.adc_error,
                         force_tared=self.tared))

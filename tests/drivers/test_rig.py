@@ -121,6 +121,11 @@ def test_replay_on_a_log_clock_reproduces_states(bench, fw):
     got = []
     replay.subscribe(lambda e: got.append((e.topic, e.payload)) if e.kind == "state" else None)
     assert not replay.threaded
+    # a wait consumes the log only up to its end time
+    t_first = frames[0].timestamp
+    replay.wait(t_first - clock.now() + 0.25)
+    assert clock.now() == pytest.approx(t_first + 0.25, abs=0.002)
+    assert all(p["t_s"] <= clock.now() for _, p in got)
     replay.wait(frames[-1].timestamp - clock.now() + 5.0)  # beyond the log: no heartbeat fault in replay
     assert not replay.faults
     assert got == live  # bit for bit, timestamps included

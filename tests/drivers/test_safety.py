@@ -110,6 +110,28 @@ def test_heartbeat_loss(bench, fw):
                     "actuator 'a2' (node 2 on bus 'can0'): heartbeat lost (silent for")
 
 
+def test_status_lost_with_heartbeat_alive(bench, fw):
+    env = bench()
+    _moving(env, fw)
+    env.actuators["a1"].status_silent = True
+    with pytest.raises(SafetyFault):
+        env.rig.wait(2.0)
+    f = _assert_stopped(env, fw, "device", "a1", "status lost (no ACT_STATUS)")
+    assert "timeout 0.3 s" in str(f)
+
+
+def test_force_data_lost_with_heartbeat_alive(bench, fw):
+    env = bench()
+    _moving(env, fw)
+    t0 = env.rig.clock.now()
+    env.forces["tip"].data_silent = True
+    with pytest.raises(SafetyFault):
+        env.rig.wait(2.0)
+    f = _assert_stopped(env, fw, "device", "loadcell:tip", "data lost (no FORCE_DATA)")
+    assert "overload protection is blind" in str(f)
+    assert 0.3 <= f.t_s - t0 <= 0.3 + 0.02
+
+
 def test_heartbeat_never_seen(bench, fw):
     env = bench(start=False)
     env.forces["tension"].silent = True
