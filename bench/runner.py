@@ -92,7 +92,7 @@ def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
                    camera_frame=cam, extra=dict(cfg.sim or {}) if sim else {})
 
 
-def config_subset(cfg, used: dict[str, set], label: str):
+def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = None):
     """The bench config with only the devices a plan uses (the simulated bench then emulates
     only those: far fewer frames per virtual second)."""
     from drivers.config import parse_config
@@ -105,6 +105,12 @@ def config_subset(cfg, used: dict[str, set], label: str):
             raw.pop(key, None)
     if not raw["loadcells"]:
         raw.pop("loadcells")
+    if fixture is not None:
+        raw.setdefault("sim", {})["fixture"] = fixture
+    # the simulated actuators start at their home end (not mid-travel, e.g. inside a contact)
+    sim_acts = raw.setdefault("sim", {}).setdefault("actuators", {})
+    for n, t in raw["actuators"].items():
+        sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
     return parse_config(raw, source=f"{cfg.path} (devices of {label})", path=cfg.path)
 
 
@@ -258,7 +264,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig, own_rig = None, False
             info, checked = info0, pre
         else:
-            rig = open_bench(sim=True, config=config_subset(base, pre.used, name), seed=seed)
+            rig = open_bench(sim=True, config=config_subset(base, pre.used, name, exp.fixture),
+                             seed=seed)
     elif own_rig:
         rig = open_bench(sim=False, config=config, seed=seed)
     try:
@@ -283,7 +290,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
-        if rig.sim is not None:
+        if rig.sim is not None and getattr(rig.sim, "fixture", None) != exp.fixture:
             rig.sim.mount(exp.fixture)
         calibration = _camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None

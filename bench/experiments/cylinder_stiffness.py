@@ -53,10 +53,13 @@ def plan(p: dict, info):
     while f < p["contact_n"] and x + p["search_step_mm"] <= hi:
         x += p["search_step_mm"]
         f = yield from point(x, "search")
-    x = max(lo, x - p["search_step_mm"])  # back off, then approach in fine steps
-    f = yield from point(x, "search")
-    yield Checkpoint("contact")
     dx = p["step_um"] / 1000.0
+    x = max(lo, x - 2 * p["search_step_mm"])  # back off, then approach forward in fine steps
+    f = yield from point(x, "search")
+    while f < p["contact_n"] and x + dx <= hi:
+        x += dx
+        f = yield from point(x, "approach")
+    yield Checkpoint("contact")
     for k in range(p["max_points"]):
         if x + dx > hi:
             break
@@ -84,23 +87,31 @@ def branches(run):
     return out
 
 
-def model_stiffness_n_per_um(run) -> tuple[float, dict]:
-    """004 eq 13 with the given K_R, K_N, K_B and a screw term: the arm parameter set if the log
-    has one, else the given values with K_S from the plant truth when simulated."""
-    from models.stiffness import series_stiffness
+def model_stiffness_n_per_um(run, x_contact_mm: float) -> tuple[float, float, dict]:
+    """(model of the measured chain, model of the cylinder alone, terms), N/µm.
+
+    The cylinder is 004 eq 13 with the recorded arm parameter set ([small_cylinder] or
+    [big_cylinder]): K_R, K_N, K_B and the screw term K_S = E π d_r² / (4 L_free) with
+    L_free = L_free,min + the nut's travel from home at contact (the bench's home is the
+    retracted cylinder). The bench measures it in series with the load-cell fixture
+    (`fixture_stiffness_n_per_um`, calibrated separately).
+    """
+    from models.params import load_params
+    from models.stiffness import CylinderParams, screw_stiffness_n_per_m, series_stiffness
 
     p = run.params
-    kr, kn, kb = GIVEN[p["arm"]]
-    ks = truth_value(run.truth, "k_screw_n_per_um", "screw_stiffness_n_per_um", "k_s_n_per_um")
-    try:
-        arm = run.model_params("arm")
-    except Exception:
-        arm = {}
-    terms = {"K_R": kr, "K_N": kn, "K_B": kb}
-    if ks is not None:
-        terms["K_S"] = float(ks)
-    extra = {k: v for k, v in arm.items() if k.startswith("k_") and isinstance(v, (int, float))}
-    return float(series_stiffness(*terms.values())), {**terms, "arm_params": extra}
+    table = f"{p['arm']}_cylinder"
+    arm = run.model_params("arm")
+    if table not in arm:
+        raise ConfigError(f"cylinder-stiffness: the log's arm parameter set has no [{table}]")
+    cyl = load_params(arm[table], CylinderParams)
+    free = cyl.screw_free_length_at_min_m + max(x_contact_mm, 0.0) / 1000.0
+    ks = screw_stiffness_n_per_m(free, cyl.screw_modulus_pa, cyl.screw_root_diameter_m) / 1e6
+    terms = {"K_R": cyl.rod_stiffness_n_per_um, "K_N": cyl.nut_stiffness_n_per_um, "K_S": ks,
+             "K_B": cyl.bearing_stiffness_n_per_um}
+    k_cyl = float(series_stiffness(*terms.values()))
+    k_meas = float(series_stiffness(k_cyl, p["fixture_stiffness_n_per_um"]))
+    return k_meas, k_cyl, {**terms, "K_fixture": p["fixture_stiffness_n_per_um"]}
 
 
 def analyse(log, params_override: dict | None = None) -> Scores:
@@ -121,26 +132,35 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     x0_l = -fit_l["intercept"] / fit_l["slope"]
     x0_u = -fit_u["intercept"] / fit_u["slope"]
     backlash = x0_l - x0_u
-    k_model, terms = model_stiffness_n_per_um(run)
+    k_model, k_cyl_model, terms = model_stiffness_n_per_um(run, x0_l / 1000.0)
+    kf = p["fixture_stiffness_n_per_um"]
+    k_cyl = 1.0 / (1.0 / k - 1.0 / kf) if 0 < k < kf else float("nan")
     tol = p["tolerance_pct"]
     s = Scores(NAME)
     s.add("stiffness", k, "N/µm", doc="loading-branch slope of force vs drive position")
     s.add("stiffness_unloading", fit_u["slope"], "N/µm", doc="unloading-branch slope")
-    s.add("stiffness_model", k_model, "N/µm", doc="series model 004 eq 13: " + ", ".join(
-        f"{n}={v:.4g}" for n, v in terms.items() if n != "arm_params"))
+    s.add("stiffness_model", k_model, "N/µm", doc="004 eq 13 in series with the fixture: " + ", ".join(
+        f"{n}={v:.4g}" for n, v in terms.items()))
     s.add("stiffness_vs_model", rel_error_pct(k, k_model), "%", Limit.at_most(tol, 2 * tol),
           doc="|K − model| / model")
+    s.add("stiffness_cylinder", k_cyl, "N/µm",
+          doc="the cylinder alone, 1/(1/K − 1/K_fixture) (very sensitive when the fixture dominates)")
+    s.add("stiffness_cylinder_model", k_cyl_model, "N/µm",
+          doc="004 eq 13: 1/K = 1/K_R + 1/K_N + 1/K_S + 1/K_B")
     s.add("backlash", backlash, "µm", doc="offset of the loading and unloading branches at equal force")
     s.add("r2_loading", fit_l["r2"], "", Limit.at_least(0.99, 0.95), doc="R² of the loading fit")
     s.add("max_force", fmax, "N", doc="largest force reached")
     k_true = truth_value(run.truth, "stiffness_n_per_um", "k_total_n_per_um", "k_n_per_um")
     b_true = truth_value(run.truth, "backlash_um")
+    act_bl = (run.truth.get("actuators") or {}).get(ACT, {}).get("backlash_mm")
+    if b_true is not None and act_bl is not None:
+        b_true = float(b_true) + 1000.0 * float(act_bl)  # the drive's lost motion adds to the nut play
     if k_true is not None:
         s.add("stiffness_vs_truth", rel_error_pct(k, float(k_true)), "%", Limit.at_most(2.0, 5.0),
               doc=f"|K − plant truth {float(k_true):.4g}| / truth")
     if b_true is not None:
         s.add("backlash_error", abs(backlash - float(b_true)), "µm", Limit.at_most(2.0, 5.0),
-              doc=f"|backlash − plant truth {float(b_true):.4g} µm|")
+              doc=f"|backlash − truth {float(b_true):.4g} µm| (nut play + drive lost motion)")
     s.fits = {"cylinder": {"stiffness_n_per_um": {"value": k, "stderr": fit_l["slope_stderr"],
                                                   "truth": k_true},
                            "backlash_um": {"value": backlash, "truth": b_true}}}
