@@ -143,3 +143,22 @@ def test_properties_mirror_and_linearity(fx, fy, m, lam):
 def test_bad_input_raises(args, match):
     with pytest.raises(ValueError, match=match):
         beam_end(*args)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    ei=st.floats(1e-4, 10.0),
+    l=st.floats(1e-3, 0.5),
+    fx=st.floats(-5.0, 1.5),
+    fy=st.floats(-0.2, 0.2),
+    m=st.floats(-0.1, 0.1),
+)
+def test_dimensional_closed_forms_eq7_8_30_31(ei, l, fx, fy, m):
+    """002 eq 7–9 / 30–31 in dimensional form (ERRATA denominator, no stray ·l) = beam_end."""
+    P, F, M = fx * ei / l**2, fy * ei / l**2, m * ei / l
+    sigma1 = 240 * ei**2 - 104 * ei * P * l**2 + 3 * P**2 * l**4  # eq 9 / ERRATA eq 30
+    theta = (24 * l * M * (10 * ei - P * l**2) + 2 * F * l**2 * (60 * ei - P * l**2)) / sigma1
+    y = (6 * l * M * (60 * ei - P * l**2) + 8 * F * l**2 * (30 * ei - P * l**2)) / (3 * sigma1) * l
+    _, yb, tb = beam_end(fx, fy, m, max_deflection=None)
+    assert tb == pytest.approx(theta, rel=1e-9, abs=1e-13)
+    assert yb * l == pytest.approx(y, rel=1e-9, abs=1e-13 * l)
