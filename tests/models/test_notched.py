@@ -138,14 +138,14 @@ def test_static_model_vs_exact_elastica_chain():
     """Independent physics: the same cable loading (ERRATA eq 23–29) on exact elastica beams.
 
     Solved joint by joint with scipy fsolve over (θ, X, Z); the BCM-based model must agree
-    within the BCM's accuracy (a few per cent of the deflection).
+    within the BCM's accuracy.
     """
     F0, mu = 5.0, 0.15
     l, rc, ei = P.beam_length_m, P.cable_offset_m, P.ei_nm2
     t2 = (P.beam_thickness_m / l) ** 2
     rb = rc / l
     f_in = F0 * l * l / ei
-    thetas = []
+    thetas, tips = [], []
     for _ in range(P.n_joints):
 
         def resid(v, f_in=f_in):
@@ -161,10 +161,14 @@ def test_static_model_vs_exact_elastica_chain():
 
         th, X, Z = fsolve(resid, [f_in * rb, f_in * rb / 2, 1.0], xtol=1e-12)
         thetas.append(th)
+        tips.append((X * l, Z * l))
         k = (1 - mu * math.tan(abs(th) / 4)) / (1 + mu * math.tan(abs(th) / 4))
         f_in *= k * k
     r = nm.solve_static(F0, mu=mu)
-    assert r.joint_angles_rad == pytest.approx(np.array(thetas), rel=0.01)
+    # measured: 3e-5 relative in θ, 40 nm at the tip (the BCM's error at |y| ≈ 0.03)
+    assert r.joint_angles_rad == pytest.approx(np.array(thetas), rel=2e-4)
+    tip_exact = nm.forward_kinematics(np.array(thetas), np.array(tips))[:3, 3]
+    assert np.max(np.abs(r.tip_m - tip_exact)) < 5e-7
 
 
 def _algorithm1_jacobi(F0, mu, n_iter=200):
