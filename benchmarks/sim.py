@@ -53,7 +53,7 @@ def run_sim(seconds: float, devices: str, fixture: str | None, subscriber: bool)
     t_wall0, t_cpu0 = time.perf_counter(), time.process_time()
     v0 = rig.clock.now()
     rig.wait(0.1)
-    names = [n for n, fw in bench.fw.actuators.items() if not fw.silent]
+    names = [n for n, fw in bench.fw.actuators.items() if not fw.quiet]
     for n in names:
         rig.actuators[n].enable()
     rig.wait(0.05)
@@ -78,7 +78,7 @@ def run_sim(seconds: float, devices: str, fixture: str | None, subscriber: bool)
     out = dict(virtual_s=virtual, wall_s=wall, cpu_s=cpu, frames=stats["rx"] + stats["tx"],
                rx=stats["rx"], tx=stats["tx"], events=events[0], faults=[str(f) for f in rig.faults],
                imu=rig.imu.messages if rig.imu else 0, active=len(names) + sum(
-                   not f.silent for f in bench.fw.forces.values()))
+                   not f.quiet for f in bench.fw.forces.values()))
     rig.close()
     return out
 
@@ -92,12 +92,15 @@ def main() -> int:
     ap.add_argument("--subscriber", action="store_true", help="also deliver every RigEvent to a subscriber")
     args = ap.parse_args()
     r = run_sim(args.seconds, args.devices, args.fixture, args.subscriber)
+    t_cpu = time.process_time()
     base = bare_virtual_bus(r["frames"])
+    base_cpu = time.process_time() - t_cpu
     fps = r["frames"] / r["wall_s"]
     print(f"simulated bench: {r['virtual_s']:.1f} s virtual in {r['wall_s']:.2f} s wall "
           f"({r['cpu_s']:.2f} s CPU), {r['active']} devices emitting (devices={args.devices}, "
           f"fixture={args.fixture or 'none'})")
-    print(f"  real-time factor      {r['virtual_s'] / r['wall_s']:8.1f} x   (target >= 20 x)")
+    print(f"  real-time factor      {r['virtual_s'] / r['wall_s']:8.1f} x wall, "
+          f"{r['virtual_s'] / r['cpu_s']:.1f} x CPU   (target >= 20 x; CPU = this process alone)")
     print(f"  CAN frames            {r['frames']:8d}   ({r['rx']} rx + {r['tx']} tx), "
           f"{r['imu']} MAVLink msgs")
     print(f"  frames/s (wall)       {fps:8.0f}")
@@ -105,8 +108,8 @@ def main() -> int:
         print(f"  RigEvents delivered   {r['events']:8d}")
     print(f"  bare python-can virtual send+recv of {r['frames']} frames: {base:.2f} s "
           f"= {r['frames'] / base:.0f} frames/s")
-    print(f"  ratio sim / bare bus  {fps / (r['frames'] / base):8.2f}   (end-to-end: emulate, send, "
-          f"receive, decode, dispatch)")
+    print(f"  ratio sim / bare bus  {fps / (r['frames'] / base):8.2f} wall, "
+          f"{base_cpu / r['cpu_s']:.2f} CPU   (end-to-end: emulate, send, receive, decode, dispatch)")
     if r["faults"]:
         print(f"  FAULTS: {r['faults']}")
         return 1

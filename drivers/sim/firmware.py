@@ -218,6 +218,9 @@ class SimCanBus(VirtualBus):
 
 # --------------------------------------------------------------------------- base
 
+#: period of the status / data frames of a "quiet" node (10 Hz, like its heartbeat)
+QUIET_PERIOD_S = 0.1
+
 
 def device_rng(seed: int, name: str) -> np.random.Generator:
     """Independent, reproducible noise stream per device: SeedSequence(seed, crc32(name))."""
@@ -250,7 +253,7 @@ class Firmware:
 
     The sender is the simulated bench's tx path (fault injection, then the bus).
     `silent` makes the node stop sending and ignore frames (power loss / cut cable);
-    `quiet` keeps only its heartbeat (a powered device whose fixture is not mounted).
+    `quiet` slows its status/data to 10 Hz (a powered device whose fixture is not mounted).
     """
 
     kind = "node"
@@ -268,7 +271,8 @@ class Firmware:
         self._hb_counter = 0
         self._hb_booted = False
         self.silent = False
-        #: only HEARTBEAT (devices of fixtures not mounted, `[sim] devices = "mounted"`)
+        #: status / data only at QUIET_PERIOD_S (devices of fixtures not mounted, with
+        #: `[sim] devices = "mounted"`): alive for the host's watches, at a fraction of the traffic
         self.quiet = False
         self.frames_sent = 0
         self.commands_received = 0
@@ -617,11 +621,11 @@ class ActuatorFirmware(Firmware):
         if self._next_status_s is None:
             self._next_status_s = t_s
         if t_s + 0.5 * dt_s >= self._next_status_s:
-            self._next_status_s += self._status_period_s
+            period = QUIET_PERIOD_S if self.quiet else self._status_period_s
+            self._next_status_s += period
             if self._next_status_s <= t_s + 0.5 * dt_s:
-                self._next_status_s = t_s + self._status_period_s
-            if not self.quiet:
-                self.emit_status(t_s)
+                self._next_status_s = t_s + period
+            self.emit_status(t_s)
         self._service_heartbeat(t_s, 0.5 * dt_s)
         self.next_due_s = min(self._next_status_s, self._next_hb_s)
 
@@ -758,12 +762,11 @@ class ForceSensorFirmware(Firmware):
         nxt = self._next_s
         if nxt is None:
             nxt = t_s
-        if t_s + half >= nxt and self.quiet:
-            nxt += self._period_s
-        elif t_s + half >= nxt:
-            nxt += self._period_s
+        if t_s + half >= nxt:
+            period = QUIET_PERIOD_S if self.quiet else self._period_s
+            nxt += period
             if nxt <= t_s + half:
-                nxt = t_s + self._period_s
+                nxt = t_s + period
             raw = self.raw_counts()
             if self.stuck_counts is not None:
                 raw = self.stuck_counts

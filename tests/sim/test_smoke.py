@@ -50,11 +50,17 @@ def test_spring_smoke(spring_rig):
 def test_mounted_only_mode_emits_just_the_fixture_devices():
     rig = open_sim_rig(seed=1, options=SimOptions(fixture="spring", devices="mounted"))
     try:
-        rig.wait(1.0)                   # longer than the heartbeat timeout: quiet nodes still beat
+        rig.wait(1.0)                   # longer than the watch timeouts: quiet nodes stay alive
         emitting = sorted(fw.name + ":" + fw.kind for fw in rig.sim.bench.fw.all() if not fw.quiet)
         assert emitting == ["spring:actuator", "spring:force"]
-        assert rig.actuators["rod_1"].state is None and rig.actuators["spring"].state is not None
-        assert rig.loadcells["tip"].state is None and rig.loadcells["spring"].state is not None
         assert rig.actuators["rod_1"].hb_state == 5 and not rig.faults
+        fw = rig.sim.bench.fw
+        rig.wait(1.0)
+        # 1 s: full rate for the mounted devices, 10 Hz for the others
+        n = {name: f.frames_sent for name, f in [*fw.actuators.items(), *fw.forces.items()]}
+        rig.wait(1.0)
+        d = {name: f.frames_sent - n[name] for name, f in [*fw.actuators.items(), *fw.forces.items()]}
+        assert d["rod_1"] == pytest.approx(10 + 10, abs=1) and d["tip"] == pytest.approx(20, abs=1)
+        assert d["spring"] >= 100 + 10
     finally:
         rig.close()
