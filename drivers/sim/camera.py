@@ -65,7 +65,7 @@ class SimCameraModel:
     width: int = 800
     height: int = 600
     fx: float = 900.0
-    fy: float = 900.0
+    fy: float | None = None  # default fx
     cx: float | None = None
     cy: float | None = None
     dist: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
@@ -74,6 +74,8 @@ class SimCameraModel:
     _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
 
     def __post_init__(self):
+        if self.fy is None:
+            object.__setattr__(self, "fy", self.fx)
         if self.cx is None:
             object.__setattr__(self, "cx", (self.width - 1) / 2.0)
         if self.cy is None:
