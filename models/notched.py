@@ -529,13 +529,33 @@ def solve_static_batch(
 
 def _k_batch(b, mu, sgn, printed):
     """Tension ratio for turns b >= 0 (arrays), as in `tension_ratio`."""
+    return _k_from_u(np.abs(np.tan(0.5 * b)), mu, sgn, printed)
+
+
+def _k_from_u(au, mu, sgn, printed):
+    """Tension ratio of a turn β = |θ|/2 from au = |tan(θ/4)| = tan(β/2) (arrays)."""
     if printed:
-        s = np.tan(b)
+        s = (2.0 * au) / (1.0 - au * au)  # tan β
         kf = (np.sqrt(1.0 + s * s * (1.0 + mu * mu)) - mu * s) ** 2 / (1.0 + s * s)
         return kf if sgn > 0 else 1.0 / kf
-    q = np.tan(0.5 * b)
-    q *= sgn * mu
+    q = au * (sgn * mu)
     return (1.0 - q) / (1.0 + q)
+
+
+def _sincos_quarter(th):
+    """(sin θ, cos θ, |tan(θ/4)|) from one tan (numpy's tan is SIMD-fast, sin/cos are not)."""
+    u = np.tan(0.25 * th)
+    u2 = u * u
+    den = 1.0 + u2
+    den *= den
+    np.divide(1.0, den, out=den)
+    s = (1.0 - u2) * u
+    s *= 4.0 * den
+    c = (u2 - 6.0) * u2
+    c += 1.0
+    c *= den
+    np.abs(u, out=u)
+    return s, c, u
 
 
 def _joint_batch(fin, th, X, Z, om, kern, tol, max_iter, joint, f0):
@@ -552,8 +572,7 @@ def _joint_batch(fin, th, X, Z, om, kern, tol, max_iter, joint, f0):
     idx = None  # None: every element still active
     th_p = r_p = None
     for it in range(1, max_iter + 1):
-        s = np.sin(th)
-        c = np.cos(th)
+        s, c, au = _sincos_quarter(th)
         ux0 = 1.0 - c
         ux0 *= rb
         uz = rb * s
@@ -562,7 +581,7 @@ def _joint_batch(fin, th, X, Z, om, kern, tol, max_iter, joint, f0):
         nn = ux * ux
         nn += uz * uz
         np.sqrt(nn, out=nn)
-        k = _k_batch(np.abs(0.5 * th), mu, sgn, printed)
+        k = _k_from_u(au, mu, sgn, printed)
         g = fin * k
         g /= nn
         P = g * uz
@@ -694,7 +713,7 @@ def _batch_chunk(f0, fs, n, kern, opts, table, th_out, x_out, z_out, ten_out, it
         bx, bz = xj * l, zj * l
         px += bz * sph + bx * cph
         pz += bz * cph - bx * sph
-        c, s = np.cos(thj), np.sin(thj)
+        s, c, _ = _sincos_quarter(thj)
         u = rb * (1.0 - c) - xj
         v = rb * s - zj
         cab += l * np.sqrt(u * u + v * v)
