@@ -164,7 +164,8 @@ def test_mirror_symmetry(w, fx, fy, m, base):
     kw = dict(weight_n_per_m=w * EI / L**3, tip_force_n=(fx * EI / L**2, fy * EI / L**2),
               tip_moment_nm=m * EI / L)
     a = solve_cantilever(L, EI, base_angle_rad=base, gravity_dir=(0.2, -1.0), **kw)
-    kw_m = dict(kw, tip_force_n=(kw["tip_force_n"][0], -kw["tip_force_n"][1]), tip_moment_nm=-kw["tip_moment_nm"])
+    fx_, fy_ = kw["tip_force_n"]
+    kw_m = dict(kw, tip_force_n=(fx_, -fy_), tip_moment_nm=-kw["tip_moment_nm"])
     b = solve_cantilever(L, EI, base_angle_rad=-base, gravity_dir=(0.2, 1.0), **kw_m)
     np.testing.assert_allclose(b.y_m, -a.y_m, atol=1e-9)
     np.testing.assert_allclose(b.x_m, a.x_m, atol=1e-9)

@@ -1,0 +1,97 @@
+"""Cylinder rig (004 eq 13): the "cylinder" actuator pushes the "cylinder" load cell through
+the series compliance of the electric cylinder, with backlash and a contact stiffness.
+
+Physics: the drive position x (nut, mm) moves the rod end u through the nut play
+(a backlash / play operator of width b: u follows x with a dead band of b, i.e. the
+rod stays put while the nut crosses the play on a reversal — the rod is held by its
+preloaded guide). Beyond the contact position x_c the chain is compressed:
+
+    F = k_eq(x) · max(0, u − x_c),   1/k_eq = 1/K_R + 1/K_N + 1/K_B + 1/K_S(x) + 1/K_c
+
+with the screw term posture dependent, K_S = E π d_r² / (4 L_free), L_free =
+L_free,0 + x (004 eq 13 with ERRATA), and K_c the contact stiffness of the load-cell
+fixture (a compliant pad by default, so that the bench's 20 µm steps stay below the
+load cell's range; set it to a large value for a stiff fixture).
+Truth defaults: the small-arm cylinder of 004 (models/params/arm.toml).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from drivers.sim.plant import Plant
+from drivers.sim.plants._base import non_negative, position, positive, truth_from
+
+
+@dataclass(frozen=True)
+class CylinderTruth:
+    k_rod_n_per_um: float = 1416.0       # K_R (004, small arm)
+    k_nut_n_per_um: float = 2210.0       # K_N
+    k_bearing_n_per_um: float = 2650.0   # K_B
+    screw_modulus_pa: float = 2.06e11
+    screw_root_diameter_m: float = 0.0392
+    screw_free_length_at_home_m: float = 0.10
+    contact_stiffness_n_per_um: float = 2.0   # K_c: load-cell fixture pad
+    contact_mm: float = 3.0              # rod-end position where it touches the load cell
+    backlash_um: float = 15.0            # nut play (dead band)
+
+
+class CylinderPlant(Plant):
+    fixture = "cylinder"
+    devices = ("cylinder",)
+
+    def __init__(self, truth: dict | None = None, seed: int = 0):
+        t = truth_from(CylinderTruth, self.fixture, truth)
+        positive(self.fixture, k_rod_n_per_um=t.k_rod_n_per_um, k_nut_n_per_um=t.k_nut_n_per_um,
+                 k_bearing_n_per_um=t.k_bearing_n_per_um, screw_modulus_pa=t.screw_modulus_pa,
+                 screw_root_diameter_m=t.screw_root_diameter_m,
+                 screw_free_length_at_home_m=t.screw_free_length_at_home_m,
+                 contact_stiffness_n_per_um=t.contact_stiffness_n_per_um)
+        non_negative(self.fixture, backlash_um=t.backlash_um)
+        self.t = t
+        self.seed = seed
+        self._u_mm: float | None = None   # rod end position
+        self._x_mm = 0.0
+        self._force = 0.0
+
+    def screw_stiffness_n_per_um(self, x_mm: float) -> float:
+        t = self.t
+        free = t.screw_free_length_at_home_m + max(x_mm, 0.0) / 1000.0
+        return t.screw_modulus_pa * math.pi * t.screw_root_diameter_m**2 / (4.0 * free) / 1e6
+
+    def stiffness_n_per_um(self, x_mm: float) -> float:
+        t = self.t
+        ks = (t.k_rod_n_per_um, t.k_nut_n_per_um, t.k_bearing_n_per_um, self.screw_stiffness_n_per_um(x_mm),
+              t.contact_stiffness_n_per_um)
+        return 1.0 / sum(1.0 / k for k in ks)
+
+    def step(self, t_s, dt_s, positions_mm) -> None:
+        x = position(positions_mm, "cylinder", self.fixture)
+        half = 0.5 * self.t.backlash_um / 1000.0
+        if self._u_mm is None:
+            self._u_mm = x - half          # start on the pushing flank
+        # play operator: the rod end moves only when the nut reaches a flank
+        if x - self._u_mm > half:
+            self._u_mm = x - half
+        elif self._u_mm - x > half:
+            self._u_mm = x + half
+        self._x_mm = x
+        pen_um = (self._u_mm - self.t.contact_mm) * 1000.0
+        self._force = self.stiffness_n_per_um(x) * pen_um if pen_um > 0 else 0.0
+
+    def forces_n(self) -> dict[str, float]:
+        return {"cylinder": self._force}
+
+    def actuator_loads_n(self) -> dict[str, float]:
+        return {"cylinder": self._force}
+
+    def truth(self) -> dict:
+        d = dataclasses.asdict(self.t)
+        x = self.t.contact_mm
+        d["k_screw_n_per_um"] = self.screw_stiffness_n_per_um(x)
+        d["stiffness_n_per_um"] = self.stiffness_n_per_um(x)
+        d["cylinder_stiffness_n_per_um"] = 1.0 / (1.0 / self.stiffness_n_per_um(x)
+                                                   - 1.0 / self.t.contact_stiffness_n_per_um)
+        return d

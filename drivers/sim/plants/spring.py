@@ -1,0 +1,61 @@
+"""Spring rig (000 §5.1): the "spring" actuator stretches the SAM's tension spring on the
+"spring" load cell.
+
+Physics: a close-coiled tension spring with initial tension (preload) F₀ and stiffness
+k_s: slack (F = 0) while the hook-to-hook distance is below the free length, then
+F = F₀ + k_s·extension. The actuator position x (mm, from home) sets the distance
+l = free_length − slack + x/1000, so the spring engages after `slack_mm` of travel.
+Truth: k_s = nominal·(1 + spread·N(0,1)) from the seed (manufacturing spread).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.sim.plant import Plant
+from drivers.sim.plants._base import non_negative, position, positive, truth_from
+
+
+@dataclass(frozen=True)
+class SpringTruth:
+    k_nominal_n_per_m: float = 43.8      # 000 Table 2
+    k_spread: float = 0.02               # relative 1σ manufacturing spread (seeded)
+    k_n_per_m: float | None = None       # the true k_s; None: nominal with the seeded spread
+    preload_n: float = 0.3               # initial tension of the coils
+    free_length_m: float = 0.08
+    slack_mm: float = 2.0                # actuator travel before the spring engages
+
+
+class SpringPlant(Plant):
+    fixture = "spring"
+    devices = ("spring",)
+
+    def __init__(self, truth: dict | None = None, seed: int = 0):
+        t = truth_from(SpringTruth, self.fixture, truth)
+        if t.k_n_per_m is None:
+            rng = np.random.default_rng([seed, 0x5A1])
+            k = t.k_nominal_n_per_m * (1.0 + t.k_spread * float(rng.standard_normal()))
+            t = dataclasses.replace(t, k_n_per_m=k)
+        positive(self.fixture, k_n_per_m=t.k_n_per_m, free_length_m=t.free_length_m)
+        non_negative(self.fixture, preload_n=t.preload_n, slack_mm=t.slack_mm, k_spread=t.k_spread)
+        self.t = t
+        self._force = 0.0
+
+    def step(self, t_s, dt_s, positions_mm) -> None:
+        x = position(positions_mm, "spring", self.fixture)
+        ext_m = (x - self.t.slack_mm) / 1000.0
+        self._force = self.t.preload_n + self.t.k_n_per_m * ext_m if ext_m > 0 else 0.0
+
+    def forces_n(self) -> dict[str, float]:
+        return {"spring": self._force}
+
+    def actuator_loads_n(self) -> dict[str, float]:
+        return {"spring": self._force}
+
+    def truth(self) -> dict:
+        d = dataclasses.asdict(self.t)
+        d["k_s_n_m"] = d["k_n_per_m"]
+        return d
