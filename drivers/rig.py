@@ -25,8 +25,23 @@ Backends:
   the frames' timestamps and `wait` pumps until the log time has passed.
 
 Extensions beyond the contract: `pump()`, `safety` (the `SafetySupervisor`),
-`clear_faults()`, `links` (per-bus `CanLink` with counters), `devices()` (rows for
-`bench devices`), `attach_camera(backend)`, `hub`.
+`clear_faults()`, `links` (per-bus `CanLink` with counters), `bus_stats()`,
+`devices()` (rows for `bench devices`), `force_sensors`, `attach_camera(backend)`, `hub`.
+`Actuator.state` / `ForceSensor.force_n` are None until the first frame arrives.
+
+`Rig(config, *, clock, buses, threaded, schedule_pump, pump_period_s, camera_backend,
+imu_connection, sim_hook, dbc_path, set_rates, supervise)`:
+
+* ``buses``: already-open python-can buses by config name (not closed by the rig);
+* ``threaded``: receive threads (default: for clocks that are neither virtual nor a LogClock);
+* ``schedule_pump``: on a virtual clock, pump every ``pump_period_s`` (default: unless a
+  sim hook pumps);
+* ``camera_backend``: a `drivers.camera.CameraBackend` (default from ``[camera] source``;
+  "sim" leaves it to the simulated bench);
+* ``imu_connection``: a ready pymavlink connection instead of ``[imu] connection``;
+* ``sim_hook``: the simulated bench (its ``wrap_host_bus(name, bus)`` wraps host buses);
+* ``set_rates``: send FORCE_CMD SET_RATE with each sensor's ``rate_hz`` when opening;
+* ``supervise``: heartbeat/data-loss watches (default: off for LogClock replay).
 """
 
 from __future__ import annotations
