@@ -419,19 +419,20 @@ def solve_static(
         f_in = fi * kj  # the U_j turn into disk j
     # planar forward kinematics (eq 38–39 with Φ = 0) and cable length (eq 40)
     phi = 0.0
+    cph, sph = 1.0, 0.0  # cos/sin of the heading, by angle addition
     px = 0.0
     pz = hg
     cable = (n + 1) * hg
     for j in range(n):
-        cph, sph = cos(phi), sin(phi)
         bx, bz = xs[j] * l, zs[j] * l
         px += bz * sph + bx * cph
         pz += bz * cph - bx * sph
         c, s = cos(thetas[j]), sin(thetas[j])
         cable += l * sqrt((rb * (1.0 - c) - xs[j]) ** 2 + (rb * s - zs[j]) ** 2)
         phi += thetas[j]
-        px += hg * sin(phi)
-        pz += hg * cos(phi)
+        cph, sph = cph * c - sph * s, sph * c + cph * s
+        px += hg * sph
+        pz += hg * cph
     inv_fs = 1.0 / fs
     return StaticResult(
         drive_force_n=f0,
