@@ -303,6 +303,11 @@ def _gl_rows(rows):
     return wgt.sum(axis=1), (wgt * np.sin(th)).sum(axis=1), (wgt * np.cos(th)).sum(axis=1)
 
 
+#: a branch reaching only this far below θ* contributes ∝ √d ≈ 1e-100 of the length: dropped
+#: (and its t²/2 would underflow to 0 in the quadrature)
+_D_NEGLIGIBLE = 1e-200
+
+
 def _star_row(eps, dlo, dhi, ts=None):
     """Row of :func:`_gl_rows` for the θ-branch θ* − dhi … θ* − dlo (0 ≤ dlo < dhi), θ* = π/2 − ε
     (pass θ* itself as ``ts`` when it is small: π/2 − ε would lose its relative accuracy)."""
@@ -312,7 +317,7 @@ def _star_row(eps, dlo, dhi, ts=None):
     return (vlo, vhi - vlo, 2.0 * s2e, eps, _HALF_PI - eps if ts is None else ts)
 
 
-def _gl_star(eps, dbounds):
+def _gl_star(eps, dbounds, ts=None):
     """Σ over branches θ ∈ [θ* − d_hi, θ* − d_lo] of ∫ (1, sin θ, cos θ) dθ / √(sin θ* − sin θ),
     θ* = π/2 − ε, given by their distances (d_lo, d_hi) below θ* (exact near θ*).
 
@@ -323,7 +328,7 @@ def _gl_star(eps, dbounds):
     The integrand is smooth in v → fixed Gauss–Legendre (16 nodes: ≤ 1e-9 relative down
     to ε ≈ 1e-5, tested against QUADPACK).
     """
-    rows = [_star_row(eps, lo, hi) for lo, hi in dbounds if hi > lo]
+    rows = [_star_row(eps, lo, hi, ts) for lo, hi in dbounds if hi > lo and hi > _D_NEGLIGIBLE]
     if not rows:
         return 0.0, 0.0, 0.0
     j0, js, jc = _gl_rows(rows)
@@ -441,15 +446,30 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
     sigma = m * m / (2.0 * lam)
 
     if sense == "aiding" and m > 0.0:
+        # c = sin θ0 + σ < 1 (the curvature would vanish beyond the tip): the root variable x of
+        # _resisting_j, κ0 from m (zero length) to √(2λ) (c → 1, θ0 → asin(1 − σ), finite length)
+        if sigma < 1.0:
+            def rvec_c(xs):
+                return [(o[0] / r2l - 1.0, o) for o in _resisting_j(xs, lam, sigma, aiding=True)]
+
+            lo, hi = r2l * math.atanh(m / r2l), 20.0 * r2l
+            if rvec_c([hi])[0][0] > 0.0:
+                th_lin = 0.5 * lam + m  # linear theory
+                k_lin = math.sqrt(m * m + 2.0 * lam * math.sin(min(th_lin, _HALF_PI)))
+                guess = r2l * math.atanh(min(k_lin / r2l, 0.995))
+                if not lo < guess < hi:
+                    guess = lo + 0.5 * (min(hi, lo + 10.0 * r2l) - lo)
+                dx = min(1e-7 * max(1.0, r2l), 1e-3 * (hi - lo))
+                x, r, (j0, js, jc, th0, _, k0) = _safe_newton(rvec_c, lo, hi, guess, dx)
+                if not abs(r) <= 1e-9:
+                    raise ValueError(f"gccr: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} (aiding) is beyond the paper"
+                                     " model's numerical range")
+                return TipSolution(th0, js / j0, jc / j0, None, k0, "monotone")
+
+        # c > 1: no turning point; the unknown is θ0 (may pass 90°), the length diverging slowly
+        # as c → 1⁺ with the path through the vertical
         def integrals(th0):
-            one_m_c = 2.0 * math.sin(0.25 * math.pi - 0.5 * th0) ** 2 - sigma  # 1 − c without cancellation
-            if one_m_c >= 0.0:
-                eps = 2.0 * math.asin(math.sqrt(0.5 * one_m_c))
-                if eps <= 0.0:
-                    return math.inf, 0.0, 0.0
-                d = _turn_drop(eps, sigma)  # θ* − θ0
-                return _gl_star(eps, [(d, _HALF_PI - eps)])
-            return _gl_over(-one_m_c, th0)
+            return _gl_over(sigma - 2.0 * math.sin(0.25 * math.pi - 0.5 * th0) ** 2, th0)  # δ = c − 1
 
         def rvec(xs):
             out = []
@@ -458,46 +478,51 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
                 out.append((j[0] / r2l - 1.0, j))
             return out
 
-        if sigma < 1.0:  # c → 1 at the vertical: infinite length
+        if sigma < 1.0:
+            lo = _HALF_PI - 2.0 * math.asin(math.sqrt(0.5 * sigma))  # c = 1
             hi = (math.pi - math.asin(1.0 - sigma)) * (1.0 - 1e-15)
         else:
-            hi = math.pi
+            lo, hi = 0.0, math.pi
         if not rvec([hi])[0][0] > 0:
-            raise ValueError(f"gccr: aiding moment ML/EI = {m:.4g} with PL²/EI = {lam:.4g} turns the tip past"
-                             " π; outside the paper model's range (use models.elastica)")
-        guess = min(0.5 * lam + m, 0.5 * hi)  # linear theory: θ0 = λ/2 + m
-        th0, r, (j0, js, jc) = _safe_newton(rvec, 0.0, hi, guess, 1e-7)
+            if hi == math.pi:
+                raise ValueError(f"gccr: aiding moment ML/EI = {m:.4g} with PL²/EI = {lam:.4g} turns the tip"
+                                 " past π; outside the paper model's range (use models.elastica)")
+            raise ValueError(f"gccr: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} (aiding) is beyond the paper"
+                             " model's numerical range (the tip hangs past vertical)")
+        guess = min(max(0.5 * lam + m, lo + 0.05 * (hi - lo)), lo + 0.5 * (hi - lo))  # linear: λ/2 + m
+        th0, r, (j0, js, jc) = _safe_newton(rvec, lo, hi, guess, 1e-7 * min(1.0, 0.5 * lam + m))
         if not abs(r) <= 1e-9:
             raise ValueError(f"gccr: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} is beyond the paper model's range")
         return TipSolution(th0, js / j0, jc / j0, None, math.sqrt(m * m + 2 * lam * math.sin(th0)),
                            "monotone")
 
     # resisting sense (and m = 0): the unknown is the base curvature κ0 ∈ (−m, √(2λ)), through
-    # the root variable x of _resisting_j (x = κ0 for κ0 ≤ 0, a tanh map for κ0 > 0)
-    def rvec(xs):
-        return [(o[0] / r2l - 1.0, o) for o in _resisting_j(xs, lam, sigma)]
+    # the root variable y = x + m of _resisting_j (x = κ0 for κ0 ≤ 0, a tanh map for κ0 > 0)
+    def rvec(ys):
+        return [(o[0] / r2l - 1.0, o) for o in _resisting_j(ys, lam, sigma, shift=m)]
 
-    lo = -m
-    hi = 20.0 * r2l  # 1 − c = sech²(20) ≈ 2e-17
+    lo = 0.0  # κ0 = −m: zero length
+    hi = m + 20.0 * r2l  # 1 − c = sech²(20) ≈ 2e-17
     if sigma > 1.0:
         # θ0 = asin(c − σ) ≥ −π/2 needs c ≥ σ − 1: valid are the reversed branch up to
         # κ0 = −√(2λ(σ − 1)) and (σ < 2) the turning branch from κ0 = +√(2λ(σ − 1)); in between
         # the tip curls past vertical (θ0 < −π/2), outside the model.
-        b_end = -math.sqrt(2.0 * lam * (sigma - 1.0))
+        b_end = 2.0 * lam / (m + math.sqrt(m * m - 2.0 * lam))  # m − √(m² − 2λ), exact
         if rvec([b_end])[0][0] >= 0.0:
             hi = b_end
         else:
-            a_start = r2l * math.atanh(math.sqrt(sigma - 1.0)) if sigma < 2.0 else math.inf
+            a_start = m + r2l * math.atanh(math.sqrt(sigma - 1.0)) if sigma < 2.0 else math.inf
             if not (a_start < hi and rvec([a_start])[0][0] <= 0.0):
                 raise ValueError(f"gccr: resisting moment ML/EI = {m:.4g} with PL²/EI = {lam:.4g} curls"
                                  " the tip past vertical (θ0 < −90°); outside the paper model's range"
                                  " (use models.elastica)")
             lo = a_start
-    k_lin = lam - m  # linear theory: κ0 = λ − m
-    guess = k_lin if k_lin <= 0.0 else r2l * math.atanh(min(k_lin / r2l, 0.995))
+    # linear theory: κ0 = λ − m, i.e. y = λ on the reversed branch
+    guess = lam if lam <= m else m + r2l * math.atanh(min((lam - m) / r2l, 0.995))
     if not lo < guess < hi:
         guess = lo + 0.5 * (min(hi, lo + 10.0 * r2l + 10.0 * m) - lo)
-    x, r, (j0, js, jc, th0, ts, k0) = _safe_newton(rvec, lo, hi, guess, 1e-7 * max(1.0, r2l))
+    dx = min(1e-7 * min(lam, 1.0 + r2l), 1e-3 * (hi - lo))  # the scale of y (≈ λ for small loads)
+    _, r, (j0, js, jc, th0, ts, k0) = _safe_newton(rvec, lo, hi, guess, dx)
     if not abs(r) <= 1e-9:
         raise ValueError(f"gccr: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} is beyond the paper model's"
                          " numerical range")
@@ -509,8 +534,10 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
     return TipSolution(th0, js / j0, jc / j0, tmax, k0, case)
 
 
-def _resisting_j(xs, lam, sigma):
-    """Integrals (J0, Js, Jc) of the resisting case for a few values of the root variable x.
+def _resisting_j(ys, lam, sigma, aiding=False, shift=0.0):
+    """Integrals (J0, Js, Jc) of the resisting case for a few values of the root variable
+    y = x + ``shift`` (the solver passes shift = m, so that y = κ0 + m ≥ 0 keeps full precision
+    on the reversed branch of a nearly pure moment, where κ0 ≈ −m).
 
     x ≤ 0: κ0 = x; x > 0: κ0 = √(2λ) tanh(x/√(2λ)), so 1 − c = sech²(x/√(2λ)) stays exact
     where the beam hangs nearly vertical (c → 1, the length diverges like −½ log(1 − c)).
@@ -518,14 +545,17 @@ def _resisting_j(xs, lam, sigma):
     c = κ0²/(2λ), θ* = asin c, θ0 = asin(c − σ). Substitutions of :func:`_gl_star`
     (θ = θ* − t², t = √(2ε) sinh v, so t²/2 = ε sinh² v); all branches of all x are
     evaluated in one vectorised pass. A reversed branch with c ≥ 1 has no zero near the
-    path and uses plain Gauss–Legendre. Returns a list of [J0, Js, Jc, θ0, θ*, κ0].
+    path and uses plain Gauss–Legendre. ``aiding``: the aiding sense with c < 1, one branch
+    [0, θ0] below θ* (x > 0). Returns a list of [J0, Js, Jc, θ0, θ*, κ0].
     """
     two_lam = 2.0 * lam
     r2l = math.sqrt(two_lam)
     rows, owner, out = [], [], []
-    for i, x in enumerate(xs):
+    for i, y in enumerate(ys):
+        x = y - shift
         if x <= 0.0:
             k = x
+            kpm = y if shift > 0.0 else k + math.sqrt(two_lam * sigma)  # κ0 + m
             c = k * k / two_lam
             one_m_c = 1.0 - c
         else:
@@ -534,7 +564,8 @@ def _resisting_j(xs, lam, sigma):
             c = math.tanh(z) ** 2
             one_m_c = 1.0 / math.cosh(z) ** 2 if z < 350.0 else 0.0
         if k <= 0.0 and c >= 1.0:
-            th0 = math.asin(min(1.0, max(-1.0, c - sigma)))
+            # sin θ0 = c − σ = (κ0 − m)(κ0 + m)/(2λ), without cancellation
+            th0 = math.asin(min(1.0, max(-1.0, (k - math.sqrt(two_lam * sigma)) * kpm / two_lam)))
             out.append([*_gl_plain(c, th0, 0.0), th0, _HALF_PI, k])
             continue
         if c < 0.5:  # θ* = asin c exact for small c; ε = π/2 − θ* exact near c = 1
@@ -549,9 +580,12 @@ def _resisting_j(xs, lam, sigma):
             out.append([math.inf, 0.0, 0.0, th0, ts, k])
             continue
         out.append([0.0, 0.0, 0.0, th0, ts, k])
-        bounds = ((0.0, ts), (0.0, d)) if k > 0.0 else ((ts, d),)
+        if aiding:
+            bounds = ((d, ts),)
+        else:
+            bounds = ((0.0, ts), (0.0, d)) if k > 0.0 else ((ts, d),)
         for dlo, dhi in bounds:  # θ* − θ at the two ends of the branch
-            if dhi > dlo:
+            if dhi > dlo and dhi > _D_NEGLIGIBLE:
                 rows.append(_star_row(eps, dlo, dhi, ts))
                 owner.append(i)
     if rows:
@@ -571,7 +605,10 @@ def _turn_drop(eps, sigma):
     f is increasing and convex (f' = sin(ε + d), f'' = cos(ε + d)), so Newton converges."""
     if sigma == 0.0:
         return 0.0
-    d = (_HALF_PI - eps) - math.asin(max(-1.0, math.cos(eps) - sigma))
+    y = math.cos(eps) - sigma
+    d = (_HALF_PI - eps) - math.asin(max(-1.0, y))
+    if d > 0.1 and y < 0.9:
+        return d  # a large drop: asin is accurate enough relative to d (and f' → 0 near θ0 = −π/2)
     if not d > 1e-3:  # small drop: start from σ/sin ε (ε ≫ √σ) or √(2σ) (ε ≪ √σ)
         d = sigma / (math.sin(eps) + math.sqrt(0.5 * sigma))
     for _ in range(12):
@@ -592,6 +629,8 @@ def _safe_newton(rvec, lo, hi, x, dx, tol=1e-10, maxiter=100):
     for _ in range(maxiter):
         x2 = x + dx if x + dx < hi else x - dx
         (r1, e1), (r2, _) = rvec([x, x2])
+        if math.isnan(r1) or math.isnan(r2):
+            raise ValueError("gccr: the static model's integrals failed numerically (NaN)")
         if not math.isfinite(r1):
             hi = x
             x = 0.5 * (lo + hi)
@@ -606,7 +645,7 @@ def _safe_newton(rvec, lo, hi, x, dx, tol=1e-10, maxiter=100):
         xn = x - r1 / slope if (math.isfinite(slope) and slope > 0.0) else 0.5 * (lo + hi)
         if not (lo < xn < hi):
             xn = 0.5 * (lo + hi)
-        if hi - lo <= 4e-16 * max(1.0, abs(x)):
+        if hi - lo <= 4.0 * math.ulp(max(abs(lo), abs(hi))):
             return x, r1, e1
         x = xn
     raise ValueError("gccr: the static model's root find did not converge")
