@@ -210,7 +210,8 @@ class SimBench:
                 node_id=ac.node, travel_mm=hi + margin, low_switch_mm=min(0.0, lo),
                 max_speed_mm_s=ac.max_speed_mm_s, max_accel_mm_s2=ac.max_accel_mm_s2,
                 home=ac.home, home_speed_mm_s=ac.home_speed_mm_s, status_hz=ac.status_rate_hz,
-                start_mm=min(max(lo + 0.25 * (hi - lo), lo), hi),
+                # powered on where the last run parked it: near home ([sim.actuators.X] start_mm)
+                start_mm=min(max(lo + min(0.05 * (hi - lo), 5.0), lo), hi),
             )
             p = _params(ActuatorParams, name, base, _sub(sim, "actuators", name), f"sim.actuators.{name}")
             fw = ActuatorFirmware(name, p, self.codec, self._tx, device_rng(self.seed, name))

@@ -3,6 +3,7 @@ safe stop, a recorded fault (/faults event, rig.faults), a clear message, in bou
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from bench.errors import ConfigError, SafetyFault
@@ -166,7 +167,7 @@ def test_stuck_sensor_freezes_the_reading(sim_rig):
     a.move_to(60.0, 20.0)                         # the true force changes a lot
     assert a.wait_idle(10)
     t, f = lc.history(rig.clock.now() - 1.0)
-    assert len(f) > 400 and f.std() == 0.0
+    assert len(f) > 400 and np.ptp(f) == 0.0
     assert rig.sim.bench.fw.forces["lc"].true_force_n == pytest.approx(0.5 * (60 - 0.025 - 10), abs=1e-3)
     assert abs(f[-1] - 25.0) > 10
 

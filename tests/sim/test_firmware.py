@@ -42,11 +42,11 @@ def test_rates_and_timestamps(host):
 
 
 def test_homing_sequence_seeks_backs_off_and_reapproaches(host):
-    h = host()
+    h = host(sim={"actuators": {"a1": {"start_mm": 25.0}}})
     h.act(ENABLE)
     h.run(0.01)
     start = h.bench.fw.actuators["a1"].motor_mm
-    assert start == pytest.approx(25.0)      # a quarter of the travel
+    assert start == pytest.approx(25.0)      # [sim.actuators.a1] start_mm
     h.act(HOME, 0.0, -10.0)
     h.run(10.0)
     st = status(h)
