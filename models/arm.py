@@ -111,7 +111,7 @@ MEMBERS = (
 _FREE = ("D", "C", "A", "B", "G")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ArmPose:
     """Joint positions (x, z) in m of one posture."""
 
@@ -231,7 +231,7 @@ def cylinder_speeds_m_s(vx_m_s: float, vz_m_s: float, beta1_rad: float, psi_rad:
     return v13, v23
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ArmCompliance:
     """Compliance and stiffness at the wrist point, ordered (x, z, y) as 004 eq 6."""
 

@@ -205,7 +205,7 @@ def tension_ratio(beta_rad, mu, direction: str = "forward", *, model: str = "nod
 # --------------------------------------------------------------------------- static model
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StaticResult:
     """Equilibrium of the notched robot under one drive force (002 Algorithm 1)."""
 
@@ -228,7 +228,7 @@ class StaticResult:
         return backbone_points_m(self.joint_angles_rad, self.beam_tips_m, self.params)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StaticBatchResult:
     """`solve_static_batch`: the fields of `StaticResult` with a leading batch axis."""
 
@@ -909,7 +909,7 @@ def cable_length_m(joint_angles_rad, beam_tips_m, params: NotchedParams | None =
     return float(gap.sum() + (p.n_joints + 1) * p.disk_height_m)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PccResult:
     """Piecewise-constant-curvature chain (002 eq 33–37)."""
 
@@ -979,7 +979,7 @@ def pcc_from_cable_lengths(l1_m: float, l2_m: float, params: NotchedParams | Non
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CableLengthFit:
     """Inverse kinematics by fitting (002 eq 41–43): L(x) and L(z) as 6th-order polynomials."""
 
@@ -1037,7 +1037,7 @@ def fit_inverse_kinematics(
 # --------------------------------------------------------------------------- friction rig (§5.1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RigAngles:
     """Geometry of the friction rig for each height H_i (002 eq 44, ERRATA √(H_i² + d²))."""
 

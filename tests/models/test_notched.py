@@ -364,6 +364,16 @@ def test_forward_kinematics_matches_solver_and_errata_chain():
     assert nm.cable_length_m(r.joint_angles_rad, r.beam_tips_m) == pytest.approx(r.cable_length_m, abs=1e-15)
 
 
+def test_backbone_points_geometry():
+    r = nm.solve_static(7.0)
+    pts = r.points_m
+    d = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    assert d[0::2] == pytest.approx(np.full(8, P.disk_height_m), abs=1e-15)  # rigid disks
+    assert d[1::2] == pytest.approx(np.linalg.norm(r.beam_tips_m, axis=1), abs=1e-15)  # beam chords
+    assert pts[-1] == pytest.approx(r.tip_m, abs=1e-15)
+    assert np.all(pts[:, 1] == 0) and np.all(np.diff(pts[:, 0]) >= 0)  # planar, bending toward +x
+
+
 def test_pcc_round_trip_and_geometry():
     for th in (0.0, 1e-9, 0.05, 0.2, -0.1):
         L1, L2 = nm.pcc_cable_lengths(th)
