@@ -25,7 +25,7 @@ __all__ = [
     "BoardSpec", "Calibration", "Centerline", "Detections", "MarkerSpec", "Measurement", "Rejected",
     "TrackFrame", "Tracker", "VisionError", "annotation_groups", "calibrate", "detect_board",
     "detect_markers", "draw_overlay", "find_markers", "measure", "order_from_base", "pixels_to_plane",
-    "plane_to_pixels", "set_plane", "load_calibration",
+    "plane_to_pixels", "set_plane", "load_calibration", "iter_video", "track_video",
 ]
 
 load_calibration = Calibration.load

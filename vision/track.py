@@ -9,6 +9,10 @@ predictions, gated at ``gate_px`` (default 0.45 x the marker spacing).  A marker
 assigned detection is reported *missing* (NaN), never invented; its track keeps its last
 position and resumes when the marker reappears within the gate.
 
+With a calibration, reported pixel centres have the disc eccentricity removed and are
+mapped to plane mm (as :func:`vision.measure` does); tracking itself runs on the raw
+centroids.
+
 Identities are assigned on the first frame by ordering the markers from the base
 (:func:`vision.order.order_from_base`, in plane mm with a calibration, else in pixels).
 """
@@ -24,7 +28,7 @@ from vision.calibration import Calibration
 from vision.errors import VisionError
 from vision.markers import MarkerSpec, find_markers, gate, refine
 from vision.order import order_from_base
-from vision.plane import pixels_to_plane
+from vision.plane import correct_eccentricity, pixels_to_plane
 
 
 @dataclass
@@ -63,8 +67,9 @@ class Tracker:
 
     def __init__(self, spec: MarkerSpec | str | None = "red", calibration: Calibration | None = None, *,
                  plane_offset_mm: float = 0.0, base_mm=None, base_px=None, gate_px: float | None = None,
-                 roi_half: int | None = None):
+                 roi_half: int | None = None, eccentricity: bool = True):
         self.spec = MarkerSpec.parse(spec)
+        self.eccentricity = eccentricity
         self.cal = calibration
         self.offset = plane_offset_mm
         self.base_mm = base_mm
@@ -115,6 +120,8 @@ class Tracker:
             mm = np.full_like(pts, np.nan)
             ok = ~missing
             if ok.any():
+                if self.eccentricity and self.spec.kind != "aruco":
+                    pts[ok] = correct_eccentricity(pts[ok], self.radius[ok], self.cal, self.offset)
                 mm[ok] = pixels_to_plane(pts[ok], self.cal, self.offset)
         flags = []
         if missing.any():

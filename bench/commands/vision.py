@@ -7,6 +7,11 @@
 
 Bad input (unreadable image, wrong size, no board, no markers) -> a clear message, a
 non-zero exit and nothing written (CAL.json and overlays are written only on success).
+
+``--json``: {"images": [{"file", "markers": [{"x_mm", "y_mm", "u_px", "v_px"}, ...],
+"rejected"}, ...]}, markers ordered from the base.  Video frames add "frame", "t_s" and
+"flags" (quality: "missing:IDS", "full_detection", "unassigned_blobs:N"), and list every
+tracked marker in identity order with "id" and "missing" (coordinates null when missing).
 """
 
 from __future__ import annotations
@@ -18,7 +23,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-VIDEO_EXTENSIONS = {".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv"}
+import numpy as np
+
+from vision.video import VIDEO_EXTENSIONS
 
 
 def register(sub) -> None:
@@ -153,42 +160,23 @@ class _Overlays:
 
 
 def _measure_video(path, cal, spec, args, base, overlays, progress):
-    import cv2
     from tqdm import tqdm
 
     import vision
-    from vision.errors import VisionError
+    from vision.video import frame_count, track_video
 
-    cap = cv2.VideoCapture(path)
-    if not cap.isOpened():
-        raise VisionError(f"cannot open video {path}")
-    fps = cap.get(cv2.CAP_PROP_FPS) or 0.0
-    total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0) or None
-    tracker = vision.Tracker(spec, cal, plane_offset_mm=args.plane_offset_mm, base_mm=base)
     entries = []
     stem = Path(path).stem
-    with tqdm(total=total, desc=Path(path).name, unit="frame", file=sys.stderr, disable=not progress,
-              leave=False) as bar:
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                break
-            i = len(entries)
-            t_s = i / fps if fps > 0 else cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
-            try:
-                fr = tracker.update(frame, t_s)
-            except VisionError as exc:
-                raise VisionError(f"{path}, frame {i}: {exc}") from None
+    with tqdm(total=frame_count(path), desc=Path(path).name, unit="frame", file=sys.stderr,
+              disable=not progress, leave=False) as bar:
+        for frame, fr, tracker in track_video(path, cal, spec, plane_offset_mm=args.plane_offset_mm,
+                                              base_mm=base):
             entries.append(fr.to_json(path))
             if overlays.tmp is not None:
-                groups = vision.annotation_groups(fr, missing_px=tracker.pos[fr.missing],
-                                                  missing_ids=[int(j) for j in range(len(fr.missing))
-                                                               if fr.missing[j]])
-                overlays.write(f"{stem}_f{i:06d}", vision.draw_overlay(frame, groups))
+                missing = [int(j) for j in np.flatnonzero(fr.missing)]
+                groups = vision.annotation_groups(fr, missing_px=tracker.pos[fr.missing], missing_ids=missing)
+                overlays.write(f"{stem}_f{fr.index:06d}", vision.draw_overlay(frame, groups))
             bar.update(1)
-    cap.release()
-    if not entries:
-        raise VisionError(f"video {path} has no readable frames")
     return entries
 
 
