@@ -13,7 +13,10 @@ import can
 from bench.errors import RecordingError
 from bench.record.reader import open_log
 
-CAN_FORMATS = {".asc", ".blf", ".csv", ".log", ".trc"}
+CAN_FORMATS = {".asc", ".blf", ".csv", ".log"}
+#: what python-can's writers cannot store (research/logging_anchors.md 3.1); ASC and BLF keep everything
+LOSSY = {".csv": "python-can's CSV format does not store is_fd, bitrate_switch, is_rx or the bus",
+         ".log": "the candump .log format renames the buses and may change remote-frame DLCs"}
 
 
 def register(sub) -> None:
@@ -22,7 +25,7 @@ def register(sub) -> None:
                                    "FILE.asc|.blf|.csv) and/or one CSV per decoded JSON topic (--csv DIR).")
     p.add_argument("log", help="the .mcap log")
     p.add_argument("--can", metavar="FILE",
-                   help="write the CAN frames to FILE (.asc, .blf, .csv, .log, .trc)")
+                   help="write the CAN frames to FILE (.asc, .blf: lossless; .csv, .log)")
     p.add_argument("--bus", action="append", help="only this bus (repeatable; default: all)")
     p.add_argument("--direction", choices=("rx", "tx", "both"), default="both",
                    help="which frames to export (default both)")
@@ -118,6 +121,9 @@ def run(args) -> int:
             dirs = ("rx", "tx") if args.direction == "both" else (args.direction,)
             n = export_can(log, Path(args.can), args.bus, dirs)
             print(f"wrote {n} CAN frames to {args.can}")
+            lossy = LOSSY.get(Path(args.can).suffix.lower())
+            if lossy:
+                print(f"note: {lossy}; use .asc or .blf for a lossless copy")
         if args.csv:
             written = export_csv(log, Path(args.csv))
             print(f"wrote {len(written)} CSV files to {args.csv}: "

@@ -131,3 +131,14 @@ def test_csv_export_of_decoded_topics(tmp_path):
     rows = list(csv.DictReader(open(out / "loadcells_lc0.csv")))
     assert len(rows) == 50 and list(rows[0]) == ["t_s", "force_n", "flags.tared"]
     assert float(rows[7]["force_n"]) == 3.5 and float(rows[7]["t_s"]) == pytest.approx(T0 + 0.07, abs=1e-9)
+
+
+def test_csv_can_export_keeps_ids_data_and_exact_timestamps(can_log, tmp_path, capsys):
+    path, sent = can_log
+    out = tmp_path / "frames.csv"
+    assert cli(["export", str(path), "--can", str(out)]) == 0
+    assert "does not store is_fd" in capsys.readouterr().out
+    got = list(can.LogReader(str(out)))
+    assert [(m.timestamp, m.arbitration_id, bytes(m.data), m.is_extended_id, m.is_error_frame)
+            for m in got] == \
+        [(m.timestamp, m.arbitration_id, bytes(m.data), m.is_extended_id, m.is_error_frame) for m in sent]
