@@ -52,13 +52,14 @@ class EventHub:
         """Add `cb`; returns a function that removes it."""
         if not callable(cb):
             raise TypeError(f"subscribe: {cb!r} is not callable")
-        self.subscribers.append(cb)
+        # copy on write: an emit in progress keeps iterating over the list it started with
+        self.subscribers = [*self.subscribers, cb]
 
         def unsubscribe() -> None:
-            try:
-                self.subscribers.remove(cb)
-            except ValueError:
-                pass
+            subs = list(self.subscribers)
+            if cb in subs:
+                subs.remove(cb)
+                self.subscribers = subs
 
         return unsubscribe
 

@@ -144,8 +144,9 @@ class ForceSensor(CanNode):
         self.rate_hz = float(rate_hz)
 
     def reset(self) -> None:
-        """FORCE_CMD RESET: clear the sensor's own tare."""
+        """FORCE_CMD RESET: clear the sensor's own tare (the sensor restarts its sequence)."""
         self._command("RESET")
+        self._last_seq = None
 
     def _command(self, command: str, rate_hz: int = 0) -> None:
         msg = self.codec.encode("FORCE_CMD", self.node, {

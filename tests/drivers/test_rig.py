@@ -168,3 +168,19 @@ def test_open_rig_errors(tmp_path):
     bad = _cfg("x", buses={"can0": {"interface": "no-such-interface"}})
     with pytest.raises(ConfigError, match=r"\[buses.can0\]: cannot open CAN bus interface='no-such-"):
         open_rig(bad, clock=VirtualClock())
+
+
+def test_unsubscribe_inside_a_callback_skips_nobody(bench):
+    env = bench()
+    seen_a, seen_b = [], []
+    holder = {}
+
+    def a(ev):
+        seen_a.append(ev)
+        holder["unsub"]()
+
+    holder["unsub"] = env.rig.subscribe(a)
+    env.rig.subscribe(seen_b.append)
+    env.rig.wait(0.02)
+    assert len(seen_a) == 1
+    assert seen_b and seen_b[0] is seen_a[0]
