@@ -92,7 +92,8 @@ def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
                    camera_frame=cam, extra=dict(cfg.sim or {}) if sim else {})
 
 
-def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = None):
+def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = None,
+                  sim_camera: dict | None = None):
     """The bench config with only the devices a plan uses (the simulated bench then emulates
     only those: far fewer frames per virtual second)."""
     from drivers.config import parse_config
@@ -107,6 +108,8 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
         raw.pop("loadcells")
     if fixture is not None:
         raw.setdefault("sim", {})["fixture"] = fixture
+    if sim_camera and "camera" in raw:
+        raw["sim"].setdefault("camera", {}).update(sim_camera)
     # the simulated actuators start at their home end (not mid-travel, e.g. inside a contact)
     sim_acts = raw.setdefault("sim", {}).setdefault("actuators", {})
     for n, t in raw["actuators"].items():
@@ -264,7 +267,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig, own_rig = None, False
             info, checked = info0, pre
         else:
-            rig = open_bench(sim=True, config=config_subset(base, pre.used, name, exp.fixture),
+            rig = open_bench(sim=True, config=config_subset(base, pre.used, name, exp.fixture,
+                                                                    getattr(exp.module, "SIM_CAMERA", None)),
                              seed=seed)
     elif own_rig:
         rig = open_bench(sim=False, config=config, seed=seed)

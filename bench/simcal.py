@@ -23,8 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-BOARD = "checkerboard:9x6:40"
+BOARD_COLS, BOARD_ROWS = 9, 6
 N_VIEWS = 8
+
+
+def board_for(model) -> str:
+    """A 9x6 checkerboard whose squares make it about 45 % of the field of view wide."""
+    d = float(np.linalg.norm(model.tvec_mm))
+    field_mm = model.width / model.fx * d
+    square = max(2.0, round(0.45 * field_mm / (BOARD_COLS + 3), 0))
+    return f"checkerboard:{BOARD_COLS}x{BOARD_ROWS}:{square:g}"
 
 
 def cache_dir() -> Path:
@@ -54,11 +62,12 @@ def plane_board_offset_mm(simcam, board: str) -> np.ndarray:
     return np.round(xy - np.array([(x0 + x1) / 2, (y0 + y1) / 2]), 1)
 
 
-def compute(simcam, board: str = BOARD, seed: int = 3):
+def compute(simcam, board: str | None = None, seed: int = 3):
     import vision
     from drivers.sim.camera import calibration_poses, render_board
 
     m = simcam.model
+    board = board or board_for(m)
     off = plane_board_offset_mm(simcam, board)
     poses = calibration_poses(m, board, N_VIEWS, seed=seed, max_tilt_deg=35.0)
     views = [render_board(m, board, p, blur_sigma_px=0.7, noise_sigma=1.0, seed=i, supersample=2)
@@ -86,14 +95,15 @@ def sim_calibration(rig):
     import vision
 
     simcam = rig.sim.bench.camera
-    off = plane_board_offset_mm(simcam, BOARD)
-    path = cache_dir() / f"sim-calibration-{_key(simcam.model, BOARD, off)}.json"
+    board = board_for(simcam.model)
+    off = plane_board_offset_mm(simcam, board)
+    path = cache_dir() / f"sim-calibration-{_key(simcam.model, board, off)}.json"
     if path.exists():
         try:
             return vision.Calibration.load(path)
         except Exception:
             path.unlink(missing_ok=True)
-    cal = compute(simcam)
+    cal = compute(simcam, board)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
     os.close(fd)
     cal.save(tmp)

@@ -150,6 +150,7 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     from bench.fit import Problem, truth_of
     from models.notched import tension_ratio
 
+
     if model != "notched" or [k for _, k, _, _ in keys] != ["mu"]:
         raise ConfigError("bench fit: a friction log fits `--model notched --params mu` only")
     W = run.params["mass_kg"] * G
@@ -162,4 +163,7 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
         return W / (k * k) - F1[ok]
 
     mu0 = float(run.model_params("notched")["mu"])
-    return Problem(residuals, np.array([mu0]), np.array([0.1]), [truth_of(run.truth, "mu0", "mu_0", "mu")])
+    mu_true = truth_mu(run.truth, alpha, run.params["heights_m"])
+    truth = float(np.mean(mu_true[ok])) if mu_true is not None else truth_of(run.truth, "mu")
+    return Problem(residuals, np.array([mu0]), np.array([0.1]), [truth],
+                   {"truth_is": "the plant's μ(α) averaged over the angles"})

@@ -23,6 +23,9 @@ FIXTURE = "notched"
 TITLE = "Notched robot shape under drive forces (002 §5.2, Fig 13)"
 PAPER = "002"
 RMSE_MM, RMSE_PCT = 0.1629, 0.247
+#: the simulated bench's camera for this rig: a close-up of the 66 mm robot (the GCCR view
+#: would image its 9 mm-spaced dots a few pixels apart); dots of 1.5 mm radius
+SIM_CAMERA = {"distance_mm": 300.0, "target_mm": [70.0, 390.0], "marker_radius_mm": 1.5}
 DRIVE = "notched_drive"
 TENSION = "tension"
 
@@ -141,3 +144,39 @@ def load_notched_params_from(run):
     from models.params import load_params
 
     return load_params(run.model_params("notched"), NotchedParams)
+
+
+def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
+    """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
+    import dataclasses
+
+    from bench.fit import Problem, truth_of
+    from models.notched import solve_static
+
+    if model != "notched":
+        raise ConfigError(f"bench fit: a {NAME!r} log fits model 'notched', not {model!r}")
+    base = load_notched_params_from(run)
+    names = [k for _, k, _, _ in keys]
+    data = []
+    for target in run.params["forces_n"]:
+        fcap = run.captures_with("force", target_n=target)
+        recs = run.markers_with("shape", target_n=target)
+        if fcap and recs:
+            data.append((max(fcap[-1].mean[TENSION], 0.0), measured_points(recs)))
+
+    def residuals(x):
+        q = dict(zip(names, map(float, x)))
+        params = dataclasses.replace(base, **{k: v for k, v in q.items() if k != "mu"})
+        out = []
+        for F, meas in data:
+            try:
+                st = solve_static(F, params, mu=q.get("mu", params.mu))
+                pred = model_points(st.points_m, len(meas), params.n_joints)
+                out.append((pred - meas).ravel() * 1000.0)
+            except ValueError:
+                out.append(np.full(meas.size, 1e3))
+        return np.concatenate(out)
+
+    x0 = np.array([getattr(base, n) for n in names], float)
+    truth = {"mu": truth_of(run.truth, "mu"), "youngs_modulus_pa": truth_of(run.truth, "youngs_modulus_pa")}
+    return Problem(residuals, x0, np.where(x0 != 0, np.abs(x0), 1.0), [truth[n] for n in names])
