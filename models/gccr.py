@@ -366,8 +366,12 @@ def _gl_over(delta, theta0):
 
 
 def _check_load_factors(load_factor, moment_factor, sense):
-    lam = float(load_factor)
-    m = float(moment_factor)
+    try:
+        lam = float(load_factor)
+        m = float(moment_factor)
+    except (TypeError, ValueError):
+        raise ValueError("gccr: load and moment factors must be numbers, "
+                         f"got {load_factor!r}, {moment_factor!r}") from None
     if not (math.isfinite(lam) and math.isfinite(m)):
         raise ValueError("gccr: load and moment factors must be finite, "
                          f"got {load_factor!r}, {moment_factor!r}")
@@ -381,9 +385,9 @@ def _check_load_factors(load_factor, moment_factor, sense):
     return lam, m
 
 
-#: largest PL²/EI accepted by :func:`tip_load_solution` (the elastica solver's range)
+#: largest PL²/EI accepted by :func:`tip_load_solution` (there the tip hangs within 2e-6 rad of
+#: vertical; beyond, the −½ log(1 − c) divergence needs 1 − c below double precision)
 MAX_LOAD_FACTOR = 200.0
-_XTOL = 1e-13
 
 
 def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting") -> TipSolution:
