@@ -12,10 +12,19 @@
 * the physics plant of the mounted fixture (`drivers/sim/plants/`).
 
 One tick task on the clock (`tick_hz`, default the fastest device rate) does, in
-this order: deliver host frames to the emulators, integrate the actuators'
-motion, step the plant (`plant_hz`), sample the force sensors, emit the frames
-due, run the IMU emulator, then `rig.pump()` so the drivers consume every frame
-in the same virtual tick: the run is a pure function of the seed.
+this order: deliver host frames to the emulators (they act after their latency),
+integrate the moving actuators' motion (`motion_hz`, default 250 Hz; idle ones
+only when a status is due), step the plant (`plant_hz`, default 200 Hz, or the
+plant's own `step_hz` if slower), sample the force sensors, emit the frames due,
+run the IMU emulator, then `rig.pump()` so the drivers consume every frame in the
+same virtual tick: the run is a pure function of the seed.
+
+Other [sim] keys: `seed`, `fixture`, `devices` ("all" | "mounted": other devices
+send status/data at 10 Hz only | a list of names), `[sim.actuators.NAME]` /
+`[sim.loadcells.NAME]` / `[sim.tension]` (ActuatorParams / ForceParams fields:
+backlash, latency, noise, start position, stall force, ...), `[sim.imu]`
+(MavlinkImuEmulator options), `[sim.camera]` (SimCamera optics),
+`[sim.plants.FIXTURE]` (the plant's truth), `[[sim.faults]]` (kind, at_s, ...).
 
 `rig.sim` is a `SimControl` (docs/contracts.md "Simulated bench").
 """
@@ -91,7 +100,10 @@ def plant_factory(fixture: str):
         raise ConfigError(f"sim: the plants package drivers/sim/plants is missing ({exc})") from None
     make = getattr(pkg, "make_plant", None)
     if make is not None:
-        return lambda **kw: make(fixture, **kw)
+        def build(truth: dict | None = None, seed: int = 0) -> Plant:
+            return make(fixture, truth=truth or None, seed=seed)
+
+        return build
     registry = getattr(pkg, "PLANTS", None)
     if isinstance(registry, Mapping) and fixture in registry:
         return registry[fixture]
@@ -234,7 +246,8 @@ class SimBench:
         self.tick_hz = float(opts.tick_hz or sim.get("tick_hz") or max(rates + [100.0]))
         self.tick_s = 1.0 / self.tick_hz
         self.plant_hz = float(opts.plant_hz or sim.get("plant_hz") or min(200.0, self.tick_hz))
-        self._plant_every = max(1, int(round(self.tick_hz / self.plant_hz)))
+        self._plant_every_default = max(1, int(round(self.tick_hz / self.plant_hz)))
+        self._plant_every = self._plant_every_default
         self.motion_hz = float(sim.get("motion_hz") or min(250.0, self.tick_hz))
         self._motion_every = max(1, int(round(self.tick_hz / self.motion_hz)))
         pump_hz = float(sim.get("pump_hz") or self.tick_hz)
@@ -291,9 +304,19 @@ class SimBench:
         else:
             factory = plant_factory(fixture)
             merged = {**dict(self.plant_params.get(fixture, {})), **params}
-            self.plant = _construct(factory, self.seed, merged)
+            try:
+                self.plant = _construct(factory, self.seed, merged)
+            except ValueError as exc:
+                if isinstance(exc, ConfigError):
+                    raise
+                raise ConfigError(f"sim: cannot mount {fixture!r} ([sim.plants.{fixture}]): {exc}") from None
             self.fixture = fixture
             self._step_plant(self.clock.now(), 0.0)
+        # a plant may ask for a slower step (`step_hz`, e.g. an expensive quasi-static solve)
+        hz = getattr(self.plant, "step_hz", None)
+        self._plant_every = self._plant_every_default
+        if hz:
+            self._plant_every = max(self._plant_every_default, int(round(self.tick_hz / float(hz))))
         self._apply_device_mode()
         return self.plant
 
