@@ -127,6 +127,11 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
         raise ConfigError("bench fit: the log has no measured GCCR shapes")
     base = run.model_params("gccr")
     names = [k for _, k, _, _ in keys]
+    used = "all"
+    if "mu" not in names and any(not c[1] for c in conds):
+        # the SAM's stick-slip friction is not in the model: fit EI to the SAM-free shapes
+        conds = [c for c in conds if not c[1]]
+        used = "SAM disengaged only"
 
     def residuals(x):
         from models.gccr import load_gccr_params
@@ -151,4 +156,4 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     x0 = np.array([float(base[k]) for k in names])
     return Problem(residuals, x0, np.where(x0 != 0, np.abs(x0), 1.0),
                    [truth_of(run.truth, *truth_keys.get(k, (k,))) for k in names],
-                   {"conditions": len(conds), "shape_model": shape_model})
+                   {"conditions": len(conds), "conditions_used": used, "shape_model": shape_model})

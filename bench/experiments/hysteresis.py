@@ -81,6 +81,9 @@ def analyse(log, params_override: dict | None = None) -> Scores:
         s.add(f"k_r_{key}", float(k), "N/m", doc=f"loading-branch slope above {p['min_fit_load_n']:g} N",
               paper=K[key])
         s.add(f"k_r_r2_{key}", float(r2), "", doc="R² of that fit")
+        k_sec = float(lu[-1] / du[-1]) if du[-1] > 0 else float("nan")
+        s.add(f"k_r_secant_{key}", k_sec, "N/m", doc="F_max / ΔX(F_max) on the loading branch (eq 22)")
+        res[key] = (h, k, k_sec)
         series[key] = {"load_n": f.tolist(), "dx_m": dx.tolist(), "up": up.tolist(),
                        "k": float(k), "intercept": float(icpt)}
     gs, gn = res["sam"][0]["max_gap"], res["nosam"][0]["max_gap"]
@@ -89,7 +92,10 @@ def analyse(log, params_override: dict | None = None) -> Scores:
           paper=GAP["sam"] / GAP["nosam"])
     ks, kn = res["sam"][1], res["nosam"][1]
     s.add("enhancement", (ks / kn - 1) * 100 if kn > 0 else float("nan"), "%", Limit.at_least(0.0),
-          doc="k_r with SAM / without − 1 (the SAM must stiffen)", paper=79.6)
+          doc="loading-branch slope with SAM / without − 1 (000 §5.4: the SAM must stiffen)", paper=79.6)
+    ks2, kn2 = res["sam"][2], res["nosam"][2]
+    s.add("enhancement_secant", (ks2 / kn2 - 1) * 100 if kn2 > 0 else float("nan"), "%",
+          doc="secant k_r (eq 22) with SAM / without − 1")
     s.truth = run.truth
     s.series = series
     return s
