@@ -49,6 +49,8 @@ class Actuator(CanNode):
         self.topic = f"/actuators/{self.name}/state"
         #: latest status (None until the first ACT_STATUS arrives)
         self.state: ActuatorState | None = None
+        self.status_count = 0
+        self.first_status_t: float | None = None
         self.target_mm: float | None = None
         self.last_command: str | None = None
         self.last_command_t: float = -math.inf
@@ -168,6 +170,13 @@ class Actuator(CanNode):
         return d / v + v / a
 
     @property
+    def status_rate_hz(self) -> float | None:
+        """Measured ACT_STATUS rate since the first status (None with fewer than two)."""
+        if self.status_count < 2 or self.state.t_s <= self.first_status_t:
+            return None
+        return (self.status_count - 1) / (self.state.t_s - self.first_status_t)
+
+    @property
     def fault_name(self) -> str:
         return "-" if self.state is None else self.fault_names.get(self.state.fault, str(self.state.fault))
 
@@ -236,6 +245,9 @@ class Actuator(CanNode):
             v["act_limit_low"] == 1, v["act_limit_high"] == 1, v["act_fault"],
         )
         self.state = st
+        self.status_count += 1
+        if self.first_status_t is None:
+            self.first_status_t = t
         if st.fault:
             self.rig.safety.device_fault(
                 self.name, self.describe_short(),

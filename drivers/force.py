@@ -50,6 +50,7 @@ class ForceSensor(CanNode):
         #: host-side tare (N) subtracted from every calibrated reading
         self.tare_n = 0.0
         self.state: ForceState | None = None
+        self.first_sample_t: float | None = None
         self.dropped = 0
         self.duplicates = 0
         self.adc_errors = 0
@@ -72,6 +73,14 @@ class ForceSensor(CanNode):
         """Latest calibrated, tared force (N); None before the first sample."""
         st = self.state
         return None if st is None else st.force_n
+
+    @property
+    def sample_rate_hz(self) -> float | None:
+        """Measured rate of accepted samples since the first one (None with fewer than two)."""
+        n = self._hist_n
+        if n < 2 or self.state.t_s <= self.first_sample_t:
+            return None
+        return (n - 1) / (self.state.t_s - self.first_sample_t)
 
     def history(self, t0_s: float | None = None, t1_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(t_s, force_n) of the buffered samples with t0 ≤ t ≤ t1, oldest first (copies)."""
@@ -181,6 +190,8 @@ class ForceSensor(CanNode):
         flagged = v["force_overload"] == 1
         st = ForceState(t, force, raw, counts, seq, flagged, v["force_tared"] == 1)
         self.state = st
+        if self.first_sample_t is None:
+            self.first_sample_t = t
         i = self._hist_n % self._hist_t.size
         self._hist_t[i] = t
         self._hist_f[i] = force

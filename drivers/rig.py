@@ -360,7 +360,8 @@ class Rig:
                     flags.append(f"FAULT {a.fault_name}")
                 state, value = " ".join(flags) or "idle", f"{st.position_mm:.3f} mm {st.current_a:+.2f} A"
             rows.append(dict(name=a.name, kind="actuator", bus=a.bus, node=a.node, state=state, value=value,
-                             age_s=age(st.t_s if st else None), heartbeat=a.hb_state_name,
+                             age_s=age(st.t_s if st else None), rate_hz=a.status_rate_hz,
+                             heartbeat=a.hb_state_name,
                              heartbeat_age_s=age(a.last_heartbeat_t), frames=a.stats.frames,
                              protocol_errors=a.stats.protocol_errors, last_problem=a.stats.last_problem))
         for s in self.force_sensors.values():
@@ -369,7 +370,8 @@ class Rig:
             state = "no data" if st is None else ("OVERLOAD" if st.overload else "ok") + (
                 " tared" if st.tared or s.tare_n else "")
             rows.append(dict(name=s.name, kind=s.kind, bus=s.bus, node=s.node, state=state, value=value,
-                             age_s=age(st.t_s if st else None), heartbeat=s.hb_state_name,
+                             age_s=age(st.t_s if st else None), rate_hz=s.sample_rate_hz,
+                             heartbeat=s.hb_state_name,
                              heartbeat_age_s=age(s.last_heartbeat_t), frames=s.stats.frames,
                              protocol_errors=s.stats.protocol_errors, dropped=s.dropped,
                              duplicates=s.duplicates, last_problem=s.stats.last_problem))

@@ -48,7 +48,7 @@ def run(args) -> int:
 
 
 def render_table(rows, buses, faults) -> str:
-    head = ("NAME", "KIND", "BUS", "NODE", "STATE", "VALUE", "AGE", "HEARTBEAT", "FRAMES", "ERRORS")
+    head = ("NAME", "KIND", "BUS", "NODE", "STATE", "VALUE", "AGE", "RATE", "HEARTBEAT", "FRAMES", "ERRORS")
     lines = []
     for r in rows:
         hb = r.get("heartbeat") or "-"
@@ -59,8 +59,9 @@ def render_table(rows, buses, faults) -> str:
         if extra:
             errors += " (" + ", ".join(extra) + ")"
         node = "-" if r["node"] is None else str(r["node"])
+        rate = "-" if r.get("rate_hz") is None else f"{r['rate_hz']:.0f} Hz"
         lines.append((r["name"], r["kind"], str(r["bus"]), node, r["state"], r["value"] or "-",
-                      _fmt_age(r["age_s"]), hb, str(r.get("frames", 0)), errors))
+                      _fmt_age(r["age_s"]), rate, hb, str(r.get("frames", 0)), errors))
     widths = [max(len(h), *(len(row[i]) for row in lines)) if lines else len(h) for i, h in enumerate(head)]
     out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
     out += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in lines]

@@ -129,3 +129,5 @@ def test_estimate_move_and_rows(bench, fw):
     assert rows["a1"]["kind"] == "actuator" and rows["a1"]["node"] == 1
     assert rows["a1"]["value"].startswith("10.000 mm")
     assert rows["tip"]["kind"] == "loadcell" and rows["tension"]["kind"] == "tension"
+    assert rows["a1"]["rate_hz"] == pytest.approx(100.0, rel=1e-6)
+    assert rows["tip"]["rate_hz"] == pytest.approx(500.0, rel=1e-6)
