@@ -95,28 +95,50 @@ def chunk_messages(chunk: Chunk, validate_crc: bool = True) -> list:
 
 
 class LogMessage:
-    """One message: topic, t_s (log time, s), data (decoded: dict or protobuf), schema (name)."""
+    """One message: topic, t_s (log time, s), data (decoded: dict or protobuf), schema (name).
+
+    `LogMessage(topic, t_s, data, schema)` builds one directly (e.g. a fake log in a test);
+    the reader makes them lazily: `data` is decoded from `raw` on first access.
+    """
 
     __slots__ = ("topic", "t_s", "log_time_ns", "schema", "encoding", "raw", "_decoder", "_data")
 
-    def __init__(self, topic, log_time_ns, raw, schema, encoding, decoder):
+    def __init__(self, topic: str, t_s: float, data, schema: str = "", encoding: str = "json",
+                 raw: bytes | None = None):
         self.topic = topic
-        self.log_time_ns = log_time_ns
-        self.t_s = log_time_ns / 1e9
-        self.raw = raw
+        self.t_s = t_s
+        self.log_time_ns = round(t_s * 1e9)
+        self._data = data
         self.schema = schema
         self.encoding = encoding
-        self._decoder = decoder
-        self._data = None
+        self.raw = raw
+        self._decoder = None
 
     @property
     def data(self):
-        if self._data is None:
+        if self._data is None and self._decoder is not None:
             self._data = self._decoder(self.raw, self.topic)
         return self._data
 
     def __repr__(self) -> str:
-        return f"LogMessage({self.topic!r}, t_s={self.t_s:.6f}, schema={self.schema!r}, {len(self.raw)} B)"
+        size = f", {len(self.raw)} B" if self.raw is not None else ""
+        return f"LogMessage({self.topic!r}, t_s={self.t_s:.6f}, schema={self.schema!r}{size})"
+
+
+_new = object.__new__
+
+
+def _lazy_message(topic, log_time_ns, raw, schema, encoding, decoder) -> LogMessage:
+    m = _new(LogMessage)
+    m.topic = topic
+    m.log_time_ns = log_time_ns
+    m.t_s = log_time_ns / 1e9
+    m.raw = raw
+    m.schema = schema
+    m.encoding = encoding
+    m._decoder = decoder
+    m._data = None
+    return m
 
 
 @dataclass(frozen=True)
@@ -381,7 +403,7 @@ class LogReader:
             d = decs.get(cid)
             if d is None:
                 raise RecordingError(f"{self.path}: a message refers to unknown channel {cid}")
-            append((t, LogMessage(d[0], t, raw, d[1], d[2], d[3])))
+            append((t, _lazy_message(d[0], t, raw, d[1], d[2], d[3])))
         return out
 
     def _chunks(self, wanted, lo, hi):

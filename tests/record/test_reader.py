@@ -14,7 +14,7 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
 from bench.errors import RecordingError, SafetyFault
-from bench.record import Recorder, open_log
+from bench.record import LogMessage, Recorder, open_log
 from bench.record.reader import chunk_messages
 from bench.record.recorder import part_path
 from bench.record.topics import schema_for_topic
@@ -329,3 +329,9 @@ def test_corrupt_chunk_is_reported_and_recover_keeps_the_rest(tmp_path, sample):
     assert fixed.complete
     before = sum(n for end, n in expected_per_cut(path) if end <= victim.chunk_start_offset)
     assert fixed.message_count == res.messages == before > 0
+
+
+def test_log_message_contract_constructor():
+    m = LogMessage("/tension", T0 + 1.5, {"force_n": 2.0}, "bench.ForceSample")
+    assert (m.topic, m.t_s, m.data, m.schema) == ("/tension", T0 + 1.5, {"force_n": 2.0}, "bench.ForceSample")
+    assert m.log_time_ns == round((T0 + 1.5) * 1e9)
