@@ -132,6 +132,17 @@ def test_replay_camera(tmp_path):
     assert np.array_equal(cam.grab().image, imgs[4])
     with pytest.raises(RecordingError, match="no camera topic"):
         ReplayCamera(path, topic="/camera/other")
+    # as the backend of the normal camera driver, in log time: the recorded bytes, re-emitted
+    from drivers.camera import Camera
+    from drivers.events import EventHub
+
+    hub, seen = EventHub(), []
+    hub.subscribe(seen.append)
+    lc = LogClock(T0 + 3.2 / 30)
+    driver = Camera(None, ReplayCamera(path), lc, hub)
+    f = driver.grab()
+    assert f.t_s == frames[3].t_s and f.encoded == frames[3].encoded and f.format == "png"
+    assert seen[0].kind == "image" and seen[0].payload is f
 
 
 # ---------------------------------------------------------------- the drivers on a log
