@@ -229,7 +229,9 @@ class Shape:
     """A flat shape in a plane parallel to the bending plane, at height ``h_mm``.
 
     kind: "disc" (radius_mm), "ring" (radius_mm, inner_mm), "stick" (length_mm, width_mm,
-    angle_deg).  ``color_bgr`` is its colour."""
+    angle_deg), "aruco" (``marker_id`` of ``dictionary``, side length_mm incl. the black
+    border, angle_deg; drawn black/white with a one-cell white quiet zone).  ``color_bgr``
+    is the colour of the other kinds."""
 
     kind: str
     center_mm: tuple[float, float]
@@ -240,8 +242,12 @@ class Shape:
     angle_deg: float = 0.0
     h_mm: float = 0.0
     color_bgr: tuple[float, float, float] = MARKER_RED_BGR
+    marker_id: int = 0
+    dictionary: str = "DICT_4X4_50"
 
     def extent_mm(self) -> float:
+        if self.kind == "aruco":
+            return 0.5 * math.sqrt(2.0) * self.length_mm * 1.5
         if self.kind == "stick":
             return 0.5 * math.hypot(self.length_mm, self.width_mm)
         return self.radius_mm
@@ -275,11 +281,42 @@ def _paint_shape(img: np.ndarray, model: SimCameraModel, shape: Shape, s: int) -
     if x1 <= x0 or y1 <= y0:
         return
     uu, vv = model._subsample_grid(x0, y0, x1, y1, s)
-    hit = shape.inside(model._plane_hits(model._normalized(uu, vv), shape.h_mm))
-    cov = hit.reshape(y1 - y0, s, x1 - x0, s).mean(axis=(1, 3))[..., None]
+    xy = model._plane_hits(model._normalized(uu, vv), shape.h_mm)
     roi = img[y0:y1, x0:x1]
+    if shape.kind == "aruco":
+        _paint_aruco(roi, shape, xy, (y1 - y0, x1 - x0), s)
+        return
+    hit = shape.inside(xy)
+    cov = hit.reshape(y1 - y0, s, x1 - x0, s).mean(axis=(1, 3))[..., None]
     roi *= 1.0 - cov
     roi += cov * np.asarray(shape.color_bgr, dtype=np.float64)
+
+
+def _paint_aruco(roi: np.ndarray, shape: Shape, xy: np.ndarray, hw: tuple[int, int], s: int,
+                 white: float = 235.0, black: float = 25.0) -> None:
+    from vision.boards import aruco_dictionary
+
+    d = aruco_dictionary(shape.dictionary)
+    n = d.markerSize + 2
+    bits = cv2.aruco.generateImageMarker(d, int(shape.marker_id), n, borderBits=1) > 127
+    a = math.radians(shape.angle_deg)
+    dx = xy[:, 0] - shape.center_mm[0]
+    dy = xy[:, 1] - shape.center_mm[1]
+    u = dx * math.cos(a) + dy * math.sin(a)
+    v = -dx * math.sin(a) + dy * math.cos(a)
+    half = shape.length_mm / 2
+    cell = shape.length_mm / n
+    zone = (np.abs(u) <= half + cell) & (np.abs(v) <= half + cell)
+    i = np.floor((u + half) / cell).astype(np.int64)
+    j = np.floor((v + half) / cell).astype(np.int64)
+    inner = zone & (i >= 0) & (i < n) & (j >= 0) & (j < n)
+    val = np.where(zone, white, 0.0)
+    val[inner] = np.where(bits[j[inner], i[inner]], white, black)
+    h, w = hw
+    cov = zone.reshape(h, s, w, s).mean(axis=(1, 3))[..., None]
+    col = val.reshape(h, s, w, s).mean(axis=(1, 3))[..., None]
+    roi *= 1.0 - cov
+    roi += col
 
 
 def markers_as_shapes(points_mm, radius_mm: float, color_bgr=MARKER_RED_BGR) -> list[Shape]:

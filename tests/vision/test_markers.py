@@ -187,3 +187,18 @@ def test_renderer_is_deterministic(sim_cam):
     b = render_markers(sim_cam, pts, 2.5, noise_sigma=2.0, seed=9, blur_sigma_px=0.5)
     c = render_markers(sim_cam, pts, 2.5, noise_sigma=2.0, seed=10, blur_sigma_px=0.5)
     assert a.tobytes() == b.tobytes() and a.tobytes() != c.tobytes()
+
+
+def test_aruco_markers_measured_in_mm(sim_cam):
+    """Rendered ArUco markers (oblique, distorted) measured through the calibrated plane:
+    the centre is the intersection of the diagonals; identity from the ids."""
+    from drivers.sim.camera import Shape
+    from vision import measure
+
+    centres = [(10.0, 15.0), (55.0, 30.0), (100.0, 50.0), (145.0, 75.0)]
+    shapes = [Shape("aruco", c, length_mm=22.0, angle_deg=10.0 * k, marker_id=k + 3)
+              for k, c in enumerate(centres)]
+    img = render_shapes(sim_cam, shapes, blur_sigma_px=0.7, noise_sigma=1.0, seed=2)
+    m = measure(img, sim_cam.calibration(), "aruco:DICT_4X4_50")
+    assert list(m.ids) == [3, 4, 5, 6]  # ordered from the base = the plane origin
+    assert np.linalg.norm(m.points_mm - np.array(centres), axis=1).max() < 0.15
