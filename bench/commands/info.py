@@ -16,6 +16,8 @@ def register(sub) -> None:
                                    "recoverable). Exits 1 if the log is truncated or partly undecodable.")
     p.add_argument("log", help="the .mcap log")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--frames", action="store_true",
+                   help="also count the raw CAN frames inside the batches (reads every CAN batch)")
     p.set_defaults(func=run)
 
 
@@ -31,15 +33,28 @@ def _summary(value, width: int = 90) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
-def info_dict(log) -> dict:
+def can_frame_counts(log) -> dict[str, int]:
+    """Frames per CAN topic, counted in the batch JSON without parsing it."""
+    topics = [t for t, i in log.topics.items() if i.schema == "bench.CanFrameBatch"]
+    counts = dict.fromkeys(topics, 0)
+    for m in log.messages(topics):
+        counts[m.topic] += m.raw.count(b'{"t_s":')
+    return counts
+
+
+def info_dict(log, frames: bool = False) -> dict:
     dur = log.duration_s
+    fc = can_frame_counts(log) if frames else {}
     return {
         "path": str(log.path), "size_bytes": log.path.stat().st_size,
         "integrity": "complete" if log.complete else log.problems[0],
         "problems": log.problems, "messages": log.message_count,
         "start_s": log.start_s, "end_s": log.end_s, "duration_s": dur,
         "topics": {t: {"schema": i.schema, "encoding": i.encoding, "count": i.count,
-                       "rate_hz": i.count / dur if dur > 0 else None} for t, i in log.topics.items()},
+                       "rate_hz": i.count / dur if dur > 0 else None,
+                       **({"frames": fc[t], "frames_per_s": fc[t] / dur if dur > 0 else None}
+                          if t in fc else {})}
+                   for t, i in log.topics.items()},
         "metadata": log.metadata,
         "attachments": {n: {"media_type": log.attachment_media.get(n, ""), "size_bytes": len(d)}
                         for n, d in log.attachments.items()},
@@ -48,7 +63,7 @@ def info_dict(log) -> dict:
 
 def run(args) -> int:
     with open_log(args.log) as log:
-        d = info_dict(log)
+        d = info_dict(log, frames=args.frames)
         if args.json:
             print(json.dumps(d, indent=2, default=str))
         else:
@@ -61,7 +76,8 @@ def run(args) -> int:
             w = max((len(t) for t in d["topics"]), default=5)
             for t, i in d["topics"].items():
                 rate = f"{i['rate_hz']:10.1f} Hz" if i["rate_hz"] is not None else "         - Hz"
-                print(f"  {t:<{w}}  {i['count']:9d} msgs {rate}  {i['schema']} ({i['encoding']})")
+                extra = f"  [{i['frames']} frames, {i['frames_per_s']:.0f}/s]" if "frames" in i else ""
+                print(f"  {t:<{w}}  {i['count']:9d} msgs {rate}  {i['schema']} ({i['encoding']}){extra}")
             print("metadata:")
             for name, value in d["metadata"].items():
                 print(f"  {name}: {_summary(value)}")

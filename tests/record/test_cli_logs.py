@@ -46,9 +46,10 @@ def test_info_on_a_complete_log(good_log, capsys):
     assert "/can/can0/rx" in out and "bench.CanFrameBatch (json)" in out
     assert "experiment:" in out and "stiffness" in out and "seed: 4" in out and "software:" in out
     assert "bench.dbc (" in out and "10.000 s" in out
-    assert cli(["info", "--json", str(good_log)]) == 0
+    assert cli(["info", "--json", "--frames", str(good_log)]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["integrity"] == "complete" and d["topics"]["/tension"]["count"] == 1000
+    assert d["topics"]["/can/can0/rx"]["frames"] == 1000
 
 
 def test_info_on_a_truncated_log(good_log, tmp_path, capsys):
