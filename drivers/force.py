@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from bench.errors import LimitError, ProtocolError
+from bench.errors import LimitError, ProtocolError, SafetyFault
 from drivers.can_link import CanLink
 from drivers.config import ForceSensorConfig
 from drivers.node import CanNode
@@ -166,7 +166,13 @@ class ForceSensor(CanNode):
             self.hub.emit("command", "/commands", t, {
                 "t_s": t, "device": self.name, "command": command, "setpoints": {"rate_hz": rate_hz},
             })
-        self.link.send(msg)
+        try:
+            self.link.send(msg)
+        except Exception as exc:
+            raise SafetyFault(
+                "bus", f"{command} to {self.describe_short()} could not be sent: {exc}",
+                device=self.bus, t_s=t,
+            ) from exc
 
     # ------------------------------------------------------------------ receive
     def _on_data(self, v: dict, t: float) -> None:

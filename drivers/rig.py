@@ -128,8 +128,12 @@ class Rig:
         # replay: heartbeats are history, not supervision (the log's own faults are recorded)
         self.safety.enabled = not isinstance(self.clock, LogClock) if supervise is None else bool(supervise)
         if set_rates:
-            for s in self.force_sensors.values():
-                s.set_rate(s.config.rate_hz)
+            try:
+                for s in self.force_sensors.values():
+                    s.set_rate(s.config.rate_hz)
+            except BaseException:
+                self.close(stop=False)
+                raise
         if self.threaded:
             self.hub.lock = self._lock  # callbacks from receive threads and the engine never overlap
             self._start_threads()

@@ -184,3 +184,24 @@ def test_unsubscribe_inside_a_callback_skips_nobody(bench):
     env.rig.wait(0.02)
     assert len(seen_a) == 1
     assert seen_b and seen_b[0] is seen_a[0]
+
+
+class DeadBus(can.BusABC):
+    def __init__(self):
+        super().__init__(channel="dead")
+
+    def send(self, msg, timeout=None):
+        raise can.CanOperationError("bus-off")
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+def test_bus_dead_at_open_is_a_clear_fault():
+    bus = DeadBus()
+    try:
+        msg = r"SET_RATE to loadcell 'tip' \(node 17 on bus 'can0'\) could not"
+        with pytest.raises(SafetyFault, match=msg):
+            Rig(_cfg("x"), clock=VirtualClock(), buses={"can0": bus})
+    finally:
+        bus.shutdown()
