@@ -267,6 +267,8 @@ class SimBench:
         self.frames_rx = 0
         self.host_frames_unknown = 0
         self._positions: dict[str, float] = {}
+        self.plant_failed = False
+        self.failures: list[str] = []
         self._faults_from_config = list(sim.get("faults", [])) + list(opts.faults)
         fixture = opts.fixture if opts.fixture is not None else sim.get("fixture")
         if fixture and fixture != "none":
@@ -296,6 +298,7 @@ class SimBench:
         """Swap the plant: a fixture name (built from drivers/sim/plants with the bench seed and
         [sim.plants.<fixture>] + `params`), a Plant instance, or None (nothing mounted: forces
         and loads are zero)."""
+        self.plant_failed = False
         if fixture is None:
             self.plant, self.fixture = None, None
         elif isinstance(fixture, Plant):
@@ -404,6 +407,21 @@ class SimBench:
     def _tick(self) -> None:
         if self._closed:
             return
+        try:
+            self._tick_body()
+        except Exception as exc:  # noqa: BLE001 - never let the bench die silently
+            self._failure("sim", f"the simulated bench failed in its tick: {type(exc).__name__}: {exc}", exc)
+
+    def _failure(self, device: str, message: str, exc: BaseException) -> None:
+        """Report a failure of the simulation to the rig's safety layer (the run stops with a
+        clear fault); without a rig (bare SimBench), raise."""
+        self.failures.append(message)
+        safety = getattr(self.rig, "safety", None)
+        if safety is None:
+            raise exc
+        safety.trip("device", message, device=device)
+
+    def _tick_body(self) -> None:
         t = self.clock.now()
         dt = self.tick_s
         self._deliver_host_frames(t)
@@ -416,8 +434,13 @@ class SimBench:
                 last = fw.last_service_s
                 fw.service(t, dt if last is None else t - last)
         self._n += 1
-        if self._n % self._plant_every == 0:
-            self._step_plant(t, dt * self._plant_every)
+        if self._n % self._plant_every == 0 and not self.plant_failed:
+            try:
+                self._step_plant(t, dt * self._plant_every)
+            except Exception as exc:  # noqa: BLE001 - a plant error stops the run, with its message
+                self.plant_failed = True
+                self._failure(f"plant:{self.fixture}", f"simulated plant {self.fixture!r} failed: {exc}; "
+                              "its forces and shape are frozen (remount it to continue)", exc)
         for fw in self._force_list:
             if fw._pending or t + h >= fw.next_due_s:
                 fw.service(t, dt)

@@ -740,6 +740,10 @@ class ForceSensorFirmware(Firmware):
         """One ADC conversion: counts = round((F_true + noise - offset) / gain), saturating."""
         p = self.p
         f = self.true_force_n + self.extra_force_n + p.noise_n * self._noise()
+        if not -1e300 < f < 1e300:  # NaN / inf from the plant: a broken bridge → ADC error
+            self.overload = False
+            self.adc_error = True
+            return 0
         c = round((f - p.offset_n) / p.gain_n_per_count)
         self.overload = f > p.overload_n or f < -p.overload_n
         if COUNTS_MIN <= c <= COUNTS_MAX:

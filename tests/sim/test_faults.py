@@ -238,3 +238,49 @@ def test_bad_fault_requests_are_clear_errors(sim_rig, kw, words):
     rig = sim_rig()
     with pytest.raises(ConfigError, match=words):
         rig.sim.inject(**kw)
+
+
+def test_plant_failure_stops_the_run_with_its_message(sim_rig):
+    from drivers.sim.plant import Plant
+
+    class Failing(Plant):
+        fixture = "failing"
+
+        def __init__(self):
+            self.n = 0
+
+        def step(self, t_s, dt_s, positions_mm):
+            self.n += 1
+            if self.n > 20:
+                raise ValueError("plant 'failing': the solver did not converge")
+
+        def forces_n(self):
+            return {"lc": 1.0}
+
+        def truth(self):
+            return {}
+
+    rig = sim_rig(plant=False)
+    rig.sim.mount(Failing())
+    f = _expect_trip(rig, "device", "plant:failing", 0.2, words=("did not converge", "remount"))
+    assert f.t_s is not None and rig.sim.bench.failures
+
+
+def test_nan_force_from_the_plant_is_an_adc_error(sim_rig):
+    from drivers.sim.plant import Plant
+
+    class Nan(Plant):
+        fixture = "nan"
+
+        def step(self, t_s, dt_s, positions_mm):
+            pass
+
+        def forces_n(self):
+            return {"lc": float("nan")}
+
+        def truth(self):
+            return {}
+
+    rig = sim_rig(plant=False)
+    rig.sim.mount(Nan())
+    _expect_trip(rig, "device", "loadcell:lc", 0.1, words=("ADC error",))
