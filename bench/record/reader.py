@@ -432,20 +432,21 @@ class LogReader:
                                          f"({type(exc).__name__}: {exc}); try `bench recover`") from exc
                 yield ci.message_start_time, records
             return
-        # no summary: stream, stop silently at the damaged tail (reported by .problem)
-        self._f.seek(0)
-        try:
-            for rec in StreamReader(self._f, emit_chunks=True).records:
-                if isinstance(rec, Chunk):
-                    if lo is not None and rec.message_end_time < lo:
-                        continue
-                    if hi is not None and rec.message_start_time >= hi:
-                        continue
-                    yield rec.message_start_time, chunk_messages(rec)
-                elif isinstance(rec, Message):
-                    yield rec.log_time, [(rec.log_time, rec.channel_id, rec.data)]
-        except READ_ERRORS:
-            return
+        # no summary: stream, stop silently at the damaged tail (reported by .problem). Own file
+        # handle: several iterators (a replay bus and a replay camera) may be open at once.
+        with open(self.path, "rb") as f:
+            try:
+                for rec in StreamReader(f, emit_chunks=True).records:
+                    if isinstance(rec, Chunk):
+                        if lo is not None and rec.message_end_time < lo:
+                            continue
+                        if hi is not None and rec.message_start_time >= hi:
+                            continue
+                        yield rec.message_start_time, chunk_messages(rec)
+                    elif isinstance(rec, Message):
+                        yield rec.log_time, [(rec.log_time, rec.channel_id, rec.data)]
+            except READ_ERRORS:
+                return
 
     def can_frames(self, buses: Iterable[str] | None = None, directions: Iterable[str] = ("rx",),
                    start_s: float | None = None, end_s: float | None = None) -> Iterator[can.Message]:

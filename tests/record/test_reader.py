@@ -335,3 +335,26 @@ def test_log_message_contract_constructor():
     m = LogMessage("/tension", T0 + 1.5, {"force_n": 2.0}, "bench.ForceSample")
     assert (m.topic, m.t_s, m.data, m.schema) == ("/tension", T0 + 1.5, {"force_n": 2.0}, "bench.ForceSample")
     assert m.log_time_ns == round((T0 + 1.5) * 1e9)
+
+
+@pytest.mark.parametrize("truncated", [False, True])
+def test_interleaved_iterators_on_one_reader(sample, tmp_path, truncated):
+    """A replay bus and a replay camera iterate the same LogReader at once."""
+    path, _ = sample
+    if truncated:
+        data = path.read_bytes()
+        path = tmp_path / "cut.mcap"
+        path.write_bytes(data[: len(data) * 3 // 4])
+    log = open_log(path)
+    alone_a = [m.log_time_ns for m in log.messages("/loadcells/lc0")]
+    alone_b = [m.log_time_ns for m in log.messages("/camera/image")]
+    a, b = log.messages("/loadcells/lc0"), log.messages("/camera/image")
+    got_a, got_b = [], []
+    for x in a:
+        got_a.append(x.log_time_ns)
+        if len(got_a) % 50 == 0:
+            y = next(b, None)
+            if y is not None:
+                got_b.append(y.log_time_ns)
+    got_b += [y.log_time_ns for y in b]
+    assert got_a == alone_a and got_b == alone_b and len(alone_b) > 3
