@@ -116,7 +116,7 @@ class Rig:
         try:
             self._open_devices(given, sim_hook, camera_backend, imu_connection)
         except BaseException:
-            self._close_links()
+            self.close(stop=False)
             raise
         self._link_list = list(self.links.values())
         self._next_imu_poll = -math.inf
