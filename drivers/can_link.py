@@ -348,7 +348,12 @@ class CanLink:
                 continue
             if msg is not None:
                 with lock:
-                    self.dispatch(msg)
+                    try:
+                        self.dispatch(msg)
+                    except Exception as exc:  # a bug must not end the receive loop: report, go on
+                        self.stats.handler_errors += 1
+                        if self.on_handler_error is not None:
+                            self.on_handler_error(self, msg, exc)
 
     def close(self) -> None:
         if self.closed:
