@@ -90,6 +90,17 @@ def dumps(obj) -> str:
         return _encode(_finite(obj))
 
 
+def _ns(t_s) -> int:
+    """Seconds -> integer nanoseconds of log time; a clear error for NaN, None, negative."""
+    try:
+        t_ns = round(t_s * 1e9)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"Recorder: t_s must be a finite number of seconds, got {t_s!r}") from None
+    if t_ns < 0:
+        raise ValueError(f"Recorder: t_s must be >= 0 (epoch-like seconds), got {t_s!r}")
+    return t_ns
+
+
 _software: dict | None = None
 
 
@@ -286,7 +297,7 @@ class Recorder:
 
     def write(self, topic: str, payload: dict, t_s: float) -> None:
         """A bench JSON message (schema by topic, see TOPICS); log time = t_s."""
-        t_ns = round(t_s * 1e9)
+        t_ns = _ns(t_s)
         with self._lock:
             if self._dead or self._closed:
                 self.messages_dropped += 1
@@ -323,7 +334,7 @@ class Recorder:
         """A raw frame of `bus` ("rx" or "tx"); its time is `t_s` or else `msg.timestamp`."""
         if t_s is None:
             t_s = msg.timestamp
-        t_ns = round(t_s * 1e9)
+        t_ns = _ns(t_s)
         frag = canframes.frame_json(msg, t_s)
         with self._lock:
             if self._dead or self._closed:
@@ -364,7 +375,7 @@ class Recorder:
 
     def write_image(self, topic: str, t_s: float, data: bytes, format: str, frame_id: str = "camera") -> None:
         """A camera frame as foxglove.CompressedImage (format "jpeg" or "png")."""
-        t_ns = round(t_s * 1e9)
+        t_ns = _ns(t_s)
         sec, nsec = divmod(t_ns, 1_000_000_000)
         msg = CompressedImage(frame_id=frame_id, data=data, format=format)
         msg.timestamp.seconds = sec
@@ -418,7 +429,7 @@ class Recorder:
         """Several annotation groups (each: the keyword arguments of `write_annotations`, e.g. from
         `vision.annotation_groups`) in ONE foxglove.ImageAnnotations message — Foxglove shows the
         latest message of a topic, so one frame's groups must travel together."""
-        t_ns = round(t_s * 1e9)
+        t_ns = _ns(t_s)
         sec, nsec = divmod(t_ns, 1_000_000_000)
         ann = ImageAnnotations()
         for g in groups:

@@ -358,3 +358,16 @@ def test_interleaved_iterators_on_one_reader(sample, tmp_path, truncated):
                 got_b.append(y.log_time_ns)
     got_b += [y.log_time_ns for y in b]
     assert got_a == alone_a and got_b == alone_b and len(alone_b) > 3
+
+
+def test_bad_times_are_clear_errors(tmp_path):
+    with Recorder(tmp_path / "t.mcap", flush_thread=False) as rec:
+        for bad in (math.nan, None, -1.0, math.inf):
+            with pytest.raises(ValueError, match="t_s must be"):
+                rec.write("/x", {}, bad)
+        with pytest.raises(ValueError, match="t_s must be"):
+            rec.write_can(can.Message(timestamp=math.nan), "can0", "rx")
+        with pytest.raises(ValueError, match="direction must be"):
+            rec.write_can(can.Message(timestamp=T0), "can0", "up")
+        rec.write("/x", {"ok": True}, T0)
+    assert [m.data for m in open_log(tmp_path / "t.mcap").messages()] == [{"ok": True}]
