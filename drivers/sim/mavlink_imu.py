@@ -49,7 +49,7 @@ class MavlinkImuEmulator:
     def __init__(self, target: tuple[str, int], orientation: Callable[[], tuple[float, float, float]],
                  rng: np.random.Generator, *, t0_s: float, system_id: int = 1,
                  component_id: int = mavlink2.MAV_COMP_ID_IMU, attitude_hz: float = 50.0,
-                 raw_hz: float = 50.0, heartbeat_hz: float = 1.0, noise_rad: float = 0.002,
+                 raw_hz: float = 25.0, heartbeat_hz: float = 1.0, noise_rad: float = 0.002,
                  gyro_noise_rad_s: float = 0.005, accel_noise_mg: float = 3.0):
         for key, v in (("attitude_hz", attitude_hz), ("raw_hz", raw_hz), ("heartbeat_hz", heartbeat_hz)):
             if not v > 0:

@@ -48,7 +48,7 @@ def test_messages_rates_and_content(link):
     got = _run(clock, emu, rx, 2.0)
     types = [m.get_type() for _, m in got]
     assert types.count("ATTITUDE") == pytest.approx(100, abs=1)
-    assert types.count("RAW_IMU") == pytest.approx(100, abs=1)
+    assert types.count("RAW_IMU") == pytest.approx(50, abs=1)
     assert types.count("HEARTBEAT") == pytest.approx(2, abs=1)
     att = [m for _, m in got if m.get_type() == "ATTITUDE"]
     imu_comp = mavutil.mavlink.MAV_COMP_ID_IMU
@@ -87,7 +87,7 @@ def test_link_loss_and_recovery(link):
     emu.link_up = False
     assert _run(clock, emu, rx, 1.0) == []
     emu.link_up = True
-    assert len(_run(clock, emu, rx, 0.5)) > 40
+    assert len(_run(clock, emu, rx, 0.5)) > 30
 
 
 def test_same_seed_same_datagrams():
@@ -102,4 +102,4 @@ def test_same_seed_same_datagrams():
         return got
 
     a, b = run(), run()
-    assert len(a) > 100 and a == b
+    assert len(a) > 70 and a == b
