@@ -203,3 +203,68 @@ def test_error_frames_and_remote_frames(bus_pair):
     assert link.stats.error_frames == 1
     assert link.stats.unknown == 1
     assert not got
+
+
+class _NullBus(can.BusABC):
+    def __init__(self):
+        super().__init__(channel="null")
+
+    def send(self, msg, timeout=None):
+        pass
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+_frames = st.lists(st.tuples(
+    st.one_of(st.integers(0, 0x7FF), st.sampled_from([0x001, 0x281, 0x282, 0x311, 0x314, 0x701, 0x711])),
+    st.binary(min_size=0, max_size=8),
+    st.booleans(),
+), min_size=1, max_size=60)
+
+
+@settings(max_examples=150, deadline=None)
+@given(frames=_frames)
+def test_fuzzed_frames_never_crash_never_pass_bad_values(frames):
+    """Random ids and payloads: no exception escapes, every accepted reading is within the DBC ranges,
+    and every frame is accounted for (accepted, unknown, ignored or protocol error)."""
+    from drivers.config import parse_config
+    from drivers.rig import Rig
+
+    cfg = parse_config({
+        "buses": {"can0": {"interface": "virtual"}},
+        "safety": {"heartbeat_timeout_s": 1000.0},
+        "actuators": {"a1": {"node": 1, "travel_mm": [0, 100], "max_speed_mm_s": 20, "max_accel_mm_s2": 100},
+                      "a2": {"node": 2, "travel_mm": [0, 100], "max_speed_mm_s": 20, "max_accel_mm_s2": 100}},
+        "loadcells": {"tip": {"node": 17, "gain_n_per_count": 1e-4}},
+        "tension": {"node": 20, "gain_n_per_count": 1e-3},
+    }, source="<fuzz>")
+    bus = _NullBus()
+    rig = Rig(cfg, clock=VirtualClock(), buses={"can0": bus}, set_rates=False)
+    states = []
+    rig.subscribe(lambda e: states.append(e) if e.kind == "state" else None)
+    link = rig.links["can0"]
+    codec = link.codec
+    try:
+        for fid, data, ext in frames:
+            link.dispatch(can.Message(arbitration_id=fid, data=data, is_extended_id=ext))
+        st_ = link.stats
+        devices = list(rig.actuators.values()) + list(rig.force_sensors.values())
+        accepted = sum(d.stats.frames for d in devices)
+        accepted += rig.estop_stats.frames
+        assert st_.rx == len(frames)
+        assert st_.rx == accepted + st_.unknown + st_.ignored + st_.protocol_errors + st_.error_frames
+        assert st_.handler_errors == 0
+        status = codec.message("ACT_STATUS")
+        for e in states:
+            if e.topic.startswith("/actuators/"):
+                p = e.payload
+                for sig, key in (("act_position", "position_mm"), ("act_velocity", "velocity_mm_s"),
+                                 ("act_current", "current_a"), ("act_fault", "fault")):
+                    s = status.get_signal_by_name(sig)
+                    assert s.minimum - 1e-9 <= p[key] <= s.maximum + 1e-9
+            else:
+                assert -8388608 <= e.payload["counts"] <= 8388607
+    finally:
+        rig.close(stop=False)
+        bus.shutdown()
