@@ -371,3 +371,31 @@ def test_bad_times_are_clear_errors(tmp_path):
             rec.write_can(can.Message(timestamp=T0), "can0", "up")
         rec.write("/x", {"ok": True}, T0)
     assert [m.data for m in open_log(tmp_path / "t.mcap").messages()] == [{"ok": True}]
+
+
+def test_concurrent_writers(tmp_path):
+    """Receive threads (python-can Notifiers) and the engine write at the same time."""
+    path = tmp_path / "threads.mcap"
+    rec = Recorder(path, flush_interval_s=0.05)
+    n = 5000
+
+    def frames():
+        for i in range(n):
+            msg = can.Message(timestamp=T0 + i * 1e-4, arbitration_id=1, data=i.to_bytes(4, "little"))
+            rec.write_can(msg, "can0", "rx")
+
+    def samples():
+        for i in range(n):
+            rec.write("/tension", {"i": i}, T0 + i * 1e-4)
+
+    threads = [threading.Thread(target=frames), threading.Thread(target=samples)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    rec.close()
+    assert rec.error is None
+    log = open_log(path)
+    assert [m.data["i"] for m in log.messages("/tension")] == list(range(n))
+    got = sorted(int.from_bytes(f.data, "little") for f in log.can_frames())
+    assert got == list(range(n))
