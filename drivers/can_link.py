@@ -37,6 +37,7 @@ Device firmware contract (what the drivers expect; `drivers/sim` emulates it)
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -79,15 +80,23 @@ class Codec:
     def __init__(self, dbc_path: str | Path = DBC_PATH):
         self.db = load_dbc(dbc_path)
         self.by_name = {m.name: m for m in self.db.messages}
-        #: per message name: tuple of (signal, lo, hi) from the DBC min/max (± half a scale step)
+        #: per message name: tuple of (signal, lo, hi) from the DBC min/max (± half a scale step).
+        #: Integer signals whose bits cannot leave the DBC range need no check (e.g. a 1-bit
+        #: flag [0|1], the full-range 24-bit force counts); float signals are always checked (NaN).
         self.checks: dict[str, tuple[tuple[str, float, float], ...]] = {}
         for m in self.db.messages:
             checks = []
             for s in m.signals:
-                if s.minimum is None or s.maximum is None:
-                    continue
+                lo = float(s.minimum) if s.minimum is not None else -math.inf
+                hi = float(s.maximum) if s.maximum is not None else math.inf
                 tol = abs(s.scale) * 0.5
-                checks.append((s.name, float(s.minimum) - tol, float(s.maximum) + tol))
+                if not s.is_float:
+                    raw_lo, raw_hi = (-(1 << (s.length - 1)), (1 << (s.length - 1)) - 1) if s.is_signed \
+                        else (0, (1 << s.length) - 1)
+                    ends = (raw_lo * s.scale + s.offset, raw_hi * s.scale + s.offset)
+                    if lo - tol <= min(ends) and max(ends) <= hi + tol:
+                        continue  # every raw value is in range
+                checks.append((s.name, lo - tol, hi + tol))
             self.checks[m.name] = tuple(checks)
 
     def message(self, name: str):
