@@ -91,23 +91,23 @@ class _MessageCodec:
         `in_range=False`, only to what the signal's bits can hold: used to make
         deliberately out-of-range frames). `clip=False`: the caller guarantees the
         values are in range (the hot path of the emulators)."""
-        if not clip:
-            return self.fast_encode(values)
         key = None
         if cache:
-            key = tuple(values[n] for n in self.signal_names)
+            key = tuple([values[n] for n in self.signal_names])
             hit = self._cache.get(key)
             if hit is not None:
                 return hit
-        rng = self.phys_range if in_range else self.raw_range
-        clipped = {}
-        for n in self.signal_names:
-            v = values[n]
-            lo, hi = rng[n]
-            if v != v:  # NaN: nothing on the wire can carry it
-                v = 0.0
-            clipped[n] = lo if v < lo else hi if v > hi else v
-        data = self.message.encode(clipped, strict=False)
+        if clip:
+            rng = self.phys_range if in_range else self.raw_range
+            clipped = {}
+            for n in self.signal_names:
+                v = values[n]
+                lo, hi = rng[n]
+                if v != v:  # NaN: nothing on the wire can carry it
+                    v = 0.0
+                clipped[n] = lo if v < lo else hi if v > hi else v
+            values = clipped
+        data = self.fast_encode(values)
         if key is not None:
             if len(self._cache) > 8192:
                 self._cache.clear()
