@@ -13,8 +13,8 @@ Models and parameters (command-line names → parameter-set keys):
   shapes (any GCCR experiment: marker points vs `models.gccr.exact_shape`, or
   ``--shape-model paper``);
 * ``notched``: ``mu`` (and ``e``, youngs_modulus_pa) — the notched-shape feature points
-  vs `models.notched.solve_static`, or, for a friction log, μ of eq 45–47 fitted to the
-  measured loading forces;
+  vs `models.notched.solve_static`; or, for a friction log, ``mu`` (and ``mu_slope``,
+  dμ/dα) of eq 45–47 fitted to the measured loading forces;
 * ``cylinder``: ``stiffness``, ``backlash`` — the force–displacement branches;
 * ``spring``: ``ks`` — force vs extension.
 """
@@ -35,7 +35,8 @@ from bench.errors import ConfigError
 PARAMS: dict[str, dict[str, tuple[str, str, float, float]]] = {
     "gccr": {"ei": ("gccr", "ei_nm2", 1e-3, 10.0), "mu": ("gccr", "mu", 0.0, 2.0),
              "ks": ("gccr", "spring_k_n_m", 0.0, 1e4)},
-    "notched": {"mu": ("notched", "mu", 0.0, 1.0), "e": ("notched", "youngs_modulus_pa", 1e7, 1e12)},
+    "notched": {"mu": ("notched", "mu", 0.0, 1.0), "e": ("notched", "youngs_modulus_pa", 1e7, 1e12),
+                "mu_slope": ("friction", "mu_slope_per_rad", -2.0, 2.0)},
     "cylinder": {"stiffness": ("cylinder", "stiffness_n_per_um", 1e-4, 1e4),
                  "backlash": ("cylinder", "backlash_um", 0.0, 1e4)},
     "spring": {"ks": ("gccr", "spring_k_n_m", 0.0, 1e5)},

@@ -145,25 +145,38 @@ def analyse(log, params_override: dict | None = None) -> Scores:
 
 
 def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
-    """bench fit --model notched --params mu on a friction log: one μ for every angle, fitted to the
-    loading forces through eq 45–46: F1 = mg / k(α)², k = (1 − μ tan(α/2)) / (1 + μ tan(α/2))."""
-    from bench.fit import Problem, truth_of
+    """bench fit --model notched --params mu[,mu_slope] on a friction log: μ(α) = μ + s·(α − ᾱ)
+    (ᾱ the mean angle) fitted to the loading forces through eq 45–46:
+    F1 = mg / k(α)², k = (1 − μ tan(α/2)) / (1 + μ tan(α/2)). Without mu_slope the slope s is
+    the regression of the per-angle eq-47 values (the data's own trend), so μ is μ at ᾱ."""
+    from bench.fit import Problem
     from models.notched import tension_ratio
 
-
-    if model != "notched" or [k for _, k, _, _ in keys] != ["mu"]:
-        raise ConfigError("bench fit: a friction log fits `--model notched --params mu` only")
+    names = [k for _, k, _, _ in keys]
+    if model != "notched" or "mu" not in names or not set(names) <= {"mu", "mu_slope_per_rad"}:
+        raise ConfigError("bench fit: a friction log fits `--model notched --params mu[,mu_slope]`")
     W = run.params["mass_kg"] * G
     alpha = rig_alphas(run)
     F1, _ = forces(run)
     ok = np.isfinite(F1)
+    a_ref = float(np.mean(alpha[ok]))
+    mu_i = np.array([_mu(F, W, a) for F, a in zip(F1, alpha)])
+    good = ok & np.isfinite(mu_i)
+    slope0 = linear_fit(alpha[good], mu_i[good])["slope"] if good.sum() >= 3 else 0.0
+    slope0 = float(slope0) if np.isfinite(slope0) else 0.0
 
     def residuals(x):
-        k = np.asarray(tension_ratio(alpha[ok], float(x[0]), "forward"), float)
+        q = dict(zip(names, map(float, x)))
+        mu = q["mu"] + q.get("mu_slope_per_rad", slope0) * (alpha[ok] - a_ref)
+        k = np.array([tension_ratio(a, max(m, 0.0), "forward") for a, m in zip(alpha[ok], mu)], float)
         return W / (k * k) - F1[ok]
 
     mu0 = float(run.model_params("notched")["mu"])
     mu_true = truth_mu(run.truth, alpha, run.params["heights_m"])
-    truth = float(np.mean(mu_true[ok])) if mu_true is not None else truth_of(run.truth, "mu")
-    return Problem(residuals, np.array([mu0]), np.array([0.1]), [truth],
-                   {"truth_is": "the plant's μ(α) averaged over the angles"})
+    t_mu = float(np.interp(a_ref, alpha, mu_true)) if mu_true is not None else None
+    t_slope = truth_value(run.truth, "mu_slope_per_rad")
+    truth = {"mu": t_mu, "mu_slope_per_rad": None if t_slope is None else float(t_slope)}
+    x0 = np.array([mu0 if n == "mu" else slope0 for n in names])
+    return Problem(residuals, x0, np.full(len(names), 0.1), [truth[n] for n in names],
+                   {"mu_at_angle_deg": float(np.degrees(a_ref)), "slope_fixed_per_rad": None
+                    if "mu_slope_per_rad" in names else slope0})

@@ -72,7 +72,10 @@ def analyse(log, params_override: dict | None = None) -> Scores:
         lu, du = f[:n_up], dx[:n_up]
         ld, dd = f[n_up - 1:], dx[n_up - 1:]
         h = hysteresis(lu, du, ld[::-1], dd[::-1])
-        k, icpt, r2 = linear_stiffness(lu, du, min_load=p["min_fit_load_n"])
+        try:
+            k, icpt, r2 = linear_stiffness(lu, du, min_load=p["min_fit_load_n"])
+        except ValueError:  # fewer than 3 loads above min_fit_load_n
+            k = icpt = r2 = float("nan")
         res[key] = (h, k)
         s.add(f"max_hysteresis_{key}", float(h["max_gap"]) * 1000, "mm",
               doc="largest deflection gap between the branches at equal load", paper=GAP[key])
