@@ -7,7 +7,7 @@ dataclasses by `load_config(path)`. Every bad or missing key raises
 
 Tables:
 
-``[bench]``       name, description
+``[bench]``       name, description, dbc (the wire protocol; default drivers/bench.dbc)
 ``[safety]``      heartbeat_timeout_s, overload_action ("stop" | "disable")
 ``[buses.NAME]``  interface, channel, bitrate + any extra python-can kwargs (passed through)
 ``[actuators.NAME]`` bus, node, travel_mm = [lo, hi], max_speed_mm_s, max_accel_mm_s2, ...
@@ -163,6 +163,8 @@ class BenchConfig:
     sim: dict[str, Any]
     raw: dict[str, Any]
     description: str = ""
+    #: the wire protocol ([bench] dbc, relative to the config file; default drivers/bench.dbc)
+    dbc_path: Path = DBC_PATH
 
     @property
     def force_sensors(self) -> dict[str, ForceSensorConfig]:
@@ -443,6 +445,14 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
     bench = _Table(data.get("bench", {}), "bench", source)
     name = bench.string("name", path.stem if path else "bench")
     description = bench.string("description", "")
+    dbc = bench.string("dbc", None)
+    dbc_path = DBC_PATH
+    if dbc:
+        dbc_path = Path(dbc)
+        if not dbc_path.is_absolute() and path is not None:
+            dbc_path = path.parent / dbc_path
+        if not dbc_path.is_file():
+            raise ConfigError(f"{source}: [bench] dbc: file {str(dbc_path)!r} not found")
     bench.done()
     safety = _parse_safety(data.get("safety", {}), source)
 
@@ -506,6 +516,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         safety=safety,
         sim=dict(sim),
         raw=data,
+        dbc_path=dbc_path,
     )
 
 

@@ -61,7 +61,7 @@ from bench.errors import ConfigError, SafetyFault
 from drivers.actuator import Actuator
 from drivers.camera import Camera, CameraBackend, OpenCVBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats, open_bus
-from drivers.config import DBC_PATH, BenchConfig, load_config, load_sim_config
+from drivers.config import BenchConfig, load_config, load_sim_config
 from drivers.events import EventHub, RigEvent, Subscriber
 from drivers.force import ForceSensor
 from drivers.safety import SafetySupervisor
@@ -84,7 +84,7 @@ class Rig:
         camera_backend: CameraBackend | None = None,
         imu_connection: Any = None,
         sim_hook: Any = None,
-        dbc_path: str | Path = DBC_PATH,
+        dbc_path: str | Path | None = None,
         set_rates: bool = True,
         supervise: bool | None = None,
     ):
@@ -95,7 +95,7 @@ class Rig:
         self._lock = threading.RLock()
         self.hub = EventHub()
         self.hub.on_error = self._subscriber_error
-        self.codec = Codec(dbc_path)
+        self.codec = Codec(dbc_path if dbc_path is not None else self.config.dbc_path)
         self.safety = SafetySupervisor(self.config.safety, self.clock, self.hub, self._stop_all_for_safety,
                                        lock=self._lock)
         self._threads: list[threading.Thread] = []

@@ -135,3 +135,16 @@ def test_file_errors(tmp_path):
                   "max_speed_mm_s = 1\nmax_accel_mm_s2 = 10\n")
     cfg = load_config(ok)
     assert cfg.name == "ok" and cfg.path == ok and cfg.actuators["a"].node == 3
+
+
+def test_dbc_path_from_config(tmp_path):
+    from drivers.config import DBC_PATH
+
+    (tmp_path / "proto.dbc").write_text(DBC_PATH.read_text())
+    cfg_file = tmp_path / "b.toml"
+    cfg_file.write_text('[bench]\ndbc = "proto.dbc"\n')
+    assert load_config(cfg_file).dbc_path == tmp_path / "proto.dbc"
+    assert parse_config({}, source="x").dbc_path == DBC_PATH
+    cfg_file.write_text('[bench]\ndbc = "missing.dbc"\n')
+    with pytest.raises(ConfigError, match=r"b.toml: \[bench\] dbc: file .*missing.dbc' not found"):
+        load_config(cfg_file)
