@@ -430,13 +430,15 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
     one (c → 1, the length diverges like −½ log(1 − c)); the root variable is κ0 itself for
     κ0 ≤ 0 and √(2λ)·atanh(κ0/√(2λ)) above, which keeps 1 − c exact and the residual nearly
     linear. For the aiding sense the unknown is θ0. A safeguarded Newton iteration
-    (finite-difference slope, bisection fallback; :func:`_safe_newton`) solves the length
+    (finite-difference slope, bisection fallback; :func:`_solve_root`) solves the length
     condition to 1e-10; the integrals use fixed 16-node Gauss–Legendre quadrature after
     substitutions that remove the endpoint singularities (:func:`_gl_star`), and the drop
     θ* − θ0 is computed to full relative accuracy (:func:`_turn_drop`).
 
     Range: λ ≤ MAX_LOAD_FACTOR; a resisting moment that would curl the tip past vertical
-    (θ0 < −π/2) or an aiding one past θ0 = π raises ValueError (use the exact elastica).
+    (θ0 < −π/2) or an aiding one past θ0 = π raises ValueError (use the exact elastica). For
+    σ > 1 the turning branch's length is not monotone near θ0 = −π/2 (several equilibria);
+    those loads are refused too. The SAM of the prototype has σ ≤ 0.04.
     """
     lam, m = _check_load_factors(load_factor, moment_factor, sense)
     if lam == 0.0:
@@ -463,8 +465,7 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
                 guess = r2l * math.atanh(min(k_lin / r2l, 0.995))
                 if not lo < guess < hi:
                     guess = lo + 0.5 * (min(hi, lo + 10.0 * r2l) - lo)
-                dx = min(1e-7 * max(1.0, r2l), 1e-3 * (hi - lo))
-                x, r, (j0, js, jc, th0, _, k0) = _safe_newton(rvec_c, lo, hi, guess, dx)
+                x, r, (j0, js, jc, th0, _, k0) = _solve_root(rvec_c, lo, hi, guess, _scale(guess, lo))
                 if not abs(r) <= 1e-9:
                     raise ValueError(f"gccr: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} (aiding) is beyond the paper"
                                      " model's numerical range")
@@ -494,7 +495,7 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
             raise ValueError(f"gccr: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} (aiding) is beyond the paper"
                              " model's numerical range (the tip hangs past vertical)")
         guess = min(max(0.5 * lam + m, lo + 0.05 * (hi - lo)), lo + 0.5 * (hi - lo))  # linear: λ/2 + m
-        th0, r, (j0, js, jc) = _safe_newton(rvec, lo, hi, guess, 1e-7 * min(1.0, 0.5 * lam + m))
+        th0, r, (j0, js, jc) = _solve_root(rvec, lo, hi, guess, _scale(guess, lo), kinks=(_HALF_PI,))
         if not abs(r) <= 1e-9:
             raise ValueError(f"gccr: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} is beyond the paper model's range")
         return TipSolution(th0, js / j0, jc / j0, None, math.sqrt(m * m + 2 * lam * math.sin(th0)),
@@ -517,16 +518,19 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
         else:
             a_start = m + r2l * math.atanh(math.sqrt(sigma - 1.0)) if sigma < 2.0 else math.inf
             if not (a_start < hi and rvec([a_start])[0][0] <= 0.0):
+                # the length reaches L inside the loop region; the turning branch may hold further
+                # equilibria (its length is not monotone near θ0 = −π/2 for σ > 1)
                 raise ValueError(f"gccr: resisting moment ML/EI = {m:.4g} with PL²/EI = {lam:.4g} curls"
-                                 " the tip past vertical (θ0 < −90°); outside the paper model's range"
-                                 " (use models.elastica)")
+                                 " the tip past vertical (θ0 < −90°) on the load path, or has several"
+                                 " equilibria; outside the paper model's range (use models.elastica)")
             lo = a_start
     # linear theory: κ0 = λ − m, i.e. y = λ on the reversed branch
     guess = lam if lam <= m else m + r2l * math.atanh(min((lam - m) / r2l, 0.995))
     if not lo < guess < hi:
         guess = lo + 0.5 * (min(hi, lo + 10.0 * r2l + 10.0 * m) - lo)
-    dx = min(1e-7 * min(lam, 1.0 + r2l), 1e-3 * (hi - lo))  # the scale of y (≈ λ for small loads)
-    _, r, (j0, js, jc, th0, ts, k0) = _safe_newton(rvec, lo, hi, guess, dx)
+    # kinks: κ0 = 0 (turning ↔ reversed) and κ0 = −√(2λ) (reversed: c = 1, plain quadrature)
+    kinks = (m, m - r2l) if m > r2l else (m,)
+    _, r, (j0, js, jc, th0, ts, k0) = _solve_root(rvec, lo, hi, guess, _scale(guess, lo), kinks)
     if not abs(r) <= 1e-9:
         raise ValueError(f"gccr: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} is beyond the paper model's"
                          " numerical range")
@@ -626,31 +630,84 @@ def _turn_drop(eps, sigma):
     return max(d, 0.0)
 
 
-def _safe_newton(rvec, lo, hi, x, dx, tol=1e-10, maxiter=100):
-    """Root of an increasing residual on [lo, hi] (r(lo) < 0 < r(hi)): Newton steps with a
-    finite-difference slope (both residuals in one vectorised call), bisection whenever a
-    step leaves the bracket. Returns (x, r(x), extra(x)); the caller checks |r|."""
+def _scale(guess, lo):
+    """Length scale of the root variable: the guess's distance from the zero-length end."""
+    return max(abs(guess - lo), 1e-12 * (1.0 + abs(guess)))
+
+
+def _solve_root(rvec, lo, hi, x, scale, kinks=(), tol=1e-10, maxiter=80):
+    """Root of an increasing residual r on [lo, hi] (r(lo) < 0 < r(hi)) and the outputs there.
+
+    Each step evaluates r and the outputs at a stencil x − h, x, x + h in one vectorised call
+    (h = 1e-4·scale, kept inside the bracket and off the ``kinks``, where the branch structure
+    of the integrals changes), takes the root of the local quadratic model (a Halley-type step,
+    cubic convergence) and falls back to bisection when it leaves the bracket. Once the step
+    lies within the stencil the result is the quadratic interpolation of the three samples
+    (residual and outputs) at the root, accepted when its estimated error is below 1e-11.
+    Returns (x, r(x), outputs(x)); the caller checks |r|.
+    """
+    h0 = 1e-4 * scale
+    lo0, hi0 = lo, hi
     for _ in range(maxiter):
-        x2 = x + dx if x + dx < hi else x - dx
-        (r1, e1), (r2, _) = rvec([x, x2])
-        if math.isnan(r1) or math.isnan(r2):
+        if hi - lo <= 4.0 * math.ulp(max(abs(lo), abs(hi), 1e-300)):
+            (r0, e0), = rvec([x])
+            return x, r0, e0
+        h = min(h0, 0.25 * (hi - lo))
+        x = min(max(x, lo + h), hi - h)
+        for k in kinks:  # keep the stencil on one side of a kink
+            if lo < k < hi and abs(x - k) < h:
+                side = 1.0 if x >= k else -1.0
+                h = min(h, 0.25 * ((hi - k) if side > 0 else (k - lo)))
+                x = k + 2.0 * side * h
+        xs = (x - h, x, x + h)
+        (rm, em), (r0, e0), (rp, ep) = rvec(list(xs))
+        if any(math.isnan(v) for v in (rm, r0, rp)):
             raise ValueError("gccr: the static model's integrals failed numerically (NaN)")
-        if not math.isfinite(r1):
-            hi = x
+        if not all(math.isfinite(v) for v in (rm, r0, rp)):  # beyond the divergence: shrink
+            hi = min(xi for xi, r in zip(xs, (rm, r0, rp), strict=True) if not math.isfinite(r))
             x = 0.5 * (lo + hi)
             continue
-        if abs(r1) <= tol:
-            return x, r1, e1
-        if r1 < 0.0:
-            lo = x
-        else:
-            hi = x
-        slope = (r2 - r1) / (x2 - x)
-        xn = x - r1 / slope if (math.isfinite(slope) and slope > 0.0) else 0.5 * (lo + hi)
-        if not (lo < xn < hi):
+        for xi, r in zip(xs, (rm, r0, rp), strict=True):
+            if r < 0.0:
+                lo = max(lo, xi)
+            elif r > 0.0:
+                hi = min(hi, xi)
+        if abs(r0) <= tol:
+            return x, r0, e0
+        d1 = (rp - rm) / (2.0 * h)
+        d2 = (rp - 2.0 * r0 + rm) / (h * h)
+        if not d1 > 0.0:
+            x = 0.5 * (lo + hi)
+            continue
+        step = -r0 / d1  # Newton, then the root of the quadratic model next to it
+        disc = d1 * d1 - 2.0 * d2 * r0
+        if d2 != 0.0 and disc > 0.0 and abs(d2 * step) < d1:
+            step = -2.0 * r0 / (d1 + math.sqrt(disc))
+        xn = x + step
+        if abs(step) <= h and abs(d2) * h <= 0.1 * d1:
+            # interpolate residual and outputs at xn (Lagrange through the stencil) if the
+            # interpolation error f‴·h³·|u(u² − 1)|/6 is below 1e-11 (relative) for every
+            # output, with f‴ estimated as f″/ρ, ρ the distance to the nearest place where the
+            # functions may be singular (the bracket's ends, the kinks) or the problem's scale;
+            # else iterate from xn
+            u = step / h
+            w = (0.5 * u * (u - 1.0), 1.0 - u * u, 0.5 * u * (u + 1.0))
+            rho = max(min(x - lo0, hi0 - x, scale, *(abs(x - k) for k in kinks)), h)
+            fac = (h / rho) * abs(u * (u * u - 1.0)) / 6.0
+            ok = True
+            out = []
+            for a, b, c in zip((rm, *em), (r0, *e0), (rp, *ep), strict=True):
+                if a is None:
+                    out.append(None)
+                    continue
+                if abs(a - 2.0 * b + c) * fac > 1e-11 * max(1.0, abs(b)):
+                    ok = False
+                    break
+                out.append(w[0] * a + w[1] * b + w[2] * c)
+            if ok:
+                return xn, out[0], out[1:]
+        if not lo < xn < hi:
             xn = 0.5 * (lo + hi)
-        if hi - lo <= 4.0 * math.ulp(max(abs(lo), abs(hi))):
-            return x, r1, e1
         x = xn
     raise ValueError("gccr: the static model's root find did not converge")
 

@@ -186,8 +186,11 @@ def test_random_loads_against_the_exact_elastica(lam, m, sense):
         s = gccr.tip_load_solution(lam, m, sense=sense)
     except ValueError as exc:  # only the documented out-of-range cases may refuse
         assert "outside the paper model" in str(exc)
-        _, _, th = _elastica_tip(lam, m, sense)
-        assert th < -math.pi / 2 + 1e-6 or th > math.pi - 1e-6
+        r = solve_cantilever(1.0, 1.0, tip_force_n=(0.0, -lam), tip_moment_nm=m if sense == "resisting" else -m,
+                             n_points=401)
+        th = -r.theta_rad
+        beyond = th.min() < -math.pi / 2 + 1e-3 or th.max() > math.pi - 1e-3
+        assert beyond or ("several equilibria" in str(exc) and m * m / (2 * lam) > 1)
         return
     a, b, th = _elastica_tip(lam, m, sense)
     assert (s.a_over_l, s.b_over_l, s.theta0_rad) == pytest.approx((a, b, th), abs=1e-7)
