@@ -186,8 +186,8 @@ def test_random_loads_against_the_exact_elastica(lam, m, sense):
         s = gccr.tip_load_solution(lam, m, sense=sense)
     except ValueError as exc:  # only the documented out-of-range cases may refuse
         assert "outside the paper model" in str(exc)
-        r = solve_cantilever(1.0, 1.0, tip_force_n=(0.0, -lam), tip_moment_nm=m if sense == "resisting" else -m,
-                             n_points=401)
+        moment = m if sense == "resisting" else -m
+        r = solve_cantilever(1.0, 1.0, tip_force_n=(0.0, -lam), tip_moment_nm=moment, n_points=401)
         th = -r.theta_rad
         beyond = th.min() < -math.pi / 2 + 1e-3 or th.max() > math.pi - 1e-3
         assert beyond or ("several equilibria" in str(exc) and m * m / (2 * lam) > 1)
