@@ -222,6 +222,7 @@ def test_drivers_on_a_log_reproduce_the_decoded_states_bit_for_bit(tmp_path):
     while not bus.finished:
         rig.pump()
     rig.close(stop=False)
+    bus.shutdown()
     again = [(e.topic, e.t_s, e.payload) for e in replayed if e.kind == "state"]
     assert again == live_states  # bit for bit: same topics, timestamps and decoded values
     assert bus.sent_count >= 1  # the host's own commands went to the replay bus and were dropped
