@@ -19,6 +19,7 @@ Kinds (keyword arguments):
 ``jam``            device (actuator): the screw jams → following error
 ``overcurrent``    device (actuator), load_n: extra axial load → overcurrent
 ``driver_fault``   device (actuator): the drive reports DRIVER_FAULT
+``reboot``         device: a power cycle (homing / tare lost, heartbeat BOOT again)
 ``bus_error``      bus (default: every bus), op="send" | "recv", count: the host's bus raises
 ``imu_link_lost``  the MAVLink emulator stops sending
 ``estop``          an ESTOP frame (estop_active=1) on every bus
@@ -37,7 +38,7 @@ import numpy as np
 from bench.errors import ConfigError
 
 FRAME_FAULTS = ("drop", "duplicate", "delay", "malformed")
-DEVICE_FAULTS = ("silent", "stuck", "overload", "jam", "overcurrent", "driver_fault")
+DEVICE_FAULTS = ("silent", "stuck", "overload", "jam", "overcurrent", "driver_fault", "reboot")
 OTHER_FAULTS = ("bus_error", "imu_link_lost", "estop")
 FAULT_KINDS = FRAME_FAULTS + DEVICE_FAULTS + OTHER_FAULTS
 
@@ -53,6 +54,7 @@ _ALLOWED = {
     "jam": set(),
     "overcurrent": {"load_n"},
     "driver_fault": set(),
+    "reboot": set(),
     "bus_error": {"bus", "op"},
     "imu_link_lost": set(),
     "estop": {"source"},
@@ -264,6 +266,10 @@ class FaultInjector:
 
             fw = self._device(kind, device, "actuator")
             fw.trip(FAULT_DRIVER)
+        elif kind == "reboot":
+            fw = self._device(kind, device)
+            fw.reboot()
+            f.active = False
         elif kind == "bus_error":
             if kw.get("op", "send") not in ("send", "recv"):
                 raise ConfigError(f"sim fault 'bus_error': op must be 'send' or 'recv', got {kw['op']!r}")

@@ -430,6 +430,21 @@ class ActuatorFirmware(Firmware):
         self.commands_received += 1
         self._pending.append((t_s + self.p.latency_s, int(values["act_command"]), values))
 
+    def reboot(self) -> None:
+        """Power cycle: the drive forgets its homing, enable and fault; the position counter
+        restarts at 0 where the screw is; the next heartbeat is BOOT."""
+        self.enabled = False
+        self.homed = False
+        self.mode = "idle"
+        self.v_mm_s = 0.0
+        self.cmd_mm = self.motor_mm
+        self.origin_mm = self.motor_mm
+        self.fault = FAULT_NONE
+        self._pending.clear()
+        self._hb_booted = False
+        self._next_hb_s = None
+        self.next_due_s = -math.inf
+
     def trip(self, code: int) -> None:
         """Latch a fault: stop dead, disable the drive (holding brake)."""
         self.fault = code
@@ -735,6 +750,17 @@ class ForceSensorFirmware(Firmware):
             rate = float(values["force_rate"])
             if rate > 0:
                 self._period_s = 1.0 / rate
+
+    def reboot(self) -> None:
+        """Power cycle: tare and rate back to defaults, seq from 0, the next heartbeat is BOOT."""
+        self.tare_counts = 0
+        self.tared = False
+        self.seq = 0
+        self._period_s = 1.0 / self.p.rate_hz
+        self._pending.clear()
+        self._hb_booted = False
+        self._next_hb_s = -math.inf
+        self.next_due_s = -math.inf
 
     def raw_counts(self) -> int:
         """One ADC conversion: counts = round((F_true + noise - offset) / gain), saturating."""

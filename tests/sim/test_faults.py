@@ -284,3 +284,14 @@ def test_nan_force_from_the_plant_is_an_adc_error(sim_rig):
     rig = sim_rig(plant=False)
     rig.sim.mount(Nan())
     _expect_trip(rig, "device", "loadcell:lc", 0.1, words=("ADC error",))
+
+
+@pytest.mark.parametrize("device,safety_device", [("a1", "a1"), ("lc", "loadcell:lc")])
+def test_reboot_is_detected_from_the_boot_heartbeat(sim_rig, device, safety_device):
+    rig = sim_rig()
+    ready(rig, position_mm=30.0)
+    rig.sim.inject("reboot", device=device)
+    _expect_trip(rig, "device", safety_device, 0.05, words=("rebooted",))
+    if device == "a1":
+        st = rig.actuators["a1"].state
+        assert not st.homed and not st.enabled and st.position_mm == pytest.approx(0.0, abs=1e-3)
