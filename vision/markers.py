@@ -208,7 +208,8 @@ def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | fl
         xs = np.clip(xs, 0, ww - 1)
     sc = _roi_score(image, ys, xs, spec, clipped)
     border = np.concatenate([sc[:, 0, :], sc[:, -1, :], sc[:, 1:-1, 0], sc[:, 1:-1, -1]], axis=1)
-    bg = np.median(border, axis=1).astype(np.float32)
+    nb = border.shape[1] // 2
+    bg = np.partition(border, nb, axis=1)[:, nb]  # median of the ROI border
     a = sc - bg[:, None, None]
     c = ar.astype(np.float32)
     cx = (g[:, 0] - ci[:, 0]).astype(np.float32)
@@ -217,11 +218,12 @@ def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | fl
     shift = np.zeros(m, dtype=np.float32)
     for _ in range(max(1, passes)):
         d2 = ((c[None, :] - cx[:, None]) ** 2)[:, None, :] + ((c[None, :] - cy[:, None]) ** 2)[:, :, None]
-        inside = d2 <= win2
-        peak = np.where(inside, a, 0.0).reshape(m, -1).max(axis=1)
+        w = np.where(d2 <= win2, a, np.float32(0.0))
+        peak = w.reshape(m, -1).max(axis=1)
         # soft threshold: weights above SOFT x peak only (kills residual structured
         # background such as the robot body under the dot, and clipped noise)
-        w = np.where(inside, np.maximum(a - (SOFT * peak)[:, None, None], 0.0), 0.0)
+        np.subtract(w, (SOFT * peak)[:, None, None], out=w)
+        np.maximum(w, 0.0, out=w)
         px, py, m00, ncx, ncy = _moments(w, c)
         shift = np.hypot(ncx - cx, ncy - cy)
         cx, cy = ncx, ncy
@@ -233,11 +235,11 @@ def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | fl
     l1, l2 = tr / 2 + disc, np.maximum(tr / 2 - disc, 1e-9)
     aspect = np.sqrt(l1 / l2)
     radius = np.sqrt(m00 / (np.pi * (1.0 - SOFT) * np.maximum(peak, 1e-9)))
-    ix = np.clip(np.rint(cx).astype(np.int64) + half, 1, k - 2)
-    iy = np.clip(np.rint(cy).astype(np.int64) + half, 1, k - 2)
+    ix = np.minimum(np.maximum(np.rint(cx).astype(np.int64) + half, 1), k - 2)
+    iy = np.minimum(np.maximum(np.rint(cy).astype(np.int64) + half, 1), k - 2)
     o = np.array([-1, 0, 1])
     block = a[np.arange(m)[:, None, None], (iy[:, None] + o)[:, :, None], (ix[:, None] + o)[:, None, :]]
-    ratio = block.reshape(m, 9).mean(axis=1) / np.maximum(peak, 1e-9)
+    ratio = block.reshape(m, 9).sum(axis=1) / (9.0 * np.maximum(peak, 1e-9))
     centers = np.stack([ci[:, 0] + cx.astype(np.float64), ci[:, 1] + cy.astype(np.float64)], axis=1)
     return Refined(centers, radius.astype(np.float64), peak.astype(np.float64), aspect, ratio, at_border,
                    shift.astype(np.float64))

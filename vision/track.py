@@ -26,7 +26,7 @@ from scipy.optimize import linear_sum_assignment
 
 from vision.calibration import Calibration
 from vision.errors import VisionError
-from vision.markers import MarkerSpec, find_markers, gate, refine
+from vision.markers import MarkerSpec, find_markers, refine
 from vision.order import order_from_base
 from vision.plane import correct_eccentricity, pixels_to_plane
 
@@ -108,7 +108,7 @@ class Tracker:
                 self.gate_px = 4.0 * float(self.radius[0])
         if self.roi_half is None:
             rmax = float(self.radius.max())
-            self.roi_half = int(np.ceil(1.35 * rmax + 5))
+            self.roi_half = int(np.ceil(1.35 * rmax + 3.5))
         fr = self._frame(self.pos.copy(), np.zeros(len(chain), bool), len(det.rejected), len(off), True)
         return fr
 
@@ -144,29 +144,34 @@ class Tracker:
         return fr
 
     def _track(self, image: np.ndarray) -> TrackFrame:
-        pred = self.pos + np.where(self.seen[:, None], self.vel, 0.0)
         if not self.seen.all():  # a marker was missing: search the whole frame for it
-            return self._full(image, pred)
+            return self._full(image, self.pos + np.where(self.seen[:, None], self.vel, 0.0))
+        pred = self.pos + self.vel
         ref = refine(image, pred, self.radius, self.spec, self.roi_half, passes=1)
-        moved = np.linalg.norm(ref.centers - pred, axis=1)
+        d = ref.centers - pred
+        moved = np.hypot(d[:, 0], d[:, 1])
         again = moved > 0.5
         if again.any():  # re-centre the window on the dots the prediction missed by > 0.5 px
             r2 = refine(image, ref.centers[again], self.radius[again], self.spec, self.roi_half, passes=3)
             for name in ("centers", "radius", "contrast", "aspect", "center_ratio", "at_border", "shift"):
                 getattr(ref, name)[again] = getattr(r2, name)
-            moved = np.linalg.norm(ref.centers - pred, axis=1)
-        reasons = gate(ref, self.spec, relative=False)
-        converged = ~again | (ref.shift < 0.05)
-        ok = np.array([r is None for r in reasons]) & (moved <= self.gate_px) & converged
-        ok &= np.abs(ref.radius / self.radius - 1.0) <= self.spec.size_tolerance
-        if ok.all() and len(ok) > 1:
-            dd = np.linalg.norm(ref.centers[:, None] - ref.centers[None], axis=2)
-            np.fill_diagonal(dd, np.inf)
-            if dd.min() < self.radius.min():
-                ok[:] = False  # two tracks collapsed on one dot
+            d = ref.centers - pred
+            moved = np.hypot(d[:, 0], d[:, 1])
+        sp = self.spec
+        ok = ((ref.contrast >= sp.threshold) & ~ref.at_border & (ref.center_ratio >= sp.min_center_ratio)
+              & (ref.aspect <= sp.max_aspect) & (moved <= self.gate_px)
+              & (np.abs(ref.radius / self.radius - 1.0) <= sp.size_tolerance)
+              & (~again | (ref.shift < 0.05)))
         if ok.all():
-            self._commit(ref.centers, np.zeros(len(ok), bool))
-            return self._frame(ref.centers, np.zeros(len(ok), bool), 0, 0, False)
+            if len(ok) > 1:
+                dd = np.linalg.norm(ref.centers[:, None] - ref.centers[None], axis=2)
+                np.fill_diagonal(dd, np.inf)
+                if dd.min() < self.radius.min():  # two tracks collapsed on one dot
+                    return self._full(image, pred)
+            none = np.zeros(len(ok), bool)
+            self.vel = ref.centers - self.pos
+            self.pos = ref.centers.copy()
+            return self._frame(ref.centers, none, 0, 0, False)
         return self._full(image, pred)
 
     def _full(self, image: np.ndarray, pred: np.ndarray) -> TrackFrame:
