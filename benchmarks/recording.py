@@ -19,19 +19,24 @@ Traffic is generated before the clock starts; only recorder calls are timed
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-import can
-import cv2
-import numpy as np
-from mcap.writer import CompressionType, Writer
+# benchmarks/can.py would shadow python-can: keep this directory off sys.path
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
 
-from bench.clock import VIRTUAL_EPOCH_S
-from bench.record import Recorder, open_log
+import can  # noqa: E402
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+from mcap.writer import CompressionType, Writer  # noqa: E402
+
+from bench.clock import VIRTUAL_EPOCH_S  # noqa: E402
+from bench.record import Recorder, open_log  # noqa: E402
 
 CAN_HZ = 8000
 SAMPLES_HZ = 2000
