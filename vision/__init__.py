@@ -8,6 +8,7 @@ Public API::
     px = vision.detect_markers(image, "red" | "hue:H1-H2" | "aruco:DICT")       # (N, 2) px
     tr = vision.Tracker("red", cal); frame = tr.update(image, t_s)              # identity tracking
     groups = vision.annotation_groups(m)   # kwargs for Recorder.write_annotations
+    for fr in vision.track_frames((t_s, image) for ...): ...                   # logs / videos
 """
 
 from vision.boards import BoardSpec
@@ -20,12 +21,14 @@ from vision.order import order_from_base
 from vision.overlay import annotation_groups, draw_overlay
 from vision.plane import pixels_to_plane, plane_to_pixels
 from vision.track import Tracker, TrackFrame
+from vision.video import iter_video, track_frames, track_video
 
 __all__ = [
     "BoardSpec", "Calibration", "Centerline", "Detections", "MarkerSpec", "Measurement", "Rejected",
     "TrackFrame", "Tracker", "VisionError", "annotation_groups", "calibrate", "detect_board",
     "detect_markers", "draw_overlay", "find_markers", "measure", "order_from_base", "pixels_to_plane",
-    "plane_to_pixels", "set_plane", "load_calibration", "iter_video", "track_video",
+    "plane_to_pixels", "set_plane", "load_calibration", "iter_video", "track_frames",
+    "track_video",
 ]
 
 load_calibration = Calibration.load

@@ -189,8 +189,10 @@ def calibrate(images: Sequence, board: BoardSpec | str, plane_image=None, *, min
                               "all views must come from the same camera setting")
         found = detect_board(img, spec)
         if found is None:
+            need = ("the whole board visible" if spec.kind == "checkerboard"
+                    else f"at least {MIN_CHARUCO_CORNERS} ChArUco corners, not all in one row")
             raise VisionError(f"no {spec} board found in {name}: check the board spec (COLSxROWS counts "
-                              "inner corners), focus and lighting, and that the whole board is visible")
+                              f"inner corners), focus and lighting; need {need}")
         objs.append(found[0].astype(np.float32))
         imgs.append(found[1].astype(np.float32))
         names.append(name)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 import cv2
 import numpy as np
@@ -42,6 +42,15 @@ def iter_video(path: str) -> Iterator[tuple[int, float, np.ndarray]]:
         cap.release()
     if i == 0:
         raise VisionError(f"video {path} has no readable frames")
+
+
+def track_frames(frames: Iterable[tuple[float, np.ndarray]], calibration: Calibration | None = None,
+                 spec: MarkerSpec | str | None = "red", *, plane_offset_mm: float = 0.0,
+                 base_mm=None) -> Iterator[TrackFrame]:
+    """TrackFrames for ``(t_s, BGR image)`` pairs (e.g. camera frames read back from a log)."""
+    tracker = Tracker(spec, calibration, plane_offset_mm=plane_offset_mm, base_mm=base_mm)
+    for t_s, image in frames:
+        yield tracker.update(image, t_s)
 
 
 def track_video(path: str, calibration: Calibration | None = None, spec: MarkerSpec | str | None = "red",

@@ -111,3 +111,14 @@ def test_annotation_groups_match_the_recorder(sim_cam):
     assert groups[1]["labels"] == ["elongated"]
     over = draw_overlay(img, groups)
     assert over.shape == img.shape and (over != img).any()
+
+
+def test_track_frames_generator(sim_cam):
+    from vision import track_frames
+
+    frames, truth = _frames(sim_cam, n_frames=4)
+    out = list(track_frames(((0.5 * k, f) for k, f in enumerate(frames)), sim_cam.calibration(),
+                            plane_offset_mm=6.0))
+    assert [fr.t_s for fr in out] == [0.0, 0.5, 1.0, 1.5]
+    pts = robot_points(n=9, kappa=0.002 + 0.0004 * 3, length=160.0, base=(5.0, 15.0))
+    assert np.linalg.norm(out[-1].points_mm - pts[:, :2], axis=1).max() < 0.1
