@@ -66,17 +66,19 @@ def analyse_log(path, override: dict | None = None):
             close()
 
 
-def replay_log(path, out_dir, override: dict | None = None, name_as: str | None = None) -> dict:
+def replay_log(path, out_dir, override: dict | None = None) -> dict:
+    """Score one log; writes NAME.scores.json (NAME = the experiment, or the log's file name when
+    it differs, so that several logs of one experiment do not overwrite each other)."""
     name, scores = analyse_log(path, override)
-    if name_as:
-        scores.experiment = name_as
-    p = scores.write(out_dir)
-    return {"log": str(path), "name": scores.experiment, "scores": scores.as_dict(), "path": str(p)}
+    stem = Path(path).stem
+    label = name if stem == name else stem
+    p = scores.write(out_dir, stem=label)
+    return {"log": str(path), "name": label, "scores": scores.as_dict(), "path": str(p)}
 
 
-def _safe_replay(path, out_dir, override, name_as=None) -> dict:
+def _safe_replay(path, out_dir, override) -> dict:
     try:
-        return replay_log(path, out_dir, override, name_as)
+        return replay_log(path, out_dir, override)
     except BenchError as exc:
         return {"log": str(path), "error": str(exc)}
 

@@ -39,13 +39,17 @@ def _plt():
 
 
 def load_dir(d: Path) -> list[tuple[dict, dict]]:
-    """(scores, series) of every experiment in `d`, in the registry's order."""
+    """(scores, series) of every STEM.scores.json in `d`, in the registry's order; a scores dict
+    gets its file stem as "label" (the experiment name unless several logs of one experiment)."""
     out = []
     found = {p.name[: -len(".scores.json")]: p for p in d.glob("*.scores.json")}
     order = [n for n in experiments.names() if n in found] + sorted(set(found) - set(experiments.names()))
-    for name in order:
-        scores = json.loads(found[name].read_text())
-        sp = d / f"{name}.series.json"
+    for stem in order:
+        scores = json.loads(found[stem].read_text())
+        if not isinstance(scores, dict) or "measurements" not in scores:
+            continue
+        scores["label"] = stem
+        sp = d / f"{stem}.series.json"
         series = json.loads(sp.read_text()) if sp.exists() else {}
         out.append((scores, series))
     return out
@@ -72,7 +76,7 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
     for s, _ in runs:
         n = {v: sum(1 for m in s["measurements"] if m["verdict"] == v)
              for v in ("pass", "marginal", "fail", "info")}
-        lines.append(f"| [{s['experiment']}](#{s['experiment']}) | **{s['verdict']}** | {n['pass']} | "
+        lines.append(f"| [{s['label']}](#{s['label']}) | **{s['verdict']}** | {n['pass']} | "
                      f"{n['marginal']} | {n['fail']} | {n['info']} |")
     lines += ["", "## Paper vs this run", "",
               "Every published number the experiments reproduce (units as in the scores).", "",
@@ -80,12 +84,12 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
     for s, _ in runs:
         for m in s["measurements"]:
             if m.get("paper") is not None:
-                lines.append(f"| {s['experiment']} | {m['name']} | {_fmt(m['paper'])} | {_fmt(m['value'])} | "
+                lines.append(f"| {s['label']} | {m['name']} | {_fmt(m['paper'])} | {_fmt(m['value'])} | "
                              f"{m['unit']} | {m['verdict']} |")
     for s, series in runs:
-        name = s["experiment"]
+        name, label = s["experiment"], s["label"]
         title_ = _title(name)
-        lines += ["", f"## {name}", "", f"{title_} — verdict **{s['verdict']}**.", ""]
+        lines += ["", f"## {label}", "", f"{title_} — verdict **{s['verdict']}**.", ""]
         params = series.get("params")
         if params:
             lines += ["Parameters: " + ", ".join(f"`{k}={json.dumps(v)}`" for k, v in params.items()), ""]
@@ -99,7 +103,7 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
         fn = PLOTTERS.get(name)
         if fn is not None and series:
             try:
-                files = fn(series, d)
+                files = fn(series, d, label)
             except Exception as exc:  # a plot must never lose the report
                 lines += ["", f"(plot failed: {type(exc).__name__}: {exc})"]
                 files = []
@@ -129,7 +133,7 @@ def _save(fig, d: Path, fname: str) -> str:
 
 
 @plotter("spring-calibration")
-def _spring(series: dict, d: Path) -> list[str]:
+def _spring(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     x = np.asarray(series["extension_mm"], float)
@@ -147,7 +151,7 @@ def _spring(series: dict, d: Path) -> list[str]:
     ax.set_ylabel("force (N)")
     ax.set_title("Tension spring calibration (000 §5.1)")
     ax.legend()
-    return [_save(fig, d, "spring-calibration.png")]
+    return [_save(fig, d, stem + ".png")]
 
 
 def _ab_mm(points) -> tuple[np.ndarray, np.ndarray]:
@@ -157,7 +161,7 @@ def _ab_mm(points) -> tuple[np.ndarray, np.ndarray]:
 
 
 @plotter("shape-vs-length")
-def _shapes(series: dict, d: Path) -> list[str]:
+def _shapes(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for i, L in enumerate(series["lengths_m"]):
@@ -169,7 +173,7 @@ def _shapes(series: dict, d: Path) -> list[str]:
     ax.set_ylabel("y up (mm)")
     ax.set_title(f"Predicted ({series.get('model', 'paper')} model) and measured shapes (000 Fig 9)")
     ax.legend(fontsize=7, ncol=2)
-    files = [_save(fig, d, "shape-vs-length-fig9.png")]
+    files = [_save(fig, d, stem + "-fig9.png")]
     L = np.asarray(series["lengths_m"])
     ee = np.array([e["EE_d"] for e in series["errors"]])
     ae = np.array([e["AE_d"] for e in series["errors"]])
@@ -188,12 +192,12 @@ def _shapes(series: dict, d: Path) -> list[str]:
     a2.set_ylabel("relative error (%)")
     a2.set_title("(b) relative errors")
     a2.legend(fontsize=7)
-    files.append(_save(fig, d, "shape-vs-length-fig10.png"))
+    files.append(_save(fig, d, stem + "-fig10.png"))
     return files
 
 
 @plotter("sam-effect")
-def _sam(series: dict, d: Path) -> list[str]:
+def _sam(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for key, c, lab in (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM")):
@@ -206,11 +210,11 @@ def _sam(series: dict, d: Path) -> list[str]:
     ax.set_title(f"SAM effect at {series['length_m']:.2f} m: CD_p = {series['cd_p_m'] * 1000:.1f} mm, "
                  f"CD_e = {series['cd_e_m'] * 1000:.1f} mm (000 Fig 11)", fontsize=9)
     ax.legend(fontsize=8)
-    return [_save(fig, d, "sam-effect.png")]
+    return [_save(fig, d, stem + ".png")]
 
 
 @plotter("stiffness")
-def _stiff(series: dict, d: Path) -> list[str]:
+def _stiff(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     L = np.asarray(series["lengths_m"])
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
@@ -235,11 +239,11 @@ def _stiff(series: dict, d: Path) -> list[str]:
     a2.set_ylabel("k_r (N/m)")
     a2.set_title("(b) stiffness vs length (000 Fig 12)")
     a2.legend(fontsize=7)
-    return [_save(fig, d, "stiffness-fig12.png")]
+    return [_save(fig, d, stem + "-fig12.png")]
 
 
 @plotter("hysteresis")
-def _hyst(series: dict, d: Path) -> list[str]:
+def _hyst(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     for key, c, lab in (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM")):
@@ -254,11 +258,11 @@ def _hyst(series: dict, d: Path) -> list[str]:
     ax.set_ylabel("tip deflection ΔX (mm)")
     ax.set_title("Loading / unloading at 0.75 m (000 Fig 13)")
     ax.legend(fontsize=7)
-    return [_save(fig, d, "hysteresis-fig13.png")]
+    return [_save(fig, d, stem + "-fig13.png")]
 
 
 @plotter("friction")
-def _friction(series: dict, d: Path) -> list[str]:
+def _friction(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     a = np.asarray(series["alpha_deg"], float)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
@@ -273,11 +277,11 @@ def _friction(series: dict, d: Path) -> list[str]:
     a2.set_xlabel("cable angle α (deg)")
     a2.set_ylabel("friction force f (N)")
     fig.suptitle("Friction coefficient and force vs angle (002 Fig 11)")
-    return [_save(fig, d, "friction-fig11.png")]
+    return [_save(fig, d, stem + "-fig11.png")]
 
 
 @plotter("notched-shape")
-def _notched(series: dict, d: Path) -> list[str]:
+def _notched(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 4))
     for i, fr in enumerate(series["forces"]):
@@ -300,11 +304,11 @@ def _notched(series: dict, d: Path) -> list[str]:
     a2.set_title("(B) feature-point errors", fontsize=9)
     a2.legend(fontsize=7)
     fig.suptitle("Notched robot under drive forces (002 Fig 13)")
-    return [_save(fig, d, "notched-shape-fig13.png")]
+    return [_save(fig, d, stem + "-fig13.png")]
 
 
 @plotter("cylinder-stiffness")
-def _cyl(series: dict, d: Path) -> list[str]:
+def _cyl(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     for key, m in (("loading", "o"), ("unloading", "s")):
@@ -320,4 +324,4 @@ def _cyl(series: dict, d: Path) -> list[str]:
     ax.set_ylabel("force (N)")
     ax.set_title(f"Cylinder load–deflection, backlash {series['backlash_um']:.1f} µm (004)")
     ax.legend(fontsize=8)
-    return [_save(fig, d, "cylinder-stiffness.png")]
+    return [_save(fig, d, stem + ".png")]

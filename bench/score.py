@@ -175,11 +175,13 @@ class Scores:
     def to_json(self, generated_at: str | None = None) -> str:
         return json.dumps(self.as_dict(generated_at), indent=2, sort_keys=False, allow_nan=False) + "\n"
 
-    def write(self, out_dir: str | Path, generated_at: str | None = None) -> Path:
-        path = Path(out_dir) / f"{self.experiment}.scores.json"
+    def write(self, out_dir: str | Path, generated_at: str | None = None, stem: str | None = None) -> Path:
+        """Write STEM.scores.json (and the plot data STEM.series.json); STEM = the experiment."""
+        stem = stem or self.experiment
+        path = Path(out_dir) / f"{stem}.scores.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.to_json(generated_at))
-        series_path = Path(out_dir) / f"{self.experiment}.series.json"
+        series_path = Path(out_dir) / f"{stem}.series.json"
         series_path.write_text(json.dumps(_jsonable(self.series), allow_nan=False) + "\n")
         return path
 
