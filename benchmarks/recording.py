@@ -10,8 +10,10 @@ frames, their bytes reused) — with `bench.record.Recorder`, and reports
 * the ratio of the recorder's CPU time to the mcap library's bare write of the same
   message bytes (same chunking, compression and flush cadence) in the same run.
 
-Traffic is generated before the clock starts; only recorder calls are timed
-(`time.process_time`, so the flush thread counts too).
+Traffic is generated before the clock starts; only recorder calls are timed. Every
+rate is per CPU second (`time.process_time`, which counts the flush thread too), so
+other processes on a shared machine do not skew it; the read-back wall rate is
+printed alongside.
 
     python benchmarks/recording.py [--seconds 60] [--out DIR]
 """
@@ -146,21 +148,35 @@ def bare_write(src: Path, dst: Path) -> float:
     return time.process_time() - t_cpu
 
 
-def read_back(path: Path) -> tuple[int, float, float, int, float]:
-    t = time.perf_counter()
-    with open_log(path) as log:
-        n = sum(1 for _ in log.messages())
-    raw_s = time.perf_counter() - t
-    t = time.perf_counter()
-    with open_log(path) as log:
-        for m in log.messages():
-            m.data  # noqa: B018 - decode every message
-    dec_s = time.perf_counter() - t
-    t = time.perf_counter()
-    with open_log(path) as log:
-        nf = sum(1 for _ in log.can_frames(directions=("rx", "tx")))
-    fr_s = time.perf_counter() - t
-    return n, raw_s, dec_s, nf, fr_s
+def read_back(path: Path) -> dict:
+    """CPU seconds (process_time) and wall seconds of three read passes."""
+    out = {}
+
+    def timed(name, fn):
+        c, w = time.process_time(), time.perf_counter()
+        n = fn()
+        out[name] = (n, time.process_time() - c, time.perf_counter() - w)
+
+    def raw():
+        with open_log(path) as log:
+            return sum(1 for _ in log.messages())
+
+    def decoded():
+        with open_log(path) as log:
+            n = 0
+            for m in log.messages():
+                m.data  # noqa: B018 - decode every message
+                n += 1
+            return n
+
+    def frames():
+        with open_log(path) as log:
+            return sum(1 for _ in log.can_frames(directions=("rx", "tx")))
+
+    timed("raw", raw)
+    timed("decoded", decoded)
+    timed("frames", frames)
+    return out
 
 
 def main(argv=None) -> int:
@@ -182,15 +198,20 @@ def main(argv=None) -> int:
         size = path.stat().st_size
         frac = cpu / args.seconds
         bare = bare_write(path, out / "bare.mcap")
-        n, raw_s, dec_s, nf, fr_s = read_back(path)
+        rb = read_back(path)
+        n, raw_cpu, raw_wall = rb["raw"]
         print(f"recorder: {cpu:.2f} s CPU for {args.seconds:.0f} s of traffic = {100 * frac:.1f} % of one "
               f"core (target <= 50 %): {'PASS' if frac <= 0.5 else 'FAIL'}; file {size / 1e6:.1f} MB")
         print(f"bare mcap write of the same {n} messages: {bare:.2f} s CPU; "
               f"recorder / bare = {cpu / bare:.2f}")
-        print(f"read back: {n} messages in {raw_s:.2f} s = {n / raw_s:,.0f} msg/s (target >= 150,000): "
-              f"{'PASS' if n / raw_s >= 150_000 else 'FAIL'}; decoding every message: "
-              f"{n / dec_s:,.0f} msg/s; CAN frames: {nf / fr_s:,.0f} frames/s")
-        ok = frac <= 0.5 and n / raw_s >= 150_000
+        rate = n / raw_cpu
+        print(f"read back: {n} messages in {raw_cpu:.2f} s CPU = {rate:,.0f} msg/s (target >= 150,000): "
+              f"{'PASS' if rate >= 150_000 else 'FAIL'} [wall: {n / raw_wall:,.0f} msg/s]")
+        nd, dec_cpu, dec_wall = rb["decoded"]
+        nf, fr_cpu, fr_wall = rb["frames"]
+        print(f"           decoding every message: {nd / dec_cpu:,.0f} msg/s; raw CAN frames as can.Message: "
+              f"{nf / fr_cpu:,.0f} frames/s (per CPU second)")
+        ok = frac <= 0.5 and rate >= 150_000
     finally:
         if args.out is None:
             shutil.rmtree(tmp, ignore_errors=True)
