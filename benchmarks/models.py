@@ -8,11 +8,13 @@ Cases (target solves/s on one core):
 * exact elastica (GCCR: weight + end load + SAM moment), single  ≥ 500
 * exact elastica, batched (``solve_cantilever_batch``)           ≥ 20,000
 
-Each line prints the rate, the target, the ratio to the paper's 1,000 solves/s (002 Fig 13C)
-and PASS/FAIL. The inputs sweep the prototypes' ranges (drive force 0.2–7 N; GCCR length
-0.20–0.75 m, end load 0–0.5 N). For information, the GCCR paper shape is also timed against
-a textbook implementation measured in the same run (scipy ``quad`` + ``brentq`` on the same
-corrected equations), which also cross-checks the numbers.
+Each line prints the rate (solves per CPU second of this process, so that other load on
+the machine does not count), the target, the ratio to the paper's 1,000 solves/s (002 Fig 13C),
+PASS/FAIL, and the wall-clock rate for information. The inputs sweep the prototypes' ranges
+(drive force 0.2–7 N; GCCR length 0.20–0.75 m, end load 0–0.5 N). For information, the
+GCCR paper shape is also timed against a textbook implementation measured in the same run
+(scipy ``quad`` + ``brentq`` on the same corrected equations), which also cross-checks the
+numbers.
 
     python benchmarks/models.py [--seconds 2.0]
 
@@ -44,30 +46,32 @@ from models import elastica, gccr, notched  # noqa: E402
 PAPER_RATE = 1000.0  # solves/s, 002 Fig 13C
 
 
-def _rate(fn, items, seconds: float) -> float:
-    """Solves per second of ``fn(item)`` over ``items`` (cycled) for about ``seconds``."""
+def _rate(fn, items, seconds: float) -> tuple[float, float]:
+    """Solves per CPU second and per wall second of ``fn(item)`` over ``items`` (cycled) for
+    about ``seconds`` of CPU time. The CPU-time rate is the single-thread cost; the wall rate
+    also counts the time the process waited for the CPU on a busy machine."""
     fn(items[0])  # warm-up (imports, caches)
     n = 0
-    t0 = time.perf_counter()
+    c0, w0 = time.process_time(), time.perf_counter()
     while True:
         for it in items:
             fn(it)
         n += len(items)
-        dt = time.perf_counter() - t0
-        if dt >= seconds:
-            return n / dt
+        dc, dw = time.process_time() - c0, time.perf_counter() - w0
+        if dc >= seconds or (dw >= 2.5 * seconds and dc > 0.2 * seconds):  # bounded on a busy machine
+            return n / dc, n / dw
 
 
-def _batch_rate(fn, batch, seconds: float) -> float:
+def _batch_rate(fn, batch, seconds: float) -> tuple[float, float]:
     fn(batch)
     n = 0
-    t0 = time.perf_counter()
+    c0, w0 = time.process_time(), time.perf_counter()
     while True:
         fn(batch)
         n += len(batch)
-        dt = time.perf_counter() - t0
-        if dt >= seconds:
-            return n / dt
+        dc, dw = time.process_time() - c0, time.perf_counter() - w0
+        if dc >= seconds or (dw >= 2.5 * seconds and dc > 0.2 * seconds):
+            return n / dc, n / dw
 
 
 def _textbook_paper_tip(length_m: float, p: gccr.GccrParams) -> float:
@@ -134,22 +138,23 @@ def main(argv=None) -> int:
         ("exact elastica, batched (2000)", 20_000,
          lambda: _batch_rate(exact_batch, _Batch(), T)),
     ]
-    print(f"models benchmark (single thread, {T:g} s per case; ratio = rate / paper's {PAPER_RATE:,.0f}/s)")
+    print(f"models benchmark (single thread, {T:g} CPU-s per case; rate = solves per CPU second, "
+          f"ratio = rate / paper's {PAPER_RATE:,.0f}/s; wall = solves per elapsed second)")
     failed = 0
     for name, target, run in cases:
-        rate = run()
+        rate, wall = run()
         ok = rate >= target
         failed += not ok
         print(f"  {name:34s} {rate:12,.0f} /s   target {target:>9,} /s   "
-              f"x{rate / PAPER_RATE:8.1f} paper   {'PASS' if ok else 'FAIL'}")
+              f"x{rate / PAPER_RATE:8.1f} paper   {'PASS' if ok else 'FAIL'}   (wall {wall:,.0f} /s)")
 
     # in-run baseline for the GCCR paper model: the textbook quad + brentq implementation
     Ls = [0.45, 0.6, 0.75]
     fast = [gccr.paper_shape(L, p).a_m for L in Ls]
     slow = [_textbook_paper_tip(L, p) for L in Ls]
     agree = max(abs(a - b) for a, b in zip(fast, slow, strict=True))
-    base = _rate(lambda L: _textbook_paper_tip(L, p), Ls, min(T, 1.0))
-    mine = _rate(lambda L: gccr.paper_shape(L, p), Ls, min(T, 1.0))
+    base = _rate(lambda L: _textbook_paper_tip(L, p), Ls, min(T, 1.0))[0]
+    mine = _rate(lambda L: gccr.paper_shape(L, p), Ls, min(T, 1.0))[0]
     print(f"  GCCR paper tip vs textbook quad+brentq: {mine:,.0f} vs {base:,.0f} /s (x{mine / base:.1f}),"
           f" tips agree to {agree:.1e} m")
     return 1 if failed else 0
