@@ -268,3 +268,28 @@ def test_fuzzed_frames_never_crash_never_pass_bad_values(frames):
     finally:
         rig.close(stop=False)
         bus.shutdown()
+
+
+@pytest.mark.parametrize("extreme", ["minimum", "maximum"])
+def test_back_to_back_every_message_at_its_range_limits(bus_pair, extreme):
+    """Every DBC message with every signal at its DBC minimum / maximum crosses the bus intact."""
+    a, b = bus_pair
+    codec = Codec()
+    sent = {}
+    for m in codec.db.messages:
+        values = {s.name: getattr(s, extreme) for s in m.signals}
+        node = None if m.name == "ESTOP" else 0x55
+        a.send(codec.encode(m.name, node, values))
+        sent[m.name] = values
+    got = {}
+    for _ in range(len(sent)):
+        msg = b.recv(2.0)
+        assert msg is not None, "frame lost on the bus"
+        name, node, values = codec.decode(msg)
+        assert node == (0 if name == "ESTOP" else 0x55)
+        got[name] = values
+    assert set(got) == set(sent)
+    for name, values in sent.items():
+        m = codec.message(name)
+        for k, v in values.items():
+            assert got[name][k] == pytest.approx(v, abs=abs(m.get_signal_by_name(k).scale) * 1e-6), (name, k)
