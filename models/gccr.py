@@ -17,6 +17,12 @@ Contents
 Frame of the shapes: a = deflection of the tip along gravity (down positive),
 b = position along the horizontal base axis; ``points_m`` are (a, b) rows from
 base to tip. θ is the tangent angle from the base axis, positive in the sag sense.
+
+Readings (ERRATA 000; alternatives as options): Δl_s = (L² − L0²)/3 as printed, F_f = μF_c,
+M_s = n F_f r resisting the sag (EI·K = P(b − y) − M_s), P = ΞgL/2 + F_cp (half the weight
+lumped at the tip), the eq-21 circle through base and tip tangent to the base axis. Eq 12,
+15, 18, 19, 20 corrected and derived in :func:`tip_load_solution`. Eq 24 is kept as printed
+only for reference (it cannot depend on L, ERRATA).
 """
 
 from __future__ import annotations
@@ -886,7 +892,13 @@ def model_stiffness(length_m, params=None, *, loads_n=None, sam=True, model="pap
 
 
 def compensation_distance_m(length_m, params=None, *, tip_load_n=0.0, model="paper", **kw) -> float:
-    """Tip compensation distance of the SAM (000 Table 4, CD_p): a(no SAM) − a(SAM)."""
+    """Tip compensation distance of the SAM (000 Table 4, CD_p): a(no SAM) − a(SAM).
+
+    Table 4 quotes 97 mm at 0.75 m. The corrected paper model gives 81 mm with the nominal
+    EI = 0.4565 N·m² and 97 mm with EI ≈ 0.363 N·m² (inside the plausible 0.19–0.46); the
+    readings Δl_s = (L − L0)/3 give 86 mm, the eq-23 cable difference 236 mm, and F_f = μF_n
+    5 mm (why the ERRATA keeps μF_c).
+    """
     _choice(model, ("paper", "exact"), "model")
     f = paper_shape if model == "paper" else exact_shape
     return (f(length_m, params, tip_load_n=tip_load_n, sam=False, n_points=2, **kw).a_m
