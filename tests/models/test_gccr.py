@@ -377,3 +377,18 @@ def test_params_built_in_code_are_checked_too():
         _with(ei_nm2=-0.4)
     with pytest.raises(ValueError, match="mu"):
         _with(mu=float("nan"))
+
+
+@pytest.mark.parametrize("sam", [True, False])
+def test_sag_grows_with_length(sam):
+    L = np.linspace(0.2, 0.75, 12)
+    paper = [gccr.paper_shape(x, sam=sam, n_points=2).a_m for x in L]
+    exact = [gccr.exact_shape(x, sam=sam, n_points=2).a_m for x in L[::3]]
+    assert np.all(np.diff(paper) > 0) and np.all(np.diff(exact) > 0)
+
+
+def test_loads_beyond_the_range_are_refused():
+    with pytest.raises(ValueError, match="beyond"):
+        gccr.paper_shape(0.75, tip_load_n=1e4)
+    with pytest.raises(ValueError):
+        gccr.exact_shape(0.75, tip_load_n=1e4)
