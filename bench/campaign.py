@@ -16,6 +16,12 @@ from pathlib import Path
 from bench import experiments
 from bench.errors import BenchError
 
+#: the fits the demo makes after the runs: experiment → (model, parameters)
+DEMO_FITS = [("sam-effect", "gccr", ["ei"]), ("hysteresis", "gccr", ["ei"]),
+             ("friction", "notched", ["mu", "mu_slope"]),
+             ("cylinder-stiffness", "cylinder", ["stiffness", "backlash"]),
+             ("spring-calibration", "spring", ["ks"])]
+
 #: longest first, so two workers finish together
 ORDER_HINT = ["friction", "hysteresis", "stiffness", "shape-vs-length", "notched-shape", "sam-effect",
               "cylinder-stiffness", "spring-calibration"]
@@ -74,4 +80,42 @@ def demo_params_text(results: list[dict]) -> str:
         over = ", ".join(f"`{k}={json.dumps(v)}`" for k, v in exp.demo.items()) or "—"
         vt = r.get("virtual_s")
         lines.append(f"| {r['name']} | {over} | {'—' if vt is None else f'{vt:.0f}'} | {r['wall_s']:.1f} |")
+    return "\n".join(lines)
+
+
+def run_fits(out_dir: Path, results: list[dict]) -> list[dict]:
+    """The DEMO_FITS on the campaign's logs (→ fits.json): fitted value ± stderr vs plant truth."""
+    from bench.fit import fit_log
+
+    ran = {r["name"] for r in results if "scores" in r}
+    out = []
+    for name, model, params in DEMO_FITS:
+        if name not in ran:
+            continue
+        try:
+            res = fit_log(out_dir / f"{name}.mcap", model, params)
+        except BenchError as exc:
+            out.append({"experiment": name, "model": model, "error": str(exc)})
+            continue
+        out.append({"experiment": name, **res.as_dict()})
+    (out_dir / "fits.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+def fits_text(fits: list[dict]) -> str:
+    lines = ["### Fits vs plant truth (`bench fit`)", "",
+             "Least-squares fits of model parameters to the demo's logs (standard errors from the "
+             "covariance); the simulated plant's truth is in each log's metadata.", "",
+             "| log | model | parameter | fitted | ± stderr | truth | error |",
+             "|---|---|---|---|---|---|---|"]
+    for f in fits:
+        if "error" in f:
+            lines.append(f"| {f['experiment']} | {f['model']} | — | fit failed: {f['error']} | | | |")
+            continue
+        for name, p in f["params"].items():
+            t = p.get("truth")
+            err = "—" if t is None else (f"{p['error_pct']:+.2f} %" if p.get("error_pct") is not None
+                                         else f"{p['error']:+.3g}")
+            lines.append(f"| {f['experiment']} | {f['model']} | {name} ({p['key']}) | {p['value']:.5g} | "
+                         f"{p['stderr']:.2g} | {'—' if t is None else f'{t:.5g}'} | {err} |")
     return "\n".join(lines)

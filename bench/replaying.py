@@ -108,12 +108,27 @@ def summary_table(results: list[dict]) -> str:
         ms = s["measurements"]
         n = {v: sum(1 for m in ms if m["verdict"] == v) for v in ("pass", "marginal", "fail")}
         head = []
-        for m in ms:
-            if m.get("limit") is not None and len(head) < 3:
-                v = m["value"]
-                head.append(f"{m['name']}={'nan' if v is None else f'{v:.4g}'}{m['unit'] and ' ' + m['unit']}"
-                            f" ({m['verdict']})")
+        for m in headline(s["experiment"], ms):
+            v = m["value"]
+            head.append(f"{m['name']}={'nan' if v is None else f'{v:.4g}'}{m['unit'] and ' ' + m['unit']}"
+                        + (f" ({m['verdict']})" if m["verdict"] != "info" else ""))
         name = r.get("name", s["experiment"])
         rows.append(f"| {name} | **{s['verdict']}** | {n['pass']} | {n['marginal']} | {n['fail']} "
                     f"| {'; '.join(head)} |")
     return "\n".join(rows)
+
+
+def headline(experiment: str, ms: list[dict]) -> list[dict]:
+    """The measurements an experiment names in its HEADLINE (fnmatch patterns), else its first three
+    limited ones."""
+    from fnmatch import fnmatchcase
+
+    from bench import experiments
+
+    try:
+        pats = getattr(experiments.get(experiment).module, "HEADLINE", None)
+    except BenchError:
+        pats = None
+    if not pats:
+        return [m for m in ms if m.get("limit") is not None][:3]
+    return [m for p in pats for m in ms if fnmatchcase(m["name"], p)]

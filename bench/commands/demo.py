@@ -33,7 +33,7 @@ def _predictions() -> str:
 
 
 def run(args) -> int:
-    from bench.campaign import demo_params_text, run_campaign
+    from bench.campaign import demo_params_text, fits_text, run_campaign, run_fits
     from bench.replaying import summary_table
     from bench.report import write_report
 
@@ -46,7 +46,8 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("logs") / f"demo-{stamp}"
     print(f"running the eight experiments on the simulated bench (seed {args.seed}) → {out}/", flush=True)
     results = run_campaign(out, seed=args.seed, jobs=args.jobs, progress=sys.stderr.isatty())
-    preamble = demo_params_text(results)
+    fits = run_fits(out, results)
+    preamble = demo_params_text(results) + "\n\n" + fits_text(fits)
     report = write_report(out, title="continuum-bench demo report", preamble=preamble)
     ok = [r for r in results if "scores" in r]
     print()
@@ -54,6 +55,8 @@ def run(args) -> int:
     for r in results:
         if "error" in r:
             print(f"bench demo: {r['name']} did not run: {r['error']}", file=sys.stderr)
+    print()
+    print(fits_text(fits).split("\n", 4)[-1])
     print(f"\nreport: {report}")
     print(f"demo finished in {time.perf_counter() - t0:.0f} s")
     return 0 if len(ok) == len(results) else 2

@@ -22,6 +22,7 @@ NAME = "cylinder-stiffness"
 FIXTURE = "cylinder"
 TITLE = "Lead-screw cylinder stiffness and backlash (004 eq 13)"
 PAPER = "004"
+HEADLINE = ["stiffness", "stiffness_vs_model", "backlash"]  # for summary tables
 ACT = "cylinder"
 FORCE = "loadcell.cylinder"
 POS = "actuator.cylinder.position_mm"
@@ -114,6 +115,16 @@ def model_stiffness_n_per_um(run, x_contact_mm: float) -> tuple[float, float, di
     return k_meas, k_cyl, {**terms, "K_fixture": p["fixture_stiffness_n_per_um"]}
 
 
+def backlash_truth_um(run) -> float | None:
+    """Simulated runs: the nut play of the plant plus the drive's own lost motion (the drive
+    position is what the bench reads)."""
+    b = truth_value(run.truth, "backlash_um")
+    act_bl = (run.truth.get("actuators") or {}).get(ACT, {}).get("backlash_mm")
+    if b is not None and act_bl is not None:
+        return float(b) + 1000.0 * float(act_bl)
+    return None if b is None else float(b)
+
+
 def analyse(log, params_override: dict | None = None) -> Scores:
     run = RunLog(log, params_override)
     p = run.params
@@ -151,10 +162,7 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     s.add("r2_loading", fit_l["r2"], "", Limit.at_least(0.99, 0.95), doc="R² of the loading fit")
     s.add("max_force", fmax, "N", doc="largest force reached")
     k_true = truth_value(run.truth, "stiffness_n_per_um", "k_total_n_per_um", "k_n_per_um")
-    b_true = truth_value(run.truth, "backlash_um")
-    act_bl = (run.truth.get("actuators") or {}).get(ACT, {}).get("backlash_mm")
-    if b_true is not None and act_bl is not None:
-        b_true = float(b_true) + 1000.0 * float(act_bl)  # the drive's lost motion adds to the nut play
+    b_true = backlash_truth_um(run)
     if k_true is not None:
         s.add("stiffness_vs_truth", rel_error_pct(k, float(k_true)), "%", Limit.at_most(2.0, 5.0),
               doc=f"|K − plant truth {float(k_true):.4g}| / truth")
@@ -201,5 +209,5 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
 
     x0v = np.array([start[n] for n in names])
     truth = {"stiffness_n_per_um": truth_of(run.truth, "stiffness_n_per_um", "k_total_n_per_um"),
-             "backlash_um": truth_of(run.truth, "backlash_um")}
+             "backlash_um": backlash_truth_um(run)}
     return Problem(residuals, x0v, np.maximum(np.abs(x0v), 1.0), [truth[n] for n in names])

@@ -22,6 +22,7 @@ NAME = "friction"
 FIXTURE = "friction"
 TITLE = "Cable friction coefficient vs angle (002 §5.1, Fig 11)"
 PAPER = "002"
+HEADLINE = ["mu_mean", "mu_slope", "f_slope"]  # for summary tables
 ACT = "friction"
 TENSION = "tension"
 G = 9.81

@@ -21,6 +21,8 @@ NAME = "hysteresis"
 FIXTURE = "gccr"
 TITLE = "Load–deflection hysteresis at 0.75 m (000 Fig 13)"
 PAPER = "000"
+#: for summary tables
+HEADLINE = ["max_hysteresis_sam", "max_hysteresis_nosam", "k_r_sam", "k_r_nosam", "enhancement"]
 GAP = {"sam": 26.3, "nosam": 5.2}  # mm
 K = {"sam": 3.18, "nosam": 1.77}  # N/m
 

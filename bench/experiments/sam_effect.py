@@ -19,6 +19,7 @@ NAME = "sam-effect"
 FIXTURE = "gccr"
 TITLE = "Effect of the SAM at 0.75 m (000 §5.3, Table 4)"
 PAPER = "000"
+HEADLINE = ["CD_p", "CD_e", "AE_L@0.75m_sam", "AE_L@0.75m_nosam"]  # for summary tables
 L_NORM = 0.75
 TABLE4 = {True: {0.75: (0.021, 2.71, 0.042, 5.56)}, False: {0.75: (0.023, 3.03, 0.051, 6.82)}}
 CD_P, CD_E = 0.097, 0.069  # m

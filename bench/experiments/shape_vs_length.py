@@ -20,6 +20,7 @@ NAME = "shape-vs-length"
 FIXTURE = "gccr"
 TITLE = "Shape vs length with SAM, no end load (000 §5.2, Table 3, Fig 9–10)"
 PAPER = "000"
+HEADLINE = ["AE_L_max", "EE_L@0.75m", "AE_L@0.75m"]  # for summary tables
 L_NORM = 0.75
 #: Table 3: length → (EE_d m, EE_L %, AE_d m, AE_L %), "%" normalised by 0.75 m (ERRATA)
 TABLE3 = {0.20: (0.013, 1.44, 0.011, 1.53), 0.35: (0.010, 1.17, 0.009, 1.22),

@@ -20,6 +20,7 @@ NAME = "spring-calibration"
 FIXTURE = "spring"
 TITLE = "Tension-spring calibration (000 §5.1)"
 PAPER = "000"
+HEADLINE = ["k_s", "k_s_vs_model", "k_s_vs_truth"]  # for summary tables
 PAPER_K_S = 43.8  # N/m, Table 2
 
 ACT = "actuator.spring.position_mm"

@@ -21,6 +21,7 @@ NAME = "stiffness"
 FIXTURE = "gccr"
 TITLE = "Stiffness vs length with and without SAM (000 §5.4, Fig 12)"
 PAPER = "000"
+HEADLINE = ["k_r@0.75m_sam", "k_r@0.75m_nosam", "enhancement@*"]  # for summary tables
 K_SAM, K_NOSAM, ENH = 3.18, 1.77, 79.6
 
 

@@ -61,7 +61,7 @@ def test_cylinder_stiffness(tmp_path):
     assert m["stiffness_vs_model"].value < 5.0
     fit = fit_log(out.log_path, "cylinder", ["stiffness", "backlash"])
     k, b = fit.params
-    assert abs(k.value - k.truth) / k.truth < 0.02 and abs(b.value - m["backlash"].value) < 2.0
+    assert abs(k.value - k.truth) / k.truth < 0.02 and abs(b.value - b.truth) < 2.0  # µm
 
 
 def test_friction(tmp_path):

@@ -22,7 +22,8 @@ SHORT = {"points": 5, "settle_s": 0.1, "capture_s": 0.1}
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory):
     d = tmp_path_factory.mktemp("logs")
-    run_experiment("spring-calibration", rig=FakeRig(k_n_per_m=43.0), out_dir=d, overrides=SHORT, progress=False)
+    run_experiment("spring-calibration", rig=FakeRig(k_n_per_m=43.0), out_dir=d, overrides=SHORT,
+                   progress=False)
     other = tmp_path_factory.mktemp("other")
     run_experiment("spring-calibration", rig=FakeRig(k_n_per_m=60.0), out_dir=other, overrides=SHORT,
                    progress=False)
