@@ -24,6 +24,8 @@ def register(sub) -> None:
                        description="Export the raw CAN frames of a log with python-can's writers (--can "
                                    "FILE.asc|.blf|.csv) and/or one CSV per decoded JSON topic (--csv DIR).")
     p.add_argument("log", help="the .mcap log")
+    p.add_argument("--all-parts", action="store_true",
+                   help="read a split recording's later parts (NAME.part001.mcap, ...) too")
     p.add_argument("--can", metavar="FILE",
                    help="write the CAN frames to FILE (.asc, .blf: lossless; .csv, .log)")
     p.add_argument("--bus", action="append", help="only this bus (repeatable; default: all)")
@@ -116,7 +118,7 @@ def export_csv(log, out_dir: Path) -> dict[str, int]:
 def run(args) -> int:
     if not args.can and not args.csv:
         raise RecordingError("export: nothing to do; give --can FILE and/or --csv DIR")
-    with open_log(args.log) as log:
+    with open_log(args.log, all_parts=args.all_parts) as log:
         if args.can:
             dirs = ("rx", "tx") if args.direction == "both" else (args.direction,)
             n = export_can(log, Path(args.can), args.bus, dirs)

@@ -15,6 +15,8 @@ def register(sub) -> None:
                                    "metadata, attachments and integrity (complete / truncated: N messages "
                                    "recoverable). Exits 1 if the log is truncated or partly undecodable.")
     p.add_argument("log", help="the .mcap log")
+    p.add_argument("--all-parts", action="store_true",
+                   help="read a split recording's later parts (NAME.part001.mcap, ...) too")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--frames", action="store_true",
                    help="also count the raw CAN frames inside the batches (reads every CAN batch)")
@@ -46,7 +48,8 @@ def info_dict(log, frames: bool = False) -> dict:
     dur = log.duration_s
     fc = can_frame_counts(log) if frames else {}
     return {
-        "path": str(log.path), "size_bytes": log.path.stat().st_size,
+        "path": str(log.path), "parts": [str(p.path) for p in getattr(log, "parts", [log])],
+        "size_bytes": sum(p.path.stat().st_size for p in getattr(log, "parts", [log])),
         "integrity": "complete" if log.complete else log.problems[0],
         "problems": log.problems, "messages": log.message_count,
         "start_s": log.start_s, "end_s": log.end_s, "duration_s": dur,
@@ -62,12 +65,14 @@ def info_dict(log, frames: bool = False) -> dict:
 
 
 def run(args) -> int:
-    with open_log(args.log) as log:
+    with open_log(args.log, all_parts=args.all_parts) as log:
         d = info_dict(log, frames=args.frames)
         if args.json:
             print(json.dumps(d, indent=2, default=str))
         else:
             print(f"log:          {d['path']} ({d['size_bytes'] / 1e6:.2f} MB)")
+            if len(d["parts"]) > 1:
+                print(f"parts:        {len(d['parts'])} ({', '.join(d['parts'][1:])})")
             print(f"integrity:    {d['integrity']}")
             if log.message_count:
                 print(f"time:         {_utc(log.start_s)} .. {_utc(log.end_s)}  ({d['duration_s']:.3f} s)")

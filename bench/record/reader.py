@@ -14,6 +14,7 @@ first access of `LogMessage.data`.
 
 from __future__ import annotations
 
+import heapq
 import io
 import json
 import struct
@@ -21,7 +22,7 @@ import zlib
 from bisect import bisect_right
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
-from operator import itemgetter
+from operator import attrgetter, itemgetter
 from pathlib import Path
 
 import can
@@ -490,6 +491,67 @@ class LogReader:
         self.close()
 
 
-def open_log(path) -> LogReader:
-    """Open a bench log (complete or truncated); raises RecordingError if it is not an MCAP file."""
+class SplitLogReader(LogReader):
+    """The parts of a split recording (NAME.mcap, NAME.part001.mcap, ...) read as one log:
+    metadata and attachments of the first part, messages of every part merged in log-time
+    order, complete only if every part is."""
+
+    def __init__(self, paths):
+        self.parts = [LogReader(p) for p in paths]
+        first = self.parts[0]
+        self.path = first.path
+        self.metadata, self.attachments = first.metadata, first.attachments
+        self.attachment_media, self.header = first.attachment_media, first.header
+        self.complete = all(p.complete for p in self.parts)
+        self.problems = [f"{p.path.name}: {q}" for p in self.parts for q in p.problems]
+        self.problem = "; ".join(self.problems) if self.problems else None
+        if not self.complete and not self.problems[0].startswith("truncated"):
+            self.problems.insert(0, f"truncated: {sum(p.message_count for p in self.parts)} messages "
+                                    "recoverable")
+        self.message_count = sum(p.message_count for p in self.parts)
+        with_msgs = [p for p in self.parts if p.message_count]
+        self.start_ns = min((p.start_ns for p in with_msgs), default=0)
+        self.end_ns = max((p.end_ns for p in with_msgs), default=0)
+        self.undecodable = {k: v for p in self.parts for k, v in p.undecodable.items()}
+
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        out: dict[str, TopicInfo] = {}
+        for p in self.parts:
+            for t, i in p.topics.items():
+                prev = out.get(t)
+                out[t] = i if prev is None else TopicInfo(t, i.schema, i.encoding, prev.count + i.count)
+        return dict(sorted(out.items()))
+
+    def messages(self, topics=None, start_s=None, end_s=None) -> Iterator[LogMessage]:
+        if isinstance(topics, str):
+            topics = [topics]
+        its = [p.messages(topics, start_s, end_s) for p in self.parts]
+        return heapq.merge(*its, key=attrgetter("log_time_ns"))
+
+    def close(self) -> None:
+        for p in self.parts:
+            p.close()
+
+
+def split_parts(path) -> list[Path]:
+    """NAME.mcap and its parts NAME.part001.mcap, NAME.part002.mcap, ... that exist, in order."""
+    path = Path(path)
+    out = [path]
+    k = 1
+    while (p := path.with_name(f"{path.stem}.part{k:03d}{path.suffix}")).exists():
+        out.append(p)
+        k += 1
+    return out
+
+
+def open_log(path, *, all_parts: bool = False) -> LogReader:
+    """Open a bench log (complete or truncated); raises RecordingError if it is not an MCAP file.
+
+    all_parts: also read the later parts of a split recording (`Recorder(split_bytes=/split_s=)`)
+    as one log."""
+    if all_parts:
+        parts = split_parts(path)
+        if len(parts) > 1:
+            return SplitLogReader(parts)
     return LogReader(path)

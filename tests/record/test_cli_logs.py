@@ -150,3 +150,17 @@ def test_every_command_has_help(name, capsys):
         cli([name, "--help"])
     assert exc.value.code == 0
     assert f"usage: bench {name}" in capsys.readouterr().out
+
+
+def test_info_and_export_of_a_split_recording(tmp_path, capsys):
+    path = tmp_path / "split.mcap"
+    rec = Recorder(path, split_s=1.0, flush_interval_s=0.25, flush_thread=False)
+    for i in range(2500):
+        rec.write("/tension", {"force_n": i * 0.01}, T0 + i / 1000)
+    rec.close()
+    assert len(rec.paths) == 3
+    assert cli(["info", "--all-parts", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "parts:        3" in out and "2500 msgs" in out
+    assert cli(["export", "--all-parts", str(path), "--csv", str(tmp_path / "csv")]) == 0
+    assert len((tmp_path / "csv" / "tension.csv").read_text().splitlines()) == 2501

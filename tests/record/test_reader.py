@@ -204,6 +204,12 @@ def test_split_by_size_and_duration(tmp_path):
         assert log.duration_s <= 1.0 + 0.25
         got += [m.data["i"] for m in log.messages()]
     assert got == list(range(3500))
+    whole = open_log(path, all_parts=True)
+    assert [m.data["i"] for m in whole.messages()] == list(range(3500))
+    assert whole.complete and whole.message_count == 3500 and whole.metadata["seed"] == 9
+    assert whole.topics["/tension"].count == 3500 and whole.duration_s == pytest.approx(3.499)
+    assert [m.data["i"] for m in whole.messages("/tension", start_s=T0 + 0.9, end_s=T0 + 1.1)] == \
+        list(range(900, 1100))
 
     path2 = tmp_path / "bysize.mcap"
     rec = Recorder(path2, split_bytes=20_000, flush_interval_s=0.1, flush_thread=False)
