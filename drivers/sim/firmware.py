@@ -116,22 +116,38 @@ class _MessageCodec:
 
 
 def _compile_encoder(message) -> Callable[[dict], bytes]:
-    """A precompiled cantools encoder of one (non-multiplexed) message: cantools' own
-    `encode_data` over the message's compiled bitstruct formats, skipping the per-call
-    checks of `Message.encode`; with `scaling=False` when every signal is raw (scale 1,
-    offset 0), which encodes identically. Falls back to `Message.encode(strict=False)`."""
-    codecs = getattr(message, "_codecs", None)
-    try:
-        from cantools.database.utils import encode_data
-    except ImportError:  # pragma: no cover - other cantools layout
-        encode_data = None
-    if encode_data is None or not codecs or codecs.get("multiplexers") or message.is_container:
-        return lambda values: message.encode(values, strict=False)
-    signals, formats, length = codecs["signals"], codecs["formats"], message.length
-    scaling = not all(s.scale == 1 and s.offset == 0 and not s.is_float for s in message.signals)
+    """A precompiled cantools encoder of one (non-multiplexed) message.
 
-    def encode(values: dict) -> bytes:
-        return encode_data(values, signals, formats, scaling).to_bytes(length, "big")
+    It runs cantools' own pieces without the per-call checks of `Message.encode`: each
+    signal's `conversion.numeric_scaled_to_raw`, then the message's compiled bitstruct
+    formats (`_codecs["formats"]`, what `encode_data` packs with). Messages whose signals
+    are all raw integers (scale 1, offset 0) skip the conversion (it is the identity).
+    Anything unexpected falls back to `Message.encode(strict=False)`.
+    """
+    codecs = getattr(message, "_codecs", None)
+
+    def slow(values: dict) -> bytes:
+        return message.encode(values, strict=False)
+
+    if not codecs or codecs.get("multiplexers") or message.is_container or not codecs.get("signals"):
+        return slow
+    formats, length = codecs["formats"], message.length
+    big, little = formats.big_endian.pack, formats.little_endian.pack
+    from_bytes = int.from_bytes
+    raw_only = all(s.scale == 1 and s.offset == 0 and not s.is_float for s in message.signals)
+    convs = [(s.name, s.conversion.numeric_scaled_to_raw) for s in codecs["signals"]]
+
+    if raw_only:
+        def encode(values: dict) -> bytes:
+            try:
+                return (from_bytes(big(values), "big") | from_bytes(little(values), "little")).to_bytes(
+                    length, "big")
+            except (TypeError, ValueError, KeyError):   # e.g. a float where bitstruct wants an int
+                return slow(values)
+    else:
+        def encode(values: dict) -> bytes:
+            raw = {n: c(values[n]) for n, c in convs}
+            return (from_bytes(big(raw), "big") | from_bytes(little(raw), "little")).to_bytes(length, "big")
 
     return encode
 
@@ -198,10 +214,22 @@ class SimCanBus(VirtualBus):
         for q in others[:-1]:
             m = copy.copy(msg)
             m.data = bytearray(msg.data)
-            q.put_nowait(m)
+            self._put(q, m)
         if others:
-            others[-1].put_nowait(msg)
+            self._put(others[-1], msg)
         self.sent += 1
+
+    @staticmethod
+    def _put(q, msg: can.Message) -> None:
+        # unbounded receiver queue, no thread blocked on it in the simulation: append to its
+        # deque (what Queue.put does, minus the lock round trip); bounded ones: the real put
+        if q.maxsize <= 0:
+            q.queue.append(msg)
+            if q.not_empty._waiters:
+                with q.not_empty:
+                    q.not_empty.notify()
+        else:
+            q.put_nowait(msg)
 
     def drain(self) -> list[can.Message]:
         """Every frame received so far (non-blocking)."""
