@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import signal
-import subprocess
 import sys
 import threading
 from collections.abc import Callable, Mapping
@@ -79,27 +78,6 @@ class RunResult:
     faulted: bool = False
     aborted: bool = False
     events: list[dict] = field(default_factory=list)
-
-
-def software_info() -> dict:
-    """Version and git commit of the running code."""
-    from bench import __version__
-
-    commit = "unknown"
-    try:
-        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                           capture_output=True, text=True, timeout=5)
-        if r.returncode == 0:
-            commit = r.stdout.strip()
-            d = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=Path(__file__).resolve().parent, capture_output=True, text=True,
-                               timeout=5)
-            if d.returncode == 0 and d.stdout.strip():
-                commit += "+dirty"
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return {"package": "continuum-bench", "version": __version__, "git_commit": commit,
-            "python": sys.version.split()[0]}
 
 
 class Engine:

@@ -26,6 +26,8 @@ def register(sub) -> None:
                         "nothing moves")
     p.add_argument("--demo-params", action="store_true",
                    help="use the shortened parameter set of `bench demo`")
+    p.add_argument("--non-interactive", action="store_true",
+                   help="never read stdin: on hardware, operator steps stop the run before any motion")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -36,7 +38,8 @@ def run(args) -> int:
     sim = args.sim or args.config is None
     out = run_experiment(args.name, sim=sim, config=args.config, seed=args.seed, overrides=args.param,
                          out_dir=args.out, dry_run=args.dry_run, demo=args.demo_params,
-                         progress=not args.no_progress and sys.stderr.isatty())
+                         progress=not args.no_progress and sys.stderr.isatty(),
+                         interactive=False if args.non_interactive else None)
     if args.dry_run:
         return 0
     s = out.scores
