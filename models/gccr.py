@@ -754,7 +754,7 @@ def _unit_grid(n: int) -> np.ndarray:
     return u
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array field: compare the fields, not the objects
 class GccrShape:
     """Predicted GCCR shape. ``points_m`` (n, 2) rows (a, b) from base to tip.
 
