@@ -247,6 +247,26 @@ class Engine:
         self._check()
         return ok
 
+    def _wait_chunked(self, pred: Callable[[], bool], timeout_s: float, expected_s: float,
+                      label: str) -> bool:
+        """`_wait_until` in chunks of at most 1 s, with a progress bar when `expected_s` is long."""
+        clock = self.rig.clock
+        end = clock.now() + timeout_s
+        t0 = clock.now()
+        bar = _tqdm(total=round(expected_s, 1), desc=label, unit="s", leave=False,
+                    disable=not self.progress or expected_s < LONG_STEP_S)
+        try:
+            while True:
+                left = end - clock.now()
+                if left <= 0:
+                    return pred()
+                if self._wait_until(pred, min(1.0, left)):
+                    return True
+                bar.n = round(min(clock.now() - t0, expected_s), 1)
+                bar.refresh()
+        finally:
+            bar.close()
+
     def _execute_and_respond(self, step: Step) -> Any:
         self.step_index += 1
         self._check()
@@ -307,7 +327,7 @@ class Engine:
                     return False
             return True
 
-        if not self._wait_until(reached, timeout):
+        if not self._wait_chunked(reached, timeout, max(spans or [0.0]), "move"):
             late = [f"{m.actuator} at {self.rig.actuators[m.actuator].state.position_mm:.3f} mm "
                     f"(target {m.position_mm:.3f} mm)" for m in moves]
             raise SafetyFault("device", f"move did not complete within {timeout:.1f} s: " + ", ".join(late),
@@ -363,10 +383,10 @@ class Engine:
             self._check()
             t = clock.now()
             window.append((t, read()))
-            window = [(ti, v) for ti, v in window if ti >= t - step.window_s - 1e-9]
+            window = [(ti, v) for ti, v in window if ti >= t - step.window_s - 0.5 * period]
             vals = [v for _, v in window]
             spread = max(vals) - min(vals)
-            if window[-1][0] - window[0][0] >= step.window_s - 1e-9 and spread <= step.tolerance:
+            if window[-1][0] - window[0][0] >= step.window_s - 0.5 * period and spread <= step.tolerance:
                 self.event("settled", signal=step.signal, value=vals[-1])
                 return
             if t >= t_end:

@@ -293,3 +293,35 @@ def test_limits_and_verdicts():
     assert {"name", "value", "unit", "limit", "verdict"} <= set(d["measurements"][0])
     with pytest.raises(ValueError, match="twice"):
         s.add("a", 2.0, "mm")
+
+
+def test_hardware_plan_with_operator_steps_needs_a_terminal(tmp_path):
+    from fakerig import FakeActuator
+
+    rig = FakeRig(sim=False)
+    rig.actuators["friction"] = FakeActuator(rig, "friction", (0.0, 100.0), 5.0)
+    with pytest.raises(ConfigError, match=r"operator step\(s\) \(e.g. 'hang the 0.2 kg weight"):
+        run_experiment("friction", rig=rig, out_dir=tmp_path, interactive=False, progress=False,
+                       overrides={"heights_m": [0.09], "cycles": 1})
+    assert _commands(rig) == [] and not list(tmp_path.iterdir())
+
+
+def test_wait_settle_waits_for_a_quiet_signal(tmp_path):
+    from bench.plan import WaitSettle
+
+    rig = FakeRig(k_n_per_m=40.0, preload_n=0.0)
+
+    def plan():
+        yield Home(("spring",))
+        yield Move("spring", 80.0, 10.0, wait=False)
+        yield WaitSettle("loadcell.spring", tolerance=1e-6, window_s=0.3, timeout_s=20.0)
+        yield WaitSettle("actuator.spring.position_mm", tolerance=1e-9, window_s=0.2, timeout_s=0.5)
+
+    eng, rec = _engine(rig, tmp_path)
+    t0 = rig.clock.now()
+    eng.run(plan(), name="x")
+    rec.close()
+    ev = [e for e in eng.events if e["kind"] in ("settled", "settle_timeout")]
+    assert [e["kind"] for e in ev] == ["settled", "settled"]
+    assert ev[0]["value"] == pytest.approx(40.0 * 0.08)  # settled only once the move had ended
+    assert rig.clock.now() - t0 >= 80.0 / 10.0
