@@ -210,6 +210,14 @@ class SimBench:
                                                   kwargs={**bc.kwargs, "preserve_timestamps": True})
         self.host_config = dataclasses.replace(config, buses=new_buses)
 
+        try:
+            self._build(config, sim, opts)
+        except BaseException:
+            for bus in self.buses.values():
+                bus.shutdown()
+            raise
+
+    def _build(self, config, sim: dict, opts: SimOptions) -> None:
         # firmware
         self.fw = FirmwareSet()
         self._by_bus_node: dict[tuple[str, int], Any] = {}
@@ -253,6 +261,9 @@ class SimBench:
         pump_hz = float(sim.get("pump_hz") or self.tick_hz)
         self._pump_every = max(1, int(round(self.tick_hz / pump_hz)))
         self.devices_mode = opts.devices or sim.get("devices") or "all"
+        if not (self.devices_mode in ("all", "mounted") or isinstance(self.devices_mode, list | tuple)):
+            raise ConfigError(f"[sim] devices must be 'all', 'mounted' or a list of device names, "
+                              f"got {self.devices_mode!r}")
 
         self.plant: Plant | None = None
         self.fixture: str | None = None
@@ -272,11 +283,7 @@ class SimBench:
         self._faults_from_config = list(sim.get("faults", [])) + list(opts.faults)
         fixture = opts.fixture if opts.fixture is not None else sim.get("fixture")
         if fixture and fixture != "none":
-            try:
-                self.mount(fixture)
-            except BaseException:
-                self.close()
-                raise
+            self.mount(fixture)
 
     # -- registry helpers used by the fault injector
     def _register(self, fw, bus: str) -> None:
