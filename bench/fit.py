@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from bench.errors import ConfigError
 
@@ -117,6 +116,8 @@ class Problem:
 
 def solve(problem: Problem, lo, hi) -> tuple[np.ndarray, np.ndarray, float, int, bool, str]:
     """least_squares in scaled variables; returns x, stderr, rms, m, success, message."""
+    from scipy.optimize import least_squares
+
     sc = problem.x_scale
 
     def f(z):
