@@ -1,32 +1,50 @@
 """GCCR rig (paper 000): three rod actuators → robot length and bending; the shape is an
-elastica under its own weight and the tip load, with the SAM's internal friction.
+elastica under its own weight and the tip load, with rod–disk friction (the SAM).
 
 Kinematics (000 eq 1–2, ERRATA convention): rod positions p_i (mm, from L0) give
 L = L0 + mean(p_i) and ΔL_i = p_i − mean = −r θ0 cos(ψ_i − φ), ψ_i = π(2i−1)/3; the
 in-plane component θ_up = −(2/(3r)) Σ ΔL_i cos ψ_i is an imposed (rest) curvature
 κ_a = θ_up/L in the camera plane (positive: bends up). The out-of-plane part is ignored.
 
-SAM disengaged: the exact elastica `models.elastica.solve_cantilever` with EI_e,
-w = Ξg, the tip load and rest curvature κ_a (as a tip moment −EI_e κ_a cannot do it
-with gravity; the rest curvature is folded in exactly: EI_e(θ' − κ_a) = m).
+Friction (why not a constant moment: ERRATA §000 §5.4 — it lowers k_r). Rod i sits at
+y_i = r cos ψ_i = (½, −1, ½) r from the neutral axis of the vertical bending plane.
+Bending by Δκ makes rod i slide axially against the disks by the strain y_i Δκ, unless
+the disks hold it: then the rod carries an axial force and the bundle bends as a
+(partially) composite section — the parallel-axis term Σ y_i² of the stuck rods.
+Each rod at each section is a Jenkins element (elastic presliding + Coulomb slip):
 
-SAM engaged — friction between rods and disks (why not a constant moment: ERRATA §000
-§5.4). While the spring-tensioned cables clamp the rods to the disks they cannot slide
-along each other, so the bundle bends as a composite section with the extra
-parallel-axis stiffness k_c = E_rod·A_rod·Σd_i² (= 1.5 n… for 3 rods at radius r), up to
-the friction limit M_f = η·3μF_c·r (000 eq 3–5 force chain; F_c = k_s·(ρ(L − L0) + e0),
-ρ the cable-length rate of §5.5, η the fraction of the clamping that acts as rod–disk
-friction). Each of n_seg sections is a Jenkins (Prandtl) element:
+    f_i = f_max · clip((y_i κ − e_i)/ε_p, ±1),   M = EI_e (κ − κ_a) + Σ_i y_i f_i,
 
-    M_j = EI_e (κ_j − κ_a) + clip(k_c (κ_j − κ_slip,j), ±M_f),
+e_i the slip strain (updated where the clip saturates), ε_p the presliding strain
+(contact stiffness ∝ normal load: f_max/ε_p, Dahl/Iwan), f_max the axial force the
+clamped disks can lock into a rod: f_max = η μ F_c with F_c = k_s (ρ (L − L0) + e0)
+(000 eq 3–5 chain: the spring tension F_c through the cables, F_f = μF_c per rod;
+ρ = 0.871 the cable-length rate of §5.5; η the share acting at the rod–disk
+contacts). The section's full slip moment is Σ|y_i| f_max = 2 r f_max (the printed
+M_s = 3 F_f r assumes a lever r for every rod). A small residual friction
+f_res (rods on slack disks, SAM disengaged) acts the same way, always.
 
-κ_slip,j updated where the clip saturates (the rods slip). The discrete rod
-(n_seg rigid segments, weight at the segment midpoints, rotational joints) is solved
-per load increment by semi-smooth Newton with the exact Jacobian
-∂m_j/∂Δ_i = −G_max(i,j), G_k = Σ_{p beyond node k} (p − r_k)·f_p. Large load
-changes are split into increments so the friction state follows the path: real
-stick–slip hysteresis in load/unload loops and stiffening that grow with the spring
-tension (→ 0 as μ → 0).
+Consequences, from the physics rather than fitted outcomes:
+* growth: the actuators push the rods through the disks, so every rod slides axially
+  and its friction is saturated in the slide direction (f_i = sign(Δp_i) f_max), which
+  gives no net moment for a uniform growth (Σ y_i = 0): the grown shape is the
+  friction-free elastica. When the rods stop, the friction is locked at saturation.
+* loading after growth: the rods whose bending slide reverses the growth slide
+  (rods 1, 3 for a sag) stick with a 2 f_max range, rod 2 keeps slipping: the
+  loading slope gains the stuck term Σ_stuck y_i² f_max/ε_p — along the whole beam
+  except where the bending moment change is large (the base), which slips first
+  (a distributed Iwan element: the moment falls to zero at the tip). k_r rises, and
+  rises with k_s and μ (f_max ∝ μ k_s).
+* unloading: every rod reverses, all stick (Σ y_i² = 1.5 r²): a stiffer unloading
+  branch and a residual deflection at zero load — the hysteresis of Fig 13, ∝ f_max,
+  → 0 as μ → 0.
+
+The discrete rod (n_seg rigid segments, weight at the segment midpoints, rotational
+joints) is solved per increment by semi-smooth Newton with the exact Jacobian
+∂m_j/∂Δ_i = −G_max(i,j), G_k = Σ_{p beyond node k} (p − r_k)·f_p, and a backtracking
+line search on the (convex in the friction state) total potential. Large load or
+length changes are split into increments so the friction follows the path. SAM
+disengaged and f_res = 0: exactly `models.elastica.solve_cantilever`.
 """
 
 from __future__ import annotations
@@ -43,6 +61,8 @@ from models.elastica import solve_cantilever
 
 G = 9.81
 RODS = ("rod_1", "rod_2", "rod_3")
+PSI = np.pi * (2 * np.arange(1, 4) - 1) / 3.0     # ψ_i (000 eq 2)
+Y_UNIT = np.cos(PSI)                               # y_i / r in the vertical bending plane
 
 
 @dataclass(frozen=True)
@@ -55,13 +75,16 @@ class GccrTruth:
     spring_k_n_per_m: float = 43.8  # k_s
     cable_rate: float = 0.871       # Δl_cable / ΔL (000 §5.5: 87.1 %)
     spring_pre_extension_m: float = 0.0
-    friction_efficiency: float = 0.04   # η: calibrated to the §5.4 hysteresis magnitude
-    stick_stiffness_nm2: float = 40.0    # k_c (the parallel-axis term, limited by disk compliance)
+    friction_efficiency: float = 0.55     # η: share of μF_c locked into each rod by the disks
+    presliding_strain: float = 1.0e-2     # ε_p: axial rod strain to mobilise the friction
+    residual_friction_n: float = 0.07     # f_res per rod with slack cables (SAM off), N
+    stop_relaxation: float = 0.5          # share of the growth-locked friction released at a stop
     base_angle_rad: float = 0.0
     n_seg: int = 40
     marker_spacing_m: float = 0.05
     sam_engaged: bool = True
     max_load_step_n: float = 0.02   # load increments for the friction path
+    max_length_step_m: float = 0.02  # length increments while the rods move
 
 
 class GccrPlant(Plant):
@@ -71,10 +94,10 @@ class GccrPlant(Plant):
     def __init__(self, truth: dict | None = None, seed: int = 0):
         t = truth_from(GccrTruth, self.fixture, truth)
         positive(self.fixture, ei_nm2=t.ei_nm2, l0_m=t.l0_m, rod_radius_m=t.rod_radius_m,
-                 stick_stiffness_nm2=t.stick_stiffness_nm2, marker_spacing_m=t.marker_spacing_m,
-                 max_load_step_n=t.max_load_step_n)
+                 presliding_strain=t.presliding_strain, marker_spacing_m=t.marker_spacing_m,
+                 max_load_step_n=t.max_load_step_n, max_length_step_m=t.max_length_step_m)
         non_negative(self.fixture, xi_kg_per_m=t.xi_kg_per_m, mu=t.mu, spring_k_n_per_m=t.spring_k_n_per_m,
-                     friction_efficiency=t.friction_efficiency)
+                     friction_efficiency=t.friction_efficiency, residual_friction_n=t.residual_friction_n)
         if t.n_seg < 4:
             raise ValueError(f"plant 'gccr': n_seg must be >= 4, got {t.n_seg}")
         self.t = t
@@ -84,8 +107,12 @@ class GccrPlant(Plant):
         self.length_m = t.l0_m
         self.kappa_rest = 0.0
         n = t.n_seg
+        # elements per joint: 3 SAM (rods 1–3), 3 residual (rods 1–3)
+        self._lever = np.tile(Y_UNIT * t.rod_radius_m, 2)          # y_a (m)
         self._delta = np.zeros(n)          # joint rotations Δ_j (rad), j = 0..n−1 (node j)
-        self._kslip = np.zeros(n)          # Jenkins slip curvature per joint (normalised s)
+        self._e = np.zeros((n, 6))         # slip strain of each element
+        self._rods_m = np.zeros(3)         # rod positions at the last solve (m, from L0)
+        self._rods_pending = np.zeros(3)
         self._solved: tuple | None = None  # inputs of the last solve
         self._pending: tuple | None = None
         self._xy = np.zeros((n + 1, 2))
@@ -93,12 +120,25 @@ class GccrPlant(Plant):
         self._solve_now()
 
     # ------------------------------------------------------------------ physics
-    def friction_moment_nm(self, length_m: float | None = None) -> float:
-        """M_f = η·3μF_c r, F_c = k_s (ρ(L − L0) + e0) (000 eq 3–5 chain)."""
+    def clamp_force_n(self, length_m: float | None = None) -> float:
+        """F_c = k_s (ρ(L − L0) + e0), the spring tension on the cables (000 eq 3–4, §5.5)."""
         L = self.length_m if length_m is None else length_m
         ext = self.t.cable_rate * (L - self.t.l0_m) + self.t.spring_pre_extension_m
-        fc = self.t.spring_k_n_per_m * max(ext, 0.0)
-        return self.t.friction_efficiency * 3.0 * self.t.mu * fc * self.t.rod_radius_m
+        return self.t.spring_k_n_per_m * max(ext, 0.0)
+
+    def rod_friction_n(self, length_m: float | None = None, sam: bool | None = None) -> np.ndarray:
+        """f_max of the 6 elements: η μ F_c (000 eq 5) for the SAM (if engaged), f_res."""
+        sam = self.sam if sam is None else sam
+        f_sam = self.t.friction_efficiency * self.t.mu * self.clamp_force_n(length_m) if sam else 0.0
+        return np.r_[np.full(3, f_sam), np.full(3, self.t.residual_friction_n)]
+
+    def friction_moment_nm(self, length_m: float | None = None) -> float:
+        """Full slip moment of a section: Σ|y_i| f_max (SAM + residual)."""
+        return float(np.abs(self._lever) @ self.rod_friction_n(length_m))
+
+    def stick_stiffness_nm2(self, length_m: float | None = None) -> float:
+        """Composite-section stiffness added when every rod sticks: Σ y_i² f_max/ε_p."""
+        return float(self._lever ** 2 @ self.rod_friction_n(length_m)) / self.t.presliding_strain
 
     def _geometry(self, delta, L):
         n = self.t.n_seg
@@ -116,7 +156,6 @@ class GccrPlant(Plant):
         mids = 0.5 * (nodes[:-1] + nodes[1:])
         wseg = np.array([0.0, -self.t.xi_kg_per_m * G * h])
         ftip = np.array([0.0, -load_n])
-        # suffix sums of the midpoints beyond node j: segments j+1..n (0-based mids[j:])
         suf = np.cumsum(mids[::-1], axis=0)[::-1]             # suf[j] = Σ_{k>=j} mids[k]
         cnt = (n - np.arange(n))[:, None]
         rj = nodes[:-1]
@@ -133,53 +172,71 @@ class GccrPlant(Plant):
         c[0] = 0.5 * h
         return c
 
-    def _energy(self, delta, L, load_n, kappa_rest, mf, kslip):
-        """Total potential of the increment (Jenkins element with frozen slip state: convex,
-        C¹ — quadratic while sticking, linear in the slip beyond ±M_f)."""
+    def _friction(self, kap, e, fmax, slide):
+        """Element forces f (n, 6), stuck mask, section moment q_j and its stuck stiffness.
+
+        `slide` (6,): +1/−1 for the elements of a rod that slides (growth: force fixed at
+        ±f_max), 0 for Jenkins elements."""
+        eps = self.t.presliding_strain
+        z = (self._lever[None, :] * kap[:, None] - e) / eps
+        zc = np.clip(z, -1.0, 1.0)
+        sliding = slide != 0
+        zc = np.where(sliding[None, :], slide[None, :].astype(float), zc)
+        f = fmax[None, :] * zc
+        stuck = (np.abs(z) < 1.0) & ~sliding[None, :]
+        q = f @ self._lever
+        kq = (stuck * (fmax * self._lever ** 2)[None, :]).sum(axis=1) / eps
+        return f, z, q, kq
+
+    def _energy(self, delta, L, load_n, kappa_rest, e, fmax, slide):
+        """Total potential with the friction state frozen: convex and C¹ in κ (quadratic while
+        sticking, linear in the slip beyond ±f_max; fixed-force for sliding rods)."""
         c = self._cells(L)
-        ei, kc = self.t.ei_nm2, self.t.stick_stiffness_nm2
+        eps = self.t.presliding_strain
         kap = delta / c
-        e = kap - kslip
-        lim = mf / kc
-        psi = np.where(np.abs(e) <= lim, 0.5 * kc * e * e, mf * np.abs(e) - 0.5 * mf * lim)
-        u = np.sum(c * (0.5 * ei * (kap - kappa_rest) ** 2 + psi))
+        z = (self._lever[None, :] * kap[:, None] - e) / eps
+        phi = np.where(np.abs(z) <= 1.0, 0.5 * z * z, np.abs(z) - 0.5)
+        psi = fmax[None, :] * eps * phi
+        sliding = slide != 0
+        psi = np.where(sliding[None, :], (slide * fmax)[None, :] * self._lever[None, :] * kap[:, None], psi)
+        u = np.sum(c * (0.5 * self.t.ei_nm2 * (kap - kappa_rest) ** 2 + psi.sum(axis=1)))
         _, nodes = self._geometry(delta, L)
         mids = 0.5 * (nodes[:-1] + nodes[1:])
         h = L / self.t.n_seg
         v = self.t.xi_kg_per_m * G * h * np.sum(mids[:, 1]) + load_n * nodes[-1, 1]
         return u + v
 
-    def _solve_increment(self, L, load_n, kappa_rest, mf):
+    def _solve_increment(self, L, load_n, kappa_rest, fmax, slide):
         """Equilibrium for one increment with the friction state frozen (Jenkins return map):
         Newton on the moment balance, backtracking on the total potential."""
         n = self.t.n_seg
         c = self._cells(L)
-        ei, kc = self.t.ei_nm2, self.t.stick_stiffness_nm2
+        ei = self.t.ei_nm2
         delta = self._delta.copy()
-        kslip = self._kslip
+        e = self._e
         idx = np.arange(n)
-        energy = self._energy(delta, L, load_n, kappa_rest, mf, kslip)
+        gmax_idx = np.maximum(idx[:, None], idx[None, :])
+        energy = self._energy(delta, L, load_n, kappa_rest, e, fmax, slide)
+        rmax = math.inf
         for _ in range(80):
             kap = delta / c
             m, g, _, _ = self._moments(delta, L, load_n)
-            trial = kc * (kap - kslip)
-            q = np.clip(trial, -mf, mf)
-            stick = np.abs(trial) < mf
+            _, _, q, kq = self._friction(kap, e, fmax, slide)
             res = ei * (kap - kappa_rest) + q - m
             rmax = float(np.max(np.abs(res)))
             if rmax < 1e-10:
                 break
-            jac = g[np.maximum(idx[:, None], idx[None, :])]   # −∂m_j/∂Δ_i = G_max(i,j)
-            jac[idx, idx] += (ei + kc * stick) / c
+            jac = g[gmax_idx]                                # −∂m_j/∂Δ_i = G_max(i,j)
+            jac[idx, idx] += (ei + kq) / c
             try:
                 step = np.linalg.solve(jac, -res)
             except np.linalg.LinAlgError:
                 step = -res * c / ei
             if float(step @ res) >= 0:      # not a descent direction: gradient step
-                step = -res * c / (ei + kc)
+                step = -res * c / (ei + kq)
             lam = 1.0
             for _ls in range(40):
-                e_new = self._energy(delta + lam * step, L, load_n, kappa_rest, mf, kslip)
+                e_new = self._energy(delta + lam * step, L, load_n, kappa_rest, e, fmax, slide)
                 if e_new <= energy + 1e-4 * lam * float(step @ res):
                     break
                 lam *= 0.5
@@ -190,37 +247,45 @@ class GccrPlant(Plant):
                 raise ValueError("plant 'gccr': the friction equilibrium did not converge "
                                  f"(moment residual {rmax:.3g} N·m)")
         kap = delta / c
-        q = np.clip(kc * (kap - kslip), -mf, mf)
+        _, z, _, _ = self._friction(kap, e, fmax, slide)
+        zs = slide * (1.0 - self.t.stop_relaxation)
+        zc = np.where((slide != 0)[None, :], zs[None, :], np.clip(z, -1.0, 1.0))
         self._delta = delta
-        self._kslip = kap - q / kc
+        self._e = self._lever[None, :] * kap[:, None] - zc * self.t.presliding_strain
         return delta
 
-    def _solve_now(self):
+    def _exact(self) -> bool:
+        return not self.sam and self.t.residual_friction_n == 0.0
+
+    def _solve_now(self, rods_m: np.ndarray | None = None):
         L, load, ka = self.length_m, self.load_n, self.kappa_rest
         n = self.t.n_seg
-        if not self.sam:
+        rods_m = self._rods_m if rods_m is None else rods_m
+        if self._exact():
             r = solve_cantilever(L, self.t.ei_nm2, weight_n_per_m=self.t.xi_kg_per_m * G,
                                  tip_force_n=(0.0, -load), base_angle_rad=self.t.base_angle_rad,
                                  n_points=n + 1, **_rest_curvature(ka, L, self.t.ei_nm2))
             self._xy = np.column_stack([r.x_m, r.y_m])
             self._theta = r.theta_rad
-            # keep the discrete state consistent (for a later engage)
+            # keep the discrete state consistent (for a later engage): friction neutral
             self._delta = np.diff(np.r_[self.t.base_angle_rad, 0.5 * (r.theta_rad[:-1] + r.theta_rad[1:])])
-            self._kslip = self._delta / self._cells(L)
+            self._e = self._lever[None, :] * (self._delta / self._cells(L))[:, None]
         else:
             prev = self._solved
             L0_, load0, ka0 = (prev[0], prev[1], prev[2]) if prev is not None else (L, 0.0, ka)
+            dp = rods_m - self._rods_m
+            slide = np.tile(np.where(np.abs(dp) > 1e-9, np.sign(dp), 0.0), 2)
             k = max(1, int(math.ceil(abs(load - load0) / self.t.max_load_step_n)),
-                    int(math.ceil(abs(L - L0_) / 0.005)))
+                    int(math.ceil(abs(L - L0_) / self.t.max_length_step_m)))
             for i in range(1, k + 1):
                 f = i / k
                 Li = L0_ + f * (L - L0_)
                 self._solve_increment(Li, load0 + f * (load - load0), ka0 + f * (ka - ka0),
-                                      self.friction_moment_nm(Li))
+                                      self.rod_friction_n(Li), slide)
             phi, nodes = self._geometry(self._delta, L)
             self._xy = nodes
-            th_nodes = np.r_[self.t.base_angle_rad, 0.5 * (phi[:-1] + phi[1:]), phi[-1]]
-            self._theta = th_nodes
+            self._theta = np.r_[self.t.base_angle_rad, 0.5 * (phi[:-1] + phi[1:]), phi[-1]]
+        self._rods_m = np.array(rods_m, float)
         self._solved = (L, load, ka, self.sam)
 
     # ------------------------------------------------------------------ Plant
@@ -230,10 +295,10 @@ class GccrPlant(Plant):
         if L <= 0.05:
             raise ValueError(f"plant 'gccr': robot length {L:.3f} m from the rod positions is not physical")
         dl = p - p.mean()
-        psi = np.pi * (2 * np.arange(1, 4) - 1) / 3.0
-        theta_up = -(2.0 / (3.0 * self.t.rod_radius_m)) * float(np.sum(dl * np.cos(psi)))
+        theta_up = -(2.0 / (3.0 * self.t.rod_radius_m)) * float(np.sum(dl * Y_UNIT))
         inputs = (round(L, 9), self.load_n, round(theta_up / L, 9), self.sam)
         self.length_m, self.kappa_rest = inputs[0], inputs[2]
+        self._rods_pending = np.round(p, 9)
         if self._solved is not None and inputs == self._solved:
             return
         moving = self._pending is not None and inputs != self._pending
@@ -242,7 +307,7 @@ class GccrPlant(Plant):
         if moving and self._solved is not None and abs(L - self._solved[0]) < 0.002 \
                 and inputs[1:] == self._solved[1:]:
             return
-        self._solve_now()
+        self._solve_now(self._rods_pending)
 
     def operator(self, action: str, **kw) -> None:
         if action == "hang_load":
@@ -250,15 +315,16 @@ class GccrPlant(Plant):
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"plant 'gccr': hang_load needs load_n >= 0, got {kw!r}")
             self.load_n = v
-            self._solve_now()
+            self._solve_now(self._rods_pending)
         elif action == "sam":
             if "engaged" not in kw:
                 raise ValueError("plant 'gccr': action 'sam' needs engaged=True/False")
             engage = bool(kw["engaged"]) and not self.sam
             self.sam = bool(kw["engaged"])
-            if engage:  # the cables clamp the rods in the present shape: friction neutral
-                self._kslip = self._delta / self._cells(self.length_m)
-            self._solve_now()
+            if engage:  # the cables clamp the rods in the present shape: SAM friction neutral
+                kap = self._delta / self._cells(self.length_m)
+                self._e[:, :3] = self._lever[None, :3] * kap[:, None]
+            self._solve_now(self._rods_pending)
         else:
             super().operator(action, **kw)
 
@@ -290,8 +356,12 @@ class GccrPlant(Plant):
     def truth(self) -> dict:
         d = dataclasses.asdict(self.t)
         d.update(sam_now=self.sam, load_now_n=self.load_n, length_now_m=self.length_m,
-                 friction_moment_now_nm=self.friction_moment_nm(), w_n_per_m=self.t.xi_kg_per_m * G,
-                 model="discrete elastica + Jenkins rod–disk friction")
+                 clamp_force_now_n=self.clamp_force_n(),
+                 rod_friction_now_n=float(self.rod_friction_n()[0]),
+                 friction_moment_now_nm=self.friction_moment_nm(),
+                 stick_stiffness_now_nm2=self.stick_stiffness_nm2(),
+                 w_n_per_m=self.t.xi_kg_per_m * G,
+                 model="discrete elastica + per-rod Jenkins rod–disk friction (Iwan)")
         return d
 
 
