@@ -58,6 +58,7 @@ from drivers.sim.firmware import (
     ForceSensorFirmware,
     FrameCodec,
     SimCanBus,
+    SimHostBus,
     device_rng,
 )
 from drivers.sim.plant import Plant
@@ -200,6 +201,7 @@ class SimBench:
 
         # buses: unique channels per instance, the host config points at them
         self.channels: dict[str, str] = {}
+        self._host_buses: dict[str, can.BusABC] = {}
         self.buses: dict[str, SimCanBus] = {}
         new_buses = {}
         for name, bc in config.buses.items():
@@ -492,6 +494,12 @@ class SimBench:
             self.faults.inject(kind, **f)
         self.start()
 
+    def host_buses(self) -> dict[str, can.BusABC]:
+        """The host's buses on this bench's channels (`SimHostBus`, closed with the bench)."""
+        if not self._host_buses:
+            self._host_buses = {name: SimHostBus(ch) for name, ch in self.channels.items()}
+        return dict(self._host_buses)
+
     def wrap_host_bus(self, name: str, bus: can.BusABC) -> can.BusABC:
         """The host's bus with bus-error injection (`FaultyBus`)."""
         return FaultyBus(bus, name, self.faults.bus_errors)
@@ -517,7 +525,7 @@ class SimBench:
             self._cancel()
         if self.imu_emulator is not None:
             self.imu_emulator.close()
-        for bus in self.buses.values():
+        for bus in [*self.faults.bus_errors.wrappers, *self.buses.values(), *self._host_buses.values()]:
             bus.shutdown()
 
 
@@ -705,7 +713,7 @@ def open_sim_rig(config=None, *, seed: int | None = None, fixture: str | None = 
     from drivers import rig as rig_mod
 
     try:
-        rig = rig_mod.open_rig(bench.host_config, clock=bench.clock, sim=bench)
+        rig = rig_mod.open_rig(bench.host_config, clock=bench.clock, sim=bench, buses=bench.host_buses())
     except BaseException:
         bench.close()
         raise

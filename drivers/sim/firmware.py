@@ -244,6 +244,26 @@ class SimCanBus(VirtualBus):
                 return out
 
 
+class SimHostBus(VirtualBus):
+    """The host's end of a simulated channel: a python-can `VirtualBus` whose non-blocking
+    `recv(0)` takes the next frame straight from its queue (no timeout loop, no per-frame
+    debug logging) when no software filters are set; everything else is VirtualBus."""
+
+    def __init__(self, channel: str):
+        super().__init__(channel=channel, receive_own_messages=False, preserve_timestamps=True)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if timeout == 0 and self._filters is None and self._open:
+            dq = self.queue.queue
+            if not dq:
+                return None
+            try:
+                return dq.popleft()
+            except IndexError:
+                return None
+        return super().recv(timeout)
+
+
 # --------------------------------------------------------------------------- base
 
 #: period of the status / data frames of a "quiet" node (10 Hz, like its heartbeat)
