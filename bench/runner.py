@@ -255,30 +255,35 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
     exp = experiments.get(name)
     params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
-    if own_rig and sim:
-        # preflight on the config, then emulate only the devices the plan uses
+    if own_rig:
+        # preflight on the config first: a missing device, a limit or a dry run opens no device;
+        # the simulated bench then emulates only the devices the plan uses
         from drivers.config import load_config, load_sim_config
 
+        if not sim and config is None:
+            raise ConfigError("give --sim or --config FILE (a bench config, see drivers/bench.example.toml)")
+        if config is not None and not Path(config).exists():
+            raise ConfigError(f"bench config {config} not found")
         base = load_sim_config() if config is None else load_config(config)
-        info0 = rig_info_from_config(base, sim=True)
+        info0 = rig_info_from_config(base, sim=sim)
         pre = preflight(exp.plan(params, info0), info0)
         pre.raise_for_problems(name, info0.config_path)
         if dry_run:
             rig, own_rig = None, False
             info, checked = info0, pre
-        else:
+        elif sim:
             rig = open_bench(sim=True, config=config_subset(base, pre.used, name, exp.fixture,
-                                                                    getattr(exp.module, "SIM_CAMERA", None)),
+                                                            getattr(exp.module, "SIM_CAMERA", None)),
                              seed=seed)
-    elif own_rig:
-        rig = open_bench(sim=False, config=config, seed=seed)
+        else:
+            rig = open_bench(sim=False, config=config, seed=seed)
     try:
         if rig is not None:
             info = rig_info(rig)
             checked = preflight(exp.plan(params, info), info)
             checked.raise_for_problems(name, info.config_path)
         engine_interactive = sys.stdin.isatty() if interactive is None else interactive
-        if not info.sim and checked.prompts and not engine_interactive:
+        if not info.sim and checked.prompts and not engine_interactive and not dry_run:
             raise ConfigError(
                 f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
                 f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")

@@ -23,6 +23,7 @@ FIXTURE = "cylinder"
 TITLE = "Lead-screw cylinder stiffness and backlash (004 eq 13)"
 PAPER = "004"
 HEADLINE = ["stiffness", "stiffness_vs_model", "backlash"]  # for summary tables
+PARK = {"cylinder": 0.0}  # after an abort: retract off the load cell
 ACT = "cylinder"
 FORCE = "loadcell.cylinder"
 POS = "actuator.cylinder.position_mm"

@@ -23,6 +23,7 @@ FIXTURE = "notched"
 TITLE = "Notched robot shape under drive forces (002 §5.2, Fig 13)"
 PAPER = "002"
 HEADLINE = ["rmse_static@*", "rmse_static_over_pcc"]  # for summary tables
+PARK = {"notched_drive": 0.0}  # after an abort: release the cable
 RMSE_MM, RMSE_PCT = 0.1629, 0.247
 #: the simulated bench's camera for this rig: a close-up of the 66 mm robot (the GCCR view
 #: would image its 9 mm-spaced dots a few pixels apart); dots of 1.5 mm radius

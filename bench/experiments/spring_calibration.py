@@ -21,6 +21,7 @@ FIXTURE = "spring"
 TITLE = "Tension-spring calibration (000 §5.1)"
 PAPER = "000"
 HEADLINE = ["k_s", "k_s_vs_model", "k_s_vs_truth"]  # for summary tables
+PARK = {"spring": 0.0}  # after an abort: slacken the spring
 PAPER_K_S = 43.8  # N/m, Table 2
 
 ACT = "actuator.spring.position_mm"
