@@ -62,6 +62,7 @@ class MavlinkImuEmulator:
         self.t0_s = float(t0_s)
         self.periods_s = {"attitude": 1.0 / attitude_hz, "raw": 1.0 / raw_hz, "heartbeat": 1.0 / heartbeat_hz}
         self._next = {k: self.t0_s for k in self.periods_s}
+        self._next_any = self.t0_s
         self.noise_rad = noise_rad
         self.gyro_noise = gyro_noise_rad_s
         self.accel_noise_mg = accel_noise_mg
@@ -87,10 +88,10 @@ class MavlinkImuEmulator:
 
     def service(self, t_s: float, tol_s: float = 1e-6) -> int:
         """Send every message due at `t_s` (within `tol_s`); returns the number of datagrams sent."""
+        if t_s + tol_s < self._next_any:
+            return 0
         n = 0
         due = [k for k, t in self._next.items() if t_s + tol_s >= t]
-        if not due:
-            return 0
         rpy = tuple(float(a) for a in self._orientation())
         self._update_rates(t_s, rpy)
         boot_ms = int(round((t_s - self.t0_s) * 1000.0)) & 0xFFFFFFFF
@@ -115,6 +116,7 @@ class MavlinkImuEmulator:
                                         mavlink2.MAV_STATE_ACTIVE)
             self.counts[k] += 1
             n += 1
+        self._next_any = min(self._next.values())
         return n
 
     def drain(self) -> int:
