@@ -12,7 +12,9 @@ def register(sub) -> None:
     p = sub.add_parser(
         "run", help="run one experiment and score it",
         description="Run one experiment (plan → engine → MCAP log → analysis of the closed log → scores). "
-                    f"Experiments: {names}. Writes DIR/NAME.mcap and DIR/NAME.scores.json.")
+                    f"Experiments: {names}. Writes DIR/NAME.mcap and DIR/NAME.scores.json. Exit status: "
+                    "0 verdict pass or marginal, 1 verdict fail, 2 user error (nothing moved), 3 safety "
+                    "fault (motion stopped, log kept), 130 aborted by the operator.")
     p.add_argument("name", metavar="NAME", help=f"the experiment ({names})")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--sim", action="store_true", help="use the simulated bench (default without --config)")
