@@ -7,13 +7,14 @@ in-plane component θ_up = −(2/(3r)) Σ ΔL_i cos ψ_i is an imposed (rest) cu
 κ_a = θ_up/L in the camera plane (positive: bends up). The out-of-plane part is ignored.
 
 Friction (why not a constant moment: ERRATA §000 §5.4 — it lowers k_r). Rod i sits at
-y_i = r cos ψ_i = (½, −1, ½) r from the neutral axis of the vertical bending plane.
-Bending by Δκ makes rod i slide axially against the disks by the strain y_i Δκ, unless
-the disks hold it: then the rod carries an axial force and the bundle bends as a
-(partially) composite section — the parallel-axis term Σ y_i² of the stuck rods.
-Each rod at each section is a Jenkins element (elastic presliding + Coulomb slip):
+y_i = r cos ψ_i = (½, −1, ½) r from the neutral axis of the vertical bending plane. A
+bend by Δκ makes rod i slide axially through the disks by the strain u_i = −y_i Δκ (a
+bend up shortens the arcs above the neutral axis; growth is +), unless the disks hold
+it: then the rod carries an axial force and the bundle bends as a (partially)
+composite section — the parallel-axis term Σ y_i² of the stuck rods. Each rod at each
+section is a Jenkins element (elastic presliding + Coulomb slip):
 
-    f_i = f_max · clip((y_i κ − e_i)/ε_p, ±1),   M = EI_e (κ − κ_a) + Σ_i y_i f_i,
+    f_i = f_max · clip((u_i − e_i)/ε_p, ±1),   M = EI_e (κ − κ_a) − Σ_i y_i f_i,
 
 e_i the slip strain (updated where the clip saturates), ε_p the presliding strain
 (contact stiffness ∝ normal load: f_max/ε_p, Dahl/Iwan), f_max the axial force the
@@ -21,23 +22,28 @@ clamped disks can lock into a rod: f_max = η μ F_c with F_c = k_s (ρ (L − L
 (000 eq 3–5 chain: the spring tension F_c through the cables, F_f = μF_c per rod;
 ρ = 0.871 the cable-length rate of §5.5; η the share acting at the rod–disk
 contacts). The section's full slip moment is Σ|y_i| f_max = 2 r f_max (the printed
-M_s = 3 F_f r assumes a lever r for every rod). A small residual friction
-f_res (rods on slack disks, SAM disengaged) acts the same way, always.
+M_s = 3 F_f r assumes a lever r for every rod). A small residual friction f_res
+(rods on slack disks, SAM disengaged) acts the same way, always.
 
 Consequences, from the physics rather than fitted outcomes:
-* growth: the actuators push the rods through the disks, so every rod slides axially
-  and its friction is saturated in the slide direction (f_i = sign(Δp_i) f_max), which
-  gives no net moment for a uniform growth (Σ y_i = 0): the grown shape is the
-  friction-free elastica. When the rods stop, the friction is locked at saturation.
-* loading after growth: the rods whose bending slide reverses the growth slide
-  (rods 1, 3 for a sag) stick with a 2 f_max range, rod 2 keeps slipping: the
-  loading slope gains the stuck term Σ_stuck y_i² f_max/ε_p — along the whole beam
-  except where the bending moment change is large (the base), which slips first
-  (a distributed Iwan element: the moment falls to zero at the tip). k_r rises, and
+* growth: the actuators push the rods through the disks (growth strain ΔL/L ≫ the
+  bending slide), so every rod slides and its friction is saturated in its slide
+  direction, f_i = sign(Δp_i) f_max: no net moment for a uniform growth (Σ y_i = 0) —
+  the grown shape is the friction-free elastica — but a moment against a bend
+  imposed by rod differences. When the rods stop, the friction stays locked at
+  saturation (`stop_relaxation` releases a share of it, default 0).
+* loading after growth (more sag): rods 1, 3 keep sliding outward, rod 2 reverses and
+  sticks with a 2 f_max range: the loading slope gains y_2² f_max/ε_p = r² f_max/ε_p
+  along the beam except where the moment change is large (the base), which slips
+  first — a distributed Iwan element, since the moment falls to zero at the tip. k_r
   rises with k_s and μ (f_max ∝ μ k_s).
-* unloading: every rod reverses, all stick (Σ y_i² = 1.5 r²): a stiffer unloading
-  branch and a residual deflection at zero load — the hysteresis of Fig 13, ∝ f_max,
-  → 0 as μ → 0.
+* unloading: every rod reverses and sticks (Σ y_i² = 1.5 r²): a stiffer unloading
+  branch and a residual deflection at zero load — the hysteresis of Fig 13, → 0 as
+  μ → 0. With very high tension the rods lock up entirely and the loop closes again
+  (the gap peaks; the stiffening keeps growing).
+Calibration (truth defaults): η = 0.5, ε_p = 0.015, f_res = 0.13 N give, at 0.75 m,
+0 → 0.5 N, gaps ≈ 18 / 5 mm and a linear-slope gain ≈ +49 % (paper 26.3 / 5.2 mm,
++79.6 %; its 1.77 N/m without SAM is below what any EI allows, ERRATA).
 
 The discrete rod (n_seg rigid segments, weight at the segment midpoints, rotational
 joints) is solved per increment by semi-smooth Newton with the exact Jacobian
@@ -74,11 +80,11 @@ class GccrTruth:
     mu: float = 0.128
     spring_k_n_per_m: float = 43.8  # k_s
     cable_rate: float = 0.871       # Δl_cable / ΔL (000 §5.5: 87.1 %)
-    spring_pre_extension_m: float = 0.0
-    friction_efficiency: float = 0.55     # η: share of μF_c locked into each rod by the disks
-    presliding_strain: float = 1.0e-2     # ε_p: axial rod strain to mobilise the friction
-    residual_friction_n: float = 0.07     # f_res per rod with slack cables (SAM off), N
-    stop_relaxation: float = 0.5          # share of the growth-locked friction released at a stop
+    spring_pre_extension_m: float = 0.005   # e0: cables kept taut at L0 (reading; not given)
+    friction_efficiency: float = 0.50     # η: share of μF_c locked into each rod by the disks
+    presliding_strain: float = 1.5e-2     # ε_p: axial rod strain to mobilise the friction
+    residual_friction_n: float = 0.13     # f_res per rod with slack cables (SAM off), N
+    stop_relaxation: float = 0.0          # share of the growth-locked friction released at a stop
     base_angle_rad: float = 0.0
     n_seg: int = 40
     marker_spacing_m: float = 0.05
@@ -98,6 +104,8 @@ class GccrPlant(Plant):
                  max_load_step_n=t.max_load_step_n, max_length_step_m=t.max_length_step_m)
         non_negative(self.fixture, xi_kg_per_m=t.xi_kg_per_m, mu=t.mu, spring_k_n_per_m=t.spring_k_n_per_m,
                      friction_efficiency=t.friction_efficiency, residual_friction_n=t.residual_friction_n)
+        if not 0.0 <= t.stop_relaxation <= 1.0:
+            raise ValueError(f"plant 'gccr': stop_relaxation must be in [0, 1], got {t.stop_relaxation}")
         if t.n_seg < 4:
             raise ValueError(f"plant 'gccr': n_seg must be >= 4, got {t.n_seg}")
         self.t = t
@@ -107,8 +115,10 @@ class GccrPlant(Plant):
         self.length_m = t.l0_m
         self.kappa_rest = 0.0
         n = t.n_seg
-        # elements per joint: 3 SAM (rods 1–3), 3 residual (rods 1–3)
-        self._lever = np.tile(Y_UNIT * t.rod_radius_m, 2)          # y_a (m)
+        # elements per joint: 3 SAM (rods 1–3), 3 residual (rods 1–3); slide strain per
+        # curvature −y_i (a bend up shortens the arc of the rods above the neutral axis:
+        # they slide back toward the base, the growth direction is +)
+        self._lever = np.tile(-Y_UNIT * t.rod_radius_m, 2)
         self._delta = np.zeros(n)          # joint rotations Δ_j (rad), j = 0..n−1 (node j)
         self._e = np.zeros((n, 6))         # slip strain of each element
         self._rods_m = np.zeros(3)         # rod positions at the last solve (m, from L0)

@@ -1,0 +1,190 @@
+"""GCCR plant (paper 000): the elastica with rod–disk friction (SAM), against independent
+references (models.elastica, the friction-free limits) and the paper's qualitative §5.4 results."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drivers.sim.plants import make_plant
+from models.elastica import solve_cantilever
+from models.metrics import hysteresis, linear_stiffness
+
+G = 9.81
+LOADS = np.linspace(0.0, 0.5, 6)
+
+
+def rods(length_m, l0=0.2, bend_mm=0.0):
+    p = (length_m - l0) * 1000.0
+    return {"rod_1": p + bend_mm, "rod_2": p - 2 * bend_mm, "rod_3": p + bend_mm}
+
+
+def grown(truth=None, sam=True, length_m=0.75):
+    """As the experiments do: SAM set at L0, the rods grow the robot in 1 mm ticks, stop."""
+    p = make_plant("gccr", {**(truth or {}), "sam_engaged": False})
+    p.step(0.0, 0.01, rods(0.2))
+    p.operator("sam", engaged=sam)
+    for L in np.arange(0.2, length_m, 0.001)[1:]:
+        p.step(0.0, 0.01, rods(L))
+    for _ in range(2):
+        p.step(0.0, 0.01, rods(length_m))
+    return p
+
+
+def sag(p):
+    return -p.tip_m()[1]
+
+
+def cycle(p):
+    """Tip deflection ΔX on loading and unloading (0 → 0.5 N → 0), as in Fig 13."""
+    a0 = sag(p)
+    up, dn = [], []
+    for f in LOADS:
+        p.operator("hang_load", load_n=float(f))
+        up.append(sag(p) - a0)
+    for f in LOADS[::-1]:
+        p.operator("hang_load", load_n=float(f))
+        dn.append(sag(p) - a0)
+    return np.array(up), np.array(dn[::-1])
+
+
+def gap_and_k(p):
+    up, dn = cycle(p)
+    return hysteresis(LOADS, up, LOADS, dn)["max_gap"], linear_stiffness(LOADS, up, min_load=0.1)[0]
+
+
+def test_sam_disengaged_without_residual_friction_is_the_exact_elastica():
+    p = make_plant("gccr", {"sam_engaged": False, "ei_nm2": 0.25, "residual_friction_n": 0.0})
+    p.step(0.0, 0.01, rods(0.6))
+    p.operator("hang_load", load_n=0.3)
+    r = solve_cantilever(0.6, 0.25, weight_n_per_m=0.17 * G, tip_force_n=(0.0, -0.3), n_points=41)
+    np.testing.assert_allclose(p.centerline_robot_m(), np.column_stack([r.x_m, r.y_m]), atol=1e-12)
+    assert p.forces_n() == {"tip": 0.3}
+    assert p.tip_rpy_rad()[1] == pytest.approx(r.theta_rad[-1])
+
+
+def test_grown_shape_is_the_friction_free_elastica():
+    """Growth pushes every rod through the disks: the friction slides axially with no net
+    moment (Σ y_i = 0), so the grown, unloaded shape is the elastica with or without SAM."""
+    r = solve_cantilever(0.75, 0.30, weight_n_per_m=0.17 * G)
+    for sam in (True, False):
+        p = grown(sam=sam)
+        assert p.tip_m() == pytest.approx((r.x_m[-1], r.y_m[-1]), abs=5e-4)
+
+
+def test_friction_free_sam_matches_the_elastica_within_discretisation():
+    p = grown({"mu": 0.0, "residual_friction_n": 0.0})
+    p.operator("hang_load", load_n=0.5)
+    r = solve_cantilever(0.75, 0.30, weight_n_per_m=0.17 * G, tip_force_n=(0.0, -0.5))
+    assert p.tip_m() == pytest.approx((r.x_m[-1], r.y_m[-1]), abs=5e-4)
+    up, dn = cycle(p)
+    assert np.max(np.abs(up - dn)) < 1e-8          # no friction, no hysteresis
+
+
+def test_fig13_loop_at_075m_sam_stiffens_and_adds_hysteresis():
+    g_sam, k_sam = gap_and_k(grown(sam=True))
+    g_off, k_off = gap_and_k(grown(sam=False))
+    # paper 000 §5.4: 26.3 mm with SAM, 5.2 mm without; +79.6 % linear stiffness above 0.1 N
+    assert 0.015 < g_sam < 0.035
+    assert 0.002 < g_off < 0.008
+    assert 1.30 < k_sam / k_off < 2.0
+    # without SAM: the elastica's own slope (the residual friction changes it by < 5 %)
+    r0 = solve_cantilever(0.75, 0.30, weight_n_per_m=0.17 * G)
+    r = [solve_cantilever(0.75, 0.30, weight_n_per_m=0.17 * G, tip_force_n=(0.0, -f)) for f in LOADS]
+    k_el = linear_stiffness(LOADS, np.array([r0.y_m[-1] - x.y_m[-1] for x in r]), min_load=0.1)[0]
+    assert k_off == pytest.approx(k_el, rel=0.05)
+
+
+def test_sam_effect_grows_with_spring_tension_and_mu_and_vanishes_without_friction():
+    res = {ks: gap_and_k(grown({"spring_k_n_per_m": ks})) for ks in (0.0, 10.0, 20.0, 43.8, 60.0)}
+    gaps = [res[k][0] for k in sorted(res)]
+    ks_ = [res[k][1] for k in sorted(res)]
+    assert np.all(np.diff(ks_) > 0)                  # stiffening grows with the tension
+    assert gaps[0] < gaps[1] < gaps[2]               # hysteresis grows (then the rods lock up)
+    g_off, k_off = gap_and_k(grown(sam=False))
+    assert res[0.0][0] == pytest.approx(g_off, abs=1e-9)   # no tension: only the residual friction
+    assert res[0.0][1] == pytest.approx(k_off, rel=1e-9)
+    k_mu = [gap_and_k(grown({"mu": mu}))[1] for mu in (0.0, 0.05, 0.128)]
+    assert k_mu[0] == pytest.approx(k_off, rel=1e-9) and k_mu[0] < k_mu[1] < k_mu[2]
+
+
+@pytest.mark.parametrize("length_m", [0.2, 0.35, 0.55])
+def test_sam_is_never_less_stiff_at_any_length(length_m):
+    k = {}
+    for sam in (True, False):
+        p = grown(sam=sam, length_m=length_m)
+        a0 = sag(p)
+        p.operator("hang_load", load_n=0.5)
+        k[sam] = 0.5 / (sag(p) - a0)
+    assert k[True] > k[False]
+
+
+def test_clamp_force_and_friction_follow_eq_3_to_5():
+    p = grown(length_m=0.75)
+    fc = 43.8 * (0.871 * 0.55 + 0.005)
+    assert p.clamp_force_n() == pytest.approx(fc, rel=1e-12)
+    t = p.truth()
+    assert t["rod_friction_now_n"] == pytest.approx(t["friction_efficiency"] * 0.128 * fc, rel=1e-12)
+    # section slip moment Σ|y_i| f_max = 2 r f_max (+ residual)
+    m_f = 2 * 0.05 * (t["rod_friction_now_n"] + t["residual_friction_n"])
+    assert t["friction_moment_now_nm"] == pytest.approx(m_f, rel=1e-12)
+    p.operator("sam", engaged=False)
+    assert p.truth()["rod_friction_now_n"] == 0.0
+
+
+def test_rod_difference_bends_the_robot():
+    p = make_plant("gccr", {"sam_engaged": False, "xi_kg_per_m": 0.0, "residual_friction_n": 0.0})
+    p.step(0.0, 0.01, rods(0.5, bend_mm=-5.0))
+    # ΔL_i = −r θ0 cos ψ_i: rods 1, 3 (cos ψ = 1/2) shorter by 5 mm, rod 2 (cos π = −1) longer by 10 mm
+    # θ_up = −(2/(3r)) Σ ΔL_i cos ψ_i = −(2/0.15)(−0.0025 − 0.010 − 0.0025) = 0.2 rad: a circle
+    th = p.tip_rpy_rad()[1]
+    assert th == pytest.approx(0.2, rel=1e-9)
+    x, y = p.tip_m()
+    assert (x, y) == pytest.approx((0.5 / 0.2 * math.sin(0.2), 0.5 / 0.2 * (1 - math.cos(0.2))), abs=1e-9)
+    assert p.markers_robot_m().shape[1] == 3
+
+
+def test_friction_resists_bending_by_the_rods():
+    """Rods 1, 3 pulled in and rod 2 pushed out slide in opposite senses: their friction
+    gives a net moment against the imposed bend (less bend than friction-free)."""
+    th = {}
+    for mu in (0.0, 0.128):
+        p = make_plant("gccr", {"xi_kg_per_m": 0.0, "mu": mu, "residual_friction_n": 0.0})
+        for b in np.linspace(0.0, -5.0, 11)[1:]:
+            p.step(0.0, 0.01, rods(0.5, bend_mm=b))
+        th[mu] = p.tip_rpy_rad()[1]
+    assert th[0.0] == pytest.approx(0.2, rel=0.02)          # discrete rod: last segment angle
+    assert 0.0 < th[0.128] < th[0.0]
+
+
+def test_deterministic():
+    a, b = grown(), grown()
+    for p in (a, b):
+        cycle(p)
+    np.testing.assert_array_equal(a.markers_robot_m(), b.markers_robot_m())
+
+
+def test_markers_equal_arc_spacing():
+    p = make_plant("gccr")
+    p.step(0.0, 0.01, rods(0.45))
+    m = p.markers_robot_m()
+    d = np.hypot(*np.diff(m[:, :2], axis=0).T)
+    assert len(m) == 10 and np.all(m[:, 2] == 0.05)
+    assert np.allclose(d, 0.05, atol=2e-4)
+    assert np.allclose(m[0, :2], 0.0)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="unknown truth key"):
+        make_plant("gccr", {"bogus": 1})
+    with pytest.raises(ValueError, match="presliding_strain"):
+        make_plant("gccr", {"presliding_strain": 0.0})
+    with pytest.raises(ValueError, match="stop_relaxation"):
+        make_plant("gccr", {"stop_relaxation": 1.5})
+    p = make_plant("gccr")
+    with pytest.raises(ValueError, match="hang_load"):
+        p.operator("hang_load", load_n=-1)
+    with pytest.raises(ValueError, match="engaged"):
+        p.operator("sam")
+    with pytest.raises(ValueError, match="unknown operator action"):
+        p.operator("dance")
