@@ -356,7 +356,7 @@ class SimBench:
             return
         pos = self._positions
         for name, fw in self.fw.actuators.items():
-            pos[name] = fw.nut_mm
+            pos[name] = fw.plant_position_mm
         plant.step(t, dt, pos)
         forces = plant.forces_n()
         for name, fw in self.fw.forces.items():

@@ -462,6 +462,12 @@ class ActuatorFirmware(Firmware):
         return self.motor_mm - self.origin_mm
 
     @property
+    def plant_position_mm(self) -> float:
+        """The nut's true position in the coordinate the drive reports once homed at its
+        configured home switch (0 there): what the plant is driven with."""
+        return self.nut_mm - (self.p.low_switch_mm if self.p.home == "low" else self.p.travel_mm)
+
+    @property
     def moving(self) -> bool:
         return self.mode != "idle" or abs(self.v_mm_s) > 1e-9
 
