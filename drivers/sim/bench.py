@@ -1,11 +1,12 @@
 """The simulated bench: emulators + plant + camera in virtual time, behind a real Rig.
 
-`open_sim_rig(config=None, *, seed=0, fixture=None, faults=()) -> Rig` builds
+`open_sim_rig(config=None, *, seed=None, fixture=None, faults=()) -> Rig` builds
 
 * a `VirtualClock` (bench/clock.py) — nothing here sleeps or starts a thread;
 * one `SimCanBus` per configured CAN bus, on a channel name unique to this
-  instance (parallel tests never cross-talk); the host's Rig opens its own
-  python-can virtual bus on the same channel;
+  instance (parallel tests never cross-talk); the host's Rig (drivers/rig.py,
+  unchanged) gets a `SimHostBus` (a python-can VirtualBus) on the same channel,
+  wrapped in a `FaultyBus` for bus-error injection;
 * the firmware emulators of every configured actuator / force sensor
   (`drivers/sim/firmware.py`), the MAVLink IMU emulator (`mavlink_imu.py`)
   and the rendered camera (`SimCamera`, H6's renderer in `drivers/sim/camera.py`);
@@ -726,4 +727,4 @@ def open_sim_rig(config=None, *, seed: int | None = None, fixture: str | None = 
     return rig
 
 
-__all__ = ["SimBench", "SimControl", "SimOptions", "open_sim_rig", "plant_factory", "FIXTURES", "np"]
+__all__ = ["FIXTURES", "SimBench", "SimCamera", "SimControl", "SimOptions", "open_sim_rig", "plant_factory"]
