@@ -36,9 +36,19 @@ def board_for(model) -> str:
 
 
 def cache_dir() -> Path:
-    d = Path(os.environ.get("BENCH_CACHE") or Path.home() / ".cache" / "continuum-bench")
-    d.mkdir(parents=True, exist_ok=True)
-    return d
+    """$BENCH_CACHE, else ~/.cache/continuum-bench, else a directory under the system temp dir."""
+    for d in (os.environ.get("BENCH_CACHE"), Path.home() / ".cache" / "continuum-bench",
+              Path(tempfile.gettempdir()) / "continuum-bench-cache"):
+        if not d:
+            continue
+        d = Path(d)
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            if os.access(d, os.W_OK):
+                return d
+        except OSError:
+            continue
+    raise OSError("no writable cache directory for the simulated camera calibration (set BENCH_CACHE)")
 
 
 def _key(model, board: str, offset) -> str:
