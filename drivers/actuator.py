@@ -5,7 +5,9 @@ limit, the value and the config key): soft travel limits, speed limit, homed and
 enabled. The motion commands (enable, home, move_to, jog) are refused while the
 safety layer is tripped; stop and disable always go out. Status frames
 (≥ 100 Hz) decode to `ActuatorState`; a non-zero fault code trips the safety
-layer ("device"). A jog stops at the soft travel limits once homed.
+layer ("device"). Once homed, a jog never leaves the soft travel limits: STOP is
+sent when the position plus the stopping distance (one status period of travel
+plus the braking distance v²/2a of the configured ramp) reaches a limit.
 """
 
 from __future__ import annotations
@@ -114,22 +116,33 @@ class Actuator(CanNode):
         self._check_speed(speed_mm_s, "move speed", positive=True)
 
     def jog(self, velocity_mm_s: float) -> None:
-        """Move at a signed velocity until stop(); once homed the jog stops at the soft travel limits."""
+        """Move at a signed velocity until stop(); once homed the jog stops inside the soft travel limits.
+
+        Refused (LimitError) when homed and the stopping distance at this velocity would
+        already reach the limit in the direction of the jog.
+        """
         self._refuse_if_faulted("JOG")
         self._check_speed(velocity_mm_s, "jog velocity", positive=False)
         self._require_enabled("jog")
         st = self.state
         lo, hi = self.limits_mm
-        if st is not None and st.homed:
-            if velocity_mm_s > 0 and st.position_mm >= hi or velocity_mm_s < 0 and st.position_mm <= lo:
+        if st is not None and st.homed and velocity_mm_s:
+            ahead = math.copysign(self.stopping_distance_mm(velocity_mm_s), velocity_mm_s)
+            end = st.position_mm + ahead
+            if velocity_mm_s > 0 and end >= hi or velocity_mm_s < 0 and end <= lo:
                 raise LimitError(
                     f"actuator {self.name!r}: at {st.position_mm:.3f} mm, a jog at {velocity_mm_s:g} mm/s "
-                    f"would leave the soft travel limits [{lo:g}, {hi:g}] mm "
-                    f"([actuators.{self.name}] travel_mm)"
+                    f"would leave the soft travel limits [{lo:g}, {hi:g}] mm (stopping distance "
+                    f"{abs(ahead):.3f} mm; [actuators.{self.name}] travel_mm)"
                 )
         self._send("JOG", 0.0, float(velocity_mm_s), motion=True)
         self._jog_velocity = float(velocity_mm_s)
         self.target_mm = None
+
+    def stopping_distance_mm(self, velocity_mm_s: float) -> float:
+        """Travel after a STOP decided on the latest status: one status period at |v| plus v²/2a."""
+        v = abs(float(velocity_mm_s))
+        return v / self.config.status_rate_hz + v * v / (2.0 * self.max_accel_mm_s2)
 
     def stop(self, reason: str | None = None) -> None:
         """STOP (ramp down to rest); always allowed, also while the safety layer is tripped."""
@@ -257,7 +270,8 @@ class Actuator(CanNode):
         jv = self._jog_velocity
         if jv and st.homed:
             lo, hi = self.limits_mm
-            if jv > 0 and st.position_mm >= hi or jv < 0 and st.position_mm <= lo:
+            ahead = math.copysign(self.stopping_distance_mm(max(abs(jv), abs(st.velocity_mm_s))), jv)
+            if jv > 0 and st.position_mm + ahead >= hi or jv < 0 and st.position_mm + ahead <= lo:
                 self.stop(reason=f"soft travel limit [{lo:g}, {hi:g}] mm reached while jogging")
         if self.hub.subscribers:
             self.hub.emit("state", self.topic, t, st._asdict())

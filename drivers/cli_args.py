@@ -15,8 +15,11 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--config", metavar="FILE", help="bench config TOML (see drivers/bench.example.toml)")
     g.add_argument("--sim", action="store_true",
-                   help=f"use the simulated bench ({SIM_CONFIG_PATH.name}, or --config for its devices)")
-    p.add_argument("--sim-config", metavar="FILE", help=argparse.SUPPRESS)
+                   help=f"use the simulated bench (drivers/{SIM_CONFIG_PATH.name}; --sim-config FILE for "
+                        "other simulated devices)")
+    p.add_argument("--sim-config", metavar="FILE",
+                   help=f"with --sim: the bench config whose devices are simulated (default "
+                        f"drivers/{SIM_CONFIG_PATH.name})")
     p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench (default 1)")
     p.add_argument("--fixture", help="simulated bench: mount this fixture (gccr, notched, friction, "
                                      "cylinder, spring); default: none")
@@ -24,6 +27,8 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
 
 def open_rig_from_args(args: argparse.Namespace) -> Any:
     """Open the rig the arguments name: hardware (--config) or the simulated bench (--sim)."""
+    if args.sim_config and not args.sim:
+        raise ConfigError("--sim-config only applies to the simulated bench (add --sim)")
     if args.sim:
         from drivers.sim.bench import SimOptions, open_sim_rig
 

@@ -109,11 +109,19 @@ def test_jog_stops_at_the_soft_limit(bench, fw):
     a.jog(10.0)
     rig.wait(1.0)
     assert a.idle()
-    # stopped within one status period of the limit (50 mm) at 10 mm/s
-    assert 50.0 <= a.state.position_mm <= 50.0 + 10.0 * 0.02
+    # STOP goes out when position + stopping distance (10 mm/s · 10 ms + v²/2a = 0.6 mm) reaches
+    # the limit (50 mm): the (ramp-free) fake stops inside the limit, within one status period
+    d = a.stopping_distance_mm(10.0)
+    assert d == pytest.approx(10.0 * 0.01 + 100.0 / 200.0)
+    assert 50.0 - d - 10.0 * 0.01 - 1e-9 <= a.state.position_mm <= 50.0
     assert env.commands("a2")[-2:] == ["JOG", "STOP"]
     stop = [e.payload for e in env.events if e.kind == "command" and e.payload["device"] == "a2"][-1]
     assert "soft travel limit" in stop["reason"]
+    with pytest.raises(LimitError, match="would leave the soft travel limits"):
+        a.jog(10.0)
+    a.jog(1.0)  # a slow jog creeps closer (shorter stopping distance), still inside
+    rig.wait(2.0)
+    assert a.idle() and 50.0 - a.stopping_distance_mm(1.0) - 0.02 <= a.state.position_mm <= 50.0
     with pytest.raises(LimitError, match="would leave the soft travel limits"):
         a.jog(1.0)
     a.jog(-1.0)  # away from the limit is fine

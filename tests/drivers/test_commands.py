@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -57,6 +58,8 @@ def test_jog_velocity_and_to(capsys):
     (["jog", "rod_1", "--to", "1"], "use --config FILE for hardware or --sim"),
     (["tare", "nope", "--sim"], "no force sensor 'nope'"),
     (["devices", "--config", "/nonexistent.toml"], "not found"),
+    (["devices", "--sim-config", "/nonexistent.toml"], "--sim-config only applies to the simulated bench"),
+    (["devices", "--sim", "--sim-config", "/nonexistent.toml"], "not found"),
 ])
 def test_user_errors_are_clear(capsys, argv, msg):
     assert main(argv) == 2
@@ -64,10 +67,30 @@ def test_user_errors_are_clear(capsys, argv, msg):
     assert msg in err and "Traceback" not in err
 
 
+def _tare_figures(out: str) -> tuple[float, float, float]:
+    m = re.match(r"(\w+): tare ([-+.\d]+) N \(reading before ([-+.\d]+) N, after ([-+.\d]+) N\)", out)
+    assert m, out
+    return float(m.group(2)), float(m.group(3)), float(m.group(4))
+
+
 def test_tare(capsys):
+    # the notched fixture hangs its drive cable on the tension sensor (≈ 0.5 N): the tare takes it away
+    assert main(["tare", "tension", "--sim", "--fixture", "notched", "--samples", "100"]) == 0
+    tare, before, after = _tare_figures(capsys.readouterr().out)
+    assert before > 0.3
+    assert tare == pytest.approx(before, abs=0.03)
+    assert abs(after) < 0.03
     assert main(["tare", "tip", "--sim", "--samples", "50"]) == 0
+    assert capsys.readouterr().out.startswith("tip: tare ")
+
+
+def test_jog_never_leaves_the_soft_limits_of_the_sim_firmware(capsys):
+    # the emulated lead screw ramps at max_accel_mm_s2 (100 mm/s²): STOP must come early enough
+    assert main(["jog", "spring", "--sim", "--home", "--velocity-mm-s", "10", "--duration-s", "12"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("tip: tare ")
+    m = re.search(r"spring: ([-\d.]+) mm after jogging", out)
+    assert m, out
+    assert 99.0 <= float(m.group(1)) <= 100.0
 
 
 def test_help_for_every_command(capsys):
@@ -75,4 +98,6 @@ def test_help_for_every_command(capsys):
         with pytest.raises(SystemExit) as ei:
             main([cmd, "--help"])
         assert ei.value.code == 0
-        assert "--sim" in capsys.readouterr().out
+        out = capsys.readouterr().out
+        assert "--sim" in out and "--sim-config FILE" in out
+        assert "--config for its devices" not in out  # --config and --sim exclude each other
