@@ -8,7 +8,9 @@ along a bending robot.  Prints frames/s of
 * full-frame detection at 1920x1080 (target >= 250 frames/s),
 
 each with the ratio to one ``cv2.cvtColor(BGR2GRAY)`` pass over the same frame measured in
-the same run (a machine-independent figure).  Run: ``python benchmarks/vision.py``.
+the same run (a machine-independent figure).  Rates are per second of CPU time of this
+single-threaded process (OpenCV and numpy limited to one thread), best of 5 runs.
+Run: ``python benchmarks/vision.py``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,9 @@ from __future__ import annotations
 import os
 import sys
 import time
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one core: numpy too
+    os.environ.setdefault(_var, "1")
 
 # this file is called vision.py: keep its directory from shadowing the `vision` package
 _here = os.path.dirname(os.path.abspath(__file__))
@@ -47,16 +52,18 @@ def _frames(width: int, height: int, n: int = 40, n_dots: int = 15, radius_px: f
     return frames
 
 
-def _rate(fn, frames, repeats: int = 7, min_s: float = 0.25) -> float:
-    """Frames/s: the best of ``repeats`` runs of >= ``min_s`` each (robust to other load)."""
+def _rate(fn, frames, repeats: int = 5, min_s: float = 0.25) -> float:
+    """Frames per second of CPU time of this (single-threaded) process: the best of
+    ``repeats`` runs of >= ``min_s`` each.  CPU time, so that other processes sharing the
+    machine do not distort the figure; everything runs on one thread."""
     best = 0.0
     for _ in range(repeats):
-        n, t0 = 0, time.perf_counter()
+        n, t0 = 0, time.process_time()
         while True:
             for f in frames:
                 fn(f)
             n += len(frames)
-            dt = time.perf_counter() - t0
+            dt = time.process_time() - t0
             if dt >= min_s:
                 break
         best = max(best, n / dt)

@@ -166,24 +166,15 @@ def _roi_score(image: np.ndarray, ys: np.ndarray, xs: np.ndarray, spec: MarkerSp
     return cv2.subtract(r.astype(np.float32), cv2.max(b, g).astype(np.float32)).reshape(m, k, k)
 
 
-def _moments(w: np.ndarray, c: np.ndarray):
-    """Weighted raw moments of (M, k, k) weights on coordinates ``c`` (k,) (relative px)."""
-    px = w.sum(axis=1)  # (M, k) profile along x
-    py = w.sum(axis=2)  # (M, k) profile along y
-    m00 = px.sum(axis=1) + 1e-12
-    mx = px @ c / m00
-    my = py @ c / m00
-    return px, py, m00, mx, my
-
-
 def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | float, spec: MarkerSpec,
            half: int | None = None, passes: int = 2) -> Refined:
     """Background-subtracted, score-weighted centroids of the dots near ``guesses`` (M, 2).
 
     Each ROI (2*half+1 px square, all the same size so the work is a few numpy/OpenCV
     operations on an (M, k, k) stack) has its background (median of the ROI border)
-    subtracted; the centre is the centroid of the positive weights inside a circular window
-    of radius 1.35 r + 2 around the current estimate, re-centred ``passes`` times.  The
+    subtracted and a soft threshold (10 % of the peak) applied; the centre is the centroid of
+    the remaining weights inside a square window of half-width 1.35 r + 2 around the current
+    estimate, re-centred ``passes`` times.  The
     equivalent radius is sqrt(m00 / (pi * peak)) (blur-invariant), the aspect ratio comes
     from the weighted second moments, and ``center_ratio`` is the 3x3 mean score at the
     centre over the peak (low for rings)."""
@@ -212,24 +203,30 @@ def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | fl
     bg = np.partition(border, nb, axis=1)[:, nb]  # median of the ROI border
     a = sc - bg[:, None, None]
     c = ar.astype(np.float32)
+    c2 = c * c
     cx = (g[:, 0] - ci[:, 0]).astype(np.float32)
     cy = (g[:, 1] - ci[:, 1]).astype(np.float32)
-    win2 = ((1.35 * rg + 2.0) ** 2)[:, None, None]
+    # peak score near the guess; soft threshold: only weights above SOFT x peak count (this
+    # removes residual structured background such as the robot body under a dot, and noise)
+    r0 = min(half, int(np.ceil(float(rg.max()))) + 1)
+    peak = a[:, half - r0:half + r0 + 1, half - r0:half + r0 + 1].reshape(m, -1).max(axis=1)
+    w = a - (SOFT * peak)[:, None, None]
+    np.maximum(w, 0.0, out=w)
+    hw = (1.35 * rg + 2.0)[:, None]
     shift = np.zeros(m, dtype=np.float32)
     for _ in range(max(1, passes)):
-        d2 = ((c[None, :] - cx[:, None]) ** 2)[:, None, :] + ((c[None, :] - cy[:, None]) ** 2)[:, :, None]
-        w = np.where(d2 <= win2, a, np.float32(0.0))
-        peak = w.reshape(m, -1).max(axis=1)
-        # soft threshold: weights above SOFT x peak only (kills residual structured
-        # background such as the robot body under the dot, and clipped noise)
-        np.subtract(w, (SOFT * peak)[:, None, None], out=w)
-        np.maximum(w, 0.0, out=w)
-        px, py, m00, ncx, ncy = _moments(w, c)
+        # square window |x - cx| <= hw, |y - cy| <= hw, applied separably: W @ [mx, mx x, mx x^2]
+        mx = (np.abs(c[None, :] - cx[:, None]) <= hw).astype(np.float32)
+        my = (np.abs(c[None, :] - cy[:, None]) <= hw).astype(np.float32)
+        wx = np.matmul(w, np.stack([mx, mx * c, mx * c2], axis=2))  # (M, k, 3), rows = y
+        m00 = (my * wx[..., 0]).sum(axis=1) + 1e-12
+        ncx = (my * wx[..., 1]).sum(axis=1) / m00
+        ncy = (my * c * wx[..., 0]).sum(axis=1) / m00
         shift = np.hypot(ncx - cx, ncy - cy)
         cx, cy = ncx, ncy
-    mxx = px @ (c * c) / m00 - cx * cx
-    myy = py @ (c * c) / m00 - cy * cy
-    mxy = ((w @ c) @ c) / m00 - cx * cy  # sum_ij w_ij y_i x_j, coordinates symmetric
+    mxx = (my * wx[..., 2]).sum(axis=1) / m00 - cx * cx
+    myy = (my * c2 * wx[..., 0]).sum(axis=1) / m00 - cy * cy
+    mxy = (my * c * wx[..., 1]).sum(axis=1) / m00 - cx * cy
     tr = mxx + myy
     disc = np.sqrt(np.maximum((mxx - myy) ** 2 / 4 + mxy ** 2, 0.0))
     l1, l2 = tr / 2 + disc, np.maximum(tr / 2 - disc, 1e-9)
@@ -245,35 +242,28 @@ def refine(image: np.ndarray, guesses: np.ndarray, radius_guess: np.ndarray | fl
                    shift.astype(np.float64))
 
 
+_REASONS = ("low contrast", "touches the image border", "ring (hollow centre)", "elongated", "too small",
+            "too large", "too small for a marker", "too large for a marker")
+
+
+def gate_codes(ref: Refined, spec: MarkerSpec, relative: bool = True) -> np.ndarray:
+    """Rejection code per refined blob: -1 accepted, else an index into ``_REASONS``
+    (the first failing test, in that order).  Vectorised."""
+    conds = [ref.contrast < spec.threshold, ref.at_border, ref.center_ratio < spec.min_center_ratio,
+             ref.aspect > spec.max_aspect, ref.radius < spec.min_radius_px, ref.radius > spec.max_radius_px]
+    code = np.select(conds, list(range(len(conds))), default=-1)
+    if relative:
+        ok = code < 0
+        if ok.sum() >= 3:
+            rel = ref.radius / float(np.median(ref.radius[ok])) - 1.0
+            code = np.where(ok & (rel < -spec.size_tolerance), 6, code)
+            code = np.where(ok & (rel > spec.size_tolerance), 7, code)
+    return code
+
+
 def gate(ref: Refined, spec: MarkerSpec, relative: bool = True) -> list[str | None]:
     """Reason for rejecting each refined blob (None = accepted)."""
-    reasons: list[str | None] = []
-    for i in range(len(ref.centers)):
-        if ref.contrast[i] < spec.threshold:
-            reasons.append("low contrast")
-        elif ref.at_border[i]:
-            reasons.append("touches the image border")
-        elif ref.center_ratio[i] < spec.min_center_ratio:
-            reasons.append("ring (hollow centre)")
-        elif ref.aspect[i] > spec.max_aspect:
-            reasons.append("elongated")
-        elif ref.radius[i] < spec.min_radius_px:
-            reasons.append("too small")
-        elif ref.radius[i] > spec.max_radius_px:
-            reasons.append("too large")
-        else:
-            reasons.append(None)
-    if relative:
-        ok = [i for i, r in enumerate(reasons) if r is None]
-        if len(ok) >= 3:
-            med = float(np.median(ref.radius[ok]))
-            for i in ok:
-                rel = ref.radius[i] / med - 1.0
-                if rel > spec.size_tolerance:
-                    reasons[i] = "too large for a marker"
-                elif rel < -spec.size_tolerance:
-                    reasons[i] = "too small for a marker"
-    return reasons
+    return [None if c < 0 else _REASONS[c] for c in gate_codes(ref, spec, relative).tolist()]
 
 
 # ---- detection ---------------------------------------------------------------------------
@@ -316,8 +306,8 @@ def find_markers(image: np.ndarray, spec: MarkerSpec | str | None = None) -> Det
     hh, ww = image.shape[:2]
     if f > 1:
         dw, dh = ww // f, hh // f
-        small = cv2.resize(image, (dw, dh), interpolation=cv2.INTER_NEAREST)
-        sx, sy = ww / dw, hh / dh
+        small = cv2.resize(image, (dw, dh), interpolation=cv2.INTER_NEAREST_EXACT)
+        sx, sy = ww / dw, hh / dh  # small pixel i samples full pixel floor((i + 0.5) * s)
     else:
         small, sx, sy = image, 1.0, 1.0
     bw = _score_mask_small(small, spec)
@@ -328,7 +318,7 @@ def find_markers(image: np.ndarray, spec: MarkerSpec | str | None = None) -> Det
     area = st[:, cv2.CC_STAT_AREA].astype(np.float64) * (sx * sy)
     r_est = np.sqrt(area / np.pi)
     bw_, bh_ = st[:, cv2.CC_STAT_WIDTH] * sx, st[:, cv2.CC_STAT_HEIGHT] * sy
-    centres = cents[1:] * (sx, sy)
+    centres = (cents[1:] + 0.5) * (sx, sy) - 0.5
     ext = np.maximum(bw_, bh_) / np.maximum(np.minimum(bw_, bh_), 1.0)
     too_large = r_est > 2.0 * spec.max_radius_px
     elongated = ~too_large & (ext > 3.0) & (np.maximum(bw_, bh_) > 2 * f)
@@ -339,8 +329,8 @@ def find_markers(image: np.ndarray, spec: MarkerSpec | str | None = None) -> Det
     keep = np.where(~(too_large | elongated))[0]
     rg = np.maximum(r_est[keep], 0.25 * (bw_[keep] + bh_[keep]))
     ref = refine(image, centres[keep], np.maximum(rg, spec.min_radius_px), spec)
-    reasons = gate(ref, spec)
-    ok = np.array([r is None for r in reasons], dtype=bool)
+    codes = gate_codes(ref, spec)
+    ok = codes < 0
     idx = np.where(ok)[0]
     if len(idx) > 1:  # one dot split into several low-resolution pieces: keep one centre
         d = np.linalg.norm(ref.centers[idx, None] - ref.centers[None, idx], axis=2)
@@ -348,10 +338,9 @@ def find_markers(image: np.ndarray, spec: MarkerSpec | str | None = None) -> Det
         for a, b in zip(*np.where(close)):
             if ok[idx[a]] and ok[idx[b]]:
                 ok[idx[b]] = False
-    for j, r in enumerate(reasons):
-        if r is not None:
-            rejected.append(Rejected((float(ref.centers[j, 0]), float(ref.centers[j, 1])),
-                                     float(ref.radius[j]), r))
+    for j in np.flatnonzero(codes >= 0).tolist():
+        rejected.append(Rejected((float(ref.centers[j, 0]), float(ref.centers[j, 1])),
+                                 float(ref.radius[j]), _REASONS[codes[j]]))
     return Detections(ref.centers[ok], ref.radius[ok], ref.contrast[ok], None, rejected)
 
 

@@ -171,6 +171,7 @@ class Tracker:
             none = np.zeros(len(ok), bool)
             self.vel = ref.centers - self.pos
             self.pos = ref.centers.copy()
+            self.radius = 0.9 * self.radius + 0.1 * ref.radius  # follows slow changes of scale
             return self._frame(ref.centers, none, 0, 0, False)
         return self._full(image, pred)
 
@@ -188,6 +189,7 @@ class Tracker:
             for r, c in zip(rows, cols):
                 if cost[r, c] <= self.gate_px:
                     pts[r] = det.centers_px[c]
+                    self.radius[r] = 0.9 * self.radius[r] + 0.1 * det.radii_px[c]
                     missing[r] = False
                     unassigned -= 1
         self._commit(pts, missing)
