@@ -15,7 +15,7 @@
 One tick task on the clock (`tick_hz`, default the fastest device rate) does, in
 this order: deliver host frames to the emulators (they act after their latency),
 integrate the moving actuators' motion (`motion_hz`, default 250 Hz; idle ones
-only when a status is due), step the plant (`plant_hz`, default 200 Hz, or the
+only when a status is due), step the plant (`plant_hz`, default 100 Hz, or the
 plant's own `step_hz` if slower), sample the force sensors, emit the frames due,
 run the IMU emulator, then `rig.pump()` so the drivers consume every frame in the
 same virtual tick: the run is a pure function of the seed.
@@ -256,7 +256,7 @@ class SimBench:
         rates += [a.p.status_hz for a in self.fw.actuators.values()]
         self.tick_hz = float(opts.tick_hz or sim.get("tick_hz") or max(rates + [100.0]))
         self.tick_s = 1.0 / self.tick_hz
-        self.plant_hz = float(opts.plant_hz or sim.get("plant_hz") or min(200.0, self.tick_hz))
+        self.plant_hz = float(opts.plant_hz or sim.get("plant_hz") or min(100.0, self.tick_hz))
         self._plant_every_default = max(1, int(round(self.tick_hz / self.plant_hz)))
         self._plant_every = self._plant_every_default
         self.motion_hz = float(sim.get("motion_hz") or min(250.0, self.tick_hz))

@@ -262,7 +262,7 @@ def test_plant_failure_stops_the_run_with_its_message(sim_rig):
 
     rig = sim_rig(plant=False)
     rig.sim.mount(Failing())
-    f = _expect_trip(rig, "device", "plant:failing", 0.2, words=("did not converge", "remount"))
+    f = _expect_trip(rig, "device", "plant:failing", 0.5, words=("did not converge", "remount"))
     assert f.t_s is not None and rig.sim.bench.failures
 
 
