@@ -69,8 +69,6 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
     d = Path(d)
     runs = load_dir(d)
     lines = [f"# {title}", ""]
-    if preamble:
-        lines += [preamble, ""]
     lines += ["## Summary", "", "| experiment | verdict | pass | marginal | fail | info |",
               "|---|---|---|---|---|---|"]
     for s, _ in runs:
@@ -78,6 +76,8 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
              for v in ("pass", "marginal", "fail", "info")}
         lines.append(f"| [{s['label']}](#{s['label']}) | **{s['verdict']}** | {n['pass']} | "
                      f"{n['marginal']} | {n['fail']} | {n['info']} |")
+    if preamble:
+        lines += ["", preamble]
     lines += ["", "## Paper vs this run", "",
               "Every published number the experiments reproduce (units as in the scores).", "",
               "| experiment | figure | paper | this run | unit | verdict |", "|---|---|---|---|---|---|"]
