@@ -192,6 +192,8 @@ class FaultInjector:
         return f
 
     def _arm_into(self, holder: Fault, kind: str, kw: dict) -> None:
+        if not holder.active:  # cleared before its start time
+            return
         f = self._arm(kind, dict(kw))
         # the holder mirrors the real fault (tests may hold the returned object)
         holder.count, holder.until_s = f.count, f.until_s

@@ -295,3 +295,12 @@ def test_reboot_is_detected_from_the_boot_heartbeat(sim_rig, device, safety_devi
     if device == "a1":
         st = rig.actuators["a1"].state
         assert not st.homed and not st.enabled and st.position_mm == pytest.approx(0.0, abs=1e-3)
+
+
+def test_a_scheduled_fault_cleared_before_its_start_never_fires(sim_rig):
+    rig = sim_rig()
+    f = rig.sim.inject("overload", device="lc", at_s=0.5, force_n=80.0)
+    rig.wait(0.2)
+    f.clear()
+    rig.wait(1.0)
+    assert not rig.faults
