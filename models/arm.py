@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models.params import load_params
+from models.params import ParamError, load_params, resolve_path
 from models.stiffness import CylinderParams, cylinder_stiffness_n_per_m
 
 __all__ = [
@@ -81,15 +81,32 @@ class ArmParams:
     small_cylinder: CylinderParams
 
 
-@functools.lru_cache(maxsize=8)
-def load_arm_params(source: str = "arm") -> ArmParams:
-    """Load (and cache) an arm parameter set; `source` as for `models.params.load_params`."""
-    return load_params(source, ArmParams)
+def load_arm_params(source="arm") -> ArmParams:
+    """Load an arm parameter set (`source` as for `models.params.load_params`: bundled name, path
+    or dict) and check its ranges; every error (`ParamError`) names the key and the file."""
+    where = "<dict>" if isinstance(source, dict) else str(resolve_path(source))
+    try:
+        p = load_params(source, ArmParams)
+    except ParamError:
+        raise
+    except ValueError as exc:  # a consistency check of a nested dataclass (e.g. CylinderParams)
+        raise ParamError(f"{where}: {exc}") from exc
+    problems = [f"{lo} ({getattr(p, lo)}) must be < {hi} ({getattr(p, hi)})"
+                for lo, hi in (("beta1_min_deg", "beta1_max_deg"), ("psi_min_deg", "psi_max_deg"))
+                if not getattr(p, lo) < getattr(p, hi)]
+    if problems:
+        raise ParamError(f"{where}: " + "; ".join(problems))
+    return p
+
+
+@functools.lru_cache(maxsize=1)
+def _bundled() -> ArmParams:
+    return load_arm_params("arm")
 
 
 def _params(params: ArmParams | None) -> ArmParams:
     if params is None:
-        return load_arm_params()
+        return _bundled()
     if not isinstance(params, ArmParams):
         raise TypeError(f"params must be an ArmParams or None, got {type(params).__name__}")
     return params

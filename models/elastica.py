@@ -74,11 +74,6 @@ class CantileverResult:
     def tip_m(self) -> tuple[float, float]:
         return float(self.x_m[-1]), float(self.y_m[-1])
 
-    @property
-    def base_moment_nm(self) -> float:
-        """Not stored: use kappa_per_m[0]·EI."""
-        raise AttributeError("base_moment_nm: multiply kappa_per_m[0] by EI")
-
 
 @dataclass(frozen=True)
 class CantileverBatchResult:

@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from models.bcm import MAX_COMPRESSION, MAX_DEFLECTION
-from models.params import load_params
+from models.params import ParamError, load_params, resolve_path
 
 __all__ = [
     "ConvergenceError",
@@ -135,15 +135,38 @@ class NotchedParams:
         return self.n_joints * self.beam_length_m + (self.n_joints + 1) * self.disk_height_m
 
 
-@functools.lru_cache(maxsize=8)
-def load_notched_params(source: str = "notched") -> NotchedParams:
-    """Load (and cache) a notched parameter set; `source` as for `models.params.load_params`."""
-    return load_params(source, NotchedParams)
+def load_notched_params(source="notched") -> NotchedParams:
+    """Load a notched parameter set (`source` as for `models.params.load_params`: bundled name,
+    path or dict) and check its geometry; every error (`ParamError`) names the key and the file."""
+    p = load_params(source, NotchedParams)
+    where = "<dict>" if isinstance(source, dict) else str(resolve_path(source))
+    problems = []
+    if not p.inner_diameter_m < p.outer_diameter_m:
+        problems.append(f"inner_diameter_m ({p.inner_diameter_m}) must be < outer_diameter_m "
+                        f"({p.outer_diameter_m})")
+    if not p.cable_offset_m < 0.5 * p.outer_diameter_m:
+        problems.append(f"cable_offset_m ({p.cable_offset_m}) must be < outer_diameter_m/2 "
+                        f"({0.5 * p.outer_diameter_m}): the cable runs inside the robot")
+    rig = p.friction_rig
+    if rig is not None:
+        if not rig.heights_m:
+            problems.append("[friction_rig] heights_m must list at least one height")
+        elif not rig.h_a_m > max(rig.heights_m):
+            problems.append(f"[friction_rig] h_a_m ({rig.h_a_m}) must exceed every heights_m "
+                            f"(max {max(rig.heights_m)})")
+    if problems:
+        raise ParamError(f"{where}: " + "; ".join(problems))
+    return p
+
+
+@functools.lru_cache(maxsize=1)
+def _bundled() -> NotchedParams:
+    return load_notched_params("notched")
 
 
 def _params(params: NotchedParams | None) -> NotchedParams:
     if params is None:
-        return load_notched_params()
+        return _bundled()
     if not isinstance(params, NotchedParams):
         raise TypeError(f"params must be a NotchedParams or None, got {type(params).__name__}")
     return params
@@ -1058,7 +1081,7 @@ def rig_angles(rig: FrictionRigParams | None = None) -> RigAngles:
     asin argument > 1, or an obtuse angle at the wheel that asin cannot represent).
     """
     if rig is None:
-        rig = load_notched_params().friction_rig
+        rig = _bundled().friction_rig
         if rig is None:
             raise ValueError("the bundled notched parameters have no [friction_rig] table")
     H = np.asarray(rig.heights_m, dtype=float)

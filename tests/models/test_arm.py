@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -11,11 +12,44 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from models import arm
+from models.params import PARAMS_DIR, ParamError
 from models.stiffness import cylinder_stiffness_n_per_m
 
 P = arm.load_arm_params()
 _DEG = [(0, -30), (20, -10), (60, -60), (-25, -5), (40, -45)]
 POSTURES = [(math.radians(b), math.radians(s)) for b, s in _DEG]
+
+
+# --------------------------------------------------------------------------- parameters
+
+_TOML = (PARAMS_DIR / "arm.toml").read_text()
+
+
+@pytest.mark.parametrize("old, new, msg", [
+    ("big_link_length_m = 1.0", "", "missing key 'big_link_length_m'"),
+    ("poisson_ratio = 0.32", "poisson_ratio = 0.32\npoison_ratio = 0.3", r"unknown key\(s\) 'poison_ratio'"),
+    ("youngs_modulus_pa = 2.1e11", "youngs_modulus_pa = nan", "key 'youngs_modulus_pa': must be finite"),
+    ("poisson_ratio = 0.32", "poisson_ratio = 0.7", "key 'poisson_ratio': must be <= 0.5"),
+    ("beta1_min_deg = -30.0", "beta1_min_deg = 70.0", "beta1_min_deg .* must be < beta1_max_deg"),
+    ("psi_max_deg = 0.0", "psi_max_deg = -70.0", "psi_min_deg .* must be < psi_max_deg"),
+    ("max_length_m = 1.30", "max_length_m = 0.5", "max_length_m .* must exceed min_length_m"),
+])
+def test_parameter_file_errors_name_key_and_file(tmp_path, old, new, msg):
+    assert old in _TOML
+    f = tmp_path / "my-arm.toml"
+    f.write_text(_TOML.replace(old, new, 1))
+    with pytest.raises(ParamError, match=msg) as ei:
+        arm.load_arm_params(str(f))
+    assert "my-arm.toml" in str(ei.value)
+
+
+def test_parameter_file_edits_are_seen(tmp_path):
+    f = tmp_path / "arm.toml"
+    f.write_text(_TOML.replace("wrist_offset_x_m = 0.28", "wrist_offset_x_m = 0.3", 1))
+    assert arm.load_arm_params(str(f)).wrist_offset_x_m == 0.3
+    f.write_text(_TOML.replace("wrist_offset_x_m = 0.28", "wrist_offset_x_m = 0.31", 1))
+    assert arm.load_arm_params(str(f)).wrist_offset_x_m == 0.31
+    assert arm.load_arm_params(tomllib.loads(_TOML)) == P
 
 
 # --------------------------------------------------------------------------- kinematics

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, fsolve, root
 
 from models import notched as nm
-from models.params import ParamError, load_params
+from models.params import PARAMS_DIR, ParamError, load_params
 
 P = nm.load_notched_params()
 
@@ -38,6 +39,41 @@ def test_parameter_errors_name_key():
     data["youngs_modulus_pa"] = -1.0
     with pytest.raises(ParamError, match="youngs_modulus_pa"):
         load_params(data, nm.NotchedParams)
+
+
+_TOML = (PARAMS_DIR / "notched.toml").read_text()
+
+
+def _edit(tmp_path, old: str, new: str):
+    assert old in _TOML
+    f = tmp_path / "my-notched.toml"
+    f.write_text(_TOML.replace(old, new, 1))
+    return f
+
+
+@pytest.mark.parametrize("old, new, msg", [
+    ("beam_length_m = 0.006", "", "missing key 'beam_length_m'"),
+    ("mu = 0.15", "mu = 0.15\nmu_typo = 0.1", r"unknown key\(s\) 'mu_typo'"),
+    ("beam_length_m = 0.006", "beam_length_m = nan", "key 'beam_length_m': must be finite"),
+    ("youngs_modulus_pa = 1.8e9", "youngs_modulus_pa = 0.0", "key 'youngs_modulus_pa': must be > 0"),
+    ("d_m = 0.02", "d_m = inf", r"\[friction_rig\]: key 'd_m': must be finite"),
+    ("inner_diameter_m = 0.007", "inner_diameter_m = 0.012", "inner_diameter_m .* must be < outer_d"),
+    ("cable_offset_m = 0.0045", "cable_offset_m = 0.006", "cable_offset_m .* the cable runs inside"),
+    ("h_a_m = 0.35", "h_a_m = 0.2", "h_a_m .* must exceed every heights_m"),
+])
+def test_parameter_file_errors_name_key_and_file(tmp_path, old, new, msg):
+    f = _edit(tmp_path, old, new)
+    with pytest.raises(ParamError, match=msg) as ei:
+        nm.load_notched_params(str(f))
+    assert "my-notched.toml" in str(ei.value)
+
+
+def test_parameter_file_edits_are_seen_and_dicts_load(tmp_path):
+    f = _edit(tmp_path, "mu = 0.15", "mu = 0.2")
+    assert nm.load_notched_params(str(f)).mu == 0.2
+    f.write_text(_TOML.replace("mu = 0.15", "mu = 0.25", 1))  # edited in place: no stale cache
+    assert nm.load_notched_params(str(f)).mu == 0.25
+    assert nm.load_notched_params(tomllib.loads(_TOML)) == P
 
 
 # --------------------------------------------------------------------------- tension ratio
