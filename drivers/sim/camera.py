@@ -288,8 +288,8 @@ def _paint_shape(img: np.ndarray, model: SimCameraModel, shape: Shape, s: int) -
         return
     hit = shape.inside(xy)
     cov = hit.reshape(y1 - y0, s, x1 - x0, s).mean(axis=(1, 3))[..., None]
-    roi *= 1.0 - cov
-    roi += cov * np.asarray(shape.color_bgr, dtype=np.float64)
+    roi *= (1.0 - cov).astype(np.float32)
+    roi += (cov * np.asarray(shape.color_bgr, dtype=np.float64)).astype(np.float32)
 
 
 def _paint_aruco(roi: np.ndarray, shape: Shape, xy: np.ndarray, hw: tuple[int, int], s: int,
@@ -315,8 +315,8 @@ def _paint_aruco(roi: np.ndarray, shape: Shape, xy: np.ndarray, hw: tuple[int, i
     h, w = hw
     cov = zone.reshape(h, s, w, s).mean(axis=(1, 3))[..., None]
     col = val.reshape(h, s, w, s).mean(axis=(1, 3))[..., None]
-    roi *= 1.0 - cov
-    roi += col
+    roi *= (1.0 - cov).astype(np.float32)
+    roi += col.astype(np.float32)
 
 
 def markers_as_shapes(points_mm, radius_mm: float, color_bgr=MARKER_RED_BGR) -> list[Shape]:
@@ -364,19 +364,24 @@ def random_distractors(points_mm, radius_mm: float, seed: int = 0, *, area_mm=No
 
 # ---- rendering ---------------------------------------------------------------------------
 def _finish(img: np.ndarray, blur_sigma_px: float, noise_sigma: float, seed: int) -> np.ndarray:
+    img = np.asarray(img, dtype=np.float32)
     if blur_sigma_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
     if noise_sigma > 0:
         rng = np.random.default_rng(seed)
-        img = img + rng.normal(0.0, noise_sigma, img.shape)
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        noise = rng.standard_normal(img.shape, dtype=np.float32)
+        noise *= np.float32(noise_sigma)
+        img = img + noise
+    np.rint(img, out=img)
+    np.clip(img, 0, 255, out=img)
+    return img.astype(np.uint8)
 
 
 def _background(model: SimCameraModel, color_bgr, gradient: float) -> np.ndarray:
-    img = np.empty((model.height, model.width, 3), dtype=np.float64)
-    img[:] = np.asarray(color_bgr, dtype=np.float64)
+    img = np.empty((model.height, model.width, 3), dtype=np.float32)
+    img[:] = np.asarray(color_bgr, dtype=np.float32)
     if gradient:
-        ramp = (np.arange(model.width) - model.width / 2) * gradient
+        ramp = (np.arange(model.width, dtype=np.float32) - model.width / 2) * np.float32(gradient)
         img += ramp[None, :, None]
     return img
 
@@ -393,13 +398,21 @@ def _paint_body(img: np.ndarray, model: SimCameraModel, centerline_mm, body_radi
         seg.extend(a + (b - a) * t for t in np.linspace(0, 1, n)[1:])
     px = model.project(np.asarray(seg))
     width = 2 * body_radius_mm / model.mm_per_px()
-    layer = np.zeros((model.height, model.width), dtype=np.uint8)
+    pad = int(np.ceil(width)) + 2
+    x0 = max(int(np.floor(px[:, 0].min())) - pad, 0)
+    y0 = max(int(np.floor(px[:, 1].min())) - pad, 0)
+    x1 = min(int(np.ceil(px[:, 0].max())) + pad, model.width)
+    y1 = min(int(np.ceil(px[:, 1].max())) + pad, model.height)
+    if x1 <= x0 or y1 <= y0:
+        return
+    layer = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
     shift = 4
-    pts = np.rint(px * (1 << shift)).astype(np.int32).reshape(-1, 1, 2)
+    pts = np.rint((px - (x0, y0)) * (1 << shift)).astype(np.int32).reshape(-1, 1, 2)
     cv2.polylines(layer, [pts], False, 255, max(1, int(round(width))), cv2.LINE_AA, shift)
-    a = (layer.astype(np.float64) / 255.0)[..., None]
-    img *= 1.0 - a
-    img += a * np.asarray(color, dtype=np.float64)
+    a = (layer.astype(np.float32) * np.float32(1.0 / 255.0))[..., None]
+    roi = img[y0:y1, x0:x1]
+    roi *= 1.0 - a
+    roi += a * np.asarray(color, dtype=np.float32)
 
 
 def render_markers(model: SimCameraModel, points_mm, radius_mm: float, *, color_bgr=MARKER_RED_BGR,
