@@ -7,7 +7,8 @@
   ``cv2.solvePnP`` + Levenberg-Marquardt refinement.  The plane frame is the board frame
   with its origin at the first inner corner, x along the first row, y along the columns (mm).
   A checkerboard seen rotated by 180 degrees is ambiguous; its corners are ordered so that
-  the first inner corner is the one nearest the image's top-left corner.
+  the first inner corner is the one nearest the image's top-left corner.  Use COLS != ROWS
+  (a square pattern is also ambiguous by 90 degrees) or a ChArUco board, which is unique.
 * Checks: enough views (``min_views``) and corners, no degenerate set (all views nearly
   parallel, i.e. no tilt: focal length unobservable), reprojection RMS and per-view RMS.
 """

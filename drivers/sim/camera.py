@@ -12,7 +12,10 @@ distortion) of a 3-D centre -- the truth the vision tests use.  The area centroi
 imaged disc is *not* exactly that projection (perspective / distortion eccentricity,
 vision_anchors.md section 3.2); :meth:`SimCameraModel.disc_centroid_px` computes the exact
 area centroid of the imaged disc (shoelace centroid of the projected boundary), so tests
-can account for the difference, which is < 0.01 px for the small dots and tilts used.
+can account for the difference: below 0.01 px for dots of a few pixels, up to ~0.04 px for
+10 px dots seen 15 degrees off-axis with distortion.  A centroid estimator measures the
+area centroid; ``vision.measure`` removes the offset with the calibration
+(``vision.plane.correct_eccentricity``) and the tests compare with the analytic projection.
 
 Plane points are ``(x_mm, y_mm, h_mm)``: plane-frame coordinates (board frame: origin at
 the first inner corner, x along the first row, y along the columns) and ``h_mm`` the
