@@ -273,6 +273,7 @@ class SimBench:
         self.rig = None
         self.imu_emulator = None
         self._imu_sock = None
+        self._imu_poll = None
         self.camera = None
         self._pump = None
         self._n = 0
@@ -461,6 +462,8 @@ class SimBench:
             # host reads the datagram in this same virtual tick (determinism)
             if self._imu_sock is not None:
                 select.select([self._imu_sock], [], [], 0.1)
+            if self._imu_poll is not None:
+                self._imu_poll()
         if self._pump is not None and self._n % self._pump_every == 0:
             self._pump()
 
@@ -483,6 +486,9 @@ class SimBench:
                 system_id=self.config.imu.system_id or 1, **isim)
             port = getattr(getattr(imu, "conn", None), "port", None)
             self._imu_sock = port if hasattr(port, "fileno") else None
+            # consume what was just sent in this same tick (the rig's own poll, with its error
+            # handling; its periodic poll in pump() then finds nothing new)
+            self._imu_poll = getattr(rig, "_poll_imu", None) or imu.poll
         cam = self.config.camera
         if cam is not None and cam.source == "sim" and getattr(rig, "camera", None) is None:
             self.camera = SimCamera(self, cam)

@@ -103,3 +103,16 @@ def test_same_seed_same_datagrams():
 
     a, b = run(), run()
     assert len(a) > 70 and a == b
+
+
+def test_the_rig_reads_each_imu_message_in_the_tick_it_was_sent(sim_rig):
+    rig = sim_rig(imu=True)
+    stamps = []
+    rig.subscribe(lambda ev: stamps.append(ev.t_s) if ev.topic == "/imu/attitude" else None)
+    rig.wait(1.0)
+    emu = rig.sim.bench.imu_emulator
+    assert emu.counts["attitude"] == len(stamps) == pytest.approx(50, abs=1)
+    # sent every 20 ms from t0: received at exactly those virtual times
+    rel = np.round((np.array(stamps) - rig.sim.bench.t0_s) / 0.002).astype(int)
+    assert rel[0] == 1 and np.all(rel[1:] % 10 == 0) and np.all(np.diff(rel)[1:] == 10)
+    assert rig.imu.attitude[1:] == pytest.approx((0.1, -0.2, 0.3), abs=0.01)
