@@ -100,7 +100,7 @@ def test_sam_effect_grows_with_spring_tension_and_mu_and_vanishes_without_fricti
     gaps = [res[k][0] for k in sorted(res)]
     ks_ = [res[k][1] for k in sorted(res)]
     assert np.all(np.diff(ks_) > 0)                  # stiffening grows with the tension
-    assert gaps[0] < gaps[1] < gaps[2]               # hysteresis grows (then the rods lock up)
+    assert gaps[0] < gaps[1] < gaps[2] < gaps[3]     # hysteresis grows (then the rods lock up)
     g_off, k_off = gap_and_k(grown(sam=False))
     assert res[0.0][0] == pytest.approx(g_off, abs=1e-9)   # no tension: only the residual friction
     assert res[0.0][1] == pytest.approx(k_off, rel=1e-9)
@@ -108,15 +108,18 @@ def test_sam_effect_grows_with_spring_tension_and_mu_and_vanishes_without_fricti
     assert k_mu[0] == pytest.approx(k_off, rel=1e-9) and k_mu[0] < k_mu[1] < k_mu[2]
 
 
-@pytest.mark.parametrize("length_m", [0.2, 0.35, 0.55])
-def test_sam_is_never_less_stiff_at_any_length(length_m):
-    k = {}
-    for sam in (True, False):
-        p = grown(sam=sam, length_m=length_m)
-        a0 = sag(p)
-        p.operator("hang_load", load_n=0.5)
-        k[sam] = 0.5 / (sag(p) - a0)
-    assert k[True] > k[False]
+def test_sam_is_never_less_stiff_and_gains_with_length():
+    """000 Fig 12b: the spring tension F_c grows with L − L0, so does the SAM's gain."""
+    enh = []
+    for length_m in (0.2, 0.35, 0.55):
+        k = {}
+        for sam in (True, False):
+            p = grown(sam=sam, length_m=length_m)
+            a0 = sag(p)
+            p.operator("hang_load", load_n=0.5)
+            k[sam] = 0.5 / (sag(p) - a0)
+        enh.append(k[True] / k[False] - 1)
+    assert 0 < enh[0] < enh[1] < enh[2]
 
 
 def test_clamp_force_and_friction_follow_eq_3_to_5():
