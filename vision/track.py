@@ -80,6 +80,7 @@ class Tracker:
         self.vel: np.ndarray | None = None  # (K, 2) px/frame
         self.seen: np.ndarray | None = None  # (K,) bool: seen in the previous frame
         self.radius: np.ndarray | None = None
+        self.missed: np.ndarray | None = None  # (K,) consecutive frames missing
         self.index = -1
 
     @property
@@ -99,6 +100,7 @@ class Tracker:
         self.radius = det.radii_px[chain].copy()
         self.vel = np.zeros_like(self.pos)
         self.seen = np.ones(len(chain), bool)
+        self.missed = np.zeros(len(chain), np.int64)
         if self.gate_px is None:
             if len(chain) >= 2:
                 dd = np.linalg.norm(self.pos[:, None] - self.pos[None], axis=2)
@@ -184,10 +186,12 @@ class Tracker:
         unassigned = len(det)
         if len(det):
             cost = np.linalg.norm(pred[:, None, :] - det.centers_px[None, :, :], axis=2)
+            # a marker hidden for n frames may have moved: its gate grows up to 2x
+            gate = (self.gate_px * np.minimum(1.0 + 0.25 * self.missed, 2.0))[:, None]
             big = 1e6
-            rows, cols = linear_sum_assignment(np.where(cost <= self.gate_px, cost, big))
+            rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, big))
             for r, c in zip(rows, cols):
-                if cost[r, c] <= self.gate_px:
+                if cost[r, c] <= gate[r, 0]:
                     pts[r] = det.centers_px[c]
                     self.radius[r] = 0.9 * self.radius[r] + 0.1 * det.radii_px[c]
                     missing[r] = False
@@ -196,6 +200,7 @@ class Tracker:
         return self._frame(pts, missing, len(det.rejected), unassigned, True)
 
     def _commit(self, pts: np.ndarray, missing: np.ndarray) -> None:
+        self.missed = np.where(missing, self.missed + 1, 0)
         ok = ~missing
         newv = np.zeros_like(self.vel)
         both = ok & self.seen
