@@ -44,6 +44,11 @@ class TipImu:
                     config.connection, baud=config.baud,
                     source_system=config.source_system, source_component=config.source_component,
                 )
+            except ModuleNotFoundError as exc:  # pymavlink opens serial ports through pyserial
+                raise ConfigError(
+                    f"[imu] connection {config.connection!r}: cannot open: {exc} (a serial IMU needs "
+                    f"pyserial: pip install pyserial; or use a udpin:/udpout: connection)"
+                ) from None
             except Exception as exc:  # socket/serial errors
                 raise ConfigError(f"[imu] connection {config.connection!r}: cannot open: {exc}") from None
         self.conn = connection

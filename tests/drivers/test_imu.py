@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import select
 import socket
@@ -189,6 +190,13 @@ def test_link_loss_stops_actuators(bench, fw):
 def test_bad_connection_string():
     with pytest.raises(ConfigError, match=r"\[imu\] connection 'udpin:256.1.1.1:0': cannot open"):
         _imu_rig(connection="udpin:256.1.1.1:0")
+
+
+def test_serial_connection_errors_are_clear():
+    with pytest.raises(ConfigError, match=r"\[imu\] connection '/dev/nonexistent-imu': cannot open") as ei:
+        _imu_rig(connection="/dev/nonexistent-imu")
+    if importlib.util.find_spec("serial") is None:
+        assert "pip install pyserial" in str(ei.value)
 
 
 def test_poll_is_non_blocking(imu_rig):
