@@ -45,6 +45,7 @@ class Calibration:
     board: str = ""
     views: list[str] = field(default_factory=list)
     plane_image: str | None = None
+    std_intrinsics: dict[str, float] = field(default_factory=dict)  # 1-sigma of fx fy cx cy k1 k2 p1 p2 k3
 
     def to_dict(self) -> dict:
         return {
@@ -55,6 +56,7 @@ class Calibration:
             "dist_coeffs": np.asarray(self.dist_coeffs, float).ravel().tolist(),
             "rms_px": float(self.rms_px),
             "per_view_rms_px": [float(x) for x in self.per_view_rms_px],
+            "std_intrinsics": {k: float(v) for k, v in self.std_intrinsics.items()},
             "board": self.board,
             "views": list(self.views),
             "plane": {"rvec": np.asarray(self.plane_rvec, float).ravel().tolist(),
@@ -82,7 +84,8 @@ class Calibration:
                               "create one with `bench vision calibrate`") from None
         return cls((w, h), k, dist, rvec, tvec, float(d.get("rms_px", "nan")),
                    [float(x) for x in d.get("per_view_rms_px", [])], float(pl.get("rms_px", "nan")),
-                   str(d.get("board", "")), list(d.get("views", [])), pl.get("image"))
+                   str(d.get("board", "")), list(d.get("views", [])), pl.get("image"),
+                   {str(k): float(v) for k, v in dict(d.get("std_intrinsics", {})).items()})
 
     def save(self, path: str | Path) -> None:
         """Write atomically (temporary file + rename): no partial file on failure."""
@@ -199,7 +202,7 @@ def calibrate(images: Sequence, board: BoardSpec | str, plane_image=None, *, min
         names.append(name)
     flags = cv2.CALIB_FIX_K3 if fix_k3 else 0
     try:
-        rms, k, dist, rvecs, tvecs, _, _, per_view = cv2.calibrateCameraExtended(
+        rms, k, dist, rvecs, tvecs, std_int, _, per_view = cv2.calibrateCameraExtended(
             objs, imgs, size, None, None, flags=flags)
     except cv2.error as exc:
         raise VisionError(f"calibration failed: the views are degenerate ({exc.err})") from None
@@ -211,7 +214,9 @@ def calibrate(images: Sequence, board: BoardSpec | str, plane_image=None, *, min
                           "tilt the board by 20-40 deg in different directions between views")
     dist = np.asarray(dist, dtype=np.float64).ravel()[:5]
     cal = Calibration(size, np.asarray(k, np.float64), dist, np.zeros(3), np.zeros(3), float(rms),
-                      [float(v) for v in np.asarray(per_view).ravel()], board=str(spec), views=names)
+                      [float(v) for v in np.asarray(per_view).ravel()], board=str(spec), views=names,
+                      std_intrinsics=dict(zip(("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"),
+                                              (float(v) for v in np.asarray(std_int).ravel()[:9]))))
     if plane_image is None:
         pname, pimg = names[0], loaded[0][1]
     else:

@@ -79,7 +79,9 @@ def run_calibrate(args) -> int:
     print(f"reprojection RMS {cal.rms_px:.4f} px")
     for name, e in zip(cal.views, cal.per_view_rms_px):
         print(f"  {e:8.4f} px  {name}")
-    print(f"fx {k[0, 0]:.3f}  fy {k[1, 1]:.3f}  cx {k[0, 2]:.3f}  cy {k[1, 2]:.3f} px")
+    sd = cal.std_intrinsics
+    print("  ".join(f"{n} {v:.3f} ± {sd.get(n, float('nan')):.3f}" for n, v in
+                    (("fx", k[0, 0]), ("fy", k[1, 1]), ("cx", k[0, 2]), ("cy", k[1, 2]))) + " px")
     print("dist k1 k2 p1 p2 k3: " + " ".join(f"{d:.6g}" for d in cal.dist_coeffs))
     print(f"plane from {cal.plane_image}: distance {float((cal.plane_tvec_mm ** 2).sum() ** 0.5):.2f} mm, "
           f"RMS {cal.plane_rms_px:.4f} px")
