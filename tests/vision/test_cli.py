@@ -110,7 +110,7 @@ def test_measure_table_and_base(cal_file, marker_image, capsys):
 
 
 @pytest.mark.parametrize("case", ["unreadable", "wrong_size", "no_markers", "bad_cal", "bad_markers",
-                                  "bad_base", "second_bad"])
+                                  "bad_base", "second_bad", "bad_video", "video_no_markers"])
 def test_measure_bad_input_writes_nothing(case, cal_file, marker_image, tmp_path, capsys):
     path, _ = marker_image
     cal = cal_file
@@ -140,11 +140,24 @@ def test_measure_bad_input_writes_nothing(case, cal_file, marker_image, tmp_path
     elif case == "bad_base":
         args = ["--base-mm", "3;4"]
         expect = "--base-mm"
-    else:
+    elif case == "second_bad":
         empty = tmp_path / "empty.png"
         cv2.imwrite(str(empty), np.full((480, 640, 3), 150, np.uint8))
         inputs = [path, str(empty)]
         expect = "no red markers found"
+    elif case == "bad_video":
+        bad = tmp_path / "clip.avi"
+        bad.write_bytes(b"RIFF garbage")
+        inputs = [path, str(bad)]
+        expect = "video"
+    else:
+        clip = tmp_path / "empty.avi"
+        w = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (640, 480))
+        for _ in range(3):
+            w.write(np.full((480, 640, 3), 150, np.uint8))
+        w.release()
+        inputs = [path, str(clip)]
+        expect = "frame 0: no red markers found in the first frame"
     ov = tmp_path / "overlay"
     rc, so, se = _run(capsys, ["vision", "measure", "--calibration", cal, "--overlay", str(ov), "--json",
                                *args, *inputs])
