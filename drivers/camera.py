@@ -39,6 +39,20 @@ class CameraBackend(Protocol):
     def close(self) -> None: ...
 
 
+def _quiet_open(src: Any) -> cv2.VideoCapture:
+    """cv2.VideoCapture(src) without OpenCV's backend-probing warnings on stderr (the failure is
+    reported as a ConfigError by the caller)."""
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    if log is None:
+        return cv2.VideoCapture(src)
+    level = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        return cv2.VideoCapture(src)
+    finally:
+        log.setLogLevel(level)
+
+
 class OpenCVBackend:
     """cv2.VideoCapture over a device index, a video file or a stream URL."""
 
@@ -48,7 +62,7 @@ class OpenCVBackend:
         if isinstance(source, str) and source.isdigit():
             src = int(source)
         self.source = source
-        self.cap = cv2.VideoCapture(src)
+        self.cap = _quiet_open(src)
         if not self.cap.isOpened():
             raise ConfigError(f"[camera] source {source!r}: cv2.VideoCapture cannot open it")
         if width:

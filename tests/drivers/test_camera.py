@@ -52,9 +52,12 @@ def test_video_file_frames_stamped_by_the_bench_clock(tmp_path):
     assert [e.topic for e in events] == ["/camera/image"] * 5 and events[0].payload is frames[0]
 
 
-def test_unopenable_source():
+def test_unopenable_source(capfd):
     with pytest.raises(ConfigError, match="cannot open"):
         OpenCVBackend("/nonexistent/video.avi")
+    with pytest.raises(ConfigError, match="source 99: cv2.VideoCapture cannot open"):
+        OpenCVBackend(99)  # no such device index
+    assert "WARN" not in capfd.readouterr().err  # the ConfigError says it; no OpenCV probing noise
 
 
 class StampedBackend:
