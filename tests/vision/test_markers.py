@@ -202,3 +202,13 @@ def test_aruco_markers_measured_in_mm(sim_cam):
     m = measure(img, sim_cam.calibration(), "aruco:DICT_4X4_50")
     assert list(m.ids) == [3, 4, 5, 6]  # ordered from the base = the plane origin
     assert np.linalg.norm(m.points_mm - np.array(centres), axis=1).max() < 0.15
+
+
+def test_illumination_gradient_does_not_bias_centres():
+    """A grey illumination ramp (0.4 DN/px across the frame) leaves R - max(G, B) unchanged:
+    still within 0.03 px RMS (a grey-level centroid would be biased, vision_anchors 3.1)."""
+    rng = np.random.default_rng(5)
+    pts = _grid(rng)
+    img = render_markers(FRONTO, pts, 2.5, gradient=0.4, blur_sigma_px=0.7, noise_sigma=1.0, seed=3)
+    e, missed, false = match(detect_markers(img), FRONTO.project(pts), 1.0)
+    assert (missed, false) == (0, 0) and np.sqrt(np.mean(e ** 2)) < 0.03
