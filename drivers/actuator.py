@@ -154,6 +154,11 @@ class Actuator(CanNode):
         self._send("RESET_FAULT", motion=False)
 
     # ------------------------------------------------------------------ queries
+    @property
+    def jogging(self) -> bool:
+        """A jog is in progress (False again after stop() or the soft-limit stop)."""
+        return self._jog_velocity != 0.0
+
     def idle(self) -> bool:
         """True when a status newer than the last command (+ two status periods) reports not moving."""
         st = self.state

@@ -65,6 +65,8 @@ def render_table(rows, buses, faults) -> str:
     widths = [max(len(h), *(len(row[i]) for row in lines)) if lines else len(h) for i, h in enumerate(head)]
     out = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
     out += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in lines]
+    if not rows:
+        out.append("(no devices configured: add [actuators.*], [loadcells.*], [tension], [imu] or [camera])")
     for r in rows:
         if r.get("last_problem"):
             out.append(f"  {r['name']}: last problem: {r['last_problem']}")

@@ -59,10 +59,13 @@ def run(args) -> int:
             if args.velocity_mm_s is not None:
                 a.jog(args.velocity_mm_s)
                 rig.wait(args.duration_s)
+                at_limit = not a.jogging  # the driver stopped the jog at a soft travel limit
                 a.stop(reason="bench jog: duration elapsed")
                 rig.wait_until(a.idle, args.timeout_s or 5.0)
+                lo, hi = a.limits_mm
+                note = f" (stopped at the soft travel limits [{lo:g}, {hi:g}] mm)" if at_limit else ""
                 print(f"{a.name}: {a.state.position_mm:.3f} mm after jogging at {args.velocity_mm_s:g} mm/s "
-                      f"for {args.duration_s:g} s")
+                      f"for {args.duration_s:g} s{note}")
             else:
                 speed = args.speed_mm_s or a.max_speed_mm_s / 2
                 a.move_to(args.to, speed)

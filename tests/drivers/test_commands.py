@@ -91,6 +91,16 @@ def test_jog_never_leaves_the_soft_limits_of_the_sim_firmware(capsys):
     m = re.search(r"spring: ([-\d.]+) mm after jogging", out)
     assert m, out
     assert 99.0 <= float(m.group(1)) <= 100.0
+    assert "(stopped at the soft travel limits [0, 100] mm)" in out
+    assert main(["jog", "spring", "--sim", "--velocity-mm-s", "1", "--duration-s", "0.5"]) == 0
+    assert "soft travel limits" not in capsys.readouterr().out
+
+
+def test_devices_with_no_devices_says_so(tmp_path, capsys, fw):
+    cfg = tmp_path / "bench.toml"
+    cfg.write_text(f'[buses.can0]\ninterface = "virtual"\nchannel = "{fw.unique_channel()}"\n')
+    assert main(["devices", "--config", str(cfg), "--listen-s", "0.1"]) == 0
+    assert "no devices configured" in capsys.readouterr().out
 
 
 def test_help_for_every_command(capsys):
