@@ -191,3 +191,11 @@ def test_bad_input():
         p.operator("sam")
     with pytest.raises(ValueError, match="unknown operator action"):
         p.operator("dance")
+
+
+def test_disks_riding_on_the_rods_resist_the_sag_while_growing():
+    """Alternative kinematics (growth_slides=False): no slide in a uniform growth, so the
+    friction holds the sag back as the robot grows (a compensation like 000 Table 4)."""
+    free = sag(grown(sam=False))
+    held = sag(grown({"growth_slides": False}, sam=True))
+    assert 0.02 < free - held < 0.15

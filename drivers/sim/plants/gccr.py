@@ -32,6 +32,9 @@ Consequences, from the physics rather than fitted outcomes:
   the grown shape is the friction-free elastica — but a moment against a bend
   imposed by rod differences. When the rods stop, the friction stays locked at
   saturation (`stop_relaxation` releases a share of it, default 0).
+  `growth_slides = False` is the alternative kinematics (disks riding on the rods,
+  no slide in a uniform growth): the friction then resists the sag while the robot
+  grows and the grown shape sags less than the elastica.
 * loading after growth (more sag): rods 1, 3 keep sliding outward, rod 2 reverses and
   sticks with a 2 f_max range: the loading slope gains y_2² f_max/ε_p = r² f_max/ε_p
   along the beam except where the moment change is large (the base), which slips
@@ -85,6 +88,7 @@ class GccrTruth:
     presliding_strain: float = 1.5e-2     # ε_p: axial rod strain to mobilise the friction
     residual_friction_n: float = 0.13     # f_res per rod with slack cables (SAM off), N
     stop_relaxation: float = 0.0          # share of the growth-locked friction released at a stop
+    growth_slides: bool = True            # the disks spread along the rods as the robot grows
     base_angle_rad: float = 0.0
     n_seg: int = 40
     marker_spacing_m: float = 0.05
@@ -284,6 +288,8 @@ class GccrPlant(Plant):
             prev = self._solved
             L0_, load0, ka0 = (prev[0], prev[1], prev[2]) if prev is not None else (L, 0.0, ka)
             dp = rods_m - self._rods_m
+            if not self.t.growth_slides:  # disks ride on the rods: only differential motion slides
+                dp = dp - float(np.mean(dp))
             slide = np.tile(np.where(np.abs(dp) > 1e-9, np.sign(dp), 0.0), 2)
             k = max(1, int(math.ceil(abs(load - load0) / self.t.max_load_step_n)),
                     int(math.ceil(abs(L - L0_) / self.t.max_length_step_m)))
