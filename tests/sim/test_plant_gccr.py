@@ -20,11 +20,11 @@ def rods(length_m, l0=0.2, bend_mm=0.0):
 
 
 def grown(truth=None, sam=True, length_m=0.75):
-    """As the experiments do: SAM set at L0, the rods grow the robot in 5 mm ticks, stop."""
+    """As the experiments do: SAM set at L0, the rods grow the robot in 10 mm ticks, stop."""
     p = make_plant("gccr", {**(truth or {}), "sam_engaged": False})
     p.step(0.0, 0.01, rods(0.2))
     p.operator("sam", engaged=sam)
-    for L in np.arange(0.2, length_m, 0.005)[1:]:
+    for L in np.arange(0.2, length_m, 0.01)[1:]:
         p.step(0.0, 0.01, rods(L))
     for _ in range(2):
         p.step(0.0, 0.01, rods(length_m))
