@@ -19,9 +19,14 @@ RODS = ("rod_1", "rod_2", "rod_3")
 
 
 def check_lengths(name: str, lengths, p: dict) -> None:
+    """Lengths ≥ L0, and the scoring model (if the experiment has one) "paper" or "exact"."""
     for L in lengths:
         if not p["l0_m"] <= L:
             raise ConfigError(f"{name}: length {L} m is below the minimum length l0_m = {p['l0_m']} m")
+    if p.get("model", "paper") not in ("paper", "exact"):
+        raise ConfigError(f"{name}: parameter 'model' must be \"paper\" or \"exact\", got {p['model']!r}")
+    if p.get("frames", 1) < 1 or p.get("settle_s", 0.0) < 0:
+        raise ConfigError(f"{name}: frames must be >= 1 and settle_s >= 0")
 
 
 def set_length(length_m: float, p: dict):

@@ -113,6 +113,9 @@ def test_user_errors_are_clear():
         exp.resolve(["points"])
     with pytest.raises(ConfigError, match="extension_min_mm < extension_max_mm"):
         exp.resolve(["extension_min_mm=70"])
+    with pytest.raises(ConfigError, match="'model' must be \"paper\" or \"exact\""):
+        experiments.get("shape-vs-length").resolve(["model=fancy"])
+    assert experiments.get("shape-vs-length").resolve(["lengths_m=0.2,0.35"])["lengths_m"] == [0.2, 0.35]
     p = exp.resolve(["speed_mm_s=4", "points=6"])
     assert p["speed_mm_s"] == 4.0 and isinstance(p["speed_mm_s"], float) and p["points"] == 6
 
