@@ -45,7 +45,7 @@ def plan(p: dict, info):
     yield Tare(("cylinder",))
 
     def point(x, label, **tags):
-        yield Move(ACT, x, p["speed_mm_s"])
+        yield Move(ACT, x, p["speed_mm_s"], expected_loads_n={"cylinder": p["max_force_n"]})
         yield Wait(p["settle_s"])
         r = yield Capture((FORCE, POS), p["capture_s"], p["rate_hz"], label=label, tags=tags)
         return r.mean(FORCE)

@@ -33,6 +33,16 @@ def validate(p: dict) -> None:
         raise ConfigError("friction: cycles >= 1, stroke_mm > 0 and mass_kg > 0 are required")
     if not 0 < p["middle"] <= 1:
         raise ConfigError("friction: middle must be in (0, 1]")
+    import dataclasses
+
+    from models.notched import load_notched_params, rig_angles
+
+    rig = load_notched_params().friction_rig
+    try:
+        rig_angles(dataclasses.replace(rig, heights_m=tuple(p["heights_m"])))
+    except ValueError as exc:
+        raise ConfigError(f"friction: heights_m {p['heights_m']} do not fit the rig geometry of "
+                          f"models/params/notched.toml [friction_rig]: {exc}") from None
 
 
 def plan(p: dict, info):
