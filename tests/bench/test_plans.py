@@ -114,8 +114,9 @@ def test_cli_missing_device_before_motion(capsys, tmp_path):
 
 
 def test_load_limit_and_geometry_errors_before_motion(capsys, tmp_path):
-    assert main(["run", "cylinder-stiffness", "--sim", "--param", "max_force_n=700", "--out", str(tmp_path)]) == 2
+    args = ["--sim", "--out", str(tmp_path), "--param"]
+    assert main(["run", "cylinder-stiffness", *args, "max_force_n=700"]) == 2
     assert "expected load 700 N on 'cylinder' exceeds its capacity 600 N" in capsys.readouterr().err
-    assert main(["run", "friction", "--sim", "--param", "heights_m=[0.1, 0.4]", "--out", str(tmp_path)]) == 2
+    assert main(["run", "friction", *args, "heights_m=[0.1, 0.4]"]) == 2
     assert "do not fit the rig geometry" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
