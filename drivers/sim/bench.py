@@ -294,6 +294,7 @@ class SimBench:
         self._by_bus_node[(bus, fw.node_id)] = fw
         self._bus_of[fw.name] = bus
         self._bus_by_fw[fw] = self.buses[bus]
+        fw.tx = self.buses[bus].send
 
     def firmware(self, name: str):
         return self.fw.actuators.get(name) or self.fw.forces.get(name)
@@ -368,6 +369,17 @@ class SimBench:
             fw.load_n = float(loads.get(name, 0.0))
 
     # -- CAN tx/rx
+    def route(self, name: str) -> None:
+        """Point a node's transmit path at its bus, or through the fault injector while a
+        frame fault is armed for it."""
+        fw = self.firmware(name)
+        if fw is None:
+            return
+        if name in self.faults.tx_faults:
+            fw.tx = lambda msg, fw=fw: self._tx(fw, msg)
+        else:
+            fw.tx = self._bus_by_fw[fw].send
+
     def _tx(self, fw, msg: can.Message) -> None:
         bus = self._bus_by_fw[fw]
         if not self.faults.tx_faults:

@@ -241,6 +241,7 @@ class FaultInjector:
             if kind == "drop" and count is None and "probability" not in kw and duration is None:
                 pass  # drop everything until cleared
             self.tx_faults.setdefault(device, []).append(f)
+            self._route(device)
         elif kind == "silent":
             fw = self._device(kind, device)
             fw.silent = True
@@ -307,6 +308,7 @@ class FaultInjector:
         faults = self.tx_faults.get(device)
         if not faults:
             self.tx_faults.pop(device, None)
+            self._route(device)
             return [(t_s, msg)]
         out = [(t_s, msg)]
         base = msg.arbitration_id & 0x780
@@ -336,7 +338,13 @@ class FaultInjector:
             self.tx_faults[device] = left
         else:
             del self.tx_faults[device]     # back to the bench's fast path
+            self._route(device)
         return out
+
+    def _route(self, device: str) -> None:
+        route = getattr(self._bench, "route", None)
+        if route is not None:
+            route(device)
 
 
 def _clone(msg: can.Message) -> can.Message:

@@ -314,6 +314,9 @@ class Firmware:
         self.node_id = int(node_id)
         self.codec = codec
         self._send = send
+        #: the transmit path of this node's frames: tx(msg); the bench points it straight at
+        #: the bus while no frame fault is armed for the node
+        self.tx: Callable[[can.Message], None] = lambda msg: send(self, msg)
         self.heartbeat_period_s = 1.0 / heartbeat_hz
         self._next_hb_s: float | None = None
         self._hb_counter = 0
@@ -329,7 +332,7 @@ class Firmware:
     def emit(self, name: str, values: dict, t_s: float, *, cache: bool = False, clip: bool = True) -> None:
         msg = self.codec.frame(name, self.node_id, values, t_s, cache=cache, clip=clip)
         self.frames_sent += 1
-        self._send(self, msg)
+        self.tx(msg)
 
     def nmt_state(self) -> int:
         return NMT_OPERATIONAL
@@ -865,7 +868,7 @@ class ForceSensorFirmware(Firmware):
             v["force_adc_error"] = 1 if self.adc_error else 0
             v["force_tared"] = 1 if self.tared else 0
             self.frames_sent += 1
-            self._send(self, can.Message(arbitration_id=self._data_id, data=self._encode(v),
+            self.tx(can.Message(arbitration_id=self._data_id, data=self._encode(v),
                                          is_extended_id=False, timestamp=t_s, dlc=self._data_len))
             self.seq = (self.seq + 1) & 0xFF
         self._next_s = nxt
