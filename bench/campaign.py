@@ -36,6 +36,12 @@ def _one(name: str, out_dir: str, seed: int) -> dict:
                            interactive=False, print_fn=lambda *a: None)
     except BenchError as exc:
         return {"name": name, "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - t0}
+    except Exception as exc:  # a bug in one experiment must not lose the other seven
+        import traceback
+
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        msg = f"internal error {type(exc).__name__}: {exc} ({where.filename}:{where.lineno})"
+        return {"name": name, "error": msg, "wall_s": time.perf_counter() - t0}
     return {"name": name, "scores": o.scores.as_dict(), "wall_s": time.perf_counter() - t0,
             "log": str(o.log_path), "params": o.params,
             "virtual_s": o.preflight.duration_s}
