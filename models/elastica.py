@@ -209,6 +209,14 @@ def solve_cantilever(length_m, ei_nm2, *, weight_n_per_m=0.0, tip_force_n=(0.0, 
 
 
 
+def _converged(res, dka, k, tol):
+    """|residual| ≤ tol, or (at the integrator's noise floor, ~1e-10) the Newton step
+    |res/dka| is below 1e-11·(1 + |κ̄₀|) with |res| ≤ 100·tol: κ̄₀ cannot be resolved further."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tiny_step = np.abs(res / dka) <= 1e-11 * (1.0 + np.abs(k))
+    return (np.abs(res) <= tol) | (tiny_step & (np.abs(res) <= 100.0 * tol))
+
+
 def _newton_continuation(shoot, k_lin, target, load):
     """Solve κ̄(1; κ̄₀) = target for every beam, on the branch continued from zero load.
 
@@ -233,7 +241,7 @@ def _newton_continuation(shoot, k_lin, target, load):
     ka, dka = shoot(k0, 1.0, act)
     for _ in range(15):
         res = ka - target[act]
-        ok = np.abs(res) <= tol[act]
+        ok = _converged(res, dka, k0[act], tol[act])
         done[act[ok & (dka > 0)]] = True
         keep = ~ok
         act, res, dka = act[keep], res[keep], dka[keep]
@@ -278,14 +286,16 @@ def _newton_continuation(shoot, k_lin, target, load):
             ka, dka = shoot(k, lam, rest)
             count += 1
             res = ka - lam * target[rest]
-            if np.all(np.abs(res) <= tol[rest]):
+            conv = _converged(res, dka, k, tol[rest])
+            if np.all(conv):
                 break
             with np.errstate(divide="ignore", invalid="ignore"):
                 k = k - res / dka
             if not np.all(np.isfinite(k)):
                 res = np.full(rest.size, np.inf)
+                conv = np.zeros(rest.size, bool)
                 break
-        bad = ~(np.abs(res) <= tol[rest])
+        bad = ~conv
         if bad.any():
             i = int(rest[np.argmax(bad)])
             raise ValueError(

@@ -103,6 +103,22 @@ def test_matches_solve_bvp(case):
     np.testing.assert_allclose(r.kappa_per_m * EI, ref[1], atol=1e-7)
 
 
+def test_converges_at_the_integrators_noise_floor():
+    # hypothesis found this one: Newton oscillated at a ±1.3e-10 residual (LSODA's resolution)
+    w, p = 4.2578125, 5.76171875 + 1.888671875
+    r = solve_cantilever(1.0, 1.0, weight_n_per_m=w, tip_force_n=(0.0, -p), n_points=41)
+    ref = _bvp_reference(1.0, 1.0, w, (0.0, -p), 0.0, 0.0, (0.0, -1.0), r.s_m)
+    np.testing.assert_allclose(r.theta_rad, ref[0], atol=1e-7)
+    np.testing.assert_allclose(r.y_m, ref[3], atol=1e-7)
+
+
+def test_large_hanging_loads_all_converge():
+    for w in np.linspace(0.0, 5.0, 6):
+        for p in np.linspace(0.0, 10.0, 9):
+            r = solve_cantilever(1.0, 1.0, weight_n_per_m=float(w), tip_force_n=(0.0, -float(p)))
+            assert -1.0 < r.y_m[-1] <= 0.0 and r.theta_rad[-1] > -math.pi / 2 - 1e-9
+
+
 def test_equally_spaced_and_inextensible():
     r = solve_cantilever(L, EI, weight_n_per_m=3.0, tip_force_n=(0.1, -0.3), n_points=41)
     np.testing.assert_allclose(np.diff(r.s_m), L / 40, rtol=1e-12)
