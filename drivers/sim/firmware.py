@@ -9,10 +9,12 @@
   FORCE_DATA with the plant's true force + seeded noise, ADC quantisation
   (counts = round((F - offset) / gain)), overload flag, TARE / RESET / SET_RATE.
 
-Every frame is encoded and decoded with cantools (`FrameCodec`); emulators never
-sleep or start threads: the simulated bench (`drivers/sim/bench.py`) calls
-`service(t)` from the VirtualClock and every frame carries `timestamp = t`.
-`SimCanBus` is the devices' side of one python-can virtual channel.
+Every frame is encoded and decoded with cantools (`FrameCodec`, with precompiled
+per-message encoders built from cantools' own conversions and bitstruct formats);
+emulators never sleep or start threads: the simulated bench (`drivers/sim/bench.py`)
+calls `service(t)` from the VirtualClock and every frame carries `timestamp = t`.
+`SimCanBus` is the devices' side of one python-can virtual channel, `SimHostBus`
+the host's (a VirtualBus with a direct non-blocking recv).
 """
 
 from __future__ import annotations
