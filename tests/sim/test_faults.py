@@ -134,9 +134,9 @@ def test_delayed_frames_arrive_late_and_long_delay_trips(sim_rig):
     t0 = rig.clock.now()
     rig.sim.inject("delay", device="a1", delay_s=0.9, duration_s=2.0)
     _expect_trip(rig, "heartbeat", "a1", 0.6)
+    assert _stopped(rig)                          # (lets 1 s more pass)
     hb = [m for m in frames if m.arbitration_id == 0x703]
-    assert not hb or min(m.timestamp for m in hb) >= t0 + 0.9 - 1e-6
-    assert _stopped(rig)
+    assert hb and min(m.timestamp for m in hb) >= t0 + 0.9 - 1e-6   # the late frames did arrive
 
 
 @pytest.mark.parametrize("device,mode", [("a1", "dlc"), ("a1", "range"), ("lc", "dlc")])
