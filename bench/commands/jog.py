@@ -54,7 +54,7 @@ def run(args) -> int:
                 lo, hi = a.limits_mm
                 budget = args.timeout_s or (hi - lo) / a.config.home_speed_mm_s * 2 + 5
                 if not rig.wait_until(lambda: a.state.homed and a.idle(), budget):
-                    raise LimitError(f"actuator {a.name!r}: homing did not finish within {budget:.0f} s")
+                    raise LimitError(f"actuator {a.name!r}: homing did not finish within {budget:.3g} s")
                 print(f"{a.name}: homed")
             if args.velocity_mm_s is not None:
                 a.jog(args.velocity_mm_s)

@@ -57,6 +57,8 @@ def test_jog_velocity_and_to(capsys):
     (["jog", "nope", "--sim", "--to", "1"], "no actuator 'nope'; configured: rod_1"),
     (["jog", "rod_1", "--to", "1"], "use --config FILE for hardware or --sim"),
     (["tare", "nope", "--sim"], "no force sensor 'nope'"),
+    (["jog", "rod_1", "--sim", "--home", "--to", "5", "--timeout-s", "0.1"],
+     "homing did not finish within 0.1 s"),
     (["devices", "--config", "/nonexistent.toml"], "not found"),
     (["devices", "--sim-config", "/nonexistent.toml"], "--sim-config only applies to the simulated bench"),
     (["devices", "--sim", "--sim-config", "/nonexistent.toml"], "not found"),
