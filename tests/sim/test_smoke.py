@@ -64,3 +64,24 @@ def test_mounted_only_mode_emits_just_the_fixture_devices():
         assert d["spring"] >= 100 + 10
     finally:
         rig.close()
+
+
+def test_mount_swaps_the_plant_and_the_imu_reports_its_tip():
+    rig = open_sim_rig(seed=2, fixture="gccr")
+    try:
+        att = []
+        rig.subscribe(lambda ev: att.append((ev.payload["roll_rad"], ev.payload["pitch_rad"],
+                                             ev.payload["yaw_rad"])) if ev.topic == "/imu/attitude" else None)
+        rig.wait(1.0)
+        rpy = rig.sim.plant.tip_rpy_rad()
+        assert abs(rpy[1]) > 0.005                                       # the tip droops
+        assert len(att) >= 49
+        assert np.mean(att, axis=0) == pytest.approx(rpy, abs=0.0015)    # 2 mrad noise / sqrt(50)
+        assert rig.sim.marker_offset_mm == pytest.approx(50.0)            # dots on the 0.1 m robot
+        rig.sim.mount("spring")
+        assert rig.sim.fixture == "spring" and rig.sim.truth()["fixture"] == "spring"
+        rig.wait(0.2)
+        assert rig.imu.attitude[1:] == pytest.approx((0.0, 0.0, 0.0), abs=0.01)
+        assert not rig.faults
+    finally:
+        rig.close()
