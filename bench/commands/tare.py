@@ -35,6 +35,10 @@ def run(args) -> int:
         tare = s.tare(args.samples, device=args.device)
         rig.wait(0.05)
         print(f"{s.name}: tare {tare:+.5f} N (reading before {before:+.5f} N, after {s.force_n:+.5f} N)")
+        if not args.device:
+            table = "[tension]" if s.kind == "tension" else f"[loadcells.{s.name}]"
+            print(f"  host tare only, forgotten on exit: keep it with --device, or set "
+                  f"offset_n = {s.offset_n - tare:.6g} in {table} of the bench config")
     finally:
         rig.close()
     return 0

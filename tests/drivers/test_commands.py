@@ -78,10 +78,16 @@ def _tare_figures(out: str) -> tuple[float, float, float]:
 def test_tare(capsys):
     # the notched fixture hangs its drive cable on the tension sensor (≈ 0.5 N): the tare takes it away
     assert main(["tare", "tension", "--sim", "--fixture", "notched", "--samples", "100"]) == 0
-    tare, before, after = _tare_figures(capsys.readouterr().out)
+    out = capsys.readouterr().out
+    tare, before, after = _tare_figures(out)
     assert before > 0.3
     assert tare == pytest.approx(before, abs=0.03)
     assert abs(after) < 0.03
+    m = re.search(r"set offset_n = ([-+.\de]+) in \[tension\]", out)  # the config has offset_n = 0
+    assert m and float(m.group(1)) == pytest.approx(-tare, rel=1e-4)
+    assert main(["tare", "tension", "--sim", "--fixture", "notched", "--samples", "100", "--device"]) == 0
+    out = capsys.readouterr().out
+    assert abs(_tare_figures(out)[2]) < 0.03 and "offset_n" not in out
     assert main(["tare", "tip", "--sim", "--samples", "50"]) == 0
     assert capsys.readouterr().out.startswith("tip: tare ")
 
