@@ -156,6 +156,16 @@ def _check_angles(beta1: float, psi: float, p: ArmParams) -> None:
         raise ValueError(f"arm: psi = {math.degrees(psi):.3f}° outside [{p.psi_min_deg}, {p.psi_max_deg}]°")
 
 
+def _finite_arrays(**values) -> list[np.ndarray]:
+    out = []
+    for name, v in values.items():
+        a = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"arm: {name} must be finite, got {v!r}")
+        out.append(a)
+    return out
+
+
 def pose(beta1_rad: float, psi_rad: float, params: ArmParams | None = None) -> ArmPose:
     """Node positions for the big-arm angle β1 and the small-arm angle ψ = β1 + β2 (eq 1–2)."""
     p = _params(params)
@@ -175,18 +185,18 @@ def pose(beta1_rad: float, psi_rad: float, params: ArmParams | None = None) -> A
 
 
 def wrist_position_m(beta1_rad, psi_rad, params: ArmParams | None = None):
-    """(x_G, z_G) — 004 eq 1 with β1 + β2 = ψ. Arrays broadcast."""
+    """(x_G, z_G) — 004 eq 1 with β1 + β2 = ψ. Arrays broadcast; ValueError for non-finite angles."""
     p = _params(params)
-    b1, ps = np.broadcast_arrays(np.asarray(beta1_rad, float), np.asarray(psi_rad, float))
+    b1, ps = np.broadcast_arrays(*_finite_arrays(beta1_rad=beta1_rad, psi_rad=psi_rad))
     x = p.big_link_length_m * np.cos(b1) + p.small_link_length_m * np.cos(ps) + p.wrist_offset_x_m
     z = p.big_link_length_m * np.sin(b1) + p.small_link_length_m * np.sin(ps) + p.wrist_offset_z_m
     return (float(x), float(z)) if np.ndim(x) == 0 else (x, z)
 
 
 def cylinder_lengths_m(beta1_rad, psi_rad, params: ArmParams | None = None):
-    """(L_ED, L_AC) — 004 eq 2 with the ERRATA second line (sin ψ, ψ = β1 + β2)."""
+    """(L_ED, L_AC) — 004 eq 2 with the ERRATA second line (sin ψ, ψ = β1 + β2). Arrays broadcast."""
     p = _params(params)
-    b1, ps = np.broadcast_arrays(np.asarray(beta1_rad, float), np.asarray(psi_rad, float))
+    b1, ps = np.broadcast_arrays(*_finite_arrays(beta1_rad=beta1_rad, psi_rad=psi_rad))
     L1, s1 = p.big_link_length_m, p.big_short_link_m
     L2, s2 = p.small_link_length_m, p.small_short_link_m
     l_ed = np.sqrt(L1 * L1 + s1 * s1 - 2.0 * L1 * s1 * np.sin(b1))
@@ -221,6 +231,7 @@ def inverse_kinematics(
 def joint_rates(vx_m_s: float, vz_m_s: float, beta1_rad: float, psi_rad: float, params=None):
     """(ω11, ω21) = (β̇1, β̇2) for a wrist velocity (v_x, v_z) — 004 eq 3."""
     p = _params(params)
+    _finite_arrays(vx_m_s=vx_m_s, vz_m_s=vz_m_s, beta1_rad=beta1_rad, psi_rad=psi_rad)
     b1, ps = float(beta1_rad), float(psi_rad)
     sb2 = math.sin(ps - b1)
     if abs(sb2) < 1e-9:

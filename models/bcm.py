@@ -31,6 +31,8 @@ clamped–free beam; the BCM's own det(A − f_x B) vanishes at f_x ≈ 2.486).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["MAX_COMPRESSION", "MAX_DEFLECTION", "MAX_TENSION", "beam_end", "stiffness_matrix"]
@@ -50,7 +52,10 @@ D = np.array([[1.0 / 700.0, -1.0 / 1400.0], [-1.0 / 1400.0, 11.0 / 6300.0]])
 
 def stiffness_matrix(fx: float) -> np.ndarray:
     """The BCM's load-dependent stiffness A − f_x B (002 eq 3; f_x compressive +)."""
-    return A - float(fx) * B
+    f = float(fx)
+    if not math.isfinite(f):
+        raise ValueError(f"bcm.stiffness_matrix: fx must be finite, got {fx!r}")
+    return A - f * B
 
 
 def beam_end(fx, fy, m, t=0.0, *, max_deflection: float | None = MAX_DEFLECTION):

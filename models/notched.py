@@ -955,8 +955,12 @@ def pcc_joint_angle(l1_m, l2_m, params: NotchedParams | None = None):
     l1: the pulled cable's gap length across one joint (θ > 0 bends toward it).
     """
     p = _params(params)
+    for name, v in (("l1_m", l1_m), ("l2_m", l2_m)):
+        a = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise ValueError(f"pcc_joint_angle: {name} must be finite and >= 0 m, got {v!r}")
     d = (np.asarray(l2_m, dtype=float) - np.asarray(l1_m, dtype=float)) / (2.0 * p.cable_spacing_m)
-    if not np.all(np.isfinite(d)) or np.any(np.abs(d) > 1.0):
+    if np.any(np.abs(d) > 1.0):
         raise ValueError(f"pcc_joint_angle: |l2 − l1| must be <= 2 d_c = {2 * p.cable_spacing_m:g} m")
     th = 2.0 * np.arcsin(d)
     return float(th) if np.ndim(th) == 0 else th
@@ -989,6 +993,10 @@ def pcc_from_cable_lengths(l1_m: float, l2_m: float, params: NotchedParams | Non
     p = _params(params)
     n = p.n_joints
     C = (n + 1) * p.disk_height_m
+    for name, v in (("l1_m", l1_m), ("l2_m", l2_m)):
+        if not (math.isfinite(float(v)) and float(v) > C):
+            raise ValueError(f"pcc_from_cable_lengths: {name} must be finite and > the disks' "
+                             f"(n + 1)·h_g = {C:g} m, got {v!r}")
     th = pcc_joint_angle((float(l1_m) - C) / n, (float(l2_m) - C) / n, p)
     bx, bz = _arc_end(p.beam_length_m, th)
     tips = np.tile([bx, bz], (n, 1))

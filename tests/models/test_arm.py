@@ -114,6 +114,13 @@ def test_bad_postures():
         arm.compliance(0.0, math.radians(10))
     with pytest.raises(ValueError, match="finite"):
         arm.compliance(float("nan"), 0.0)
+    nan = float("nan")
+    for call in (lambda: arm.wrist_position_m(nan, 0.0), lambda: arm.cylinder_lengths_m(0.1, [0.0, nan]),
+                 lambda: arm.joint_rates(nan, 0.0, 0.3, -0.3),
+                 lambda: arm.cylinder_speeds_m_s(0.1, 0.0, nan, -0.3),
+                 lambda: arm.wrist_position_m(0.1, float("inf"))):
+        with pytest.raises(ValueError, match="must be finite"):
+            call()
 
 
 # --------------------------------------------------------------------------- compliance vs FEM

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from models.bcm import MAX_COMPRESSION, beam_end
+from models.bcm import MAX_COMPRESSION, beam_end, stiffness_matrix
 
 
 def exact_elastica(fx: float, fy: float, m: float) -> tuple[float, float, float]:
@@ -143,6 +143,12 @@ def test_properties_mirror_and_linearity(fx, fy, m, lam):
 def test_bad_input_raises(args, match):
     with pytest.raises(ValueError, match=match):
         beam_end(*args)
+
+
+def test_stiffness_matrix_rejects_non_finite_load():
+    for fx in (float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="fx must be finite"):
+            stiffness_matrix(fx)
 
 
 @settings(max_examples=40, deadline=None)

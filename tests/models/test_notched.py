@@ -410,6 +410,19 @@ def test_backbone_points_geometry():
     assert np.all(pts[:, 1] == 0) and np.all(np.diff(pts[:, 0]) >= 0)  # planar, bending toward +x
 
 
+@pytest.mark.parametrize("call, msg", [
+    (lambda: nm.pcc_joint_angle(float("nan"), 0.006), "l1_m must be finite and >= 0"),
+    (lambda: nm.pcc_joint_angle(-0.006, 0.006), "l1_m must be finite and >= 0"),
+    (lambda: nm.pcc_joint_angle(0.006, -1e-9), "l2_m must be finite and >= 0"),
+    (lambda: nm.pcc_joint_angle(0.001, 0.03), r"\|l2 − l1\| must be <="),
+    (lambda: nm.pcc_from_cable_lengths(0.066, float("nan")), "l2_m must be finite"),
+    (lambda: nm.pcc_from_cable_lengths(0.01, 0.066), "l1_m must be finite and > the disks'"),
+])
+def test_pcc_bad_input(call, msg):
+    with pytest.raises(ValueError, match=msg):
+        call()
+
+
 def test_pcc_round_trip_and_geometry():
     for th in (0.0, 1e-9, 0.05, 0.2, -0.1):
         L1, L2 = nm.pcc_cable_lengths(th)
