@@ -98,6 +98,9 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
             lim = (m.get("limit") or {}).get("text", "")
             lines.append(f"| {m['name']} | {_fmt(m['value'])} | {m['unit']} | {lim} | {m['verdict']} | "
                          f"{_fmt(m.get('paper'))} |")
+        table = TABLES.get(name)
+        if table is not None:
+            lines += ["", *table(s)]
         if s.get("fits"):
             lines += ["", "Fits: `" + json.dumps(s["fits"], sort_keys=True)[:1500] + "`"]
         fn = PLOTTERS.get(name)
@@ -112,6 +115,31 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
     path = d / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _paper_table(s: dict, title: str, suffixes: list[tuple[str, str]]) -> list[str]:
+    """Table 3/4 of paper 000 rebuilt: per length (and SAM state), paper / this run."""
+    ms = {m["name"]: m for m in s["measurements"]}
+    cols = [("EE_d", "mm"), ("EE_L075", "%"), ("AE_d", "mm"), ("AE_L075", "%")]
+    out = [f"{title} (paper / this run; % of 0.75 m as in the paper, ERRATA)", "",
+           "| length | state | EE_d (mm) | EE_L (%) | AE_d (mm) | AE_L (%) |", "|---|---|---|---|---|---|"]
+    tags = sorted({k.split("@", 1)[1] for k in ms if k.startswith("EE_d@")})
+    for suf, state in suffixes:
+        for tag in tags:
+            if suf and not tag.endswith(suf) or not suf and "_" in tag:
+                continue
+            cells = []
+            for c, _ in cols:
+                m = ms.get(f"{c}@{tag}")
+                cells.append("—" if m is None else f"{_fmt(m.get('paper'))} / {_fmt(m['value'])}")
+            out.append(f"| {tag.split('m', 1)[0]} m | {state} | " + " | ".join(cells) + " |")
+    return out
+
+
+TABLES: dict[str, Callable] = {
+    "shape-vs-length": lambda s: _paper_table(s, "Table 3", [("", "with SAM")]),
+    "sam-effect": lambda s: _paper_table(s, "Table 4", [("_sam", "with SAM"), ("_nosam", "no SAM")]),
+}
 
 
 def _title(name: str) -> str:

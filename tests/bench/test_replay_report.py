@@ -75,6 +75,7 @@ def test_report_writes_markdown_and_plots(logs, tmp_path):
     assert main(["report", str(out)]) == 0
     md = (out / "report.md").read_text()
     assert "## Paper vs this run" in md and "| spring-calibration | k_s | 43.8 | 43 |" in md
+    assert "Table 3" not in md  # only for shape-vs-length
     assert "![spring-calibration](spring-calibration.png)" in md
     assert "![spring-calibration](spring-calibration-stiff.png)" in md
     assert (out / "spring-calibration.png").stat().st_size > 1000
