@@ -45,12 +45,12 @@ def load_dir(d: Path) -> list[tuple[dict, dict]]:
     found = {p.name[: -len(".scores.json")]: p for p in d.glob("*.scores.json")}
     order = [n for n in experiments.names() if n in found] + sorted(set(found) - set(experiments.names()))
     for stem in order:
-        scores = json.loads(found[stem].read_text())
+        scores = json.loads(found[stem].read_text(encoding="utf-8"))
         if not isinstance(scores, dict) or "measurements" not in scores:
             continue
         scores["label"] = stem
         sp = d / f"{stem}.series.json"
-        series = json.loads(sp.read_text()) if sp.exists() else {}
+        series = json.loads(sp.read_text(encoding="utf-8")) if sp.exists() else {}
         out.append((scores, series))
     return out
 
@@ -113,7 +113,7 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
             for f in files:
                 lines += ["", f"![{name}]({Path(f).name})"]
     path = d / "report.md"
-    path.write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
 

@@ -173,16 +173,16 @@ class Scores:
         }
 
     def to_json(self, generated_at: str | None = None) -> str:
-        return json.dumps(self.as_dict(generated_at), indent=2, sort_keys=False, allow_nan=False) + "\n"
+        return json.dumps(self.as_dict(generated_at), indent=2, allow_nan=False, ensure_ascii=False) + "\n"
 
     def write(self, out_dir: str | Path, generated_at: str | None = None, stem: str | None = None) -> Path:
         """Write STEM.scores.json (and the plot data STEM.series.json); STEM = the experiment."""
         stem = stem or self.experiment
         path = Path(out_dir) / f"{stem}.scores.json"
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.to_json(generated_at))
+        path.write_text(self.to_json(generated_at), encoding="utf-8")
         series_path = Path(out_dir) / f"{stem}.series.json"
-        series_path.write_text(json.dumps(_jsonable(self.series), allow_nan=False) + "\n")
+        series_path.write_text(json.dumps(_jsonable(self.series), allow_nan=False) + "\n", encoding="utf-8")
         return path
 
 
@@ -211,5 +211,5 @@ def _jsonable(obj: Any) -> Any:
 
 def load_scores(path: str | Path) -> dict:
     """Read a NAME.scores.json (a dict as written)."""
-    with open(path) as f:
+    with open(path, encoding="utf-8") as f:
         return json.load(f)

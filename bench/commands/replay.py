@@ -29,7 +29,7 @@ def run(args) -> int:
     out = Path(args.out) if args.out else logs[0].parent / "replay"
     results = replay_many(logs, out, override, jobs=args.jobs, progress=sys.stderr.isatty())
     table = summary_table([r for r in results if r.get("scores")])
-    (out / "summary.md").write_text(table + "\n")
+    (out / "summary.md").write_text(table + "\n", encoding="utf-8")
     print(table)
     failed = [r for r in results if r.get("error")]
     for r in failed:
