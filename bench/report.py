@@ -256,15 +256,13 @@ def _stiff(series: dict, d: Path, stem: str) -> list[str]:
         k = np.asarray(s["k_r"], float)
         a2.plot(L, k, "o", color=c, label=f"measured {lab}")
         a2.plot(L, np.asarray(s["k_model"], float), "--", color=c, label=f"model {lab}")
-        fk = s["fit_k"]
-        if np.isfinite(fk["slope"]):
-            a2.plot(L, fk["slope"] * L + fk["intercept"], "-", color=c, lw=1)
     a1.set_xlabel("robot length (m)")
     a1.set_ylabel(f"tip deflection ΔX under {series['load_n']:g} N (mm)")
     a1.set_title("(a) deflection vs length")
     a1.legend(fontsize=8)
     a2.set_xlabel("robot length (m)")
-    a2.set_ylabel("k_r (N/m)")
+    a2.set_ylabel("k_r = F_cp / ΔX (N/m)")
+    a2.set_yscale("log")
     a2.set_title("(b) stiffness vs length (000 Fig 12)")
     a2.legend(fontsize=7)
     return [_save(fig, d, stem + "-fig12.png")]
@@ -311,22 +309,22 @@ def _friction(series: dict, d: Path, stem: str) -> list[str]:
 @plotter("notched-shape")
 def _notched(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 4))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2), gridspec_kw={"width_ratios": [1.3, 1]})
     for i, fr in enumerate(series["forces"]):
         c = f"C{i}"
         m = np.asarray(fr["measured"], float) * 1000
         st = np.asarray(fr["static"], float) * 1000
         pc = np.asarray(fr["pcc"], float) * 1000
         a1.plot(st[:, 0], st[:, 1], "-", color=c, label=f"static model {fr['force_n']:.2f} N")
-        a1.plot(pc[:, 0], pc[:, 1], ":", color=c, label="PCC")
-        a1.plot(m[:, 0], m[:, 1], "o", color=c, mfc="none", ms=4, label="measured")
+        a1.plot(pc[:, 0], pc[:, 1], ":", color=c)
+        a1.plot(m[:, 0], m[:, 1], "o", color=c, mfc="none", ms=4)
         a2.plot(np.arange(len(fr["errors_static_mm"])), fr["errors_static_mm"], "o-", color=c,
                 label=f"{fr['force_n']:.2f} N")
     a1.set_aspect("equal")
     a1.set_xlabel("lateral (mm)")
     a1.set_ylabel("axial (mm)")
-    a1.set_title("(A) shapes", fontsize=9)
-    a1.legend(fontsize=6)
+    a1.set_title("(A) shapes: — static model, ··· PCC, o measured", fontsize=8)
+    a1.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
     a2.set_xlabel("feature point (base → tip)")
     a2.set_ylabel("error vs static model (mm)")
     a2.set_title("(B) feature-point errors", fontsize=9)

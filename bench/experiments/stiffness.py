@@ -2,7 +2,7 @@
 
 At each length, with and without the SAM: the tip sag is measured unloaded
 and with the end load F_cp; ΔX = sag(F_cp) − sag(0) and k_r = F_cp/ΔX (eq 22).
-Linear fits of ΔX and k_r against length (Fig 12a/b), the SAM's enhancement
+Linear fits of ΔX against length (Fig 12a), k_r against length (Fig 12b), the SAM's enhancement
 k_sam/k_nosam − 1 at the longest length (paper, at 0.75 m: 3.18 vs 1.77 N/m,
 79.6 %), and k_r without SAM against the static model's k_r (the model has no
 friction, so it cannot predict the SAM's stiffening — see ERRATA 000 §5.4).
@@ -86,11 +86,9 @@ def analyse(log, params_override: dict | None = None) -> Scores:
             s.add(f"k_r_vs_model@{L:.2f}m_{key}", rel_error_pct(k, k_model), "%", lim,
                   doc=f"|k_r − model k_r| / model k_r (model {k_model:.3g} N/m)")
         fit_dx = linear_fit(p["lengths_m"], np.array(dx) * 1000)
-        fit_k = linear_fit(p["lengths_m"], ks)
-        s.add(f"dX_slope_{key}", fit_dx["slope"], "mm/m", doc="slope of ΔX vs length (Fig 12a)")
-        s.add(f"k_r_slope_{key}", fit_k["slope"], "N/m/m", doc="slope of k_r vs length (Fig 12b)")
+        s.add(f"dX_slope_{key}", fit_dx["slope"], "mm/m", doc="slope of the linear fit of ΔX vs L (Fig 12a)")
         kr[key] = ks
-        series[key] = {"dx_m": dx, "k_r": ks, "k_model": km, "fit_dx_mm": fit_dx, "fit_k": fit_k}
+        series[key] = {"dx_m": dx, "k_r": ks, "k_model": km, "fit_dx_mm": fit_dx}
     k_sam, k_nosam = kr["sam"][-1], kr["nosam"][-1]
     enh = (k_sam / k_nosam - 1) * 100 if k_nosam > 0 else float("nan")
     L_last = p["lengths_m"][-1]
