@@ -371,7 +371,12 @@ class Engine:
         if kind == "tension":
             return lambda: float(rig.tension.force_n)
         idx = {"roll": 1, "pitch": 2, "yaw": 3}[signal_name.split(".")[1]]
-        return lambda: float(rig.imu.attitude[idx])
+
+        def imu() -> float:
+            att = rig.imu.attitude
+            return float("nan") if att is None else float(att[idx])
+
+        return imu
 
     def _settle(self, step: WaitSettle) -> None:
         read = self._reader(step.signal)

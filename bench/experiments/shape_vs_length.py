@@ -13,7 +13,7 @@ import numpy as np
 
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
-from bench.plan import Checkpoint, Home, Mark
+from bench.plan import Capture, Checkpoint, Home, Mark
 from bench.score import Limit, Scores
 
 NAME = "shape-vs-length"
@@ -40,6 +40,8 @@ def plan(p: dict, info):
     for L in p["lengths_m"]:
         yield from g.set_length(L, p)
         yield from g.shape(p, "shape", length_m=L, sam=p["sam"], load_n=0.0)
+        if p["imu"]:
+            yield Capture(("imu.pitch",), 0.2, 50.0, label="imu", tags={"length_m": L})
         yield Checkpoint(f"L={L}")
     yield from g.set_length(p["l0_m"], p)
 
@@ -88,6 +90,23 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     lim = p["ae_limit_pct"]
     s.add("AE_L_max", float(np.nanmax(ae)) * 100, "%", Limit.at_most(lim, lim + 2),
           doc="largest AE_d / L over the lengths (paper: within 5.65 %)", paper=5.65)
+    if p["imu"]:
+        from models.gccr import exact_shape, paper_shape
+
+        params = g.gccr_params(run)
+        fn = paper_shape if p["model"] == "paper" else exact_shape
+        for L, meas in zip(series["lengths_m"], series["measured"]):
+            caps = run.captures_with("imu", length_m=L)
+            imu = -np.degrees(np.nanmedian(caps[-1].values["imu.pitch"])) if caps else float("nan")
+            model = np.degrees(fn(L, params, sam=p["sam"], n_points=2).theta0_rad)
+            m = np.asarray(meas)
+            cam = np.degrees(np.arctan2(m[-1, 0] - m[-2, 0], m[-1, 1] - m[-2, 1])) if len(m) >= 2 else np.nan
+            tag = f"{L:.2f}m"
+            s.add(f"tip_angle_imu@{tag}", imu, "deg", doc="tip angle below the base axis, tip IMU (MAVLink)")
+            s.add(f"tip_angle_camera@{tag}", cam, "deg", doc="from the last two markers (a chord)")
+            s.add(f"tip_angle_imu_vs_camera@{tag}", abs(imu - cam), "deg", Limit.at_most(1.0, 2.0),
+                  doc="the two measurement systems agree")
+            s.add(f"tip_angle_model@{tag}", model, "deg", doc=f"θ0 of the {p['model']} model")
     s.truth = run.truth
     s.series = {**series, "model": p["model"], "sam": p["sam"]}
     return s

@@ -59,14 +59,15 @@ def test_plans_use_the_right_fixture_devices(info):
         "spring-calibration": {"actuator": {"spring"}, "loadcell": {"spring"}},
         "cylinder-stiffness": {"actuator": {"cylinder"}, "loadcell": {"cylinder"}},
         "notched-shape": {"actuator": {"notched_drive"}, "tension": {"tension"}, "camera": {"camera"}},
-        "shape-vs-length": {"actuator": {"rod_1", "rod_2", "rod_3"}, "camera": {"camera"}},
+        "shape-vs-length": {"actuator": {"rod_1", "rod_2", "rod_3"}, "camera": {"camera"}, "imu": {"imu"}},
+        "hysteresis": {"actuator": {"rod_1", "rod_2", "rod_3"}, "camera": {"camera"}, "imu": set()},
     }
     for name, used in expect.items():
         e = experiments.get(name)
         pf = preflight(e.plan(e.resolve(), info), info)
         for kind, names in used.items():
             assert pf.used[kind] == names, (name, kind)
-        assert not pf.used["imu"]
+        assert pf.used["imu"] == used.get("imu", set()), name
 
 
 def test_gccr_plans_automate_the_operator_in_simulation(info):
