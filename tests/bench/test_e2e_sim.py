@@ -85,6 +85,8 @@ def test_notched_shape(tmp_path):
 def test_shape_vs_length_and_ei_fit(tmp_path):
     out, m = _run("shape-vs-length", tmp_path)
     assert m["AE_d@0.50m"].value > m["AE_d@0.30m"].value > 0  # errors grow with length (Table 3)
+    # the MAVLink tip IMU and the camera agree on the tip angle
+    assert m["tip_angle_imu_vs_camera@0.50m"].verdict == "pass" and m["tip_angle_imu@0.50m"].value > 1.0
     fit = fit_log(out.log_path, "gccr", ["ei"])
     p = fit.params[0]
     assert p.truth is not None and abs(p.value - p.truth) / p.truth < 0.05  # EI within 5 %
