@@ -10,7 +10,8 @@ plus its own topics), safety, progress, and pause/abort:
   software version and git commit, experiment name and resolved parameters,
   seed, plant truth (simulation). Topics written by the engine:
   ``/events`` (run start/end, every step, marks, prompts, pause/resume, faults),
-  ``/capture`` (samples of a `Capture`), ``/markers`` (a measured frame),
+  ``/capture`` (samples of a `Capture`), ``/markers`` (a measured frame: plane and
+  robot-frame mm), ``/shape/measured`` and ``/camera/markers`` (Foxglove overlays),
   ``/truth`` (after a mount, simulation). Device traffic comes from the rig.
 * **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`), a recorder
   error or any other failure → every actuator stops, the run is marked
