@@ -34,6 +34,8 @@ SIM_CONFIG_PATH = DRIVERS_DIR / "bench.sim.toml"
 EXAMPLE_CONFIG_PATH = DRIVERS_DIR / "bench.example.toml"
 
 OVERLOAD_ACTIONS = ("stop", "disable")
+#: range of FORCE_DATA force_counts (signed 24 bit, bench.dbc)
+ADC_MIN_COUNTS, ADC_MAX_COUNTS = -8388608, 8388607
 HOME_DIRECTIONS = ("low", "high")
 CAMERA_ENCODINGS = ("jpeg", "png", "none")
 
@@ -316,7 +318,8 @@ def _parse_actuator(name: str, data: Any, source: str, buses, safety: SafetyConf
         lead_mm=t.number("lead_mm", None, positive=True),
         steps_per_mm=t.number("steps_per_mm", None, positive=True),
         heartbeat_timeout_s=hb,
-        data_timeout_s=t.number("data_timeout_s", hb, positive=True),
+        data_timeout_s=_data_timeout(t, hb, t.number("status_rate_hz", 100.0, positive=True),
+                                     "status_rate_hz"),
         status_rate_hz=t.number("status_rate_hz", 100.0, positive=True),
         require_homed=t.boolean("require_homed", True),
         position_tolerance_mm=t.number("position_tolerance_mm", 0.05, positive=True),
@@ -338,22 +341,40 @@ def _parse_force(
     hb = t.number("heartbeat_timeout_s", safety.heartbeat_timeout_s, positive=True)
     if rate > 5000:
         raise t._err("rate_hz", f"{rate} exceeds the protocol's 5000 Hz (bench.dbc force_rate)")
+    if rate < 1:
+        raise t._err("rate_hz", f"{rate} is below the protocol's 1 Hz (bench.dbc force_rate)")
+    offset = t.number("offset_n", 0.0)
+    overload = t.number("overload_n", math.inf, positive=True, finite=False)
+    ends = sorted((gain * ADC_MIN_COUNTS + offset, gain * ADC_MAX_COUNTS + offset))
+    if math.isfinite(overload) and overload > max(abs(ends[0]), abs(ends[1])):
+        raise t._err("overload_n", f"{overload:g} N can never be reached: the sensor's range is "
+                                   f"{ends[0]:+.4g} … {ends[1]:+.4g} N (24-bit counts · gain_n_per_count "
+                                   f"+ offset_n); lower it")
     cfg = ForceSensorConfig(
         name=name,
         kind=kind,
         bus=bus,
         node=_node(t),
         gain_n_per_count=gain,
-        offset_n=t.number("offset_n", 0.0),
-        overload_n=t.number("overload_n", math.inf, positive=True, finite=False),
+        offset_n=offset,
+        overload_n=overload,
         rate_hz=rate,
         heartbeat_timeout_s=hb,
-        data_timeout_s=t.number("data_timeout_s", hb, positive=True),
+        data_timeout_s=_data_timeout(t, hb, rate, "rate_hz"),
         history_s=t.number("history_s", 20.0, positive=True),
         role=t.string("role", ""),
     )
     t.done()
     return cfg
+
+
+def _data_timeout(t: _Table, default: float, rate_hz: float, rate_key: str) -> float:
+    """data_timeout_s, at least two periods of the expected message rate (else it always trips)."""
+    v = t.number("data_timeout_s", default, positive=True)
+    if v < 2.0 / rate_hz:
+        raise t._err("data_timeout_s", f"{v:g} s is shorter than two periods of {rate_key} = {rate_hz:g} "
+                                       f"({2.0 / rate_hz:g} s): it would trip on every sample gap")
+    return v
 
 
 def _bus_ref(t: _Table, buses: dict[str, BusConfig]) -> str:
