@@ -140,9 +140,16 @@ class Actuator(CanNode):
         self.target_mm = None
 
     def stopping_distance_mm(self, velocity_mm_s: float) -> float:
-        """Travel after a STOP decided on the latest status: one status period at |v| plus v²/2a."""
+        """Travel after a STOP decided on the latest status: one status period at |v| plus v²/2a.
+
+        The period is the longer of the configured and the measured ACT_STATUS period.
+        """
         v = abs(float(velocity_mm_s))
-        return v / self.config.status_rate_hz + v * v / (2.0 * self.max_accel_mm_s2)
+        period = 1.0 / self.config.status_rate_hz
+        measured = self.status_rate_hz
+        if measured:
+            period = max(period, 1.0 / measured)
+        return v * period + v * v / (2.0 * self.max_accel_mm_s2)
 
     def stop(self, reason: str | None = None) -> None:
         """STOP (ramp down to rest); always allowed, also while the safety layer is tripped."""
