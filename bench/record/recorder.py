@@ -279,6 +279,29 @@ class Recorder:
         return cid
 
     # -- writing -------------------------------------------------------------------------------
+    def _admit(self, t_ns: int) -> bool:
+        """With the lock held: False (and one more dropped message) once the log is dead or
+        closed; else write the CAN batches whose window `t_ns` has passed and return True."""
+        if self._dead or self._closed:
+            self.messages_dropped += 1
+            return False
+        if t_ns >= self._window_end:
+            self._emit_batches()
+        return True
+
+    def _put(self, topic: str, t_ns: int, encode: Callable[[], bytes], schema: str | None = None) -> None:
+        """Write one message on `topic` (its channel made on first use, schema by topic unless
+        given); `encode()` runs only for a message that is written."""
+        with self._lock:
+            if not self._admit(t_ns):
+                return
+            cid = self._channels.get(topic)
+            if cid is None:
+                cid = self._channel(topic, schema)
+            self._add(cid, t_ns, encode())
+        if self._notify_pending:
+            self._notify()
+
     def _add(self, cid: int, t_ns: int, data: bytes) -> None:
         try:
             self._writer.add_message(cid, t_ns, data, t_ns, self._seq)
@@ -297,19 +320,7 @@ class Recorder:
 
     def write(self, topic: str, payload: dict, t_s: float) -> None:
         """A bench JSON message (schema by topic, see TOPICS); log time = t_s."""
-        t_ns = _ns(t_s)
-        with self._lock:
-            if self._dead or self._closed:
-                self.messages_dropped += 1
-                return
-            if t_ns >= self._window_end:
-                self._emit_batches()
-            cid = self._channels.get(topic)
-            if cid is None:
-                cid = self._channel(topic)
-            self._add(cid, t_ns, dumps(payload).encode())
-        if self._notify_pending:
-            self._notify()
+        self._put(topic, _ns(t_s), lambda: dumps(payload).encode())
 
     def event(self, kind: str, t_s: float, **fields) -> None:
         """An experiment event on /events (step_start, step_end, note, ...)."""
@@ -337,11 +348,8 @@ class Recorder:
         t_ns = _ns(t_s)
         frag = canframes.frame_json(msg, t_s)
         with self._lock:
-            if self._dead or self._closed:
-                self.messages_dropped += 1
+            if not self._admit(t_ns):
                 return
-            if t_ns >= self._window_end:
-                self._emit_batches()
             key = (bus, direction)
             lst = self._pending.get(key)
             if lst is None:
@@ -381,18 +389,7 @@ class Recorder:
         msg.timestamp.seconds = sec
         msg.timestamp.nanos = nsec
         blob = msg.SerializeToString()
-        with self._lock:
-            if self._dead or self._closed:
-                self.messages_dropped += 1
-                return
-            if t_ns >= self._window_end:
-                self._emit_batches()
-            cid = self._channels.get(topic)
-            if cid is None:
-                cid = self._channel(topic, "foxglove.CompressedImage")
-            self._add(cid, t_ns, blob)
-        if self._notify_pending:
-            self._notify()
+        self._put(topic, t_ns, lambda: blob, "foxglove.CompressedImage")
 
     @staticmethod
     def _annotation_group(ann: ImageAnnotations, sec: int, nsec: int, points_px, labels=None, *,
@@ -435,18 +432,7 @@ class Recorder:
         for g in groups:
             self._annotation_group(ann, sec, nsec, **g)
         blob = ann.SerializeToString()
-        with self._lock:
-            if self._dead or self._closed:
-                self.messages_dropped += 1
-                return
-            if t_ns >= self._window_end:
-                self._emit_batches()
-            cid = self._channels.get(topic)
-            if cid is None:
-                cid = self._channel(topic, "foxglove.ImageAnnotations")
-            self._add(cid, t_ns, blob)
-        if self._notify_pending:
-            self._notify()
+        self._put(topic, t_ns, lambda: blob, "foxglove.ImageAnnotations")
 
     def on_rig_event(self, event) -> None:
         """Route a RigEvent (docs/contracts.md) to the right writer."""
