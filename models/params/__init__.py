@@ -126,7 +126,7 @@ def _convert(tp: Any, value: Any, name: str, where: str, meta: dict) -> Any:
             raise ParamError(f"{where}: key '{name}': must be one of {allowed}, got {value!r}")
         return value
     if origin in (tuple, list):
-        if not isinstance(value, list):
+        if not isinstance(value, (list, tuple)):
             raise ParamError(f"{where}: key '{name}': expected a list, got {value!r}")
         args = typing.get_args(tp)
         item_tp = args[0] if args else float
