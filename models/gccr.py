@@ -33,7 +33,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from models.params import load_params
+from models.params import ParamError, load_params, resolve_path
 
 __all__ = [
     "GccrParams",
@@ -100,8 +100,8 @@ class GccrParams:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"gccr params: {name} must be finite and >= 0, got {v!r}")
         if self.length_max_m < self.length_min_m:
-            raise ValueError(f"gccr params: length_max_m ({self.length_max_m}) < length_min_m "
-                             f"({self.length_min_m})")
+            raise _ConsistencyError("length_max_m", f"must be >= length_min_m = {self.length_min_m} m, got "
+                                    f"{self.length_max_m} m (are the two lengths swapped?)")
 
     @property
     def weight_n_per_m(self) -> float:
@@ -114,9 +114,24 @@ class GccrParams:
         return self.n_rods * self.rod_e_pa * self.rod_i_m4
 
 
+class _ConsistencyError(ValueError):
+    """A check across keys of :class:`GccrParams` failed (``key`` is the key to fix)."""
+
+    def __init__(self, key: str, detail: str):
+        super().__init__(f"gccr params: key '{key}': {detail}")
+        self.key, self.detail = key, detail
+
+
 def load_gccr_params(source="gccr") -> GccrParams:
-    """Load a GCCR parameter set (bundled name, path or dict) and check its consistency."""
-    return load_params(source, GccrParams)
+    """Load a GCCR parameter set (bundled name, path or dict) and check its consistency.
+
+    Every error is a :class:`models.params.ParamError` naming the file and the key, also for
+    the checks across keys (e.g. ``length_max_m`` below ``length_min_m``)."""
+    where = "<dict>" if isinstance(source, dict) else str(resolve_path(source))
+    try:
+        return load_params(source, GccrParams)
+    except _ConsistencyError as exc:
+        raise ParamError(f"{where}: key '{exc.key}': {exc.detail}") from None
 
 
 @lru_cache(maxsize=1)
@@ -141,6 +156,22 @@ def _lengths(length_m, name="length_m") -> np.ndarray:
     return L
 
 
+def _robot_lengths(length_m, p: GccrParams, check_range: bool) -> np.ndarray:
+    """Lengths of the robot (finite, > 0); with ``check_range`` inside the prototype's
+    [length_min_m, length_max_m] (1 µm slack for rounding), else a ValueError naming the range."""
+    L = _lengths(length_m)
+    if check_range:
+        lo, hi = p.length_min_m, p.length_max_m
+        bad = (L < lo - 1e-6) | (L > hi + 1e-6)
+        if np.any(bad):
+            worst = L[bad].flat[0] if np.ndim(L) else float(L)
+            raise ValueError(
+                f"gccr: length_m {float(worst):g} m is outside the robot's range [{lo:g}, {hi:g}] m "
+                "(length_min_m/length_max_m of the parameter set); the SAM model is not valid there "
+                "(pass check_range=False to extrapolate on purpose)")
+    return L
+
+
 def _choice(value, allowed, name):
     if value not in allowed:
         raise ValueError(f"gccr: {name} must be one of {allowed}, got {value!r}")
@@ -153,7 +184,7 @@ def _ret(x):
 
 # ============================================================================ SAM force chain
 
-def spring_extension_m(length_m, params=None, *, dls: str | None = None):
+def spring_extension_m(length_m, params=None, *, dls: str | None = None, check_range: bool = True):
     """Δl_s of one tension spring (000 eq 4), ≥ 0 (a slack spring carries nothing).
 
     ``dls`` (default ``params.sam_dls``):
@@ -161,10 +192,10 @@ def spring_extension_m(length_m, params=None, *, dls: str | None = None):
         dimensionally inconsistent, but it is what the published numbers use;
       * ``"linear"``: (L − L0)/3;
       * ``"cable"``: l_dc(L) − l_dc(L0), the built-in cable length change of eq 23.
-    L0 = ``params.length_min_m`` (eq 4's L1).
+    L0 = ``params.length_min_m`` (eq 4's L1). ``check_range``: see :func:`sam_moment_nm`.
     """
     p = _p(params)
-    L = _lengths(length_m)
+    L = _robot_lengths(length_m, p, check_range)
     mode = _choice(p.sam_dls if dls is None else dls, ("printed", "linear", "cable"), "dls")
     L0 = p.length_min_m
     if mode == "printed":
@@ -176,38 +207,49 @@ def spring_extension_m(length_m, params=None, *, dls: str | None = None):
     return _ret(np.maximum(d, 0.0))
 
 
-def spring_force_n(length_m, params=None, *, dls: str | None = None):
-    """F_c = k_s Δl_s (000 eq 4)."""
+def spring_force_n(length_m, params=None, *, dls: str | None = None, check_range: bool = True):
+    """F_c = k_s Δl_s (000 eq 4). ``check_range``: see :func:`sam_moment_nm`."""
     p = _p(params)
-    return _ret(p.spring_k_n_m * np.asarray(spring_extension_m(length_m, p, dls=dls)))
+    return _ret(p.spring_k_n_m * np.asarray(spring_extension_m(length_m, p, dls=dls,
+                                                               check_range=check_range)))
 
 
-def normal_force_n(length_m, params=None, *, dls: str | None = None):
-    """F_n = (d2 − d1) F_c / (3 √((L/4)² + (d2 − d1)²)) (000 eq 3 with ERRATA: (Δl_s/4)² → (L/4)²)."""
+def normal_force_n(length_m, params=None, *, dls: str | None = None, check_range: bool = True):
+    """F_n = (d2 − d1) F_c / (3 √((L/4)² + (d2 − d1)²)) (000 eq 3 with ERRATA: (Δl_s/4)² → (L/4)²).
+    ``check_range``: see :func:`sam_moment_nm`."""
     p = _p(params)
-    L = _lengths(length_m)
+    L = _robot_lengths(length_m, p, check_range)
     dd = abs(p.cable_d2_m - p.cable_d1_m)
-    fc = np.asarray(spring_force_n(L, p, dls=dls))
+    fc = np.asarray(spring_force_n(L, p, dls=dls, check_range=False))
     return _ret(dd * fc / (3.0 * np.sqrt((L / 4.0) ** 2 + dd**2)))
 
 
-def friction_force_n(length_m, params=None, *, dls: str | None = None, friction: str | None = None):
-    """F_f (000 eq 5): ``"mu_fc"`` μF_c as printed (ERRATA default), or ``"mu_fn"`` μF_n (Coulomb)."""
+def friction_force_n(length_m, params=None, *, dls: str | None = None, friction: str | None = None,
+                     check_range: bool = True):
+    """F_f (000 eq 5): ``"mu_fc"`` μF_c as printed (ERRATA default), or ``"mu_fn"`` μF_n (Coulomb).
+    ``check_range``: see :func:`sam_moment_nm`."""
     p = _p(params)
     mode = _choice(p.sam_friction if friction is None else friction, ("mu_fc", "mu_fn"), "friction")
-    f = spring_force_n(length_m, p, dls=dls) if mode == "mu_fc" else normal_force_n(length_m, p, dls=dls)
+    L = _robot_lengths(length_m, p, check_range)
+    f = (spring_force_n if mode == "mu_fc" else normal_force_n)(L, p, dls=dls, check_range=False)
     return _ret(p.mu * np.asarray(f))
 
 
-def sam_moment_nm(length_m, params=None, *, dls: str | None = None, friction: str | None = None):
+def sam_moment_nm(length_m, params=None, *, dls: str | None = None, friction: str | None = None,
+                  check_range: bool = True):
     """SAM compensating moment M_s = n F_f r (000 §3.2; n = 3 rods), ≥ 0, numpy-broadcasting.
 
     Default reading (ERRATA): Δl_s = (L² − L0²)/3, F_c = k_s Δl_s, F_f = μ F_c. For the
     prototype at L = 0.75 m: Δl_s = 0.1742, F_c = 7.63 N, F_f = 0.977 N, M_s = 0.1465 N·m.
+
+    ``check_range`` (default True): a length outside the robot's [length_min_m, length_max_m]
+    (the springs of the prototype are only defined over its travel; eq 4 grows as L² without
+    bound) raises a ValueError; ``check_range=False`` evaluates the formula anyway (below L0
+    the spring is slack: 0). Negative, zero and non-finite lengths always raise.
     """
     p = _p(params)
-    return _ret(p.n_rods * p.rod_offset_m * np.asarray(friction_force_n(length_m, p, dls=dls,
-                                                                          friction=friction)))
+    ff = friction_force_n(length_m, p, dls=dls, friction=friction, check_range=check_range)
+    return _ret(p.n_rods * p.rod_offset_m * np.asarray(ff))
 
 
 # ============================================================================ cable lengths
@@ -855,13 +897,25 @@ def exact_shape(length_m, params=None, *, tip_load_n=0.0, sam=True, n_points=101
 # ============================================================================ stiffness
 
 def stiffness_kr(tip_load_n, deflection_m):
-    """k_r = F_cp / ΔX (000 eq 22), N/m."""
+    """k_r = F_cp / ΔX (000 eq 22), N/m, > 0.
+
+    ΔX is the tip deflection along the load (the same sign convention for both): a
+    stiffness needs a non-zero load and a deflection in its direction. A zero load (no
+    measurement), a zero deflection (infinite stiffness) or a deflection against the load
+    (k < 0: not a stiffness — a sign convention mix-up or a bad zero) raise a ValueError.
+    """
     F = np.asarray(tip_load_n, dtype=float)
     dx = np.asarray(deflection_m, dtype=float)
     if not (np.all(np.isfinite(F)) and np.all(np.isfinite(dx))):
         raise ValueError("gccr: stiffness_kr needs finite load and deflection")
     if np.any(dx == 0):
         raise ValueError("gccr: stiffness_kr: zero deflection (infinite stiffness)")
+    if np.any(F == 0):
+        raise ValueError("gccr: stiffness_kr: zero load (eq 22 needs a load F_cp != 0)")
+    if np.any(np.sign(F) != np.sign(dx)):
+        raise ValueError(f"gccr: stiffness_kr: deflection {deflection_m!r} m against the load "
+                         f"{tip_load_n!r} N is not a stiffness (eq 22 k_r = F/ΔX > 0); "
+                         "measure ΔX along the load from the unloaded shape")
     return _ret(F / dx)
 
 

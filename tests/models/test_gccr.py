@@ -13,7 +13,7 @@ from scipy.integrate import quad
 
 from models import gccr
 from models.elastica import solve_cantilever
-from models.params import ParamError
+from models.params import ParamError, resolve_path
 
 P = gccr.load_gccr_params()
 
@@ -45,7 +45,51 @@ def test_bad_parameter_files_name_the_key():
         gccr.load_gccr_params({**data, "length_max_m": 0.1})
 
 
+def test_swapped_lengths_in_a_file_name_the_file_and_key(tmp_path):
+    text = resolve_path("gccr").read_text()
+    swapped = text.replace("length_min_m = 0.20", "length_min_m = 0.75").replace(
+        "length_max_m = 0.75", "length_max_m = 0.20")
+    assert swapped != text
+    path = tmp_path / "swapped.toml"
+    path.write_text(swapped)
+    with pytest.raises(ParamError) as ei:
+        gccr.load_gccr_params(path)
+    msg = str(ei.value)
+    assert str(path) in msg and "key 'length_max_m'" in msg and "length_min_m" in msg, msg
+
+
 # ------------------------------------------------------------------ SAM force chain (eq 3–5)
+
+@pytest.mark.parametrize("L", [100.0, 0.9, 0.15, [0.3, 0.76]])
+def test_sam_moment_refuses_lengths_outside_the_robot(L):
+    for f in (gccr.sam_moment_nm, gccr.spring_extension_m, gccr.spring_force_n, gccr.normal_force_n,
+              gccr.friction_force_n):
+        with pytest.raises(ValueError, match=r"outside the robot's range \[0.2, 0.75\] m.*check_range=False"):
+            f(L)
+    # on purpose: the formula (eq 4 grows as L²; slack below L0)
+    expect = 3 * 0.05 * 0.128 * 43.8 * max(np.max(L) ** 2 - 0.04, 0.0) / 3
+    assert np.max(gccr.sam_moment_nm(L, check_range=False)) == pytest.approx(expect)
+
+
+def test_sam_moment_range_ends_are_inside():
+    assert gccr.sam_moment_nm([0.2, 0.75]).tolist() == pytest.approx([0.0, 0.14647], abs=1e-5)
+    with pytest.raises(ValueError, match="length_m"):
+        gccr.sam_moment_nm(-0.5, check_range=False)
+    with pytest.raises(ValueError, match="finite"):
+        gccr.sam_moment_nm(float("nan"), check_range=False)
+
+
+@pytest.mark.parametrize("F,dx", [(0.5, -0.01), (-0.5, 0.01),
+                                  (np.array([0.1, 0.2]), np.array([0.01, -0.02]))])
+def test_stiffness_kr_refuses_a_deflection_against_the_load(F, dx):
+    with pytest.raises(ValueError, match="not a stiffness"):
+        gccr.stiffness_kr(F, dx)
+
+
+def test_stiffness_kr_zero_load_and_both_negative():
+    with pytest.raises(ValueError, match="zero load"):
+        gccr.stiffness_kr(0.0, 0.01)
+    assert gccr.stiffness_kr(-0.5, -0.25) == 2.0   # pushing up, moving up: same k
 
 def test_sam_chain_default_reading_numbers():
     # Δl_s = (0.75² − 0.2²)/3, F_c = k_s Δl_s, F_f = μ F_c, M_s = 3 F_f r (hand arithmetic)
@@ -56,7 +100,7 @@ def test_sam_chain_default_reading_numbers():
     assert gccr.sam_moment_nm(0.75) == pytest.approx(3 * 0.05 * 0.128 * 43.8 * dls)
     assert gccr.sam_moment_nm(0.75) == pytest.approx(0.14647, abs=1e-5)
     assert gccr.sam_moment_nm(0.20) == 0.0
-    assert gccr.sam_moment_nm(0.15) == 0.0  # slack spring below L0
+    assert gccr.sam_moment_nm(0.15, check_range=False) == 0.0  # slack spring below L0
 
 
 def test_sam_chain_options():
@@ -78,7 +122,7 @@ def test_sam_chain_options():
 @given(L=st.floats(0.05, 1.5), dls=st.sampled_from(["printed", "linear", "cable"]),
        fr=st.sampled_from(["mu_fc", "mu_fn"]))
 def test_sam_scalar_path_equals_vectorised(L, dls, fr):
-    vec = gccr.sam_moment_nm(np.array([L, L]), dls=dls, friction=fr)
+    vec = gccr.sam_moment_nm(np.array([L, L]), dls=dls, friction=fr, check_range=False)
     assert vec.shape == (2,)
     assert gccr.paper_shape(L, dls=dls, friction=fr, n_points=2).moment_nm == pytest.approx(vec[0], rel=1e-12)
 
