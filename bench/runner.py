@@ -55,19 +55,12 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
         acts[name] = ActuatorInfo(name, (float(lo), float(hi)), float(act.max_speed_mm_s),
                                   pos if np.isfinite(pos) else lo,
                                   getattr(ac, "home_speed_mm_s", None))
-    cells = {}
-    for name in rig.loadcells:
-        c = cfg.loadcells.get(name) if cfg is not None else None
-        cap = getattr(c, "overload_n", None)
-        cells[name] = cap if cap is not None and np.isfinite(cap) else None
+    cells = {name: _capacity(cfg.loadcells.get(name) if cfg is not None else None)
+             for name in rig.loadcells}
     tension: Any = False
     if rig.tension is not None:
-        cap = getattr(getattr(cfg, "tension", None), "overload_n", None)
-        tension = cap if cap is not None and np.isfinite(cap) else None
-    cam = {}
-    if cfg is not None and cfg.camera is not None:
-        cam = {"base_mm": list(cfg.camera.base_mm), "base_axis_plane": list(cfg.camera.base_axis_plane),
-               "up_plane": list(cfg.camera.up_plane)}
+        tension = _capacity(getattr(cfg, "tension", None))
+    cam = _camera_frame(cfg.camera) if cfg is not None else {}
     is_sim = (rig.sim is not None) if sim is None else sim
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=rig.camera is not None,
                    imu=rig.imu is not None, sim=is_sim,
@@ -79,17 +72,27 @@ def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
     """`rig_info` from a bench config alone (before any device is opened)."""
     acts = {n: ActuatorInfo(n, tuple(map(float, a.travel_mm)), float(a.max_speed_mm_s), float(a.travel_mm[0]),
                             a.home_speed_mm_s) for n, a in cfg.actuators.items()}
-    cells = {n: (c.overload_n if np.isfinite(c.overload_n) else None) for n, c in cfg.loadcells.items()}
+    cells = {n: _capacity(c) for n, c in cfg.loadcells.items()}
     tension: Any = False
     if cfg.tension is not None:
-        tension = cfg.tension.overload_n if np.isfinite(cfg.tension.overload_n) else None
-    cam = {}
-    if cfg.camera is not None:
-        cam = {"base_mm": list(cfg.camera.base_mm), "base_axis_plane": list(cfg.camera.base_axis_plane),
-               "up_plane": list(cfg.camera.up_plane)}
+        tension = _capacity(cfg.tension)
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=cfg.camera is not None,
                    imu=cfg.imu is not None, sim=sim, config_path=str(cfg.path or "<sim config>"),
-                   camera_frame=cam, extra=dict(cfg.sim or {}) if sim else {})
+                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {})
+
+
+def _capacity(sensor_cfg) -> float | None:
+    """A force sensor config's overload_n (N), or None when there is none or it is unbounded."""
+    cap = getattr(sensor_cfg, "overload_n", None)
+    return cap if cap is not None and np.isfinite(cap) else None
+
+
+def _camera_frame(camera_cfg) -> dict:
+    """The [camera] table's robot frame in the plane (base_mm, base_axis_plane, up_plane), or {}."""
+    if camera_cfg is None:
+        return {}
+    return {"base_mm": list(camera_cfg.base_mm), "base_axis_plane": list(camera_cfg.base_axis_plane),
+            "up_plane": list(camera_cfg.up_plane)}
 
 
 def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = None,
