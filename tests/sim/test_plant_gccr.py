@@ -199,3 +199,32 @@ def test_disks_riding_on_the_rods_resist_the_sag_while_growing():
     free = sag(grown(sam=False))
     held = sag(grown({"growth_slides": False}, sam=True))
     assert 0.02 < free - held < 0.15
+
+
+@pytest.mark.parametrize("action,kw,match", [
+    ("sam", {"engaged": "maybe"}, "engaged=True or False"),
+    ("sam", {"engaged": 1}, "engaged=True or False"),
+    ("sam", {"engaged": None}, "engaged=True or False"),
+    ("sam", {"engaged": True, "force": 2}, "unknown: force"),
+    ("hang_load", {"load_n": "0.3"}, "finite number"),
+    ("hang_load", {"load_n": True}, "finite number"),
+    ("hang_load", {"load_n": None}, "finite number"),
+    ("hang_load", {}, "finite number"),
+    ("hang_load", {"load_n": float("nan")}, "finite number"),
+    ("hang_load", {"load_n": float("inf")}, "finite number"),
+    ("hang_load", {"load_n": 0.3, "mass_kg": 1}, "unknown: mass_kg"),
+])
+def test_operator_refuses_values_that_are_not_real(action, kw, match):
+    p = make_plant("gccr")
+    before = (p.sam, p.load_n)
+    with pytest.raises(ValueError, match=match):
+        p.operator(action, **kw)
+    assert (p.sam, p.load_n) == before
+
+
+def test_operator_accepts_real_values():
+    p = make_plant("gccr")
+    p.operator("sam", engaged=np.bool_(False))
+    p.operator("hang_load", load_n=np.float64(0.2))
+    p.operator("hang_load", load_n=0)
+    assert p.sam is False and p.load_n == 0.0 and isinstance(p.load_n, float)

@@ -327,16 +327,24 @@ class GccrPlant(Plant):
 
     def operator(self, action: str, **kw) -> None:
         if action == "hang_load":
-            v = float(kw.get("load_n", float("nan")))
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"plant 'gccr': hang_load needs load_n >= 0, got {kw!r}")
-            self.load_n = v
+            _only(action, kw, ("load_n",))
+            v = kw.get("load_n")
+            if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) \
+                    or not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"plant 'gccr': hang_load needs load_n = a finite number of newtons >= 0, "
+                                 f"got {v!r}")
+            self.load_n = float(v)
             self._solve_now(self._rods_pending)
         elif action == "sam":
+            _only(action, kw, ("engaged",))
             if "engaged" not in kw:
                 raise ValueError("plant 'gccr': action 'sam' needs engaged=True/False")
-            engage = bool(kw["engaged"]) and not self.sam
-            self.sam = bool(kw["engaged"])
+            on = kw["engaged"]
+            if not isinstance(on, bool | np.bool_):
+                raise ValueError(f"plant 'gccr': action 'sam' needs engaged=True or False (a bool), "
+                                 f"got {on!r}")
+            engage = bool(on) and not self.sam
+            self.sam = bool(on)
             if engage:  # the cables clamp the rods in the present shape: SAM friction neutral
                 kap = self._delta / self._cells(self.length_m)
                 self._e[:, :3] = self._lever[None, :3] * kap[:, None]
@@ -379,6 +387,13 @@ class GccrPlant(Plant):
                  w_n_per_m=self.t.xi_kg_per_m * G,
                  model="discrete elastica + per-rod Jenkins rod–disk friction (Iwan)")
         return d
+
+
+def _only(action: str, kw: dict, allowed: tuple[str, ...]) -> None:
+    unknown = sorted(set(kw) - set(allowed))
+    if unknown:
+        raise ValueError(f"plant 'gccr': action {action!r} takes {', '.join(allowed)}; unknown: "
+                         f"{', '.join(unknown)}")
 
 
 def _rest_curvature(kappa_rest: float, L: float, ei: float) -> dict:
