@@ -140,13 +140,16 @@ def make_measurer(rig, info: RigInfo, calibration) -> Callable:
     import vision
 
     offset_default = _marker_offset_mm(rig)
+    frame_cfg = dict(info.camera_frame)
+    base_plane = frame_cfg.get("base_mm")
+    base_mm = tuple(base_plane) if base_plane else None
+
     def measure(frame, plane_offset_mm=None) -> ImageResult:
         off = offset_default if plane_offset_mm is None else plane_offset_mm
-        base_plane = info.camera_frame.get("base_mm") if info.camera_frame else None
-        res = vision.measure(frame.image, calibration, "red", plane_offset_mm=off,
-                             base_mm=tuple(base_plane) if base_plane else None, what="camera frame")
+        res = vision.measure(frame.image, calibration, "red", plane_offset_mm=off, base_mm=base_mm,
+                             what="camera frame")
         plane, px, rejected = _markers_of(res)
-        robot = plane_to_robot_mm(plane, dict(info.camera_frame))
+        robot = plane_to_robot_mm(plane, frame_cfg)
         return ImageResult(frame.t_s, plane, robot, rejected, px)
 
     return measure
@@ -227,21 +230,24 @@ def model_param_sets() -> dict:
     return out
 
 
-def open_bench(*, sim: bool, config: str | None, seed: int):
-    """The rig: the simulated bench (`--sim`) or the devices of a config file."""
+def open_bench(*, sim: bool, config, seed: int):
+    """The rig: the simulated bench (`--sim`) or the devices of a config (a path or a loaded
+    BenchConfig; for the simulated bench also None: bench.sim.toml)."""
     if sim:
         from drivers.sim.bench import open_sim_rig
 
-        return open_sim_rig(config, seed=seed)  # a path, a BenchConfig or None (bench.sim.toml)
+        return open_sim_rig(config, seed=seed)
     from drivers import rig as rigmod
 
     if config is None:
         raise ConfigError("give --sim or --config FILE (the bench config, see drivers/bench.example.toml)")
-    if not Path(config).exists():
-        raise ConfigError(f"bench config {config} not found")
-    from drivers.config import load_config
+    if isinstance(config, (str, Path)):
+        if not Path(config).exists():
+            raise ConfigError(f"bench config {config} not found")
+        from drivers.config import load_config
 
-    return rigmod.open_rig(load_config(config), sim=False)
+        config = load_config(config)
+    return rigmod.open_rig(config, sim=False)
 
 
 def default_recorder(path: Path, metadata: dict, attachments: dict):
@@ -279,7 +285,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
                                                             getattr(exp.module, "SIM_CAMERA", None)),
                              seed=seed)
         else:
-            rig = open_bench(sim=False, config=config, seed=seed)
+            rig = open_bench(sim=False, config=base, seed=seed)  # the config read above
     try:
         if rig is not None:
             info = rig_info(rig)
@@ -307,11 +313,12 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         calibration = _camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         truth = rig.sim.truth() if rig.sim is not None else {}
+        calibration_json = _calibration_json(calibration)
         metadata = {
             "experiment": {"name": name, "title": exp.title, "paper": exp.paper, "fixture": exp.fixture,
                            "params": params, "demo": demo},
             "bench_config": _config_dict(rig.config),
-            "calibration": _calibration_json(calibration) or {},
+            "calibration": calibration_json or {},
             "model_params": model_param_sets(),
             "run": {"seed": seed, "sim": rig.sim is not None, "planned_steps": len(checked.steps),
                     "estimated_s": checked.duration_s},
@@ -320,7 +327,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
                     "actuators": {n: {"limits_mm": list(a.limits_mm), "max_speed_mm_s": a.max_speed_mm_s}
                                   for n, a in info.actuators.items()}},
         }
-        attachments = _attachments(calibration)
+        attachments = _attachments(calibration_json)
         factory = recorder_factory or default_recorder
         rec = factory(log_path, metadata, attachments)
         try:
@@ -362,7 +369,8 @@ def _config_dict(cfg) -> dict:
     return f() if callable(f) else {}
 
 
-def _attachments(calibration) -> dict:
+def _attachments(calibration_json: dict | None) -> dict:
+    """The log's attachments: the DBC and the calibration (`_calibration_json` of it), if any."""
     att: dict[str, Any] = {}
     try:
         from drivers.config import DBC_PATH
@@ -370,7 +378,6 @@ def _attachments(calibration) -> dict:
         att["bench.dbc"] = Path(DBC_PATH)
     except ImportError:
         pass
-    cal = _calibration_json(calibration)
-    if cal:
-        att["calibration.json"] = json.dumps(cal, indent=1).encode()
+    if calibration_json:
+        att["calibration.json"] = json.dumps(calibration_json, indent=1).encode()
     return att
