@@ -129,7 +129,11 @@ class Engine:
         if self.rec is None:
             return
         self.rec.write(topic, _plain(payload), self.rig.clock.now())
-        err = getattr(self.rec, "error", None)
+        self._check_recorder()
+
+    def _check_recorder(self) -> None:
+        """A failed recorder is a fault: the run must not go on unrecorded."""
+        err = getattr(self.rec, "error", None) if self.rec is not None else None
         if err is not None:
             raise SafetyFault("recorder", f"recording failed: {err}", t_s=self.rig.clock.now())
 
@@ -154,9 +158,9 @@ class Engine:
                 done += 1
                 self._bar.update(1)
             self.step_index = -1
-            self.event("run_end", steps=done, duration_s=self.rig.clock.now() - t0)
-            return RunResult(Path(getattr(self.rec, "path", "")), done, self.rig.clock.now() - t0,
-                             events=self.events)
+            duration_s = self.rig.clock.now() - t0
+            self.event("run_end", steps=done, duration_s=duration_s)
+            return RunResult(Path(getattr(self.rec, "path", "")), done, duration_s, events=self.events)
         except RunAborted:
             self._safe_state("abort", park=True)
             self._try_event("run_aborted", steps=done)
@@ -221,9 +225,7 @@ class Engine:
             raise RunAborted("run aborted by the operator (second Ctrl-C); actuators stopped")
         if self.rig.faults:
             raise self.rig.faults[0]
-        err = getattr(self.rec, "error", None) if self.rec is not None else None
-        if err is not None:
-            raise SafetyFault("recorder", f"recording failed: {err}", t_s=self.rig.clock.now())
+        self._check_recorder()
 
     def _wait(self, duration_s: float, label: str | None = None) -> None:
         """Let time pass in chunks, checking for abort and faults."""
@@ -319,7 +321,8 @@ class Engine:
             spans.append(abs(m.position_mm - start) / speed)
         if not wait:
             return
-        timeout = 1.5 * max(spans or [0.0]) + 2.0
+        expected_s = max(spans, default=0.0)
+        timeout = 1.5 * expected_s + 2.0
 
         def reached() -> bool:
             for m in moves:
@@ -328,7 +331,7 @@ class Engine:
                     return False
             return True
 
-        if not self._wait_chunked(reached, timeout, max(spans or [0.0]), "move"):
+        if not self._wait_chunked(reached, timeout, expected_s, "move"):
             late = [f"{m.actuator} at {self.rig.actuators[m.actuator].state.position_mm:.3f} mm "
                     f"(target {m.position_mm:.3f} mm)" for m in moves]
             raise SafetyFault("device", f"move did not complete within {timeout:.1f} s: " + ", ".join(late),
@@ -349,13 +352,12 @@ class Engine:
                               device=bad[0], t_s=self.rig.clock.now())
         for a in acts.values():
             a.home()
-        timeout = 2.0 + max(
-            (abs(self.rig.actuators[n].state.position_mm - self.rig.actuators[n].limits_mm[0])
-             / self.rig.actuators[n].max_speed_mm_s * 3.0 for n in names), default=0.0) + 30.0
-        ok = self._wait_until(lambda: all(self.rig.actuators[n].state.homed
-                                          and not self.rig.actuators[n].state.moving for n in names), timeout)
+        timeout = 2.0 + max((abs(a.state.position_mm - a.limits_mm[0]) / a.max_speed_mm_s * 3.0
+                             for a in acts.values()), default=0.0) + 30.0
+        ok = self._wait_until(lambda: all(a.state.homed and not a.state.moving for a in acts.values()),
+                              timeout)
         if not ok:
-            bad = [n for n in names if not self.rig.actuators[n].state.homed]
+            bad = [n for n in names if not acts[n].state.homed]
             raise SafetyFault("device", f"homing did not complete within {timeout:.0f} s: {', '.join(bad)}",
                               device=bad[0] if bad else None, t_s=self.rig.clock.now())
 
@@ -396,8 +398,7 @@ class Engine:
                 self.event("settled", signal=step.signal, value=vals[-1])
                 return
             if t >= t_end:
-                self.event("settle_timeout", signal=step.signal, value=vals[-1],
-                           spread=max(vals) - min(vals))
+                self.event("settle_timeout", signal=step.signal, value=vals[-1], spread=spread)
                 return
             self.rig.wait(period)
 
@@ -439,8 +440,9 @@ class Engine:
             frame = self.rig.camera.grab()
             res = self.measure_frame(frame, step.plane_offset_mm)
             results.append(res)
+            plane_mm = res.plane_mm.tolist()
             payload = {"label": step.label, "tags": dict(step.tags), "frame_t_s": frame.t_s,
-                       "plane_mm": res.plane_mm.tolist(), "robot_mm": res.robot_mm.tolist(),
+                       "plane_mm": plane_mm, "robot_mm": res.robot_mm.tolist(),
                        "rejected": int(res.rejected)}
             self._write("/markers", payload)
             px = res.pixels
@@ -450,8 +452,7 @@ class Engine:
                     self.rec.write_annotations("/camera/markers", frame.t_s, pts,
                                                [str(k) for k in range(len(pts))], lines_px=pts)
                 if hasattr(self.rec, "write_shape"):
-                    self.rec.write_shape("/shape/measured", frame.t_s, res.plane_mm.tolist(),
-                                         label=step.label)
+                    self.rec.write_shape("/shape/measured", frame.t_s, plane_mm, label=step.label)
         return results[-1]
 
     def _prompt(self, step: Prompt) -> None:
