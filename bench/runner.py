@@ -321,7 +321,9 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             "calibration": calibration_json or {},
             "model_params": model_param_sets(),
             "run": {"seed": seed, "sim": rig.sim is not None, "planned_steps": len(checked.steps),
-                    "estimated_s": checked.duration_s},
+                    "estimated_s": checked.duration_s,
+                    # hardware of the config replaced by the simulation (IMU, camera)
+                    "sim_notes": list(getattr(rig.sim, "notes", []) if rig.sim is not None else [])},
             "truth": truth,
             "rig": {"camera_frame": dict(info.camera_frame),
                     "actuators": {n: {"limits_mm": list(a.limits_mm), "max_speed_mm_s": a.max_speed_mm_s}

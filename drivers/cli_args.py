@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from typing import Any
 
 from bench.errors import ConfigError
@@ -35,7 +36,10 @@ def open_rig_from_args(args: argparse.Namespace) -> Any:
         cfg = load_config(args.sim_config or SIM_CONFIG_PATH)
         if args.fixture is None:  # device commands need no plant: mount nothing
             cfg = dataclasses.replace(cfg, sim={k: v for k, v in cfg.sim.items() if k != "fixture"})
-        return open_sim_rig(cfg, options=SimOptions(seed=args.seed, fixture=args.fixture))
+        rig = open_sim_rig(cfg, options=SimOptions(seed=args.seed, fixture=args.fixture))
+        for note in rig.sim.notes:
+            print(f"note: {note}", file=sys.stderr)
+        return rig
     if not args.config:
         raise ConfigError("no bench given: use --config FILE for hardware or --sim for the simulated bench")
     if args.fixture is not None:

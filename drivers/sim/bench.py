@@ -12,6 +12,12 @@
   and the rendered camera (`SimCamera`, H6's renderer in `drivers/sim/camera.py`);
 * the physics plant of the mounted fixture (`drivers/sim/plants/`).
 
+Any bench config can be dry-run here: whatever its [imu] connection (a serial device, a
+network address) the host IMU listens on a free loopback port fed by the emulator, and
+whatever its [camera] source the camera is the rendered one (its calibration file belongs
+to the real camera and is dropped); each substitution is a line of `notes` (`rig.sim.notes`,
+printed by the device commands, in the run metadata).
+
 One tick task on the clock (`tick_hz`, default the fastest device rate) does, in
 this order: deliver host frames to the emulators (they act after their latency),
 integrate the moving actuators' motion (`motion_hz`, default 250 Hz; idle ones
@@ -65,6 +71,8 @@ from drivers.sim.firmware import (
 from drivers.sim.plant import Plant
 
 FIXTURES = ("gccr", "notched", "friction", "cylinder", "spring")
+#: the host's IMU connection in simulation (port 0: a free port; the emulator sends to it)
+SIM_IMU_CONNECTION = "udpin:127.0.0.1:0"
 _instances = itertools.count(1)
 
 #: the keys of the config's [sim] table
@@ -211,7 +219,10 @@ class SimBench:
             self.buses[name] = SimCanBus(ch)
             new_buses[name] = dataclasses.replace(bc, interface="virtual", channel=ch,
                                                   kwargs={**bc.kwargs, "preserve_timestamps": True})
-        self.host_config = dataclasses.replace(config, buses=new_buses)
+        #: what the simulation put in place of the config's hardware (shown by the CLI, kept in logs)
+        self.notes: list[str] = []
+        self.host_config = dataclasses.replace(config, buses=new_buses, imu=self._sim_imu(config.imu),
+                                               camera=self._sim_camera(config.camera))
 
         try:
             self._build(config, sim, opts)
@@ -219,6 +230,27 @@ class SimBench:
             for bus in self.buses.values():
                 bus.shutdown()
             raise
+
+    def _sim_imu(self, imu):
+        """[imu] of the host in simulation: always the MAVLink emulator on a free loopback UDP
+        port (a serial device or a network address of the hardware config is never opened)."""
+        if imu is None or imu.connection.startswith("udpin:127.0.0.1:"):
+            return imu
+        self.notes.append(f"[imu] connection {imu.connection!r} replaced by the MAVLink IMU emulator "
+                          f"on {SIM_IMU_CONNECTION!r} (simulation)")
+        return dataclasses.replace(imu, connection=SIM_IMU_CONNECTION)
+
+    def _sim_camera(self, cam):
+        """[camera] of the host in simulation: always the rendered camera ("sim"); the base pose
+        and image size stay, the hardware's calibration file does not apply to it (the
+        simulated camera is calibrated from rendered views, `bench.simcal`)."""
+        if cam is None or cam.source == "sim":
+            return cam
+        note = f"[camera] source {cam.source!r} replaced by the simulated camera (simulation)"
+        if cam.calibration is not None:
+            note += f"; its calibration {str(cam.calibration)!r} is not used"
+        self.notes.append(note)
+        return dataclasses.replace(cam, source="sim", calibration=None)
 
     def _build(self, config, sim: dict, opts: SimOptions) -> None:
         # firmware
@@ -485,7 +517,8 @@ class SimBench:
         self.rig = rig
         self._pump = getattr(rig, "pump", None)
         imu = getattr(rig, "imu", None)
-        if imu is not None and self.config.imu is not None:
+        host = self.host_config
+        if imu is not None and host.imu is not None:
             from drivers.sim.mavlink_imu import MavlinkImuEmulator
 
             addr = getattr(imu, "local_address", None)
@@ -495,13 +528,13 @@ class SimBench:
             self.imu_emulator = MavlinkImuEmulator(
                 (addr[0] if addr[0] not in ("", "0.0.0.0") else "127.0.0.1", int(addr[1])),
                 self.tip_rpy, device_rng(self.seed, "__imu__"), t0_s=self.t0_s,
-                system_id=self.config.imu.system_id or 1, **isim)
+                system_id=host.imu.system_id or 1, **isim)
             port = getattr(getattr(imu, "conn", None), "port", None)
             self._imu_sock = port if hasattr(port, "fileno") else None
             # consume what was just sent in this same tick (the rig's own poll, with its error
             # handling; its periodic poll in pump() then finds nothing new)
             self._imu_poll = getattr(rig, "_poll_imu", None) or imu.poll
-        cam = self.config.camera
+        cam = host.camera
         if cam is not None and cam.source == "sim" and getattr(rig, "camera", None) is None:
             self.camera = SimCamera(self, cam)
             rig.attach_camera(self.camera)
@@ -653,6 +686,11 @@ class SimControl:
     @property
     def plant(self) -> Plant | None:
         return self.bench.plant
+
+    @property
+    def notes(self) -> list[str]:
+        """The hardware of the config the simulation replaced (IMU, camera), one line each."""
+        return list(self.bench.notes)
 
     def mount(self, fixture, **params) -> None:
         """Mount a fixture ("gccr" | "notched" | "friction" | "cylinder" | "spring"), a Plant, or None."""
