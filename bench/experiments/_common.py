@@ -94,12 +94,10 @@ class RunLog:
             raise RecordingError(f"{getattr(log, 'path', 'log')}: cannot score an unfinished run: {why}")
 
     def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
-        return [c for c in self.captures if (label is None or c.label == label)
-                and all(c.tags.get(k) == v for k, v in tags.items())]
+        return _select(self.captures, label, tags)
 
     def markers_with(self, label: str | None = None, **tags) -> list[MarkersRec]:
-        return [c for c in self.markers if (label is None or c.label == label)
-                and all(c.tags.get(k) == v for k, v in tags.items())]
+        return _select(self.markers, label, tags)
 
     def model_params(self, name: str) -> dict:
         """The recorded parameter set `name` (e.g. "gccr"), with --params overrides merged in."""
@@ -112,6 +110,12 @@ class RunLog:
                 raise ConfigError(f"--params: [{name}] has no key {k!r} (known: {', '.join(sorted(raw))})")
             raw[k] = v
         return raw
+
+
+def _select(recs: list, label: str | None, tags: dict) -> list:
+    """The records with this label (None: any) whose tags include every one of `tags`."""
+    return [r for r in recs if (label is None or r.label == label)
+            and all(r.tags.get(k) == v for k, v in tags.items())]
 
 
 def truth_value(truth: dict, *keys: str, default: Any = None) -> Any:
