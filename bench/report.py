@@ -159,6 +159,9 @@ def _save(fig, d: Path, fname: str) -> str:
 
 # --------------------------------------------------------------------------- plots
 
+#: the two SAM states of the paper-000 plots: series key, colour, legend text
+_SAM_STYLES = (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM"))
+
 
 @plotter("spring-calibration")
 def _spring(series: dict, d: Path, stem: str) -> list[str]:
@@ -228,7 +231,7 @@ def _shapes(series: dict, d: Path, stem: str) -> list[str]:
 def _sam(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for key, c, lab in (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM")):
+    for key, c, lab in _SAM_STYLES:
         s = series[key]
         ax.plot(*_ab_mm(s["predicted"][0]), "-", color=c, label=f"model {lab}")
         ax.plot(*_ab_mm(s["measured"][0]), "o", color=c, mfc="none", label=f"measured {lab}")
@@ -246,7 +249,7 @@ def _stiff(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     L = np.asarray(series["lengths_m"])
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
-    for key, c, lab in (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM")):
+    for key, c, lab in _SAM_STYLES:
         s = series[key]
         dx = np.asarray(s["dx_m"], float) * 1000
         a1.plot(L, dx, "o", color=c, label=lab)
@@ -272,7 +275,7 @@ def _stiff(series: dict, d: Path, stem: str) -> list[str]:
 def _hyst(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4.2))
-    for key, c, lab in (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM")):
+    for key, c, lab in _SAM_STYLES:
         s = series[key]
         f = np.asarray(s["load_n"], float)
         dx = np.asarray(s["dx_m"], float) * 1000
