@@ -350,7 +350,13 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig.close()
     if open_log is None:
         from bench.record import open_log
-    scores = exp.analyse(open_log(log_path))
+    log = open_log(log_path)
+    try:
+        scores = exp.analyse(log)
+    finally:
+        close = getattr(log, "close", None)  # as bench.replaying.analyse_log: no file left open
+        if close:
+            close()
     outcome.scores = scores
     outcome.scores_path = scores.write(out)
     return outcome
