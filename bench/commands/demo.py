@@ -47,7 +47,8 @@ def run(args) -> int:
     print(f"running the eight experiments on the simulated bench (seed {args.seed}) → {out}/", flush=True)
     results = run_campaign(out, seed=args.seed, jobs=args.jobs, progress=sys.stderr.isatty())
     fits = run_fits(out, results)
-    preamble = demo_params_text(results) + "\n\n" + fits_text(fits)
+    fits_md = fits_text(fits)
+    preamble = demo_params_text(results) + "\n\n" + fits_md
     report = write_report(out, title="continuum-bench demo report", preamble=preamble)
     ok = [r for r in results if "scores" in r]
     print()
@@ -56,7 +57,7 @@ def run(args) -> int:
         if "error" in r:
             print(f"bench demo: {r['name']} did not run: {r['error']}", file=sys.stderr)
     print()
-    print(fits_text(fits).split("\n", 4)[-1])
+    print(fits_md.split("\n", 4)[-1])
     print(f"\nreport: {report}")
     print(f"demo finished in {time.perf_counter() - t0:.0f} s")
     return 0 if len(ok) == len(results) else 2
