@@ -11,7 +11,8 @@ Tables:
 ``[safety]``      heartbeat_timeout_s, overload_action ("stop" | "disable")
 ``[buses.NAME]``  interface, channel, bitrate + any extra python-can kwargs (passed through)
 ``[actuators.NAME]`` bus, node, travel_mm = [lo, hi], max_speed_mm_s, max_accel_mm_s2, ...
-``[loadcells.NAME]`` / ``[tension]`` bus, node, gain_n_per_count, offset_n, overload_n, rate_hz
+``[loadcells.NAME]`` / ``[tension]`` bus, node, gain_n_per_count, offset_n, overload_n, rate_hz,
+                  data_timeout_s, stuck_timeout_s
 ``[imu]``         connection ("udpin:HOST:PORT", "udpout:HOST:PORT", "/dev/ttyUSB0"), baud, system_id
 ``[camera]``      source (index | file | URL | "sim"), width, height, calibration, base_mm, ...
 ``[sim]``         free-form, passed through as a dict to the simulated bench
@@ -106,6 +107,10 @@ class ForceSensorConfig:
     heartbeat_timeout_s: float = 0.5
     #: no FORCE_DATA this long trips the safety layer (the overload protection would be blind)
     data_timeout_s: float = 0.5
+    #: raw counts bit-identical this long (and for at least `drivers.force.STUCK_MIN_SAMPLES`
+    #: samples) trips the safety layer: a live bridge amplifier always shows a few counts of
+    #: noise, a frozen ADC does not (0 disables the check)
+    stuck_timeout_s: float = 0.5
     history_s: float = 20.0
     role: str = ""
 
@@ -361,6 +366,7 @@ def _parse_force(
         rate_hz=rate,
         heartbeat_timeout_s=hb,
         data_timeout_s=_data_timeout(t, hb, rate, "rate_hz"),
+        stuck_timeout_s=t.number("stuck_timeout_s", 0.5, nonneg=True),
         history_s=t.number("history_s", 20.0, positive=True),
         role=t.string("role", ""),
     )

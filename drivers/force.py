@@ -4,8 +4,11 @@ newtons = gain_n_per_count · counts + offset_n (config), minus the host tare.
 Samples with the ADC error flag are rejected (never passed on) and trip a device
 fault; a repeated sequence number (duplicated frame) is dropped and counted; gaps
 in the sequence are counted as lost samples. ``|raw newtons| > overload_n`` or
-the sensor's overload flag trips the safety layer ("overload"). Every accepted
-sample goes into a ring buffer (`history`) for captures.
+the sensor's overload flag trips the safety layer ("overload"). Raw counts that stay
+bit-identical for longer than ``stuck_timeout_s`` (and at least `STUCK_MIN_SAMPLES`
+samples) trip a device fault "stuck": a live bridge amplifier always shows a few counts
+of noise, a frozen ADC or a hung amplifier does not (issue 3, "a stuck sensor").
+Every accepted sample goes into a ring buffer (`history`) for captures.
 """
 
 from __future__ import annotations
@@ -19,6 +22,10 @@ from bench.errors import LimitError, ProtocolError, SafetyFault
 from drivers.can_link import CanLink
 from drivers.config import ForceSensorConfig
 from drivers.node import CanNode
+
+#: fewest identical samples that count as stuck, whatever the rate (at 2 counts RMS noise, 20 equal
+#: consecutive readings have a probability below 1e-13; a slow sensor needs 20 periods)
+STUCK_MIN_SAMPLES = 20
 
 
 class ForceState(NamedTuple):
@@ -55,6 +62,11 @@ class ForceSensor(CanNode):
         self.duplicates = 0
         self.adc_errors = 0
         self._last_seq: int | None = None
+        self.stuck_timeout_s = config.stuck_timeout_s
+        #: raw counts of the current run of identical samples, its first time and length
+        self._same_counts: int | None = None
+        self._same_since_t = 0.0
+        self._same_n = 0
         cap = max(16, int(math.ceil(config.history_s * config.rate_hz)))
         self._hist_t = np.zeros(cap)
         self._hist_f = np.zeros(cap)
@@ -191,6 +203,14 @@ class ForceSensor(CanNode):
             )
             return
         counts = v["force_counts"]
+        if counts == self._same_counts:
+            self._same_n += 1
+            if (self.stuck_timeout_s > 0 and self._same_n >= STUCK_MIN_SAMPLES
+                    and t - self._same_since_t > self.stuck_timeout_s and self.rig.safety.enabled):
+                self.rig.safety.stuck(self.safety_device, self.describe_short(), counts,
+                                      t - self._same_since_t, self._same_n, self.stuck_timeout_s)
+        else:
+            self._same_counts, self._same_since_t, self._same_n = counts, t, 1
         raw = self.gain_n_per_count * counts + self.offset_n
         force = raw - self.tare_n
         flagged = v["force_overload"] == 1

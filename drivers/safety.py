@@ -1,6 +1,7 @@
 """The safety supervisor of the device layer.
 
-Trips on: overload of a load cell / the tension sensor, a lost heartbeat
+Trips on: overload of a load cell / the tension sensor, a stuck force sensor
+(raw counts frozen, `stuck`), a lost heartbeat
 (configurable timeout, measured on the bench clock), an ESTOP frame, a device
 fault code, a bus error (send or receive), a raising event subscriber, and
 operator/limit faults raised by the engine. A trip:
@@ -152,6 +153,15 @@ class SafetySupervisor:
         else:
             detail = f"|{force_n:.3f}| N exceeds the overload threshold {limit_n:g} N"
         self.trip("overload", f"{what}: overload: {detail}; motion stopped, remove the load", device=device)
+
+    def stuck(self, device: str, what: str, counts: int, duration_s: float, samples: int,
+              timeout_s: float) -> None:
+        """A force sensor whose raw counts stayed bit-identical for `duration_s` (> `timeout_s`)."""
+        self.trip("device", f"{what}: reading stuck: raw counts {counts} bit-identical for "
+                  f"{duration_s:.3f} s ({samples} samples; stuck_timeout_s {timeout_s:g} s) — a live "
+                  "bridge amplifier always shows a few counts of noise; check the amplifier, its supply "
+                  "and the sensor cable",
+                  device=device)
 
     def estop(self, bus: str, source: int) -> None:
         self.trip("estop", f"e-stop pressed (ESTOP frame from node {source} on bus {bus!r}); "

@@ -274,6 +274,8 @@ class SimBench:
             self._register(fw, ac.bus)
         for name, fc in config.force_sensors.items():
             over = fc.overload_n if math.isfinite(fc.overload_n) else 1e9
+            # noise of at least 2 counts RMS, like a live bridge amplifier: 20 equal readings in a
+            # row (the drivers' stuck-sensor check) have a probability below 1e-13
             base = dict(node_id=fc.node, gain_n_per_count=fc.gain_n_per_count, offset_n=fc.offset_n,
                         overload_n=over, rate_hz=fc.rate_hz,
                         noise_n=max(2.0 * abs(fc.gain_n_per_count), 2e-4 * over if over < 1e8 else 1e-3))

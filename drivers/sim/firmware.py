@@ -739,7 +739,8 @@ class ForceParams:
     node_id: int
     gain_n_per_count: float = 1e-4      # newtons = gain * counts + offset (the config's calibration)
     offset_n: float = 0.0
-    noise_n: float = 0.002              # RMS noise of the reading
+    noise_n: float = 0.002              # RMS noise of the reading (keep >= ~1 count: frozen counts
+    #                                     are what the drivers' stuck-sensor check trips on)
     overload_n: float = 50.0            # |F| above this sets force_overload
     rate_hz: float = 500.0
     heartbeat_hz: float = 10.0
@@ -751,6 +752,9 @@ class ForceParams:
             raise ValueError(f"force node {self.node_id}: gain_n_per_count must be finite and non-zero")
         if not self.rate_hz > 0:
             raise ValueError(f"force node {self.node_id}: rate_hz must be > 0")
+        if not (math.isfinite(self.noise_n) and self.noise_n >= 0):
+            raise ValueError(f"force node {self.node_id}: noise_n must be finite and >= 0, "
+                             f"got {self.noise_n!r}")
 
 
 COUNTS_MIN, COUNTS_MAX = -(1 << 23), (1 << 23) - 1

@@ -166,10 +166,14 @@ BASE_TOML = {
         "a1": {"node": 1, "travel_mm": [0.0, 100.0], "max_speed_mm_s": 20.0, "max_accel_mm_s2": 100.0},
         "a2": {"node": 2, "travel_mm": [-50.0, 50.0], "max_speed_mm_s": 10.0, "max_accel_mm_s2": 100.0},
     },
+    # the fake sensors have no noise (exact counts): the stuck-reading check is off here and
+    # switched on by the tests of it (test_safety.py), with a noisy fake where it must not trip
     "loadcells": {
-        "tip": {"node": 17, "gain_n_per_count": 1e-4, "offset_n": 0.25, "overload_n": 5.0},
+        "tip": {"node": 17, "gain_n_per_count": 1e-4, "offset_n": 0.25, "overload_n": 5.0,
+                "stuck_timeout_s": 0.0},
     },
-    "tension": {"node": 20, "gain_n_per_count": 1e-3, "offset_n": -1.0, "overload_n": 50.0},
+    "tension": {"node": 20, "gain_n_per_count": 1e-3, "offset_n": -1.0, "overload_n": 50.0,
+                "stuck_timeout_s": 0.0},
 }
 
 

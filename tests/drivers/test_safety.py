@@ -269,3 +269,74 @@ def test_wait_until_raises_on_fault(bench, fw):
     with pytest.raises(SafetyFault):
         env.rig.wait_until(lambda: False, 10.0)
     assert env.rig.clock.now() - env.rig.faults[0].t_s < 0.01
+
+
+def _stuck_toml(fw, timeout_s=0.2):
+    toml = {k: (dict(v) if isinstance(v, dict) else v) for k, v in fw.BASE_TOML.items()}
+    toml["loadcells"] = {"tip": {**toml["loadcells"]["tip"], "stuck_timeout_s": timeout_s}}
+    return toml
+
+
+def _noisy(env, name, sigma_counts=2.0, seed=0):
+    """Give a fake sensor the few counts of noise of a live bridge amplifier."""
+    import numpy as np
+
+    fake = env.forces[name]
+    rng = np.random.default_rng(seed)
+    base = fake.force_n
+    env.clock.call_every(0.002, lambda: setattr(fake, "force_n", base + fake.gain * sigma_counts
+                                                * rng.standard_normal()), phase_s=0.0001)
+
+
+def test_stuck_load_cell_trips_and_stops(bench, fw):
+    env = bench(_stuck_toml(fw, 0.2), start=False)
+    _noisy(env, "tip")
+    env.rig.wait(0.2)
+    _moving(env, fw)
+    env.rig.wait(0.5)                                # live noise: no trip
+    assert not env.rig.faults
+    fake = env.forces["tip"]
+    frozen = fake.counts()
+    fake.counts = lambda: frozen                      # the ADC freezes at its present reading
+    t0 = env.rig.clock.now()
+    with pytest.raises(SafetyFault) as ei:
+        env.rig.wait(1.0)
+    assert ei.value.kind == "device"
+    assert 0.2 < env.rig.clock.now() - t0 <= 0.2 + 0.01   # the window, + a sample and a pump
+    f = _assert_stopped(env, fw, "device", "loadcell:tip", "reading stuck")
+    assert "loadcell 'tip' (node 17" in str(f) and "stuck_timeout_s 0.2 s" in str(f)
+    assert "tension" not in str(f)
+
+
+def test_noisy_sensor_never_trips_stuck(bench, fw):
+    env = bench(_stuck_toml(fw, 0.05), start=False)
+    _noisy(env, "tip", sigma_counts=2.0, seed=4)
+    env.rig.wait(5.0)
+    assert not env.rig.faults
+
+
+def test_stuck_needs_at_least_20_samples(bench, fw):
+    # a window of 0.01 s is 5 samples at 500 Hz: the frozen fake trips only after 20 samples
+    env = bench(_stuck_toml(fw, 0.01), start=False)
+    t0 = env.rig.clock.now()
+    with pytest.raises(SafetyFault, match="reading stuck"):
+        env.rig.wait(1.0)
+    f = env.rig.faults[0]
+    assert "(20 samples" in str(f) or "(21 samples" in str(f), str(f)
+    assert f.t_s - t0 <= 0.05
+
+
+def test_stuck_check_off_with_zero(bench, fw):
+    env = bench(_stuck_toml(fw, 0.0), start=False)   # the fake's counts never change
+    env.rig.wait(2.0)
+    assert not env.rig.faults
+
+
+def test_stuck_timeout_must_not_be_negative(fw):
+    from bench.errors import ConfigError
+    from drivers.config import parse_config
+
+    toml = _stuck_toml(fw, -1.0)
+    toml["buses"] = {"can0": {"interface": "virtual", "channel": "x"}}
+    with pytest.raises(ConfigError, match="stuck_timeout_s"):
+        parse_config(toml, source="<test config>")

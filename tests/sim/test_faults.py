@@ -158,18 +158,25 @@ def test_malformed_frames_are_rejected_never_passed_on(sim_rig, device, mode):
         assert dev.state.position_mm == pytest.approx(30.0, abs=1e-3) and dev.state.fault == 0
 
 
-def test_stuck_sensor_freezes_the_reading(sim_rig):
-    # no layer can tell a frozen ADC from a steady force at once; the symptom is zero noise
+def test_stuck_sensor_trips_a_device_fault_and_stops(sim_rig):
+    # a frozen ADC: the raw counts stop showing the bridge noise; after stuck_timeout_s (default
+    # 0.5 s) of bit-identical counts the drivers stop everything and record a device fault
     rig = sim_rig()
-    a = ready(rig, position_mm=30.0)
+    events = _record_faults(rig)
     lc = rig.loadcells["lc"]
+    assert lc.config.stuck_timeout_s == 0.5
+    _moving(rig)                                  # seconds of live noise before: no false trip
+    assert not rig.faults
+    t_inject = rig.clock.now()
     rig.sim.inject("stuck", device="lc")
-    a.move_to(60.0, 20.0)                         # the true force changes a lot
-    assert a.wait_idle(10)
-    t, f = lc.history(rig.clock.now() - 1.0)
-    assert len(f) > 400 and np.ptp(f) == 0.0
-    assert rig.sim.bench.fw.forces["lc"].true_force_n == pytest.approx(0.5 * (60 - 0.025 - 10), abs=1e-3)
-    assert abs(f[-1] - 25.0) > 10
+    f = _expect_trip(rig, "device", "loadcell:lc", 0.5 + 0.01,
+                     words=("loadcell 'lc'", "reading stuck", "bit-identical", "stuck_timeout_s 0.5 s"))
+    assert f.t_s - t_inject > 0.5                 # not before the window
+    assert events and events[0].payload["kind"] == "device" and events[0].payload["device"] == "loadcell:lc"
+    t, force = lc.history(t_inject + 0.005)
+    assert len(force) > 200 and np.ptp(force) == 0.0   # the reading was frozen meanwhile
+    assert _stopped(rig)
+    assert rig.sim.bench.fw.actuators["a1"].fault == 0            # a clean STOP, not a drive fault
 
 
 def test_overload_spike_trips_overload_and_stops(sim_rig):
