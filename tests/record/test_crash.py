@@ -1,5 +1,6 @@
 """Crash safety: SIGKILL mid-run, SIGTERM, a full disk (issue 5 acceptance)."""
 
+import contextlib
 import os
 import resource
 import select
@@ -18,9 +19,17 @@ CHILD = Path(__file__).with_name("recording_child.py")
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def start(mode, path, **kw):
-    return subprocess.Popen([sys.executable, str(CHILD), mode, str(path)], stdout=subprocess.PIPE,
+@contextlib.contextmanager
+def child(mode, path, **kw):
+    """The recording child in `mode`; killed and reaped on the way out if it still runs."""
+    proc = subprocess.Popen([sys.executable, str(CHILD), mode, str(path)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=ROOT, **kw)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def follow(proc, until, timeout_s=30.0):
@@ -47,8 +56,7 @@ def progress(lines):
 
 def test_sigkill_recovers_everything_older_than_one_second(tmp_path, capsys):
     path = tmp_path / "killed.mcap"
-    proc = start("kill", path)
-    try:
+    with child("kill", path) as proc:
         first = {}
 
         def enough(line):
@@ -62,10 +70,6 @@ def test_sigkill_recovers_everything_older_than_one_second(tmp_path, capsys):
         i_last, t_last = progress(lines)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     assert proc.returncode == -signal.SIGKILL
 
     log = open_log(path)
@@ -102,15 +106,10 @@ def test_sigkill_recovers_everything_older_than_one_second(tmp_path, capsys):
 
 def test_stalled_log_time_is_still_flushed_by_wall_time(tmp_path):
     path = tmp_path / "stall.mcap"
-    proc = start("stall", path)
-    try:
+    with child("stall", path) as proc:
         follow(proc, lambda ln: ln == "WAITED")
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     log = open_log(path)
     assert not log.complete
     assert [m.data["i"] for m in log.messages("/loadcells/lc0")] == list(range(300))
@@ -120,15 +119,10 @@ def test_stalled_log_time_is_still_flushed_by_wall_time(tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_sigterm_sigint_stop_motion_and_close_the_file(tmp_path, sig):
     path = tmp_path / "term.mcap"
-    proc = start("term", path)
-    try:
+    with child("term", path) as proc:
         follow(proc, lambda ln: ln.startswith("P ") and int(ln.split()[1]) >= 200)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     name = signal.Signals(sig).name
     assert f"STOPPED {name} received" in out, (out[-500:], err[-2000:])
     assert proc.returncode == 128 + sig, err[-2000:]
@@ -148,8 +142,8 @@ def test_full_disk_sets_error_calls_back_and_keeps_the_data(tmp_path):
     def small_files():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    proc = start("full", path, preexec_fn=small_files)
-    out, err = proc.communicate(timeout=60)
+    with child("full", path, preexec_fn=small_files) as proc:
+        out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err[-2000:]
     error_lines = [ln for ln in out.splitlines() if ln.startswith("ERROR ")]
     assert len(error_lines) == 1, out[-1000:]
