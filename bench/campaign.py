@@ -17,7 +17,8 @@ from bench import experiments
 from bench.errors import BenchError
 
 #: the fits the demo makes after the runs: experiment → (model, parameters)
-DEMO_FITS = [("sam-effect", "gccr", ["ei"]), ("hysteresis", "gccr", ["ei"]),
+#: (bench/calibrate.py builds the fitted parameter set from them)
+DEMO_FITS = [("sam-effect", "gccr", ["ei"]), ("hysteresis", "gccr", ["ei"]), ("stiffness", "gccr", ["ei"]),
              ("friction", "notched", ["mu", "mu_slope"]),
              ("cylinder-stiffness", "cylinder", ["stiffness", "backlash"]),
              ("spring-calibration", "spring", ["ks"])]

@@ -65,17 +65,23 @@ def _fmt(v, unit: str = "") -> str:
     return f"{s} {unit}".strip()
 
 
-def write_report(d: str | Path, *, title: str = "continuum-bench report", preamble: str = "") -> Path:
+def write_report(d: str | Path, *, title: str = "continuum-bench report", preamble: str = "",
+                 summary: str = "") -> Path:
+    """`summary` (Markdown), when given, replaces the default summary table (e.g. the demo's
+    nominal-vs-fitted verdicts, bench/calibrate.py)."""
     d = Path(d)
     runs = load_dir(d)
     lines = [f"# {title}", ""]
-    lines += ["## Summary", "", "| experiment | verdict | pass | marginal | fail | info |",
-              "|---|---|---|---|---|---|"]
-    for s, _ in runs:
-        n = {v: sum(1 for m in s["measurements"] if m["verdict"] == v)
-             for v in ("pass", "marginal", "fail", "info")}
-        lines.append(f"| [{s['label']}](#{s['label']}) | **{s['verdict']}** | {n['pass']} | "
-                     f"{n['marginal']} | {n['fail']} | {n['info']} |")
+    lines += ["## Summary", ""]
+    if summary:
+        lines.append(summary)
+    else:
+        lines += ["| experiment | verdict | pass | marginal | fail | info |", "|---|---|---|---|---|---|"]
+        for s, _ in runs:
+            n = {v: sum(1 for m in s["measurements"] if m["verdict"] == v)
+                 for v in ("pass", "marginal", "fail", "info")}
+            lines.append(f"| [{s['label']}](#{s['label']}) | **{s['verdict']}** | {n['pass']} | "
+                         f"{n['marginal']} | {n['fail']} | {n['info']} |")
     if preamble:
         lines += ["", preamble]
     lines += ["", "## Paper vs this run", "",

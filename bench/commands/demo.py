@@ -33,8 +33,8 @@ def _predictions() -> str:
 
 
 def run(args) -> int:
+    from bench.calibrate import RULE, close_loop, summary_text
     from bench.campaign import demo_params_text, fits_text, run_campaign, run_fits
-    from bench.replaying import summary_table
     from bench.report import write_report
 
     t0 = time.perf_counter()
@@ -48,16 +48,22 @@ def run(args) -> int:
     results = run_campaign(out, seed=args.seed, jobs=args.jobs, progress=sys.stderr.isatty())
     fits = run_fits(out, results)
     fits_md = fits_text(fits)
-    preamble = demo_params_text(results) + "\n\n" + fits_md
-    report = write_report(out, title="continuum-bench demo report", preamble=preamble)
+    loop = close_loop(out, results, fits, jobs=args.jobs)  # calibrate, then score
     ok = [r for r in results if "scores" in r]
+    cal = (f"Verdicts with the nominal parameter sets (models/params/*.toml; the live `NAME.scores.json`) "
+           f"and with the set fitted from this demo's logs (`{loop['path'].name}`, rule: {RULE}; the "
+           f"re-scores are `fitted/NAME.scores.json`).")
+    preamble = demo_params_text(results) + "\n\n" + fits_md
+    report = write_report(out, title="continuum-bench demo report", preamble=preamble,
+                          summary=cal + "\n\n" + summary_text(ok, loop, links=True))
     print()
-    print(summary_table(ok))
+    print(summary_text(ok, loop))
     for r in results:
         if "error" in r:
             print(f"bench demo: {r['name']} did not run: {r['error']}", file=sys.stderr)
     print()
     print(fits_md.split("\n", 4)[-1])
-    print(f"\nreport: {report}")
+    print(f"\nfitted parameters: {loop['path']}")
+    print(f"report: {report}")
     print(f"demo finished in {time.perf_counter() - t0:.0f} s")
     return 0 if len(ok) == len(results) else 2
