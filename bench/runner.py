@@ -333,6 +333,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         factory = recorder_factory or default_recorder
         rec = factory(log_path, metadata, attachments)
         try:
+            for note in metadata["run"]["sim_notes"]:   # what the simulation replaced, on /events too
+                rec.event("note", rig.clock.now(), text=f"simulation: {note}")
             rig.subscribe(rec.on_rig_event)
             engine = Engine(rig, recorder=rec, progress=progress, interactive=engine_interactive,
                             pause_handler=pause_handler, measure_frame=measurer, info=info,

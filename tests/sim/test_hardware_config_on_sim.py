@@ -50,3 +50,17 @@ def test_bench_devices_dry_runs_a_hardware_config(capsys):
     rows = {line.split()[0]: line for line in cap.out.splitlines() if line.strip()}
     assert {"rod_1", "tip", "tension", "imu", "camera"} <= set(rows)
     assert " ok " in rows["imu"]
+
+
+def test_run_on_a_hardware_config_records_the_substitution(tmp_path):
+    from bench.record import open_log
+    from bench.runner import run_experiment
+
+    out = run_experiment("stiffness", sim=True, config=str(EXAMPLE), out_dir=tmp_path, demo=True,
+                         progress=False, print_fn=lambda *a: None)
+    log = open_log(out.log_path)
+    notes = log.metadata["run"]["sim_notes"]
+    assert len(notes) == 1 and "[camera] source 0 replaced by the simulated camera" in notes[0]  # no IMU used
+    events = [m.data for m in log.messages("/events") if m.data.get("kind") == "note"]
+    assert [e["text"] for e in events] == [f"simulation: {notes[0]}"]
+    assert not log.metadata["calibration"] or "camera-cal.json" not in str(log.metadata["calibration"])
