@@ -196,8 +196,9 @@ def explanation(nominal: list[dict], rescored: list[dict], fitted: dict) -> str:
           "prediction that uses them moves.")
     s2 = (f"Verdicts change where the nominal value was what the model got wrong "
           f"({', '.join(moved) or 'none here'})"
-          + (f"; measurements that fail with both sets ({'; '.join(still)}) are not a parameter "
-             f"problem — there the model's form differs from the bench" if still else "")
+          + (f"; measurements that fail with both sets ({'; '.join(still)}) are not fixed by "
+             f"the calibrated values — there the model's form, or a parameter no fit calibrates, differs "
+             f"from the bench" if still else "")
           + "; and a log listed under 'calibrates' is scored against values fitted to itself, a "
             "consistency check rather than an independent validation.")
     return s1 + " " + s2
