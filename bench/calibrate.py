@@ -106,6 +106,11 @@ def close_loop(out_dir: Path, results: list[dict], fits: list[dict], *, jobs: in
     return {"fitted": fitted, "path": path, "results": rescored}
 
 
+def _by_name(rescored: list[dict]) -> dict[str, dict]:
+    """`replay_many` results by log name (an error entry has only "log" and "error")."""
+    return {r.get("name") or Path(r["log"]).stem: r for r in rescored}
+
+
 def _head(experiment: str, ms: list[dict]) -> dict[str, dict]:
     from bench.replaying import headline
 
@@ -134,7 +139,7 @@ def verdicts_table(nominal: list[dict], rescored: list[dict], fitted: dict, *, l
     """Markdown: per experiment the verdict with the nominal and with the fitted parameters, the
     headline figures (nominal → fitted) and which fitted values came from its own log; `links`
     makes the names links to the report's sections."""
-    by = {r["name"]: r for r in rescored}
+    by = _by_name(rescored)
     cal = calibrated_from(fitted)
     rows = ["| experiment | nominal params | fitted params | headline: nominal → fitted | calibrates |",
             "|---|---|---|---|---|"]
@@ -166,7 +171,7 @@ def verdicts_table(nominal: list[dict], rescored: list[dict], fitted: dict, *, l
 
 def _pairs(nominal: list[dict], rescored: list[dict]):
     """(name, nominal scores, fitted scores) of every experiment scored both ways."""
-    by = {r["name"]: r.get("scores") for r in rescored}
+    by = {n: r.get("scores") for n, r in _by_name(rescored).items()}
     return [(r["name"], r["scores"], by[r["name"]]) for r in nominal if "scores" in r and by.get(r["name"])]
 
 

@@ -37,6 +37,7 @@ def _predictions() -> str:
 def run(args) -> int:
     from bench.calibrate import RULE, close_loop, summary_text
     from bench.campaign import demo_params_text, fits_text, run_campaign, run_fits
+    from bench.replaying import summary_table
     from bench.report import write_report
 
     t0 = time.perf_counter()
@@ -50,22 +51,37 @@ def run(args) -> int:
     results = run_campaign(out, seed=args.seed, jobs=args.jobs, progress=sys.stderr.isatty())
     fits = run_fits(out, results)
     fits_md = fits_text(fits)
-    loop = close_loop(out, results, fits, jobs=args.jobs)  # calibrate, then score
     ok = [r for r in results if "scores" in r]
-    cal = (f"Verdicts with the nominal parameter sets (models/params/*.toml; the live `NAME.scores.json`) "
-           f"and with the set fitted from this demo's logs (`{loop['path'].name}`, rule: {RULE}; the "
-           f"re-scores are `fitted/NAME.scores.json`).")
+    try:
+        loop = close_loop(out, results, fits, jobs=args.jobs)  # calibrate, then score
+    except Exception as exc:  # the nominal scores and the report must survive a re-score bug
+        print(f"bench demo: the re-score with the fitted parameters failed: {type(exc).__name__}: {exc}",
+              file=sys.stderr)
+        loop = None
     preamble = demo_params_text(results) + "\n\n" + fits_md
-    report = write_report(out, title="continuum-bench demo report", preamble=preamble,
-                          summary=cal + "\n\n" + summary_text(ok, loop, links=True))
+    if loop is not None:
+        cal = (f"Verdicts with the nominal parameter sets (models/params/*.toml; the live "
+               f"`NAME.scores.json`) and with the set fitted from this demo's logs (`{loop['path'].name}`, "
+               f"rule: {RULE}; the re-scores are `fitted/NAME.scores.json`).")
+        summary = summary_text(ok, loop)
+        report = write_report(out, title="continuum-bench demo report", preamble=preamble,
+                              summary=cal + "\n\n" + summary_text(ok, loop, links=True))
+    else:
+        summary = summary_table(ok)
+        report = write_report(out, title="continuum-bench demo report", preamble=preamble)
     print()
-    print(summary_text(ok, loop))
+    print(summary)
     for r in results:
         if "error" in r:
             print(f"bench demo: {r['name']} did not run: {r['error']}", file=sys.stderr)
+    bad = [r for r in (loop or {}).get("results", []) if "error" in r]
+    for r in bad:
+        print(f"bench demo: {r['log']} not re-scored with the fitted parameters: {r['error']}",
+              file=sys.stderr)
     print()
     print(fits_md.split("\n", 4)[-1])
-    print(f"\nfitted parameters: {loop['path']}")
+    if loop is not None:
+        print(f"\nfitted parameters: {loop['path']}")
     print(f"report: {report}")
     print(f"demo finished in {time.perf_counter() - t0:.0f} s")
-    return 0 if len(ok) == len(results) else 2
+    return 0 if len(ok) == len(results) and loop is not None and not bad else 2

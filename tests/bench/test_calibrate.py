@@ -9,7 +9,15 @@ import json
 
 import pytest
 
-from bench.calibrate import close_loop, fitted_param_set, fitted_toml, override_of, summary_text
+from bench.calibrate import (
+    close_loop,
+    explanation,
+    fitted_param_set,
+    fitted_toml,
+    override_of,
+    summary_text,
+    verdicts_table,
+)
 from bench.campaign import run_fits
 from bench.replaying import analyse_log, load_override
 from bench.report import write_report
@@ -119,3 +127,15 @@ def test_close_loop_rescores_every_log_with_the_fitted_set(tmp_path):
         again = json.loads((d / "fitted" / f"{n}.scores.json").read_text())
         s.pop("generated_at"), again.pop("generated_at")
         assert again == s
+
+
+def test_a_log_that_cannot_be_rescored_is_named_in_the_table():
+    m = {"name": "k_s", "value": 43.9, "unit": "N/m", "limit": {"text": "≤ 2 %"}, "verdict": "pass"}
+    nominal = [{"name": "spring-calibration",
+                "scores": {"experiment": "spring-calibration", "verdict": "pass", "measurements": [m]}}]
+    empty = {"sets": {"gccr": {}, "notched": {}, "arm": {}}, "not_applied": []}
+    rows = verdicts_table(nominal, [{"log": "/d/spring-calibration.mcap", "error": "RecordingError: torn"}],
+                          empty).splitlines()
+    assert rows[2].startswith("| spring-calibration | **pass** | not re-scored: RecordingError: torn |")
+    assert "k_s=43.9 N/m (pass)" in rows[2]
+    assert explanation(nominal, [], empty).startswith("No demo fit estimates")
