@@ -91,12 +91,12 @@ class Preflight:
     prompts: list[str]
     used: dict[str, set] = field(default_factory=dict)  # actuator / loadcell / tension / camera / imu
 
-    def raise_for_problems(self, experiment: str, config_path: str) -> None:
+    def raise_for_problems(self, experiment: str, config_path: str, *, sim: bool = False) -> None:
         if self.missing:
             raise ConfigError(
                 f"experiment {experiment!r} needs device(s) the bench config {config_path} does not have:\n  "
                 + "\n  ".join(self.missing)
-                + "\nadd them to the config or run with --sim"
+                + ("\nadd them to the config" if sim else "\nadd them to the config or run with --sim")
             )
         if self.violations:
             raise LimitError(

@@ -276,7 +276,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         base = load_sim_config() if config is None else load_config(config)
         info0 = rig_info_from_config(base, sim=sim)
         pre = preflight(exp.plan(params, info0), info0)
-        pre.raise_for_problems(name, info0.config_path)
+        pre.raise_for_problems(name, info0.config_path, sim=info0.sim)
         if dry_run:
             rig, own_rig = None, False
             info, checked = info0, pre
@@ -290,7 +290,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         if rig is not None:
             info = rig_info(rig)
             checked = preflight(exp.plan(params, info), info)
-            checked.raise_for_problems(name, info.config_path)
+            checked.raise_for_problems(name, info.config_path, sim=info.sim)
         engine_interactive = sys.stdin.isatty() if interactive is None else interactive
         if not info.sim and checked.prompts and not engine_interactive and not dry_run:
             raise ConfigError(
