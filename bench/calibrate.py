@@ -13,13 +13,15 @@ demo's fits (`bench.campaign.run_fits`, ``fits.json``) this module
    comments, not applied;
 2. writes it as a ``--params`` file, ``DIR/fitted-params.toml``;
 3. re-scores every log with it through `bench.replaying.replay_many` (the same
-   analysis as the live run and `bench replay`) into ``DIR/fitted/NAME.scores.json``;
+   analysis as the live run and `bench replay`) into ``DIR/fitted/NAME.scores.json`` (and
+   ``DIR/fitted/scores.json``, all of them keyed by name, like the live ``DIR/scores.json``);
    the live ``DIR/NAME.scores.json`` files are not touched;
 4. renders the "nominal params" vs "fitted params" summary and its explanation.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -92,7 +94,8 @@ def fitted_toml(fitted: dict) -> str:
 
 def close_loop(out_dir: Path, results: list[dict], fits: list[dict], *, jobs: int = 2,
                progress: bool = False) -> dict:
-    """Write DIR/fitted-params.toml and DIR/fitted/NAME.scores.json for every log that ran.
+    """Write DIR/fitted-params.toml, DIR/fitted/NAME.scores.json for every log that ran and
+    DIR/fitted/scores.json.
     Returns {"fitted", "path", "results"} (results as `replay_many`'s)."""
     from bench.replaying import load_override, replay_many
 
@@ -103,6 +106,10 @@ def close_loop(out_dir: Path, results: list[dict], fits: list[dict], *, jobs: in
     override = load_override(path)  # score with exactly what the file says
     logs = [out_dir / f"{r['name']}.mcap" for r in results if "scores" in r]
     rescored = replay_many(logs, out_dir / "fitted", override, jobs=jobs, progress=progress) if logs else []
+    combined = {r["name"]: json.loads(Path(r["path"]).read_text(encoding="utf-8"))  # as written
+                for r in rescored if "scores" in r}
+    (out_dir / "fitted").mkdir(exist_ok=True)
+    (out_dir / "fitted" / "scores.json").write_text(json.dumps(combined, indent=2) + "\n", encoding="utf-8")
     return {"fitted": fitted, "path": path, "results": rescored}
 
 

@@ -93,6 +93,7 @@ def test_close_loop_rescores_every_log_with_the_fitted_set(tmp_path):
         again = json.loads(analyse_log(d / f"{n}.mcap", over)[1].to_json())
         assert {k: v for k, v in fitted[n].items() if k != "generated_at"} == \
             {k: v for k, v in again.items() if k != "generated_at"}
+    assert json.loads((d / "fitted" / "scores.json").read_text()) == fitted
     ms = {m["name"]: m for m in fitted["spring-calibration"]["measurements"]}
     ks = over["gccr"]["spring_k_n_m"]
     assert ms["k_s_vs_model"]["value"] == pytest.approx(abs(ms["k_s"]["value"] - ks) / ks * 100, abs=1e-9)
