@@ -4,6 +4,14 @@
     bench vision calibrate --board charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT ...
     bench vision measure --calibration CAL.json [--plane-offset-mm D] [--markers red | hue:H1-H2 | aruco:DICT]
           [--base-mm X,Y] [--overlay DIR] [--json] IMAGE_OR_VIDEO...
+    bench vision measure --calibration-from-log ... LOG.mcap...
+
+An input ending in .mcap is a bench log: its /camera/image frames are tracked in log-time
+order exactly as a video's (t_s = log time, s).  --calibration-from-log uses each log's own
+calibration (attachment calibration.json, else the 'calibration' metadata record); for a
+log, --plane-offset-mm and --base-mm default to the log's experiment marker_offset_mm and
+rig camera frame base_mm when it records them (said on stderr).  A truncated log is
+measured as far as it is recoverable (said on stderr; non-zero exit only if no frame was).
 
 Bad input (unreadable image, wrong size, no board, no markers) -> a clear message, a
 non-zero exit and nothing written (CAL.json and overlays are written only on success).
@@ -25,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vision.video import VIDEO_EXTENSIONS
+from vision.video import VIDEO_EXTENSIONS, is_log
 
 
 def register(sub) -> None:
@@ -45,19 +53,25 @@ def register(sub) -> None:
     c.add_argument("images", nargs="+", metavar="IMAGE",
                    help="board views (10-20, tilted, covering the image)")
     c.set_defaults(func=run_calibrate)
-    m = vs.add_parser("measure", help="measure marker points (mm, ordered from the base) in images or videos",
+    m = vs.add_parser("measure",
+                      help="measure marker points (mm, ordered from the base) in images, videos or logs",
                       description="Detect marker dots (or ArUco markers) with sub-pixel centres, intersect "
                                   "their rays with the plane at --plane-offset-mm toward the camera and "
-                                  "order them from the base. Videos: markers tracked with identity, one "
-                                  "entry per frame.")
-    m.add_argument("--calibration", required=True, metavar="CAL.json")
-    m.add_argument("--plane-offset-mm", type=float, default=0.0, metavar="D",
-                   help="marker plane offset toward the camera (markers on the surface: the robot radius)")
+                                  "order them from the base. Videos and bench logs (*.mcap, topic "
+                                  "/camera/image): markers tracked with identity, one entry per frame.")
+    cal = m.add_mutually_exclusive_group(required=True)
+    cal.add_argument("--calibration", metavar="CAL.json", help="calibration file (bench vision calibrate)")
+    cal.add_argument("--calibration-from-log", action="store_true",
+                     help="use each log's recorded calibration (every input must be a .mcap log)")
+    m.add_argument("--plane-offset-mm", type=float, default=None, metavar="D",
+                   help="marker plane offset toward the camera (markers on the surface: the robot radius); "
+                        "default 0, for a log the experiment's marker_offset_mm if recorded")
     m.add_argument("--markers", default="red", metavar="SPEC", help="red | hue:H1-H2 (degrees) | aruco:DICT")
-    m.add_argument("--base-mm", metavar="X,Y", help="robot base in plane mm (default: the plane origin)")
+    m.add_argument("--base-mm", metavar="X,Y",
+                   help="robot base in plane mm (default: the plane origin; for a log the rig's base_mm)")
     m.add_argument("--overlay", metavar="DIR", help="write annotated overlay images to DIR")
     m.add_argument("--json", action="store_true", help="print one JSON document to stdout")
-    m.add_argument("inputs", nargs="+", metavar="IMAGE_OR_VIDEO")
+    m.add_argument("inputs", nargs="+", metavar="IMAGE_VIDEO_OR_LOG")
     m.set_defaults(func=run_measure)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -161,18 +175,19 @@ class _Overlays:
             self.tmp = None
 
 
-def _measure_video(path, cal, spec, args, base, overlays, progress):
+def _track_stream(path, frames, total, tracker, overlays, progress):
+    """One JSON entry (and overlay) per frame of a video or log, tracked with `tracker`."""
     from tqdm import tqdm
 
     import vision
-    from vision.video import frame_count, track_video
+    from vision.video import track_source
 
     entries = []
     stem = Path(path).stem
-    with tqdm(total=frame_count(path), desc=Path(path).name, unit="frame", file=sys.stderr,
+    what = f"log {path}" if is_log(path) else str(path)
+    with tqdm(total=total, desc=Path(path).name, unit="frame", file=sys.stderr,
               disable=not progress, leave=False) as bar:
-        for frame, fr, tracker in track_video(path, cal, spec, plane_offset_mm=args.plane_offset_mm,
-                                              base_mm=base):
+        for frame, fr in track_source(frames, tracker, what):
             entries.append(fr.to_json(path))
             if overlays.tmp is not None:
                 missing = [int(j) for j in np.flatnonzero(fr.missing)]
@@ -182,26 +197,81 @@ def _measure_video(path, cal, spec, args, base, overlays, progress):
     return entries
 
 
+def _measure_video(path, cal, spec, args, base, overlays, progress):
+    from vision.track import Tracker
+    from vision.video import frame_count, iter_video
+
+    tracker = Tracker(spec, cal, plane_offset_mm=args.plane_offset_mm or 0.0, base_mm=base)
+    return _track_stream(path, iter_video(path), frame_count(path), tracker, overlays, progress)
+
+
+def _measure_log(path, cal, spec, args, base, overlays):
+    """A bench log's camera frames, tracked as a video. Defaults of the plane offset and the base
+    from the log's metadata; a truncated log is measured as far as it goes (said on stderr)."""
+    from vision.errors import VisionError
+    from vision.track import Tracker
+    from vision.video import LogFrames
+
+    with LogFrames(path) as frames:
+        if cal is None:
+            cal = frames.calibration()
+        geo = frames.geometry()
+        said = []
+        offset = args.plane_offset_mm
+        if offset is None:
+            offset = geo.get("plane_offset_mm", 0.0)
+            if "plane_offset_mm" in geo:
+                said.append(f"plane offset {offset:g} mm (experiment marker_offset_mm)")
+        if base is None and "base_mm" in geo:
+            base = geo["base_mm"]
+            said.append(f"base {base[0]:g},{base[1]:g} mm (rig camera frame)")
+        if said:
+            print(f"{path}: from the log's metadata: " + ", ".join(said), file=sys.stderr)
+        tracker = Tracker(spec, cal, plane_offset_mm=offset, base_mm=base)
+        entries = _track_stream(path, frames, frames.count, tracker, overlays, True)
+        for i, t_s, why in frames.bad_frames:
+            print(f"{path}: camera frame {i} (t {t_s:.6f} s) skipped: {why}", file=sys.stderr)
+        if not entries:
+            reason = f" ({frames.problem})" if frames.problem else ""
+            raise VisionError(f"log {path}: no camera frame could be measured{reason}")
+        if frames.problem:
+            print(f"{path}: {frames.problem}; measured {len(entries)} of the recoverable frames",
+                  file=sys.stderr)
+    return entries
+
+
 def run_measure(args) -> int:
     from tqdm import tqdm
 
     import vision
+    from bench.errors import ConfigError
 
-    cal = vision.Calibration.load(args.calibration)
+    if args.calibration_from_log:
+        cal = None
+        not_logs = [p for p in args.inputs if not is_log(p)]
+        if not_logs:
+            raise ConfigError(f"--calibration-from-log: {not_logs[0]} is not a bench log (*.mcap); give "
+                              "--calibration CAL.json to measure images or videos")
+    else:
+        cal = vision.Calibration.load(args.calibration)
     spec = vision.MarkerSpec.parse(args.markers)
     base = _parse_base(args.base_mm)
     overlays = _Overlays(args.overlay)
     results = []
     try:
-        videos = [Path(p).suffix.lower() in VIDEO_EXTENSIONS for p in args.inputs]
-        many = any(videos) or len(args.inputs) >= 5
-        for path, is_video in tqdm(list(zip(args.inputs, videos)), desc="vision measure", unit="file",
-                                   file=sys.stderr, disable=not many or len(args.inputs) < 2, leave=False):
-            if is_video:
+        kinds = ["log" if is_log(p) else "video" if Path(p).suffix.lower() in VIDEO_EXTENSIONS else "image"
+                 for p in args.inputs]
+        many = any(k != "image" for k in kinds) or len(args.inputs) >= 5
+        for path, kind in tqdm(list(zip(args.inputs, kinds)), desc="vision measure", unit="file",
+                               file=sys.stderr, disable=not many or len(args.inputs) < 2, leave=False):
+            if kind == "log":
+                results.extend(_measure_log(path, cal, spec, args, base, overlays))
+                continue
+            if kind == "video":
                 results.extend(_measure_video(path, cal, spec, args, base, overlays, many))
                 continue
             img = _read_image(path)
-            res = vision.measure(img, cal, spec, plane_offset_mm=args.plane_offset_mm, base_mm=base,
+            res = vision.measure(img, cal, spec, plane_offset_mm=args.plane_offset_mm or 0.0, base_mm=base,
                                  what=path)
             results.append(res.to_json(path))
             overlays.write(Path(path).stem, vision.draw_overlay(img, vision.annotation_groups(res)))
