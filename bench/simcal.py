@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -54,8 +55,24 @@ def cache_dir() -> Path:
 def _key(model, board: str, offset) -> str:
     d = {"w": model.width, "h": model.height, "fx": model.fx, "fy": model.fy, "cx": model.cx, "cy": model.cy,
          "dist": list(model.dist), "rvec": list(model.rvec), "tvec": list(model.tvec_mm), "board": board,
-         "offset": list(map(float, offset)), "n": N_VIEWS, "v": 1}
+         "offset": list(map(float, offset)), "n": N_VIEWS, "v": 1, "code": _code_digest()}
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _code_digest() -> str:
+    """Digest of the code that produces a calibration (renderer, calibration, this module).
+
+    Part of the cache key, so a cache written by an older version of that code
+    is never reused: the same seed must give the same scores on every machine.
+    """
+    import drivers.sim.camera
+    import vision.boards
+    import vision.calibration
+
+    h = hashlib.sha256()
+    for mod in (drivers.sim.camera, vision.boards, vision.calibration, sys.modules[__name__]):
+        h.update(Path(mod.__file__).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def plane_board_offset_mm(simcam, board: str) -> np.ndarray:
