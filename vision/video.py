@@ -86,7 +86,8 @@ class LogFrames:
         if info is None:
             self.log.close()
             topics = ", ".join(self.log.topics) or "none"
-            raise VisionError(f"log {path}: no camera frames (no topic {topic}; topics: {topics})")
+            trunc = f"; {self.problem}" if self.problem else ""
+            raise VisionError(f"log {path}: no camera frames (no topic {topic}; topics: {topics}{trunc})")
         if info.schema != "foxglove.CompressedImage":
             self.log.close()
             raise VisionError(f"log {path}: topic {topic} holds {info.schema or 'unknown'} messages, "

@@ -1,0 +1,262 @@
+"""`bench vision measure` on bench logs (MCAP): frames of /camera/image tracked as a video.
+
+Logs are written with the real `bench.record.Recorder` (JPEG frames of the simulated camera
+with known markers, the calibration as metadata and attachment, as `bench.runner` records
+them); marker positions are checked against the rendered ground truth in plane mm.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from vision_testlib import robot_points
+
+from bench.cli import main
+from bench.record import Recorder, open_log
+from drivers.sim.camera import encode_jpeg, render_markers
+
+T0 = 1767225600.0
+N_FRAMES = 6
+HIDE = (3, 3)  # marker 3 hidden in frame 3
+OFFSET_MM = 6.0
+
+
+def _truth(k: int) -> np.ndarray:
+    return robot_points(n=7, kappa=0.004 + 0.0005 * k, base=(5.0, 12.0))
+
+
+def _frame(sim_cam, k: int, hide: bool = True) -> bytes:
+    pts = _truth(k)
+    show = pts if not (hide and k == HIDE[1]) else np.delete(pts, HIDE[0], axis=0)
+    img = render_markers(sim_cam, show, 2.4, body_centerline_mm=pts, body_radius_mm=6.0, noise_sigma=1.0,
+                         blur_sigma_px=0.7, seed=k)
+    return encode_jpeg(img, quality=95)
+
+
+def _cal_record(calibration) -> tuple[dict, dict]:
+    """(metadata, attachments) as bench.runner writes them (its _calibration_json/_attachments)."""
+    cal_json = json.loads(json.dumps(calibration.to_dict()))
+    return ({"calibration": cal_json, "experiment": {"name": "t", "params": {"marker_offset_mm": OFFSET_MM}}},
+            {"calibration.json": json.dumps(cal_json, indent=1).encode()})
+
+
+def _record(path, frames, metadata=None, attachments=None, chunk_size=4 << 20, fmt="jpeg"):
+    with Recorder(path, metadata=metadata or {}, attachments=attachments or {}, flush_thread=False,
+                  chunk_size=chunk_size) as rec:
+        for k, data in enumerate(frames):
+            t = T0 + 0.1 * k
+            rec.write("/events", {"t_s": t, "kind": "note", "text": f"frame {k}"}, t)
+            rec.write_image("/camera/image", t, data, fmt)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def jpeg_frames(sim_cam):
+    return [_frame(sim_cam, k) for k in range(N_FRAMES)]
+
+
+@pytest.fixture(scope="module")
+def log_file(jpeg_frames, calibration, tmp_path_factory):
+    md, att = _cal_record(calibration)
+    # small chunks: every frame closes a chunk, so a truncated copy keeps the first frames
+    return _record(tmp_path_factory.mktemp("log") / "run.mcap", jpeg_frames, md, att, chunk_size=20_000)
+
+
+@pytest.fixture(scope="module")
+def cal_file(calibration, tmp_path_factory):
+    p = tmp_path_factory.mktemp("cal") / "cal.json"
+    calibration.save(p)
+    return str(p)
+
+
+def _run(capsys, argv):
+    rc = main(argv)
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def _check_frames(frames, path, n=N_FRAMES, tol_mm=0.15):
+    assert [f["frame"] for f in frames] == list(range(n))
+    assert [f["t_s"] for f in frames] == pytest.approx([T0 + 0.1 * k for k in range(n)], abs=1e-6)
+    for k, f in enumerate(frames):
+        assert f["file"] == path and len(f["markers"]) == 7
+        assert set(f) == {"file", "frame", "t_s", "markers", "rejected", "flags"}
+        truth = _truth(k)[:, :2]
+        for i, m in enumerate(f["markers"]):
+            assert m["id"] == i  # identity kept: marker i stays marker i
+            if (i, k) == HIDE:
+                assert m["missing"] and m["x_mm"] is None and m["u_px"] is None
+            else:
+                assert not m["missing"]
+                assert np.hypot(m["x_mm"] - truth[i, 0], m["y_mm"] - truth[i, 1]) < tol_mm, (k, i, m)
+        hidden = k == HIDE[1]
+        assert ("missing:3" in f["flags"]) == hidden
+
+
+def test_measure_log_json_and_overlays(log_file, cal_file, tmp_path, capsys):
+    ov = tmp_path / "ov"
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration", cal_file, "--plane-offset-mm", "6",
+                               "--overlay", str(ov), "--json", log_file])
+    assert rc == 0, se
+    frames = json.loads(so)["images"]
+    _check_frames(frames, log_file)
+    assert sorted(p.name for p in ov.iterdir()) == [f"run_f{k:06d}.png" for k in range(N_FRAMES)]
+    assert "Traceback" not in se
+
+
+def test_calibration_from_log_matches_the_file(log_file, cal_file, capsys):
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", log_file])
+    assert rc == 0, se
+    assert "plane offset 6 mm" in se  # the default offset came from the log's experiment params
+    from_log = json.loads(so)["images"]
+    _check_frames(from_log, log_file)
+    rc, so, _ = _run(capsys, ["vision", "measure", "--calibration", cal_file, "--plane-offset-mm", "6",
+                              "--json", log_file])
+    assert json.loads(so)["images"] == from_log
+    # an explicit --plane-offset-mm overrides the log's default
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--plane-offset-mm", "0",
+                               "--json", log_file])
+    assert rc == 0
+    off0 = json.loads(so)["images"]
+    # a different offset toward the camera gives different (wrong) plane points: the option is used
+    assert abs(off0[0]["markers"][6]["x_mm"] - from_log[0]["markers"][6]["x_mm"]) > 0.2
+
+
+def test_metadata_calibration_when_no_attachment(jpeg_frames, calibration, tmp_path, capsys):
+    md, _ = _cal_record(calibration)
+    path = _record(tmp_path / "md.mcap", jpeg_frames[:3], md, {})
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", path])
+    assert rc == 0, se
+    frames = json.loads(so)["images"]
+    assert len(frames) == 3
+    assert np.hypot(frames[2]["markers"][6]["x_mm"] - _truth(2)[6, 0],
+                    frames[2]["markers"][6]["y_mm"] - _truth(2)[6, 1]) < 0.15
+
+
+def test_python_api(log_file, calibration):
+    import vision
+
+    items = list(vision.iter_log_frames(log_file))
+    assert [i for i, _, _ in items] == list(range(N_FRAMES))
+    assert items[1][1] == pytest.approx(T0 + 0.1, abs=1e-6)
+    assert items[0][2].shape == (480, 640, 3) and items[0][2].dtype == np.uint8
+    out = [fr for _, fr, _ in vision.track_log(log_file, plane_offset_mm=OFFSET_MM)]
+    assert [bool(fr.missing[3]) for fr in out] == [k == HIDE[1] for k in range(N_FRAMES)]
+    assert np.linalg.norm(out[-1].points_mm - _truth(N_FRAMES - 1)[:, :2], axis=1).max() < 0.15
+    with vision.LogFrames(log_file) as lf:
+        assert lf.count == N_FRAMES and lf.complete and lf.problem is None
+        assert lf.calibration().image_size == calibration.image_size
+
+
+def test_truncated_log_measures_what_is_recoverable(log_file, tmp_path, capsys):
+    data = open(log_file, "rb").read()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    n_ok = sum(1 for m in open_log(cut).messages("/camera/image"))
+    assert 1 <= n_ok < N_FRAMES
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", str(cut)])
+    assert rc == 0, se
+    assert "truncated" in se and f"measured {n_ok} of the recoverable frames" in se
+    frames = json.loads(so)["images"]
+    assert [f["frame"] for f in frames] == list(range(n_ok))
+    # nothing recoverable: header only
+    head = tmp_path / "head.mcap"
+    head.write_bytes(data[:200])
+    ov = tmp_path / "ov"
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--overlay", str(ov), "--json",
+                               str(head)])
+    assert rc != 0 and so == "" and not ov.exists()
+    assert "no camera" in se and "Traceback" not in se
+
+
+@pytest.mark.parametrize("case", ["not_mcap", "no_camera", "wrong_size", "no_calibration", "image_input",
+                                  "undecodable"])
+def test_log_bad_input_writes_nothing(case, sim_cam, calibration, cal_file, jpeg_frames, tmp_path, capsys):
+    import cv2
+
+    md, att = _cal_record(calibration)
+    cal_args = ["--calibration-from-log"]
+    if case == "not_mcap":
+        path = tmp_path / "notes.mcap"
+        path.write_text("this is not a log\n")
+        expect = "not an MCAP file"
+    elif case == "no_camera":
+        path = tmp_path / "nocam.mcap"
+        with Recorder(path, metadata=md, attachments=att, flush_thread=False) as rec:
+            rec.write("/events", {"t_s": T0, "kind": "note", "text": "x"}, T0)
+        expect = "no camera frames (no topic /camera/image"
+    elif case == "wrong_size":
+        small = [cv2.imencode(".png", cv2.resize(cv2.imdecode(np.frombuffer(f, np.uint8), cv2.IMREAD_COLOR),
+                                                 (320, 240)))[1].tobytes() for f in jpeg_frames[:2]]
+        path = _record(tmp_path / "small.mcap", small, md, att, fmt="png")
+        expect = "is 320x240 px but the calibration is for 640x480 px"
+    elif case == "no_calibration":
+        path = _record(tmp_path / "nocal.mcap", jpeg_frames[:2], {}, {})
+        expect = "no camera calibration recorded"
+    elif case == "image_input":
+        path = tmp_path / "img.png"
+        path.write_bytes(b"")
+        expect = "is not a bench log (*.mcap)"
+    else:  # every frame's bytes are garbage: nothing measurable
+        path = _record(tmp_path / "garbage.mcap", [b"\xff\xd8 not a jpeg"] * 2, md, att)
+        expect = "no camera frame could be measured"
+    ov = tmp_path / "overlay"
+    rc, so, se = _run(capsys, ["vision", "measure", *cal_args, "--overlay", str(ov), "--json", str(path)])
+    assert rc != 0
+    assert expect in se and "Traceback" not in se
+    assert so == ""
+    assert not ov.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".overlay-")] == []
+
+
+def test_one_undecodable_frame_is_skipped_and_said(jpeg_frames, calibration, tmp_path, capsys):
+    md, att = _cal_record(calibration)
+    frames = list(jpeg_frames)
+    frames[4] = b"\xff\xd8 broken"
+    path = _record(tmp_path / "one_bad.mcap", frames, md, att)
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", path])
+    assert rc == 0, se
+    assert "camera frame 4" in se and "skipped" in se
+    assert [f["frame"] for f in json.loads(so)["images"]] == [0, 1, 2, 3, 5]
+
+
+def test_calibration_options_are_exclusive_and_required(log_file, cal_file, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["vision", "measure", "--calibration", cal_file, "--calibration-from-log", log_file])
+    assert e.value.code != 0
+    with pytest.raises(SystemExit) as e:
+        main(["vision", "measure", log_file])
+    assert e.value.code != 0
+    assert "--calibration" in capsys.readouterr().err
+
+
+def test_simulated_run_agrees_with_the_engine(tmp_path):
+    """A real `bench run --sim` log re-measured from the log alone: every tracked marker agrees
+    with the engine's live measurement on /markers (same pipeline, tracking vs detection)."""
+    out = tmp_path / "run"
+    run = subprocess.run([sys.executable, "-c", "import sys; from bench.cli import main; sys.exit(main())",
+                          "run", "shape-vs-length", "--sim", "--demo-params", "--out", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode in (0, 1), run.stderr[-2000:]  # 1: a model's score fails, the run is complete
+    log = out / "shape-vs-length.mcap"
+    assert log.exists(), run.stdout[-2000:]
+    m = subprocess.run([sys.executable, "-c", "import sys; from bench.cli import main; sys.exit(main())",
+                        "vision", "measure", "--calibration-from-log", "--json", str(log)],
+                       capture_output=True, text=True, timeout=60)
+    assert m.returncode == 0, m.stderr[-2000:]
+    frames = json.loads(m.stdout)["images"]
+    with open_log(log) as r:
+        live = {round(x.data["frame_t_s"], 6): np.array(x.data["plane_mm"]) for x in r.messages("/markers")}
+        n_images = r.topics["/camera/image"].count
+    assert len(frames) == n_images == len(live) >= 3
+    for f in frames:
+        ref = live[round(f["t_s"], 6)]
+        got = np.array([[q["x_mm"], q["y_mm"]] for q in f["markers"] if not q["missing"]])
+        assert len(got) >= 3
+        # identities assigned on the first frame, from the base: marker i is the engine's i-th
+        err = np.linalg.norm(got - ref[: len(got)], axis=1)
+        assert err.max() < 0.05, (f["frame"], err)
