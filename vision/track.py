@@ -15,6 +15,10 @@ centroids.
 
 Identities are assigned on the first frame by ordering the markers from the base
 (:func:`vision.order.order_from_base`, in plane mm with a calibration, else in pixels).
+With ``new_tracks=True`` every frame is detected in full and a marker that appears later
+(a robot extended between the capture steps of a log) gets the next identity (flag
+``new:IDS``; several new ones numbered by their distance from marker 0); by default an
+appearing blob is not a marker (``unassigned_blobs:N``).
 """
 
 from __future__ import annotations
@@ -67,8 +71,9 @@ class Tracker:
 
     def __init__(self, spec: MarkerSpec | str | None = "red", calibration: Calibration | None = None, *,
                  plane_offset_mm: float = 0.0, base_mm=None, base_px=None, gate_px: float | None = None,
-                 roi_half: int | None = None, eccentricity: bool = True):
+                 roi_half: int | None = None, eccentricity: bool = True, new_tracks: bool = False):
         self.spec = MarkerSpec.parse(spec)
+        self.new_tracks = new_tracks
         self.eccentricity = eccentricity
         self.cal = calibration
         self.offset = plane_offset_mm
@@ -114,7 +119,7 @@ class Tracker:
         fr = self._frame(self.pos.copy(), np.zeros(len(chain), bool), len(det.rejected), len(off), True)
         return fr
 
-    def _frame(self, pts, missing, rejected, unassigned, full) -> TrackFrame:
+    def _frame(self, pts, missing, rejected, unassigned, full, new_ids=()) -> TrackFrame:
         pts = pts.copy()
         pts[missing] = np.nan
         mm = None
@@ -130,6 +135,8 @@ class Tracker:
             flags.append("missing:" + ",".join(str(i) for i in np.where(missing)[0]))
         if full:
             flags.append("full_detection")
+        if len(new_ids):
+            flags.append("new:" + ",".join(str(int(i)) for i in new_ids))
         if unassigned:
             flags.append(f"unassigned_blobs:{unassigned}")
         return TrackFrame(self.index, 0.0, pts, mm, missing.copy(), rejected, unassigned, full, flags)
@@ -140,6 +147,8 @@ class Tracker:
             self.cal.check_image(image, f"frame {self.index}")
         if self.pos is None:
             fr = self._init(image)
+        elif self.new_tracks:
+            fr = self._full(image, self.pos + np.where(self.seen[:, None], self.vel, 0.0))
         else:
             fr = self._track(image)
         fr.t_s = float(self.index if t_s is None else t_s)
@@ -184,6 +193,7 @@ class Tracker:
         pts = np.full((k, 2), np.nan)
         missing = np.ones(k, bool)
         unassigned = len(det)
+        used = np.zeros(len(det), bool)
         if len(det):
             cost = np.linalg.norm(pred[:, None, :] - det.centers_px[None, :, :], axis=2)
             # a marker hidden for n frames may have moved: its gate grows up to 2x
@@ -195,9 +205,24 @@ class Tracker:
                     pts[r] = det.centers_px[c]
                     self.radius[r] = 0.9 * self.radius[r] + 0.1 * det.radii_px[c]
                     missing[r] = False
+                    used[c] = True
                     unassigned -= 1
         self._commit(pts, missing)
-        return self._frame(pts, missing, len(det.rejected), unassigned, True)
+        new_ids = ()
+        if self.new_tracks and unassigned:
+            new = np.flatnonzero(~used)
+            new = new[np.argsort(np.linalg.norm(det.centers_px[new] - self.pos[0], axis=1), kind="stable")]
+            new_ids = np.arange(k, k + len(new))
+            npx = det.centers_px[new]
+            self.pos = np.vstack([self.pos, npx])
+            self.vel = np.vstack([self.vel, np.zeros_like(npx)])
+            self.seen = np.concatenate([self.seen, np.ones(len(new), bool)])
+            self.radius = np.concatenate([self.radius, det.radii_px[new]])
+            self.missed = np.concatenate([self.missed, np.zeros(len(new), np.int64)])
+            pts = np.vstack([pts, npx])
+            missing = np.concatenate([missing, np.zeros(len(new), bool)])
+            unassigned -= len(new)
+        return self._frame(pts, missing, len(det.rejected), unassigned, True, new_ids)
 
     def _commit(self, pts: np.ndarray, missing: np.ndarray) -> None:
         self.missed = np.where(missing, self.missed + 1, 0)

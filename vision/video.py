@@ -173,29 +173,31 @@ def track_source(frames: Iterable[tuple[int, float, np.ndarray]], tracker: Track
 
 def track_frames(frames: Iterable[tuple[float, np.ndarray]], calibration: Calibration | None = None,
                  spec: MarkerSpec | str | None = "red", *, plane_offset_mm: float = 0.0,
-                 base_mm=None) -> Iterator[TrackFrame]:
+                 base_mm=None, new_tracks: bool = False) -> Iterator[TrackFrame]:
     """TrackFrames for ``(t_s, BGR image)`` pairs (e.g. camera frames read back from a log)."""
-    tracker = Tracker(spec, calibration, plane_offset_mm=plane_offset_mm, base_mm=base_mm)
+    tracker = Tracker(spec, calibration, plane_offset_mm=plane_offset_mm, base_mm=base_mm,
+                      new_tracks=new_tracks)
     for t_s, image in frames:
         yield tracker.update(image, t_s)
 
 
 def track_video(path: str, calibration: Calibration | None = None, spec: MarkerSpec | str | None = "red",
-                *, plane_offset_mm: float = 0.0,
-                base_mm=None) -> Iterator[tuple[np.ndarray, TrackFrame, Tracker]]:
+                *, plane_offset_mm: float = 0.0, base_mm=None,
+                new_tracks: bool = False) -> Iterator[tuple[np.ndarray, TrackFrame, Tracker]]:
     """(frame image, TrackFrame, tracker) for every frame of a video, markers tracked with identity."""
-    tracker = Tracker(spec, calibration, plane_offset_mm=plane_offset_mm, base_mm=base_mm)
+    tracker = Tracker(spec, calibration, plane_offset_mm=plane_offset_mm, base_mm=base_mm,
+                      new_tracks=new_tracks)
     for frame, fr in track_source(iter_video(path), tracker, str(path)):
         yield frame, fr, tracker
 
 
 def track_log(path, calibration: Calibration | None = None, spec: MarkerSpec | str | None = "red", *,
-              plane_offset_mm: float = 0.0, base_mm=None,
+              plane_offset_mm: float = 0.0, base_mm=None, new_tracks: bool = False,
               topic: str = CAMERA_TOPIC) -> Iterator[tuple[np.ndarray, TrackFrame, Tracker]]:
     """(frame image, TrackFrame, tracker) for every camera frame of a bench log, markers tracked
     with identity exactly as in a video; ``calibration`` None: the log's own calibration."""
     with LogFrames(path, topic) as frames:
         cal = frames.calibration() if calibration is None else calibration
-        tracker = Tracker(spec, cal, plane_offset_mm=plane_offset_mm, base_mm=base_mm)
+        tracker = Tracker(spec, cal, plane_offset_mm=plane_offset_mm, base_mm=base_mm, new_tracks=new_tracks)
         for frame, fr in track_source(frames, tracker, f"log {path}"):
             yield frame, fr, tracker

@@ -18,7 +18,8 @@ non-zero exit and nothing written (CAL.json and overlays are written only on suc
 
 ``--json``: {"images": [{"file", "markers": [{"x_mm", "y_mm", "u_px", "v_px"}, ...],
 "rejected"}, ...]}, markers ordered from the base.  Video frames add "frame", "t_s" and
-"flags" (quality: "missing:IDS", "full_detection", "unassigned_blobs:N"), and list every
+"flags" (quality: "missing:IDS", "full_detection", "unassigned_blobs:N", with --new-tracks
+"new:IDS"), and list every
 tracked marker in identity order with "id" and "missing" (coordinates null when missing).
 """
 
@@ -69,6 +70,10 @@ def register(sub) -> None:
     m.add_argument("--markers", default="red", metavar="SPEC", help="red | hue:H1-H2 (degrees) | aruco:DICT")
     m.add_argument("--base-mm", metavar="X,Y",
                    help="robot base in plane mm (default: the plane origin; for a log the rig's base_mm)")
+    m.add_argument("--new-tracks", action="store_true",
+                   help="videos and logs: a marker appearing after the first frame gets the next id "
+                        "(flag new:IDS; every frame detected in full) instead of counting as an "
+                        "unassigned blob")
     m.add_argument("--overlay", metavar="DIR", help="write annotated overlay images to DIR")
     m.add_argument("--json", action="store_true", help="print one JSON document to stdout")
     m.add_argument("inputs", nargs="+", metavar="IMAGE_VIDEO_OR_LOG")
@@ -201,7 +206,8 @@ def _measure_video(path, cal, spec, args, base, overlays, progress):
     from vision.track import Tracker
     from vision.video import frame_count, iter_video
 
-    tracker = Tracker(spec, cal, plane_offset_mm=args.plane_offset_mm or 0.0, base_mm=base)
+    tracker = Tracker(spec, cal, plane_offset_mm=args.plane_offset_mm or 0.0, base_mm=base,
+                      new_tracks=args.new_tracks)
     return _track_stream(path, iter_video(path), frame_count(path), tracker, overlays, progress)
 
 
@@ -227,7 +233,7 @@ def _measure_log(path, cal, spec, args, base, overlays):
             said.append(f"base {base[0]:g},{base[1]:g} mm (rig camera frame)")
         if said:
             print(f"{path}: from the log's metadata: " + ", ".join(said), file=sys.stderr)
-        tracker = Tracker(spec, cal, plane_offset_mm=offset, base_mm=base)
+        tracker = Tracker(spec, cal, plane_offset_mm=offset, base_mm=base, new_tracks=args.new_tracks)
         entries = _track_stream(path, frames, frames.count, tracker, overlays, True)
         for i, t_s, why in frames.bad_frames:
             print(f"{path}: camera frame {i} (t {t_s:.6f} s) skipped: {why}", file=sys.stderr)

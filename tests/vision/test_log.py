@@ -234,9 +234,40 @@ def test_calibration_options_are_exclusive_and_required(log_file, cal_file, caps
     assert "--calibration" in capsys.readouterr().err
 
 
-def test_simulated_run_agrees_with_the_engine(tmp_path):
-    """A real `bench run --sim` log re-measured from the log alone: every tracked marker agrees
-    with the engine's live measurement on /markers (same pipeline, tracking vs detection)."""
+def test_new_tracks_for_markers_appearing(sim_cam, calibration, tmp_path, capsys):
+    """A robot extended between frames: with --new-tracks the appearing tip marker gets the next
+    id; by default it is not a marker (identities stay those of the first frame)."""
+    md, att = _cal_record(calibration)
+    frames = []
+    for k in range(4):
+        pts = _truth(k)
+        show = pts[:5] if k < 2 else pts[:6]  # marker 5 appears in frame 2
+        frames.append(encode_jpeg(render_markers(sim_cam, show, 2.4, noise_sigma=1.0, blur_sigma_px=0.7,
+                                                 seed=k)))
+    path = _record(tmp_path / "grow.mcap", frames, md, att)
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--new-tracks", "--json", path])
+    assert rc == 0, se
+    got = json.loads(so)["images"]
+    assert [len(f["markers"]) for f in got] == [5, 5, 6, 6]
+    assert "new:5" in got[2]["flags"] and not any(f.startswith("new:") for f in got[3]["flags"])
+    for k, f in enumerate(got):
+        truth = _truth(k)[:, :2]
+        for m in f["markers"]:
+            assert not m["missing"]
+            assert np.hypot(m["x_mm"] - truth[m["id"], 0], m["y_mm"] - truth[m["id"], 1]) < 0.15
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", path])
+    assert [len(f["markers"]) for f in json.loads(so)["images"]] == [5, 5, 5, 5]
+
+
+def _live_markers(log):
+    with open_log(log) as r:
+        live = {round(x.data["frame_t_s"], 6): np.array(x.data["plane_mm"]) for x in r.messages("/markers")}
+        return live, r.topics["/camera/image"].count
+
+
+def test_simulated_run_agrees_with_the_engine(tmp_path, capsys):
+    """A real `bench run --sim` log re-measured from the log alone agrees with the engine's live
+    measurement on /markers (same pipeline; ROI tracking vs full detection)."""
     out = tmp_path / "run"
     run = subprocess.run([sys.executable, "-c", "import sys; from bench.cli import main; sys.exit(main())",
                           "run", "shape-vs-length", "--sim", "--demo-params", "--out", str(out)],
@@ -244,19 +275,25 @@ def test_simulated_run_agrees_with_the_engine(tmp_path):
     assert run.returncode in (0, 1), run.stderr[-2000:]  # 1: a model's score fails, the run is complete
     log = out / "shape-vs-length.mcap"
     assert log.exists(), run.stdout[-2000:]
-    m = subprocess.run([sys.executable, "-c", "import sys; from bench.cli import main; sys.exit(main())",
-                        "vision", "measure", "--calibration-from-log", "--json", str(log)],
-                       capture_output=True, text=True, timeout=60)
-    assert m.returncode == 0, m.stderr[-2000:]
-    frames = json.loads(m.stdout)["images"]
-    with open_log(log) as r:
-        live = {round(x.data["frame_t_s"], 6): np.array(x.data["plane_mm"]) for x in r.messages("/markers")}
-        n_images = r.topics["/camera/image"].count
+    live, n_images = _live_markers(log)
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", str(log)])
+    assert rc == 0, se
+    frames = json.loads(so)["images"]
     assert len(frames) == n_images == len(live) >= 3
+    n0 = len(live[round(frames[0]["t_s"], 6)])
     for f in frames:
         ref = live[round(f["t_s"], 6)]
-        got = np.array([[q["x_mm"], q["y_mm"]] for q in f["markers"] if not q["missing"]])
-        assert len(got) >= 3
-        # identities assigned on the first frame, from the base: marker i is the engine's i-th
-        err = np.linalg.norm(got - ref[: len(got)], axis=1)
-        assert err.max() < 0.05, (f["frame"], err)
+        # the first frame's markers keep their identities (ordered from the base: the engine's first n0)
+        got = np.array([[q["x_mm"], q["y_mm"]] for q in f["markers"]], float)
+        assert len(got) == n0 and not any(q["missing"] for q in f["markers"])
+        assert np.linalg.norm(got - ref[:n0], axis=1).max() < 0.05, f["frame"]
+    # --new-tracks: every marker the engine measured, and nothing else
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--new-tracks", "--json",
+                               str(log)])
+    assert rc == 0, se
+    for f in json.loads(so)["images"]:
+        ref = live[round(f["t_s"], 6)]
+        got = np.array([[q["x_mm"], q["y_mm"]] for q in f["markers"] if not q["missing"]], float)
+        assert len(got) == len(ref)
+        d = np.linalg.norm(got[:, None] - ref[None], axis=2)
+        assert d.min(axis=1).max() < 0.05 and d.min(axis=0).max() < 0.05, f["frame"]
