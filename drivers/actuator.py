@@ -20,6 +20,13 @@ from drivers.can_link import CanLink
 from drivers.config import ActuatorConfig
 from drivers.node import CanNode
 
+#: what a fault code means for the operator, where the name alone does not say it
+FAULT_HINTS = {
+    "COMMAND_TIMEOUT": "the drive stopped itself because the host's HEARTBEAT (0x700 + [bench] host_node) "
+                       "was missing longer than its watchdog timeout (bus link cut, or the host stalled); "
+                       "check the link, then reset_fault() before moving again",
+}
+
 
 class ActuatorState(NamedTuple):
     """One ACT_STATUS sample, stamped with the bench clock (s)."""
@@ -274,10 +281,12 @@ class Actuator(CanNode):
         if self.first_status_t is None:
             self.first_status_t = t
         if st.fault:
+            name = self.fault_names.get(st.fault, "?")
+            hint = FAULT_HINTS.get(name)
             self.rig.safety.device_fault(
                 self.name, self.describe_short(),
-                f"reports fault {self.fault_names.get(st.fault, '?')} ({st.fault}) "
-                f"at {st.position_mm:.3f} mm",
+                f"reports fault {name} ({st.fault}) at {st.position_mm:.3f} mm"
+                + (f": {hint}" if hint else ""),
             )
         jv = self._jog_velocity
         if jv and st.homed:

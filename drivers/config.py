@@ -7,8 +7,9 @@ dataclasses by `load_config(path)`. Every bad or missing key raises
 
 Tables:
 
-``[bench]``       name, description, dbc (the wire protocol; default drivers/bench.dbc)
-``[safety]``      heartbeat_timeout_s, overload_action ("stop" | "disable")
+``[bench]``       name, description, dbc (the wire protocol; default drivers/bench.dbc), host_node
+``[safety]``      heartbeat_timeout_s, overload_action ("stop" | "disable"), check_period_s,
+                  host_heartbeat_hz (the host's own HEARTBEAT, which the devices' watchdogs supervise)
 ``[buses.NAME]``  interface, channel, bitrate + any extra python-can kwargs (passed through)
 ``[actuators.NAME]`` bus, node, travel_mm = [lo, hi], max_speed_mm_s, max_accel_mm_s2, ...
 ``[loadcells.NAME]`` / ``[tension]`` bus, node, gain_n_per_count, offset_n, overload_n, rate_hz,
@@ -32,6 +33,8 @@ from bench.errors import ConfigError
 DRIVERS_DIR = Path(__file__).resolve().parent
 DBC_PATH = DRIVERS_DIR / "bench.dbc"
 SIM_CONFIG_PATH = DRIVERS_DIR / "bench.sim.toml"
+#: the host's node id on the bus ([bench] host_node): its HEARTBEAT is 0x700 + 127 = 0x77F
+DEFAULT_HOST_NODE = 127
 EXAMPLE_CONFIG_PATH = DRIVERS_DIR / "bench.example.toml"
 
 OVERLOAD_ACTIONS = ("stop", "disable")
@@ -152,6 +155,8 @@ class SafetyConfig:
     heartbeat_timeout_s: float = 0.5
     overload_action: str = "stop"
     check_period_s: float = 0.01
+    #: rate of the host's own HEARTBEAT (0x700 + [bench] host_node) on every bus; 0 = off
+    host_heartbeat_hz: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -172,6 +177,8 @@ class BenchConfig:
     description: str = ""
     #: the wire protocol ([bench] dbc, relative to the config file; default drivers/bench.dbc)
     dbc_path: Path = DBC_PATH
+    #: node id of the host's HEARTBEAT (0x700 + host_node), supervised by the devices' watchdogs
+    host_node: int = DEFAULT_HOST_NODE
 
     @property
     def force_sensors(self) -> dict[str, ForceSensorConfig]:
@@ -458,7 +465,11 @@ def _parse_safety(data: Any, source: str) -> SafetyConfig:
         heartbeat_timeout_s=t.number("heartbeat_timeout_s", 0.5, positive=True),
         overload_action=t.string("overload_action", "stop", choices=OVERLOAD_ACTIONS),
         check_period_s=t.number("check_period_s", 0.01, positive=True),
+        host_heartbeat_hz=t.number("host_heartbeat_hz", 10.0, nonneg=True),
     )
+    if cfg.host_heartbeat_hz > 1000.0:
+        raise t._err("host_heartbeat_hz", f"{cfg.host_heartbeat_hz:g} Hz is more than a heartbeat needs "
+                                          "(10 Hz is usual; 0 turns it off)")
     t.done()
     return cfg
 
@@ -480,6 +491,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
             dbc_path = path.parent / dbc_path
         if not dbc_path.is_file():
             raise ConfigError(f"{source}: [bench] dbc: file {str(dbc_path)!r} not found")
+    host_node = bench.integer("host_node", DEFAULT_HOST_NODE, lo=1, hi=127)
     bench.done()
     safety = _parse_safety(data.get("safety", {}), source)
 
@@ -524,6 +536,16 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
                 f"is already used by {seen[key]!r}"
             )
 
+    for (bus_name, node), dev in seen.items():
+        if node == host_node:
+            raise ConfigError(
+                f"{source}: [bench] host_node {host_node} is also the node id of {dev!r} on bus "
+                f"{bus_name!r}; the host's HEARTBEAT (0x700+host_node) needs a node id of its own"
+            )
+    if tension is not None and tension.node == host_node:
+        raise ConfigError(f"{source}: [bench] host_node {host_node} is also the node id of [tension]; "
+                          "the host's HEARTBEAT (0x700+host_node) needs a node id of its own")
+
     imu = _parse_imu(data["imu"], source) if "imu" in data else None
     base_dir = path.parent if path is not None else None
     camera = _parse_camera(data["camera"], source, base_dir) if "camera" in data else None
@@ -544,6 +566,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         sim=dict(sim),
         raw=data,
         dbc_path=dbc_path,
+        host_node=host_node,
     )
 
 

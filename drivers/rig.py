@@ -41,7 +41,11 @@ imu_connection, sim_hook, dbc_path, set_rates, supervise)`:
 * ``imu_connection``: a ready pymavlink connection instead of ``[imu] connection``;
 * ``sim_hook``: the simulated bench (its ``wrap_host_bus(name, bus)`` wraps host buses);
 * ``set_rates``: send FORCE_CMD SET_RATE with each sensor's ``rate_hz`` when opening;
-* ``supervise``: heartbeat/data-loss watches (default: off for LogClock replay).
+* ``supervise``: heartbeat/data-loss watches (default: off for LogClock replay);
+* ``host_heartbeat``: send the host's own HEARTBEAT (0x700 + ``[bench] host_node``) at
+  ``[safety] host_heartbeat_hz`` on every bus (`drivers.host_heartbeat`; default: on, off for
+  LogClock replay, whose log already holds the recorded ones). On a virtual clock it beats
+  from a clock task, on hardware from the supervisor thread (or `pump`). `rig.host_heartbeat`.
 """
 
 from __future__ import annotations
@@ -64,6 +68,7 @@ from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats, open_bus
 from drivers.config import BenchConfig, load_config, load_sim_config
 from drivers.events import EventHub, RigEvent, Subscriber
 from drivers.force import ForceSensor
+from drivers.host_heartbeat import HostHeartbeat
 from drivers.safety import SafetySupervisor
 
 __all__ = ["Rig", "RigEvent", "open_rig"]
@@ -87,6 +92,7 @@ class Rig:
         dbc_path: str | Path | None = None,
         set_rates: bool = True,
         supervise: bool | None = None,
+        host_heartbeat: bool | None = None,
     ):
         self.config: BenchConfig = load_config(config)
         self.clock: Clock = clock if clock is not None else WallClock()
@@ -127,6 +133,14 @@ class Rig:
         self.safety.arm()
         # replay: heartbeats are history, not supervision (the log's own faults are recorded)
         self.safety.enabled = not isinstance(self.clock, LogClock) if supervise is None else bool(supervise)
+        #: the host's own HEARTBEAT, which the devices' watchdogs supervise
+        self.host_heartbeat = HostHeartbeat(self._link_list, self.codec, self.clock, self.config.host_node,
+                                            self.config.safety.host_heartbeat_hz)
+        if host_heartbeat if host_heartbeat is not None else not isinstance(self.clock, LogClock):
+            if self.clock.virtual:
+                self.host_heartbeat.start_virtual()
+            else:
+                self.host_heartbeat.start()
         if set_rates:
             try:
                 for s in self.force_sensors.values():
@@ -196,6 +210,9 @@ class Rig:
         return n
 
     def _service(self, now: float) -> None:
+        hb = self.host_heartbeat
+        if hb.running and not self.threaded and not self.clock.virtual:
+            hb.service(now)
         imu = self.imu
         if imu is not None and now >= self._next_imu_poll:
             self._next_imu_poll = now + self._imu_period
@@ -229,9 +246,13 @@ class Rig:
 
     def _supervisor_thread(self) -> None:
         period = min(self.config.safety.check_period_s, self._imu_period)
+        hb = self.host_heartbeat
+        if hb.running:
+            period = min(period, 0.1 * hb.period_s)
         while not self._stop_threads.wait(period):
             try:
                 with self._lock:
+                    hb.service(self.clock.now())
                     if self.imu is not None:
                         self._poll_imu()
                     self.safety.check()
@@ -412,6 +433,9 @@ class Rig:
             except Exception:  # noqa: BLE001 - best effort
                 pass
         self.closed = True
+        hb = getattr(self, "host_heartbeat", None)
+        if hb is not None:
+            hb.stop()
         self._stop_threads.set()
         for th in self._threads:
             th.join(timeout=1.0)

@@ -29,7 +29,8 @@ same virtual tick: the run is a pure function of the seed.
 Other [sim] keys: `seed`, `fixture`, `devices` ("all" | "mounted": other devices
 send status/data at 10 Hz only | a list of names), `[sim.actuators.NAME]` /
 `[sim.loadcells.NAME]` / `[sim.tension]` (ActuatorParams / ForceParams fields:
-backlash, latency, noise, start position, stall force, ...), `[sim.imu]`
+backlash, latency, noise, start position, stall force, the host watchdog
+`host_timeout_s`, ...), `[sim.imu]`
 (MavlinkImuEmulator options), `[sim.camera]` (SimCamera optics),
 `[sim.plants.FIXTURE]` (the plant's truth), `[[sim.faults]]` (kind, at_s, ...).
 
@@ -286,6 +287,11 @@ class SimBench:
             self.fw.forces[name] = fw
             self._register(fw, fc.bus)
 
+        #: node id of the host's HEARTBEAT ([bench] host_node), routed to the actuators' watchdogs
+        self.host_node = int(getattr(config, "host_node", 127))
+        self._acts_on_bus: dict[str, list[ActuatorFirmware]] = {b: [] for b in self.buses}
+        for fw in self.fw.actuators.values():
+            self._acts_on_bus[self._bus_of[fw.name]].append(fw)
         rates = [f.p.rate_hz for f in self.fw.forces.values()]
         rates += [a.p.status_hz for a in self.fw.actuators.values()]
         self.tick_hz = float(opts.tick_hz or sim.get("tick_hz") or max(rates + [100.0]))
@@ -449,6 +455,11 @@ class SimBench:
                     for fw in self.fw.actuators.values():
                         if self._bus_of[fw.name] == bus_name:
                             fw.on_frame(name, values, t)
+                    continue
+                if name == "HEARTBEAT" and node == self.host_node:
+                    # the host's heartbeat: every actuator's watchdog on this bus sees it
+                    for fw in self._acts_on_bus[bus_name]:
+                        fw.on_host_heartbeat(values, t)
                     continue
                 fw = self._by_bus_node.get((bus_name, node))
                 if fw is not None:

@@ -21,6 +21,9 @@ Kinds (keyword arguments):
 ``driver_fault``   device (actuator): the drive reports DRIVER_FAULT
 ``reboot``         device: a power cycle (homing / tare lost, heartbeat BOOT again)
 ``bus_error``      bus (default: every bus), op="send" | "recv", count: the host's bus raises
+``host_drop``      bus (default: every bus), message, count | probability: the host's frames are
+                   lost on the way to the devices (the link cut, host side): its send succeeds,
+                   nothing arrives (with message = "HEARTBEAT": only the host's heartbeat)
 ``imu_link_lost``  the MAVLink emulator stops sending
 ``estop``          an ESTOP frame (estop_active=1) on every bus
 =================  ==========================================================================
@@ -39,7 +42,7 @@ from bench.errors import ConfigError
 
 FRAME_FAULTS = ("drop", "duplicate", "delay", "malformed")
 DEVICE_FAULTS = ("silent", "stuck", "overload", "jam", "overcurrent", "driver_fault", "reboot")
-OTHER_FAULTS = ("bus_error", "imu_link_lost", "estop")
+OTHER_FAULTS = ("bus_error", "host_drop", "imu_link_lost", "estop")
 FAULT_KINDS = FRAME_FAULTS + DEVICE_FAULTS + OTHER_FAULTS
 
 _COMMON = {"kind", "device", "at_s", "duration_s", "count"}
@@ -56,6 +59,7 @@ _ALLOWED = {
     "driver_fault": set(),
     "reboot": set(),
     "bus_error": {"bus", "op"},
+    "host_drop": {"bus", "message", "probability"},
     "imu_link_lost": set(),
     "estop": {"source"},
 }
@@ -88,11 +92,14 @@ class Fault:
 
 
 class BusErrorState:
-    """Shared switch of every `FaultyBus` of one bench: armed send/recv errors."""
+    """Shared switch of every `FaultyBus` of one bench: armed send/recv errors and host-frame drops."""
 
-    def __init__(self):
+    def __init__(self, rng: np.random.Generator | None = None):
         self.faults: list[Fault] = []
         self.wrappers: list[FaultyBus] = []
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        #: host frames lost by ``host_drop`` faults
+        self.dropped = 0
 
     def arm(self, fault: Fault) -> None:
         self.faults.append(fault)
@@ -104,16 +111,32 @@ class BusErrorState:
         self.faults = [f for f in self.faults if f.active]
         for w in self.wrappers:
             w._set_fast_paths(
-                send=not any(f.params.get("op", "send") == "send" and f.params.get("bus") in (None, w.name)
-                             for f in self.faults),
+                send=not any((f.kind == "host_drop" or f.params.get("op", "send") == "send")
+                             and f.params.get("bus") in (None, w.name) for f in self.faults),
                 recv=not any(f.params.get("op", "send") == "recv" and f.params.get("bus") in (None, w.name)
                              for f in self.faults))
 
     def check(self, bus: str, op: str) -> None:
         for f in self.faults:
-            if f.active and f.params.get("op", "send") == op and f.params.get("bus") in (None, bus):
+            if f.active and f.kind == "bus_error" and f.params.get("op", "send") == op \
+                    and f.params.get("bus") in (None, bus):
                 f.use()
                 raise can.CanOperationError(f"simulated bus error on {bus!r} ({op}): injected fault")
+
+    def drops(self, bus: str, msg: can.Message) -> bool:
+        """True when a ``host_drop`` fault loses this host frame (counted against the fault)."""
+        for f in self.faults:
+            if not (f.active and f.kind == "host_drop" and f.params.get("bus") in (None, bus)):
+                continue
+            base = f.params.get("_frame_base")
+            if base is not None and (msg.arbitration_id & 0x780) != base:
+                continue
+            p = f.params.get("probability")
+            if p is None or self.rng.random() < float(p):
+                f.use()
+                self.dropped += 1
+                return True
+        return False
 
 
 class FaultyBus(can.BusABC):
@@ -139,6 +162,8 @@ class FaultyBus(can.BusABC):
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._state.check(self.name, "send")
+        if self._state.drops(self.name, msg):
+            return  # lost on the wire: the host cannot tell
         self._bus.send(msg, timeout)
 
     def _recv_internal(self, timeout: float | None):
@@ -168,7 +193,7 @@ class FaultInjector:
         self._bench = bench
         self._rng = rng
         self.tx_faults: dict[str, list[Fault]] = {}
-        self.bus_errors = BusErrorState()
+        self.bus_errors = BusErrorState(rng)
         self.history: list[Fault] = []
 
     # -- arming
@@ -280,6 +305,21 @@ class FaultInjector:
             if bus is not None and bus not in self._bench.bus_names():
                 raise ConfigError(f"sim fault 'bus_error': unknown bus {bus!r}; "
                                   f"known: {', '.join(self._bench.bus_names())}")
+            self.bus_errors.arm(f)
+        elif kind == "host_drop":
+            bus = kw.get("bus")
+            if bus is not None and bus not in self._bench.bus_names():
+                raise ConfigError(f"sim fault 'host_drop': unknown bus {bus!r}; "
+                                  f"known: {', '.join(self._bench.bus_names())}")
+            if "message" in kw:
+                try:
+                    f.params["_frame_base"] = self._bench.codec[kw["message"]].frame_id
+                except KeyError:
+                    raise ConfigError(f"sim fault 'host_drop': unknown DBC message "
+                                      f"{kw['message']!r}") from None
+            p = kw.get("probability")
+            if p is not None and not (isinstance(p, int | float) and 0 < float(p) <= 1):
+                raise ConfigError(f"sim fault 'host_drop': probability must be in (0, 1], got {p!r}")
             self.bus_errors.arm(f)
         elif kind == "imu_link_lost":
             imu = self._bench.imu_emulator

@@ -4,7 +4,9 @@
   (speed and acceleration limits), backlash between motor and nut, limit switches
   at both ends of the travel (the low one is the home switch), a homing sequence,
   enable/disable/STOP/JOG, faults (following error, overcurrent from the plant's
-  axial load, limit hit, driver fault, e-stop, not homed), ACT_STATUS and HEARTBEAT.
+  axial load, limit hit, driver fault, e-stop, not homed, command timeout), ACT_STATUS
+  and HEARTBEAT, and a watchdog on the host's HEARTBEAT (`host_timeout_s`, see
+  `ActuatorFirmware.on_host_heartbeat`).
 * `ForceSensorFirmware` — a bridge amplifier (load cell or cable-tension sensor):
   FORCE_DATA with the plant's true force + seeded noise, ADC quantisation
   (counts = round((F - offset) / gain)), overload flag, TARE / RESET / SET_RATE.
@@ -389,6 +391,10 @@ class ActuatorParams:
     stall_force_n: float = 400.0        # the motor stalls (loses steps) above this load
     following_error_mm: float = 0.5
     current_noise_a: float = 0.005
+    #: watchdog on the host's HEARTBEAT (0x700 + host node; armed by the first one seen): missing
+    #: this long while the drive moves (or when a motion command arrives) → ramp down to rest,
+    #: fault COMMAND_TIMEOUT until RESET_FAULT. 0 turns it off.
+    host_timeout_s: float = 0.5
 
     def __post_init__(self):
         for key in ("travel_mm", "max_speed_mm_s", "max_accel_mm_s2", "home_speed_mm_s", "status_hz"):
@@ -401,6 +407,9 @@ class ActuatorParams:
         if not self.low_switch_mm <= self.start_mm <= self.travel_mm:
             raise ValueError(f"actuator node {self.node_id}: start_mm {self.start_mm} outside the "
                              f"travel {self.low_switch_mm}..{self.travel_mm} mm")
+        if not (math.isfinite(self.host_timeout_s) and self.host_timeout_s >= 0):
+            raise ValueError(f"actuator node {self.node_id}: host_timeout_s must be finite and >= 0 "
+                             f"(0 = watchdog off), got {self.host_timeout_s!r}")
         if self.home not in ("low", "high"):
             raise ValueError(f"actuator node {self.node_id}: home must be 'low' or 'high', got {self.home!r}")
 
@@ -449,6 +458,9 @@ class ActuatorFirmware(Firmware):
         self._noise = _Noise(rng)
         self.rejected_commands = 0
         self.last_seq = -1
+        #: bench time of the last host HEARTBEAT seen (None: watchdog not armed yet)
+        self.host_seen_s: float | None = None
+        self.host_timeouts = 0
         #: the bench's scheduling: time of the last service() and when the next frame is due
         self.last_service_s: float | None = None
         self.next_due_s = -math.inf
@@ -476,6 +488,28 @@ class ActuatorFirmware(Firmware):
     def moving(self) -> bool:
         return self.mode != "idle" or abs(self.v_mm_s) > 1e-9
 
+    # -- host watchdog
+    def on_host_heartbeat(self, values: dict, t_s: float) -> None:
+        """The host's HEARTBEAT arrived (the bench routes 0x700 + host node here): the watchdog
+        is armed from the first one on; a node without power or cable (`silent`) sees none."""
+        if self.silent:
+            return
+        self.host_seen_s = t_s
+
+    def host_lost(self, t_s: float) -> bool:
+        """The watchdog is armed and the host's heartbeat has been missing for > host_timeout_s."""
+        seen = self.host_seen_s
+        return seen is not None and self.p.host_timeout_s > 0 and t_s - seen > self.p.host_timeout_s
+
+    def _host_timeout(self) -> None:
+        """COMMAND_TIMEOUT: latch the fault and ramp down to rest at max_accel (the power stage stays
+        on, holding the screw where it stops); motion is refused until RESET_FAULT."""
+        self.fault = FAULT_COMMAND_TIMEOUT
+        self.host_timeouts += 1
+        if self.moving:
+            self.mode = "stop"
+        self._pending = [c for c in self._pending if c[1] not in (CMD_HOME, CMD_MOVE, CMD_JOG)]
+
     # -- commands
     def on_frame(self, name: str, values: dict, t_s: float) -> None:
         if self.silent:
@@ -499,6 +533,7 @@ class ActuatorFirmware(Firmware):
         self.cmd_mm = self.motor_mm
         self.origin_mm = self.motor_mm
         self.fault = FAULT_NONE
+        self.host_seen_s = None          # the watchdog re-arms on the next host heartbeat
         self._pending.clear()
         self._hb_booted = False
         self._next_hb_s = None
@@ -531,6 +566,11 @@ class ActuatorFirmware(Firmware):
             return
         if self.fault:
             self.rejected_commands += 1
+            return
+        if cmd in (CMD_HOME, CMD_MOVE, CMD_JOG) and self.last_service_s is not None \
+                and self.host_lost(self.last_service_s):
+            self.rejected_commands += 1
+            self._host_timeout()
             return
         if cmd == CMD_ENABLE:
             self.enabled = True
@@ -653,6 +693,9 @@ class ActuatorFirmware(Firmware):
             self._oc_time_s = 0.0
             self._periodic(t_s, dt_s)
             return
+        if self.fault != FAULT_COMMAND_TIMEOUT and self.host_seen_s is not None and self.moving \
+                and self.host_lost(t_s):
+            self._host_timeout()
         if self.mode != "idle":
             self._profile_step(dt_s)
             lo, hi = p.low_switch_mm - p.hard_stop_mm, p.travel_mm + p.hard_stop_mm
