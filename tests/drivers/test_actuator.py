@@ -70,13 +70,16 @@ def test_limits_checked_before_anything_is_sent(bench, fw, call, match):
     env = bench()
     fw.ready(env, "a1")
     a = env.rig.actuators["a1"]
-    tx_before = env.rig.links["can0"].stats.tx
+    def commands_sent():  # every tx frame but the host's own heartbeats (drivers/host_heartbeat.py)
+        return env.rig.links["can0"].stats.tx - env.rig.host_heartbeat.sent
+
+    tx_before = commands_sent()
     n_cmds = len(env.actuators["a1"].commands)
     with pytest.raises(LimitError, match=match) as ei:
         call(a)
     assert "'a1'" in str(ei.value)
     env.rig.wait(0.05)
-    assert env.rig.links["can0"].stats.tx == tx_before
+    assert commands_sent() == tx_before
     assert len(env.actuators["a1"].commands) == n_cmds
     assert not env.rig.faults
 
