@@ -318,3 +318,47 @@ def test_same_seed_same_frames_with_the_host_heartbeat(sim_rig):
     f2, faults2 = run()
     assert f1 == f2 and faults1 == faults2
     assert any(fid == HOST_HB_ID for _, _, fid, _ in f1) and "COMMAND_TIMEOUT" in faults1[0]
+
+
+def test_recorded_sim_run_with_a_watchdog_trip_replays_bit_for_bit(sim_rig, tmp_path):
+    """The host heartbeats are tx frames of the log; replaying it through the drivers (ReplayBus,
+    LogClock) reproduces every decoded state, sends no heartbeat of its own, and shows the
+    device's COMMAND_TIMEOUT again."""
+    from bench.clock import LogClock
+    from bench.record import Recorder, open_log
+    from bench.record.replay_bus import ReplayBus
+    from drivers.rig import Rig
+
+    path = tmp_path / "cut.mcap"
+    rig = sim_rig()
+    live = []
+    rig.subscribe(live.append)
+    rec = Recorder(path, metadata={"test": "host watchdog"}, flush_thread=False)
+    rig.subscribe(rec.on_rig_event)
+    a = _ready_moving(rig, target=60.0)
+    rig.sim.inject("host_drop", message="HEARTBEAT")
+    with pytest.raises(SafetyFault):
+        rig.wait(2.0)
+    assert "COMMAND_TIMEOUT" in str(rig.faults[0])
+    cfg = rig.config
+    rig.close(stop=False)
+    rec.close()
+    del a
+
+    log = open_log(path)
+    tx = [m for m in log.can_frames(directions=("tx",)) if m.arbitration_id == HOST_HB_ID]
+    assert len(tx) == rig.host_heartbeat.sent >= 10
+    live_states = [(e.topic, e.t_s, e.payload) for e in live if e.kind == "state"]
+    bus = ReplayBus(str(path), bus="can0")
+    replay = Rig(cfg, clock=LogClock(log.start_s), buses={"can0": bus})
+    again = []
+    replay.subscribe(again.append)
+    try:
+        while not bus.finished:
+            replay.pump()
+        assert replay.host_heartbeat.sent == 0 and not replay.host_heartbeat.running
+        assert [(e.topic, e.t_s, e.payload) for e in again if e.kind == "state"] == live_states
+        assert replay.faults and "COMMAND_TIMEOUT" in str(replay.faults[0])
+    finally:
+        replay.close(stop=False)
+        bus.shutdown()
