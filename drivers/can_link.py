@@ -29,6 +29,11 @@ Device firmware contract (what the drivers expect; `drivers/sim` emulates it)
   STOP: ramp down to rest; RESET_FAULT clears ``act_fault``. An ESTOP frame with
   ``estop_active`` = 1 stops every actuator (fault ESTOP). ``act_seq`` counts
   commands (mod 256).
+* Host watchdog: the host sends its own HEARTBEAT (0x700 + ``[bench] host_node``,
+  default 127, at ``[safety] host_heartbeat_hz``, `drivers/host_heartbeat.py`); an
+  actuator arms its watchdog on the first one and, when it has been missing for the
+  drive's timeout (0.5 s in the emulator) while moving or when a HOME / MOVE / JOG
+  arrives, ramps down to rest and latches fault COMMAND_TIMEOUT (5) until RESET_FAULT.
 * Force sensor: FORCE_DATA (0x300+node) at the set rate with ``force_seq`` +1
   mod 256; FORCE_CMD TARE makes later counts relative to the current reading
   (``force_tared`` = 1), RESET clears the tare, SET_RATE sets ``force_rate`` Hz
