@@ -63,7 +63,8 @@ class LogFrames:
 
     Iterating yields ``(index, t_s, BGR image)``: index counts the topic's messages, t_s is
     the log time in seconds; the foxglove.CompressedImage bytes (JPEG/PNG) are decoded with
-    ``cv2.imdecode``.  A frame whose bytes do not decode is skipped and listed in
+    ``cv2.imdecode``; the parts of a split recording (``NAME.part001.mcap``, ...) are read
+    as one log.  A frame whose bytes do not decode is skipped and listed in
     ``bad_frames``.  A truncated log is read up to its last complete chunk (``problem``
     says so).  ``count`` is the number of camera messages the log holds (recoverable ones
     for a truncated log).  Raises VisionError if the file is not a readable MCAP log or has
@@ -77,7 +78,7 @@ class LogFrames:
         self.path = str(path)
         self.topic = topic
         try:
-            self.log = open_log(path)
+            self.log = open_log(path, all_parts=True)  # a split recording: NAME.part001.mcap, ...
         except RecordingError as exc:
             raise VisionError(f"log {exc}") from None
         self.problem: str | None = self.log.problem

@@ -297,3 +297,16 @@ def test_simulated_run_agrees_with_the_engine(tmp_path, capsys):
         assert len(got) == len(ref)
         d = np.linalg.norm(got[:, None] - ref[None], axis=2)
         assert d.min(axis=1).max() < 0.05 and d.min(axis=0).max() < 0.05, f["frame"]
+
+
+def test_split_recording_is_read_as_one_log(jpeg_frames, calibration, tmp_path, capsys):
+    md, att = _cal_record(calibration)
+    path = tmp_path / "split.mcap"
+    with Recorder(path, metadata=md, attachments=att, flush_thread=False, split_bytes=100_000,
+                  chunk_size=20_000) as rec:
+        for k, data in enumerate(jpeg_frames):
+            rec.write_image("/camera/image", T0 + 0.1 * k, data, "jpeg")
+    assert len(rec.paths) >= 2
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", str(path)])
+    assert rc == 0, se
+    _check_frames(json.loads(so)["images"], str(path))
