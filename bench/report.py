@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from bench import experiments
+from bench.errors import ConfigError
 
 PLOTTERS: dict[str, Callable] = {}
 
@@ -45,14 +46,47 @@ def load_dir(d: Path) -> list[tuple[dict, dict]]:
     found = {p.name[: -len(".scores.json")]: p for p in d.glob("*.scores.json")}
     order = [n for n in experiments.names() if n in found] + sorted(set(found) - set(experiments.names()))
     for stem in order:
-        scores = json.loads(found[stem].read_text(encoding="utf-8"))
+        scores = _read_json(found[stem])
         if not isinstance(scores, dict) or "measurements" not in scores:
             continue
+        scores = check_scores(scores, found[stem])
         scores["label"] = stem
         sp = d / f"{stem}.series.json"
-        series = json.loads(sp.read_text(encoding="utf-8")) if sp.exists() else {}
+        series = _read_json(sp) if sp.exists() else {}
+        if not isinstance(series, dict):
+            raise ConfigError(f"{sp}: expected a JSON object of plot data; re-run or `bench replay` the log")
         out.append((scores, series))
     return out
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: not readable JSON ({exc}); re-run the experiment or score its log "
+                          f"again with `bench replay`") from exc
+
+
+def check_scores(scores, path) -> dict:
+    """`scores` (a NAME.scores.json as read) if it has what a report reads, else ConfigError naming
+    `path` and the missing piece."""
+    how = "re-run the experiment or score its log again with `bench replay`"
+    if not isinstance(scores, dict):
+        raise ConfigError(f"{path}: expected a JSON object of scores; {how}")
+    for k, t in (("experiment", str), ("verdict", str), ("measurements", list)):
+        if not isinstance(scores.get(k), t):
+            raise ConfigError(f"{path}: no {k!r} ({t.__name__}) in the scores; {how}")
+    for i, m in enumerate(scores["measurements"]):
+        ok = (isinstance(m, dict) and "value" in m and isinstance(m.get("name"), str)
+              and isinstance(m.get("unit"), str) and isinstance(m.get("verdict"), str)
+              and (m.get("value") is None or isinstance(m["value"], (int, float)))
+              and (m.get("limit") is None or isinstance(m["limit"], dict))
+              and (m.get("paper") is None or isinstance(m["paper"], (int, float))))
+        if not ok:
+            raise ConfigError(f"{path}: measurements[{i}] needs name, value, unit and verdict; {how}")
+    if scores.get("fits") is not None and not isinstance(scores["fits"], dict):
+        raise ConfigError(f"{path}: 'fits' must be a JSON object; {how}")
+    return scores
 
 
 def _fmt(v, unit: str = "") -> str:

@@ -35,10 +35,10 @@ def _predictions() -> str:
 
 
 def run(args) -> int:
-    from bench.calibrate import RULE, close_loop, summary_text
-    from bench.campaign import demo_params_text, fits_text, run_campaign, run_fits
+    from bench.calibrate import close_loop
+    from bench.campaign import fits_text, run_campaign, run_fits
+    from bench.demo_report import load_demo, write_demo_info, write_demo_report
     from bench.replaying import summary_table
-    from bench.report import write_report
 
     t0 = time.perf_counter()
     pre = _predictions()
@@ -50,27 +50,19 @@ def run(args) -> int:
     print(f"running the eight experiments on the simulated bench (seed {args.seed}) → {out}/", flush=True)
     results = run_campaign(out, seed=args.seed, jobs=args.jobs, progress=sys.stderr.isatty())
     fits = run_fits(out, results)
-    fits_md = fits_text(fits)
-    ok = [r for r in results if "scores" in r]
+    cal_error = None
     try:
         loop = close_loop(out, results, fits, jobs=args.jobs)  # calibrate, then score
     except Exception as exc:  # the nominal scores and the report must survive a re-score bug
-        print(f"bench demo: the re-score with the fitted parameters failed: {type(exc).__name__}: {exc}",
-              file=sys.stderr)
+        cal_error = f"{type(exc).__name__}: {exc}"
+        print(f"bench demo: the re-score with the fitted parameters failed: {cal_error}", file=sys.stderr)
         loop = None
-    preamble = demo_params_text(results) + "\n\n" + fits_md
-    if loop is not None:
-        cal = (f"Verdicts with the nominal parameter sets (models/params/*.toml; the live "
-               f"`NAME.scores.json`) and with the set fitted from this demo's logs (`{loop['path'].name}`, "
-               f"rule: {RULE}; the re-scores are `fitted/NAME.scores.json`).")
-        summary = summary_text(ok, loop)
-        report = write_report(out, title="continuum-bench demo report", preamble=preamble,
-                              summary=cal + "\n\n" + summary_text(ok, loop, links=True))
-    else:
-        summary = summary_table(ok)
-        report = write_report(out, title="continuum-bench demo report", preamble=preamble)
+    # the report is built from the files just written, exactly as `bench report DIR` builds it again
+    write_demo_info(out, results, loop, seed=args.seed, calibration_error=cal_error)
+    report = write_demo_report(out)
+    parts = load_demo(out)
     print()
-    print(summary)
+    print(parts.summary() if parts.loop is not None else summary_table(parts.ok))
     for r in results:
         if "error" in r:
             print(f"bench demo: {r['name']} did not run: {r['error']}", file=sys.stderr)
@@ -79,9 +71,10 @@ def run(args) -> int:
         print(f"bench demo: {r['log']} not re-scored with the fitted parameters: {r['error']}",
               file=sys.stderr)
     print()
-    print(fits_md.split("\n", 4)[-1])
+    print(fits_text(fits).split("\n", 4)[-1])
     if loop is not None:
         print(f"\nfitted parameters: {loop['path']}")
     print(f"report: {report}")
     print(f"demo finished in {time.perf_counter() - t0:.0f} s")
+    ok = [r for r in results if "scores" in r]
     return 0 if len(ok) == len(results) and loop is not None and not bad else 2
