@@ -14,9 +14,9 @@ def register(sub) -> None:
                                    "eight experiments on the simulated bench: logs/demo-<time>/ gets one "
                                    "MCAP + scores per experiment, report.md, the plots and scores.json. "
                                    "Then it calibrates, then scores: fitted-params.toml from the demo's own "
-                                   "fits, every log re-scored with it into fitted/NAME.scores.json. demo.json keeps "
-                                   "the run info (wall and virtual times), so `bench report DIR` writes the "
-                                   "same report.md again from DIR's files.")
+                                   "fits, every log re-scored with it into fitted/NAME.scores.json. "
+                                   "demo.json keeps the run info (wall and virtual times), so "
+                                   "`bench report DIR` writes the same report.md again from DIR's files.")
     p.add_argument("--out", help="output directory (default logs/demo-<time>)")
     p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
