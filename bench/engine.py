@@ -11,7 +11,7 @@ plus its own topics), safety, progress, and pause/abort:
   seed, plant truth (simulation). Topics written by the engine:
   ``/events`` (run start/end, every step, marks, prompts, pause/resume, faults),
   ``/capture`` (samples of a `Capture`), ``/markers`` (a measured frame: plane and
-  robot-frame mm), ``/shape/measured`` and ``/camera/markers`` (Foxglove overlays),
+  robot-frame mm, the plane offset used), ``/shape/measured`` and ``/camera/markers`` (Foxglove overlays),
   ``/truth`` (after a mount, simulation). Device traffic comes from the rig.
 * **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`), a recorder
   error or any other failure → every actuator stops, the run is marked
@@ -444,6 +444,11 @@ class Engine:
             payload = {"label": step.label, "tags": dict(step.tags), "frame_t_s": frame.t_s,
                        "plane_mm": plane_mm, "robot_mm": res.robot_mm.tolist(),
                        "rejected": int(res.rejected)}
+            offset = getattr(res, "plane_offset_mm", None)
+            if offset is None:
+                offset = step.plane_offset_mm
+            if offset is not None:   # so a log can be re-measured from itself (vision.LogFrames)
+                payload["plane_offset_mm"] = float(offset)
             self._write("/markers", payload)
             px = res.pixels
             if self.rec is not None and px is not None and len(px):

@@ -221,6 +221,7 @@ class ImageResult:
     robot_mm: np.ndarray
     rejected: int = 0
     pixels: np.ndarray | None = None  # (N, 2) marker centres in the image, for annotations
+    plane_offset_mm: float | None = None  # the measurement plane's offset toward the camera used
 
 
 Plan = Generator[Step, Any, None]

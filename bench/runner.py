@@ -150,7 +150,7 @@ def make_measurer(rig, info: RigInfo, calibration) -> Callable:
                              what="camera frame")
         plane, px, rejected = _markers_of(res)
         robot = plane_to_robot_mm(plane, frame_cfg)
-        return ImageResult(frame.t_s, plane, robot, rejected, px)
+        return ImageResult(frame.t_s, plane, robot, rejected, px, plane_offset_mm=float(off))
 
     return measure
 

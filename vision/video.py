@@ -116,17 +116,42 @@ class LogFrames:
 
     def geometry(self) -> dict:
         """What the log knows of the marker geometry: ``base_mm`` (the rig's camera frame) and
-        ``plane_offset_mm`` (the experiment's ``marker_offset_mm``), where recorded."""
+        ``plane_offset_mm`` with ``plane_offset_from`` (where it came from), where recorded.
+
+        The plane offset is the one the engine recorded with its measurements (``/markers``
+        ``plane_offset_mm``, the first frame that has it); older logs without it fall back to
+        the experiment's ``marker_offset_mm`` parameter."""
         out = {}
         md = self.log.metadata
         frame = (md.get("rig") or {}).get("camera_frame") if isinstance(md.get("rig"), dict) else None
         if isinstance(frame, dict) and frame.get("base_mm") is not None:
             out["base_mm"] = tuple(float(v) for v in frame["base_mm"])
+        recorded = self._recorded_plane_offset_mm()
+        if recorded is not None:
+            out["plane_offset_mm"] = recorded
+            out["plane_offset_from"] = "/markers plane_offset_mm"
+            return out
         exp = md.get("experiment")
         params = exp.get("params") if isinstance(exp, dict) else None
         if isinstance(params, dict) and isinstance(params.get("marker_offset_mm"), (int, float)):
             out["plane_offset_mm"] = float(params["marker_offset_mm"])
+            out["plane_offset_from"] = "experiment marker_offset_mm"
         return out
+
+    def _recorded_plane_offset_mm(self) -> float | None:
+        from bench.errors import RecordingError
+
+        if "/markers" not in self.log.topics:
+            return None
+        try:
+            for m in self.log.messages("/markers"):
+                d = m.data
+                v = d.get("plane_offset_mm") if isinstance(d, dict) else None
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v):
+                    return float(v)
+        except RecordingError:
+            return None
+        return None
 
     def __iter__(self) -> Iterator[tuple[int, float, np.ndarray]]:
         from bench.errors import RecordingError

@@ -227,7 +227,7 @@ def _measure_log(path, cal, spec, args, base, overlays):
         if offset is None:
             offset = geo.get("plane_offset_mm", 0.0)
             if "plane_offset_mm" in geo:
-                said.append(f"plane offset {offset:g} mm (experiment marker_offset_mm)")
+                said.append(f"plane offset {offset:g} mm ({geo.get('plane_offset_from', 'log')})")
         if base is None and "base_mm" in geo:
             base = geo["base_mm"]
             said.append(f"base {base[0]:g},{base[1]:g} mm (rig camera frame)")

@@ -76,6 +76,25 @@ def measured_shape(recs, include_base: bool = True) -> np.ndarray:
     return pts
 
 
+def measured_centreline(recs, n: int = 101, include_base: bool = True) -> np.ndarray:
+    """The measured centreline of a condition (issue 4), (a, b) m, `n` points base → tip.
+
+    The ordered marker points of `measured_shape` (mean over the frames, robot frame, base
+    prepended when `include_base`) make a `vision.Centerline` (cubic spline by chord length,
+    not-a-knot; linear for 2–3 points) resampled at `n` equally spaced parameters. This — not
+    the chord polyline through the markers — is the measured shape the GCCR experiments
+    compare with the models (`models.metrics.shape_errors`): between markers the beam is
+    smooth, and chords cut inside every bend. Empty (0, 2) when fewer than 2 points.
+    """
+    from vision.centerline import Centerline
+
+    pts = measured_shape(recs, include_base)
+    if len(pts) < 2:
+        return np.zeros((0, 2))
+    robot_mm = np.column_stack([pts[:, 1], -pts[:, 0]]) * 1000.0  # (a, b) m → robot (x, y) mm
+    return ab_m(Centerline(robot_mm).resample(n))
+
+
 def gccr_params(run, **replace):
     from models.gccr import load_gccr_params
 

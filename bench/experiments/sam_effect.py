@@ -5,6 +5,9 @@ engaged and once disengaged. Each shape is scored against the static model of
 the same state; the compensation distance is the tip sag without SAM minus
 with SAM: CD_p from the model (`models.gccr.compensation_distance_m`), CD_e
 from the measurements (Table 4: 0.097 m [12.91 %] and 0.069 m [9.27 %]).
+The measured shape scored is the vision centreline through the markers
+(`shape_vs_length.score_shapes` → `_gccr.measured_centreline`); the tip sag is
+the tip marker itself (the centreline passes through it).
 """
 
 from __future__ import annotations

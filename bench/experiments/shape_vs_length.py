@@ -5,6 +5,12 @@ marker dots; the measured shape is compared with the paper's static model
 (`models.gccr.paper_shape`, eq 8–21 corrected) by `models.metrics.shape_errors`:
 EE_d (tip error), AE_d (mean error along the arc), and both normalisations of
 the "%" columns (ERRATA: Table 3 divides by 0.75 m, the text by each L).
+
+The measured shape is the vision centreline (issue 4, `_gccr.measured_centreline`):
+the ordered markers (base point included) interpolated smoothly by arc length and
+resampled like the model, not the chord polyline through the markers — chords cut
+inside the bend and bias AE_d with the marker spacing. The plot series keep the
+marker points ("measured") beside the centreline ("measured_centreline").
 """
 
 from __future__ import annotations
@@ -54,12 +60,13 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
 
     params = g.gccr_params(run)
     shape_fn = paper_shape if model == "paper" else exact_shape
-    series = {"lengths_m": [], "measured": [], "predicted": [], "errors": []}
+    series = {"lengths_m": [], "measured": [], "measured_centreline": [], "predicted": [], "errors": []}
     for L in lengths:
         recs = run.markers_with("shape", length_m=L, sam=sam)
         meas = g.measured_shape(recs)
         pred = shape_fn(L, params, tip_load_n=0.0, sam=sam, n_points=101).points_m
-        e = shape_errors(pred, meas, L) if len(meas) >= 2 else {}
+        centre = g.measured_centreline(recs, n=len(pred))
+        e = shape_errors(pred, centre, L, n=len(pred)) if len(centre) >= 2 else {}
         tag = f"{L:.2f}m{suffix}"
         pv = (paper or {}).get(round(L, 2))
         ee_d, ae_d = float(e.get("EE_d", np.nan)), float(e.get("AE_d", np.nan))
@@ -75,6 +82,7 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
               doc="AE_d / 0.75 m (Table 3's normalisation)", paper=None if pv is None else pv[3])
         series["lengths_m"].append(L)
         series["measured"].append(meas.tolist())
+        series["measured_centreline"].append(centre.tolist())
         series["predicted"].append(np.asarray(pred).tolist())
         series["errors"].append({"EE_d": ee_d, "AE_d": ae_d})
     return series

@@ -146,9 +146,10 @@ SCHEMAS: dict[str, dict] = {
     "bench.MarkerMeasurement": _obj(
         "bench.MarkerMeasurement",
         "Markers measured in one camera frame: plane_mm [[x_mm, y_mm], ...] (plane frame), robot_mm "
-        "(robot frame), rejected blob count.",
+        "(robot frame), rejected blob count, plane_offset_mm (the measurement plane's offset toward the "
+        "camera used for this frame; absent in older logs).",
         {"label": _STR, "frame_t_s": _T, "plane_mm": {"type": "array"}, "robot_mm": {"type": "array"},
-         "rejected": _INT}),
+         "rejected": _INT, "plane_offset_mm": {"type": "number"}}),
     "bench.Truth": _obj("bench.Truth", "Simulated plant truth (parameters of the plant, SI units).",
                         {"fixture": _STR, "truth": {"type": "object"}}),
     "bench.Message": _obj("bench.Message", "A free-form bench message.", {}),
