@@ -239,6 +239,8 @@ def _shapes(series: dict, d: Path, stem: str) -> list[str]:
         c = f"C{i}"
         ax.plot(*_ab_mm(series["predicted"][i]), "-", color=c, label=f"model L={L:.2f} m")
         ax.plot(*_ab_mm(series["measured"][i]), "o", color=c, ms=4, mfc="none", label=f"measured L={L:.2f} m")
+        if series.get("measured_centreline"):  # the curve scored (older series: markers only)
+            ax.plot(*_ab_mm(series["measured_centreline"][i]), ":", color=c, lw=1)
     ax.set_aspect("equal")
     ax.set_xlabel("x along the base axis (mm)")
     ax.set_ylabel("y up (mm)")
@@ -275,6 +277,8 @@ def _sam(series: dict, d: Path, stem: str) -> list[str]:
         s = series[key]
         ax.plot(*_ab_mm(s["predicted"][0]), "-", color=c, label=f"model {lab}")
         ax.plot(*_ab_mm(s["measured"][0]), "o", color=c, mfc="none", label=f"measured {lab}")
+        if s.get("measured_centreline"):
+            ax.plot(*_ab_mm(s["measured_centreline"][0]), ":", color=c, lw=1)
     ax.set_aspect("equal")
     ax.set_xlabel("x along the base axis (mm)")
     ax.set_ylabel("y up (mm)")
