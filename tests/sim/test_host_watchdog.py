@@ -20,13 +20,19 @@ def _tx_frames(rig, frame_id=HOST_HB_ID):
     return out
 
 
-def _ready_moving(rig, target=90.0, speed=20.0):
+def _homed(rig):
+    """Actuator a1 enabled and homed (waits in virtual time)."""
     a = rig.actuators["a1"]
     rig.wait(0.05)
     a.enable()
     rig.wait(0.05)
     a.home()
     assert a.wait_idle(30.0) and a.state.homed
+    return a
+
+
+def _ready_moving(rig, target=90.0, speed=20.0):
+    a = _homed(rig)
     a.move_to(target, speed)
     rig.wait(0.5)
     assert a.state.moving and abs(a.state.velocity_mm_s) == pytest.approx(speed, abs=0.05)
@@ -83,12 +89,7 @@ def test_heartbeat_off_leaves_the_watchdog_unarmed():
     rig = open_sim_rig(parse_config(data, source="<test>"), seed=0, fixture="none")
     try:
         frames = _tx_frames(rig)
-        a = rig.actuators["a1"]
-        rig.wait(0.05)
-        a.enable()
-        rig.wait(0.05)
-        a.home()
-        assert a.wait_idle(30.0)
+        a = _homed(rig)
         a.move_to(90.0, 20.0)
         assert a.wait_idle(10.0) and a.at_target()     # no heartbeat, no watchdog: a normal move
         assert frames == [] and rig.sim.bench.fw.actuators["a1"].host_seen_s is None
@@ -194,12 +195,7 @@ def test_firmware_refuses_motion_while_latched(host):
 def test_host_process_hangs_mid_jog_the_drive_stops_itself(sim_rig):
     """The host stops beating (hung / died) but nothing else changes on the bus."""
     rig = sim_rig()
-    a = rig.actuators["a1"]
-    rig.wait(0.05)
-    a.enable()
-    rig.wait(0.05)
-    a.home()
-    assert a.wait_idle(30.0)
+    a = _homed(rig)
     a.jog(15.0)
     rig.wait(0.3)
     fwa = rig.sim.bench.fw.actuators["a1"]
@@ -247,12 +243,7 @@ def test_motion_command_after_the_host_heartbeat_stopped_is_refused(host):
 
 def test_long_run_with_the_heartbeat_never_trips(sim_rig):
     rig = sim_rig()
-    a = rig.actuators["a1"]
-    rig.wait(0.05)
-    a.enable()
-    rig.wait(0.05)
-    a.home()
-    assert a.wait_idle(30.0)
+    a = _homed(rig)
     for i in range(12):                       # 12 back-and-forth moves, ~60 s of virtual time
         a.move_to(80.0 if i % 2 == 0 else 5.0, 20.0)
         assert a.wait_idle(10.0) and a.at_target(0.1)
@@ -300,12 +291,7 @@ def test_same_seed_same_frames_with_the_host_heartbeat(sim_rig):
         frames = []
         rig.subscribe(lambda ev: frames.append((ev.topic, ev.t_s, ev.payload.arbitration_id,
                                                 bytes(ev.payload.data))) if ev.kind == "can" else None)
-        a = rig.actuators["a1"]
-        rig.wait(0.05)
-        a.enable()
-        rig.wait(0.05)
-        a.home()
-        a.wait_idle(30.0)
+        a = _homed(rig)
         rig.sim.inject("host_drop", message="HEARTBEAT", at_s=rig.clock.now() - rig.sim.bench.t0_s + 0.3)
         a.move_to(80.0, 20.0)
         try:
