@@ -4,7 +4,7 @@ Subcommands live in `bench/commands/*.py`, one module each, discovered here.
 Expected errors (`BenchError`) print a clear message and exit non-zero; they
 never show a traceback. Signals: Ctrl-C (SIGINT) outside a run exits 130; SIGTERM
 exits 143 after the commands' own clean-up (a run stops its actuators and closes its
-log: bench/engine.py); during a run the engine handles both (see README, "Pause and abort").
+log: bench/running/engine.py); during a run the engine handles both (see README, "Pause and abort").
 """
 
 from __future__ import annotations

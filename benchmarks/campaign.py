@@ -2,9 +2,9 @@
 2 workers on the local process pool and on a Dask LocalCluster, measured in the same run.
 
 * sweep: `--runs` simulated spring calibrations (3 points, short settles) over the plant's spring
-  constant, each recorded, scored and catalogued (`bench.sweep.run_sweep`);
+  constant, each recorded, scored and catalogued (`bench.campaigns.sweep.run_sweep`);
 * re-score: `--logs` logs (the sweep's, repeated as copies when there are fewer) through
-  `bench.campaign.replay_logs` (analysis of the closed log, scores file, catalogue);
+  `bench.campaigns.campaign.replay_logs` (analysis of the closed log, scores file, catalogue);
 * overhead: `--noop` empty tasks through each executor: the per-task cost of the executor itself.
 
 Prints throughput (tasks/s) per executor and worker count, the scaling ratio 2 workers / 1 worker
@@ -43,7 +43,8 @@ def executors(workers: int):
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None, silence_logs=40)
     client = Client(cluster)
-    client.run(lambda: __import__("bench.sweep"))   # workers import the project before the clock starts
+    # workers import the project before the clock starts
+    client.run(lambda: __import__("bench.campaigns.sweep"))
     try:
         yield f"dask x{workers}", {"client": client}
     finally:
@@ -63,9 +64,9 @@ def main() -> int:
     if args.one_blas_thread:   # before numpy is imported
         os.environ.update({k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")})
 
-    from bench.campaign import replay_logs
-    from bench.executor import noop, run_tasks
-    from bench.sweep import parse_axis, plan_sweep, run_sweep
+    from bench.campaigns.campaign import replay_logs
+    from bench.campaigns.executor import noop, run_tasks
+    from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-campaign-"))
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")

@@ -33,8 +33,8 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
 import can  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bench.clock import VIRTUAL_EPOCH_S, VirtualClock  # noqa: E402
 from drivers.can_link import ESTOP_ID, TEMPLATE_MASK, load_dbc  # noqa: E402
+from drivers.clock import VIRTUAL_EPOCH_S, VirtualClock  # noqa: E402
 from drivers.config import load_sim_config  # noqa: E402
 from drivers.rig import Rig  # noqa: E402
 

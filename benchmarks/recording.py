@@ -37,8 +37,8 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 from mcap.writer import CompressionType, Writer  # noqa: E402
 
-from bench.clock import VIRTUAL_EPOCH_S  # noqa: E402
 from bench.record import Recorder, open_log  # noqa: E402
+from drivers.clock import VIRTUAL_EPOCH_S  # noqa: E402
 
 CAN_HZ = 8000
 SAMPLES_HZ = 2000

@@ -16,8 +16,8 @@ As python-can draws `can.BusABC` under every interface, a `Backend` is everythin
 * ``attach(rig)``        called once the Rig's devices are open; ``close()`` when the Rig closes.
 
 Backends: `HardwareBackend` (here: real buses, `WallClock`, OpenCV camera), the simulated
-bench's `drivers.sim.backend.SimBackend`, and replay's `bench.record.replay_backend.ReplayBackend`.
-To add one, subclass `Backend` and override what differs; `bench.backends.open_bench` is the
+bench's `drivers.sim.backend.SimBackend`, and replay's `bench.backends.replay.ReplayBackend`.
+To add one, subclass `Backend` and override what differs; `bench.backends.compose.open_bench` is the
 one place that chooses and builds a backend (docs/contracts.md "Backends").
 """
 

@@ -1,6 +1,6 @@
 """Argument types shared by the device commands (`bench devices`, `bench jog`, `bench tare`).
 
-Opening the rig the arguments name is the composition root's: `bench.backends.add_rig_arguments` /
+Opening the rig the arguments name is the composition root's: `bench.backends.compose.add_rig_arguments` /
 `open_rig_from_args`.
 """
 

@@ -22,13 +22,13 @@ hooks) and switches on its `Scheduling` only, never on a clock's type:
 * VIRTUAL (the simulated bench `drivers.sim.backend.SimBackend`, or any virtual clock): the
   backend calls `Rig.pump()` from its clock tick (``pumps_rig``), else the rig schedules
   `pump` itself; `wait(d)` advances the clock (in slices, stopping at a fault).
-* LOG (replay, `bench.record.replay_backend.ReplayBackend`): a `LogClock` and replay buses;
+* LOG (replay, `bench.backends.replay.ReplayBackend`): a `LogClock` and replay buses;
   the clock follows the frames' timestamps and `wait` pumps until the log time has passed.
 * POLL: no threads on a real clock; `wait` pumps the buses.
 
 The legacy keywords (``clock``, ``buses``, ``threaded``, ``camera_backend``, ``imu_connection``,
 ``supervise``, ``host_heartbeat``) build a plain `Backend` when no ``backend`` is given.
-The simulated bench is composed by `bench.backends` (drivers never import drivers.sim).
+The simulated bench is composed by `bench.backends.compose` (drivers never import drivers.sim).
 
 Extensions beyond the contract: `pump()`, `safety` (the `SafetySupervisor`),
 `clear_faults()`, `links` (per-bus `CanLink` with counters), `bus_stats()`,
@@ -85,7 +85,7 @@ __all__ = ["Backend", "Rig", "RigEvent", "Scheduling", "open_rig"]
 
 
 class Rig:
-    """The device layer of one bench, on one `Backend`. Build with `open_rig` or `bench.backends`."""
+    """The device layer of one bench, on one `Backend`. Build with `open_rig` or `bench.backends.compose`."""
 
     def __init__(
         self,
@@ -519,12 +519,13 @@ def open_rig(
     Buses from the config, a `WallClock` unless `clock` is given, receive threads;
     ``buses={"can0": bus}`` uses already-open buses; ``backend=`` any `Backend`.
     The simulated bench is not opened here (drivers never import drivers.sim): use
-    ``bench.backends.open_bench(config, mode="sim")`` or `drivers.sim.bench.open_sim_rig`.
+    ``bench.backends.compose.open_bench(config, mode="sim")`` or `drivers.sim.bench.open_sim_rig`.
     """
     if sim not in (False, None):
         raise ConfigError("open_rig opens hardware only; for the simulated bench use "
-                          "bench.backends.open_bench(config, mode='sim') (or drivers.sim.bench.open_sim_rig)")
+                          "bench.backends.compose.open_bench(config, mode='sim') "
+                          "(or drivers.sim.bench.open_sim_rig)")
     if config is None:
         raise ConfigError("open_rig: no bench config given (pass a TOML path; the simulated bench: "
-                          "bench.backends.open_bench(mode='sim'))")
+                          "bench.backends.compose.open_bench(mode='sim'))")
     return Rig(config, backend=backend, clock=clock, buses=buses, **kwargs)

@@ -1,4 +1,4 @@
-from bench.clock import LogClock, VirtualClock
+from drivers.clock import LogClock, VirtualClock
 
 
 def test_virtual_clock_runs_callbacks_in_time_order():

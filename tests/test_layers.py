@@ -92,7 +92,7 @@ def test_no_forbidden_imports():
     ("drivers/x.py", "import bench.errors\n", True),
     ("drivers/x.py", "from drivers.clock import Clock\nimport models.bcm\n", False),
     ("drivers/sim/x.py", "from . import bench\nfrom drivers.rig import Rig\n", False),
-    ("drivers/sim/x.py", "def f():\n    import bench.simcal\n", True),
+    ("drivers/sim/x.py", "def f():\n    import bench.backends.simcal\n", True),
     ("vision/x.py", "from ..bench import record\n", True),
     ("vision/x.py", "from drivers.camera import Frame\n", True),
     ("models/x.py", "from vision import measure\n", True),

@@ -10,7 +10,7 @@ Public API::
     groups = vision.annotation_groups(m)   # kwargs for Recorder.write_annotations
     for fr in vision.track_frames((t_s, image) for ...): ...                   # any frames
     for frame, fr, tracker in vision.track_video("run.mp4"): ...              # a video, tracked
-(the camera frames of a bench log: bench.vision_log.LogFrames / iter_log_frames / track_log)
+(the camera frames of a bench log: bench.analysis.vision_log.LogFrames / iter_log_frames / track_log)
 """
 
 from vision.boards import BoardSpec

@@ -2,7 +2,7 @@
 
 A frame source yields ``(index, t_s, BGR image)``: :func:`iter_video` (a video file, t_s =
 index / fps), or any other iterable of that shape (the camera frames of a recorded bench log
-are such a source: ``bench.vision_log.LogFrames``; vision itself knows no logs).
+are such a source: ``bench.analysis.vision_log.LogFrames``; vision itself knows no logs).
 :func:`track_source` tracks markers over any such source with one :class:`vision.track.Tracker`.
 """
 

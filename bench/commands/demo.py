@@ -38,8 +38,8 @@ def register(sub) -> None:
     p.add_argument("--config", metavar="FILE",
                    help="the bench config whose devices are simulated (default drivers/bench.sim.toml; "
                         "e.g. drivers/bench.cia402.sim.toml: every device on CANopen)")
-    from bench.catalog import add_catalog_arg
-    from bench.identity import add_identity_args
+    from bench.campaigns.catalog import add_catalog_arg
+    from bench.record.identity import add_identity_args
 
     add_catalog_arg(p)
     add_identity_args(p)
@@ -53,9 +53,9 @@ def _calibration_part(out: Path, args) -> bool:
     """Part 2: the GCCR experiments on the sim preset `args.calibration_preset` (true EI 0.30 vs
     the nominal 0.4565), their fits, calibrate-then-score, written as a demo directory of its
     own, DIR/<preset>/ (its report.md; DIR/report.md shows its verdicts as a labelled part)."""
-    from bench.calibrate import close_loop
-    from bench.campaign import run_campaign, run_fits
-    from bench.demo_report import write_demo_info, write_demo_report
+    from bench.analysis.calibrate import close_loop
+    from bench.analysis.demo_report import write_demo_info, write_demo_report
+    from bench.campaigns.campaign import run_campaign, run_fits
 
     preset = args.calibration_preset
     sub = out / preset
@@ -75,30 +75,30 @@ def _calibration_part(out: Path, args) -> bool:
 
 
 def run(args) -> int:
-    from bench.calibrate import close_loop
-    from bench.campaign import fits_text, run_campaign, run_fits
-    from bench.demo_report import load_demo, write_demo_info, write_demo_report
-    from bench.predictions import predictions_text
-    from bench.replaying import summary_table
+    from bench.analysis.calibrate import close_loop
+    from bench.analysis.demo_report import load_demo, write_demo_info, write_demo_report
+    from bench.analysis.predictions import predictions_text
+    from bench.analysis.replaying import summary_table
+    from bench.campaigns.campaign import fits_text, run_campaign, run_fits
 
     if args.calibration_preset != "none":
         from drivers.sim.presets import preset
 
         preset(args.calibration_preset)  # an unknown name: a clear error before anything runs
     t0 = time.perf_counter()
-    pre = predictions_text()  # the model predictions preamble (bench/predictions.py)
+    pre = predictions_text()  # the model predictions preamble (bench/analysis/predictions.py)
     if pre:
         print(pre)
         print()
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = Path(args.out) if args.out else Path("logs") / f"demo-{stamp}"
-    from bench.outputs import check_output_dir
+    from bench.record.outputs import check_output_dir
 
     check_output_dir(out, "--out directory", create=False)  # before any work: a one-line error, exit 2
     print(f"running the eight experiments on the simulated bench (seed {args.seed}) → {out}/", flush=True)
-    from bench.campaign import catalogue_results
-    from bench.identity import identity_from_args
+    from bench.campaigns.campaign import catalogue_results
     from bench.live.cli import open_live
+    from bench.record.identity import identity_from_args
 
     live = open_live(args)
     try:

@@ -22,7 +22,7 @@ from pathlib import Path
 import can
 
 from bench.errors import RecordingError
-from bench.outputs import atomic_write, check_output_dir, check_output_file, temp_path
+from bench.record.outputs import atomic_write, check_output_dir, check_output_file, temp_path
 from bench.record.reader import open_log
 
 CAN_FORMATS = {".asc", ".blf", ".csv", ".log"}

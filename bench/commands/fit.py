@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    from bench.fit import PARAMS
+    from bench.analysis.fit import PARAMS
 
     models = "; ".join(f"{m}: {', '.join(p)}" for m, p in PARAMS.items())
     p = sub.add_parser(
@@ -26,8 +26,8 @@ def register(sub) -> None:
                    help="GCCR shape model of the fit (default exact: the distributed-weight elastica)")
     p.add_argument("--out", metavar="DIR", help="write NAME.fit.json, NAME.fit.toml (a --params file for "
                                                 "`bench replay`) and the re-scored NAME.scores.json here")
-    from bench.catalog import add_catalog_arg
-    from bench.executor import add_executor_args
+    from bench.campaigns.catalog import add_catalog_arg
+    from bench.campaigns.executor import add_executor_args
 
     add_executor_args(p)   # --jobs, --dask for many logs
     add_catalog_arg(p)
@@ -35,13 +35,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.fit import fit_log, rescore
-    from bench.outputs import check_output_dir, write_text_atomic
+    from bench.analysis.fit import fit_log, rescore
+    from bench.record.outputs import check_output_dir, write_text_atomic
 
     if args.out:
         check_output_dir(args.out, "--out directory", create=False)  # before the fit runs
     if len(args.log) > 1:   # many logs on the local pool / Dask
-        from bench.campaign import fit_many_cli
+        from bench.campaigns.campaign import fit_many_cli
 
         return fit_many_cli(args)
     args.log = args.log[0]
@@ -56,7 +56,7 @@ def run(args) -> int:
             t = f"   truth {p.truth:.6g} (error {err})"
         print(f"  {p.name:<10} {p.table}.{p.key} = {p.value:.6g} ± {p.stderr:.2g}"
               f"   (start {p.initial:.6g}){t}")
-    from bench.campaign import catalogue_fit
+    from bench.campaigns.campaign import catalogue_fit
 
     catalogue_fit(args.log, args.model, res.as_dict(), args.catalog)   # fits in the catalogue
     scores = rescore(args.log, res) if res.override() else None

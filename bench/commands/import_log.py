@@ -8,8 +8,8 @@ from pathlib import Path
 import can
 
 from bench.errors import RecordingError
-from bench.outputs import atomic_write, check_output_file
 from bench.record.canlog import bus_name
+from bench.record.outputs import atomic_write, check_output_file
 from bench.record.recorder import Recorder
 
 FORMATS = {".asc", ".blf", ".csv", ".log", ".trc"}

@@ -112,7 +112,7 @@ def run(args) -> int:
                 extra = f"  [{i['frames']} frames, {i['frames_per_s']:.0f}/s]" if "frames" in i else ""
                 print(f"  {printable(t):<{w}}  {i['count']:9d} msgs {rate}  {printable(i['schema'])} "
                       f"({printable(i['encoding'])}){extra}")
-            from bench.identity import identity_lines
+            from bench.record.identity import identity_lines
 
             print("\n".join(identity_lines(d["metadata"])) or "identity:     none (an older log)")
             print("metadata:")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from bench.backends import add_rig_arguments, open_rig_from_args
+from bench.backends.compose import add_rig_arguments, open_rig_from_args
 from bench.errors import ConfigError, LimitError
 from drivers.cli_args import number, positive
 

@@ -21,7 +21,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.layout import layout_for, layout_json, panel_ids
+    from bench.record.layout import layout_for, layout_json, panel_ids
     from drivers.config import load_config, load_sim_config
 
     if args.config is not None and not Path(args.config).is_file():

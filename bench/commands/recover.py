@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bench.errors import RecordingError
-from bench.outputs import check_output_file
+from bench.record.outputs import check_output_file
 from bench.record.reader import open_log
 from bench.record.recover import recover
 

@@ -21,8 +21,8 @@ def register(sub) -> None:
                         "(e.g. written by `bench fit`)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: replay/ next to the first log)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes for many logs (default 2)")
-    from bench.catalog import add_catalog_arg
-    from bench.executor import add_executor_args
+    from bench.campaigns.catalog import add_catalog_arg
+    from bench.campaigns.executor import add_executor_args
 
     add_executor_args(p)   # --dask ADDRESS
     add_catalog_arg(p)
@@ -30,10 +30,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.campaign import replay_logs
-    from bench.executor import dask_address
-    from bench.outputs import check_output_dir, write_text_atomic
-    from bench.replaying import collect_logs, load_override, summary_table
+    from bench.analysis.replaying import collect_logs, load_override, summary_table
+    from bench.campaigns.campaign import replay_logs
+    from bench.campaigns.executor import dask_address
+    from bench.record.outputs import check_output_dir, write_text_atomic
 
     logs = collect_logs(args.logs)
     override = load_override(args.params) if args.params else None

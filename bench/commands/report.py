@@ -19,13 +19,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.demo_report import is_demo_dir, write_demo_report
-    from bench.report import write_report
+    from bench.analysis.demo_report import is_demo_dir, write_demo_report
+    from bench.analysis.report import write_report
 
     d = Path(args.dir)
     if not d.is_dir() or not list(d.glob("*.scores.json")):
         raise ConfigError(f"{d}: no *.scores.json here (run `bench run` or `bench demo` first)")
-    from bench.outputs import check_output_dir
+    from bench.record.outputs import check_output_dir
 
     check_output_dir(d, "report directory")  # writable, before the plots are drawn
     path = write_demo_report(d) if is_demo_dir(d) else write_report(d)

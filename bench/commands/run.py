@@ -54,19 +54,19 @@ def register(sub) -> None:
 
 def _runs_args(p) -> None:
     """Issue 12: run identity (--operator, --specimen, --tag) and --catalog."""
-    from bench.catalog import add_catalog_arg
-    from bench.identity import add_identity_args
+    from bench.campaigns.catalog import add_catalog_arg
+    from bench.record.identity import add_identity_args
 
     add_identity_args(p)
     add_catalog_arg(p)
 
 
 def run(args) -> int:
-    from bench.catalog import catalogue_outcome
-    from bench.identity import identity_from_args
+    from bench.campaigns.catalog import catalogue_outcome
     from bench.live.cli import open_live
-    from bench.outputs import promote, run_dir
-    from bench.runner import run_experiment
+    from bench.record.identity import identity_from_args
+    from bench.record.outputs import promote, run_dir
+    from bench.running.runner import run_experiment
 
     experiments.get(args.name)  # an unknown name is refused before any directory is chosen
     sim = args.sim or args.config is None

@@ -19,8 +19,8 @@ def _filters(p) -> None:
 
 
 def register(sub) -> None:
-    from bench.catalog import add_catalog_arg
-    from bench.executor import add_executor_args
+    from bench.campaigns.catalog import add_catalog_arg
+    from bench.campaigns.executor import add_executor_args
 
     p = sub.add_parser("runs", help="the run catalogue: list, show, compare, export, index",
                        description="Query the SQLite catalogue of runs (default logs/catalog.sqlite, or "
@@ -74,7 +74,7 @@ def register(sub) -> None:
 
 
 def _query(args, measurements: bool = True):
-    from bench.catalog import Catalog
+    from bench.campaigns.catalog import Catalog
 
     with Catalog(args.catalog, create=False) as cat:
         return cat.query(experiment=args.experiment, since=args.since, where=args.where, verdict=args.verdict,
@@ -109,7 +109,7 @@ def cmd_list(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from bench.catalog import Catalog
+    from bench.campaigns.catalog import Catalog
 
     with Catalog(args.catalog, create=False) as cat:
         r = cat.get(args.uid)
@@ -144,7 +144,7 @@ def cmd_show(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from bench.catalog import Catalog
+    from bench.campaigns.catalog import Catalog
 
     with Catalog(args.catalog, create=False) as cat:
         runs = [cat.get(u) for u in args.uids]
@@ -179,7 +179,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from bench.catalog.export import write_csv, write_parquet
+    from bench.campaigns.catalog.export import write_csv, write_parquet
 
     runs = _query(args)
     if args.csv:
@@ -192,9 +192,9 @@ def cmd_export(args) -> int:
 
 
 def cmd_index(args) -> int:
-    from bench.catalog import Catalog
-    from bench.catalog.index import index_logs
-    from bench.executor import dask_address
+    from bench.campaigns.catalog import Catalog
+    from bench.campaigns.catalog.index import index_logs
+    from bench.campaigns.executor import dask_address
 
     with Catalog(args.catalog) as cat:
         rep = index_logs(cat, args.dirs, jobs=args.jobs, dask=dask_address(args.dask),

@@ -9,9 +9,9 @@ from bench import experiments
 
 
 def register(sub) -> None:
-    from bench.catalog import add_catalog_arg
-    from bench.executor import add_executor_args
-    from bench.identity import add_identity_args
+    from bench.campaigns.catalog import add_catalog_arg
+    from bench.campaigns.executor import add_executor_args
+    from bench.record.identity import add_identity_args
 
     p = sub.add_parser(
         "sweep", help="run one experiment over a grid / Latin hypercube of parameters on the simulated bench",
@@ -45,10 +45,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from bench.campaigns.executor import dask_address
+    from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep, write_summary
     from bench.errors import ConfigError
-    from bench.executor import dask_address
-    from bench.identity import identity_from_args
-    from bench.sweep import parse_axis, plan_sweep, run_sweep, write_summary
+    from bench.record.identity import identity_from_args
 
     if not args.sim:
         raise ConfigError("bench sweep runs on the simulated bench only: add --sim")
@@ -70,7 +70,7 @@ def run(args) -> int:
     print(f"{st['ok']} run(s) done on {st['where']}, {st['skipped']} already catalogued (skipped), "
           f"{st['failed']} failed; summary {Path(args.out) / 'sweep.md'}, {len(summ['plots'])} plot(s)")
     if st["failed"]:
-        from bench.catalog import Catalog
+        from bench.campaigns.catalog import Catalog
 
         with Catalog(args.catalog) as cat:
             keys = {t["key"] for t in tasks}

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.vision_log import is_log
+from bench.analysis.vision_log import is_log
 from vision.video import VIDEO_EXTENSIONS
 
 
@@ -123,7 +123,7 @@ def run_calibrate(args) -> int:
             raise ConfigError(f"{t}: is a directory; give a file name")
     if args.export and args.export[0] not in ("opencv", "ros"):
         raise ConfigError(f"--export {args.export[0]}: choose opencv or ros")
-    from bench.outputs import atomic_write, check_output_file
+    from bench.record.outputs import atomic_write, check_output_file
 
     if args.output:
         check_output_file(Path(args.output), "-o calibration file")  # before the calibration's work
@@ -299,7 +299,7 @@ def _measure_video(path, cal, spec, args, base, overlays, progress):
 def _measure_log(path, cal, spec, args, base, overlays):
     """A bench log's camera frames, tracked as a video. Defaults of the plane offset and the base
     from the log's metadata; a truncated log is measured as far as it goes (said on stderr)."""
-    from bench.vision_log import LogFrames
+    from bench.analysis.vision_log import LogFrames
     from vision.errors import VisionError
     from vision.track import Tracker
 
@@ -337,7 +337,7 @@ def run_measure(args) -> int:
 
     import vision
     from bench.errors import ConfigError
-    from bench.outputs import check_output_dir
+    from bench.record.outputs import check_output_dir
 
     if args.overlay:  # before any work
         check_output_dir(args.overlay, "--overlay directory", create=False)

@@ -3,8 +3,8 @@
 Each experiment is a module here with a TOML of the same name:
 
 * ``NAME`` (the command-line name), ``FIXTURE``, ``TITLE``, ``PAPER``;
-* ``plan(params, info) -> generator of bench.plan steps``;
-* ``analyse(log, params_override=None) -> bench.score.Scores``, reading only
+* ``plan(params, info) -> generator of bench.running.plan steps``;
+* ``analyse(log, params_override=None) -> bench.analysis.score.Scores``, reading only
   the closed log (`bench.record.open_log`);
 * optionally ``validate(params)`` raising `ConfigError` for values out of range.
 
@@ -24,7 +24,7 @@ from types import ModuleType
 from typing import Any
 
 from bench.errors import ConfigError
-from bench.param_ranges import check_range
+from bench.running.param_ranges import check_range
 
 HERE = Path(__file__).resolve().parent
 

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from bench.errors import ConfigError
-from bench.plan import CaptureImage, Mark, Move, MoveMany, Prompt, Wait
+from bench.running.plan import CaptureImage, Mark, Move, MoveMany, Prompt, Wait
 
 RODS = ("rod_1", "rod_2", "rod_3")
 
@@ -140,8 +140,8 @@ def paired_residuals_mm(pred_ab: np.ndarray, meas_ab: np.ndarray, length_m: floa
 
 def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     """bench fit --model gccr: the measured shapes vs `models.gccr.exact_shape` (or paper_shape)."""
+    from bench.analysis.fit import Problem, nan_to_big, truth_of
     from bench.errors import ConfigError
-    from bench.fit import Problem, nan_to_big, truth_of
 
     if model != "gccr":
         raise ConfigError(f"bench fit: a {run.name!r} log fits model 'gccr', not {model!r}")
@@ -235,7 +235,7 @@ def at_paper_condition(value: float, paper: float) -> bool:
 def add_paper_check(s, name: str, value: float, paper: float, tol_pct: float = 25.0) -> None:
     """``NAME_vs_paper`` = |value − paper| / |paper| in %, limited to `tol_pct` (marginal 2×), basis
     "paper": the experiment's verdict then compares with the published number, not only a sign."""
-    from bench.score import Limit
+    from bench.analysis.score import Limit
 
     err = abs(value - paper) / abs(paper) * 100.0 if paper and np.isfinite(value) else float("nan")
     s.add(f"{name}_vs_paper", err, "%", Limit.at_most(tol_pct, 2 * tol_pct), basis="paper",

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from bench.analysis.score import Limit, Scores
 from bench.errors import ConfigError
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
-from bench.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
-from bench.score import Limit, Scores
+from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 
 NAME = "cylinder-stiffness"
 FIXTURE = "cylinder"
@@ -227,7 +227,7 @@ def analyse(log, params_override: dict | None = None) -> Scores:
 def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     """bench fit --model cylinder --params stiffness,backlash: both branches at once,
     F = K·(x − x0) loading and F = K·(x − x0 + b) unloading (x0 profiled out)."""
-    from bench.fit import Problem, truth_of
+    from bench.analysis.fit import Problem, truth_of
 
     if model != "cylinder":
         raise ConfigError(f"bench fit: a {NAME!r} log fits model 'cylinder', not {model!r}")

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from bench.analysis.score import Limit, Scores
 from bench.errors import ConfigError
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
-from bench.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
-from bench.score import Limit, Scores
+from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
 
 NAME = "friction"
 FIXTURE = "friction"
@@ -168,7 +168,7 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     (ᾱ the mean angle) fitted to the loading forces through eq 45–46:
     F1 = mg / k(α)², k = (1 − μ tan(α/2)) / (1 + μ tan(α/2)). Without mu_slope the slope s is
     the regression of the per-angle eq-47 values (the data's own trend), so μ is μ at ᾱ."""
-    from bench.fit import Problem
+    from bench.analysis.fit import Problem
     from models.notched import tension_ratio
 
     names = [k for _, k, _, _ in keys]

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from bench.analysis.score import Limit, Scores
 from bench.errors import ConfigError
 from bench.experiments._common import RunLog
-from bench.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, Tare, Wait
-from bench.score import Limit, Scores
+from bench.running.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, Tare, Wait
 
 NAME = "notched-shape"
 FIXTURE = "notched"
@@ -152,7 +152,7 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
     import dataclasses
 
-    from bench.fit import Problem, truth_of
+    from bench.analysis.fit import Problem, truth_of
     from models.notched import solve_static
 
     if model != "notched":

@@ -17,11 +17,11 @@ Rows where 000 contradicts itself are marked paper-inconsistent (docs/paper-cons
 
 from __future__ import annotations
 
+from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
 from bench.experiments.shape_vs_length import score_shapes
-from bench.plan import Checkpoint, Home, Mark
-from bench.score import Limit, Scores
+from bench.running.plan import Checkpoint, Home, Mark
 
 NAME = "sam-effect"
 FIXTURE = "gccr"

@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
-from bench.plan import Capture, Checkpoint, Home, Mark
-from bench.score import Limit, Scores
+from bench.running.plan import Capture, Checkpoint, Home, Mark
 
 NAME = "shape-vs-length"
 FIXTURE = "gccr"

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from bench.analysis.score import Limit, Scores
 from bench.errors import ConfigError
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
-from bench.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
-from bench.score import Limit, Scores
+from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 
 NAME = "spring-calibration"
 FIXTURE = "spring"
@@ -95,7 +95,7 @@ def analyse(log, params_override: dict | None = None) -> Scores:
 
 def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     """bench fit --model spring --params ks: force = k_s · extension + preload (preload profiled out)."""
-    from bench.fit import Problem, truth_of
+    from bench.analysis.fit import Problem, truth_of
 
     if model != "spring":
         raise ConfigError(f"bench fit: a {NAME!r} log fits model 'spring', not {model!r}")

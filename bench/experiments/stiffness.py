@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct
-from bench.plan import Checkpoint, Home, Mark
-from bench.score import Limit, Scores
+from bench.running.plan import Checkpoint, Home, Mark
 
 NAME = "stiffness"
 FIXTURE = "gccr"

@@ -1,7 +1,7 @@
 """Wiring the live view into a run: a recorder whose stream is also served, optionally paced.
 
 `live_recorder_factory(server, rate=None)` is a `recorder_factory` for
-`bench.runner.run_experiment`: it makes the usual `Recorder` (same path, metadata,
+`bench.running.runner.run_experiment`: it makes the usual `Recorder` (same path, metadata,
 attachments), advertises the topics the run's config will write (so a viewer can subscribe
 before the first message), and adds the server as a sink of the recorder's stream.
 
@@ -51,8 +51,8 @@ class LiveRecorder(Recorder):
 
 
 def advertise_config(server, bench_config) -> list[str]:
-    """Advertise every topic a run with this config writes (`bench.layout.expected_topics`)."""
-    from bench.layout import expected_topics
+    """Advertise every topic a run with this config writes (`bench.record.layout.expected_topics`)."""
+    from bench.record.layout import expected_topics
 
     topics = expected_topics(bench_config) if bench_config else {}
     for topic, schema in topics.items():

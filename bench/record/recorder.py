@@ -216,7 +216,7 @@ class Recorder:
         attachments = dict(attachments or {})
         cfg = self._metadata.get("bench_config")
         if "layout.json" not in attachments and isinstance(cfg, dict) and cfg:
-            from bench.layout import layout_json  # the Foxglove layout of the run's own devices
+            from bench.record.layout import layout_json  # the Foxglove layout of the run's own devices
 
             attachments["layout.json"] = layout_json(cfg)
         for name, a in attachments.items():

@@ -14,7 +14,7 @@ lets the drivers run unchanged on a log. Options:
   `VirtualClock`, whose `sleep` advances virtual time: no wall sleeps);
 * `start_offset_s`: skip the first seconds of the log; `loop`: start again at the end
   (timestamps keep increasing by the log's span plus one mean frame gap per pass);
-* `clock`: a `bench.clock.LogClock` set to each served frame's timestamp, so devices
+* `clock`: a `drivers.clock.LogClock` set to each served frame's timestamp, so devices
   stamp log time.
 
 Served frames carry their recorded timestamp (bit for bit), `channel` = the recorded
@@ -29,9 +29,9 @@ from collections.abc import Iterator
 
 import can
 
-from bench.clock import Clock, WallClock
 from bench.errors import RecordingError
 from bench.record.reader import LogReader, open_log
+from drivers.clock import Clock, WallClock
 
 
 class ReplayBus(can.BusABC):

@@ -167,7 +167,7 @@ class SimBench:
     def _sim_camera(self, cam):
         """[camera] of the host in simulation: always the rendered camera ("sim"); the base pose
         and image size stay, the hardware's calibration file does not apply to it (the
-        simulated camera is calibrated from rendered views, `bench.simcal`)."""
+        simulated camera is calibrated from rendered views, `bench.backends.simcal`)."""
         if cam is None or cam.source == "sim":
             return cam
         note = f"[camera] source {cam.source!r} replaced by the simulated camera (simulation)"
@@ -544,7 +544,7 @@ def open_sim_rig(config=None, *, seed: int | None = None, fixture: str | None = 
     config's [sim] seed, else 0) seeds every noise source; `fixture` (default [sim] fixture;
     "none": nothing) is mounted; `faults` are armed like ``[[sim.faults]]`` entries;
     `calibrator(rig)` makes the simulated camera's calibration (`rig.sim.camera_calibration()`;
-    the composition root `bench.backends` passes `bench.simcal.sim_calibration`).
+    the composition root `bench.backends.compose` passes `bench.backends.simcal.sim_calibration`).
     """
     cfg = _load(config)
     opts = dataclasses.replace(options) if options is not None else SimOptions()

@@ -64,7 +64,8 @@ class SimControl:
     def camera_calibration(self, *, truth: bool = False) -> Calibration | None:
         """The simulated camera's `vision.Calibration`: with truth=True the exact one, else the one
         made from rendered checkerboard views as an operator would; that procedure is the
-        composition root's (`bench.simcal`), passed in as ``calibrator`` (`bench.backends`)."""
+        composition root's (`bench.backends.simcal`), passed in as ``calibrator``
+        (`bench.backends.compose`)."""
         cam = self.bench.camera
         if cam is None:
             return None
@@ -72,7 +73,8 @@ class SimControl:
             return cam.model.calibration()
         if self.calibrator is None:
             raise ConfigError("rig.sim.camera_calibration: no calibrator given (open the simulated bench "
-                              "with bench.backends.open_bench, or pass truth=True for the exact calibration)")
+                              "with bench.backends.compose.open_bench, "
+                              "or pass truth=True for the exact calibration)")
         return self.calibrator()
 
     @property

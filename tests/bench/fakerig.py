@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from bench.clock import VirtualClock
 from bench.errors import LimitError, SafetyFault
+from drivers.clock import VirtualClock
 
 
 @dataclass

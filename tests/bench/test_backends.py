@@ -1,4 +1,4 @@
-"""The composition root `bench.backends.open_bench`: one Rig class on the hardware, simulation and
+"""The composition root `bench.backends.compose.open_bench`: one Rig class on the hardware, simulation and
 replay backends; replay reproduces a simulated run's decoded states bit for bit; the devices
 satisfy the `drivers.interfaces` protocols; bad requests are clear ConfigErrors."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import can
 import pytest
 
-from bench.backends import open_bench
+from bench.backends.compose import open_bench
 from bench.errors import ConfigError
 from bench.record import Recorder
 from drivers import interfaces
@@ -32,7 +32,7 @@ def test_sim_run_replays_bit_for_bit(tmp_path):
     live = open_bench(cfg, mode="sim", seed=4)
     try:
         assert live.backend.name == "sim" and live.scheduling is Scheduling.VIRTUAL
-        assert live.sim is not None and live.sim.calibrator is not None  # bench.simcal, passed in
+        assert live.sim is not None and live.sim.calibrator is not None  # bench.backends.simcal, passed in
         assert isinstance(live, interfaces.Rig)
         assert isinstance(live.actuators["a1"], interfaces.Actuator)
         assert isinstance(live.loadcells["lc"], interfaces.ForceSensor)
@@ -83,7 +83,7 @@ def test_hardware_mode_opens_the_config_buses_with_threads():
     (lambda: open_bench(_config("x"), mode="replay"), ["log=PATH"]),
     (lambda: open_bench(_config("x"), mode="hardware", fixture="spring"), ["simulated bench"]),
     (lambda: open_bench("/nonexistent/bench.toml"), ["not found"]),
-    (lambda: open_rig(_config("x"), sim=True), ["bench.backends.open_bench"]),
+    (lambda: open_rig(_config("x"), sim=True), ["bench.backends.compose.open_bench"]),
 ])
 def test_bad_requests_are_clear_config_errors(call, words):
     with pytest.raises(ConfigError) as ei:

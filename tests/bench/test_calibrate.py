@@ -1,4 +1,4 @@
-"""Calibrate, then score (bench/calibrate.py): the demo's fitted parameter set comes from its fits
+"""Calibrate, then score (bench/analysis/calibrate.py): the demo's fitted parameter set comes from its fits
 only, every log is re-scored with it into fitted/, the live scores stay, the summary shows both
 verdicts. Short parameter sets on the simulated bench, same code path as `bench demo`."""
 
@@ -9,7 +9,7 @@ import json
 
 import pytest
 
-from bench.calibrate import (
+from bench.analysis.calibrate import (
     close_loop,
     explanation,
     fitted_param_set,
@@ -18,10 +18,10 @@ from bench.calibrate import (
     summary_text,
     verdicts_table,
 )
-from bench.campaign import run_fits
-from bench.replaying import analyse_log, load_override
-from bench.report import write_report
-from bench.runner import run_experiment
+from bench.analysis.replaying import analyse_log, load_override
+from bench.analysis.report import write_report
+from bench.campaigns.campaign import run_fits
+from bench.running.runner import run_experiment
 
 SHORT = {
     "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},

@@ -59,7 +59,7 @@ def test_shape_vs_length_scores_the_centreline(tmp_path):
     through the recorded markers; /markers records the plane offset it was measured with."""
     from bench.experiments._common import RunLog
     from bench.record import open_log
-    from bench.runner import run_experiment
+    from bench.running.runner import run_experiment
     from models.gccr import exact_shape
 
     over = {"lengths_m": [0.45], "settle_s": 0.2, "frames": 1, "sam": False, "model": "exact"}

@@ -13,9 +13,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fakerig import FakeRig  # noqa: E402
 
 from bench.cli import main  # noqa: E402
-from bench.engine import Engine  # noqa: E402
 from bench.errors import SafetyFault  # noqa: E402
-from bench.plan import Capture, Home, Move, Prompt  # noqa: E402
+from bench.running.engine import Engine  # noqa: E402
+from bench.running.plan import Capture, Home, Move, Prompt  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -55,7 +55,7 @@ def test_limit_errors_are_one_line_with_a_count(capsys, tmp_path):
 
 
 def test_a_zero_speed_must_be_positive_not_over_the_limit():
-    from bench.preflight import ActuatorInfo, RigInfo, preflight
+    from bench.running.preflight import ActuatorInfo, RigInfo, preflight
 
     info = RigInfo({"a": ActuatorInfo("a", (0.0, 100.0), 10.0)}, {})
     pf = preflight(_one(Move("a", 5.0, 0.0)), info)
@@ -119,7 +119,7 @@ def test_a_silent_bus_is_found_before_the_first_operator_prompt(tmp_path, monkey
 def test_progress_lines_without_a_terminal_end_at_100_percent(capsys):
     """stderr is not a terminal here: plain lines, and the last says 100 % although the plan took
     fewer steps than the dry run planned (a data-dependent plan)."""
-    from bench.preflight import PlannedStep, Preflight
+    from bench.running.preflight import PlannedStep, Preflight
 
     rig = FakeRig()
 

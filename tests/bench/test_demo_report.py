@@ -1,5 +1,6 @@
 """`bench report DIR` on a `bench demo` output writes the demo's report.md again, byte for byte, from
-DIR's files alone (bench/demo_report.py); on a plain run directory it writes the plain report; corrupt
+DIR's files alone (bench/analysis/demo_report.py); on a plain run directory it writes the plain report;
+corrupt
 or missing pieces are a clear error (exit 2). The demo runs with short parameters on the simulated
 bench (as tests/bench/test_calibrate.py), through the real `bench demo` command."""
 
@@ -11,10 +12,10 @@ import time
 
 import pytest
 
-import bench.campaign
+import bench.campaigns.campaign
+from bench.analysis.report import write_report
 from bench.cli import main
-from bench.report import write_report
-from bench.runner import run_experiment
+from bench.running.runner import run_experiment
 
 SHORT = {
     "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},
@@ -45,7 +46,7 @@ def _short_campaign(out_dir, seed=1, jobs=2, progress=True, names=None, sim_pres
 def demo_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("demo") / "out"
     mp = pytest.MonkeyPatch()
-    mp.setattr(bench.campaign, "run_campaign", _short_campaign)
+    mp.setattr(bench.campaigns.campaign, "run_campaign", _short_campaign)
     try:
         rc = main(["demo", "--out", str(d), "--jobs", "2", "--seed", "7"])
     finally:

@@ -9,11 +9,11 @@ import json
 import numpy as np
 import pytest
 
-from bench.fit import fit_log, rescore
+from bench.analysis.fit import fit_log, rescore
+from bench.analysis.replaying import replay_log
+from bench.analysis.score import BASES
 from bench.record import open_log
-from bench.replaying import replay_log
-from bench.runner import run_experiment
-from bench.score import BASES
+from bench.running.runner import run_experiment
 
 SHORT = {
     "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},

@@ -14,14 +14,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fakerig import FakeRig  # noqa: E402
 
 from bench import experiments  # noqa: E402
-from bench.engine import Engine, RunAborted  # noqa: E402
+from bench.analysis.replaying import replay_log  # noqa: E402
+from bench.analysis.score import Limit, Scores, combine  # noqa: E402
 from bench.errors import ConfigError, LimitError, SafetyFault  # noqa: E402
-from bench.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Wait  # noqa: E402
-from bench.preflight import preflight  # noqa: E402
 from bench.record import Recorder, open_log  # noqa: E402
-from bench.replaying import replay_log  # noqa: E402
-from bench.runner import rig_info, run_experiment  # noqa: E402
-from bench.score import Limit, Scores, combine  # noqa: E402
+from bench.running.engine import Engine, RunAborted  # noqa: E402
+from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Wait  # noqa: E402
+from bench.running.preflight import preflight  # noqa: E402
+from bench.running.runner import rig_info, run_experiment  # noqa: E402
 
 SHORT = {"points": 5, "settle_s": 0.1, "capture_s": 0.1}
 
@@ -262,7 +262,7 @@ def test_capture_returns_samples_to_the_plan(tmp_path):
 
 
 def test_preflight_flags_unknown_signal_and_fixture():
-    from bench.plan import Mount
+    from bench.running.plan import Mount
 
     rig = FakeRig()
     info = rig_info(rig)
@@ -310,7 +310,7 @@ def test_hardware_plan_with_operator_steps_needs_a_terminal(tmp_path):
 
 
 def test_wait_settle_waits_for_a_quiet_signal(tmp_path):
-    from bench.plan import WaitSettle
+    from bench.running.plan import WaitSettle
 
     rig = FakeRig(k_n_per_m=40.0, preload_n=0.0)
 
@@ -336,7 +336,7 @@ def test_a_full_disk_stops_the_motion_on_the_failure_itself(tmp_path):
     recorder's message says how much is kept at least."""
     import io
 
-    from bench.plan import Wait
+    from bench.running.plan import Wait
     from drivers.sim.bench import open_sim_rig
     from tests.sim.conftest import LinearSpringPlant, small_config
 
@@ -392,8 +392,8 @@ def test_a_new_step_type_describes_checks_and_runs_through_the_registry():
     engine; the preflight uses its check (duration, violations) and the listing its describe."""
     from dataclasses import dataclass
 
-    from bench.engine import STEP_HANDLERS, register_step
-    from bench.plan import Step
+    from bench.running.engine import STEP_HANDLERS, register_step
+    from bench.running.plan import Step
 
     @dataclass(frozen=True)
     class Dwell(Step):

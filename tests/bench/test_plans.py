@@ -9,8 +9,8 @@ import pytest
 
 from bench import experiments
 from bench.cli import main
-from bench.plan import CaptureImage, Home, Move, MoveMany, Prompt
-from bench.runner import rig_info_from_config, run_experiment
+from bench.running.plan import CaptureImage, Home, Move, MoveMany, Prompt
+from bench.running.runner import rig_info_from_config, run_experiment
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,7 @@ def test_demo_parameters_are_shorter(info):
         e = experiments.get(name)
         full = experiments.get(name).resolve()
         demo = e.resolve(demo=True)
-        from bench.preflight import preflight
+        from bench.running.preflight import preflight
 
         t_full = preflight(e.plan(full, info), info).duration_s
         t_demo = preflight(e.plan(demo, info), info).duration_s
@@ -53,7 +53,7 @@ def test_demo_parameters_are_shorter(info):
 
 
 def test_plans_use_the_right_fixture_devices(info):
-    from bench.preflight import preflight
+    from bench.running.preflight import preflight
 
     expect = {
         "friction": {"actuator": {"friction"}, "tension": {"tension"}},
@@ -72,7 +72,7 @@ def test_plans_use_the_right_fixture_devices(info):
 
 
 def test_gccr_plans_automate_the_operator_in_simulation(info):
-    from bench.preflight import preflight
+    from bench.running.preflight import preflight
 
     e = experiments.get("hysteresis")
     pf = preflight(e.plan(e.resolve(), info), info)
@@ -127,8 +127,8 @@ def test_load_limit_and_geometry_errors_before_motion(capsys, tmp_path):
 def _drive_cylinder_plan(params, info, k_n_per_mm=2000.0, x_contact_mm=3.187):
     """Run the cylinder plan against a linear spring F = k·(x − x_contact): the largest force of
     its loading branch and of the whole run."""
-    from bench.plan import Capture, CaptureResult
-    from bench.preflight import iterate
+    from bench.running.plan import Capture, CaptureResult
+    from bench.running.preflight import iterate
 
     exp = experiments.get("cylinder-stiffness")
     state = {"x": 0.0, "f_max": 0.0, "f_all": 0.0}
@@ -176,8 +176,8 @@ def test_preflight_knows_the_drive_force_capacity(capsys, tmp_path):
 def test_a_stall_is_reported_as_a_stall():
     """A drive that stalls (the simulated motor loses steps above stall_force_n) short of its
     target is a 'stall' fault saying so; a long stalled move's FOLLOWING_ERROR says stall too."""
-    from bench.engine import Engine
     from bench.errors import SafetyFault
+    from bench.running.engine import Engine
     from drivers.sim.bench import open_sim_rig
     from tests.sim.conftest import LinearSpringPlant, small_config
 
@@ -220,8 +220,8 @@ def test_parameters_outside_their_physical_range_are_refused(capsys, name, param
 
 
 def test_a_capture_too_large_to_hold_is_a_violation(info):
-    from bench.plan import Capture
-    from bench.preflight import preflight
+    from bench.running.plan import Capture
+    from bench.running.preflight import preflight
 
     def plan():
         yield Capture(("loadcell.spring",), 10_000.0, 5000.0)

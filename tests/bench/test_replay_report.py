@@ -14,7 +14,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fakerig import FakeRig  # noqa: E402
 
 from bench.cli import main  # noqa: E402
-from bench.runner import run_experiment  # noqa: E402
+from bench.running.runner import run_experiment  # noqa: E402
 
 SHORT = {"points": 5, "settle_s": 0.1, "capture_s": 0.1}
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from bench.errors import ConfigError
-from bench.runner import run_experiment
+from bench.running.runner import run_experiment
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "drivers" / "bench.example.toml"
 

@@ -1,11 +1,11 @@
-"""The simulated camera's calibration (bench.simcal) against the renderer's exact camera model."""
+"""The simulated camera's calibration (bench.backends.simcal) against the renderer's exact camera model."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from bench.simcal import board_for, plane_board_offset_mm, sim_calibration
+from bench.backends.simcal import board_for, plane_board_offset_mm, sim_calibration
 from drivers.sim.bench import open_sim_rig
 from vision.plane import pixels_to_plane
 

@@ -14,11 +14,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fakerig import FakeRig  # noqa: E402
 
+from bench.analysis.fit import Problem, diagnose, solve  # noqa: E402
+from bench.analysis.report import write_report  # noqa: E402
+from bench.analysis.score import BASES, Limit, Scores  # noqa: E402
 from bench.cli import main  # noqa: E402
-from bench.fit import Problem, diagnose, solve  # noqa: E402
-from bench.report import write_report  # noqa: E402
-from bench.runner import run_experiment  # noqa: E402
-from bench.score import BASES, Limit, Scores  # noqa: E402
+from bench.running.runner import run_experiment  # noqa: E402
 
 
 @pytest.mark.parametrize("make", [

@@ -333,9 +333,9 @@ def test_recorded_canopen_run_replays_through_the_drivers(tmp_path):
     """Raw CANopen frames of the log (ReplayBus, LogClock) decode to the live positions and the EMCY
     fault again; the host sends no start-up and no heartbeat in replay. (`homed` is the host's own
     knowledge, from the homing it commanded: not in the received frames.)"""
-    from bench.clock import LogClock
     from bench.record import Recorder, open_log
     from bench.record.replay_bus import ReplayBus
+    from drivers.clock import LogClock
     from drivers.rig import Rig
 
     path = tmp_path / "co.mcap"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from bench.record import open_log
-from bench.runner import run_experiment
+from bench.running.runner import run_experiment
 from drivers.config import DRIVERS_DIR
 
 CANOPEN = str(DRIVERS_DIR / "bench.cia402.sim.toml")

@@ -18,7 +18,7 @@ import can
 import cantools
 import pytest
 
-from bench.clock import VirtualClock
+from drivers.clock import VirtualClock
 from drivers.config import DBC_PATH, parse_config
 from drivers.rig import Rig
 

@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from bench.clock import VirtualClock
 from bench.errors import ConfigError
 from drivers.camera import CameraError, Frame, OpenCVBackend
+from drivers.clock import VirtualClock
 from drivers.config import parse_config
 from drivers.rig import Rig
 

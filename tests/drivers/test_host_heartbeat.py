@@ -6,7 +6,7 @@ from __future__ import annotations
 import can
 import pytest
 
-from bench.clock import Clock, LogClock
+from drivers.clock import Clock, LogClock
 from drivers.config import parse_config
 from drivers.rig import Rig
 

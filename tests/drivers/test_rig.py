@@ -7,8 +7,8 @@ import threading
 import can
 import pytest
 
-from bench.clock import LogClock, VirtualClock, WallClock
 from bench.errors import ConfigError, SafetyFault
+from drivers.clock import LogClock, VirtualClock, WallClock
 from drivers.config import parse_config
 from drivers.rig import Rig, open_rig
 

@@ -23,7 +23,7 @@ from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
 
 from bench.live.server import LiveServer, parse_address  # noqa: E402
 from bench.live.session import live_recorder_factory  # noqa: E402
-from bench.runner import run_experiment  # noqa: E402
+from bench.running.runner import run_experiment  # noqa: E402
 
 EXPERIMENT = "notched-shape"  # camera (protobuf), tension, drive: the cheapest run with every kind
 
@@ -276,8 +276,8 @@ def test_view_refuses_a_missing_or_empty_log_clearly(tmp_path):
 def test_a_run_log_carries_a_layout_of_only_its_own_topics(runs):
     """Issue 13: the shipped static layout promised /shape/model, /loadcells/tip, ... which no demo log
     has; each log now carries the layout of its own devices."""
-    from bench.layout import panel_topics
     from bench.record import open_log
+    from bench.record.layout import panel_topics
 
     plain, live, reader, stalled, stats = runs
     recorded, _ = _recorded(plain.log_path)
@@ -319,9 +319,9 @@ def test_an_operator_prompt_is_live_before_the_operator_answers(monkeypatch, tmp
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
     from fakerig import FakeRig
 
-    from bench.engine import Engine
-    from bench.plan import Prompt
     from bench.record import Recorder
+    from bench.running.engine import Engine
+    from bench.running.plan import Prompt
 
     server = LiveServer("127.0.0.1", 0)
     client = FoxgloveClient(server.port)

@@ -405,7 +405,7 @@ def test_ei_must_be_positive_in_params():
 def test_predictions_printout_has_the_three_prototypes():
     import io
 
-    from bench.predictions import predictions_text, print_predictions
+    from bench.analysis.predictions import predictions_text, print_predictions
 
     buf = io.StringIO()
     print_predictions(buf)

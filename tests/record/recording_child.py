@@ -21,8 +21,8 @@ import time
 
 import can
 
-from bench.clock import WallClock
 from bench.record import Recorder, stop_on_signals
+from drivers.clock import WallClock
 
 
 def main() -> int:

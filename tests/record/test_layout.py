@@ -40,7 +40,7 @@ from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
 
-from bench.layout import expected_topics, layout_for, panel_ids, panel_topics  # noqa: E402
+from bench.record.layout import expected_topics, layout_for, panel_ids, panel_topics  # noqa: E402
 
 CONFIGS = sorted(glob.glob(str(Path(__file__).resolve().parents[2] / "drivers" / "*.toml")))
 
@@ -48,13 +48,13 @@ CONFIGS = sorted(glob.glob(str(Path(__file__).resolve().parents[2] / "drivers" /
 def _record_a_short_run(config_path, out):
     """A log made with `config_path` on the simulated bench: every device, 0.3 s, an enable (a command),
     one camera capture of the GCCR."""
-    from bench.engine import Engine
-    from bench.measuring import make_measurer
-    from bench.plan import CaptureImage, Wait
+    from bench.backends.simcal import sim_calibration
     from bench.record import Recorder, open_log
-    from bench.rig_info import rig_info
-    from bench.run_metadata import calibration_json
-    from bench.simcal import sim_calibration
+    from bench.record.run_metadata import calibration_json
+    from bench.running.engine import Engine
+    from bench.running.measuring import make_measurer
+    from bench.running.plan import CaptureImage, Wait
+    from bench.running.rig_info import rig_info
     from drivers.sim.bench import open_sim_rig
 
     rig = open_sim_rig(config_path, seed=1, fixture="gccr")

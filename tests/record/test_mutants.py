@@ -24,7 +24,7 @@ from fakerig import FakeRig  # noqa: E402
 from bench.cli import main as cli  # noqa: E402
 from bench.record import Recorder, open_log  # noqa: E402
 from bench.record.records import chunk_at, chunk_records, frame, records  # noqa: E402
-from bench.runner import run_experiment  # noqa: E402
+from bench.running.runner import run_experiment  # noqa: E402
 
 SHORT = {"points": 4, "settle_s": 0.1, "capture_s": 0.1}
 N_MUTANTS = 200

@@ -12,14 +12,14 @@ from types import SimpleNamespace
 
 import pytest
 
-import bench.runner
+import bench.running.runner
 from bench.cli import main as cli
-from bench.outputs import OutputError, atomic_write, check_output_dir, check_output_file
 from bench.record import Recorder
+from bench.record.outputs import OutputError, atomic_write, check_output_dir, check_output_file
 
 
 class FakeRuns:
-    """bench.runner.run_experiment stand-in: writes DIR/NAME.mcap, NAME.scores.json (or aborts)."""
+    """bench.running.runner.run_experiment stand-in: writes DIR/NAME.mcap, NAME.scores.json (or aborts)."""
 
     def __init__(self):
         self.calls = []
@@ -46,7 +46,7 @@ class FakeRuns:
 @pytest.fixture
 def fake_runs(monkeypatch):
     f = FakeRuns()
-    monkeypatch.setattr(bench.runner, "run_experiment", f)
+    monkeypatch.setattr(bench.running.runner, "run_experiment", f)
     return f
 
 
@@ -97,7 +97,7 @@ def test_failed_default_run_leaves_no_empty_directory(fake_runs, tmp_path, monke
 
         raise ConfigError("bad parameter")
 
-    monkeypatch.setattr(bench.runner, "run_experiment", fails)
+    monkeypatch.setattr(bench.running.runner, "run_experiment", fails)
     assert cli(["run", "spring-calibration"]) == 2
     assert not Path("logs").exists()
 
@@ -146,7 +146,8 @@ def small_log(tmp_path):
 
 def test_every_command_checks_its_output_before_the_work(bad_outputs, small_log, tmp_path, capsys,
                                                          monkeypatch):
-    monkeypatch.setattr(bench.runner, "run_experiment", lambda *a, **k: pytest.fail("the run started"))
+    monkeypatch.setattr(bench.running.runner, "run_experiment",
+                        lambda *a, **k: pytest.fail("the run started"))
     img = tmp_path / "a.png"
     img.write_bytes(b"not really")
     for kind in ("file", "inside"):

@@ -9,11 +9,11 @@ import cv2
 import numpy as np
 import pytest
 
-from bench.clock import LogClock, VirtualClock
 from bench.errors import RecordingError
 from bench.record import Recorder, open_log
 from bench.record.replay_bus import ReplayBus
 from bench.record.replay_camera import ReplayCamera
+from drivers.clock import LogClock, VirtualClock
 from drivers.config import DBC_PATH, parse_config
 from drivers.rig import Rig
 

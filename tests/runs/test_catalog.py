@@ -8,8 +8,8 @@ import sqlite3
 
 import pytest
 
-from bench.catalog import Catalog
-from bench.catalog.index import index_logs
+from bench.campaigns.catalog import Catalog
+from bench.campaigns.catalog.index import index_logs
 from bench.cli import main
 from bench.record import open_log
 
@@ -166,7 +166,7 @@ def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
 
 
 def test_demo_campaign_runs_and_fits_are_catalogued(tmp_path):
-    from bench.campaign import catalogue_results, run_campaign, run_fits
+    from bench.campaigns.campaign import catalogue_results, run_campaign, run_fits
 
     out = tmp_path / "demo"
     results = run_campaign(out, names=["spring-calibration"], jobs=1, progress=False,

@@ -9,14 +9,14 @@ import sys
 from pathlib import Path
 
 import bench
-from bench.catalog import Catalog
+from bench.campaigns.catalog import Catalog
 
 N = 25
 
 #: one writer process: N runs, each through a new connection (the worst case for locking)
 WRITER = """
 import sys, time
-from bench.catalog import Catalog
+from bench.campaigns.catalog import Catalog
 path, w, n, go = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 import os
 while not os.path.exists(go):

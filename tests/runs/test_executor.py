@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import json
 
-from bench.catalog import Catalog
+from bench.campaigns.catalog import Catalog
+from bench.campaigns.executor import dask_address, run_tasks
 from bench.cli import main
-from bench.executor import dask_address, run_tasks
 
 
 def bench(*argv) -> int:
@@ -37,7 +37,7 @@ def test_a_failed_task_is_retried_once_then_recorded_as_failed():
 
 
 def test_on_the_pool_a_bad_log_does_not_stop_the_others(three_runs, tmp_path):
-    from bench.catalog.index import index_task
+    from bench.campaigns.catalog.index import index_task
 
     _, runs = three_runs
     tasks = [{"log": str(runs[0][0])}, {"log": str(tmp_path / "gone.mcap")}, {"log": str(runs[2][0])}]

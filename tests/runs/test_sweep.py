@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.catalog import Catalog
+from bench.campaigns.catalog import Catalog
+from bench.campaigns.sweep import parse_axis, plan_sweep, points
 from bench.cli import main
 from bench.errors import ConfigError
-from bench.sweep import parse_axis, plan_sweep, points
 
 SHORT = {"points": 3, "settle_s": 0.05, "capture_s": 0.1}
 
@@ -30,7 +30,7 @@ def test_axes_grid_and_latin_hypercube():
         u = (np.array([p[key] for p in lhs]) - lo) / (hi - lo)
         assert sorted(np.floor(u * 8).astype(int)) == list(range(8))   # one sample in each stratum
     # plant fields come from the plant's own truth dataclass; a unit spelled n_m finds n_per_m
-    from bench.sweep import canonical_axes, plant_fields
+    from bench.campaigns.sweep import canonical_axes, plant_fields
 
     assert "k_n_per_m" in plant_fields("spring")
     assert [x.key for x in canonical_axes("spring-calibration", [parse_axis("plant.k_n_m=40:50:2")])] == \
@@ -102,7 +102,7 @@ def test_plan_is_point_major_with_seeds(tmp_path):
 
 def test_interrupted_sweep_resumes_where_it_stopped(tmp_path, monkeypatch):
     """Ctrl-C in the middle: what finished is catalogued; the same sweep again runs only the rest."""
-    import bench.sweep as sweep
+    import bench.campaigns.sweep as sweep
 
     tasks = plan_sweep("spring-calibration", [parse_axis("points=3:6:4")], out_dir=tmp_path / "s")
     ran = []

@@ -54,7 +54,7 @@ def test_bench_devices_dry_runs_a_hardware_config(capsys):
 
 def test_run_on_a_hardware_config_records_the_substitution(tmp_path):
     from bench.record import open_log
-    from bench.runner import run_experiment
+    from bench.running.runner import run_experiment
 
     out = run_experiment("stiffness", sim=True, config=str(EXAMPLE), out_dir=tmp_path, demo=True,
                          progress=False, print_fn=lambda *a: None)

@@ -310,9 +310,9 @@ def test_recorded_sim_run_with_a_watchdog_trip_replays_bit_for_bit(sim_rig, tmp_
     """The host heartbeats are tx frames of the log; replaying it through the drivers (ReplayBus,
     LogClock) reproduces every decoded state, sends no heartbeat of its own, and shows the
     device's COMMAND_TIMEOUT again."""
-    from bench.clock import LogClock
     from bench.record import Recorder, open_log
     from bench.record.replay_bus import ReplayBus
+    from drivers.clock import LogClock
     from drivers.rig import Rig
 
     path = tmp_path / "cut.mcap"

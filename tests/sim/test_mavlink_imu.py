@@ -12,7 +12,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from bench.clock import VirtualClock  # noqa: E402
+from drivers.clock import VirtualClock  # noqa: E402
 from drivers.sim.mavlink_imu import MavlinkImuEmulator, _gravity_body_mg  # noqa: E402
 
 

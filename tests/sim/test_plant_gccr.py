@@ -293,9 +293,9 @@ def test_paper_consistency_numbers_in_docs():
 
 
 def test_report_marks_paper_inconsistent_rows(tmp_path):
+    from bench.analysis.report import write_report
+    from bench.analysis.score import Scores
     from bench.experiments import _gccr as g
-    from bench.report import write_report
-    from bench.score import Scores
 
     s = Scores("stiffness")
     s.add("k_r@0.75m_nosam", 4.4, "N/m", paper=1.77, **g.paper_flags(g.KR_NOSAM_NOTE))
@@ -313,8 +313,8 @@ def test_report_marks_paper_inconsistent_rows(tmp_path):
 
 def test_sam_effect_diagnostic_shows_the_friction_holding_the_sag(tmp_path):
     """The sam-effect report's diagnostic: the plant's rod–disk state along the robot after growth."""
+    from bench.analysis.report import _friction_state
     from bench.experiments.sam_effect import friction_diagnostic
-    from bench.report import _friction_state
 
     st = friction_diagnostic(make_plant("gccr").truth(), 0.2, 0.75)
     on, off = st["sam"], st["nosam"]

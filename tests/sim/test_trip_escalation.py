@@ -123,8 +123,8 @@ def test_a_stop_that_arrives_is_confirmed_without_escalation(sim_rig, fault):
 def test_the_engine_waits_for_the_confirmed_stop_and_records_the_escalation():
     """A run that trips with its STOPs lost (the trip's and the engine's own) ends only once the drive
     is at rest, and says so."""
-    from bench.engine import Engine
-    from bench.plan import Home, Move
+    from bench.running.engine import Engine
+    from bench.running.plan import Home, Move
     from drivers.sim.bench import open_sim_rig
     from tests.sim.conftest import LinearSpringPlant, small_config
 

@@ -1,7 +1,7 @@
 """`bench vision measure` on bench logs (MCAP): frames of /camera/image tracked as a video.
 
 Logs are written with the real `bench.record.Recorder` (JPEG frames of the simulated camera
-with known markers, the calibration as metadata and attachment, as `bench.runner` records
+with known markers, the calibration as metadata and attachment, as `bench.running.runner` records
 them); marker positions are checked against the rendered ground truth in plane mm.
 """
 
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from vision_testlib import robot_points
 
+from bench.analysis.vision_log import LogFrames, iter_log_frames, track_log
 from bench.cli import main
 from bench.record import Recorder, open_log
-from bench.vision_log import LogFrames, iter_log_frames, track_log
 from drivers.sim.camera import encode_jpeg, render_markers
 
 T0 = 1767225600.0
@@ -39,7 +39,7 @@ def _frame(sim_cam, k: int, hide: bool = True) -> bytes:
 
 
 def _cal_record(calibration) -> tuple[dict, dict]:
-    """(metadata, attachments) as bench.runner writes them (its _calibration_json/_attachments)."""
+    """(metadata, attachments) as bench.running.runner writes them (its _calibration_json/_attachments)."""
     cal_json = json.loads(json.dumps(calibration.to_dict()))
     return ({"calibration": cal_json, "experiment": {"name": "t", "params": {"marker_offset_mm": OFFSET_MM}}},
             {"calibration.json": json.dumps(cal_json, indent=1).encode()})

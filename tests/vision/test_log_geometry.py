@@ -6,8 +6,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from bench.analysis.vision_log import LogFrames
 from bench.record import Recorder
-from bench.vision_log import LogFrames
 
 T0 = 1767225600.0
 

@@ -8,7 +8,7 @@ import json
 import uuid
 from pathlib import Path
 
-from bench.identity import identity_of, now_utc
+from bench.record.identity import identity_of, now_utc
 
 #: namespace of the uids given to logs recorded before run identities existed
 LEGACY_NAMESPACE = uuid.UUID("6f1d3c9e-2b1a-4c55-9a43-0c1d2e3f4a5b")

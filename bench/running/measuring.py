@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 
 import vision
+from bench.backends.simcal import sim_calibration
 from bench.errors import ConfigError
-from bench.plan import ImageResult
-from bench.preflight import RigInfo
-from bench.simcal import sim_calibration
+from bench.running.plan import ImageResult
+from bench.running.preflight import RigInfo
 
 
 def plane_to_robot_mm(plane_mm: np.ndarray, frame: dict) -> np.ndarray:
@@ -52,7 +52,7 @@ def make_measurer(rig, info: RigInfo, calibration) -> Callable:
 
 def camera_calibration(rig):
     """The config's calibration file; on the simulated bench without one, a calibration made from
-    rendered checkerboard views (`bench.simcal`)."""
+    rendered checkerboard views (`bench.backends.simcal`)."""
     cam = rig.config.camera
     cfg_cal = cam.calibration if cam is not None else None
     if cfg_cal:

@@ -7,11 +7,11 @@
 
 * ``hardware``: `drivers.backend.HardwareBackend` on the config's buses (`drivers.rig.open_rig`);
 * ``sim``: the simulated bench (`drivers.sim.bench.open_sim_rig`, a `SimBackend`), with the
-  simulated camera calibrated as an operator would (`bench.simcal`); config None = the
+  simulated camera calibrated as an operator would (`bench.backends.simcal`); config None = the
   shipped ``drivers/bench.sim.toml``;
-* ``replay``: `bench.record.replay_backend.ReplayBackend` on the frames of ``log``.
+* ``replay``: `bench.backends.replay.ReplayBackend` on the frames of ``log``.
 
-`bench.runner.run_experiment` and every CLI command that opens devices (devices, jog, tare,
+`bench.running.runner.run_experiment` and every CLI command that opens devices (devices, jog, tare,
 run, demo) come through here; drivers never import drivers.sim or bench.
 """
 
@@ -24,8 +24,8 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from bench.backends.simcal import sim_calibration
 from bench.errors import ConfigError
-from bench.simcal import sim_calibration
 from drivers.config import SIM_CONFIG_PATH, BenchConfig, load_config, load_sim_config
 from drivers.rig import Rig, open_rig
 from drivers.sim import bench as simbench
@@ -71,7 +71,7 @@ def open_bench(config: BenchConfig | str | Path | None = None, *, mode: str = "h
         raise ConfigError("a fixture and simulation options only apply to the simulated bench (mode 'sim')")
     cfg = _config(config, mode)
     if mode == "replay":
-        from bench.record.replay_backend import ReplayBackend, replay_config
+        from bench.backends.replay import ReplayBackend, replay_config
 
         if log is None:
             raise ConfigError("open_bench(mode='replay'): give the log to replay (log=PATH)")

@@ -149,7 +149,7 @@ class Catalog:
 
     # -- writing -----------------------------------------------------------------------------------
     def add(self, record: dict, *, scored_by: str = "run") -> None:
-        """Insert or replace one run (a record of `bench.catalog.records`) in one transaction."""
+        """Insert or replace one run (a record of `bench.campaigns.catalog.records`) in one transaction."""
         self.add_many([record], scored_by=scored_by)
 
     def add_many(self, records: list[dict], *, scored_by: str = "run") -> None:

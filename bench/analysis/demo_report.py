@@ -5,8 +5,8 @@ run info — wall and virtual time, error — and, when the calibration ran, the
 re-score of every log) next to the ``NAME.scores.json``, ``fits.json``,
 ``fitted-params.toml`` and ``fitted/NAME.scores.json`` it already writes.
 `write_demo_report(DIR)` rebuilds the report from those files: the demo
-parameters and fits-vs-truth preamble (bench/campaign.py) and the
-"nominal params" vs "fitted params" summary (bench/calibrate.py). Both
+parameters and fits-vs-truth preamble (bench/campaigns/campaign.py) and the
+"nominal params" vs "fitted params" summary (bench/analysis/calibrate.py). Both
 `bench demo` and `bench report DIR` call it, so the two write the same
 report.md; nothing is re-run.
 """
@@ -85,13 +85,13 @@ class DemoParts:
         return [r for r in self.results if "scores" in r]
 
     def preamble(self) -> str:
-        from bench.campaign import demo_params_text, fits_text
+        from bench.campaigns.campaign import demo_params_text, fits_text
 
         return demo_params_text(self.results) + "\n\n" + fits_text(self.fits)
 
     def summary(self, *, links: bool = False) -> str:
         """The nominal-vs-fitted verdicts (with the explanation); "" when the calibration did not run."""
-        from bench.calibrate import RULE, summary_text
+        from bench.analysis.calibrate import RULE, summary_text
 
         if self.loop is None:
             return ""
@@ -118,7 +118,7 @@ def _num(x) -> bool:
 
 
 def _scores(path: Path, what: str) -> dict:
-    from bench.report import check_scores
+    from bench.analysis.report import check_scores
 
     return check_scores(_json(path, what), path)
 
@@ -127,8 +127,8 @@ def load_demo(d: str | Path) -> DemoParts:
     """Read a demo output directory back; ConfigError naming the file when a piece is missing or
     corrupt."""
     from bench import experiments
-    from bench.calibrate import fitted_param_set, override_of
-    from bench.replaying import load_override
+    from bench.analysis.calibrate import fitted_param_set, override_of
+    from bench.analysis.replaying import load_override
 
     d = Path(d)
     info_path = d / DEMO_FILE
@@ -198,7 +198,7 @@ def load_demo(d: str | Path) -> DemoParts:
 def write_demo_report(d: str | Path) -> Path:
     """DIR/report.md of a demo run, from DIR's files (`load_demo`): the preamble and, when the
     calibration ran, the two-verdict summary; else the default summary table."""
-    from bench.report import write_report
+    from bench.analysis.report import write_report
 
     parts = load_demo(d)
     try:

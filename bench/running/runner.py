@@ -11,9 +11,9 @@
 6. analyse the *closed log* (`experiment.analyse(open_log(path))`) and write
    ``NAME.scores.json``.
 
-The parts live in modules of their own: `bench.backends` (opening the bench),
-`bench.rig_info` (what a plan may know; the config reduced to the plan's devices),
-`bench.measuring` (calibration and marker measurement), `bench.run_metadata` (the log's
+The parts live in modules of their own: `bench.backends.compose` (opening the bench),
+`bench.running.rig_info` (what a plan may know; the config reduced to the plan's devices),
+`bench.running.measuring` (calibration and marker measurement), `bench.record.run_metadata` (the log's
 metadata and attachments).
 """
 
@@ -26,16 +26,16 @@ from pathlib import Path
 
 import bench.record
 from bench import experiments
-from bench.backends import open_bench
-from bench.engine import Engine
+from bench.analysis.score import Scores
+from bench.backends.compose import open_bench
 from bench.errors import ConfigError
-from bench.measuring import camera_calibration, make_measurer, plane_to_robot_mm
-from bench.plan import Mount
-from bench.preflight import Preflight, check_config_files, preflight
 from bench.record import Recorder
-from bench.rig_info import config_subset, rig_info, rig_info_from_config
-from bench.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
-from bench.score import Scores
+from bench.record.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
+from bench.running.engine import Engine
+from bench.running.measuring import camera_calibration, make_measurer, plane_to_robot_mm
+from bench.running.plan import Mount
+from bench.running.preflight import Preflight, check_config_files, preflight
+from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
 from drivers.canopen import eds_attachments
 from drivers.config import load_config, load_sim_config
 
@@ -64,7 +64,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
                    identity: dict | None = None, sim_plants: dict | None = None,
                    sim_preset: str | None = None) -> Outcome:
     """Run one experiment; see the module docstring. `rig` may be given (tests). `identity`: operator,
-    specimen, tags... of the run (bench/identity.py); `sim_plants`: {fixture: truth overrides} (sweeps);
+    specimen, tags... of the run (bench/record/identity.py);
+    `sim_plants`: {fixture: truth overrides} (sweeps);
     `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py)."""
     exp = experiments.get(name)
     params = exp.resolve(overrides, demo=demo)
@@ -82,7 +83,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
 
             base = apply_preset(base, sim_preset)
         if sim_plants:
-            from bench.sweep import with_sim_plants
+            from bench.campaigns.sweep import with_sim_plants
 
             base = with_sim_plants(base, sim_plants)
         info0 = rig_info_from_config(base, sim=sim)
@@ -124,7 +125,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
-        from bench.identity import new_identity
+        from bench.record.identity import new_identity
 
         metadata = {"identity": new_identity(identity, station=getattr(rig.config, "name", None), seed=seed,
                                              sim=rig.sim is not None),
@@ -156,7 +157,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
     try:
         scores = exp.analyse(log)
     finally:
-        log.close()  # as bench.replaying.analyse_log: no file left open
+        log.close()  # as bench.analysis.replaying.analyse_log: no file left open
     outcome.scores = scores
     outcome.scores_path = scores.write(out)
     return outcome

@@ -263,7 +263,7 @@ def fit_log(path, model: str, names: list[str], *, shape_model: str = "exact") -
 
 def rescore(path, fit: FitResult):
     """The log's scores with the fitted parameter set (same analysis as live and replay)."""
-    from bench.replaying import analyse_log
+    from bench.analysis.replaying import analyse_log
 
     return analyse_log(path, fit.override())[1]
 

@@ -1,7 +1,7 @@
 """Calibrate, then score: the demo's fitted parameter set and the re-scores with it.
 
 A lab calibrates the models on the bench before it validates them. After the
-demo's fits (`bench.campaign.run_fits`, ``fits.json``) this module
+demo's fits (`bench.campaigns.campaign.run_fits`, ``fits.json``) this module
 
 1. builds one fitted parameter set per recorded model set ([gccr], [notched],
    [arm]) from those fits only — never from the plant truth. Rule: for every
@@ -12,7 +12,7 @@ demo's fits (`bench.campaign.run_fits`, ``fits.json``) this module
    series stiffness and backlash, the friction slope dμ/dα) are listed as
    comments, not applied;
 2. writes it as a ``--params`` file, ``DIR/fitted-params.toml``;
-3. re-scores every log with it through `bench.replaying.replay_many` (the same
+3. re-scores every log with it through `bench.analysis.replaying.replay_many` (the same
    analysis as the live run and `bench replay`) into ``DIR/fitted/NAME.scores.json`` (and
    ``DIR/fitted/scores.json``, all of them keyed by name, like the live ``DIR/scores.json``);
    the live ``DIR/NAME.scores.json`` files are not touched;
@@ -97,12 +97,12 @@ def close_loop(out_dir: Path, results: list[dict], fits: list[dict], *, jobs: in
     """Write DIR/fitted-params.toml, DIR/fitted/NAME.scores.json for every log that ran and
     DIR/fitted/scores.json.
     Returns {"fitted", "path", "results"} (results as `replay_many`'s)."""
-    from bench.replaying import load_override, replay_many
+    from bench.analysis.replaying import load_override, replay_many
 
     out_dir = Path(out_dir)
     fitted = fitted_param_set(fits)
     path = out_dir / "fitted-params.toml"
-    from bench.outputs import write_text_atomic
+    from bench.record.outputs import write_text_atomic
 
     write_text_atomic(path, fitted_toml(fitted))
     override = load_override(path)  # score with exactly what the file says
@@ -121,7 +121,7 @@ def _by_name(rescored: list[dict]) -> dict[str, dict]:
 
 
 def _head(experiment: str, ms: list[dict]) -> dict[str, dict]:
-    from bench.replaying import headline
+    from bench.analysis.replaying import headline
 
     return {m["name"]: m for m in headline(experiment, ms)}
 

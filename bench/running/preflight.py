@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from bench.errors import ConfigError, LimitError
-from bench.plan import Move, Step, signal_device
+from bench.running.plan import Move, Step, signal_device
 from drivers.fixtures import FIXTURES  # one definition for plans, configs and the sim
 
 #: plans with more steps than this are refused (a runaway generator)
@@ -115,7 +115,7 @@ def iterate(plan, respond: Callable[[Step], Any]) -> Iterable[Step]:
         n = 0
         while True:
             if not isinstance(step, Step):
-                raise TypeError(f"plan yielded {step!r}, not a bench.plan step")
+                raise TypeError(f"plan yielded {step!r}, not a bench.running.plan step")
             yield step
             n += 1
             if n > MAX_STEPS:

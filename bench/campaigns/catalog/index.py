@@ -10,8 +10,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from bench.catalog.records import record_of_log
-from bench.catalog.store import Catalog
+from bench.campaigns.catalog.records import record_of_log
+from bench.campaigns.catalog.store import Catalog
 from bench.errors import ConfigError
 
 _PART = re.compile(r"\.part\d{3}\.mcap$")
@@ -38,7 +38,7 @@ def index_task(task: dict) -> dict:
 def index_logs(cat: Catalog, items, *, jobs: int = 2, dask: str | None = None, progress: bool = True) -> dict:
     """Index the logs of `items` into `cat`. Returns {"indexed", "failed": [(log, error)],
     "moved": [(uid, old, new)], "missing": [(uid, path)], "duplicates": [(uid, path, path)]}."""
-    from bench.executor import run_tasks
+    from bench.campaigns.executor import run_tasks
 
     logs = find_logs(items)
     before = {r["uid"]: r["log_path"] for r in cat.db.execute("SELECT uid, log_path FROM runs")}

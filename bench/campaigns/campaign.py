@@ -6,7 +6,7 @@ in the report), writes one MCAP + scores per experiment, ``scores.json``
 (all experiments, keyed by name), ``report.md`` and the plots.
 
 `replay_logs(...)` and `fit_logs(...)` are `bench replay` / `bench fit` of many logs through
-`bench.executor` (tasks: a log path → scores / a fit; results catalogued as they finish).
+`bench.campaigns.executor` (tasks: a log path → scores / a fit; results catalogued as they finish).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from bench import experiments
 from bench.errors import BenchError
 
 #: the fits the demo makes after the runs: experiment → (model, parameters)
-#: (bench/calibrate.py builds the fitted parameter set from them)
+#: (bench/analysis/calibrate.py builds the fitted parameter set from them)
 DEMO_FITS = [("sam-effect", "gccr", ["ei"]), ("hysteresis", "gccr", ["ei"]), ("stiffness", "gccr", ["ei"]),
              ("friction", "notched", ["mu", "mu_slope"]),
              ("cylinder-stiffness", "cylinder", ["stiffness", "backlash"]),
@@ -35,7 +35,7 @@ ORDER_HINT = ["friction", "hysteresis", "stiffness", "shape-vs-length", "notched
 
 def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: str | None = None,
          identity: dict | None = None, sim_preset: str | None = None, overrides=None) -> dict:
-    from bench.runner import run_experiment
+    from bench.running.runner import run_experiment
 
     t0 = time.perf_counter()
     try:
@@ -60,7 +60,7 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
                  names: list[str] | None = None, recorder_factory=None,
                  config: str | None = None, identity: dict | None = None, sim_preset: str | None = None,
                  overrides: dict[str, list[str]] | None = None) -> list[dict]:
-    from bench.progress import progress_bar
+    from bench.running.progress import progress_bar
 
     names = names or experiments.names()
     todo = sorted(names, key=lambda n: ORDER_HINT.index(n) if n in ORDER_HINT else 99)
@@ -85,7 +85,7 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
                     bar.set_postfix_str(r["name"])
                     bar.update(1)
             except BaseException:  # Ctrl-C / SIGTERM: stop every worker now, keep the finished logs
-                from bench.interrupt import stop_workers
+                from bench.campaigns.interrupt import stop_workers
 
                 stop_workers(pool)
                 raise
@@ -112,7 +112,7 @@ def demo_params_text(results: list[dict]) -> str:
 
 def run_fits(out_dir: Path, results: list[dict]) -> list[dict]:
     """The DEMO_FITS on the campaign's logs (→ fits.json): fitted value ± stderr vs plant truth."""
-    from bench.fit import fit_log
+    from bench.analysis.fit import fit_log
 
     ran = {r["name"] for r in results if "scores" in r}
     out = []
@@ -152,7 +152,7 @@ def fits_text(fits: list[dict]) -> str:
 def catalogue_results(results: list[dict], catalog=None, scored_by: str = "run",
                       fits: list[dict] | None = None) -> bool:
     """The demo's results with a log and scores into the catalogue, with the demo's fits (`run_fits`)."""
-    from bench.catalog import catalogue_logs
+    from bench.campaigns.catalog import catalogue_logs
 
     ok = catalogue_logs([(r["log"], r["scores"]) for r in results if r.get("scores") and r.get("log")],
                         catalog, scored_by=scored_by)
@@ -166,8 +166,8 @@ def catalogue_results(results: list[dict], catalog=None, scored_by: str = "run",
 
 def replay_task(task: dict) -> dict:
     """Worker task: {"log", "out", "override"} → `replay_log`'s result + the log's catalogue record."""
-    from bench.catalog.records import record_of_log
-    from bench.replaying import replay_log
+    from bench.analysis.replaying import replay_log
+    from bench.campaigns.catalog.records import record_of_log
 
     r = replay_log(task["log"], task["out"], task.get("override"))
     r["record"] = record_of_log(task["log"], r["scores"], override=task.get("override"))
@@ -178,8 +178,8 @@ def replay_logs(logs, out_dir, override=None, *, jobs: int = 2, dask: str | None
                 progress: bool = True, client=None, inline: bool | None = None) -> list[dict]:
     """`bench replay` of many logs: results in the order of `logs`, each catalogued as it finishes
     (a failed log: {"log", "error"})."""
-    from bench.catalog import Catalog
-    from bench.executor import run_tasks
+    from bench.campaigns.catalog import Catalog
+    from bench.campaigns.executor import run_tasks
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -214,8 +214,8 @@ def replay_logs(logs, out_dir, override=None, *, jobs: int = 2, dask: str | None
 
 def fit_task(task: dict) -> dict:
     """Worker task: {"log", "model", "params", "shape_model"} → the fit (FitResult.as_dict())."""
-    from bench.fit import fit_log
-    from bench.score import _jsonable
+    from bench.analysis.fit import fit_log
+    from bench.analysis.score import _jsonable
 
     res = fit_log(task["log"], task["model"], task["params"], shape_model=task["shape_model"])
     fit = json.loads(json.dumps(_jsonable(res.as_dict()), default=str))   # plain JSON types only
@@ -226,15 +226,15 @@ def fit_logs(logs, model: str, names: list[str], *, shape_model: str = "exact", 
              dask: str | None = None, progress: bool = True, catalog=None) -> list[dict]:
     """`bench fit` of many logs (results in the order of `logs`); every fit also lands in the
     catalogued run's fits (by model), when the run is catalogued."""
-    from bench.catalog import Catalog
-    from bench.catalog.records import legacy_uid
-    from bench.executor import run_tasks
-    from bench.identity import identity_of
+    from bench.campaigns.catalog import Catalog
+    from bench.campaigns.catalog.records import legacy_uid
+    from bench.campaigns.executor import run_tasks
     from bench.record import open_log
+    from bench.record.identity import identity_of
 
     tasks = [{"log": str(p), "model": model, "params": names, "shape_model": shape_model} for p in logs]
     results: dict[str, dict] = {}
-    from bench.catalog import catalog_path
+    from bench.campaigns.catalog import catalog_path
 
     have = catalog_path(catalog).exists()   # fits go into catalogued runs; no catalogue is made for them
     with Catalog(catalog) if have else contextlib.nullcontext() as cat:
@@ -252,11 +252,11 @@ def fit_logs(logs, model: str, names: list[str], *, shape_model: str = "exact", 
 def catalogue_fit(log, model: str, fit: dict, catalog=None) -> bool:
     """Put one fit into the catalogued run of `log` (by its uid); a warning, never an error. No
     catalogue file: nothing to update (none is created for it)."""
-    from bench.catalog import Catalog, catalog_path
-    from bench.catalog.records import legacy_uid
-    from bench.identity import identity_of
+    from bench.analysis.score import _jsonable
+    from bench.campaigns.catalog import Catalog, catalog_path
+    from bench.campaigns.catalog.records import legacy_uid
     from bench.record import open_log
-    from bench.score import _jsonable
+    from bench.record.identity import identity_of
 
     if not catalog_path(catalog).exists():
         return False
@@ -272,7 +272,7 @@ def catalogue_fit(log, model: str, fit: dict, catalog=None) -> bool:
 
 def fit_many_cli(args) -> int:
     """`bench fit LOG LOG... --model M --params a,b`: one line per fitted parameter and log."""
-    from bench.executor import dask_address
+    from bench.campaigns.executor import dask_address
 
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     res = fit_logs(args.log, args.model, names, shape_model=args.shape_model, jobs=args.jobs,

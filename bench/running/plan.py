@@ -1,7 +1,7 @@
 """Plan steps: what an experiment asks the engine to do.
 
 A plan is a generator that yields these typed, immutable steps; the engine
-(`bench/engine.py`) executes them against a rig and sends results back into
+(`bench/running/engine.py`) executes them against a rig and sends results back into
 the generator (`Capture` → `CaptureResult`, `CaptureImage` → `ImageResult`).
 Plans never touch hardware, so they can be listed, limit-checked and
 duration-estimated (`--dry-run`) before anything moves, and unit-tested
@@ -10,9 +10,9 @@ without a rig — the bluesky idea of plans as generators of messages
 
 Each step type knows itself: `describe()` (one line for the dry-run listing
 and ``/events``), `check(ctx)` (the pre-run checks against the bench, through
-`bench.preflight.Checker`; returns the estimated duration in s) and
+`bench.running.preflight.Checker`; returns the estimated duration in s) and
 `placeholder()` (what a dry run sends back into the plan). The engine runs a
-step through the handler registered for its type (`bench.engine.register_step`);
+step through the handler registered for its type (`bench.running.engine.register_step`);
 docs/contracts.md "Steps" shows how to add a step type.
 
 Signal names used by `Capture` and `WaitSettle`:
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:  # the checker walks the plan; plans themselves never need it
-    from bench.preflight import Checker
+    from bench.running.preflight import Checker
 
 
 #: samples one `Capture` may take (the engine holds them in memory)

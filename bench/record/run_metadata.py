@@ -8,8 +8,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bench.preflight import Preflight, RigInfo
 from bench.record.messages import ExperimentInfo, RunInfo, json_default
+from bench.running.preflight import Preflight, RigInfo
 from drivers.config import DBC_PATH
 from models.params import PARAMS_DIR, read_toml
 

@@ -216,8 +216,8 @@ def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, sa
 def run_point(task: dict) -> dict:
     """Worker task: run one sweep point on the simulated bench → its catalogue record."""
     from bench import experiments
-    from bench.catalog.records import record_of_log
-    from bench.runner import run_experiment
+    from bench.campaigns.catalog.records import record_of_log
+    from bench.running.runner import run_experiment
 
     exp = experiments.get(task["experiment"])
     overrides, plants = split_point(task["point"], exp.fixture)
@@ -240,8 +240,8 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
               resume: bool = True, client=None, inline: bool | None = None) -> dict:
     """Run the tasks not yet in the catalogue, cataloguing each as it finishes.
     Returns {"skipped", "ok", "failed", "where"}."""
-    from bench.catalog.store import Catalog
-    from bench.executor import run_tasks
+    from bench.campaigns.catalog.store import Catalog
+    from bench.campaigns.executor import run_tasks
 
     with Catalog(catalog) as cat:
         have = cat.point_keys() if resume else set()
@@ -262,9 +262,9 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
 # -- summary -------------------------------------------------------------------------------------------
 def summary(tasks: list[dict], catalog) -> tuple[list[str], list[list], list[dict]]:
     """(header, rows, runs) of the sweep's runs in the catalogue: point values, seed, verdict and the
-    experiment's headline measurements (bench.replaying.headline)."""
-    from bench.catalog.store import Catalog
-    from bench.replaying import headline
+    experiment's headline measurements (bench.analysis.replaying.headline)."""
+    from bench.analysis.replaying import headline
+    from bench.campaigns.catalog.store import Catalog
 
     with Catalog(catalog) as cat:
         runs = {r["point_key"]: r for r in cat.by_point_keys([t["key"] for t in tasks])}

@@ -1,4 +1,4 @@
-"""What a plan may know of the bench before and while it runs (`bench.preflight.RigInfo`), and the
+"""What a plan may know of the bench before and while it runs (`bench.running.preflight.RigInfo`), and the
 bench config reduced to the devices a plan uses (the simulated bench then emulates only those)."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.preflight import ActuatorInfo, RigInfo
 from bench.record.messages import json_default
+from bench.running.preflight import ActuatorInfo, RigInfo
 from drivers.config import parse_config
 
 

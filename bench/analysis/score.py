@@ -278,7 +278,7 @@ class Scores:
         stem = stem or self.experiment
         path = Path(out_dir) / f"{stem}.scores.json"
         path.parent.mkdir(parents=True, exist_ok=True)
-        from bench.outputs import write_text_atomic  # a reader never sees half a scores file
+        from bench.record.outputs import write_text_atomic  # a reader never sees half a scores file
 
         series_path = Path(out_dir) / f"{stem}.series.json"
         write_text_atomic(series_path, json.dumps(_jsonable(self.series), allow_nan=False) + "\n")

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import sys
 
-from bench.catalog.records import record_from, record_of_log
-from bench.catalog.store import Catalog, catalog_path
+from bench.campaigns.catalog.records import record_from, record_of_log
+from bench.campaigns.catalog.store import Catalog, catalog_path
 
 __all__ = ["Catalog", "catalog_path", "record_from", "record_of_log", "catalogue", "catalogue_logs",
            "add_catalog_arg"]

@@ -3,7 +3,7 @@
 The engine owns the clock (`rig.clock`), the recorder (subscribed to the rig,
 plus its own topics), safety, progress, and pause/abort:
 
-* **Before anything moves** the plan is walked by `bench.preflight`: missing
+* **Before anything moves** the plan is walked by `bench.running.preflight`: missing
   devices, travel/speed/load limit violations and (on hardware without a
   terminal) operator prompts stop the run with a clear message.
 * **Recording.** Metadata: bench config, calibration, model parameter sets,
@@ -30,7 +30,7 @@ plus its own topics), safety, progress, and pause/abort:
 * **Steps.** Each step type runs through the handler registered for it
   (`register_step`; docs/contracts.md "Steps").
 * **Progress.** tqdm bars on stderr over the plan and on every long step;
-  plain lines when stderr is not a terminal (`bench.progress`).
+  plain lines when stderr is not a terminal (`bench.running.progress`).
 
 After the run, the experiment's ``analyse(log)`` reads only the closed log.
 """
@@ -49,7 +49,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from bench.errors import BenchError, ConfigError, RecordingError, SafetyFault
-from bench.plan import (
+from bench.record.messages import CaptureMessage, EventMessage, MarkersMessage
+from bench.record.messages import plain as _plain
+from bench.running.plan import (
     Capture,
     CaptureImage,
     CaptureResult,
@@ -67,9 +69,7 @@ from bench.plan import (
     WaitSettle,
     signal_device,
 )
-from bench.preflight import Preflight, RigInfo, describe, iterate
-from bench.record.messages import CaptureMessage, EventMessage, MarkersMessage
-from bench.record.messages import plain as _plain
+from bench.running.preflight import Preflight, RigInfo, describe, iterate
 
 if TYPE_CHECKING:
     from bench.record.recorder import Recorder
@@ -429,7 +429,7 @@ class Engine:
             if h is not None:
                 return h
         raise ConfigError(f"no engine handler for step type {step_type.__name__}: register one with "
-                          "bench.engine.register_step (docs/contracts.md, Steps)")
+                          "bench.running.engine.register_step (docs/contracts.md, Steps)")
 
     def execute(self, step: Step) -> Any:
         """Run one step through the handler registered for its type; what the plan gets back."""
@@ -597,7 +597,8 @@ class Engine:
             results.append(res)
             plane_mm = res.plane_mm.tolist()
             offset = res.plane_offset_mm if res.plane_offset_mm is not None else step.plane_offset_mm
-            # the offset is recorded so a log can be re-measured from itself (bench.vision_log.LogFrames)
+            # the offset is recorded so a log can be re-measured from itself
+            # (bench.analysis.vision_log.LogFrames)
             self.write(MarkersMessage.TOPIC, MarkersMessage(
                 label=step.label, tags=dict(step.tags), frame_t_s=frame.t_s, plane_mm=plane_mm,
                 robot_mm=res.robot_mm.tolist(), rejected=int(res.rejected),
@@ -767,6 +768,6 @@ def _say(msg: str) -> None:
 
 def _tqdm(*, leave: bool = True, **kw):
     """The run's bar: tqdm on a terminal, plain lines otherwise; a step's own bar only on a terminal."""
-    from bench.progress import progress_bar
+    from bench.running.progress import progress_bar
 
     return progress_bar(leave=leave, plain=leave, **kw)

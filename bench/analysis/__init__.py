@@ -1,0 +1,1 @@
+"""Analysis of recorded runs: scores, fits, predictions, reports, re-scoring (replay)."""

@@ -1,0 +1,1 @@
+"""Campaigns of many runs: the demo's pool, sweeps, executors (local pool, Dask), the run catalogue."""

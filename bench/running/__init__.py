@@ -1,0 +1,1 @@
+"""Running an experiment: the engine, plans and their steps, preflight, the runner."""
