@@ -31,12 +31,14 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
 from models.inputs import checked
 from models.params import ParamError, load_params, resolve_path
+from models.schema import Positive, Range
 from models.stiffness import CylinderParams, cylinder_stiffness_n_per_m
 
 __all__ = [
@@ -55,29 +57,28 @@ __all__ = [
     "MEMBERS",
 ]
 
-_POS = {"min": 0.0, "min_exclusive": True}
 
 
 @dataclass(frozen=True)
 class ArmParams:
     """The 004 arm (`models/params/arm.toml`)."""
 
-    big_link_length_m: float = field(metadata=_POS)
-    small_link_length_m: float = field(metadata=_POS)
-    big_short_link_m: float = field(metadata=_POS)
-    small_short_link_m: float = field(metadata=_POS)
+    big_link_length_m: Positive
+    small_link_length_m: Positive
+    big_short_link_m: Positive
+    small_short_link_m: Positive
     wrist_offset_x_m: float
     wrist_offset_z_m: float
     beta1_min_deg: float
     beta1_max_deg: float
     psi_min_deg: float
     psi_max_deg: float
-    youngs_modulus_pa: float = field(metadata=_POS)
-    poisson_ratio: float = field(metadata={"min": 0.0, "max": 0.5})
-    big_link_width_m: float = field(metadata=_POS)
-    big_link_thickness_m: float = field(metadata=_POS)
-    small_link_width_m: float = field(metadata=_POS)
-    small_link_thickness_m: float = field(metadata=_POS)
+    youngs_modulus_pa: Positive
+    poisson_ratio: Annotated[float, Range(0.0, 0.5)]
+    big_link_width_m: Positive
+    big_link_thickness_m: Positive
+    small_link_width_m: Positive
+    small_link_thickness_m: Positive
     big_cylinder: CylinderParams
     small_cylinder: CylinderParams
 

@@ -29,14 +29,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
+from typing import Annotated, Literal
 
 import numpy as np
 
 from models.cantilever import MAX_LOAD_FACTOR, TipSolution, tip_load_solution
 from models.inputs import checked
-from models.params import ParamError, load_params, resolve_path
+from models.params import load_params
+from models.schema import Invalid, NonNegative, Positive, Range
 
 __all__ = [
     "GccrParams",
@@ -64,33 +66,31 @@ __all__ = [
     "compensation_distance_m",
 ]
 
-_POS = {"min": 0.0, "min_exclusive": True}
-_NONNEG = {"min": 0.0}
 
 
 @dataclass(frozen=True)
 class GccrParams:
     """GCCR prototype (000 Table 2 corrected: docs/errata.md#000-table-2). SI units; units in the names."""
 
-    n_rods: int = field(metadata={"min": 1})
-    rod_offset_m: float = field(metadata=_POS)
-    outer_diameter_m: float = field(metadata=_POS)
-    length_min_m: float = field(metadata=_POS)
-    length_max_m: float = field(metadata=_POS)
-    linear_density_kg_m: float = field(metadata=_NONNEG)
-    gravity_m_s2: float = field(metadata=_NONNEG)
-    rod_e_pa: float = field(metadata=_POS)
-    rod_i_m4: float = field(metadata=_POS)
-    ei_nm2: float = field(metadata=_POS)
-    spring_k_n_m: float = field(metadata=_NONNEG)
-    mu: float = field(metadata=_NONNEG)
-    cable_d_m: float = field(metadata=_POS)
-    cable_d1_m: float = field(metadata=_NONNEG)
-    cable_d2_m: float = field(metadata=_NONNEG)
-    tip_load_max_n: float = field(metadata=_NONNEG)
-    sam_dls: str = field(default="printed", metadata={"choices": ("printed", "linear", "cable")})
-    sam_friction: str = field(default="mu_fc", metadata={"choices": ("mu_fc", "mu_fn")})
-    sam_sense: str = field(default="resisting", metadata={"choices": ("resisting", "aiding")})
+    n_rods: Annotated[int, Range(1)]
+    rod_offset_m: Positive
+    outer_diameter_m: Positive
+    length_min_m: Positive
+    length_max_m: Positive
+    linear_density_kg_m: NonNegative
+    gravity_m_s2: NonNegative
+    rod_e_pa: Positive
+    rod_i_m4: Positive
+    ei_nm2: Positive
+    spring_k_n_m: NonNegative
+    mu: NonNegative
+    cable_d_m: Positive
+    cable_d1_m: NonNegative
+    cable_d2_m: NonNegative
+    tip_load_max_n: NonNegative
+    sam_dls: Literal["printed", "linear", "cable"] = "printed"
+    sam_friction: Literal["mu_fc", "mu_fn"] = "mu_fc"
+    sam_sense: Literal["resisting", "aiding"] = "resisting"
 
     def __post_init__(self):  # also guards sets built with dataclasses.replace
         for name in ("rod_offset_m", "outer_diameter_m", "length_min_m", "length_max_m", "rod_e_pa",
@@ -104,7 +104,7 @@ class GccrParams:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"gccr params: {name} must be finite and >= 0, got {v!r}")
         if self.length_max_m < self.length_min_m:
-            raise _ConsistencyError("length_max_m", f"must be >= length_min_m = {self.length_min_m} m, got "
+            raise Invalid("length_max_m", f"must be >= length_min_m = {self.length_min_m} m, got "
                                     f"{self.length_max_m} m (are the two lengths swapped?)")
 
     @property
@@ -118,25 +118,13 @@ class GccrParams:
         return self.n_rods * self.rod_e_pa * self.rod_i_m4
 
 
-class _ConsistencyError(ValueError):
-    """A check across keys of :class:`GccrParams` failed (``key`` is the key to fix)."""
-
-    def __init__(self, key: str, detail: str):
-        super().__init__(f"gccr params: key '{key}': {detail}")
-        self.key, self.detail = key, detail
-
-
 @checked
 def load_gccr_params(source="gccr") -> GccrParams:
     """Load a GCCR parameter set (bundled name, path or dict) and check its consistency.
 
     Every error is a :class:`models.params.ParamError` naming the file and the key, also for
     the checks across keys (e.g. ``length_max_m`` below ``length_min_m``)."""
-    where = "<dict>" if isinstance(source, dict) else str(resolve_path(source))
-    try:
-        return load_params(source, GccrParams)
-    except _ConsistencyError as exc:
-        raise ParamError(f"{where}: key '{exc.key}': {exc.detail}") from None
+    return load_params(source, GccrParams)
 
 
 @lru_cache(maxsize=1)

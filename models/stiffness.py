@@ -16,11 +16,12 @@ posture-dependent term that makes K vary over the workspace (004 Fig 7).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from models.inputs import checked
+from models.schema import Positive
 
 __all__ = [
     "N_PER_UM",
@@ -34,21 +35,20 @@ __all__ = [
 #: 1 N/µm in N/m
 N_PER_UM = 1e6
 
-_POS = {"min": 0.0, "min_exclusive": True}
 
 
 @dataclass(frozen=True)
 class CylinderParams:
     """One electric cylinder (004 "Simulation verification by FEA"; guesses marked in arm.toml)."""
 
-    rod_stiffness_n_per_um: float = field(metadata=_POS)  # K_R
-    nut_stiffness_n_per_um: float = field(metadata=_POS)  # K_N (double nut, preloaded)
-    bearing_stiffness_n_per_um: float = field(metadata=_POS)  # K_B (4 angular-contact bearings)
-    screw_modulus_pa: float = field(metadata=_POS)
-    screw_root_diameter_m: float = field(metadata=_POS)
-    min_length_m: float = field(metadata=_POS)  # joint-to-joint length, retracted
-    max_length_m: float = field(metadata=_POS)  # joint-to-joint length, extended
-    screw_free_length_at_min_m: float = field(metadata=_POS)  # bearing → nut when retracted
+    rod_stiffness_n_per_um: Positive  # K_R
+    nut_stiffness_n_per_um: Positive  # K_N (double nut, preloaded)
+    bearing_stiffness_n_per_um: Positive  # K_B (4 angular-contact bearings)
+    screw_modulus_pa: Positive
+    screw_root_diameter_m: Positive
+    min_length_m: Positive  # joint-to-joint length, retracted
+    max_length_m: Positive  # joint-to-joint length, extended
+    screw_free_length_at_min_m: Positive  # bearing → nut when retracted
 
     def __post_init__(self):
         if not self.max_length_m > self.min_length_m:

@@ -5,11 +5,12 @@ import dataclasses
 import pytest
 
 from models.params import ParamError, as_dict, from_dict, load_params
+from models.schema import Positive
 
 
 @dataclasses.dataclass(frozen=True)
 class Inner:
-    k_n_m: float = dataclasses.field(metadata={"min": 0.0, "min_exclusive": True})
+    k_n_m: Positive
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,10 +36,10 @@ def test_missing_unknown_and_bad_values_name_key_and_file(tmp_path):
     ok = 'name = "a"\nheights_m = [0.1]\n[inner]\nk_n_m = 2.0\n'
     assert load_params(_write(tmp_path, ok), Outer).inner.k_n_m == 2.0
     cases = {
-        'heights_m = [0.1]\n[inner]\nk_n_m = 2.0\n': "missing key 'name'",
-        ok + "extra = 1\n": "unknown key(s) 'extra'",
-        ok.replace("k_n_m = 2.0", "k_n_m = -1.0"): "key 'k_n_m': must be > 0.0",
-        ok.replace("k_n_m = 2.0", "k_n_m = nan"): "must be finite",
+        'heights_m = [0.1]\n[inner]\nk_n_m = 2.0\n': "name: missing",
+        ok + "extra = 1\n": "unknown key 'extra'",
+        ok.replace("k_n_m = 2.0", "k_n_m = -1.0"): "[inner] k_n_m: must be > 0, got -1.0",
+        ok.replace("k_n_m = 2.0", "k_n_m = nan"): "must be a finite number",
         ok.replace('name = "a"', "name = 3"): "expected a string",
         ok.replace("heights_m = [0.1]", 'heights_m = "x"'): "expected a list",
     }

@@ -7,11 +7,11 @@ uses — then writes ``NAME.scores.json``.
 
 from __future__ import annotations
 
-import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from bench.errors import BenchError, ConfigError
+from models.schema import load_toml
 
 
 def collect_logs(items) -> list[Path]:
@@ -36,11 +36,7 @@ def load_override(path) -> dict:
     p = Path(path)
     if not p.exists():
         raise ConfigError(f"--params {p}: file not found")
-    try:
-        with open(p, "rb") as f:
-            data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"--params {p}: not valid TOML: {exc}") from exc
+    data = load_toml(p, what="--params file")
     bad = [k for k, v in data.items() if not isinstance(v, dict)]
     if bad:
         raise ConfigError(f"--params {p}: expected tables [gccr], [notched] or [arm]; got top-level key(s) "
@@ -50,7 +46,7 @@ def load_override(path) -> dict:
         raise ConfigError(f"--params {p}: unknown table(s) {', '.join(f'[{t}]' for t in unknown)}; the "
                           f"model parameter sets are {', '.join(f'[{t}]' for t in PARAM_SETS)}")
     for table, values in data.items():
-        check_param_values(table, values, f"--params {p} [{table}]")
+        check_param_values(table, values, f"--params {p}")
     return data
 
 
@@ -75,16 +71,12 @@ def _merged(base: dict, over: dict) -> dict:
 
 def check_param_values(table: str, values: dict, where: str) -> None:
     """ConfigError unless `values` (keys of the bundled set `table`) make a valid parameter set:
-    unknown keys, wrong types, non-finite or out-of-range numbers are named with `where`."""
-    from models.params import PARAMS_DIR, ParamError, from_dict, read_toml
+    unknown keys, wrong types, non-finite or out-of-range numbers are named with `where` (the file)
+    and the table."""
+    from models.params import PARAMS_DIR, from_dict, read_toml
 
     base, _ = read_toml(PARAMS_DIR / f"{table}.toml")
-    try:
-        from_dict(_param_sets()[table], _merged(base, values), where)
-    except ParamError as exc:
-        raise ConfigError(str(exc)) from None
-    except (TypeError, ValueError) as exc:  # a consistency check of the dataclass itself
-        raise ConfigError(f"{where}: {exc}") from None
+    from_dict(_param_sets()[table], _merged(base, values), where, table)
 
 
 def analyse_log(path, override: dict | None = None):

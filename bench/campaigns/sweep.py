@@ -167,13 +167,12 @@ def check_point(name: str, point: dict, demo: bool) -> None:
 
 def with_sim_plants(base, plants: dict):
     """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
-    from drivers.config import parse_config
+    def edit(raw: dict) -> None:
+        tables = raw.setdefault("sim", {}).setdefault("plants", {})
+        for fixture, truth in plants.items():
+            tables.setdefault(fixture, {}).update(json.loads(json.dumps(truth, default=_default)))
 
-    raw = json.loads(json.dumps(base.raw, default=_default))
-    tables = raw.setdefault("sim", {}).setdefault("plants", {})
-    for fixture, truth in plants.items():
-        tables.setdefault(fixture, {}).update(truth)
-    return parse_config(raw, source=f"{base.path} (+ swept plant truth)", path=base.path)
+    return base.variant("+ swept plant truth", edit)
 
 
 def _default(o):

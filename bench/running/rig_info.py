@@ -3,15 +3,12 @@ bench config reduced to the devices a plan uses (the simulated bench then emulat
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Any
 
 import numpy as np
 
-from bench.record.messages import json_default
 from bench.running.preflight import ActuatorInfo, RigInfo
-from drivers.config import parse_config
 
 
 def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
@@ -73,20 +70,21 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
                   sim_camera: dict | None = None):
     """The bench config with only the devices a plan uses (the simulated bench then emulates
     only those: far fewer frames per virtual second)."""
-    raw = json.loads(json.dumps(cfg.raw, default=json_default))
-    raw["actuators"] = {n: t for n, t in raw.get("actuators", {}).items() if n in used["actuator"]}
-    raw["loadcells"] = {n: t for n, t in raw.get("loadcells", {}).items() if n in used["loadcell"]}
-    for key, kind in (("tension", "tension"), ("camera", "camera"), ("imu", "imu")):
-        if not used[kind]:
-            raw.pop(key, None)
-    if not raw["loadcells"]:
-        raw.pop("loadcells")
-    if fixture is not None:
-        raw.setdefault("sim", {})["fixture"] = fixture
-    if sim_camera and "camera" in raw:
-        raw["sim"].setdefault("camera", {}).update(sim_camera)
-    # the simulated actuators start at their home end (not mid-travel, e.g. inside a contact)
-    sim_acts = raw.setdefault("sim", {}).setdefault("actuators", {})
-    for n, t in raw["actuators"].items():
-        sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
-    return parse_config(raw, source=f"{cfg.path} (devices of {label})", path=cfg.path)
+    def edit(raw: dict) -> None:
+        raw["actuators"] = {n: t for n, t in raw.get("actuators", {}).items() if n in used["actuator"]}
+        raw["loadcells"] = {n: t for n, t in raw.get("loadcells", {}).items() if n in used["loadcell"]}
+        for key, kind in (("tension", "tension"), ("camera", "camera"), ("imu", "imu")):
+            if not used[kind]:
+                raw.pop(key, None)
+        if not raw["loadcells"]:
+            raw.pop("loadcells")
+        if fixture is not None:
+            raw.setdefault("sim", {})["fixture"] = fixture
+        if sim_camera and "camera" in raw:
+            raw["sim"].setdefault("camera", {}).update(sim_camera)
+        # the simulated actuators start at their home end (not mid-travel, e.g. inside a contact)
+        sim_acts = raw.setdefault("sim", {}).setdefault("actuators", {})
+        for n, t in raw["actuators"].items():
+            sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
+
+    return cfg.variant(f"devices of {label}", edit)

@@ -9,13 +9,14 @@ subclass of the bench-protocol config, so every reader of `ActuatorConfig` / `Fo
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, TypeVar
 
-from drivers.config import ActuatorConfig, ForceSensorConfig
+from drivers import limits as L
+from drivers.config import ActuatorConfig, ForceSensorConfig, NodeId
 from drivers.errors import ConfigError
+from models.schema import Range, Text, field_names, from_dict, unknown_keys_message
 
 EDS_DIR = Path(__file__).resolve().parent / "eds"
 GENERIC_DRIVE_EDS = EDS_DIR / "generic-cia402.eds"
@@ -92,112 +93,83 @@ class CanopenForceConfig(CanopenNodeConfig, ForceSensorConfig):
     offset_index: int = 0x6124
 
 
-_COMMON_KEYS = {
-    "protocol",
-    "node_id",
-    "eds",
-    "vendor_id",
-    "product_code",
-    "revision",
-    "heartbeat_ms",
-    "sdo_timeout_s",
-}
-ACTUATOR_KEYS = _COMMON_KEYS | {
-    "counts_per_mm",
-    "encoder_counts_per_rev",
-    "velocity_units_per_mm_s",
-    "accel_units_per_mm_s2",
-    "sign",
-    "homing_method",
-    "host_timeout_s",
-    "following_error_mm",
-    "rated_current_a",
-}
-FORCE_KEYS = _COMMON_KEYS | {
-    "force_per_count_n",
-    "sign",
-    "pv_index",
-    "pv_subindex",
-    "status_index",
-    "status_subindex",
-    "offset_index",
-}
+U32 = Annotated[int, Range(0, 0xFFFFFFFF, why="a 32-bit CANopen value")]
+Units = Annotated[float, Range(0.0, 1e9, lo_open=True, why="drive units per mm")]
+Sign = Literal[1, -1]
 
 
-class _Keys:
-    """Typed getters for the CANopen keys of one table (errors name the file, table and key)."""
+@dataclass(frozen=True)
+class _NodeKeys:
+    """The CANopen keys of every CANopen device table (besides the standard keys of its kind)."""
 
-    def __init__(self, data: dict, where: str, source: str):
-        self.data, self.where, self.source = data, where, source
-
-    def err(self, key: str, msg: str) -> ConfigError:
-        return ConfigError(f"{self.source}: [{self.where}] {key}: {msg}")
-
-    def number(self, key: str, default: Any, *, positive: bool = False) -> Any:
-        v = self.data.get(key, default)
-        if v is None:
-            return None
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise self.err(key, f"expected a finite number, got {v!r}")
-        if positive and not v > 0:
-            raise self.err(key, f"must be > 0, got {v!r}")
-        return float(v)
-
-    def integer(self, key: str, default: Any, lo: int | None = None, hi: int | None = None) -> Any:
-        v = self.data.get(key, default)
-        if v is None:
-            return None
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self.err(key, f"expected an integer, got {v!r}")
-        if lo is not None and v < lo or hi is not None and v > hi:
-            raise self.err(key, f"must be in [{lo}, {hi}], got {v}")
-        return v
-
-    def sign(self) -> int:
-        v = self.data.get("sign", 1)
-        if v not in (1, -1) or isinstance(v, bool):
-            raise self.err("sign", f"must be 1 or -1 (direction of the drive's counts), got {v!r}")
-        return int(v)
-
-    def eds(self, default: Path, base_dir: Path | None) -> Path:
-        v = self.data.get("eds")
-        if v is None:
-            return default
-        if not isinstance(v, str) or not v:
-            raise self.err("eds", f"expected a file name, got {v!r}")
-        p = Path(v)
-        if not p.is_absolute():
-            cands = [base_dir / p] if base_dir is not None else []
-            cands += [EDS_DIR / p, Path.cwd() / p]
-            p = next((c for c in cands if c.is_file()), cands[0])
-        if not p.is_file():
-            raise self.err(
-                "eds",
-                f"EDS file {str(p)!r} not found (relative to the config file; the shipped "
-                f"generic ones are {GENERIC_DRIVE_EDS.name} and {GENERIC_AMPLIFIER_EDS.name})",
-            )
-        return p
-
-    def identity(self) -> CanopenIdentity:
-        return CanopenIdentity(
-            self.integer("vendor_id", None, 0, 0xFFFFFFFF),
-            self.integer("product_code", None, 0, 0xFFFFFFFF),
-            self.integer("revision", None, 0, 0xFFFFFFFF),
-        )
+    protocol: str
+    #: the CANopen spelling of ``node`` (give one of them)
+    node_id: NodeId | None = None
+    eds: Annotated[str, Text(max_len=1000, empty=False)] | None = None
+    vendor_id: U32 | None = None
+    product_code: U32 | None = None
+    revision: U32 | None = None
+    heartbeat_ms: Annotated[int, Range(1, 65535, unit="ms", why="0x1017, 16 bit")] = 100
+    sdo_timeout_s: Annotated[float, L.TIMEOUT_S] = 0.3
 
 
-def _split(data: Any, keys: set[str], where: str, source: str) -> tuple[dict, dict]:
+@dataclass(frozen=True)
+class _DriveKeys(_NodeKeys):
+    """The CANopen keys of a ``protocol = "cia402"`` actuator table."""
+
+    counts_per_mm: Annotated[float, L.STEPS_PER_MM] | None = None
+    encoder_counts_per_rev: Annotated[float, Range(0.0, 1e9, lo_open=True)] | None = None
+    velocity_units_per_mm_s: Units | None = None
+    accel_units_per_mm_s2: Units | None = None
+    #: the direction of the drive's counts
+    sign: Sign = 1
+    homing_method: int | None = None
+    host_timeout_s: Annotated[float, L.TIMEOUT_OR_OFF_S] = 0.5
+    following_error_mm: Annotated[float, Range(0.0, 2 * L.PROTOCOL_POSITION_MM, lo_open=True,
+                                               unit="mm")] = 0.5
+    rated_current_a: Annotated[float, Range(0.0, 1000.0, lo_open=True, unit="A")] | None = None
+
+
+@dataclass(frozen=True)
+class _AmplifierKeys(_NodeKeys):
+    """The CANopen keys of a ``protocol = "canopen-ai"`` force sensor table."""
+
+    force_per_count_n: Annotated[float, L.GAIN_N_PER_COUNT] | None = None
+    sign: Sign = 1
+    pv_index: Annotated[int, Range(0x1000, 0xFFFF)] = 0x9130
+    pv_subindex: Annotated[int, Range(0, 255)] = 1
+    status_index: Annotated[int, Range(0, 0xFFFF)] = 0x6150
+    status_subindex: Annotated[int, Range(0, 255)] = 1
+    offset_index: Annotated[int, Range(0, 0xFFFF)] = 0x6124
+
+
+#: the CANopen keys of an actuator / a force sensor table
+ACTUATOR_KEYS = set(field_names(_DriveKeys))
+FORCE_KEYS = set(field_names(_AmplifierKeys))
+
+
+K = TypeVar("K", bound=_NodeKeys)
+
+
+def _split(cls: type[K], standard: type, data: Any, where: str, source: str,
+           given: tuple[str, ...]) -> tuple[dict[str, Any], K]:
+    """(standard keys, CANopen keys converted by `cls`); an unknown key names both key sets."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: [{where}] must be a table, got {type(data).__name__}")
-    std = {k: v for k, v in data.items() if k not in keys}
-    own = {k: v for k, v in data.items() if k in keys}
-    if "node_id" in own:
-        if "node" in std and std["node"] != own["node_id"]:
+    own_keys = set(field_names(cls))
+    std_keys = set(field_names(standard)) - set(given)
+    unknown = [k for k in data if k not in own_keys | std_keys]
+    if unknown:
+        raise ConfigError(f"{source}: [{where}] {unknown_keys_message(unknown, sorted(own_keys | std_keys))}")
+    std = {k: v for k, v in data.items() if k not in own_keys}
+    own = from_dict(cls, {k: v for k, v in data.items() if k in own_keys}, source, where)
+    if own.node_id is not None:
+        if "node" in std and std["node"] != own.node_id:
             raise ConfigError(
-                f"{source}: [{where}] node and node_id differ ({std['node']} vs {own['node_id']}); "
+                f"{source}: [{where}] node and node_id differ ({std['node']} vs {own.node_id}); "
                 "give one of them"
             )
-        std["node"] = own["node_id"]
+        std["node"] = own.node_id
     return std, own
 
 
@@ -206,92 +178,97 @@ def _base_dir(source: str) -> Path | None:
     return p.parent if p.suffix == ".toml" else None
 
 
-def _nonneg(k: _Keys, key: str, default: float) -> float:
-    v = k.number(key, default)
-    if v < 0:
-        raise k.err(key, f"must be >= 0 (0 = not configured), got {v:g}")
-    return v
+def _err(source: str, where: str, key: str, msg: str) -> ConfigError:
+    return ConfigError(f"{source}: [{where}] {key}: {msg}")
 
 
-def _heartbeat_ms(k: _Keys, heartbeat_timeout_s: float) -> int:
+def _eds(own: _NodeKeys, default: Path, source: str, where: str) -> Path:
+    if own.eds is None:
+        return default
+    p = Path(own.eds)
+    if not p.is_absolute():
+        base_dir = _base_dir(source)
+        cands = [base_dir / p] if base_dir is not None else []
+        cands += [EDS_DIR / p, Path.cwd() / p]
+        p = next((c for c in cands if c.is_file()), cands[0])
+    if not p.is_file():
+        raise _err(source, where, "eds",
+                   f"EDS file {str(p)!r} not found (relative to the config file; the shipped "
+                   f"generic ones are {GENERIC_DRIVE_EDS.name} and {GENERIC_AMPLIFIER_EDS.name})")
+    return p
+
+
+def _heartbeat_ms(own: _NodeKeys, heartbeat_timeout_s: float, source: str, where: str) -> int:
     """``heartbeat_ms`` (1..65535), at most half the host's ``heartbeat_timeout_s``."""
-    hb_ms = k.integer("heartbeat_ms", 100, 1, 65535)
-    if hb_ms / 1000.0 * 2 > heartbeat_timeout_s:
-        raise k.err(
-            "heartbeat_ms",
-            f"{hb_ms} ms is more than half of heartbeat_timeout_s = "
-            f"{heartbeat_timeout_s:g} s: one late heartbeat would trip",
-        )
-    return hb_ms
+    if own.heartbeat_ms / 1000.0 * 2 > heartbeat_timeout_s:
+        raise _err(source, where, "heartbeat_ms",
+                   f"{own.heartbeat_ms} ms is more than half of heartbeat_timeout_s = "
+                   f"{heartbeat_timeout_s:g} s: one late heartbeat would trip")
+    return own.heartbeat_ms
+
+
+def _identity(own: _NodeKeys) -> CanopenIdentity:
+    return CanopenIdentity(own.vendor_id, own.product_code, own.revision)
 
 
 def parse_actuator(name: str, data: Any, source: str, buses, safety, parse_standard) -> ActuatorConfig:
     """``[actuators.NAME]`` with ``protocol = "cia402"`` (`parse_standard` checks the standard keys)."""
     where = f"actuators.{name}"
-    std, own = _split(data, ACTUATOR_KEYS, where, source)
-    k = _Keys(own, where, source)
+    std, own = _split(_DriveKeys, ActuatorConfig, data, where, source, ("name",))
     base = parse_standard(name, std, source, buses, safety)
-    cpm = k.number("counts_per_mm", None, positive=True)
+    cpm = own.counts_per_mm
     if cpm is None:
-        enc = k.number("encoder_counts_per_rev", None, positive=True)
-        if enc is not None:
+        if own.encoder_counts_per_rev is not None:
             if base.lead_mm is None:
-                raise k.err("encoder_counts_per_rev", "needs lead_mm (the screw lead) to give counts per mm")
-            cpm = enc / base.lead_mm
+                raise _err(source, where, "encoder_counts_per_rev",
+                           "needs lead_mm (the screw lead) to give counts per mm")
+            cpm = own.encoder_counts_per_rev / base.lead_mm
         elif base.steps_per_mm is not None:
             cpm = base.steps_per_mm
         else:
-            raise k.err(
-                "counts_per_mm", "missing: give counts_per_mm, or encoder_counts_per_rev with lead_mm"
-            )
+            raise _err(source, where, "counts_per_mm",
+                       "missing: give counts_per_mm, or encoder_counts_per_rev with lead_mm")
     lo, hi = base.travel_mm
     if max(abs(lo), abs(hi)) * cpm > I32_MAX:
-        raise k.err(
-            "counts_per_mm",
-            f"{cpm:g} counts/mm puts the travel [{lo:g}, {hi:g}] mm outside the "
-            "drive's 32-bit position range",
-        )
-    method = k.integer("homing_method", 17 if base.home == "low" else 18)
+        raise _err(source, where, "counts_per_mm",
+                   f"{cpm:g} counts/mm puts the travel [{lo:g}, {hi:g}] mm outside the "
+                   "drive's 32-bit position range")
+    method = own.homing_method if own.homing_method is not None else (17 if base.home == "low" else 18)
     if method not in HOMING_METHODS:
-        raise k.err(
-            "homing_method",
-            f"{method} not supported; use one of {', '.join(map(str, HOMING_METHODS))} (CiA 402 0x6098)",
-        )
+        raise _err(source, where, "homing_method",
+                   f"{method} not supported; use one of {', '.join(map(str, HOMING_METHODS))} "
+                   "(CiA 402 0x6098)")
     side = HOMING_METHODS[method]
     if side is not None and side != base.home:
-        raise k.err(
-            "homing_method",
-            f"method {method} homes on the {side} limit switch but home = {base.home!r}; make them agree",
-        )
-    hb_ms = _heartbeat_ms(k, base.heartbeat_timeout_s)
+        raise _err(source, where, "homing_method",
+                   f"method {method} homes on the {side} limit switch but home = {base.home!r}; "
+                   "make them agree")
+    hb_ms = _heartbeat_ms(own, base.heartbeat_timeout_s, source, where)
     rate = base.status_rate_hz
     if rate > 1000:
-        raise ConfigError(
-            f"{source}: [{where}] status_rate_hz: {rate:g} Hz exceeds 1000 Hz (the TPDO event "
-            "timer counts whole milliseconds)"
-        )
-    vel = k.number("velocity_units_per_mm_s", cpm, positive=True)
-    acc = k.number("accel_units_per_mm_s2", cpm, positive=True)
+        raise _err(source, where, "status_rate_hz",
+                   f"{rate:g} Hz exceeds 1000 Hz (the TPDO event timer counts whole milliseconds)")
+    vel = own.velocity_units_per_mm_s if own.velocity_units_per_mm_s is not None else cpm
+    acc = own.accel_units_per_mm_s2 if own.accel_units_per_mm_s2 is not None else cpm
     if base.max_speed_mm_s * vel > I32_MAX or base.max_accel_mm_s2 * acc > I32_MAX:
-        raise k.err(
-            "velocity_units_per_mm_s", "the max speed / acceleration do not fit the drive's 32-bit units"
-        )
+        raise _err(source, where, "velocity_units_per_mm_s",
+                   "the max speed / acceleration do not fit the drive's 32-bit units")
     fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(ActuatorConfig)}
     return Cia402ActuatorConfig(
         **fields,
         protocol="cia402",
-        eds=k.eds(GENERIC_DRIVE_EDS, _base_dir(source)),
+        eds=_eds(own, GENERIC_DRIVE_EDS, source, where),
         counts_per_mm=cpm,
         velocity_units_per_mm_s=vel,
         accel_units_per_mm_s2=acc,
-        sign=k.sign(),
+        sign=own.sign,
         homing_method=method,
-        identity=k.identity(),
+        identity=_identity(own),
         heartbeat_ms=hb_ms,
-        host_timeout_s=_nonneg(k, "host_timeout_s", 0.5),
-        following_error_mm=k.number("following_error_mm", 0.5, positive=True),
-        rated_current_a=k.number("rated_current_a", None, positive=True),
-        sdo_timeout_s=k.number("sdo_timeout_s", 0.3, positive=True),
+        host_timeout_s=own.host_timeout_s,
+        following_error_mm=own.following_error_mm,
+        rated_current_a=own.rated_current_a,
+        sdo_timeout_s=own.sdo_timeout_s,
     )
 
 
@@ -299,37 +276,32 @@ def parse_force(
     name: str, kind: str, where: str, data: Any, source: str, buses, safety, parse_standard
 ) -> ForceSensorConfig:
     """A force sensor table with ``protocol = "canopen-ai"``."""
-    std, own = _split(data, FORCE_KEYS, where, source)
-    k = _Keys(own, where, source)
-    per = k.number("force_per_count_n", None)
-    if per is not None:
+    std, own = _split(_AmplifierKeys, ForceSensorConfig, data, where, source, ("name", "kind"))
+    if own.force_per_count_n is not None:
         if "gain_n_per_count" in std:
-            raise k.err("force_per_count_n", "give either force_per_count_n (with sign) or gain_n_per_count")
-        if per == 0:
-            raise k.err("force_per_count_n", "must not be 0")
-        std["gain_n_per_count"] = k.sign() * per
-    elif "sign" in own:
-        raise k.err("sign", "needs force_per_count_n")
+            raise _err(source, where, "force_per_count_n",
+                       "give either force_per_count_n (with sign) or gain_n_per_count")
+        std["gain_n_per_count"] = own.sign * own.force_per_count_n
+    elif "sign" in data:
+        raise _err(source, where, "sign", "needs force_per_count_n")
     base = parse_standard(name, kind, where, std, source, buses, safety)
     if base.rate_hz > 1000:
-        raise ConfigError(
-            f"{source}: [{where}] rate_hz: {base.rate_hz:g} Hz exceeds 1000 Hz (the TPDO event "
-            "timer counts whole milliseconds)"
-        )
-    hb_ms = _heartbeat_ms(k, base.heartbeat_timeout_s)
+        raise _err(source, where, "rate_hz",
+                   f"{base.rate_hz:g} Hz exceeds 1000 Hz (the TPDO event timer counts whole milliseconds)")
+    hb_ms = _heartbeat_ms(own, base.heartbeat_timeout_s, source, where)
     fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(ForceSensorConfig)}
     return CanopenForceConfig(
         **fields,
         protocol="canopen-ai",
-        eds=k.eds(GENERIC_AMPLIFIER_EDS, _base_dir(source)),
-        pv_index=k.integer("pv_index", 0x9130, 0x1000, 0xFFFF),
-        pv_subindex=k.integer("pv_subindex", 1, 0, 255),
-        status_index=k.integer("status_index", 0x6150, 0, 0xFFFF),
-        status_subindex=k.integer("status_subindex", 1, 0, 255),
-        offset_index=k.integer("offset_index", 0x6124, 0, 0xFFFF),
-        identity=k.identity(),
+        eds=_eds(own, GENERIC_AMPLIFIER_EDS, source, where),
+        pv_index=own.pv_index,
+        pv_subindex=own.pv_subindex,
+        status_index=own.status_index,
+        status_subindex=own.status_subindex,
+        offset_index=own.offset_index,
+        identity=_identity(own),
         heartbeat_ms=hb_ms,
-        sdo_timeout_s=k.number("sdo_timeout_s", 0.3, positive=True),
+        sdo_timeout_s=own.sdo_timeout_s,
     )
 
 

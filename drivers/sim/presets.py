@@ -69,10 +69,9 @@ def apply_preset(cfg, name: str | None):
     """A BenchConfig with preset `name` merged into its [sim] table (`cfg` itself for None)."""
     if name is None:
         return cfg
-    from drivers.config import parse_config
-
     preset(name)
-    raw = copy.deepcopy(cfg.raw)
-    raw["sim"] = merged_sim_table(raw.get("sim"), name)
-    return parse_config(raw, source=f"{getattr(cfg, 'path', None) or '<sim config>'} + sim preset {name}",
-                        path=getattr(cfg, "path", None))
+
+    def edit(raw: dict) -> None:
+        raw["sim"] = merged_sim_table(raw.get("sim"), name)
+
+    return cfg.variant(f"+ sim preset {name}", edit)

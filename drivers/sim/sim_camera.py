@@ -21,8 +21,8 @@ class SimCamera:
     through the renderer `drivers/sim/camera.py` when grabbed.
 
     Plant markers (robot frame, m) are mapped to the plane frame with the config's
-    ``[camera] base_mm, base_axis_plane, up_plane``; optics come from the extra keys of
-    ``[camera]`` and ``[sim.camera]`` (`SimCameraModel.from_dict`: fx, dist, distance_mm,
+    ``[camera] base_mm, base_axis_plane, up_plane``; optics come from
+    ``[sim.camera]`` (`SimCameraModel.from_dict`: fx, dist, distance_mm,
     target_mm, tilt_x_deg, ...), plus ``marker_radius_mm``, ``body_radius_mm``,
     ``blur_sigma_px``, ``noise_sigma``, ``supersample``. Image noise is seeded from
     (bench seed, frame index): the same seed gives the same frames byte for byte.
@@ -35,7 +35,7 @@ class SimCamera:
         self._simcam = simcam
         self.bench = bench
         self.config = cam_cfg
-        opts = {**self.DEFAULTS, **dict(cam_cfg.options), **dict(bench.config.sim.get("camera", {}))}
+        opts = {**self.DEFAULTS, **dict(bench.config.sim.get("camera", {}))}
         self.marker_radius_mm = float(opts.pop("marker_radius_mm", 4.0))
         self.body_radius_mm = float(opts.pop("body_radius_mm", 0.0))
         self.blur_sigma_px = float(opts.pop("blur_sigma_px", 0.8))

@@ -3,43 +3,44 @@
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Annotated
 
 from models.inputs import checked
 from models.params import ParamError, load_params, resolve_path
+from models.schema import NonNegative, Positive, Range
 
 __all__ = ["FrictionRigParams", "NotchedParams", "load_notched_params"]
 
-_POS = {"min": 0.0, "min_exclusive": True}
 
 
 @dataclass(frozen=True)
 class FrictionRigParams:
     """Geometry of the friction-coefficient rig (002 Fig 9, eq 44). Guessed values."""
 
-    d_m: float = field(metadata=_POS)
-    l_a_m: float = field(metadata=_POS)
-    h_a_m: float = field(metadata=_POS)
-    l_i_m: float = field(metadata={"min": 0.0})
-    wheel_radius_m: float = field(metadata={"min": 0.0})
-    heights_m: tuple[float, ...] = field(metadata=_POS)
+    d_m: Positive
+    l_a_m: Positive
+    h_a_m: Positive
+    l_i_m: NonNegative
+    wheel_radius_m: NonNegative
+    heights_m: tuple[Positive, ...]
 
 
 @dataclass(frozen=True)
 class NotchedParams:
     """The notched robot prototype (002 Table 2, docs/errata.md#002-table-2), `models/params/notched.toml`."""
 
-    youngs_modulus_pa: float = field(metadata=_POS)
-    beam_length_m: float = field(metadata=_POS)
-    beam_thickness_m: float = field(metadata=_POS)
-    beam_depth_m: float = field(metadata=_POS)
-    n_strips: int = field(metadata={"min": 1})
-    n_joints: int = field(metadata={"min": 1, "max": 200})
-    disk_height_m: float = field(metadata={"min": 0.0})
-    cable_offset_m: float = field(metadata=_POS)
-    outer_diameter_m: float = field(metadata=_POS)
-    inner_diameter_m: float = field(metadata={"min": 0.0})
-    mu: float = field(metadata={"min": 0.0})
+    youngs_modulus_pa: Positive
+    beam_length_m: Positive
+    beam_thickness_m: Positive
+    beam_depth_m: Positive
+    n_strips: Annotated[int, Range(1)]
+    n_joints: Annotated[int, Range(1, 200)]
+    disk_height_m: NonNegative
+    cable_offset_m: Positive
+    outer_diameter_m: Positive
+    inner_diameter_m: NonNegative
+    mu: NonNegative
     friction_rig: FrictionRigParams | None = None
 
     @property

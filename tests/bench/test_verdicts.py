@@ -118,10 +118,10 @@ def spring_log(tmp_path_factory):
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[gccr]\nei_nm2 = -1.0\n", "[gccr]: key 'ei_nm2': must be > 0"),
-    ('[gccr]\nei_nm2 = "abc"\n', "key 'ei_nm2': expected a number, got 'abc'"),
+    ("[gccr]\nei_nm2 = -1.0\n", "[gccr] ei_nm2: must be > 0"),
+    ('[gccr]\nei_nm2 = "abc"\n', "ei_nm2: expected a number, got 'abc'"),
     ("[gcr]\nei_nm2 = 0.3\n", "unknown table(s) [gcr]"),
-    ("[gccr]\nnot_a_key = 1.0\n", "unknown key(s) 'not_a_key'"),
+    ("[gccr]\nnot_a_key = 1.0\n", "unknown key 'not_a_key'"),
 ])
 def test_replay_params_values_are_checked(spring_log, tmp_path, capsys, text, message):
     f = tmp_path / "p.toml"

@@ -17,7 +17,7 @@ GOOD = {
     "loadcells": {"tip": {"node": 17, "gain_n_per_count": 1e-4}},
     "tension": {"node": 20, "gain_n_per_count": 1e-3, "offset_n": -1.0, "overload_n": 50},
     "imu": {"connection": "udpin:127.0.0.1:0", "system_id": 1},
-    "camera": {"source": 0, "base_mm": [1, 2], "base_axis_plane": [2, 0], "up_plane": [0, -3], "fx": 900.0},
+    "camera": {"source": 0, "base_mm": [1, 2], "base_axis_plane": [2, 0], "up_plane": [0, -3]},
     "sim": {"seed": 3, "anything": {"nested": [1, 2]}},
 }
 
@@ -61,7 +61,6 @@ def test_parse_all_sections_and_passthrough():
     assert cfg.loadcells["tip"].overload_n == math.inf
     assert cfg.tension.offset_n == -1.0
     assert cfg.camera.base_axis_plane == (1.0, 0.0) and cfg.camera.up_plane == (0.0, -1.0)
-    assert cfg.camera.options == {"fx": 900.0}
     assert cfg.sim == {"seed": 3, "anything": {"nested": [1, 2]}}
     assert set(cfg.force_sensors) == {"tip", "tension"}
     assert cfg.to_dict()["loadcells"]["tip"]["node"] == 17
@@ -71,16 +70,22 @@ def test_parse_all_sections_and_passthrough():
     (("actuators", "a1", "node"), 0, "[actuators.a1] node: must be in [1, 127]"),
     (("actuators", "a1", "node"), "one", "[actuators.a1] node: expected an integer"),
     (("actuators", "a1", "travel_mm"), [100, 0], "[actuators.a1] travel_mm: expected [low, high]"),
-    (("actuators", "a1", "travel_mm"), [0, 2000], "exceeds the protocol's ±1000 mm"),
-    (("actuators", "a1", "max_speed_mm_s"), -1, "[actuators.a1] max_speed_mm_s: must be > 0"),
-    (("actuators", "a1", "max_speed_mm_s"), 500, "exceeds the protocol's 300 mm/s"),
+    (("actuators", "a1", "travel_mm"), [0, 2000], "[actuators.a1] travel_mm[1]: must be in [-1000, 1000] mm, "
+                                                  "got 2000 (the protocol's act_position"),
+    (("actuators", "a1", "max_speed_mm_s"), -1, "[actuators.a1] max_speed_mm_s: must be in (0, 300] mm/s, "
+                                                "got -1"),
+    (("actuators", "a1", "max_speed_mm_s"), 500, "max_speed_mm_s: must be in (0, 300] mm/s, got 500 (the "
+                                                 "protocol's act_speed, bench.dbc)"),
     (("actuators", "a1", "home"), "left", "[actuators.a1] home: must be one of 'low', 'high'"),
     (("actuators", "a1", "bus"), "can9", "[actuators.a1] bus: unknown bus 'can9'"),
-    (("actuators", "a1", "speeed"), 3, "[actuators.a1] unknown key(s) speeed"),
-    (("loadcells", "tip", "gain_n_per_count"), 0, "[loadcells.tip] gain_n_per_count: must not be 0"),
+    (("actuators", "a1", "speeed"), 3, "[actuators.a1] unknown key 'speeed'; valid keys: bus, "
+                                       "data_timeout_s"),
+    (("loadcells", "tip", "gain_n_per_count"), 0, "[loadcells.tip] gain_n_per_count: must be of magnitude in "
+                                                  "[1.19209e-11, 0.0119209] N/count, got 0"),
     (("loadcells", "tip", "gain_n_per_count"), float("nan"), "must be a finite number"),
     (("tension", "rate_hz"), 9000, "[tension] rate_hz"),
-    (("tension", "rate_hz"), 0.5, "[tension] rate_hz: 0.5 is below the protocol's 1 Hz"),
+    (("tension", "rate_hz"), 0.5, "[tension] rate_hz: must be in [1, 5000] Hz, got 0.5 (the "
+                                   "protocol's force_rate, bench.dbc)"),
     (("loadcells", "tip", "overload_n"), 900.0,
      "[loadcells.tip] overload_n: 900 N can never be reached: the sensor's range is -838.9 … +838.9 N"),
     (("loadcells", "tip", "data_timeout_s"), 0.003, "[loadcells.tip] data_timeout_s: 0.003 s is shorter"),
@@ -108,7 +113,8 @@ def test_bad_values_name_key_and_file(path, value, expect):
 def test_missing_required_key():
     data = copy.deepcopy(GOOD)
     del data["actuators"]["a1"]["max_accel_mm_s2"]
-    with pytest.raises(ConfigError, match=r"\[actuators.a1\] max_accel_mm_s2: missing \(required\)"):
+    with pytest.raises(ConfigError, match=r"\[actuators.a1\] max_accel_mm_s2: missing \(required: a "
+                                          r"number\)"):
         parse_config(data, source="b.toml")
 
 

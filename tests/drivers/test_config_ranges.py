@@ -55,7 +55,8 @@ def test_out_of_range_values_name_the_key_and_the_file(tmp_path, table, line, wo
 def test_a_huge_safety_heartbeat_timeout_is_refused(tmp_path):
     """heartbeat_timeout_s = 1e300 is supervision switched off."""
     path = _with(tmp_path, "safety", "heartbeat_timeout_s = 1e300", replace=r"^heartbeat_timeout_s = .*$")
-    with pytest.raises(Exception, match=r"\[safety\] heartbeat_timeout_s: 1e\+300 is outside its physical"):
+    with pytest.raises(Exception, match=r"\[safety\] heartbeat_timeout_s: must be in \(0, 3600\] s, got "
+                                        r"1e\+300 \(longer is supervision switched off"):
         load_config(path)
 
 

@@ -165,9 +165,9 @@ def test_open_rig_errors(tmp_path):
         open_rig(None)
     with pytest.raises(ConfigError, match=r"buses \['nope'\] are not in the config"):
         open_rig(_cfg("x"), clock=VirtualClock(), buses={"nope": None})
-    bad = _cfg("x", buses={"can0": {"interface": "no-such-interface"}})
-    with pytest.raises(ConfigError, match=r"\[buses.can0\]: cannot open CAN bus interface='no-such-"):
-        open_rig(bad, clock=VirtualClock())
+    with pytest.raises(ConfigError, match=r"\[buses.can0\] interface: 'no-such-interface' is not a "
+                                          r"python-can interface"):
+        _cfg("x", buses={"can0": {"interface": "no-such-interface"}})
 
 
 def test_unsubscribe_inside_a_callback_skips_nobody(bench):

@@ -26,10 +26,11 @@ _TOML = (PARAMS_DIR / "arm.toml").read_text()
 
 
 @pytest.mark.parametrize("old, new, msg", [
-    ("big_link_length_m = 1.0", "", "missing key 'big_link_length_m'"),
-    ("poisson_ratio = 0.32", "poisson_ratio = 0.32\npoison_ratio = 0.3", r"unknown key\(s\) 'poison_ratio'"),
-    ("youngs_modulus_pa = 2.1e11", "youngs_modulus_pa = nan", "key 'youngs_modulus_pa': must be finite"),
-    ("poisson_ratio = 0.32", "poisson_ratio = 0.7", "key 'poisson_ratio': must be <= 0.5"),
+    ("big_link_length_m = 1.0", "", "big_link_length_m: missing"),
+    ("poisson_ratio = 0.32", "poisson_ratio = 0.32\npoison_ratio = 0.3",
+     r"unknown key 'poison_ratio' \(did you mean 'poisson_ratio'\?\)"),
+    ("youngs_modulus_pa = 2.1e11", "youngs_modulus_pa = nan", "youngs_modulus_pa: must be a finite number"),
+    ("poisson_ratio = 0.32", "poisson_ratio = 0.7", r"poisson_ratio: must be in \[0, 0.5\], got 0.7"),
     ("beta1_min_deg = -30.0", "beta1_min_deg = 70.0", "beta1_min_deg .* must be < beta1_max_deg"),
     ("psi_max_deg = 0.0", "psi_max_deg = -70.0", "psi_min_deg .* must be < psi_max_deg"),
     ("max_length_m = 1.30", "max_length_m = 0.5", "max_length_m .* must exceed min_length_m"),

@@ -37,7 +37,7 @@ def test_bad_parameter_files_name_the_key():
         gccr.load_gccr_params({**data, "ei_nm2": -1.0})
     missing = dict(data)
     del missing["mu"]
-    with pytest.raises(ParamError, match="'mu'"):
+    with pytest.raises(ParamError, match="mu: missing"):
         gccr.load_gccr_params(missing)
     with pytest.raises(ParamError, match="sam_dls"):
         gccr.load_gccr_params({**data, "sam_dls": "quadratic"})
@@ -55,7 +55,7 @@ def test_swapped_lengths_in_a_file_name_the_file_and_key(tmp_path):
     with pytest.raises(ParamError) as ei:
         gccr.load_gccr_params(path)
     msg = str(ei.value)
-    assert str(path) in msg and "key 'length_max_m'" in msg and "length_min_m" in msg, msg
+    assert str(path) in msg and "length_max_m:" in msg and "length_min_m" in msg, msg
 
 
 # ------------------------------------------------------------------ SAM force chain (eq 3–5)

@@ -32,7 +32,7 @@ def test_bundled_parameters_match_errata():
 
 
 def test_parameter_errors_name_key():
-    with pytest.raises(ParamError, match="missing key 'beam_length_m'"):
+    with pytest.raises(ParamError, match="beam_length_m: missing"):
         data = dataclasses.asdict(P)
         del data["beam_length_m"]
         load_params(data, nm.NotchedParams)
@@ -53,11 +53,11 @@ def _edit(tmp_path, old: str, new: str):
 
 
 @pytest.mark.parametrize("old, new, msg", [
-    ("beam_length_m = 0.006", "", "missing key 'beam_length_m'"),
-    ("mu = 0.15", "mu = 0.15\nmu_typo = 0.1", r"unknown key\(s\) 'mu_typo'"),
-    ("beam_length_m = 0.006", "beam_length_m = nan", "key 'beam_length_m': must be finite"),
-    ("youngs_modulus_pa = 1.8e9", "youngs_modulus_pa = 0.0", "key 'youngs_modulus_pa': must be > 0"),
-    ("d_m = 0.02", "d_m = inf", r"\[friction_rig\]: key 'd_m': must be finite"),
+    ("beam_length_m = 0.006", "", "beam_length_m: missing"),
+    ("mu = 0.15", "mu = 0.15\nmu_typo = 0.1", r"unknown key 'mu_typo'"),
+    ("beam_length_m = 0.006", "beam_length_m = nan", "beam_length_m: must be a finite number"),
+    ("youngs_modulus_pa = 1.8e9", "youngs_modulus_pa = 0.0", "youngs_modulus_pa: must be > 0"),
+    ("d_m = 0.02", "d_m = inf", r"\[friction_rig\] d_m: must be a finite number"),
     ("inner_diameter_m = 0.007", "inner_diameter_m = 0.012", "inner_diameter_m .* must be < outer_d"),
     ("cable_offset_m = 0.0045", "cable_offset_m = 0.006", "cable_offset_m .* the cable runs inside"),
     ("h_a_m = 0.35", "h_a_m = 0.2", "h_a_m .* must exceed every heights_m"),

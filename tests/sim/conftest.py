@@ -56,8 +56,9 @@ def small_config(sim: dict | None = None, *, imu: bool = False, camera: bool = F
     }
     if camera:
         data["camera"] = {"source": "sim", "width": 480, "height": 360, "base_mm": [20.0, 100.0],
-                          "up_plane": [0.0, -1.0], "fx": 520.0, "distance_mm": 500.0,
-                          "target_mm": [150.0, 130.0], "marker_radius_mm": 3.0}
+                          "up_plane": [0.0, -1.0]}
+        optics = {"fx": 520.0, "distance_mm": 500.0, "target_mm": [150.0, 130.0], "marker_radius_mm": 3.0}
+        data["sim"] = {**data["sim"], "camera": {**optics, **data["sim"].get("camera", {})}}
     if imu:
         data["imu"] = {"connection": "udpin:127.0.0.1:0", "system_id": 1, "heartbeat_timeout_s": 2.0}
     return parse_config(data, source="<test>")
