@@ -18,7 +18,7 @@ import sys
 import threading
 
 from bench import __version__
-from bench.errors import BenchError
+from common.errors import BenchError
 
 #: One BLAS/OpenMP thread per process: the bench's arrays are small, and its parallel work (demo,
 #: replay, fit, sweep: a process per core) would otherwise oversubscribe the cores (1 → 2 workers

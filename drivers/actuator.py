@@ -16,9 +16,9 @@ import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+from common.errors import LimitError, SafetyFault
 from drivers.can_link import CanLink
 from drivers.config import ActuatorConfig
-from drivers.errors import LimitError, SafetyFault
 from drivers.node import CanNode
 from drivers.safety import Drive
 

@@ -16,14 +16,10 @@ from typing import Any, NamedTuple, Protocol, cast
 import cv2
 import numpy as np
 
+from common.errors import CameraError, ConfigError
 from drivers.clock import Clock
 from drivers.config import CameraConfig
-from drivers.errors import BenchError, ConfigError
 from drivers.events import EventHub
-
-
-class CameraError(BenchError):
-    """A frame could not be read (camera unplugged, end of the video file, stream lost)."""
 
 
 class Frame(NamedTuple):

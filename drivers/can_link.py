@@ -50,9 +50,9 @@ from typing import Any
 
 import can
 
+from common.errors import ConfigError
 from drivers.clock import Clock
 from drivers.config import BusConfig
-from drivers.errors import ConfigError
 from drivers.events import EventHub
 from drivers.protocol import ESTOP_ID, NODE_MASK, TEMPLATE_MASK, Codec, check_and_decode, load_dbc
 

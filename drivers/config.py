@@ -3,7 +3,7 @@
 A bench config is a TOML file (documented example: `drivers/bench.example.toml`;
 the simulated bench: `drivers/bench.sim.toml`) parsed into typed, frozen
 dataclasses by `load_config(path)`. Every bad or missing key raises
-`bench.errors.ConfigError` naming the key, the file and what is expected.
+`common.errors.ConfigError` naming the key, the file and what is expected.
 
 Tables:
 
@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from drivers.errors import ConfigError
+from common.errors import ConfigError
+from common.jsonsafe import json_safe
 
 #: Directory of the shipped configs and the DBC.
 DRIVERS_DIR = Path(__file__).resolve().parent
@@ -194,7 +195,7 @@ class BenchConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """The raw TOML tables (JSON-able), for the log's metadata."""
-        return _jsonable(self.raw)
+        return json_safe(self.raw, default=str)
 
 
 # --------------------------------------------------------------------------- physical ranges
@@ -702,13 +703,3 @@ def load_sim_config() -> BenchConfig:
     return load_config(SIM_CONFIG_PATH)
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if isinstance(obj, str | int | float | bool) or obj is None:
-        return obj
-    return str(obj)

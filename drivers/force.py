@@ -18,9 +18,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from common.errors import LimitError, ProtocolError, SafetyFault
 from drivers.can_link import CanLink
 from drivers.config import ForceSensorConfig
-from drivers.errors import LimitError, ProtocolError, SafetyFault
 from drivers.node import CanNode
 
 #: fewest identical samples that count as stuck, whatever the rate (at 2 counts RMS noise, 20 equal

@@ -14,11 +14,11 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
+from common.errors import SafetyFault
 from drivers.actuator import ActuatorState
 from drivers.camera import Frame
 from drivers.clock import Clock
 from drivers.config import BenchConfig
-from drivers.errors import SafetyFault
 from drivers.events import RigEvent
 from drivers.force import ForceState
 
@@ -45,7 +45,7 @@ class Actuator(Protocol):
 
     * ``enable()`` / ``disable()``: power the stage / let it go (disable and stop always go out);
     * ``home()``: find the home end, then ``state.homed`` is True and positions are absolute;
-    * ``move_to(position_mm, speed_mm_s)``: a ramped move; raises `drivers.errors.LimitError`
+    * ``move_to(position_mm, speed_mm_s)``: a ramped move; raises `common.errors.LimitError`
       (outside ``limits_mm``, speed ≤ 0 or above ``max_speed_mm_s``, not homed, not enabled)
       before anything is sent;
     * ``jog(velocity_mm_s)``: move at a signed velocity until ``stop()`` or a travel limit;
@@ -55,7 +55,7 @@ class Actuator(Protocol):
       RESET; the bench-protocol drive does nothing);
     * ``device_info()``: extra columns of ``bench devices`` (a dict; empty for a bench-protocol drive).
 
-    Motion commands raise `drivers.errors.SafetyFault` while the rig's safety layer is tripped.
+    Motion commands raise `common.errors.SafetyFault` while the rig's safety layer is tripped.
     """
 
     name: str

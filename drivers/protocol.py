@@ -36,8 +36,8 @@ import can
 import cantools
 from cantools.database.utils import create_encode_decode_formats
 
+from common.errors import ConfigError, ProtocolError
 from drivers.config import DBC_PATH
-from drivers.errors import ConfigError, ProtocolError
 
 __all__ = ["ESTOP_ID", "NODE_MASK", "TEMPLATE_MASK", "Codec", "MessageCodec", "ProtocolConstants",
            "check_and_decode", "load_dbc", "node_database", "node_dbc_attachment", "node_dbc_text"]

@@ -65,6 +65,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import can
 
+from common.errors import ConfigError, SafetyFault
 from drivers.actuator import Actuator
 from drivers.backend import Backend, HardwareBackend, Scheduling
 from drivers.camera import Camera, CameraBackend, GrabBackend
@@ -72,7 +73,6 @@ from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
 from drivers.canopen import device_class
 from drivers.clock import Clock, LogClock, VirtualClock, WallClock
 from drivers.config import BenchConfig, load_config
-from drivers.errors import ConfigError, SafetyFault
 from drivers.events import EventHub, RigEvent, Subscriber
 from drivers.force import ForceSensor
 from drivers.host_heartbeat import HostHeartbeat

@@ -30,9 +30,9 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from common.errors import SafetyFault, SafetyKind
 from drivers.clock import Clock
 from drivers.config import SafetyConfig
-from drivers.errors import SafetyFault
 from drivers.events import EventHub
 
 StopAll = Callable[[str, bool], list[tuple[str, BaseException]]]
@@ -67,7 +67,7 @@ class _Watch:
     timeout_s: float
     last_seen: Callable[[], float | None]
     hint: str
-    kind: str
+    kind: SafetyKind | str
     lost: str
 
 
@@ -197,7 +197,7 @@ class SafetySupervisor:
         except Exception:  # noqa: BLE001 - the escalation goes on; a failing send is itself a trip
             pass
 
-    def _record(self, kind: str, message: str, device: str, t: float) -> None:
+    def _record(self, kind: SafetyKind | str, message: str, device: str, t: float) -> None:
         fault = SafetyFault(kind, message, device=device, t_s=t)
         self.faults.append(fault)
         self.history.append(fault)
@@ -206,7 +206,7 @@ class SafetySupervisor:
     # -- watches
     def watch(self, device: str, what: str, timeout_s: float, last_seen: Callable[[], float | None],
               hint: str = "check power, wiring and the node id in the config", *,
-              kind: str = "heartbeat", lost: str = "heartbeat lost") -> None:
+              kind: SafetyKind | str = SafetyKind.HEARTBEAT, lost: str = "heartbeat lost") -> None:
         """Trip `kind` when `last_seen()` (bench-clock s, None = never) is older than timeout_s."""
         self._watches.append(_Watch(device, what, float(timeout_s), last_seen, hint, kind, lost))
 
@@ -239,12 +239,12 @@ class SafetySupervisor:
                 )
 
     # -- trips
-    def trip(self, kind: str, message: str, *, device: str | None = None) -> SafetyFault | None:
+    def trip(self, kind: SafetyKind | str, message: str, *, device: str | None = None) -> SafetyFault | None:
         """Stop everything and record a fault; None when this (kind, device) already tripped."""
         with self.lock:
             return self._trip(kind, message, device)
 
-    def _trip(self, kind: str, message: str, device: str | None) -> SafetyFault | None:
+    def _trip(self, kind: SafetyKind | str, message: str, device: str | None) -> SafetyFault | None:
         key = (kind, device)
         if key in self._keys:
             return None

@@ -1,11 +1,12 @@
 """The layers are one-way: every import of every module (lazy ones inside functions too) is checked.
 
-    bench/  ─► drivers/sim/ ─► drivers/ ─► models/
+    bench/  ─► drivers/sim/ ─► drivers/ ─► models/ ─► common/
        │            └────────► vision/ ─► models/
-       └─► drivers/, vision/, models/
+       └─► drivers/, vision/, models/, common/
 
-models imports nothing of the project; vision never imports bench or drivers; drivers (outside
-drivers/sim) never imports bench or drivers.sim; drivers.sim never imports bench.
+common imports nothing of the project (every layer may import it); models imports nothing of the
+project but common; vision never imports bench or drivers; drivers (outside drivers/sim) never
+imports bench or drivers.sim; drivers.sim never imports bench.
 (`.ci/run` checks the same rules with import-linter, pyproject.toml [tool.importlinter].)
 """
 
@@ -17,10 +18,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("bench", "drivers", "vision", "models")
+PACKAGES = ("bench", "drivers", "vision", "models", "common")
 
 #: layer -> the layers it must never import
 FORBIDDEN = {
+    "common": {"bench", "drivers", "drivers.sim", "vision", "models"},
     "models": {"bench", "drivers", "drivers.sim", "vision"},
     "vision": {"bench", "drivers", "drivers.sim"},
     "drivers": {"bench", "drivers.sim"},
@@ -89,14 +91,18 @@ def test_no_forbidden_imports():
 @pytest.mark.parametrize("src, code, bad", [
     ("drivers/x.py", "def f():\n    from drivers.sim.bench import open_sim_rig\n", True),
     ("drivers/x.py", "from drivers import sim\n", True),
-    ("drivers/x.py", "import bench.errors\n", True),
+    ("drivers/x.py", "import bench.record\n", True),
     ("drivers/x.py", "from drivers.clock import Clock\nimport models.bcm\n", False),
     ("drivers/sim/x.py", "from . import bench\nfrom drivers.rig import Rig\n", False),
     ("drivers/sim/x.py", "def f():\n    import bench.backends.simcal\n", True),
     ("vision/x.py", "from ..bench import record\n", True),
     ("vision/x.py", "from drivers.camera import Frame\n", True),
     ("models/x.py", "from vision import measure\n", True),
-    ("models/x.py", "from .errors import ConfigError\nimport numpy\n", False),
+    ("models/x.py", "from common.errors import ConfigError\nimport numpy\n", False),
+    ("common/x.py", "from models.params import load\n", True),
+    ("common/x.py", "def f():\n    import drivers.clock\n", True),
+    ("common/x.py", "from .errors import ConfigError\nimport numpy\n", False),
+    ("vision/x.py", "from common.files import atomic_write\n", False),
     ("bench/x.py", "from drivers.sim.bench import open_sim_rig\n", False),
 ])
 def test_the_walker_finds_forbidden_edges(tmp_path, src, code, bad):

@@ -13,10 +13,10 @@ Public API::
 (the camera frames of a bench log: bench.analysis.vision_log.LogFrames / iter_log_frames / track_log)
 """
 
+from common.errors import VisionError
 from vision.boards import BoardSpec
 from vision.calibration import Calibration, calibrate, detect_board, set_plane
 from vision.centerline import Centerline
-from vision.errors import VisionError
 from vision.markers import Detections, MarkerSpec, Rejected, detect_markers, find_markers
 from vision.measure import Measurement, measure
 from vision.order import order_from_base

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from models.errors import ConfigError
+from common.errors import ConfigError
 
 _BOARD_RE = re.compile(r"^(checkerboard|charuco):(\d+)x(\d+):([0-9.]+)(?::([0-9.]+):([A-Za-z0-9_]+))?$")
 

@@ -16,8 +16,6 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -26,8 +24,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from common.errors import VisionError
+from common.files import write_text_atomic
 from vision.boards import BoardSpec
-from vision.errors import VisionError
 
 FORMAT = "continuum-bench/vision-calibration"
 MIN_CHARUCO_CORNERS = 6
@@ -89,18 +88,8 @@ class Calibration:
                    {str(k): float(v) for k, v in dict(d.get("std_intrinsics", {})).items()})
 
     def save(self, path: str | Path) -> None:
-        """Write atomically (temporary file + rename): no partial file on failure."""
-        path = Path(path)
-        text = json.dumps(self.to_dict(), indent=2)
-        fd, tmp = tempfile.mkstemp(prefix=".cal-", suffix=".json", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(text + "\n")
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        """Write atomically (`common.files.write_text_atomic`): no partial file on failure."""
+        write_text_atomic(path, json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
     def load(cls, path: str | Path) -> Calibration:

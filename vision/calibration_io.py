@@ -18,34 +18,25 @@ plane from a view of the board (`vision.calibration.set_plane`) before measuring
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from common.errors import VisionError
+from common.files import atomic_write
 from vision.calibration import Calibration
-from vision.errors import VisionError
 
 FORMATS = ("opencv", "ros")
 
 
 def _write(path: Path, fill) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=".cal-", suffix=".yaml", dir=path.parent)
-    os.close(fd)
-    try:
-        fs = cv2.FileStorage(tmp, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
+    with atomic_write(path) as tmp:  # a finished file or none (the temporary name ends in .yaml)
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
         if not fs.isOpened():
             raise VisionError(f"{path}: cannot write")
         fill(fs)
         fs.release()
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _plane(fs, cal: Calibration) -> None:

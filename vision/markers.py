@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from models.errors import ConfigError
+from common.errors import ConfigError
 from vision.boards import aruco_dictionary
 
 SOFT = 0.1  # soft threshold of the centroid weights, fraction of the peak score

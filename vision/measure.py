@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.errors import VisionError
 from vision.calibration import Calibration
 from vision.centerline import Centerline
-from vision.errors import VisionError
 from vision.markers import MarkerSpec, Rejected, check_image, find_markers
 from vision.order import order_from_base
 from vision.plane import correct_eccentricity, pixels_to_plane

@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from common.errors import VisionError
 from vision.calibration import Calibration
-from vision.errors import VisionError
 from vision.markers import MarkerSpec, find_markers, refine
 from vision.order import order_from_base
 from vision.plane import correct_eccentricity, pixels_to_plane

@@ -13,8 +13,8 @@ from collections.abc import Iterable, Iterator
 import cv2
 import numpy as np
 
+from common.errors import VisionError
 from vision.calibration import Calibration
-from vision.errors import VisionError
 from vision.markers import MarkerSpec
 from vision.track import Tracker, TrackFrame
 

@@ -102,7 +102,7 @@ def close_loop(out_dir: Path, results: list[dict], fits: list[dict], *, jobs: in
     out_dir = Path(out_dir)
     fitted = fitted_param_set(fits)
     path = out_dir / "fitted-params.toml"
-    from bench.record.outputs import write_text_atomic
+    from common.files import write_text_atomic
 
     write_text_atomic(path, fitted_toml(fitted))
     override = load_override(path)  # score with exactly what the file says

@@ -18,7 +18,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.errors import BenchError, ConfigError
+from common.errors import BenchError, ConfigError
+from common.files import write_text_atomic
 
 DEMO_FILE = "demo.json"
 FITS_FILE = "fits.json"
@@ -67,8 +68,7 @@ def write_demo_info(out_dir: str | Path, results: list[dict], loop: dict | None,
     if sim_preset is not None:  # part 2 of the demo: a named plant truth (drivers/sim/presets.py)
         info["sim_preset"] = sim_preset
     path = out_dir / DEMO_FILE
-    path.write_text(json.dumps(info, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    return path
+    return write_text_atomic(path, json.dumps(info, indent=2, allow_nan=False) + "\n")
 
 
 @dataclass

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 #: model → {cli name: (parameter set, key, lower bound, upper bound)}
 PARAMS: dict[str, dict[str, tuple[str, str, float, float]]] = {

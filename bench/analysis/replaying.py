@@ -11,7 +11,7 @@ import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from bench.errors import BenchError, ConfigError
+from common.errors import BenchError, ConfigError
 
 
 def collect_logs(items) -> list[Path]:
@@ -104,7 +104,7 @@ def analyse_log(path, override: dict | None = None):
             raise
         except (TypeError, KeyError, AttributeError, IndexError, ValueError, RecursionError) as exc:
             # a well-formed log whose messages or metadata do not have the recorded form
-            from bench.errors import RecordingError
+            from common.errors import RecordingError
 
             raise RecordingError(f"{path}: the log's data does not have the form a {md['name']!r} run "
                                  f"records ({type(exc).__name__}: {exc}); the log is damaged or was "

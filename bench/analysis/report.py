@@ -18,7 +18,7 @@ import numpy as np
 
 from bench import experiments
 from bench.analysis.score import PAPER_TOLERANCE, combine, paper_agreement, paper_diff_pct
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 PLOTTERS: dict[str, Callable] = {}
 
@@ -225,7 +225,7 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
             for f in files:
                 lines += ["", f"![{name}]({Path(f).name})"]
     path = d / "report.md"
-    from bench.record.outputs import write_text_atomic
+    from common.files import write_text_atomic
 
     write_text_atomic(path, "\n".join(lines) + "\n")
     return path
@@ -266,7 +266,7 @@ def _title(name: str) -> str:
 def _save(fig, d: Path, fname: str) -> str:
     p = d / fname
     fig.tight_layout()
-    from bench.record.outputs import atomic_write
+    from common.files import atomic_write
 
     with atomic_write(p) as tmp:  # the same suffix: matplotlib picks the format from it
         fig.savefig(tmp, dpi=110, bbox_inches="tight", pad_inches=0.05)

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from bench.record.messages import plain as _jsonable  # the one JSON sanitiser (numpy → Python, NaN → None)
+from common.jsonsafe import json_safe
 
 VERDICTS = ("pass", "marginal", "fail")
 #: what a limited measurement is compared with (see the module docstring)
@@ -201,11 +201,9 @@ def paper_diff_pct(value: float | None, paper: float | None) -> float | None:
     return (value - paper) / abs(paper) * 100.0
 
 
-def _json_float(v: Any) -> Any:
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
+def _json_float(v: Any) -> float | None:
+    """A measurement's number as scores.json holds it: a float, null when absent or not finite."""
+    return None if v is None else json_safe(float(v))
 
 
 def combine(verdicts) -> str:
@@ -266,8 +264,8 @@ class Scores:
             "generated_at": generated_at or now_iso(),
             "verdict": self.verdict,
             "measurements": [m.as_dict() for m in self.measurements],
-            "fits": _jsonable(self.fits),
-            "truth": _jsonable(self.truth),
+            "fits": json_safe(self.fits),
+            "truth": json_safe(self.truth),
         }
 
     def to_json(self, generated_at: str | None = None) -> str:
@@ -278,10 +276,10 @@ class Scores:
         stem = stem or self.experiment
         path = Path(out_dir) / f"{stem}.scores.json"
         path.parent.mkdir(parents=True, exist_ok=True)
-        from bench.record.outputs import write_text_atomic  # a reader never sees half a scores file
+        from common.files import write_text_atomic  # a reader never sees half a scores file
 
         series_path = Path(out_dir) / f"{stem}.series.json"
-        write_text_atomic(series_path, json.dumps(_jsonable(self.series), allow_nan=False) + "\n")
+        write_text_atomic(series_path, json.dumps(json_safe(self.series), allow_nan=False) + "\n")
         write_text_atomic(path, self.to_json(generated_at))
         return path
 

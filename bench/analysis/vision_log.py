@@ -16,11 +16,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from bench.errors import RecordingError
 from bench.record import open_log
 from bench.record.messages import CAMERA_IMAGE_TOPIC, MARKERS_TOPIC, MarkersMessage
+from common.errors import RecordingError, VisionError
 from vision.calibration import Calibration
-from vision.errors import VisionError
 from vision.markers import MarkerSpec
 from vision.track import Tracker, TrackFrame
 from vision.video import track_source

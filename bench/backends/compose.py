@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.backends.simcal import sim_calibration
-from bench.errors import ConfigError
+from common.errors import ConfigError
 from drivers.config import SIM_CONFIG_PATH, BenchConfig, load_config, load_sim_config
 from drivers.rig import Rig, open_rig
 from drivers.sim import bench as simbench

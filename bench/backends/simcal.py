@@ -131,8 +131,5 @@ def sim_calibration(rig):
         except Exception:
             path.unlink(missing_ok=True)
     cal = compute(simcam, board)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
-    os.close(fd)
-    cal.save(tmp)
-    os.replace(tmp, path)
+    cal.save(path)  # atomic: a concurrent run reads the old file or the new one
     return cal

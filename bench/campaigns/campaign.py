@@ -19,7 +19,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from bench import experiments
-from bench.errors import BenchError
+from common.errors import BenchError
+from common.files import write_text_atomic
 
 #: the fits the demo makes after the runs: experiment → (model, parameters)
 #: (bench/analysis/calibrate.py builds the fitted parameter set from them)
@@ -92,7 +93,7 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     bar.close()
     ordered = [results[n] for n in names]
     combined = {r["name"]: r["scores"] for r in ordered if "scores" in r}
-    (out_dir / "scores.json").write_text(json.dumps(combined, indent=2) + "\n")
+    write_text_atomic(out_dir / "scores.json", json.dumps(combined, indent=2) + "\n")
     return ordered
 
 
@@ -125,7 +126,7 @@ def run_fits(out_dir: Path, results: list[dict]) -> list[dict]:
             out.append({"experiment": name, "model": model, "error": str(exc)})
             continue
         out.append({"experiment": name, **res.as_dict()})
-    (out_dir / "fits.json").write_text(json.dumps(out, indent=2) + "\n")
+    write_text_atomic(out_dir / "fits.json", json.dumps(out, indent=2) + "\n")
     return out
 
 
@@ -215,10 +216,10 @@ def replay_logs(logs, out_dir, override=None, *, jobs: int = 2, dask: str | None
 def fit_task(task: dict) -> dict:
     """Worker task: {"log", "model", "params", "shape_model"} → the fit (FitResult.as_dict())."""
     from bench.analysis.fit import fit_log
-    from bench.analysis.score import _jsonable
+    from common.jsonsafe import json_safe
 
     res = fit_log(task["log"], task["model"], task["params"], shape_model=task["shape_model"])
-    fit = json.loads(json.dumps(_jsonable(res.as_dict()), default=str))   # plain JSON types only
+    fit = json_safe(res.as_dict(), default=str)   # plain JSON types only
     return {"log": task["log"], "fit": fit, "experiment": res.experiment}
 
 
@@ -252,11 +253,11 @@ def fit_logs(logs, model: str, names: list[str], *, shape_model: str = "exact", 
 def catalogue_fit(log, model: str, fit: dict, catalog=None) -> bool:
     """Put one fit into the catalogued run of `log` (by its uid); a warning, never an error. No
     catalogue file: nothing to update (none is created for it)."""
-    from bench.analysis.score import _jsonable
     from bench.campaigns.catalog import Catalog, catalog_path
     from bench.campaigns.catalog.records import legacy_uid
     from bench.record import open_log
     from bench.record.identity import identity_of
+    from common.jsonsafe import json_safe
 
     if not catalog_path(catalog).exists():
         return False
@@ -264,7 +265,7 @@ def catalogue_fit(log, model: str, fit: dict, catalog=None) -> bool:
         with open_log(log) as lg:
             uid = identity_of(lg.metadata).get("uid") or legacy_uid(Path(log))
         with Catalog(catalog) as cat:
-            return cat.add_fit(uid, model, json.loads(json.dumps(_jsonable(fit), default=str)))
+            return cat.add_fit(uid, model, json_safe(fit, default=str))
     except Exception as exc:  # the fit's output matters more than its cataloguing
         print(f"bench fit: warning: fit not catalogued ({exc})", file=sys.stderr)
         return False
@@ -292,6 +293,6 @@ def fit_many_cli(args) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "fits.json").write_text(json.dumps(res, indent=2) + "\n")
+        write_text_atomic(out / "fits.json", json.dumps(res, indent=2) + "\n")
         print(f"wrote {out}/fits.json")
     return 0 if not bad else 1

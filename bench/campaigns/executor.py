@@ -20,7 +20,7 @@ import traceback
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-from bench.errors import BenchError, ConfigError
+from common.errors import BenchError, ConfigError
 
 ENV_DASK = "DASK_SCHEDULER_ADDRESS"
 ATTEMPTS = 2

@@ -24,7 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
+from common.files import write_text_atomic
+from common.jsonsafe import json_safe
 
 PLANT_PREFIX = "plant."
 
@@ -169,19 +171,11 @@ def with_sim_plants(base, plants: dict):
     """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
     from drivers.config import parse_config
 
-    raw = json.loads(json.dumps(base.raw, default=_default))
+    raw = json.loads(json.dumps(base.raw, default=lambda o: json_safe(o, default=str)))
     tables = raw.setdefault("sim", {}).setdefault("plants", {})
     for fixture, truth in plants.items():
         tables.setdefault(fixture, {}).update(truth)
     return parse_config(raw, source=f"{base.path} (+ swept plant truth)", path=base.path)
-
-
-def _default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    return str(o)
 
 
 def point_key(name: str, point: dict, seed: int, demo: bool) -> str:
@@ -315,8 +309,8 @@ def write_summary(out_dir: str | Path, tasks: list[dict], catalog) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     header, rows, runs = summary(tasks, catalog)
     md = summary_markdown(header, rows)
-    (out / "sweep.md").write_text(md + "\n", encoding="utf-8")
-    (out / "sweep.json").write_text(json.dumps({"header": header, "rows": rows}, indent=1) + "\n")
+    write_text_atomic(out / "sweep.md", md + "\n")
+    write_text_atomic(out / "sweep.json", json.dumps({"header": header, "rows": rows}, indent=1) + "\n")
     axes = list(tasks[0]["point"]) if tasks else []
     n_axes = len(axes)
     plots = []

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError, OutputError
+from common.files import write_text_atomic
 from drivers.config import SIM_CONFIG_PATH, load_config
 from drivers.protocol import node_database, node_dbc_text
 
@@ -51,14 +51,10 @@ def run(args) -> int:
     _check_output(out, args.force)
     cfg = load_config(SIM_CONFIG_PATH if args.sim else args.config)
     text = node_dbc_text(cfg, bus=args.bus)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, out)  # a finished file or none: never a half-written DBC
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise ConfigError(f"-o {out}: cannot write: {exc}") from None
+        write_text_atomic(out, text)  # a finished file or none: never a half-written DBC
+    except OutputError as exc:
+        raise ConfigError(f"-o {out}: {exc}") from None
     n = len(node_database(cfg, bus=args.bus).messages)
     print(f"wrote {out}: {n} messages for {cfg.name!r}"
           + (f" (bus {args.bus})" if args.bus else ""), file=sys.stderr)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
-from bench.errors import SafetyFault
+from common.errors import SafetyFault
 from drivers.canopen import describe_row
 from drivers.cli_args import positive
 from drivers.config import camera_calibration_problem

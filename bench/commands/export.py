@@ -21,9 +21,10 @@ from pathlib import Path
 
 import can
 
-from bench.errors import RecordingError
-from bench.record.outputs import atomic_write, check_output_dir, check_output_file, temp_path
+from bench.record.outputs import check_output_dir, check_output_file
 from bench.record.reader import open_log
+from common.errors import OutputError, RecordingError
+from common.files import atomic_write, os_reason
 
 CAN_FORMATS = {".asc", ".blf", ".csv", ".log"}
 #: what python-can's CSV writer cannot store; ASC and BLF keep everything
@@ -176,28 +177,21 @@ def export_csv(log, out_dir: Path) -> dict[str, int]:
                 c[k] = None
     names = csv_names(topics)
     written = dict.fromkeys(topics, 0)
-    tmps = {t: temp_path(out_dir / f"{names[t]}.csv") for t in topics}
-    files: dict = {}
     try:
-        with contextlib.ExitStack() as stack:
+        with contextlib.ExitStack() as stack:  # every file renamed into place once all are written
             writers = {}
             for t in topics:
-                f = stack.enter_context(open(tmps[t], "w", newline="", encoding="utf-8", errors="replace"))
-                files[t] = f
+                tmp = stack.enter_context(atomic_write(out_dir / f"{names[t]}.csv"))
+                f = stack.enter_context(open(tmp, "w", newline="", encoding="utf-8", errors="replace"))
                 w = csv.DictWriter(f, fieldnames=list(cols[t]), extrasaction="ignore")
                 w.writeheader()
                 writers[t] = w
             for m in log.messages(topics):  # pass 2: the rows, streamed
                 writers[m.topic].writerow(_row(m))
                 written[m.topic] += 1
-        for t in topics:
-            tmps[t].replace(out_dir / f"{names[t]}.csv")
-    except OSError as exc:
-        why = exc.strerror or exc
+    except (OSError, OutputError) as exc:
+        why = os_reason(exc) if isinstance(exc, OSError) else exc
         raise RecordingError(f"export: cannot write the CSV files in {out_dir}: {why}") from exc
-    finally:
-        for p in tmps.values():
-            p.unlink(missing_ok=True)
     return {t: written[t] for t in topics}
 
 

@@ -36,7 +36,8 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from bench.analysis.fit import fit_log, rescore
-    from bench.record.outputs import check_output_dir, write_text_atomic
+    from bench.record.outputs import check_output_dir
+    from common.files import write_text_atomic
 
     if args.out:
         check_output_dir(args.out, "--out directory", create=False)  # before the fit runs

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import can
 
-from bench.errors import RecordingError
 from bench.record.canlog import bus_name
-from bench.record.outputs import atomic_write, check_output_file
+from bench.record.outputs import check_output_file
 from bench.record.recorder import Recorder
+from common.errors import RecordingError
+from common.files import atomic_write
 
 FORMATS = {".asc", ".blf", ".csv", ".log", ".trc"}
 #: python-can's compressed log formats (`can.LogReader` reads FILE.<format>.gz)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
-from bench.errors import ConfigError, LimitError
+from common.errors import ConfigError, LimitError
 from drivers.cli_args import number, positive
 
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError, OutputError
+from common.files import write_bytes_atomic
 
 
 def register(sub) -> None:
@@ -32,13 +33,10 @@ def run(args) -> int:
         raise ConfigError(f"-o {out}: is a directory; give a file name, e.g. {out / 'layout.json'}")
     if not out.parent.is_dir():
         raise ConfigError(f"-o {out}: the directory {out.parent} does not exist")
-    tmp = out.with_name(out.name + ".tmp")
     try:
-        tmp.write_bytes(layout_json(cfg))
-        tmp.replace(out)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise ConfigError(f"-o {out}: cannot write ({exc.strerror or exc})") from None
+        write_bytes_atomic(out, layout_json(cfg))
+    except OutputError as exc:
+        raise ConfigError(f"-o {out}: {exc}") from None
     panels = panel_ids(layout_for(cfg)["layout"])
     print(f"{out}: {len(panels)} panels ({', '.join(panels)})")
     return 0

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from bench.errors import RecordingError
 from bench.record.outputs import check_output_file
 from bench.record.reader import open_log
 from bench.record.recover import recover
+from common.errors import RecordingError
 
 
 def register(sub) -> None:

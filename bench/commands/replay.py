@@ -33,7 +33,8 @@ def run(args) -> int:
     from bench.analysis.replaying import collect_logs, load_override, summary_table
     from bench.campaigns.campaign import replay_logs
     from bench.campaigns.executor import dask_address
-    from bench.record.outputs import check_output_dir, write_text_atomic
+    from bench.record.outputs import check_output_dir
+    from common.files import write_text_atomic
 
     logs = collect_logs(args.logs)
     override = load_override(args.params) if args.params else None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 
 def register(sub) -> None:

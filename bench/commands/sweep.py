@@ -47,8 +47,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from bench.campaigns.executor import dask_address
     from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep, write_summary
-    from bench.errors import ConfigError
     from bench.record.identity import identity_from_args
+    from common.errors import ConfigError
 
     if not args.sim:
         raise ConfigError("bench sweep runs on the simulated bench only: add --sim")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
-from bench.errors import ConfigError, ProtocolError
+from common.errors import ConfigError, ProtocolError
 
 
 def register(sub) -> None:

@@ -111,7 +111,7 @@ def _quiet_libraries() -> None:
 def run_calibrate(args) -> int:
     _quiet_libraries()
     import vision
-    from bench.errors import ConfigError
+    from common.errors import ConfigError
 
     if not args.output and not args.export:
         raise ConfigError("give -o CAL.json and/or --export opencv|ros FILE")
@@ -123,7 +123,8 @@ def run_calibrate(args) -> int:
             raise ConfigError(f"{t}: is a directory; give a file name")
     if args.export and args.export[0] not in ("opencv", "ros"):
         raise ConfigError(f"--export {args.export[0]}: choose opencv or ros")
-    from bench.record.outputs import atomic_write, check_output_file
+    from bench.record.outputs import check_output_file
+    from common.files import atomic_write
 
     if args.output:
         check_output_file(Path(args.output), "-o calibration file")  # before the calibration's work
@@ -174,7 +175,7 @@ def run_calibrate(args) -> int:
 
 def _import_calibration(args):
     import vision
-    from bench.errors import ConfigError
+    from common.errors import ConfigError
     from vision.calibration import set_plane
     from vision.calibration_io import import_calibration
 
@@ -195,7 +196,7 @@ def _import_calibration(args):
 
 # ---- measure -----------------------------------------------------------------------------
 def _parse_base(text):
-    from bench.errors import ConfigError
+    from common.errors import ConfigError
 
     if text is None:
         return None
@@ -209,7 +210,7 @@ def _parse_base(text):
 def _read_image(path: str):
     import cv2
 
-    from vision.errors import VisionError
+    from common.errors import VisionError
 
     img = cv2.imread(path, cv2.IMREAD_COLOR)
     if img is None:
@@ -227,11 +228,11 @@ class _Overlays:
         if self.target is not None:
             parent = self.target.parent if str(self.target.parent) else Path(".")
             if not parent.is_dir():
-                from bench.errors import ConfigError
+                from common.errors import ConfigError
 
                 raise ConfigError(f"--overlay {self.target}: directory {parent} does not exist")
             if self.target.exists() and not self.target.is_dir():
-                from bench.errors import ConfigError
+                from common.errors import ConfigError
 
                 raise ConfigError(f"--overlay {self.target}: exists and is not a directory")
             self.tmp = Path(tempfile.mkdtemp(prefix=".overlay-", dir=parent))
@@ -300,7 +301,7 @@ def _measure_log(path, cal, spec, args, base, overlays):
     """A bench log's camera frames, tracked as a video. Defaults of the plane offset and the base
     from the log's metadata; a truncated log is measured as far as it goes (said on stderr)."""
     from bench.analysis.vision_log import LogFrames
-    from vision.errors import VisionError
+    from common.errors import VisionError
     from vision.track import Tracker
 
     with LogFrames(path) as frames:
@@ -336,8 +337,8 @@ def run_measure(args) -> int:
     from tqdm import tqdm
 
     import vision
-    from bench.errors import ConfigError
     from bench.record.outputs import check_output_dir
+    from common.errors import ConfigError
 
     if args.overlay:  # before any work
         check_output_dir(args.overlay, "--overlay directory", create=False)

@@ -23,8 +23,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from bench.errors import ConfigError
 from bench.running.param_ranges import check_range
+from common.errors import ConfigError
 
 HERE = Path(__file__).resolve().parent
 

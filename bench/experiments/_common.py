@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.errors import ConfigError, RecordingError
 from bench.record.messages import EVENTS_TOPIC, TRUTH_TOPIC, CaptureMessage, MarkersMessage
+from common.errors import ConfigError, RecordingError
 
 
 @dataclass

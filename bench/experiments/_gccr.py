@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from bench.errors import ConfigError
 from bench.running.plan import CaptureImage, Mark, Move, MoveMany, Prompt, Wait
+from common.errors import ConfigError
 
 RODS = ("rod_1", "rod_2", "rod_3")
 
@@ -141,7 +141,7 @@ def paired_residuals_mm(pred_ab: np.ndarray, meas_ab: np.ndarray, length_m: floa
 def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     """bench fit --model gccr: the measured shapes vs `models.gccr.exact_shape` (or paper_shape)."""
     from bench.analysis.fit import Problem, nan_to_big, truth_of
-    from bench.errors import ConfigError
+    from common.errors import ConfigError
 
     if model != "gccr":
         raise ConfigError(f"bench fit: a {run.name!r} log fits model 'gccr', not {model!r}")

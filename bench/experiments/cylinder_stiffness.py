@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
-from bench.errors import ConfigError
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
+from common.errors import ConfigError
 
 NAME = "cylinder-stiffness"
 FIXTURE = "cylinder"

@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
-from bench.errors import ConfigError
 from bench.experiments._common import RunLog
 from bench.running.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, Tare, Wait
+from common.errors import ConfigError
 
 NAME = "notched-shape"
 FIXTURE = "notched"

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from bench.errors import ConfigError
 from bench.live.server import DEFAULT_HOST, DEFAULT_PORT, LiveServer, parse_address
 from bench.live.session import announce, live_recorder_factory
+from common.errors import ConfigError
 
 
 def add_live_arguments(p) -> None:

@@ -20,7 +20,7 @@ import queue
 import threading
 from dataclasses import dataclass, field
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 INSTALL_HINT = ("the live view needs the optional foxglove-sdk package: "
                 "pip install 'continuum-bench[live]' (or pip install foxglove-sdk)")

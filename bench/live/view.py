@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 
 def _messages(path: Path):

@@ -10,10 +10,10 @@
 * `McapCanWriter` / `McapCanReader` — MCAP as a python-can log format (".mcap").
 """
 
-from bench.errors import RecordingError
 from bench.record.reader import LogMessage, LogReader, open_log
 from bench.record.recorder import Recorder
 from bench.record.shutdown import stop_on_signals
 from bench.record.topics import TOPICS
+from common.errors import RecordingError
 
 __all__ = ["Recorder", "open_log", "LogReader", "LogMessage", "RecordingError", "TOPICS", "stop_on_signals"]

@@ -20,7 +20,7 @@ import os
 import uuid
 from typing import Any
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 #: the distributions whose versions can change a score (the recording, decoding, vision and numerics)
 SCORE_PACKAGES = ("numpy", "scipy", "opencv-python", "opencv-python-headless", "opencv-contrib-python",

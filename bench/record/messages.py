@@ -12,8 +12,7 @@
 identical); ``from_json(d)`` reads what any version of the bench wrote (fields added
 later are optional, with the default the older logs imply). ``json_schema()`` is the
 JSON Schema registered for the topic in the MCAP file (`bench.record.topics.SCHEMAS`).
-`plain(obj)` is the one sanitiser of values for JSON (numpy → Python, NaN/inf → None), and
-`json_default` the one ``default=`` hook of ``json.dumps`` for the bench's objects.
+Values are made JSON-able by `common.jsonsafe.json_safe` (numpy → Python, NaN/inf → null).
 """
 
 from __future__ import annotations
@@ -22,13 +21,13 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-__all__ = ["CaptureMessage", "EventMessage", "ExperimentInfo", "MarkersMessage", "RunInfo", "json_default",
-           "plain"]
+from common.jsonsafe import json_safe
+
+__all__ = ["CaptureMessage", "EventMessage", "ExperimentInfo", "MarkersMessage", "RunInfo"]
 
 #: the bench's own topics that several modules write or read (one spelling each)
 MARKERS_TOPIC = "/markers"
@@ -40,35 +39,9 @@ CAMERA_IMAGE_TOPIC = "/camera/image"
 _T = {"type": "number", "description": "time of the sample, seconds (bench clock, epoch-like)"}
 
 
-def plain(obj: Any) -> Any:
-    """A JSON-able copy: mappings (keys → str), sequences → lists, numpy → Python, NaN/inf → None."""
-    if isinstance(obj, Mapping):
-        return {str(k): plain(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return plain(obj.tolist())
-    if isinstance(obj, np.generic):
-        return plain(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def json_default(o: Any) -> Any:
-    """``json.dumps(..., default=json_default)``: dataclasses, numpy, ``as_dict()`` objects, paths,
-    bytes (hex) and sets become JSON."""
-    if dataclasses.is_dataclass(o) and not isinstance(o, type):
-        return dataclasses.asdict(o)
-    if hasattr(o, "tolist"):  # numpy arrays and scalars
-        return o.tolist()
-    if hasattr(o, "as_dict"):
-        return o.as_dict()
-    if isinstance(o, Path | bytes):
-        return o.hex() if isinstance(o, bytes) else str(o)
-    if isinstance(o, set | frozenset | tuple):
-        return list(o)
-    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
+def _number(v: Any) -> float | None:
+    """A recorded number read back: a float, None for anything else (absent, null, a string)."""
+    return json_safe(float(v)) if isinstance(v, int | float) and not isinstance(v, bool) else None
 
 
 def _schema(cls: type, title: str, description: str, required: tuple[str, ...] = ()) -> dict:
@@ -87,10 +60,6 @@ def _schema(cls: type, title: str, description: str, required: tuple[str, ...] =
 
 def _f(schema: dict, **kw: Any) -> Any:
     return field(metadata={"schema": schema}, **kw)
-
-
-def _finite_or_none(v: Any) -> float | None:
-    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
 @dataclass(frozen=True)
@@ -122,7 +91,7 @@ class MarkersMessage:
         return cls(label=d.get("label", ""), tags=dict(d.get("tags", {})),
                    frame_t_s=d.get("frame_t_s", math.nan), plane_mm=list(d.get("plane_mm") or []),
                    robot_mm=list(d.get("robot_mm") or []), rejected=int(d.get("rejected", 0)),
-                   plane_offset_mm=_finite_or_none(d.get("plane_offset_mm")))
+                   plane_offset_mm=_number(d.get("plane_offset_mm")))
 
     def plane_array(self) -> np.ndarray:
         """plane_mm as an (N, 2) float array."""

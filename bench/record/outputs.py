@@ -4,9 +4,7 @@
   the location must be (or can be made) a writable directory / a writable file path; a
   regular file where a directory is wanted, a path inside a file, a read-only mount or a
   missing permission is a one-line `OutputError` (exit 2).
-* `atomic_write(path)` — a context manager yielding a temporary path beside `path`; on
-  success it is renamed over `path` (`os.replace`, atomic on one filesystem), on any
-  failure it is removed: a good file is never replaced by a partial or empty one.
+* files are replaced atomically by `common.files.atomic_write` / `write_text_atomic`;
 * `run_dir(out, name, force)` — the output directory of `bench run NAME`: `--out DIR` as
   given (refused when DIR already holds that run, unless --force), or a new time-stamped
   directory under `logs/`; with --force the new run is recorded in a staging directory and
@@ -15,27 +13,13 @@
 
 from __future__ import annotations
 
-import contextlib
-import errno
 import os
 import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
-from models.errors import BenchError
-
-
-class OutputError(BenchError):
-    """An output location that cannot be written, or that would overwrite a finished run."""
-
-    exit_code = 2
-
-
-def _why(exc: OSError) -> str:
-    return {errno.EROFS: "read-only file system", errno.EACCES: "permission denied",
-            errno.EPERM: "permission denied", errno.ENOTDIR: "a path component is a file",
-            errno.ENOSPC: "no space left on the device"}.get(exc.errno or 0, exc.strerror or str(exc))
+from common.errors import OutputError
+from common.files import os_reason
 
 
 def check_output_dir(path, what: str = "output directory", *, create: bool = True) -> Path:
@@ -54,13 +38,13 @@ def check_output_dir(path, what: str = "output directory", *, create: bool = Tru
         try:
             p.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise OutputError(f"cannot create the {what} {p}: {_why(exc)}") from exc
+            raise OutputError(f"cannot create the {what} {p}: {os_reason(exc)}") from exc
     try:
         fd, probe = tempfile.mkstemp(prefix=".write-check-", dir=p)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise OutputError(f"cannot write into the {what} {p}: {_why(exc)}") from exc
+        raise OutputError(f"cannot write into the {what} {p}: {os_reason(exc)}") from exc
     return p
 
 
@@ -73,36 +57,6 @@ def check_output_file(path, what: str = "output file") -> Path:
     if p.exists() and not os.access(p, os.W_OK):
         raise OutputError(f"cannot write the {what} {p}: permission denied")
     return p
-
-
-def temp_path(path) -> Path:
-    """A fresh temporary name beside `path` (same directory, so a rename is atomic), ending in the
-    same suffix (writers that choose the format by suffix, e.g. python-can's, still work)."""
-    p = Path(path)
-    return p.with_name(f".{p.stem}.{os.getpid()}-{time.monotonic_ns() % 10**9}.tmp{p.suffix}")
-
-
-@contextlib.contextmanager
-def atomic_write(path) -> Iterator[Path]:
-    """Yield a temporary path; rename it over `path` when the block succeeds, delete it otherwise."""
-    p = Path(path)
-    tmp = temp_path(p)
-    try:
-        yield tmp
-        if not tmp.exists():
-            raise OutputError(f"internal: nothing was written for {p}")
-        os.replace(tmp, p)
-    except OSError as exc:
-        raise OutputError(f"cannot write {p}: {_why(exc)}") from exc
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-
-
-def write_text_atomic(path, text: str) -> Path:
-    with atomic_write(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return Path(path)
 
 
 def run_files(directory, name: str) -> list[Path]:

@@ -34,7 +34,6 @@ import can
 from mcap.records import Channel, Chunk, Header, Metadata, Schema
 from mcap_protobuf.decoder import DecoderFactory
 
-from bench.errors import RecordingError
 from bench.record.canframes import frame_to_message
 from bench.record.records import (
     MAGIC,
@@ -46,6 +45,7 @@ from bench.record.records import (
     parse,
     records,
 )
+from common.errors import RecordingError
 
 __all__ = ["LogReader", "LogMessage", "TopicInfo", "Segment", "open_log", "split_parts", "chunk_messages",
            "MAGIC", "READ_ERRORS", "MAX_JSON_DEPTH"]

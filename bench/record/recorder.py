@@ -20,7 +20,6 @@ Topics and schemas: `bench.record.topics` (the TOPICS table). The recorder drive
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import mimetypes
@@ -43,11 +42,11 @@ from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 
-from bench.errors import RecordingError
 from bench.record import canframes
 from bench.record.messages import EventMessage
-from bench.record.messages import json_default as _json_default
 from bench.record.topics import SCHEMA_VERSION, schema_bytes, schema_for_topic
+from common.errors import RecordingError
+from common.jsonsafe import json_safe
 from drivers.protocol import node_dbc_attachment
 
 PROFILE = ""
@@ -67,28 +66,16 @@ def schema_record(name: str) -> tuple[str, bytes]:
     return "jsonschema", schema_bytes(name)
 
 
-_encode = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_json_default).encode
-
-
-def _finite(o):
-    """Replace NaN/inf (not valid JSON, Foxglove rejects them) by null."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _finite(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite(v) for v in o]
-    if hasattr(o, "tolist") or (dataclasses.is_dataclass(o) and not isinstance(o, type)):
-        return _finite(_json_default(o))
-    return o
+_encode = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=json_safe).encode
 
 
 def dumps(obj) -> str:
-    """Compact JSON; NaN/inf become null."""
+    """Compact JSON of `common.jsonsafe.json_safe(obj)` (NaN/inf → null); values that are JSON
+    already are encoded without the copy."""
     try:
         return _encode(obj)
-    except ValueError:
-        return _encode(_finite(obj))
+    except ValueError:  # a NaN/inf float: allow_nan=False refuses it
+        return _encode(json_safe(obj))
 
 
 def _calibration_message(cal) -> CameraCalibration | None:

@@ -18,11 +18,11 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from bench.errors import RecordingError
-from bench.record.outputs import atomic_write
 from bench.record.reader import check_file
 from bench.record.records import READ_ERRORS, RecordError, chunk_at, decompress, map_file, parse, records
 from bench.record.scanning import ScanningLogReader
+from common.errors import RecordingError
+from common.files import atomic_write
 
 
 @dataclass

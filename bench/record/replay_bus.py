@@ -29,8 +29,8 @@ from collections.abc import Iterator
 
 import can
 
-from bench.errors import RecordingError
 from bench.record.reader import LogReader, open_log
+from common.errors import RecordingError
 from drivers.clock import Clock, WallClock
 
 

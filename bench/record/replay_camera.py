@@ -16,8 +16,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from bench.errors import RecordingError
 from bench.record.reader import LogReader, open_log
+from common.errors import RecordingError
 from drivers.camera import Frame
 
 

@@ -8,8 +8,9 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bench.record.messages import ExperimentInfo, RunInfo, json_default
+from bench.record.messages import ExperimentInfo, RunInfo
 from bench.running.preflight import Preflight, RigInfo
+from common.jsonsafe import json_safe
 from drivers.config import DBC_PATH
 from models.params import PARAMS_DIR, read_toml
 
@@ -21,7 +22,7 @@ def calibration_json(cal: Calibration | None) -> dict | None:
     """The calibration as recorded (metadata record and attachment), None without one."""
     if cal is None:
         return None
-    return json.loads(json.dumps(cal.to_dict(), default=json_default))
+    return json_safe(cal.to_dict())
 
 
 def model_param_sets() -> dict:

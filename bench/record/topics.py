@@ -140,7 +140,7 @@ SCHEMAS: dict[str, dict] = {
     "bench.Event": EventMessage.json_schema(),
     "bench.Fault": _obj(
         "bench.Fault",
-        "A safety fault (bench.errors.SafetyFault.as_dict()).",
+        "A safety fault (common.errors.SafetyFault.as_dict()).",
         {"t_s": {"type": ["number", "null"]}, "kind": _STR, "device": {"type": ["string", "null"]},
          "message": _STR},
     ),

@@ -1,18 +1,16 @@
-"""The engine: executes an experiment's plan against a rig and records it.
+"""The engine: the loop that drives an experiment's plan against a rig, its signals, pause and abort.
 
-The engine owns the clock (`rig.clock`), the recorder (subscribed to the rig,
-plus its own topics), safety, progress, and pause/abort:
+The engine iterates the plan, runs each step through the handler registered for its type
+(`bench.running.steps`: the built-in handlers and every lab's own get the same public
+`StepContext`), sends the result back into the plan, and owns what surrounds the steps:
 
 * **Before anything moves** the plan is walked by `bench.running.preflight`: missing
   devices, travel/speed/load limit violations and (on hardware without a
   terminal) operator prompts stop the run with a clear message.
-* **Recording.** Metadata: bench config, calibration, model parameter sets,
-  software version and git commit, experiment name and resolved parameters,
-  seed, plant truth (simulation). Topics written by the engine:
-  ``/events`` (run start/end, every step, marks, prompts, pause/resume, faults),
-  ``/capture`` (samples of a `Capture`), ``/markers`` (a measured frame: plane and
-  robot-frame mm, the plane offset used), ``/shape/measured`` and ``/camera/markers`` (Foxglove overlays),
-  ``/truth`` (after a mount, simulation). Device traffic comes from the rig.
+* **Recording.** ``/events`` (run start/end, every step, pause/resume, faults; the handlers add
+  marks, prompts, settling, ...); the handlers' messages (``/capture``, ``/markers``,
+  ``/shape/measured``, ``/camera/markers``, ``/truth``) go out through `publish`. Device traffic
+  comes from the rig.
 * **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`), a recorder
   error or any other failure → every actuator stops, the run is marked
   faulted, the fault is recorded, the log is closed, and the error is
@@ -27,9 +25,9 @@ plus its own topics), safety, progress, and pause/abort:
   Without a terminal (and the default pause handler) SIGINT aborts at once.
   SIGTERM aborts without the park moves (`RunTerminated`, exit 143). Abort
   always leaves the actuators safe: stop, then the optional park moves.
-* **Steps.** Each step type runs through the handler registered for it
-  (`register_step`; docs/contracts.md "Steps").
-* **Progress.** tqdm bars on stderr over the plan and on every long step;
+* **Steps.** `register_step` (every engine) / `Engine.register_step` (this one); a step type
+  without a handler is refused before anything moves (docs/contracts.md "Steps").
+* **Progress.** a tqdm bar on stderr over the plan (the handlers show their own on long steps);
   plain lines when stderr is not a terminal (`bench.running.progress`).
 
 After the run, the experiment's ``analyse(log)`` reads only the closed log.
@@ -37,7 +35,6 @@ After the run, the experiment's ``analyse(log)`` reads only the closed log.
 
 from __future__ import annotations
 
-import math
 import signal
 import sys
 import threading
@@ -46,59 +43,30 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from bench.errors import BenchError, ConfigError, RecordingError, SafetyFault
-from bench.record.messages import CaptureMessage, EventMessage, MarkersMessage
-from bench.record.messages import plain as _plain
-from bench.running.plan import (
-    Capture,
-    CaptureImage,
-    CaptureResult,
-    Checkpoint,
-    Home,
-    ImageResult,
-    Mark,
-    Mount,
-    Move,
-    MoveMany,
-    Prompt,
-    Step,
-    Tare,
-    Wait,
-    WaitSettle,
-    signal_device,
-)
+from bench.record.messages import EventMessage
+from bench.running.plan import Checkpoint, Step
 from bench.running.preflight import Preflight, RigInfo, describe, iterate
+from bench.running.steps import (
+    LONG_STEP_S,
+    POLL_S,
+    STEP_HANDLERS,
+    MeasureFrame,
+    StepContext,
+    StepHandler,
+    find_handler,
+    register_step,
+)
+from common.errors import RecordingError, RunAborted, RunTerminated, SafetyFault
+from common.jsonsafe import json_safe
 
 if TYPE_CHECKING:
     from bench.record.recorder import Recorder
 
-#: virtual/wall seconds above which a step gets its own progress bar
-LONG_STEP_S = 2.0
-#: the engine never blocks longer than this without checking for abort
-POLL_S = 0.25
-#: a drive at rest this long after a move command, short of its target, has stalled
-STALL_GRACE_S = 0.2
+__all__ = ["DEVICE_ANSWER_S", "LONG_STEP_S", "POLL_S", "STEP_HANDLERS", "Engine", "RunResult", "StepContext",
+           "register_step"]
+
 #: on hardware, every device the plan uses must have answered within this before the first step
 DEVICE_ANSWER_S = 2.0
-
-#: a step handler: ``handler(engine, step)`` runs the step and returns what the plan gets back
-StepHandler = Callable[["Engine", Any], Any]
-#: step type → handler, for every engine (`register_step`); an engine copies it at creation
-STEP_HANDLERS: dict[type, StepHandler] = {}
-
-
-class RunAborted(BenchError):
-    """The operator aborted the run (second SIGINT, or 'abort' at a pause)."""
-
-    exit_code = 130
-
-
-class RunTerminated(RunAborted):
-    """SIGTERM ended the run (actuators stopped, log closed): exit 143 = 128 + SIGTERM."""
-
-    exit_code = 143
 
 
 @dataclass
@@ -127,7 +95,7 @@ class Engine:
     def __init__(self, rig, *, recorder: Recorder | None = None, progress: bool = True,
                  interactive: bool | None = None,
                  pause_handler: Callable[[Engine], str] | None = None,
-                 park: Mapping[str, float] | None = None, measure_frame: Callable | None = None,
+                 park: Mapping[str, float] | None = None, measure_frame: MeasureFrame | None = None,
                  info: RigInfo | None = None):
         self.rig = rig
         self.rec = recorder
@@ -143,12 +111,12 @@ class Engine:
         self.terminated = False
         #: blocked in input() (a prompt): an abort signal raises there instead of waiting for Enter
         self._blocked = False
-        #: a move started without waiting is still under way (a pause waits for its waiting step)
-        self._in_flight = False
         self.events: list[dict] = []
         self.step_index = -1
         self._bar: Any = None
         self.handlers: dict[type, StepHandler] = dict(STEP_HANDLERS)
+        #: what every step handler gets (bench.running.steps.StepContext)
+        self.context = StepContext(self)
         self.recorder_failed_t: float | None = None
         self._chained_on_error: Callable[[RecordingError], None] | None = None
         if recorder is not None:  # a failed recorder stops the motion on the failure itself
@@ -190,12 +158,20 @@ class Engine:
         self.resume_requested = True
 
     # ----------------------------------------------------------------- recording
-    def write(self, topic: str, payload: dict) -> None:
-        """Record `payload` (made JSON-able) on `topic` at the rig clock's time."""
+    def publish(self, kind: str, topic: str, t_s: float, payload: Any) -> None:
+        """Record one item of the run: kind "message" (a JSON payload on `topic`) or "annotations"
+        (annotation groups over the camera image, `Recorder.write_annotation_groups`)."""
         if self.rec is None:
             return
-        self.rec.write(topic, _plain(payload), self.rig.clock.now())
+        if kind == "annotations":
+            self.rec.write_annotation_groups(topic, t_s, payload)
+        else:
+            self.rec.write(topic, payload, t_s)
         self._check_recorder()
+
+    def write(self, topic: str, payload: dict) -> None:
+        """Record `payload` (made JSON-able) on `topic` at the rig clock's time."""
+        self.publish("message", topic, self.rig.clock.now(), json_safe(payload))
 
     def on_recorder_error(self, err: RecordingError) -> None:
         """The recorder's `on_error` (full disk, I/O error): stop every actuator now — from the
@@ -310,7 +286,8 @@ class Engine:
         names = checked.used.get("actuator", set()) if checked is not None else set(self.rig.actuators)
         acts = self.rig.actuators
         devices = [(f"actuator {n!r}", acts[n]) for n in sorted(names) if n in acts]
-        if not devices or self.wait_until(lambda: all(d.state is not None for _, d in devices), timeout_s):
+        if not devices or self.context.wait_until(lambda: all(d.state is not None for _, d in devices),
+                                                  timeout_s):
             return
         silent = [what for what, d in devices if d.state is None]
         raise SafetyFault("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
@@ -362,54 +339,10 @@ class Engine:
             raise self.rig.faults[0]
         self._check_recorder()
 
-    def wait(self, duration_s: float, label: str | None = None) -> None:
-        """Let time pass in chunks, checking for abort and faults."""
-        end = self.rig.clock.now() + duration_s
-        bar = _tqdm(total=round(duration_s, 2), desc=label, unit="s", leave=False,
-                    disable=not self.progress or label is None or duration_s < LONG_STEP_S)
-        try:
-            while True:
-                self.check()
-                left = end - self.rig.clock.now()
-                if left <= 1e-9:
-                    break
-                dt = min(POLL_S, left)
-                self.rig.wait(dt)
-                bar.update(round(dt, 2))
-        finally:
-            bar.close()
-        self.check()
-
-    def wait_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:
-        """Let time pass until `pred()` (True) or `timeout_s` (False); checks as `check`."""
-        ok = self.rig.wait_until(lambda: self.abort_requested or pred(), timeout_s)
-        self.check()
-        return ok
-
-    def _wait_chunked(self, pred: Callable[[], bool], timeout_s: float, expected_s: float,
-                      label: str) -> bool:
-        """`_wait_until` in chunks of at most 1 s, with a progress bar when `expected_s` is long."""
-        clock = self.rig.clock
-        end = clock.now() + timeout_s
-        t0 = clock.now()
-        bar = _tqdm(total=round(expected_s, 1), desc=label, unit="s", leave=False,
-                    disable=not self.progress or expected_s < LONG_STEP_S)
-        try:
-            while True:
-                left = end - clock.now()
-                if left <= 0:
-                    return pred()
-                if self.wait_until(pred, min(1.0, left)):
-                    return True
-                bar.n = round(min(clock.now() - t0, expected_s), 1)
-                bar.refresh()
-        finally:
-            bar.close()
-
     def _execute_and_respond(self, step: Step) -> Any:
         self.step_index += 1
         self.check()
-        if self.pause_requested and not self._in_flight:
+        if self.pause_requested and not self.context.motion_in_flight:
             self._pause(step)
         self.event("step", text=describe(step), step_kind=step.kind)
         out = self.execute(step)
@@ -418,234 +351,21 @@ class Engine:
 
     # ----------------------------------------------------------------- steps
     def register_step(self, step_type: type[Step], handler: StepHandler) -> None:
-        """Run steps of `step_type` (and its subclasses) with `handler(engine, step)` in this engine
+        """Run steps of `step_type` (and its subclasses) with `handler(ctx, step)` in this engine
         only (bluesky's ``RunEngine.register_command``); `register_step` registers for every engine."""
         self.handlers[step_type] = handler
 
     def handler_for(self, step_type: type) -> StepHandler:
         """The handler registered for `step_type` or its nearest base class."""
-        for t in step_type.__mro__:
-            h = self.handlers.get(t)
-            if h is not None:
-                return h
-        raise ConfigError(f"no engine handler for step type {step_type.__name__}: register one with "
-                          "bench.running.engine.register_step (docs/contracts.md, Steps)")
+        return find_handler(self.handlers, step_type)
 
     def execute(self, step: Step) -> Any:
         """Run one step through the handler registered for its type; what the plan gets back."""
-        return self.handler_for(type(step))(self, step)
+        return self.handler_for(type(step))(self.context, step)
 
-    def _moves(self, moves: list[Move], wait: bool) -> None:
-        spans = []
-        for m in moves:
-            act = self.rig.actuators[m.actuator]
-            speed = act.max_speed_mm_s if m.speed_mm_s is None else m.speed_mm_s
-            start = act.state.position_mm if act.state is not None else m.position_mm
-            act.move_to(m.position_mm, speed)
-            spans.append(abs(m.position_mm - start) / speed)
-        if not wait:
-            self._in_flight = True
-            return
-        expected_s = max(spans, default=0.0)
-        timeout = 1.5 * expected_s + 2.0
-
-        t_cmd = self.rig.clock.now()
-
-        def reached() -> bool:
-            for m in moves:
-                s = self.rig.actuators[m.actuator].state
-                if s is None or s.moving or abs(s.position_mm - m.position_mm) > m.tolerance_mm:
-                    return False
-            return True
-
-        def stalled() -> list[Move]:
-            """Drives at rest (for STALL_GRACE_S after the command) short of their target."""
-            out = []
-            for m in moves:
-                s = self.rig.actuators[m.actuator].state
-                if s is not None and not s.moving and s.t_s >= t_cmd + STALL_GRACE_S \
-                        and abs(s.position_mm - m.position_mm) > m.tolerance_mm:
-                    out.append(m)
-            return out
-
-        done = self._wait_chunked(lambda: reached() or bool(stalled()), timeout, expected_s, "move")
-        short = [] if reached() else stalled()
-        if short:
-            self._stall(short)
-        if not done:
-            late = [f"{m.actuator} at {self.rig.actuators[m.actuator].state.position_mm:.3f} mm "
-                    f"(target {m.position_mm:.3f} mm)" for m in moves]
-            raise SafetyFault("device", f"move did not complete within {timeout:.1f} s: " + ", ".join(late),
-                              device=moves[0].actuator, t_s=self.rig.clock.now())
-        self._in_flight = False
-
-    def _stall(self, short: list[Move]) -> None:
-        """A drive that came to rest short of its target: a stall, reported as one."""
-        m = short[0]
-        pos = self.rig.actuators[m.actuator].state.position_mm
-        info = self.info.actuators.get(m.actuator) if self.info is not None else None
-        cap = f" ({info.max_force_n:g} N, [actuators.{m.actuator}] max_force_n)" \
-            if info is not None and math.isfinite(info.max_force_n) else ""
-        raise SafetyFault("stall", f"actuator {m.actuator} stalled at {pos:.3f} mm, "
-                          f"{abs(m.position_mm - pos):.3f} mm short of its target {m.position_mm:.3f} mm: "
-                          f"the axial load exceeds the drive's force capacity{cap}, or the screw is "
-                          "jammed; motion stopped, reduce the load", device=m.actuator,
-                          t_s=self.rig.clock.now())
-
-    def _home(self, names) -> None:
-        acts = {n: self.rig.actuators[n] for n in names}
-        if not self.wait_until(lambda: all(a.state is not None for a in acts.values()), 2.0):
-            silent = [n for n, a in acts.items() if a.state is None]
-            raise SafetyFault("device", f"no status from actuator(s) {', '.join(silent)} within 2 s "
-                              "(powered? on the configured bus and node?)", device=silent[0],
-                              t_s=self.rig.clock.now())
-        for a in acts.values():
-            a.enable()
-        if not self.wait_until(lambda: all(a.state.enabled for a in acts.values()), 2.0):
-            bad = [n for n, a in acts.items() if not a.state.enabled]
-            raise SafetyFault("device", f"actuator(s) {', '.join(bad)} did not enable within 2 s",
-                              device=bad[0], t_s=self.rig.clock.now())
-        for a in acts.values():
-            a.home()
-        timeout = 2.0 + max((abs(a.state.position_mm - a.limits_mm[0]) / a.max_speed_mm_s * 3.0
-                             for a in acts.values()), default=0.0) + 30.0
-        ok = self.wait_until(lambda: all(a.state.homed and not a.state.moving for a in acts.values()),
-                              timeout)
-        if not ok:
-            bad = [n for n in names if not acts[n].state.homed]
-            raise SafetyFault("device", f"homing did not complete within {timeout:.0f} s: {', '.join(bad)}",
-                              device=bad[0] if bad else None, t_s=self.rig.clock.now())
-
-    def _reader(self, signal_name: str) -> Callable[[], float]:
-        kind, name = signal_device(signal_name)
-        rig = self.rig
-        if kind == "actuator":
-            attr = signal_name.split(".")[2]
-            act = rig.actuators[name]
-            return lambda: float(getattr(act.state, attr))
-        if kind == "loadcell":
-            cell = rig.loadcells[name]
-            return lambda: float(cell.force_n)
-        if kind == "tension":
-            return lambda: float(rig.tension.force_n)
-        idx = {"roll": 1, "pitch": 2, "yaw": 3}[signal_name.split(".")[1]]
-
-        def imu() -> float:
-            att = rig.imu.attitude
-            return float("nan") if att is None else float(att[idx])
-
-        return imu
-
-    def _settle(self, step: WaitSettle) -> None:
-        read = self._reader(step.signal)
-        clock = self.rig.clock
-        t_end = clock.now() + step.timeout_s
-        period = min(0.01, step.window_s / 5)
-        window: list[tuple[float, float]] = []
-        while True:
-            self.check()
-            t = clock.now()
-            window.append((t, read()))
-            window = [(ti, v) for ti, v in window if ti >= t - step.window_s - 0.5 * period]
-            vals = [v for _, v in window]
-            spread = max(vals) - min(vals)
-            if window[-1][0] - window[0][0] >= step.window_s - 0.5 * period and spread <= step.tolerance:
-                self.event("settled", signal=step.signal, value=vals[-1])
-                return
-            if t >= t_end:
-                self.event("settle_timeout", signal=step.signal, value=vals[-1], spread=spread)
-                return
-            self.rig.wait(period)
-
-    def _capture(self, step: Capture) -> CaptureResult:
-        readers = {s: self._reader(s) for s in step.signals}
-        n = max(1, int(round(step.duration_s * step.rate_hz)))
-        dt = 1.0 / step.rate_hz
-        ts = np.empty(n)
-        vals = {s: np.empty(n) for s in step.signals}
-        bar = _tqdm(total=n, desc=f"capture {step.label}", unit="sample", leave=False,
-                    disable=not self.progress or step.duration_s < LONG_STEP_S)
-        try:
-            for i in range(n):
-                self.rig.wait(dt)
-                if i % 25 == 0:
-                    self.check()
-                ts[i] = self.rig.clock.now()
-                for s, r in readers.items():
-                    vals[s][i] = r()
-                bar.update(1)
-        finally:
-            bar.close()
-        self.check()
-        self.write(CaptureMessage.TOPIC, CaptureMessage(
-            label=step.label, tags=dict(step.tags), signals=list(step.signals),
-            t_s=ts.tolist(), values={s: v.tolist() for s, v in vals.items()},
-            mean={s: float(np.mean(v)) for s, v in vals.items()},
-            std={s: float(np.std(v)) for s, v in vals.items()},
-        ).to_json())
-        return CaptureResult(ts, vals)
-
-    def _capture_image(self, step: CaptureImage) -> ImageResult:
-        if self.rig.camera is None:
-            raise ConfigError("CaptureImage: the bench has no camera")
-        if self.measure_frame is None:
-            raise ConfigError("CaptureImage: no marker measurement configured for the camera")
-        results = []
-        for _ in range(max(1, step.frames)):
-            frame = self.rig.camera.grab()
-            res = self.measure_frame(frame, step.plane_offset_mm)
-            results.append(res)
-            plane_mm = res.plane_mm.tolist()
-            offset = res.plane_offset_mm if res.plane_offset_mm is not None else step.plane_offset_mm
-            # the offset is recorded so a log can be re-measured from itself
-            # (bench.analysis.vision_log.LogFrames)
-            self.write(MarkersMessage.TOPIC, MarkersMessage(
-                label=step.label, tags=dict(step.tags), frame_t_s=frame.t_s, plane_mm=plane_mm,
-                robot_mm=res.robot_mm.tolist(), rejected=int(res.rejected),
-                plane_offset_mm=None if offset is None else float(offset)).to_json())
-            px = res.pixels
-            if self.rec is not None and px is not None and len(px):
-                pts = np.asarray(px, float).tolist()
-                self.rec.write_annotations("/camera/markers", frame.t_s, pts,
-                                           [str(k) for k in range(len(pts))], lines_px=pts)
-                self.rec.write_shape("/shape/measured", frame.t_s, plane_mm, label=step.label)
-        return results[-1]
-
-    def _prompt(self, step: Prompt) -> None:
-        if self.rig.sim is not None:
-            if step.sim_action is not None:
-                action, kwargs = step.sim_action
-                self.rig.sim.operator(action, **dict(kwargs))
-            self.event("prompt", message=step.message, automated=True,
-                       action=None if step.sim_action is None else step.sim_action[0],
-                       kwargs={} if step.sim_action is None else dict(step.sim_action[1]))
-            return
-        if not self.interactive:
-            raise ConfigError(f"operator step {step.message!r} needs a person at the bench: run "
-                              "interactively (a terminal on stdin) or use --sim")
-        self.rig.stop_all("operator prompt")
-        self.event("operator", text=step.message, waiting=True)  # live viewers see the prompt now
-        try:
-            answer = self.prompt_input(f"\n[operator] {step.message} — press Enter when done, "
-                                       "or type 'abort': ")
-        except EOFError:
-            answer = "abort"
-        if answer.strip().lower().startswith("a"):
-            self.abort_requested = True
-            self.check()
-        self.event("prompt", message=step.message, automated=False)
-
-    def _mount(self, fixture: str) -> None:
-        if self.rig.sim is not None:
-            self.rig.sim.mount(fixture)
-            self.event("mount", fixture=fixture, automated=True)
-            self.write("/truth", {"fixture": fixture, "truth": self.rig.sim.truth()})
-        else:
-            self._prompt(Prompt(f"mount the {fixture!r} fixture"))
-            self.event("mount", fixture=fixture, automated=False)
-
-    def _checkpoint(self, step: Checkpoint) -> None:
-        self.event("checkpoint", label=step.label)
+    def request_abort(self) -> None:
+        """Abort the run at the next check (as a second Ctrl-C; the operator typed 'abort')."""
+        self.abort_requested = True
 
     def _pause(self, step: Step) -> None:
         """A requested pause, before `step`: stop the motion, ask the pause handler, go on or abort."""
@@ -658,7 +378,7 @@ class Engine:
         self.pause_requested = False
         self.resume_requested = False
         if decision == "abort" or self.abort_requested:
-            self.abort_requested = True
+            self.request_abort()
             self.check()
         self.event("resumed", label=label)
         _say("resumed")
@@ -672,81 +392,6 @@ class Engine:
             return input(text)
         finally:
             self._blocked = False
-
-
-# --------------------------------------------------------------------- the step registry
-def register_step(step_type: type[Step]) -> Callable[[StepHandler], StepHandler]:
-    """Decorator: ``@register_step(MyStep) def run_my_step(engine, step): ...`` runs every
-    `MyStep` (and subclass) of every engine with that handler; what it returns is sent back
-    into the plan. Handlers use the engine's public helpers: `wait`, `wait_until`, `check`,
-    `event`, `write`, `rig`."""
-    def deco(handler: StepHandler) -> StepHandler:
-        STEP_HANDLERS[step_type] = handler
-        return handler
-    return deco
-
-
-@register_step(Move)
-def _run_move(engine: Engine, step: Move) -> None:
-    engine._moves([step], step.wait)
-
-
-@register_step(MoveMany)
-def _run_move_many(engine: Engine, step: MoveMany) -> None:
-    engine._moves(list(step.moves), step.wait)
-
-
-@register_step(Home)
-def _run_home(engine: Engine, step: Home) -> None:
-    engine._home(step.actuators)
-
-
-@register_step(Tare)
-def _run_tare(engine: Engine, step: Tare) -> None:
-    for s in step.sensors:
-        sensor = engine.rig.tension if s == "tension" else engine.rig.loadcells[s]
-        sensor.tare()
-    engine.wait(0.05)
-
-
-@register_step(Wait)
-def _run_wait(engine: Engine, step: Wait) -> None:
-    engine.wait(step.duration_s, label="wait")
-
-
-@register_step(WaitSettle)
-def _run_settle(engine: Engine, step: WaitSettle) -> None:
-    engine._settle(step)
-
-
-@register_step(Capture)
-def _run_capture(engine: Engine, step: Capture) -> CaptureResult:
-    return engine._capture(step)
-
-
-@register_step(CaptureImage)
-def _run_capture_image(engine: Engine, step: CaptureImage) -> ImageResult:
-    return engine._capture_image(step)
-
-
-@register_step(Mark)
-def _run_mark(engine: Engine, step: Mark) -> None:
-    engine.event(step.event, **dict(step.data))
-
-
-@register_step(Prompt)
-def _run_prompt(engine: Engine, step: Prompt) -> None:
-    engine._prompt(step)
-
-
-@register_step(Mount)
-def _run_mount(engine: Engine, step: Mount) -> None:
-    engine._mount(step.fixture)
-
-
-@register_step(Checkpoint)
-def _run_checkpoint(engine: Engine, step: Checkpoint) -> None:
-    engine._checkpoint(step)
 
 
 def _default_pause_handler(engine: Engine) -> str:
@@ -766,8 +411,8 @@ def _say(msg: str) -> None:
     print(f"bench: {msg}", file=sys.stderr, flush=True)
 
 
-def _tqdm(*, leave: bool = True, **kw):
-    """The run's bar: tqdm on a terminal, plain lines otherwise; a step's own bar only on a terminal."""
+def _tqdm(**kw):
+    """The run's bar: tqdm on a terminal, plain lines otherwise (`bench.running.progress`)."""
     from bench.running.progress import progress_bar
 
-    return progress_bar(leave=leave, plain=leave, **kw)
+    return progress_bar(leave=True, plain=True, **kw)

@@ -11,9 +11,9 @@ import numpy as np
 
 import vision
 from bench.backends.simcal import sim_calibration
-from bench.errors import ConfigError
 from bench.running.plan import ImageResult
 from bench.running.preflight import RigInfo
+from common.errors import ConfigError
 
 
 def plane_to_robot_mm(plane_mm: np.ndarray, frame: dict) -> np.ndarray:

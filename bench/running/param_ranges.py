@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import re
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 #: suffix → (low, high, low inclusive) for numbers; every number must also be finite
 RANGES: dict[str, tuple[float, float, bool]] = {

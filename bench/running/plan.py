@@ -12,7 +12,7 @@ Each step type knows itself: `describe()` (one line for the dry-run listing
 and ``/events``), `check(ctx)` (the pre-run checks against the bench, through
 `bench.running.preflight.Checker`; returns the estimated duration in s) and
 `placeholder()` (what a dry run sends back into the plan). The engine runs a
-step through the handler registered for its type (`bench.running.engine.register_step`);
+step through the handler registered for its type (`bench.running.steps.register_step`);
 docs/contracts.md "Steps" shows how to add a step type.
 
 Signal names used by `Capture` and `WaitSettle`:

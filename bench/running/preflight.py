@@ -16,8 +16,8 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from bench.errors import ConfigError, LimitError
 from bench.running.plan import Move, Step, signal_device
+from common.errors import ConfigError, LimitError
 from drivers.fixtures import FIXTURES  # one definition for plans, configs and the sim
 
 #: plans with more steps than this are refused (a runaway generator)

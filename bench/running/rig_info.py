@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.record.messages import json_default
 from bench.running.preflight import ActuatorInfo, RigInfo
+from common.jsonsafe import json_safe
 from drivers.config import parse_config
 
 
@@ -73,7 +73,7 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
                   sim_camera: dict | None = None):
     """The bench config with only the devices a plan uses (the simulated bench then emulates
     only those: far fewer frames per virtual second)."""
-    raw = json.loads(json.dumps(cfg.raw, default=json_default))
+    raw = json.loads(json.dumps(cfg.raw, default=json_safe))
     raw["actuators"] = {n: t for n, t in raw.get("actuators", {}).items() if n in used["actuator"]}
     raw["loadcells"] = {n: t for n, t in raw.get("loadcells", {}).items() if n in used["loadcell"]}
     for key, kind in (("tension", "tension"), ("camera", "camera"), ("imu", "imu")):

@@ -28,7 +28,6 @@ import bench.record
 from bench import experiments
 from bench.analysis.score import Scores
 from bench.backends.compose import open_bench
-from bench.errors import ConfigError
 from bench.record import Recorder
 from bench.record.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
 from bench.running.engine import Engine
@@ -36,6 +35,7 @@ from bench.running.measuring import camera_calibration, make_measurer, plane_to_
 from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
+from common.errors import ConfigError
 from drivers.canopen import eds_attachments
 from drivers.config import load_config, load_sim_config
 

@@ -29,9 +29,9 @@ from typing import Any
 import canopen
 from canopen.profiles.p402 import State402
 
+from common.errors import ConfigError, LimitError, SafetyFault
 from drivers.actuator import Actuator, ActuatorState
 from drivers.canopen.node import CanopenNode, emcy_text, pdo_value, set_map
-from drivers.errors import ConfigError, LimitError, SafetyFault
 
 PP, PV, HM = 1, 3, 6
 CW_ENABLE = State402.CW_OPERATION_ENABLED  # 0x000F

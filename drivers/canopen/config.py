@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from common.errors import ConfigError
 from drivers.config import ActuatorConfig, ForceSensorConfig
-from drivers.errors import ConfigError
 
 EDS_DIR = Path(__file__).resolve().parent / "eds"
 GENERIC_DRIVE_EDS = EDS_DIR / "generic-cia402.eds"

@@ -9,8 +9,8 @@ input offset (0x6124:1) via SDO; `set_rate`: the TPDO event timer (0x1800:5) via
 
 from __future__ import annotations
 
+from common.errors import LimitError
 from drivers.canopen.node import CanopenNode, pdo_value, set_map
-from drivers.errors import LimitError
 from drivers.force import ForceSensor
 
 

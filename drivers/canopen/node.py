@@ -18,8 +18,8 @@ import canopen
 from canopen.emcy import EmcyError
 from canopen.nmt import NMT_STATES
 
+from common.errors import ConfigError, SafetyFault
 from drivers.canopen.network import CanopenLink, sdo_error_text
-from drivers.errors import ConfigError, SafetyFault
 from drivers.node import CanNode
 
 NMT_OPERATIONAL = 5

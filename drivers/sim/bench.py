@@ -53,9 +53,9 @@ from typing import Any
 
 import can
 
+from common.errors import ConfigError
 from drivers.clock import VirtualClock
 from drivers.config import BenchConfig, load_config, load_sim_config
-from drivers.errors import ConfigError
 from drivers.fixtures import FIXTURES
 from drivers.rig import Rig
 from drivers.sim.backend import SimBackend

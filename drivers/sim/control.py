@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from drivers.errors import ConfigError
+from common.errors import ConfigError
 from drivers.sim.plant import Plant
 
 if TYPE_CHECKING:

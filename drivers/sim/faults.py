@@ -23,7 +23,7 @@ from typing import Any, ClassVar, cast
 import can
 import numpy as np
 
-from drivers.errors import ConfigError
+from common.errors import ConfigError
 from drivers.sim.canopen.faults import CANOPEN_ALLOWED, arm_canopen
 
 _COMMON = {"kind", "device", "at_s", "duration_s", "count"}

@@ -20,7 +20,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 
-from drivers.errors import ConfigError
+from common.errors import ConfigError
 
 
 @dataclass(frozen=True)

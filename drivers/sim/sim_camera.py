@@ -7,9 +7,9 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from common.errors import ConfigError
 from drivers.camera import Frame
 from drivers.config import CameraConfig
-from drivers.errors import ConfigError
 from drivers.sim import camera as simcam
 
 if TYPE_CHECKING:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from bench.errors import LimitError, SafetyFault
+from common.errors import LimitError, SafetyFault
 from drivers.clock import VirtualClock
 
 

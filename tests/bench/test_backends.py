@@ -8,8 +8,8 @@ import can
 import pytest
 
 from bench.backends.compose import open_bench
-from bench.errors import ConfigError
 from bench.record import Recorder
+from common.errors import ConfigError
 from drivers import interfaces
 from drivers.backend import Scheduling
 from drivers.config import parse_config

@@ -13,9 +13,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fakerig import FakeRig  # noqa: E402
 
 from bench.cli import main  # noqa: E402
-from bench.errors import SafetyFault  # noqa: E402
 from bench.running.engine import Engine  # noqa: E402
 from bench.running.plan import Capture, Home, Move, Prompt  # noqa: E402
+from common.errors import SafetyFault  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -16,12 +16,17 @@ from fakerig import FakeRig  # noqa: E402
 from bench import experiments  # noqa: E402
 from bench.analysis.replaying import replay_log  # noqa: E402
 from bench.analysis.score import Limit, Scores, combine  # noqa: E402
-from bench.errors import ConfigError, LimitError, SafetyFault  # noqa: E402
 from bench.record import Recorder, open_log  # noqa: E402
-from bench.running.engine import Engine, RunAborted  # noqa: E402
+from bench.running.engine import Engine  # noqa: E402
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Wait  # noqa: E402
 from bench.running.preflight import preflight  # noqa: E402
 from bench.running.runner import rig_info, run_experiment  # noqa: E402
+from common.errors import (  # noqa: E402
+    ConfigError,
+    LimitError,
+    RunAborted,  # noqa: E402
+    SafetyFault,
+)
 
 SHORT = {"points": 5, "settle_s": 0.1, "capture_s": 0.1}
 

@@ -176,8 +176,8 @@ def test_preflight_knows_the_drive_force_capacity(capsys, tmp_path):
 def test_a_stall_is_reported_as_a_stall():
     """A drive that stalls (the simulated motor loses steps above stall_force_n) short of its
     target is a 'stall' fault saying so; a long stalled move's FOLLOWING_ERROR says stall too."""
-    from bench.errors import SafetyFault
     from bench.running.engine import Engine
+    from common.errors import SafetyFault
     from drivers.sim.bench import open_sim_rig
     from tests.sim.conftest import LinearSpringPlant, small_config
 

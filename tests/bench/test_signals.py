@@ -19,8 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fakerig import FakeRig  # noqa: E402
 
 from bench.record import open_log  # noqa: E402
-from bench.running.engine import Engine, RunAborted, RunTerminated  # noqa: E402
+from bench.running.engine import Engine  # noqa: E402
 from bench.running.plan import Capture, Checkpoint, Home, Move, Prompt, Wait  # noqa: E402
+from common.errors import RunAborted, RunTerminated  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from bench.errors import ConfigError
 from bench.running.runner import run_experiment
+from common.errors import ConfigError
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "drivers" / "bench.example.toml"
 

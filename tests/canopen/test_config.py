@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 from canopen_testlib import config
 
+from common.errors import ConfigError
 from drivers.canopen.config import GENERIC_DRIVE_EDS, CanopenForceConfig, Cia402ActuatorConfig
 from drivers.config import ActuatorConfig, load_config
-from drivers.errors import ConfigError
 
 
 def test_cia402_and_amplifier_tables():

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from canopen_testlib import enabled_and_homed, open_bench
 
+from common.errors import ConfigError, LimitError, SafetyFault
 from drivers.canopen.actuator import CW_FAULT_RESET, state_of
-from drivers.errors import ConfigError, LimitError, SafetyFault
 
 
 def _walk(rig, a, cw: int, expect: str) -> None:

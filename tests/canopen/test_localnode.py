@@ -14,9 +14,9 @@ import tomllib
 import canopen
 import pytest
 
+from common.errors import SafetyFault
 from drivers.canopen.config import GENERIC_DRIVE_EDS
 from drivers.config import parse_config
-from drivers.errors import SafetyFault
 from drivers.rig import Rig
 
 SOD, RTSO, SO, OE, QSA, FAULT = 0x0240, 0x0231, 0x0233, 0x0237, 0x0217, 0x0208

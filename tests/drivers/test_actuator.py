@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from bench.errors import LimitError
+from common.errors import LimitError
 
 
 def test_status_decoded_and_published(bench):

@@ -6,10 +6,10 @@ from __future__ import annotations
 import can
 import pytest
 
+from common.errors import ConfigError
 from drivers.backend import Backend, Scheduling
 from drivers.clock import Clock, LogClock, VirtualClock, WallClock
 from drivers.config import parse_config
-from drivers.errors import ConfigError
 from drivers.rig import Rig
 
 

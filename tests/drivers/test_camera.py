@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from bench.errors import ConfigError
-from drivers.camera import CameraError, Frame, OpenCVBackend
+from common.errors import CameraError, ConfigError
+from drivers.camera import Frame, OpenCVBackend
 from drivers.clock import VirtualClock
 from drivers.config import parse_config
 from drivers.rig import Rig

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 from drivers.config import EXAMPLE_CONFIG_PATH, SIM_CONFIG_PATH, load_config, parse_config
 
 GOOD = {

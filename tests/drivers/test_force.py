@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.errors import LimitError
+from common.errors import LimitError
 
 
 def test_counts_to_newtons_with_gain_and_offset(bench):

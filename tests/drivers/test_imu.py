@@ -10,7 +10,7 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import common as mav2
 
-from bench.errors import ConfigError, SafetyFault
+from common.errors import ConfigError, SafetyFault
 from drivers.clock import VirtualClock
 from drivers.config import parse_config
 from drivers.rig import Rig

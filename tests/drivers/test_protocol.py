@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bench.errors import ConfigError, ProtocolError
+from common.errors import ConfigError, ProtocolError
 from drivers.can_link import CanLink, Codec, DeviceStats
 from drivers.clock import VirtualClock
 from drivers.config import DBC_PATH

@@ -7,7 +7,7 @@ import threading
 import can
 import pytest
 
-from bench.errors import ConfigError, SafetyFault
+from common.errors import ConfigError, SafetyFault
 from drivers.clock import LogClock, VirtualClock, WallClock
 from drivers.config import parse_config
 from drivers.rig import Rig, open_rig

@@ -6,7 +6,7 @@ from __future__ import annotations
 import can
 import pytest
 
-from bench.errors import SafetyFault
+from common.errors import SafetyFault
 
 
 def _moving(env, fw):
@@ -333,7 +333,7 @@ def test_stuck_check_off_with_zero(bench, fw):
 
 
 def test_stuck_timeout_must_not_be_negative(fw):
-    from bench.errors import ConfigError
+    from common.errors import ConfigError
     from drivers.config import parse_config
 
     toml = _stuck_toml(fw, -1.0)

@@ -8,7 +8,7 @@ import dataclasses
 
 import pytest
 
-from bench.errors import SafetyFault
+from common.errors import SafetyFault
 from drivers.config import load_sim_config
 from drivers.sim.bench import SimOptions, open_sim_rig
 

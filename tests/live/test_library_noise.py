@@ -6,9 +6,9 @@ import sys
 import can
 import pytest
 
+from common.errors import ConfigError
 from drivers.can_link import open_bus
 from drivers.config import BusConfig
-from drivers.errors import ConfigError
 
 
 @pytest.mark.parametrize("errno, hint", [(97, "modprobe can can_raw"), (19, "ip link set can7 up")])

@@ -229,7 +229,7 @@ def test_a_full_live_queue_drops_and_counts_never_blocks():
 
 
 def test_addresses_default_to_loopback_and_bad_ones_are_clear():
-    from bench.errors import ConfigError
+    from common.errors import ConfigError
 
     assert parse_address(None) == ("127.0.0.1", 8765) and parse_address("") == ("127.0.0.1", 8765)
     assert parse_address("0") == ("127.0.0.1", 0)

@@ -7,8 +7,8 @@ import pytest
 from mcap.writer import Writer
 
 from bench.cli import main as cli
-from bench.errors import RecordingError
 from bench.record import Recorder, open_log
+from common.errors import RecordingError
 
 T0 = 1767225600.0
 

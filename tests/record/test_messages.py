@@ -5,9 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
-
-import numpy as np
 
 from bench.record.messages import (
     CaptureMessage,
@@ -15,7 +12,6 @@ from bench.record.messages import (
     ExperimentInfo,
     MarkersMessage,
     RunInfo,
-    plain,
 )
 from bench.record.topics import SCHEMAS, schema_for_topic
 
@@ -66,9 +62,3 @@ def test_the_topic_schemas_come_from_the_messages():
     assert set(SCHEMAS["bench.MarkerMeasurement"]["properties"]) == fields
     event = SCHEMAS["bench.Event"]
     assert event["required"] == ["kind"] and "fields" not in event["properties"]
-
-
-def test_plain_makes_json():
-    out = plain({1: np.float64(2.5), "a": (np.int64(3), math.inf), "b": np.array([[1.0, math.nan]])})
-    assert out == {"1": 2.5, "a": [3, None], "b": [[1.0, None]]}
-    json.dumps(out, allow_nan=False)

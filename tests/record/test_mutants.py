@@ -310,8 +310,8 @@ def test_replay_of_wrong_value_types_is_a_recording_error(run_log, tmp_path):
 
 
 def test_typed_access_names_topic_time_and_field():
-    from bench.errors import RecordingError
     from bench.record import LogMessage
+    from common.errors import RecordingError
 
     m = LogMessage("/tension", 2.5, {"force_n": True, "t_s": 2.5})
     assert m.typed(t_s=float) is m.data
@@ -328,7 +328,7 @@ def test_can_frames_of_wrong_types_are_a_recording_error(tmp_path):
     p = tmp_path / "c.mcap"
     hostile_log(p, topic="/can/can0/rx",
                 payload=b'{"bus": "can0", "direction": "rx", "frames": [{"t_s": "x"}]}')
-    from bench.errors import RecordingError
+    from common.errors import RecordingError
 
     with pytest.raises(RecordingError, match="CAN"):
         list(open_log(p).can_frames())

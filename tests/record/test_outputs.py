@@ -15,7 +15,9 @@ import pytest
 import bench.running.runner
 from bench.cli import main as cli
 from bench.record import Recorder
-from bench.record.outputs import OutputError, atomic_write, check_output_dir, check_output_file
+from bench.record.outputs import check_output_dir, check_output_file
+from common.errors import OutputError
+from common.files import atomic_write
 
 
 class FakeRuns:
@@ -93,7 +95,7 @@ def test_failed_default_run_leaves_no_empty_directory(fake_runs, tmp_path, monke
     monkeypatch.chdir(tmp_path)
 
     def fails(name, **kw):
-        from bench.errors import ConfigError
+        from common.errors import ConfigError
 
         raise ConfigError("bad parameter")
 

@@ -13,11 +13,11 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
-from bench.errors import RecordingError, SafetyFault
 from bench.record import LogMessage, Recorder, open_log
 from bench.record.reader import chunk_messages
 from bench.record.recorder import part_path
 from bench.record.topics import schema_for_topic
+from common.errors import RecordingError, SafetyFault
 
 T0 = 1767225600.0
 

@@ -9,10 +9,10 @@ import cv2
 import numpy as np
 import pytest
 
-from bench.errors import RecordingError
 from bench.record import Recorder, open_log
 from bench.record.replay_bus import ReplayBus
 from bench.record.replay_camera import ReplayCamera
+from common.errors import RecordingError
 from drivers.clock import LogClock, VirtualClock
 from drivers.config import DBC_PATH, parse_config
 from drivers.rig import Rig

@@ -151,7 +151,7 @@ def test_info_shows_the_identity(three_runs, capsys):
 
 
 def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
-    from bench.errors import ConfigError
+    from common.errors import ConfigError
 
     newer = tmp_path / "newer.sqlite"
     db = sqlite3.connect(newer)

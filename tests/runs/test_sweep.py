@@ -8,7 +8,7 @@ import pytest
 from bench.campaigns.catalog import Catalog
 from bench.campaigns.sweep import parse_axis, plan_sweep, points
 from bench.cli import main
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 SHORT = {"points": 3, "settle_s": 0.05, "capture_s": 0.1}
 

@@ -8,7 +8,7 @@ import re
 import can
 import pytest
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 from drivers.sim import firmware as fw
 from drivers.sim.bench import SimBench, SimOptions, open_sim_rig
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.errors import ConfigError, SafetyFault
+from common.errors import ConfigError, SafetyFault
 from drivers.sim import firmware as fw
 
 

@@ -293,8 +293,8 @@ def test_node_dbc_decodes_every_frame_of_a_sim_run_with_plain_cantools(sim_rig, 
 def test_node_dbc_refuses_shared_frame_ids_and_logs_attach_it(tmp_path):
     import pytest as _pytest
 
-    from bench.errors import ConfigError
     from bench.record import Recorder
+    from common.errors import ConfigError
     from drivers.config import parse_config
     from drivers.protocol import node_dbc_attachment, node_dbc_text
 

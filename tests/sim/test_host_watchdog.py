@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from bench.errors import ConfigError, SafetyFault
+from common.errors import ConfigError, SafetyFault
 from drivers.sim import firmware as fw
 
 HOST_HB_ID = 0x700 + 127

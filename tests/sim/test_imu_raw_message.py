@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 from drivers.config import parse_config
 from drivers.imu import SI_SCALES, raw_to_si
 

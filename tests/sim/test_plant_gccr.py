@@ -331,8 +331,8 @@ def test_sam_effect_diagnostic_shows_the_friction_holding_the_sag(tmp_path):
 
 
 def test_sim_presets_and_parameter_aliases():
+    from common.errors import ConfigError
     from drivers.config import load_sim_config
-    from drivers.errors import ConfigError
     from drivers.sim.presets import apply_preset, names
 
     assert names() == ["nominal", "miscalibrated"]

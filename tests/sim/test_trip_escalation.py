@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from bench.errors import SafetyFault
+from common.errors import SafetyFault
 from drivers.sim import firmware as fw
 
 

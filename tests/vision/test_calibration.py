@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from vision_testlib import BOARD, match, robot_points
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 from drivers.sim.camera import calibration_poses, render_board, render_markers
 from vision import BoardSpec, Calibration, VisionError, calibrate, find_markers, measure, pixels_to_plane
 from vision.plane import correct_eccentricity

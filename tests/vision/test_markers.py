@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from vision_testlib import match, robot_points
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 from drivers.sim.camera import (
     SimCameraModel,
     jpeg_roundtrip,

@@ -7,7 +7,8 @@ import csv
 import json
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
+from common.files import atomic_write
 
 RUN_FIELDS = ("uid", "experiment", "started_utc", "ended_utc", "operator", "specimen", "station", "seed",
               "sim", "git_commit", "source", "sweep", "run_verdict", "log_path", "log_size", "integrity")
@@ -44,7 +45,7 @@ def write_csv(path: str | Path, runs: list[dict]) -> int:
     cols, rows = export_rows(runs)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    with open(p, "w", newline="", encoding="utf-8") as f:
+    with atomic_write(p) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
         w.writerows(rows)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from bench.campaigns.catalog.records import record_of_log
 from bench.campaigns.catalog.store import Catalog
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 _PART = re.compile(r"\.part\d{3}\.mcap$")
 

@@ -61,8 +61,8 @@ def record_of_log(path, scores: dict | None = None, *, override: dict | None = N
     """Open `path`, score it unless `scores` are given (the experiment's analysis of the log alone),
     and return its record."""
     from bench import experiments
-    from bench.errors import ConfigError
     from bench.record import open_log
+    from common.errors import ConfigError
 
     log = open_log(path)
     try:

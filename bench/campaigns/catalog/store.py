@@ -16,7 +16,7 @@ import sqlite3
 import time
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 SCHEMA_VERSION = 1
 DEFAULT_PATH = Path("logs") / "catalog.sqlite"

@@ -17,7 +17,7 @@ At build time — they act during the host's start-up, before `[[sim.faults]]` a
 
 from __future__ import annotations
 
-from drivers.errors import ConfigError
+from common.errors import ConfigError
 
 RUNTIME = {"heartbeat_loss": set(), "emcy": {"code", "register"}, "nmt_state": {"state"}}
 BUILD_TIME = {
