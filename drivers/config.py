@@ -3,7 +3,7 @@
 A bench config is a TOML file (documented example: `drivers/bench.example.toml`;
 the simulated bench: `drivers/bench.sim.toml`) parsed into typed, frozen
 dataclasses by `load_config(path)`. Every bad or missing key raises
-`bench.errors.ConfigError` naming the key, the file and what is expected.
+`common.errors.ConfigError` naming the key, the file and what is expected.
 
 Tables:
 
@@ -38,8 +38,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+from common.errors import ConfigError
+from common.jsonsafe import json_safe
 from drivers import limits as L
-from drivers.errors import ConfigError
 from models.schema import Invalid, Text, describe, did_you_mean, from_dict, load_toml, unknown_keys_message
 
 #: Directory of the shipped configs and the DBC.
@@ -289,7 +290,7 @@ class BenchConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """The raw TOML tables (JSON-able), for the log's metadata."""
-        return _jsonable(self.raw)
+        return json_safe(self.raw, default=str)
 
     def variant(self, label: str, edit: Callable[[dict[str, Any]], None]) -> BenchConfig:
         """This config with its TOML tables changed by `edit(tables)` (on a copy) and checked again
@@ -591,13 +592,3 @@ def load_sim_config() -> BenchConfig:
     return load_config(SIM_CONFIG_PATH)
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if isinstance(obj, str | int | float | bool) or obj is None:
-        return obj
-    return str(obj)

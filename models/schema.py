@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
-from models.errors import ConfigError
+from common.errors import ConfigError
 
 __all__ = ["Check", "Invalid", "Length", "NAME", "NON_NEGATIVE", "POSITIVE", "Name", "NonNegative",
            "Positive", "Range", "Text", "describe", "did_you_mean", "field_names",

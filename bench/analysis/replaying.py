@@ -10,7 +10,7 @@ from __future__ import annotations
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from bench.errors import BenchError, ConfigError
+from common.errors import BenchError, ConfigError
 from models.schema import load_toml
 
 
@@ -96,7 +96,7 @@ def analyse_log(path, override: dict | None = None):
             raise
         except (TypeError, KeyError, AttributeError, IndexError, ValueError, RecursionError) as exc:
             # a well-formed log whose messages or metadata do not have the recorded form
-            from bench.errors import RecordingError
+            from common.errors import RecordingError
 
             raise RecordingError(f"{path}: the log's data does not have the form a {md['name']!r} run "
                                  f"records ({type(exc).__name__}: {exc}); the log is damaged or was "

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
+from common.errors import ConfigError
 from drivers import limits as L
 from drivers.config import ActuatorConfig, ForceSensorConfig, NodeId
-from drivers.errors import ConfigError
 from models.schema import Range, Text, field_names, from_dict, unknown_keys_message
 
 EDS_DIR = Path(__file__).resolve().parent / "eds"

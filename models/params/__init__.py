@@ -18,8 +18,8 @@ import dataclasses
 from pathlib import Path
 from typing import Any, TypeVar
 
+from common.errors import ConfigError
 from models import schema
-from models.errors import ConfigError
 
 PARAMS_DIR = Path(__file__).resolve().parent
 
