@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import can
 
@@ -33,9 +33,6 @@ from drivers.camera import CameraBackend, OpenCVBackend
 from drivers.can_link import open_bus
 from drivers.clock import Clock, WallClock
 from drivers.config import BusConfig, CameraConfig
-
-if TYPE_CHECKING:
-    from drivers.rig import Rig
 
 __all__ = ["Backend", "HardwareBackend", "Scheduling"]
 
@@ -115,8 +112,9 @@ class Backend:
         return OpenCVBackend(config.source, width=config.width, height=config.height, fps=config.fps)
 
     # -- life cycle
-    def attach(self, rig: Rig) -> None:
-        """Called once the rig's devices are open (wire emulators, start tasks)."""
+    def attach(self, rig: Any) -> None:
+        """Called once the rig's devices are open (wire emulators, start tasks); `rig` is the
+        `drivers.rig.Rig` (not imported here: the rig imports its backend, not the reverse)."""
 
     def close(self) -> None:
         """Called when the rig closes, after its devices and buses."""

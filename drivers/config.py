@@ -25,8 +25,9 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
+from drivers import device_protocols
 from drivers.errors import ConfigError
 
 #: Directory of the shipped configs and the DBC.
@@ -66,13 +67,24 @@ class BusConfig:
 
 
 @dataclass(frozen=True)
-class ActuatorConfig:
+class DeviceConfig:
+    """What every CAN device of the config has: its wire protocol (``protocol``, default "bench"; the
+    registry `drivers.device_protocols` gives its parser, driver, emulator and log attachments)."""
+
+    #: "actuator" or "force": the kind of driver this config is for
+    family: ClassVar[str] = ""
+    protocol: str = field(default="bench", kw_only=True)
+
+
+@dataclass(frozen=True)
+class ActuatorConfig(DeviceConfig):
     """A lead-screw actuator node (ACT_CMD 0x200+node, ACT_STATUS 0x280+node, HEARTBEAT 0x700+node).
 
     Positions are mm of the nut from the home switch; ``travel_mm`` are the soft
     travel limits checked before any command leaves the host.
     """
 
+    family: ClassVar[str] = "actuator"
     name: str
     bus: str
     node: int
@@ -95,12 +107,13 @@ class ActuatorConfig:
 
 
 @dataclass(frozen=True)
-class ForceSensorConfig:
+class ForceSensorConfig(DeviceConfig):
     """A load cell or the cable tension sensor (FORCE_DATA 0x300+node, FORCE_CMD 0x400+node).
 
     newtons = gain_n_per_count * counts + offset_n; |newtons| > overload_n trips safety.
     """
 
+    family: ClassVar[str] = "force"
     name: str
     kind: str  # "loadcell" | "tension"
     bus: str
@@ -328,11 +341,11 @@ def _parse_bus(name: str, data: Any, source: str) -> BusConfig:
     return BusConfig(name=name, interface=interface, channel=channel, bitrate=bitrate, kwargs=kwargs)
 
 
-def _parse_actuator(name: str, data: Any, source: str, buses, safety: SafetyConfig) -> ActuatorConfig:
-    if isinstance(data, dict) and "protocol" in data:  # CANopen CiA 402 drives
-        from drivers.canopen.config import actuator_table
-        return actuator_table(name, data, source, buses, safety, _parse_actuator)
-    t = _Table(data, f"actuators.{name}", source)
+def parse_actuator(name: str, kind: str, where: str, data: Any, source: str, buses,
+                   safety: SafetyConfig) -> ActuatorConfig:
+    """The keys of an ``[actuators.NAME]`` table every protocol shares (the bench protocol's whole table;
+    other protocols parse their own keys and hand the rest here)."""
+    t = _Table(data, where, source)
     bus = _bus_ref(t, buses)
     lo, hi = t.pair("travel_mm", increasing=True)
     max_speed = t.number("max_speed_mm_s", positive=True)
@@ -372,12 +385,10 @@ def _parse_actuator(name: str, data: Any, source: str, buses, safety: SafetyConf
     return cfg
 
 
-def _parse_force(
+def parse_force(
     name: str, kind: str, where: str, data: Any, source: str, buses, safety
 ) -> ForceSensorConfig:
-    if isinstance(data, dict) and "protocol" in data:  # CANopen CiA 301/404 amplifiers
-        from drivers.canopen.config import force_table
-        return force_table(name, kind, where, data, source, buses, safety, _parse_force)
+    """The keys of a force-sensor table every protocol shares (the bench protocol's whole table)."""
     t = _Table(data, where, source)
     bus = _bus_ref(t, buses)
     gain = t.number("gain_n_per_count")
@@ -592,10 +603,12 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         raise ConfigError(f"{source}: [buses] missing: CAN devices need at least one [buses.NAME] table")
 
     act_t = _Table(data.get("actuators", {}), "actuators", source)
-    actuators = {n: _parse_actuator(n, d, source, buses, safety) for n, d in act_t.data.items()}
+    parse_device = device_protocols.parse_device  # each table through the parser of its protocol
+    actuators = {n: parse_device(n, "actuator", f"actuators.{n}", d, source, buses, safety)
+                 for n, d in act_t.data.items()}
     lc_t = _Table(data.get("loadcells", {}), "loadcells", source)
     loadcells = {
-        n: _parse_force(n, "loadcell", f"loadcells.{n}", d, source, buses, safety)
+        n: parse_device(n, "loadcell", f"loadcells.{n}", d, source, buses, safety)
         for n, d in lc_t.data.items()
     }
     tension = None
@@ -603,7 +616,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         td = data["tension"]
         tname = td.get("name", "tension") if isinstance(td, dict) else "tension"
         td = {k: v for k, v in td.items() if k != "name"} if isinstance(td, dict) else td
-        tension = _parse_force(tname, "tension", "tension", td, source, buses, safety)
+        tension = parse_device(tname, "tension", "tension", td, source, buses, safety)
         if tname in loadcells:
             raise ConfigError(f"{source}: [tension] name {tname!r} is also a [loadcells.{tname}]")
 

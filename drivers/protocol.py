@@ -36,7 +36,8 @@ import can
 import cantools
 from cantools.database.utils import create_encode_decode_formats
 
-from drivers.config import DBC_PATH
+from drivers import device_protocols
+from drivers.config import DBC_PATH, ActuatorConfig, ForceSensorConfig, parse_actuator, parse_force
 from drivers.errors import ConfigError, ProtocolError
 
 __all__ = ["ESTOP_ID", "NODE_MASK", "TEMPLATE_MASK", "Codec", "MessageCodec", "ProtocolConstants",
@@ -310,6 +311,25 @@ def _ident(name: str) -> str:
     return out if out and not out[0].isdigit() else f"_{out}"
 
 
+def template_copy(template, node: int, device: str, kind: str):
+    """`template` (a bench.dbc message) at its concrete id for one node, named for the device."""
+    m = copy.deepcopy(template)
+    m.frame_id = template.frame_id + node
+    tname = template.name
+    # device names are unique per kind: the shared HEARTBEAT carries the kind too
+    m.name = f"{tname}_{_ident(device)}" if tname != "HEARTBEAT" or kind == "host" \
+        else f"{tname}_{kind}_{_ident(device)}"
+    what = "the host" if kind == "host" else f"{kind} {device!r}"
+    m.comment = f"{tname} of {what} (node {node}): template 0x{template.frame_id:03X} + {node}."
+    return m
+
+
+def bench_dbc_messages(device, templates: dict[str, Any]) -> list:
+    """The bench protocol's messages of one configured device: its templates at its node id."""
+    family = device.family
+    return [template_copy(templates[t], device.node, device.name, family) for t in _DEVICE_MESSAGES[family]]
+
+
 def node_database(config, *, bus: str | None = None):
     """A cantools database with one message per configured node: no template ids.
 
@@ -318,7 +338,8 @@ def node_database(config, *, bus: str | None = None):
     once per device at its concrete id, named ``<MESSAGE>_<device>`` (ACT_STATUS_rod_1 at 0x281;
     heartbeats ``HEARTBEAT_<kind>_<device>``, HEARTBEAT_actuator_rod_1 at 0x701), plus ESTOP
     (0x001) and the host's HEARTBEAT_host (0x700 + ``[bench] host_node``); signals,
-    ranges, units and value tables are the template's. `config`: a `BenchConfig`, or its raw
+    ranges, units and value tables are the template's. A device of another protocol contributes
+    its protocol's messages (`DeviceProtocol.dbc_messages`). `config`: a `BenchConfig`, or its raw
     tables (a dict, as recorded in a log's metadata). `bus`: only the devices of that bus
     (two buses may reuse node ids: a DBC describes one bus). Raises ConfigError for devices
     sharing a frame id.
@@ -330,30 +351,19 @@ def node_database(config, *, bus: str | None = None):
         raise ConfigError(f"no bus {bus!r} in the config (buses: {', '.join(cfg.buses) or 'none'})")
     db = load_dbc(cfg.dbc_path)
     templates = {m.name: m for m in db.messages}
-    devices = [(n, "actuator", a.node, a.bus) for n, a in cfg.actuators.items()]
-    devices += [(n, "force", f.node, f.bus) for n, f in cfg.force_sensors.items()]
-    devices = [d for d in devices if bus is None or d[3] == bus]
-    wanted: list[tuple[str, str, int, str]] = [("ESTOP", "", 0, "")]
-    for name, kind, node, _ in devices:
-        wanted += [(msg, name, node, kind) for msg in _DEVICE_MESSAGES[kind]]
-    wanted.append(("HEARTBEAT", "host", cfg.host_node, "host"))
-    messages: list[cantools.database.can.Message] = []
+    messages: list[cantools.database.can.Message] = [copy.deepcopy(templates["ESTOP"])]
+    for _, dev in device_protocols.devices(cfg):
+        if bus is None or dev.bus == bus:
+            proto = device_protocols.get(dev.protocol)
+            messages += (proto.dbc_messages or bench_dbc_messages)(dev, templates)
+    messages.append(template_copy(templates["HEARTBEAT"], cfg.host_node, "host", "host"))
     owner: dict[int, str] = {}  # frame id: message name
-    for tname, device, node, kind in wanted:
-        t = templates[tname]
-        m = copy.deepcopy(t)
-        if device:
-            m.frame_id = t.frame_id + node
-            # device names are unique per kind: the shared HEARTBEAT carries the kind too
-            m.name = f"{tname}_{_ident(device)}" if tname != "HEARTBEAT" or kind == "host" \
-                else f"{tname}_{kind}_{_ident(device)}"
-            what = "the host" if kind == "host" else f"{kind} {device!r}"
-            m.comment = f"{tname} of {what} (node {node}): template 0x{t.frame_id:03X} + {node}."
+    for m in messages:
         if m.frame_id in owner or m.name in owner.values():
-            raise ConfigError(f"frame id 0x{m.frame_id:03X} of {m.name} is also {owner[m.frame_id]}: devices "
+            other = owner.get(m.frame_id, m.name)
+            raise ConfigError(f"frame id 0x{m.frame_id:03X} of {m.name} is also {other}: devices "
                               "share a node id (on different buses? write one DBC per bus with --bus)")
         owner[m.frame_id] = m.name
-        messages.append(m)
     out = cantools.database.can.Database(messages=messages, nodes=db.nodes, version=db.version,
                                          dbc_specifics=db.dbc, strict=True)
     out.refresh()
@@ -381,3 +391,17 @@ def node_dbc_attachment(metadata: dict) -> dict[str, bytes]:
         return {"bench-nodes.dbc": node_dbc_text(raw).encode()}
     except (ConfigError, ValueError):
         return {}
+
+
+#: the bench's own protocol (drivers/bench.dbc) in the device-protocol registry
+BENCH_PROTOCOL = device_protocols.DeviceProtocol(
+    name="bench",
+    summary="the bench's own CAN protocol (drivers/bench.dbc)",
+    kinds={
+        "actuator": device_protocols.DeviceKind(config=ActuatorConfig, parse=parse_actuator,
+                                                driver="drivers.actuator:Actuator"),
+        "force": device_protocols.DeviceKind(config=ForceSensorConfig, parse=parse_force,
+                                             driver="drivers.force:ForceSensor"),
+    },
+    dbc_messages=bench_dbc_messages,
+)

@@ -69,9 +69,9 @@ from drivers.actuator import Actuator
 from drivers.backend import Backend, HardwareBackend, Scheduling
 from drivers.camera import Camera, CameraBackend, GrabBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
-from drivers.canopen import device_class
 from drivers.clock import Clock, LogClock, VirtualClock, WallClock
 from drivers.config import BenchConfig, load_config
+from drivers.device_protocols import driver_class
 from drivers.errors import ConfigError, SafetyFault
 from drivers.events import EventHub, RigEvent, Subscriber
 from drivers.force import ForceSensor
@@ -196,13 +196,12 @@ class Rig:
                            on_bus_error=self._bus_error, on_handler_error=self._handler_error)
             link.register(ESTOP_ID, "ESTOP", partial(self._on_estop, name), self.estop_stats)
             self.links[name] = link
-        for name, acfg in cfg.actuators.items():
-            self.actuators[name] = device_class(acfg, Actuator)(acfg, self.links[acfg.bus], self)
+        for name, acfg in cfg.actuators.items():  # each device by the driver of its protocol
+            self.actuators[name] = driver_class(acfg)(acfg, self.links[acfg.bus], self)
         for name, fcfg in cfg.loadcells.items():
-            self.loadcells[name] = device_class(fcfg, ForceSensor)(fcfg, self.links[fcfg.bus], self)
+            self.loadcells[name] = driver_class(fcfg)(fcfg, self.links[fcfg.bus], self)
         if cfg.tension is not None:
-            tcls = device_class(cfg.tension, ForceSensor)
-            self.tension = tcls(cfg.tension, self.links[cfg.tension.bus], self)
+            self.tension = driver_class(cfg.tension)(cfg.tension, self.links[cfg.tension.bus], self)
         if cfg.imu is not None:
             from drivers.imu import TipImu
 
@@ -428,7 +427,8 @@ class Rig:
                 if st.fault:
                     flags.append(f"FAULT {a.fault_name}")
                 state, value = " ".join(flags) or "idle", f"{st.position_mm:.3f} mm {st.current_a:+.2f} A"
-            rows.append(dict(name=a.name, kind="actuator", bus=a.bus, node=a.node, state=state, value=value,
+            rows.append(dict(name=a.name, kind="actuator", protocol=a.config.protocol, bus=a.bus, node=a.node,
+                             state=state, value=value,
                              age_s=age(st.t_s if st else None), rate_hz=a.status_rate_hz,
                              heartbeat=a.hb_state_name,
                              heartbeat_age_s=age(a.last_heartbeat_t), frames=a.stats.frames,
@@ -439,7 +439,8 @@ class Rig:
             value = None if fs is None else f"{fs.force_n:+.4f} N ({fs.counts} counts)"
             state = "no data" if fs is None else ("OVERLOAD" if fs.overload else "ok") + (
                 " tared" if fs.tared or s.tare_n else "")
-            rows.append(dict(name=s.name, kind=s.kind, bus=s.bus, node=s.node, state=state, value=value,
+            rows.append(dict(name=s.name, kind=s.kind, protocol=s.config.protocol, bus=s.bus, node=s.node,
+                             state=state, value=value,
                              age_s=age(fs.t_s if fs else None), rate_hz=s.sample_rate_hz,
                              heartbeat=s.hb_state_name,
                              heartbeat_age_s=age(s.last_heartbeat_t), frames=s.stats.frames,

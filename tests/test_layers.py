@@ -108,3 +108,62 @@ def test_the_walker_finds_forbidden_edges(tmp_path, src, code, bad):
     f.write_text(code)
     found = forbidden_edges(tmp_path)
     assert bool(found) is bad, found
+
+
+def import_cycles(root: Path = ROOT, package: str = "drivers", exclude: str = "drivers.sim") -> list[list[str]]:
+    """The module-level import cycles (lazy and TYPE_CHECKING imports count) among the modules of
+    `package` outside `exclude` (Tarjan's strongly connected components of the import graph)."""
+    mods = {module_name(p, root): p for p in (root / package).rglob("*.py")}
+    mods = {m: p for m, p in mods.items() if not (m == exclude or m.startswith(exclude + "."))}
+    graph: dict[str, set[str]] = {}
+    for m, p in mods.items():
+        deps = set()
+        for _, d in imported_modules(p, root):
+            while d and d not in mods:
+                d = d.rpartition(".")[0]
+            if d and d != m:
+                deps.add(d)
+        graph[m] = deps
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def test_the_host_drivers_have_no_import_cycle():
+    """drivers/ outside the simulator imports one way: config → device_protocols ⇢ the protocols'
+    packages by name (no drivers.config ↔ drivers.canopen.config, no rig → canopen → backend → rig)."""
+    assert import_cycles() == []
+
+
+def test_the_cycle_finder_finds_a_cycle(tmp_path):
+    (tmp_path / "drivers").mkdir()
+    (tmp_path / "drivers" / "a.py").write_text("def f():\n    from drivers import b\n")
+    (tmp_path / "drivers" / "b.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                                              "    import drivers.a\n")
+    (tmp_path / "drivers" / "c.py").write_text("import drivers.a\n")
+    assert import_cycles(tmp_path) == [["drivers.a", "drivers.b"]]

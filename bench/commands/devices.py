@@ -6,9 +6,9 @@ import json
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
 from bench.errors import SafetyFault
-from drivers.canopen import describe_row
 from drivers.cli_args import positive
 from drivers.config import camera_calibration_problem
+from drivers.device_protocols import describe_row
 
 
 def register(sub) -> None:
@@ -86,9 +86,10 @@ def render_table(rows, buses, faults) -> str:
     out += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in lines]
     if not rows:
         out.append("(no devices configured: add [actuators.*], [loadcells.*], [tension], [imu] or [camera])")
-    for r in rows:
-        if r.get("protocol"):  # CANopen nodes: NMT and 402 state, identity, EDS (drivers/canopen)
-            out.append(describe_row(r))
+    for r in rows:  # the protocol's own line (CANopen: NMT and 402 state, identity, EDS)
+        line = describe_row(r)
+        if line:
+            out.append(line)
     for r in rows:
         if r.get("last_problem"):
             out.append(f"  {r['name']}: last problem: {r['last_problem']}")

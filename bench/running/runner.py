@@ -36,8 +36,8 @@ from bench.running.measuring import camera_calibration, make_measurer, plane_to_
 from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
-from drivers.canopen import eds_attachments
 from drivers.config import load_config, load_sim_config
+from drivers.device_protocols import log_attachments
 
 __all__ = ["Outcome", "config_subset", "default_recorder", "make_measurer", "model_param_sets",
            "plane_to_robot_mm", "rig_info", "rig_info_from_config", "run_experiment"]
@@ -133,7 +133,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
                                    calibration=cal_json)}
         factory = recorder_factory or default_recorder
         atts = attachments(cal_json)
-        atts.update(eds_attachments(rig.config))  # CANopen nodes: their EDS, by bus and node id
+        atts.update(log_attachments(rig.config))  # per protocol: e.g. a CANopen node's EDS
         rec = factory(log_path, metadata, atts)
         try:
             for note in metadata["run"]["sim_notes"]:   # what the simulation replaced, on /events too

@@ -1,28 +1,31 @@
 """Config of CANopen devices: ``protocol = "cia402"`` actuators and ``protocol = "canopen-ai"`` force sensors.
 
 The standard keys of ``[actuators.NAME]`` / ``[loadcells.NAME]`` / ``[tension]`` keep their meaning and
-checks (`drivers.config`); the CANopen keys are read here (docs/canopen.md lists them). The result is a
-subclass of the bench-protocol config, so every reader of `ActuatorConfig` / `ForceSensorConfig`
-(engine, plans, experiments, the simulated bench) sees the same fields.
+checks (`drivers.config.parse_actuator` / `parse_force`); the CANopen keys are read here (docs/canopen.md
+lists them). The result is a subclass of the bench-protocol config, so every reader of `ActuatorConfig` /
+`ForceSensorConfig` (engine, plans, experiments, the simulated bench) sees the same fields.
+`CIA402_PROTOCOL` and `CANOPEN_AI_PROTOCOL` are the two protocols' entries of the registry
+`drivers.device_protocols`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from drivers import device_protocols
 from drivers.config import ActuatorConfig, ForceSensorConfig
+from drivers.config import parse_actuator as parse_standard_actuator
+from drivers.config import parse_force as parse_standard_force
 from drivers.errors import ConfigError
 
 EDS_DIR = Path(__file__).resolve().parent / "eds"
 GENERIC_DRIVE_EDS = EDS_DIR / "generic-cia402.eds"
 GENERIC_AMPLIFIER_EDS = EDS_DIR / "generic-cia404-ai.eds"
 
-ACTUATOR_PROTOCOLS = ("bench", "cia402")
-FORCE_PROTOCOLS = ("bench", "canopen-ai")
 #: homing methods the host accepts (CiA 402 0x6098): limit switch (with/without index pulse), current position
 HOMING_METHODS = {1: "low", 2: "high", 17: "low", 18: "high", 35: None, 37: None}
 I32_MAX = 2**31 - 1
@@ -51,7 +54,7 @@ class CanopenNodeConfig:
 class Cia402ActuatorConfig(CanopenNodeConfig, ActuatorConfig):
     """A CiA 402 drive on a lead screw: positions in drive counts = sign · counts_per_mm · mm."""
 
-    protocol: str = "cia402"
+    protocol: str = field(default="cia402", kw_only=True)
     eds: Path = GENERIC_DRIVE_EDS
     counts_per_mm: float = 1.0
     #: drive velocity units (0x606C, 0x6081, 0x60FF) per mm/s, acceleration units (0x6083..85) per mm/s²
@@ -82,7 +85,7 @@ class CanopenForceConfig(CanopenNodeConfig, ForceSensorConfig):
     """A CANopen (CiA 301/404) amplifier: newtons = gain_n_per_count · process value + offset_n, with
     gain_n_per_count = sign · force_per_count_n."""
 
-    protocol: str = "canopen-ai"
+    protocol: str = field(default="canopen-ai", kw_only=True)
     eds: Path = GENERIC_AMPLIFIER_EDS
     pv_index: int = 0x9130
     pv_subindex: int = 1
@@ -213,6 +216,11 @@ def _nonneg(k: _Keys, key: str, default: float) -> float:
     return v
 
 
+def _standard_fields(base) -> dict[str, Any]:
+    """The standard keys' values of a parsed bench-protocol config (all but its protocol)."""
+    return {f.name: getattr(base, f.name) for f in dataclasses.fields(base) if f.name != "protocol"}
+
+
 def _heartbeat_ms(k: _Keys, heartbeat_timeout_s: float) -> int:
     """``heartbeat_ms`` (1..65535), at most half the host's ``heartbeat_timeout_s``."""
     hb_ms = k.integer("heartbeat_ms", 100, 1, 65535)
@@ -225,12 +233,11 @@ def _heartbeat_ms(k: _Keys, heartbeat_timeout_s: float) -> int:
     return hb_ms
 
 
-def parse_actuator(name: str, data: Any, source: str, buses, safety, parse_standard) -> ActuatorConfig:
-    """``[actuators.NAME]`` with ``protocol = "cia402"`` (`parse_standard` checks the standard keys)."""
-    where = f"actuators.{name}"
+def parse_actuator(name: str, kind: str, where: str, data: Any, source: str, buses, safety) -> ActuatorConfig:
+    """``[actuators.NAME]`` with ``protocol = "cia402"`` (standard keys: `drivers.config.parse_actuator`)."""
     std, own = _split(data, ACTUATOR_KEYS, where, source)
     k = _Keys(own, where, source)
-    base = parse_standard(name, std, source, buses, safety)
+    base = parse_standard_actuator(name, kind, where, std, source, buses, safety)
     cpm = k.number("counts_per_mm", None, positive=True)
     if cpm is None:
         enc = k.number("encoder_counts_per_rev", None, positive=True)
@@ -276,9 +283,8 @@ def parse_actuator(name: str, data: Any, source: str, buses, safety, parse_stand
         raise k.err(
             "velocity_units_per_mm_s", "the max speed / acceleration do not fit the drive's 32-bit units"
         )
-    fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(ActuatorConfig)}
     return Cia402ActuatorConfig(
-        **fields,
+        **_standard_fields(base),
         protocol="cia402",
         eds=k.eds(GENERIC_DRIVE_EDS, _base_dir(source)),
         counts_per_mm=cpm,
@@ -295,9 +301,7 @@ def parse_actuator(name: str, data: Any, source: str, buses, safety, parse_stand
     )
 
 
-def parse_force(
-    name: str, kind: str, where: str, data: Any, source: str, buses, safety, parse_standard
-) -> ForceSensorConfig:
+def parse_force(name: str, kind: str, where: str, data: Any, source: str, buses, safety) -> ForceSensorConfig:
     """A force sensor table with ``protocol = "canopen-ai"``."""
     std, own = _split(data, FORCE_KEYS, where, source)
     k = _Keys(own, where, source)
@@ -310,16 +314,15 @@ def parse_force(
         std["gain_n_per_count"] = k.sign() * per
     elif "sign" in own:
         raise k.err("sign", "needs force_per_count_n")
-    base = parse_standard(name, kind, where, std, source, buses, safety)
+    base = parse_standard_force(name, kind, where, std, source, buses, safety)
     if base.rate_hz > 1000:
         raise ConfigError(
             f"{source}: [{where}] rate_hz: {base.rate_hz:g} Hz exceeds 1000 Hz (the TPDO event "
             "timer counts whole milliseconds)"
         )
     hb_ms = _heartbeat_ms(k, base.heartbeat_timeout_s)
-    fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(ForceSensorConfig)}
     return CanopenForceConfig(
-        **fields,
+        **_standard_fields(base),
         protocol="canopen-ai",
         eds=k.eds(GENERIC_AMPLIFIER_EDS, _base_dir(source)),
         pv_index=k.integer("pv_index", 0x9130, 0x1000, 0xFFFF),
@@ -333,31 +336,33 @@ def parse_force(
     )
 
 
-def protocol_of(data: Any, where: str, source: str, allowed: tuple[str, ...]) -> str:
-    """The table's ``protocol`` key (default "bench"), checked."""
-    p = data.get("protocol", "bench") if isinstance(data, dict) else "bench"
-    if p not in allowed:
-        raise ConfigError(
-            f"{source}: [{where}] protocol: must be one of {', '.join(map(repr, allowed))}, got {p!r}"
-        )
-    return p
+def _eds_attachment(device) -> dict[str, Path | bytes]:
+    """``canopen/<bus>-node<id>-<name>.eds``: the EDS of a CANopen node, attached to every log."""
+    return {f"canopen/{device.bus}-node{device.node}-{device.name}.eds": Path(device.eds)}
 
 
-def actuator_table(name: str, data: dict, source: str, buses, safety, standard) -> ActuatorConfig:
-    """Dispatch an ``[actuators.NAME]`` table that has a ``protocol`` key."""
-    p = protocol_of(data, f"actuators.{name}", source, ACTUATOR_PROTOCOLS)
-    if p == "bench":
-        return standard(name, {k: v for k, v in data.items() if k != "protocol"}, source, buses, safety)
-    return parse_actuator(name, data, source, buses, safety, standard)
+def _describe(row: dict[str, Any]) -> str:
+    """The `bench devices` line of a CANopen node (a row of `Rig.devices()` with `device_info()`)."""
+    text = f"  {row['name']}: {row['protocol']} NMT {row['nmt_state']}"
+    if "ds402_state" in row:
+        text += f", 402 {row['ds402_state']} (statusword {row['statusword']})"
+    text += f", identity {row['identity']}, EDS {row['eds']}"
+    return text + (f", last {row['emcy']}" if row.get("emcy") else "")
 
 
-def force_table(
-    name: str, kind: str, where: str, data: dict, source: str, buses, safety, standard
-) -> ForceSensorConfig:
-    """Dispatch a force-sensor table that has a ``protocol`` key."""
-    p = protocol_of(data, where, source, FORCE_PROTOCOLS)
-    if p == "bench":
-        return standard(
-            name, kind, where, {k: v for k, v in data.items() if k != "protocol"}, source, buses, safety
-        )
-    return parse_force(name, kind, where, data, source, buses, safety, standard)
+CIA402_PROTOCOL = device_protocols.DeviceProtocol(
+    name="cia402",
+    summary="CANopen CiA 402 drive (canopen package; docs/canopen.md)",
+    kinds={"actuator": device_protocols.DeviceKind(config=Cia402ActuatorConfig, parse=parse_actuator,
+                                                   driver="drivers.canopen.actuator:Cia402Actuator")},
+    attachments=_eds_attachment,
+    describe=_describe,
+)
+CANOPEN_AI_PROTOCOL = device_protocols.DeviceProtocol(
+    name="canopen-ai",
+    summary="CANopen CiA 301/404 amplifier: a process value in a TPDO (docs/canopen.md)",
+    kinds={"force": device_protocols.DeviceKind(config=CanopenForceConfig, parse=parse_force,
+                                                driver="drivers.canopen.force:CanopenForceSensor")},
+    attachments=_eds_attachment,
+    describe=_describe,
+)

@@ -317,7 +317,6 @@ class CanopenNode(CanNode):
         """Extra columns of `bench devices` for a CANopen node."""
         ident = " ".join(f"{k} 0x{v:08X}" for k, v in self.identity.items()) or "-"
         return {
-            "protocol": self.protocol,
             "nmt_state": self.hb_state_name,
             "identity": ident,
             "eds": str(self.eds),

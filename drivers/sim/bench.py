@@ -59,8 +59,8 @@ from drivers.errors import ConfigError
 from drivers.fixtures import FIXTURES
 from drivers.rig import Rig
 from drivers.sim.backend import SimBackend
-from drivers.sim.canopen import firmware_class
 from drivers.sim.control import SimControl
+from drivers.sim.emulators import emulator
 from drivers.sim.faults import FaultInjector, FaultyBus
 from drivers.sim.firmware import (
     ESTOP_ID,
@@ -68,7 +68,6 @@ from drivers.sim.firmware import (
     ActuatorParams,
     FirmwareSet,
     ForceParams,
-    ForceSensorFirmware,
     FrameCodec,
     SimCanBus,
     SimHostBus,
@@ -182,7 +181,8 @@ class SimBench:
         self._by_bus_node: dict[tuple[str, int], Any] = {}
         self._bus_of: dict[str, str] = {}
         self._bus_by_fw: dict[Any, SimCanBus] = {}
-        co_sim = {**sim, "faults": list(sim.get("faults", [])) + list(opts.faults)}  # CANopen emulators
+        # what an emulator factory gets of [sim]: the table with the run's faults
+        sim_all = {**sim, "faults": list(sim.get("faults", [])) + list(opts.faults)}
         for name, ac in config.actuators.items():
             lo, hi = ac.travel_mm
             margin = max(2.0, 0.02 * (hi - lo))
@@ -194,8 +194,7 @@ class SimBench:
                 start_mm=min(max(lo + min(0.05 * (hi - lo), 5.0), lo), hi),
             )
             p = _params(ActuatorParams, name, base, _sub(sim, "actuators", name), f"sim.actuators.{name}")
-            fw = firmware_class(ac, ActuatorFirmware, co_sim)(name, p, self.codec, self._tx,
-                                                           device_rng(self.seed, name))
+            fw = emulator(ac)(name, ac, p, self.codec, self._tx, device_rng(self.seed, name), sim_all)
             self.fw.actuators[name] = fw
             self._register(fw, ac.bus)
         for name, fc in config.force_sensors.items():
@@ -208,8 +207,7 @@ class SimBench:
             key = "tension" if fc.kind == "tension" else "loadcells"
             where = "sim.tension" if fc.kind == "tension" else f"sim.loadcells.{name}"
             p = _params(ForceParams, name, base, _sub(sim, key, name), where)
-            fw = firmware_class(fc, ForceSensorFirmware, co_sim)(name, p, self.codec, self._tx,
-                                                              device_rng(self.seed, name))
+            fw = emulator(fc)(name, fc, p, self.codec, self._tx, device_rng(self.seed, name), sim_all)
             self.fw.forces[name] = fw
             self._register(fw, fc.bus)
 

@@ -1,28 +1,32 @@
 """Emulated CANopen nodes of the simulated bench: CiA 402 drives and CiA 301/404 amplifiers.
 
-`firmware_class(config, default, sim)` gives the simulated bench the emulator of a configured device:
-`Cia402DriveEmulator` / `CanopenAmplifierEmulator` (built with the device config and its
-``[sim.canopen.NAME]`` fault options) for CANopen devices, else `default` (the bench-protocol firmware).
+`drive_emulator` / `amplifier_emulator` are the factories registered in `drivers.sim.emulators`: the
+emulator built with the device config and its ``[sim.canopen.NAME]`` options plus the build-time
+faults of ``[[sim.faults]]`` (drivers/sim/canopen/faults.py).
 """
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any
 
 
-def firmware_class(config: Any, default: type, sim: dict | None = None):
-    protocol = getattr(config, "protocol", "bench")
-    if protocol == "bench":
-        return default
+def _options(name: str, sim: dict | None) -> dict:
     from drivers.sim.canopen.faults import build_options
 
     sim = sim or {}
-    options = build_options(config.name, sim.get("canopen", {}).get(config.name, {}), sim.get("faults"))
-    if protocol == "cia402":
-        from drivers.sim.canopen.drive import Cia402DriveEmulator
+    return build_options(name, sim.get("canopen", {}).get(name, {}), sim.get("faults"))
 
-        return partial(Cia402DriveEmulator, config=config, options=options)
+
+def drive_emulator(name: str, config: Any, params, codec, send, rng, sim: dict | None = None):
+    """A `Cia402DriveEmulator` of the configured drive."""
+    from drivers.sim.canopen.drive import Cia402DriveEmulator
+
+    return Cia402DriveEmulator(name, params, codec, send, rng, config=config, options=_options(name, sim))
+
+
+def amplifier_emulator(name: str, config: Any, params, codec, send, rng, sim: dict | None = None):
+    """A `CanopenAmplifierEmulator` of the configured amplifier."""
     from drivers.sim.canopen.amplifier import CanopenAmplifierEmulator
 
-    return partial(CanopenAmplifierEmulator, config=config, options=options)
+    return CanopenAmplifierEmulator(name, params, codec, send, rng, config=config,
+                                    options=_options(name, sim))
