@@ -36,8 +36,8 @@ def register(sub) -> None:
 
     add_live_arguments(p)  # with --live the experiments run one after the other, in this process
     p.add_argument("--config", metavar="FILE",
-                   help="the bench config whose devices are simulated (default drivers/bench.sim.toml; "
-                        "e.g. drivers/bench.cia402.sim.toml: every device on CANopen)")
+                   help="the bench config whose devices are simulated, in both parts (default "
+                        "drivers/bench.sim.toml; e.g. drivers/bench.cia402.sim.toml: every device on CANopen)")
     from bench.campaigns.catalog import add_catalog_arg
     from bench.record.identity import add_identity_args
 
@@ -52,7 +52,8 @@ def register(sub) -> None:
 def _calibration_part(out: Path, args) -> bool:
     """Part 2: the GCCR experiments on the sim preset `args.calibration_preset` (true EI 0.30 vs
     the nominal 0.4565), their fits, calibrate-then-score, written as a demo directory of its
-    own, DIR/<preset>/ (its report.md; DIR/report.md shows its verdicts as a labelled part)."""
+    own, DIR/<preset>/ (its report.md; DIR/report.md shows its verdicts as a labelled part). It
+    simulates the devices of part 1's config (``--config``) on the same protocol."""
     from bench.analysis.calibrate import close_loop
     from bench.analysis.demo_report import write_demo_info, write_demo_report
     from bench.campaigns.campaign import run_campaign, run_fits
@@ -60,8 +61,10 @@ def _calibration_part(out: Path, args) -> bool:
     preset = args.calibration_preset
     sub = out / preset
     print(f"part 2: calibrate, then score, on the sim preset {preset!r} → {sub}/", flush=True)
+    # the same devices as part 1 (--config, e.g. every device on CANopen), on the preset's plant
     res = run_campaign(sub, seed=args.seed, jobs=args.jobs, progress=sys.stderr.isatty(),
-                       names=list(CAL_NAMES), sim_preset=preset, overrides=CAL_OVERRIDES)
+                       names=list(CAL_NAMES), sim_preset=preset, overrides=CAL_OVERRIDES,
+                       config=args.config)
     fits = run_fits(sub, res)
     cal_error, loop = None, None
     try:
