@@ -110,7 +110,8 @@ def test_the_walker_finds_forbidden_edges(tmp_path, src, code, bad):
     assert bool(found) is bad, found
 
 
-def import_cycles(root: Path = ROOT, package: str = "drivers", exclude: str = "drivers.sim") -> list[list[str]]:
+def import_cycles(root: Path = ROOT, package: str = "drivers",
+                  exclude: str = "drivers.sim") -> list[list[str]]:
     """The module-level import cycles (lazy and TYPE_CHECKING imports count) among the modules of
     `package` outside `exclude` (Tarjan's strongly connected components of the import graph)."""
     mods = {module_name(p, root): p for p in (root / package).rglob("*.py")}

@@ -37,7 +37,8 @@ def register(sub) -> None:
     add_live_arguments(p)  # with --live the experiments run one after the other, in this process
     p.add_argument("--config", metavar="FILE",
                    help="the bench config whose devices are simulated, in both parts (default "
-                        "drivers/bench.sim.toml; e.g. drivers/bench.cia402.sim.toml: every device on CANopen)")
+                        "drivers/bench.sim.toml; e.g. drivers/bench.cia402.sim.toml: every device on "
+                        "CANopen)")
     from bench.campaigns.catalog import add_catalog_arg
     from bench.record.identity import add_identity_args
 
