@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from drivers.errors import ConfigError
+from common.errors import ConfigError
 
 #: protocol name -> "module:attribute" of its `DeviceProtocol`
 PROTOCOLS: dict[str, str] = {

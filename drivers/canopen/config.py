@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from common.errors import ConfigError
 from drivers import device_protocols
 from drivers.config import ActuatorConfig, ForceSensorConfig
 from drivers.config import parse_actuator as parse_standard_actuator
 from drivers.config import parse_force as parse_standard_force
-from drivers.errors import ConfigError
 
 EDS_DIR = Path(__file__).resolve().parent / "eds"
 GENERIC_DRIVE_EDS = EDS_DIR / "generic-cia402.eds"

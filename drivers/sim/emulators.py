@@ -17,8 +17,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from common.errors import ConfigError
 from drivers.device_protocols import resolve
-from drivers.errors import ConfigError
 
 #: (protocol, kind) -> "module:factory"
 EMULATORS: dict[tuple[str, str], str] = {

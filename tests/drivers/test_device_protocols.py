@@ -7,9 +7,9 @@ import tomllib
 
 import pytest
 
+from common.errors import ConfigError
 from drivers import device_protocols
 from drivers.config import ActuatorConfig, ForceSensorConfig, load_sim_config, parse_config
-from drivers.errors import ConfigError
 from drivers.sim import emulators
 from drivers.sim.bench import open_sim_rig
 
