@@ -36,10 +36,11 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from common.errors import ConfigError
 from common.jsonsafe import json_safe
+from drivers import device_protocols
 from drivers import limits as L
 from models.schema import Invalid, Text, describe, did_you_mean, from_dict, load_toml, unknown_keys_message
 
@@ -101,13 +102,24 @@ def _data_timeout(data_timeout_s: float, rate_hz: float, rate_key: str) -> None:
 
 
 @dataclass(frozen=True)
-class ActuatorConfig:
+class DeviceConfig:
+    """What every CAN device of the config has: its wire protocol (``protocol``, default "bench"; the
+    registry `drivers.device_protocols` gives its parser, driver, emulator and log attachments)."""
+
+    #: "actuator" or "force": the kind of driver this config is for
+    family: ClassVar[str] = ""
+    protocol: str = field(default="bench", kw_only=True)
+
+
+@dataclass(frozen=True)
+class ActuatorConfig(DeviceConfig):
     """A lead-screw actuator node (ACT_CMD 0x200+node, ACT_STATUS 0x280+node, HEARTBEAT 0x700+node).
 
     Positions are mm of the nut from the home switch; ``travel_mm`` are the soft
     travel limits checked before any command leaves the host.
     """
 
+    family: ClassVar[str] = "actuator"
     name: str
     bus: str
     node: NodeId
@@ -141,12 +153,13 @@ class ActuatorConfig:
 
 
 @dataclass(frozen=True)
-class ForceSensorConfig:
+class ForceSensorConfig(DeviceConfig):
     """A load cell or the cable tension sensor (FORCE_DATA 0x300+node, FORCE_CMD 0x400+node).
 
     newtons = gain_n_per_count * counts + offset_n; |newtons| > overload_n trips safety.
     """
 
+    family: ClassVar[str] = "force"
     name: str
     kind: str  # "loadcell" | "tension"
     bus: str
@@ -387,19 +400,16 @@ def _device(cls: type, name: str, table: str, data: Any, source: str, buses: dic
     return cfg
 
 
-def _parse_actuator(name: str, data: Any, source: str, buses, safety: SafetyConfig) -> ActuatorConfig:
-    if isinstance(data, dict) and "protocol" in data:  # CANopen CiA 402 drives
-        from drivers.canopen.config import actuator_table
-        return actuator_table(name, data, source, buses, safety, _parse_actuator)
-    return _device(ActuatorConfig, name, f"actuators.{name}", data, source, buses, safety)
+def parse_actuator(name: str, kind: str, where: str, data: Any, source: str, buses,
+                   safety: SafetyConfig) -> ActuatorConfig:
+    """The keys of an ``[actuators.NAME]`` table every protocol shares (the bench protocol's whole table;
+    other protocols parse their own keys and hand the rest here)."""
+    return _device(ActuatorConfig, name, where, data, source, buses, safety)
 
 
-def _parse_force(
-    name: str, kind: str, where: str, data: Any, source: str, buses, safety
-) -> ForceSensorConfig:
-    if isinstance(data, dict) and "protocol" in data:  # CANopen CiA 301/404 amplifiers
-        from drivers.canopen.config import force_table
-        return force_table(name, kind, where, data, source, buses, safety, _parse_force)
+def parse_force(name: str, kind: str, where: str, data: Any, source: str, buses,
+                safety: SafetyConfig) -> ForceSensorConfig:
+    """The keys of a force-sensor table every protocol shares (the bench protocol's whole table)."""
     return _device(ForceSensorConfig, name, where, data, source, buses, safety, kind=kind)
 
 
@@ -484,9 +494,10 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
     if devices_present and not buses:
         raise ConfigError(f"{source}: [buses] missing: CAN devices need at least one [buses.NAME] table")
 
-    actuators = {n: _parse_actuator(n, d, source, buses, safety)
+    parse_device = device_protocols.parse_device  # each table through the parser of its protocol
+    actuators = {n: parse_device(n, "actuator", f"actuators.{n}", d, source, buses, safety)
                  for n, d in _tables(data.get("actuators", {}), "actuators", source).items()}
-    loadcells = {n: _parse_force(n, "loadcell", f"loadcells.{n}", d, source, buses, safety)
+    loadcells = {n: parse_device(n, "loadcell", f"loadcells.{n}", d, source, buses, safety)
                  for n, d in _tables(data.get("loadcells", {}), "loadcells", source).items()}
     tension = None
     if "tension" in data:
@@ -498,7 +509,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
             f"expected {describe(str)}, got {tname!r}"
         if problem:
             raise _err(source, "tension", "name", problem)
-        tension = _parse_force(tname, "tension", "tension", {k: v for k, v in td.items() if k != "name"},
+        tension = parse_device(tname, "tension", "tension", {k: v for k, v in td.items() if k != "name"},
                                source, buses, safety)
 
     named = {n: f"actuators.{n}" for n in actuators}
