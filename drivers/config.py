@@ -413,63 +413,6 @@ def parse_force(name: str, kind: str, where: str, data: Any, source: str, buses,
     return _device(ForceSensorConfig, name, where, data, source, buses, safety, kind=kind)
 
 
-def _check_sim(sim: dict[str, Any], source: str) -> None:
-    """Physical ranges of the [sim] table (the simulated bench reads it later): its rates, every
-    number of its device tables, and the times of its [[sim.faults]]."""
-    for key in ("tick_hz", "plant_hz", "motion_hz", "pump_hz"):
-        if key in sim:
-            v = sim[key]
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                raise _err(source, "sim", key, f"expected a number, got {v!r}")
-            if math.isnan(v) or math.isinf(v):
-                raise _err(source, "sim", key, f"must be a finite number, got {v!r}")
-            problem = L.SIM_RATE_HZ.problem(v)
-            if problem:
-                raise _err(source, "sim", key, problem)
-
-    def walk(value: Any, where: str, key: str) -> None:
-        if isinstance(value, dict):
-            for k, v in value.items():
-                walk(v, f"{where}.{key}" if key else where, str(k))
-            return
-        if isinstance(value, list):
-            for i, v in enumerate(value):
-                walk(v, where, f"{key}[{i}]")
-            return
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            return
-        name = key.split("[")[0]
-        bad = None
-        if math.isnan(value):
-            bad = "must be a number, got nan"
-        elif name.endswith("_s") and not (0 <= value <= 1e6):
-            bad = f"a duration must be finite and >= 0, got {value!r}"
-        elif name.endswith("_hz") and not (0 < value <= 1e6):
-            bad = f"a rate must be finite and > 0, got {value!r}"
-        if bad:
-            raise ConfigError(f"{source}: [{where}] {key}: {bad}")
-
-    for sub in ("actuators", "loadcells", "tension", "imu", "camera", "plants"):
-        if sub in sim:
-            walk(sim[sub], f"sim.{sub}", "")
-    faults = sim.get("faults", [])
-    if not isinstance(faults, list):
-        raise ConfigError(f"{source}: [[sim.faults]] must be an array of tables")
-    for i, f in enumerate(faults):
-        if not isinstance(f, dict):
-            raise ConfigError(f"{source}: [[sim.faults]] entry {i + 1} must be a table, got {f!r}")
-        where = f"[sim.faults] entry {i + 1} ({f.get('kind', '?')})"
-        for key in ("at_s", "duration_s", "delay_s"):
-            if key in f:
-                v = f[key]
-                rng = L.DURATION_S if key == "at_s" else L.POSITIVE_DURATION_S
-                if isinstance(v, bool) or not isinstance(v, int | float) or math.isnan(v) or math.isinf(v):
-                    raise _err(source, where, key, f"must be a finite number, got {v!r}")
-                problem = rng.problem(v)
-                if problem:
-                    raise _err(source, where, key, problem)
-
-
 def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path | None = None) -> BenchConfig:
     """Parse the tables of a bench config (already read from TOML)."""
     if not isinstance(data, dict):
@@ -512,13 +455,18 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         tension = parse_device(tname, "tension", "tension", {k: v for k, v in td.items() if k != "name"},
                                source, buses, safety)
 
-    named = {n: f"actuators.{n}" for n in actuators}
-    named.update({n: f"loadcells.{n}" for n in loadcells})
-    if tension is not None:
-        if tension.name in loadcells:
-            raise ConfigError(f"{source}: [tension] name {tension.name!r} is also a "
-                              f"[loadcells.{tension.name}]")
-        named[tension.name] = "tension"
+    # device names: unique per bench (faults, plans and the device commands name a device by it)
+    named: dict[str, str] = {}
+    for table, names in (("actuators", actuators), ("loadcells", loadcells),
+                         ("tension", {tension.name: tension} if tension is not None else {})):
+        for n in names:
+            here = f"{table}.{n}" if table != "tension" else "tension"
+            if n in named:
+                raise ConfigError(
+                    f"{source}: [{here}] the device name {n!r} is also [{named[n]}]: device names must be "
+                    "unique per bench (faults, plans and the device commands name a device by it); "
+                    "rename one")
+            named[n] = here
 
     # node ids: unique per bus across every device (HEARTBEAT 0x700+node is shared by all nodes)
     seen: dict[tuple[str, int], str] = {}
@@ -547,7 +495,6 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
     sim = data.get("sim", {})
     if not isinstance(sim, dict):
         raise ConfigError(f"{source}: [sim] must be a table")
-    _check_sim(sim, source)
     return BenchConfig(
         path=path,
         name=bench.name,

@@ -95,7 +95,7 @@ BAUD = Range(1, 100_000_000, unit="baud")
 #: CAN bit rate (CAN FD data phases reach a few Mbit/s)
 BITRATE = Range(1, 20_000_000, unit="bit/s")
 #: the simulated bench's seed
-SEED = Range(0, 2**63 - 1, why="a seed of numpy's random generators")
+SEED = Range(0, why="a seed of numpy's random generators")
 
 #: a device's role, a bench name: one printable line
 LABEL = Text(max_len=64)

@@ -29,11 +29,12 @@ from common.errors import ConfigError
 from drivers.config import SIM_CONFIG_PATH, BenchConfig, load_config, load_sim_config
 from drivers.rig import Rig, open_rig
 from drivers.sim import bench as simbench
-from drivers.sim.options import SimOptions
+from drivers.sim.options import SimOptions, SimSpec, parse_sim
 
 MODES = ("hardware", "sim", "replay")
 
-__all__ = ["MODES", "SimOptions", "add_rig_arguments", "open_bench", "open_rig_from_args", "open_sim_bench"]
+__all__ = ["DEFAULT_SEED", "MODES", "SimOptions", "add_rig_arguments", "open_bench", "open_rig_from_args",
+           "open_sim_bench", "sim_spec"]
 
 
 def _config(config: BenchConfig | str | Path | None, mode: str) -> BenchConfig:
@@ -48,6 +49,17 @@ def _config(config: BenchConfig | str | Path | None, mode: str) -> BenchConfig:
             raise ConfigError(f"bench config {config} not found")
         return load_config(config)
     raise ConfigError(f"open_bench: config must be a path or a BenchConfig, got {type(config).__name__}")
+
+
+#: the seed of a simulated run when neither --seed nor the config's [sim] seed gives one
+DEFAULT_SEED = 1
+
+
+def sim_spec(config: BenchConfig, *, seed: int | None = None) -> SimSpec:
+    """The simulated bench `config` describes, checked completely without building it (every
+    ``[sim]`` key, device table, plant truth and fault, `drivers.sim.options.parse_sim`): what a dry
+    run checks. The seed: `seed`, else ``[sim] seed``, else `DEFAULT_SEED`."""
+    return parse_sim(config, seed=seed, default_seed=DEFAULT_SEED)
 
 
 def open_sim_bench(config: BenchConfig | str | Path | None = None, *, seed: int | None = None,
@@ -90,7 +102,9 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim-config", metavar="FILE",
                    help=f"with --sim: the bench config whose devices are simulated (default "
                         f"drivers/{SIM_CONFIG_PATH.name})")
-    p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench (default 1)")
+    p.add_argument("--seed", type=int, default=None,
+                   help=f"random seed of the simulated bench (default: the config's [sim] seed, else "
+                        f"{DEFAULT_SEED})")
     p.add_argument("--fixture", help="simulated bench: mount this fixture (gccr, notched, friction, "
                                      "cylinder, spring); default: none")
 
@@ -103,7 +117,8 @@ def open_rig_from_args(args: argparse.Namespace) -> Rig:
         cfg = load_config(args.sim_config or SIM_CONFIG_PATH)
         if args.fixture is None:  # device commands need no plant: mount nothing
             cfg = dataclasses.replace(cfg, sim={k: v for k, v in cfg.sim.items() if k != "fixture"})
-        rig = open_bench(cfg, mode="sim", options=SimOptions(seed=args.seed, fixture=args.fixture))
+        seed = sim_spec(cfg, seed=args.seed).seed   # --seed, else [sim] seed, else DEFAULT_SEED
+        rig = open_bench(cfg, mode="sim", options=SimOptions(seed=seed, fixture=args.fixture))
         for note in rig.sim.notes:
             print(f"note: {note}", file=sys.stderr)
         return rig

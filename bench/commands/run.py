@@ -27,7 +27,8 @@ def register(sub) -> None:
     src.add_argument("--sim", action="store_true", help="use the simulated bench (default without --config; "
                                                         "with --config: that config's devices simulated)")
     src.add_argument("--config", metavar="FILE", help="bench config (TOML) of real hardware")
-    p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench (default 1)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="random seed of the simulated bench (default: the config's [sim] seed, else 1)")
     p.add_argument("--sim-preset", metavar="NAME", default=None,
                    help="simulated bench: a named plant truth (nominal = the papers' prototypes, "
                         "the default; miscalibrated = GCCR true EI 0.30 vs nominal 0.4565)")

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.record import legacy
 from bench.record.messages import EVENTS_TOPIC, TRUTH_TOPIC, CaptureMessage, MarkersMessage
 from common.errors import ConfigError, RecordingError
 
@@ -59,7 +60,9 @@ class RunLog:
         self.experiment = md["experiment"]
         self.name = self.experiment["name"]
         self.params = dict(self.experiment.get("params", {}))
-        self.truth = dict(md.get("truth") or {})
+        # a log of an older version reads with today's names (bench/record/legacy.py)
+        renames = legacy.signal_renames(md)
+        self.truth = legacy.upgrade_truth(dict(md.get("truth") or {}), md)
         self.model_params_raw = copy.deepcopy(md.get("model_params") or {})
         self.rig = md.get("rig", {})
         self.override = params_override or {}
@@ -73,10 +76,10 @@ class RunLog:
                 c = CaptureMessage.from_json(d)
                 self.captures.append(CaptureRec(
                     m.t_s, c.label, c.tags, np.asarray(c.t_s, float),
-                    {k: np.asarray([np.nan if x is None else x for x in v], float)
+                    {renames.get(k, k): np.asarray([np.nan if x is None else x for x in v], float)
                      for k, v in c.values.items()},
-                    {k: (np.nan if v is None else v) for k, v in c.mean.items()},
-                    {k: (np.nan if v is None else v) for k, v in c.std.items()}))
+                    {renames.get(k, k): (np.nan if v is None else v) for k, v in c.mean.items()},
+                    {renames.get(k, k): (np.nan if v is None else v) for k, v in c.std.items()}))
             elif m.topic == MarkersMessage.TOPIC:
                 mk = MarkersMessage.from_json(d)
                 self.markers.append(MarkersRec(m.t_s, mk.label, mk.tags, mk.plane_array(), mk.robot_array(),
@@ -86,7 +89,7 @@ class RunLog:
             else:
                 self.truth_updates.append(d)
         if self.truth_updates and not self.truth:
-            self.truth = dict(self.truth_updates[-1].get("truth", {}))
+            self.truth = legacy.upgrade_truth(dict(self.truth_updates[-1].get("truth", {})), md)
         self.complete = bool(getattr(log, "complete", True))
         self.faulted = any(e.get("kind") in ("run_faulted", "run_aborted") for e in self.events)
         if not any(e.get("kind") == "run_end" for e in self.events):

@@ -27,7 +27,8 @@ PAPER = "004"
 HEADLINE = ["stiffness", "stiffness_vs_model", "backlash"]  # for summary tables
 PARK = {"cylinder": 0.0}  # after an abort: retract off the load cell
 ACT = "cylinder"
-FORCE = "loadcell.cylinder"
+CELL = "cylinder_cell"
+FORCE = f"loadcell.{CELL}"
 POS = "actuator.cylinder.position_mm"
 #: 004 eq 13 given values (N/µm): K_R, K_N, K_B of the small and the big arm cylinder
 GIVEN = {"small": (1416.0, 2210.0, 2650.0), "big": (1556.0, 2470.0, 3000.0)}
@@ -57,12 +58,12 @@ def plan(p: dict, info):
     lo, hi = info.actuators[ACT].limits_mm if ACT in info.actuators else (0.0, 20.0)
     yield Mark("experiment", name=NAME)
     yield Home((ACT,))
-    yield Tare(("cylinder",))
+    yield Tare((CELL,))
 
     cap = p["max_force_n"]
 
     def point(x, label, **tags):
-        yield Move(ACT, x, p["speed_mm_s"], expected_loads_n={"cylinder": cap}, drive_force_n=cap)
+        yield Move(ACT, x, p["speed_mm_s"], expected_loads_n={CELL: cap}, drive_force_n=cap)
         yield Wait(p["settle_s"])
         r = yield Capture((FORCE, POS), p["capture_s"], p["rate_hz"], label=label, tags=tags)
         return r.mean(FORCE)

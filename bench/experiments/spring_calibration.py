@@ -1,7 +1,7 @@
 """spring-calibration — paper 000 §5.1: tension-spring force vs extension → k_s.
 
 The "spring" actuator stretches the SAM's tension spring hooked to the
-"spring" load cell, in steps up and back down; at each step the force and the
+"spring_cell" load cell, in steps up and back down; at each step the force and the
 actuator position are sampled. k_s is the least-squares slope of force vs
 extension (both branches, slack points left out), scored against the model's
 k_s (`models/params/gccr.toml` spring_k_n_m, Table 2: 43.8 N/m).
@@ -25,7 +25,8 @@ PARK = {"spring": 0.0}  # after an abort: slacken the spring
 PAPER_K_S = 43.8  # N/m, Table 2
 
 ACT = "actuator.spring.position_mm"
-FORCE = "loadcell.spring"
+CELL = "spring_cell"
+FORCE = f"loadcell.{CELL}"
 
 
 def validate(p: dict) -> None:
@@ -40,12 +41,12 @@ def plan(p: dict, info):
     k_nominal = 43.8
     yield Mark("experiment", name=NAME, points=int(p["points"]))
     yield Home(("spring",))
-    yield Tare(("spring",))
+    yield Tare((CELL,))
     for cycle in range(p["cycles"]):
         for branch, seq in (("loading", xs), ("unloading", xs[::-1])):
             for x in seq:
                 yield Move("spring", float(x), p["speed_mm_s"],
-                           expected_loads_n={"spring": k_nominal * 2 * x / 1000.0})
+                           expected_loads_n={CELL: k_nominal * 2 * x / 1000.0})
                 yield Wait(p["settle_s"])
                 yield Capture((FORCE, ACT), p["capture_s"], p["rate_hz"], label="point",
                               tags={"cycle": cycle, "branch": branch, "target_mm": float(x)})

@@ -71,19 +71,37 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
     """The bench config with only the devices a plan uses (the simulated bench then emulates
     only those: far fewer frames per virtual second)."""
     def edit(raw: dict) -> None:
-        raw["actuators"] = {n: t for n, t in raw.get("actuators", {}).items() if n in used["actuator"]}
-        raw["loadcells"] = {n: t for n, t in raw.get("loadcells", {}).items() if n in used["loadcell"]}
+        sim = raw.setdefault("sim", {})
+        # the devices the plan uses and those the [[sim.faults]] name (a fault needs its device)
+        named = {f.get("device") for f in sim.get("faults", []) if isinstance(f, dict)}
+        keep = {kind: set(used[kind]) for kind in ("actuator", "loadcell", "tension", "camera", "imu")}
+        keep["actuator"] |= named & set(raw.get("actuators", {}))
+        keep["loadcell"] |= named & set(raw.get("loadcells", {}))
+        tension = raw.get("tension")
+        if isinstance(tension, dict) and tension.get("name", "tension") in named:
+            keep["tension"].add(tension.get("name", "tension"))
+        raw["actuators"] = {n: t for n, t in raw.get("actuators", {}).items() if n in keep["actuator"]}
+        raw["loadcells"] = {n: t for n, t in raw.get("loadcells", {}).items() if n in keep["loadcell"]}
         for key, kind in (("tension", "tension"), ("camera", "camera"), ("imu", "imu")):
-            if not used[kind]:
+            if not keep[kind]:
                 raw.pop(key, None)
+        if "tension" not in raw:
+            sim.pop("tension", None)
         if not raw["loadcells"]:
             raw.pop("loadcells")
+        kept = set(raw["actuators"]) | set(raw.get("loadcells", {})) | (
+            {raw["tension"].get("name", "tension")} if isinstance(raw.get("tension"), dict) else set())
+        for key in ("actuators", "loadcells", "canopen"):   # the [sim] tables of the devices kept
+            if isinstance(sim.get(key), dict):
+                sim[key] = {n: t for n, t in sim[key].items() if n in kept}
+        if isinstance(sim.get("devices"), list):
+            sim["devices"] = [n for n in sim["devices"] if n in kept]
         if fixture is not None:
-            raw.setdefault("sim", {})["fixture"] = fixture
+            sim["fixture"] = fixture
         if sim_camera and "camera" in raw:
-            raw["sim"].setdefault("camera", {}).update(sim_camera)
+            sim.setdefault("camera", {}).update(sim_camera)
         # the simulated actuators start at their home end (not mid-travel, e.g. inside a contact)
-        sim_acts = raw.setdefault("sim", {}).setdefault("actuators", {})
+        sim_acts = sim.setdefault("actuators", {})
         for n, t in raw["actuators"].items():
             sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import bench.record
 from bench import experiments
 from bench.analysis.score import Scores
-from bench.backends.compose import open_bench
+from bench.backends.compose import DEFAULT_SEED, open_bench, sim_spec
 from bench.record import Recorder
 from bench.record.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
 from bench.running.engine import Engine
@@ -57,7 +57,7 @@ def default_recorder(path: Path, metadata: dict, attachments: dict) -> Recorder:
     return Recorder(path, metadata=metadata, attachments=attachments)
 
 
-def run_experiment(name: str, *, sim: bool = True, config: str | None = None, seed: int = 1,
+def run_experiment(name: str, *, sim: bool = True, config: str | None = None, seed: int | None = None,
                    overrides=None, out_dir: str | Path = "logs", dry_run: bool = False, demo: bool = False,
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
@@ -66,7 +66,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
     """Run one experiment; see the module docstring. `rig` may be given (tests). `identity`: operator,
     specimen, tags... of the run (bench/record/identity.py);
     `sim_plants`: {fixture: truth overrides} (sweeps);
-    `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py)."""
+    `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py);
+    `seed`: of the simulated bench (None: the config's [sim] seed, else 1)."""
     exp = experiments.get(name)
     params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
@@ -90,14 +91,20 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         pre = preflight(exp.plan(params, info0), info0)
         pre.raise_for_problems(name, info0.config_path, sim=info0.sim)
         check_config_files(base, pre, sim=sim)   # what the real run would reject, also for a dry run
+        if sim:  # the whole [sim] table, then the bench of the plan's devices the run builds
+            seed = sim_spec(base, seed=seed).seed
+            sim_cfg = config_subset(base, pre.used, name, exp.fixture,
+                                    getattr(exp.module, "SIM_CAMERA", None))
+            sim_spec(sim_cfg, seed=seed)
         if dry_run:
             rig, own_rig = None, False
             info, checked = info0, pre
         elif sim:
-            rig = open_bench(config_subset(base, pre.used, name, exp.fixture,
-                                           getattr(exp.module, "SIM_CAMERA", None)), mode="sim", seed=seed)
+            rig = open_bench(sim_cfg, mode="sim", seed=seed)
         else:
             rig = open_bench(base, mode="hardware")  # the config read above
+    if seed is None:
+        seed = DEFAULT_SEED
     try:
         if rig is not None:
             info = rig_info(rig)

@@ -43,10 +43,9 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 import os
 import select
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -65,16 +64,14 @@ from drivers.sim.faults import FaultInjector, FaultyBus
 from drivers.sim.firmware import (
     ESTOP_ID,
     ActuatorFirmware,
-    ActuatorParams,
     FirmwareSet,
-    ForceParams,
     FrameCodec,
     SimCanBus,
     SimHostBus,
     device_rng,
 )
 from drivers.sim.mavlink_imu import MavlinkImuEmulator
-from drivers.sim.options import SIM_IMU_CONNECTION, SIM_KEYS, SimOptions
+from drivers.sim.options import SIM_IMU_CONNECTION, SimOptions, SimSpec, parse_sim
 from drivers.sim.plant import Plant
 from drivers.sim.plants import make_plant
 from drivers.sim.sim_camera import SimCamera
@@ -82,54 +79,24 @@ from drivers.sim.sim_camera import SimCamera
 _instances = itertools.count(1)
 
 
-def _sub(sim: Mapping, key: str, name: str) -> dict:
-    t = sim.get(key, {})
-    if not isinstance(t, Mapping):
-        raise ConfigError(f"[sim.{key}] must be a table")
-    v = t.get(name, {}) if key != "tension" else t
-    if not isinstance(v, Mapping):
-        raise ConfigError(f"[sim.{key}.{name}] must be a table")
-    return dict(v)
-
-
-def _params(cls, name: str, base: dict, overrides: dict, where: str):
-    allowed = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(overrides) - allowed
-    if unknown:
-        raise ConfigError(f"[{where}] unknown key(s) {', '.join(sorted(unknown))}; "
-                          f"allowed: {', '.join(sorted(allowed - {'node_id'}))}")
-    try:
-        return cls(**{**base, **overrides})
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"[{where}] {exc}") from None
-
-
 class SimBench:
     """Everything simulated behind one Rig. Build with `open_sim_rig`."""
 
     def __init__(self, config, *, seed: int | None = None, clock: VirtualClock | None = None,
                  options: SimOptions | None = None):
-        opts = options or SimOptions()
         self.config = config
-        sim = dict(config.sim)
-        unknown = set(sim) - SIM_KEYS
-        if unknown:
-            where = config.path or "<config>"
-            raise ConfigError(f"{where}: [sim] unknown key(s) {', '.join(sorted(unknown))}; "
-                              f"allowed: {', '.join(sorted(SIM_KEYS))}")
-        seed = opts.seed if opts.seed is not None else seed if seed is not None else sim.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ConfigError(f"[sim] seed must be an integer >= 0, got {seed!r}")
-        self.seed = int(seed)
+        self.codec = FrameCodec()
+        #: the [sim] table and `options`, checked completely (drivers/sim/options.py)
+        self.spec = spec = parse_sim(config, options, seed=seed, codec=self.codec)
+        self.seed = spec.seed
         self.clock = clock if clock is not None else VirtualClock()
         if self.clock.advances != "virtual":
             raise ConfigError("the simulated bench needs a VirtualClock (drivers.clock.VirtualClock)")
         self.t0_s = self.clock.now()
-        self.codec = FrameCodec()
         self.instance = f"{os.getpid()}-{next(_instances)}"
         self._rng_faults = device_rng(self.seed, "__faults__")
         self.faults = FaultInjector(self, self._rng_faults)
-        self.plant_params: dict[str, dict] = {**dict(sim.get("plants", {})), **opts.plants}
+        self.plant_params: dict[str, dict] = spec.plants
 
         # buses: unique channels per instance, the host config points at them
         self.channels: dict[str, str] = {}
@@ -148,7 +115,7 @@ class SimBench:
                                                camera=self._sim_camera(config.camera))
 
         try:
-            self._build(config, sim, opts)
+            self._build(config, spec)
         except BaseException:
             for bus in self.buses.values():
                 bus.shutdown()
@@ -175,39 +142,23 @@ class SimBench:
         self.notes.append(note)
         return dataclasses.replace(cam, source="sim", calibration=None)
 
-    def _build(self, config, sim: dict, opts: SimOptions) -> None:
+    def _build(self, config, spec: SimSpec) -> None:
         # firmware
         self.fw = FirmwareSet()
         self._by_bus_node: dict[tuple[str, int], Any] = {}
         self._bus_of: dict[str, str] = {}
         self._bus_by_fw: dict[Any, SimCanBus] = {}
-        # what an emulator factory gets of [sim]: the table with the run's faults
-        sim_all = {**sim, "faults": list(sim.get("faults", [])) + list(opts.faults)}
+        # what an emulator factory gets of [sim]: the checked [sim.canopen.NAME] options and faults
+        sim_all = {"canopen": {n: o.as_dict() for n, o in spec.canopen.items()},
+                   "faults": [{"kind": f.kind, "device": f.device, **f.params()} for f in spec.faults]}
         for name, ac in config.actuators.items():
-            lo, hi = ac.travel_mm
-            margin = max(2.0, 0.02 * (hi - lo))
-            base = dict(
-                node_id=ac.node, travel_mm=hi + margin, low_switch_mm=min(0.0, lo),
-                max_speed_mm_s=ac.max_speed_mm_s, max_accel_mm_s2=ac.max_accel_mm_s2,
-                home=ac.home, home_speed_mm_s=ac.home_speed_mm_s, status_hz=ac.status_rate_hz,
-                # powered on where the last run parked it: near home ([sim.actuators.X] start_mm)
-                start_mm=min(max(lo + min(0.05 * (hi - lo), 5.0), lo), hi),
-            )
-            p = _params(ActuatorParams, name, base, _sub(sim, "actuators", name), f"sim.actuators.{name}")
-            fw = emulator(ac)(name, ac, p, self.codec, self._tx, device_rng(self.seed, name), sim_all)
+            fw = emulator(ac)(name, ac, spec.actuators[name], self.codec, self._tx,
+                              device_rng(self.seed, name), sim_all)
             self.fw.actuators[name] = fw
             self._register(fw, ac.bus)
         for name, fc in config.force_sensors.items():
-            over = fc.overload_n if math.isfinite(fc.overload_n) else 1e9
-            # noise of at least 2 counts RMS, like a live bridge amplifier: 20 equal readings in a
-            # row (the drivers' stuck-sensor check) have a probability below 1e-13
-            base = dict(node_id=fc.node, gain_n_per_count=fc.gain_n_per_count, offset_n=fc.offset_n,
-                        overload_n=over, rate_hz=fc.rate_hz,
-                        noise_n=max(2.0 * abs(fc.gain_n_per_count), 2e-4 * over if over < 1e8 else 1e-3))
-            key = "tension" if fc.kind == "tension" else "loadcells"
-            where = "sim.tension" if fc.kind == "tension" else f"sim.loadcells.{name}"
-            p = _params(ForceParams, name, base, _sub(sim, key, name), where)
-            fw = emulator(fc)(name, fc, p, self.codec, self._tx, device_rng(self.seed, name), sim_all)
+            fw = emulator(fc)(name, fc, spec.forces[name], self.codec, self._tx,
+                              device_rng(self.seed, name), sim_all)
             self.fw.forces[name] = fw
             self._register(fw, fc.bus)
 
@@ -218,19 +169,16 @@ class SimBench:
             self._acts_on_bus[self._bus_of[fw.name]].append(fw)
         rates = [f.p.rate_hz for f in self.fw.forces.values()]
         rates += [a.p.status_hz for a in self.fw.actuators.values()]
-        self.tick_hz = float(opts.tick_hz or sim.get("tick_hz") or max(rates + [100.0]))
+        self.tick_hz = float(spec.tick_hz or max(rates + [100.0]))
         self.tick_s = 1.0 / self.tick_hz
-        self.plant_hz = float(opts.plant_hz or sim.get("plant_hz") or min(100.0, self.tick_hz))
+        self.plant_hz = float(spec.plant_hz or min(100.0, self.tick_hz))
         self._plant_every_default = max(1, int(round(self.tick_hz / self.plant_hz)))
         self._plant_every = self._plant_every_default
-        self.motion_hz = float(sim.get("motion_hz") or min(250.0, self.tick_hz))
+        self.motion_hz = float(spec.motion_hz or min(250.0, self.tick_hz))
         self._motion_every = max(1, int(round(self.tick_hz / self.motion_hz)))
-        pump_hz = float(sim.get("pump_hz") or self.tick_hz)
+        pump_hz = float(spec.pump_hz or self.tick_hz)
         self._pump_every = max(1, int(round(self.tick_hz / pump_hz)))
-        self.devices_mode = opts.devices or sim.get("devices") or "all"
-        if not (self.devices_mode in ("all", "mounted") or isinstance(self.devices_mode, list | tuple)):
-            raise ConfigError(f"[sim] devices must be 'all', 'mounted' or a list of device names, "
-                              f"got {self.devices_mode!r}")
+        self.devices_mode = spec.devices
 
         self.plant: Plant | None = None
         self.fixture: str | None = None
@@ -248,10 +196,8 @@ class SimBench:
         self._positions: dict[str, float] = {}
         self.plant_failed = False
         self.failures: list[str] = []
-        self._faults_from_config = list(sim.get("faults", [])) + list(opts.faults)
-        fixture = opts.fixture if opts.fixture is not None else sim.get("fixture")
-        if fixture and fixture != "none":
-            self.mount(fixture)
+        if spec.fixture is not None:
+            self.mount(spec.fixture)
 
     # -- registry helpers used by the fault injector
     def _register(self, fw, bus: str) -> None:
@@ -460,7 +406,7 @@ class SimBench:
             addr = imu.local_address
             if addr is None:
                 raise ConfigError("sim: the host IMU has no local UDP address to send to")
-            isim = {"raw_messages": (host.imu.raw_message,), **self.config.sim.get("imu", {})}
+            isim = {"raw_messages": (host.imu.raw_message,), **self.spec.imu.kwargs()}
             self.imu_emulator = MavlinkImuEmulator(
                 (addr[0] if addr[0] not in ("", "0.0.0.0") else "127.0.0.1", int(addr[1])),
                 self.tip_rpy, device_rng(self.seed, "__imu__"), t0_s=self.t0_s,
@@ -473,12 +419,8 @@ class SimBench:
         if cam is not None and cam.source == "sim" and rig.camera is None:
             self.camera = SimCamera(self, cam)
             rig.attach_camera(self.camera)
-        for f in self._faults_from_config:
-            f = dict(f)
-            kind = f.pop("kind", None)
-            if kind is None:
-                raise ConfigError(f"[[sim.faults]] entry {f!r} has no 'kind'")
-            self.faults.inject(kind, **f)
+        for spec in self.spec.faults:   # checked with the config (parse_sim)
+            self.faults.inject_checked(spec)
         self.start()
 
     def host_buses(self) -> dict[str, can.BusABC]:

@@ -6,27 +6,31 @@ faults act on the host's bus through `FaultyBus`. Every fault may end after
 `duration_s` (virtual time) or after `count` frames; `at_s` delays its start.
 
 Every kind is a registered `FaultKind` subclass (`@register_fault`) naming its
-target, its options and what it does; `FAULTS` maps kind → class. The table of
-docs/faults.md is generated from this registry:
+target, its options (an `Options` dataclass read by the one converter, `models.schema`)
+and what it does; `FAULTS` maps kind → class. `parse_fault` checks a fault completely —
+options, ranges and what it names (`FaultTargets`: devices, buses, DBC messages) — for
+the config's ``[[sim.faults]]`` before the bench is built (a dry run too) and for `inject`.
+The table of docs/faults.md is generated from this registry:
 ``python -m drivers.sim.faults --markdown``. Common options of every kind:
 ``at_s`` (start, virtual s after the bench started), ``duration_s``, ``count``.
 """
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, cast
+from typing import Annotated, Any, ClassVar, Literal, cast
 
 import can
 import numpy as np
 
 from common.errors import ConfigError
-from drivers.sim.canopen.faults import CANOPEN_ALLOWED, arm_canopen
+from drivers import limits as L
+from drivers.sim.canopen.faults import BUILD_TIME, RUNTIME, arm_canopen
+from models.schema import NAME, Range, Text, did_you_mean, field_names, from_dict
 
-_COMMON = {"kind", "device", "at_s", "duration_s", "count"}
 
 @dataclass
 class Fault:
@@ -174,36 +178,231 @@ class FaultyBus(can.BusABC):
         return getattr(self._bus, item)
 
 
-def _probability(f: Fault) -> None:
-    p = f.params.get("probability")
-    if p is not None and not (isinstance(p, int | float) and 0 < float(p) <= 1):
-        raise ConfigError(f"sim fault {f.kind!r}: probability must be in (0, 1], got {p!r}")
+
+# --------------------------------------------------------------------------- the options of a fault
+def _opt(doc: str, default: Any = dataclasses.MISSING) -> Any:
+    """A fault option: its default and what it means (the docs/faults.md table)."""
+    return field(default=default, metadata={"doc": doc})
 
 
-def _delay(f: Fault) -> None:
-    d = f.params.get("delay_s", 0.0)
-    if not (isinstance(d, int | float) and math.isfinite(d) and d > 0):
-        raise ConfigError(f"sim fault {f.kind!r}: delay_s must be a finite number > 0, got {d!r}")
+Message = Annotated[str, Text(max_len=64, empty=False)]
+Probability = Annotated[float, Range(0.0, 1.0, lo_open=True, why="a probability")]
+DelayS = Annotated[float, L.POSITIVE_DURATION_S]
+U16 = Annotated[int, Range(0, 0xFFFF)]
+U32 = Annotated[int, Range(0, 0xFFFFFFFF, why="a 32-bit CANopen value")]
 
 
-def _finite(f: Fault, key: str, default: float) -> float:
-    v = f.params.get(key, default)
-    if not (isinstance(v, int | float) and math.isfinite(v)):
-        raise ConfigError(f"sim fault {f.kind!r}: {key} must be a finite number, got {v!r}")
-    return float(v)
+@dataclass(frozen=True, kw_only=True)
+class FaultOptions:
+    """The options every kind takes; a kind with options of its own has a subclass
+    (`FaultKind.Options`), read by the one converter (`models.schema.from_dict`)."""
+
+    kind: str
+    device: Annotated[str, NAME] | None = None
+    #: start, virtual s after the bench started (None: at once)
+    at_s: Annotated[float, L.DURATION_S] | None = None
+    duration_s: Annotated[float, L.POSITIVE_DURATION_S] | None = None
+    count: Annotated[int, Range(1, 1_000_000_000)] | None = None
+
+    def params(self) -> dict[str, Any]:
+        """The kind's own options that are given (not None)."""
+        return {k: v for k in field_names(type(self)) if k not in _COMMON
+                and (v := getattr(self, k)) is not None}
 
 
-# --------------------------------------------------------------------------- the fault registry
+_COMMON = frozenset(field_names(FaultOptions))
+_MESSAGE = "a DBC message name (e.g. \"FORCE_DATA\"): hit only those frames"
+_HOST_MESSAGE = 'a DBC message name (e.g. "ACT_CMD", "HEARTBEAT"): hit only the host\'s frames of it'
+_PROBABILITY = "chance (0, 1] that a frame is lost (default: every frame)"
+_BUS = "the bus name"
+
+
+@dataclass(frozen=True, kw_only=True)
+class DropOptions(FaultOptions):
+    probability: Probability | None = _opt(_PROBABILITY, None)
+    message: Message | None = _opt(_MESSAGE, None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class MessageOptions(FaultOptions):
+    message: Message | None = _opt(_MESSAGE, None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DelayOptions(FaultOptions):
+    delay_s: DelayS = _opt("how late the frames arrive (s, > 0)")
+    message: Message | None = _opt(_MESSAGE, None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class MalformedOptions(FaultOptions):
+    mode: Literal["dlc", "range"] = _opt(
+        '"dlc" (one byte short, default) or "range" (every signal beyond its DBC range)', "dlc")
+    message: Message | None = _opt(_MESSAGE, None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OverloadOptions(FaultOptions):
+    force_n: Annotated[float, L.FORCE_N] | None = _opt(
+        "the extra force (N; default twice the sensor's overload_n)", None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class OvercurrentOptions(FaultOptions):
+    load_n: Annotated[float, L.FORCE_N] | None = _opt(
+        "the extra axial load (N; default twice the overcurrent threshold's load)", None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BusErrorOptions(FaultOptions):
+    bus: Annotated[str, NAME] | None = _opt(_BUS, None)
+    op: Literal["send", "recv"] = _opt('"send" (default) or "recv": which call of the host\'s bus raises',
+                                       "send")
+
+
+@dataclass(frozen=True, kw_only=True)
+class HostOptions(FaultOptions):
+    bus: Annotated[str, NAME] | None = _opt(_BUS, None)
+    message: Message | None = _opt(_HOST_MESSAGE, None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class HostDropOptions(HostOptions):
+    probability: Probability | None = _opt(_PROBABILITY, None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class HostDelayOptions(HostOptions):
+    delay_s: DelayS = _opt("how late the frames arrive (virtual s, > 0)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstopOptions(FaultOptions):
+    source: Annotated[int, L.SOURCE_NODE] = _opt("the node id the ESTOP frame names (default 0)", 0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class EmcyOptions(FaultOptions):
+    code: U16 = _opt("the EMCY error code (e.g. 0x5000, device hardware)")
+    register: Annotated[int, Range(0, 0xFF)] | None = _opt(
+        "the error register byte (0x1001; default 0x01, generic)", None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class NmtStateOptions(FaultOptions):
+    state: Literal[4, 127] = _opt(
+        "the NMT state the node falls to: 4 STOPPED or 127 PRE-OPERATIONAL (default)", 127)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SdoAbortOptions(FaultOptions):
+    index: Annotated[int, Range(0x1000, 0xFFFF)] = _opt("the object index whose SDO writes abort")
+    subindex: Annotated[int, Range(-1, 0xFF)] = _opt("its sub-index (-1: any)", -1)
+    code: U32 = _opt("the SDO abort code (e.g. 0x06090030, value range exceeded)", 0x08000000)
+
+
+@dataclass(frozen=True, kw_only=True)
+class WrongIdentityOptions(FaultOptions):
+    vendor_id: U32 = _opt("the vendor id 0x1018:1 reports", 0xDEAD)
+    product_code: U32 | None = _opt("the product code 0x1018:2 reports", None)
+
+
+# --------------------------------------------------------------------------- what a fault may name
+@dataclass(frozen=True)
+class FaultTargets:
+    """What the faults of one bench may name: its devices (name → "actuator" | "force"), the
+    CANopen ones among them, its buses, the DBC's messages (name → frame id) and whether it has
+    an IMU. Built from the bench config (`from_config`), so the config's faults are checked
+    before anything runs, the same way as the faults a test injects into a running bench."""
+
+    devices: Mapping[str, str]
+    canopen: frozenset[str]
+    buses: tuple[str, ...]
+    messages: Mapping[str, int]
+    imu: bool
+
+    @classmethod
+    def from_config(cls, config: Any, codec: Any) -> FaultTargets:
+        devices = {n: "actuator" for n in config.actuators}
+        devices.update({n: "force" for n in config.force_sensors})
+        canopen = frozenset(n for n, d in {**config.actuators, **config.force_sensors}.items()
+                            if getattr(d, "protocol", "bench") != "bench")
+        messages = {m.name: int(m.frame_id) for m in codec.db.messages}
+        return cls(devices, canopen, tuple(config.buses), messages, config.imu is not None)
+
+
+_KIND_WORDS = {"actuator": "an actuator", "force": "a force sensor"}
+
+
+def _fault_error(where: str, key: str, message: str) -> ConfigError:
+    return ConfigError(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+
+
+def parse_fault(entry: Any, targets: FaultTargets, where: str, source: str = "") -> FaultOptions:
+    """One fault (a ``[[sim.faults]]`` table or `inject`'s keywords) checked completely: its kind,
+    every option's type and range, and what it names (device and its kind, bus, DBC message,
+    IMU). `where` names the fault in the messages (e.g. ``[[sim.faults]] entry 2``)."""
+    label = f"{source}: {where}" if source else where
+    if not isinstance(entry, dict):
+        raise ConfigError(f"{label}: must be a table, got {entry!r}")
+    kind = entry.get("kind")
+    if kind is None:
+        raise _fault_error(label, "kind", f"missing (required: one of {', '.join(FAULTS)})")
+    if not isinstance(kind, str) or kind not in FAULTS:
+        raise _fault_error(label, "kind", f"unknown kind {kind!r}{did_you_mean(kind, list(FAULTS))}; the "
+                                          f"kinds: {', '.join(FAULTS)}")
+    label = f"{label} ({kind})"
+    spec = _convert_fault(kind, entry, label)
+    FAULTS[kind]().check(spec, targets, label)
+    return spec
+
+
+def _convert_fault(kind: str, entry: dict, label: str) -> FaultOptions:
+    try:
+        return from_dict(FAULTS[kind].Options, entry)
+    except ConfigError as exc:  # the converter's "key: ..." without a table: name the fault
+        raise ConfigError(f"{label}: {exc}") from None
+
+
 class FaultKind:
-    """One kind of fault: `name`, its `target` (what `device`/`bus` names), its `options`
-    (name → meaning; the common ``at_s``, ``duration_s``, ``count`` come on top) and `summary`.
-    `arm(injector, fault)` applies it (validating its options) and registers what undoes it
-    in ``fault._on_clear``."""
+    """One kind of fault: `name`, its `target` (what `device`/`bus` names), its `Options` (the
+    dataclass of its options; the common ``at_s``, ``duration_s``, ``count`` come on top) and
+    `summary`. `check(options, targets, where)` refuses what cannot be armed on this bench;
+    `arm(injector, fault)` applies it and registers what undoes it in ``fault._on_clear``."""
 
     name: ClassVar[str] = ""
     target: ClassVar[str] = "-"
+    Options: ClassVar[type[FaultOptions]] = FaultOptions
+    #: option → meaning (from `Options`; the docs/faults.md table)
     options: ClassVar[dict[str, str]] = {}
     summary: ClassVar[str] = ""
+    #: the device kind the fault needs ("actuator", "force"; "any": a device of either kind;
+    #: "canopen": a CANopen node; None: no device)
+    device_kind: ClassVar[str | None] = None
+
+    def check(self, o: FaultOptions, t: FaultTargets, where: str) -> None:
+        if self.device_kind is not None:
+            if o.device is None:
+                raise _fault_error(where, "device", f"missing (required: one of {', '.join(t.devices)})")
+            if o.device not in t.devices:
+                raise _fault_error(where, "device", f"unknown device {o.device!r}"
+                                   f"{did_you_mean(o.device, list(t.devices))}; the devices: "
+                                   f"{', '.join(t.devices) or '(none)'}")
+            have = t.devices[o.device]
+            if self.device_kind == "canopen" and o.device not in t.canopen:
+                raise _fault_error(where, "device", f"{o.device!r} is not a CANopen node "
+                                                    '(protocol = "cia402" / "canopen-ai")')
+            if self.device_kind in ("actuator", "force") and have != self.device_kind:
+                raise _fault_error(where, "device", f"{o.device!r} is {_KIND_WORDS[have]}, not "
+                                                    f"{_KIND_WORDS[self.device_kind]}")
+        bus = getattr(o, "bus", None)
+        if bus is not None and bus not in t.buses:
+            raise _fault_error(where, "bus", f"unknown bus {bus!r}; the buses: {', '.join(t.buses)}")
+        message = getattr(o, "message", None)
+        if message is not None and message not in t.messages:
+            raise _fault_error(where, "message", f"unknown DBC message {message!r}"
+                                                 f"{did_you_mean(message, list(t.messages))}; the messages: "
+                                                 f"{', '.join(t.messages)}")
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
         raise NotImplementedError
@@ -217,40 +416,30 @@ def register_fault(cls: type[FaultKind]) -> type[FaultKind]:
     """Class decorator: make `cls` injectable as ``kind = cls.name``."""
     if not cls.name or cls.name in FAULTS:
         raise ValueError(f"fault kind {cls.name!r}: empty or registered twice")
+    cls.options = {f.name: f.metadata["doc"] for f in dataclasses.fields(cls.Options)
+                   if f.name not in _COMMON}
     FAULTS[cls.name] = cls
     return cls
-
-
-_MESSAGE = "a DBC message name (e.g. \"FORCE_DATA\"): hit only those frames"
 
 
 class _FrameFault(FaultKind):
     """A fault on a device's transmit path (applied frame by frame in `FaultInjector.on_tx`)."""
 
     target: ClassVar[str] = "device"
-    #: option checks (`_probability`, `_delay`) run when the fault is armed
-    checks: ClassVar[tuple[Callable[[Fault], None], ...]] = ()
+    device_kind: ClassVar[str | None] = "any"
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
-        device = inj._device(f.kind, f.device).name
-        if "message" in f.params:
-            inj._frame_base(f.kind, f.params["message"])
-        for check in self.checks:
-            check(f)
-        self.validate(inj, f)
-        inj.tx_faults.setdefault(device, []).append(f)
-        inj._route(device)
-
-    def validate(self, inj: FaultInjector, f: Fault) -> None:
-        pass
+        assert f.device is not None  # checked by parse_fault
+        inj.tx_faults.setdefault(f.device, []).append(f)
+        inj._route(f.device)
 
 
 class _DeviceState(FaultKind):
     """Sets one attribute of the device's firmware (`attr`, to `value(fw)`) while the fault is
-    active; clearing it sets `attr` back to `cleared`. `want`: the device kind it needs (None: any)."""
+    active; clearing it sets `attr` back to `cleared`."""
 
     target: ClassVar[str] = "device"
-    want: ClassVar[str | None] = None
+    device_kind: ClassVar[str | None] = "any"
     attr: ClassVar[str] = ""
     cleared: ClassVar[Any] = False
 
@@ -258,7 +447,7 @@ class _DeviceState(FaultKind):
         return True
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
-        fw = inj._device(f.kind, f.device, self.want)
+        fw = inj.firmware(f)
         setattr(fw, self.attr, self.value(fw))
         f._on_clear.append(lambda: setattr(fw, self.attr, self.cleared))
 
@@ -267,7 +456,6 @@ class _ExtraLoad(FaultKind):
     """Adds a force (option `option`, default `default(fw)`) to the firmware's `attr` while the
     fault is active; clearing it takes that force off again."""
 
-    want: ClassVar[str] = ""
     attr: ClassVar[str] = ""
     option: ClassVar[str] = ""
 
@@ -275,8 +463,8 @@ class _ExtraLoad(FaultKind):
         raise NotImplementedError
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
-        fw = inj._device(f.kind, f.device, self.want)
-        extra = _finite(f, self.option, self.default(fw))
+        fw = inj.firmware(f)
+        extra = float(f.params.get(self.option, self.default(fw)))
         setattr(fw, self.attr, getattr(fw, self.attr) + extra)
         f._on_clear.append(lambda: setattr(fw, self.attr, getattr(fw, self.attr) - extra))
 
@@ -291,48 +479,44 @@ class Silent(_DeviceState):
 @register_fault
 class Drop(_FrameFault):
     name = "drop"
-    options = {"probability": "chance (0, 1] that a frame is lost (default: every frame)",
-               "message": _MESSAGE}
+    Options = DropOptions
     summary = "the device's frames are lost"
-    checks = (_probability,)
 
 
 @register_fault
 class Duplicate(_FrameFault):
     name = "duplicate"
-    options = {"message": _MESSAGE}
+    Options = MessageOptions
     summary = "each frame is sent twice"
 
 
 @register_fault
 class Delay(_FrameFault):
     name = "delay"
-    options = {"delay_s": "how late the frames arrive (s, > 0)", "message": _MESSAGE}
+    Options = DelayOptions
     summary = "frames arrive late (and out of order)"
-    checks = (_delay,)
 
 
 @register_fault
 class Malformed(_FrameFault):
     name = "malformed"
-    options = {"mode": '"dlc" (one byte short, default) or "range" (every signal beyond its DBC range)',
-               "message": _MESSAGE}
+    Options = MalformedOptions
     summary = "wrong length or out-of-range values"
 
-    def validate(self, inj: FaultInjector, f: Fault) -> None:
-        mode = f.params.get("mode", "dlc")
-        if mode not in ("dlc", "range"):
-            raise ConfigError(f"sim fault 'malformed': mode must be 'dlc' or 'range', got {mode!r}")
-        if mode == "range" and inj._bench.firmware(f.device).kind == "force":
-            raise ConfigError(f"sim fault 'malformed': mode 'range' needs a signal with an out-of-range "
-                              f"encoding; FORCE_DATA of {f.device!r} has none (use mode 'dlc')")
+    def check(self, o: FaultOptions, t: FaultTargets, where: str) -> None:
+        super().check(o, t, where)
+        assert isinstance(o, MalformedOptions) and o.device is not None
+        if o.mode == "range" and t.devices[o.device] == "force":
+            raise _fault_error(where, "mode", f"'range' needs a signal with an out-of-range encoding; "
+                                              f"FORCE_DATA of {o.device!r} has none (use mode 'dlc')")
 
 
 @register_fault
 class Stuck(_DeviceState):
     name = "stuck"
     target = "device (force sensor)"
-    want, attr, cleared = "force", "stuck_counts", None
+    device_kind = "force"
+    attr, cleared = "stuck_counts", None
     summary = "the ADC reading freezes at its current value"
 
     def value(self, fw: Any) -> Any:
@@ -343,8 +527,9 @@ class Stuck(_DeviceState):
 class Overload(_ExtraLoad):
     name = "overload"
     target = "device (force sensor)"
-    want, attr, option = "force", "extra_force_n", "force_n"
-    options = {"force_n": "the extra force (N; default twice the sensor's overload_n)"}
+    device_kind = "force"
+    Options = OverloadOptions
+    attr, option = "extra_force_n", "force_n"
     summary = "a force spike on the sensor"
 
     def default(self, fw: Any) -> float:
@@ -355,7 +540,8 @@ class Overload(_ExtraLoad):
 class Jam(_DeviceState):
     name = "jam"
     target = "device (actuator)"
-    want, attr = "actuator", "jammed"
+    device_kind = "actuator"
+    attr = "jammed"
     summary = "the screw jams: following error"
 
 
@@ -363,8 +549,9 @@ class Jam(_DeviceState):
 class Overcurrent(_ExtraLoad):
     name = "overcurrent"
     target = "device (actuator)"
-    want, attr, option = "actuator", "extra_load_n", "load_n"
-    options = {"load_n": "the extra axial load (N; default twice the overcurrent threshold's load)"}
+    device_kind = "actuator"
+    Options = OvercurrentOptions
+    attr, option = "extra_load_n", "load_n"
     summary = "extra axial load: overcurrent"
 
     def default(self, fw: Any) -> float:
@@ -375,22 +562,24 @@ class Overcurrent(_ExtraLoad):
 class DriverFault(FaultKind):
     name = "driver_fault"
     target = "device (actuator)"
+    device_kind = "actuator"
     summary = "the drive reports DRIVER_FAULT"
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
         from drivers.sim.firmware import FAULT_DRIVER
 
-        inj._device(f.kind, f.device, "actuator").trip(FAULT_DRIVER)
+        inj.firmware(f).trip(FAULT_DRIVER)
 
 
 @register_fault
 class Reboot(FaultKind):
     name = "reboot"
     target = "device"
+    device_kind = "any"
     summary = "a power cycle (homing and tare lost, heartbeat BOOT again)"
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
-        inj._device(f.kind, f.device).reboot()
+        inj.firmware(f).reboot()
         f.active = False
 
 
@@ -398,15 +587,10 @@ class Reboot(FaultKind):
 class BusError(FaultKind):
     name = "bus_error"
     target = "bus (default: every bus)"
-    options = {"bus": "the bus name",
-               "op": '"send" (default) or "recv": which call of the host\'s bus raises'}
+    Options = BusErrorOptions
     summary = "the host's bus raises can.CanOperationError"
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
-        op = f.params.get("op", "send")
-        if op not in ("send", "recv"):
-            raise ConfigError(f"sim fault 'bus_error': op must be 'send' or 'recv', got {op!r}")
-        inj._bus_name(f.kind, f.params.get("bus"))
         inj.bus_errors.arm(f)
 
 
@@ -414,44 +598,32 @@ class _HostFault(FaultKind):
     """A fault on the host's frames on their way to the devices (applied in `FaultyBus.send`)."""
 
     target: ClassVar[str] = "bus (default: every bus)"
-    #: option checks (`_probability`, `_delay`) run when the fault is armed
-    checks: ClassVar[tuple[Callable[[Fault], None], ...]] = ()
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
-        inj._bus_name(f.kind, f.params.get("bus"))
         if "message" in f.params:
-            f.params["_frame_base"] = inj._frame_base(f.kind, f.params["message"])
-        for check in self.checks:
-            check(f)
+            f.params["_frame_base"] = inj.targets.messages[f.params["message"]]
         inj.bus_errors.arm(f)
-
-
-_HOST_MESSAGE = 'a DBC message name (e.g. "ACT_CMD", "HEARTBEAT"): hit only the host\'s frames of it'
 
 
 @register_fault
 class HostDrop(_HostFault):
     name = "host_drop"
-    options = {"bus": "the bus name", "message": _HOST_MESSAGE,
-               "probability": "chance (0, 1] that a frame is lost (default: every frame)"}
+    Options = HostDropOptions
     summary = ("the host's frames are lost on the way to the devices (the link cut, host side): "
                "its send succeeds, nothing arrives")
-    checks = (_probability,)
 
 
 @register_fault
 class HostDelay(_HostFault):
     name = "host_delay"
-    options = {"bus": "the bus name", "message": _HOST_MESSAGE,
-               "delay_s": "how late the frames arrive (virtual s, > 0)"}
+    Options = HostDelayOptions
     summary = "the host's frames reach the devices late (and possibly out of order)"
-    checks = (_delay,)
 
 
 @register_fault
 class HostDuplicate(_HostFault):
     name = "host_duplicate"
-    options = {"bus": "the bus name", "message": _HOST_MESSAGE}
+    Options = HostOptions
     summary = "each of the host's frames reaches the devices twice"
 
 
@@ -459,6 +631,11 @@ class HostDuplicate(_HostFault):
 class ImuLinkLost(FaultKind):
     name = "imu_link_lost"
     summary = "the MAVLink emulator stops sending"
+
+    def check(self, o: FaultOptions, t: FaultTargets, where: str) -> None:
+        super().check(o, t, where)
+        if not t.imu:
+            raise _fault_error(where, "", "needs an IMU: the bench config has no [imu]")
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
         imu = inj._bench.imu_emulator
@@ -471,7 +648,7 @@ class ImuLinkLost(FaultKind):
 @register_fault
 class Estop(FaultKind):
     name = "estop"
-    options = {"source": "the node id the ESTOP frame names (default 0)"}
+    Options = EstopOptions
     summary = "an ESTOP frame (estop_active = 1) on every bus"
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
@@ -484,37 +661,32 @@ class _CanopenFault(FaultKind):
     ones act during the host's start-up and are folded into the node's options when it is built."""
 
     target: ClassVar[str] = "device"
+    device_kind: ClassVar[str | None] = "canopen"
 
     def arm(self, inj: FaultInjector, f: Fault) -> None:
-        assert set(self.options) == CANOPEN_ALLOWED[self.name], self.name  # one list of options
         arm_canopen(inj, f, f.kind, {**f.params, "device": f.device})
 
 
-def _register_canopen(name: str, summary: str, **options: str) -> type[FaultKind]:
+def _register_canopen(name: str, summary: str, options: type[FaultOptions] = FaultOptions) -> type[FaultKind]:
     """Register the CANopen fault kind `name` (a `_CanopenFault` with these options)."""
     cls_name = "".join(w.capitalize() for w in name.split("_"))
     return register_fault(type(cls_name, (_CanopenFault,), {
-        "name": name, "summary": summary, "options": options, "__module__": __name__}))
+        "name": name, "summary": summary, "Options": options, "__module__": __name__}))
 
 
 HeartbeatLoss = _register_canopen(
     "heartbeat_loss", "a CANopen node stops its heartbeat (until cleared or duration_s)")
-Emcy = _register_canopen(
-    "emcy", "a CANopen node sends one EMCY message",
-    code="the EMCY error code (e.g. 0x5000, device hardware)",
-    register="the error register byte (0x1001; default 0x01, generic)")
-NmtState = _register_canopen(
-    "nmt_state", "a CANopen node leaves OPERATIONAL by itself",
-    state="the NMT state the node falls to: 4 STOPPED or 127 PRE-OPERATIONAL (default)")
+Emcy = _register_canopen("emcy", "a CANopen node sends one EMCY message", EmcyOptions)
+NmtState = _register_canopen("nmt_state", "a CANopen node leaves OPERATIONAL by itself", NmtStateOptions)
 SdoAbort = _register_canopen(
     "sdo_abort", "SDO writes of an object abort during the start-up configuration (build time)",
-    index="the object index whose SDO writes abort", subindex="its sub-index (-1: any)",
-    code="the SDO abort code (e.g. 0x06090030, value range exceeded)")
+    SdoAbortOptions)
 WrongIdentity = _register_canopen(
     "wrong_identity", "a CANopen node reports another identity (0x1018) than the config's (build time)",
-    vendor_id="the vendor id 0x1018:1 reports", product_code="the product code 0x1018:2 reports")
+    WrongIdentityOptions)
 StuckPreop = _register_canopen(
     "stuck_preop", "a CANopen node ignores NMT START and stays PRE-OPERATIONAL (build time)")
+assert set(RUNTIME) | set(BUILD_TIME) == {k for k, c in FAULTS.items() if issubclass(c, _CanopenFault)}
 
 
 FAULT_KINDS = tuple(FAULTS)
@@ -523,7 +695,7 @@ _HOST_KINDS = frozenset(k for k, c in FAULTS.items() if issubclass(c, _HostFault
 
 def allowed_options(kind: str) -> set[str]:
     """Every option `inject(kind, ...)` accepts."""
-    return (_COMMON - {"kind"}) | set(FAULTS[kind].options)
+    return set(field_names(FAULTS[kind].Options)) - {"kind"}
 
 
 def markdown_table() -> str:
@@ -549,79 +721,57 @@ class FaultInjector:
         self.bus_errors = BusErrorState(rng)
         self.bus_errors.clock = bench.clock
         self.history: list[Fault] = []
+        self._targets: FaultTargets | None = None
+
+    @property
+    def targets(self) -> FaultTargets:
+        """What this bench's faults may name (from its config and its DBC)."""
+        if self._targets is None:
+            self._targets = FaultTargets.from_config(self._bench.config, self._bench.codec)
+        return self._targets
 
     # -- arming
     def inject(self, kind: str, **kw) -> Fault:
-        if kind not in FAULTS:
-            raise ConfigError(f"sim fault: unknown kind {kind!r}; known: {', '.join(FAULTS)}")
-        unknown = set(kw) - _COMMON - set(FAULTS[kind].options)
-        if unknown:
-            raise ConfigError(f"sim fault {kind!r}: unknown option(s) {', '.join(sorted(unknown))}; "
-                              f"allowed: {', '.join(sorted(allowed_options(kind)))}")
-        at_s = kw.pop("at_s", None)
-        if at_s is not None and not (isinstance(at_s, int | float) and not isinstance(at_s, bool)
-                                     and math.isfinite(at_s) and at_s >= 0):
-            raise ConfigError(f"sim fault {kind!r}: at_s must be a finite number >= 0 (virtual s after "
-                              f"the bench started), got {at_s!r}")
+        """Arm a fault of `kind` (options as keywords, checked as a ``[[sim.faults]]`` table)."""
+        return self.inject_checked(parse_fault({"kind": kind, **kw}, self.targets, "sim fault"))
+
+    def inject_checked(self, spec: FaultOptions) -> Fault:
+        """Arm a fault already checked by `parse_fault` (the config's, at build time)."""
         clock = self._bench.clock
-        if at_s is not None and float(at_s) > clock.now() - self._bench.t0_s + 1e-12:
+        if spec.at_s is not None and spec.at_s > clock.now() - self._bench.t0_s + 1e-12:
             # relative to the bench's start (virtual time)
-            holder = Fault(kind, kw.get("device"), dict(kw))
-            clock.call_at(self._bench.t0_s + float(at_s), lambda: self._arm_into(holder, kind, kw))
+            holder = Fault(spec.kind, spec.device, spec.params())
+            clock.call_at(self._bench.t0_s + spec.at_s, lambda: self._arm_into(holder, spec))
             self.history.append(holder)
             return holder
-        f = self._arm(kind, dict(kw))
+        f = self._arm(spec)
         self.history.append(f)
         return f
 
-    def _arm_into(self, holder: Fault, kind: str, kw: dict) -> None:
+    def _arm_into(self, holder: Fault, spec: FaultOptions) -> None:
         if not holder.active:  # cleared before its start time
             return
-        f = self._arm(kind, dict(kw))
+        f = self._arm(spec)
         # the holder mirrors the real fault (tests may hold the returned object)
         holder.count, holder.until_s = f.count, f.until_s
         holder._on_clear.append(f.clear)
         f._on_clear.append(lambda: setattr(holder, "active", False))
 
-    def _device(self, kind: str, name: str | None, want: str | None = None):
-        if name is None:
-            known = ", ".join(self._bench.devices())
-            raise ConfigError(f"sim fault {kind!r}: 'device' is required (one of {known})")
-        fw = self._bench.firmware(name)
-        if fw is None:
-            raise ConfigError(f"sim fault {kind!r}: unknown device {name!r}; "
-                              f"known: {', '.join(self._bench.devices())}")
-        if want is not None and fw.kind != want:
-            raise ConfigError(f"sim fault {kind!r}: device {name!r} is a {fw.kind} device, not a {want} one")
+    def firmware(self, f: Fault):
+        """The firmware a device fault acts on (its device was checked by `parse_fault`)."""
+        fw = self._bench.firmware(f.device)
+        if fw is None:  # pragma: no cover - the bench's devices are its config's
+            raise ConfigError(f"sim fault {f.kind!r}: unknown device {f.device!r}")
         return fw
 
-    def _arm(self, kind: str, kw: dict) -> Fault:
-        device = kw.pop("device", None)
-        duration = kw.pop("duration_s", None)
-        count = kw.pop("count", None)
-        if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
-            raise ConfigError(f"sim fault {kind!r}: count must be a positive integer, got {count!r}")
-        if duration is not None and not (isinstance(duration, int | float) and math.isfinite(duration)
-                                         and duration > 0):
-            raise ConfigError(f"sim fault {kind!r}: duration_s must be a finite number > 0, got {duration!r}")
+    def _arm(self, spec: FaultOptions) -> Fault:
         clock = self._bench.clock
-        f = Fault(kind, device, kw, count=count)
-        FAULTS[kind]().arm(self, f)
-        if duration is not None and f.active:
-            f.until_s = clock.now() + float(duration)
+        f = Fault(spec.kind, spec.device, spec.params(), count=spec.count)
+        FAULTS[spec.kind]().arm(self, f)
+        if spec.duration_s is not None and f.active:
+            f.until_s = clock.now() + spec.duration_s
             clock.call_at(f.until_s, f.clear)
         return f
-
-    def _bus_name(self, kind: str, bus: str | None) -> None:
-        if bus is not None and bus not in self._bench.bus_names():
-            raise ConfigError(f"sim fault {kind!r}: unknown bus {bus!r}; "
-                              f"known: {', '.join(self._bench.bus_names())}")
-
-    def _frame_base(self, kind: str, message: str) -> int:
-        try:
-            return int(self._bench.codec[message].frame_id)
-        except KeyError:
-            raise ConfigError(f"sim fault {kind!r}: unknown DBC message {message!r}") from None
 
     def clear_all(self) -> None:
         for f in self.history:

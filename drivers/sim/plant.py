@@ -13,7 +13,7 @@ exact elastica with stick-slip friction, never `models.gccr.paper_shape`.
 Units at this edge: positions in mm (as the actuators report them), forces in
 N; inside plants, SI. Device names are those of the bench config (the sim
 config names: actuators rod_1, rod_2, rod_3, load, notched_drive, friction,
-cylinder, spring; load cells tip, cylinder, spring; tension sensor tension).
+cylinder, spring; load cells tip, cylinder_cell, spring_cell; tension sensor tension).
 """
 
 from __future__ import annotations

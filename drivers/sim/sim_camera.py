@@ -28,22 +28,20 @@ class SimCamera:
     (bench seed, frame index): the same seed gives the same frames byte for byte.
     """
 
-    DEFAULTS = {"fx": 1000.0, "distance_mm": 1100.0, "tilt_x_deg": 8.0, "tilt_y_deg": -6.0,
-                "dist": [-0.08, 0.03, 0.0, 0.0, 0.0]}
-
     def __init__(self, bench: SimBench, cam_cfg: CameraConfig):
         self._simcam = simcam
         self.bench = bench
         self.config = cam_cfg
-        opts = {**self.DEFAULTS, **dict(bench.config.sim.get("camera", {}))}
-        self.marker_radius_mm = float(opts.pop("marker_radius_mm", 4.0))
-        self.body_radius_mm = float(opts.pop("body_radius_mm", 0.0))
-        self.blur_sigma_px = float(opts.pop("blur_sigma_px", 0.8))
-        self.noise_sigma = float(opts.pop("noise_sigma", 2.0))
-        self.supersample = int(opts.pop("supersample", 4))
+        o = bench.spec.camera   # [sim.camera], checked (drivers/sim/options.py SimCameraOptions)
+        self.marker_radius_mm = o.marker_radius_mm
+        self.body_radius_mm = o.body_radius_mm
+        self.blur_sigma_px = o.blur_sigma_px
+        self.noise_sigma = o.noise_sigma
+        self.supersample = o.supersample
+        opts = o.model_dict()
         opts["width"] = cam_cfg.width or 1280
         opts["height"] = cam_cfg.height or 720
-        if "target_mm" not in opts and "rvec" not in opts:
+        if o.target_mm is None and o.rvec is None:
             # look at the middle of a 0.75 m robot hanging from the base
             ex, ey = np.asarray(cam_cfg.base_axis_plane), np.asarray(cam_cfg.up_plane)
             opts["target_mm"] = list(np.asarray(cam_cfg.base_mm) + 375.0 * ex - 150.0 * ey)

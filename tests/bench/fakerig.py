@@ -1,7 +1,7 @@
 """A small fake Rig (docs/contracts.md) for unit-testing the engine and plans.
 
 Actuators move at their commanded speed in virtual time; a linear spring
-between the "spring" actuator and the "spring" load cell gives forces; the
+between the "spring" actuator and the "spring_cell" load cell gives forces; the
 sim control records operator actions. Faults can be scheduled.
 """
 
@@ -154,14 +154,14 @@ class FakeConfig:
 
 
 class FakeRig:
-    """Devices: actuators spring (0–100 mm), rod_1; load cell spring; tension; no camera."""
+    """Devices: actuators spring (0–100 mm), rod_1; load cell spring_cell; tension; no camera."""
 
     def __init__(self, *, k_n_per_m=43.8, preload_n=0.2, sim=True, noise=0.0):
         self.clock = VirtualClock()
         self.k_n_per_m, self.preload_n = k_n_per_m, preload_n
         self.actuators = {"spring": FakeActuator(self, "spring", (0.0, 100.0), 10.0),
                           "rod_1": FakeActuator(self, "rod_1", (0.0, 600.0), 20.0)}
-        self.loadcells = {"spring": FakeForce(self._spring_force)}
+        self.loadcells = {"spring_cell": FakeForce(self._spring_force)}
         self.tension = FakeForce(lambda: 1.0)
         self.imu = None
         self.camera = None
@@ -200,7 +200,7 @@ class FakeRig:
             for a in self.actuators.values():
                 a.tick(step)
             if self.fault_at is not None and self.clock.now() >= self.fault_at and not self.faults:
-                f = SafetyFault("overload", "load cell spring overload (fake)", device="spring",
+                f = SafetyFault("overload", "load cell spring_cell overload (fake)", device="spring_cell",
                                 t_s=self.clock.now())
                 self.faults.append(f)
                 self.stop_all("overload")

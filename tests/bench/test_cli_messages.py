@@ -127,7 +127,7 @@ def test_progress_lines_without_a_terminal_end_at_100_percent(capsys):
         yield Home(("spring",))
         for i in range(4):
             yield Move("spring", 10.0 + i, 10.0)
-            r = yield Capture(("loadcell.spring",), 0.1, 50.0)
+            r = yield Capture(("loadcell.spring_cell",), 0.1, 50.0)
             if r is not None and i == 1:
                 return                      # the data says: done early
 

@@ -98,8 +98,8 @@ def test_limit_violation_stops_before_motion(tmp_path):
 
 def test_missing_device_stops_before_motion(tmp_path):
     rig = FakeRig()
-    del rig.loadcells["spring"]
-    with pytest.raises(ConfigError, match="load cell 'spring'"):
+    del rig.loadcells["spring_cell"]
+    with pytest.raises(ConfigError, match="load cell 'spring_cell'"):
         run_experiment("spring-calibration", rig=rig, out_dir=tmp_path, overrides=SHORT, progress=False)
     assert _commands(rig) == []
 
@@ -138,7 +138,7 @@ def _plan_with_checkpoints():
     yield Home(("spring",))
     for i in range(4):
         yield Move("spring", 10.0 * (i + 1), 10.0)
-        yield Capture(("loadcell.spring",), 0.1, 50.0, label="c", tags={"i": i})
+        yield Capture(("loadcell.spring_cell",), 0.1, 50.0, label="c", tags={"i": i})
         yield Checkpoint(f"c{i}")
     yield Mark("done")
 
@@ -208,7 +208,7 @@ def test_rig_fault_stops_records_and_reraises(tmp_path):
     rig = FakeRig()
     rig.fault_at = rig.clock.now() + 3.0
     eng, rec = _engine(rig, tmp_path)
-    with pytest.raises(SafetyFault, match=r"faulted at step \d+: load cell spring overload") as exc:
+    with pytest.raises(SafetyFault, match=r"faulted at step \d+: load cell spring_cell overload") as exc:
         eng.run(_plan_with_checkpoints(), name="x")
     rec.close()
     assert exc.value.kind == "overload" and exc.value.exit_code == 3
@@ -254,7 +254,7 @@ def test_capture_returns_samples_to_the_plan(tmp_path):
     def plan():
         yield Home(("spring",))
         yield Move("spring", 50.0, 10.0)
-        r = yield Capture(("loadcell.spring", "actuator.spring.position_mm"), 0.2, 100.0)
+        r = yield Capture(("loadcell.spring_cell", "actuator.spring.position_mm"), 0.2, 100.0)
         got.append(r)
 
     eng, rec = _engine(rig, tmp_path)
@@ -262,7 +262,7 @@ def test_capture_returns_samples_to_the_plan(tmp_path):
     rec.close()
     r = got[0]
     assert len(r.t_s) == 20 and np.all(np.diff(r.t_s) > 0)
-    assert r.mean("loadcell.spring") == pytest.approx(40.0 * 0.05, abs=1e-9)
+    assert r.mean("loadcell.spring_cell") == pytest.approx(40.0 * 0.05, abs=1e-9)
     assert r.mean("actuator.spring.position_mm") == pytest.approx(50.0)
 
 
@@ -322,7 +322,7 @@ def test_wait_settle_waits_for_a_quiet_signal(tmp_path):
     def plan():
         yield Home(("spring",))
         yield Move("spring", 80.0, 10.0, wait=False)
-        yield WaitSettle("loadcell.spring", tolerance=1e-6, window_s=0.3, timeout_s=20.0)
+        yield WaitSettle("loadcell.spring_cell", tolerance=1e-6, window_s=0.3, timeout_s=20.0)
         yield WaitSettle("actuator.spring.position_mm", tolerance=1e-9, window_s=0.2, timeout_s=0.5)
 
     eng, rec = _engine(rig, tmp_path)

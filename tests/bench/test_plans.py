@@ -57,8 +57,8 @@ def test_plans_use_the_right_fixture_devices(info):
 
     expect = {
         "friction": {"actuator": {"friction"}, "tension": {"tension"}},
-        "spring-calibration": {"actuator": {"spring"}, "loadcell": {"spring"}},
-        "cylinder-stiffness": {"actuator": {"cylinder"}, "loadcell": {"cylinder"}},
+        "spring-calibration": {"actuator": {"spring"}, "loadcell": {"spring_cell"}},
+        "cylinder-stiffness": {"actuator": {"cylinder"}, "loadcell": {"cylinder_cell"}},
         "notched-shape": {"actuator": {"notched_drive"}, "tension": {"tension"}, "camera": {"camera"}},
         "shape-vs-length": {"actuator": {"rod_1", "rod_2", "rod_3"}, "camera": {"camera"}, "imu": {"imu"}},
         "hysteresis": {"actuator": {"rod_1", "rod_2", "rod_3"}, "camera": {"camera"}, "imu": set()},
@@ -105,20 +105,20 @@ def test_cli_missing_device_before_motion(capsys, tmp_path):
     from drivers.config import SIM_CONFIG_PATH
 
     text = SIM_CONFIG_PATH.read_text()
-    cut = re.sub(r"\[loadcells\.spring\].*?(?=\n\[)", "", text, flags=re.S)
+    cut = re.sub(r"\[loadcells\.spring_cell\].*?(?=\n\[)", "", text, flags=re.S)
     cfg = tmp_path / "bench.toml"
     cfg.write_text(cut)
     rc = main(["run", "spring-calibration", "--config", str(cfg), "--out", str(tmp_path / "o")])
     assert rc == 2
     err = capsys.readouterr().err
-    assert "needs device(s) the bench config" in err and "load cell 'spring'" in err
+    assert "needs device(s) the bench config" in err and "load cell 'spring_cell'" in err
     assert not (tmp_path / "o").exists()
 
 
 def test_load_limit_and_geometry_errors_before_motion(capsys, tmp_path):
     args = ["--sim", "--out", str(tmp_path), "--param"]
     assert main(["run", "cylinder-stiffness", *args, "max_force_n=700"]) == 2
-    assert "expected load 700 N on 'cylinder' exceeds its capacity 600 N" in capsys.readouterr().err
+    assert "expected load 700 N on 'cylinder_cell' exceeds its capacity 600 N" in capsys.readouterr().err
     assert main(["run", "friction", *args, "heights_m=[0.1, 0.4]"]) == 2
     assert "do not fit the rig geometry" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
@@ -142,7 +142,7 @@ def _drive_cylinder_plan(params, info, k_n_per_mm=2000.0, x_contact_mm=3.187):
             state["f_all"] = max(state["f_all"], f)
             if step.tags.get("branch") == "loading":
                 state["f_max"] = max(state["f_max"], f)
-            return CaptureResult(np.zeros(n), {"loadcell.cylinder": np.full(n, f),
+            return CaptureResult(np.zeros(n), {"loadcell.cylinder_cell": np.full(n, f),
                                                "actuator.cylinder.position_mm": np.full(n, state["x"])})
         return None
 
@@ -224,7 +224,7 @@ def test_a_capture_too_large_to_hold_is_a_violation(info):
     from bench.running.preflight import preflight
 
     def plan():
-        yield Capture(("loadcell.spring",), 10_000.0, 5000.0)
+        yield Capture(("loadcell.spring_cell",), 10_000.0, 5000.0)
 
     pf = preflight(plan(), info)
     assert pf.violations == ["step 0: Capture of 10000 s at 5000 Hz takes more than 10,000,000 samples; "

@@ -54,9 +54,9 @@ def test_pause_waits_for_an_unwaited_move_not_for_the_next_checkpoint():
     def plan():
         yield Home(("spring",))
         yield Move("spring", 30.0, 10.0, wait=False)                      # 1
-        yield Capture(("loadcell.spring",), 2.0, 50.0, label="loading")     # 2: SIGINT here
+        yield Capture(("loadcell.spring_cell",), 2.0, 50.0, label="loading")     # 2: SIGINT here
         yield Move("spring", 30.0, 10.0)                                  # 3: the slide's end
-        yield Capture(("loadcell.spring",), 0.5, 50.0, label="balance")     # 4: pause before this
+        yield Capture(("loadcell.spring_cell",), 0.5, 50.0, label="balance")     # 4: pause before this
         yield Wait(100.0)
         yield Checkpoint("far")
 

@@ -28,8 +28,8 @@ def edited(table: str | None, line: str, *, replace: str | None = None) -> str:
         text = line + "\n" + text
     elif table.startswith("[["):
         text += f"\n{table}\n{line}\n"
-    elif f"[{table}]\n" in text:
-        text = text.replace(f"[{table}]\n", f"[{table}]\n{line}\n", 1)
+    elif re.search(header := rf"^\[{re.escape(table)}\]$", text, flags=re.M):
+        text = re.sub(header, lambda m: f"{m.group(0)}\n{line}", text, count=1, flags=re.M)
     else:
         text += f"\n[{table}]\n{line}\n"
     return text
@@ -86,6 +86,45 @@ CASES = [
      "max_speed_mm_s: must be in (0, 300] mm/s, got 301 (the protocol's act_speed, bench.dbc)"),
     ("timeout beyond supervision", "safety", "check_period_s = 5", None,
      "[safety] check_period_s: must be in (0, 1] s, got 5"),
+    # the [sim] table and its faults: the dry run checks them as the simulated bench does
+    ("seed a word", None, 'seed = "one"', r"^seed = 1$", "[sim] seed: expected an integer, got 'one'"),
+    ("fixture -inf", None, "fixture = -inf", r'^fixture = "gccr"$',
+     "[sim] fixture: expected a string, got -inf"),
+    ("fixture unknown", None, 'fixture = "gcr"', r'^fixture = "gccr"$',
+     "[sim] fixture: unknown fixture 'gcr'"),
+    ("tick rate 0", "sim", "tick_hz = 0", None, "[sim] tick_hz: must be in (0, 20000] Hz, got 0"),
+    ("tick rate negative", "sim", "tick_hz = -100.0", None, "[sim] tick_hz: must be in (0, 20000] Hz"),
+    ("sim key typo", "sim", "plant_hzz = 50", None,
+     "[sim] unknown key 'plant_hzz' (did you mean 'plant_hz'?)"),
+    ("sim device table typo", "sim.actuators.sprin", "backlash_mm = 0.1", None,
+     "[sim.actuators] no actuator 'sprin' (did you mean 'spring'?); the actuators: cylinder,"),
+    ("sim device key typo", "sim.actuators.spring", "latency = 0.1", None,
+     "[sim.actuators.spring] unknown key 'latency' (did you mean 'latency_s'?)"),
+    ("plant truth typo", "sim.plants.spring", "k_n_per_mm = 40", None,
+     "[sim.plants.spring] unknown key 'k_n_per_mm'"),
+    ("plant truth negative", "sim.plants.gccr", "ei_nm2 = -0.4", None,
+     "[sim.plants.gccr] ei_nm2: must be > 0"),
+    ("estop source a word", "[[sim.faults]]", 'kind = "estop"\nsource = "x"', None,
+     "[[sim.faults]] entry 1 (estop): source: expected an integer, got 'x'"),
+    ("fault kind typo", "[[sim.faults]]", 'kind = "overlaod"\ndevice = "tip"', None,
+     "[[sim.faults]] entry 1: kind: unknown kind 'overlaod' (did you mean 'overload'?)"),
+    ("fault on an unknown device", "[[sim.faults]]", 'kind = "overload"\ndevice = "tipp"', None,
+     "(overload): device: unknown device 'tipp' (did you mean 'tip'?)"),
+    ("fault of the wrong kind", "[[sim.faults]]", 'kind = "jam"\ndevice = "tip"', None,
+     "(jam): device: 'tip' is a force sensor, not an actuator"),
+    ("fault option typo", "[[sim.faults]]", 'kind = "host_drop"\nmesage = "ACT_CMD"', None,
+     "(host_drop): unknown key 'mesage' (did you mean 'message'?)"),
+    ("fault at a NaN time", "[[sim.faults]]", 'kind = "silent"\ndevice = "tip"\nat_s = nan', None,
+     "(silent): at_s: must be a finite number, got nan"),
+    ("fault on an unknown bus", "[[sim.faults]]", 'kind = "bus_error"\nbus = "can1"', None,
+     "(bus_error): bus: unknown bus 'can1'; the buses: can0"),
+    ("fault of an unknown message", "[[sim.faults]]", 'kind = "drop"\ndevice = "tip"\nmessage = "FORCE"',
+     None,
+     "(drop): message: unknown DBC message 'FORCE'"),
+    ("CANopen fault on a bench drive", "[[sim.faults]]", 'kind = "nmt_state"\ndevice = "spring"', None,
+     "(nmt_state): device: 'spring' is not a CANopen node"),
+    ("delay without its time", "[[sim.faults]]", 'kind = "host_delay"', None,
+     "(host_delay): delay_s: missing (required: a number)"),
 ]
 
 

@@ -26,7 +26,7 @@ def test_sim_config_has_the_papers_devices():
     cfg = load_config(SIM_CONFIG_PATH)
     assert list(cfg.actuators) == ["rod_1", "rod_2", "rod_3", "load", "notched_drive", "friction",
                                    "cylinder", "spring"]
-    assert list(cfg.loadcells) == ["tip", "cylinder", "spring"]
+    assert list(cfg.loadcells) == ["tip", "cylinder_cell", "spring_cell"]
     assert cfg.tension.name == "tension" and cfg.tension.kind == "tension"
     assert cfg.buses["can0"].interface == "virtual"
     assert cfg.imu.connection.startswith("udpin:127.0.0.1")

@@ -1,5 +1,6 @@
 """Every numeric config key has a physical range: values that would hang, allocate without bound,
-switch supervision off or crash later are a ConfigError naming the key and the file."""
+switch supervision off or crash later are a ConfigError naming the key and the file (the [sim]
+table's: when the simulated bench reads it, `drivers.sim.options.parse_sim`)."""
 
 from __future__ import annotations
 
@@ -34,19 +35,34 @@ def _with(tmp_path, table: str, line: str, *, replace: str | None = None):
 
 @pytest.mark.parametrize("table,line,words", [
     ("actuators.cylinder", "status_rate_hz = 1e9", "[actuators.cylinder] status_rate_hz"),
-    ("sim", "tick_hz = 1e9", "[sim] tick_hz"),
-    ("sim", "tick_hz = nan", "[sim] tick_hz: must be a finite number"),
     ("loadcells.cylinder", "history_s = 1e7", "[loadcells.cylinder] history_s"),
     ("safety", "check_period_s = 1e300", "[safety] check_period_s"),
     ("actuators.rod_1", "heartbeat_timeout_s = 1e300", "[actuators.rod_1] heartbeat_timeout_s"),
-    ("sim.actuators.cylinder", "latency_s = nan", "[sim.actuators.cylinder] latency_s: must be a number"),
-    ("sim.actuators.cylinder", "latency_s = -1.0", "[sim.actuators.cylinder] latency_s: a duration"),
-    ("[[sim.faults]]", 'kind = "overload"\ndevice = "tip"\nat_s = nan', "at_s: must be a finite number"),
 ])
 def test_out_of_range_values_name_the_key_and_the_file(tmp_path, table, line, words):
     path = _with(tmp_path, table, line)
     with pytest.raises(Exception) as ei:
         load_config(path)
+    assert type(ei.value).__name__ == "ConfigError"
+    msg = str(ei.value)
+    assert str(path) in msg and words in msg, msg
+
+
+@pytest.mark.parametrize("table,line,words", [
+    ("sim", "tick_hz = 1e9", "[sim] tick_hz: must be in (0, 20000] Hz, got 1000000000.0"),
+    ("sim", "tick_hz = nan", "[sim] tick_hz: must be a finite number"),
+    ("sim.actuators.cylinder", "latency_s = nan",
+     "[sim.actuators.cylinder] latency_s: must be a finite number"),
+    ("sim.actuators.cylinder", "latency_s = -1.0", "[sim.actuators.cylinder] latency_s: must be in [0, 1] s"),
+    ("[[sim.faults]]", 'kind = "overload"\ndevice = "tip"\nat_s = nan', "at_s: must be a finite number"),
+])
+def test_out_of_range_sim_values_name_the_key_and_the_file(tmp_path, table, line, words):
+    """The [sim] table is the simulated bench's: it reads and checks it (drivers never import it)."""
+    from drivers.sim.options import parse_sim
+
+    path = _with(tmp_path, table, line)
+    with pytest.raises(Exception) as ei:
+        parse_sim(load_config(path))
     assert type(ei.value).__name__ == "ConfigError"
     msg = str(ei.value)
     assert str(path) in msg and words in msg, msg

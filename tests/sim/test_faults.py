@@ -238,7 +238,7 @@ def test_faults_from_config_are_scheduled_in_virtual_time(sim_rig):
     ({"fault": "drop", "device": "nope"}, "unknown device"),
     ({"fault": "malformed", "device": "lc", "mode": "range"}, "use mode 'dlc'"),
     ({"fault": "delay", "device": "a1"}, "delay_s"),
-    ({"fault": "drop", "device": "a1", "bogus": 1}, "unknown option"),
+    ({"fault": "drop", "device": "a1", "bogus": 1}, r"sim fault \(drop\): unknown key 'bogus'; valid keys"),
     ({"fault": "bus_error", "bus": "can9"}, "unknown bus"),
 ])
 def test_bad_fault_requests_are_clear_errors(sim_rig, kw, words):
@@ -341,16 +341,18 @@ def test_every_kind_is_a_registered_class_with_its_options(sim_rig):
     assert allowed_options("host_delay") == {"device", "at_s", "duration_s", "count", "bus", "message",
                                              "delay_s"}
     rig = sim_rig()
-    with pytest.raises(ConfigError, match="allowed: at_s, bus, count, device, duration_s, message$"):
+    with pytest.raises(ConfigError, match="valid keys: at_s, bus, count, device, duration_s, kind, message$"):
         rig.sim.inject("host_duplicate", probability=0.5)
 
 
 @pytest.mark.parametrize("kw,words", [
-    ({"fault": "overload", "device": "lc", "at_s": float("nan")}, "at_s must be a finite number >= 0"),
-    ({"fault": "overload", "device": "lc", "at_s": -1.0}, "at_s must be a finite number >= 0"),
-    ({"fault": "overload", "device": "lc", "force_n": float("inf")}, "force_n must be a finite number"),
-    ({"fault": "host_delay", "delay_s": float("nan")}, "delay_s must be a finite number > 0"),
-    ({"fault": "silent", "device": "a1", "duration_s": float("nan")}, "duration_s must be a finite"),
+    ({"fault": "overload", "device": "lc", "at_s": float("nan")}, "at_s: must be a finite number, got nan"),
+    ({"fault": "overload", "device": "lc", "at_s": -1.0}, r"at_s: must be in \[0, 100000\] s, got -1.0"),
+    ({"fault": "overload", "device": "lc", "force_n": float("inf")}, "force_n: must be a finite number"),
+    ({"fault": "host_delay", "delay_s": float("nan")}, "delay_s: must be a finite number, got nan"),
+    ({"fault": "host_delay"}, r"delay_s: missing \(required: a number\)"),
+    ({"fault": "silent", "device": "a1", "duration_s": float("nan")}, "duration_s: must be a finite"),
+    ({"fault": "estop", "source": "x"}, "source: expected an integer, got 'x'"),
     ({"fault": "host_drop", "message": "NOPE"}, "unknown DBC message 'NOPE'"),
 ])
 def test_non_finite_fault_options_are_clear_errors(sim_rig, kw, words):

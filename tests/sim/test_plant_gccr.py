@@ -218,7 +218,7 @@ def test_markers_equal_arc_spacing():
 
 
 def test_bad_input():
-    with pytest.raises(ValueError, match="unknown truth key"):
+    with pytest.raises(ValueError, match=r"\[sim.plants.gccr\] unknown key"):
         make_plant("gccr", {"bogus": 1})
     with pytest.raises(ValueError, match="presliding_strain"):
         make_plant("gccr", {"presliding_strain": 0.0})
@@ -330,7 +330,7 @@ def test_sam_effect_diagnostic_shows_the_friction_holding_the_sag(tmp_path):
     assert Path(_friction_state(st, tmp_path, "sam-effect")).exists()
 
 
-def test_sim_presets_and_parameter_aliases():
+def test_sim_presets_and_one_spelling():
     from common.errors import ConfigError
     from drivers.config import load_sim_config
     from drivers.sim.presets import apply_preset, names
@@ -343,8 +343,9 @@ def test_sim_presets_and_parameter_aliases():
     assert apply_preset(base, "nominal").sim == base.sim
     with pytest.raises(ConfigError, match="unknown sim preset 'bogus'.*miscalibrated"):
         apply_preset(base, "bogus")
-    # the sweeps' names (models/params/gccr.toml) reach the plant
-    p = make_plant("gccr", {"spring_k_n_m": 20.0, "mu": 0.1, "ei_nm2": 0.4})
+    # one spelling per quantity: another one is an unknown key that names the plant's own
+    p = make_plant("gccr", {"spring_k_n_per_m": 20.0, "mu": 0.1, "ei_nm2": 0.4})
     assert (p.t.spring_k_n_per_m, p.t.mu, p.t.ei_nm2) == (20.0, 0.1, 0.4)
-    with pytest.raises(ValueError, match="not both"):
-        make_plant("gccr", {"spring_k_n_m": 20.0, "spring_k_n_per_m": 30.0})
+    with pytest.raises(ValueError, match=r"\[sim.plants.gccr\] unknown key 'spring_k_n_m' \(did you mean "
+                                         r"'spring_k_n_per_m'\?\)"):
+        make_plant("gccr", {"spring_k_n_m": 20.0})

@@ -61,11 +61,11 @@ def test_cylinder_slope_is_series_stiffness_and_dead_band_is_backlash():
     up = []
     for x in xs:
         p.step(0.0, 0.01, {"cylinder": x})
-        up.append(p.forces_n()["cylinder"])
+        up.append(p.forces_n()["cylinder_cell"])
     dn = []
     for x in xs[::-1]:
         p.step(0.0, 0.01, {"cylinder": x})
-        dn.append(p.forces_n()["cylinder"])
+        dn.append(p.forces_n()["cylinder_cell"])
     up, dn = np.array(up), np.array(dn[::-1])
     sel = up > 20.0
     slope = np.polyfit(xs[sel] * 1000, up[sel], 1)[0]
@@ -89,10 +89,10 @@ def test_spring_slope_is_k_s_and_seeded():
     f = []
     for x in xs:
         p.step(0.0, 0.01, {"spring": x})
-        f.append(p.forces_n()["spring"])
+        f.append(p.forces_n()["spring_cell"])
     assert np.polyfit(xs / 1000, f, 1)[0] == pytest.approx(k_true, rel=1e-9)
     p.step(0.0, 0.01, {"spring": 1.0})
-    assert p.forces_n()["spring"] == 0.0
+    assert p.forces_n()["spring_cell"] == 0.0
 
 
 # ---------------------------------------------------------------- notched

@@ -21,7 +21,7 @@ def test_spring_smoke(spring_rig):
     assert rig.sim.fixture == "spring" and rig.sim.seed == 3
     truth = rig.sim.truth()["plant"]
     k, f0, slack = truth["k_n_per_m"], truth["preload_n"], truth["slack_mm"]
-    a, lc = rig.actuators["spring"], rig.loadcells["spring"]
+    a, lc = rig.actuators["spring"], rig.loadcells["spring_cell"]
     rig.wait(0.1)
     a.enable()
     rig.wait(0.05)
@@ -52,7 +52,7 @@ def test_mounted_only_mode_emits_just_the_fixture_devices():
     try:
         rig.wait(1.0)                   # longer than the watch timeouts: quiet nodes stay alive
         emitting = sorted(fw.name + ":" + fw.kind for fw in rig.sim.bench.fw.all() if not fw.quiet)
-        assert emitting == ["spring:actuator", "spring:force"]
+        assert emitting == ["spring:actuator", "spring_cell:force"]
         assert rig.actuators["rod_1"].hb_state == 5 and not rig.faults
         fw = rig.sim.bench.fw
         rig.wait(1.0)

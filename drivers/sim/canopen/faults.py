@@ -19,13 +19,10 @@ from __future__ import annotations
 
 from common.errors import ConfigError
 
-RUNTIME = {"heartbeat_loss": set(), "emcy": {"code", "register"}, "nmt_state": {"state"}}
-BUILD_TIME = {
-    "sdo_abort": {"index", "subindex", "code"},
-    "wrong_identity": {"vendor_id", "product_code"},
-    "stuck_preop": set(),
-}
-CANOPEN_ALLOWED = {**RUNTIME, **BUILD_TIME}
+#: the CANopen kinds armed at run time / folded into the node's options when it is built (their
+#: options: the `Options` dataclasses of drivers/sim/faults.py)
+RUNTIME = frozenset({"heartbeat_loss", "emcy", "nmt_state"})
+BUILD_TIME = frozenset({"sdo_abort", "wrong_identity", "stuck_preop"})
 
 
 def build_options(name: str, options: dict, faults) -> dict:
@@ -58,7 +55,7 @@ def build_options(name: str, options: dict, faults) -> dict:
 
 def arm_canopen(injector, fault, kind: str, kw: dict) -> None:
     """Arm a CANopen fault on its emulated node (`fault` is the injector's `Fault` record)."""
-    fw = injector._device(kind, kw.get("device"))
+    fw = injector.firmware(fault)
     if not hasattr(fw, "slave"):
         raise ConfigError(
             f"sim fault {kind!r}: device {kw.get('device')!r} is not a CANopen node "
@@ -73,15 +70,9 @@ def arm_canopen(injector, fault, kind: str, kw: dict) -> None:
         return
     fault.active = False
     if kind == "emcy":
-        if "code" not in kw:
-            raise ConfigError("sim fault 'emcy': needs code (the EMCY error code, e.g. 0x4210)")
         fw.slave.now = injector._bench.clock.now()
         fw.inject_emcy(int(kw["code"]), None if kw.get("register") is None else int(kw["register"]))
     else:
         state = int(kw.get("state", 127))
-        if state not in (4, 127):
-            raise ConfigError(
-                f"sim fault 'nmt_state': state must be 4 (STOPPED) or 127 (PRE-OPERATIONAL), got {state}"
-            )
         fw.slave.now = injector._bench.clock.now()
         fw.leave_operational(state)

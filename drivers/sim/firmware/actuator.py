@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import numpy as np
 
+from drivers import limits as L
 from drivers.sim.firmware.codec import (
     CMD_DISABLE,
     CMD_ENABLE,
@@ -26,6 +28,7 @@ from drivers.sim.firmware.codec import (
     FrameCodec,
 )
 from drivers.sim.firmware.node import QUIET_PERIOD_S, Firmware, Sender, _Noise
+from models.schema import Invalid
 
 __all__ = ["ActuatorFirmware", "ActuatorParams"]
 
@@ -35,48 +38,39 @@ class ActuatorParams:
     """A lead-screw actuator's drive and mechanics (mm, s, A, N)."""
 
     node_id: int
-    travel_mm: float = 200.0            # position of the high limit switch
-    low_switch_mm: float = 0.0          # position of the low limit switch
-    home: str = "low"                   # which switch homing seeks ("low" | "high")
-    max_speed_mm_s: float = 20.0
-    max_accel_mm_s2: float = 200.0
-    backlash_mm: float = 0.05           # total lost motion between motor and nut
-    home_speed_mm_s: float = 5.0
-    home_backoff_mm: float = 1.0
-    start_mm: float = 50.0              # true power-on position of the nut from the home switch
-    hard_stop_mm: float = 2.0           # mechanical stops this far beyond each switch
-    latency_s: float = 0.002            # command reception → effect
-    status_hz: float = 100.0
-    heartbeat_hz: float = 10.0
-    amps_per_newton: float = 0.01       # motor current per newton of axial load
-    moving_current_a: float = 0.15      # friction/viscous current while moving
-    idle_current_a: float = 0.02
-    overcurrent_a: float = 4.5
-    overcurrent_time_s: float = 0.01
-    stall_force_n: float = 400.0        # the motor stalls (loses steps) above this load
-    following_error_mm: float = 0.5
-    current_noise_a: float = 0.005
+    travel_mm: Annotated[float, L.Range(0.0, 2 * L.PROTOCOL_POSITION_MM, lo_open=True, unit="mm")] = 200.0
+    low_switch_mm: Annotated[float, L.POSITION_MM] = 0.0   # position of the low limit switch
+    home: Literal["low", "high"] = "low"                 # which switch homing seeks
+    max_speed_mm_s: Annotated[float, L.SPEED_MM_S] = 20.0
+    max_accel_mm_s2: Annotated[float, L.ACCEL_MM_S2] = 200.0
+    backlash_mm: Annotated[float, L.Range(0.0, 10.0, unit="mm")] = 0.05   # lost motion motor ↔ nut
+    home_speed_mm_s: Annotated[float, L.SPEED_MM_S] = 5.0
+    home_backoff_mm: Annotated[float, L.Range(0.0, 100.0, unit="mm")] = 1.0
+    start_mm: Annotated[float, L.POSITION_MM] = 50.0      # true power-on position of the nut from home
+    hard_stop_mm: Annotated[float, L.Range(0.0, 100.0, unit="mm")] = 2.0   # stops this far beyond a switch
+    latency_s: Annotated[float, L.Range(0.0, 1.0, unit="s")] = 0.002       # command reception → effect
+    status_hz: Annotated[float, L.STATUS_RATE_HZ] = 100.0
+    heartbeat_hz: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="Hz")] = 10.0
+    amps_per_newton: Annotated[float, L.Range(0.0, 10.0)] = 0.01   # motor current per newton of load
+    moving_current_a: Annotated[float, L.Range(0.0, 1000.0, unit="A")] = 0.15   # friction current moving
+    idle_current_a: Annotated[float, L.Range(0.0, 1000.0, unit="A")] = 0.02
+    overcurrent_a: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="A")] = 4.5
+    overcurrent_time_s: Annotated[float, L.TIMEOUT_S] = 0.01
+    stall_force_n: Annotated[float, L.FORCE_LIMIT_N] = 400.0   # the motor stalls (loses steps) above
+    following_error_mm: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="mm")] = 0.5
+    current_noise_a: Annotated[float, L.Range(0.0, 10.0, unit="A")] = 0.005
     #: watchdog on the host's HEARTBEAT (0x700 + host node; armed by the first one seen): missing
     #: this long while the drive moves (or when a motion command arrives) → ramp down to rest,
     #: fault COMMAND_TIMEOUT until RESET_FAULT. 0 turns it off.
-    host_timeout_s: float = 0.5
+    host_timeout_s: Annotated[float, L.TIMEOUT_OR_OFF_S] = 0.5
 
     def __post_init__(self):
-        for key in ("travel_mm", "max_speed_mm_s", "max_accel_mm_s2", "home_speed_mm_s", "status_hz"):
-            if not getattr(self, key) > 0:
-                raise ValueError(f"actuator node {self.node_id}: {key} must be > 0, got {getattr(self, key)}")
-        if self.backlash_mm < 0:
-            raise ValueError(f"actuator node {self.node_id}: backlash_mm must be >= 0")
         if not self.low_switch_mm < self.travel_mm:
-            raise ValueError(f"actuator node {self.node_id}: low_switch_mm must be < travel_mm")
+            raise Invalid("low_switch_mm", f"must be < travel_mm = {self.travel_mm:g}, got "
+                                           f"{self.low_switch_mm:g}")
         if not self.low_switch_mm <= self.start_mm <= self.travel_mm:
-            raise ValueError(f"actuator node {self.node_id}: start_mm {self.start_mm} outside the "
-                             f"travel {self.low_switch_mm}..{self.travel_mm} mm")
-        if not (math.isfinite(self.host_timeout_s) and self.host_timeout_s >= 0):
-            raise ValueError(f"actuator node {self.node_id}: host_timeout_s must be finite and >= 0 "
-                             f"(0 = watchdog off), got {self.host_timeout_s!r}")
-        if self.home not in ("low", "high"):
-            raise ValueError(f"actuator node {self.node_id}: home must be 'low' or 'high', got {self.home!r}")
+            raise Invalid("start_mm", f"{self.start_mm} outside the travel {self.low_switch_mm}.."
+                                      f"{self.travel_mm} mm")
 
 
 class ActuatorFirmware(Firmware):

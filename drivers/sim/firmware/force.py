@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Annotated
 
 import can
 import numpy as np
 
+from drivers import limits as L
 from drivers.sim.firmware.codec import FCMD_RESET, FCMD_SET_RATE, FCMD_TARE, FrameCodec
 from drivers.sim.firmware.node import QUIET_PERIOD_S, Firmware, Sender, _Noise
 
@@ -20,24 +22,18 @@ class ForceParams:
     """A bridge amplifier on a load cell or the cable-tension sensor."""
 
     node_id: int
-    gain_n_per_count: float = 1e-4      # newtons = gain * counts + offset (the config's calibration)
-    offset_n: float = 0.0
-    noise_n: float = 0.002              # RMS noise of the reading (keep >= ~1 count: frozen counts
-    #                                     are what the drivers' stuck-sensor check trips on)
-    overload_n: float = 50.0            # |F| above this sets force_overload
-    rate_hz: float = 500.0
-    heartbeat_hz: float = 10.0
-    latency_s: float = 0.001
-    tare_samples: int = 16
-
-    def __post_init__(self):
-        if self.gain_n_per_count == 0 or not math.isfinite(self.gain_n_per_count):
-            raise ValueError(f"force node {self.node_id}: gain_n_per_count must be finite and non-zero")
-        if not self.rate_hz > 0:
-            raise ValueError(f"force node {self.node_id}: rate_hz must be > 0")
-        if not (math.isfinite(self.noise_n) and self.noise_n >= 0):
-            raise ValueError(f"force node {self.node_id}: noise_n must be finite and >= 0, "
-                             f"got {self.noise_n!r}")
+    #: newtons = gain * counts + offset (the config's calibration)
+    gain_n_per_count: Annotated[float, L.GAIN_N_PER_COUNT] = 1e-4
+    offset_n: Annotated[float, L.FORCE_N] = 0.0
+    #: RMS noise of the reading (keep >= ~1 count: frozen counts are what the drivers' stuck-sensor
+    #: check trips on)
+    noise_n: Annotated[float, L.Range(0.0, 1e5, unit="N")] = 0.002
+    #: |F| above this sets force_overload
+    overload_n: Annotated[float, L.Range(0.0, 1e9, lo_open=True, unit="N")] = 50.0
+    rate_hz: Annotated[float, L.FORCE_RATE_HZ] = 500.0
+    heartbeat_hz: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="Hz")] = 10.0
+    latency_s: Annotated[float, L.Range(0.0, 1.0, unit="s")] = 0.001
+    tare_samples: Annotated[int, L.Range(1, 100_000)] = 16
 
 
 COUNTS_MIN, COUNTS_MAX = -(1 << 23), (1 << 23) - 1

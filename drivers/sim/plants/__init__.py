@@ -5,7 +5,7 @@ from __future__ import annotations
 from drivers.fixtures import FIXTURES
 from drivers.sim.plant import Plant
 
-__all__ = ["FIXTURES", "make_plant"]
+__all__ = ["FIXTURES", "make_plant", "truth_class"]
 
 
 def _classes() -> dict:
@@ -19,11 +19,25 @@ def _classes() -> dict:
             "cylinder": CylinderPlant, "spring": SpringPlant}
 
 
-def make_plant(fixture: str, truth: dict | None = None, seed: int = 0, params: dict | None = None) -> Plant:
-    """The plant of `fixture` with its truth parameters (defaults overridden by `truth`, or
-    `params`, its alias used by the sim bench's [sim.plants.<fixture>] tables)."""
+def make_plant(fixture: str, truth: dict | None = None, seed: int = 0) -> Plant:
+    """The plant of `fixture` with its truth parameters (defaults overridden by `truth`, the
+    [sim.plants.<fixture>] table)."""
     classes = _classes()
     if fixture not in classes:
         raise ValueError(f"unknown fixture {fixture!r}; known: {', '.join(FIXTURES)}")
-    merged = {**dict(params or {}), **dict(truth or {})}
-    return classes[fixture](merged or None, seed=seed)
+    return classes[fixture](dict(truth or {}) or None, seed=seed)
+
+
+def truth_class(fixture: str) -> type:
+    """The truth dataclass of `fixture`'s plant (what [sim.plants.<fixture>] may set)."""
+    from drivers.sim.plants.cylinder import CylinderTruth
+    from drivers.sim.plants.friction import FrictionTruth
+    from drivers.sim.plants.gccr import GccrTruth
+    from drivers.sim.plants.notched import NotchedTruth
+    from drivers.sim.plants.spring import SpringTruth
+
+    classes = {"gccr": GccrTruth, "notched": NotchedTruth, "friction": FrictionTruth,
+               "cylinder": CylinderTruth, "spring": SpringTruth}
+    if fixture not in classes:
+        raise ValueError(f"unknown fixture {fixture!r}; known: {', '.join(FIXTURES)}")
+    return classes[fixture]

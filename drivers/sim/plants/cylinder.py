@@ -1,4 +1,4 @@
-"""Cylinder rig (004 eq 13): the "cylinder" actuator pushes the "cylinder" load cell through
+"""Cylinder rig (004 eq 13): the "cylinder" actuator pushes the "cylinder_cell" load cell through
 the series compliance of the electric cylinder, with backlash and a contact stiffness.
 
 Physics: the drive position x (nut, mm) moves the rod end u through the nut play
@@ -22,34 +22,29 @@ import math
 from dataclasses import dataclass
 
 from drivers.sim.plant import Plant
-from drivers.sim.plants._base import non_negative, position, positive, truth_from
+from drivers.sim.plants._base import position, truth_from
+from models.schema import NonNegative, Positive
 
 
 @dataclass(frozen=True)
 class CylinderTruth:
-    k_rod_n_per_um: float = 1416.0       # K_R (004, small arm)
-    k_nut_n_per_um: float = 2210.0       # K_N
-    k_bearing_n_per_um: float = 2650.0   # K_B
-    screw_modulus_pa: float = 2.06e11
-    screw_root_diameter_m: float = 0.0392
-    screw_free_length_at_home_m: float = 0.10
-    contact_stiffness_n_per_um: float = 2.0   # K_c: load-cell fixture pad
+    k_rod_n_per_um: Positive = 1416.0       # K_R (004, small arm)
+    k_nut_n_per_um: Positive = 2210.0       # K_N
+    k_bearing_n_per_um: Positive = 2650.0   # K_B
+    screw_modulus_pa: Positive = 2.06e11
+    screw_root_diameter_m: Positive = 0.0392
+    screw_free_length_at_home_m: Positive = 0.10
+    contact_stiffness_n_per_um: Positive = 2.0   # K_c: load-cell fixture pad
     contact_mm: float = 3.0              # rod-end position where it touches the load cell
-    backlash_um: float = 15.0            # nut play (dead band)
+    backlash_um: NonNegative = 15.0            # nut play (dead band)
 
 
 class CylinderPlant(Plant):
     fixture = "cylinder"
-    devices = ("cylinder",)
+    devices = ("cylinder", "cylinder_cell")
 
     def __init__(self, truth: dict | None = None, seed: int = 0):
         t = truth_from(CylinderTruth, self.fixture, truth)
-        positive(self.fixture, k_rod_n_per_um=t.k_rod_n_per_um, k_nut_n_per_um=t.k_nut_n_per_um,
-                 k_bearing_n_per_um=t.k_bearing_n_per_um, screw_modulus_pa=t.screw_modulus_pa,
-                 screw_root_diameter_m=t.screw_root_diameter_m,
-                 screw_free_length_at_home_m=t.screw_free_length_at_home_m,
-                 contact_stiffness_n_per_um=t.contact_stiffness_n_per_um)
-        non_negative(self.fixture, backlash_um=t.backlash_um)
         self.t = t
         self.seed = seed
         self._u_mm: float | None = None   # rod end position
@@ -82,7 +77,7 @@ class CylinderPlant(Plant):
         self._force = self.stiffness_n_per_um(x) * pen_um if pen_um > 0 else 0.0
 
     def forces_n(self) -> dict[str, float]:
-        return {"cylinder": self._force}
+        return {"cylinder_cell": self._force}
 
     def actuator_loads_n(self) -> dict[str, float]:
         return {"cylinder": self._force}

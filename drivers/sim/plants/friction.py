@@ -23,19 +23,20 @@ import math
 from dataclasses import dataclass
 
 from drivers.sim.plant import Plant
-from drivers.sim.plants._base import non_negative, position, positive, truth_from
+from drivers.sim.plants._base import position, truth_from
+from models.schema import NonNegative, Positive
 
 G = 9.81
 
 
 @dataclass(frozen=True)
 class FrictionTruth:
-    mu0: float = 0.15                 # μ at α₀
+    mu0: NonNegative = 0.15                 # μ at α₀
     mu_slope_per_rad: float = 0.08    # dμ/dα
     alpha0_rad: float = 0.5
-    cable_stiffness_n_per_m: float = 20000.0
+    cable_stiffness_n_per_m: Positive = 20000.0
     cable_offset_mm: float = 10.0     # actuator position where the cable becomes taut (x₀)
-    height_m: float = 0.09            # initial rig height H (eq 44)
+    height_m: Positive = 0.09            # initial rig height H (eq 44)
 
 
 class FrictionPlant(Plant):
@@ -44,8 +45,6 @@ class FrictionPlant(Plant):
 
     def __init__(self, truth: dict | None = None, seed: int = 0):
         t = truth_from(FrictionTruth, self.fixture, truth)
-        positive(self.fixture, cable_stiffness_n_per_m=t.cable_stiffness_n_per_m, height_m=t.height_m)
-        non_negative(self.fixture, mu0=t.mu0)
         self.t = t
         self.seed = seed
         self.mass_kg = 0.0

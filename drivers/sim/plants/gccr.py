@@ -72,48 +72,51 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
+from drivers.limits import FRACTION
 from drivers.sim.plant import Plant
-from drivers.sim.plants._base import non_negative, position, positive, truth_from
+from drivers.sim.plants._base import position, truth_from
 from models.elastica import solve_cantilever
+from models.schema import NonNegative, Positive, Range
 
 G = 9.81
 RODS = ("rod_1", "rod_2", "rod_3")
 PSI = np.pi * (2 * np.arange(1, 4) - 1) / 3.0     # ψ_i (000 eq 2)
 Y_UNIT = np.cos(PSI)                               # y_i / r in the vertical bending plane
-#: [sim.plants.gccr] aliases: the names of models/params/gccr.toml for the same quantities
-ALIASES = {"spring_k_n_m": "spring_k_n_per_m", "linear_density_kg_m": "xi_kg_per_m",
-           "rod_offset_m": "rod_radius_m"}
+
+Fraction = Annotated[float, FRACTION]
 
 
 @dataclass(frozen=True)
 class GccrTruth:
-    ei_nm2: float = 0.4565           # E_e I_e (docs/errata.md#000-table-2: plausible 0.19–0.46)
-    xi_kg_per_m: float = 0.17       # Ξ
-    tip_mass_kg: float = 0.007      # guided end (end plate, rod and cable terminations): a reading
-    l0_m: float = 0.20
-    rod_radius_m: float = 0.05      # r
-    mu: float = 0.128
-    spring_k_n_per_m: float = 43.8  # k_s
+    ei_nm2: Positive = 0.4565           # E_e I_e (docs/errata.md#000-table-2: plausible 0.19–0.46)
+    xi_kg_per_m: NonNegative = 0.17       # Ξ
+    tip_mass_kg: NonNegative = 0.007      # guided end (end plate, rod and cable terminations): a reading
+    l0_m: Positive = 0.20
+    rod_radius_m: Positive = 0.05      # r
+    mu: NonNegative = 0.128
+    spring_k_n_per_m: NonNegative = 43.8  # k_s
     cable_rate: float = 0.871       # Δl_cable / ΔL (000 §5.5: 87.1 %)
     spring_pre_extension_m: float = 0.005   # e0: cables kept taut at L0 (reading; not given)
-    friction_efficiency: float = 0.9     # η: share of μF_c locked into each rod by the disks
-    presliding_strain: float = 4.5e-3     # ε_p: axial rod strain to mobilise the friction
-    presliding_strain_2: float = 4.0e-2   # ε_p of the second (compliant) share of the contacts
-    share_2: float = 0.5                  # share of η μ F_c in the compliant contacts (Iwan pair)
-    residual_friction_n: float = 0.06     # f_res per rod with slack cables (SAM off), N
-    stop_relaxation: float = 0.0          # share of the growth-locked friction released at a stop
+    friction_efficiency: NonNegative = 0.9     # η: share of μF_c locked into each rod by the disks
+    presliding_strain: Positive = 4.5e-3     # ε_p: axial rod strain to mobilise the friction
+    presliding_strain_2: Positive = 4.0e-2   # ε_p of the second (compliant) share of the contacts
+    share_2: Fraction = 0.5                  # share of η μ F_c in the compliant contacts (Iwan pair)
+    residual_friction_n: NonNegative = 0.06     # f_res per rod with slack cables (SAM off), N
+    stop_relaxation: Fraction = 0.0          # share of the growth-locked friction released at a stop
     growth_slides: bool = False           # SAM engaged: the disks spread along the rods as it grows
-    disk_push_n: float = 0.1              # compression-spring push spreading a disk, per rod, N
-    static_friction_ratio: float = 1.9    # μ_s/μ: static over kinetic friction (stick–slip)
+    disk_push_n: NonNegative = 0.1              # compression-spring push spreading a disk, per rod, N
+    #: μ_s/μ: static over kinetic friction (stick–slip)
+    static_friction_ratio: Annotated[float, Range(1.0, 100.0, why="static >= kinetic friction")] = 1.9
     base_angle_rad: float = 0.0
-    n_seg: int = 40
-    marker_spacing_m: float = 0.05
+    n_seg: Annotated[int, Range(4, 2000)] = 40
+    marker_spacing_m: Positive = 0.05
     sam_engaged: bool = True
-    max_load_step_n: float = 0.02   # load increments for the friction path
-    max_length_step_m: float = 0.02  # length increments while the rods move
+    max_load_step_n: Positive = 0.02   # load increments for the friction path
+    max_length_step_m: Positive = 0.02  # length increments while the rods move
 
 
 class GccrPlant(Plant):
@@ -121,28 +124,7 @@ class GccrPlant(Plant):
     devices = ("rod_1", "rod_2", "rod_3", "tip")
 
     def __init__(self, truth: dict | None = None, seed: int = 0):
-        truth = dict(truth or {})
-        for alias, key in ALIASES.items():  # the model parameter set's names (models/params/gccr.toml)
-            if alias in truth:
-                if key in truth:
-                    raise ValueError(f"plant 'gccr': give {key} or its alias {alias}, not both")
-                truth[key] = truth.pop(alias)
         t = truth_from(GccrTruth, self.fixture, truth)
-        positive(self.fixture, ei_nm2=t.ei_nm2, l0_m=t.l0_m, rod_radius_m=t.rod_radius_m,
-                 presliding_strain=t.presliding_strain, marker_spacing_m=t.marker_spacing_m,
-                 max_load_step_n=t.max_load_step_n, max_length_step_m=t.max_length_step_m)
-        non_negative(self.fixture, xi_kg_per_m=t.xi_kg_per_m, tip_mass_kg=t.tip_mass_kg, mu=t.mu,
-                     spring_k_n_per_m=t.spring_k_n_per_m,
-                     friction_efficiency=t.friction_efficiency, residual_friction_n=t.residual_friction_n,
-                     disk_push_n=t.disk_push_n, share_2=t.share_2)
-        positive(self.fixture, presliding_strain_2=t.presliding_strain_2)
-        if not (t.static_friction_ratio >= 1.0 and t.share_2 <= 1.0):
-            raise ValueError(f"plant 'gccr': static_friction_ratio must be >= 1 (static >= kinetic) and "
-                             f"share_2 in [0, 1], got {t.static_friction_ratio} and {t.share_2}")
-        if not 0.0 <= t.stop_relaxation <= 1.0:
-            raise ValueError(f"plant 'gccr': stop_relaxation must be in [0, 1], got {t.stop_relaxation}")
-        if t.n_seg < 4:
-            raise ValueError(f"plant 'gccr': n_seg must be >= 4, got {t.n_seg}")
         self.t = t
         self.seed = seed
         self.sam = t.sam_engaged

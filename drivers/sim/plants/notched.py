@@ -19,28 +19,30 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
 from drivers.sim.plant import Plant
-from drivers.sim.plants._base import non_negative, position, positive, truth_from
+from drivers.sim.plants._base import position, truth_from
 from models.elastica import solve_cantilever_batch
+from models.schema import NonNegative, Positive, Range
 
 
 @dataclass(frozen=True)
 class NotchedTruth:
-    youngs_modulus_pa: float = 1.8e9
-    beam_length_m: float = 0.006
-    beam_thickness_m: float = 0.0015
-    beam_depth_m: float = 0.002
-    n_joints: int = 7
-    disk_height_m: float = 0.003
-    cable_offset_m: float = 0.0045
+    youngs_modulus_pa: Positive = 1.8e9
+    beam_length_m: Positive = 0.006
+    beam_thickness_m: Positive = 0.0015
+    beam_depth_m: Positive = 0.002
+    n_joints: Annotated[int, Range(1, 200)] = 7
+    disk_height_m: NonNegative = 0.003
+    cable_offset_m: Positive = 0.0045
     outer_diameter_m: float = 0.011
-    mu: float = 0.17                      # true cable/hole friction
-    drive_stiffness_n_per_mm: float = 1.0
+    mu: NonNegative = 0.17                      # true cable/hole friction
+    drive_stiffness_n_per_mm: Positive = 1.0
     drive_slack_mm: float = 2.0           # x₀
-    max_tension_n: float = 20.0           # range of the tabulated flexure solutions
+    max_tension_n: Positive = 20.0           # range of the tabulated flexure solutions
 
 
 class NotchedPlant(Plant):
@@ -49,13 +51,6 @@ class NotchedPlant(Plant):
 
     def __init__(self, truth: dict | None = None, seed: int = 0):
         t = truth_from(NotchedTruth, self.fixture, truth)
-        positive(self.fixture, youngs_modulus_pa=t.youngs_modulus_pa, beam_length_m=t.beam_length_m,
-                 beam_thickness_m=t.beam_thickness_m, beam_depth_m=t.beam_depth_m,
-                 cable_offset_m=t.cable_offset_m, drive_stiffness_n_per_mm=t.drive_stiffness_n_per_mm,
-                 max_tension_n=t.max_tension_n)
-        non_negative(self.fixture, mu=t.mu, disk_height_m=t.disk_height_m)
-        if t.n_joints < 1:
-            raise ValueError(f"plant 'notched': n_joints must be >= 1, got {t.n_joints}")
         self.t = t
         self.seed = seed
         ei = t.youngs_modulus_pa * t.beam_depth_m * t.beam_thickness_m**3 / 12.0  # one strip

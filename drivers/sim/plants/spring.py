@@ -1,5 +1,5 @@
 """Spring rig (000 §5.1): the "spring" actuator stretches the SAM's tension spring on the
-"spring" load cell.
+"spring_cell" load cell.
 
 Physics: a close-coiled tension spring with initial tension (preload) F₀ and stiffness
 k_s: slack (F = 0) while the hook-to-hook distance is below the free length, then
@@ -16,22 +16,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from drivers.sim.plant import Plant
-from drivers.sim.plants._base import non_negative, position, positive, truth_from
+from drivers.sim.plants._base import position, truth_from
+from models.schema import NonNegative, Positive
 
 
 @dataclass(frozen=True)
 class SpringTruth:
-    k_nominal_n_per_m: float = 43.8      # 000 Table 2
-    k_spread: float = 0.02               # relative 1σ manufacturing spread (seeded)
-    k_n_per_m: float | None = None       # the true k_s; None: nominal with the seeded spread
-    preload_n: float = 0.3               # initial tension of the coils
-    free_length_m: float = 0.08
-    slack_mm: float = 2.0                # actuator travel before the spring engages
+    k_nominal_n_per_m: Positive = 43.8   # 000 Table 2
+    k_spread: NonNegative = 0.02               # relative 1σ manufacturing spread (seeded)
+    k_n_per_m: Positive | None = None    # the true k_s; None: nominal with the seeded spread
+    preload_n: NonNegative = 0.3               # initial tension of the coils
+    free_length_m: Positive = 0.08
+    slack_mm: NonNegative = 2.0                # actuator travel before the spring engages
 
 
 class SpringPlant(Plant):
     fixture = "spring"
-    devices = ("spring",)
+    devices = ("spring", "spring_cell")
 
     def __init__(self, truth: dict | None = None, seed: int = 0):
         t = truth_from(SpringTruth, self.fixture, truth)
@@ -40,8 +41,6 @@ class SpringPlant(Plant):
             k = t.k_nominal_n_per_m * (1.0 + t.k_spread * float(rng.standard_normal()))
             t = dataclasses.replace(t, k_n_per_m=k)
         assert t.k_n_per_m is not None  # drawn above when not given
-        positive(self.fixture, k_n_per_m=t.k_n_per_m, free_length_m=t.free_length_m)
-        non_negative(self.fixture, preload_n=t.preload_n, slack_mm=t.slack_mm, k_spread=t.k_spread)
         self.t = t
         self._force = 0.0
 
@@ -53,7 +52,7 @@ class SpringPlant(Plant):
         self._force = self.t.preload_n + k * ext_m if ext_m > 0 else 0.0
 
     def forces_n(self) -> dict[str, float]:
-        return {"spring": self._force}
+        return {"spring_cell": self._force}
 
     def actuator_loads_n(self) -> dict[str, float]:
         return {"spring": self._force}
