@@ -76,7 +76,7 @@ def registered():
 
 def _plan():
     yield Home(("spring",))
-    peak = yield Sweep("spring", 60.0, "spring")
+    peak = yield Sweep("spring", 60.0, "spring_cell")
     yield Mark("result", peak_n=peak)
 
 
@@ -84,7 +84,7 @@ def test_a_third_party_step_runs_through_the_public_context(registered, tmp_path
     rig = FakeRig(k_n_per_m=50.0, preload_n=0.0)
     info = rig_info(rig)
     pf = preflight(_plan(), info)
-    assert [p.describe() for p in pf.steps][1] == "Sweep spring → 60 mm reading spring"
+    assert [p.describe() for p in pf.steps][1] == "Sweep spring → 60 mm reading spring_cell"
     assert pf.steps[1].duration_s == pytest.approx(60.0 / 10.0)   # from the step's own check
     rec = Recorder(tmp_path / "sweep.mcap", flush_thread=False)
     eng = Engine(rig, recorder=rec, progress=False, interactive=False, info=info)

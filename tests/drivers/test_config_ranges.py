@@ -35,7 +35,7 @@ def _with(tmp_path, table: str, line: str, *, replace: str | None = None):
 
 @pytest.mark.parametrize("table,line,words", [
     ("actuators.cylinder", "status_rate_hz = 1e9", "[actuators.cylinder] status_rate_hz"),
-    ("loadcells.cylinder", "history_s = 1e7", "[loadcells.cylinder] history_s"),
+    ("loadcells.cylinder_cell", "history_s = 1e7", "[loadcells.cylinder_cell] history_s"),
     ("safety", "check_period_s = 1e300", "[safety] check_period_s"),
     ("actuators.rod_1", "heartbeat_timeout_s = 1e300", "[actuators.rod_1] heartbeat_timeout_s"),
 ])
