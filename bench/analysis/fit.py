@@ -11,16 +11,10 @@ not change with the parameter). `FitResult.identifiable` is False then, the CLI 
 why and exits 1. `FitResult.override()` is the ``--params`` table that re-scores the log
 with the fitted set (`bench replay LOG --params FILE`, or `rescore`).
 
-Models and parameters (command-line names → parameter-set keys):
-
-* ``gccr``: ``ei`` (ei_nm2), ``mu`` (mu), ``ks`` (spring_k_n_m) — the measured
-  shapes (any GCCR experiment: marker points vs `models.gccr.exact_shape`, or
-  ``--shape-model paper``);
-* ``notched``: ``mu`` (and ``e``, youngs_modulus_pa) — the notched-shape feature points
-  vs `models.notched.solve_static`; or, for a friction log, ``mu`` (and ``mu_slope``,
-  dμ/dα) of eq 45–47 fitted to the measured loading forces;
-* ``cylinder``: ``stiffness``, ``backlash`` — the force–displacement branches;
-* ``spring``: ``ks`` — force vs extension.
+Models and parameters come from the experiments: each descriptor lists its fit models
+(`bench.api.FitModel`: command-line parameter names → parameter-set keys and bounds, and the
+problem builder), so ``bench fit LOG --model M --params a,b`` fits what the log's experiment
+declares (`models_of`; ``bench fit --help`` lists them for the registered experiments).
 """
 
 from __future__ import annotations
@@ -34,24 +28,21 @@ import numpy as np
 
 from bench.errors import ConfigError
 
-#: model → {cli name: (parameter set, key, lower bound, upper bound)}
-PARAMS: dict[str, dict[str, tuple[str, str, float, float]]] = {
-    "gccr": {"ei": ("gccr", "ei_nm2", 1e-3, 10.0), "mu": ("gccr", "mu", 0.0, 2.0),
-             "ks": ("gccr", "spring_k_n_m", 0.0, 1e4)},
-    "notched": {"mu": ("notched", "mu", 0.0, 1.0), "e": ("notched", "youngs_modulus_pa", 1e7, 1e12),
-                "mu_slope": ("friction", "mu_slope_per_rad", -2.0, 2.0)},
-    "cylinder": {"stiffness": ("cylinder", "stiffness_n_per_um", 1e-4, 1e4),
-                 "backlash": ("cylinder", "backlash_um", 0.0, 1e4)},
-    "spring": {"ks": ("gccr", "spring_k_n_m", 0.0, 1e5)},
-}
 
-#: the experiments whose logs each model can be fitted to
-EXPERIMENTS = {
-    "gccr": ("shape-vs-length", "sam-effect", "stiffness", "hysteresis"),
-    "notched": ("notched-shape", "friction"),
-    "cylinder": ("cylinder-stiffness",),
-    "spring": ("spring-calibration",),
-}
+def models_of(names: list[str] | None = None) -> dict[str, dict[str, list[str]]]:
+    """{model: {parameter: [experiments declaring it]}} over the registered experiments."""
+    from bench import experiments
+
+    out: dict[str, dict[str, list[str]]] = {}
+    for n in names if names is not None else experiments.names():
+        try:
+            exp = experiments.get(n)
+        except ConfigError:  # an installed experiment that does not load: the others still fit
+            continue
+        for fm in exp.fits:
+            for par in fm.params:
+                out.setdefault(fm.name, {}).setdefault(par, []).append(exp.name)
+    return out
 
 
 @dataclass
@@ -228,44 +219,47 @@ def diagnose(names: list[str], sol: Solution, lo, hi) -> tuple[list[str], list[l
     return problems, corr
 
 
-def fit_log(path, model: str, names: list[str], *, shape_model: str = "exact") -> FitResult:
-    """Fit `names` of `model` to the data of the log at `path`."""
+def fit_log(path, model: str, names: list[str], *, shape_model: str = "exact", experiment=None) -> FitResult:
+    """Fit `names` of `model` to the data of the log at `path` (`experiment`: the log's experiment,
+    a name, file or descriptor, when the log's own record does not find it)."""
+    from bench.analysis.replaying import experiment_of_log
     from bench.experiments._common import RunLog
     from bench.record import open_log
 
-    if model not in PARAMS:
-        raise ConfigError(f"bench fit: unknown model {model!r} (known: {', '.join(PARAMS)})")
-    known = PARAMS[model]
+    with open_log(path) as log:
+        exp = experiment_of_log(log, experiment)
+        run = RunLog(log, experiment=exp)
+    fm = exp.fit_model(model)
+    if fm is None:
+        models = models_of()
+        users = sorted({e for ps in models.get(model, {}).values() for e in ps})
+        hint = (f"use a log of: {', '.join(users)}" if users else
+                f"known models: {', '.join(sorted(models)) or 'none'}")
+        own = ", ".join(f.name for f in exp.fits) or "none"
+        raise ConfigError(f"bench fit: a {exp.name!r} log has no data for model {model!r} (its models: "
+                          f"{own}; {hint})")
+    known = fm.params
     bad = [n for n in names if n not in known]
     if bad or not names:
         what = ", ".join(bad) or "(none given)"
-        raise ConfigError(f"bench fit: model {model!r} has no parameter(s) {what} "
+        raise ConfigError(f"bench fit: model {model!r} of a {exp.name!r} log has no parameter(s) {what} "
                           f"(known: {', '.join(known)})")
-    run = RunLog(open_log(path))
-    if run.name not in EXPERIMENTS[model]:
-        raise ConfigError(f"bench fit: a {run.name!r} log has no data for model {model!r} "
-                          f"(use a log of: {', '.join(EXPERIMENTS[model])})")
-    from bench.experiments import get
-
-    builder = getattr(get(run.name).module, "fit_problem", None)
-    if builder is None:
-        raise ConfigError(f"bench fit: experiment {run.name!r} defines no fit for model {model!r}")
-    problem: Problem = builder(run, model, [known[n] for n in names], shape_model=shape_model)
-    lo = [known[n][2] for n in names]
-    hi = [known[n][3] for n in names]
+    problem: Problem = fm.problem(run, [known[n] for n in names], shape_model=shape_model)
+    lo = [known[n].lower for n in names]
+    hi = [known[n].upper for n in names]
     sol = solve(problem, lo, hi)
     problems, corr = diagnose(names, sol, lo, hi)
-    params = [FitParam(n, known[n][0], known[n][1], float(v), float(e), float(x0), t)
+    params = [FitParam(n, known[n].table, known[n].key, float(v), float(e), float(x0), t)
               for n, v, e, x0, t in zip(names, sol.x, sol.stderr, problem.x0, problem.truth)]
-    return FitResult(model, run.name, params, sol.rms, sol.n_residuals, sol.success, sol.message,
+    return FitResult(model, exp.name, params, sol.rms, sol.n_residuals, sol.success, sol.message,
                      dict(problem.extra), problems, corr)
 
 
-def rescore(path, fit: FitResult):
+def rescore(path, fit: FitResult, experiment=None):
     """The log's scores with the fitted parameter set (same analysis as live and replay)."""
     from bench.analysis.replaying import analyse_log
 
-    return analyse_log(path, fit.override())[1]
+    return analyse_log(path, fit.override(), experiment=experiment)[1]
 
 
 def nan_to_big(r: np.ndarray, big: float = 1e3) -> np.ndarray:

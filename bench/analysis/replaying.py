@@ -87,19 +87,49 @@ def check_param_values(table: str, values: dict, where: str) -> None:
         raise ConfigError(f"{where}: {exc}") from None
 
 
-def analyse_log(path, override: dict | None = None):
-    """(experiment name, Scores) of one log."""
+def experiment_of_log(log, given=None):
+    """The descriptor that scores `log`: `given` (a name, file or descriptor; its name must be the
+    log's), else the file the log records as its source when that file is there, else the
+    registered experiment of the log's name. An error says how to point at the experiment."""
     from bench import experiments
+
+    path = getattr(log, "path", "log")
+    md = log.metadata.get("experiment")
+    if not isinstance(md, dict) or "name" not in md:
+        raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+    name = md["name"]
+    if given is not None:
+        exp = experiments.get(given)
+        if exp.name != name:
+            raise ConfigError(f"{path}: a log of experiment {name!r}, not of {exp.name!r} ({given})")
+        return exp
+    src = md.get("source") if isinstance(md.get("source"), dict) else {}
+    if src.get("kind") == "file":
+        ref = Path(str(src.get("ref", "")))
+        if ref.is_file():
+            return experiments.load_file(ref)
+        try:
+            return experiments.get(name)
+        except ConfigError:
+            raise ConfigError(f"{path}: experiment {name!r} was loaded from the file {ref}, which is not "
+                              "there any more: give it with --experiment FILE") from None
+    try:
+        return experiments.get(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}; a log of another lab's experiment? give it with "
+                          "--experiment NAME|FILE") from None
+
+
+def analyse_log(path, override: dict | None = None, *, experiment=None):
+    """(experiment name, Scores) of one log (`experiment`: see `experiment_of_log`)."""
     from bench.record import open_log
 
     log = open_log(path)
     try:
-        md = log.metadata.get("experiment")
-        if not md or "name" not in md:
-            raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
-        exp = experiments.get(md["name"])
+        exp = experiment_of_log(log, experiment)
+        md = log.metadata["experiment"]
         try:
-            return md["name"], exp.analyse(log, params_override=override)
+            return md["name"], exp.score(log, params_override=override)
         except BenchError:
             raise
         except (TypeError, KeyError, AttributeError, IndexError, ValueError, RecursionError) as exc:
@@ -113,10 +143,10 @@ def analyse_log(path, override: dict | None = None):
         log.close()
 
 
-def replay_log(path, out_dir, override: dict | None = None) -> dict:
+def replay_log(path, out_dir, override: dict | None = None, experiment=None) -> dict:
     """Score one log; writes NAME.scores.json (NAME = the experiment, or the log's file name when
     it differs, so that several logs of one experiment do not overwrite each other)."""
-    name, scores = analyse_log(path, override)
+    name, scores = analyse_log(path, override, experiment=experiment)
     stem = Path(path).stem
     label = name if stem == name else stem
     p = scores.write(out_dir, stem=label)
@@ -166,16 +196,16 @@ def summary_table(results: list[dict]) -> str:
 
 
 def headline(experiment: str, ms: list[dict]) -> list[dict]:
-    """The measurements an experiment names in its HEADLINE (fnmatch patterns), else its first three
-    limited ones."""
+    """The measurements an experiment's descriptor names in its headline (fnmatch patterns), else
+    its first three limited ones."""
     from fnmatch import fnmatchcase
 
     from bench import experiments
 
     try:
-        pats = getattr(experiments.get(experiment).module, "HEADLINE", None)
+        pats = experiments.get(experiment).headline
     except BenchError:
-        pats = None
+        pats = ()
     if not pats:
         return [m for m in ms if m.get("limit") is not None][:3]
     return [m for p in pats for m in ms if fnmatchcase(m["name"], p)]

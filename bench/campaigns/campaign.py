@@ -21,17 +21,6 @@ from pathlib import Path
 from bench import experiments
 from bench.errors import BenchError
 
-#: the fits the demo makes after the runs: experiment → (model, parameters)
-#: (bench/analysis/calibrate.py builds the fitted parameter set from them)
-DEMO_FITS = [("sam-effect", "gccr", ["ei"]), ("hysteresis", "gccr", ["ei"]), ("stiffness", "gccr", ["ei"]),
-             ("friction", "notched", ["mu", "mu_slope"]),
-             ("cylinder-stiffness", "cylinder", ["stiffness", "backlash"]),
-             ("spring-calibration", "spring", ["ks"])]
-
-#: longest first, so two workers finish together
-ORDER_HINT = ["friction", "hysteresis", "stiffness", "shape-vs-length", "notched-shape", "sam-effect",
-              "cylinder-stiffness", "spring-calibration"]
-
 
 def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: str | None = None,
          identity: dict | None = None, sim_preset: str | None = None, overrides=None) -> dict:
@@ -63,7 +52,7 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     from bench.running.progress import progress_bar
 
     names = names or experiments.names()
-    todo = sorted(names, key=lambda n: ORDER_HINT.index(n) if n in ORDER_HINT else 99)
+    todo = longest_first(names, config)
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}
     bar = progress_bar(total=len(todo), desc="demo", unit="experiment", disable=not progress)
@@ -96,6 +85,26 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     return ordered
 
 
+def longest_first(names: list[str], config: str | None = None) -> list[str]:
+    """`names` by the estimated virtual duration of their demo runs (preflight on the simulated
+    bench's config), longest first, so that parallel workers finish together."""
+    from bench.running.preflight import preflight
+    from bench.running.rig_info import rig_info_from_config
+    from drivers.config import load_config, load_sim_config
+
+    info = rig_info_from_config(load_sim_config() if config is None else load_config(config), sim=True)
+
+    def estimate(name: str) -> float:
+        try:
+            exp = experiments.get(name)
+            return preflight(exp.plan(exp.resolve(demo=True), info), info).duration_s
+        except Exception:  # the run itself reports what is wrong
+            return 0.0
+
+    est = {n: estimate(n) for n in names}
+    return sorted(names, key=lambda n: -est[n])
+
+
 def demo_params_text(results: list[dict]) -> str:
     lines = ["### Demo parameters", "",
              "The demo runs every experiment with the shortened `[demo]` parameters of its TOML "
@@ -111,16 +120,21 @@ def demo_params_text(results: list[dict]) -> str:
 
 
 def run_fits(out_dir: Path, results: list[dict]) -> list[dict]:
-    """The DEMO_FITS on the campaign's logs (→ fits.json): fitted value ± stderr vs plant truth."""
+    """Each experiment's demo fit (its descriptor's ``demo_fit``) on the campaign's logs
+    (→ fits.json): fitted value ± stderr vs plant truth."""
     from bench.analysis.fit import fit_log
 
-    ran = {r["name"] for r in results if "scores" in r}
     out = []
-    for name, model, params in DEMO_FITS:
-        if name not in ran:
+    for r in results:
+        if "scores" not in r:
             continue
+        name = r["name"]
+        demo_fit = experiments.get(name).demo_fit
+        if demo_fit is None:
+            continue
+        model, params = demo_fit
         try:
-            res = fit_log(out_dir / f"{name}.mcap", model, params)
+            res = fit_log(out_dir / f"{name}.mcap", model, list(params))
         except BenchError as exc:
             out.append({"experiment": name, "model": model, "error": str(exc)})
             continue
@@ -169,13 +183,14 @@ def replay_task(task: dict) -> dict:
     from bench.analysis.replaying import replay_log
     from bench.campaigns.catalog.records import record_of_log
 
-    r = replay_log(task["log"], task["out"], task.get("override"))
+    r = replay_log(task["log"], task["out"], task.get("override"), experiment=task.get("experiment"))
     r["record"] = record_of_log(task["log"], r["scores"], override=task.get("override"))
     return r
 
 
 def replay_logs(logs, out_dir, override=None, *, jobs: int = 2, dask: str | None = None, catalog=None,
-                progress: bool = True, client=None, inline: bool | None = None) -> list[dict]:
+                progress: bool = True, client=None, inline: bool | None = None,
+                experiment: str | None = None) -> list[dict]:
     """`bench replay` of many logs: results in the order of `logs`, each catalogued as it finishes
     (a failed log: {"log", "error"})."""
     from bench.campaigns.catalog import Catalog
@@ -183,7 +198,7 @@ def replay_logs(logs, out_dir, override=None, *, jobs: int = 2, dask: str | None
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    tasks = [{"log": str(p), "out": str(out), "override": override} for p in logs]
+    tasks = [{"log": str(p), "out": str(out), "override": override, "experiment": experiment} for p in logs]
     results: dict[str, dict] = {}
     cat = None
     try:
@@ -217,13 +232,15 @@ def fit_task(task: dict) -> dict:
     from bench.analysis.fit import fit_log
     from bench.analysis.score import _jsonable
 
-    res = fit_log(task["log"], task["model"], task["params"], shape_model=task["shape_model"])
+    res = fit_log(task["log"], task["model"], task["params"], shape_model=task["shape_model"],
+                  experiment=task.get("experiment"))
     fit = json.loads(json.dumps(_jsonable(res.as_dict()), default=str))   # plain JSON types only
     return {"log": task["log"], "fit": fit, "experiment": res.experiment}
 
 
 def fit_logs(logs, model: str, names: list[str], *, shape_model: str = "exact", jobs: int = 2,
-             dask: str | None = None, progress: bool = True, catalog=None) -> list[dict]:
+             dask: str | None = None, progress: bool = True, catalog=None,
+             experiment: str | None = None) -> list[dict]:
     """`bench fit` of many logs (results in the order of `logs`); every fit also lands in the
     catalogued run's fits (by model), when the run is catalogued."""
     from bench.campaigns.catalog import Catalog
@@ -232,7 +249,8 @@ def fit_logs(logs, model: str, names: list[str], *, shape_model: str = "exact", 
     from bench.record import open_log
     from bench.record.identity import identity_of
 
-    tasks = [{"log": str(p), "model": model, "params": names, "shape_model": shape_model} for p in logs]
+    tasks = [{"log": str(p), "model": model, "params": names, "shape_model": shape_model,
+              "experiment": experiment} for p in logs]
     results: dict[str, dict] = {}
     from bench.campaigns.catalog import catalog_path
 
@@ -276,6 +294,7 @@ def fit_many_cli(args) -> int:
 
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     res = fit_logs(args.log, args.model, names, shape_model=args.shape_model, jobs=args.jobs,
+                   experiment=args.experiment,
                    dask=dask_address(args.dask), progress=sys.stderr.isatty(), catalog=args.catalog)
     bad = 0
     for r in res:

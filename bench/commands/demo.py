@@ -7,15 +7,9 @@ import sys
 import time
 from pathlib import Path
 
-#: part 2 of the demo: calibrate-then-score on this sim preset, with these experiments
-CAL_PRESET = "miscalibrated"
-CAL_NAMES = ("shape-vs-length", "stiffness")
-#: the shapes scored with the exact elastica without SAM: what the calibration can repair (EI),
-#: apart from the paper model's own form error (000's half weight lumped at the tip)
-#: part 2's plant is deliberately not the paper's prototype: its stiffening is not compared with the
-#: paper's (paper_checks=false), only the model's predictions, which the calibration can fix
-CAL_OVERRIDES = {"shape-vs-length": ['model="exact"', "sam=false", "exact_with_guided_end=true"],
-                 "stiffness": ["paper_checks=false"]}
+#: part 2 of the demo: calibrate-then-score on this sim preset (drivers/sim/presets.py), with the
+#: experiments whose TOML has a [calibration_demo] table of parameter overrides
+DEFAULT_CALIBRATION_PRESET = "miscalibrated"
 
 
 def register(sub) -> None:
@@ -43,9 +37,10 @@ def register(sub) -> None:
 
     add_catalog_arg(p)
     add_identity_args(p)
-    p.add_argument("--calibration-preset", default=CAL_PRESET, metavar="NAME",
+    p.add_argument("--calibration-preset", default=DEFAULT_CALIBRATION_PRESET, metavar="NAME",
                    help=f"sim preset of part 2, calibrate-then-score on a miscalibrated plant (default "
-                        f"{CAL_PRESET}; 'none' skips part 2; drivers/sim/presets.py)")
+                        f"{DEFAULT_CALIBRATION_PRESET}; 'none' skips part 2; drivers/sim/presets.py); part 2 "
+                        "runs the experiments whose TOML has a [calibration_demo] table")
     p.set_defaults(func=run)
 
 
@@ -53,15 +48,18 @@ def _calibration_part(out: Path, args) -> bool:
     """Part 2: the GCCR experiments on the sim preset `args.calibration_preset` (true EI 0.30 vs
     the nominal 0.4565), their fits, calibrate-then-score, written as a demo directory of its
     own, DIR/<preset>/ (its report.md; DIR/report.md shows its verdicts as a labelled part)."""
+    from bench import experiments
     from bench.analysis.calibrate import close_loop
     from bench.analysis.demo_report import write_demo_info, write_demo_report
     from bench.campaigns.campaign import run_campaign, run_fits
 
     preset = args.calibration_preset
     sub = out / preset
+    overrides = {n: dict(e.calibration_demo) for n in experiments.names()
+                 if (e := experiments.get(n)).calibration_demo is not None}
     print(f"part 2: calibrate, then score, on the sim preset {preset!r} → {sub}/", flush=True)
     res = run_campaign(sub, seed=args.seed, jobs=args.jobs, progress=sys.stderr.isatty(),
-                       names=list(CAL_NAMES), sim_preset=preset, overrides=CAL_OVERRIDES)
+                       names=list(overrides), sim_preset=preset, overrides=overrides)
     fits = run_fits(sub, res)
     cal_error, loop = None, None
     try:

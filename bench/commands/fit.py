@@ -8,19 +8,21 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    from bench.analysis.fit import PARAMS
-
-    models = "; ".join(f"{m}: {', '.join(p)}" for m, p in PARAMS.items())
     p = sub.add_parser(
         "fit", help="least-squares fit of model parameters to a log, with uncertainties",
         description="Fit model parameters to the measured data of a log (scipy least_squares; standard "
                     "errors from the covariance), compare with the plant truth of simulated runs, and "
                     "re-score the log with the fitted set. A parameter the data do not identify (at a "
                     "bound, a huge or NaN standard error, strongly correlated, or a flat cost) is "
-                    f"reported as such and the exit code is 1. Models and parameters: {models}.")
+                    "reported as such and the exit code is 1. The models and their parameters are the "
+                    "log's experiment's (`bench experiments NAME` lists them).")
     p.add_argument("log", metavar="LOG", nargs="+",
                    help="MCAP log of a `bench run` (several: fitted in parallel, see --jobs / --dask)")
-    p.add_argument("--model", required=True, choices=sorted(PARAMS), help="the model to fit")
+    p.add_argument("--model", required=True,
+                   help="the model to fit (one of the log's experiment's fit models)")
+    p.add_argument("--experiment", metavar="NAME|FILE",
+                   help="the log's experiment, when the log's own record does not find it (an experiment "
+                        "file moved, or another lab's experiment)")
     p.add_argument("--params", required=True, metavar="A,B", help="comma-separated parameter names")
     p.add_argument("--shape-model", choices=("exact", "paper"), default="exact",
                    help="GCCR shape model of the fit (default exact: the distributed-weight elastica)")
@@ -46,7 +48,7 @@ def run(args) -> int:
         return fit_many_cli(args)
     args.log = args.log[0]
     names = [n.strip() for n in args.params.split(",") if n.strip()]
-    res = fit_log(args.log, args.model, names, shape_model=args.shape_model)
+    res = fit_log(args.log, args.model, names, shape_model=args.shape_model, experiment=args.experiment)
     print(f"fit of {args.model} to {args.log} ({res.experiment}): {res.n_residuals} residuals, "
           f"rms {res.rms:.4g}, {res.status}")
     for p in res.params:
@@ -59,7 +61,7 @@ def run(args) -> int:
     from bench.campaigns.campaign import catalogue_fit
 
     catalogue_fit(args.log, args.model, res.as_dict(), args.catalog)   # fits in the catalogue
-    scores = rescore(args.log, res) if res.override() else None
+    scores = rescore(args.log, res, experiment=args.experiment) if res.override() else None
     if scores is not None:
         print(f"re-scored with the fitted set: {scores.verdict}")
     if args.out:

@@ -20,6 +20,9 @@ def register(sub) -> None:
                    help="TOML of model parameter overrides, tables [gccr] / [notched] / [arm] "
                         "(e.g. written by `bench fit`)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: replay/ next to the first log)")
+    p.add_argument("--experiment", metavar="NAME|FILE",
+                   help="the logs' experiment, when a log's own record does not find it (an experiment file "
+                        "moved, or another lab's experiment)")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes for many logs (default 2)")
     from bench.campaigns.catalog import add_catalog_arg
     from bench.campaigns.executor import add_executor_args
@@ -40,7 +43,7 @@ def run(args) -> int:
     out = Path(args.out) if args.out else logs[0].parent / "replay"
     check_output_dir(out, "--out directory", create=False)  # before any log is replayed
     results = replay_logs(logs, out, override, jobs=args.jobs, dask=dask_address(args.dask),
-                          catalog=args.catalog, progress=sys.stderr.isatty())
+                          catalog=args.catalog, progress=sys.stderr.isatty(), experiment=args.experiment)
     scored = [r for r in results if r.get("scores")]
     table = summary_table(scored)
     write_text_atomic(out / "summary.md", table + "\n")

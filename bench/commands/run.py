@@ -18,11 +18,12 @@ def register(sub) -> None:
     p = sub.add_parser(
         "run", help="run one experiment and score it",
         description="Run one experiment (plan → engine → MCAP log → analysis of the closed log → scores). "
-                    f"Experiments: {names}. Writes DIR/NAME.mcap and DIR/NAME.scores.json (DIR: --out, or a "
+                    f"Experiments: {names}; or an experiment file, path/to/my_experiment.py (docs/api.md). "
+                    "Writes DIR/NAME.mcap and DIR/NAME.scores.json (DIR: --out, or a "
                     "new time-stamped directory logs/<UTC time>-NAME/ for every run). A DIR that already "
                     "holds run NAME is refused unless --force; with --force the new run replaces the old "
                     f"files only when it completes. {EXIT_CODES}")
-    p.add_argument("name", metavar="NAME", help=f"the experiment ({names})")
+    p.add_argument("name", metavar="NAME|FILE", help=f"the experiment ({names}), or an experiment file")
     src = p  # --config FILE --sim: the devices of that config on the simulated bench
     src.add_argument("--sim", action="store_true", help="use the simulated bench (default without --config; "
                                                         "with --config: that config's devices simulated)")
@@ -68,20 +69,21 @@ def run(args) -> int:
     from bench.record.outputs import promote, run_dir
     from bench.running.runner import run_experiment
 
-    experiments.get(args.name)  # an unknown name is refused before any directory is chosen
+    exp = experiments.get(args.name)  # an unknown name is refused before any directory is chosen
+    name = exp.name
     sim = args.sim or args.config is None
     out_dir, replacing, staging = None, False, None
     if not args.dry_run:
-        out_dir, replacing = run_dir(args.out, args.name, force=args.force)
+        out_dir, replacing = run_dir(args.out, name, force=args.force)
         if replacing:  # the finished run stays until the new one completes
-            staging = out_dir / f".{args.name}.incomplete"
+            staging = out_dir / f".{name}.incomplete"
             if staging.exists():
                 shutil.rmtree(staging)
     target = staging or out_dir
     created = target is not None and not target.exists()
     live = None if args.dry_run else open_live(args)
     try:
-        out = run_experiment(args.name, sim=sim, config=args.config, seed=args.seed, overrides=args.param,
+        out = run_experiment(experiments.ref_of(exp), sim=sim, config=args.config, seed=args.seed, overrides=args.param,
                              out_dir=target if target is not None else "logs", dry_run=args.dry_run,
                              demo=args.demo_params,
                              progress=not args.no_progress,  # plain lines when stderr is not a terminal
@@ -111,7 +113,7 @@ def run(args) -> int:
     catalogue_outcome(out, args)  # after the files sit where they stay
     s = out.scores
     assert s is not None
-    print(f"{args.name}: {s.verdict}  ({out.log_path}, {out.scores_path})")
+    print(f"{name}: {s.verdict}  ({out.log_path}, {out.scores_path})")
     for m in s.measurements:
         lim = f"  [{m.limit.text(m.unit)}]" if m.limit else ""
         print(f"  {m.name:<28} {m.value:>12.5g} {m.unit:<6} {m.verdict:<8}{lim}")

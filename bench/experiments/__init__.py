@@ -1,160 +1,188 @@
-"""The registry of experiments and their parameters.
+"""The registry of experiments: built-ins, installed packages' entry points and files, all equal.
 
-Each experiment is a module here with a TOML of the same name:
+An experiment is a module defining ``EXPERIMENT = Experiment(...)`` (`bench.api.Experiment`,
+docs/api.md) with its TOML of values beside it (``NAME.toml``) or in it (a ``TOML`` string).
+`get(ref)` finds one by
 
-* ``NAME`` (the command-line name), ``FIXTURE``, ``TITLE``, ``PAPER``;
-* ``plan(params, info) -> generator of bench.running.plan steps``;
-* ``analyse(log, params_override=None) -> bench.analysis.score.Scores``, reading only
-  the closed log (`bench.record.open_log`);
-* optionally ``validate(params)`` raising `ConfigError` for values out of range.
+* a **built-in** name: a module of this package (``shape_vs_length.py`` → "shape-vs-length"),
+* an **entry point** of the group ``continuum_bench.experiments`` of an installed package
+  (``creep = "lab_project.creep:EXPERIMENT"``; the entry point's name is the experiment's), or
+* a **file**: ``path/to/my_experiment.py`` (any ref ending in ``.py`` or naming an existing file).
 
-The TOML's ``[params]`` table holds the paper's values (the defaults);
-``[demo]`` the shortened overrides `bench demo` uses (reported in the demo's
-report). ``--param key=value`` overrides are parsed as TOML values and
-type-checked against the default.
+Every command that takes an experiment takes any of the three (run, replay, fit, sweep, report,
+``runs list --experiment``). `names()` lists the built-ins and the installed ones.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
-import tomllib
-from dataclasses import dataclass
+import importlib.util
+import pkgutil
+import sys
+from functools import cache
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 from bench.errors import ConfigError
-from bench.running.param_ranges import check_range
+from bench.experiments._descriptor import Experiment, Source, parse_override, read_values
+
+__all__ = ["ENTRY_POINT_GROUP", "Experiment", "get", "is_file_ref", "load_file", "names", "parse_override",
+           "ref_of"]
 
 HERE = Path(__file__).resolve().parent
-
-#: command-line name → module, in the order of the README's experiments table
-MODULES = {
-    "friction": "friction",
-    "shape-vs-length": "shape_vs_length",
-    "sam-effect": "sam_effect",
-    "stiffness": "stiffness",
-    "hysteresis": "hysteresis",
-    "notched-shape": "notched_shape",
-    "cylinder-stiffness": "cylinder_stiffness",
-    "spring-calibration": "spring_calibration",
-}
+#: the entry-point group an installed package registers its experiments under
+ENTRY_POINT_GROUP = "continuum_bench.experiments"
 
 
-@dataclass(frozen=True)
-class Experiment:
-    name: str
-    module: ModuleType
-    defaults: dict[str, Any]
-    demo: dict[str, Any]
-    toml_path: Path
+def _builtin_modules() -> dict[str, str]:
+    """Command-line name → module name of every built-in (the public modules of this package)."""
+    return {m.name.replace("_", "-"): m.name for m in pkgutil.iter_modules([str(HERE)])
+            if not m.name.startswith("_") and not m.ispkg}
 
-    @property
-    def fixture(self) -> str:
-        return self.module.FIXTURE
 
-    @property
-    def title(self) -> str:
-        return self.module.TITLE
+def _entry_points() -> dict[str, list[Any]]:
+    from importlib.metadata import entry_points
 
-    @property
-    def paper(self) -> str:
-        return getattr(self.module, "PAPER", "")
-
-    def plan(self, params: dict, info):
-        return self.module.plan(params, info)
-
-    def analyse(self, log, params_override: dict | None = None):
-        scores = self.module.analyse(log, params_override=params_override)
-        scores.series.setdefault("params", dict(log.metadata.get("experiment", {}).get("params", {})))
-        return scores
-
-    def resolve(self, overrides: list[str] | dict | None = None, *, demo: bool = False) -> dict:
-        """Defaults (+ the demo table) + overrides, type-checked and validated."""
-        params = dict(self.defaults)
-        if demo:
-            params.update(self.demo)
-        if isinstance(overrides, dict):
-            items = list(overrides.items())
-        else:
-            items = [parse_override(o) for o in (overrides or [])]
-        for key, value in items:
-            if key not in self.defaults:
-                raise ConfigError(
-                    f"experiment {self.name!r}: unknown parameter {key!r} "
-                    f"(known: {', '.join(sorted(self.defaults))}; see {self.toml_path})")
-            params[key] = check_type(self.name, key, value, self.defaults[key])
-        validate = getattr(self.module, "validate", None)
-        if validate is not None:
-            validate(params)
-        return params
+    out: dict[str, list[Any]] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        out.setdefault(ep.name, []).append(ep)
+    return out
 
 
 def names() -> list[str]:
-    return list(MODULES)
+    """The built-in experiments, then those of installed packages (each group by name)."""
+    builtins = sorted(_builtin_modules())
+    return builtins + sorted(n for n in _entry_points() if n not in builtins)
 
 
-def get(name: str) -> Experiment:
-    if name not in MODULES:
-        raise ConfigError(f"unknown experiment {name!r} (known: {', '.join(MODULES)})")
-    mod = importlib.import_module(f"bench.experiments.{MODULES[name]}")
-    path = HERE / f"{MODULES[name]}.toml"
-    with open(path, "rb") as f:
-        data = tomllib.load(f)
-    defaults = data.get("params", {})
-    demo = data.get("demo", {})
-    for k in demo:
-        if k not in defaults:  # pragma: no cover - a packaging mistake
-            raise ConfigError(f"{path}: [demo] key {k!r} has no default in [params]")
-    return Experiment(name, mod, defaults, demo, path)
+def is_file_ref(ref: str | Path) -> bool:
+    """A ref names a file: it ends in .py, or it is a path that exists."""
+    text = str(ref)
+    return text.endswith(".py") or ("/" in text or "\\" in text) and Path(text).exists()
 
 
-def parse_override(text: str) -> tuple[str, Any]:
-    """``key=value`` → (key, value); the value is read as TOML (a bare word is a string)."""
-    if "=" not in text:
-        raise ConfigError(f"--param {text!r}: expected key=value")
-    key, raw = (s.strip() for s in text.split("=", 1))
-    if not key:
-        raise ConfigError(f"--param {text!r}: empty key")
+def get(ref: str | Path | Experiment) -> Experiment:
+    """The loaded descriptor (its TOML values attached) of a built-in name, an entry-point name
+    or a file; an `Experiment` given is loaded as it is (its values read if it has none)."""
+    if isinstance(ref, Experiment):
+        return ref if ref.source is not None else read_values(ref)
+    if is_file_ref(ref):
+        return load_file(ref)
+    name = str(ref)
+    builtins = _builtin_modules()
+    eps = _entry_points().get(name, [])
+    if name in builtins:
+        if eps:
+            where = ", ".join(f"{ep.value} ({_dist_name(ep)})" for ep in eps)
+            raise ConfigError(f"experiment {name!r}: the built-in and installed entry point(s) {where} "
+                              "have the same name; rename the package's entry point")
+        return _builtin(name, builtins[name])
+    if len(eps) > 1:
+        raise ConfigError(f"experiment {name!r} is registered by {len(eps)} installed packages "
+                          f"({', '.join(_dist_name(e) for e in eps)}): uninstall one or rename it")
+    if eps:
+        return _entry_point(eps[0])
+    raise ConfigError(f"unknown experiment {name!r} (known: {', '.join(names())}; or give an experiment "
+                      "file, path/to/experiment.py)")
+
+
+def ref_of(exp: Experiment) -> str:
+    """What finds `exp` again in another process: its name, or its file's path."""
+    if exp.source is not None and exp.source.kind == "file":
+        return exp.source.ref
+    return exp.name
+
+
+@cache
+def _builtin(name: str, module: str) -> Experiment:
+    mod = importlib.import_module(f"{__name__}.{module}")
+    exp = _descriptor_of(mod, f"{__name__}.{module}", name)
+    return _with_source(read_values(exp, mod), Source("builtin", mod.__name__))
+
+
+@cache
+def _entry_point_cached(name: str, value: str, dist: str) -> Experiment:
+    from importlib.metadata import EntryPoint
+
+    ep = EntryPoint(name=name, value=value, group=ENTRY_POINT_GROUP)
+    where = f"entry point {name} = {value!r} ({dist})"
     try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        if "," in raw and not raw.startswith("["):
-            try:
-                value = tomllib.loads(f"v = [{raw}]")["v"]
-            except tomllib.TOMLDecodeError:
-                value = raw
-        else:
-            value = raw
-    return key, value
+        obj = ep.load()
+    except Exception as exc:
+        raise ConfigError(f"experiment {name!r}: {where} cannot be loaded: "
+                          f"{type(exc).__name__}: {exc}") from exc
+    mod = sys.modules.get(ep.module)
+    exp = obj if isinstance(obj, Experiment) else _descriptor_of(obj, where, name)
+    if exp.name != name:
+        raise ConfigError(f"experiment {name!r}: {where} is the experiment {exp.name!r}: the entry point's "
+                          "name must be the experiment's")
+    return _with_source(read_values(exp, mod), Source("entry_point", f"{dist}:{value}"))
 
 
-def check_type(exp: str, key: str, value: Any, default: Any) -> Any:
-    """Coerce `value` to the type of `default` (int → float allowed; a scalar → a 1-list)."""
-    where = f"experiment {exp!r}: parameter {key!r}"
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
-        return value
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        check_range(where, key, value)
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        check_range(where, key, float(value))
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        return value
-    if isinstance(default, list):
-        if not isinstance(value, list):
-            value = [value]
-        if not value:
-            raise ConfigError(f"{where}: expected a non-empty list")
-        proto = default[0] if default else value[0]
-        return [check_type(exp, f"{key}[{i}]", v, proto) for i, v in enumerate(value)]
-    return value
+def _entry_point(ep: Any) -> Experiment:
+    return _entry_point_cached(ep.name, ep.value, _dist_name(ep))
+
+
+def _dist_name(ep: Any) -> str:
+    dist = getattr(ep, "dist", None)
+    return getattr(dist, "name", None) or "an installed package"
+
+
+_FILES: dict[tuple[str, str], Experiment] = {}
+
+
+def load_file(path: str | Path) -> Experiment:
+    """The experiment of a Python file (its ``EXPERIMENT``), with its TOML beside it or in it.
+    A file is loaded once per content: the same file again gives the same descriptor."""
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise ConfigError(f"experiment file {p} not found")
+    p = p.resolve()
+    data = p.read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    key = (str(p), digest)
+    if key in _FILES:
+        return _FILES[key]
+    modname = f"continuum_bench_experiment_{p.stem.replace('-', '_')}_{digest[:10]}"
+    spec = importlib.util.spec_from_file_location(modname, p)
+    if spec is None or spec.loader is None:
+        raise ConfigError(f"experiment file {p}: not a Python module")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = mod   # dataclasses and type hints look their module up by name
+    try:
+        spec.loader.exec_module(mod)
+    except ConfigError:
+        sys.modules.pop(modname, None)
+        raise
+    except Exception as exc:
+        sys.modules.pop(modname, None)
+        import traceback
+
+        tb = traceback.extract_tb(exc.__traceback__)
+        line = next((f"line {f.lineno}" for f in reversed(tb) if f.filename == str(p)), "")
+        at = f": {line}" if line else ""
+        raise ConfigError(f"experiment file {p}{at}: {type(exc).__name__}: {exc}") from exc
+    exp = _descriptor_of(mod, str(p), None)
+    builtins = _builtin_modules()
+    if exp.name in builtins or exp.name in _entry_points():
+        raise ConfigError(f"experiment file {p}: the name {exp.name!r} is taken by a registered experiment; "
+                          "give the file's experiment another name")
+    exp = _with_source(read_values(exp, mod, p), Source("file", str(p), digest))
+    _FILES[key] = exp
+    return exp
+
+
+def _descriptor_of(obj: Any, where: str, name: str | None) -> Experiment:
+    exp = getattr(obj, "EXPERIMENT", None)
+    if not isinstance(exp, Experiment):
+        raise ConfigError(f"{where}: defines no EXPERIMENT = bench.api.Experiment(...) (docs/api.md)")
+    if name is not None and exp.name != name:
+        raise ConfigError(f"{where}: its EXPERIMENT is named {exp.name!r}, expected {name!r}")
+    return exp
+
+
+def _with_source(exp: Experiment, source: Source) -> Experiment:
+    import dataclasses
+
+    return dataclasses.replace(exp, source=source)

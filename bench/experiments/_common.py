@@ -50,7 +50,7 @@ class MarkersRec:
 class RunLog:
     """The experiment-relevant content of a closed log."""
 
-    def __init__(self, log, params_override: dict | None = None):
+    def __init__(self, log, params_override: dict | None = None, *, experiment=None):
         self.log = log
         md = log.metadata
         if "experiment" not in md:
@@ -58,7 +58,9 @@ class RunLog:
                                  "recorded by `bench run`")
         self.experiment = md["experiment"]
         self.name = self.experiment["name"]
-        self.params = dict(self.experiment.get("params", {}))
+        recorded = dict(self.experiment.get("params", {}))
+        #: the run's parameters: typed by the experiment's schema when it is given
+        self.params: Any = recorded
         self.truth = dict(md.get("truth") or {})
         self.model_params_raw = copy.deepcopy(md.get("model_params") or {})
         self.rig = md.get("rig", {})
@@ -92,6 +94,12 @@ class RunLog:
         if not any(e.get("kind") == "run_end" for e in self.events):
             why = getattr(log, "problem", None) or "the run did not finish (no run_end event)"
             raise RecordingError(f"{getattr(log, 'path', 'log')}: cannot score an unfinished run: {why}")
+        if experiment is not None:
+            try:
+                self.params = experiment.build_params(recorded, where="the log's recorded parameters")
+            except ConfigError as exc:
+                raise RecordingError(f"{getattr(log, 'path', 'log')}: {exc} (a log of another version of "
+                                     "the experiment?)") from None
 
     def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
         return _select(self.captures, label, tags)

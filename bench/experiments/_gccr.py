@@ -15,20 +15,31 @@ import math
 import numpy as np
 
 from bench.errors import ConfigError
+from bench.experiments._descriptor import FitModel, FitParameter, Params, param
 from bench.running.plan import CaptureImage, Mark, Move, MoveMany, Prompt, Wait
 
 RODS = ("rod_1", "rod_2", "rod_3")
+#: the scoring models of the GCCR experiments: 000 eq 8–21 or the distributed-weight elastica
+MODELS = ("paper", "exact")
 
 
-def check_lengths(name: str, lengths, p: dict) -> None:
-    """Lengths ≥ L0, and the scoring model (if the experiment has one) "paper" or "exact"."""
+class GccrRigParams(Params):
+    """The parameters every GCCR experiment has: the rig's motion and its camera measurement."""
+
+    l0_m: float = param(min=0.0, min_exclusive=True, doc="minimum length (rods at 0 mm)")
+    rod_speed_mm_s: float = param(doc="rod actuator speed")
+    settle_s: float = param(doc="wait after each change before measuring")
+    frames: int = param(doc="camera frames averaged per shape")
+    marker_offset_mm: float = param(doc="marker dots on the robot's surface: its radius toward the camera")
+    guided_end_mass_kg: float = param(min=0.0, doc="weighed guided end (end plate, rod/cable ends): "
+                                                   "the fits add its weight")
+
+
+def check_lengths(name: str, lengths, p) -> None:
+    """Every length at least the minimum length L0."""
     for L in lengths:
         if not p["l0_m"] <= L:
             raise ConfigError(f"{name}: length {L} m is below the minimum length l0_m = {p['l0_m']} m")
-    if p.get("model", "paper") not in ("paper", "exact"):
-        raise ConfigError(f"{name}: parameter 'model' must be \"paper\" or \"exact\", got {p['model']!r}")
-    if p.get("frames", 1) < 1 or p.get("settle_s", 0.0) < 0:
-        raise ConfigError(f"{name}: frames must be >= 1 and settle_s >= 0")
 
 
 def set_length(length_m: float, p: dict):
@@ -138,13 +149,9 @@ def paired_residuals_mm(pred_ab: np.ndarray, meas_ab: np.ndarray, length_m: floa
     return (np.column_stack([a, b]) - meas_ab).ravel() * 1000.0
 
 
-def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
+def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model gccr: the measured shapes vs `models.gccr.exact_shape` (or paper_shape)."""
     from bench.analysis.fit import Problem, nan_to_big, truth_of
-    from bench.errors import ConfigError
-
-    if model != "gccr":
-        raise ConfigError(f"bench fit: a {run.name!r} log fits model 'gccr', not {model!r}")
     from models.gccr import exact_shape, paper_shape
 
     fn = exact_shape if shape_model == "exact" else paper_shape
@@ -187,6 +194,48 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
                    [truth_of(run.truth, *truth_keys.get(k, (k,))) for k in names],
                    {"conditions": len(conds), "conditions_used": used, "shape_model": shape_model,
                     "guided_end_mass_kg": tip_n / G})
+
+
+FIT = FitModel("gccr", {"ei": FitParameter("gccr", "ei_nm2", 1e-3, 10.0),
+                        "mu": FitParameter("gccr", "mu", 0.0, 2.0),
+                        "ks": FitParameter("gccr", "spring_k_n_m", 0.0, 1e4)},
+               fit_problem, doc="the measured shapes vs the exact elastica (or --shape-model paper)")
+
+
+# ------------------------------------------------------------------ plots and tables (000)
+#: the two SAM states of the paper-000 plots: series key, colour, legend text
+SAM_STYLES = (("sam", "C0", "with SAM"), ("nosam", "C3", "without SAM"))
+
+
+def ab_mm(points) -> tuple[np.ndarray, np.ndarray]:
+    """(x along the base axis, y up) in mm from model (a, b) points in m."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    return p[:, 1] * 1000, -p[:, 0] * 1000
+
+
+def fmt(v) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    return f"{v:.4g}" if isinstance(v, (int, float)) else str(v)
+
+
+def paper_table(s: dict, title: str, suffixes: list[tuple[str, str]]) -> list[str]:
+    """Table 3/4 of paper 000 rebuilt from a scores dict: per length (and SAM state), paper / this run."""
+    ms = {m["name"]: m for m in s["measurements"]}
+    cols = [("EE_d", "mm"), ("EE_L075", "%"), ("AE_d", "mm"), ("AE_L075", "%")]
+    out = [f"{title} (paper / this run; % of 0.75 m as in the paper, docs/errata.md#000-tables-3-and-4)", "",
+           "| length | state | EE_d (mm) | EE_L (%) | AE_d (mm) | AE_L (%) |", "|---|---|---|---|---|---|"]
+    tags = sorted({k.split("@", 1)[1] for k in ms if k.startswith("EE_d@")})
+    for suf, state in suffixes:
+        for tag in tags:
+            if suf and not tag.endswith(suf) or not suf and "_" in tag:
+                continue
+            cells = []
+            for c, _ in cols:
+                m = ms.get(f"{c}@{tag}")
+                cells.append("—" if m is None else f"{fmt(m.get('paper'))} / {fmt(m['value'])}")
+            out.append(f"| {tag.split('m', 1)[0]} m | {state} | " + " | ".join(cells) + " |")
+    return out
 
 
 # ------------------------------------------------------------------ paper consistency (000)

@@ -18,14 +18,10 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.errors import ConfigError
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 
 NAME = "cylinder-stiffness"
-FIXTURE = "cylinder"
-TITLE = "Lead-screw cylinder stiffness and backlash (004 eq 13)"
-PAPER = "004"
-HEADLINE = ["stiffness", "stiffness_vs_model", "backlash"]  # for summary tables
-PARK = {"cylinder": 0.0}  # after an abort: retract off the load cell
 ACT = "cylinder"
 FORCE = "loadcell.cylinder"
 POS = "actuator.cylinder.position_mm"
@@ -33,14 +29,30 @@ POS = "actuator.cylinder.position_mm"
 GIVEN = {"small": (1416.0, 2210.0, 2650.0), "big": (1556.0, 2470.0, 3000.0)}
 
 
-def validate(p: dict) -> None:
+class CylinderParams(Params):
+    start_mm: float = param(doc="first position of the contact search")
+    search_step_mm: float = param(min=0.0, min_exclusive=True, doc="contact search step")
+    contact_n: float = param(doc="force that marks contact")
+    step_um: float = param(min=0.0, min_exclusive=True, doc="displacement step of the load–deflection curve")
+    max_force_n: float = param(doc="loading stops before this force (checked before each step)")
+    max_points: int = param(min=3, doc="points per branch at most")
+    speed_mm_s: float = param()
+    settle_s: float = param()
+    capture_s: float = param()
+    rate_hz: float = param()
+    fit_lo: float = param(min=0.0, max=1.0, unit="",
+                          doc="the stiffness is fitted above this fraction of the max force")
+    fit_hi: float = param(min=0.0, max=1.0, unit="", doc="... and below this one")
+    arm: str = param(choices=tuple(GIVEN), doc="which cylinder of 004 eq 13 ([small_cylinder] of arm.toml)")
+    fixture_stiffness_n_per_um: float = param(min=0.0, min_exclusive=True,
+                                              doc="load-cell fixture pad in series with the cylinder")
+    tolerance_pct: float = param(min=0.0, doc="|K − model| / model: pass band (marginal twice)")
+
+
+def validate(p: CylinderParams) -> None:
     if not 0 < p["contact_n"] < p["max_force_n"]:
         raise ConfigError(f"cylinder-stiffness: need 0 < contact_n < max_force_n, got contact_n = "
                           f"{p['contact_n']!r}, max_force_n = {p['max_force_n']!r}")
-    if not (p["step_um"] > 0 and p["search_step_mm"] > 0 and p["max_points"] >= 3
-            and p["fixture_stiffness_n_per_um"] > 0):
-        raise ConfigError("cylinder-stiffness: need step_um > 0, search_step_mm > 0, max_points >= 3 "
-                          "and fixture_stiffness_n_per_um > 0")
     rise = p["fixture_stiffness_n_per_um"] * p["step_um"]
     if rise >= 0.25 * (p["max_force_n"] - p["contact_n"]):
         k_fix = p["fixture_stiffness_n_per_um"]
@@ -49,8 +61,6 @@ def validate(p: dict) -> None:
                           "a loading branch up to max_force_n; use smaller steps")
     if not 0 <= p["fit_lo"] < p["fit_hi"] <= 1:
         raise ConfigError("cylinder-stiffness: need 0 <= fit_lo < fit_hi <= 1")
-    if p["arm"] not in GIVEN:
-        raise ConfigError(f"cylinder-stiffness: arm must be one of {', '.join(GIVEN)}")
 
 
 def plan(p: dict, info):
@@ -169,8 +179,7 @@ def backlash_truth_um(run) -> float | None:
     return None if b is None else float(b)
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
-    run = RunLog(log, params_override)
+def analyse(run: RunLog) -> Scores:
     p = run.params
     br = branches(run)
     xl, fl = br["loading"]
@@ -224,13 +233,11 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     return s
 
 
-def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
+def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model cylinder --params stiffness,backlash: both branches at once,
     F = K·(x − x0) loading and F = K·(x − x0 + b) unloading (x0 profiled out)."""
     from bench.analysis.fit import Problem, truth_of
 
-    if model != "cylinder":
-        raise ConfigError(f"bench fit: a {NAME!r} log fits model 'cylinder', not {model!r}")
     names = [k for _, k, _, _ in keys]
     p = run.params
     br = branches(run)
@@ -256,3 +263,37 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     truth = {"stiffness_n_per_um": truth_of(run.truth, "stiffness_n_per_um", "k_total_n_per_um"),
              "backlash_um": backlash_truth_um(run)}
     return Problem(residuals, x0v, np.maximum(np.abs(x0v), 1.0), [truth[n] for n in names])
+
+
+def plot(series: dict, d, stem: str) -> list[str]:
+    """004: the load–deflection branches with the loading fit."""
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for key, m in (("loading", "o"), ("unloading", "s")):
+        s = series[key]
+        ax.plot(np.asarray(s["x_mm"]) * 1000, s["f_n"], m, mfc="none" if key == "unloading" else None,
+                label=key)
+    fl = series["fit_loading"]
+    x = np.asarray(series["loading"]["x_mm"]) * 1000
+    if len(x) and np.isfinite(fl["slope"]):
+        ax.plot(x, fl["slope"] * x + fl["intercept"], "-",
+                label=f"fit K = {fl['slope']:.3g} N/µm (model {series['k_model']:.3g})")
+    ax.set_xlabel("drive position (µm)")
+    ax.set_ylabel("force (N)")
+    ax.set_title(f"Cylinder load–deflection, backlash {series['backlash_um']:.1f} µm (004)")
+    ax.legend(fontsize=8)
+    return [save(fig, d, stem + ".png")]
+
+
+FIT = FitModel("cylinder", {"stiffness": FitParameter("cylinder", "stiffness_n_per_um", 1e-4, 1e4),
+                            "backlash": FitParameter("cylinder", "backlash_um", 0.0, 1e4)},
+               fit_problem, doc="the force–displacement branches")
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Lead-screw cylinder stiffness and backlash (004 eq 13)", paper="004",
+    fixture="cylinder", params=CylinderParams, plan=plan, analyse=analyse, validate=validate,
+    headline=("stiffness", "stiffness_vs_model", "backlash"),
+    park={"cylinder": 0.0},  # after an abort: retract off the load cell
+    plots=(plot,), fits=(FIT,), demo_fit=("cylinder", ("stiffness", "backlash")))

@@ -16,23 +16,31 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.errors import ConfigError
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
 
 NAME = "friction"
-FIXTURE = "friction"
-TITLE = "Cable friction coefficient vs angle (002 §5.1, Fig 11)"
-PAPER = "002"
-HEADLINE = ["mu_mean", "mu_slope", "f_slope"]  # for summary tables
 ACT = "friction"
 TENSION = "tension"
 G = 9.81
 
 
-def validate(p: dict) -> None:
-    if p["cycles"] < 1 or p["stroke_mm"] <= 0 or p["mass_kg"] <= 0:
-        raise ConfigError("friction: cycles >= 1, stroke_mm > 0 and mass_kg > 0 are required")
-    if not 0 < p["middle"] <= 1:
-        raise ConfigError("friction: middle must be in (0, 1]")
+class FrictionParams(Params):
+    heights_m: list[float] = param(min=0.0, min_exclusive=True, doc="rig heights H_i (eq 44)")
+    cycles: int = param(min=1, doc="loading/unloading cycles per angle")
+    mass_kg: float = param(min=0.0, min_exclusive=True, doc="the hanging weight m")
+    start_mm: float = param(doc="actuator position at the start of each cycle")
+    stroke_mm: float = param(min=0.0, min_exclusive=True, doc="cable pulled per loading phase")
+    speed_mm_s: float = param(doc="pulling speed")
+    balance_s: float = param(doc="balance phases (actuator still)")
+    settle_s: float = param(doc="after setting a new angle")
+    rate_hz: float = param(doc="tension sampling")
+    middle: float = param(min=0.0, min_exclusive=True, max=1.0, unit="",
+                          doc="central fraction of each sliding phase used for F1/F2")
+    mu_tolerance: float = param(min=0.0, unit="", doc="|μ − plant truth| pass band (simulation)")
+
+
+def validate(p: FrictionParams) -> None:
     import dataclasses
 
     from models.notched import load_notched_params, rig_angles
@@ -117,10 +125,9 @@ def truth_mu(truth: dict, alphas: np.ndarray, heights) -> np.ndarray | None:
     return float(m0) + float(slope) * (alphas - float(a0))
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
+def analyse(run: RunLog) -> Scores:
     from models.notched import friction_force
 
-    run = RunLog(log, params_override)
     p = run.params
     W = p["mass_kg"] * G
     alpha = rig_alphas(run)
@@ -163,7 +170,7 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     return s
 
 
-def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
+def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,mu_slope] on a friction log: μ(α) = μ + s·(α − ᾱ)
     (ᾱ the mean angle) fitted to the loading forces through eq 45–46:
     F1 = mg / k(α)², k = (1 − μ tan(α/2)) / (1 + μ tan(α/2)). Without mu_slope the slope s is
@@ -172,7 +179,7 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     from models.notched import tension_ratio
 
     names = [k for _, k, _, _ in keys]
-    if model != "notched" or "mu" not in names or not set(names) <= {"mu", "mu_slope_per_rad"}:
+    if "mu" not in names:
         raise ConfigError("bench fit: a friction log fits `--model notched --params mu[,mu_slope]`")
     W = run.params["mass_kg"] * G
     alpha = rig_alphas(run)
@@ -199,3 +206,35 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     return Problem(residuals, x0, np.full(len(names), 0.1), [truth[n] for n in names],
                    {"mu_at_angle_deg": float(np.degrees(a_ref)), "slope_fixed_per_rad": None
                     if "mu_slope_per_rad" in names else slope0})
+
+
+def plot(series: dict, d, stem: str) -> list[str]:
+    """002 Fig 11: μ and the friction force against the cable angle."""
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    a = np.asarray(series["alpha_deg"], float)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
+    a1.plot(a, np.asarray(series["mu"], float), "o-", label="μ (eq 47, loading)")
+    a1.plot(a, np.asarray(series["mu_unloading"], float), "s", mfc="none", label="μ (unloading)")
+    if series.get("mu_truth"):
+        a1.plot(a, np.asarray(series["mu_truth"], float), "k--", label="plant truth")
+    a1.set_xlabel("cable angle α (deg)")
+    a1.set_ylabel("friction coefficient μ")
+    a1.legend(fontsize=8)
+    a2.plot(a, np.asarray(series["f_n"], float), "o-")
+    a2.set_xlabel("cable angle α (deg)")
+    a2.set_ylabel("friction force f (N)")
+    fig.suptitle("Friction coefficient and force vs angle (002 Fig 11)")
+    return [save(fig, d, stem + "-fig11.png")]
+
+
+FIT = FitModel("notched", {"mu": FitParameter("notched", "mu", 0.0, 1.0),
+                           "mu_slope": FitParameter("friction", "mu_slope_per_rad", -2.0, 2.0)},
+               fit_problem, doc="μ (and dμ/dα) of eq 45–47 fitted to the measured loading forces")
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Cable friction coefficient vs angle (002 §5.1, Fig 11)", paper="002",
+    fixture="friction", params=FrictionParams, plan=plan, analyse=analyse, validate=validate,
+    headline=("mu_mean", "mu_slope", "f_slope"), plots=(plot,), fits=(FIT,),
+    demo_fit=("notched", ("mu", "mu_slope")))

@@ -15,19 +15,24 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
+from bench.experiments._descriptor import Experiment, param
 from bench.running.plan import Checkpoint, Home, Mark
 
 NAME = "hysteresis"
-FIXTURE = "gccr"
-TITLE = "Load–deflection hysteresis at 0.75 m (000 Fig 13)"
-PAPER = "000"
-#: for summary tables
-HEADLINE = ["max_hysteresis_sam", "max_hysteresis_nosam", "k_r_sam", "k_r_nosam", "enhancement"]
 GAP = {"sam": 26.3, "nosam": 5.2}  # mm
 K = {"sam": 3.18, "nosam": 1.77}  # N/m
 
 
-def validate(p: dict) -> None:
+class HysteresisParams(g.GccrRigParams):
+    paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
+                                   "numbers")
+    length_m: float = param(doc="the robot length of Fig 13")
+    load_max_n: float = param(min=0.0, min_exclusive=True, doc="largest end load")
+    load_steps: int = param(doc="steps from 0 to load_max_n (and back)")
+    min_fit_load_n: float = param(min=0.0, doc="the linear stiffness is fitted above this load (000 §5.4)")
+
+
+def validate(p: HysteresisParams) -> None:
     g.check_lengths(NAME, [p["length_m"]], p)
 
 
@@ -54,10 +59,9 @@ def plan(p: dict, info):
     yield from g.sam(True)
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
+def analyse(run: RunLog) -> Scores:
     from models.metrics import hysteresis, linear_stiffness
 
-    run = RunLog(log, params_override)
     p = run.params
     s = Scores(NAME)
     series = {}
@@ -117,4 +121,29 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     return s
 
 
-fit_problem = g.fit_problem
+def plot(series: dict, d, stem: str) -> list[str]:
+    """000 Fig 13: the loading and unloading branches with and without the SAM."""
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for key, c, lab in g.SAM_STYLES:
+        s = series[key]
+        f = np.asarray(s["load_n"], float)
+        dx = np.asarray(s["dx_m"], float) * 1000
+        up = np.asarray(s["up"], bool)
+        n_up = int(up.sum())
+        ax.plot(f[:n_up], dx[:n_up], "o-", color=c, label=f"{lab} loading (k_r = {s['k']:.2f} N/m)")
+        ax.plot(f[n_up - 1:], dx[n_up - 1:], "s--", color=c, mfc="none", label=f"{lab} unloading")
+    ax.set_xlabel("end load F_cp (N)")
+    ax.set_ylabel("tip deflection ΔX (mm)")
+    ax.set_title("Loading / unloading at 0.75 m (000 Fig 13)")
+    ax.legend(fontsize=7)
+    return [save(fig, d, stem + "-fig13.png")]
+
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Load–deflection hysteresis at 0.75 m (000 Fig 13)", paper="000", fixture="gccr",
+    params=HysteresisParams, plan=plan, analyse=analyse, validate=validate,
+    headline=("max_hysteresis_sam", "max_hysteresis_nosam", "k_r_sam", "k_r_nosam", "enhancement"),
+    plots=(plot,), fits=(g.FIT,), demo_fit=("gccr", ("ei",)))

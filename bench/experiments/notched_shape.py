@@ -16,25 +16,31 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.errors import ConfigError
 from bench.experiments._common import RunLog
+from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, Tare, Wait
 
 NAME = "notched-shape"
-FIXTURE = "notched"
-TITLE = "Notched robot shape under drive forces (002 §5.2, Fig 13)"
-PAPER = "002"
-HEADLINE = ["rmse_static@*", "rmse_static_over_pcc"]  # for summary tables
-PARK = {"notched_drive": 0.0}  # after an abort: release the cable
 RMSE_MM, RMSE_PCT = 0.1629, 0.247
-#: the simulated bench's camera for this rig: a close-up of the 66 mm robot (the GCCR view
-#: would image its 9 mm-spaced dots a few pixels apart); dots of 1.5 mm radius
-SIM_CAMERA = {"distance_mm": 300.0, "target_mm": [70.0, 390.0], "marker_radius_mm": 1.5}
 DRIVE = "notched_drive"
 TENSION = "tension"
 
 
-def validate(p: dict) -> None:
-    if any(f <= 0 for f in p["forces_n"]):
-        raise ConfigError("notched-shape: forces_n must be > 0")
+class NotchedShapeParams(Params):
+    forces_n: list[float] = param(min=0.0, min_exclusive=True, doc="drive forces (Fig 12B/13), increasing")
+    force_tolerance_n: float = param(min=0.0, doc="the drive stops within this of the target")
+    max_iterations: int = param(doc="force-seeking moves per target")
+    start_mm: float = param(doc="drive position where the cable is slack")
+    step_guess_mm_per_n: float = param(min=0.0, min_exclusive=True,
+                                       doc="first guess of the cable compliance (drive mm per N)")
+    drive_speed_mm_s: float = param()
+    settle_s: float = param()
+    capture_s: float = param(doc="tension sampling per move")
+    frames: int = param(doc="camera frames averaged per shape")
+    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius")
+    rmse_limit_pct: float = param(min=0.0, doc="static-model RMSE / length: pass band (marginal twice)")
+
+
+def validate(p: NotchedShapeParams) -> None:
     if sorted(p["forces_n"]) != list(p["forces_n"]):
         raise ConfigError("notched-shape: forces_n must increase (the drive stays on the loading branch)")
 
@@ -95,11 +101,10 @@ def measured_points(recs) -> np.ndarray:
     return np.column_stack([sign * r[:, 1], r[:, 0]])
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
+def analyse(run: RunLog) -> Scores:
     from models.metrics import feature_point_rmse
     from models.notched import chain_frames, solve_static
 
-    run = RunLog(log, params_override)
     p = run.params
     params = load_notched_params_from(run)
     length = params.length_m
@@ -148,15 +153,13 @@ def load_notched_params_from(run):
     return load_params(run.model_params("notched"), NotchedParams)
 
 
-def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
+def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
     import dataclasses
 
     from bench.analysis.fit import Problem, truth_of
     from models.notched import solve_static
 
-    if model != "notched":
-        raise ConfigError(f"bench fit: a {NAME!r} log fits model 'notched', not {model!r}")
     base = load_notched_params_from(run)
     names = [k for _, k, _, _ in keys]
     data = []
@@ -182,3 +185,47 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     x0 = np.array([getattr(base, n) for n in names], float)
     truth = {"mu": truth_of(run.truth, "mu"), "youngs_modulus_pa": truth_of(run.truth, "youngs_modulus_pa")}
     return Problem(residuals, x0, np.where(x0 != 0, np.abs(x0), 1.0), [truth[n] for n in names])
+
+
+def plot(series: dict, d, stem: str) -> list[str]:
+    """002 Fig 13: the shapes (static model, PCC, measured) and the feature-point errors."""
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(8.0, 4.6), gridspec_kw={"width_ratios": [0.7, 1.3]})
+    for i, fr in enumerate(series["forces"]):
+        c = f"C{i}"
+        m = np.asarray(fr["measured"], float) * 1000
+        st = np.asarray(fr["static"], float) * 1000
+        pc = np.asarray(fr["pcc"], float) * 1000
+        a1.plot(st[:, 0], st[:, 1], "-", color=c, label=f"static model {fr['force_n']:.2f} N")
+        a1.plot(pc[:, 0], pc[:, 1], ":", color=c)
+        a1.plot(m[:, 0], m[:, 1], "o", color=c, mfc="none", ms=4)
+        a2.plot(np.arange(len(fr["errors_static_mm"])), fr["errors_static_mm"], "o-", color=c,
+                label=f"{fr['force_n']:.2f} N")
+    a1.set_aspect("equal")
+    a1.set_xlabel("lateral (mm)")
+    a1.set_ylabel("axial (mm)")
+    a1.set_title("(A) shapes: — static model, ··· PCC, o measured", fontsize=8)
+    a1.legend(fontsize=6, loc="lower right", frameon=False)
+    a2.set_xlabel("feature point (base → tip)")
+    a2.set_ylabel("error vs static model (mm)")
+    a2.set_title("(B) feature-point errors", fontsize=9)
+    a2.legend(fontsize=7)
+    fig.suptitle("Notched robot under drive forces (002 Fig 13)")
+    return [save(fig, d, stem + "-fig13.png")]
+
+
+FIT = FitModel("notched", {"mu": FitParameter("notched", "mu", 0.0, 1.0),
+                           "e": FitParameter("notched", "youngs_modulus_pa", 1e7, 1e12)},
+               fit_problem, doc="the feature points vs the static model (Algorithm 1)")
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Notched robot shape under drive forces (002 §5.2, Fig 13)", paper="002",
+    fixture="notched", params=NotchedShapeParams, plan=plan, analyse=analyse, validate=validate,
+    headline=("rmse_static@*", "rmse_static_over_pcc"),
+    park={"notched_drive": 0.0},  # after an abort: release the cable
+    # the simulated camera of this rig: a close-up of the 66 mm robot (the GCCR view would image
+    # its 9 mm-spaced dots a few pixels apart); dots of 1.5 mm radius
+    sim_camera={"distance_mm": 300.0, "target_mm": [70.0, 390.0], "marker_radius_mm": 1.5},
+    plots=(plot,), fits=(FIT,))

@@ -20,21 +20,28 @@ from __future__ import annotations
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
+from bench.experiments._descriptor import Experiment, param
 from bench.experiments.shape_vs_length import score_shapes
 from bench.running.plan import Checkpoint, Home, Mark
 
 NAME = "sam-effect"
-FIXTURE = "gccr"
-TITLE = "Effect of the SAM at 0.75 m (000 §5.3, Table 4)"
-PAPER = "000"
-HEADLINE = ["CD_p", "CD_e", "AE_L@0.75m_sam", "AE_L@0.75m_nosam"]  # for summary tables
 L_NORM = 0.75
 TABLE4 = {True: {0.75: (0.021, 2.71, 0.042, 5.56)}, False: {0.75: (0.023, 3.03, 0.051, 6.82)}}
 CD_P, CD_E = 0.097, 0.069  # m
 CD_PL, CD_EL = 12.91, 9.27  # %
 
 
-def validate(p: dict) -> None:
+class SamEffectParams(g.GccrRigParams):
+    paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
+                                   "numbers")
+    length_m: float = param(doc="the robot length of Table 4")
+    exact_with_guided_end: bool = param(doc='model = "exact": add the guided end\'s weight to the end load')
+    model: str = param(choices=g.MODELS, doc="scoring model: paper (eq 8–21) or exact (elastica)")
+    ae_limit_pct: float = param(min=0.0, doc="AE_L pass band (marginal +2)")
+    ee_limit_pct: float = param(min=0.0, doc="EE_L pass band (marginal +2)")
+
+
+def validate(p: SamEffectParams) -> None:
     g.check_lengths(NAME, [p["length_m"]], p)
 
 
@@ -52,10 +59,9 @@ def plan(p: dict, info):
     yield from g.sam(True)
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
+def analyse(run: RunLog) -> Scores:
     from models.gccr import compensation_distance_m
 
-    run = RunLog(log, params_override)
     p = run.params
     L = p["length_m"]
     s = Scores(NAME)
@@ -121,4 +127,82 @@ def friction_diagnostic(truth: dict, l0_m: float, length_m: float) -> dict:
     return out
 
 
-fit_problem = g.fit_problem
+#: per SAM state: marker, line style and marker size, so coinciding curves stay visible
+SAM_MARKS = {"sam": ("o", "-", 7), "nosam": ("x", "--", 5)}
+
+
+def plot(series: dict, d, stem: str) -> list[str]:
+    """000 Fig 11: the shapes with and without the SAM (and, in simulation, the plant's friction)."""
+    import numpy as np
+
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    meas = {}
+    for key, c, lab in g.SAM_STYLES:
+        s = series[key]
+        mk, ls, ms = SAM_MARKS[key]
+        ax.plot(*g.ab_mm(s["predicted"][0]), ls, color=c, lw=2.2 if key == "sam" else 1.2,
+                label=f"model {lab}")
+        meas[key] = np.column_stack(g.ab_mm(s["measured"][0]))
+        ax.plot(*g.ab_mm(s["measured"][0]), mk, color=c, ms=ms, mfc="none", label=f"measured {lab}")
+        if s.get("measured_centreline"):
+            ax.plot(*g.ab_mm(s["measured_centreline"][0]), ":", color=c, lw=1)
+    a, b = meas.get("sam"), meas.get("nosam")
+    if a is not None and b is not None and a.shape == b.shape and len(a):
+        gap = float(np.max(np.linalg.norm(a - b, axis=1)))
+        if gap < 1.0:
+            ax.text(0.02, 0.03, f"measured shapes coincide (largest gap {gap:.2f} mm)",
+                    transform=ax.transAxes, fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x along the base axis (mm)")
+    ax.set_ylabel("y up (mm)")
+    ax.set_title(f"SAM effect at {series['length_m']:.2f} m: CD_p = {series['cd_p_m'] * 1000:.1f} mm, "
+                 f"CD_e = {series['cd_e_m'] * 1000:.1f} mm (000 Fig 11)", fontsize=9)
+    ax.legend(fontsize=8)
+    files = [save(fig, d, stem + ".png")]
+    if series.get("friction_state"):  # the simulated plant's rod–disk contacts
+        files.append(plot_friction_state(series["friction_state"], d, stem))
+    return files
+
+
+def plot_friction_state(state: dict, d, stem: str) -> str:
+    """Sliding and friction state along the robot after growth, with / without the SAM."""
+    import numpy as np
+
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    for col, (key, _, lab) in enumerate(g.SAM_STYLES):
+        st = state[key]
+        s = np.asarray(st["s_m"]) * 1000
+        for i, (c, rod) in enumerate(zip(("C0", "C1", "C2"), ("rod 1 (y = +r/2)", "rod 2 (y = −r)",
+                                                               "rod 3 (y = +r/2)"))):
+            axes[0, col].plot(s, st["utilisation"][i], color=c, ls="-" if i != 2 else "--", label=rod)
+            axes[1, col].plot(s, st["slip_permille"][i], color=c, ls="-" if i != 2 else "--", label=rod)
+        for y in (1.0, -1.0):
+            axes[0, col].axhline(y, color="k", lw=0.6, ls=":")
+        axes[0, col].axhline(st["static_ratio"], color="k", lw=0.6, ls="--")
+        axes[0, col].axhline(-st["static_ratio"], color="k", lw=0.6, ls="--")
+        mode = "disks ride on the rods" if st["rides"] else "rods slide through the disks"
+        axes[0, col].set_title(f"{lab}: {mode}; tip sag {st['tip_sag_m'] * 1000:.1f} mm", fontsize=9)
+        axes[0, col].set_ylabel("SAM friction / kinetic limit")
+        axes[1, col].set_ylabel("slid strain of the rod (‰)")
+        axes[1, col].set_xlabel("arc length from the base (mm)")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Simulated plant after growth: rod–disk friction (±1 kinetic, dashed: static limit) "
+                 "and sliding along the robot", fontsize=9)
+    return save(fig, d, stem + "-friction.png")
+
+
+def table4(s: dict) -> list[str]:
+    return g.paper_table(s, "Table 4", [("_sam", "with SAM"), ("_nosam", "no SAM")])
+
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Effect of the SAM at 0.75 m (000 §5.3, Table 4)", paper="000", fixture="gccr",
+    params=SamEffectParams, plan=plan, analyse=analyse, validate=validate,
+    headline=("CD_p", "CD_e", "AE_L@0.75m_sam", "AE_L@0.75m_nosam"), plots=(plot,), tables=(table4,),
+    fits=(g.FIT,), demo_fit=("gccr", ("ei",)))

@@ -20,13 +20,10 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
+from bench.experiments._descriptor import Experiment, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark
 
 NAME = "shape-vs-length"
-FIXTURE = "gccr"
-TITLE = "Shape vs length with SAM, no end load (000 §5.2, Table 3, Fig 9–10)"
-PAPER = "000"
-HEADLINE = ["AE_L_max", "EE_L@0.75m", "AE_L@0.75m"]  # for summary tables
 L_NORM = 0.75
 #: Table 3: length → (EE_d m, EE_L %, AE_d m, AE_L %), "%" normalised by 0.75 m
 #: (docs/errata.md#000-tables-3-and-4)
@@ -35,7 +32,17 @@ TABLE3 = {0.20: (0.013, 1.44, 0.011, 1.53), 0.35: (0.010, 1.17, 0.009, 1.22),
           0.75: (0.021, 2.71, 0.042, 5.57)}
 
 
-def validate(p: dict) -> None:
+class ShapeParams(g.GccrRigParams):
+    lengths_m: list[float] = param(doc="robot lengths (Table 3)")
+    exact_with_guided_end: bool = param(doc='model = "exact": add the guided end\'s weight to the end load')
+    sam: bool = param(doc="SAM engaged (Table 3: with SAM)")
+    model: str = param(choices=g.MODELS, doc="scoring model: paper (eq 8–21) or exact (elastica)")
+    ae_limit_pct: float = param(min=0.0, doc="AE_L pass band (marginal +2)")
+    ee_limit_pct: float = param(min=0.0, doc="EE_L pass band (marginal +2)")
+    imu: bool = param(doc="also read the tip angle from the tip IMU (MAVLink) at each length")
+
+
+def validate(p: ShapeParams) -> None:
     g.check_lengths(NAME, p["lengths_m"], p)
 
 
@@ -99,8 +106,7 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
     return series
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
-    run = RunLog(log, params_override)
+def analyse(run: RunLog) -> Scores:
     p = run.params
     s = Scores(NAME)
     series = score_shapes(s, run, p["lengths_m"], p["sam"], p["model"], ae_lim=p["ae_limit_pct"],
@@ -132,4 +138,61 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     return s
 
 
-fit_problem = g.fit_problem
+def plot(series: dict, d, stem: str) -> list[str]:
+    """000 Fig 9 (predicted and measured shapes) and Fig 10 (errors vs length, with Table 3)."""
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, L in enumerate(series["lengths_m"]):
+        c = f"C{i}"
+        ax.plot(*g.ab_mm(series["predicted"][i]), "-", color=c, label=f"model L={L:.2f} m")
+        ax.plot(*g.ab_mm(series["measured"][i]), "o", color=c, ms=4, mfc="none",
+                label=f"measured L={L:.2f} m")
+        if series.get("measured_centreline"):  # the curve scored (older series: markers only)
+            ax.plot(*g.ab_mm(series["measured_centreline"][i]), ":", color=c, lw=1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x along the base axis (mm)")
+    ax.set_ylabel("y up (mm)")
+    ax.set_title(f"Predicted ({series.get('model', 'paper')} model) and measured shapes (000 Fig 9)")
+    ax.legend(fontsize=7, ncol=2)
+    files = [save(fig, d, stem + "-fig9.png")]
+    L = np.asarray(series["lengths_m"])
+    ee = np.array([e["EE_d"] for e in series["errors"]])
+    ae = np.array([e["AE_d"] for e in series["errors"]])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
+    a1.plot(L, ee * 1000, "o-", color="C0", label="EE_d")
+    a1.plot(L, ae * 1000, "s-", color="C1", label="AE_d")
+    tl = np.array(sorted(TABLE3))
+    a1.plot(tl, [TABLE3[x][0] * 1000 for x in tl], "o", color="C0", mfc="none", ms=8, ls=":",
+            label="EE_d paper (Table 3)")
+    a1.plot(tl, [TABLE3[x][2] * 1000 for x in tl], "s", color="C1", mfc="none", ms=8, ls=":",
+            label="AE_d paper (Table 3)")
+    a1.set_xlabel("robot length (m)")
+    a1.set_ylabel("error (mm)")
+    a1.set_title("(a) absolute errors")
+    a1.legend(fontsize=7)
+    a2.plot(L, ee / L * 100, "o-", label="EE_L (÷L)")
+    a2.plot(L, ae / L * 100, "s-", label="AE_L (÷L)")
+    a2.plot(L, ee / 0.75 * 100, "o--", label="EE_L (÷0.75 m)")
+    a2.plot(L, ae / 0.75 * 100, "s--", label="AE_L (÷0.75 m)")
+    a2.plot(tl, [TABLE3[x][1] for x in tl], "o", color="k", mfc="none", ms=8, ls=":",
+            label="EE_L paper (Table 3)")
+    a2.plot(tl, [TABLE3[x][3] for x in tl], "s", color="k", mfc="none", ms=8, ls=":",
+            label="AE_L paper (Table 3)")
+    a2.set_xlabel("robot length (m)")
+    a2.set_ylabel("relative error (%)")
+    a2.set_title("(b) relative errors")
+    a2.legend(fontsize=7)
+    files.append(save(fig, d, stem + "-fig10.png"))
+    return files
+
+
+def table3(s: dict) -> list[str]:
+    return g.paper_table(s, "Table 3", [("", "with SAM")])
+
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Shape vs length with SAM, no end load (000 §5.2, Table 3, Fig 9–10)", paper="000",
+    fixture="gccr", params=ShapeParams, plan=plan, analyse=analyse, validate=validate,
+    headline=("AE_L_max", "EE_L@0.75m", "AE_L@0.75m"), plots=(plot,), tables=(table3,), fits=(g.FIT,))

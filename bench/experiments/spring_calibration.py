@@ -14,25 +14,32 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.errors import ConfigError
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 
 NAME = "spring-calibration"
-FIXTURE = "spring"
-TITLE = "Tension-spring calibration (000 §5.1)"
-PAPER = "000"
-HEADLINE = ["k_s", "k_s_vs_model", "k_s_vs_truth"]  # for summary tables
-PARK = {"spring": 0.0}  # after an abort: slacken the spring
 PAPER_K_S = 43.8  # N/m, Table 2
 
 ACT = "actuator.spring.position_mm"
 FORCE = "loadcell.spring"
 
 
-def validate(p: dict) -> None:
+class SpringParams(Params):
+    extension_max_mm: float = param(doc="largest extension of the spring (from the actuator's home)")
+    extension_min_mm: float = param(min=0.0, doc="first point (clear of any slack at home)")
+    points: int = param(min=3, doc="points per branch (loading, then unloading)")
+    cycles: int = param(min=1, doc="loading/unloading cycles")
+    speed_mm_s: float = param(doc="stretching speed")
+    settle_s: float = param(doc="wait after each move")
+    capture_s: float = param(doc="sampling window per point")
+    rate_hz: float = param(doc="sampling rate")
+    min_force_n: float = param(doc="points below this force are left out of the fit (slack spring)")
+    tolerance_pct: float = param(min=0.0, doc="|k_s − model k_s| / model k_s: pass band (marginal twice)")
+
+
+def validate(p: SpringParams) -> None:
     if not 0 <= p["extension_min_mm"] < p["extension_max_mm"]:
         raise ConfigError("spring-calibration: need 0 <= extension_min_mm < extension_max_mm")
-    if p["points"] < 3 or p["cycles"] < 1:
-        raise ConfigError("spring-calibration: points must be >= 3 and cycles >= 1")
 
 
 def plan(p: dict, info):
@@ -53,8 +60,7 @@ def plan(p: dict, info):
     yield Move("spring", float(p["extension_min_mm"]), p["speed_mm_s"])
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
-    run = RunLog(log, params_override)
+def analyse(run: RunLog) -> Scores:
     p = run.params
     gccr = run.model_params("gccr")
     k_model = float(gccr["spring_k_n_m"])
@@ -93,12 +99,10 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     return s
 
 
-def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
+def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model spring --params ks: force = k_s · extension + preload (preload profiled out)."""
     from bench.analysis.fit import Problem, truth_of
 
-    if model != "spring":
-        raise ConfigError(f"bench fit: a {NAME!r} log fits model 'spring', not {model!r}")
     pts = run.captures_with("point")
     x = np.array([c.mean[ACT] for c in pts]) / 1000.0
     f = np.array([c.mean[FORCE] for c in pts])
@@ -113,3 +117,38 @@ def fit_problem(run, model: str, keys, *, shape_model: str = "exact"):
     k0 = float(run.model_params("gccr")["spring_k_n_m"])
     return Problem(residuals, np.array([k0]), np.array([max(k0, 1.0)]),
                    [truth_of(run.truth, "k_n_per_m", "k_s_n_m", "spring_k_n_m", "k_n_m")])
+
+
+def plot(series: dict, d, stem: str) -> list[str]:
+    """Force vs extension, both branches, the fit and the model's k_s."""
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    x = np.asarray(series["extension_mm"], float)
+    f = np.asarray(series["force_n"], float)
+    up = np.asarray(series["loading"], bool)
+    ax.plot(x[up], f[up], "o", label="loading")
+    ax.plot(x[~up], f[~up], "s", mfc="none", label="unloading")
+    fit = series["fit"]
+    xx = np.linspace(0, max(x.max(), 1), 50)
+    ax.plot(xx, fit["slope"] * xx / 1000 + fit["intercept"], "-",
+            label=f"fit k_s = {fit['slope']:.2f} N/m")
+    ax.plot(xx, series["k_model"] * xx / 1000 + fit["intercept"], "--",
+            label=f"model {series['k_model']:g} N/m")
+    ax.set_xlabel("extension (mm)")
+    ax.set_ylabel("force (N)")
+    ax.set_title("Tension spring calibration (000 §5.1)")
+    ax.legend()
+    return [save(fig, d, stem + ".png")]
+
+
+FIT = FitModel("spring", {"ks": FitParameter("gccr", "spring_k_n_m", 0.0, 1e5)}, fit_problem,
+               doc="k_s: force vs extension")
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Tension-spring calibration (000 §5.1)", paper="000", fixture="spring",
+    params=SpringParams, plan=plan, analyse=analyse, validate=validate,
+    headline=("k_s", "k_s_vs_model", "k_s_vs_truth"),
+    park={"spring": 0.0},  # after an abort: slacken the spring
+    plots=(plot,), fits=(FIT,), demo_fit=("spring", ("ks",)))

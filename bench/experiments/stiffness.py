@@ -15,17 +15,24 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct
+from bench.experiments._descriptor import Experiment, param
 from bench.running.plan import Checkpoint, Home, Mark
 
 NAME = "stiffness"
-FIXTURE = "gccr"
-TITLE = "Stiffness vs length with and without SAM (000 §5.4, Fig 12)"
-PAPER = "000"
-HEADLINE = ["k_r@0.75m_sam", "k_r@0.75m_nosam", "enhancement@*"]  # for summary tables
 K_SAM, K_NOSAM, ENH = 3.18, 1.77, 79.6
 
 
-def validate(p: dict) -> None:
+class StiffnessParams(g.GccrRigParams):
+    paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
+                                   "numbers")
+    lengths_m: list[float] = param(doc="robot lengths (Fig 12)")
+    load_n: float = param(min=0.0, min_exclusive=True, doc="end load F_cp")
+    model: str = param(choices=g.MODELS, doc="model k_r for comparison: paper or exact")
+    model_tolerance_pct: float = param(min=0.0,
+                                       doc="|k_r − model| / model without SAM: pass band (marginal twice)")
+
+
+def validate(p: StiffnessParams) -> None:
     g.check_lengths(NAME, p["lengths_m"], p)
 
 
@@ -57,8 +64,7 @@ def _model_kr(L, params, load, sam, model):
     return load / (a1 - a0)
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
-    run = RunLog(log, params_override)
+def analyse(run: RunLog) -> Scores:
     p = run.params
     F = p["load_n"]
     params = g.gccr_params(run)
@@ -104,4 +110,39 @@ def analyse(log, params_override: dict | None = None) -> Scores:
     return s
 
 
-fit_problem = g.fit_problem
+def plot(series: dict, d, stem: str) -> list[str]:
+    """000 Fig 12: tip deflection and k_r against length, with and without the SAM."""
+    from bench.analysis.plotting import pyplot, save
+
+    plt = pyplot()
+    L = np.asarray(series["lengths_m"])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
+    for key, c, lab in g.SAM_STYLES:
+        s = series[key]
+        dx = np.asarray(s["dx_m"], float) * 1000
+        a1.plot(L, dx, "o", color=c, label=lab)
+        ok = np.isfinite(dx) & (L > 0)
+        if ok.sum() >= 2:  # a cantilever's tip deflection under a tip load grows as L³ (F L³ / 3EI)
+            c3 = float(np.sum(dx[ok] * L[ok] ** 3) / np.sum(L[ok] ** 6))
+            ll = np.linspace(0.0, float(L.max()), 60)
+            a1.plot(ll, c3 * ll ** 3, "-", color=c, lw=1, label=f"fit ΔX = c·L³ ({lab})")
+        k = np.asarray(s["k_r"], float)
+        a2.plot(L, k, "o", color=c, label=f"measured {lab}")
+        a2.plot(L, np.asarray(s["k_model"], float), "--", color=c, label=f"model {lab}")
+    a1.set_xlabel("robot length (m)")
+    a1.set_ylabel(f"tip deflection ΔX under {series['load_n']:g} N (mm)")
+    a1.set_title("(a) deflection vs length")
+    a1.legend(fontsize=8)
+    a2.set_xlabel("robot length (m)")
+    a2.set_ylabel("k_r = F_cp / ΔX (N/m)")
+    a2.set_yscale("log")
+    a2.set_title("(b) stiffness vs length (000 Fig 12)")
+    a2.legend(fontsize=7)
+    return [save(fig, d, stem + "-fig12.png")]
+
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Stiffness vs length with and without SAM (000 §5.4, Fig 12)", paper="000",
+    fixture="gccr", params=StiffnessParams, plan=plan, analyse=analyse, validate=validate,
+    headline=("k_r@0.75m_sam", "k_r@0.75m_nosam", "enhancement@*"), plots=(plot,), fits=(g.FIT,),
+    demo_fit=("gccr", ("ei",)))

@@ -220,16 +220,19 @@ class ExperimentInfo:
     fixture: str | None
     params: dict[str, Any]
     demo: bool = False
+    #: where the experiment came from ({"kind": builtin | entry_point | file, "ref", "sha256"}), so
+    #: replay finds the same code again (bench.experiments.Source)
+    source: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {"name": self.name, "title": self.title, "paper": self.paper, "fixture": self.fixture,
-                "params": self.params, "demo": self.demo}
+                "params": self.params, "demo": self.demo, "source": self.source}
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> ExperimentInfo:
         return cls(name=d["name"], title=d.get("title", ""), paper=d.get("paper", ""),
                    fixture=d.get("fixture"), params=dict(d.get("params", {})),
-                   demo=bool(d.get("demo", False)))
+                   demo=bool(d.get("demo", False)), source=d.get("source"))
 
 
 @dataclass(frozen=True)

@@ -32,13 +32,15 @@ def model_param_sets() -> dict:
     return out
 
 
-def run_metadata(exp, params: dict, *, demo: bool, rig, info: RigInfo, checked: Preflight, seed: int,
+def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Preflight, seed: int,
                  calibration: dict | None) -> dict[str, Any]:
     """The metadata records of a run of experiment `exp` on `rig` (the log's "experiment", "run", ...)."""
     sim = rig.sim
     return {
-        "experiment": ExperimentInfo(name=exp.name, title=exp.title, paper=exp.paper, fixture=exp.fixture,
-                                     params=params, demo=demo).to_json(),
+        "experiment": ExperimentInfo(
+            name=exp.name, title=exp.title, paper=exp.paper or "", fixture=exp.fixture,
+            params=params.as_dict(), demo=demo,
+            source=exp.source.to_json() if exp.source is not None else None).to_json(),
         "bench_config": config_dict(rig.config),
         "calibration": calibration or {},
         "model_params": model_param_sets(),

@@ -57,17 +57,19 @@ def default_recorder(path: Path, metadata: dict, attachments: dict) -> Recorder:
     return Recorder(path, metadata=metadata, attachments=attachments)
 
 
-def run_experiment(name: str, *, sim: bool = True, config: str | None = None, seed: int = 1,
+def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: int = 1,
                    overrides=None, out_dir: str | Path = "logs", dry_run: bool = False, demo: bool = False,
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
                    identity: dict | None = None, sim_plants: dict | None = None,
                    sim_preset: str | None = None) -> Outcome:
-    """Run one experiment; see the module docstring. `rig` may be given (tests). `identity`: operator,
+    """Run one experiment (`name`: a registered name, an experiment file or an `Experiment`); see
+    the module docstring. `rig` may be given (tests). `identity`: operator,
     specimen, tags... of the run (bench/record/identity.py);
     `sim_plants`: {fixture: truth overrides} (sweeps);
     `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py)."""
     exp = experiments.get(name)
+    name = exp.name
     params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
     if own_rig:
@@ -94,8 +96,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig, own_rig = None, False
             info, checked = info0, pre
         elif sim:
-            rig = open_bench(config_subset(base, pre.used, name, exp.fixture,
-                                           getattr(exp.module, "SIM_CAMERA", None)), mode="sim", seed=seed)
+            rig = open_bench(config_subset(base, pre.used, name, exp.fixture, exp.sim_camera), mode="sim",
+                             seed=seed)
         else:
             rig = open_bench(base, mode="hardware")  # the config read above
     try:
@@ -108,10 +110,10 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             raise ConfigError(
                 f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
                 f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
-        outcome = Outcome(name, params, checked)
+        outcome = Outcome(name, params.as_dict(), checked)
         if dry_run:
             print_fn(f"dry run of {name!r} ({exp.title}) on {info.config_path}")
-            print_fn(f"parameters: {json.dumps(params)}")
+            print_fn(f"parameters: {json.dumps(params.as_dict())}")
             print_fn(checked.listing())
             print_fn(f"{len(checked.steps)} steps; estimated duration {checked.duration_s:.1f} s "
                      f"(+ operator time for {len(checked.prompts)} prompt(s)); limits OK")
@@ -141,7 +143,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig.subscribe(rec.on_rig_event)
             engine = Engine(rig, recorder=rec, progress=progress, interactive=engine_interactive,
                             pause_handler=pause_handler, measure_frame=measurer, info=info,
-                            park=getattr(exp.module, "PARK", None))
+                            park=exp.park or None)
             if rig.sim is None:
                 plan = _with_mount(exp.fixture, exp.plan(params, info))
             else:
@@ -155,7 +157,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig.close()
     log = (open_log or bench.record.open_log)(log_path)
     try:
-        scores = exp.analyse(log)
+        scores = exp.score(log)
     finally:
         log.close()  # as bench.analysis.replaying.analyse_log: no file left open
     outcome.scores = scores

@@ -313,8 +313,7 @@ def test_report_marks_paper_inconsistent_rows(tmp_path):
 
 def test_sam_effect_diagnostic_shows_the_friction_holding_the_sag(tmp_path):
     """The sam-effect report's diagnostic: the plant's rod–disk state along the robot after growth."""
-    from bench.analysis.report import _friction_state
-    from bench.experiments.sam_effect import friction_diagnostic
+    from bench.experiments.sam_effect import friction_diagnostic, plot_friction_state
 
     st = friction_diagnostic(make_plant("gccr").truth(), 0.2, 0.75)
     on, off = st["sam"], st["nosam"]
@@ -327,7 +326,7 @@ def test_sam_effect_diagnostic_shows_the_friction_holding_the_sag(tmp_path):
     assert friction_diagnostic({}, 0.2, 0.75) == {}           # a real bench's log: no plant truth
     rec = {"fixture": "gccr", "plant": make_plant("gccr").truth(), "seed": 1}   # as the sim bench records it
     assert friction_diagnostic(rec, 0.2, 0.75)["sam"]["utilisation"] == on["utilisation"]
-    assert Path(_friction_state(st, tmp_path, "sam-effect")).exists()
+    assert Path(plot_friction_state(st, tmp_path, "sam-effect")).exists()
 
 
 def test_sim_presets_and_parameter_aliases():

@@ -57,20 +57,16 @@ def record_from(log, scores: dict, *, override: dict | None = None) -> dict:
     }, default=str, allow_nan=False))
 
 
-def record_of_log(path, scores: dict | None = None, *, override: dict | None = None) -> dict:
+def record_of_log(path, scores: dict | None = None, *, override: dict | None = None, experiment=None) -> dict:
     """Open `path`, score it unless `scores` are given (the experiment's analysis of the log alone),
     and return its record."""
-    from bench import experiments
-    from bench.errors import ConfigError
+    from bench.analysis.replaying import experiment_of_log
     from bench.record import open_log
 
     log = open_log(path)
     try:
         if scores is None:
-            md = log.metadata.get("experiment")
-            if not isinstance(md, dict) or "name" not in md:
-                raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
-            scores = experiments.get(md["name"]).analyse(log, params_override=override).as_dict()
+            scores = experiment_of_log(log, experiment).score(log, params_override=override).as_dict()
         return record_from(log, scores, override=override)
     finally:
         close = getattr(log, "close", None)

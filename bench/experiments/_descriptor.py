@@ -1,0 +1,453 @@
+"""The experiment descriptor: one object that says everything about an experiment.
+
+An experiment is a module (a built-in of ``bench/experiments/``, a module of an installed
+package registered under the entry-point group ``continuum_bench.experiments``, or a file
+given on the command line) that defines ``EXPERIMENT = Experiment(...)``:
+
+* ``name``, ``title``, ``paper`` (None: not a paper's experiment), ``fixture`` (the rig it
+  needs; None: any bench with the devices the plan uses), ``sim_camera`` (the simulated
+  camera's view of that rig);
+* ``params``: a `Params` subclass, the typed parameter schema (types, units, ranges, docs);
+  the values — the defaults and the shortened ``bench demo`` overrides — are the TOML beside
+  the module (``NAME.toml``, tables ``[params]`` and ``[demo]``) or the module's ``TOML``
+  string; a field's own default is used when the TOML leaves it out;
+* ``plan(params, info)``: a generator of `bench.running.plan` steps (it never sees the backend);
+* ``analyse(run)``: `RunLog` (the closed log) → `bench.analysis.score.Scores`;
+* ``headline`` (fnmatch patterns of the measurements a summary shows), ``park`` (where the
+  actuators go after an abort), ``plots`` (``fn(series, out_dir, stem) -> [png paths]``),
+  ``tables`` (``fn(scores) -> Markdown lines``, e.g. a paper's table rebuilt), ``fits``
+  (`FitModel`s: what ``bench fit`` can fit to a log of it), ``demo_fit`` (the fit
+  ``bench demo`` makes), ``validate`` (cross-parameter checks).
+
+docs/api.md is the reference; the eight built-ins are examples of every field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import tomllib
+import types
+import typing
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar, dataclass_transform
+
+from bench.errors import ConfigError
+from bench.running.param_ranges import check_range
+
+if TYPE_CHECKING:
+    from bench.analysis.fit import Problem
+    from bench.analysis.score import Scores
+    from bench.experiments._common import RunLog
+    from bench.running.plan import Plan
+    from bench.running.preflight import RigInfo
+
+__all__ = ["Experiment", "FitModel", "FitParameter", "Params", "ParamSpec", "Source", "param"]
+
+P = TypeVar("P", bound="Params")
+
+#: how a parameter's unit is read from its name when `param(unit=...)` does not give it
+_UNIT_SUFFIXES = (("_n_per_um", "N/µm"), ("_mm_per_n", "mm/N"), ("_mm_s", "mm/s"), ("_n_m", "N/m"),
+                  ("_pct", "%"), ("_hz", "Hz"), ("_mm", "mm"), ("_um", "µm"), ("_kg", "kg"),
+                  ("_deg", "deg"), ("_rad", "rad"), ("_s", "s"), ("_n", "N"), ("_m", "m"))
+
+
+def param(default: Any = dataclasses.MISSING, *, unit: str | None = None, doc: str = "",
+          min: float | None = None, max: float | None = None, min_exclusive: bool = False,
+          choices: Sequence[Any] | None = None) -> Any:
+    """A parameter of a `Params` schema: its unit, range, allowed values and one-line doc.
+
+    Without `default` the value must come from the experiment's TOML ``[params]`` table.
+    `unit` None: read from the name's suffix (``settle_s`` → s, ``speed_mm_s`` → mm/s).
+    """
+    meta = {"unit": unit, "doc": doc, "min": min, "max": max, "min_exclusive": min_exclusive,
+            "choices": tuple(choices) if choices is not None else None}
+    if isinstance(default, list):
+        value = list(default)
+        return field(default_factory=lambda: list(value), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter of a schema, as `Params.schema()` lists it."""
+
+    name: str
+    type: str                   # "float", "int", "bool", "str", "list[float]", ...
+    unit: str
+    doc: str
+    default: Any                # the field's own default (dataclasses.MISSING: from the TOML)
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    choices: tuple[Any, ...] | None = None
+
+    def range_text(self) -> str:
+        if self.choices:
+            return " | ".join(repr(c) for c in self.choices)
+        lo = None if self.min is None else (f"> {self.min:g}" if self.min_exclusive else f">= {self.min:g}")
+        hi = None if self.max is None else f"<= {self.max:g}"
+        return ", ".join(x for x in (lo, hi) if x) or ""
+
+
+@dataclass_transform(kw_only_default=True, frozen_default=True, field_specifiers=(param, dataclasses.field))
+class Params:
+    """Base class of an experiment's parameter schema: a subclass is made a frozen, keyword-only
+    dataclass automatically. Fields are typed (float, int, bool, str, list[float], list[int],
+    list[str]) and declared with `param`; values are read as ``p.name`` (or ``p["name"]``)."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        dataclasses.dataclass(frozen=True, kw_only=True)(cls)
+
+    # a Mapping-like read access, so analyses can treat recorded and resolved parameters alike
+    def __getitem__(self, key: str) -> Any:
+        if key not in self.field_names():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self.field_names()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.field_names())
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return getattr(self, key) if key in self.field_names() else default
+
+    def keys(self) -> list[str]:
+        return list(self.field_names())
+
+    def items(self) -> list[tuple[str, Any]]:
+        return [(k, getattr(self, k)) for k in self.field_names()]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The values as plain JSON types (lists, not tuples), in declaration order."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in self.items()}
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))  # type: ignore[arg-type]
+
+    @classmethod
+    def schema(cls) -> list[ParamSpec]:
+        """Every parameter with its type, unit, range, doc and own default."""
+        hints = typing.get_type_hints(cls)
+        out = []
+        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+            m = f.metadata
+            default = f.default
+            if f.default_factory is not dataclasses.MISSING:
+                default = f.default_factory()
+            out.append(ParamSpec(f.name, _type_name(hints[f.name]), m.get("unit") or unit_of(f.name),
+                                 m.get("doc", ""), default, m.get("min"), m.get("max"),
+                                 bool(m.get("min_exclusive")), m.get("choices")))
+        return out
+
+
+def unit_of(name: str) -> str:
+    """The unit a parameter name carries in its suffix ("" when none)."""
+    for suffix, unit in _UNIT_SUFFIXES:
+        if name.endswith(suffix):
+            return unit
+    return ""
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin in (list, tuple):
+        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+        return f"list[{_type_name(args[0]) if args else 'float'}]"
+    return getattr(tp, "__name__", str(tp))
+
+
+class FitParameter(NamedTuple):
+    """A fitted parameter: the model parameter set and key it estimates, and its bounds."""
+
+    table: str     # the recorded parameter set ("gccr", "notched", "arm"; else a fitted-only quantity)
+    key: str
+    lower: float
+    upper: float
+
+
+@dataclass(frozen=True)
+class FitModel:
+    """What `bench fit --model NAME --params a,b` fits to a log of an experiment.
+
+    `params`: command-line name → `FitParameter`; `problem(run, keys, shape_model=...)` builds
+    the least-squares `bench.analysis.fit.Problem` of the chosen parameters (`keys`, the
+    `FitParameter`s in the order asked for) from the log's data."""
+
+    name: str
+    params: Mapping[str, FitParameter]
+    problem: Callable[..., Problem]
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Source:
+    """Where a descriptor came from: "builtin" (module), "entry_point" (group entry), "file" (path)."""
+
+    kind: str
+    ref: str
+    sha256: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"kind": self.kind, "ref": self.ref}
+        if self.sha256:
+            d["sha256"] = self.sha256
+        return d
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """An experiment: everything the bench needs to run, score, fit, sweep and report it."""
+
+    name: str
+    title: str
+    params: type[Params]
+    plan: Callable[[Any, RigInfo], Plan]
+    analyse: Callable[[RunLog], Scores]
+    fixture: str | None = None
+    paper: str | None = None
+    headline: tuple[str, ...] = ()
+    park: Mapping[str, float] = field(default_factory=dict)
+    plots: tuple[Callable[[dict, Path, str], list[str]], ...] = ()
+    tables: tuple[Callable[[dict], list[str]], ...] = ()
+    fits: tuple[FitModel, ...] = ()
+    demo_fit: tuple[str, tuple[str, ...]] | None = None
+    validate: Callable[[Any], None] | None = None
+    sim_camera: Mapping[str, Any] | None = None
+    # filled in when the descriptor is loaded (`bench.experiments.load`): the TOML's values
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    demo: Mapping[str, Any] = field(default_factory=dict)
+    calibration_demo: Mapping[str, Any] | None = None
+    toml_path: Path | None = None
+    source: Source | None = None
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name and self.name == self.name.strip()
+                and not any(c in self.name for c in "/\\ \t\n")):
+            raise ConfigError(f"experiment name {self.name!r}: must be one word (letters, digits, - and _)")
+        if not (isinstance(self.params, type) and issubclass(self.params, Params)):
+            raise ConfigError(f"experiment {self.name!r}: params must be a subclass of "
+                              f"bench.api.Params, got {self.params!r}")
+        for what in ("plan", "analyse"):
+            if not callable(getattr(self, what)):
+                raise ConfigError(f"experiment {self.name!r}: {what} must be a function")
+        object.__setattr__(self, "headline", tuple(self.headline))
+        object.__setattr__(self, "plots", tuple(self.plots))
+        object.__setattr__(self, "tables", tuple(self.tables))
+        object.__setattr__(self, "fits", tuple(self.fits))
+        object.__setattr__(self, "park", dict(self.park))
+        if self.demo_fit is not None:
+            model, names = self.demo_fit
+            fit = self.fit_model(model)
+            if fit is None or not set(names) <= set(fit.params):
+                raise ConfigError(f"experiment {self.name!r}: demo_fit {self.demo_fit!r} is not one of "
+                                  "its fits")
+
+    # -- parameters
+    def resolve(self, overrides: list[str] | Mapping[str, Any] | None = None, *,
+                demo: bool = False) -> Params:
+        """The TOML's defaults (+ its ``[demo]`` table) + `overrides` (``key=value`` texts, read as
+        TOML values, or a dict), type-checked against the schema, range-checked and validated."""
+        values = dict(self.defaults)
+        if demo:
+            values.update(self.demo)
+        if isinstance(overrides, Mapping):
+            items = list(overrides.items())
+        else:
+            items = [parse_override(o) for o in (overrides or [])]
+        names = self.params.field_names()
+        for key, value in items:
+            if key not in names:
+                raise ConfigError(f"experiment {self.name!r}: unknown parameter {key!r} "
+                                  f"(known: {', '.join(sorted(names))}; see {self._where()})")
+            values[key] = value
+        params = self.build_params(values)
+        if self.validate is not None:
+            self.validate(params)
+        return params
+
+    def build_params(self, values: Mapping[str, Any], where: str | None = None) -> Params:
+        """The schema instance of `values` (every field type-checked; a missing value is an error)."""
+        return build_params(self.params, values, f"experiment {self.name!r}", where or self._where())
+
+    def _where(self) -> str:
+        return str(self.toml_path) if self.toml_path is not None else f"the {self.name!r} experiment's TOML"
+
+    # -- analysis
+    def score(self, log: Any, params_override: dict | None = None) -> Scores:
+        """Score a closed log: `analyse` on its `RunLog` (the same code live and on replay)."""
+        from bench.experiments._common import RunLog
+
+        run = RunLog(log, params_override, experiment=self)
+        scores = self.analyse(run)
+        scores.series.setdefault("params", dict(log.metadata.get("experiment", {}).get("params", {})))
+        if self.source is not None:   # the report finds a file's plots again from here
+            scores.series.setdefault("experiment_source", self.source.to_json())
+        return scores
+
+    def fit_model(self, model: str) -> FitModel | None:
+        return next((f for f in self.fits if f.name == model), None)
+
+
+def build_params(cls: type[P], values: Mapping[str, Any], who: str, where: str) -> P:
+    """`cls` from `values`: unknown keys, missing keys, wrong types and out-of-range numbers are a
+    `ConfigError` naming the parameter (``who: parameter 'x': ...``) and `where` the values are."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ConfigError(f"{who}: unknown parameter(s) {', '.join(map(repr, unknown))} in {where} "
+                          f"(known: {', '.join(fields)})")
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        if name not in values:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(f"{who}: parameter {name!r} has no value: give it in {where} [params]")
+            continue
+        kwargs[name] = check_value(who, name, values[name], hints[name], f.metadata)
+    return cls(**kwargs)
+
+
+def check_value(who: str, key: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
+    """Coerce `value` to the annotated type `tp` (int → float allowed; a scalar → a 1-list), with
+    the field's range (`meta`) and the unit-suffix ranges of `bench.running.param_ranges`."""
+    where = f"{who}: parameter {key!r}"
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        tp, origin = args[0], typing.get_origin(args[0])
+    if origin in (list, tuple):
+        if not isinstance(value, (list, tuple)):
+            value = [value]
+        if not value:
+            raise ConfigError(f"{where}: expected a non-empty list")
+        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
+        item = args[0] if args else float
+        items = [check_value(who, f"{key}[{i}]", v, item, meta) for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        check_range(where, key, value)
+        _check_bounds(where, value, meta)
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        check_range(where, key, float(value))
+        _check_bounds(where, float(value), meta)
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            allowed = " or ".join(f'"{c}"' for c in choices)
+            raise ConfigError(f"{where} must be {allowed}, got {value!r}")
+        return value
+    return value
+
+
+def _check_bounds(where: str, v: float, meta: Mapping[str, Any]) -> None:
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ConfigError(f"{where}: must be a finite number, got {v!r}")
+    lo, hi = meta.get("min"), meta.get("max")
+    if lo is not None and not (v > lo if meta.get("min_exclusive") else v >= lo):
+        raise ConfigError(f"{where}: must be {'>' if meta.get('min_exclusive') else '>='} {lo:g}, got {v!r}")
+    if hi is not None and not v <= hi:
+        raise ConfigError(f"{where}: must be <= {hi:g}, got {v!r}")
+    choices = meta.get("choices")
+    if choices and v not in choices:
+        raise ConfigError(f"{where}: must be one of {', '.join(map(repr, choices))}, got {v!r}")
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``key=value`` → (key, value); the value is read as TOML (a bare word is a string)."""
+    if "=" not in text:
+        raise ConfigError(f"--param {text!r}: expected key=value")
+    key, raw = (s.strip() for s in text.split("=", 1))
+    if not key:
+        raise ConfigError(f"--param {text!r}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        if "," in raw and not raw.startswith("["):
+            try:
+                value = tomllib.loads(f"v = [{raw}]")["v"]
+            except tomllib.TOMLDecodeError:
+                value = raw
+        else:
+            value = raw
+    return key, value
+
+
+# --------------------------------------------------------------------------- values (TOML)
+#: the tables of an experiment's TOML
+TOML_TABLES = ("params", "demo", "calibration_demo")
+
+
+def read_values(exp: Experiment, module: Any | None = None, path: Path | None = None) -> Experiment:
+    """`exp` with the values of its TOML: ``NAME.toml`` beside the module's file (``path``: the
+    file), else the module's ``TOML`` string, else only the schema's own defaults. Every table
+    and key is checked against the schema (unknown keys are errors)."""
+    if module is None:
+        module = sys.modules.get(getattr(exp.plan, "__module__", "") or "")
+    if path is None and module is not None and getattr(module, "__file__", None):
+        path = Path(module.__file__)
+    text, where = None, f"experiment {exp.name!r}"
+    toml_path = None
+    if path is not None:
+        for cand in (path.with_suffix(".toml"), path.with_name(exp.name + ".toml")):
+            if cand.is_file():
+                toml_path = cand
+                break
+    inline = getattr(module, "TOML", None) if module is not None else None
+    if toml_path is not None:
+        if inline is not None:
+            raise ConfigError(f"experiment {exp.name!r}: both {toml_path} and a TOML string in "
+                              f"{path}: keep one")
+        text, where = toml_path.read_text(encoding="utf-8"), str(toml_path)
+    elif inline is not None:
+        if not isinstance(inline, str):
+            raise ConfigError(f"experiment {exp.name!r}: TOML in {path} must be a string")
+        text, where = inline, f"{path} (TOML string)"
+    data: dict[str, Any] = {}
+    if text is not None:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+    unknown = sorted(set(data) - set(TOML_TABLES))
+    if unknown:
+        raise ConfigError(f"{where}: unknown table(s) {', '.join(unknown)} (an experiment's TOML has "
+                          f"{', '.join(f'[{t}]' for t in TOML_TABLES)})")
+    for t in TOML_TABLES:
+        if t in data and not isinstance(data[t], dict):
+            raise ConfigError(f"{where}: [{t}] must be a table")
+    defaults = dict(data.get("params", {}))
+    demo = dict(data.get("demo", {}))
+    cal = data.get("calibration_demo")
+    out = dataclasses.replace(exp, defaults=defaults, demo=demo,
+                              calibration_demo=None if cal is None else dict(cal),
+                              toml_path=toml_path)
+    who = f"experiment {exp.name!r}"
+    out.build_params(defaults, where)   # every default typed and in range, no unknown key
+    for table, over in (("demo", demo), ("calibration_demo", cal or {})):
+        bad = sorted(set(over) - set(exp.params.field_names()))
+        if bad:
+            raise ConfigError(f"{who}: [{table}] key(s) {', '.join(map(repr, bad))} of {where} are no "
+                              f"parameter (known: {', '.join(exp.params.field_names())})")
+    return out
