@@ -83,7 +83,8 @@ def run(args) -> int:
     created = target is not None and not target.exists()
     live = None if args.dry_run else open_live(args)
     try:
-        out = run_experiment(experiments.ref_of(exp), sim=sim, config=args.config, seed=args.seed, overrides=args.param,
+        out = run_experiment(experiments.ref_of(exp), sim=sim, config=args.config, seed=args.seed,
+                             overrides=args.param,
                              out_dir=target if target is not None else "logs", dry_run=args.dry_run,
                              demo=args.demo_params,
                              progress=not args.no_progress,  # plain lines when stderr is not a terminal
