@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 
 def models_of(names: list[str] | None = None) -> dict[str, dict[str, list[str]]]:

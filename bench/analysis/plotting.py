@@ -30,7 +30,7 @@ def pyplot() -> Any:
 
 def save(fig: Any, d: str | Path, fname: str) -> str:
     """Save `fig` as `d/fname` atomically (a reader never sees half a PNG), close it; the path."""
-    from bench.record.outputs import atomic_write
+    from common.files import atomic_write
 
     p = Path(d) / fname
     fig.tight_layout()

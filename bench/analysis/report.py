@@ -15,8 +15,8 @@ from pathlib import Path
 
 from bench import experiments
 from bench.analysis.score import PAPER_TOLERANCE, combine, paper_agreement, paper_diff_pct
-from bench.errors import BenchError, ConfigError
 from bench.experiments import Experiment
+from common.errors import BenchError, ConfigError
 
 
 def load_dir(d: Path) -> list[tuple[dict, dict]]:
@@ -204,7 +204,7 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
             for f in files:
                 lines += ["", f"![{name}]({Path(f).name})"]
     path = d / "report.md"
-    from bench.record.outputs import write_text_atomic
+    from common.files import write_text_atomic
 
     write_text_atomic(path, "\n".join(lines) + "\n")
     return path

@@ -20,7 +20,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from bench import experiments
-    from bench.errors import BenchError
+    from common.errors import BenchError
 
     if args.name is None:
         rows = []

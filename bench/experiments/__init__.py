@@ -24,8 +24,8 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from bench.errors import ConfigError
 from bench.experiments._descriptor import Experiment, Source, parse_override, read_values
+from common.errors import ConfigError
 
 __all__ = ["ENTRY_POINT_GROUP", "Experiment", "get", "is_file_ref", "load_file", "names", "parse_override",
            "ref_of"]

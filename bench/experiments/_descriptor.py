@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar, dataclass_transform
 
-from bench.errors import ConfigError
 from bench.running.param_ranges import check_range
+from common.errors import ConfigError
 
 if TYPE_CHECKING:
     from bench.analysis.fit import Problem

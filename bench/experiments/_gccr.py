@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 
-from bench.errors import ConfigError
 from bench.experiments._descriptor import FitModel, FitParameter, Params, param
 from bench.running.plan import CaptureImage, Mark, Move, MoveMany, Prompt, Wait
+from common.errors import ConfigError
 
 RODS = ("rod_1", "rod_2", "rod_3")
 #: the scoring models of the GCCR experiments: 000 eq 8–21 or the distributed-weight elastica

@@ -14,10 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
-from bench.errors import ConfigError
 from bench.experiments._common import RunLog
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, Tare, Wait
+from common.errors import ConfigError
 
 NAME = "notched-shape"
 RMSE_MM, RMSE_PCT = 0.1629, 0.247

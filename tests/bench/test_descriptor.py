@@ -9,7 +9,7 @@ import pytest
 from bench import experiments
 from bench.api import Experiment, Params, param
 from bench.cli import main
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 EXAMPLE = '''
 from bench.api import Experiment, Params, param, Home, Move, Capture, Scores, Limit
