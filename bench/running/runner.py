@@ -57,18 +57,20 @@ def default_recorder(path: Path, metadata: dict, attachments: dict) -> Recorder:
     return Recorder(path, metadata=metadata, attachments=attachments)
 
 
-def run_experiment(name: str, *, sim: bool = True, config: str | None = None, seed: int | None = None,
+def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: int | None = None,
                    overrides=None, out_dir: str | Path = "logs", dry_run: bool = False, demo: bool = False,
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
                    identity: dict | None = None, sim_plants: dict | None = None,
                    sim_preset: str | None = None) -> Outcome:
-    """Run one experiment; see the module docstring. `rig` may be given (tests). `identity`: operator,
+    """Run one experiment (`name`: a registered name, an experiment file or an `Experiment`); see
+    the module docstring. `rig` may be given (tests). `identity`: operator,
     specimen, tags... of the run (bench/record/identity.py);
     `sim_plants`: {fixture: truth overrides} (sweeps);
     `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py);
     `seed`: of the simulated bench (None: the config's [sim] seed, else 1)."""
     exp = experiments.get(name)
+    name = exp.name
     params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
     if own_rig:
@@ -93,8 +95,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         check_config_files(base, pre, sim=sim)   # what the real run would reject, also for a dry run
         if sim:  # the whole [sim] table, then the bench of the plan's devices the run builds
             seed = sim_spec(base, seed=seed).seed
-            sim_cfg = config_subset(base, pre.used, name, exp.fixture,
-                                    getattr(exp.module, "SIM_CAMERA", None))
+            sim_cfg = config_subset(base, pre.used, name, exp.fixture, exp.sim_camera)
             sim_spec(sim_cfg, seed=seed)
         if dry_run:
             rig, own_rig = None, False
@@ -115,10 +116,10 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             raise ConfigError(
                 f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
                 f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
-        outcome = Outcome(name, params, checked)
+        outcome = Outcome(name, params.as_dict(), checked)
         if dry_run:
             print_fn(f"dry run of {name!r} ({exp.title}) on {info.config_path}")
-            print_fn(f"parameters: {json.dumps(params)}")
+            print_fn(f"parameters: {json.dumps(params.as_dict())}")
             print_fn(checked.listing())
             print_fn(f"{len(checked.steps)} steps; estimated duration {checked.duration_s:.1f} s "
                      f"(+ operator time for {len(checked.prompts)} prompt(s)); limits OK")
@@ -148,7 +149,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig.subscribe(rec.on_rig_event)
             engine = Engine(rig, recorder=rec, progress=progress, interactive=engine_interactive,
                             pause_handler=pause_handler, measure_frame=measurer, info=info,
-                            park=getattr(exp.module, "PARK", None))
+                            park=exp.park or None)
             if rig.sim is None:
                 plan = _with_mount(exp.fixture, exp.plan(params, info))
             else:
@@ -162,7 +163,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig.close()
     log = (open_log or bench.record.open_log)(log_path)
     try:
-        scores = exp.analyse(log)
+        scores = exp.score(log)
     finally:
         log.close()  # as bench.analysis.replaying.analyse_log: no file left open
     outcome.scores = scores
