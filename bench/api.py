@@ -9,7 +9,7 @@ changelog one release ahead). Internal modules (``bench.running.*``, ``bench.exp
 * plan steps: `Home`, `Move`, `MoveMany`, `Tare`, `Wait`, `WaitSettle`, `Capture`, `CaptureImage`,
   `Mark`, `Prompt`, `Checkpoint` (and their results `CaptureResult`, `ImageResult`), `RigInfo`;
 * analysis: `RunLog` (the closed log: captures, markers, events, parameters, model parameter sets,
-  plant truth), `Scores`, `Limit`, the helpers `linear_fit`, `rel_error_pct`, `truth_value`;
+  plant truth: `RunLog.plant_truth(key)`), `Scores`, `Limit`, the helpers `linear_fit`, `rel_error_pct`;
   `Problem` (a fit's residuals); `pyplot`, `save` (plots).
 """
 
@@ -18,7 +18,7 @@ from __future__ import annotations
 from bench.analysis.fit import Problem
 from bench.analysis.plotting import pyplot, save
 from bench.analysis.score import Limit, Measurement, Scores
-from bench.experiments._common import CaptureRec, MarkersRec, RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._common import CaptureRec, MarkersRec, RunLog, linear_fit, rel_error_pct
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, ParamSpec, param
 from bench.running.plan import (
     Capture,
@@ -43,5 +43,5 @@ __all__ = [
     "ActuatorInfo", "Capture", "CaptureImage", "CaptureRec", "CaptureResult", "Checkpoint", "Experiment",
     "FitModel", "FitParameter", "Home", "ImageResult", "Limit", "Mark", "MarkersRec", "Measurement", "Move",
     "MoveMany", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "RigInfo", "RunLog", "Scores", "Step",
-    "Tare", "Wait", "WaitSettle", "linear_fit", "param", "pyplot", "rel_error_pct", "save", "truth_value",
+    "Tare", "Wait", "WaitSettle", "linear_fit", "param", "pyplot", "rel_error_pct", "save",
 ]

@@ -38,7 +38,7 @@ import numpy as np
 from models.cantilever import MAX_LOAD_FACTOR, TipSolution, tip_load_solution
 from models.inputs import checked
 from models.params import load_params
-from models.schema import Invalid, NonNegative, Positive, Range
+from models.schema import Invalid, NonNegative, Positive, Range, check
 
 __all__ = [
     "GccrParams",
@@ -73,16 +73,16 @@ class GccrParams:
     """GCCR prototype (000 Table 2 corrected: docs/errata.md#000-table-2). SI units; units in the names."""
 
     n_rods: Annotated[int, Range(1)]
-    rod_offset_m: Positive
+    rod_radius_m: Positive
     outer_diameter_m: Positive
     length_min_m: Positive
     length_max_m: Positive
-    linear_density_kg_m: NonNegative
+    xi_kg_per_m: NonNegative
     gravity_m_s2: NonNegative
     rod_e_pa: Positive
     rod_i_m4: Positive
     ei_nm2: Positive
-    spring_k_n_m: NonNegative
+    spring_k_n_per_m: NonNegative
     mu: NonNegative
     cable_d_m: Positive
     cable_d1_m: NonNegative
@@ -93,16 +93,7 @@ class GccrParams:
     sam_sense: Literal["resisting", "aiding"] = "resisting"
 
     def __post_init__(self):  # also guards sets built with dataclasses.replace
-        for name in ("rod_offset_m", "outer_diameter_m", "length_min_m", "length_max_m", "rod_e_pa",
-                     "rod_i_m4", "ei_nm2", "cable_d_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"gccr params: {name} must be finite and > 0, got {v!r}")
-        for name in ("linear_density_kg_m", "gravity_m_s2", "spring_k_n_m", "mu", "cable_d1_m",
-                     "cable_d2_m", "tip_load_max_n"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"gccr params: {name} must be finite and >= 0, got {v!r}")
+        check(self)
         if self.length_max_m < self.length_min_m:
             raise Invalid("length_max_m", f"must be >= length_min_m = {self.length_min_m} m, got "
                                     f"{self.length_max_m} m (are the two lengths swapped?)")
@@ -110,7 +101,7 @@ class GccrParams:
     @property
     def weight_n_per_m(self) -> float:
         """w = Ξ g."""
-        return self.linear_density_kg_m * self.gravity_m_s2
+        return self.xi_kg_per_m * self.gravity_m_s2
 
     @property
     def ei_rods_nm2(self) -> float:
@@ -206,7 +197,7 @@ def spring_extension_m(length_m, params=None, *, dls: str | None = None, check_r
 def spring_force_n(length_m, params=None, *, dls: str | None = None, check_range: bool = True):
     """F_c = k_s Δl_s (000 eq 4). ``check_range``: see :func:`sam_moment_nm`."""
     p = _p(params)
-    return _ret(p.spring_k_n_m * np.asarray(spring_extension_m(length_m, p, dls=dls,
+    return _ret(p.spring_k_n_per_m * np.asarray(spring_extension_m(length_m, p, dls=dls,
                                                                check_range=check_range)))
 
 
@@ -251,7 +242,7 @@ def sam_moment_nm(length_m, params=None, *, dls: str | None = None, friction: st
     """
     p = _p(params)
     ff = friction_force_n(length_m, p, dls=dls, friction=friction, check_range=check_range)
-    return _ret(p.n_rods * p.rod_offset_m * np.asarray(ff))
+    return _ret(p.n_rods * p.rod_radius_m * np.asarray(ff))
 
 
 # ============================================================================ cable lengths
@@ -403,11 +394,11 @@ def _sam_moment_scalar(L: float, p: GccrParams, dls: str, friction: str) -> floa
         d = (L - L0) / 3.0
     else:
         d = float(cable_length_stretch_m(L, p.cable_d_m) - cable_length_stretch_m(L0, p.cable_d_m))
-    fc = p.spring_k_n_m * max(d, 0.0)
+    fc = p.spring_k_n_per_m * max(d, 0.0)
     if friction == "mu_fn":
         dd = abs(p.cable_d2_m - p.cable_d1_m)
         fc = dd * fc / (3.0 * math.sqrt((L / 4.0) ** 2 + dd * dd))
-    return p.n_rods * p.rod_offset_m * p.mu * fc
+    return p.n_rods * p.rod_radius_m * p.mu * fc
 
 
 def _shape_inputs(length_m, params, tip_load_n, sam, dls, friction, sense):

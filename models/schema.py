@@ -41,8 +41,8 @@ from typing import Annotated, Any, Literal, TypeVar
 
 from common.errors import ConfigError
 
-__all__ = ["Check", "Invalid", "Length", "NAME", "NON_NEGATIVE", "POSITIVE", "Name", "NonNegative",
-           "Positive", "Range", "Text", "describe", "did_you_mean", "field_names",
+__all__ = ["Check", "Invalid", "Length", "NAME", "OneOf", "NON_NEGATIVE", "POSITIVE", "Name", "NonNegative",
+           "Positive", "Range", "Text", "check", "constrained", "describe", "did_you_mean", "field_names",
            "from_dict", "load_toml", "loads_toml", "replace", "unknown_keys_message"]
 
 T = TypeVar("T")
@@ -149,6 +149,19 @@ class Length:
         if self.hi == self.lo:
             return f"needs exactly {self.lo} item(s), got {n}"
         return f"needs {self.lo} to {self.hi:,} items, got {n}"
+
+
+@dataclass(frozen=True)
+class OneOf:
+    """The value is one of `values` (choices that are data, not a `Literal` type)."""
+
+    values: tuple[Any, ...]
+
+    def problem(self, v: Any) -> str | None:
+        bool_ok = not isinstance(v, bool) or any(isinstance(c, bool) for c in self.values)
+        if v in self.values and bool_ok:
+            return None
+        return f"must be one of {', '.join(map(repr, self.values))}, got {v!r}"
 
 
 @dataclass(frozen=True)
@@ -275,6 +288,8 @@ def _constrain(value: Any, extras: tuple, table: str, key: str) -> Any:
             problem = c.problem(value)
         elif isinstance(c, Length) and isinstance(value, list | tuple):
             problem = c.problem(len(value))
+        elif isinstance(c, OneOf):
+            problem = c.problem(value)
         elif isinstance(c, Check):
             problem = c.fn(value)
         if problem:
@@ -320,7 +335,7 @@ def _convert(tp: Any, value: Any, table: str, key: str, source: str) -> Any:
             raise _Error(table, key, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
         out = value
     elif dataclasses.is_dataclass(tp):
-        out = _from_dict(tp, value, source, f"{table}.{key}" if table else key, {}, {})
+        out = _from_dict(tp, value, source, f"{table}.{key}" if table else key, {}, {}, {})
     elif origin in (dict, Mapping):
         if not isinstance(value, dict):
             raise _Error(table, key, f"must be a table, got {value!r}")
@@ -371,31 +386,34 @@ def field_names(cls: type) -> list[str]:
 def from_dict(cls: type[T], data: Any, source: str = "", table: str = "", *,
               given: Mapping[str, Any] | None = None,
               defaults: Mapping[str, Any] | None = None,
+              types: Mapping[str, Any] | None = None,
               error: type[Exception] = ConfigError) -> T:
     """Build dataclass `cls` from the table `data` (read from `source`, at `table`).
 
     `given`: values of fields that are not keys of the table (e.g. a device's name, its table's
     key): set as they are, and a key of that name in `data` is unknown. `defaults`: defaults that
     depend on the context (e.g. the [safety] heartbeat timeout), a value or a callable of the
-    converted fields so far (in field order). Raises `error` (a `ConfigError` by default) naming
+    converted fields so far (in field order). `types`: the type (with its constraints) some
+    fields are read as instead of their annotation (a schema built at run time, e.g. ranges
+    from the names' unit suffixes). Raises `error` (a `ConfigError` by default) naming
     `source`, `table` and the key.
     """
     try:
-        return _from_dict(cls, data, source, table, given or {}, defaults or {})
+        return _from_dict(cls, data, source, table, given or {}, defaults or {}, types or {})
     except _Error as exc:
         raise error(f"{_prefix(source, exc.table)}{exc.key}: {exc.message}" if exc.key
                     else f"{_prefix(source, exc.table)}{exc.message}") from None
 
 
-def _from_dict(cls, data, source, table, given, defaults):
-    if not isinstance(data, dict):
+def _from_dict(cls, data, source, table, given, defaults, types=None):
+    if not isinstance(data, Mapping):
         raise _Error(table, "", f"must be a table, got {data!r}")
     fields = [f for f in dataclasses.fields(cls) if f.init]
     keys = [f.name for f in fields if f.name not in given]
     unknown = [k for k in data if k not in keys]
     if unknown:
         raise _Error(table, "", unknown_keys_message(unknown, keys))
-    hints = _hints(cls)
+    hints = {**_hints(cls), **(types or {})}
     kwargs: dict[str, Any] = dict(given)
     for f in fields:
         if f.name in given:
@@ -413,6 +431,37 @@ def _from_dict(cls, data, source, table, given, defaults):
         raise _Error(table, exc.key, exc.message) from None
     except (TypeError, ValueError) as exc:
         raise _Error(table, "", str(exc)) from None
+
+
+def check(obj: Any) -> None:
+    """Raise `Invalid` naming the first field of dataclass instance `obj` whose value is outside its
+    annotated type and constraints: the converter's checks for an instance built directly (e.g. by
+    ``dataclasses.replace``), called from ``__post_init__``."""
+    hints = _hints(type(obj))
+    for f in dataclasses.fields(obj):
+        try:
+            _convert(hints[f.name], getattr(obj, f.name), "", f.name, "")
+        except _Error as exc:
+            raise Invalid(exc.key or f.name, exc.message) from None
+
+
+def constrained(tp: Any, *constraints: Any) -> Any:
+    """`tp` with `constraints` on its values: on the items of a list or tuple, on the non-None
+    member of an optional, else on `tp` itself (e.g. a unit-suffix range on every number of a
+    ``list[float]``)."""
+    if not constraints:
+        return tp
+    bare, extras = _unwrap(tp)
+    origin = typing.get_origin(bare)
+    args = typing.get_args(bare)
+    if origin in (list, tuple) and args:
+        items = tuple(a if a is Ellipsis else constrained(a, *constraints) for a in args)
+        inner = list[items[0]] if origin is list else tuple.__class_getitem__(items)  # type: ignore[attr-defined]
+    elif origin in (typing.Union, types.UnionType) and type(None) in args:
+        inner = constrained(next(a for a in args if a is not type(None)), *constraints) | None
+    else:
+        return Annotated[(bare, *extras, *constraints)] if extras else Annotated[(bare, *constraints)]
+    return Annotated[(inner, *extras)] if extras else inner
 
 
 def replace(obj: T, source: str = "", table: str = "", **changes: Any) -> T:

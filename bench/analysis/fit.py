@@ -267,16 +267,6 @@ def nan_to_big(r: np.ndarray, big: float = 1e3) -> np.ndarray:
     return np.where(np.isfinite(r), r, big)
 
 
-def truth_of(truth: dict, *keys: str) -> float | None:
-    from bench.experiments._common import truth_value
-
-    v = truth_value(truth, *keys)
-    try:
-        return None if v is None else float(v)
-    except (TypeError, ValueError):
-        return None
-
-
 def finite(x: Any) -> bool:
     try:
         return math.isfinite(float(x))

@@ -29,7 +29,7 @@ NOTCHED_FORCES_N = (3.0, 5.0, 7.0)  # 002 Fig 12B
 def _gccr_lines() -> list[str]:
     p = gccr.load_gccr_params()
     out = [f"GCCR with SAM (paper 000, docs/errata.md readings; EI = {p.ei_nm2:.4g} N·m²,"
-           f" Ξ = {p.linear_density_kg_m:.3g} kg/m)"]
+           f" Ξ = {p.xi_kg_per_m:.3g} kg/m)"]
     for load in (0.0, p.tip_load_max_n):
         out.append(f"  end load F_cp = {load:.2f} N      a = sag along gravity, b = along the base axis (mm)")
         out.append("   L (m)  M_s (N·m) | paper SAM: a      b    θ0(°) | paper no SAM: a | "

@@ -14,7 +14,6 @@ demo) is in its log's identity, so running the same sweep again skips what the c
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import itertools
 import json
@@ -110,45 +109,6 @@ def split_point(point: dict, fixture: str | None) -> tuple[dict, dict]:
     return exp, ({fixture: plant} if plant else {})
 
 
-_FIELDS: dict[str, frozenset | None] = {}
-
-
-def plant_fields(fixture: str) -> frozenset | None:
-    """The truth fields of a fixture's plant: the fields of the truth dataclass its default instance
-    holds (found generically, whatever the plant calls it); None when it holds none."""
-    if fixture not in _FIELDS:
-        from drivers.sim.plants import make_plant
-
-        plant = make_plant(fixture, seed=0)
-        found = [v for v in vars(plant).values() if dataclasses.is_dataclass(v) and not isinstance(v, type)]
-        _FIELDS[fixture] = frozenset(f.name for f in dataclasses.fields(found[0])) if found else None
-    return _FIELDS[fixture]
-
-
-def _unit_spelling(name: str) -> str:
-    return name.replace("_per_", "_")
-
-
-def canonical_axes(name: str, axes: list[Axis]) -> list[Axis]:
-    """plant.* keys spelled with the plant's own field names: a unit written `_n_m` finds the field
-    `_n_per_m` (and back) when exactly one field matches; anything else is left to `check_point`."""
-    from bench import experiments
-
-    fixture = experiments.get(name).fixture
-    if not fixture or not any(a.key.startswith(PLANT_PREFIX) for a in axes):
-        return axes
-    fields = plant_fields(fixture) or frozenset()
-    out = []
-    for a in axes:
-        key = a.key[len(PLANT_PREFIX):] if a.key.startswith(PLANT_PREFIX) else None
-        if key is not None and key not in fields:
-            match = [f for f in fields if _unit_spelling(f) == _unit_spelling(key)]
-            if len(match) == 1:
-                a = dataclasses.replace(a, key=PLANT_PREFIX + match[0])
-        out.append(a)
-    return out
-
-
 def check_point(name: str, point: dict, demo: bool) -> None:
     """Validate a point before anything runs: experiment keys through the experiment's own
     resolution, plant keys by building the plant (its truth dataclass rejects unknown fields)."""
@@ -158,13 +118,14 @@ def check_point(name: str, point: dict, demo: bool) -> None:
     overrides, plants = split_point(point, exp.fixture)
     exp.resolve(overrides, demo=demo)
     for fixture, truth in plants.items():
-        from drivers.sim.plants import make_plant
+        from drivers.sim.plants import truth_class
+        from models.schema import from_dict
 
-        try:
-            make_plant(fixture, truth=truth, seed=0)
-        except (ValueError, TypeError) as exc:
-            raise ConfigError(f"--param plant.*: {exc} (the [sim.plants.{fixture}] truth of experiment "
-                              f"{name!r})") from None
+        try:   # the fields of the plant's truth dataclass, checked as [sim.plants.FIXTURE] is
+            from_dict(truth_class(fixture), json_safe(truth, default=str), "--param plant.*",
+                      f"sim.plants.{fixture}")
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} (the plant truth of experiment {name!r})") from None
 
 
 def with_sim_plants(base, plants: dict):
@@ -189,7 +150,6 @@ def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, sa
     """Every task of the sweep (plain dicts), point-major then seed."""
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
-    axes = canonical_axes(name, axes)
     pts = points(axes, samples, seed=seed)
     for p in pts[:1] + pts[-1:]:   # the extremes: every key and value kind is checked once
         check_point(name, p, demo)

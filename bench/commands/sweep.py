@@ -18,7 +18,7 @@ def register(sub) -> None:
         description="Run experiment NAME on the simulated bench for every point of a grid of parameters "
                     "(or --samples N Latin-hypercube points) and every seed: experiment parameters and "
                     "plant.FIELD, a truth field of the simulated plant (e.g. plant.mu, plant.ei_nm2, "
-                    "plant.spring_k_n_per_m of the GCCR; plant.k_n_per_m of the spring). Every run is "
+                    "plant.spring_k_n_per_m of the GCCR and of the spring rig). Every run is "
                     "recorded to DIR/pNNNN-sSEED/NAME.mcap, scored and catalogued as it finishes; "
                     "DIR/sweep.md tabulates the headline measurements and DIR/plots/ plots each against "
                     "each swept parameter. Interrupted (Ctrl-C)? The same command again resumes: runs "

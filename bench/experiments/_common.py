@@ -65,7 +65,7 @@ class RunLog:
         # a log of an older version reads with today's names (bench/record/legacy.py)
         renames = legacy.signal_renames(md)
         self.truth = legacy.upgrade_truth(dict(md.get("truth") or {}), md)
-        self.model_params_raw = copy.deepcopy(md.get("model_params") or {})
+        self.model_params_raw = legacy.upgrade_model_params(copy.deepcopy(md.get("model_params") or {}))
         self.rig = md.get("rig", {})
         self.override = params_override or {}
         self.captures: list[CaptureRec] = []
@@ -110,6 +110,11 @@ class RunLog:
     def markers_with(self, label: str | None = None, **tags) -> list[MarkersRec]:
         return _select(self.markers, label, tags)
 
+    def plant_truth(self, key: str) -> float | None:
+        """The simulated plant's recorded truth `key` (None: not a simulated run, or not a number)."""
+        v = (self.truth.get("plant") or {}).get(key)
+        return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+
     def model_params(self, name: str) -> dict:
         """The recorded parameter set `name` (e.g. "gccr"), with --params overrides merged in."""
         raw = copy.deepcopy(self.model_params_raw.get(name))
@@ -127,19 +132,6 @@ def _select(recs: list, label: str | None, tags: dict) -> list:
     """The records with this label (None: any) whose tags include every one of `tags`."""
     return [r for r in recs if (label is None or r.label == label)
             and all(r.tags.get(k) == v for k, v in tags.items())]
-
-
-def truth_value(truth: dict, *keys: str, default: Any = None) -> Any:
-    """First of `keys` found in `truth` (searching nested dicts too)."""
-    for k in keys:
-        if k in truth:
-            return truth[k]
-    for v in truth.values():
-        if isinstance(v, dict):
-            r = truth_value(v, *keys, default=None)
-            if r is not None:
-                return r
-    return default
 
 
 def linear_fit(x, y) -> dict:

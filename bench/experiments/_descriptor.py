@@ -25,18 +25,19 @@ docs/api.md is the reference; the eight built-ins are examples of every field.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import tomllib
 import types
 import typing
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar, dataclass_transform
+from typing import TYPE_CHECKING, Annotated, Any, NamedTuple, TypeVar, dataclass_transform
 
-from bench.running.param_ranges import check_range
 from common.errors import ConfigError
+from drivers.limits import by_suffix
+from models.schema import Length, OneOf, Range, constrained, from_dict, loads_toml
 
 if TYPE_CHECKING:
     from bench.analysis.fit import Problem
@@ -297,81 +298,65 @@ class Experiment:
 
 
 def build_params(cls: type[P], values: Mapping[str, Any], who: str, where: str) -> P:
-    """`cls` from `values`: unknown keys, missing keys, wrong types and out-of-range numbers are a
-    `ConfigError` naming the parameter (``who: parameter 'x': ...``) and `where` the values are."""
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(values) - set(fields))
-    if unknown:
-        raise ConfigError(f"{who}: unknown parameter(s) {', '.join(map(repr, unknown))} in {where} "
-                          f"(known: {', '.join(fields)})")
-    kwargs: dict[str, Any] = {}
-    for name, f in fields.items():
-        if name not in values:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise ConfigError(f"{who}: parameter {name!r} has no value: give it in {where} [params]")
-            continue
-        kwargs[name] = check_value(who, name, values[name], hints[name], f.metadata)
-    return cls(**kwargs)
+    """`cls` from `values` through the one converter (`models.schema.from_dict`): unknown keys,
+    missing keys, wrong types and out-of-range numbers are a `ConfigError` naming the parameter
+    (``who: x: ...``); `where` names where the values are (for a missing one). Ranges: the
+    field's own (`param(min=, max=, choices=)`) and the one range table's for its unit suffix
+    (`drivers.limits.by_suffix`); a scalar given for a list parameter is a list of one."""
+    types = param_types(cls)
+    values = {k: [v] if k in types and _is_list(types[k]) and not isinstance(v, list | tuple) else v
+              for k, v in values.items()}
+    try:
+        return from_dict(cls, values, who, types=types)
+    except ConfigError as exc:
+        if "missing (required" in str(exc):
+            raise ConfigError(f"{exc}: give it in {where} [params]") from None
+        if "unknown key" in str(exc):
+            raise ConfigError(f"{exc} (in {where})") from None
+        raise
 
 
-def check_value(who: str, key: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
-    """Coerce `value` to the annotated type `tp` (int → float allowed; a scalar → a 1-list), with
-    the field's range (`meta`) and the unit-suffix ranges of `bench.running.param_ranges`."""
-    where = f"{who}: parameter {key!r}"
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if value is None:
-            return None
-        tp, origin = args[0], typing.get_origin(args[0])
-    if origin in (list, tuple):
-        if not isinstance(value, (list, tuple)):
-            value = [value]
-        if not value:
-            raise ConfigError(f"{where}: expected a non-empty list")
-        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
-        item = args[0] if args else float
-        items = [check_value(who, f"{key}[{i}]", v, item, meta) for i, v in enumerate(value)]
-        return tuple(items) if origin is tuple else items
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        check_range(where, key, value)
-        _check_bounds(where, value, meta)
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        check_range(where, key, float(value))
-        _check_bounds(where, float(value), meta)
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        choices = meta.get("choices")
-        if choices and value not in choices:
-            allowed = " or ".join(f'"{c}"' for c in choices)
-            raise ConfigError(f"{where} must be {allowed}, got {value!r}")
-        return value
-    return value
+def _is_list(tp: Any) -> bool:
+    bare = typing.get_args(tp)[0] if typing.get_origin(tp) is Annotated else tp
+    return typing.get_origin(bare) in (list, tuple)
 
 
-def _check_bounds(where: str, v: float, meta: Mapping[str, Any]) -> None:
-    if isinstance(v, float) and not math.isfinite(v):
-        raise ConfigError(f"{where}: must be a finite number, got {v!r}")
-    lo, hi = meta.get("min"), meta.get("max")
-    if lo is not None and not (v > lo if meta.get("min_exclusive") else v >= lo):
-        raise ConfigError(f"{where}: must be {'>' if meta.get('min_exclusive') else '>='} {lo:g}, got {v!r}")
-    if hi is not None and not v <= hi:
-        raise ConfigError(f"{where}: must be <= {hi:g}, got {v!r}")
-    choices = meta.get("choices")
-    if choices and v not in choices:
-        raise ConfigError(f"{where}: must be one of {', '.join(map(repr, choices))}, got {v!r}")
+@cache
+def param_types(cls: type[Params]) -> dict[str, Any]:
+    """Each field's type with its constraints: the `param` range and choices, and the range of
+    its unit suffix (on every item of a list), a list non-empty."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    out = {}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        m = f.metadata
+        own: list[Any] = []
+        if m.get("min") is not None or m.get("max") is not None:
+            own.append(Range(m.get("min"), m.get("max"), lo_open=bool(m.get("min_exclusive"))))
+        if m.get("choices"):
+            own.append(OneOf(tuple(m["choices"])))
+        tp = hints[f.name]
+        leaf = _leaf(tp)
+        sample = 1 if leaf is int else 1.0 if leaf is float else None
+        suffix = by_suffix(f.name, sample) if sample is not None else None
+        tp = constrained(tp, *own, *([suffix] if suffix is not None else []))
+        if _is_list(tp):
+            tp = Annotated[tp, Length(1, 100_000)]
+        out[f.name] = tp
+    return out
+
+
+def _leaf(tp: Any) -> Any:
+    """The scalar type inside a list / an optional / Annotated."""
+    while True:
+        origin = typing.get_origin(tp)
+        if origin is Annotated:
+            tp = typing.get_args(tp)[0]
+        elif origin in (list, tuple):
+            tp = typing.get_args(tp)[0]
+        elif origin in (typing.Union, types.UnionType):
+            tp = next(a for a in typing.get_args(tp) if a is not type(None))
+        else:
+            return tp
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -383,6 +368,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"--param {text!r}: empty key")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
+    except RecursionError:
+        raise ConfigError(f"--param {key}: the value is nested too deep for the TOML parser") from None
     except tomllib.TOMLDecodeError:
         if "," in raw and not raw.startswith("["):
             try:
@@ -426,10 +413,7 @@ def read_values(exp: Experiment, module: Any | None = None, path: Path | None = 
         text, where = inline, f"{path} (TOML string)"
     data: dict[str, Any] = {}
     if text is not None:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+        data = loads_toml(text, where)
     unknown = sorted(set(data) - set(TOML_TABLES))
     if unknown:
         raise ConfigError(f"{where}: unknown table(s) {', '.join(unknown)} (an experiment's TOML has "

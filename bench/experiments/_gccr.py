@@ -151,7 +151,7 @@ def paired_residuals_mm(pred_ab: np.ndarray, meas_ab: np.ndarray, length_m: floa
 
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model gccr: the measured shapes vs `models.gccr.exact_shape` (or paper_shape)."""
-    from bench.analysis.fit import Problem, nan_to_big, truth_of
+    from bench.analysis.fit import Problem, nan_to_big
     from models.gccr import exact_shape, paper_shape
 
     fn = exact_shape if shape_model == "exact" else paper_shape
@@ -187,18 +187,16 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
                 out.append(np.full(2 * len(meas), 1e3))
         return nan_to_big(np.concatenate(out))
 
-    truth_keys = {"ei_nm2": ("ei_nm2", "EI_nm2", "ei"), "mu": ("mu", "mu_sam", "sam_mu"),
-                  "spring_k_n_m": ("spring_k_n_m", "k_s_n_m", "k_s")}
     x0 = np.array([float(base[k]) for k in names])
-    return Problem(residuals, x0, np.where(x0 != 0, np.abs(x0), 1.0),
-                   [truth_of(run.truth, *truth_keys.get(k, (k,))) for k in names],
+    # the plant's truth has the model parameter set's spelling (one spelling per quantity)
+    return Problem(residuals, x0, np.where(x0 != 0, np.abs(x0), 1.0), [run.plant_truth(k) for k in names],
                    {"conditions": len(conds), "conditions_used": used, "shape_model": shape_model,
                     "guided_end_mass_kg": tip_n / G})
 
 
 FIT = FitModel("gccr", {"ei": FitParameter("gccr", "ei_nm2", 1e-3, 10.0),
                         "mu": FitParameter("gccr", "mu", 0.0, 2.0),
-                        "ks": FitParameter("gccr", "spring_k_n_m", 0.0, 1e4)},
+                        "ks": FitParameter("gccr", "spring_k_n_per_m", 0.0, 1e4)},
                fit_problem, doc="the measured shapes vs the exact elastica (or --shape-model paper)")
 
 

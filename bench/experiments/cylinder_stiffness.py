@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
-from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._common import RunLog, linear_fit, rel_error_pct
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 from common.errors import ConfigError
@@ -173,7 +173,7 @@ def model_stiffness_n_per_um(run, x_contact_mm: float) -> tuple[float, float, di
 def backlash_truth_um(run) -> float | None:
     """Simulated runs: the nut play of the plant plus the drive's own lost motion (the drive
     position is what the bench reads)."""
-    b = truth_value(run.truth, "backlash_um")
+    b = run.plant_truth("backlash_um")
     act_bl = (run.truth.get("actuators") or {}).get(ACT, {}).get("backlash_mm")
     if b is not None and act_bl is not None:
         return float(b) + 1000.0 * float(act_bl)
@@ -216,7 +216,7 @@ def analyse(run: RunLog) -> Scores:
     s.add("r2_loading", fit_l["r2"], "", Limit.at_least(0.99, 0.95), basis="sanity",
           doc="R² of the loading fit")
     s.add("max_force", fmax, "N", doc="largest force reached")
-    k_true = truth_value(run.truth, "stiffness_n_per_um", "k_total_n_per_um", "k_n_per_um")
+    k_true = run.plant_truth("stiffness_n_per_um")
     b_true = backlash_truth_um(run)
     if k_true is not None:
         s.add("stiffness_vs_truth", rel_error_pct(k, float(k_true)), "%", Limit.at_most(2.0, 5.0),
@@ -237,7 +237,7 @@ def analyse(run: RunLog) -> Scores:
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model cylinder --params stiffness,backlash: both branches at once,
     F = K·(x − x0) loading and F = K·(x − x0 + b) unloading (x0 profiled out)."""
-    from bench.analysis.fit import Problem, truth_of
+    from bench.analysis.fit import Problem
 
     names = [k for _, k, _, _ in keys]
     p = run.params
@@ -261,7 +261,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
         return q["stiffness_n_per_um"] * (u - x0) - f
 
     x0v = np.array([start[n] for n in names])
-    truth = {"stiffness_n_per_um": truth_of(run.truth, "stiffness_n_per_um", "k_total_n_per_um"),
+    truth = {"stiffness_n_per_um": run.plant_truth("stiffness_n_per_um"),
              "backlash_um": backlash_truth_um(run)}
     return Problem(residuals, x0v, np.maximum(np.abs(x0v), 1.0), [truth[n] for n in names])
 

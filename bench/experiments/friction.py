@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
-from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._common import RunLog, linear_fit, rel_error_pct
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
 from common.errors import ConfigError
@@ -112,17 +112,13 @@ def _mu(F, W, a):
         return float("nan")
 
 
-def truth_mu(truth: dict, alphas: np.ndarray, heights) -> np.ndarray | None:
-    """The plant's true μ at each angle, if it records one (a list per height, or a law)."""
-    v = truth_value(truth, "mu_by_height", "mu_at_heights", "mu_per_angle")
-    if isinstance(v, (list, tuple)) and len(v) == len(alphas):
-        return np.asarray(v, float)
-    m0 = truth_value(truth, "mu0", "mu_0", "mu")
-    slope = truth_value(truth, "mu_slope_per_rad", "dmu_dalpha", default=0.0)
-    a0 = truth_value(truth, "alpha0_rad", "alpha_ref_rad", default=0.0)
+def truth_mu(run: RunLog, alphas: np.ndarray) -> np.ndarray | None:
+    """The plant's true μ at each angle (its law μ0 + dμ/dα (α − α0)); None: not simulated."""
+    m0 = run.plant_truth("mu0")
     if m0 is None:
         return None
-    return float(m0) + float(slope) * (alphas - float(a0))
+    slope, a0 = run.plant_truth("mu_slope_per_rad") or 0.0, run.plant_truth("alpha0_rad") or 0.0
+    return m0 + slope * (alphas - a0)
 
 
 def analyse(run: RunLog) -> Scores:
@@ -137,7 +133,7 @@ def analyse(run: RunLog) -> Scores:
     mu_un = np.array([_mu(F, W, a) for F, a in zip(F2, alpha)])
     s = Scores(NAME)
     deg = np.degrees(alpha)
-    mu_true = truth_mu(run.truth, alpha, p["heights_m"])
+    mu_true = truth_mu(run, alpha)
     tol = p["mu_tolerance"]
     for i, a in enumerate(deg):
         s.add(f"mu@{a:.1f}deg", mu[i], "", doc=f"eq 47 from the loading force F1 = {F1[i]:.4g} N")
@@ -198,9 +194,9 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
         return W / (k * k) - F1[ok]
 
     mu0 = float(run.model_params("notched")["mu"])
-    mu_true = truth_mu(run.truth, alpha, run.params["heights_m"])
+    mu_true = truth_mu(run, alpha)
     t_mu = float(np.interp(a_ref, alpha, mu_true)) if mu_true is not None else None
-    t_slope = truth_value(run.truth, "mu_slope_per_rad")
+    t_slope = run.plant_truth("mu_slope_per_rad")
     truth = {"mu": t_mu, "mu_slope_per_rad": None if t_slope is None else float(t_slope)}
     x0 = np.array([mu0 if n == "mu" else slope0 for n in names])
     return Problem(residuals, x0, np.full(len(names), 0.1), [truth[n] for n in names],

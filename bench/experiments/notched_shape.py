@@ -157,7 +157,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
     import dataclasses
 
-    from bench.analysis.fit import Problem, truth_of
+    from bench.analysis.fit import Problem
     from models.notched import solve_static
 
     base = load_notched_params_from(run)
@@ -183,7 +183,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
         return np.concatenate(out)
 
     x0 = np.array([getattr(base, n) for n in names], float)
-    truth = {"mu": truth_of(run.truth, "mu"), "youngs_modulus_pa": truth_of(run.truth, "youngs_modulus_pa")}
+    truth = {"mu": run.plant_truth("mu"), "youngs_modulus_pa": run.plant_truth("youngs_modulus_pa")}
     return Problem(residuals, x0, np.where(x0 != 0, np.abs(x0), 1.0), [truth[n] for n in names])
 
 

@@ -4,7 +4,7 @@ The "spring" actuator stretches the SAM's tension spring hooked to the
 "spring_cell" load cell, in steps up and back down; at each step the force and the
 actuator position are sampled. k_s is the least-squares slope of force vs
 extension (both branches, slack points left out), scored against the model's
-k_s (`models/params/gccr.toml` spring_k_n_m, Table 2: 43.8 N/m).
+k_s (`models/params/gccr.toml` spring_k_n_per_m, Table 2: 43.8 N/m).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
-from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._common import RunLog, linear_fit, rel_error_pct
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 from common.errors import ConfigError
@@ -64,7 +64,7 @@ def plan(p: dict, info):
 def analyse(run: RunLog) -> Scores:
     p = run.params
     gccr = run.model_params("gccr")
-    k_model = float(gccr["spring_k_n_m"])
+    k_model = float(gccr["spring_k_n_per_m"])
     pts = run.captures_with("point")
     x_m = np.array([c.mean[ACT] for c in pts]) / 1000.0
     f_n = np.array([c.mean[FORCE] for c in pts])
@@ -88,11 +88,11 @@ def analyse(run: RunLog) -> Scores:
             if c.tags["branch"] == "loading" and (c.tags["cycle"], c.tags["target_mm"]) in down]
     s.add("hysteresis", max(gaps) if gaps else float("nan"), "N",
           doc="largest force gap between loading and unloading at the same extension")
-    k_true = truth_value(run.truth, "k_n_per_m", "k_s_n_m", "spring_k_n_m", "k_n_m")
+    k_true = run.plant_truth("spring_k_n_per_m")
     if k_true is not None:
         s.add("k_s_vs_truth", rel_error_pct(k, float(k_true)), "%", Limit.at_most(1.0, 2.0), basis="truth",
               doc="|k_s − plant truth| / truth (simulated bench)")
-    s.fits = {"spring": {"k_s_n_m": {"value": k, "stderr": fit["slope_stderr"], "truth": k_true},
+    s.fits = {"spring": {"spring_k_n_per_m": {"value": k, "stderr": fit["slope_stderr"], "truth": k_true},
                          "preload_n": {"value": fit["intercept"], "stderr": fit["intercept_stderr"]}}}
     s.truth = run.truth
     s.series = {"extension_mm": (x_m * 1000).tolist(), "force_n": f_n.tolist(),
@@ -102,7 +102,7 @@ def analyse(run: RunLog) -> Scores:
 
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model spring --params ks: force = k_s · extension + preload (preload profiled out)."""
-    from bench.analysis.fit import Problem, truth_of
+    from bench.analysis.fit import Problem
 
     pts = run.captures_with("point")
     x = np.array([c.mean[ACT] for c in pts]) / 1000.0
@@ -115,9 +115,9 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
         pre = float(np.mean(f - k * x))  # the least-squares preload for this k
         return (k * x + pre) - f
 
-    k0 = float(run.model_params("gccr")["spring_k_n_m"])
+    k0 = float(run.model_params("gccr")["spring_k_n_per_m"])
     return Problem(residuals, np.array([k0]), np.array([max(k0, 1.0)]),
-                   [truth_of(run.truth, "k_n_per_m", "k_s_n_m", "spring_k_n_m", "k_n_m")])
+                   [run.plant_truth("spring_k_n_per_m")])
 
 
 def plot(series: dict, d, stem: str) -> list[str]:
@@ -144,7 +144,7 @@ def plot(series: dict, d, stem: str) -> list[str]:
     return [save(fig, d, stem + ".png")]
 
 
-FIT = FitModel("spring", {"ks": FitParameter("gccr", "spring_k_n_m", 0.0, 1e5)}, fit_problem,
+FIT = FitModel("spring", {"ks": FitParameter("gccr", "spring_k_n_per_m", 0.0, 1e5)}, fit_problem,
                doc="k_s: force vs extension")
 
 EXPERIMENT = Experiment(

@@ -118,7 +118,8 @@ class FakeSim:
         self.actions.append((action, kw))
 
     def truth(self):
-        return {"spring": {"k_n_per_m": self.rig.k_n_per_m, "preload_n": self.rig.preload_n}}
+        return {"seed": 0, "fixture": "spring",   # shaped as the simulated bench's truth
+                "plant": {"spring_k_n_per_m": self.rig.spring_k_n_per_m, "preload_n": self.rig.preload_n}}
 
     def inject(self, fault, **kw):
         raise NotImplementedError
@@ -156,9 +157,9 @@ class FakeConfig:
 class FakeRig:
     """Devices: actuators spring (0–100 mm), rod_1; load cell spring_cell; tension; no camera."""
 
-    def __init__(self, *, k_n_per_m=43.8, preload_n=0.2, sim=True, noise=0.0):
+    def __init__(self, *, spring_k_n_per_m=43.8, preload_n=0.2, sim=True, noise=0.0):
         self.clock = VirtualClock()
-        self.k_n_per_m, self.preload_n = k_n_per_m, preload_n
+        self.spring_k_n_per_m, self.preload_n = spring_k_n_per_m, preload_n
         self.actuators = {"spring": FakeActuator(self, "spring", (0.0, 100.0), 10.0),
                           "rod_1": FakeActuator(self, "rod_1", (0.0, 600.0), 20.0)}
         self.loadcells = {"spring_cell": FakeForce(self._spring_force)}
@@ -177,7 +178,7 @@ class FakeRig:
 
     def _spring_force(self):
         x = self.actuators["spring"].state.position_mm / 1000.0
-        return self.preload_n + self.k_n_per_m * x
+        return self.preload_n + self.spring_k_n_per_m * x
 
     def emit(self, kind, topic, payload):
         from types import SimpleNamespace

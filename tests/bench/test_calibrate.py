@@ -82,7 +82,7 @@ def test_close_loop_rescores_every_log_with_the_fitted_set(tmp_path):
     over = load_override(d / "fitted-params.toml")
     ei_fit = by["sam-effect"]["params"]["ei"]
     ks_fit = by["spring-calibration"]["params"]["ks"]
-    assert over["gccr"] == {"ei_nm2": ei_fit["value"], "spring_k_n_m": ks_fit["value"]}
+    assert over["gccr"] == {"ei_nm2": ei_fit["value"], "spring_k_n_per_m": ks_fit["value"]}
     assert over["gccr"]["ei_nm2"] != ei_fit["truth"]  # a fit, not the plant's number
     assert abs(over["gccr"]["ei_nm2"] / ei_fit["truth"] - 1) < 0.05  # … and a good one
     assert abs(over["gccr"]["ei_nm2"] / ei_fit["initial"] - 1) > 0.2  # far from the nominal 0.4565
@@ -96,7 +96,7 @@ def test_close_loop_rescores_every_log_with_the_fitted_set(tmp_path):
             {k: v for k, v in again.items() if k != "generated_at"}
     assert json.loads((d / "fitted" / "scores.json").read_text()) == fitted
     ms = {m["name"]: m for m in fitted["spring-calibration"]["measurements"]}
-    ks = over["gccr"]["spring_k_n_m"]
+    ks = over["gccr"]["spring_k_n_per_m"]
     assert ms["k_s_vs_model"]["value"] == pytest.approx(abs(ms["k_s"]["value"] - ks) / ks * 100, abs=1e-9)
     # a model with the calibrated (softer) EI predicts the measured shapes better
     nom = {m["name"]: m["value"] for m in results[1]["scores"]["measurements"]}
@@ -121,8 +121,8 @@ def test_close_loop_rescores_every_log_with_the_fitted_set(tmp_path):
                        overrides=SHORT["spring-calibration"], progress=False)
     res2 = [{"name": "spring-calibration", "scores": o.scores.as_dict()}]
     close_loop(tmp_path, res2, run_fits(tmp_path, res2), jobs=1)
-    assert load_override(tmp_path / "fitted-params.toml")["gccr"]["spring_k_n_m"] == \
-        load_override(d / "fitted-params.toml")["gccr"]["spring_k_n_m"]
+    assert load_override(tmp_path / "fitted-params.toml")["gccr"]["spring_k_n_per_m"] == \
+        load_override(d / "fitted-params.toml")["gccr"]["spring_k_n_per_m"]
     close_loop(d, results, run_fits(d, results), jobs=1)
     assert (d / "fitted-params.toml").read_text() == first
     for n, s in fitted.items():

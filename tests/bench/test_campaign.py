@@ -23,7 +23,7 @@ def test_campaign_subset_in_two_processes(tmp_path):
     ks = by["spring-calibration"]["params"]["ks"]
     assert abs(ks["error_pct"]) < 1.0
     text = fits_text(fits)
-    assert "| spring-calibration | spring | ks (gccr.spring_k_n_m) |" in text
+    assert "| spring-calibration | spring | ks (gccr.spring_k_n_per_m) |" in text
     table = summary_table(res)
     assert table.count("\n") == 3 and "k_s=" in table
     rep = write_report(tmp_path, preamble=text)

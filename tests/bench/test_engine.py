@@ -36,7 +36,7 @@ def _commands(rig):
 
 
 def test_spring_calibration_end_to_end_and_replay(tmp_path):
-    rig = FakeRig(k_n_per_m=51.3, preload_n=0.4)
+    rig = FakeRig(spring_k_n_per_m=51.3, preload_n=0.4)
     out = run_experiment("spring-calibration", rig=rig, out_dir=tmp_path, overrides=SHORT, progress=False)
     s = out.scores
     assert s.get("k_s").value == pytest.approx(51.3, rel=1e-6)
@@ -47,7 +47,7 @@ def test_spring_calibration_end_to_end_and_replay(tmp_path):
     assert log.complete
     md = log.metadata
     assert md["experiment"]["params"]["points"] == 5
-    assert md["truth"]["spring"]["k_n_per_m"] == 51.3
+    assert md["truth"]["plant"]["spring_k_n_per_m"] == 51.3
     assert "gccr" in md["model_params"] and "software" in md
     kinds = [m.data["kind"] for m in log.messages("/events")]
     assert kinds[0] == "run_start" and kinds[-1] == "run_end"
@@ -62,9 +62,9 @@ def test_spring_calibration_end_to_end_and_replay(tmp_path):
 
 
 def test_replay_with_other_model_params_rescores(tmp_path):
-    rig = FakeRig(k_n_per_m=51.3)
+    rig = FakeRig(spring_k_n_per_m=51.3)
     out = run_experiment("spring-calibration", rig=rig, out_dir=tmp_path, overrides=SHORT, progress=False)
-    rep = replay_log(out.log_path, tmp_path / "r", {"gccr": {"spring_k_n_m": 51.0}})
+    rep = replay_log(out.log_path, tmp_path / "r", {"gccr": {"spring_k_n_per_m": 51.0}})
     assert rep["scores"]["verdict"] == "pass"
     with pytest.raises(ConfigError, match="no key 'nope'"):
         replay_log(out.log_path, tmp_path / "r", {"gccr": {"nope": 1.0}})
@@ -110,7 +110,7 @@ def test_user_errors_are_clear():
     exp = experiments.get("spring-calibration")
     with pytest.raises(ConfigError, match="unknown parameter 'pointz'"):
         exp.resolve(["pointz=3"])
-    with pytest.raises(ConfigError, match="'points': expected an integer"):
+    with pytest.raises(ConfigError, match="points: expected an integer, got 3.5"):
         exp.resolve(["points=3.5"])
     with pytest.raises(ConfigError, match="expected a number"):
         exp.resolve(["speed_mm_s=fast"])
@@ -118,7 +118,7 @@ def test_user_errors_are_clear():
         exp.resolve(["points"])
     with pytest.raises(ConfigError, match="extension_min_mm < extension_max_mm"):
         exp.resolve(["extension_min_mm=70"])
-    with pytest.raises(ConfigError, match="'model' must be \"paper\" or \"exact\""):
+    with pytest.raises(ConfigError, match="model: must be one of 'paper', 'exact', got 'fancy'"):
         experiments.get("shape-vs-length").resolve(["model=fancy"])
     assert experiments.get("shape-vs-length").resolve(["lengths_m=0.2,0.35"])["lengths_m"] == [0.2, 0.35]
     p = exp.resolve(["speed_mm_s=4", "points=6"])
@@ -248,7 +248,7 @@ def test_prompts_on_hardware_need_an_operator(tmp_path):
 
 
 def test_capture_returns_samples_to_the_plan(tmp_path):
-    rig = FakeRig(k_n_per_m=40.0, preload_n=0.0)
+    rig = FakeRig(spring_k_n_per_m=40.0, preload_n=0.0)
     got = []
 
     def plan():
@@ -317,7 +317,7 @@ def test_hardware_plan_with_operator_steps_needs_a_terminal(tmp_path):
 def test_wait_settle_waits_for_a_quiet_signal(tmp_path):
     from bench.running.plan import WaitSettle
 
-    rig = FakeRig(k_n_per_m=40.0, preload_n=0.0)
+    rig = FakeRig(spring_k_n_per_m=40.0, preload_n=0.0)
 
     def plan():
         yield Home(("spring",))

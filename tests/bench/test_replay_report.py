@@ -22,10 +22,10 @@ SHORT = {"points": 5, "settle_s": 0.1, "capture_s": 0.1}
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory):
     d = tmp_path_factory.mktemp("logs")
-    run_experiment("spring-calibration", rig=FakeRig(k_n_per_m=43.0), out_dir=d, overrides=SHORT,
+    run_experiment("spring-calibration", rig=FakeRig(spring_k_n_per_m=43.0), out_dir=d, overrides=SHORT,
                    progress=False)
     other = tmp_path_factory.mktemp("other")
-    run_experiment("spring-calibration", rig=FakeRig(k_n_per_m=60.0), out_dir=other, overrides=SHORT,
+    run_experiment("spring-calibration", rig=FakeRig(spring_k_n_per_m=60.0), out_dir=other, overrides=SHORT,
                    progress=False)
     (other / "spring-calibration.mcap").rename(d / "spring-calibration-stiff.mcap")
     return d
@@ -50,13 +50,17 @@ def test_replay_directory_in_parallel_writes_a_summary(logs, tmp_path, capsys):
 
 def test_replay_with_params_file_rescores(logs, tmp_path, capsys):
     pf = tmp_path / "p.toml"
-    pf.write_text("[gccr]\nspring_k_n_m = 60.0\n")
+    pf.write_text("[gccr]\nspring_k_n_m = 60.0\n")   # one spelling: the old one names today's
+    assert main(["replay", str(logs / "spring-calibration-stiff.mcap"), "--params", str(pf),
+                 "--out", str(tmp_path / "r")]) == 2
+    assert "[gccr] unknown key 'spring_k_n_m' (did you mean 'spring_k_n_per_m'?)" in capsys.readouterr().err
+    pf.write_text("[gccr]\nspring_k_n_per_m = 60.0\n")
     assert main(["replay", str(logs / "spring-calibration-stiff.mcap"), "--params", str(pf),
                  "--out", str(tmp_path / "r")]) == 0
     s = json.loads((tmp_path / "r" / "spring-calibration-stiff.scores.json").read_text())
     assert s["verdict"] == "pass"
     bad = tmp_path / "bad.toml"
-    bad.write_text("spring_k_n_m = 60.0\n")
+    bad.write_text("spring_k_n_per_m = 60.0\n")
     assert main(["replay", str(logs), "--params", str(bad)]) == 2
     assert "expected tables" in capsys.readouterr().err
 
@@ -93,7 +97,7 @@ def test_fit_command_recovers_truth_and_writes_a_params_file(logs, tmp_path, cap
     out = capsys.readouterr().out
     assert "truth 60" in out and "re-scored with the fitted set: pass" in out
     toml = (tmp_path / "spring-calibration.fit.toml").read_text()
-    assert "[gccr]" in toml and "spring_k_n_m = 60" in toml
+    assert "[gccr]" in toml and "spring_k_n_per_m = 60" in toml
     res = json.loads((tmp_path / "spring-calibration.fit.json").read_text())
     assert res["params"]["ks"]["value"] == pytest.approx(60.0, rel=1e-6)
     # the fitted set re-scores the log through replay too

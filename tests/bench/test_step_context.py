@@ -81,7 +81,7 @@ def _plan():
 
 
 def test_a_third_party_step_runs_through_the_public_context(registered, tmp_path):
-    rig = FakeRig(k_n_per_m=50.0, preload_n=0.0)
+    rig = FakeRig(spring_k_n_per_m=50.0, preload_n=0.0)
     info = rig_info(rig)
     pf = preflight(_plan(), info)
     assert [p.describe() for p in pf.steps][1] == "Sweep spring → 60 mm reading spring_cell"

@@ -77,10 +77,10 @@ def test_paper_agreement_is_not_the_limit_verdict(tmp_path):
 def test_fits_are_a_table_not_json(tmp_path):
     s = Scores("spring-calibration")
     s.add("k_s", 43.9, "N/m", Limit.within(43.8, 2.0, 4.0), basis="paper")
-    s.fits = {"spring": {"k_s_n_m": {"value": 43.9, "stderr": 0.03}}}
+    s.fits = {"spring": {"spring_k_n_per_m": {"value": 43.9, "stderr": 0.03}}}
     s.write(tmp_path)
     text = write_report(tmp_path).read_text()
-    assert "| spring | k_s_n_m.stderr | 0.03 |" in text and '{"spring"' not in text
+    assert "| spring | spring_k_n_per_m.stderr | 0.03 |" in text and '{"spring"' not in text
 
 
 def _problem(residuals, x0):
@@ -112,7 +112,7 @@ def test_fit_diagnostics_flag_unidentified_parameters():
 @pytest.fixture(scope="module")
 def spring_log(tmp_path_factory):
     d = tmp_path_factory.mktemp("spring")
-    out = run_experiment("spring-calibration", rig=FakeRig(k_n_per_m=43.0), out_dir=d,
+    out = run_experiment("spring-calibration", rig=FakeRig(spring_k_n_per_m=43.0), out_dir=d,
                          overrides={"points": 5, "settle_s": 0.1, "capture_s": 0.1}, progress=False)
     return out.log_path
 

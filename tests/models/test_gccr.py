@@ -25,9 +25,9 @@ def _with(**kw):
 # ------------------------------------------------------------------ parameters
 
 def test_bundled_parameters():
-    assert P.n_rods == 3 and P.rod_offset_m == 0.05 and P.length_min_m == 0.20
+    assert P.n_rods == 3 and P.rod_radius_m == 0.05 and P.length_min_m == 0.20
     assert P.ei_rods_nm2 == pytest.approx(0.4565, rel=1e-3)  # eq 7: 3 E_i I_i
-    assert P.ei_nm2 == 0.4565 and P.spring_k_n_m == 43.8 and P.mu == 0.128
+    assert P.ei_nm2 == 0.4565 and P.spring_k_n_per_m == 43.8 and P.mu == 0.128
     assert P.weight_n_per_m == pytest.approx(0.17 * 9.81)
 
 
@@ -167,7 +167,7 @@ def test_sigma0_reproduces_bisshopp_drucker(lam, a_ref):
 @pytest.mark.parametrize("lam,a_ref", BISSHOPP_DRUCKER[:4])
 def test_paper_shape_sigma0_bisshopp_drucker(lam, a_ref):
     # no SAM, weightless rod, only the end load: PL²/EI = lam
-    p = _with(linear_density_kg_m=0.0)
+    p = _with(xi_kg_per_m=0.0)
     L = 0.5
     F = lam * p.ei_nm2 / L**2
     s = gccr.paper_shape(L, p, tip_load_n=F, sam=False)
@@ -279,8 +279,8 @@ def test_monotone_in_load(lam, dl, m):
 def test_scaling_invariance(L, scale, F):
     # the shape depends on PL²/EI and M_s L/EI only: scale EI, the weight, the load and the spring
     base = gccr.paper_shape(L, P, tip_load_n=F)
-    p2 = _with(ei_nm2=P.ei_nm2 * scale, linear_density_kg_m=P.linear_density_kg_m * scale,
-               spring_k_n_m=P.spring_k_n_m * scale)
+    p2 = _with(ei_nm2=P.ei_nm2 * scale, xi_kg_per_m=P.xi_kg_per_m * scale,
+               spring_k_n_per_m=P.spring_k_n_per_m * scale)
     s2 = gccr.paper_shape(L, p2, tip_load_n=F * scale)
     assert (s2.a_m, s2.b_m, s2.theta0_rad) == pytest.approx((base.a_m, base.b_m, base.theta0_rad), rel=1e-8,
                                                                abs=1e-12)
@@ -344,7 +344,7 @@ def test_exact_shape_small_deflection_superposition():
 
 def test_exact_shape_end_load_matches_paper_model_without_weight():
     # weightless rod + end load + SAM moment: the paper model IS exact there
-    p = _with(linear_density_kg_m=0.0)
+    p = _with(xi_kg_per_m=0.0)
     for L, F in ((0.5, 0.8), (0.75, 0.5)):
         e = gccr.exact_shape(L, p, tip_load_n=F)
         m = gccr.paper_shape(L, p, tip_load_n=F)

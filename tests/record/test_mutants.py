@@ -47,7 +47,7 @@ def run_log(tmp_path_factory):
         return WithFrames(path, metadata=metadata, attachments=attachments, chunk_size=3000,
                           flush_thread=False)
 
-    run_experiment("spring-calibration", rig=FakeRig(k_n_per_m=43.0), out_dir=d, overrides=SHORT,
+    run_experiment("spring-calibration", rig=FakeRig(spring_k_n_per_m=43.0), out_dir=d, overrides=SHORT,
                    progress=False, recorder_factory=small_chunks)
     path = d / "spring-calibration.mcap"
     return path, path.read_bytes()

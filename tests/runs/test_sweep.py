@@ -29,12 +29,6 @@ def test_axes_grid_and_latin_hypercube():
     for key, lo, hi in (("plant.mu", 0.05, 0.2), ("plant.ei_nm2", 0.2, 0.4)):
         u = (np.array([p[key] for p in lhs]) - lo) / (hi - lo)
         assert sorted(np.floor(u * 8).astype(int)) == list(range(8))   # one sample in each stratum
-    # plant fields come from the plant's own truth dataclass; a unit spelled n_m finds n_per_m
-    from bench.campaigns.sweep import canonical_axes, plant_fields
-
-    assert "k_n_per_m" in plant_fields("spring")
-    assert [x.key for x in canonical_axes("spring-calibration", [parse_axis("plant.k_n_m=40:50:2")])] == \
-        ["plant.k_n_per_m"]
     for bad in ("mu", "plant.mu=a:b:2", "plant.mu=0:1:0", "plant.mu=0:1"):
         with pytest.raises(ConfigError, match="--param"):
             parse_axis(bad)
@@ -44,7 +38,11 @@ def test_unknown_names_are_clear_errors(tmp_path, capsys):
     out = tmp_path / "s"
     assert bench("sweep", "spring-calibration", "--param", "plant.nope=1:2:2", "--sim", "--out", out) == 2
     err = capsys.readouterr().err
-    assert "nope" in err and "k_n_per_m" in err        # the plant's own truth fields are listed
+    assert "nope" in err and "spring_k_n_per_m" in err     # the plant's own truth fields are listed
+    # one spelling per quantity: another unit spelling is an unknown key naming the field
+    assert bench("sweep", "spring-calibration", "--param", "plant.spring_k_n_m=40:50:2", "--sim",
+                 "--out", out) == 2
+    assert "unknown key 'spring_k_n_m' (did you mean 'spring_k_n_per_m'?)" in capsys.readouterr().err
     assert bench("sweep", "spring-calibration", "--param", "pointz=1:2:2", "--sim", "--out", out) == 2
     assert "pointz" in capsys.readouterr().err
     assert bench("sweep", "spring-calibration", "--param", "points=4:6:2", "--out", out) == 2
@@ -64,8 +62,8 @@ def _comparable(path) -> dict:
 
 def test_sweep_on_dask_equals_the_local_pool_and_resumes(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
-    argv = ["sweep", "spring-calibration", "--param", "plant.k_n_per_m=40:47:2", "--demo-params", "--sim",
-            "--name", "s", "--operator", "sweeper", "--tag", "campaign=t", "--no-progress"]
+    argv = ["sweep", "spring-calibration", "--param", "plant.spring_k_n_per_m=40:47:2", "--demo-params",
+            "--sim", "--name", "s", "--operator", "sweeper", "--tag", "campaign=t", "--no-progress"]
     for k, v in SHORT.items():
         argv += ["--param", f"{k}={v}"]
     local = [*argv, "--out", tmp_path / "local", "--catalog", tmp_path / "local.sqlite", "--jobs", "2"]
@@ -79,9 +77,9 @@ def test_sweep_on_dask_equals_the_local_pool_and_resumes(tmp_path, capsys):
     a, b = _comparable(tmp_path / "local.sqlite"), _comparable(tmp_path / "dask.sqlite")
     assert len(a) == 2 and a == b
     # the plant truth was set: the recorded truth follows the swept spring constant
-    assert sorted(v[5]["plant"]["k_n_per_m"] for v in a.values()) == [40, 47]
+    assert sorted(v[5]["plant"]["spring_k_n_per_m"] for v in a.values()) == [40, 47]
     with Catalog(tmp_path / "local.sqlite") as cat:
-        r = cat.query(where=["campaign=t", "operator=sweeper", "plant.k_n_per_m=47"])
+        r = cat.query(where=["campaign=t", "operator=sweeper", "plant.spring_k_n_per_m=47"])
         assert len(r) == 1 and r[0]["source"] == "sweep"
     # the same command again: everything already catalogued is skipped (Ctrl-C, then resume)
     assert bench(*local) == 0
@@ -89,7 +87,7 @@ def test_sweep_on_dask_equals_the_local_pool_and_resumes(tmp_path, capsys):
     md = (tmp_path / "local" / "sweep.md").read_text()
     assert "k_s (N/m)" in md and md.count("| 0 |") + md.count("| 1 |") >= 2
     plots = sorted(p.name for p in (tmp_path / "local" / "plots").glob("*.png"))
-    assert "k_s__N_m_vs_plant.k_n_per_m.png" in plots
+    assert "k_s__N_m_vs_plant.spring_k_n_per_m.png" in plots
 
 
 def test_plan_is_point_major_with_seeds(tmp_path):

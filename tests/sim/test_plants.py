@@ -82,7 +82,7 @@ def test_cylinder_slope_is_series_stiffness_and_dead_band_is_backlash():
 
 def test_spring_slope_is_k_s_and_seeded():
     p = make_plant("spring", seed=3)
-    k_true = p.truth()["k_n_per_m"]
+    k_true = p.truth()["spring_k_n_per_m"]
     assert k_true != 43.8 and abs(k_true / 43.8 - 1) < 0.1
     assert make_plant("spring", seed=3).truth() == p.truth()
     xs = np.linspace(5.0, 60.0, 12)

@@ -20,7 +20,7 @@ def test_spring_smoke(spring_rig):
     rig = spring_rig
     assert rig.sim.fixture == "spring" and rig.sim.seed == 3
     truth = rig.sim.truth()["plant"]
-    k, f0, slack = truth["k_n_per_m"], truth["preload_n"], truth["slack_mm"]
+    k, f0, slack = truth["spring_k_n_per_m"], truth["preload_n"], truth["slack_mm"]
     a, lc = rig.actuators["spring"], rig.loadcells["spring_cell"]
     rig.wait(0.1)
     a.enable()

@@ -24,7 +24,7 @@ from models.schema import NonNegative, Positive
 class SpringTruth:
     k_nominal_n_per_m: Positive = 43.8   # 000 Table 2
     k_spread: NonNegative = 0.02               # relative 1σ manufacturing spread (seeded)
-    k_n_per_m: Positive | None = None    # the true k_s; None: nominal with the seeded spread
+    spring_k_n_per_m: Positive | None = None    # the true k_s; None: nominal with the seeded spread
     preload_n: NonNegative = 0.3               # initial tension of the coils
     free_length_m: Positive = 0.08
     slack_mm: NonNegative = 2.0                # actuator travel before the spring engages
@@ -36,18 +36,18 @@ class SpringPlant(Plant):
 
     def __init__(self, truth: dict | None = None, seed: int = 0):
         t = truth_from(SpringTruth, self.fixture, truth)
-        if t.k_n_per_m is None:
+        if t.spring_k_n_per_m is None:
             rng = np.random.default_rng([seed, 0x5A1])
             k = t.k_nominal_n_per_m * (1.0 + t.k_spread * float(rng.standard_normal()))
-            t = dataclasses.replace(t, k_n_per_m=k)
-        assert t.k_n_per_m is not None  # drawn above when not given
+            t = dataclasses.replace(t, spring_k_n_per_m=k)
+        assert t.spring_k_n_per_m is not None  # drawn above when not given
         self.t = t
         self._force = 0.0
 
     def step(self, t_s, dt_s, positions_mm) -> None:
         x = position(positions_mm, "spring", self.fixture)
         ext_m = (x - self.t.slack_mm) / 1000.0
-        k = self.t.k_n_per_m
+        k = self.t.spring_k_n_per_m
         assert k is not None  # set in __init__
         self._force = self.t.preload_n + k * ext_m if ext_m > 0 else 0.0
 
@@ -58,6 +58,4 @@ class SpringPlant(Plant):
         return {"spring": self._force}
 
     def truth(self) -> dict:
-        d = dataclasses.asdict(self.t)
-        d["k_s_n_m"] = d["k_n_per_m"]
-        return d
+        return dataclasses.asdict(self.t)
