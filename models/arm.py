@@ -38,7 +38,7 @@ import numpy as np
 
 from models.inputs import checked
 from models.params import ParamError, load_params, resolve_path
-from models.schema import Positive, Range
+from models.schema import Positive, Range, check
 from models.stiffness import CylinderParams, cylinder_stiffness_n_per_m
 
 __all__ = [
@@ -81,6 +81,9 @@ class ArmParams:
     small_link_thickness_m: Positive
     big_cylinder: CylinderParams
     small_cylinder: CylinderParams
+
+    def __post_init__(self):
+        check(self)   # the field types' ranges, also for sets built with dataclasses.replace
 
 
 @checked

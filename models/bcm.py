@@ -62,24 +62,28 @@ def stiffness_matrix(fx: float) -> np.ndarray:
     return A - f * B
 
 
+def _coefficients(fx):
+    """`coefficients` without the input checks: plain arithmetic, for floats and numpy arrays
+    alike (the kernels `models.notched.kernel`/`kernel_batch` and `beam_end` check their range)."""
+    det = 12.0 - 5.2 * fx + 0.15 * fx * fx
+    return (4.0 - fx * (2.0 / 15.0)) / det, (6.0 - 0.1 * fx) / det, (12.0 - 1.2 * fx) / det
+
+
+@checked
 def coefficients(fx):
     """The BCM's compliance at axial load f_x: (c11, c12, c22) of (A − f_x B)⁻¹ (002 eq 7–9).
 
     y = c11·f_y + c12·m,  θ = c12·f_y + c22·m, with c = [[4 − 2f_x/15, 6 − f_x/10],
     [·, 12 − 6f_x/5]] / det and det = 12 − 5.2 f_x + 0.15 f_x² = σ₁/20 (002 eq 9). With
     `axial_end`, THE beam equations: `beam_end`, `models.notched.kernel` and
-    `models.notched.kernel_batch` all call these two. No checks (every caller checks its own
-    range): plain arithmetic, for floats and numpy arrays alike.
+    `models.notched.kernel_batch` all compute these two (`_coefficients`, `_axial_end`).
+    Non-finite f_x, or an f_x where det = 0 (the BCM's buckling), is a ValueError.
     """
-    det = 12.0 - 5.2 * fx + 0.15 * fx * fx
-    return (4.0 - fx * (2.0 / 15.0)) / det, (6.0 - 0.1 * fx) / det, (12.0 - 1.2 * fx) / det
+    return _coefficients(fx)
 
 
-def axial_end(fx, y, th, t2_12):
-    """The BCM's axial end position x (units of l) for end deflection y, slope θ (002 eq 4, 10).
-
-    x = 1 − f_x·t²/12 + [y θ](C − f_x D)[y θ]ᵀ, C − f_x D written out; t2_12 = (T/l)²/12.
-    """
+def _axial_end(fx, y, th, t2_12):
+    """`axial_end` without the input checks (plain arithmetic, floats and arrays)."""
     return (
         1.0
         - fx * t2_12
@@ -88,6 +92,16 @@ def axial_end(fx, y, th, t2_12):
         - th * th / 15.0
         - fx * (y * y / 700.0 - y * th / 700.0 + th * th * (11.0 / 6300.0))
     )
+
+
+@checked
+def axial_end(fx, y, th, t2_12):
+    """The BCM's axial end position x (units of l) for end deflection y, slope θ (002 eq 4, 10).
+
+    x = 1 − f_x·t²/12 + [y θ](C − f_x D)[y θ]ᵀ, C − f_x D written out; t2_12 = (T/l)²/12.
+    Non-finite input is a ValueError.
+    """
+    return _axial_end(fx, y, th, t2_12)
 
 
 def check_max_deflection(value, where: str) -> float | None:
@@ -128,7 +142,7 @@ def beam_end(fx, fy, m, t=0.0, *, max_deflection: float | None = MAX_DEFLECTION)
             f"bcm.beam_end: axial load fx = {bad:g} outside the BCM's range "
             f"[-{MAX_TENSION:g}, {MAX_COMPRESSION:g}] (compressive +; buckling at ≈2.47)"
         )
-    c11, c12, c22 = coefficients(fx_a)
+    c11, c12, c22 = _coefficients(fx_a)
     y = c11 * fy_a + c12 * m_a  # 002 eq 7
     th = c12 * fy_a + c22 * m_a  # 002 eq 8
     if max_deflection is not None and np.any(np.abs(y) > max_deflection):
@@ -137,7 +151,7 @@ def beam_end(fx, fy, m, t=0.0, *, max_deflection: float | None = MAX_DEFLECTION)
             f"bcm.beam_end: transverse deflection |y|/l = {worst:.4g} exceeds the BCM's range "
             f"{max_deflection:g} (reduce the load or pass max_deflection=None)"
         )
-    x = axial_end(fx_a, y, th, t_a * t_a / 12.0)  # 002 eq 4
+    x = _axial_end(fx_a, y, th, t_a * t_a / 12.0)  # 002 eq 4
     if scalar:
         return float(x), float(y), float(th)
     return x, y, th

@@ -5,9 +5,10 @@ against what the signature promises (by the parameter's default and name), so wr
 become a ValueError naming the function and the argument instead of a TypeError,
 OverflowError or MemoryError from deep inside numpy:
 
-* a parameter without a default or with a numeric default takes a number or an array of
-  numbers: None, non-numeric strings, dicts, objects and integers beyond the float range are
-  refused (numeric strings pass on, as for `float()`);
+* a parameter without a default or with a numeric default takes a finite number or an array of
+  finite numbers: NaN, ±inf, None, non-numeric strings, dicts, objects and integers beyond the
+  float range are refused (numeric strings pass on, as for `float()`); a function whose results
+  define ∞ (a rigid spring) names the parameters that take it (`checked(infinite=(...))`);
 * a parameter whose default is None also takes None; one whose default is a string takes a
   string; one whose default is a bool takes a bool (or 0/1);
 * a parameter annotated `float` takes one number (no array); `int` an integer (seeds);
@@ -20,8 +21,10 @@ OverflowError or MemoryError from deep inside numpy:
 
 After the call (unless `finite_result=False`, for kernels that guarantee it themselves) every
 number of the result must be finite; a non-finite result from finite input means the input
-was outside the model's numeric range, and is a ValueError too. Domain checks (NaN, ∞,
-negative lengths, ranges of validity) stay in the functions, next to the equations.
+was outside the model's numeric range, and is a ValueError too. Domain checks (negative
+lengths, ranges of validity) stay in the functions, next to the equations.
+
+`tests/models/test_public_api.py` checks the contract over every public function of models/.
 """
 
 from __future__ import annotations
@@ -95,8 +98,22 @@ def _kind(p: inspect.Parameter, counts: dict) -> tuple[int, Any]:
     return _NUM, None
 
 
+def _finite(where: str, name: str, v: Any, infinite: bool = False) -> None:
+    """NaN (and ±inf unless `infinite`) in a number or an array of numbers is a ValueError."""
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return  # not numbers: the type check names it
+    bad = np.isnan(a) if infinite else ~np.isfinite(a)
+    if bad.any():
+        raise ValueError(f"{where}: {name} must be {'a number (not NaN)' if infinite else 'finite'}, "
+                         f"got {v!r}")
+
+
 def _numeric(where: str, name: str, v: Any) -> None:
-    if isinstance(v, (float, np.floating, bool, np.bool_)):
+    if isinstance(v, (bool, np.bool_)):
+        return
+    if isinstance(v, (float, np.floating)):
         return
     if isinstance(v, (int, np.integer)):
         if abs(int(v)) >= _FLOAT_MAX_INT:
@@ -122,13 +139,15 @@ def _numeric(where: str, name: str, v: Any) -> None:
     raise ValueError(f"{where}: {name} must be a number, got {type(v).__name__} {v!r}")
 
 
-def _check(where: str, name: str, kind: int, extra: Any, v: Any) -> Any:
+def _check(where: str, name: str, kind: int, extra: Any, v: Any, infinite: bool = False) -> Any:
     """Raise ValueError for a bad argument; counts and integers come back as int, else None."""
     if kind == _NUM:
         _numeric(where, name, v)
+        _finite(where, name, v, infinite)
     elif kind == _OPT_NUM:
         if v is not None:
             _numeric(where, name, v)
+            _finite(where, name, v, infinite)
     elif kind == _OPT_STR:
         pass  # a choice among strings: the function names the allowed values
     elif kind == _INT:
@@ -140,6 +159,7 @@ def _check(where: str, name: str, kind: int, extra: Any, v: Any) -> Any:
         if isinstance(v, (list, tuple, dict)) or (isinstance(v, np.ndarray) and v.ndim != 0):
             raise ValueError(f"{where}: {name} must be a single number, got {v!r}")
         _numeric(where, name, v)
+        _finite(where, name, v, infinite)
     elif kind == _STR:
         if not isinstance(v, str):
             raise ValueError(f"{where}: {name} must be a string, got {v!r}")
@@ -185,10 +205,11 @@ def finite_result(where: str, out: Any) -> Any:
     return out
 
 
-def checked(fn=None, *, finite: bool = True, counts: dict | None = None):
-    """Decorator: the input contract above for one public model function."""
+def checked(fn=None, *, finite: bool = True, counts: dict | None = None, infinite: tuple[str, ...] = ()):
+    """Decorator: the input contract above for one public model function (`infinite`: the
+    parameters that take ±inf, a documented value such as a rigid spring)."""
     if fn is None:
-        return functools.partial(checked, finite=finite, counts=counts)
+        return functools.partial(checked, finite=finite, counts=counts, infinite=infinite)
     bounds = dict(_COUNTS, **(counts or {}))
     sig = inspect.signature(fn)
     kinds = {p.name: _kind(p, bounds) for p in sig.parameters.values()}
@@ -212,24 +233,26 @@ def checked(fn=None, *, finite: bool = True, counts: dict | None = None):
                 name, (k, extra) = f"{var_pos}[{i - n_pos}]", var_spec
             else:
                 break  # too many arguments: the call itself raises TypeError
-            if type(v) is float and k in fast_kinds:
-                continue
-            r = _check(where, name, k, extra, v)
+            if type(v) is float and k in fast_kinds and v - v == 0.0:
+                continue   # a finite float: nothing to check
+            r = _check(where, name, k, extra, v, name.split("[")[0] in infinite)
             if k in ints and r is not None and type(v) is not int:
                 args = (*args[:i], r, *args[i + 1:])  # 10.0 → 10 for numpy
         for name, v in kw.items():
             ke = kinds.get(name)
-            if ke is not None and not (type(v) is float and name in fast):
-                r = _check(where, name, ke[0], ke[1], v)
+            if ke is not None and not (type(v) is float and name in fast and v - v == 0.0):
+                r = _check(where, name, ke[0], ke[1], v, name in infinite)
                 if ke[0] in ints and r is not None and type(v) is not int:
                     kw[name] = r
         return args
 
     @functools.wraps(fn)
     def wrapper(*args, **kw):
-        if kw or len(args) != 1 or type(args[0]) is not float or not first_fast:
+        if kw or len(args) != 1 or type(args[0]) is not float or not first_fast or args[0] - args[0] != 0.0:
             args = check_args(args, kw)
         out = fn(*args, **kw)
         return finite_result(where, out) if finite else out
 
+    wrapper.__checked__ = True  # type: ignore[attr-defined]  # tests/models/test_public_api.py
+    wrapper.__infinite__ = tuple(infinite)  # type: ignore[attr-defined]
     return wrapper

@@ -74,7 +74,7 @@ def rod_length_changes(theta0_rad, phi_rad, r_m, *, convention: str = "errata") 
     return r * th * np.cos(ROD_ANGLES_RAD + ph)
 
 
-@checked
+@checked(infinite=("atol_m",))  # atol_m = inf: no check of the common part
 def bending_from_rod_changes(delta_l_m, r_m, *, convention: str = "errata", atol_m: float = 1e-9):
     """Forward kinematics (000 eq 2 inverted): rod changes (..., 3) → (θ0, φ).
 

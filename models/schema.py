@@ -439,8 +439,11 @@ def check(obj: Any) -> None:
     ``dataclasses.replace``), called from ``__post_init__``."""
     hints = _hints(type(obj))
     for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            continue   # a nested set checks itself (its own __post_init__)
         try:
-            _convert(hints[f.name], getattr(obj, f.name), "", f.name, "")
+            _convert(hints[f.name], v, "", f.name, "")
         except _Error as exc:
             raise Invalid(exc.key or f.name, exc.message) from None
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from models.inputs import checked
-from models.schema import Positive
+from models.schema import Positive, check
 
 __all__ = [
     "N_PER_UM",
@@ -51,13 +51,14 @@ class CylinderParams:
     screw_free_length_at_min_m: Positive  # bearing → nut when retracted
 
     def __post_init__(self):
+        check(self)   # the field types' ranges, also for sets built with dataclasses.replace
         if not self.max_length_m > self.min_length_m:
             raise ValueError(
                 f"cylinder: max_length_m ({self.max_length_m}) must exceed min_length_m ({self.min_length_m})"
             )
 
 
-@checked(finite=False)  # math.inf (rigid) is a documented result
+@checked(finite=False, infinite=("k",))  # math.inf (rigid) is a documented input and result
 def series_stiffness(*k):
     """k_eq = 1/Σ(1/k_i) of springs in series (004 eq 13). Arrays broadcast; math.inf = rigid.
 

@@ -18,7 +18,6 @@ run, demo) come through here; drivers never import drivers.sim or bench.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -116,7 +115,7 @@ def open_rig_from_args(args: argparse.Namespace) -> Rig:
     if args.sim:
         cfg = load_config(args.sim_config or SIM_CONFIG_PATH)
         if args.fixture is None:  # device commands need no plant: mount nothing
-            cfg = dataclasses.replace(cfg, sim={k: v for k, v in cfg.sim.items() if k != "fixture"})
+            cfg = cfg.variant("no fixture mounted", lambda raw: raw.get("sim", {}).pop("fixture", None))
         seed = sim_spec(cfg, seed=args.seed).seed   # --seed, else [sim] seed, else DEFAULT_SEED
         rig = open_bench(cfg, mode="sim", options=SimOptions(seed=seed, fixture=args.fixture))
         for note in rig.sim.notes:

@@ -157,8 +157,9 @@ class SimBench:
             self.fw.actuators[name] = fw
             self._register(fw, ac.bus)
         for name, fc in config.force_sensors.items():
-            fw = emulator(fc)(name, fc, spec.forces[name], self.codec, self._tx,
-                              device_rng(self.seed, name), sim_all)
+            p = spec.forces[name]
+            fw = emulator(fc)(name, fc, p, self.codec, self._tx,
+                              device_rng(self.seed, p.noise_stream or name), sim_all)
             self.fw.forces[name] = fw
             self._register(fw, fc.bus)
 

@@ -20,11 +20,11 @@ from __future__ import annotations
 import math
 
 from models.bcm import MAX_COMPRESSION
-from models.bcm import axial_end as _bcm_x
-from models.bcm import coefficients as _bcm
+from models.bcm import _axial_end as _bcm_x  # the unchecked arithmetic (the kernel checks)
+from models.bcm import _coefficients as _bcm
 from models.notched._checks import ConvergenceError, _check_joint
 
-__all__ = ["solve_joints"]
+__all__: list[str] = []  # internal: the arithmetic of models.notched.statics, which checks the input
 
 #: smallest relative spread of the input tensions for polynomial warm starts
 _SPREAD = 1e-4

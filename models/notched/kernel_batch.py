@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from models.bcm import axial_end as _bcm_x
-from models.bcm import coefficients as _bcm
+from models.bcm import _axial_end as _bcm_x  # the unchecked arithmetic (the kernel checks)
+from models.bcm import _coefficients as _bcm
 from models.notched._checks import ConvergenceError, _check_batch
 from models.notched.kernel import _SPREAD
 
-__all__ = ["CHUNK", "TABLE_MIN", "joint_table", "solve_chunk"]
+__all__: list[str] = []  # internal: the arithmetic of models.notched.statics, which checks the input
 
 #: elements per cache-sized chunk
 CHUNK = 16384

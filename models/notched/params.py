@@ -8,7 +8,7 @@ from typing import Annotated
 
 from models.inputs import checked
 from models.params import ParamError, load_params, resolve_path
-from models.schema import NonNegative, Positive, Range
+from models.schema import NonNegative, Positive, Range, check
 
 __all__ = ["FrictionRigParams", "NotchedParams", "load_notched_params"]
 
@@ -24,6 +24,9 @@ class FrictionRigParams:
     l_i_m: NonNegative
     wheel_radius_m: NonNegative
     heights_m: tuple[Positive, ...]
+
+    def __post_init__(self):
+        check(self)   # the field types' ranges, also for sets built with dataclasses.replace
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,9 @@ class NotchedParams:
     inner_diameter_m: NonNegative
     mu: NonNegative
     friction_rig: FrictionRigParams | None = None
+
+    def __post_init__(self):
+        check(self)   # the field types' ranges, also for sets built with dataclasses.replace
 
     @property
     def second_moment_m4(self) -> float:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from models.bcm import beam_end
+from models.inputs import checked
 from models.notched._checks import ConvergenceError
 from models.notched.friction import tension_ratio
 from models.notched.params import NotchedParams, _params
@@ -20,6 +21,7 @@ from models.notched.params import NotchedParams, _params
 __all__ = ["algorithm1"]
 
 
+@checked
 def algorithm1(drive_force_n: float, params: NotchedParams | None = None, *, mu: float | None = None,
                direction: str = "forward", friction_model: str = "node", tol_rad: float = 1e-13,
                max_iter: int = 500) -> tuple[np.ndarray, np.ndarray]:

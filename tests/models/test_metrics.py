@@ -137,7 +137,7 @@ def test_linear_stiffness_scaling(k, scale):
 
 
 @pytest.mark.parametrize("call,match", [
-    (lambda: M.shape_errors([[0, 0], [1, 0]], [[0, 0], [np.nan, 0]], 1.0), "non-finite"),
+    (lambda: M.shape_errors([[0, 0], [1, 0]], [[0, 0], [np.nan, 0]], 1.0), "measured must be finite"),
     (lambda: M.shape_errors([[0, 0]], [[0, 0], [1, 0]], 1.0), "at least 2"),
     (lambda: M.shape_errors([[0, 0], [1, 0]], [[0, 0, 0], [1, 0, 0]], 1.0), "dimension"),
     (lambda: M.shape_errors([[0, 0], [1, 0]], [[0, 0], [1, 0]], -1.0), "length_m"),

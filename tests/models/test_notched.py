@@ -413,7 +413,7 @@ def test_backbone_points_geometry():
 
 
 @pytest.mark.parametrize("call, msg", [
-    (lambda: nm.pcc_joint_angle(float("nan"), 0.006), "l1_m must be finite and >= 0"),
+    (lambda: nm.pcc_joint_angle(float("nan"), 0.006), "l1_m must be finite"),
     (lambda: nm.pcc_joint_angle(-0.006, 0.006), "l1_m must be finite and >= 0"),
     (lambda: nm.pcc_joint_angle(0.006, -1e-9), "l2_m must be finite and >= 0"),
     (lambda: nm.pcc_joint_angle(0.001, 0.03), r"\|l2 − l1\| must be <="),

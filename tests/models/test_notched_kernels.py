@@ -50,4 +50,4 @@ def test_no_second_copy_of_the_beam_equations():
             assert literal not in text, f"{path.name} holds a copy of the BCM ({literal})"
     for name in ("kernel.py", "kernel_batch.py"):
         text = (pkg / name).read_text(encoding="utf-8")
-        assert "from models.bcm import coefficients" in text and "Reference it must equal" in text
+        assert "from models.bcm import _coefficients" in text and "Reference it must equal" in text

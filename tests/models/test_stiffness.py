@@ -78,7 +78,7 @@ def test_screw_term_is_posture_dependent():
 def test_cylinder_bad_input():
     with pytest.raises(ValueError, match="outside its stroke"):
         cylinder_stiffness_n_per_m(SMALL.max_length_m + 0.01, SMALL)
-    with pytest.raises(ValueError, match="outside its stroke"):
+    with pytest.raises(ValueError, match="length_m must be finite"):
         cylinder_stiffness_n_per_m(float("nan"), SMALL)
     with pytest.raises(ValueError, match="free length"):
         screw_stiffness_n_per_m(0.0, 2e11, 0.04)

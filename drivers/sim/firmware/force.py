@@ -34,6 +34,10 @@ class ForceParams:
     heartbeat_hz: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="Hz")] = 10.0
     latency_s: Annotated[float, L.Range(0.0, 1.0, unit="s")] = 0.001
     tare_samples: Annotated[int, L.Range(1, 100_000)] = 16
+    #: the key of the sensor's seeded noise stream (None: its device name). The shipped simulated
+    #: configs keep the streams their load cells had before they were renamed (spring → spring_cell,
+    #: cylinder → cylinder_cell), so the demo records the same data
+    noise_stream: Annotated[str, L.DEVICE_NAME] | None = None
 
 
 COUNTS_MIN, COUNTS_MAX = -(1 << 23), (1 << 23) - 1
