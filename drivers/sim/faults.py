@@ -18,6 +18,7 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, ClassVar, cast
 
 import can
@@ -144,10 +145,10 @@ class FaultyBus(can.BusABC):
         for delay, m in self._state.host_frames(self.name, msg):  # none: lost, the host cannot tell
             if delay <= 0:
                 self._bus.send(m, timeout)
-            else:
+            else:  # a copy now: the sender may reuse its buffer (canopen's PDO maps do) before it arrives
                 clock = self._state.clock
                 t = clock.now() + delay
-                clock.call_at(t, lambda m=m, t=t: self._send_late(m, t))
+                clock.call_at(t, partial(self._send_late, _clone(m), t))
 
     def _send_late(self, msg: can.Message, t_s: float) -> None:
         """A delayed host frame arrives (stamped with its arrival time); lost if the bus closed."""
