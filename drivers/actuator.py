@@ -8,6 +8,9 @@ safety layer is tripped; stop and disable always go out. Status frames
 layer ("device"). Once homed, a jog never leaves the soft travel limits: STOP is
 sent when the position plus the stopping distance (one status period of travel
 plus the braking distance v²/2a of the configured ramp) reaches a limit.
+
+After a trip the safety layer confirms the stop from ACT_STATUS and
+escalates (STOP again, the ESTOP broadcast, the host HEARTBEAT off: drivers/stop_confirm.py).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from drivers.can_link import CanLink
 from drivers.config import ActuatorConfig
 from drivers.errors import LimitError, SafetyFault
 from drivers.node import CanNode
-from drivers.safety import Drive
+from drivers.stop_confirm import Drive, Stage
 
 #: what a fault code means for the operator, where the name alone does not say it
 FAULT_HINTS = {
@@ -65,9 +68,8 @@ class Actuator(CanNode):
                          lambda: None if self.state is None else self.state.t_s,
                          hint="its position is unknown; check the bus load and the node",
                          kind="device", lost="status lost (no ACT_STATUS)")
-        rig.safety.track_drive(Drive(self.name, self.bus, self._motion, self.braking_time_s,
-                                     lambda reason: self.stop(reason=reason), self.broadcast_estop,
-                                     lambda: rig.host_heartbeat.stop()))
+        self._track_drive((Stage("restop", self._restop), Stage("estop", self.broadcast_estop),
+                           Stage("heartbeat_off", self._heartbeat_off)))
 
     def _init_motion(self, config: ActuatorConfig) -> None:
         """Limits, topic, the latest status and command, the jog (any wire protocol)."""
@@ -86,6 +88,24 @@ class Actuator(CanNode):
         self.last_command_t: float = -math.inf
         self._jog_velocity = 0.0
         self._settle_s = 2.0 / config.status_rate_hz
+        #: bench time of the latest motion command (ENABLE, HOME, MOVE, JOG; None: none yet)
+        self.last_motion_t: float | None = None
+
+    def _track_drive(self, stages: tuple[Stage, ...]) -> None:
+        """Register with the safety layer's stop confirmation (every protocol; the last stage: the
+        host's heartbeat off, which the drive's own watchdog of ``host_timeout_s`` acts on)."""
+        c = self.config
+        self.rig.safety.track_drive(Drive(
+            self.name, self.bus, self._motion, self.braking_time_s, self._restop, stages,
+            max_speed_mm_s=c.max_speed_mm_s, watchdog_s=c.host_timeout_s,
+            last_motion_t=lambda: self.last_motion_t))
+
+    def _restop(self, reason: str) -> None:
+        self.stop(reason=reason)
+
+    def _heartbeat_off(self, reason: str) -> None:
+        """The last escalation stage: the host stops its HEARTBEAT on every bus (until the rig reopens)."""
+        self.rig.host_heartbeat.stop()
 
     # ------------------------------------------------------------------ commands
     def enable(self) -> None:
@@ -179,11 +199,14 @@ class Actuator(CanNode):
         The period is the longer of the configured and the measured ACT_STATUS period.
         """
         v = abs(float(velocity_mm_s))
+        return v * self.status_period_s + v * v / (2.0 * self.max_accel_mm_s2)
+
+    @property
+    def status_period_s(self) -> float:
+        """The longer of the configured and the measured status period (s)."""
         period = 1.0 / self.config.status_rate_hz
         measured = self.status_rate_hz
-        if measured:
-            period = max(period, 1.0 / measured)
-        return v * period + v * v / (2.0 * self.max_accel_mm_s2)
+        return max(period, 1.0 / measured) if measured else period
 
     def stop(self, reason: str | None = None) -> None:
         """STOP (ramp down to rest); always allowed, also while the safety layer is tripped."""
@@ -204,8 +227,8 @@ class Actuator(CanNode):
 
     def braking_time_s(self, velocity_mm_s: float) -> float:
         """Time to come to rest from `velocity_mm_s` at the configured ramp, plus two status periods
-        (the status that shows it at rest)."""
-        return abs(float(velocity_mm_s)) / self.max_accel_mm_s2 + 2.0 / self.config.status_rate_hz
+        (the status that shows it at rest; the measured period when the drive reports slower)."""
+        return abs(float(velocity_mm_s)) / self.max_accel_mm_s2 + 2.0 * self.status_period_s
 
     def _motion(self) -> tuple[float, bool, float] | None:
         st = self.state
@@ -323,6 +346,8 @@ class Actuator(CanNode):
             ) from exc
         self.last_command = command
         self.last_command_t = t
+        if motion:
+            self.last_motion_t = t
 
     def _on_status(self, v: dict, t: float) -> None:
         st = ActuatorState(

@@ -92,6 +92,9 @@ class ActuatorConfig:
     role: str = ""
     #: the axial force the drive can push with (N; it stalls above); inf: not stated
     max_force_n: float = math.inf
+    #: the drive's own watchdog on the host's HEARTBEAT (s, as set in its firmware; 0: none): how long
+    #: the host waits for it after an escalation silenced its heartbeat (drivers/stop_confirm.py)
+    host_timeout_s: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -367,6 +370,8 @@ def _parse_actuator(name: str, data: Any, source: str, buses, safety: SafetyConf
                                        why="a move is done within this"),
         role=t.string("role", ""),
         max_force_n=t.number("max_force_n", math.inf, positive=True, finite=False),
+        host_timeout_s=t.number("host_timeout_s", 0.5, nonneg=True, hi=60.0,
+                                why="a watchdog that lets a drive run on for a minute protects nothing"),
     )
     t.done()
     return cfg

@@ -11,13 +11,16 @@ operator/limit faults raised by the engine. A trip:
 2. marks the run faulted: `faults` (the first one is why the run stopped), the
    `tripped` event (hardware waits wake up), and `Rig.wait` raises it;
 3. emits a "fault" RigEvent on ``/faults`` (the recorder records it);
-4. confirms the stop: every tracked drive (`track_drive`) whose status, newer than the STOP,
-   still says it moves after its braking time (|v|/a + two status periods + `CONFIRM_MARGIN_S`)
-   escalates, one stage per braking time: STOP again to the drives still moving, then the
-   ESTOP broadcast on their buses, then the host stops its HEARTBEAT so the drives' own
-   watchdogs act (COMMAND_TIMEOUT). Each stage is recorded as a fault of kind "stop"
-   (``/faults``); `stop_confirmed` says when every reporting drive was seen at rest. A drive
-   that reports nothing is not escalated on: its own status watch trips ("status lost").
+4. confirms the stop (`drivers.stop_confirm`): every tracked drive (`track_drive`, every protocol)
+   must be seen at rest by a status newer than the STOP within its braking time; one that is not (or
+   that reports nothing: silence is not a confirmation) escalates, one stage per braking time, through
+   its protocol's stages (bench: STOP again, the ESTOP broadcast, the host HEARTBEAT off; CiA 402:
+   QUICK STOP again, DISABLE VOLTAGE, NMT STOP, the host HEARTBEAT off), then the drive's own watchdog
+   time is waited for. Each stage is recorded as a fault of kind "stop" (``/faults``, device
+   ``stop:<stage>``); `confirming` says the round is still under way, `stop_confirmed` that every drive
+   was seen at rest. The drives stay supervised: motion after the confirmation that the host did not
+   command re-opens the escalation. `confirm_stop()` runs the same round after a STOP the caller sent
+   (an abort).
 
 A given (kind, device) trips once until `clear()`, so a sustained overload at
 500 Hz is one fault, not a flood.
@@ -34,30 +37,11 @@ from drivers.clock import Clock
 from drivers.config import SafetyConfig
 from drivers.errors import SafetyFault
 from drivers.events import EventHub
+from drivers.stop_confirm import CONFIRM_MARGIN_S, Drive, Stage, StopRound
+
+__all__ = ["CONFIRM_MARGIN_S", "Drive", "SafetySupervisor", "Stage"]
 
 StopAll = Callable[[str, bool], list[tuple[str, BaseException]]]
-
-#: added to every drive's braking time before its stop is judged (bus latency, scheduling)
-CONFIRM_MARGIN_S = 0.1
-#: the escalation stages after a trip whose stop is not confirmed
-ESCALATION = ("restop", "estop", "heartbeat_off")
-
-
-@dataclass
-class Drive:
-    """What the stop confirmation knows of one drive (registered by the actuator driver).
-
-    status() -> (t_s, moving, velocity_mm_s) of the latest status, or None before the first;
-    braking_s(v) -> the time the drive needs to come to rest from v; stop(reason); estop(reason):
-    the ESTOP broadcast on the drive's bus; silence_host(): stop the host's HEARTBEAT."""
-
-    name: str
-    bus: str
-    status: Callable[[], tuple[float, bool, float] | None]
-    braking_s: Callable[[float], float]
-    stop: Callable[[str], None]
-    estop: Callable[[str], None]
-    silence_host: Callable[[], None]
 
 
 @dataclass
@@ -91,11 +75,12 @@ class SafetySupervisor:
         self.enabled = True
         self._stopping = False
         self._drives: list[Drive] = []
-        #: the stop of the latest trip: (time of the STOP, next deadline, next stage index) or None
-        self._confirm: tuple[float, float, int] | None = None
-        #: True once every reporting drive was seen at rest after the latest trip's STOP
-        self.stop_confirmed = True
-        #: the escalation stages taken since the last clear() ("restop", "estop", "heartbeat_off")
+        #: the confirmation of the latest STOP round (a trip's or `confirm_stop`'s); None: none yet
+        self._round: StopRound | None = None
+        hb = config.host_heartbeat_hz
+        self._heartbeat_period_s = 1.0 / hb if hb > 0 else 0.0
+        #: the escalation stages taken since the last clear() ("restop", ..., "heartbeat_off",
+        #: "reopened", "unconfirmed"; drivers/stop_confirm.py)
         self.escalations: list[str] = []
 
     # -- state
@@ -117,79 +102,72 @@ class SafetySupervisor:
         self.faults = []
         self._keys.clear()
         self.tripped.clear()
-        self._confirm = None
-        self.stop_confirmed = True
+        self._round = None
         self.escalations = []
         self.arm()
 
-    # -- stop confirmation
+    # -- stop confirmation (drivers/stop_confirm.py)
     def track_drive(self, drive: Drive) -> None:
         """Confirm this drive's stop after every trip (see the module docstring)."""
         self._drives.append(drive)
 
     @property
     def confirming(self) -> bool:
-        """A trip's stop is still being confirmed (time must pass: pump or wait)."""
-        return self._confirm is not None
+        """A stop is still being confirmed (time must pass: pump or wait)."""
+        r = self._round
+        return r is not None and r.pending
 
-    def _braking_deadline(self, t: float) -> float:
-        worst = 0.0
+    @property
+    def stop_confirmed(self) -> bool:
+        """Every drive was seen at rest after the latest STOP round (True when there was none)."""
+        r = self._round
+        return r is None or r.confirmed
+
+    @property
+    def unconfirmed(self) -> list[str]:
+        """The drives not (yet) seen at rest after the latest STOP round."""
+        return [] if self._round is None else self._round.unconfirmed
+
+    @property
+    def stop_t(self) -> float | None:
+        """Bench time of the latest round's STOP (None: none yet)."""
+        return None if self._round is None else self._round.t_stop
+
+    @property
+    def rest_t(self) -> float | None:
+        """When every drive had been seen at rest after the latest STOP (None: not (yet) confirmed)."""
+        return None if self._round is None else self._round.rest_t()
+
+    @property
+    def max_confirm_s(self) -> float:
+        """An upper bound of the time the pending confirmation may still take (0: none pending)."""
+        r = self._round
+        return r.remaining_s(self.period_s) if r is not None and r.pending else 0.0
+
+    def stop_report(self) -> dict:
+        """The latest STOP round for the record: confirmed, the unconfirmed drives, the escalation
+        stages, the STOP and rest times, and every drive's latest status (t_s, moving, velocity)."""
+        drives = {}
         for d in self._drives:
             st = d.status()
-            if st is not None:
-                worst = max(worst, d.braking_s(abs(st[2])))
-        return t + worst + CONFIRM_MARGIN_S
+            drives[d.name] = None if st is None else {"t_s": st[0], "moving": st[1], "velocity_mm_s": st[2]}
+        return {"confirmed": self.stop_confirmed, "unconfirmed": self.unconfirmed,
+                "escalations": list(self.escalations), "stop_t": self.stop_t, "rest_t": self.rest_t,
+                "drives": drives}
 
-    def _still_moving(self, t_stop: float) -> list[Drive]:
-        out = []
-        for d in self._drives:
-            st = d.status()
-            if st is not None and st[0] > t_stop and st[1]:
-                out.append(d)
-        return out
+    def confirm_stop(self) -> None:
+        """Confirm the STOP the caller just sent to every drive (an abort): the same round as a trip's,
+        escalation included; nothing when supervision is off or a round is already under way."""
+        with self.lock:
+            if self.enabled and self._drives and not self.confirming:
+                self._begin(self.clock.now())
 
-    def _unconfirmed(self, t_stop: float) -> bool:
-        """Some reporting drive has not yet been seen at rest after the STOP."""
-        for d in self._drives:
-            st = d.status()
-            if st is not None and (st[0] <= t_stop or st[1]):
-                return True
-        return False
+    def _begin(self, t: float) -> None:
+        self._round = StopRound(self._drives, t, self._heartbeat_period_s, self._record_stage, self._quiet)
 
-    def _check_stop(self, t: float) -> None:
-        t_stop, deadline, stage = self._confirm  # type: ignore[misc]
-        if not self._unconfirmed(t_stop):
-            self._confirm = None
-            self.stop_confirmed = True
-            return
-        if t < deadline:
-            return
-        moving = self._still_moving(t_stop)
-        if not moving:  # not moving, only no fresh status yet: the status watch handles silence
-            self._confirm = (t_stop, self._braking_deadline(t), stage)
-            return
-        names = ", ".join(f"{d.name} ({d.status()[2]:+.2f} mm/s)" for d in moving)  # type: ignore[index]
-        action = ESCALATION[stage]
-        if action == "restop":
-            what = "STOP sent again"
-            for d in moving:
-                self._quiet(d.stop, "safety: stop not confirmed, STOP again")
-        elif action == "estop":
-            what = "ESTOP broadcast on " + ", ".join(sorted({d.bus for d in moving}))
-            for bus in sorted({d.bus for d in moving}):
-                drive = next(d for d in moving if d.bus == bus)
-                self._quiet(drive.estop, "safety: stop not confirmed")
-        else:
-            what = "host HEARTBEAT stopped: the drives' own watchdogs stop them (COMMAND_TIMEOUT)"
-            if self._drives:
-                self._quiet(self._drives[0].silence_host)
-        self.escalations.append(action)
-        self._record("stop", f"drive(s) {names} still moving {t - t_stop:.2f} s after the STOP "
-                     f"(braking time exceeded): {what}", f"stop:{action}", t)
-        if stage + 1 < len(ESCALATION):
-            self._confirm = (t, self._braking_deadline(t), stage + 1)
-        else:
-            self._confirm = None  # nothing left to send; the watchdogs act
+    def _record_stage(self, stage: str, message: str, t: float) -> None:
+        self.escalations.append(stage)
+        self._record("stop", message, f"stop:{stage}", t)
 
     def _quiet(self, fn: Callable[..., None], *args: str) -> None:
         try:
@@ -221,10 +199,10 @@ class SafetySupervisor:
         if t < self._next_check or not self.enabled:
             return
         self._next_check = t + self.period_s
-        if self._confirm is not None:
+        r = self._round
+        if r is not None and r.watching:
             with self.lock:
-                if self._confirm is not None:
-                    self._check_stop(t)
+                r.check(t)
         armed = self._armed_t
         for w in self._watches:
             last = w.last_seen()
@@ -263,9 +241,8 @@ class SafetySupervisor:
             failures = self._stop_all(f"safety: {kind}" + (f" ({device})" if device else ""), disable)
         finally:
             self._stopping = False
-        if self.enabled and self._drives and self._confirm is None:
-            self.stop_confirmed = False
-            self._confirm = (t, self._braking_deadline(t), 0)
+        if self.enabled and self._drives and not self.confirming:
+            self._begin(t)
         self.hub.emit("fault", "/faults", t, fault.as_dict())
         for name, exc in failures:
             self._stopping = True

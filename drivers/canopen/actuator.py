@@ -20,6 +20,9 @@ bit 5, cleared on the set-point acknowledge, statusword bit 12); `jog` profile v
 STOP (ramp at the configured deceleration, the drive stays powered in QUICK STOP ACTIVE; the next motion
 command re-enables, transition 16); `reset_fault()` FAULT RESET (bit 7 rising edge).
 Trips: drive FAULT (with the last EMCY), homing error, plus `CanopenNode`'s heartbeat / NMT / EMCY ones.
+After a trip the safety layer confirms the stop from TPDO 1 and escalates (drivers/stop_confirm.py): QUICK
+STOP again, DISABLE VOLTAGE, the host's heartbeat off (the drive's consumer 0x1016 trips its fault
+reaction after ``host_timeout_s``), then NMT STOP.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from canopen.profiles.p402 import State402
 from drivers.actuator import Actuator, ActuatorState
 from drivers.canopen.node import CanopenNode, emcy_text, pdo_value, set_map
 from drivers.errors import ConfigError, LimitError, SafetyFault
+from drivers.stop_confirm import Stage
 
 PP, PV, HM = 1, 3, 6
 CW_ENABLE = State402.CW_OPERATION_ENABLED  # 0x000F
@@ -43,6 +47,7 @@ SW_TARGET_REACHED = 0x0400
 SW_BIT12 = 0x1000  # PP: set-point acknowledge; HM: homing attained
 SW_BIT13 = 0x2000  # PP: following error; HM: homing error
 ENABLED_STATES = ("OPERATION ENABLED", "QUICK STOP ACTIVE")
+MOTION_COMMANDS = frozenset({"ENABLE", "HOME", "MOVE", "JOG"})
 
 
 def state_of(statusword: int) -> str:
@@ -81,6 +86,8 @@ class Cia402Actuator(CanopenNode, Actuator):
             kind="device",
             lost="status lost (no TPDO 1)",
         )
+        self._track_drive((Stage("restop", self._restop), Stage("disable", self._disable_voltage),
+                           Stage("heartbeat_off", self._heartbeat_off), Stage("nmt_stop", self._nmt_stop)))
         self.start_up()
 
     # ------------------------------------------------------------------ start-up
@@ -172,10 +179,19 @@ class Cia402Actuator(CanopenNode, Actuator):
 
     def disable(self) -> None:
         """DISABLE VOLTAGE (→ SWITCH ON DISABLED); always allowed."""
+        self._disable_voltage(None)
+
+    def _disable_voltage(self, reason: str | None) -> None:
         self._want = None
         self._jog_velocity = 0.0
-        self._event("DISABLE")
+        self._event("DISABLE", reason=reason)
         self._controlword(State402.CW_DISABLE_VOLTAGE)
+
+    def _nmt_stop(self, reason: str) -> None:
+        """NMT STOP to the node (an escalation stage): it leaves OPERATIONAL, stops its PDOs, and its
+        communication error reaction (0x6007) stops the motor; only NMT and the heartbeat go on."""
+        self._event("NMT_STOP", reason=reason)
+        self.co.nmt.send_command(0x02)
 
     def home(self) -> None:
         """Homing mode (0x6098 = homing_method), started by controlword bit 4, held until attained."""
@@ -260,6 +276,8 @@ class Cia402Actuator(CanopenNode, Actuator):
         self, command: str, target_mm: float = 0.0, speed_mm_s: float = 0.0, *, reason: str | None = None
     ) -> None:
         t = self.clock.now()
+        if command in MOTION_COMMANDS:
+            self.last_motion_t = t
         if self.hub.subscribers:
             payload = {
                 "t_s": t,

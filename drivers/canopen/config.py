@@ -277,6 +277,7 @@ def parse_actuator(name: str, data: Any, source: str, buses, safety, parse_stand
             "velocity_units_per_mm_s", "the max speed / acceleration do not fit the drive's 32-bit units"
         )
     fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(ActuatorConfig)}
+    del fields["host_timeout_s"]   # the drive's consumer 0x1016, written at start-up (0: not written)
     return Cia402ActuatorConfig(
         **fields,
         protocol="cia402",

@@ -192,6 +192,8 @@ class SimBench:
                 home=ac.home, home_speed_mm_s=ac.home_speed_mm_s, status_hz=ac.status_rate_hz,
                 # powered on where the last run parked it: near home ([sim.actuators.X] start_mm)
                 start_mm=min(max(lo + min(0.05 * (hi - lo), 5.0), lo), hi),
+                # the drive's watchdog as the config states it ([sim.actuators.X] host_timeout_s: another)
+                host_timeout_s=ac.host_timeout_s,
             )
             p = _params(ActuatorParams, name, base, _sub(sim, "actuators", name), f"sim.actuators.{name}")
             fw = firmware_class(ac, ActuatorFirmware, co_sim)(name, p, self.codec, self._tx,
