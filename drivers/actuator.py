@@ -9,7 +9,10 @@ layer ("device"). Once homed, a jog never leaves the soft travel limits: STOP is
 sent when the position plus the stopping distance (one status period of travel
 plus the braking distance v²/2a of the configured ramp) reaches a limit.
 
-After a trip the safety layer confirms the stop from ACT_STATUS and
+Every command carries ``act_seq``: 0 for the first command after the driver opened (a new host
+session), then 1…255 and round again (0 skipped). The firmware ignores a command issued before one it
+has already executed (docs/firmware.md "Command sequence"), so a late MOVE never restarts a drive that
+got the STOP sent after it. After a trip the safety layer confirms the stop from ACT_STATUS and
 escalates (STOP again, the ESTOP broadcast, the host HEARTBEAT off: drivers/stop_confirm.py).
 """
 
@@ -60,7 +63,7 @@ class Actuator(CanNode):
     def __init__(self, config: ActuatorConfig, link: CanLink, rig: Any):
         super().__init__(config.name, config, link, rig)
         self._init_motion(config)
-        self._seq = 0
+        self._seq = -1   # the first command carries 0: a new host session (docs/firmware.md)
         self._cmd_codes = {v: k for k, v in self.codec.choices("ACT_CMD", "act_command").items()}
         self.fault_names = self.codec.choices("ACT_STATUS", "act_fault")
         link.register(self.codec.frame_id("ACT_STATUS", self.node), "ACT_STATUS", self._on_status, self.stats)
@@ -323,7 +326,7 @@ class Actuator(CanNode):
               motion: bool, reason: str | None = None) -> None:
         if motion:
             self._refuse_if_faulted(command)
-        self._seq = (self._seq + 1) & 0xFF
+        self._seq = self._seq % 255 + 1 if self._seq >= 0 else 0   # 0 once, then 1..255
         msg = self.codec.encode("ACT_CMD", self.node, {
             "act_command": self._cmd_codes[command],
             "act_seq": self._seq,

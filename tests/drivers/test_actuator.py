@@ -49,7 +49,7 @@ def test_enable_home_move_stop(bench, fw):
     assert move["act_target_position"] == pytest.approx(50.0) and move["act_speed"] == pytest.approx(20.0)
     assert env.actuators["a1"].commands[1]["act_speed"] == pytest.approx(-5.0)  # home low: toward -
     seqs = [c["act_seq"] for c in env.actuators["a1"].commands]
-    assert seqs == [1, 2, 3, 4, 5]
+    assert seqs == [0, 1, 2, 3, 4]   # 0: the first command of a host session (docs/firmware.md)
     cmds = [e.payload for e in env.events if e.kind == "command" and e.payload["device"] == "a1"]
     assert [c["command"] for c in cmds] == ["ENABLE", "HOME", "MOVE", "JOG", "STOP"]
     assert cmds[2]["setpoints"] == {"position_mm": 50.0, "speed_mm_s": 20.0}

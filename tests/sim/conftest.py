@@ -86,8 +86,9 @@ class Host:
                           timestamp=self.bench.clock.now())
         self.bus.send(msg)
 
-    def act(self, cmd, pos=0.0, speed=0.0, node=3):
-        self.send("ACT_CMD", node, act_command=cmd, act_seq=0, act_target_position=pos, act_speed=speed)
+    def act(self, cmd, pos=0.0, speed=0.0, node=3, seq=0):
+        """An ACT_CMD; act_seq 0 (a new host session: never refused as stale) unless given."""
+        self.send("ACT_CMD", node, act_command=cmd, act_seq=seq, act_target_position=pos, act_speed=speed)
 
     def decoded(self, base, node=None):
         out = []

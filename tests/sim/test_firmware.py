@@ -318,3 +318,53 @@ def test_node_dbc_refuses_shared_frame_ids_and_logs_attach_it(tmp_path):
     with open(tmp_path / "r.mcap", "rb") as f:
         names = [a.name for a in make_reader(f).iter_attachments()]
     assert "bench-nodes.dbc" in names
+
+
+# --------------------------------------------------------------------------- the command sequence
+def _moving(h):
+    return status(h)[-1][1]["act_moving"] == 1
+
+
+def test_a_move_issued_before_an_executed_stop_never_restarts_the_drive(host):
+    """docs/firmware.md "Command sequence": the MOVE the host sent before its STOP arrives late (reordered
+    on the bus); the drive ignores it (seq older than the STOP it executed)."""
+    h = host()
+    home(h)
+    h.act(MOVE, 80.0, 20.0, seq=5)
+    h.run(0.5)
+    assert _moving(h)
+    h.act(STOP, seq=7)
+    h.run(0.5)
+    assert not _moving(h)
+    drive = h.bench.fw.actuators["a1"]
+    x = drive.motor_mm
+    h.act(MOVE, 80.0, 20.0, seq=6)     # the late frame: issued between MOVE 5 and STOP 7
+    h.act(MOVE, 80.0, 20.0, seq=5)     # and a duplicate of the first one
+    h.run(0.5)
+    assert not _moving(h) and drive.motor_mm == x
+    assert drive.stale_commands == 2
+    h.act(MOVE, 60.0, 20.0, seq=8)     # issued after the STOP: executed
+    h.run(0.3)
+    assert _moving(h)
+
+
+def test_stop_always_acts_and_seq_wraps_and_zero_starts_a_session(host):
+    h = host()
+    home(h)
+    drive = h.bench.fw.actuators["a1"]
+    for seq in (100, 200, 254):        # steps of less than 128: each newer than the one before
+        h.act(MOVE, 80.0, 20.0, seq=seq)
+        h.run(0.1)
+    assert drive.stale_commands == 0
+    h.act(MOVE, 85.0, 20.0, seq=1)     # 254 → 255 → (0 skipped) → 1: newer across the wrap
+    h.run(0.2)
+    assert drive.target_mm - drive.origin_mm == pytest.approx(85.0)
+    h.act(STOP, seq=200)               # an old STOP still stops (stopping is never refused)
+    h.run(0.5)
+    assert not _moving(h)
+    h.act(MOVE, 80.0, 20.0, seq=201)   # older than 1 (serial arithmetic): ignored
+    h.run(0.3)
+    assert not _moving(h) and drive.stale_commands == 1
+    h.act(MOVE, 80.0, 20.0, seq=0)     # a new host session (the host restarted): executed
+    h.run(0.3)
+    assert _moving(h)

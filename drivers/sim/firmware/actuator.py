@@ -123,6 +123,10 @@ class ActuatorFirmware(Firmware):
         self._noise = _Noise(rng)
         self.rejected_commands = 0
         self.last_seq = -1
+        #: act_seq of the newest command executed (None: none since power-on), and the commands
+        #: ignored as older than it (docs/firmware.md "Command sequence")
+        self.seq_ref: int | None = None
+        self.stale_commands = 0
         #: bench time of the last host HEARTBEAT seen (None: watchdog not armed yet)
         self.host_seen_s: float | None = None
         self.host_timeouts = 0
@@ -199,6 +203,7 @@ class ActuatorFirmware(Firmware):
         self.origin_mm = self.motor_mm
         self.fault = FAULT_NONE
         self.host_seen_s = None          # the watchdog re-arms on the next host heartbeat
+        self.seq_ref = None              # no command executed since power-on
         self._pending.clear()
         self._hb_booted = False
         self._next_hb_s = -math.inf
@@ -212,8 +217,25 @@ class ActuatorFirmware(Firmware):
         self.v_mm_s = 0.0
         self.cmd_mm = self.motor_mm
 
+    def _in_sequence(self, cmd: int, seq: int) -> bool:
+        """The command sequence (docs/firmware.md): act_seq 0 starts a host session; otherwise a
+        command is newer than the newest one executed when (seq − ref) mod 256 is in 1…127. An older
+        (or repeated) one was issued before a command already executed: STOP and DISABLE still act
+        (stopping is never refused), any other is ignored."""
+        ref = self.seq_ref
+        if seq == 0 or ref is None or 0 < (seq - ref) % 256 < 128:
+            self.seq_ref = seq
+            return True
+        if cmd in (CMD_STOP, CMD_DISABLE):
+            return True
+        self.stale_commands += 1
+        return False
+
     def _apply(self, cmd: int, values: dict) -> None:
-        self.last_seq = int(values["act_seq"])
+        seq = int(values["act_seq"])
+        if not self._in_sequence(cmd, seq):
+            return
+        self.last_seq = seq
         if cmd == CMD_NOP:
             return
         if cmd == CMD_RESET_FAULT:
