@@ -3,8 +3,10 @@
 Subcommands live in `bench/commands/*.py`, one module each, discovered here.
 Expected errors (`BenchError`) print a clear message and exit non-zero; they
 never show a traceback. Signals: Ctrl-C (SIGINT) outside a run exits 130; SIGTERM
-exits 143 after the commands' own clean-up (a run stops its actuators and closes its
-log: bench/running/engine.py); during a run the engine handles both (see README, "Pause and abort").
+exits 143 after the commands' own clean-up (a run stops its actuators, confirms the stop and closes
+its log: bench/running/engine.py); during a run the engine handles both (see README, "Pause and
+abort"). A second SIGTERM during that clean-up is ignored (bench/termination.py): the exit is 143,
+never death by the signal.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import signal
 import sys
 import threading
 
-from bench import __version__
+from bench import __version__, termination
 from bench.errors import BenchError
 
 #: One BLAS/OpenMP thread per process: the bench's arrays are small, and its parallel work (demo,
@@ -49,7 +51,8 @@ class Terminated(BaseException):
 
 
 def _on_sigterm(signum, frame) -> None:
-    raise Terminated()
+    if termination.request():   # the first one: unwind; later ones: the clean-up goes on
+        raise Terminated()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0 if args.command is None else 2
     old = None
+    termination.reset()
     if threading.current_thread() is threading.main_thread():
         old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
@@ -81,7 +85,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         if old is not None:
-            signal.signal(signal.SIGTERM, old)
+            # terminating: the interpreter's exit must not die by a late SIGTERM (status -15, not 143)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN if termination.requested() else old)
 
 
 if __name__ == "__main__":  # pragma: no cover

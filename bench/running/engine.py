@@ -16,17 +16,20 @@ plus its own topics), safety, progress, and pause/abort:
 * **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`), a recorder
   error or any other failure → every actuator stops, the run is marked
   faulted, the fault is recorded, the log is closed, and the error is
-  re-raised with what happened (non-zero exit in the CLI). After a trip the
-  engine waits until the safety layer confirmed the stop (or escalated it:
-  drivers/safety.py). A recorder failure stops the motion from the recorder's
+  re-raised with what happened (non-zero exit in the CLI). After a trip or an
+  abort the engine keeps recording until the safety layer has seen every drive
+  at rest (or gone through its escalation and the drives' watchdog time:
+  drivers/stop_confirm.py), then records the final state (``stop_confirmed`` /
+  ``stop_escalated`` on /events). A recorder failure stops the motion from the recorder's
   `on_error`, on the failure itself. On hardware, every device the plan uses
   must answer before the first step (a silent bus faults before any prompt).
 * **Pause/abort.** SIGINT once asks for a pause before the next step (after a
   move started without waiting has ended; motion stopped, log consistent);
   SIGINT again aborts — also out of the pause or an operator prompt at once.
   Without a terminal (and the default pause handler) SIGINT aborts at once.
-  SIGTERM aborts without the park moves (`RunTerminated`, exit 143). Abort
-  always leaves the actuators safe: stop, then the optional park moves.
+  SIGTERM aborts without the park moves (`RunTerminated`, exit 143; later
+  SIGTERMs are ignored while the run shuts down: bench/termination.py). Abort
+  always leaves the actuators safe: stop, confirmed, then the optional park moves.
 * **Steps.** Each step type runs through the handler registered for it
   (`register_step`; docs/contracts.md "Steps").
 * **Progress.** tqdm bars on stderr over the plan and on every long step;
@@ -48,6 +51,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bench import termination
 from bench.errors import BenchError, ConfigError, RecordingError, SafetyFault
 from bench.record.messages import CaptureMessage, EventMessage, MarkersMessage
 from bench.record.messages import plain as _plain
@@ -179,6 +183,7 @@ class Engine:
         """SIGTERM (systemd, `timeout`, a batch system): abort — stop every actuator, close the log,
         exit 143 (no park moves: the sender expects a prompt end)."""
         first = not self.terminated
+        termination.request()   # the CLI ignores later SIGTERMs while the run's clean-up goes on
         self.abort_requested = self.terminated = True
         if first:
             _say("SIGTERM: aborting the run (stopping all actuators, closing the log)")
@@ -254,7 +259,6 @@ class Engine:
             raise
         except SafetyFault as exc:
             self._safe_state(f"fault: {exc}", park=False)
-            self._confirm_stop()
             self._try_event("run_faulted", fault_kind=exc.kind, device=exc.device, message=str(exc))
             where = f"step {self.step_index}" if self.step_index >= 0 else "start"
             if self.recorder_failed_t is not None or exc.kind == "recorder":
@@ -281,10 +285,13 @@ class Engine:
             pass
 
     def _safe_state(self, reason: str, *, park: bool) -> None:
+        """STOP every actuator and confirm it (drivers/stop_confirm.py: the escalation included), then
+        the park moves if asked and nothing faulted."""
         try:
             self.rig.stop_all(reason)
         except Exception as exc:  # pragma: no cover - best effort on a broken rig
             _say(f"warning: stop_all failed: {exc}")
+        self._confirm_stop()
         if park and self.park and not self.rig.faults:
             try:
                 for name, pos in self.park.items():
@@ -319,24 +326,29 @@ class Engine:
                           device=None, t_s=self.rig.clock.now())
 
     def _confirm_stop(self, limit_s: float = 10.0) -> None:
-        """After a trip, let time pass until the safety layer has confirmed that every drive is at
-        rest or has run its escalation (STOP again, ESTOP, heartbeat off; drivers/safety.py)."""
+        """Let time pass (and keep recording) until the safety layer has seen every drive at rest after
+        the STOP, or has gone through its escalation and the drives' watchdog time (drivers/stop_confirm.py;
+        at most the escalation's own bound, at least `limit_s`); then record the drives' final state."""
         safety = self.rig.safety
         clock = self.rig.clock
-        end = clock.now() + limit_s
+        t0 = clock.now()
         try:
+            safety.confirm_stop()   # an abort's STOP (a trip's is being confirmed already)
+            end = t0 + max(limit_s, safety.max_confirm_s + 1.0)
             while safety.confirming and clock.now() < end:
                 if not (self.rig.threaded or clock.virtual):
                     self.rig.pump()      # a rig without threads is serviced by its caller
                 clock.sleep(0.01)
         except Exception as exc:  # noqa: BLE001 - best effort on a broken rig
             _say(f"warning: confirming the stop failed: {exc}")
-        if safety.escalations:
-            state = "confirmed at rest" if safety.stop_confirmed else "NOT confirmed: check the drives"
-            _say(f"the stop after the fault was not confirmed in time, escalated: "
-                 f"{', '.join(safety.escalations)} ({state})")
-            self._try_event("stop_escalated", escalations=list(safety.escalations),
-                            confirmed=bool(safety.stop_confirmed))
+        report = {**safety.stop_report(), "waited_s": clock.now() - t0}
+        if report["escalations"]:
+            state = "confirmed at rest" if report["confirmed"] else "NOT confirmed: check the drives"
+            _say(f"the stop was not confirmed within the braking time, escalated: "
+                 f"{', '.join(report['escalations'])} ({state})")
+            self._try_event("stop_escalated", **report)
+        else:
+            self._try_event("stop_confirmed", **report)
 
     def _install_signals(self):
         if threading.current_thread() is not threading.main_thread():

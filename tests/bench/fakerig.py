@@ -134,6 +134,15 @@ class FakeSafety:
         self.confirming = False
         self.escalations: list[str] = []
         self.stop_confirmed = True
+        self.max_confirm_s = 0.0
+        self.confirm_calls = 0
+
+    def confirm_stop(self):
+        self.confirm_calls += 1
+
+    def stop_report(self):
+        return {"confirmed": True, "unconfirmed": [], "escalations": [], "stop_t": None, "rest_t": None,
+                "drives": {}}
 
     def trip(self, kind, message, *, device=None):
         self.trips.append((kind, message, device))

@@ -183,12 +183,24 @@ def _finish(proc, timeout_s):
 
 
 def _aborted_log(path: Path):
+    """The log of an aborted run: complete, ends with run_aborted after the STOP was confirmed, the
+    last state of every actuator after the abort's STOP says at rest."""
     log = open_log(path)
     assert log.complete, log.problem
     kinds = [m.data["kind"] for m in log.messages("/events")]
     assert kinds[-1] == "run_aborted" and "run_end" not in kinds
     stops = [m.data for m in log.messages("/commands") if m.data["command"] == "STOP"]
-    assert any(s.get("reason") == "abort" for s in stops)
+    abort = [s for s in stops if s.get("reason") == "abort"]
+    assert abort
+    final = [m.data for m in log.messages("/events")
+             if m.data["kind"] in ("stop_confirmed", "stop_escalated")]
+    assert final and final[-1]["confirmed"] is True
+    last: dict[str, dict] = {}
+    for m in log.messages():
+        if m.topic.startswith("/actuators/") and m.topic.endswith("/state"):
+            last[m.topic] = m.data
+    assert last and all(not s["moving"] for s in last.values()), last
+    assert all(s["t_s"] > abort[0]["t_s"] for s in last.values())
     return kinds
 
 
@@ -203,6 +215,25 @@ def test_sigterm_stops_closes_the_log_and_exits_143(tmp_path):
     assert _finish(proc, 30) == 143, err.text[-2000:]
     assert "SIGTERM" in err.text
     _aborted_log(tmp_path / "spring-calibration.mcap")
+
+
+def test_more_sigterms_during_the_shutdown_still_exit_143_with_the_log_closed(tmp_path):
+    """SIGTERM, then one every 5 ms until the process is gone: the clean-up (STOP confirmed, log
+    closed) goes on and the exit is 143 — never death by the signal (status -15)."""
+    proc = _start([*RUN, "--out", str(tmp_path)], stdin=subprocess.DEVNULL)
+    err = _Lines(proc.stderr)
+    _wait_recording(tmp_path / "spring-calibration.mcap", proc)
+    proc.send_signal(signal.SIGTERM)
+    end = time.monotonic() + 30
+    while proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.005)
+        try:
+            proc.send_signal(signal.SIGTERM)
+        except ProcessLookupError:
+            break
+    assert _finish(proc, 5) == 143, err.text[-2000:]
+    kinds = _aborted_log(tmp_path / "spring-calibration.mcap")
+    assert "stop_confirmed" in kinds or "stop_escalated" in kinds
 
 
 def test_sigint_without_a_terminal_aborts_cleanly(tmp_path):
