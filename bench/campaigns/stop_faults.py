@@ -193,11 +193,9 @@ def run_one(run: StopRun, out_dir: Path | None = None) -> StopResult:
         with tempfile.TemporaryDirectory(prefix="stop-campaign-") as tmp:
             return run_one(run, Path(tmp))
     from bench.backends.compose import open_bench
-    from bench.errors import BenchError
     from bench.record import Recorder, open_log
-    from bench.running.engine import Engine, RunAborted
+    from bench.running.engine import Engine, RunAborted, SafetyFault   # (as the engine names them)
     from bench.running.plan import Home, Move, Wait
-    from drivers.errors import SafetyFault
 
     rng = random.Random(f"{run.label}")
     res = StopResult(run)
@@ -249,7 +247,7 @@ def run_one(run: StopRun, out_dir: Path | None = None) -> StopResult:
             res.outcome = f"fault {exc.kind}"
         except RunAborted as exc:
             res.outcome = f"aborted {exc.exit_code}"
-        except BenchError as exc:  # noqa: BLE001 - a failed run is a result
+        except Exception as exc:  # noqa: BLE001 - a failed run is a result
             res.outcome = f"error {type(exc).__name__}"
             res.failures.append(f"run failed: {exc}")
         finally:

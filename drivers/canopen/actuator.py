@@ -32,9 +32,9 @@ from typing import Any
 import canopen
 from canopen.profiles.p402 import State402
 
+from common.errors import ConfigError, LimitError, SafetyFault
 from drivers.actuator import Actuator, ActuatorState
 from drivers.canopen.node import CanopenNode, emcy_text, pdo_value, set_map
-from drivers.errors import ConfigError, LimitError, SafetyFault
 from drivers.stop_confirm import Stage
 
 PP, PV, HM = 1, 3, 6

@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 
 from bench.backends.compose import open_bench
-from bench.errors import SafetyFault
 from bench.experiments import spring_calibration
 from bench.record import open_log
 from bench.running.runner import run_experiment
+from common.errors import SafetyFault
 from drivers.config import DRIVERS_DIR, load_config
 
 CANOPEN = DRIVERS_DIR / "bench.cia402.sim.toml"
