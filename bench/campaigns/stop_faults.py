@@ -22,9 +22,10 @@ delayed (so reordered), duplicated, a silent drive, a cut link. A run passes whe
 
 `runs(...)` lists a campaign, `run_one` runs one, `summary` sums results up;
 ``benchmarks/stop_campaign.py`` prints the figures (runs, trips, failures by check, travel / bound,
-time from the trip to rest); ``tests/sim/test_stop_campaign.py`` runs a bounded subset in CI. The module uses only the bench's public surface (``open_bench``, the
-engine, the recorder, ``rig.sim.inject``, the simulated firmware as the truth), so the same campaign
-measures any version of the bench.
+time from the trip to rest); ``tests/sim/test_stop_campaign.py`` runs a bounded subset in CI. The
+module uses only the bench's public surface (``open_bench``, the engine, the recorder,
+``rig.sim.inject``, the simulated firmware as the truth), so the same campaign measures any version
+of the bench.
 """
 
 from __future__ import annotations
@@ -194,7 +195,7 @@ def run_one(run: StopRun, out_dir: Path | None = None) -> StopResult:
             return run_one(run, Path(tmp))
     from bench.backends.compose import open_bench
     from bench.record import Recorder, open_log
-    from bench.running.engine import Engine, RunAborted, SafetyFault   # (as the engine names them)
+    from bench.running.engine import Engine, RunAborted, SafetyFault  # as the engine names them
     from bench.running.plan import Home, Move, Wait
 
     rng = random.Random(f"{run.label}")
