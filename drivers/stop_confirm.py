@@ -107,7 +107,7 @@ class StopRound:
                  quiet: Callable[..., None]):
         self.t_stop = t
         self.heartbeat_period_s = heartbeat_period_s
-        self._record = record
+        self._on_stage = record
         self._quiet = quiet
         self.stops: list[_DriveStop] = []
         for d in drives:
@@ -198,7 +198,7 @@ class StopRound:
                 what = "; ".join(sorted({STAGE_TEXT[name].format(bus=s.drive.bus) for s, _ in items}))
                 msg = (f"drive(s) {names} not at rest {after:.2f} s after the STOP (braking time "
                        f"exceeded): {what}")
-            self._record(name, msg, t)
+            self._on_stage(name, msg, t)
 
     def _reopen(self, s: _DriveStop, st: tuple[float, bool, float], t: float) -> None:
         d = s.drive
@@ -208,7 +208,7 @@ class StopRound:
                "with no motion command from the host since the STOP: STOP sent, its escalation goes on")
         s.confirmed_t, s.given_up, s.t_ref = None, False, t
         s.deadline = t + d.braking_s(abs(st[2])) + CONFIRM_MARGIN_S
-        self._record("reopened", msg, t)
+        self._on_stage("reopened", msg, t)
 
     def _next_deadline(self, d: Drive, t: float, stage: Stage) -> float:
         """When the stage just taken is judged: a braking time, plus the watchdog time after the
