@@ -175,6 +175,9 @@ class SafetyConfig:
     check_period_s: float = 0.01
     #: rate of the host's own HEARTBEAT (0x700 + [bench] host_node) on every bus; 0 = off
     host_heartbeat_hz: float = 10.0
+    #: its frame: "bench" (bench.dbc HEARTBEAT, 2 bytes), "cia301" (1 byte, the NMT state) or "auto" (the
+    #: CiA 301 one on a bus that carries only CANopen devices; `drivers.device_protocols`)
+    host_heartbeat_format: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -523,6 +526,8 @@ def _parse_safety(data: Any, source: str) -> SafetyConfig:
         overload_action=t.string("overload_action", "stop", choices=OVERLOAD_ACTIONS),
         check_period_s=t.number("check_period_s", 0.01, positive=True, hi=1.0),
         host_heartbeat_hz=t.number("host_heartbeat_hz", 10.0, nonneg=True),
+        host_heartbeat_format=t.string("host_heartbeat_format", "auto",
+                                       choices=("auto", *device_protocols.HEARTBEAT_FORMATS)),
     )
     if cfg.host_heartbeat_hz > 1000.0:
         raise t._err("host_heartbeat_hz", f"{cfg.host_heartbeat_hz:g} Hz is more than a heartbeat needs "

@@ -78,6 +78,9 @@ class DeviceProtocol:
     describe: Callable[[dict[str, Any]], str | None] = _no_line
     #: dbc_messages(config, templates) -> the cantools messages describing one configured device
     dbc_messages: Callable[..., list] | None = None
+    #: the host heartbeat its devices' watchdogs understand: "bench" (HEARTBEAT of bench.dbc, 2 bytes)
+    #: or "cia301" (the CANopen one: 1 byte, the NMT state)
+    host_heartbeat: str = "bench"
 
 
 def get(name: str) -> DeviceProtocol:
@@ -137,6 +140,20 @@ def log_attachments(config: Any) -> dict[str, Path | bytes]:
     out: dict[str, Path | bytes] = {}
     for _, dev in devices(config):
         out.update(get(dev.protocol).attachments(dev))
+    return out
+
+
+HEARTBEAT_FORMATS = ("bench", "cia301")
+
+
+def host_heartbeat_formats(config: Any) -> dict[str, str]:
+    """The host heartbeat of each bus: ``[safety] host_heartbeat_format``, or for "auto" the CiA 301
+    heartbeat on a bus whose devices all expect it (only CANopen nodes), the bench's otherwise."""
+    fmt = config.safety.host_heartbeat_format
+    out = {}
+    for bus in config.buses:
+        wants = {get(d.protocol).host_heartbeat for _, d in devices(config) if d.bus == bus}
+        out[bus] = fmt if fmt != "auto" else ("cia301" if wants == {"cia301"} else "bench")
     return out
 
 

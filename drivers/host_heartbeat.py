@@ -10,6 +10,11 @@ host heartbeat is missing for its timeout while it moves ramps down to rest and 
 fault COMMAND_TIMEOUT (drivers/sim/firmware.py emulates it): a host that dies or a bus
 link cut mid-move cannot leave a lead screw running.
 
+Two frames (``[safety] host_heartbeat_format``, per bus, `drivers.device_protocols.host_heartbeat_formats`):
+the bench's (above) and the CiA 301 one (0x700 + node, one byte: the NMT state 5, OPERATIONAL), what a
+CANopen drive's heartbeat consumer (0x1016) expects; "auto" sends the CiA 301 one on a bus that carries only
+CANopen devices.
+
 Scheduling: on a virtual clock a `call_every` task (deterministic: same seed, same
 frames); on hardware the rig's supervisor thread (or its `pump`) calls `service(now)`.
 """
@@ -17,8 +22,10 @@ frames); on hardware the rig's supervisor thread (or its `pump`) calls `service(
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import cast
+
+import can
 
 from drivers.can_link import CanLink, Codec
 from drivers.clock import Clock, VirtualClock
@@ -31,7 +38,8 @@ __all__ = ["HB_OPERATIONAL", "HostHeartbeat"]
 class HostHeartbeat:
     """HEARTBEAT of node `node` every ``1 / rate_hz`` s on every link (rate 0: never)."""
 
-    def __init__(self, links: Iterable[CanLink], codec: Codec, clock: Clock, node: int, rate_hz: float):
+    def __init__(self, links: Iterable[CanLink], codec: Codec, clock: Clock, node: int, rate_hz: float,
+                 formats: Mapping[str, str] | None = None):
         if not 1 <= int(node) <= 127:
             raise ValueError(f"host heartbeat: node id {node} outside 1..127 ([bench] host_node)")
         if not (math.isfinite(rate_hz) and rate_hz >= 0):
@@ -44,6 +52,8 @@ class HostHeartbeat:
         self.rate_hz = float(rate_hz)
         self.period_s = 1.0 / self.rate_hz if self.rate_hz > 0 else math.inf
         self.frame_id = codec.frame_id("HEARTBEAT", self.node)
+        #: link name -> "bench" | "cia301" (default "bench")
+        self.formats = dict(formats or {})
         self.counter = 0
         #: beats sent (each on every link) and send failures (each reported by its link)
         self.sent = 0
@@ -96,7 +106,11 @@ class HostHeartbeat:
         for link in self.links:
             if link.closed:
                 continue
-            msg = self.codec.encode("HEARTBEAT", self.node, values)
+            if self.formats.get(link.name) == "cia301":  # CiA 301: one byte, the NMT state
+                msg = can.Message(arbitration_id=self.frame_id, data=bytes([HB_OPERATIONAL]),
+                                  is_extended_id=False)
+            else:
+                msg = self.codec.encode("HEARTBEAT", self.node, values)
             try:
                 link.send(msg)
             except Exception:  # noqa: BLE001 - already counted and reported through on_bus_error

@@ -72,7 +72,7 @@ from drivers.camera import Camera, CameraBackend, GrabBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
 from drivers.clock import Clock, LogClock, VirtualClock, WallClock
 from drivers.config import BenchConfig, load_config
-from drivers.device_protocols import driver_class
+from drivers.device_protocols import driver_class, host_heartbeat_formats
 from drivers.events import EventHub, RigEvent, Subscriber
 from drivers.force import ForceSensor
 from drivers.host_heartbeat import HostHeartbeat
@@ -160,7 +160,8 @@ class Rig:
         self.safety.enabled = backend.supervise
         #: the host's own HEARTBEAT, which the devices' watchdogs supervise
         self.host_heartbeat = HostHeartbeat(self._link_list, self.codec, self.clock, self.config.host_node,
-                                            self.config.safety.host_heartbeat_hz)
+                                            self.config.safety.host_heartbeat_hz,
+                                            host_heartbeat_formats(self.config))
         if backend.host_heartbeat:
             if self.scheduling is Scheduling.VIRTUAL:
                 self.host_heartbeat.start_virtual()

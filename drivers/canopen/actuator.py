@@ -31,7 +31,8 @@ from canopen.profiles.p402 import State402
 
 from common.errors import ConfigError, LimitError, SafetyFault
 from drivers.actuator import Actuator, ActuatorState
-from drivers.canopen.node import CanopenNode, emcy_text, pdo_value, set_map
+from drivers.canopen.mapping import Want
+from drivers.canopen.node import CanopenNode, emcy_text
 
 PP, PV, HM = 1, 3, 6
 CW_ENABLE = State402.CW_OPERATION_ENABLED  # 0x000F
@@ -43,6 +44,28 @@ SW_TARGET_REACHED = 0x0400
 SW_BIT12 = 0x1000  # PP: set-point acknowledge; HM: homing attained
 SW_BIT13 = 0x2000  # PP: following error; HM: homing error
 ENABLED_STATES = ("OPERATION ENABLED", "QUICK STOP ACTIVE")
+
+#: what the bench cannot run a CiA 402 drive without (besides the required PDO objects below)
+REQUIRED = [
+    Want(0x1017, 0, "producer_heartbeat", True, "the host supervises the drive's heartbeat"),
+    Want(0x1018, 1, "vendor_id", True, "identity"),
+]
+#: TPDO objects, in placement order: statusword and position first (their TPDO completes a sample)
+TX_WANTS = [
+    Want(0x6041, 0, "statusword", True, "the CiA 402 state"),
+    Want(0x6064, 0, "position_actual", True, "the position"),
+    Want(0x6078, 0, "current_actual", False, "current_a is reported as 0 A"),
+    Want(0x606C, 0, "velocity_actual", False, "velocity_mm_s from the position's change"),
+    Want(0x60FD, 0, "digital_inputs", False, "the limit switches are reported open"),
+]
+#: RPDO objects (one not PDO-mappable is written over SDO with each command)
+RX_WANTS = [
+    Want(0x6040, 0, "controlword", True, "every command"),
+    Want(0x607A, 0, "target_position", True, "move_to"),
+    Want(0x6060, 0, "mode", True, "the mode of operation"),
+    Want(0x60FF, 0, "target_velocity", False, "jog is refused (profile velocity mode)"),
+    Want(0x6081, 0, "profile_velocity", True, "the speed of move_to"),
+]
 
 
 def state_of(statusword: int) -> str:
@@ -72,6 +95,8 @@ class Cia402Actuator(CanopenNode, Actuator):
         self._velocity_mm_s = 0.0
         self._inputs = 0
         self.rated_current_a = config.rated_current_a or 1.0
+        #: safety objects the drive lacks: (what, config key allowing it, allowed)
+        self._safety_gaps: list[tuple[str, str, bool]] = []
         rig.safety.watch(
             self.name,
             self.describe_short(),
@@ -86,75 +111,73 @@ class Cia402Actuator(CanopenNode, Actuator):
     # ------------------------------------------------------------------ start-up
     def configure(self) -> None:
         c = self.config
+        w, opt = self.sdo_write, self.write_optional
+        self.refuse_missing(REQUIRED)
         if c.rated_current_a is None and self.has_object(0x6075):
-            self.rated_current_a = max(self.sdo_read(0x6075, None, "motor rated current, mA"), 1) / 1000.0
-        w = self.sdo_write
+            ma = self.read_optional(0x6075, None, "motor rated current, mA", "current_a scaled by 1 A")
+            if ma:
+                self.rated_current_a = max(ma, 1) / 1000.0
         w(0x1017, None, c.heartbeat_ms, "producer heartbeat time, [actuators] heartbeat_ms")
-        if c.host_timeout_s > 0 and self.has_object(0x1016, 1):
-            w(
-                0x1016,
-                1,
-                (self.rig.config.host_node << 16) | int(round(c.host_timeout_s * 1000)),
-                "heartbeat consumer of the host, host_timeout_s",
-            )
+        self._safety_gaps = []
+        if c.host_timeout_s > 0:
+            if not opt(0x1016, 1, (self.rig.config.host_node << 16) | int(round(c.host_timeout_s * 1000)),
+                       "heartbeat consumer of the host, host_timeout_s",
+                       "the drive cannot watch the host's heartbeat"):
+                self._safety_gap("no heartbeat consumer (0x1016): the drive cannot stop itself when the host "
+                                 "dies", "allow_no_host_watchdog", c.allow_no_host_watchdog)
+        else:
+            self.note("host watchdog off (host_timeout_s = 0): the drive does not watch the host's heartbeat")
         lo, hi = sorted((c.counts(c.travel_mm[0]), c.counts(c.travel_mm[1])))
-        w(0x607D, 1, lo, "software position limit, travel_mm")
-        w(0x607D, 2, hi, "software position limit, travel_mm")
+        soft = "the host alone keeps the travel limits (travel_mm)"
+        opt(0x607D, 1, lo, "software position limit, travel_mm", soft)
+        opt(0x607D, 2, hi, "software position limit, travel_mm", soft)
         vmax = abs(c.velocity_units(c.max_speed_mm_s))
         amax = int(round(c.accel_units_per_mm_s2 * c.max_accel_mm_s2))
-        w(0x607F, None, vmax, "max profile velocity, max_speed_mm_s")
+        opt(0x607F, None, vmax, "max profile velocity, max_speed_mm_s",
+            "the host limits the speed (max_speed_mm_s)")
         for index, what in (
             (0x6083, "profile acceleration"),
             (0x6084, "profile deceleration"),
             (0x6085, "quick stop deceleration"),
         ):
-            w(index, None, amax, f"{what}, max_accel_mm_s2")
-        if self.has_object(0x605A):
-            w(0x605A, None, 6, "quick stop option code: stay in QUICK STOP ACTIVE")
-        if self.has_object(0x6065):
-            w(
-                0x6065,
-                None,
-                max(1, abs(c.counts(c.following_error_mm))),
-                "following error window, following_error_mm",
-            )
-        w(0x6098, None, c.homing_method, "homing method, homing_method")
-        w(0x6099, 1, abs(c.velocity_units(c.home_speed_mm_s)), "homing speed, home_speed_mm_s")
-        w(0x6099, 2, max(1, abs(c.velocity_units(c.home_speed_mm_s / 4))), "homing zero search speed")
-        w(0x609A, None, amax, "homing acceleration, max_accel_mm_s2")
-        if self.has_object(0x607C):
-            w(0x607C, None, 0, "home offset: position 0 at the home switch")
+            opt(index, None, amax, f"{what}, max_accel_mm_s2", "the drive's commissioned ramp applies")
+        if not opt(0x605A, None, 6, "quick stop option code: stay in QUICK STOP ACTIVE",
+                   "the drive's own quick stop reaction applies"):
+            self._safety_gap("no quick stop option code (0x605A): how the drive stops on QUICK STOP is not "
+                             "set", "allow_no_quick_stop_option", c.allow_no_quick_stop_option)
+        opt(0x6065, None, max(1, abs(c.counts(c.following_error_mm))),
+            "following error window, following_error_mm", "the drive's commissioned window applies")
+        home = "the drive homes with its commissioned settings"
+        opt(0x6098, None, c.homing_method, "homing method, homing_method", home)
+        opt(0x6099, 1, abs(c.velocity_units(c.home_speed_mm_s)), "homing speed, home_speed_mm_s", home)
+        opt(0x6099, 2, max(1, abs(c.velocity_units(c.home_speed_mm_s / 4))), "homing zero search speed", home)
+        opt(0x609A, None, amax, "homing acceleration, max_accel_mm_s2", home)
+        opt(0x607C, None, 0, "home offset: position 0 at the home switch", home)
+
+    def _safety_gap(self, what: str, key: str, allowed: bool) -> None:
+        """A safety object the drive lacks: motion is refused unless the config allows it (`key`)."""
+        self._safety_gaps.append((what, key, allowed))
+        verdict = (f"motion allowed by [{self.where}] {key} = true" if allowed else
+                   f"motion refused (set [{self.where}] {key} = true to run it anyway)")
+        self.note(f"{what}; {verdict}")
 
     def map_pdos(self) -> None:
-        co, n = self.co, self.node
-        timer = max(1, int(round(1000.0 / self.config.status_rate_hz)))
-        layout = {
-            ("r", 1): [(0x6040, 0), (0x607A, 0), (0x6060, 0)],
-            ("r", 2): [(0x60FF, 0), (0x6081, 0)],
-            ("t", 1): [(0x6041, 0), (0x6064, 0), (0x6078, 0)],
-            ("t", 2): [(0x606C, 0), (0x60FD, 0)],
-        }
-        for kind, maps, base in (("r", co.rpdo, 0x200), ("t", co.tpdo, 0x180)):
-            for num, m in maps.map.items():
-                cob = m.predefined_cob_id or base + 0x100 * (num - 1) + n
-                set_map(m, cob, layout.get((kind, num), []), event_timer_ms=timer if kind == "t" else None)
-        missing = [k for k in layout if k[1] not in (co.rpdo if k[0] == "r" else co.tpdo).map]
-        if missing:
-            raise ConfigError(
-                f"[{self.where}] the EDS {self.eds.name!r} lacks PDO(s) "
-                f"{', '.join(f'{k[0].upper()}PDO {k[1]}' for k in missing)} that the driver maps"
-            )
-        self.r1, self.r2 = co.rpdo.map[1], co.rpdo.map[2]
-        self.t1, self.t2 = co.tpdo.map[1], co.tpdo.map[2]
-        self.t1.callbacks[:] = [self._on_tpdo1]
-        self.t2.callbacks[:] = [self._on_tpdo2]
+        self.plan_mapping(TX_WANTS, RX_WANTS)
+        self.apply_plan(max(1, int(round(1000.0 / self.config.status_rate_hz))))
+        self._index_rpdos()
 
     def verify_pdos(self) -> None:
         super().verify_pdos()
-        self.r1, self.r2 = self.co.rpdo.map[1], self.co.rpdo.map[2]
-        self.t1, self.t2 = self.co.tpdo.map[1], self.co.tpdo.map[2]
-        self.t1.callbacks[:] = [self._on_tpdo1]
-        self.t2.callbacks[:] = [self._on_tpdo2]
+        self._index_rpdos()
+
+    def _index_rpdos(self) -> None:
+        """field -> (PDO map, its variable) of every mapped command object."""
+        self._rx: dict[str, tuple[Any, Any]] = {}
+        for num, m in self.co.rpdo.map.items():
+            for e, var in zip(self.plan.rpdos.get(f"RPDO{num}", []), m.map):
+                self._rx[e.field] = (m, var)
+        self._dirty: list[Any] = []
+        self._sdo_sent: dict[str, int] = {}
 
     # ------------------------------------------------------------------ commands
     def enable(self) -> None:
@@ -165,6 +188,13 @@ class Cia402Actuator(CanopenNode, Actuator):
             raise LimitError(
                 f"actuator {self.name!r}: the drive is in {self.ds402}; clear the faults "
                 "(rig.clear_faults() sends FAULT RESET) before enabling"
+            )
+        refused = [(what, key) for what, key, allowed in self._safety_gaps if not allowed]
+        if refused:
+            what, key = refused[0]
+            raise LimitError(
+                f"actuator {self.name!r}: ENABLE refused: {what}. Set [{self.where}] {key} = true to run "
+                "this drive anyway (docs/canopen.md \"Vendor EDS files\")"
             )
         self._want = "OPERATION ENABLED"
         self._event("ENABLE")
@@ -184,7 +214,7 @@ class Cia402Actuator(CanopenNode, Actuator):
         self._homed = False
         self._homing = True
         self._event("HOME", 0.0, self.config.home_speed_mm_s * (-1 if self.config.home == "low" else 1))
-        self.r1.map[2].raw = HM
+        self._stage("mode", HM)
         self.mode = HM
         self._controlword(CW_ENABLE)
         self._controlword(CW_ENABLE | CW_NEW_SETPOINT)
@@ -201,11 +231,11 @@ class Cia402Actuator(CanopenNode, Actuator):
             )
         c = self.config
         self._event("MOVE", float(position_mm), abs(float(speed_mm_s)))
-        self.r2.map[0].raw = 0
-        self.r2.map[1].raw = max(1, abs(c.velocity_units(speed_mm_s)))
-        self._transmit(self.r2)
-        self.r1.map[1].raw = c.counts(position_mm)
-        self.r1.map[2].raw = PP
+        if "target_velocity" in self._rx:
+            self._stage("target_velocity", 0)
+        self._stage("profile_velocity", max(1, abs(c.velocity_units(speed_mm_s))))
+        self._stage("target_position", c.counts(position_mm))
+        self._stage("mode", PP)
         self.mode = PP
         self._controlword(CW_ENABLE | CW_CHANGE_IMMEDIATELY)
         self._controlword(CW_ENABLE | CW_CHANGE_IMMEDIATELY | CW_NEW_SETPOINT)
@@ -213,13 +243,15 @@ class Cia402Actuator(CanopenNode, Actuator):
 
     def jog(self, velocity_mm_s: float) -> None:
         """Profile velocity at a signed speed until stop(); stops inside the soft limits once homed."""
+        if self.plan.where("target_velocity") is None:
+            raise LimitError(f"actuator {self.name!r}: jog refused: the drive's EDS {self.eds.name!r} has no "
+                             "target velocity (0x60FF, profile velocity mode); use move_to")
         self._check_jog(velocity_mm_s, lambda st: self._homed)
         c = self.config
         self._event("JOG", 0.0, float(velocity_mm_s))
-        self.r2.map[0].raw = c.velocity_units(velocity_mm_s)
-        self.r2.map[1].raw = max(1, abs(c.velocity_units(velocity_mm_s)))
-        self._transmit(self.r2)
-        self.r1.map[2].raw = PV
+        self._stage("target_velocity", c.velocity_units(velocity_mm_s))
+        self._stage("profile_velocity", max(1, abs(c.velocity_units(velocity_mm_s))))
+        self._stage("mode", PV)
         self.mode = PV
         self._controlword(CW_ENABLE)
         self._jog_velocity = float(velocity_mm_s)
@@ -273,10 +305,38 @@ class Cia402Actuator(CanopenNode, Actuator):
         self.last_command = command
         self.last_command_t = t
 
+    def _stage(self, fld: str, value: int) -> None:
+        """Set a command object: in its RPDO (sent by the next `_controlword`), else over SDO now."""
+        slot = self._rx.get(fld)
+        if slot is not None:
+            m, var = slot
+            var.raw = value
+            if m not in self._dirty:
+                self._dirty.append(m)
+            return
+        if fld not in self.plan.sdo:
+            raise LimitError(f"actuator {self.name!r}: the drive's EDS {self.eds.name!r} has no {fld}")
+        if self._sdo_sent.get(fld) == value:
+            return  # the node has it
+        index, sub = self.plan.sdo[fld]
+        try:
+            self.sdo_write(index, sub or None, value, f"{fld} (not PDO-mappable in the EDS)")
+        except ConfigError as exc:
+            raise SafetyFault("bus", f"{self.describe_short()}: {exc}", device=self.name,
+                              t_s=self.clock.now()) from None
+        self._sdo_sent[fld] = value
+
     def _controlword(self, value: int) -> None:
+        """The controlword, after every other staged RPDO (the drive has the values when it acts)."""
         self._cw = value
-        self.r1.map[0].raw = value
-        self._transmit(self.r1)
+        self._stage("controlword", value)
+        cw_map = self._rx["controlword"][0] if "controlword" in self._rx else None
+        dirty, self._dirty = self._dirty, []
+        for m in dirty:
+            if m is not cw_map:
+                self._transmit(m)
+        if cw_map is not None:
+            self._transmit(cw_map)
 
     def _transmit(self, pdo_map) -> None:
         try:
@@ -300,20 +360,25 @@ class Cia402Actuator(CanopenNode, Actuator):
         if cw is not None and cur not in ("FAULT", "FAULT REACTION ACTIVE", "NOT READY TO SWITCH ON"):
             self._controlword(cw)
 
-    def _on_tpdo2(self, m) -> None:
-        vals = m.map
-        self._velocity_mm_s = self.config.mm_s(pdo_value(vals[0]))
-        self._inputs = pdo_value(vals[1])
+    state_field = "statusword"
 
-    def _on_tpdo1(self, m) -> None:
-        t = m.timestamp
-        vals = m.map
-        sw, pos, cur = pdo_value(vals[0]), pdo_value(vals[1]), pdo_value(vals[2])
+    def on_sample(self, t: float) -> None:
+        """The statusword's TPDO arrived: one `ActuatorState` from the latest value of every field."""
+        latest = self.latest
+        if "position_actual" not in latest:
+            return  # the position's TPDO has not arrived yet
+        sw, pos = latest["statusword"], latest["position_actual"]
+        cur = latest.get("current_actual", 0)
+        self._inputs = latest.get("digital_inputs", 0)
+        c = self.config
+        if "velocity_actual" in latest:
+            self._velocity_mm_s = c.mm_s(latest["velocity_actual"])
+        elif self.state is not None and t > self.state.t_s:  # no 0x606C: from the position's change
+            self._velocity_mm_s = (c.mm(pos) - self.state.position_mm) / (t - self.state.t_s)
         self.stats.frames += 1
         prev = self.ds402
         self.statusword = sw
         self.ds402 = state = state_of(sw)
-        c = self.config
         enabled = state in ENABLED_STATES
         v = self._velocity_mm_s
         reached = bool(sw & SW_TARGET_REACHED)

@@ -66,6 +66,10 @@ class Cia402ActuatorConfig(CanopenNodeConfig, ActuatorConfig):
     host_timeout_s: float = 0.5
     following_error_mm: float = 0.5
     rated_current_a: float | None = None
+    #: run a drive whose EDS has no heartbeat consumer (0x1016: it cannot stop when the host dies)
+    allow_no_host_watchdog: bool = False
+    #: run a drive whose EDS has no quick stop option code (0x605A: its QUICK STOP reaction is unknown)
+    allow_no_quick_stop_option: bool = False
 
     def counts(self, position_mm: float) -> int:
         return int(round(self.sign * self.counts_per_mm * position_mm))
@@ -115,6 +119,8 @@ ACTUATOR_KEYS = _COMMON_KEYS | {
     "host_timeout_s",
     "following_error_mm",
     "rated_current_a",
+    "allow_no_host_watchdog",
+    "allow_no_quick_stop_option",
 }
 FORCE_KEYS = _COMMON_KEYS | {
     "force_per_count_n",
@@ -154,6 +160,12 @@ class _Keys:
             raise self.err(key, f"expected an integer, got {v!r}")
         if lo is not None and v < lo or hi is not None and v > hi:
             raise self.err(key, f"must be in [{lo}, {hi}], got {v}")
+        return v
+
+    def boolean(self, key: str, default: bool) -> bool:
+        v = self.data.get(key, default)
+        if not isinstance(v, bool):
+            raise self.err(key, f"expected true or false, got {v!r}")
         return v
 
     def sign(self) -> int:
@@ -297,6 +309,8 @@ def parse_actuator(name: str, kind: str, where: str, data: Any, source: str, bus
         host_timeout_s=_nonneg(k, "host_timeout_s", 0.5),
         following_error_mm=k.number("following_error_mm", 0.5, positive=True),
         rated_current_a=k.number("rated_current_a", None, positive=True),
+        allow_no_host_watchdog=k.boolean("allow_no_host_watchdog", False),
+        allow_no_quick_stop_option=k.boolean("allow_no_quick_stop_option", False),
         sdo_timeout_s=k.number("sdo_timeout_s", 0.3, positive=True),
     )
 
@@ -357,6 +371,7 @@ CIA402_PROTOCOL = device_protocols.DeviceProtocol(
                                                    driver="drivers.canopen.actuator:Cia402Actuator")},
     attachments=_eds_attachment,
     describe=_describe,
+    host_heartbeat="cia301",
 )
 CANOPEN_AI_PROTOCOL = device_protocols.DeviceProtocol(
     name="canopen-ai",
@@ -365,4 +380,5 @@ CANOPEN_AI_PROTOCOL = device_protocols.DeviceProtocol(
                                                 driver="drivers.canopen.force:CanopenForceSensor")},
     attachments=_eds_attachment,
     describe=_describe,
+    host_heartbeat="cia301",
 )

@@ -10,7 +10,8 @@ input offset (0x6124:1) via SDO; `set_rate`: the TPDO event timer (0x1800:5) via
 from __future__ import annotations
 
 from common.errors import LimitError
-from drivers.canopen.node import CanopenNode, pdo_value, set_map
+from drivers.canopen.mapping import Want
+from drivers.canopen.node import CanopenNode
 from drivers.force import ForceSensor
 
 
@@ -42,44 +43,38 @@ class CanopenForceSensor(CanopenNode, ForceSensor):
 
     # ------------------------------------------------------------------ start-up
     def configure(self) -> None:
+        self.refuse_missing([Want(0x1017, 0, "producer_heartbeat", True, "the host supervises its heartbeat"),
+                             Want(0x1018, 1, "vendor_id", True, "identity")])
         self.sdo_write(0x1017, None, self.config.heartbeat_ms, "producer heartbeat time, heartbeat_ms")
+        c = self.config
+        if c.offset_index and not self.writable(c.offset_index, 1):
+            self.note(f"0x{c.offset_index:04X}:1 (AI input offset, offset_index) not in the EDS "
+                      f"{self.eds.name}: tare(device=True) is refused; the host tare works as usual")
 
     def map_pdos(self) -> None:
         c = self.config
-        objs = [(c.pv_index, c.pv_subindex)]
+        tx = [Want(c.pv_index, c.pv_subindex, "process_value", True, "the force (pv_index, pv_subindex)")]
         if c.status_index:
-            objs.append((c.status_index, c.status_subindex))
-        timer = max(1, int(round(1000.0 / self.rate_hz)))
-        for num, m in self.co.tpdo.map.items():
-            set_map(
-                m,
-                m.predefined_cob_id or 0x180 + 0x100 * (num - 1) + self.node,
-                objs if num == 1 else [],
-                event_timer_ms=timer,
-            )
-        for num, m in self.co.rpdo.map.items():
-            set_map(m, m.predefined_cob_id or 0x200 + 0x100 * (num - 1) + self.node, [])
-        self.t1 = self.co.tpdo.map[1]
-        self.t1.callbacks[:] = [self._on_tpdo1]
+            tx.append(Want(c.status_index, c.status_subindex, "ai_status", False,
+                           "no validity / overload bits: the host's own overload check only"))
+        self.plan_mapping(tx, [])
+        self.apply_plan(max(1, int(round(1000.0 / self.rate_hz))))
 
-    def verify_pdos(self) -> None:
-        super().verify_pdos()
-        self.t1 = self.co.tpdo.map[1]
-        self.t1.callbacks[:] = [self._on_tpdo1]
+    state_field = "process_value"
 
     # ------------------------------------------------------------------ receive
-    def _on_tpdo1(self, m) -> None:
-        vals = m.map
-        status = pdo_value(vals[1]) if len(vals) > 1 else 0
+    def on_sample(self, t: float) -> None:
+        latest = self.latest
+        status = latest.get("ai_status", 0)
         v = self._values
         v["force_seq"] = self._seq
         self._seq = (self._seq + 1) & 0xFF
-        v["force_counts"] = pdo_value(vals[0])
+        v["force_counts"] = latest["process_value"]
         v["force_adc_error"] = status & 1
         v["force_overload"] = 1 if status & 6 else 0
         v["force_tared"] = 1 if self._device_offset else 0
         self.stats.frames += 1
-        self._on_data(v, m.timestamp)
+        self._on_data(v, t)
 
     # ------------------------------------------------------------------ commands (SDO)
     def _command(self, command: str, rate_hz: int = 0) -> None:
@@ -92,6 +87,15 @@ class CanopenForceSensor(CanopenNode, ForceSensor):
                 {"t_s": t, "device": self.name, "command": command, "setpoints": {"rate_hz": rate_hz}},
             )
         c = self.config
+        device_offset = bool(c.offset_index) and self.writable(c.offset_index, 1)
+        if command == "TARE" and not device_offset:
+            raise LimitError(f"{self.describe_short()}: device tare refused: the EDS {self.eds.name!r} "
+                             f"has no AI input offset 0x{c.offset_index:04X}:1 (offset_index): use the "
+                             "host tare")
+        if command == "RESET" and not device_offset:
+            return  # no device tare to clear
+        if command == "SET_RATE" and "TPDO1" in self.plan.sync_tpdos:
+            return  # sent on SYNC: the rate is the SYNC producer's
         if command == "TARE":
             st = self.state
             counts = 0 if st is None else st.counts

@@ -10,6 +10,7 @@ after OPERATIONAL) and EMCY messages (decoded code and error register) trip the 
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 from typing import Any, NoReturn
@@ -19,8 +20,11 @@ from canopen.emcy import EmcyError
 from canopen.nmt import NMT_STATES
 
 from common.errors import ConfigError, SafetyFault
+from drivers.canopen.mapping import Entry, PdoPlan, Want, label, object_name, plan_pdos, variable
 from drivers.canopen.network import CanopenLink, sdo_error_text
 from drivers.node import CanNode
+
+log = logging.getLogger("drivers.canopen")
 
 NMT_OPERATIONAL = 5
 NMT_PRE_OPERATIONAL = 127
@@ -99,6 +103,13 @@ class CanopenNode(CanNode):
         self.started = False
         self.start_t = -1e300
         self.identity: dict[str, int] = {}
+        #: what the start-up skipped or decided (one line each; in the log's events and on the console)
+        self.notes: list[str] = []
+        #: the PDO mapping as read back from the node: "TPDO1" -> [(index, subindex), ...]
+        self.pdo_mapping: dict[str, list[tuple[int, int]]] = {}
+        self.plan: PdoPlan = PdoPlan()
+        #: latest value of every mapped TPDO field
+        self.latest: dict[str, Any] = {}
         self.last_emcy: EmcyError | None = None
         self.emcy_count = 0
         self.co.nmt.add_heartbeat_callback(self._on_nmt_heartbeat)
@@ -160,11 +171,101 @@ class CanopenNode(CanNode):
             return False
         return sub is None or not hasattr(od[index], "subindices") or sub in od[index]
 
+    def note(self, text: str) -> None:
+        """One start-up line: kept for the log (`notes`) and said on the console (logging)."""
+        line = f"{self.describe_short()}: {text}"
+        self.notes.append(line)
+        log.warning("%s", line)
+
+    def writable(self, index: int, sub: int = 0) -> bool:
+        var = variable(self.co.object_dictionary, index, sub)
+        return var is not None and var.writable
+
+    def write_optional(self, index: int, sub: int | None, value: int, why: str, without: str) -> bool:
+        """Write an object the bench uses when the EDS has it; else skip it with a note saying `without`
+        (what the bench does instead). Returns whether it was written."""
+        s = sub or 0
+        if not self.writable(index, s):
+            what = "read-only in" if variable(self.co.object_dictionary, index, s) is not None else "not in"
+            self.note(f"{label(index, s)} ({why}) {what} the EDS {self.eds.name}: not written; {without}")
+            return False
+        self.sdo_write(index, sub, value, why)
+        return True
+
+    def read_optional(self, index: int, sub: int | None, why: str, without: str) -> int | None:
+        """Read an object when the EDS has it (None, with a note, when it lacks it or the read fails)."""
+        if not self.has_object(index, sub):
+            self.note(f"{label(index, sub or 0)} ({why}) not in the EDS {self.eds.name}; {without}")
+            return None
+        try:
+            return self.sdo_read(index, sub, why)
+        except ConfigError as exc:
+            self.note(f"{label(index, sub or 0)} ({why}) could not be read ({exc}); {without}")
+            return None
+
+    def refuse_missing(self, wants: list[Want]) -> None:
+        """ConfigError naming every object the bench cannot run this node without."""
+        od = self.co.object_dictionary
+        missing = [(w, "not in the EDS") for w in wants if variable(od, w.index, w.sub) is None]
+        missing += self.plan.errors
+        if missing:
+            items = "; ".join(f"{label(w.index, w.sub)} {object_name(od, w.index, w.sub) or w.field} "
+                              f"({w.purpose or w.field}): {why}" for w, why in missing)
+            raise ConfigError(
+                f"[{self.where}] CANopen node {self.node} on bus {self.bus!r}: the EDS {self.eds.name!r} "
+                f"lacks what the bench cannot run this {self.kind} without: {items}. Check the EDS (the "
+                "vendor's current one, or its PDO mapping) and the config keys naming these objects"
+            )
+
+    def plan_mapping(self, tx: list[Want], rx: list[Want]) -> PdoPlan:
+        """Place the driver's objects in the node's PDOs (`drivers.canopen.mapping`); notes for every
+        optional object the EDS lacks, a ConfigError for a required one."""
+        self.plan = plan = plan_pdos(self.co.object_dictionary, tx, rx)
+        self.refuse_missing([])
+        for w, why in plan.missing:
+            self.note(f"{label(w.index, w.sub)} ({w.field}) {why} {self.eds.name}: not mapped; {w.purpose}")
+        for fld, (index, sub) in plan.sdo.items():
+            self.note(f"{label(index, sub)} ({fld}) is not PDO-mappable in the EDS: written over SDO "
+                      "with each command")
+        return plan
+
+    def apply_plan(self, event_timer_ms: int | None) -> None:
+        """Describe the planned PDOs locally (saved by `start_up`); unplanned PDOs disabled; TPDOs without
+        an event timer sent on SYNC (transmission type 1)."""
+        co, n = self.co, self.node
+        for kind, maps, base, planned in (("T", co.tpdo, 0x180, self.plan.tpdos),
+                                          ("R", co.rpdo, 0x200, self.plan.rpdos)):
+            for num, m in maps.map.items():
+                name = f"{kind}PDO{num}"
+                entries = planned.get(name, [])
+                sync = name in self.plan.sync_tpdos
+                set_map(m, m.predefined_cob_id or base + 0x100 * (num - 1) + n,
+                        [(e.index, e.sub) for e in entries], trans_type=1 if sync else 255,
+                        event_timer_ms=event_timer_ms if kind == "T" and not sync else None)
+
+    def _on_tpdo(self, m) -> None:
+        """Every TPDO: its fields into `latest`; the one carrying `state_field` completes a sample."""
+        slot = self._tpdo_entries.get(m.cob_id)
+        if slot is None:
+            return
+        entries, completes = slot
+        latest = self.latest
+        for e, var in zip(entries, m.map):
+            latest[e.field] = pdo_value(var)
+        if completes:
+            self.on_sample(m.timestamp)
+
+    state_field = ""
+
+    def on_sample(self, t: float) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
     # -- start-up
     def start_up(self) -> None:
         """NMT reset → boot-up → identity → `configure()` → PDO mappings → NMT start (module doc)."""
         if self.net.passive:  # replay: the log holds the start-up; listen with the configured mapping
             self.map_pdos()
+            self._index_tpdos()
             self.co.pdo.subscribe()
             self.net.sync()
             self.started = True
@@ -198,7 +299,9 @@ class CanopenNode(CanNode):
         ident = {"vendor_id": self.sdo_read(0x1018, 1, "identity")}
         for key, sub in (("product_code", 2), ("revision", 3), ("serial", 4)):
             if self.has_object(0x1018, sub):
-                ident[key] = self.sdo_read(0x1018, sub, "identity")
+                value = self.read_optional(0x1018, sub, f"identity {key}", "not checked")
+                if value is not None:
+                    ident[key] = value
         self.identity = ident
         exp = self.config.identity
         for key in ("vendor_id", "product_code", "revision"):
@@ -241,6 +344,17 @@ class CanopenNode(CanNode):
                     f"{[f'0x{i:04X}:{s}' for i, s in objs]}: the device does not accept this mapping"
                 )
         self.pdo_mapping = want
+        self._index_tpdos()
+
+    def _index_tpdos(self) -> None:
+        """COB-ID -> the planned entries of each enabled TPDO (what `_on_tpdo` decodes)."""
+        self._tpdo_entries: dict[int, tuple[list[Entry], bool]] = {}
+        for num, m in self.co.tpdo.map.items():
+            entries = self.plan.tpdos.get(f"TPDO{num}")
+            if entries and m.enabled:
+                completes = any(e.field == self.state_field for e in entries)
+                self._tpdo_entries[m.cob_id] = (entries, completes)
+                m.callbacks[:] = [self._on_tpdo]
 
     def _wait(self, pred, timeout_s: float) -> bool:
         """Until pred() (start-up, no receive thread yet): in simulation one poll, no time passes."""

@@ -182,7 +182,7 @@ class SimBench:
         self._bus_of: dict[str, str] = {}
         self._bus_by_fw: dict[Any, SimCanBus] = {}
         # what an emulator factory gets of [sim]: the table with the run's faults
-        sim_all = {**sim, "faults": list(sim.get("faults", [])) + list(opts.faults)}
+        sim_all = {**sim, "faults": list(sim.get("faults", [])) + list(opts.faults), "seed": self.seed}
         for name, ac in config.actuators.items():
             lo, hi = ac.travel_mm
             margin = max(2.0, 0.02 * (hi - lo))
@@ -213,6 +213,7 @@ class SimBench:
 
         #: node id of the host's HEARTBEAT ([bench] host_node), routed to the actuators' watchdogs
         self.host_node = int(config.host_node)
+        self._host_hb_id = 0x700 + self.host_node
         self._acts_on_bus: dict[str, list[ActuatorFirmware]] = {b: [] for b in self.buses}
         for fw in self.fw.actuators.values():
             self._acts_on_bus[self._bus_of[fw.name]].append(fw)
@@ -372,6 +373,11 @@ class SimBench:
         for bus_name, bus in self.buses.items():
             for msg in bus.drain():
                 self.frames_rx += 1
+                if msg.arbitration_id == self._host_hb_id and len(msg.data) == 1:
+                    # the CiA 301 host heartbeat (one byte): the CANopen drives' consumers see it
+                    for fw in self._acts_on_bus[bus_name]:
+                        fw.on_host_heartbeat({"hb_state": msg.data[0]}, t)
+                    continue
                 decoded = self.codec.decode(msg)
                 if decoded is None:
                     self.host_frames_unknown += 1

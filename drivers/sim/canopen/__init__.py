@@ -14,7 +14,8 @@ def _options(name: str, sim: dict | None) -> dict:
     from drivers.sim.canopen.faults import build_options
 
     sim = sim or {}
-    return build_options(name, sim.get("canopen", {}).get(name, {}), sim.get("faults"))
+    opts = build_options(name, sim.get("canopen", {}).get(name, {}), sim.get("faults"))
+    return {**opts, "seed": int(sim.get("seed", 0))}
 
 
 def drive_emulator(name: str, config: Any, params, codec, send, rng, sim: dict | None = None):

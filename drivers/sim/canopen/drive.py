@@ -156,6 +156,10 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
         elif index == 0x1016 and sub == 1:
             node, ms = (int(value) >> 16) & 0x7F, int(value) & 0xFFFF
             self.p.host_timeout_s = ms / 1000.0 if node else 0.0
+        elif index == 0x6060:  # modes of operation over SDO (an EDS where it is not PDO-mappable)
+            self.op_mode = int(value)
+        elif index == 0x6040:  # the controlword over SDO: acts like its RPDO, after the latency
+            self._pending.append((self.slave.now + self.p.latency_s, CMD_402, {0x6040: int(value)}))
 
     # -- 402 state machine
     def statusword(self) -> int:
@@ -251,9 +255,7 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
             if rising:
                 target = self.cfg.mm(self.slave.value(0x607A))
                 if self.homed:
-                    lo, hi = sorted(
-                        (self.cfg.mm(self.slave.value(0x607D, 1)), self.cfg.mm(self.slave.value(0x607D, 2)))
-                    )
+                    lo, hi = self._soft_limits()
                     target = min(max(target, lo), hi)
                 speed = abs(self.cfg.mm_s(self.slave.value(0x6081)))
                 super()._apply(CMD_MOVE, _cmd({}, target, speed))
@@ -264,9 +266,11 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
             self._velocity_mode()
         elif mode == HM:
             if rising:
-                method = self.slave.value(0x6098)
-                speed = abs(self.cfg.mm_s(self.slave.value(0x6099, 1)))
-                offset = self.cfg.mm(self.slave.value(0x607C))
+                # an EDS without these objects: the drive's commissioned homing (the config's)
+                method = self.slave.value(0x6098, 0, self.cfg.homing_method)
+                commissioned = self.cfg.velocity_units(self.p.home_speed_mm_s)
+                speed = abs(self.cfg.mm_s(self.slave.value(0x6099, 1, commissioned)))
+                offset = self.cfg.mm(self.slave.value(0x607C, 0, 0))
                 if method in (35, 37):
                     self.origin_mm = self.motor_mm - offset
                     self.homed = True
@@ -275,6 +279,13 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
                 super()._apply(CMD_HOME, _cmd({}, offset, side * speed))
             elif not cw & 0x10 and prev & 0x10 and self.mode == "home":
                 super()._apply(CMD_STOP, _cmd({}))  # homing interrupted
+
+    def _soft_limits(self) -> tuple[float, float]:
+        """0x607D in mm (no such object in the EDS: no drive-side limits)."""
+        if 0x607D not in self.slave.local.object_dictionary:
+            return (-math.inf, math.inf)
+        a, b = self.cfg.mm(self.slave.value(0x607D, 1)), self.cfg.mm(self.slave.value(0x607D, 2))
+        return (min(a, b), max(a, b))
 
     def _velocity_mode(self) -> None:
         v = self.cfg.mm_s(self.slave.value(0x60FF))
@@ -300,9 +311,7 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
             self._enter(FAULT)
             self.ack = False
         if self.ds402 == OE and self.homed and self.mode in ("jog", "move"):
-            lo, hi = sorted(
-                (self.cfg.mm(self.slave.value(0x607D, 1)), self.cfg.mm(self.slave.value(0x607D, 2)))
-            )
+            lo, hi = self._soft_limits()
             pos = self.motor_mm - self.origin_mm
             going = self.v_mm_s if self.mode == "move" else self.jog_v_mm_s
             hit = pos >= hi and going > 0 or pos <= lo and going < 0

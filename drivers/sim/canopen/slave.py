@@ -17,12 +17,15 @@
 from __future__ import annotations
 
 import queue
+import zlib
 from pathlib import Path
 from typing import Any, cast
 
 import can
 import canopen
 from can.interfaces import virtual
+
+from drivers.canopen.mapping import variable
 
 NMT_BOOT, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0, 4, 5, 127
 _HOST_FUNCTIONS = (0x000, 0x200, 0x300, 0x400, 0x500, 0x600)  # NMT, RPDO 1-4, SDO request
@@ -230,11 +233,31 @@ class CanopenSlave:
     def _on_read(self, index: int, subindex: int, od, **kw):
         if index == 0x1018 and subindex in self.identity:
             return self.identity[subindex]
-        return self.fw.object_value(index, subindex)
+        value = self.fw.object_value(index, subindex)
+        if value is None and od.value is None and od.default is None \
+                and subindex not in self.local.data_store.get(index, {}):
+            return self.power_on_value(index, subindex, od)  # a real EDS often states no default
+        return value
 
-    def value(self, index: int, subindex: int = 0) -> int:
-        """The stored (or EDS default) value of an object, decoded."""
-        obj = self.local._find_object(index, subindex)
+    #: what an emulated node reports for objects its EDS gives no default (a real node has a value)
+    POWER_ON = {(0x6075, 0): 1000}  # motor rated current: 1 A (the current actual is in ‰ of it)
+
+    def power_on_value(self, index: int, subindex: int, od):
+        """The value of an object the EDS gives no default for: the firmware's power-on value (0 for a
+        number, "" for a string), so a simulated node runs from any real EDS."""
+        if (index, subindex) in self.POWER_ON:
+            return self.POWER_ON[(index, subindex)]
+        return "" if od.data_type in (0x09, 0x0A, 0x0B) else (b"" if od.data_type == 0x0F else 0)
+
+    def value(self, index: int, subindex: int = 0, default: Any = None) -> Any:
+        """The stored (or EDS default) value of an object, decoded; `default` when the EDS lacks it (the
+        firmware's commissioned value: a real drive has one)."""
+        try:
+            obj = self.local._find_object(index, subindex)
+        except canopen.SdoAbortedError:  # no such object / subindex
+            if default is None:
+                raise
+            return default
         return obj.decode_raw(self.local.get_data(index, subindex))
 
     def pdo_frames(self, maps) -> list[tuple[int, bytes]]:
@@ -256,6 +279,25 @@ class CanopenSlave:
         return out
 
 
+def identity_of(name: str, config: Any, od, seed: int) -> dict[int, int]:
+    """0x1018 of an emulated node: sub 1..3 from the config (the identity it expects), else the EDS (the
+    object's default, else [DeviceInfo]); what neither states (a real EDS rarely gives the serial
+    number) is invented from the seed and the device name: the same seed, the same identity."""
+    info = od.device_information
+    out: dict[int, int] = {}
+    stated = {1: config.identity.vendor_id, 2: config.identity.product_code, 3: config.identity.revision}
+    from_info = {1: info.vendor_number, 2: info.product_number, 3: info.revision_number, 4: None}
+    for sub in (1, 2, 3, 4):
+        var = variable(od, 0x1018, sub)
+        for value in (stated.get(sub), None if var is None else var.default, from_info[sub]):
+            if value is not None:
+                out[sub] = int(value)
+                break
+        else:
+            out[sub] = zlib.crc32(f"{seed}:{name}:{sub}".encode())
+    return out
+
+
 class CanopenEmulator:
     """Mixin of the emulated CANopen nodes (`Cia402DriveEmulator`, `CanopenAmplifierEmulator`): their
     `CanopenSlave` built from the device config and the ``[sim.canopen.NAME]`` options, its wiring to
@@ -268,14 +310,16 @@ class CanopenEmulator:
     def _init_slave(self, name: str, node_id: int, config: Any, options: dict | None) -> None:
         o = dict(options or {})
         self.cfg = config
+        seed = o.pop("seed", 0)
         ident = {k: o.pop(key) for k, key in ((1, "vendor_id"), (2, "product_code")) if key in o}
         ab = o.pop("sdo_abort", None)
+        od = object_dictionary(Path(config.eds), node_id)
         self.slave = CanopenSlave(
             self,
             node_id,
             config.eds,
             stuck_preop=bool(o.pop("stuck_preop", False)),
-            identity=ident,
+            identity={**identity_of(name, config, od, seed), **ident},
             sdo_abort=tuple(ab) if ab else None,
         )
         if o:
