@@ -45,6 +45,8 @@ class CanNode:
         self.clock = rig.clock
         self.hub = rig.hub
         self.stats = DeviceStats()
+        #: what opening the device skipped or decided, one line each (`Rig.notes`: the log and the console)
+        self.notes: list[str] = []
 
     @property
     def safety_device(self) -> str:

@@ -217,6 +217,12 @@ class Rig:
         return self.camera
 
     @property
+    def notes(self) -> list[str]:
+        """What opening the devices skipped or decided (e.g. an object a vendor's EDS lacks), one line
+        each: the runner writes them to the log's events and the console."""
+        return [n for dev in (*self.actuators.values(), *self.force_sensors.values()) for n in dev.notes]
+
+    @property
     def force_sensors(self) -> dict[str, ForceSensor]:
         """Load cells and the tension sensor by name."""
         out: dict[str, ForceSensor] = dict(self.loadcells)

@@ -103,8 +103,6 @@ class CanopenNode(CanNode):
         self.started = False
         self.start_t = -1e300
         self.identity: dict[str, int] = {}
-        #: what the start-up skipped or decided (one line each; in the log's events and on the console)
-        self.notes: list[str] = []
         #: the PDO mapping as read back from the node: "TPDO1" -> [(index, subindex), ...]
         self.pdo_mapping: dict[str, list[tuple[int, int]]] = {}
         self.plan: PdoPlan = PdoPlan()
@@ -222,8 +220,15 @@ class CanopenNode(CanNode):
         optional object the EDS lacks, a ConfigError for a required one."""
         self.plan = plan = plan_pdos(self.co.object_dictionary, tx, rx)
         self.refuse_missing([])
+        if plan.sync_tpdos:
+            names = ", ".join(sorted(plan.sync_tpdos))
+            raise ConfigError(
+                f"[{self.where}] CANopen node {self.node} on bus {self.bus!r}: {names} of the EDS "
+                f"{self.eds.name!r} has no event timer (0x1800:5): the node sends it only on SYNC, "
+                "which this bench does not produce; use an EDS (or firmware) with TPDO event timers"
+            )
         for w, why in plan.missing:
-            self.note(f"{label(w.index, w.sub)} ({w.field}) {why} {self.eds.name}: not mapped; {w.purpose}")
+            self.note(f"{label(w.index, w.sub)} ({w.field}) {why} ({self.eds.name}): not mapped; {w.purpose}")
         for fld, (index, sub) in plan.sdo.items():
             self.note(f"{label(index, sub)} ({fld}) is not PDO-mappable in the EDS: written over SDO "
                       "with each command")
