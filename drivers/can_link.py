@@ -53,7 +53,7 @@ import can
 from common.errors import ConfigError
 from drivers.clock import Clock
 from drivers.config import BusConfig
-from drivers.events import EventHub
+from drivers.events import EventHub, RigEvent
 from drivers.protocol import ESTOP_ID, NODE_MASK, TEMPLATE_MASK, Codec, check_and_decode, load_dbc
 
 __all__ = ["ESTOP_ID", "NODE_MASK", "TEMPLATE_MASK", "BusStats", "CanLink", "Codec", "DeviceStats",
@@ -90,6 +90,8 @@ class DeviceStats:
 
 
 Handler = Callable[[dict, float], None]
+#: frames a link keeps before a recorder takes them (the start-up of a bench: a few hundred)
+STARTUP_FRAMES = 20_000
 
 
 class CanLink:
@@ -125,6 +127,11 @@ class CanLink:
         #: raw handlers (CANopen COB-IDs, drivers/canopen): frame id -> handler(msg, t)
         self._raw: dict[int, Callable[[can.Message, float], None]] = {}
         self.closed = False
+        #: every frame from the first one on, until a recorder takes them (`take_startup`): the start-up
+        #: (NMT, boot-up, SDO configuration) happens before anything can subscribe. Bounded: the first
+        #: STARTUP_FRAMES are kept, the rest counted in `startup_dropped`.
+        self.startup: list[RigEvent] | None = []
+        self.startup_dropped = 0
 
     # -- set-up
     def register(self, frame_id: int, message_name: str, handler: Handler, stats: DeviceStats) -> None:
@@ -156,6 +163,8 @@ class CanLink:
                 self.on_bus_error(self, "send", exc)
             raise
         self.stats.tx += 1
+        if self.startup is not None:
+            self._keep(RigEvent("can", self.topic_tx, t, msg))
         if self.hub.subscribers:
             self.hub.emit("can", self.topic_tx, t, msg)
 
@@ -200,6 +209,8 @@ class CanLink:
         else:
             t = self.clock.now()
             msg.timestamp = t
+        if self.startup is not None:
+            self._keep(RigEvent("can", self.topic_rx, t, msg))
         if self.hub.subscribers:
             self.hub.emit("can", self.topic_rx, t, msg)
         fid = msg.arbitration_id
@@ -240,6 +251,18 @@ class CanLink:
             st.last_problem = f"handler of 0x{fid:03X}: {exc!r}"
             if self.on_handler_error is not None:
                 self.on_handler_error(self, msg, exc)
+
+    def _keep(self, ev: RigEvent) -> None:
+        buf = self.startup
+        if buf is not None and len(buf) < STARTUP_FRAMES:
+            buf.append(ev)
+        else:
+            self.startup_dropped += 1
+
+    def take_startup(self) -> tuple[list[RigEvent], int]:
+        """The frames kept since the link opened and how many were not kept; stops keeping them."""
+        buf, self.startup = self.startup or [], None
+        return buf, self.startup_dropped
 
     def _unhandled(self, msg: can.Message) -> None:
         st = self.stats

@@ -135,6 +135,14 @@ def devices(config: Any) -> Iterator[tuple[str, Any]]:
         yield config.tension.name, config.tension
 
 
+def table_of(device: Any) -> str:
+    """The config table of a device ("actuators.NAME", "loadcells.NAME", "tension"): unique in a bench
+    (a load cell may share its name with an actuator)."""
+    if device.family == "actuator":
+        return f"actuators.{device.name}"
+    return "tension" if device.kind == "tension" else f"loadcells.{device.name}"
+
+
 def log_attachments(config: Any) -> dict[str, Path | bytes]:
     """Every configured device's log attachments (e.g. ``canopen/<bus>-node<id>-<name>.eds``)."""
     out: dict[str, Path | bytes] = {}

@@ -156,7 +156,15 @@ class Rig(Protocol):
 
     def wait_until(self, pred: Callable[[], bool], timeout_s: float) -> bool: ...
 
-    def subscribe(self, cb: Callable[[RigEvent], None]) -> Callable[[], None]: ...
+    def subscribe(self, cb: Callable[[RigEvent], None], *, startup: bool = False) -> Callable[[], None]:
+        """``startup=True``: the frames since the buses opened first (the devices' start-up)."""
+
+    @property
+    def notes(self) -> list[str]:
+        """What opening the devices skipped or decided, one line each (the log's events, the console)."""
+
+    def device_records(self) -> dict[str, dict[str, Any]]:
+        """What the log's metadata keeps of each device ("actuators.NAME": a CANopen node's mapping)."""
 
     def stop_all(self, reason: str = "stop_all") -> list[tuple[str, BaseException]]: ...
 

@@ -65,6 +65,11 @@ class CanNode:
         """Extra columns of `bench devices` (`Rig.devices`): none for a bench-protocol node."""
         return {}
 
+    def log_record(self) -> dict[str, Any]:
+        """What the log's metadata keeps of this device (`Rig.device_records`): nothing for a bench-protocol
+        node (bench.dbc describes it)."""
+        return {}
+
     def _on_heartbeat(self, v: dict, t: float) -> None:
         state = v["hb_state"]
         if state == HB_BOOT and self.hb_state == HB_OPERATIONAL:

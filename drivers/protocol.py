@@ -324,13 +324,13 @@ def template_copy(template, node: int, device: str, kind: str):
     return m
 
 
-def bench_dbc_messages(device, templates: dict[str, Any]) -> list:
+def bench_dbc_messages(device, templates: dict[str, Any], record: dict | None = None) -> list:
     """The bench protocol's messages of one configured device: its templates at its node id."""
     family = device.family
     return [template_copy(templates[t], device.node, device.name, family) for t in _DEVICE_MESSAGES[family]]
 
 
-def node_database(config, *, bus: str | None = None):
+def node_database(config, *, bus: str | None = None, records: dict[str, dict] | None = None):
     """A cantools database with one message per configured node: no template ids.
 
     `drivers/bench.dbc` defines templates (ACT_STATUS at 0x280, the frame id is 0x280 + node),
@@ -339,10 +339,12 @@ def node_database(config, *, bus: str | None = None):
     heartbeats ``HEARTBEAT_<kind>_<device>``, HEARTBEAT_actuator_rod_1 at 0x701), plus ESTOP
     (0x001) and the host's HEARTBEAT_host (0x700 + ``[bench] host_node``); signals,
     ranges, units and value tables are the template's. A device of another protocol contributes
-    its protocol's messages (`DeviceProtocol.dbc_messages`). `config`: a `BenchConfig`, or its raw
-    tables (a dict, as recorded in a log's metadata). `bus`: only the devices of that bus
-    (two buses may reuse node ids: a DBC describes one bus). Raises ConfigError for devices
-    sharing a frame id.
+    its protocol's messages (`DeviceProtocol.dbc_messages`: a CANopen node its PDOs by their mapping,
+    from `records` (a log's "devices" metadata: the mapping as read back) or as its driver would map
+    them, never bench.dbc's template ids); on a bus of CANopen nodes only the host's heartbeat is the
+    one-byte CiA 301 one. `config`: a `BenchConfig`, or its raw tables (a dict, as recorded in a
+    log's metadata). `bus`: only the devices of that bus (two buses may reuse node ids: a DBC
+    describes one bus). Raises ConfigError for devices sharing a frame id.
     """
     from drivers.config import BenchConfig, parse_config
 
@@ -351,12 +353,19 @@ def node_database(config, *, bus: str | None = None):
         raise ConfigError(f"no bus {bus!r} in the config (buses: {', '.join(cfg.buses) or 'none'})")
     db = load_dbc(cfg.dbc_path)
     templates = {m.name: m for m in db.messages}
+    records = records or {}
     messages: list[cantools.database.can.Message] = [copy.deepcopy(templates["ESTOP"])]
     for _, dev in device_protocols.devices(cfg):
         if bus is None or dev.bus == bus:
-            proto = device_protocols.get(dev.protocol)
-            messages += (proto.dbc_messages or bench_dbc_messages)(dev, templates)
-    messages.append(template_copy(templates["HEARTBEAT"], cfg.host_node, "host", "host"))
+            describe = device_protocols.get(dev.protocol).dbc_messages or bench_dbc_messages
+            messages += describe(dev, templates, records.get(device_protocols.table_of(dev)))
+    formats = device_protocols.host_heartbeat_formats(cfg)
+    if {f for b, f in formats.items() if bus is None or b == bus} == {"cia301"}:
+        from drivers.canopen.dbc import host_heartbeat_message
+
+        messages.append(host_heartbeat_message(cfg.host_node))
+    else:
+        messages.append(template_copy(templates["HEARTBEAT"], cfg.host_node, "host", "host"))
     owner: dict[int, str] = {}  # frame id: message name
     for m in messages:
         if m.frame_id in owner or m.name in owner.values():
@@ -370,9 +379,9 @@ def node_database(config, *, bus: str | None = None):
     return out
 
 
-def node_dbc_text(config, *, bus: str | None = None) -> str:
+def node_dbc_text(config, *, bus: str | None = None, records: dict[str, dict] | None = None) -> str:
     """`node_database` as DBC text (what `bench dbc` writes and every log attaches)."""
-    text = node_database(config, bus=bus).as_dbc_string()
+    text = node_database(config, bus=bus, records=records).as_dbc_string()
     cantools.database.load_string(text, database_format="dbc", strict=True)  # it must read back
     return text
 
@@ -388,7 +397,7 @@ def node_dbc_attachment(metadata: dict) -> dict[str, bytes]:
     if not isinstance(raw, dict) or not raw:
         return {}
     try:
-        return {"bench-nodes.dbc": node_dbc_text(raw).encode()}
+        return {"bench-nodes.dbc": node_dbc_text(raw, records=metadata.get("devices")).encode()}
     except (ConfigError, ValueError):
         return {}
 

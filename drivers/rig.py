@@ -72,7 +72,7 @@ from drivers.camera import Camera, CameraBackend, GrabBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
 from drivers.clock import Clock, LogClock, VirtualClock, WallClock
 from drivers.config import BenchConfig, load_config
-from drivers.device_protocols import driver_class, host_heartbeat_formats
+from drivers.device_protocols import driver_class, host_heartbeat_formats, table_of
 from drivers.events import EventHub, RigEvent, Subscriber
 from drivers.force import ForceSensor
 from drivers.host_heartbeat import HostHeartbeat
@@ -136,6 +136,7 @@ class Rig:
         self._cancel_pump: Callable[[], None] | None = None
         self.pump_period_s = float(pump_period_s)
         self.estop_stats = DeviceStats()
+        self._startup_notes: list[str] = []
         self.links: dict[str, CanLink] = {}
         self.actuators: dict[str, Actuator] = {}
         self.loadcells: dict[str, ForceSensor] = {}
@@ -216,11 +217,19 @@ class Rig:
         self.camera = Camera(self.config.camera, backend, self.clock, self.hub)
         return self.camera
 
+    def device_records(self) -> dict[str, dict[str, Any]]:
+        """What each device's protocol records in a log about it (a CANopen node: identity and its PDO
+        mapping as read back), by config table ("actuators.NAME", `table_of`); devices with nothing to
+        record are left out."""
+        devs = (*self.actuators.values(), *self.force_sensors.values())
+        return {table_of(d.config): rec for d in devs if (rec := d.log_record())}
+
     @property
     def notes(self) -> list[str]:
         """What opening the devices skipped or decided (e.g. an object a vendor's EDS lacks), one line
         each: the runner writes them to the log's events and the console."""
-        return [n for dev in (*self.actuators.values(), *self.force_sensors.values()) for n in dev.notes]
+        devs = (*self.actuators.values(), *self.force_sensors.values())
+        return [n for dev in devs for n in dev.notes] + self._startup_notes
 
     @property
     def force_sensors(self) -> dict[str, ForceSensor]:
@@ -365,9 +374,22 @@ class Rig:
                 return True
 
     # ------------------------------------------------------------------ events and safety
-    def subscribe(self, cb: Subscriber) -> Callable[[], None]:
-        """cb(RigEvent) for every raw frame, decoded state, IMU message, image, command and fault."""
-        return self.hub.subscribe(cb)
+    def subscribe(self, cb: Subscriber, *, startup: bool = False) -> Callable[[], None]:
+        """cb(RigEvent) for every raw frame, decoded state, IMU message, image, command and fault.
+
+        ``startup=True`` (the recorder): first every frame since the buses opened (the NMT reset, boot-up,
+        SDO configuration and identity reads of the start-up), kept by the links until then (`notes`
+        says how many were not), then the live events. The kept frames go to the first such subscriber."""
+        with self._lock:
+            if startup:
+                for link in self._link_list or list(self.links.values()):
+                    frames, dropped = link.take_startup()
+                    for ev in frames:
+                        cb(ev)
+                    if dropped:
+                        self._startup_notes.append(f"bus {link.name!r}: {dropped} frames between the "
+                                                   "start-up and the recording's start were not kept")
+            return self.hub.subscribe(cb)
 
     @property
     def faults(self) -> list[SafetyFault]:

@@ -19,8 +19,13 @@ def register(sub) -> None:
                     "carry 0x280 + its node id), which DBC tools cannot resolve: they decode no frame of a "
                     "real log. This writes a DBC with every template copied once per configured device at "
                     "its concrete id (ACT_STATUS_rod_1 at 0x281, HEARTBEAT_actuator_rod_1 at 0x701, …), "
-                    "plus ESTOP and the host's heartbeat. Every recorded log carries the same file as the "
-                    "attachment bench-nodes.dbc.")
+                    "plus ESTOP and the host's heartbeat. A CANopen node (protocol cia402 / canopen-ai) "
+                    "is described by its PDOs as its driver maps them from its EDS (TPDO1_actuator_rod_1: "
+                    "statusword, position_mm, current_a, …, scaled to mm, mm/s, A and N), its one-byte "
+                    "heartbeat and its EMCY, never by bench.dbc's ids. Every recorded log attaches the same "
+                    "description as bench-nodes.dbc, for the devices its run used (a run simulates only "
+                    "those: fewer messages than the whole config) and from the mapping the nodes were "
+                    "given as read back.")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--config", metavar="FILE", help="bench config TOML (see drivers/bench.example.toml)")
     g.add_argument("--sim", action="store_true", help=f"the simulated bench (drivers/{SIM_CONFIG_PATH.name})")

@@ -216,7 +216,8 @@ class Recorder:
                 raise ValueError(f"Recorder: attachment {name!r} must be bytes or a path, "
                                  f"got {type(a).__name__}")
             self._attachments[name] = bytes(a)
-        self._attachments.update(node_dbc_attachment(self._metadata))  # per-node DBC for DBC tools
+        for name, data in node_dbc_attachment(self._metadata).items():  # per-node DBC for DBC tools
+            self._attachments.setdefault(name, data)  # unless given (the runner's, from the live rig)
         self._flush_ns = int(flush_interval_s * 1e9)
         self._flush_interval_s = float(flush_interval_s)
         self._split_bytes = split_bytes

@@ -38,6 +38,7 @@ from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
 from common.errors import ConfigError
 from drivers.config import load_config, load_sim_config
 from drivers.device_protocols import log_attachments
+from drivers.protocol import node_dbc_text
 
 __all__ = ["Outcome", "config_subset", "default_recorder", "make_measurer", "model_param_sets",
            "plane_to_robot_mm", "rig_info", "rig_info_from_config", "run_experiment"]
@@ -132,13 +133,21 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
                     **run_metadata(exp, params, demo=demo, rig=rig, info=info, checked=checked, seed=seed,
                                    calibration=cal_json)}
         factory = recorder_factory or default_recorder
+        records = rig.device_records()  # per device: e.g. a CANopen node's PDO mapping as read back
+        if records:
+            metadata["devices"] = records
         atts = attachments(cal_json)
         atts.update(log_attachments(rig.config))  # per protocol: e.g. a CANopen node's EDS
+        if records:  # the DBC from the mapping the nodes were given (else the recorder writes it)
+            atts["bench-nodes.dbc"] = node_dbc_text(rig.config, records=records).encode()
         rec = factory(log_path, metadata, atts)
         try:
+            # the frames since the buses opened first (the devices' start-up), then live
+            rig.subscribe(rec.on_rig_event, startup=True)
             for note in metadata["run"]["sim_notes"]:   # what the simulation replaced, on /events too
                 rec.event("note", rig.clock.now(), text=f"simulation: {note}")
-            rig.subscribe(rec.on_rig_event)
+            for note in rig.notes:  # what the devices' start-up skipped or decided
+                rec.event("note", rig.clock.now(), text=note)
             engine = Engine(rig, recorder=rec, progress=progress, interactive=engine_interactive,
                             pause_handler=pause_handler, measure_frame=measurer, info=info,
                             park=getattr(exp.module, "PARK", None))
@@ -148,7 +157,11 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
                 plan = exp.plan(params, info)
             engine.run(plan, name=name, checked=checked)
         finally:
-            rec.close()
+            try:
+                if own_rig:
+                    rig.close()  # its final QUICK STOP (and whatever else closing sends) in the log too
+            finally:
+                rec.close()
         outcome.log_path = log_path
     finally:
         if own_rig:

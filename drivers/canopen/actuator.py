@@ -422,7 +422,7 @@ class Cia402Actuator(CanopenNode, Actuator):
             t,
             c.mm(pos),
             v,
-            cur / 1000.0 * self.rated_current_a,
+            cur * ((self.rated_current_a or 1.0) / 1000.0),  # the DBC's factor: decodes alike
             enabled,
             self._homed,
             moving,

@@ -71,17 +71,26 @@ class Cia402ActuatorConfig(CanopenNodeConfig, ActuatorConfig):
     #: run a drive whose EDS has no quick stop option code (0x605A: its QUICK STOP reaction is unknown)
     allow_no_quick_stop_option: bool = False
 
+    @property
+    def mm_per_count(self) -> float:
+        """The factor of a position in drive counts (the DBC's factor too: values decode alike)."""
+        return self.sign / self.counts_per_mm
+
+    @property
+    def mm_s_per_unit(self) -> float:
+        return self.sign / self.velocity_units_per_mm_s
+
     def counts(self, position_mm: float) -> int:
         return int(round(self.sign * self.counts_per_mm * position_mm))
 
     def mm(self, counts: int) -> float:
-        return self.sign * counts / self.counts_per_mm
+        return counts * self.mm_per_count
 
     def velocity_units(self, v_mm_s: float) -> int:
         return int(round(self.sign * self.velocity_units_per_mm_s * v_mm_s))
 
     def mm_s(self, units: int) -> float:
-        return self.sign * units / self.velocity_units_per_mm_s
+        return units * self.mm_s_per_unit
 
 
 @dataclass(frozen=True)
@@ -364,6 +373,13 @@ def _describe(row: dict[str, Any]) -> str:
     return text + (f", last {row['emcy']}" if row.get("emcy") else "")
 
 
+def _dbc_messages(device, templates, record=None) -> list:
+    """Its PDOs by their mapping, heartbeat and EMCY (`drivers.canopen.dbc`; imports canopen)."""
+    from drivers.canopen.dbc import dbc_messages
+
+    return dbc_messages(device, templates, record)
+
+
 CIA402_PROTOCOL = device_protocols.DeviceProtocol(
     name="cia402",
     summary="CANopen CiA 402 drive (canopen package; docs/canopen.md)",
@@ -371,6 +387,7 @@ CIA402_PROTOCOL = device_protocols.DeviceProtocol(
                                                    driver="drivers.canopen.actuator:Cia402Actuator")},
     attachments=_eds_attachment,
     describe=_describe,
+    dbc_messages=_dbc_messages,
     host_heartbeat="cia301",
 )
 CANOPEN_AI_PROTOCOL = device_protocols.DeviceProtocol(
@@ -380,5 +397,6 @@ CANOPEN_AI_PROTOCOL = device_protocols.DeviceProtocol(
                                                 driver="drivers.canopen.force:CanopenForceSensor")},
     attachments=_eds_attachment,
     describe=_describe,
+    dbc_messages=_dbc_messages,
     host_heartbeat="cia301",
 )

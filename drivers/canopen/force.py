@@ -15,6 +15,15 @@ from drivers.canopen.node import CanopenNode
 from drivers.force import ForceSensor
 
 
+def tx_wants(c) -> list[Want]:
+    """The amplifier's TPDO objects: the process value, and its AI status when configured."""
+    tx = [Want(c.pv_index, c.pv_subindex, "process_value", True, "the force (pv_index, pv_subindex)")]
+    if c.status_index:
+        tx.append(Want(c.status_index, c.status_subindex, "ai_status", False,
+                       "no validity / overload bits: the host's own overload check only"))
+    return tx
+
+
 class CanopenForceSensor(CanopenNode, ForceSensor):
     def __init__(self, config, link, rig):
         self.kind = config.kind
@@ -52,12 +61,7 @@ class CanopenForceSensor(CanopenNode, ForceSensor):
                       f"{self.eds.name}: tare(device=True) is refused; the host tare works as usual")
 
     def map_pdos(self) -> None:
-        c = self.config
-        tx = [Want(c.pv_index, c.pv_subindex, "process_value", True, "the force (pv_index, pv_subindex)")]
-        if c.status_index:
-            tx.append(Want(c.status_index, c.status_subindex, "ai_status", False,
-                           "no validity / overload bits: the host's own overload check only"))
-        self.plan_mapping(tx, [])
+        self.plan_mapping(tx_wants(self.config), [])
         self.apply_plan(max(1, int(round(1000.0 / self.rate_hz))))
 
     state_field = "process_value"

@@ -18,6 +18,7 @@ from typing import Any, NoReturn
 import canopen
 from canopen.emcy import EmcyError
 from canopen.nmt import NMT_STATES
+from canopen.objectdictionary import SIGNED_TYPES
 
 from common.errors import ConfigError, SafetyFault
 from drivers.canopen.mapping import Entry, PdoPlan, Want, label, object_name, plan_pdos, variable
@@ -88,6 +89,8 @@ class CanopenNode(CanNode):
 
     node_class: type = canopen.RemoteNode
     where: str = ""
+    #: the drive's rated current (A; a CiA 402 drive reads it), the scale of its current actual
+    rated_current_a: float | None = None
 
     def _init_canopen(self, config, link, rig) -> None:
         self._bind(config.name, config, link, rig)
@@ -431,6 +434,29 @@ class CanopenNode(CanNode):
                 device=self.safety_device,
                 t_s=self.clock.now(),
             )
+
+    def log_record(self) -> dict[str, Any]:
+        """What the log keeps of this node: identity, EDS, its PDOs as read back (COB-ID, transmission,
+        the mapped objects and their bits), the SDO-written commands, the factor of every field and the
+        start-up notes; `drivers.canopen.dbc` makes the log's DBC from it."""
+        from drivers.canopen.dbc import entry_dict, scales
+
+        fields = {(e.index, e.sub): e.field for es in (*self.plan.tpdos.values(), *self.plan.rpdos.values())
+                  for e in es}
+        pdos = []
+        for kind, maps in (("TPDO", self.co.tpdo), ("RPDO", self.co.rpdo)):
+            for num, m in maps.map.items():
+                if not m.enabled or not m.map:
+                    continue
+                entries = [Entry(v.index, v.subindex, fields.get((v.index, v.subindex), v.name), v.name,
+                                 v.offset, v.length, v.od.data_type in SIGNED_TYPES) for v in m.map]
+                pdos.append({"name": f"{kind}{num}", "cob_id": m.cob_id, "trans_type": m.trans_type,
+                             "event_timer_ms": m.event_timer, "entries": [entry_dict(e) for e in entries]})
+        return {"protocol": self.protocol, "bus": self.bus, "node": self.node, "eds": self.eds.name,
+                "identity": dict(self.identity), "pdos": pdos,
+                "sdo": {f: list(obj) for f, obj in self.plan.sdo.items()},
+                "scales": scales(self.config, self.rated_current_a),
+                "notes": list(self.notes)}
 
     def device_info(self) -> dict[str, Any]:
         """Extra columns of `bench devices` for a CANopen node."""

@@ -186,7 +186,12 @@ class FakeRig:
         for cb in self.subscribers:
             cb(ev)
 
-    def subscribe(self, cb):
+    notes: list = []  # no device start-up notes
+
+    def device_records(self):
+        return {}
+
+    def subscribe(self, cb, *, startup=False):
         self.subscribers.append(cb)
 
     def wait(self, duration_s):
