@@ -27,6 +27,7 @@ from __future__ import annotations
 import copy
 import math
 import re
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,7 @@ from typing import Any
 
 import can
 import cantools
+from cantools.database.conversion import BaseConversion
 from cantools.database.utils import create_encode_decode_formats
 
 from common.errors import ConfigError, ProtocolError
@@ -330,6 +332,19 @@ def bench_dbc_messages(device, templates: dict[str, Any], record: dict | None = 
     return [template_copy(templates[t], device.node, device.name, family) for t in _DEVICE_MESSAGES[family]]
 
 
+#: NMT states of a CiA 301 heartbeat
+NMT_CHOICES: OrderedDict[int, Any] = OrderedDict(
+    [(0, "BOOT"), (4, "STOPPED"), (5, "OPERATIONAL"), (127, "PRE_OPERATIONAL")])
+
+
+def cia301_heartbeat(node: int, name: str, comment: str):
+    """A CiA 301 heartbeat at 0x700 + node: one byte, the NMT state (a CANopen node's, or the host's on a
+    bus of CANopen nodes only)."""
+    nmt = cantools.database.can.Signal("nmt_state", 0, 8,
+                                       conversion=BaseConversion.factory(choices=NMT_CHOICES))
+    return cantools.database.can.Message(0x700 + node, name, 1, [nmt], comment=comment)
+
+
 def node_database(config, *, bus: str | None = None, records: dict[str, dict] | None = None):
     """A cantools database with one message per configured node: no template ids.
 
@@ -361,9 +376,8 @@ def node_database(config, *, bus: str | None = None, records: dict[str, dict] | 
             messages += describe(dev, templates, records.get(device_protocols.table_of(dev)))
     formats = device_protocols.host_heartbeat_formats(cfg)
     if {f for b, f in formats.items() if bus is None or b == bus} == {"cia301"}:
-        from drivers.canopen.dbc import host_heartbeat_message
-
-        messages.append(host_heartbeat_message(cfg.host_node))
+        messages.append(cia301_heartbeat(cfg.host_node, "HEARTBEAT_host",
+                                         f"the host's CiA 301 heartbeat (node {cfg.host_node})"))
     else:
         messages.append(template_copy(templates["HEARTBEAT"], cfg.host_node, "host", "host"))
     owner: dict[int, str] = {}  # frame id: message name

@@ -31,8 +31,8 @@ from canopen.profiles.p402 import State402
 
 from common.errors import ConfigError, LimitError, SafetyFault
 from drivers.actuator import Actuator, ActuatorState
-from drivers.canopen.mapping import Want
 from drivers.canopen.node import CanopenNode, emcy_text
+from drivers.canopen.objects import REQUIRED, RX_WANTS, TX_WANTS
 
 PP, PV, HM = 1, 3, 6
 CW_ENABLE = State402.CW_OPERATION_ENABLED  # 0x000F
@@ -44,29 +44,6 @@ SW_TARGET_REACHED = 0x0400
 SW_BIT12 = 0x1000  # PP: set-point acknowledge; HM: homing attained
 SW_BIT13 = 0x2000  # PP: following error; HM: homing error
 ENABLED_STATES = ("OPERATION ENABLED", "QUICK STOP ACTIVE")
-
-#: what the bench cannot run a CiA 402 drive without (besides the required PDO objects below)
-REQUIRED = [
-    Want(0x1017, 0, "producer_heartbeat", True, "the host supervises the drive's heartbeat"),
-    Want(0x1018, 1, "vendor_id", True, "identity"),
-]
-#: TPDO objects, in placement order: statusword and position first (their TPDO completes a sample)
-TX_WANTS = [
-    Want(0x6041, 0, "statusword", True, "the CiA 402 state"),
-    Want(0x6064, 0, "position_actual", True, "the position"),
-    Want(0x6078, 0, "current_actual", False, "current_a is reported as 0 A"),
-    Want(0x606C, 0, "velocity_actual", False, "velocity_mm_s from the position's change"),
-    Want(0x60FD, 0, "digital_inputs", False, "the limit switches are reported open"),
-]
-#: RPDO objects (one not PDO-mappable is written over SDO with each command)
-RX_WANTS = [
-    Want(0x6040, 0, "controlword", True, "every command"),
-    Want(0x607A, 0, "target_position", True, "move_to"),
-    Want(0x6060, 0, "mode", True, "the mode of operation"),
-    Want(0x60FF, 0, "target_velocity", False, "jog is refused (profile velocity mode)"),
-    Want(0x6081, 0, "profile_velocity", True, "the speed of move_to"),
-]
-
 
 def state_of(statusword: int) -> str:
     """CiA 402 power state of a statusword (canopen's `State402.SW_MASK`)."""

@@ -14,15 +14,15 @@ from __future__ import annotations
 
 import math
 import re
-from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
 import cantools
 from cantools.database.conversion import BaseConversion
 
-NMT_CHOICES: OrderedDict[int, Any] = OrderedDict(
-    [(0, "BOOT"), (4, "STOPPED"), (5, "OPERATIONAL"), (127, "PRE_OPERATIONAL")])
+from drivers.canopen.mapping import load_od, plan_pdos
+from drivers.canopen.objects import RX_WANTS, TX_WANTS, tx_wants
+from drivers.protocol import cia301_heartbeat
 
 
 def _ident(name: str) -> str:
@@ -59,18 +59,11 @@ def entry_dict(e) -> dict[str, Any]:
 def planned_record(config: Any) -> dict[str, Any]:
     """The record of a configured node before it is opened: the PDOs its driver would map (from its EDS),
     at the default COB-IDs (0x180 / 0x200 + 0x100·(n-1) + node)."""
-    from drivers.canopen.mapping import plan_pdos
-    from drivers.canopen.node import load_od
-
     od = load_od(Path(config.eds), config.node, config.name)
     if config.family == "force":
-        from drivers.canopen.force import tx_wants
-
         plan = plan_pdos(od, tx_wants(config), [])
         rated = None
     else:
-        from drivers.canopen.actuator import RX_WANTS, TX_WANTS
-
         plan = plan_pdos(od, TX_WANTS, RX_WANTS)
         rated = None
         try:
@@ -109,23 +102,11 @@ def dbc_messages(config: Any, templates: dict, record: dict | None = None) -> li
             pdo["cob_id"], f"{pdo['name']}_{config.family}_{dev}", length, signals,
             comment=f"{pdo['name']} of {config.family} {config.name!r} (CANopen node {config.node})",
             cycle_time=timer or None, strict=True))
-    out.append(cantools.database.can.Message(
-        0x700 + config.node, f"HEARTBEAT_{config.family}_{dev}", 1, [_nmt_state()],
-        comment=f"CiA 301 heartbeat of CANopen node {config.node} ({config.name!r})"))
+    out.append(cia301_heartbeat(config.node, f"HEARTBEAT_{config.family}_{dev}",
+                                f"CiA 301 heartbeat of CANopen node {config.node} ({config.name!r})"))
     out.append(cantools.database.can.Message(0x080 + config.node, f"EMCY_{config.family}_{dev}", 8, [
         cantools.database.can.Signal("error_code", 0, 16),
         cantools.database.can.Signal("error_register", 16, 8),
         cantools.database.can.Signal("manufacturer_error", 24, 40),
     ], comment=f"EMCY of CANopen node {config.node} ({config.name!r})"))
     return out
-
-
-def _nmt_state():
-    return cantools.database.can.Signal("nmt_state", 0, 8,
-                                        conversion=BaseConversion.factory(choices=NMT_CHOICES))
-
-
-def host_heartbeat_message(node: int):
-    """The host's CiA 301 heartbeat (one byte, the NMT state) on a bus of CANopen nodes only."""
-    return cantools.database.can.Message(0x700 + node, "HEARTBEAT_host", 1, [_nmt_state()],
-                                         comment=f"the host's CiA 301 heartbeat (node {node})")

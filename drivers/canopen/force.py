@@ -12,16 +12,8 @@ from __future__ import annotations
 from common.errors import LimitError
 from drivers.canopen.mapping import Want
 from drivers.canopen.node import CanopenNode
+from drivers.canopen.objects import tx_wants
 from drivers.force import ForceSensor
-
-
-def tx_wants(c) -> list[Want]:
-    """The amplifier's TPDO objects: the process value, and its AI status when configured."""
-    tx = [Want(c.pv_index, c.pv_subindex, "process_value", True, "the force (pv_index, pv_subindex)")]
-    if c.status_index:
-        tx.append(Want(c.status_index, c.status_subindex, "ai_status", False,
-                       "no validity / overload bits: the host's own overload check only"))
-    return tx
 
 
 class CanopenForceSensor(CanopenNode, ForceSensor):

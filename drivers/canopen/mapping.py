@@ -18,11 +18,16 @@ DBC of `bench dbc` describes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
+import canopen
 from canopen.objectdictionary import SIGNED_TYPES
 
+from common.errors import ConfigError
+
 MAX_PDO_BITS = 64
+_EDS_CACHE: dict[tuple[str, int, int], Any] = {}
 
 
 @dataclass(frozen=True)
@@ -166,3 +171,17 @@ def plan_pdos(od: Any, tx: list[Want], rx: list[Want]) -> PdoPlan:
     plan.sync_tpdos = {name for name in plan.tpdos
                        if not _has_event_timer(od, 0x1800 + int(name[4:]) - 1)}
     return plan
+
+
+def load_od(eds: Path, node_id: int, where: str):
+    """`canopen.import_od` of a vendor EDS (a ConfigError naming the file when it cannot be read).
+
+    Parsed once per (file, modification time, node id): the drivers only read the dictionary."""
+    try:
+        key = (str(eds), eds.stat().st_mtime_ns, node_id)
+        od = _EDS_CACHE.get(key)
+        if od is None:
+            od = _EDS_CACHE[key] = canopen.import_od(str(eds), node_id)
+        return od
+    except Exception as exc:  # noqa: BLE001 - the parser raises many types
+        raise ConfigError(f"[{where}] eds: {str(eds)!r} cannot be loaded as an EDS: {exc}") from None

@@ -21,7 +21,7 @@ from canopen.nmt import NMT_STATES
 from canopen.objectdictionary import SIGNED_TYPES
 
 from common.errors import ConfigError, SafetyFault
-from drivers.canopen.mapping import Entry, PdoPlan, Want, label, object_name, plan_pdos, variable
+from drivers.canopen.mapping import Entry, PdoPlan, Want, label, load_od, object_name, plan_pdos, variable
 from drivers.canopen.network import CanopenLink, sdo_error_text
 from drivers.node import CanNode
 
@@ -57,7 +57,6 @@ EMCY_NAMES = {
     0x9000: "external error (e-stop)",
     0xFF00: "device specific",
 }
-_EDS_CACHE: dict[tuple[str, int, int], Any] = {}
 
 
 def emcy_text(code: int, register: int) -> str:
@@ -65,20 +64,6 @@ def emcy_text(code: int, register: int) -> str:
     desc = EMCY_NAMES.get(code) or EmcyError(code, register, b"", 0.0).get_desc() or "unknown"
     bits = [n for i, n in enumerate(ERROR_REGISTER_BITS) if register >> i & 1]
     return f"EMCY 0x{code:04X} {desc}, error register 0x{register:02X} ({', '.join(bits) or 'none'})"
-
-
-def load_od(eds: Path, node_id: int, where: str):
-    """`canopen.import_od` of a vendor EDS (a ConfigError naming the file when it cannot be read).
-
-    Parsed once per (file, modification time, node id): the drivers only read the dictionary."""
-    try:
-        key = (str(eds), eds.stat().st_mtime_ns, node_id)
-        od = _EDS_CACHE.get(key)
-        if od is None:
-            od = _EDS_CACHE[key] = canopen.import_od(str(eds), node_id)
-        return od
-    except Exception as exc:  # noqa: BLE001 - the parser raises many types
-        raise ConfigError(f"[{where}] eds: {str(eds)!r} cannot be loaded as an EDS: {exc}") from None
 
 
 class CanopenNode(CanNode):
