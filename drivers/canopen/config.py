@@ -347,23 +347,19 @@ def _dbc_messages(device, templates, record=None) -> list:
     return dbc_messages(device, templates, record)
 
 
-CIA402_PROTOCOL = device_protocols.DeviceProtocol(
-    name="cia402",
-    summary="CANopen CiA 402 drive (canopen package; docs/canopen.md)",
-    kinds={"actuator": device_protocols.DeviceKind(config=Cia402ActuatorConfig, parse=parse_actuator,
-                                                   driver="drivers.canopen.actuator:Cia402Actuator")},
-    attachments=_eds_attachment,
-    describe=_describe,
-    dbc_messages=_dbc_messages,
-    host_heartbeat="cia301",
-)
-CANOPEN_AI_PROTOCOL = device_protocols.DeviceProtocol(
-    name="canopen-ai",
-    summary="CANopen CiA 301/404 amplifier: a process value in a TPDO (docs/canopen.md)",
-    kinds={"force": device_protocols.DeviceKind(config=CanopenForceConfig, parse=parse_force,
-                                                driver="drivers.canopen.force:CanopenForceSensor")},
-    attachments=_eds_attachment,
-    describe=_describe,
-    dbc_messages=_dbc_messages,
-    host_heartbeat="cia301",
-)
+def _canopen_protocol(name: str, summary: str, kind: str, config: type, parse, driver: str):
+    """A CANopen protocol's registry entry: its EDS attached to logs, its `bench devices` line, its PDOs in
+    the DBC, the CiA 301 host heartbeat."""
+    return device_protocols.DeviceProtocol(
+        name=name, summary=summary,
+        kinds={kind: device_protocols.DeviceKind(config=config, parse=parse, driver=driver)},
+        attachments=_eds_attachment, describe=_describe, dbc_messages=_dbc_messages, host_heartbeat="cia301",
+    )
+
+
+CIA402_PROTOCOL = _canopen_protocol("cia402", "CANopen CiA 402 drive (canopen package; docs/canopen.md)",
+                                    "actuator", Cia402ActuatorConfig, parse_actuator,
+                                    "drivers.canopen.actuator:Cia402Actuator")
+CANOPEN_AI_PROTOCOL = _canopen_protocol(
+    "canopen-ai", "CANopen CiA 301/404 amplifier: a process value in a TPDO (docs/canopen.md)",
+    "force", CanopenForceConfig, parse_force, "drivers.canopen.force:CanopenForceSensor")
