@@ -98,10 +98,12 @@ class Actuator(CanNode):
         """Register with the safety layer's stop confirmation (every protocol; the last stage: the
         host's heartbeat off, which the drive's own watchdog of ``host_timeout_s`` acts on)."""
         c = self.config
-        self.rig.safety.track_drive(Drive(
+        #: what the stop confirmation knows of this drive (its watchdog_s is 0 when it has none)
+        self.stop_drive = Drive(
             self.name, self.bus, self._motion, self.braking_time_s, self._restop, stages,
             max_speed_mm_s=c.max_speed_mm_s, watchdog_s=c.host_timeout_s,
-            last_motion_t=lambda: self.last_motion_t))
+            last_motion_t=lambda: self.last_motion_t)
+        self.rig.safety.track_drive(self.stop_drive)
 
     def _restop(self, reason: str) -> None:
         self.stop(reason=reason)

@@ -78,6 +78,9 @@ class DeviceProtocol:
     describe: Callable[[dict[str, Any]], str | None] = _no_line
     #: dbc_messages(config, templates) -> the cantools messages describing one configured device
     dbc_messages: Callable[..., list] | None = None
+    #: the host heartbeat its devices' watchdogs understand: "bench" (HEARTBEAT of bench.dbc, 2 bytes)
+    #: or "cia301" (the CANopen one: 1 byte, the NMT state)
+    host_heartbeat: str = "bench"
 
 
 def get(name: str) -> DeviceProtocol:
@@ -132,11 +135,33 @@ def devices(config: Any) -> Iterator[tuple[str, Any]]:
         yield config.tension.name, config.tension
 
 
+def table_of(device: Any) -> str:
+    """The config table of a device ("actuators.NAME", "loadcells.NAME", "tension"): unique in a bench
+    (a load cell may share its name with an actuator)."""
+    if device.family == "actuator":
+        return f"actuators.{device.name}"
+    return "tension" if device.kind == "tension" else f"loadcells.{device.name}"
+
+
 def log_attachments(config: Any) -> dict[str, Path | bytes]:
     """Every configured device's log attachments (e.g. ``canopen/<bus>-node<id>-<name>.eds``)."""
     out: dict[str, Path | bytes] = {}
     for _, dev in devices(config):
         out.update(get(dev.protocol).attachments(dev))
+    return out
+
+
+HEARTBEAT_FORMATS = ("bench", "cia301")
+
+
+def host_heartbeat_formats(config: Any) -> dict[str, str]:
+    """The host heartbeat of each bus: ``[safety] host_heartbeat_format``, or for "auto" the CiA 301
+    heartbeat on a bus whose devices all expect it (only CANopen nodes), the bench's otherwise."""
+    fmt = config.safety.host_heartbeat_format
+    out = {}
+    for bus in config.buses:
+        wants = {get(d.protocol).host_heartbeat for _, d in devices(config) if d.bus == bus}
+        out[bus] = fmt if fmt != "auto" else ("cia301" if wants == {"cia301"} else "bench")
     return out
 
 

@@ -67,18 +67,31 @@ class Cia402ActuatorConfig(CanopenNodeConfig, ActuatorConfig):
     host_timeout_s: float = 0.5
     following_error_mm: float = 0.5
     rated_current_a: float | None = None
+    #: run a drive whose EDS has no heartbeat consumer (0x1016: it cannot stop when the host dies)
+    allow_no_host_watchdog: bool = False
+    #: run a drive whose EDS has no quick stop option code (0x605A: its QUICK STOP reaction is unknown)
+    allow_no_quick_stop_option: bool = False
+
+    @property
+    def mm_per_count(self) -> float:
+        """The factor of a position in drive counts (the DBC's factor too: values decode alike)."""
+        return self.sign / self.counts_per_mm
+
+    @property
+    def mm_s_per_unit(self) -> float:
+        return self.sign / self.velocity_units_per_mm_s
 
     def counts(self, position_mm: float) -> int:
         return int(round(self.sign * self.counts_per_mm * position_mm))
 
     def mm(self, counts: int) -> float:
-        return self.sign * counts / self.counts_per_mm
+        return counts * self.mm_per_count
 
     def velocity_units(self, v_mm_s: float) -> int:
         return int(round(self.sign * self.velocity_units_per_mm_s * v_mm_s))
 
     def mm_s(self, units: int) -> float:
-        return self.sign * units / self.velocity_units_per_mm_s
+        return units * self.mm_s_per_unit
 
 
 @dataclass(frozen=True)
@@ -130,6 +143,9 @@ class _DriveKeys(_NodeKeys):
     following_error_mm: Annotated[float, Range(0.0, 2 * L.PROTOCOL_POSITION_MM, lo_open=True,
                                                unit="mm")] = 0.5
     rated_current_a: Annotated[float, Range(0.0, 1000.0, lo_open=True, unit="A")] | None = None
+    #: run a drive whose EDS lacks 0x1016 / 0x605A (docs/canopen.md "Vendor EDS files")
+    allow_no_host_watchdog: bool = False
+    allow_no_quick_stop_option: bool = False
 
 
 @dataclass(frozen=True)
@@ -272,6 +288,8 @@ def parse_actuator(name: str, kind: str, where: str, data: Any, source: str, bus
         heartbeat_ms=hb_ms,
         following_error_mm=own.following_error_mm,
         rated_current_a=own.rated_current_a,
+        allow_no_host_watchdog=own.allow_no_host_watchdog,
+        allow_no_quick_stop_option=own.allow_no_quick_stop_option,
         sdo_timeout_s=own.sdo_timeout_s,
     )
 
@@ -320,19 +338,26 @@ def _describe(row: dict[str, Any]) -> str:
     return text + (f", last {row['emcy']}" if row.get("emcy") else "")
 
 
-CIA402_PROTOCOL = device_protocols.DeviceProtocol(
-    name="cia402",
-    summary="CANopen CiA 402 drive (canopen package; docs/canopen.md)",
-    kinds={"actuator": device_protocols.DeviceKind(config=Cia402ActuatorConfig, parse=parse_actuator,
-                                                   driver="drivers.canopen.actuator:Cia402Actuator")},
-    attachments=_eds_attachment,
-    describe=_describe,
-)
-CANOPEN_AI_PROTOCOL = device_protocols.DeviceProtocol(
-    name="canopen-ai",
-    summary="CANopen CiA 301/404 amplifier: a process value in a TPDO (docs/canopen.md)",
-    kinds={"force": device_protocols.DeviceKind(config=CanopenForceConfig, parse=parse_force,
-                                                driver="drivers.canopen.force:CanopenForceSensor")},
-    attachments=_eds_attachment,
-    describe=_describe,
-)
+def _dbc_messages(device, templates, record=None) -> list:
+    """Its PDOs by their mapping, heartbeat and EMCY (`drivers.canopen.dbc`; imports canopen)."""
+    from drivers.canopen.dbc import dbc_messages
+
+    return dbc_messages(device, templates, record)
+
+
+def _canopen_protocol(name: str, summary: str, kind: str, config: type, parse, driver: str):
+    """A CANopen protocol's registry entry: its EDS attached to logs, its `bench devices` line, its PDOs in
+    the DBC, the CiA 301 host heartbeat."""
+    return device_protocols.DeviceProtocol(
+        name=name, summary=summary,
+        kinds={kind: device_protocols.DeviceKind(config=config, parse=parse, driver=driver)},
+        attachments=_eds_attachment, describe=_describe, dbc_messages=_dbc_messages, host_heartbeat="cia301",
+    )
+
+
+CIA402_PROTOCOL = _canopen_protocol("cia402", "CANopen CiA 402 drive (canopen package; docs/canopen.md)",
+                                    "actuator", Cia402ActuatorConfig, parse_actuator,
+                                    "drivers.canopen.actuator:Cia402Actuator")
+CANOPEN_AI_PROTOCOL = _canopen_protocol(
+    "canopen-ai", "CANopen CiA 301/404 amplifier: a process value in a TPDO (docs/canopen.md)",
+    "force", CanopenForceConfig, parse_force, "drivers.canopen.force:CanopenForceSensor")
