@@ -87,7 +87,7 @@ class Engine:
     """Execute plans against `rig`.
 
     rig: a `drivers.rig.Rig` (the `drivers.interfaces.Rig` contract plus its `safety` supervisor:
-    `trip`, `confirming`, `escalations`, `stop_confirmed`; `threaded`, `pump()`).
+    `trip`, `confirm_stop()`, `confirming`, `max_confirm_s`, `stop_report()`; `threaded`, `pump()`).
     recorder: a `bench.record.recorder.Recorder` (or None: no log).
     interactive: operator prompts read stdin (default: stdin is a terminal).
     pause_handler(engine) -> "resume" | "abort": called before the next step after a pause
