@@ -109,3 +109,33 @@ def correct_eccentricity(points_px, radii_px, cal, offset_mm: float = 0.0) -> np
     ey = pixels_to_plane(px + np.stack([np.zeros_like(r), r], axis=1), cal, offset_mm)
     r_mm = 0.5 * (np.linalg.norm(ex - mm, axis=1) + np.linalg.norm(ey - mm, axis=1))
     return px - disc_centroid_offset_px(mm, r_mm, cal, offset_mm)
+
+
+def _frame_axes(frame) -> tuple[np.ndarray, np.ndarray]:
+    """(base (2,), M (2, 2) = [ex ey] unit columns) of a robot camera frame (docs/contracts.md)."""
+    base = np.asarray(frame["base_mm"], dtype=np.float64).reshape(2)
+    ex = np.asarray(frame["base_axis_plane"], dtype=np.float64).reshape(2)
+    ey = np.asarray(frame["up_plane"], dtype=np.float64).reshape(2)
+    return base, np.stack([ex / np.linalg.norm(ex), ey / np.linalg.norm(ey)], axis=1)
+
+
+def plane_to_robot_mm(plane_mm, frame) -> np.ndarray:
+    """Plane-frame points (N, 2) mm → the robot frame (x along the base axis, y up), mm.
+
+    `frame`: ``base_mm`` (the robot base in plane mm), ``base_axis_plane`` and ``up_plane``
+    (the robot's x and y directions in the plane frame; they need not be orthogonal). An empty
+    frame leaves the points as they are."""
+    p = np.asarray(plane_mm, dtype=np.float64).reshape(-1, 2)
+    if not frame:
+        return p.copy()
+    base, m = _frame_axes(frame)
+    return np.linalg.solve(m, (p - base).T).T  # d = x ex + y ey
+
+
+def robot_to_plane_mm(robot_mm, frame) -> np.ndarray:
+    """The inverse of `plane_to_robot_mm`: robot-frame points (N, 2) mm → plane mm."""
+    p = np.asarray(robot_mm, dtype=np.float64).reshape(-1, 2)
+    if not frame:
+        return p.copy()
+    base, m = _frame_axes(frame)
+    return base + p @ m.T

@@ -19,6 +19,11 @@ With ``new_tracks=True`` every frame is detected in full and a marker that appea
 (a robot extended between the capture steps of a log) gets the next identity (flag
 ``new:IDS``; several new ones numbered by their distance from marker 0); by default an
 appearing blob is not a marker (``unassigned_blobs:N``).
+
+No blob is dropped silently: every frame is also detected in full (a census, ~2 ms on a
+1280x720 frame) and every accepted blob that is neither a track's marker nor a new track is
+reported (``untracked_px``, counted in ``unassigned``), as are the candidates the detector
+rejected (``rejected``).
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ class TrackFrame:
     unassigned: int = 0  # accepted detections not assigned to a track
     full_detection: bool = False
     flags: list[str] = field(default_factory=list)
+    untracked_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # blobs not tracked, not new
 
     def to_json(self, file: str) -> dict:
         markers = []
@@ -59,7 +65,9 @@ class TrackFrame:
                                 "u_px": float(self.points_px[i, 0]), "v_px": float(self.points_px[i, 1]),
                                 "missing": False})
         return {"file": file, "frame": self.index, "t_s": float(self.t_s), "markers": markers,
-                "rejected": int(self.rejected), "flags": list(self.flags)}
+                "rejected": int(self.rejected),
+                "untracked": [[float(u), float(v)] for u, v in self.untracked_px],
+                "flags": list(self.flags)}
 
 
 def _num(x):
@@ -117,10 +125,13 @@ class Tracker:
             rmax = float(self.radius.max())
             self.roi_half = int(np.ceil(1.35 * rmax + 3.5))
         fr = self._frame(self.pos.copy(), np.zeros(len(chain), bool), len(det.rejected), len(off), True)
+        fr.untracked_px = det.centers_px[off].copy()
         return fr
 
-    def _frame(self, pts, missing, rejected, unassigned, full, new_ids=()) -> TrackFrame:
+    def _frame(self, pts, missing, rejected, unassigned, full, new_ids=(), radii=None) -> TrackFrame:
+        """`radii`: the detections' radii for the eccentricity correction (default the tracks')."""
         pts = pts.copy()
+        radii = self.radius if radii is None else radii
         pts[missing] = np.nan
         mm = None
         if self.cal is not None:
@@ -128,7 +139,7 @@ class Tracker:
             ok = ~missing
             if ok.any():
                 if self.eccentricity and self.spec.kind != "aruco":
-                    pts[ok] = correct_eccentricity(pts[ok], self.radius[ok], self.cal, self.offset)
+                    pts[ok] = correct_eccentricity(pts[ok], radii[ok], self.cal, self.offset)
                 mm[ok] = pixels_to_plane(pts[ok], self.cal, self.offset)
         flags = []
         if missing.any():
@@ -180,17 +191,40 @@ class Tracker:
                 if dd.min() < self.radius.min():  # two tracks collapsed on one dot
                     return self._full(image, pred)
             none = np.zeros(len(ok), bool)
-            self.vel = ref.centers - self.pos
-            self.pos = ref.centers.copy()
+            # the census's full-frame detections of the same dots (vision.measure's centres exactly)
+            rejected, untracked, centers, radii = self._census(image, ref.centers, ref.radius)
+            self.vel = centers - self.pos
+            self.pos = centers.copy()
             self.radius = 0.9 * self.radius + 0.1 * ref.radius  # follows slow changes of scale
-            return self._frame(ref.centers, none, 0, 0, False)
+            fr = self._frame(centers, none, rejected, len(untracked), False, radii=radii)
+            fr.untracked_px = untracked
+            return fr
         return self._full(image, pred)
+
+    def _census(self, image: np.ndarray, tracked_px: np.ndarray, radii: np.ndarray):
+        """Full-frame detection besides the ROI tracking: (rejected candidates, (U, 2) accepted blobs
+        that are none of the tracked markers — one detection per track, within one dot radius —,
+        the tracks' centres and radii, taken from their detection where it has one)."""
+        det = find_markers(image, self.spec)
+        centers, radii = tracked_px.copy(), np.asarray(radii, float).copy()
+        if len(det) == 0:
+            return len(det.rejected), np.zeros((0, 2)), centers, radii
+        cost = np.linalg.norm(tracked_px[:, None, :] - det.centers_px[None, :, :], axis=2)
+        rows, cols = linear_sum_assignment(np.where(cost <= self.gate_px, cost, 1e6))
+        used = np.zeros(len(det), bool)
+        for r, c in zip(rows, cols):
+            if cost[r, c] <= self.gate_px:
+                used[c] = True
+                if cost[r, c] <= max(1.0, 0.5 * radii[r]):  # the same dot
+                    centers[r], radii[r] = det.centers_px[c], det.radii_px[c]
+        return len(det.rejected), det.centers_px[~used].copy(), centers, radii
 
     def _full(self, image: np.ndarray, pred: np.ndarray) -> TrackFrame:
         """Full-frame detection + gated Hungarian assignment to the predictions."""
         det = find_markers(image, self.spec)
         k = len(pred)
         pts = np.full((k, 2), np.nan)
+        radii = self.radius.copy()
         missing = np.ones(k, bool)
         unassigned = len(det)
         used = np.zeros(len(det), bool)
@@ -198,11 +232,15 @@ class Tracker:
             cost = np.linalg.norm(pred[:, None, :] - det.centers_px[None, :, :], axis=2)
             # a marker hidden for n frames may have moved: its gate grows up to 2x
             gate = (self.gate_px * np.minimum(1.0 + 0.25 * self.missed, 2.0))[:, None]
-            big = 1e6
-            rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, big))
-            for r, c in zip(rows, cols):
+            if self.new_tracks:  # a growing robot: identities follow the chain (see _chain_pairs)
+                pairs = _chain_pairs(cost, det.centers_px, pred, self.gate_px)
+                gate = np.full_like(gate, np.inf)
+            else:
+                pairs = zip(*linear_sum_assignment(np.where(cost <= gate, cost, 1e6)))
+            for r, c in pairs:
                 if cost[r, c] <= gate[r, 0]:
                     pts[r] = det.centers_px[c]
+                    radii[r] = det.radii_px[c]
                     self.radius[r] = 0.9 * self.radius[r] + 0.1 * det.radii_px[c]
                     missing[r] = False
                     used[c] = True
@@ -220,9 +258,13 @@ class Tracker:
             self.radius = np.concatenate([self.radius, det.radii_px[new]])
             self.missed = np.concatenate([self.missed, np.zeros(len(new), np.int64)])
             pts = np.vstack([pts, npx])
+            radii = np.concatenate([radii, det.radii_px[new]])
             missing = np.concatenate([missing, np.zeros(len(new), bool)])
             unassigned -= len(new)
-        return self._frame(pts, missing, len(det.rejected), unassigned, True, new_ids)
+            used[new] = True
+        fr = self._frame(pts, missing, len(det.rejected), unassigned, True, new_ids, radii=radii)
+        fr.untracked_px = det.centers_px[~used].copy() if len(det) else np.zeros((0, 2))
+        return fr
 
     def _commit(self, pts: np.ndarray, missing: np.ndarray) -> None:
         self.missed = np.where(missing, self.missed + 1, 0)
@@ -233,3 +275,44 @@ class Tracker:
         self.vel = np.where(both[:, None], newv, 0.0)
         self.pos[ok] = pts[ok]
         self.seen = ok.copy()
+
+
+def _chain_pairs(cost: np.ndarray, det_px: np.ndarray, pred: np.ndarray,
+                 gate_px: float) -> list[tuple[int, int]]:
+    """(track, detection) pairs of a robot that may grow between frames: the tracks (ids in base
+    order) and the detections ordered along the chain from the base (`order_from_base`, from the
+    detection nearest track 0) are aligned monotonically (dynamic programming, as a sequence
+    alignment): a pair costs its distance, a skipped track (missing) or detection (new or off the
+    robot) costs `gate_px`, a pair farther than 4 gates is not allowed. Displacements larger than
+    the gate — a grown robot sags more toward the tip — keep their identity as long as the order
+    along the robot holds."""
+    k = len(pred)
+    ref = pred[0] if np.all(np.isfinite(pred[0])) else None
+    chain, _off = order_from_base(det_px, ref)
+    n = len(chain)
+    c = cost[:, chain]
+    big = np.inf
+    dp = np.full((k + 1, n + 1), big)
+    dp[0, :] = np.arange(n + 1) * gate_px
+    dp[:, 0] = np.arange(k + 1) * gate_px
+    move = np.zeros((k + 1, n + 1), np.int8)  # 1 pair, 2 skip track, 3 skip detection
+    for i in range(1, k + 1):
+        for j in range(1, n + 1):
+            d = c[i - 1, j - 1]
+            best, how = dp[i - 1, j] + gate_px, 2
+            if dp[i, j - 1] + gate_px < best:
+                best, how = dp[i, j - 1] + gate_px, 3
+            if d <= 4.0 * gate_px and dp[i - 1, j - 1] + d < best:
+                best, how = dp[i - 1, j - 1] + d, 1
+            dp[i, j], move[i, j] = best, how
+    pairs = []
+    i, j = k, n
+    while i > 0 and j > 0:
+        if move[i, j] == 1:
+            pairs.append((i - 1, int(chain[j - 1])))
+            i, j = i - 1, j - 1
+        elif move[i, j] == 2:
+            i -= 1
+        else:
+            j -= 1
+    return pairs[::-1]

@@ -28,6 +28,14 @@ def frame_count(path: str) -> int | None:
     return n or None
 
 
+def video_fps(path: str) -> float | None:
+    """The container's frame rate (None when unknown)."""
+    cap = cv2.VideoCapture(str(path))
+    fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0) if cap.isOpened() else 0.0
+    cap.release()
+    return fps if fps > 0 else None
+
+
 def iter_video(path: str) -> Iterator[tuple[int, float, np.ndarray]]:
     """(index, t_s, BGR frame) for every frame; t_s = index / fps (container timestamps if
     the frame rate is unknown)."""
@@ -81,3 +89,53 @@ def track_video(path: str, calibration: Calibration | None = None, spec: MarkerS
                       new_tracks=new_tracks)
     for frame, fr in track_source(iter_video(path), tracker, str(path)):
         yield frame, fr, tracker
+
+
+class VideoWriter:
+    """An annotated video (MPEG-4 Part 2, fourcc ``mp4v``: the encoder every OpenCV wheel has;
+    VLC, ffmpeg, Kinovea and most players read it, browsers may not).  Frames of another size
+    than the first are resized to it.  The file is written where it is opened; the CLI opens it
+    under a temporary name and renames it on success."""
+
+    def __init__(self, path: str, fps: float, size: tuple[int, int] | None = None):
+        self.path = str(path)
+        self.fps = float(fps) if fps and fps > 0 else 10.0
+        self.size = size
+        self._w: cv2.VideoWriter | None = None
+        self.frames = 0
+
+    def write(self, image: np.ndarray) -> None:
+        if image.ndim == 2:
+            image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        h, w = image.shape[:2]
+        if self._w is None:
+            self.size = self.size or (w, h)
+            self._w = cv2.VideoWriter(self.path, cv2.VideoWriter_fourcc(*"mp4v"), self.fps, self.size)
+            if not self._w.isOpened():
+                raise VisionError(f"cannot write video {self.path} (the mp4v encoder did not open)")
+        if (w, h) != tuple(self.size):
+            image = cv2.resize(image, tuple(self.size), interpolation=cv2.INTER_AREA)
+        self._w.write(np.ascontiguousarray(image))
+        self.frames += 1
+
+    def close(self) -> None:
+        if self._w is not None:
+            self._w.release()
+            self._w = None
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def playback_fps(times_s, default: float = 10.0, lo: float = 1.0, hi: float = 60.0) -> float:
+    """A frame rate for an annotated video of frames at `times_s`: the median rate, within
+    [lo, hi] (a log's frames may be seconds apart: the video plays them at `lo` fps)."""
+    t = np.asarray(list(times_s), float)
+    dt = np.diff(t[np.isfinite(t)])
+    dt = dt[dt > 0]
+    if not len(dt):
+        return default
+    return float(np.clip(1.0 / np.median(dt), lo, hi))

@@ -99,7 +99,13 @@ def analyse_log(path, override: dict | None = None):
             raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
         exp = experiments.get(md["name"])
         try:
-            return md["name"], exp.analyse(log, params_override=override)
+            scores = exp.analyse(log, params_override=override)
+            corr = log.metadata.get("corrections")
+            if isinstance(corr, dict) and corr:  # scored on the operator-corrected markers: say so
+                scores.series["corrections"] = {k: corr.get(k) for k in
+                                                ("topic", "file", "sha256", "source_log", "corrected_frames",
+                                                 "changes")}
+            return md["name"], scores
         except BenchError:
             raise
         except (TypeError, KeyError, AttributeError, IndexError, ValueError, RecursionError) as exc:

@@ -18,7 +18,7 @@ import numpy as np
 
 from bench.errors import RecordingError
 from bench.record import open_log
-from bench.record.messages import CAMERA_IMAGE_TOPIC, MARKERS_TOPIC, MarkersMessage
+from bench.record.messages import CAMERA_IMAGE_TOPIC, EVENTS_TOPIC, MARKERS_TOPIC, MarkersMessage
 from vision.calibration import Calibration
 from vision.errors import VisionError
 from vision.markers import MarkerSpec
@@ -96,8 +96,8 @@ class LogFrames:
         the experiment's ``marker_offset_mm`` parameter."""
         out = {}
         md = self.log.metadata
-        frame = (md.get("rig") or {}).get("camera_frame") if isinstance(md.get("rig"), dict) else None
-        if isinstance(frame, dict) and frame.get("base_mm") is not None:
+        frame = self.camera_frame()
+        if frame:
             out["base_mm"] = tuple(float(v) for v in frame["base_mm"])
         recorded = self._recorded_plane_offset_mm()
         if recorded is not None:
@@ -110,6 +110,46 @@ class LogFrames:
             out["plane_offset_mm"] = float(params["marker_offset_mm"])
             out["plane_offset_from"] = "experiment marker_offset_mm"
         return out
+
+    def camera_frame(self) -> dict:
+        """The rig's camera frame (base_mm, base_axis_plane, up_plane) the log recorded, or {}."""
+        rig = self.log.metadata.get("rig")
+        frame = rig.get("camera_frame") if isinstance(rig, dict) else None
+        return dict(frame) if isinstance(frame, dict) and frame.get("base_mm") is not None else {}
+
+    def growth(self) -> str | None:
+        """How the log says the robot grows (None: it does not): the robot lengths of its
+        ``length`` events (`Mark("length", length_m=...)`), else the experiment's ``lengths_m``."""
+        lengths = []
+        if EVENTS_TOPIC in self.log.topics:
+            try:
+                for m in self.log.messages(EVENTS_TOPIC):
+                    d = m.data if isinstance(m.data, dict) else {}
+                    if d.get("kind") == "length" and isinstance(d.get("length_m"), int | float):
+                        lengths.append(float(d["length_m"]))
+            except RecordingError:
+                pass
+        where = "its 'length' events"
+        if len(set(lengths)) < 2:
+            exp = self.log.metadata.get("experiment")
+            params = exp.get("params") if isinstance(exp, dict) else None
+            lm = params.get("lengths_m") if isinstance(params, dict) else None
+            lengths = [float(v) for v in lm if isinstance(v, int | float)] if isinstance(lm, list) else []
+            where = "the experiment's lengths_m"
+        if len(set(lengths)) < 2:
+            return None
+        return f"the robot length changes {min(lengths):g} → {max(lengths):g} m ({where})"
+
+    def times(self) -> list[float]:
+        """The log time (s) of every camera message, in order (the messages are not decoded)."""
+        return [m.t_s for m in self.log.messages(self.topic)]
+
+    def markers(self) -> list[tuple[float, MarkersMessage]]:
+        """The engine's measurements: (log time, MarkersMessage) of every ``/markers`` message."""
+        if MARKERS_TOPIC not in self.log.topics:
+            return []
+        return [(m.t_s, MarkersMessage.from_json(m.data)) for m in self.log.messages(MARKERS_TOPIC)
+                if isinstance(m.data, dict)]
 
     def _recorded_plane_offset_mm(self) -> float | None:
         if MARKERS_TOPIC not in self.log.topics:
@@ -163,3 +203,25 @@ def track_log(path, calibration: Calibration | None = None, spec: MarkerSpec | s
         tracker = Tracker(spec, cal, plane_offset_mm=plane_offset_mm, base_mm=base_mm, new_tracks=new_tracks)
         for frame, fr in track_source(frames, tracker, f"log {path}"):
             yield frame, fr, tracker
+
+
+def model_shapes(path) -> dict[float, np.ndarray]:
+    """The model's predicted shape for the engine's measured frames of a run log: {frame t_s:
+    (M, 2) robot-frame mm}, from the experiment's optional ``model_shapes(run)`` (the same model
+    its analysis scores with); {} for an experiment without one, or a log that is not a run."""
+    from bench import experiments
+    from bench.errors import BenchError
+    from bench.experiments._common import RunLog
+
+    log = open_log(path, all_parts=True)
+    try:
+        exp = log.metadata.get("experiment")
+        if not isinstance(exp, dict) or "name" not in exp:
+            return {}
+        try:
+            fn = getattr(experiments.get(exp["name"]).module, "model_shapes", None)
+            return {} if fn is None else dict(fn(RunLog(log)))
+        except (BenchError, ValueError):
+            return {}
+    finally:
+        log.close()

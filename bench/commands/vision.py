@@ -25,6 +25,7 @@ tracked marker in identity order with "id" and "missing" (coordinates null when 
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import shutil
@@ -79,14 +80,57 @@ def register(sub) -> None:
     m.add_argument("--markers", default="red", metavar="SPEC", help="red | hue:H1-H2 (degrees) | aruco:DICT")
     m.add_argument("--base-mm", metavar="X,Y",
                    help="robot base in plane mm (default: the plane origin; for a log the rig's base_mm)")
-    m.add_argument("--new-tracks", action="store_true",
+    m.add_argument("--new-tracks", action=argparse.BooleanOptionalAction, default=None,
                    help="videos and logs: a marker appearing after the first frame gets the next id "
-                        "(flag new:IDS; every frame detected in full) instead of counting as an "
-                        "unassigned blob")
+                        "(flag new:IDS) instead of counting as an untracked blob (default: on for a log "
+                        "whose robot grows — its 'length' events or the experiment's lengths_m —, else "
+                        "off); every blob neither tracked nor new is reported, never dropped")
     m.add_argument("--overlay", metavar="DIR", help="write annotated overlay images to DIR")
+    m.add_argument("--csv", metavar="FILE",
+                   help="write the trajectories: one row per frame, Kinovea's CSV layout (\"Time\" in ms, "
+                        "\"marker N/mm/X\", ... in plane mm and px, the measurement tools, "
+                        "rejected/untracked "
+                        "blob counts, flags)")
+    m.add_argument("--video", metavar="OUT.mp4",
+                   help="write an annotated video: marker ids, trails, the measured centreline (cyan), the "
+                        "model's predicted shape (magenta, from a run log), untracked blobs, a scale bar and "
+                        "the time")
+    m.add_argument("--video-fps", type=float, metavar="FPS",
+                   help="frame rate of --video (default: the source's; a log's median frame rate, "
+                        "within 1-60)")
+    m.add_argument("--trail", type=int, default=30, metavar="N", help="--video trails: the last N frames")
+    m.add_argument("--tools", metavar="I-J[,I-J-K...]", default="",
+                   help="measurement tools besides θ0, tip and curvature: distance and direction between "
+                        "markers I-J, the angle at J of I-J-K (marker ids from the base); in --csv and "
+                        "--json")
+    m.add_argument("--measures", action="store_true",
+                   help="add the measurement tools of each frame to the --json entries (\"measures\": "
+                        "θ0, tip, "
+                        "length, largest curvature, the --tools values); implied by --tools")
+    m.add_argument("--corrections", metavar="FILE",
+                   help="apply the operator's corrections (CSV: frame,marker,action,x_mm,y_mm|u_px,v_px; "
+                        "see `bench vision correct --help`) to the measured tracks; flagged corrected:IDS")
     m.add_argument("--json", action="store_true", help="print one JSON document to stdout")
     m.add_argument("inputs", nargs="+", metavar="IMAGE_VIDEO_OR_LOG")
     m.set_defaults(func=run_measure)
+    k = vs.add_parser("correct", help="apply the operator's marker corrections to a run log (a derived log)",
+                      description="Write a derived log: LOG unchanged (the raw detections stay on /markers) "
+                                  "plus /markers/corrected — every measured frame, the corrections of FILE "
+                                  "applied, each change with its provenance — and the metadata record "
+                                  "'corrections'. The analyses read /markers/corrected when a log has it: "
+                                  "`bench replay OUT` (or --rescore DIR here) scores the corrected track. "
+                                  "FILE is a CSV, one correction a row, applied in order: "
+                                  "frame (the camera frame index, as `bench vision measure` prints it; or "
+                                  "t_s), marker (its index from the base in that frame), action (move | "
+                                  "insert | delete; default move), the position x_mm,y_mm (plane mm) or "
+                                  "u_px,v_px (pixels), note.")
+    k.add_argument("log", metavar="LOG.mcap")
+    k.add_argument("--corrections", required=True, metavar="FILE", help="the corrections CSV")
+    k.add_argument("-o", "--output", metavar="OUT.mcap", help="the derived log (default LOG.corrected.mcap)")
+    k.add_argument("--rescore", metavar="DIR",
+                   help="also score the derived log into DIR and list the measurements the corrections "
+                        "changed")
+    k.set_defaults(func=run_correct)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -265,8 +309,9 @@ class _Overlays:
             self.tmp = None
 
 
-def _track_stream(path, frames, total, tracker, overlays, progress):
-    """One JSON entry (and overlay) per frame of a video or log, tracked with `tracker`."""
+def _track_stream(path, frames, total, tracker, overlays, progress, products):
+    """One JSON entry (and overlay, CSV row, video frame) per frame of a video or log, tracked
+    with `tracker`; the corrections of `products` applied to the tracks."""
     from tqdm import tqdm
 
     import vision
@@ -278,25 +323,49 @@ def _track_stream(path, frames, total, tracker, overlays, progress):
     with tqdm(total=total, desc=Path(path).name, unit="frame", file=sys.stderr,
               disable=not progress, leave=False) as bar:
         for frame, fr in track_source(frames, tracker, what):
-            entries.append(fr.to_json(path))
+            mm, px, flags = products.corrected(fr.index, fr.t_s, fr.points_mm if fr.points_mm is not None
+                                               else np.full_like(fr.points_px, np.nan), fr.points_px)
+            if flags:
+                fr.points_mm = mm if fr.points_mm is not None else None
+                fr.points_px = px
+                fr.missing = ~np.all(np.isfinite(px), axis=1)
+                fr.flags = fr.flags + flags
+            entry = fr.to_json(path)
+            missing = np.asarray(fr.missing, bool)
+            last = tracker.pos[:len(missing)] if tracker.pos is not None else None
+            measures = _json_nums(products.add(
+                frame, frame_index=fr.index, t_s=fr.t_s, points_mm=fr.points_mm, points_px=fr.points_px,
+                missing=missing, rejected=fr.rejected, untracked_px=fr.untracked_px, flags=fr.flags,
+                last_px=last if last is not None and len(last) == len(missing) else None))
+            if products.in_json:
+                entry["measures"] = measures
+            entries.append(entry)
             if overlays.tmp is not None:
-                missing = [int(j) for j in np.flatnonzero(fr.missing)]
-                groups = vision.annotation_groups(fr, missing_px=tracker.pos[fr.missing], missing_ids=missing)
+                ids = [int(j) for j in np.flatnonzero(missing)]
+                last_ok = last is not None and len(last) == len(missing)
+                groups = vision.annotation_groups(fr, missing_px=last[missing] if last_ok else None,
+                                                  missing_ids=ids)
                 overlays.write(f"{stem}_f{fr.index:06d}", vision.draw_overlay(frame, groups))
             bar.update(1)
     return entries
 
 
-def _measure_video(path, cal, spec, args, base, overlays, progress):
+def _json_nums(d: dict) -> dict:
+    return {k: (float(v) if isinstance(v, int | float) and np.isfinite(v) else None) for k, v in d.items()}
+
+
+def _measure_video(path, cal, spec, args, base, overlays, progress, products):
     from vision.track import Tracker
-    from vision.video import frame_count, iter_video
+    from vision.video import frame_count, iter_video, video_fps
 
     tracker = Tracker(spec, cal, plane_offset_mm=args.plane_offset_mm or 0.0, base_mm=base,
-                      new_tracks=args.new_tracks)
-    return _track_stream(path, iter_video(path), frame_count(path), tracker, overlays, progress)
+                      new_tracks=bool(args.new_tracks))
+    fps = video_fps(path)
+    products.start_source(path, cal, args.plane_offset_mm or 0.0, times_s=[0.0, 1.0 / fps] if fps else None)
+    return _track_stream(path, iter_video(path), frame_count(path), tracker, overlays, progress, products)
 
 
-def _measure_log(path, cal, spec, args, base, overlays):
+def _measure_log(path, cal, spec, args, base, overlays, products):
     """A bench log's camera frames, tracked as a video. Defaults of the plane offset and the base
     from the log's metadata; a truncated log is measured as far as it goes (said on stderr)."""
     from bench.analysis.vision_log import LogFrames
@@ -316,10 +385,23 @@ def _measure_log(path, cal, spec, args, base, overlays):
         if base is None and "base_mm" in geo:
             base = geo["base_mm"]
             said.append(f"base {base[0]:g},{base[1]:g} mm (rig camera frame)")
+        new_tracks = args.new_tracks
+        if new_tracks is None:
+            grows = frames.growth()
+            new_tracks = grows is not None
+            if grows:
+                said.append(f"new markers get tracks ({grows}; --no-new-tracks keeps the first frame's)")
         if said:
             print(f"{path}: from the log's metadata: " + ", ".join(said), file=sys.stderr)
-        tracker = Tracker(spec, cal, plane_offset_mm=offset, base_mm=base, new_tracks=args.new_tracks)
-        entries = _track_stream(path, frames, frames.count, tracker, overlays, _tty(sys.stderr))
+        tracker = Tracker(spec, cal, plane_offset_mm=offset, base_mm=base, new_tracks=new_tracks)
+        model = {}
+        if products.video_path is not None:
+            from bench.analysis.vision_log import model_shapes
+
+            model = model_shapes(path)
+        products.start_source(path, cal, offset, frame=frames.camera_frame(), model_robot_mm=model,
+                              times_s=frames.times() if products.video_path is not None else None)
+        entries = _track_stream(path, frames, frames.count, tracker, overlays, _tty(sys.stderr), products)
         for i, t_s, why in frames.bad_frames:
             print(f"{path}: camera frame {i} (t {t_s:.6f} s) skipped: {why}", file=sys.stderr)
         if not entries:
@@ -341,6 +423,23 @@ def run_measure(args) -> int:
 
     if args.overlay:  # before any work
         check_output_dir(args.overlay, "--overlay directory", create=False)
+    from bench.record.outputs import check_output_file
+
+    for opt, target in (("--csv", args.csv), ("--video", args.video)):
+        if target:
+            check_output_file(Path(target), f"{opt} file")
+    if args.trail < 1:
+        raise ConfigError(f"--trail {args.trail}: give at least 1 frame")
+    if args.video_fps is not None and not args.video_fps > 0:
+        raise ConfigError(f"--video-fps {args.video_fps}: give a frame rate > 0")
+    from bench.analysis.vision_products import Products
+    from vision.corrections import load_corrections
+    from vision.shape_measures import parse_tools
+
+    products = Products(args.csv, args.video, tools=parse_tools(args.tools), trail_frames=args.trail,
+                        video_fps=args.video_fps,
+                        corrections=load_corrections(args.corrections) if args.corrections else None)
+    products.in_json = bool(args.measures or args.tools)
     if args.calibration_from_log:
         cal = None
         not_logs = [p for p in args.inputs if not is_log(p)]
@@ -361,25 +460,100 @@ def run_measure(args) -> int:
         for path, kind in tqdm(list(zip(args.inputs, kinds)), desc="vision measure", unit="file",
                                file=sys.stderr, disable=not many or len(args.inputs) < 2, leave=False):
             if kind == "log":
-                results.extend(_measure_log(path, cal, spec, args, base, overlays))
+                results.extend(_measure_log(path, cal, spec, args, base, overlays, products))
                 continue
             if kind == "video":
-                results.extend(_measure_video(path, cal, spec, args, base, overlays, many))
+                results.extend(_measure_video(path, cal, spec, args, base, overlays, many, products))
                 continue
-            img = _read_image(path)
-            res = vision.measure(img, cal, spec, plane_offset_mm=args.plane_offset_mm or 0.0, base_mm=base,
-                                 what=path)
-            results.append(res.to_json(path))
-            overlays.write(Path(path).stem, vision.draw_overlay(img, vision.annotation_groups(res)))
+            results.append(_measure_image(path, len(results), cal, spec, args, base, overlays, products))
+        unused = products.unused_corrections()
+        if unused:
+            c = unused[0]
+            raise ConfigError(f"--corrections {args.corrections}: line {c.line} ({c.where}) names no "
+                              "measured "
+                              f"frame" + (f" (and {len(unused) - 1} more)" if len(unused) > 1 else ""))
         overlays.commit()
+        for line in products.commit():
+            print(line, file=sys.stderr)
     except BaseException:
         overlays.abort()
+        products.abort()
         raise
     if args.json:
         print(json.dumps({"images": results}))
     else:
         _print_table(results)
     return 0
+
+
+def _measure_image(path, index, cal, spec, args, base, overlays, products) -> dict:
+    """One image: measured (markers ordered from the base), corrected, into the products."""
+    import vision
+
+    img = _read_image(path)
+    off = args.plane_offset_mm or 0.0
+    res = vision.measure(img, cal, spec, plane_offset_mm=off, base_mm=base, what=path)
+    products.start_source(path, cal, off, times_s=[0.0, 0.5] if index == 0 else None)
+    mm, px, flags = products.corrected(index, float(index), res.points_mm, res.points_px)
+    entry = res.to_json(path)
+    if flags:
+        entry["markers"] = [{"x_mm": float(a[0]), "y_mm": float(a[1]), "u_px": float(b[0]),
+                             "v_px": float(b[1])} for a, b in zip(mm, px) if np.all(np.isfinite(a))]
+        entry["flags"] = flags
+    missing = ~np.all(np.isfinite(px), axis=1)
+    measures = _json_nums(products.add(
+        img, frame_index=index, t_s=float(index), points_mm=mm, points_px=px, missing=missing,
+        rejected=len(res.rejected), flags=flags,
+        untracked_px=[r.center_px for r in res.rejected if r.reason == "off the chain"]))
+    if products.in_json:
+        entry["measures"] = measures
+    overlays.write(Path(path).stem, vision.draw_overlay(img, vision.annotation_groups(res)))
+    return entry
+
+
+def run_correct(args) -> int:
+    from bench.analysis.corrections import correct_log
+    from bench.record.outputs import check_output_dir, check_output_file
+    from vision.corrections import load_corrections
+
+    src = Path(args.log)
+    out = Path(args.output) if args.output else src.with_name(f"{src.stem}.corrected{src.suffix}")
+    check_output_file(out, "-o derived log")
+    if args.rescore:
+        check_output_dir(args.rescore, "--rescore directory", create=False)
+    corrections = load_corrections(args.corrections)
+    res = correct_log(src, corrections, out)
+    frames = ", ".join(str(f) for f in res.corrected_frames)
+    print(f"wrote {out}: {res.frames} frames on /markers/corrected, {res.changes} change(s) in frame(s) "
+          f"{frames} "
+          f"(the raw detections stay on /markers)")
+    if args.rescore:
+        from bench.analysis.replaying import analyse_log, replay_log
+
+        rep = replay_log(out, args.rescore)
+        _, before = analyse_log(src)
+        old = {m.name: m for m in before.measurements}
+        print(f"scores of the corrected log: {rep['path']} (verdict {rep['scores']['verdict']})")
+        for m in rep["scores"]["measurements"]:
+            o = old.get(m["name"])
+            a = None if o is None else o.value
+            b = m["value"]
+            same = _same(a, b)
+            if not same:
+                print(f"  {m['name']}: {_num(a)} → {_num(b)} {m['unit']}")
+    return 0
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    if np.isnan(a) or np.isnan(b):
+        return bool(np.isnan(a) and np.isnan(b))
+    return abs(a - b) <= 1e-9 * max(abs(a), abs(b), 1e-12)
+
+
+def _num(v) -> str:
+    return "nan" if v is None or not np.isfinite(v) else f"{v:.6g}"
 
 
 def _fmt(v):
@@ -390,8 +564,12 @@ def _print_table(results) -> None:
     for e in results:
         head = e["file"] + (f"  frame {e['frame']}  t {e['t_s']:.3f} s" if "frame" in e else "")
         n = sum(1 for m in e["markers"] if not m.get("missing"))
-        print(f"{head}: {n} markers, {e['rejected']} rejected" +
+        untracked = e.get("untracked") or []
+        extra = f", {len(untracked)} untracked" if "untracked" in e else ""
+        print(f"{head}: {n} markers, {e['rejected']} rejected{extra}" +
               (f"  [{' '.join(e['flags'])}]" if e.get("flags") else ""))
+        for u, v in untracked:  # never dropped silently: where each one is
+            print(f"     untracked blob at ({u:.1f}, {v:.1f}) px")
         print("     #     x_mm     y_mm     u_px     v_px")
         for i, m in enumerate(e["markers"]):
             cols = " ".join(_fmt(m[k]) for k in ("x_mm", "y_mm", "u_px", "v_px"))

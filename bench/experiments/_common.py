@@ -2,7 +2,9 @@
 
 `RunLog(log)` collects, in log order, the engine's ``/capture`` and ``/markers``
 messages and ``/events``, plus the metadata (experiment parameters, model
-parameter sets, plant truth). Analyses use only this — never the rig — so a
+parameter sets, plant truth). A derived log with the operator's corrections
+(`bench vision correct`) is read from ``/markers/corrected`` instead of the raw
+``/markers`` (`RunLog.markers_topic`, `RunLog.corrections`). Analyses use only this — never the rig — so a
 live run and `bench replay` compute the same numbers from the same messages.
 """
 
@@ -15,7 +17,13 @@ from typing import Any
 import numpy as np
 
 from bench.errors import ConfigError, RecordingError
-from bench.record.messages import EVENTS_TOPIC, TRUTH_TOPIC, CaptureMessage, MarkersMessage
+from bench.record.messages import (
+    CORRECTED_MARKERS_TOPIC,
+    EVENTS_TOPIC,
+    TRUTH_TOPIC,
+    CaptureMessage,
+    MarkersMessage,
+)
 
 
 @dataclass
@@ -45,6 +53,7 @@ class MarkersRec:
     plane_mm: np.ndarray
     robot_mm: np.ndarray
     rejected: int
+    frame_t_s: float = float("nan")  # the camera frame's time (its /camera/image message)
 
 
 class RunLog:
@@ -67,7 +76,11 @@ class RunLog:
         self.markers: list[MarkersRec] = []
         self.events: list[dict] = []
         self.truth_updates: list[dict] = []
-        for m in log.messages([CaptureMessage.TOPIC, MarkersMessage.TOPIC, EVENTS_TOPIC, TRUTH_TOPIC]):
+        corrected = CORRECTED_MARKERS_TOPIC in getattr(log, "topics", {})
+        #: where the markers come from: the raw detections, or the operator-corrected derived topic
+        self.markers_topic = CORRECTED_MARKERS_TOPIC if corrected else MarkersMessage.TOPIC
+        self.corrections = dict(md.get("corrections") or {}) if corrected else {}
+        for m in log.messages([CaptureMessage.TOPIC, self.markers_topic, EVENTS_TOPIC, TRUTH_TOPIC]):
             d = m.data
             if m.topic == CaptureMessage.TOPIC:
                 c = CaptureMessage.from_json(d)
@@ -77,10 +90,10 @@ class RunLog:
                      for k, v in c.values.items()},
                     {k: (np.nan if v is None else v) for k, v in c.mean.items()},
                     {k: (np.nan if v is None else v) for k, v in c.std.items()}))
-            elif m.topic == MarkersMessage.TOPIC:
+            elif m.topic == self.markers_topic:
                 mk = MarkersMessage.from_json(d)
                 self.markers.append(MarkersRec(m.t_s, mk.label, mk.tags, mk.plane_array(), mk.robot_array(),
-                                               mk.rejected))
+                                               mk.rejected, mk.frame_t_s))
             elif m.topic == EVENTS_TOPIC:
                 self.events.append(dict(d, t_s=m.t_s))
             else:

@@ -97,6 +97,30 @@ def measured_centreline(recs, n: int = 101, include_base: bool = True) -> np.nda
     return ab_m(Centerline(robot_mm).resample(n))
 
 
+def model_shapes(run) -> dict[float, np.ndarray]:
+    """{frame t_s: the scoring model's shape (robot-frame mm, base → tip)} for every measured frame
+    tagged with a condition (length_m, sam, load_n): `models.gccr.paper_shape` (or `exact_shape`
+    for ``model = "exact"``), as the analysis scores it — for annotated videos."""
+    from models.gccr import exact_shape, paper_shape
+
+    params = gccr_params(run)
+    fn = exact_shape if run.params.get("model", "paper") == "exact" else paper_shape
+    out, cache = {}, {}
+    for r in run.markers:
+        t = r.tags
+        if not {"length_m", "sam", "load_n"} <= set(t):
+            continue
+        key = (float(t["length_m"]), bool(t["sam"]), float(t["load_n"]))
+        if key not in cache:
+            try:
+                ab = fn(key[0], params, tip_load_n=key[2], sam=key[1], n_points=41).points_m
+            except ValueError:
+                continue
+            cache[key] = np.column_stack([ab[:, 1], -ab[:, 0]]) * 1000.0  # (a, b) m → robot (x, y) mm
+        out[r.frame_t_s] = cache[key]
+    return out
+
+
 def gccr_params(run, **replace):
     from models.gccr import load_gccr_params
 

@@ -133,3 +133,4 @@ def analyse(log, params_override: dict | None = None) -> Scores:
 
 
 fit_problem = g.fit_problem
+model_shapes = g.model_shapes  # annotated videos: the scoring model's shape per frame

@@ -32,6 +32,8 @@ __all__ = ["CaptureMessage", "EventMessage", "ExperimentInfo", "MarkersMessage",
 
 #: the bench's own topics that several modules write or read (one spelling each)
 MARKERS_TOPIC = "/markers"
+#: the markers with the operator's corrections applied (a derived log, `bench vision correct`)
+CORRECTED_MARKERS_TOPIC = "/markers/corrected"
 CAPTURE_TOPIC = "/capture"
 EVENTS_TOPIC = "/events"
 TRUTH_TOPIC = "/truth"

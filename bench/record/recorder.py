@@ -467,19 +467,23 @@ class Recorder:
     @staticmethod
     def _annotation_group(ann: ImageAnnotations, sec: int, nsec: int, points_px, labels=None, *,
                           color=(1.0, 0.2, 0.1, 1.0), thickness_px: float = 6.0, font_size_px: float = 14.0,
-                          lines_px=None) -> None:
+                          lines_px=None, strips_px=None, texts=None, line_px: float = 2.0) -> None:
         col = Color(r=color[0], g=color[1], b=color[2], a=color[3])
-        pa = PointsAnnotation(type=PointsAnnotation.POINTS, thickness=thickness_px, outline_color=col)
-        pa.timestamp.seconds, pa.timestamp.nanos = sec, nsec
-        pa.points.extend(Point2(x=float(u), y=float(v)) for u, v in points_px)
-        ann.points.append(pa)
-        if lines_px is not None and len(lines_px) >= 2:
-            la = PointsAnnotation(type=PointsAnnotation.LINE_STRIP, thickness=2.0, outline_color=col)
-            la.timestamp.seconds, la.timestamp.nanos = sec, nsec
-            la.points.extend(Point2(x=float(u), y=float(v)) for u, v in lines_px)
-            ann.points.append(la)
-        for (u, v), text in zip(points_px, labels or ()):
-            ta = TextAnnotation(position=Point2(x=float(u) + 6, y=float(v) - 6), text=str(text),
+
+        def strip(pts, kind=PointsAnnotation.LINE_STRIP, thickness=line_px) -> None:
+            pa = PointsAnnotation(type=kind, thickness=thickness, outline_color=col)
+            pa.timestamp.seconds, pa.timestamp.nanos = sec, nsec
+            pa.points.extend(Point2(x=float(u), y=float(v)) for u, v in pts)
+            ann.points.append(pa)
+
+        if len(points_px):
+            strip(points_px, PointsAnnotation.POINTS, thickness_px)
+        for line in ([lines_px] if lines_px is not None else []) + list(strips_px or ()):
+            if len(line) >= 2:
+                strip(line)
+        placed = [(float(u) + 6, float(v) - 6, t) for (u, v), t in zip(points_px, labels or ())]
+        for u, v, text in placed + [(float(u), float(v), t) for u, v, t in texts or ()]:
+            ta = TextAnnotation(position=Point2(x=u, y=v), text=str(text),
                                 font_size=font_size_px, text_color=col,
                                 background_color=Color(r=0, g=0, b=0, a=0.5))
             ta.timestamp.seconds, ta.timestamp.nanos = sec, nsec
@@ -496,8 +500,10 @@ class Recorder:
                                                        lines_px=lines_px)])
 
     def write_annotation_groups(self, topic: str, t_s: float, groups: list[dict]) -> None:
-        """Several annotation groups (each: the keyword arguments of `write_annotations`, e.g. from
-        `vision.annotation_groups`) in ONE foxglove.ImageAnnotations message — Foxglove shows the
+        """Several annotation groups (each: the keyword arguments of `write_annotations`, plus
+        ``strips_px`` (more polylines), ``texts`` ((u, v, text) at a pixel) and ``line_px`` (the
+        polylines' width), e.g. from `vision.annotation_groups` / `vision.overlay.frame_annotations`)
+        in ONE foxglove.ImageAnnotations message — Foxglove shows the
         latest message of a topic, so one frame's groups must travel together."""
         t_ns = _ns(t_s)
         sec, nsec = divmod(t_ns, 1_000_000_000)

@@ -17,6 +17,8 @@ Every topic of an MCAP log written by `bench.record.Recorder`:
 | `/camera/annotations` | `foxglove.ImageAnnotations` (protobuf) | vision annotation groups |
 | `/camera/calibration` | `foxglove.CameraCalibration` (protobuf) | camera intrinsics |
 | `/markers` | `bench.MarkerMeasurement` (json) | markers per frame: plane_mm, robot_mm |
+| `/markers/corrected` | `bench.MarkerMeasurement` (json) | the operator's corrections applied (derived log) |
+| `/shape/measures` | `bench.ShapeMeasures` (json) | θ0, tip, length, curvature per measured frame |
 | `/capture` | `bench.Capture` (json) | capture steps: averaged signals |
 | `/truth` | `bench.Truth` (json) | simulated plant truth |
 | `/shape/measured` | `bench.Shape` (json) | marker points in the plane frame (x_mm, y_mm) |
@@ -44,6 +46,7 @@ from fnmatch import fnmatchcase
 from bench.record.messages import (
     CAMERA_IMAGE_TOPIC,
     CAPTURE_TOPIC,
+    CORRECTED_MARKERS_TOPIC,
     EVENTS_TOPIC,
     MARKERS_TOPIC,
     TRUTH_TOPIC,
@@ -137,6 +140,15 @@ SCHEMAS: dict[str, dict] = {
              "x_mm": {"type": "number", "description": "plane x, mm"},
              "y_mm": {"type": "number", "description": "plane y, mm"}}}}},
     ),
+    "bench.ShapeMeasures": _obj(
+        "bench.ShapeMeasures",
+        "The measurement tools on one measured frame (vision.shape_measures), robot frame: tip position, "
+        "marker chord length, bending angle θ0 between the base and tip tangents, the largest curvature.",
+        {"t_s": _T, "label": _STR, "tags": {"type": "object"},
+         "frame": {"type": "string", "enum": ["robot", "plane"]},
+         "tip_x_mm": _NUM, "tip_y_mm": _NUM, "length_mm": _NUM, "theta0_deg": _NUM,
+         "curvature_max_1_m": _NUM},
+    ),
     "bench.Event": EventMessage.json_schema(),
     "bench.Fault": _obj(
         "bench.Fault",
@@ -172,8 +184,12 @@ TOPICS: list[tuple[str, str, str]] = [
     ("/camera/annotations", "foxglove.ImageAnnotations", "vision annotation groups (accepted/rejected)"),
     ("/camera/calibration", "foxglove.CameraCalibration", "camera intrinsics (with the images, 1/s)"),
     (MARKERS_TOPIC, MarkersMessage.SCHEMA, "marker positions per frame, plane and robot frames, mm"),
+    (CORRECTED_MARKERS_TOPIC, MarkersMessage.SCHEMA,
+     "markers with the operator's corrections (a derived log of `bench vision correct`; provenance "
+     "per frame)"),
     (CAPTURE_TOPIC, CaptureMessage.SCHEMA, "capture steps: averaged signals"),
     (TRUTH_TOPIC, "bench.Truth", "simulated plant truth at mount"),
+    ("/shape/measures", "bench.ShapeMeasures", "measurement tools per measured frame: θ0, tip, curvature"),
     ("/shape/*", "bench.Shape", "measured / model shape in plane coordinates, mm"),
     (EVENTS_TOPIC, EventMessage.SCHEMA, "experiment events: steps, operator notes, signals"),
     ("/faults", "bench.Fault", "safety faults"),

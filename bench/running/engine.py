@@ -593,7 +593,10 @@ class Engine:
         results = []
         for _ in range(max(1, step.frames)):
             frame = self.rig.camera.grab()
-            res = self.measure_frame(frame, step.plane_offset_mm)
+            if step.overlay:
+                res = self.measure_frame(frame, step.plane_offset_mm, overlay=dict(step.overlay))
+            else:
+                res = self.measure_frame(frame, step.plane_offset_mm)
             results.append(res)
             plane_mm = res.plane_mm.tolist()
             offset = res.plane_offset_mm if res.plane_offset_mm is not None else step.plane_offset_mm
@@ -609,6 +612,11 @@ class Engine:
                 self.rec.write_annotations("/camera/markers", frame.t_s, pts,
                                            [str(k) for k in range(len(pts))], lines_px=pts)
                 self.rec.write_shape("/shape/measured", frame.t_s, plane_mm, label=step.label)
+            if self.rec is not None and res.annotations:
+                self.rec.write_annotation_groups("/camera/annotations", frame.t_s, res.annotations)
+            if res.measures:
+                self.write("/shape/measures", {"t_s": frame.t_s, "label": step.label, "tags": dict(step.tags),
+                                               "frame": "robot", **dict(res.measures)})
         return results[-1]
 
     def _prompt(self, step: Prompt) -> None:

@@ -14,40 +14,59 @@ from bench.backends.simcal import sim_calibration
 from bench.errors import ConfigError
 from bench.running.plan import ImageResult
 from bench.running.preflight import RigInfo
+from vision.plane import plane_to_robot_mm
 
-
-def plane_to_robot_mm(plane_mm: np.ndarray, frame: dict) -> np.ndarray:
-    """Plane-frame points (N, 2) mm → robot frame (x along the base axis, y up), mm."""
-    p = np.asarray(plane_mm, dtype=float).reshape(-1, 2)
-    if not frame:
-        return p.copy()
-    base = np.asarray(frame["base_mm"], float)
-    ex = np.asarray(frame["base_axis_plane"], float)
-    ey = np.asarray(frame["up_plane"], float)
-    ex, ey = ex / np.linalg.norm(ex), ey / np.linalg.norm(ey)
-    d = p - base
-    # solve d = x ex + y ey (ex, ey need not be orthogonal)
-    m = np.stack([ex, ey], axis=1)
-    return np.linalg.solve(m, d.T).T
+__all__ = ["camera_calibration", "make_measurer", "plane_to_robot_mm"]
 
 
 def make_measurer(rig, info: RigInfo, calibration) -> Callable:
-    """frame → ImageResult, through `vision.measure` with the bench's camera calibration."""
+    """frame → ImageResult, through `vision.measure` with the bench's camera calibration.
+
+    The result also carries the frame's measurement tools (`vision.shape_measures`, robot frame)
+    and its annotation groups (`vision.overlay.frame_annotations`: marker ids, the trails of the
+    last measured frames, the measured centreline, the model's shape and the target the step
+    gives in its ``overlay``, a scale bar, the time) for the log's ``/shape/measures`` and
+    ``/camera/annotations``."""
+    from collections import deque
+
+    from vision.overlay import frame_annotations, target_group
+    from vision.plane import robot_to_plane_mm
+    from vision.shape_measures import measure_shape
+
     offset_default = _marker_offset_mm(rig)
     frame_cfg = dict(info.camera_frame)
     base_plane = frame_cfg.get("base_mm")
     base_mm = tuple(base_plane) if base_plane else None
+    trail: deque = deque(maxlen=TRAIL_FRAMES)
+    t_first: list[float] = []
 
-    def measure(frame, plane_offset_mm=None) -> ImageResult:
+    def measure(frame, plane_offset_mm=None, overlay=None) -> ImageResult:
         off = offset_default if plane_offset_mm is None else plane_offset_mm
         res = vision.measure(frame.image, calibration, "red", plane_offset_mm=off, base_mm=base_mm,
                              what="camera frame")
         plane = np.asarray(res.points_mm, float).reshape(-1, 2)
         px = np.asarray(res.points_px, float).reshape(-1, 2)
         robot = plane_to_robot_mm(plane, frame_cfg)
-        return ImageResult(frame.t_s, plane, robot, len(res.rejected), px, plane_offset_mm=float(off))
+        trail.append(px)
+        t_first[:] = t_first or [frame.t_s]
+        trails = {i: np.asarray([p[i] for p in trail if len(p) > i]) for i in range(len(px))}
+        ov = dict(overlay or {})
+        model = ov.get("model_robot_mm")
+        groups = frame_annotations(res, calibration, offset_mm=float(off), trails=trails,
+                                   model_mm=None if model is None else robot_to_plane_mm(model, frame_cfg),
+                                   time_text=f"t {frame.t_s - t_first[0]:8.3f} s")
+        if ov.get("target_robot_mm") is not None:
+            groups.append(target_group(robot_to_plane_mm(ov["target_robot_mm"], frame_cfg), calibration,
+                                       float(off)))
+        measures = measure_shape(robot).columns() if len(robot) else {}
+        return ImageResult(frame.t_s, plane, robot, len(res.rejected), px, plane_offset_mm=float(off),
+                           measures=measures, annotations=groups)
 
     return measure
+
+
+#: frames in the trails of the live annotations
+TRAIL_FRAMES = 20
 
 
 def camera_calibration(rig):

@@ -248,9 +248,13 @@ class CaptureImage(Step):
     tags: Mapping[str, Any] = field(default_factory=dict)
     plane_offset_mm: float | None = None
     frames: int = 1
+    #: drawn on the frame's /camera/annotations: ``model_robot_mm`` (the model's predicted shape)
+    #: and ``target_robot_mm`` (target points), robot-frame mm
+    overlay: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
         object.__setattr__(self, "tags", _frozen(self.tags))
+        object.__setattr__(self, "overlay", _frozen(self.overlay))
 
     def describe(self) -> str:
         return f"CaptureImage [{self.label}] {dict(self.tags)}"
@@ -353,6 +357,8 @@ class ImageResult:
     rejected: int = 0
     pixels: np.ndarray | None = None  # (N, 2) marker centres in the image, for annotations
     plane_offset_mm: float | None = None  # the measurement plane's offset toward the camera used
+    measures: Mapping[str, float] | None = None  # the measurement tools (vision.shape_measures)
+    annotations: list | None = None  # annotation groups of the frame (vision.overlay.frame_annotations)
 
 
 Plan = Generator[Step, Any, None]

@@ -85,7 +85,7 @@ def _check_frames(frames, path, n=N_FRAMES, tol_mm=0.15):
     assert [f["t_s"] for f in frames] == pytest.approx([T0 + 0.1 * k for k in range(n)], abs=1e-6)
     for k, f in enumerate(frames):
         assert f["file"] == path and len(f["markers"]) == 7
-        assert set(f) == {"file", "frame", "t_s", "markers", "rejected", "flags"}
+        assert set(f) == {"file", "frame", "t_s", "markers", "rejected", "untracked", "flags"}
         truth = _truth(k)[:, :2]
         for i, m in enumerate(f["markers"]):
             assert m["id"] == i  # identity kept: marker i stays marker i
@@ -275,7 +275,8 @@ def test_simulated_run_agrees_with_the_engine(tmp_path, capsys):
     log = out / "shape-vs-length.mcap"
     assert log.exists(), run.stdout[-2000:]
     live, n_images = _live_markers(log)
-    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", str(log)])
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--no-new-tracks", "--json",
+                               str(log)])
     assert rc == 0, se
     frames = json.loads(so)["images"]
     assert len(frames) == n_images == len(live) >= 3
@@ -286,10 +287,12 @@ def test_simulated_run_agrees_with_the_engine(tmp_path, capsys):
         got = np.array([[q["x_mm"], q["y_mm"]] for q in f["markers"]], float)
         assert len(got) == n0 and not any(q["missing"] for q in f["markers"])
         assert np.linalg.norm(got - ref[:n0], axis=1).max() < 0.05, f["frame"]
-    # --new-tracks: every marker the engine measured, and nothing else
-    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--new-tracks", "--json",
-                               str(log)])
+    # the log says the robot grows (its lengths): by default every marker the engine measured gets a
+    # track, and nothing else (every frame: 0 rejected, 0 untracked)
+    rc, so, se = _run(capsys, ["vision", "measure", "--calibration-from-log", "--json", str(log)])
     assert rc == 0, se
+    assert "new markers get tracks (the robot length changes" in se
+    assert all(f["rejected"] == 0 and f["untracked"] == [] for f in json.loads(so)["images"])
     for f in json.loads(so)["images"]:
         ref = live[round(f["t_s"], 6)]
         got = np.array([[q["x_mm"], q["y_mm"]] for q in f["markers"] if not q["missing"]], float)
