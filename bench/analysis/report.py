@@ -522,6 +522,35 @@ def _notched(series: dict, d: Path, stem: str) -> list[str]:
     return [_save(fig, d, stem + "-fig13.png")]
 
 
+@plotter("shape-tracking")
+def _tracking(series: dict, d: Path, stem: str) -> list[str]:
+    """(A) each target with the open-loop and the closed-loop measured shapes; (B) the tip error per
+    iteration of the vision loop (log scale) with the tolerance."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.0, 4.4), gridspec_kw={"width_ratios": [1.2, 1.0]})
+    for i, t in enumerate(series["targets"]):
+        c = f"C{i}"
+        ol = np.asarray(t["open_loop_shape_mm"], float).reshape(-1, 2)
+        cl = np.asarray(t["closed_loop_shape_mm"], float).reshape(-1, 2)
+        a1.plot(ol[:, 0], ol[:, 1], ":o", color=c, ms=2.5, mfc="none", lw=1)
+        a1.plot(cl[:, 0], cl[:, 1], "-o", color=c, ms=2.5, lw=1.2)
+        a1.plot(*t["target_mm"], "x", color=c, ms=9, mew=2, label=f"T{i}")
+        its = sorted(int(k) for k in t["errors_mm"])
+        a2.semilogy(its, [max(t["errors_mm"][str(k)], 1e-4) for k in its], "o-", color=c, label=f"T{i}")
+    a2.axhline(series["tolerance_mm"], color="k", ls="--", lw=0.8, label="tolerance")
+    a1.set_aspect("equal", adjustable="datalim")
+    a1.set_xlabel("x along the base axis (mm)" if series["robot"] == "gccr" else "axial (mm)")
+    a1.set_ylabel("y up (mm)" if series["robot"] == "gccr" else "lateral (mm)")
+    a1.set_title("(A) × target, ··· open loop (model inverse), — closed loop", fontsize=8)
+    a1.legend(fontsize=7, frameon=False)
+    a2.set_xlabel("iteration (0 = feed-forward)")
+    a2.set_ylabel("tip error (mm)")
+    a2.set_title("(B) tip error per vision correction", fontsize=9)
+    a2.legend(fontsize=7)
+    fig.suptitle(f"Shape tracking, {series['robot']} robot: model inverse + vision feedback")
+    return [_save(fig, d, stem + ".png")]
+
+
 @plotter("cylinder-stiffness")
 def _cyl(series: dict, d: Path, stem: str) -> list[str]:
     plt = _plt()

@@ -62,7 +62,7 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
                  overrides: dict[str, list[str]] | None = None) -> list[dict]:
     from bench.running.progress import progress_bar
 
-    names = names or experiments.names()
+    names = names or experiments.demo_names()
     todo = sorted(names, key=lambda n: ORDER_HINT.index(n) if n in ORDER_HINT else 99)
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}

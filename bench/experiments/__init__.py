@@ -38,6 +38,7 @@ MODULES = {
     "notched-shape": "notched_shape",
     "cylinder-stiffness": "cylinder_stiffness",
     "spring-calibration": "spring_calibration",
+    "shape-tracking": "shape_tracking",
 }
 
 
@@ -52,6 +53,17 @@ class Experiment:
     @property
     def fixture(self) -> str:
         return self.module.FIXTURE
+
+    def fixture_for(self, params: dict) -> str:
+        """The fixture a run with these parameters mounts (an experiment may serve several robots:
+        its ``fixture_for(params)``), else FIXTURE."""
+        fn = getattr(self.module, "fixture_for", None)
+        return self.fixture if fn is None else fn(params)
+
+    def sim_camera_for(self, params: dict) -> dict | None:
+        """The simulated camera's options for these parameters (``sim_camera_for`` or SIM_CAMERA)."""
+        fn = getattr(self.module, "sim_camera_for", None)
+        return getattr(self.module, "SIM_CAMERA", None) if fn is None else fn(params)
 
     @property
     def title(self) -> str:
@@ -92,6 +104,16 @@ class Experiment:
 
 def names() -> list[str]:
     return list(MODULES)
+
+
+#: experiments `bench demo` (and a campaign without names) leaves out: they are run on demand
+NOT_IN_DEMO = ("shape-tracking",)
+
+
+def demo_names() -> list[str]:
+    """The experiments of `bench demo`: every one except NOT_IN_DEMO (the demo's campaign is the eight
+    experiments of the papers; closed-loop shape tracking runs with `bench run shape-tracking`)."""
+    return [n for n in MODULES if n not in NOT_IN_DEMO]
 
 
 def get(name: str) -> Experiment:

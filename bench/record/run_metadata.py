@@ -37,7 +37,8 @@ def run_metadata(exp, params: dict, *, demo: bool, rig, info: RigInfo, checked: 
     """The metadata records of a run of experiment `exp` on `rig` (the log's "experiment", "run", ...)."""
     sim = rig.sim
     return {
-        "experiment": ExperimentInfo(name=exp.name, title=exp.title, paper=exp.paper, fixture=exp.fixture,
+        "experiment": ExperimentInfo(name=exp.name, title=exp.title, paper=exp.paper,
+                                     fixture=exp.fixture_for(params),
                                      params=params, demo=demo).to_json(),
         "bench_config": config_dict(rig.config),
         "calibration": calibration or {},

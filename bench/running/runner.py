@@ -94,8 +94,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig, own_rig = None, False
             info, checked = info0, pre
         elif sim:
-            rig = open_bench(config_subset(base, pre.used, name, exp.fixture,
-                                           getattr(exp.module, "SIM_CAMERA", None)), mode="sim", seed=seed)
+            rig = open_bench(config_subset(base, pre.used, name, exp.fixture_for(params),
+                                           exp.sim_camera_for(params)), mode="sim", seed=seed)
         else:
             rig = open_bench(base, mode="hardware")  # the config read above
     try:
@@ -120,8 +120,9 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
-        if rig.sim is not None and rig.sim.fixture != exp.fixture:
-            rig.sim.mount(exp.fixture)
+        fixture = exp.fixture_for(params)
+        if rig.sim is not None and rig.sim.fixture != fixture:
+            rig.sim.mount(fixture)
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
@@ -143,7 +144,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
                             pause_handler=pause_handler, measure_frame=measurer, info=info,
                             park=getattr(exp.module, "PARK", None))
             if rig.sim is None:
-                plan = _with_mount(exp.fixture, exp.plan(params, info))
+                plan = _with_mount(fixture, exp.plan(params, info))
             else:
                 plan = exp.plan(params, info)
             engine.run(plan, name=name, checked=checked)

@@ -12,7 +12,10 @@ over the config's own (``[sim.plants.<fixture>]`` keys win over the config's), s
   mass included): true EI 0.30 N m² against the nominal 0.4565, the disks spreading along the
   rods during growth (so the SAM holds back none of the sag), one Jenkins contact share with
   kinetic = static friction. The static models scored with the nominal EI fail on it; a fit of
-  EI repairs it (bench demo, part 2).
+  EI repairs it (bench demo, part 2). The notched plant of the same preset is a print softer than
+  the datasheet (E 1.4 GPa against the nominal 1.8) with rougher cable holes (μ 0.25 against the
+  model's 0.15): what the closed loop of shape-tracking must absorb. The demo's part 2 runs only
+  GCCR experiments, so its scores do not depend on the notched entry.
 """
 
 from __future__ import annotations
@@ -34,10 +37,12 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("nominal", "the papers' prototypes (the plant defaults)"),
     Preset("miscalibrated",
            "GCCR true EI 0.30 N m² vs nominal 0.4565, disks sliding along the rods while growing "
-           "(the pre-issue-14 plant): the demo's calibrate-then-score target",
+           "(the pre-issue-14 plant): the demo's calibrate-then-score target; notched E 1.4 GPa vs "
+           "1.8, μ 0.25 vs 0.15",
            {"plants": {"gccr": {"ei_nm2": 0.30, "growth_slides": True,
                                 "friction_efficiency": 0.5, "presliding_strain": 0.015, "share_2": 0.0,
-                                "residual_friction_n": 0.13, "static_friction_ratio": 1.0}}}),
+                                "residual_friction_n": 0.13, "static_friction_ratio": 1.0},
+                       "notched": {"youngs_modulus_pa": 1.4e9, "mu": 0.25}}}),
 )}
 
 
