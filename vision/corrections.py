@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vision.errors import VisionError
+from common.errors import VisionError
 
 __all__ = ["ACTIONS", "Correction", "Corrections", "apply_corrections", "load_corrections",
            "write_corrections"]

@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.errors import VisionError
 from vision.centerline import Centerline
-from vision.errors import VisionError
 
 __all__ = ["ShapeMeasures", "Tools", "measure_shape", "parse_tools"]
 

@@ -23,10 +23,10 @@ import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bench.errors import ConfigError
 from bench.record import open_log
 from bench.record.derive import derive_log
 from bench.record.messages import CAMERA_IMAGE_TOPIC, CORRECTED_MARKERS_TOPIC, MARKERS_TOPIC, MarkersMessage
+from common.errors import ConfigError
 from vision.calibration import Calibration
 from vision.corrections import Corrections, apply_corrections
 from vision.plane import pixels_to_plane, plane_to_robot_mm

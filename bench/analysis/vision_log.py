@@ -16,11 +16,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from bench.errors import RecordingError
 from bench.record import open_log
 from bench.record.messages import CAMERA_IMAGE_TOPIC, EVENTS_TOPIC, MARKERS_TOPIC, MarkersMessage
+from common.errors import RecordingError, VisionError
 from vision.calibration import Calibration
-from vision.errors import VisionError
 from vision.markers import MarkerSpec
 from vision.track import Tracker, TrackFrame
 from vision.video import track_source
@@ -210,8 +209,8 @@ def model_shapes(path) -> dict[float, np.ndarray]:
     (M, 2) robot-frame mm}, from the experiment's optional ``model_shapes(run)`` (the same model
     its analysis scores with); {} for an experiment without one, or a log that is not a run."""
     from bench import experiments
-    from bench.errors import BenchError
     from bench.experiments._common import RunLog
+    from common.errors import BenchError
 
     log = open_log(path, all_parts=True)
     try:

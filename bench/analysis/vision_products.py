@@ -164,7 +164,7 @@ class Products:
         """Write the CSV and the video; the lines to say on stderr."""
         said = []
         if self.csv_path is not None:
-            from bench.record.outputs import atomic_write
+            from common.files import atomic_write
 
             with atomic_write(self.csv_path) as tmp:
                 n = write_trajectories_csv(tmp, self.rows)

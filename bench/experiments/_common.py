@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from bench.errors import ConfigError, RecordingError
 from bench.record.messages import (
     CORRECTED_MARKERS_TOPIC,
     EVENTS_TOPIC,
@@ -24,6 +23,7 @@ from bench.record.messages import (
     CaptureMessage,
     MarkersMessage,
 )
+from common.errors import ConfigError, RecordingError
 
 
 @dataclass

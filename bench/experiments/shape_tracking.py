@@ -37,10 +37,10 @@ import math
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
-from bench.errors import ConfigError
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
 from bench.running.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, MoveMany, Tare, Wait
+from common.errors import ConfigError
 
 NAME = "shape-tracking"
 FIXTURE = "gccr"  # the default robot; `fixture_for(params)` gives the robot's fixture

@@ -17,10 +17,10 @@ from pathlib import Path
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from bench.errors import RecordingError
-from bench.record.outputs import atomic_write
 from bench.record.reader import check_file, split_parts
 from bench.record.recorder import dumps, schema_record
+from common.errors import RecordingError
+from common.files import atomic_write
 
 __all__ = ["derive_log"]
 

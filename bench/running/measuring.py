@@ -11,9 +11,9 @@ import numpy as np
 
 import vision
 from bench.backends.simcal import sim_calibration
-from bench.errors import ConfigError
 from bench.running.plan import ImageResult
 from bench.running.preflight import RigInfo
+from common.errors import ConfigError
 from vision.plane import plane_to_robot_mm
 
 __all__ = ["camera_calibration", "make_measurer", "plane_to_robot_mm"]

@@ -19,9 +19,9 @@ import pytest
 from bench.cli import main
 from bench.record import open_log
 from bench.running.runner import run_experiment
+from common.errors import VisionError
 from drivers.config import SIM_CONFIG_PATH
 from vision.corrections import apply_corrections, parse_corrections
-from vision.errors import VisionError
 from vision.shape_measures import measure_shape, parse_tools
 
 PARAMS = {"lengths_m": [0.30, 0.40], "settle_s": 0.2, "frames": 2, "sam": False, "imu": False}
