@@ -12,7 +12,7 @@ $(BIN)/python:
 # Re-install only when pyproject.toml changes (a second run costs seconds).
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test,dev,live,dask]'
+	$(BIN)/python -m pip install -q -e '.[test,dev,live,dask,genicam]'
 	touch $(STAMP)
 
 test: $(STAMP)

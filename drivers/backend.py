@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import can
 
-from drivers.camera import CameraBackend, OpenCVBackend
+from drivers.camera import GENICAM_PREFIX, CameraBackend, OpenCVBackend, genicam_backend
 from drivers.can_link import open_bus
 from drivers.clock import Clock, WallClock
 from drivers.config import BusConfig, CameraConfig
@@ -112,6 +112,8 @@ class Backend:
             return self._camera_backend
         if config is None or config.source == "sim":
             return None
+        if isinstance(config.source, str) and config.source.startswith(GENICAM_PREFIX):
+            return genicam_backend(config)
         return OpenCVBackend(config.source, width=config.width, height=config.height, fps=config.fps)
 
     # -- life cycle

@@ -90,6 +90,38 @@ class OpenCVBackend:
         self.cap.release()
 
 
+#: ``[camera] source = "genicam:DEVICE"``: a GigE Vision / USB3 Vision camera through Aravis
+GENICAM_PREFIX = "genicam:"
+#: the keys of ``[camera]`` a GenICam camera reads (besides width/height)
+GENICAM_KEYS = ("exposure_us", "gain_db", "trigger", "pixel_format", "timeout_s")
+
+
+def genicam_backend(config: CameraConfig):
+    """`drivers.genicam.AravisBackend` for ``[camera] source = "genicam:DEVICE"`` and its options."""
+    from drivers.genicam import AravisBackend
+
+    opts = dict(config.options)
+    unknown = sorted(set(opts) - set(GENICAM_KEYS))
+    if unknown:
+        raise ConfigError(f"[camera] source {config.source}: unknown key(s) {', '.join(unknown)} (a GenICam "
+                          f"camera takes {', '.join(GENICAM_KEYS)})")
+    kw: dict[str, Any] = {}
+    for key in ("exposure_us", "gain_db", "timeout_s"):
+        if key in opts:
+            v = opts[key]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not v >= 0:
+                raise ConfigError(f"[camera] {key} = {v!r}: expected a number >= 0")
+            kw[key] = float(v)
+    for key in ("trigger", "pixel_format"):
+        if key in opts:
+            if not isinstance(opts[key], str) or not opts[key]:
+                raise ConfigError(f"[camera] {key} = {opts[key]!r}: expected a name (trigger: off, software, "
+                                  "Line0, Line1, ...)")
+            kw[key] = opts[key]
+    return AravisBackend(str(config.source)[len(GENICAM_PREFIX):] or None, width=config.width,
+                         height=config.height, **kw)
+
+
 class Camera:
     def __init__(self, config: CameraConfig | None, backend: CameraBackend | GrabBackend, clock: Clock,
                  hub: EventHub):
@@ -122,6 +154,10 @@ class Camera:
         self.last_frame = frame
         if self.hub.subscribers:
             self.hub.emit("image", "/camera/image", frame.t_s, frame)
+            info = getattr(self.backend, "frame_info", None)
+            meta = info() if callable(info) else None
+            if meta:  # what the camera said about the frame: exposure, gain, trigger, its timestamps
+                self.hub.emit("state", "/camera/info", frame.t_s, dict(meta, t_s=frame.t_s))
         return frame
 
     def encode(self, image: np.ndarray) -> bytes:

@@ -8,6 +8,8 @@
 * ``/loadcells/<name>``, ``/tension``      payload dict (`ForceState.as_dict()`)
 * ``/imu/attitude``, ``/imu/raw``          payload dict
 * ``/camera/image``                        payload `drivers.camera.Frame`
+* ``/camera/info``                         payload dict (kind "state": a GenICam camera's frame id,
+                                           timestamps, exposure, gain, trigger; drivers/genicam.py)
 * ``/commands``                            payload dict(device, command, setpoints, t_s)
 * ``/faults``                              payload `SafetyFault.as_dict()`
 

@@ -140,6 +140,15 @@ SCHEMAS: dict[str, dict] = {
              "x_mm": {"type": "number", "description": "plane x, mm"},
              "y_mm": {"type": "number", "description": "plane y, mm"}}}}},
     ),
+    "bench.CameraFrameInfo": _obj(
+        "bench.CameraFrameInfo",
+        "What a GenICam camera reported with a frame (drivers/genicam.py): frame id, the camera's and the "
+        "host's timestamps (ns), exposure, gain, trigger, pixel format and size.",
+        {"t_s": _T, "device": _STR, "frame_id": _INT, "camera_timestamp_ns": _INT,
+         "system_timestamp_ns": _INT, "exposure_us": _NUM, "gain_db": _NUM, "trigger": _STR,
+         "trigger_mode": {"type": ["string", "null"]}, "trigger_source": {"type": ["string", "null"]},
+         "pixel_format": _STR, "width": _INT, "height": _INT},
+    ),
     "bench.ShapeMeasures": _obj(
         "bench.ShapeMeasures",
         "The measurement tools on one measured frame (vision.shape_measures), robot frame: tip position, "
@@ -183,6 +192,8 @@ TOPICS: list[tuple[str, str, str]] = [
     ("/camera/markers", "foxglove.ImageAnnotations", "detected markers overlaid on the image"),
     ("/camera/annotations", "foxglove.ImageAnnotations", "vision annotation groups (accepted/rejected)"),
     ("/camera/calibration", "foxglove.CameraCalibration", "camera intrinsics (with the images, 1/s)"),
+    ("/camera/info", "bench.CameraFrameInfo", "GenICam camera: frame id, camera timestamps, exposure, gain, "
+     "trigger per frame"),
     (MARKERS_TOPIC, MarkersMessage.SCHEMA, "marker positions per frame, plane and robot frames, mm"),
     (CORRECTED_MARKERS_TOPIC, MarkersMessage.SCHEMA,
      "markers with the operator's corrections (a derived log of `bench vision correct`; provenance "
