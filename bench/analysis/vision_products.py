@@ -39,8 +39,9 @@ class Products:
 
     def __init__(self, csv_path: str | None = None, video_path: str | None = None, *,
                  tools: Tools | None = None, trail_frames: int = 30, video_fps: float | None = None,
-                 corrections: Corrections | None = None):
+                 corrections: Corrections | None = None, plot_path: str | None = None):
         self.csv_path = Path(csv_path) if csv_path else None
+        self.plot_path = Path(plot_path) if plot_path else None
         self.video_path = Path(video_path) if video_path else None
         self.tools = tools or Tools()
         self.trail_frames = trail_frames
@@ -76,7 +77,7 @@ class Products:
 
     @property
     def active(self) -> bool:
-        return self.csv_path is not None or self.video_path is not None
+        return self.csv_path is not None or self.video_path is not None or self.plot_path is not None
 
     # -- frames ---------------------------------------------------------------------------
     def corrected(self, frame_index: int, t_s: float, points_mm: np.ndarray, points_px: np.ndarray):
@@ -174,7 +175,54 @@ class Products:
             os.replace(self._frames_tmp, self.video_path)
             self._frames_tmp = None
             said.append(f"wrote {self.video_path} ({self._video.frames} frames at {self._video.fps:g} fps)")
+        if self.plot_path is not None:
+            from common.files import atomic_write
+
+            with atomic_write(self.plot_path) as tmp:
+                self._plot(tmp)
+            said.append(f"wrote {self.plot_path}")
         return said
+
+    def _plot(self, path: Path) -> None:
+        """The measurement tools over the frames: θ0 and the largest curvature, the tip's path, and
+        the chosen distances/angles (one panel each), against the frame time."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        t0 = self.rows[0].t_s if self.rows else 0.0
+        t = np.array([r.t_s - t0 for r in self.rows])
+
+        def col(name: str) -> np.ndarray:
+            return np.array([r.measures.get(name, np.nan) for r in self.rows], float)
+
+        extra = [k for k in (self.rows[0].measures if self.rows else {})
+                 if k.startswith(("distance_", "angle_"))]
+        fig, axes = plt.subplots(1, 3 if extra else 2, figsize=(12 if extra else 8.5, 3.8))
+        a1, a2 = axes[0], axes[1]
+        a1.plot(t, col("theta0_deg"), "o-", ms=3, label="θ0 (deg)")
+        a1b = a1.twinx()
+        a1b.plot(t, col("curvature_max_1_m"), "s:", ms=3, color="C1", label="max |κ| (1/m)")
+        a1.set_xlabel("time (s)")
+        a1.set_ylabel("θ0, base → tip tangent (deg)")
+        a1b.set_ylabel("largest curvature (1/m)", color="C1")
+        a1.set_title("bending angle and curvature", fontsize=9)
+        sc = a2.scatter(col("tip_x_mm"), col("tip_y_mm"), c=t, s=12, cmap="viridis")
+        fig.colorbar(sc, ax=a2, label="time (s)")
+        a2.set_xlabel("tip x (mm)")
+        a2.set_ylabel("tip y (mm)")
+        a2.set_aspect("equal", adjustable="datalim")
+        a2.set_title("tip path" + (" (robot frame)" if self.frame else " (plane frame)"), fontsize=9)
+        if extra:
+            for k in extra:
+                axes[2].plot(t, col(k), "o-", ms=3, label=k)
+            axes[2].set_xlabel("time (s)")
+            axes[2].legend(fontsize=7)
+            axes[2].set_title("chosen tools", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(path, dpi=110, format="png")
+        plt.close(fig)
 
     def abort(self) -> None:
         if self._video is not None:

@@ -110,6 +110,16 @@ def split_point(point: dict, fixture: str | None) -> tuple[dict, dict]:
     return exp, ({fixture: plant} if plant else {})
 
 
+def point_fixture(exp, point: dict) -> str | None:
+    """The fixture a point's run mounts: an experiment serving several robots (``robot=...``) says
+    which from the point's own parameters (`Experiment.fixture_for`)."""
+    overrides = {k: v for k, v in point.items() if not k.startswith(PLANT_PREFIX)}
+    try:
+        return exp.fixture_for(exp.resolve(overrides))
+    except ConfigError:
+        return exp.fixture  # check_point names what is wrong with the point
+
+
 _FIELDS: dict[str, frozenset | None] = {}
 
 
@@ -155,7 +165,7 @@ def check_point(name: str, point: dict, demo: bool) -> None:
     from bench import experiments
 
     exp = experiments.get(name)
-    overrides, plants = split_point(point, exp.fixture)
+    overrides, plants = split_point(point, point_fixture(exp, point))
     exp.resolve(overrides, demo=demo)
     for fixture, truth in plants.items():
         from drivers.sim.plants import make_plant
@@ -214,7 +224,7 @@ def run_point(task: dict) -> dict:
     from bench.running.runner import run_experiment
 
     exp = experiments.get(task["experiment"])
-    overrides, plants = split_point(task["point"], exp.fixture)
+    overrides, plants = split_point(task["point"], point_fixture(exp, task["point"]))
     o = run_experiment(task["experiment"], sim=True, seed=task["seed"], overrides=overrides,
                        out_dir=task["out_dir"], demo=task["demo"], progress=False, interactive=False,
                        print_fn=lambda *a: None, identity=task["identity"], sim_plants=plants,

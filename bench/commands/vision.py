@@ -95,6 +95,9 @@ def register(sub) -> None:
                    help="write an annotated video: marker ids, trails, the measured centreline (cyan), the "
                         "model's predicted shape (magenta, from a run log), untracked blobs, a scale bar and "
                         "the time")
+    m.add_argument("--plot", metavar="PNG",
+                   help="plot the measurement tools over the frames: θ0 and the largest curvature, the tip's "
+                        "path, the --tools values")
     m.add_argument("--video-fps", type=float, metavar="FPS",
                    help="frame rate of --video (default: the source's; a log's median frame rate, "
                         "within 1-60)")
@@ -426,7 +429,7 @@ def run_measure(args) -> int:
         check_output_dir(args.overlay, "--overlay directory", create=False)
     from bench.record.outputs import check_output_file
 
-    for opt, target in (("--csv", args.csv), ("--video", args.video)):
+    for opt, target in (("--csv", args.csv), ("--video", args.video), ("--plot", args.plot)):
         if target:
             check_output_file(Path(target), f"{opt} file")
     if args.trail < 1:
@@ -438,7 +441,7 @@ def run_measure(args) -> int:
     from vision.shape_measures import parse_tools
 
     products = Products(args.csv, args.video, tools=parse_tools(args.tools), trail_frames=args.trail,
-                        video_fps=args.video_fps,
+                        video_fps=args.video_fps, plot_path=args.plot,
                         corrections=load_corrections(args.corrections) if args.corrections else None)
     products.in_json = bool(args.measures or args.tools)
     if args.calibration_from_log:

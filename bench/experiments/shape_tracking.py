@@ -208,6 +208,7 @@ def _plan_gccr(p: dict, info):
             yield MoveMany(tuple(Move(r, float(x), p["rod_speed_mm_s"]) for r, x in zip(g.RODS, pos)))
             yield Mark("command", target=i, it=it, length_m=float(u[0]), theta_rad=float(u[1]),
                        rods_mm=pos.tolist(), clipped=clipped)
+            yield Mark("length", length_m=float(pos.mean() / 1000.0 + params.length_min_m))  # it grows
             yield Wait(p["settle_s"])
             model = bent_shape_m(bent_tip(u[0], u[1], params, **kw)) * 1000.0
             r = yield _capture(p, i, it, target, model)

@@ -170,3 +170,39 @@ def test_shape_measures_on_an_arc():
     assert math.isnan(gone.distances_mm["0-3"]) and gone.n_markers == 3
     with pytest.raises(VisionError, match="I-J"):
         parse_tools("0:4")
+
+
+def test_csv_from_a_video_and_from_images(sim_cam, calibration, tmp_path, capsys):
+    """The same products from a video file and from single images (no log): rows in frame order,
+    markers at the rendered truth (plane mm)."""
+    from vision_testlib import robot_points
+
+    from drivers.sim.camera import render_markers
+    from vision.video import VideoWriter
+
+    cal = tmp_path / "cal.json"
+    calibration.save(cal)
+    truth = [robot_points(n=6, kappa=0.003 + 0.001 * k, base=(5.0, 12.0)) for k in range(4)]
+    imgs = [render_markers(sim_cam, t, 2.6, noise_sigma=1.0, blur_sigma_px=0.7, seed=k)
+            for k, t in enumerate(truth)]
+    video = tmp_path / "clip.mp4"
+    with VideoWriter(str(video), 5.0) as w:
+        for im in imgs:
+            w.write(im)
+    paths = []
+    for k, im in enumerate(imgs):
+        paths.append(str(tmp_path / f"im{k}.png"))
+        cv2.imwrite(paths[-1], im)
+    for src, name in (([str(video)], "video"), (paths, "images")):
+        out = tmp_path / f"{name}.csv"
+        rc = main(["vision", "measure", "--calibration", str(cal), "--plane-offset-mm", "6", "--csv",
+                   str(out), "--plot", str(tmp_path / f"{name}.png"), *src])
+        _, se = capsys.readouterr()
+        assert rc == 0, se
+        rows = _rows(out)
+        assert [int(r["Frame"]) for r in rows] == [0, 1, 2, 3]
+        for r, t in zip(rows, truth):
+            for i, (x, y, _) in enumerate(t):
+                assert abs(float(r[f"marker {i}/mm/X"]) - x) < 0.3
+                assert abs(float(r[f"marker {i}/mm/Y"]) - y) < 0.3
+        assert (tmp_path / f"{name}.png").stat().st_size > 1000
