@@ -388,9 +388,11 @@ class GccrPlant(Plant):
             return
         moving = self._pending is not None and inputs != self._pending
         self._pending = inputs
-        # while the rods move, re-solve every 2 mm only; always once they stop
+        # while the rods move, re-solve every 2 mm of length or 2 mm of bend at the tip (θ L) only;
+        # always once they stop
         if moving and self._solved is not None and abs(L - self._solved[0]) < 0.002 \
-                and inputs[1:] == self._solved[1:]:
+                and abs(inputs[2] - self._solved[2]) * L < 0.002 \
+                and (inputs[1], inputs[3]) == (self._solved[1], self._solved[3]):
             return
         self._solve_now(self._rods_pending)
 
