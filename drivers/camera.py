@@ -92,34 +92,14 @@ class OpenCVBackend:
 
 #: ``[camera] source = "genicam:DEVICE"``: a GigE Vision / USB3 Vision camera through Aravis
 GENICAM_PREFIX = "genicam:"
-#: the keys of ``[camera]`` a GenICam camera reads (besides width/height)
-GENICAM_KEYS = ("exposure_us", "gain_db", "trigger", "pixel_format", "timeout_s")
-
-
 def genicam_backend(config: CameraConfig):
-    """`drivers.genicam.AravisBackend` for ``[camera] source = "genicam:DEVICE"`` and its options."""
+    """`drivers.genicam.AravisBackend` for ``[camera] source = "genicam:DEVICE"`` and its keys
+    (exposure_us, gain_db, trigger, pixel_format, timeout_s, width, height)."""
     from drivers.genicam import AravisBackend
 
-    opts = dict(config.options)
-    unknown = sorted(set(opts) - set(GENICAM_KEYS))
-    if unknown:
-        raise ConfigError(f"[camera] source {config.source}: unknown key(s) {', '.join(unknown)} (a GenICam "
-                          f"camera takes {', '.join(GENICAM_KEYS)})")
-    kw: dict[str, Any] = {}
-    for key in ("exposure_us", "gain_db", "timeout_s"):
-        if key in opts:
-            v = opts[key]
-            if isinstance(v, bool) or not isinstance(v, int | float) or not v >= 0:
-                raise ConfigError(f"[camera] {key} = {v!r}: expected a number >= 0")
-            kw[key] = float(v)
-    for key in ("trigger", "pixel_format"):
-        if key in opts:
-            if not isinstance(opts[key], str) or not opts[key]:
-                raise ConfigError(f"[camera] {key} = {opts[key]!r}: expected a name (trigger: off, software, "
-                                  "Line0, Line1, ...)")
-            kw[key] = opts[key]
     return AravisBackend(str(config.source)[len(GENICAM_PREFIX):] or None, width=config.width,
-                         height=config.height, **kw)
+                         height=config.height, exposure_us=config.exposure_us, gain_db=config.gain_db,
+                         trigger=config.trigger, pixel_format=config.pixel_format, timeout_s=config.timeout_s)
 
 
 class Camera:

@@ -7,11 +7,11 @@ uses — then writes ``NAME.scores.json``.
 
 from __future__ import annotations
 
-import tomllib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from common.errors import BenchError, ConfigError
+from models.schema import load_toml
 
 
 def collect_logs(items) -> list[Path]:
@@ -36,11 +36,7 @@ def load_override(path) -> dict:
     p = Path(path)
     if not p.exists():
         raise ConfigError(f"--params {p}: file not found")
-    try:
-        with open(p, "rb") as f:
-            data = tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"--params {p}: not valid TOML: {exc}") from exc
+    data = load_toml(p, what="--params file")
     bad = [k for k, v in data.items() if not isinstance(v, dict)]
     if bad:
         raise ConfigError(f"--params {p}: expected tables [gccr], [notched] or [arm]; got top-level key(s) "
@@ -50,7 +46,7 @@ def load_override(path) -> dict:
         raise ConfigError(f"--params {p}: unknown table(s) {', '.join(f'[{t}]' for t in unknown)}; the "
                           f"model parameter sets are {', '.join(f'[{t}]' for t in PARAM_SETS)}")
     for table, values in data.items():
-        check_param_values(table, values, f"--params {p} [{table}]")
+        check_param_values(table, values, f"--params {p}")
     return data
 
 
@@ -75,37 +71,57 @@ def _merged(base: dict, over: dict) -> dict:
 
 def check_param_values(table: str, values: dict, where: str) -> None:
     """ConfigError unless `values` (keys of the bundled set `table`) make a valid parameter set:
-    unknown keys, wrong types, non-finite or out-of-range numbers are named with `where`."""
-    from models.params import PARAMS_DIR, ParamError, from_dict, read_toml
+    unknown keys, wrong types, non-finite or out-of-range numbers are named with `where` (the file)
+    and the table."""
+    from models.params import PARAMS_DIR, from_dict, read_toml
 
     base, _ = read_toml(PARAMS_DIR / f"{table}.toml")
-    try:
-        from_dict(_param_sets()[table], _merged(base, values), where)
-    except ParamError as exc:
-        raise ConfigError(str(exc)) from None
-    except (TypeError, ValueError) as exc:  # a consistency check of the dataclass itself
-        raise ConfigError(f"{where}: {exc}") from None
+    from_dict(_param_sets()[table], _merged(base, values), where, table)
 
 
-def analyse_log(path, override: dict | None = None):
-    """(experiment name, Scores) of one log."""
+def experiment_of_log(log, given=None):
+    """The descriptor that scores `log`: `given` (a name, file or descriptor; its name must be the
+    log's), else the file the log records as its source when that file is there, else the
+    registered experiment of the log's name. An error says how to point at the experiment."""
     from bench import experiments
+
+    path = getattr(log, "path", "log")
+    md = log.metadata.get("experiment")
+    if not isinstance(md, dict) or "name" not in md:
+        raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+    name = md["name"]
+    if given is not None:
+        exp = experiments.get(given)
+        if exp.name != name:
+            raise ConfigError(f"{path}: a log of experiment {name!r}, not of {exp.name!r} ({given})")
+        return exp
+    src = md.get("source") if isinstance(md.get("source"), dict) else {}
+    if src.get("kind") == "file":
+        ref = Path(str(src.get("ref", "")))
+        if ref.is_file():
+            return experiments.load_file(ref)
+        try:
+            return experiments.get(name)
+        except ConfigError:
+            raise ConfigError(f"{path}: experiment {name!r} was loaded from the file {ref}, which is not "
+                              "there any more: give it with --experiment FILE") from None
+    try:
+        return experiments.get(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}; a log of another lab's experiment? give it with "
+                          "--experiment NAME|FILE") from None
+
+
+def analyse_log(path, override: dict | None = None, *, experiment=None):
+    """(experiment name, Scores) of one log (`experiment`: see `experiment_of_log`)."""
     from bench.record import open_log
 
     log = open_log(path)
     try:
-        md = log.metadata.get("experiment")
-        if not md or "name" not in md:
-            raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
-        exp = experiments.get(md["name"])
+        exp = experiment_of_log(log, experiment)
+        md = log.metadata["experiment"]
         try:
-            scores = exp.analyse(log, params_override=override)
-            corr = log.metadata.get("corrections")
-            if isinstance(corr, dict) and corr:  # scored on the operator-corrected markers: say so
-                scores.series["corrections"] = {k: corr.get(k) for k in
-                                                ("topic", "file", "sha256", "source_log", "corrected_frames",
-                                                 "changes")}
-            return md["name"], scores
+            return md["name"], exp.score(log, params_override=override)
         except BenchError:
             raise
         except (TypeError, KeyError, AttributeError, IndexError, ValueError, RecursionError) as exc:
@@ -119,10 +135,10 @@ def analyse_log(path, override: dict | None = None):
         log.close()
 
 
-def replay_log(path, out_dir, override: dict | None = None) -> dict:
+def replay_log(path, out_dir, override: dict | None = None, experiment=None) -> dict:
     """Score one log; writes NAME.scores.json (NAME = the experiment, or the log's file name when
     it differs, so that several logs of one experiment do not overwrite each other)."""
-    name, scores = analyse_log(path, override)
+    name, scores = analyse_log(path, override, experiment=experiment)
     stem = Path(path).stem
     label = name if stem == name else stem
     p = scores.write(out_dir, stem=label)
@@ -172,16 +188,16 @@ def summary_table(results: list[dict]) -> str:
 
 
 def headline(experiment: str, ms: list[dict]) -> list[dict]:
-    """The measurements an experiment names in its HEADLINE (fnmatch patterns), else its first three
-    limited ones."""
+    """The measurements an experiment's descriptor names in its headline (fnmatch patterns), else
+    its first three limited ones."""
     from fnmatch import fnmatchcase
 
     from bench import experiments
 
     try:
-        pats = getattr(experiments.get(experiment).module, "HEADLINE", None)
+        pats = experiments.get(experiment).headline
     except BenchError:
-        pats = None
+        pats = ()
     if not pats:
         return [m for m in ms if m.get("limit") is not None][:3]
     return [m for p in pats for m in ms if fnmatchcase(m["name"], p)]

@@ -218,8 +218,9 @@ def model_shapes(path) -> dict[float, np.ndarray]:
         if not isinstance(exp, dict) or "name" not in exp:
             return {}
         try:
-            fn = getattr(experiments.get(exp["name"]).module, "model_shapes", None)
-            return {} if fn is None else dict(fn(RunLog(log)))
+            desc = experiments.get(exp["name"])
+            fn = desc.model_shapes
+            return {} if fn is None else dict(fn(RunLog(log, experiment=desc)))
         except (BenchError, ValueError):
             return {}
     finally:

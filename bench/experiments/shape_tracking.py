@@ -5,8 +5,8 @@ inverse (open loop), the camera measures the tip, and the command is corrected f
 measured tip error at camera rate — one move and one frame per iteration — until the tip is
 within ``tolerance`` or the step budget (``max_iterations``) runs out.
 
-* ``robot = "gccr"`` (000): targets ``targets_mm`` = tip (x, y) in the robot frame (x along the
-  base axis, y up). Feed-forward: `models.gccr_bending.inverse_tip` — 000's static model
+* ``robot = "gccr"`` (000): targets ``targets_x_mm``, ``targets_y_mm`` = tips (x, y) in the robot
+  frame (x along the base axis, y up). Feed-forward: `models.gccr_bending.inverse_tip` — 000's static model
   (eq 8–20 corrected) with the rods' imposed bend (eq 1–2) as a constant moment, the nominal
   parameter set, the weighed guided end — gives (L, θ), eq 2 the rod positions. Correction: the
   model's tip Jacobian ∂(x, y)/∂(L, θ) at the present command, Δu = gain · J⁻¹ (target − tip).
@@ -36,17 +36,15 @@ import math
 
 import numpy as np
 
+from bench.analysis.plotting import pyplot, save
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
+from bench.experiments._descriptor import Experiment, Params, param
 from bench.running.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, MoveMany, Tare, Wait
 from common.errors import ConfigError
 
 NAME = "shape-tracking"
-FIXTURE = "gccr"  # the default robot; `fixture_for(params)` gives the robot's fixture
-TITLE = "Closed-loop shape tracking: model inverse + vision feedback (000 static model, 002 Algorithm 1)"
-PAPER = "000, 002"
-HEADLINE = ["tip_error_open_loop_mm", "tip_error_closed_loop_mm", "open_over_closed_loop"]
 ROBOTS = ("gccr", "notched")
 DRIVE, TENSION = "notched_drive", "tension"
 NOTCHED_CAMERA = {"distance_mm": 300.0, "target_mm": [70.0, 390.0], "marker_radius_mm": 1.5}
@@ -54,29 +52,46 @@ NOTCHED_CAMERA = {"distance_mm": 300.0, "target_mm": [70.0, 390.0], "marker_radi
 PAPER_RMSE_MM = 0.1629
 
 
-def fixture_for(params: dict) -> str:
-    return params.get("robot", FIXTURE)
+class ShapeTrackingParams(Params):
+    robot: str = param(choices=ROBOTS, doc="the robot: the GCCR (000) or the notched robot (002)")
+    model: str = param(choices=("paper", "exact"),
+                       doc="GCCR feed-forward: 000 eq 8–20 with the eq-2 bend, or the exact elastica")
+    targets_x_mm: list[float] = param(doc="GCCR target tips: x along the base axis")
+    targets_y_mm: list[float] = param(doc="GCCR target tips: y up (one per x)")
+    targets_lateral_mm: list[float] = param(min=0.0, min_exclusive=True,
+                                            doc="notched targets: the tip's lateral deflection")
+    tolerance_mm: float = param(min=0.0, min_exclusive=True, doc="GCCR: the loop stops within this")
+    notched_tolerance_mm: float = param(min=0.0, min_exclusive=True, doc="notched robot: the same")
+    max_iterations: int = param(min=0, doc="step budget: vision corrections per target")
+    gain: float = param(min=0.0, min_exclusive=True, max=1.5,
+                        doc="share of the model-predicted correction applied per iteration")
+    settle_s: float = param(min=0.0, doc="wait after each move before the frame")
+    frames: int = param(min=1, doc="camera frames averaged per measurement")
+    guided_end_mass_kg: float = param(min=0.0, doc="GCCR: the weighed guided end in the feed-forward")
+    rod_speed_mm_s: float = param(min=0.0, min_exclusive=True)
+    drive_speed_mm_s: float = param(min=0.0, min_exclusive=True)
+    start_mm: float = param(doc="notched: drive position where the cable is slack")
+    step_guess_mm_per_n: float = param(min=0.0, min_exclusive=True,
+                                       doc="notched: first guess of the cable compliance (drive mm per N)")
+    force_tolerance_n: float = param(min=0.0, min_exclusive=True,
+                                     doc="notched: the feed-forward force loop stops within this")
+    seek_iterations: int = param(min=1, doc="notched: force-seeking moves per target")
+    capture_s: float = param(min=0.0, min_exclusive=True, doc="notched: tension sampling per move")
 
 
-def sim_camera_for(params: dict) -> dict | None:
+def fixture_for(params) -> str:
+    return params["robot"]
+
+
+def sim_camera_for(params) -> dict | None:
     """The simulated camera of the robot: notched-shape's close-up for the 66 mm notched robot."""
-    return NOTCHED_CAMERA if fixture_for(params) == "notched" else None
+    return NOTCHED_CAMERA if params["robot"] == "notched" else None
 
 
-def validate(p: dict) -> None:
-    if p["robot"] not in ROBOTS:
-        raise ConfigError(f"shape-tracking: robot must be one of {', '.join(ROBOTS)}, got {p['robot']!r}")
-    if p["model"] not in ("paper", "exact"):
-        raise ConfigError(f"shape-tracking: model must be \"paper\" or \"exact\", got {p['model']!r}")
-    if not 0 < p["gain"] <= 1.5:
-        raise ConfigError(f"shape-tracking: gain must be in (0, 1.5], got {p['gain']}")
-    if p["max_iterations"] < 0 or p["frames"] < 1:
-        raise ConfigError("shape-tracking: max_iterations must be >= 0 and frames >= 1")
-    for t in p["targets_mm"]:
-        if len(t) != 2:
-            raise ConfigError(f"shape-tracking: each of targets_mm is [x_mm, y_mm], got {t!r}")
-    if p["tolerance_mm"] <= 0 or p["notched_tolerance_mm"] <= 0:
-        raise ConfigError("shape-tracking: the tolerances must be > 0 mm")
+def validate(p) -> None:
+    if len(p["targets_x_mm"]) != len(p["targets_y_mm"]):
+        raise ConfigError(f"shape-tracking: targets_x_mm and targets_y_mm pair up: give as many of each "
+                          f"(got {len(p['targets_x_mm'])} and {len(p['targets_y_mm'])})")
 
 
 # ------------------------------------------------------------------------------ models
@@ -150,7 +165,7 @@ class NotchedCurve:
 def targets_mm(p: dict) -> list[np.ndarray]:
     """The target tip points (robot frame mm) of the run's parameters."""
     if p["robot"] == "gccr":
-        return [np.asarray(t, float) for t in p["targets_mm"]]
+        return [np.array([x, y], float) for x, y in zip(p["targets_x_mm"], p["targets_y_mm"])]
     curve = NotchedCurve()
     return [curve.target(v) for v in p["targets_lateral_mm"]]
 
@@ -313,8 +328,7 @@ def _commands_within_limits(run: RunLog) -> tuple[int, int, float]:
     return n, bad, worst
 
 
-def analyse(log, params_override: dict | None = None) -> Scores:
-    run = RunLog(log, params_override)
+def analyse(run: RunLog) -> Scores:
     p = run.params
     s = Scores(NAME)
     tol = p["tolerance_mm"] if p["robot"] == "gccr" else p["notched_tolerance_mm"]
@@ -389,3 +403,42 @@ def model_shapes(run) -> dict[float, np.ndarray]:
         else:
             out[r.frame_t_s] = _notched_model_mm(curve.params, c["drive_force_n"])
     return out
+
+
+def plot(series: dict, d, stem: str) -> list[str]:
+    """(A) each target with the open-loop and the closed-loop measured shapes; (B) the tip error per
+    iteration of the vision loop (log scale) with the tolerance."""
+    plt = pyplot()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.0, 4.4), gridspec_kw={"width_ratios": [1.2, 1.0]})
+    for i, t in enumerate(series["targets"]):
+        c = f"C{i}"
+        ol = np.asarray(t["open_loop_shape_mm"], float).reshape(-1, 2)
+        cl = np.asarray(t["closed_loop_shape_mm"], float).reshape(-1, 2)
+        a1.plot(ol[:, 0], ol[:, 1], ":o", color=c, ms=2.5, mfc="none", lw=1)
+        a1.plot(cl[:, 0], cl[:, 1], "-o", color=c, ms=2.5, lw=1.2)
+        a1.plot(*t["target_mm"], "x", color=c, ms=9, mew=2, label=f"T{i}")
+        its = sorted(int(k) for k in t["errors_mm"])
+        a2.semilogy(its, [max(t["errors_mm"][str(k)], 1e-4) for k in its], "o-", color=c, label=f"T{i}")
+    a2.axhline(series["tolerance_mm"], color="k", ls="--", lw=0.8, label="tolerance")
+    gccr = series["robot"] == "gccr"
+    a1.set_aspect("equal", adjustable="datalim")
+    a1.set_xlabel("x along the base axis (mm)" if gccr else "axial (mm)")
+    a1.set_ylabel("y up (mm)" if gccr else "lateral (mm)")
+    a1.set_title("(A) × target, ··· open loop (model inverse), — closed loop", fontsize=8)
+    a1.legend(fontsize=7, frameon=False)
+    a2.set_xlabel("iteration (0 = feed-forward)")
+    a2.set_ylabel("tip error (mm)")
+    a2.set_title("(B) tip error per vision correction", fontsize=9)
+    a2.legend(fontsize=7)
+    fig.suptitle(f"Shape tracking, {series['robot']} robot: model inverse + vision feedback")
+    return [save(fig, d, stem + ".png")]
+
+
+EXPERIMENT = Experiment(
+    name=NAME, title="Closed-loop shape tracking: model inverse + vision feedback (000 static model, "
+                     "002 Algorithm 1)",
+    paper="000, 002", fixture="gccr", params=ShapeTrackingParams, plan=plan, analyse=analyse,
+    validate=validate,
+    headline=("tip_error_open_loop_mm", "tip_error_closed_loop_mm", "open_over_closed_loop"),
+    plots=(plot,), fixture_for=fixture_for, sim_camera_for=sim_camera_for, model_shapes=model_shapes,
+    in_demo=False)  # run on demand: `bench demo` keeps the papers' eight experiments

@@ -17,7 +17,7 @@ from bench.running.preflight import ActuatorInfo, RigInfo
 from bench.running.runner import run_experiment
 
 CASES = {
-    "gccr": {"targets_mm": [[380.0, 30.0], [520.0, 60.0]], "settle_s": 0.2},
+    "gccr": {"targets_x_mm": [380.0, 520.0], "targets_y_mm": [30.0, 60.0], "settle_s": 0.2},
     "notched": {"robot": "notched", "targets_lateral_mm": [4.0, 9.0], "settle_s": 0.2},
 }
 
@@ -27,7 +27,7 @@ def test_closed_loop_beats_open_loop_on_a_miscalibrated_plant(robot, tmp_path):
     out = run_experiment("shape-tracking", sim=True, seed=5, out_dir=tmp_path, overrides=CASES[robot],
                          progress=False, sim_preset="miscalibrated")
     m = {x.name: x for x in out.scores.measurements}
-    n = len(out.params["targets_mm" if robot == "gccr" else "targets_lateral_mm"])
+    n = len(out.params["targets_x_mm" if robot == "gccr" else "targets_lateral_mm"])
     assert out.scores.verdict == "pass", [(k, v.value, v.verdict) for k, v in m.items()]
     assert m["tip_error_open_loop_mm"].value >= 5 * m["tip_error_closed_loop_mm"].value
     assert m["open_over_closed_loop"].verdict == "pass"

@@ -27,8 +27,8 @@ def _aravis():
 
 def test_fake_genicam_camera_frames_and_metadata_in_the_log(tmp_path):
     _aravis()
-    cfg = CameraConfig(source="genicam:Fake_1", width=320, height=240,
-                       options={"exposure_us": 5000.0, "gain_db": 3.0, "trigger": "software"})
+    cfg = _camera({"source": "genicam:Fake_1", "width": 320, "height": 240, "exposure_us": 5000.0,
+                   "gain_db": 3.0, "trigger": "software"})
     backend = genicam_backend(cfg)
     hub = EventHub()
     clock = VirtualClock(start_s=1767225600.0)
@@ -61,11 +61,20 @@ def test_fake_genicam_camera_frames_and_metadata_in_the_log(tmp_path):
     assert [d["t_s"] for d in info] == pytest.approx([1767225600.0, 1767225600.1, 1767225600.2])
 
 
+def _camera(table: dict) -> CameraConfig:
+    """[camera] as a bench config parses it (the schema checks the keys)."""
+    from drivers.config import parse_config
+
+    cfg = parse_config({"bench": {"name": "t"}, "camera": table}, source="test")
+    assert cfg.camera is not None
+    return cfg.camera
+
+
 def test_genicam_config_errors_are_clear():
     _aravis()
-    with pytest.raises(ConfigError, match="unknown key"):
-        genicam_backend(CameraConfig(source="genicam:Fake_1", options={"exposure": 10}))
+    with pytest.raises(ConfigError, match="exposure"):
+        _camera({"source": "genicam:Fake_1", "exposure": 10})  # a misspelt key
     with pytest.raises(ConfigError, match="gain_db"):
-        genicam_backend(CameraConfig(source="genicam:Fake_1", options={"gain_db": "high"}))
+        _camera({"source": "genicam:Fake_1", "gain_db": "high"})
     with pytest.raises(ConfigError, match="cannot open the camera"):
-        genicam_backend(CameraConfig(source="genicam:No-Such-Camera-42"))
+        genicam_backend(_camera({"source": "genicam:No-Such-Camera-42"}))
