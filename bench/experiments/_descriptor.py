@@ -17,7 +17,11 @@ given on the command line) that defines ``EXPERIMENT = Experiment(...)``:
   actuators go after an abort), ``plots`` (``fn(series, out_dir, stem) -> [png paths]``),
   ``tables`` (``fn(scores) -> Markdown lines``, e.g. a paper's table rebuilt), ``fits``
   (`FitModel`s: what ``bench fit`` can fit to a log of it), ``demo_fit`` (the fit
-  ``bench demo`` makes), ``validate`` (cross-parameter checks).
+  ``bench demo`` makes), ``validate`` (cross-parameter checks);
+* ``fixture_for`` / ``sim_camera_for`` (an experiment serving several rigs: the fixture and
+  simulated camera of a run from its parameters, e.g. shape-tracking's ``robot``),
+  ``model_shapes`` (``fn(run) -> {frame t_s: robot-frame mm}``: the model's shape at each measured
+  frame, for annotated videos) and ``in_demo`` (False: `bench demo` leaves it out).
 
 docs/api.md is the reference; the eight built-ins are examples of every field.
 """
