@@ -29,7 +29,7 @@ from typing import Any
 
 import can
 
-from drivers.camera import GENICAM_PREFIX, CameraBackend, OpenCVBackend, genicam_backend
+from drivers.camera import GENICAM_PREFIX, CameraBackend, OpenCVBackend
 from drivers.can_link import open_bus
 from drivers.clock import Clock, WallClock
 from drivers.config import BusConfig, CameraConfig
@@ -110,6 +110,8 @@ class Backend:
         if config is None or config.source == "sim":
             return None
         if isinstance(config.source, str) and config.source.startswith(GENICAM_PREFIX):
+            from drivers.genicam import genicam_backend  # Aravis is an optional extra
+
             return genicam_backend(config)
         return OpenCVBackend(config.source, width=config.width, height=config.height, fps=config.fps)
 

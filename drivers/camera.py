@@ -92,16 +92,6 @@ class OpenCVBackend:
 
 #: ``[camera] source = "genicam:DEVICE"``: a GigE Vision / USB3 Vision camera through Aravis
 GENICAM_PREFIX = "genicam:"
-def genicam_backend(config: CameraConfig):
-    """`drivers.genicam.AravisBackend` for ``[camera] source = "genicam:DEVICE"`` and its keys
-    (exposure_us, gain_db, trigger, pixel_format, timeout_s, width, height)."""
-    from drivers.genicam import AravisBackend
-
-    return AravisBackend(str(config.source)[len(GENICAM_PREFIX):] or None, width=config.width,
-                         height=config.height, exposure_us=config.exposure_us, gain_db=config.gain_db,
-                         trigger=config.trigger, pixel_format=config.pixel_format, timeout_s=config.timeout_s)
-
-
 class Camera:
     def __init__(self, config: CameraConfig | None, backend: CameraBackend | GrabBackend, clock: Clock,
                  hub: EventHub):

@@ -31,9 +31,10 @@ import cv2
 import numpy as np
 
 from common.errors import ConfigError
-from drivers.camera import CameraError, Frame
+from drivers.camera import GENICAM_PREFIX, CameraError, Frame
+from drivers.config import CameraConfig
 
-__all__ = ["AravisBackend", "AravisUnavailable", "load_aravis"]
+__all__ = ["AravisBackend", "AravisUnavailable", "genicam_backend", "load_aravis"]
 
 #: where Debian's python3-gi lives
 SYSTEM_GI = Path("/usr/lib/python3/dist-packages/gi")
@@ -217,3 +218,11 @@ class AravisBackend:
             self.camera.stop_acquisition()
         except Exception:  # noqa: BLE001 - best effort
             pass
+
+
+def genicam_backend(config: CameraConfig) -> AravisBackend:
+    """The camera of ``[camera] source = "genicam:DEVICE"`` and its keys (exposure_us, gain_db, trigger,
+    pixel_format, timeout_s, width, height)."""
+    return AravisBackend(str(config.source)[len(GENICAM_PREFIX):] or None, width=config.width,
+                         height=config.height, exposure_us=config.exposure_us, gain_db=config.gain_db,
+                         trigger=config.trigger, pixel_format=config.pixel_format, timeout_s=config.timeout_s)

@@ -10,7 +10,7 @@ import pytest
 
 from bench.record import Recorder, open_log
 from common.errors import ConfigError
-from drivers.camera import Camera, genicam_backend
+from drivers.camera import Camera
 from drivers.clock import VirtualClock
 from drivers.config import CameraConfig
 from drivers.events import EventHub
@@ -29,6 +29,8 @@ def test_fake_genicam_camera_frames_and_metadata_in_the_log(tmp_path):
     _aravis()
     cfg = _camera({"source": "genicam:Fake_1", "width": 320, "height": 240, "exposure_us": 5000.0,
                    "gain_db": 3.0, "trigger": "software"})
+    from drivers.genicam import genicam_backend
+
     backend = genicam_backend(cfg)
     hub = EventHub()
     clock = VirtualClock(start_s=1767225600.0)
@@ -76,5 +78,7 @@ def test_genicam_config_errors_are_clear():
         _camera({"source": "genicam:Fake_1", "exposure": 10})  # a misspelt key
     with pytest.raises(ConfigError, match="gain_db"):
         _camera({"source": "genicam:Fake_1", "gain_db": "high"})
+    from drivers.genicam import genicam_backend
+
     with pytest.raises(ConfigError, match="cannot open the camera"):
         genicam_backend(_camera({"source": "genicam:No-Such-Camera-42"}))
