@@ -87,18 +87,19 @@ def test_cantools_decode_of_the_log_gives_the_recorded_values(run, tmp_path):
     rx = [m for m in frames(run, "rx") if m.arbitration_id in pdo_ids][-400:]
     decoded = _decode_with_cantools_cli(dbc, rx)
     assert all(d is not None for d in decoded)  # every PDO decoded
-    states = {round(m.t_s, 9): m.data for m in run.messages("/actuators/spring/state")}
-    forces = {round(m.t_s, 9): m.data for m in run.messages("/loadcells/spring")}
+    start = rx[0].timestamp
+    states = {round(m.t_s, 6): m.data for m in run.messages("/actuators/spring/state", start_s=start)}
+    forces = {round(m.t_s, 6): m.data for m in run.messages("/loadcells/spring", start_s=start)}
     n_pos = n_force = 0
     for t, name, values in decoded:
         key = round(t, 6)
         if name == "TPDO1_actuator_spring":
-            st = next(v for k, v in states.items() if abs(k - key) < 5e-7)
+            st = states[key]
             assert values["position_mm"] == pytest.approx(st["position_mm"], rel=1e-9, abs=1e-9)
             assert values["current_a"] == pytest.approx(st["current_a"], rel=1e-9, abs=1e-9)
             n_pos += 1
         elif name == "TPDO1_force_spring":
-            fs = next(v for k, v in forces.items() if abs(k - key) < 5e-7)
+            fs = forces[key]
             assert values["raw_n"] == pytest.approx(fs["raw_n"], rel=1e-9, abs=1e-12)
             n_force += 1
     assert n_pos > 10 and n_force > 10
