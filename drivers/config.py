@@ -264,6 +264,9 @@ class SafetyConfig:
     check_period_s: Annotated[float, L.PERIOD_S] = 0.01
     #: rate of the host's own HEARTBEAT (0x700 + [bench] host_node) on every bus; 0 = off
     host_heartbeat_hz: Annotated[float, L.HEARTBEAT_HZ] = 10.0
+    #: its frame: "bench" (bench.dbc HEARTBEAT, 2 bytes), "cia301" (1 byte, the NMT state) or "auto" (the
+    #: CiA 301 one on a bus that carries only CANopen devices; `drivers.device_protocols`)
+    host_heartbeat_format: Literal["auto", "bench", "cia301"] = "auto"
 
 
 @dataclass(frozen=True)
