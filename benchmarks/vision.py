@@ -4,7 +4,9 @@ Frames with 15 red dots rendered by the simulated camera (drivers/sim/camera.py)
 along a bending robot.  Prints frames/s of
 
 * full-frame detection at 1280x720 (target >= 500 frames/s),
-* tracking with regions of interest at 1280x720 (target >= 2,000 frames/s),
+* tracking with regions of interest at 1280x720 (``census=False``; target >= 2,000 frames/s),
+* the same with the census of every blob (the default: no blob dropped silently; target >= 500
+  frames/s, the detection's),
 * full-frame detection at 1920x1080 (target >= 250 frames/s),
 
 each with the ratio to one ``cv2.cvtColor(BGR2GRAY)`` pass over the same frame measured in
@@ -73,7 +75,8 @@ def _rate(fn, frames, repeats: int = 5, min_s: float = 0.25) -> float:
 def main() -> None:
     cv2.setNumThreads(1)
     print(f"OpenCV {cv2.__version__}, one thread")
-    targets = {"detect 1280x720": 500, "track 1280x720": 2000, "detect 1920x1080": 250}
+    targets = {"detect 1280x720": 500, "track 1280x720": 2000, "track+census 1280x720": 500,
+               "detect 1920x1080": 250}
     for (w, h) in ((1280, 720), (1920, 1080)):
         frames = _frames(w, h)
         n_found = len(find_markers(frames[0], "red"))
@@ -81,19 +84,19 @@ def main() -> None:
         det = _rate(lambda f: find_markers(f, "red"), frames)
         print(f"{w}x{h}: {n_found} dots found; cvtColor {base:9.0f} frames/s")
         name = f"detect {w}x{h}"
-        print(f"  {name:18s} {det:9.0f} frames/s  ratio to cvtColor {det / base:6.3f}  "
+        print(f"  {name:22s} {det:9.0f} frames/s  ratio to cvtColor {det / base:6.3f}  "
               f"target {targets[name]} {'OK' if det >= targets[name] else 'MISSED'}")
         if w == 1280:
             seq = frames + frames[::-1]
-            tr = Tracker("red")
-            tr.update(seq[0])
-            fallbacks = []
-            trk = _rate(lambda f, tr=tr, fb=fallbacks: fb.append(tr.update(f).full_detection), seq)
-            full = sum(fallbacks)
-            name = f"track {w}x{h}"
-            print(f"  {name:18s} {trk:9.0f} frames/s  ratio to cvtColor {trk / base:6.3f}  "
-                  f"target {targets[name]} {'OK' if trk >= targets[name] else 'MISSED'}  "
-                  f"({tr.n_markers} tracks, {full} full-frame fallbacks)")
+            for census, name in ((False, f"track {w}x{h}"), (True, f"track+census {w}x{h}")):
+                tr = Tracker("red", census=census)
+                tr.update(seq[0])
+                fallbacks = []
+                trk = _rate(lambda f, tr=tr, fb=fallbacks: fb.append(tr.update(f).full_detection), seq)
+                full = sum(fallbacks)
+                print(f"  {name:22s} {trk:9.0f} frames/s  ratio to cvtColor {trk / base:6.3f}  "
+                      f"target {targets[name]} {'OK' if trk >= targets[name] else 'MISSED'}  "
+                      f"({tr.n_markers} tracks, {full} full-frame fallbacks)")
 
 
 if __name__ == "__main__":

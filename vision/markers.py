@@ -296,12 +296,9 @@ def _detect_aruco(image: np.ndarray, spec: MarkerSpec) -> Detections:
     return Detections(centers, np.asarray(rs, float)[order], np.full(len(cs), np.nan), ids[order], rej)
 
 
-def find_markers(image: np.ndarray, spec: MarkerSpec | str | None = None) -> Detections:
-    """Detect markers in a BGR image; returns accepted centres and rejected blobs."""
-    spec = MarkerSpec.parse(spec)
-    check_image(image)
-    if spec.kind == "aruco":
-        return _detect_aruco(image, spec)
+def _components(image: np.ndarray, spec: MarkerSpec):
+    """(stats (N, 5), centres (N, 2) full-resolution px, (sx, sy)) of the candidate blobs: the
+    connected components of the colour mask at the detection step's resolution."""
     f = spec.step
     hh, ww = image.shape[:2]
     if f > 1:
@@ -312,13 +309,32 @@ def find_markers(image: np.ndarray, spec: MarkerSpec | str | None = None) -> Det
         small, sx, sy = image, 1.0, 1.0
     bw = _score_mask_small(small, spec)
     n, _, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(bw, 8, cv2.CV_32S, cv2.CCL_GRANA)
-    if n <= 1:
+    return stats[1:], (cents[1:] + 0.5) * (sx, sy) - 0.5, (sx, sy)
+
+
+def candidate_centres(image: np.ndarray, spec: MarkerSpec | str | None = None) -> np.ndarray:
+    """(N, 2) coarse centres (px) of every candidate blob of the colour mask — accepted or not by
+    `find_markers`; the cheap census of a tracker (ArUco: the detected markers' centres)."""
+    spec = MarkerSpec.parse(spec)
+    check_image(image)
+    if spec.kind == "aruco":
+        return _detect_aruco(image, spec).centers_px
+    return _components(image, spec)[1]
+
+
+def find_markers(image: np.ndarray, spec: MarkerSpec | str | None = None) -> Detections:
+    """Detect markers in a BGR image; returns accepted centres and rejected blobs."""
+    spec = MarkerSpec.parse(spec)
+    check_image(image)
+    if spec.kind == "aruco":
+        return _detect_aruco(image, spec)
+    st, centres, (sx, sy) = _components(image, spec)
+    f = spec.step
+    if len(st) == 0:
         return Detections(np.zeros((0, 2)), np.zeros(0), np.zeros(0), None, [])
-    st = stats[1:]
     area = st[:, cv2.CC_STAT_AREA].astype(np.float64) * (sx * sy)
     r_est = np.sqrt(area / np.pi)
     bw_, bh_ = st[:, cv2.CC_STAT_WIDTH] * sx, st[:, cv2.CC_STAT_HEIGHT] * sy
-    centres = (cents[1:] + 0.5) * (sx, sy) - 0.5
     ext = np.maximum(bw_, bh_) / np.maximum(np.minimum(bw_, bh_), 1.0)
     too_large = r_est > 2.0 * spec.max_radius_px
     elongated = ~too_large & (ext > 3.0) & (np.maximum(bw_, bh_) > 2 * f)

@@ -20,10 +20,12 @@ With ``new_tracks=True`` every frame is detected in full and a marker that appea
 ``new:IDS``; several new ones numbered by their distance from marker 0); by default an
 appearing blob is not a marker (``unassigned_blobs:N``).
 
-No blob is dropped silently: every frame is also detected in full (a census, ~2 ms on a
-1280x720 frame) and every accepted blob that is neither a track's marker nor a new track is
-reported (``untracked_px``, counted in ``unassigned``), as are the candidates the detector
-rejected (``rejected``).
+No blob is dropped silently: every frame's candidate blobs are counted (the colour mask's
+components at the detection step, a fraction of a detection); when one lies near no track the
+frame is detected in full and every accepted blob that is neither a track's marker nor a new
+track is reported (``untracked_px``, counted in ``unassigned``), as are the candidates the
+detector rejected (``rejected``). ``census=False`` tracks in the regions of interest only (the
+fastest, for live high-rate tracking; a blob elsewhere goes unseen until a full detection).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from scipy.optimize import linear_sum_assignment
 
 from common.errors import VisionError
 from vision.calibration import Calibration
-from vision.markers import MarkerSpec, find_markers, refine
+from vision.markers import MarkerSpec, candidate_centres, find_markers, refine
 from vision.order import order_from_base
 from vision.plane import correct_eccentricity, pixels_to_plane
 
@@ -79,8 +81,10 @@ class Tracker:
 
     def __init__(self, spec: MarkerSpec | str | None = "red", calibration: Calibration | None = None, *,
                  plane_offset_mm: float = 0.0, base_mm=None, base_px=None, gate_px: float | None = None,
-                 roi_half: int | None = None, eccentricity: bool = True, new_tracks: bool = False):
+                 roi_half: int | None = None, eccentricity: bool = True, new_tracks: bool = False,
+                 census: bool = True):
         self.spec = MarkerSpec.parse(spec)
+        self.census = census  # False: ROI tracking only (the fastest; blobs elsewhere go unseen)
         self.new_tracks = new_tracks
         self.eccentricity = eccentricity
         self.cal = calibration
@@ -191,33 +195,34 @@ class Tracker:
                 if dd.min() < self.radius.min():  # two tracks collapsed on one dot
                     return self._full(image, pred)
             none = np.zeros(len(ok), bool)
-            # the census's full-frame detections of the same dots (vision.measure's centres exactly)
-            rejected, untracked, centers, radii = self._census(image, ref.centers, ref.radius)
-            self.vel = centers - self.pos
-            self.pos = centers.copy()
+            self.vel = ref.centers - self.pos
+            self.pos = ref.centers.copy()
             self.radius = 0.9 * self.radius + 0.1 * ref.radius  # follows slow changes of scale
-            fr = self._frame(centers, none, rejected, len(untracked), False, radii=radii)
+            rejected, untracked = self._census(image, ref.centers) if self.census else (0, np.zeros((0, 2)))
+            fr = self._frame(ref.centers, none, rejected, len(untracked), False)
             fr.untracked_px = untracked
             return fr
         return self._full(image, pred)
 
-    def _census(self, image: np.ndarray, tracked_px: np.ndarray, radii: np.ndarray):
-        """Full-frame detection besides the ROI tracking: (rejected candidates, (U, 2) accepted blobs
-        that are none of the tracked markers — one detection per track, within one dot radius —,
-        the tracks' centres and radii, taken from their detection where it has one)."""
+    def _census(self, image: np.ndarray, tracked_px: np.ndarray) -> tuple[int, np.ndarray]:
+        """Every blob of the frame besides the ROI tracking: the candidate blobs of the colour mask
+        (`candidate_centres`, a fraction of a full detection) that lie near no track mean nothing
+        new; only when one does is the frame detected in full, and (rejected candidates, (U, 2)
+        accepted blobs that are none of the tracked markers) reported."""
+        cand = candidate_centres(image, self.spec)
+        if len(cand) == 0:
+            return 0, np.zeros((0, 2))
+        near = np.linalg.norm(cand[:, None, :] - tracked_px[None, :, :], axis=2).min(axis=1)
+        if np.all(near <= max(self.gate_px, 2.0 * float(self.radius.max()))):
+            return 0, np.zeros((0, 2))
         det = find_markers(image, self.spec)
-        centers, radii = tracked_px.copy(), np.asarray(radii, float).copy()
         if len(det) == 0:
-            return len(det.rejected), np.zeros((0, 2)), centers, radii
+            return len(det.rejected), np.zeros((0, 2))
         cost = np.linalg.norm(tracked_px[:, None, :] - det.centers_px[None, :, :], axis=2)
         rows, cols = linear_sum_assignment(np.where(cost <= self.gate_px, cost, 1e6))
         used = np.zeros(len(det), bool)
-        for r, c in zip(rows, cols):
-            if cost[r, c] <= self.gate_px:
-                used[c] = True
-                if cost[r, c] <= max(1.0, 0.5 * radii[r]):  # the same dot
-                    centers[r], radii[r] = det.centers_px[c], det.radii_px[c]
-        return len(det.rejected), det.centers_px[~used].copy(), centers, radii
+        used[[c for r, c in zip(rows, cols) if cost[r, c] <= self.gate_px]] = True
+        return len(det.rejected), det.centers_px[~used].copy()
 
     def _full(self, image: np.ndarray, pred: np.ndarray) -> TrackFrame:
         """Full-frame detection + gated Hungarian assignment to the predictions."""
