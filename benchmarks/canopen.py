@@ -75,14 +75,16 @@ def canopen_traffic(rig, seconds: float) -> list[can.Message]:
         for i in range(n):
             t = t0 + (i + 0.1 * k) / DRIVE_HZ
             pos = a.config.counts(300.0 + 200.0 * math.sin(i / 300.0 + k))
-            a.t2.map[0].raw, a.t2.map[1].raw = 16000, 0
-            events.append((t, a.t2.cob_id, bytes(a.t2.data)))
-            a.t1.map[0].raw, a.t1.map[1].raw, a.t1.map[2].raw = 0x1637, pos, 120
-            events.append((t + 1e-5, a.t1.cob_id, bytes(a.t1.data)))
+            t1, t2 = a.co.tpdo.map[1], a.co.tpdo.map[2]  # the mapping the generic EDS is given
+            t2.map[0].raw, t2.map[1].raw = 16000, 0
+            events.append((t, t2.cob_id, bytes(t2.data)))
+            t1.map[0].raw, t1.map[1].raw, t1.map[2].raw = 0x1637, pos, 120
+            events.append((t + 1e-5, t1.cob_id, bytes(t1.data)))
     for k, f in enumerate(rig.loadcells.values()):
         for i in range(int(seconds * AMP_HZ)):
-            f.t1.map[0].raw, f.t1.map[1].raw = int(100_000 * math.sin(i / 500.0)) + (i * 7919) % 4001, 0
-            events.append((t0 + (i + 0.3 * k) / AMP_HZ, f.t1.cob_id, bytes(f.t1.data)))
+            ft1 = f.co.tpdo.map[1]
+            ft1.map[0].raw, ft1.map[1].raw = int(100_000 * math.sin(i / 500.0)) + (i * 7919) % 4001, 0
+            events.append((t0 + (i + 0.3 * k) / AMP_HZ, ft1.cob_id, bytes(ft1.data)))
     nodes = [a.node for a in rig.actuators.values()] + [f.node for f in rig.loadcells.values()]
     for k, node in enumerate(nodes):
         for i in range(int(seconds * HB_HZ)):

@@ -163,8 +163,12 @@ class CanLink:
                 self.on_bus_error(self, "send", exc)
             raise
         self.stats.tx += 1
-        if self.startup is not None:
-            self._keep(RigEvent("can", self.topic_tx, t, msg))
+        buf = self.startup
+        if buf is not None:
+            if len(buf) < STARTUP_FRAMES:
+                buf.append(RigEvent("can", self.topic_tx, t, msg))
+            else:
+                self.startup_dropped += 1
         if self.hub.subscribers:
             self.hub.emit("can", self.topic_tx, t, msg)
 
@@ -209,8 +213,12 @@ class CanLink:
         else:
             t = self.clock.now()
             msg.timestamp = t
-        if self.startup is not None:
-            self._keep(RigEvent("can", self.topic_rx, t, msg))
+        buf = self.startup
+        if buf is not None:
+            if len(buf) < STARTUP_FRAMES:
+                buf.append(RigEvent("can", self.topic_rx, t, msg))
+            else:
+                self.startup_dropped += 1
         if self.hub.subscribers:
             self.hub.emit("can", self.topic_rx, t, msg)
         fid = msg.arbitration_id
@@ -251,13 +259,6 @@ class CanLink:
             st.last_problem = f"handler of 0x{fid:03X}: {exc!r}"
             if self.on_handler_error is not None:
                 self.on_handler_error(self, msg, exc)
-
-    def _keep(self, ev: RigEvent) -> None:
-        buf = self.startup
-        if buf is not None and len(buf) < STARTUP_FRAMES:
-            buf.append(ev)
-        else:
-            self.startup_dropped += 1
 
     def take_startup(self) -> tuple[list[RigEvent], int]:
         """The frames kept since the link opened and how many were not kept; stops keeping them."""
