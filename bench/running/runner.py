@@ -97,7 +97,8 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
             rig, own_rig = None, False
             info, checked = info0, pre
         elif sim:
-            rig = open_bench(config_subset(base, pre.used, name, exp.fixture, exp.sim_camera), mode="sim",
+            rig = open_bench(config_subset(base, pre.used, name, exp.fixture_of(params),
+                                           exp.sim_camera_of(params)), mode="sim",
                              seed=seed)
         else:
             rig = open_bench(base, mode="hardware")  # the config read above
@@ -123,8 +124,9 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
-        if rig.sim is not None and rig.sim.fixture != exp.fixture:
-            rig.sim.mount(exp.fixture)
+        fixture = exp.fixture_of(params)
+        if rig.sim is not None and rig.sim.fixture != fixture:
+            rig.sim.mount(fixture)
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
@@ -154,7 +156,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
                             pause_handler=pause_handler, measure_frame=measurer, info=info,
                             park=exp.park or None)
             if rig.sim is None:
-                plan = _with_mount(exp.fixture, exp.plan(params, info))
+                plan = _with_mount(fixture, exp.plan(params, info))
             else:
                 plan = exp.plan(params, info)
             engine.run(plan, name=name, checked=checked)
