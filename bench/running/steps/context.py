@@ -31,7 +31,12 @@ POLL_S = 0.25
 #: a step handler: ``handler(ctx, step)`` runs the step and returns what the plan gets back
 StepHandler = Callable[["StepContext", Any], Any]
 #: a marker measurement of a camera frame: ``measure(frame, plane_offset_mm)`` -> ImageResult
-MeasureFrame = Callable[[Any, "float | None"], ImageResult]
+class MeasureFrame(Protocol):
+    """frame, plane offset (None: the default) → ImageResult; ``overlay`` (the step's model shape and
+    targets to draw) is passed only when the step has one."""
+
+    def __call__(self, frame: Any, plane_offset_mm: float | None, /, *,
+                 overlay: dict | None = None) -> ImageResult: ...
 #: step type → handler, for every engine (`register_step`); an engine copies it at creation
 STEP_HANDLERS: dict[type, StepHandler] = {}
 
@@ -230,6 +235,11 @@ class StepContext:
         """Markers over the camera image (foxglove.ImageAnnotations): points, labels, a line strip."""
         self._run.publish("annotations", topic, t_s, [dict(points_px=points_px, labels=labels,
                                                            lines_px=lines_px)])
+
+    def write_annotation_groups(self, topic: str, t_s: float, groups: list[dict]) -> None:
+        """Several annotation groups in one foxglove.ImageAnnotations message (e.g. the frame's
+        `vision.overlay.frame_annotations`: ids, trails, centreline, model shape, scale bar, time)."""
+        self._run.publish("annotations", topic, t_s, list(groups))
 
     # -- operator and progress
     def ask(self, text: str) -> str:
