@@ -22,9 +22,14 @@ RUNS = sf.runs(sf.PROTOCOLS, sf.SCENARIOS, ("overload",), (1,)) + [
     sf.StopRun(p, s, t, 2) for p in sf.PROTOCOLS for s, t in OTHER_TRIPS]
 
 
-@functools.cache
 def result(protocol: str, scenario: str, trip: str = "overload", seed: int = 1) -> sf.StopResult:
-    return sf.run_one(sf.StopRun(protocol, scenario, trip, seed))
+    """The run's result, computed once per test process (the item tests reuse the campaign's runs)."""
+    return _result(sf.StopRun(protocol, scenario, trip, seed))
+
+
+@functools.cache
+def _result(run: sf.StopRun) -> sf.StopResult:
+    return sf.run_one(run)
 
 
 @pytest.mark.parametrize("run", RUNS, ids=[r.label for r in RUNS])
