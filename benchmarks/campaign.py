@@ -70,7 +70,7 @@ def main() -> int:
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-campaign-"))
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
-    axes = [parse_axis(f"plant.k_n_per_m=40:48:{args.runs}"), *(parse_axis(s) for s in SHORT)]
+    axes = [parse_axis(f"plant.spring_k_n_per_m=40:48:{args.runs}"), *(parse_axis(s) for s in SHORT)]
     rows = []
     logs: list[Path] = []
     try:

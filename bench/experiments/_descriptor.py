@@ -17,7 +17,11 @@ given on the command line) that defines ``EXPERIMENT = Experiment(...)``:
   actuators go after an abort), ``plots`` (``fn(series, out_dir, stem) -> [png paths]``),
   ``tables`` (``fn(scores) -> Markdown lines``, e.g. a paper's table rebuilt), ``fits``
   (`FitModel`s: what ``bench fit`` can fit to a log of it), ``demo_fit`` (the fit
-  ``bench demo`` makes), ``validate`` (cross-parameter checks).
+  ``bench demo`` makes), ``validate`` (cross-parameter checks);
+* ``fixture_for`` / ``sim_camera_for`` (an experiment serving several rigs: the fixture and
+  simulated camera of a run from its parameters, e.g. shape-tracking's ``robot``),
+  ``model_shapes`` (``fn(run) -> {frame t_s: robot-frame mm}``: the model's shape at each measured
+  frame, for annotated videos) and ``in_demo`` (False: `bench demo` leaves it out).
 
 docs/api.md is the reference; the eight built-ins are examples of every field.
 """
@@ -222,6 +226,15 @@ class Experiment:
     demo_fit: tuple[str, tuple[str, ...]] | None = None
     validate: Callable[[Any], None] | None = None
     sim_camera: Mapping[str, Any] | None = None
+    #: an experiment that serves several rigs (e.g. ``robot = "gccr" | "notched"``): the fixture and
+    #: the simulated camera of a run, from its parameters (None: `fixture` and `sim_camera`)
+    fixture_for: Callable[[Any], str | None] | None = None
+    sim_camera_for: Callable[[Any], Mapping[str, Any] | None] | None = None
+    #: ``fn(run) -> {frame t_s: (M, 2) robot-frame mm}``: the model's predicted shape at each measured
+    #: frame, as the analysis scores it (drawn by `bench vision measure --video`)
+    model_shapes: Callable[[RunLog], Mapping[float, Any]] | None = None
+    #: run by `bench demo` (and by a campaign given no names)
+    in_demo: bool = True
     # filled in when the descriptor is loaded (`bench.experiments.load`): the TOML's values
     defaults: Mapping[str, Any] = field(default_factory=dict)
     demo: Mapping[str, Any] = field(default_factory=dict)
@@ -281,6 +294,14 @@ class Experiment:
     def _where(self) -> str:
         return str(self.toml_path) if self.toml_path is not None else f"the {self.name!r} experiment's TOML"
 
+    def fixture_of(self, params: Any) -> str | None:
+        """The fixture a run with these parameters mounts."""
+        return self.fixture if self.fixture_for is None else self.fixture_for(params)
+
+    def sim_camera_of(self, params: Any) -> Mapping[str, Any] | None:
+        """The simulated camera's options of a run with these parameters."""
+        return self.sim_camera if self.sim_camera_for is None else self.sim_camera_for(params)
+
     # -- analysis
     def score(self, log: Any, params_override: dict | None = None) -> Scores:
         """Score a closed log: `analyse` on its `RunLog` (the same code live and on replay)."""
@@ -289,6 +310,10 @@ class Experiment:
         run = RunLog(log, params_override, experiment=self)
         scores = self.analyse(run)
         scores.series.setdefault("params", dict(log.metadata.get("experiment", {}).get("params", {})))
+        if run.corrections:  # scored on the operator-corrected markers (bench vision correct): say so
+            scores.series["corrections"] = {k: run.corrections.get(k) for k in
+                                            ("topic", "file", "sha256", "source_log", "corrected_frames",
+                                             "changes")}
         if self.source is not None:   # the report finds a file's plots again from here
             scores.series.setdefault("experiment_source", self.source.to_json())
         return scores

@@ -88,7 +88,10 @@ def run_capture_image(ctx: StepContext, step: CaptureImage) -> ImageResult:
     results = []
     for _ in range(max(1, step.frames)):
         frame = camera.grab()
-        res = measure(frame, step.plane_offset_mm)
+        if step.overlay:  # the model's shape / the targets to draw on the frame's annotations
+            res = measure(frame, step.plane_offset_mm, overlay=dict(step.overlay))
+        else:
+            res = measure(frame, step.plane_offset_mm)
         results.append(res)
         plane_mm = res.plane_mm.tolist()
         offset = res.plane_offset_mm if res.plane_offset_mm is not None else step.plane_offset_mm
@@ -104,4 +107,9 @@ def run_capture_image(ctx: StepContext, step: CaptureImage) -> ImageResult:
             ctx.write_annotations("/camera/markers", frame.t_s, pts, [str(k) for k in range(len(pts))],
                                   lines_px=pts)
             ctx.write_shape("/shape/measured", frame.t_s, plane_mm, label=step.label)
+        if res.annotations:
+            ctx.write_annotation_groups("/camera/annotations", frame.t_s, res.annotations)
+        if res.measures:
+            ctx.write("/shape/measures", {"t_s": frame.t_s, "label": step.label, "tags": dict(step.tags),
+                                          "frame": "robot", **dict(res.measures)})
     return results[-1]
