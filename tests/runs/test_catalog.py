@@ -12,6 +12,7 @@ from bench.campaigns.catalog import Catalog
 from bench.campaigns.catalog.index import index_logs
 from bench.cli import main
 from bench.record import open_log
+from common.errors import ConfigError
 
 
 def bench(*argv) -> int:
@@ -151,8 +152,6 @@ def test_info_shows_the_identity(three_runs, capsys):
 
 
 def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
-    from common.errors import ConfigError
-
     newer = tmp_path / "newer.sqlite"
     db = sqlite3.connect(newer)
     db.execute("PRAGMA user_version = 99")
@@ -163,6 +162,24 @@ def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
     junk.write_bytes(b"not a database" * 100)
     with pytest.raises(ConfigError, match="rebuild"):
         Catalog(junk)
+
+
+def test_an_empty_file_is_not_a_catalogue(tmp_path, capsys):
+    """A 0-byte file is refused by every command, left as it is (never made a new catalogue)."""
+    empty = tmp_path / "catalog.sqlite"
+    empty.write_bytes(b"")
+    for argv in (["list"], ["show", "abc"], ["index", tmp_path]):
+        assert bench("runs", *argv, "--catalog", empty) == 2
+        err = capsys.readouterr().err
+        assert f"catalogue {empty} is empty (0 bytes): not a catalogue" in err and "Traceback" not in err
+    with pytest.raises(ConfigError, match="is empty"):
+        Catalog(empty)
+    assert empty.read_bytes() == b""
+    fresh = tmp_path / "new" / "catalog.sqlite"   # where none exists, a new one is made whole
+    with Catalog(fresh) as cat:
+        assert cat.count() == 0
+    assert fresh.read_bytes().startswith(b"SQLite format 3\x00")
+    assert sorted(p.name for p in fresh.parent.iterdir() if p.name.endswith(".new")) == []
 
 
 def test_demo_campaign_runs_and_fits_are_catalogued(tmp_path):

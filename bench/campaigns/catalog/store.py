@@ -72,6 +72,54 @@ def _dumps(v) -> str | None:
     return None if v is None else json.dumps(v, sort_keys=True, allow_nan=False, default=str)
 
 
+#: the first bytes of every SQLite 3 database file (https://www.sqlite.org/fileformat.html)
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def _check_header(path: Path) -> None:
+    """A file that is not an SQLite database is refused as it is (never turned into a new catalogue:
+    an empty file would be). A new catalogue is written whole before it appears (`_create`)."""
+    with open(path, "rb") as f:
+        head = f.read(len(SQLITE_HEADER))
+    if head != SQLITE_HEADER:
+        what = "is empty (0 bytes)" if not head else "is not an SQLite database"
+        raise ConfigError(f"catalogue {path} {what}: not a catalogue; move it away (a new one is made "
+                          "where none exists) or rebuild it with `bench runs index DIR...`")
+
+
+def _create(path: Path) -> None:
+    """Make an empty catalogue at `path`: built in a temporary file beside it and linked into place,
+    so another process never sees a half-made (empty) file; if one appeared meanwhile, it is kept."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{time.monotonic_ns()}.new")
+    try:
+        db = sqlite3.connect(tmp, isolation_level=None)
+        try:
+            db.execute("PRAGMA journal_mode = WAL")
+            _apply_migrations(db, 0)
+        finally:
+            db.close()
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            pass
+        except OSError:   # a file system without hard links
+            if not path.exists():
+                os.replace(tmp, path)
+    finally:
+        for p in (tmp, Path(f"{tmp}-wal"), Path(f"{tmp}-shm")):
+            p.unlink(missing_ok=True)
+
+
+def _apply_migrations(db, version: int) -> None:
+    """The schema of the versions after `version`, in order."""
+    for v in range(version + 1, SCHEMA_VERSION + 1):
+        for stmt in MIGRATIONS[v].split(";"):
+            if stmt.strip():
+                db.execute(stmt)
+        db.execute(f"PRAGMA user_version = {v}")
+
+
 class Catalog:
     """One catalogue file. Use as a context manager (or call close())."""
 
@@ -82,7 +130,9 @@ class Catalog:
                               "`bench demo`, `bench replay`, `bench sweep`; `bench runs index DIR` builds "
                               "one from logs; --catalog FILE or $BENCH_CATALOG names another)")
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if not self.path.exists():
+                _create(self.path)
+            _check_header(self.path)
             self.db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
         except (OSError, sqlite3.Error) as exc:
             raise ConfigError(f"catalogue {self.path}: cannot open ({exc})") from None
@@ -130,11 +180,7 @@ class Catalog:
             if version > SCHEMA_VERSION:
                 raise ConfigError(f"catalogue {self.path} has schema version {version}, newer than this "
                                   f"bench's {SCHEMA_VERSION}: update continuum-bench")
-            for v in range(version + 1, SCHEMA_VERSION + 1):
-                for stmt in MIGRATIONS[v].split(";"):
-                    if stmt.strip():
-                        db.execute(stmt)
-                db.execute(f"PRAGMA user_version = {v}")
+            _apply_migrations(db, version)
         if self.db.execute("PRAGMA user_version").fetchone()[0] != SCHEMA_VERSION:
             self._write(migrate)
 
