@@ -80,6 +80,12 @@ CASES = [
     ("device name with a space", None, '[actuators."rod 9"]\nnode = 99\ntravel_mm = [0, 1]\n'
      "max_speed_mm_s = 1\nmax_accel_mm_s2 = 1", None,
      "[actuators.rod 9] 'rod 9' is not a name (letters, digits"),
+    # device names unique per bench: a fault, a plan step or `bench devices` names one device
+    ("load cell named like an actuator", None, "[loadcells.spring]", r"^\[loadcells\.spring_cell\]$",
+     "[loadcells.spring] the device name 'spring' is also [actuators.spring]: device names must be "
+     "unique per bench"),
+    ("tension named like a load cell", None, 'name = "tip"', r'^name = "tension"$',
+     "[tension] the device name 'tip' is also [loadcells.tip]: device names must be unique"),
     ("array nested 50 000 deep", None, "deep = " + "[" * 50_000 + "]" * 50_000, None,
      "not valid TOML: arrays or tables nested too deep for the parser"),
     ("speed beyond the protocol", None, "max_speed_mm_s = 301", r"^max_speed_mm_s = 20\.0$",
