@@ -114,9 +114,10 @@ def open_rig_from_args(args: argparse.Namespace) -> Rig:
         raise ConfigError("--sim-config only applies to the simulated bench (add --sim)")
     if args.sim:
         cfg = load_config(args.sim_config or SIM_CONFIG_PATH)
+        # the whole [sim] table is checked as a run checks it, also what this command does not use
+        seed = sim_spec(cfg, seed=args.seed).seed   # --seed, else [sim] seed, else DEFAULT_SEED
         if args.fixture is None:  # device commands need no plant: mount nothing
             cfg = cfg.variant("no fixture mounted", lambda raw: raw.get("sim", {}).pop("fixture", None))
-        seed = sim_spec(cfg, seed=args.seed).seed   # --seed, else [sim] seed, else DEFAULT_SEED
         rig = open_bench(cfg, mode="sim", options=SimOptions(seed=seed, fixture=args.fixture))
         for note in rig.sim.notes:
             print(f"note: {note}", file=sys.stderr)

@@ -145,3 +145,14 @@ def test_bad_config_is_a_clear_error_with_exit_2(tmp_path, capsys, name, table, 
 def test_the_unedited_config_passes_the_dry_run(tmp_path, capsys):
     code, err = run_dry(tmp_path, BASE, capsys)
     assert code == 0, err
+
+
+@pytest.mark.parametrize("name, table, line, replace, fragment", CASES, ids=[c[0] for c in CASES])
+def test_devices_refuses_what_the_dry_run_refuses(tmp_path, capsys, name, table, line, replace, fragment):
+    """`bench devices --sim` reads the config as the run does: the same error, before any device opens."""
+    path = tmp_path / "bench.toml"
+    path.write_text(edited(table, line, replace=replace), encoding="utf-8")
+    code = main(["devices", "--sim", "--sim-config", str(path), "--listen-s", "0.1"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert fragment in err and "Traceback" not in err, err
