@@ -99,6 +99,25 @@ BAUD = Range(1, 100_000_000, unit="baud")
 BITRATE = Range(1, 20_000_000, unit="bit/s")
 #: the simulated bench's seed
 SEED = Range(0, why="a seed of numpy's random generators")
+#: the chance that a fault hits a frame
+PROBABILITY = Range(0.0, 1.0, lo_open=True, why="a probability")
+#: a rate at which a (simulated) device sends a message: its heartbeat, an IMU stream
+DEVICE_RATE_HZ = Range(0.0, 1000.0, lo_open=True, unit="Hz")
+#: a simulated device's delay from receiving a command to acting on it
+LATENCY_S = Range(0.0, 1.0, unit="s")
+#: a motor current of a simulated drive (and its overcurrent threshold, which must be > 0)
+CURRENT_A = Range(0.0, 1000.0, unit="A")
+CURRENT_LIMIT_A = Range(0.0, 1000.0, lo_open=True, unit="A")
+
+# --------------------------------------------------------------------------- CANopen (CiA 301)
+#: unsigned values of the object dictionary: UNSIGNED8 / 16 / 32
+U8 = Range(0, 0xFF)
+U16 = Range(0, 0xFFFF)
+U32 = Range(0, 0xFFFFFFFF, why="a 32-bit CANopen value")
+#: an object index of the object dictionary (the communication and device profile areas)
+OD_INDEX = Range(0x1000, 0xFFFF, why="an object index")
+#: a sub-index, or -1 for any
+OD_SUBINDEX_OR_ANY = Range(-1, 0xFF, why="a sub-index; -1: any")
 
 #: a device's role, a bench name: one printable line
 LABEL = Text(max_len=64)

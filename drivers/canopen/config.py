@@ -109,7 +109,7 @@ class CanopenForceConfig(CanopenNodeConfig, ForceSensorConfig):
     offset_index: int = 0x6124
 
 
-U32 = Annotated[int, Range(0, 0xFFFFFFFF, why="a 32-bit CANopen value")]
+U32 = Annotated[int, L.U32]
 Units = Annotated[float, Range(0.0, 1e9, lo_open=True, why="drive units per mm")]
 Sign = Literal[1, -1]
 

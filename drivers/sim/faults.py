@@ -187,10 +187,10 @@ def _opt(doc: str, default: Any = dataclasses.MISSING) -> Any:
 
 
 Message = Annotated[str, Text(max_len=64, empty=False)]
-Probability = Annotated[float, Range(0.0, 1.0, lo_open=True, why="a probability")]
+Probability = Annotated[float, L.PROBABILITY]
 DelayS = Annotated[float, L.POSITIVE_DURATION_S]
-U16 = Annotated[int, Range(0, 0xFFFF)]
-U32 = Annotated[int, Range(0, 0xFFFFFFFF, why="a 32-bit CANopen value")]
+U16 = Annotated[int, L.U16]
+U32 = Annotated[int, L.U32]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -285,7 +285,7 @@ class EstopOptions(FaultOptions):
 @dataclass(frozen=True, kw_only=True)
 class EmcyOptions(FaultOptions):
     code: U16 = _opt("the EMCY error code (e.g. 0x5000, device hardware)")
-    register: Annotated[int, Range(0, 0xFF)] | None = _opt(
+    register: Annotated[int, L.U8] | None = _opt(
         "the error register byte (0x1001; default 0x01, generic)", None)
 
 
@@ -297,8 +297,8 @@ class NmtStateOptions(FaultOptions):
 
 @dataclass(frozen=True, kw_only=True)
 class SdoAbortOptions(FaultOptions):
-    index: Annotated[int, Range(0x1000, 0xFFFF)] = _opt("the object index whose SDO writes abort")
-    subindex: Annotated[int, Range(-1, 0xFF)] = _opt("its sub-index (-1: any)", -1)
+    index: Annotated[int, L.OD_INDEX] = _opt("the object index whose SDO writes abort")
+    subindex: Annotated[int, L.OD_SUBINDEX_OR_ANY] = _opt("its sub-index (-1: any)", -1)
     code: U32 = _opt("the SDO abort code (e.g. 0x06090030, value range exceeded)", 0x08000000)
 
 

@@ -78,7 +78,7 @@ class SimTable:
 #: the keys of the config's [sim] table
 SIM_KEYS = frozenset(f.name for f in dataclasses.fields(SimTable))
 
-Rate = Annotated[float, Range(0.0, 1000.0, lo_open=True, unit="Hz")]
+Rate = Annotated[float, L.DEVICE_RATE_HZ]
 RawMessage = Annotated[str, Check(lambda m: None if m in RAW_MESSAGES else
                                   f"must be one of {', '.join(RAW_MESSAGES)}, got {m!r}")]
 NonNegative = Annotated[float, Range(0.0)]
@@ -138,7 +138,7 @@ class SimCameraOptions:
                 if k not in skip and v is not None}
 
 
-U32 = Annotated[int, Range(0, 0xFFFFFFFF)]
+U32 = Annotated[int, L.U32]
 
 
 @dataclass(frozen=True)
@@ -147,7 +147,7 @@ class CanopenSimOptions:
     faults ``sdo_abort``, ``wrong_identity``, ``stuck_preop`` set the same keys)."""
 
     #: [index, subindex (-1: any), abort code]
-    sdo_abort: tuple[Annotated[int, Range(0x1000, 0xFFFF)], Annotated[int, Range(-1, 0xFF)],
+    sdo_abort: tuple[Annotated[int, L.OD_INDEX], Annotated[int, L.OD_SUBINDEX_OR_ANY],
                      U32] | None = None
     vendor_id: U32 | None = None
     product_code: U32 | None = None

@@ -48,13 +48,13 @@ class ActuatorParams:
     home_backoff_mm: Annotated[float, L.Range(0.0, 100.0, unit="mm")] = 1.0
     start_mm: Annotated[float, L.POSITION_MM] = 50.0      # true power-on position of the nut from home
     hard_stop_mm: Annotated[float, L.Range(0.0, 100.0, unit="mm")] = 2.0   # stops this far beyond a switch
-    latency_s: Annotated[float, L.Range(0.0, 1.0, unit="s")] = 0.002       # command reception → effect
+    latency_s: Annotated[float, L.LATENCY_S] = 0.002       # command reception → effect
     status_hz: Annotated[float, L.STATUS_RATE_HZ] = 100.0
-    heartbeat_hz: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="Hz")] = 10.0
+    heartbeat_hz: Annotated[float, L.DEVICE_RATE_HZ] = 10.0
     amps_per_newton: Annotated[float, L.Range(0.0, 10.0)] = 0.01   # motor current per newton of load
-    moving_current_a: Annotated[float, L.Range(0.0, 1000.0, unit="A")] = 0.15   # friction current moving
-    idle_current_a: Annotated[float, L.Range(0.0, 1000.0, unit="A")] = 0.02
-    overcurrent_a: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="A")] = 4.5
+    moving_current_a: Annotated[float, L.CURRENT_A] = 0.15   # friction current moving
+    idle_current_a: Annotated[float, L.CURRENT_A] = 0.02
+    overcurrent_a: Annotated[float, L.CURRENT_LIMIT_A] = 4.5
     overcurrent_time_s: Annotated[float, L.TIMEOUT_S] = 0.01
     stall_force_n: Annotated[float, L.FORCE_LIMIT_N] = 400.0   # the motor stalls (loses steps) above
     following_error_mm: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="mm")] = 0.5

@@ -31,8 +31,8 @@ class ForceParams:
     #: |F| above this sets force_overload
     overload_n: Annotated[float, L.Range(0.0, 1e9, lo_open=True, unit="N")] = 50.0
     rate_hz: Annotated[float, L.FORCE_RATE_HZ] = 500.0
-    heartbeat_hz: Annotated[float, L.Range(0.0, 1000.0, lo_open=True, unit="Hz")] = 10.0
-    latency_s: Annotated[float, L.Range(0.0, 1.0, unit="s")] = 0.001
+    heartbeat_hz: Annotated[float, L.DEVICE_RATE_HZ] = 10.0
+    latency_s: Annotated[float, L.LATENCY_S] = 0.001
     tare_samples: Annotated[int, L.Range(1, 100_000)] = 16
     #: the key of the sensor's seeded noise stream (None: its device name). The shipped simulated
     #: configs keep the streams their load cells had before they were renamed (spring → spring_cell,
