@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from models.gccr import GccrParams, _sam_moment_scalar, circle_points, load_gccr_params
+from models.inputs import checked
 from models.kinematics import rod_length_changes
 
 __all__ = ["BentTip", "bent_tip", "bent_shape_m", "inverse_tip", "rod_positions_mm", "tip_jacobian"]
@@ -52,6 +53,7 @@ def _moment_nm(L: float, theta: float, p: GccrParams, sam: bool) -> float:
     return ms + p.ei_nm2 * theta / L
 
 
+@checked
 def bent_tip(length_m: float, theta_rad: float, params: GccrParams | None = None, *, tip_load_n: float = 0.0,
              end_mass_kg: float = 0.0, sam: bool = False, model: str = "paper") -> BentTip:
     """The model's tip for length L (m) and imposed bend θ (rad, up positive). `end_mass_kg`: a
@@ -81,6 +83,7 @@ def bent_tip(length_m: float, theta_rad: float, params: GccrParams | None = None
     return BentTip(L, th, float(b), float(-a), float(-sol.theta0_rad))
 
 
+@checked
 def bent_shape_m(tip: BentTip, n_points: int = 41) -> np.ndarray:
     """The model's shape for the paper model: the eq-21 circle through base and tip tangent to the
     base axis (docs/errata.md#000-eq-21), (n, 2) robot frame m."""
@@ -88,6 +91,7 @@ def bent_shape_m(tip: BentTip, n_points: int = 41) -> np.ndarray:
     return np.column_stack([ab[:, 1], -ab[:, 0]])
 
 
+@checked
 def tip_jacobian(length_m: float, theta_rad: float, params=None, *, h=(1e-4, 1e-4), **kw) -> np.ndarray:
     """∂(x, y)/∂(L, θ) of the model tip, central differences (2, 2)."""
     out = np.empty((2, 2))
@@ -109,6 +113,7 @@ def _arc_guess(x: float, y: float) -> tuple[float, float]:
     return abs(R * theta), theta
 
 
+@checked
 def inverse_tip(target_m, params: GccrParams | None = None, *, bounds=((0.2, 0.8), (-1.2, 1.2)),
                 start=None, **kw) -> tuple[float, float, float]:
     """(L, θ, residual m): the length and bend whose model tip (`bent_tip`) is `target_m` (x, y),
@@ -133,11 +138,12 @@ def inverse_tip(target_m, params: GccrParams | None = None, *, bounds=((0.2, 0.8
     return float(sol.x[0]), float(sol.x[1]), float(np.hypot(*sol.fun))
 
 
+@checked
 def rod_positions_mm(length_m: float, theta_rad: float, params: GccrParams | None = None,
                      l0_m: float | None = None) -> np.ndarray:
     """Rod positions (mm from L0) for length L and bend θ in the vertical plane (000 eq 1–2):
     (L − L0) + ΔL_i, ΔL_i = −r θ cos ψ_i."""
     p = _params(params)
     L0 = p.length_min_m if l0_m is None else l0_m
-    dl = rod_length_changes(theta_rad, 0.0, p.rod_offset_m)
+    dl = rod_length_changes(theta_rad, 0.0, p.rod_radius_m)
     return (float(length_m) - L0 + np.asarray(dl, float)) * 1000.0

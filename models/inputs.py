@@ -16,7 +16,9 @@ OverflowError or MemoryError from deep inside numpy:
   (`MAX_COUNT`, or the per-function bound given to `checked`) — `n_points=1e9` is refused
   before anything is allocated;
 * parameter-set arguments (`params`, `cyl`, `rig`) must be an instance of the dataclass their
-  annotation names (without an annotation the function checks them itself),
+  annotation names (without an annotation the function checks them itself); any other argument
+  annotated with a class (a result of another model function, e.g. `BentTip`) an instance of it
+  whose numbers are all finite;
   `source` (of the loaders) a bundled name, a path or a dict.
 
 After the call (unless `finite_result=False`, for kernels that guarantee it themselves) every
@@ -33,6 +35,7 @@ import functools
 import inspect
 import math
 import os
+import re
 from typing import Any
 
 import numpy as np
@@ -49,7 +52,9 @@ _COUNTS = {"n_points": MAX_POINTS, "n": MAX_COUNT, "n_samples": MAX_POINTS, "deg
 _PARAM_NAMES = ("params", "cyl", "rig")
 _FLOAT_MAX_INT = 2**1023
 
-_NUM, _OPT_NUM, _STR, _BOOL, _COUNT, _ANY, _SOURCE, _OPT_STR, _INT, _SCALAR = range(10)
+_NUM, _OPT_NUM, _STR, _BOOL, _COUNT, _ANY, _SOURCE, _OPT_STR, _INT, _SCALAR, _OBJ = range(11)
+#: an annotation naming one class (optionally `| None`): its instances are passed
+_CLASS_ANNOTATION = re.compile(r"([A-Z]\w+)( \| None)?$")
 
 
 def count(value: Any, name: str, where: str, lo: int = 1, hi: int = MAX_COUNT) -> int:
@@ -81,6 +86,8 @@ def _kind(p: inspect.Parameter, counts: dict) -> tuple[int, Any]:
         return _ANY, (cls, "None" in ann or d is None)
     if p.name == "source":
         return _SOURCE, None
+    if (m := _CLASS_ANNOTATION.match(ann)) and m.group(1) != "Any":
+        return _OBJ, (m.group(1), bool(m.group(2)) or d is None)
     if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
         return _NUM, None
     if "int" in ann and "float" not in ann:
@@ -171,8 +178,10 @@ def _check(where: str, name: str, kind: int, extra: Any, v: Any, infinite: bool 
     elif kind == _SOURCE:
         if not isinstance(v, (str, os.PathLike, dict)):
             raise ValueError(f"{where}: {name} must be a bundled name, a path or a dict, got {v!r}")
-    elif kind == _ANY and extra[0] and type(v).__name__ != extra[0] and not (v is None and extra[1]):
+    elif kind in (_ANY, _OBJ) and extra[0] and type(v).__name__ != extra[0] and not (v is None and extra[1]):
         raise ValueError(f"{where}: {name} must be a {extra[0]}{' or None' if extra[1] else ''}, got {v!r}")
+    elif kind == _OBJ and not _all_finite(v):
+        raise ValueError(f"{where}: {name} must hold finite numbers, got {v!r}")
 
 
 def _all_finite(x: Any, depth: int = 0) -> bool:

@@ -57,7 +57,7 @@ def test_the_pdo_mapping_as_read_back_is_recorded(run):
     tpdo1 = [(e["index"], e["sub"]) for e in pdos["TPDO1"]["entries"]]
     assert tpdo1 == [(0x6041, 0), (0x6064, 0), (0x6078, 0)]
     assert pdos["TPDO1"]["cob_id"] == 0x180 + rec["node"] and pdos["TPDO1"]["event_timer_ms"] == 10
-    assert run.metadata["devices"]["loadcells.spring"]["pdos"][0]["entries"][0]["index"] == 0x9130
+    assert run.metadata["devices"]["loadcells.spring_cell"]["pdos"][0]["entries"][0]["index"] == 0x9130
 
 
 def _decode_with_cantools_cli(dbc_path, frames_):
@@ -82,14 +82,14 @@ def test_cantools_decode_of_the_log_gives_the_recorded_values(run, tmp_path):
     db = cantools.database.load_file(str(dbc))
     assert not [m.name for m in db.messages if m.name.startswith(("ACT_", "FORCE_"))]  # no bench ids
     cfg = run.metadata["bench_config"]
-    act_node, lc_node = cfg["actuators"]["spring"]["node"], cfg["loadcells"]["spring"]["node"]
+    act_node, lc_node = cfg["actuators"]["spring"]["node"], cfg["loadcells"]["spring_cell"]["node"]
     pdo_ids = {0x180 + act_node, 0x280 + act_node, 0x180 + lc_node}
     rx = [m for m in frames(run, "rx") if m.arbitration_id in pdo_ids][-400:]
     decoded = _decode_with_cantools_cli(dbc, rx)
     assert all(d is not None for d in decoded)  # every PDO decoded
     start = rx[0].timestamp
     states = {round(m.t_s, 6): m.data for m in run.messages("/actuators/spring/state", start_s=start)}
-    forces = {round(m.t_s, 6): m.data for m in run.messages("/loadcells/spring", start_s=start)}
+    forces = {round(m.t_s, 6): m.data for m in run.messages("/loadcells/spring_cell", start_s=start)}
     n_pos = n_force = 0
     for t, name, values in decoded:
         key = round(t, 6)
@@ -98,7 +98,7 @@ def test_cantools_decode_of_the_log_gives_the_recorded_values(run, tmp_path):
             assert values["position_mm"] == pytest.approx(st["position_mm"], rel=1e-9, abs=1e-9)
             assert values["current_a"] == pytest.approx(st["current_a"], rel=1e-9, abs=1e-9)
             n_pos += 1
-        elif name == "TPDO1_force_spring":
+        elif name == "TPDO1_force_spring_cell":
             fs = forces[key]
             assert values["raw_n"] == pytest.approx(fs["raw_n"], rel=1e-9, abs=1e-12)
             n_force += 1

@@ -17,7 +17,7 @@ from models.kinematics import arc_tip, bending_from_rod_changes
 @pytest.mark.parametrize("model", ["paper", "exact"])
 @pytest.mark.parametrize("theta", [-0.8, 0.3, 1.1])
 def test_weightless_bend_is_the_constant_curvature_arc(model, theta):
-    p = dataclasses.replace(load_gccr_params(), linear_density_kg_m=0.0)
+    p = dataclasses.replace(load_gccr_params(), xi_kg_per_m=0.0)
     t = bent_tip(0.5, theta, p, model=model)
     lateral, _, axial = arc_tip(0.5, abs(theta))
     assert t.x_m == pytest.approx(axial, abs=1e-7)
@@ -57,5 +57,5 @@ def test_rod_positions_are_000_eq_2():
     p = load_gccr_params()
     pos = rod_positions_mm(0.45, 0.3, p)
     dl = (pos - pos.mean()) / 1000.0
-    theta, phi = bending_from_rod_changes(dl, p.rod_offset_m)
+    theta, phi = bending_from_rod_changes(dl, p.rod_radius_m)
     assert pos.mean() == pytest.approx(250.0) and theta == pytest.approx(0.3) and phi == pytest.approx(0.0)

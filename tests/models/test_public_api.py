@@ -53,8 +53,11 @@ def _bundled(annotation: str):
     from models.gccr import load_gccr_params
     from models.notched import load_notched_params
 
+    from models.gccr_bending import bent_tip
+
     arm = load_arm_params()
     table = {"GccrParams": load_gccr_params, "NotchedParams": load_notched_params,
+             "BentTip": lambda: bent_tip(0.5, 0.2),
              "ArmParams": lambda: arm, "CylinderParams": lambda: arm.small_cylinder,
              "FrictionRigParams": lambda: load_notched_params().friction_rig}
     for name, make in table.items():
@@ -82,7 +85,7 @@ def _good_args(sig: inspect.Signature) -> dict:
         if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) or p.default is not p.empty:
             continue
         ann = str(p.annotation) if p.annotation is not p.empty else ""
-        inst = _bundled(ann) if p.name in ("params", "cyl", "rig") or "Params" in ann else None
+        inst = _bundled(ann) if p.name in ("params", "cyl", "rig") or ann[:1].isupper() else None
         out[p.name] = inst if inst is not None else 0.5
     return out
 
@@ -140,3 +143,17 @@ def test_bcm_coefficients_and_axial_end_refuse_non_finite_input():
             bcm.axial_end(0.1, bad, 0.0, 0.0)
     c11, c12, c22 = bcm.coefficients(0.0)
     assert (c11, c12, c22) == pytest.approx((4 / 12, 6 / 12, 12 / 12))
+
+
+def test_a_result_passed_on_must_hold_finite_numbers():
+    """An argument annotated with a class (a model result passed to another function) is checked too."""
+    import dataclasses
+
+    from models.gccr_bending import bent_shape_m, bent_tip
+
+    tip = bent_tip(0.5, 0.2)
+    assert bent_shape_m(tip).shape == (41, 2)
+    with pytest.raises(ValueError, match="tip must hold finite numbers"):
+        bent_shape_m(dataclasses.replace(tip, y_m=math.nan))
+    with pytest.raises(ValueError, match="tip must be a BentTip"):
+        bent_shape_m((0.5, 0.1))
