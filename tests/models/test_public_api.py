@@ -51,9 +51,8 @@ def _bundled(annotation: str):
     """A valid instance for a parameter-set argument, by its annotation's class name."""
     from models.arm import load_arm_params
     from models.gccr import load_gccr_params
-    from models.notched import load_notched_params
-
     from models.gccr_bending import bent_tip
+    from models.notched import load_notched_params
 
     arm = load_arm_params()
     table = {"GccrParams": load_gccr_params, "NotchedParams": load_notched_params,
