@@ -62,6 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
+        if hasattr(args, "catalog"):   # --catalog, $BENCH_CATALOG, the station's, the user's
+            from bench.campaigns.catalog import resolve_catalog_arg
+
+            resolve_catalog_arg(args)
         return int(args.func(args) or 0)
     except BenchError as exc:
         msg = str(exc)

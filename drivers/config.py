@@ -7,7 +7,8 @@ dataclasses by `load_config(path)`. Every bad or missing key raises
 
 Tables:
 
-``[bench]``       name, description, dbc (the wire protocol; default drivers/bench.dbc), host_node
+``[bench]``       name, description, dbc (the wire protocol; default drivers/bench.dbc), host_node,
+                  catalog (the station's run catalogue, relative to the file)
 ``[safety]``      heartbeat_timeout_s, overload_action ("stop" | "disable"), check_period_s,
                   host_heartbeat_hz (the host's own HEARTBEAT, which the devices' watchdogs supervise)
 ``[buses.NAME]``  interface, channel, bitrate + any extra python-can kwargs (passed through)
@@ -582,6 +583,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         if not dbc_path.is_file():
             raise ConfigError(f"{source}: [bench] dbc: file {str(dbc_path)!r} not found")
     host_node = bench.integer("host_node", DEFAULT_HOST_NODE, lo=1, hi=127)
+    bench.string("catalog", None)   # the station's run catalogue (read by bench/campaigns/catalog)
     bench.done()
     safety = _parse_safety(data.get("safety", {}), source)
 

@@ -8,8 +8,12 @@ import pytest
 from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-# the runs the tests make (bench run / replay / fit) never land in the user's own run catalogue
-os.environ["BENCH_CATALOG"] = os.path.join(tempfile.mkdtemp(prefix="bench-tests-"), "catalog.sqlite")
+# the runs the tests make (bench run / replay / fit) never land in the user's own run catalogue: the
+# catalogue is a temporary file, and the per-user location ($XDG_DATA_HOME/continuum-bench/) a temporary
+# directory too, for a test (or a subprocess) that clears $BENCH_CATALOG
+_TMP = tempfile.mkdtemp(prefix="bench-tests-")
+os.environ["BENCH_CATALOG"] = os.path.join(_TMP, "catalog.sqlite")
+os.environ["XDG_DATA_HOME"] = os.path.join(_TMP, "xdg-data")
 
 # Property tests explore the same examples on every run (CI must not turn red at
 # random); set HYPOTHESIS_PROFILE=explore locally to search new inputs.

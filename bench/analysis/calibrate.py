@@ -171,6 +171,15 @@ def verdicts_table(nominal: list[dict], rescored: list[dict], fitted: dict, *, l
             if other:
                 more = f" (+{len(other) - 4} more)" if len(other) > 4 else ""
                 cells.append("verdict changes: " + ", ".join(other[:4]) + more)
+        from bench.analysis.replaying import verdict_cause
+
+        causes = {label: verdict_cause(sc, shown=list(hn)) if sc else "" for label, sc in
+                  (("nominal", s), ("fitted", fs))}
+        same = causes["nominal"].split("=")[0] == causes["fitted"].split("=")[0]
+        if causes["nominal"] and same:
+            cells.append(causes["nominal"])      # the same measurement both ways: said once, nominal
+        else:
+            cells += [f"{label} {c}" for label, c in causes.items() if c]
         fv = f"**{fs['verdict']}**" if fs else f"not re-scored: {f.get('error', 'no log')}"
         name = f"[{r['name']}](#{r['name']})" if links else r["name"]
         rows.append(f"| {name} | **{s['verdict']}** | {fv} | {'; '.join(cells)} | "

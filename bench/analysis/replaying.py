@@ -88,27 +88,40 @@ def check_param_values(table: str, values: dict, where: str) -> None:
 
 
 def analyse_log(path, override: dict | None = None):
-    """(experiment name, Scores) of one log."""
+    """(experiment name, Scores) of one log. A damaged file (truncated, corrupt: every chunk is
+    checked first) is a RecordingError, never scores from part of the data; a log rewritten by
+    `bench recover` that lost data is scored with its Scores marked `partial` (never a plain pass)."""
     from bench import experiments
+    from bench.errors import RecordingError
     from bench.record import open_log
+    from bench.record.outcome import integrity, verify_log
 
     log = open_log(path)
     try:
         md = log.metadata.get("experiment")
-        if not md or "name" not in md:
+        if not isinstance(md, dict) or not isinstance(md.get("name"), str):
             raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+        verify_log(log)
+        state = integrity(log)
+        if state != "intact":
+            raise RecordingError(f"{path}: the file is {state}; not scored from part of its data: "
+                                 f"`bench recover {path} -o OUT` keeps what is intact, and "
+                                 "`bench replay OUT` scores that (marked partial)")
         exp = experiments.get(md["name"])
         try:
-            return md["name"], exp.analyse(log, params_override=override)
+            scores = exp.analyse(log, params_override=override)
         except BenchError:
             raise
         except (TypeError, KeyError, AttributeError, IndexError, ValueError, RecursionError) as exc:
             # a well-formed log whose messages or metadata do not have the recorded form
-            from bench.errors import RecordingError
-
             raise RecordingError(f"{path}: the log's data does not have the form a {md['name']!r} run "
-                                 f"records ({type(exc).__name__}: {exc}); the log is damaged or was "
-                                 "written by another program (`bench info` checks it)") from exc
+                                 f"records ({exc}); the log is damaged or was written by another program "
+                                 "(`bench info` checks it)") from exc
+        rec = log.metadata.get("recovered")
+        if isinstance(rec, dict) and (rec.get("dropped") or rec.get("problem")):
+            lost = "; ".join(str(d) for d in rec.get("dropped") or []) or str(rec.get("problem"))
+            scores.partial = f"recovered by `bench recover` from a damaged log: {lost}"
+        return md["name"], scores
     finally:
         log.close()
 
@@ -159,10 +172,34 @@ def summary_table(results: list[dict]) -> str:
             v = m["value"]
             head.append(f"{m['name']}={'nan' if v is None else f'{v:.4g}'}{m['unit'] and ' ' + m['unit']}"
                         + (f" ({m['verdict']})" if m["verdict"] != "info" else ""))
+        cause = verdict_cause(s, shown=[m["name"] for m in headline(s["experiment"], ms)])
         name = r.get("name", s["experiment"])
         rows.append(f"| {name} | **{s['verdict']}** | {n['pass']} | {n['marginal']} | {n['fail']} "
-                    f"| {'; '.join(head)} |")
+                    f"| {'; '.join(head + ([cause] if cause else []))} |")
     return "\n".join(rows)
+
+
+def verdict_cause(scores: dict, *, shown=(), most: int = 1) -> str:
+    """Why a verdict is not pass, for the headline: the measurements with the run's verdict
+    (``marginal: EE_L@0.75m_nosam=3.015 % (limit ≤ 3 %) and 1 more``); "" for a pass. `shown`: names the
+    headline lists with their values already (named only)."""
+    v = scores.get("verdict")
+    if v not in ("marginal", "fail"):
+        return ""
+    ms = [m for m in scores.get("measurements", []) if m.get("verdict") == v and m.get("basis") != "truth"]
+    parts = []
+    for m in ms[:most]:
+        if m["name"] in shown:
+            parts.append(m["name"])
+            continue
+        val = "nan" if m.get("value") is None else f"{m['value']:.4g}"
+        unit = f" {m['unit']}" if m.get("unit") else ""
+        lim = str((m.get("limit") or {}).get("text") or "").split(" (marginal")[0]
+        parts.append(f"{m['name']}={val}{unit}" + (f" (limit {lim})" if lim else ""))
+    more = f" and {len(ms) - most} more" if len(ms) > most else ""
+    partial = f"scored from partial data ({scores['partial']})" if scores.get("partial") else ""
+    why = "; ".join(x for x in (", ".join(parts) + more, partial) if x)
+    return f"{v}: {why}" if why else ""
 
 
 def headline(experiment: str, ms: list[dict]) -> list[dict]:

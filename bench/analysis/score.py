@@ -226,6 +226,9 @@ class Scores:
     fits: dict[str, Any] = field(default_factory=dict)
     truth: dict[str, Any] = field(default_factory=dict)
     series: dict[str, Any] = field(default_factory=dict)  # data behind the plots (not in scores.json)
+    #: scored from part of the recorded data (a recovered log that lost chunks): what was lost. Such
+    #: scores are never a plain pass (the verdict is at best marginal)
+    partial: str | None = None
 
     def add(self, name: str, value: float, unit: str, limit: Limit | None = None, *,
             doc: str = "", paper: float | None = None, basis: str | None = None,
@@ -252,8 +255,10 @@ class Scores:
 
     @property
     def verdict(self) -> str:
-        """The experiment's verdict: every limited measurement except the plant-truth checks."""
-        return combine(m.verdict for m in self.measurements if m.basis != "truth")
+        """The experiment's verdict: every limited measurement except the plant-truth checks; partial
+        data (`partial`) make a pass marginal."""
+        v = combine(m.verdict for m in self.measurements if m.basis != "truth")
+        return "marginal" if self.partial and v == "pass" else v
 
     def verdict_of(self, basis: str) -> str | None:
         """The combined verdict of the measurements compared with `basis` (None: there are none)."""
@@ -268,6 +273,7 @@ class Scores:
             "measurements": [m.as_dict() for m in self.measurements],
             "fits": _jsonable(self.fits),
             "truth": _jsonable(self.truth),
+            **({"partial": self.partial} if self.partial else {}),
         }
 
     def to_json(self, generated_at: str | None = None) -> str:

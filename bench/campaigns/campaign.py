@@ -44,13 +44,13 @@ def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: s
                            recorder_factory=recorder_factory, identity={**(identity or {}), "source": "demo"},
                            sim_preset=sim_preset)
     except BenchError as exc:
-        return {"name": name, "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - t0}
+        return {"name": name, "error": str(exc), "wall_s": time.perf_counter() - t0,
+                "log": str(Path(out_dir) / f"{name}.mcap")}
     except Exception as exc:  # a bug in one experiment must not lose the other seven
-        import traceback
+        from bench.campaigns.executor import internal_error
 
-        where = traceback.extract_tb(exc.__traceback__)[-1]
-        msg = f"internal error {type(exc).__name__}: {exc} ({where.filename}:{where.lineno})"
-        return {"name": name, "error": msg, "wall_s": time.perf_counter() - t0}
+        return {"name": name, "error": internal_error(exc), "wall_s": time.perf_counter() - t0,
+                "log": str(Path(out_dir) / f"{name}.mcap")}
     return {"name": name, "scores": o.scores.as_dict(), "wall_s": time.perf_counter() - t0,
             "log": str(o.log_path), "params": o.params,
             "virtual_s": o.preflight.duration_s}
@@ -149,18 +149,23 @@ def fits_text(fits: list[dict]) -> str:
 
 
 # -- many logs: replay and fit on the executor ---------------------------------------------
-def catalogue_results(results: list[dict], catalog=None, scored_by: str = "run",
-                      fits: list[dict] | None = None) -> bool:
-    """The demo's results with a log and scores into the catalogue, with the demo's fits (`run_fits`)."""
-    from bench.campaigns.catalog import catalogue_logs
+def catalogue_campaign(out_dir: Path, catalog=None, *, scored_by: str = "demo") -> bool:
+    """Every run that left a log under `out_dir` (the demo's part 1 and part 2, finished or cut short)
+    into the catalogue with its outcome, and each directory's fits (its fits.json) into their runs."""
+    from bench.campaigns.catalog import catalogue_runs, run_logs
 
-    ok = catalogue_logs([(r["log"], r["scores"]) for r in results if r.get("scores") and r.get("log")],
-                        catalog, scored_by=scored_by)
-    logs = {r["name"]: r["log"] for r in results if r.get("scores") and r.get("log")}
-    for f in fits or []:
-        if "error" not in f and f.get("experiment") in logs:
-            fit = {k: v for k, v in f.items() if k != "experiment"}
-            ok = catalogue_fit(logs[f["experiment"]], f["model"], fit, catalog) and ok
+    logs = run_logs(out_dir)
+    ok = catalogue_runs(logs, catalog, scored_by=scored_by)
+    for d in sorted({p.parent for p in logs}):
+        try:
+            fits = json.loads((d / "fits.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        for f in fits if isinstance(fits, list) else []:
+            log = d / f"{f.get('experiment')}.mcap"
+            if isinstance(f, dict) and "error" not in f and log.is_file():
+                fit = {k: v for k, v in f.items() if k != "experiment"}
+                ok = catalogue_fit(log, f["model"], fit, catalog) and ok
     return ok
 
 
@@ -181,8 +186,7 @@ def replay_logs(logs, out_dir, override=None, *, jobs: int = 2, dask: str | None
     from bench.campaigns.catalog import Catalog
     from bench.campaigns.executor import run_tasks
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(out_dir)   # made by the first scores written: a replay that scores nothing writes nothing
     tasks = [{"log": str(p), "out": str(out), "override": override} for p in logs]
     results: dict[str, dict] = {}
     cat = None

@@ -46,14 +46,20 @@ def call(fn: Callable[[dict], dict], task: dict) -> dict:
     raises has to be unpickled, and a bench error keeps its message)."""
     try:
         out = fn(task)
-    except BenchError as exc:
-        return {"__error__": f"{type(exc).__name__}: {exc}"}
+    except BenchError as exc:   # its message says what, where and how to fix it
+        return {"__error__": str(exc)}
     except Exception as exc:  # a bug in one task must not stop the others
-        where = traceback.extract_tb(exc.__traceback__)[-1]
-        return {"__error__": f"internal error {type(exc).__name__}: {exc} ({where.filename}:{where.lineno})"}
+        return {"__error__": internal_error(exc)}
     if not isinstance(out, dict):
         return {"__error__": f"task returned {type(out).__name__}, not a dict"}
     return out
+
+
+def internal_error(exc: BaseException) -> str:
+    """A bug's one-line report: what failed and where in the code (for the bug report)."""
+    where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
+    at = f" at {where.filename}:{where.lineno}" if where else ""
+    return f"internal error (a bug; please report it): {exc or type(exc).__name__} ({type(exc).__name__}{at})"
 
 
 def run_tasks(fn: Callable[[dict], dict], tasks: list[dict], *, on_result: Callable[[dict, dict], None],

@@ -7,6 +7,7 @@ import sys
 import time
 
 from bench.commands.export import printable
+from bench.record.outcome import verify_log
 from bench.record.reader import open_log
 
 #: `bench info` verifies every chunk of files up to this size unless told otherwise
@@ -16,10 +17,11 @@ VERIFY_LIMIT_BYTES = 256 << 20
 def register(sub) -> None:
     p = sub.add_parser("info", help="summarise a log: duration, topics, metadata, attachments, integrity",
                        description="Summarise a bench MCAP log: duration, topics with counts and rates, "
-                                   "metadata, attachments and integrity (complete / truncated: N messages "
-                                   "recoverable / corrupt: what is damaged). Exit status: 0 complete, "
-                                   "1 truncated, "
-                                   "corrupt or partly undecodable, 2 not a readable MCAP file.")
+                                   "metadata, attachments, the file's integrity (intact / truncated: N "
+                                   "messages recoverable / corrupt: what is damaged) and, on a line of its "
+                                   "own, the run's outcome (complete / aborted / safety stop / failed to "
+                                   "start / unfinished). Exit status: 0 intact, 1 truncated, corrupt or "
+                                   "partly undecodable, 2 not a readable MCAP file.")
     p.add_argument("log", help="the .mcap log")
     p.add_argument("--all-parts", action="store_true",
                    help="read a split recording's later parts (NAME.part001.mcap, ...) too")
@@ -58,12 +60,16 @@ def can_frame_counts(log) -> dict[str, int]:
 
 
 def info_dict(log, frames: bool = False) -> dict:
+    from bench.record.outcome import integrity, run_outcome
+
     dur = log.duration_s
+    outcome = run_outcome(log)
     fc = can_frame_counts(log) if frames else {}
     return {
         "path": str(log.path), "parts": [str(p.path) for p in getattr(log, "parts", [log])],
         "size_bytes": sum(p.path.stat().st_size for p in getattr(log, "parts", [log])),
-        "integrity": "complete" if log.complete else log.problems[0],
+        "integrity": integrity(log),
+        "outcome": None if outcome is None else outcome.as_dict(),
         "problems": log.problems, "messages": log.message_count,
         "start_s": log.start_s, "end_s": log.end_s, "duration_s": dur,
         "topics": {t: {"schema": i.schema, "encoding": i.encoding, "count": i.count,
@@ -77,23 +83,11 @@ def info_dict(log, frames: bool = False) -> dict:
     }
 
 
-def verify(log) -> list[str]:
-    """Check every chunk of the log (every part of a split recording)."""
-    found = []
-    for part in getattr(log, "parts", [log]):
-        found += part.verify()
-    if found and hasattr(log, "parts"):
-        log.complete = False
-        log.problems.insert(0, "corrupt: " + "; ".join(found[:5]))
-        log.problem = "; ".join(log.problems)
-    return found
-
-
 def run(args) -> int:
     with open_log(args.log, all_parts=args.all_parts) as log:
         size = sum(p.path.stat().st_size for p in getattr(log, "parts", [log]))
         if args.verify or (args.verify is None and size <= VERIFY_LIMIT_BYTES):
-            verify(log)
+            verify_log(log)
         d = info_dict(log, frames=args.frames)
         if args.json:
             print(json.dumps(d, indent=2, default=str))
@@ -101,7 +95,11 @@ def run(args) -> int:
             print(f"log:          {d['path']} ({d['size_bytes'] / 1e6:.2f} MB)")
             if len(d["parts"]) > 1:
                 print(f"parts:        {len(d['parts'])} ({', '.join(d['parts'][1:])})")
-            print(f"integrity:    {d['integrity']}")
+            print(f"integrity:    {d['integrity']}")   # the file
+            if d["outcome"] is not None:                  # the run
+                o = d["outcome"]
+                print(f"outcome:      {o['outcome']}"
+                      + (f": {printable(o['detail'])}" if o["detail"] else ""))
             if log.message_count:
                 print(f"time:         {_utc(log.start_s)} .. {_utc(log.end_s)}  ({d['duration_s']:.3f} s)")
             print(f"messages:     {d['messages']}")
@@ -117,6 +115,8 @@ def run(args) -> int:
             print("\n".join(identity_lines(d["metadata"])) or "identity:     none (an older log)")
             print("metadata:")
             for name, value in d["metadata"].items():
+                if name == "run_end":   # the recording's close time: in the identity block above
+                    continue
                 print(f"  {printable(name)}: {printable(_summary(value))}")
             print("attachments:" + ("" if d["attachments"] else " none"))
             for name, a in d["attachments"].items():

@@ -42,15 +42,22 @@ def run(args) -> int:
     results = replay_logs(logs, out, override, jobs=args.jobs, dask=dask_address(args.dask),
                           catalog=args.catalog, progress=sys.stderr.isatty())
     scored = [r for r in results if r.get("scores")]
-    table = summary_table(scored)
-    write_text_atomic(out / "summary.md", table + "\n")
-    print(table)
     failed = [r for r in results if r.get("error")]
+    if scored:   # a log that cannot be replayed writes nothing; the others' scores are kept
+        table = summary_table(scored)
+        write_text_atomic(out / "summary.md", table + "\n")
+        print(table)
     for r in failed:
         err = r["error"]
-        # a RecordingError already names its log: do not say it twice
+        # an error of a log's own already names it: do not say it twice
         print(f"bench replay: error: {err if r['log'] in err else r['log'] + ': ' + err}", file=sys.stderr)
-    print(f"scores in {out}/")
+    for r in scored:
+        if r["scores"].get("partial"):
+            print(f"bench replay: {r['log']}: scored from partial data ({r['scores']['partial']}): the "
+                  "verdict is at best marginal", file=sys.stderr)
+    if scored:
+        print(f"scores in {out}/" + (f" ({len(failed)} log(s) not replayed, nothing written for them)"
+                                     if failed else ""))
     if failed:
         return 2
     return 1 if any(r["scores"]["verdict"] == "fail" for r in scored) else 0

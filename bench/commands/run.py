@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import sys
 from pathlib import Path
 
@@ -62,21 +61,25 @@ def _runs_args(p) -> None:
 
 
 def run(args) -> int:
-    from bench.campaigns.catalog import catalogue_outcome
+    from bench.campaigns.catalog import catalogue_outcome, catalogue_runs, forget_logs
     from bench.live.cli import open_live
     from bench.record.identity import identity_from_args
-    from bench.record.outputs import promote, run_dir
+    from bench.record.outputs import promote, run_dir, staging_dir
     from bench.running.runner import run_experiment
 
     experiments.get(args.name)  # an unknown name is refused before any directory is chosen
     sim = args.sim or args.config is None
     out_dir, replacing, staging = None, False, None
     if not args.dry_run:
-        out_dir, replacing = run_dir(args.out, args.name, force=args.force)
+        out_dir, replacing, aside = run_dir(args.out, args.name, force=args.force)
+        for log, moved_to, was in aside:   # an unfinished run never blocks a rerun, and is kept
+            print(f"bench run: the earlier run in {out_dir}/ did not complete ({was.text()}); its files "
+                  f"are kept in {moved_to}/", file=sys.stderr)
+            catalogue_runs([moved_to / log.name], args.catalog)   # same uid, its new path
         if replacing:  # the finished run stays until the new one completes
             staging = out_dir / f".{args.name}.incomplete"
-            if staging.exists():
-                shutil.rmtree(staging)
+            if staging.exists():   # an earlier unfinished --force rerun: kept beside the new one
+                staging.rename(staging_dir(staging))
     target = staging or out_dir
     created = target is not None and not target.exists()
     live = None if args.dry_run else open_live(args)
@@ -90,6 +93,9 @@ def run(args) -> int:
                              identity=identity_from_args(args), sim_preset=args.sim_preset)
     except BaseException:
         assert target is not None or args.dry_run
+        if target is not None and (target / f"{args.name}.mcap").is_file():
+            # the run left a log: catalogued with its outcome (aborted, safety stop, failed to start)
+            catalogue_runs([target / f"{args.name}.mcap"], args.catalog)
         if created and target is not None and target.is_dir() and not any(target.iterdir()):
             target.rmdir()  # nothing was recorded: leave no empty directory behind
         elif staging is not None and staging.exists():
@@ -105,6 +111,7 @@ def run(args) -> int:
     if args.dry_run:
         return 0
     if staging is not None and out_dir is not None:
+        forget_logs([out_dir / f"{args.name}.mcap"], args.catalog, why="replaced by `bench run --force`")
         moved = {p.name: p for p in promote(staging, out_dir)}
         out.log_path = moved.get(Path(str(out.log_path)).name, out.log_path)
         out.scores_path = moved.get(Path(str(out.scores_path)).name, out.scores_path)
@@ -116,3 +123,4 @@ def run(args) -> int:
         lim = f"  [{m.limit.text(m.unit)}]" if m.limit else ""
         print(f"  {m.name:<28} {m.value:>12.5g} {m.unit:<6} {m.verdict:<8}{lim}")
     return 0 if s.verdict != "fail" else 1
+

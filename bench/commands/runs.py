@@ -85,6 +85,14 @@ def _exists(r) -> bool:
     return bool(r.get("log_path")) and Path(r["log_path"]).exists()
 
 
+def _log_flag(r) -> str:
+    if _exists(r):
+        return ""
+    if not r.get("log_path"):
+        return f"  NO LOG ({r.get('integrity') or 'deleted'})"
+    return f"  LOG MISSING ({r['log_path']})"
+
+
 def cmd_list(args) -> int:
     runs = _query(args, measurements=args.json)
     if args.json:
@@ -93,15 +101,14 @@ def cmd_list(args) -> int:
     if not runs:
         print("no runs match")
         return 0
-    print(f"{'uid':<8}  {'started (UTC)':<19}  {'experiment':<20} {'verdict':<8} {'operator':<10} "
-          f"{'specimen':<10} tags / log")
+    print(f"{'uid':<8}  {'started (UTC)':<19}  {'experiment':<20} {'outcome':<15} {'verdict':<8} "
+          f"{'operator':<10} {'specimen':<10} tags / log")
     for r in runs:
         tags = " ".join(f"{k}={v}" for k, v in r["tags"].items())
         where = f"sweep {r['sweep']}" if r.get("sweep") else ""
-        flag = "" if _exists(r) else f"  LOG MISSING ({r['log_path']})"
         print(f"{r['uid'][:8]}  {(r['started_utc'] or '')[:19]:<19}  {r['experiment']:<20} "
-              f"{r['verdict'] or '—':<8} {(r['operator'] or '—')[:10]:<10} {(r['specimen'] or '—')[:10]:<10} "
-              f"{' '.join(x for x in (tags, where) if x)}{flag}")
+              f"{r.get('outcome') or '—':<15} {r['verdict'] or '—':<8} {(r['operator'] or '—')[:10]:<10} "
+              f"{(r['specimen'] or '—')[:10]:<10} {' '.join(x for x in (tags, where) if x)}{_log_flag(r)}")
     missing = sum(1 for r in runs if not _exists(r))
     print(f"{len(runs)} run(s)" + (f"; {missing} with the log missing (moved? `bench runs index DIR` "
                                    "finds them again)" if missing else ""))
@@ -118,7 +125,7 @@ def cmd_show(args) -> int:
         print(json.dumps(r, indent=1))
         return 0
     ident = r.get("identity") or {}
-    print(f"run {r['uid']}  ({r['experiment']}, verdict {r['verdict']})")
+    print(f"run {r['uid']}  ({r['experiment']}, {_run_state(r)})")
     for k in ("started_utc", "ended_utc", "operator", "specimen", "station", "seed", "sim", "git_commit",
               "source", "sweep"):
         if r.get(k) is not None:
@@ -130,17 +137,29 @@ def cmd_show(args) -> int:
     print(f"  params       {json.dumps(r['params'])}")
     if ident.get("versions"):
         print("  versions     " + ", ".join(f"{k} {v}" for k, v in ident["versions"].items()))
-    print(f"  log          {r['log_path']} ({(r['log_size'] or 0) / 1e6:.2f} MB, {r['integrity']})"
-          + ("" if r["log_exists"] else "  LOG MISSING"))
+    print(f"  outcome      {r.get('outcome') or '—'}"
+          + (f": {r['outcome_detail']}" if r.get("outcome_detail") else ""))
+    print(f"  integrity    {r['integrity']}")
+    if r.get("log_path"):
+        print(f"  log          {r['log_path']} ({(r['log_size'] or 0) / 1e6:.2f} MB)"
+              + ("" if r["log_exists"] else "  LOG MISSING"))
     if r.get("score_params"):
         print(f"  scored with  {json.dumps(r['score_params'])}")
-    print("  measurements:")
+    print("  measurements:" + ("" if r["measurements"] else " none (the run did not complete: not scored)"))
     for m in r["measurements"]:
         v = "nan" if m["value"] is None else f"{m['value']:.6g}"
         print(f"    {m['name']:<28} {v:>12} {m['unit'] or '':<6} {m['verdict']}")
-    if r.get("fits"):
-        print(f"  fits         {json.dumps(r['fits'])[:200]}")
+    if r.get("fits"):   # whole, as JSON (indented: one parameter a line)
+        print("  fits:")
+        for line in json.dumps(r["fits"], indent=2, sort_keys=True).splitlines():
+            print(f"    {line}")
     return 0
+
+
+def _run_state(r) -> str:
+    """`complete, verdict pass` / `safety stop, not scored`."""
+    outcome = r.get("outcome") or "complete"
+    return f"{outcome}, verdict {r['verdict']}" if r.get("verdict") else f"{outcome}, not scored"
 
 
 def cmd_compare(args) -> int:

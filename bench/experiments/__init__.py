@@ -65,9 +65,23 @@ class Experiment:
         return self.module.plan(params, info)
 
     def analyse(self, log, params_override: dict | None = None):
+        self.check_recorded(log)
         scores = self.module.analyse(log, params_override=params_override)
         scores.series.setdefault("params", dict(log.metadata.get("experiment", {}).get("params", {})))
         return scores
+
+    def check_recorded(self, log) -> None:
+        """The parameters a log records are checked as `bench run` checks them (types, physical
+        ranges, the experiment's own rules): a log that says ``mass_kg = -0.2`` is an error naming the
+        parameter, not NaN scores. Names this bench does not know (an older log) are left alone."""
+        recorded = (log.metadata.get("experiment") or {}).get("params")
+        if not isinstance(recorded, dict):
+            return
+        try:
+            self.resolve({k: v for k, v in recorded.items() if k in self.defaults})
+        except ConfigError as exc:
+            raise ConfigError(f"{getattr(log, 'path', 'log')}: the run's recorded parameters are not valid: "
+                              f"{exc}") from None
 
     def resolve(self, overrides: list[str] | dict | None = None, *, demo: bool = False) -> dict:
         """Defaults (+ the demo table) + overrides, type-checked and validated."""

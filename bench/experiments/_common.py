@@ -16,6 +16,7 @@ import numpy as np
 
 from bench.errors import ConfigError, RecordingError
 from bench.record.messages import EVENTS_TOPIC, TRUTH_TOPIC, CaptureMessage, MarkersMessage
+from bench.record.outcome import outcome_of_events
 
 
 @dataclass
@@ -89,9 +90,14 @@ class RunLog:
             self.truth = dict(self.truth_updates[-1].get("truth", {}))
         self.complete = bool(getattr(log, "complete", True))
         self.faulted = any(e.get("kind") in ("run_faulted", "run_aborted") for e in self.events)
-        if not any(e.get("kind") == "run_end" for e in self.events):
-            why = getattr(log, "problem", None) or "the run did not finish (no run_end event)"
-            raise RecordingError(f"{getattr(log, 'path', 'log')}: cannot score an unfinished run: {why}")
+        outcome = outcome_of_events(self.events)
+        if not outcome.complete:
+            from bench.record.outcome import integrity
+
+            state = integrity(log)
+            damaged = "" if state == "intact" else f"; the file is {state}"
+            raise RecordingError(f"{getattr(log, 'path', 'log')}: not scored: the run did not complete "
+                                 f"(outcome: {outcome.text()}){damaged}")
 
     def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
         return _select(self.captures, label, tags)

@@ -29,8 +29,10 @@ G = 9.81
 
 
 def validate(p: dict) -> None:
-    if p["cycles"] < 1 or p["stroke_mm"] <= 0 or p["mass_kg"] <= 0:
-        raise ConfigError("friction: cycles >= 1, stroke_mm > 0 and mass_kg > 0 are required")
+    for key, ok, rule in (("cycles", p["cycles"] >= 1, ">= 1"), ("stroke_mm", p["stroke_mm"] > 0, "> 0"),
+                          ("mass_kg", p["mass_kg"] > 0, "> 0")):
+        if not ok:
+            raise ConfigError(f"friction: parameter {key!r} must be {rule}, got {p[key]!r}")
     if not 0 < p["middle"] <= 1:
         raise ConfigError("friction: middle must be in (0, 1]")
     import dataclasses

@@ -8,9 +8,11 @@
   success it is renamed over `path` (`os.replace`, atomic on one filesystem), on any
   failure it is removed: a good file is never replaced by a partial or empty one.
 * `run_dir(out, name, force)` — the output directory of `bench run NAME`: `--out DIR` as
-  given (refused when DIR already holds that run, unless --force), or a new time-stamped
-  directory under `logs/`; with --force the new run is recorded in a staging directory and
-  `promote`d over the old files only when it completes.
+  given (refused when DIR already holds that run completed, unless --force; an unfinished one is
+  `set_aside`), or a new time-stamped directory under `logs/`; with --force the new run is recorded
+  in a staging directory and `promote`d over the old files only when it completes.
+* `staging_dir(target)` / `replace_dir(staging, target)` — the same for the files of a whole
+  directory (`bench demo --out DIR --force`).
 """
 
 from __future__ import annotations
@@ -113,9 +115,45 @@ def run_files(directory, name: str) -> list[Path]:
     return sorted(p for p in d.iterdir() if p.name.startswith(f"{name}.") and not p.name.endswith(".tmp"))
 
 
-def run_dir(out, name: str, *, force: bool = False, root="logs") -> tuple[Path, bool]:
-    """(output directory, replacing) of one `bench run NAME`, checked before anything moves and not
-    created yet; `replacing`: DIR holds that run already and --force was given."""
+def held_run(directory, name: str) -> list[Path]:
+    """The files of a finished-or-not run NAME that DIR holds: NAME.mcap, NAME.scores.json, ..."""
+    return [p for p in run_files(directory, name) if p.suffix in (".mcap", ".json") and p.is_file()]
+
+
+def log_outcome(path):
+    """The outcome (bench.record.outcome.Outcome) of the run recorded at `path`; an unreadable
+    file or a log that is not a run's counts as unfinished."""
+    from bench.errors import BenchError
+    from bench.record.outcome import UNFINISHED, Outcome, run_outcome
+    from bench.record.reader import open_log
+
+    try:
+        with open_log(path) as log:
+            return run_outcome(log) or Outcome(UNFINISHED, "not a run's log")
+    except (BenchError, OSError, ValueError) as exc:
+        return Outcome(UNFINISHED, f"unreadable: {exc}")
+
+
+def set_aside(files: list[Path], directory: Path, name: str, word: str) -> Path:
+    """Move the files of an unfinished run NAME out of the way of a new one, into
+    DIR/NAME-<outcome>-<UTC time>/ (kept: a log is never deleted to make room)."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    base = directory / f"{name}-{word.replace(' ', '-')}-{stamp}"
+    d, k = base, 1
+    while d.exists():
+        k += 1
+        d = base.with_name(f"{base.name}-{k}")
+    d.mkdir(parents=True)
+    for p in files:
+        os.replace(p, d / p.name)
+    return d
+
+
+def run_dir(out, name: str, *, force: bool = False, root="logs") -> tuple[Path, bool, list]:
+    """(output directory, replacing, set aside) of one `bench run NAME`, checked before anything moves
+    and not created yet. `replacing`: DIR holds a completed run NAME and --force was given (refused
+    without). A run in DIR that did not complete (aborted, safety stop, failed to start) never blocks:
+    its files are moved into DIR/NAME-<outcome>-<time>/ (`set aside`: [(log, new directory)])."""
     if out is None:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         base = Path(root) / f"{stamp}-{name}"
@@ -123,14 +161,23 @@ def run_dir(out, name: str, *, force: bool = False, root="logs") -> tuple[Path, 
         while d.exists():
             k += 1
             d = base.with_name(f"{base.name}-{k}")
-        return check_output_dir(d, "run directory", create=False), False
+        return check_output_dir(d, "run directory", create=False), False, []
     d = Path(out)
-    held = [p for p in run_files(d, name) if p.suffix in (".mcap", ".json")]
+    check_output_dir(d, "--out directory", create=False)
+    held = held_run(d, name)
+    moved: list = []
+    log = d / f"{name}.mcap"
+    if held and log.is_file():
+        outcome = log_outcome(log)
+        if not outcome.complete:
+            check_output_dir(d, "--out directory")    # writable: the old files can be moved
+            moved.append((log, set_aside(held, d, name, outcome.word), outcome))
+            held = []
     if held and not force:
         raise OutputError(f"{d} already holds run {name!r} ({', '.join(p.name for p in held[:3])}); "
                           f"use --force to replace it (the old files are replaced only when the new run "
                           f"completes), or choose another --out DIR")
-    return check_output_dir(d, "--out directory", create=False), bool(held)
+    return d, bool(held), moved
 
 
 def promote(staging: Path, directory: Path) -> list[Path]:
@@ -143,3 +190,39 @@ def promote(staging: Path, directory: Path) -> list[Path]:
         moved.append(target)
     staging.rmdir()
     return moved
+
+
+def staging_dir(target: Path) -> Path:
+    """A fresh sibling directory of `target` to build its replacement in (same file system: the swap
+    is two renames)."""
+    base = target.parent / f".{target.name}.incomplete"
+    d, k = base, 1
+    while d.exists():
+        k += 1
+        d = base.with_name(f"{base.name}-{k}")
+    return d
+
+
+def replace_dir(staging: Path, target: Path) -> list[Path]:
+    """Move every entry of the finished `staging` into `target`, each in place of the entry of the
+    same name (files and whole subdirectories; what else `target` holds stays), then remove
+    `staging`. Returns the entries replaced."""
+    import shutil
+
+    trash = target / f".replaced-{os.getpid()}"
+    replaced = []
+    try:
+        for p in sorted(staging.iterdir()):
+            dest = target / p.name
+            if dest.exists():
+                trash.mkdir(exist_ok=True)
+                os.replace(dest, trash / p.name)
+                replaced.append(dest)
+            os.replace(p, dest)
+        staging.rmdir()
+    except OSError as exc:
+        raise OutputError(f"cannot put the new files into {target}: {_why(exc)}; what was not moved is in "
+                          f"{staging}") from exc
+    finally:
+        shutil.rmtree(trash, ignore_errors=True)
+    return replaced

@@ -10,6 +10,7 @@ message indexes and footer, written to a temporary name and renamed only when co
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,6 +83,11 @@ def recover(src, dst, *, chunk_size: int = 4 << 20) -> RecoverResult:
                         n += 1
                     elif isinstance(rec, (Schema, Channel)):
                         pass  # registered above from the scan
+            if dropped or lost or not log.complete:   # what the copy lacks, for whoever scores it
+                w.add_metadata("recovered", {"json": json.dumps({
+                    "source": src.name, "problem": log.problems[0] if log.problems else None,
+                    "dropped": dropped + ([f"{lost} messages on channels whose channel record was lost"]
+                                          if lost else [])})})
             w.finish()
             fo.flush()
             os.fsync(fo.fileno())

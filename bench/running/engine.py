@@ -250,7 +250,8 @@ class Engine:
                              events=self.events)
         except RunAborted as exc:
             self._safe_state("abort", park=not isinstance(exc, RunTerminated))
-            self._try_event("run_aborted", steps=done)
+            self._try_event("run_aborted", steps=done,
+                            reason="SIGTERM" if isinstance(exc, RunTerminated) else "by the operator")
             raise
         except SafetyFault as exc:
             self._safe_state(f"fault: {exc}", park=False)

@@ -17,6 +17,7 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "_hz": (0.0, 10_000.0, False),      # sample rates (the force sensors stream at most 5 kHz)
     "_mm_s": (0.0, 300.0, False),       # speeds (the protocol's act_speed holds 300 mm/s)
     "_s": (0.0, 100_000.0, True),       # durations
+    "_kg": (0.0, 1_000.0, False),       # masses (hanging weights, a weighed guided end)
 }
 #: integer parameters that count something the plan repeats
 COUNTS = ("cycles", "points", "max_points", "frames", "load_steps", "max_iterations")

@@ -32,7 +32,8 @@ def test_every_run_is_catalogued_with_its_identity(three_runs):
             for pkg in ("numpy", "scipy", "cantools", "python-can", "mcap", "canopen"):
                 assert pkg in r["identity"]["versions"]
             assert r["log_path"] == str(log_path.resolve()) and r["log_size"] == log_path.stat().st_size
-            assert r["integrity"] == "complete" and r["verdict"] == scores["verdict"]
+            assert r["integrity"] == "intact" and r["outcome"] == "complete"
+            assert r["verdict"] == scores["verdict"]
             assert [(m["name"], m["value"], m["unit"], m["verdict"]) for m in r["measurements"]] == \
                 [(m["name"], m["value"], m["unit"], m["verdict"]) for m in scores["measurements"]]
             assert r["fits"] == scores["fits"]
@@ -166,13 +167,13 @@ def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
 
 
 def test_demo_campaign_runs_and_fits_are_catalogued(tmp_path):
-    from bench.campaigns.campaign import catalogue_results, run_campaign, run_fits
+    from bench.campaigns.campaign import catalogue_campaign, run_campaign, run_fits
 
     out = tmp_path / "demo"
     results = run_campaign(out, names=["spring-calibration"], jobs=1, progress=False,
                            identity={"operator": "demo-op", "tags": {"kind": "demo"}})
     fits = run_fits(out, results)
-    assert catalogue_results(results, tmp_path / "c.sqlite", fits=fits)
+    assert catalogue_campaign(out, tmp_path / "c.sqlite")
     with Catalog(tmp_path / "c.sqlite") as c:
         (r,) = c.query(where=["kind=demo"])
         assert (r["source"], r["operator"], r["experiment"]) == ("demo", "demo-op", "spring-calibration")

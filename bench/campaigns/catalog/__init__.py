@@ -8,17 +8,25 @@ row per measurement. `catalogue(records, ...)` is what `bench run`, `demo`, `rep
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from bench.campaigns.catalog.records import record_from, record_of_log
 from bench.campaigns.catalog.store import Catalog, catalog_path
 
-__all__ = ["Catalog", "catalog_path", "record_from", "record_of_log", "catalogue", "catalogue_logs",
-           "add_catalog_arg"]
+__all__ = ["Catalog", "catalog_path", "resolve_catalog_arg", "record_from", "record_of_log", "catalogue",
+           "catalogue_logs", "add_catalog_arg", "catalogue_runs", "run_logs", "forget_logs"]
 
 
 def add_catalog_arg(parser) -> None:
     parser.add_argument("--catalog", metavar="FILE",
-                        help="run catalogue (SQLite; default $BENCH_CATALOG or logs/catalog.sqlite)")
+                        help="run catalogue (SQLite; default $BENCH_CATALOG, else [bench] catalog of the "
+                             "--config, else the per-user ~/.local/share/continuum-bench/catalog.sqlite)")
+
+
+def resolve_catalog_arg(args) -> None:
+    """args.catalog as the path the command uses (see `catalog_path`); called once by the CLI."""
+    if hasattr(args, "catalog"):
+        args.catalog = str(catalog_path(args.catalog, config=getattr(args, "config", None)))
 
 
 def catalogue(records: list[dict], catalog=None, *, scored_by: str = "run", warn=None) -> bool:
@@ -55,3 +63,51 @@ def catalogue_outcome(outcome, args, scored_by: str = "run") -> bool:
         return False
     return catalogue_logs([(outcome.log_path, outcome.scores.as_dict())], getattr(args, "catalog", None),
                           scored_by=scored_by)
+
+
+def run_logs(directory) -> list[Path]:
+    """Every run log under `directory` (NAME.mcap; not the later parts of a split recording, not the
+    hidden staging directories of an unfinished --force rerun)."""
+    from bench.campaigns.catalog.index import find_logs
+
+    d = Path(directory)
+    if not d.is_dir():
+        return []
+    return [p for p in find_logs([d]) if not any(part.startswith(".") for part in p.relative_to(d).parts)]
+
+
+def catalogue_runs(logs, catalog=None, *, scores: dict | None = None, scored_by: str = "run",
+                   warn=None) -> bool:
+    """Catalogue every run of `logs` that left a log, with its outcome (complete, aborted, safety stop,
+    failed to start, unfinished: bench/record/outcome.py). A completed run's scores come from
+    `scores` ({log path: Scores.as_dict()}), else from the NAME.scores.json beside its log, else from
+    scoring the log; the others are catalogued unscored. A warning, never an error, on failure."""
+    import json
+
+    known = {str(Path(k).resolve()): v for k, v in (scores or {}).items()}
+    items = []
+    for log in logs:
+        p = Path(log)
+        got = known.get(str(p.resolve()))
+        if got is None:
+            beside = p.with_name(f"{p.stem}.scores.json")
+            try:
+                got = json.loads(beside.read_text(encoding="utf-8")) if beside.is_file() else None
+            except (OSError, ValueError):
+                got = None
+        items.append((p, got))
+    return catalogue_logs(items, catalog, scored_by=scored_by, warn=warn)
+
+
+def forget_logs(paths, catalog=None, *, why: str, warn=None) -> None:
+    """The catalogued runs whose logs at `paths` were deleted (replaced by a --force rerun): kept, with
+    no log path and integrity "deleted: WHY", so no other run's file is taken for theirs."""
+    warn = warn or (lambda text: print(text, file=sys.stderr))
+    wanted = [str(Path(p).resolve()) for p in paths]
+    if not wanted or not catalog_path(catalog).exists():
+        return
+    try:
+        with Catalog(catalog) as cat:
+            cat.forget_logs(wanted, why)
+    except Exception as exc:  # noqa: BLE001 - bookkeeping; the runs are what matters
+        warn(f"bench: warning: the catalogue still lists the replaced logs ({exc})")

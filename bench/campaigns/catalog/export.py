@@ -10,13 +10,15 @@ from pathlib import Path
 from bench.errors import ConfigError
 
 RUN_FIELDS = ("uid", "experiment", "started_utc", "ended_utc", "operator", "specimen", "station", "seed",
-              "sim", "git_commit", "source", "sweep", "run_verdict", "log_path", "log_size", "integrity")
+              "sim", "git_commit", "source", "sweep", "run_verdict", "outcome", "outcome_detail", "log_path",
+              "log_size", "integrity")
 MEASUREMENT_FIELDS = ("measurement", "value", "unit", "verdict", "limit")
 
 
 def export_rows(runs: list[dict]) -> tuple[list[str], list[dict]]:
-    """(columns, rows): RUN_FIELDS, param.K (experiment parameters), point.K (a sweep point's
-    values, e.g. point.plant.mu), tag.K, then MEASUREMENT_FIELDS."""
+    """(columns, rows), one row per measurement (a run without any: one row): RUN_FIELDS, param.K
+    (experiment parameters), point.K (a sweep point's values, e.g. point.plant.mu), tag.K, then
+    MEASUREMENT_FIELDS."""
     params = sorted({k for r in runs for k in (r.get("params") or {})})
     points = sorted({k for r in runs for k in (r.get("point") or {})})
     tags = sorted({k for r in runs for k in (r.get("tags") or {})})
@@ -37,6 +39,8 @@ def export_rows(runs: list[dict]) -> tuple[list[str], list[dict]]:
             rows.append({**base, "measurement": m["name"], "value": m["value"], "unit": m["unit"],
                          "verdict": m["verdict"],
                          "limit": None if m.get("limit") is None else json.dumps(m["limit"], sort_keys=True)})
+        if not r.get("measurements"):   # a run that did not complete: one row, its outcome, no values
+            rows.append({**base, **dict.fromkeys(MEASUREMENT_FIELDS)})
     return cols, rows
 
 

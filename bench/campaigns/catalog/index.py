@@ -60,7 +60,7 @@ def index_logs(cat: Catalog, items, *, jobs: int = 2, dask: str | None = None, p
     run_tasks(index_task, [{"log": str(p.resolve())} for p in logs], on_result=on_result, jobs=jobs,
               dask=dask, progress=progress, desc="index")
     for uid, old in sorted(before.items()):
-        if old and Path(old).exists():
+        if not old or Path(old).exists():   # no path: a log deleted on purpose (a --force rerun)
             continue
         if uid in seen and seen[uid] != old:
             out["moved"].append((uid, old, seen[uid]))

@@ -23,9 +23,16 @@ def legacy_uid(path: Path) -> str:
     return str(uuid.uuid5(LEGACY_NAMESPACE, h.hexdigest()))
 
 
-def record_from(log, scores: dict, *, override: dict | None = None) -> dict:
-    """The catalogue record of an open log and its scores (`Scores.as_dict()`)."""
+def record_from(log, scores: dict | None, *, override: dict | None = None, outcome=None) -> dict:
+    """The catalogue record of an open log and its scores (`Scores.as_dict()`; None for a run that
+    did not complete: catalogued with its outcome and no verdict). `outcome`: the run's
+    `bench.record.outcome.Outcome` (read from the log when not given)."""
+    from bench.record.outcome import COMPLETE, integrity, run_outcome
+
     path = Path(log.path).resolve()
+    if outcome is None:
+        outcome = run_outcome(log)
+    scores = scores or {}
     md = log.metadata
     ident = identity_of(md)
     exp = md.get("experiment") if isinstance(md.get("experiment"), dict) else {}
@@ -49,9 +56,11 @@ def record_from(log, scores: dict, *, override: dict | None = None) -> dict:
         "verdict": scores.get("verdict"),
         "measurements": [{k: m.get(k) for k in ("name", "value", "unit", "verdict", "limit")}
                          for m in scores.get("measurements", [])],
-        "fits": scores.get("fits") or {}, "truth": scores.get("truth") or {},
+        "fits": scores.get("fits") or {}, "truth": scores.get("truth") or md.get("truth") or {},
         "log_path": str(path), "log_size": path.stat().st_size,
-        "integrity": "complete" if log.complete else (log.problem or "incomplete"),
+        "integrity": integrity(log),
+        "outcome": outcome.word if outcome is not None else COMPLETE,
+        "outcome_detail": outcome.detail if outcome is not None else "",
         "score_params": override or None,
         "scored_utc": now_utc(),
     }, default=str, allow_nan=False))
@@ -59,19 +68,23 @@ def record_from(log, scores: dict, *, override: dict | None = None) -> dict:
 
 def record_of_log(path, scores: dict | None = None, *, override: dict | None = None) -> dict:
     """Open `path`, score it unless `scores` are given (the experiment's analysis of the log alone),
-    and return its record."""
+    and return its record. A run that did not complete (aborted, safety stop, failed to start,
+    unfinished) is not scored: its record has its outcome and no verdict."""
     from bench import experiments
     from bench.errors import ConfigError
     from bench.record import open_log
+    from bench.record.outcome import run_outcome
 
     log = open_log(path)
     try:
-        if scores is None:
-            md = log.metadata.get("experiment")
-            if not isinstance(md, dict) or "name" not in md:
-                raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+        md = log.metadata.get("experiment")
+        if not isinstance(md, dict) or "name" not in md:
+            raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+        outcome = run_outcome(log)
+        if scores is None and outcome is not None and outcome.complete:
             scores = experiments.get(md["name"]).analyse(log, params_override=override).as_dict()
-        return record_from(log, scores, override=override)
+        return record_from(log, scores if outcome is None or outcome.complete else None,
+                           override=override, outcome=outcome)
     finally:
         close = getattr(log, "close", None)
         if close:

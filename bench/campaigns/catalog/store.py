@@ -18,9 +18,10 @@ from pathlib import Path
 
 from bench.errors import ConfigError
 
-SCHEMA_VERSION = 1
-DEFAULT_PATH = Path("logs") / "catalog.sqlite"
+SCHEMA_VERSION = 2
 ENV = "BENCH_CATALOG"
+#: the per-user catalogue: $XDG_DATA_HOME/continuum-bench/catalog.sqlite (~/.local/share/... by default)
+APP_DIR = "continuum-bench"
 BUSY_TIMEOUT_S = 60.0
 
 #: the schema of each version (applied in order to a fresh or older catalogue)
@@ -45,23 +46,65 @@ CREATE TABLE tags (
 CREATE TABLE failures (
     key TEXT PRIMARY KEY, kind TEXT, label TEXT, task TEXT, error TEXT, attempts INTEGER, at_utc TEXT);
 """,
+    # every run that left a log, with how it ended (bench/record/outcome.py); version 1 held only
+    # completed, scored runs, and called an intact file "complete"
+    2: """
+ALTER TABLE runs ADD COLUMN outcome TEXT;
+ALTER TABLE runs ADD COLUMN outcome_detail TEXT;
+UPDATE runs SET outcome = 'complete', outcome_detail = '' WHERE outcome IS NULL;
+UPDATE runs SET integrity = 'intact' WHERE integrity = 'complete';
+CREATE INDEX runs_outcome ON runs(outcome);
+""",
 }
 
 RUN_COLUMNS = ("uid", "experiment", "started_utc", "ended_utc", "operator", "specimen", "station", "seed",
                "sim", "git_commit", "source", "sweep", "point_key", "verdict", "params", "point", "identity",
-               "fits", "truth", "log_path", "log_size", "integrity", "score_params", "scored_by",
-               "scored_utc", "catalogued_utc")
+               "fits", "truth", "log_path", "log_size", "integrity", "outcome", "outcome_detail",
+               "score_params", "scored_by", "scored_utc", "catalogued_utc")
 JSON_COLUMNS = {"params", "point", "identity", "fits", "truth", "score_params"}
-#: columns `--where KEY=VALUE` may name directly (anything else: a tag; param.K: an experiment parameter)
-WHERE_COLUMNS = {"experiment", "operator", "specimen", "station", "seed", "sim", "git_commit", "source",
-                 "sweep", "verdict", "integrity"}
+#: columns `--where KEY=VALUE` may name directly (also param.K, point.K / plant.K, tag.K, a bare tag name)
+WHERE_COLUMNS = {"uid", "experiment", "started_utc", "ended_utc", "operator", "specimen", "station", "seed",
+                 "sim", "git_commit", "source", "sweep", "verdict", "integrity", "outcome", "log_path"}
+#: the names `bench runs export` gives columns that the catalogue names otherwise
+WHERE_ALIASES = {"run_verdict": "verdict"}
+VERDICTS = ("pass", "marginal", "fail")
 #: columns that describe the cataloguing, not the run (left out when comparing catalogues)
 BOOKKEEPING = ("scored_by", "scored_utc", "catalogued_utc")
 
 
-def catalog_path(arg: str | os.PathLike | None = None) -> Path:
-    """--catalog FILE, else $BENCH_CATALOG, else logs/catalog.sqlite."""
-    return Path(arg or os.environ.get(ENV) or DEFAULT_PATH)
+def user_catalog() -> Path:
+    """The per-user default: one catalogue for every directory a user runs the bench from."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / APP_DIR / "catalog.sqlite"
+
+
+def station_catalog(config: str | os.PathLike | None) -> Path | None:
+    """``[bench] catalog`` of a bench config (relative to the config file), or None. Read on its own
+    (the config is validated by the command that uses it)."""
+    import tomllib
+
+    if not config:
+        return None
+    p = Path(config)
+    try:
+        with open(p, "rb") as f:
+            value = (tomllib.load(f).get("bench") or {}).get("catalog")
+    except (OSError, tomllib.TOMLDecodeError, AttributeError):
+        return None   # the command's own config loading names the problem
+    if not isinstance(value, str) or not value:
+        return None
+    q = Path(value).expanduser()
+    return q if q.is_absolute() else p.parent / q
+
+
+def catalog_path(arg: str | os.PathLike | None = None, *, config: str | os.PathLike | None = None) -> Path:
+    """Where the catalogue is: --catalog FILE, else $BENCH_CATALOG, else the station's ``[bench]
+    catalog`` of --config FILE, else the per-user catalogue (`user_catalog`)."""
+    if arg:
+        return Path(arg)
+    if os.environ.get(ENV):
+        return Path(os.environ[ENV])
+    return station_catalog(config) or user_catalog()
 
 
 def _utc() -> str:
@@ -72,20 +115,111 @@ def _dumps(v) -> str | None:
     return None if v is None else json.dumps(v, sort_keys=True, allow_nan=False, default=str)
 
 
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+class CatalogError(ConfigError):
+    """A catalogue file that is not one, or is damaged (exit 2; the logs rebuild it)."""
+
+
+def _damaged(path, exc) -> CatalogError:
+    return CatalogError(f"catalogue {path}: the file is damaged ({exc}); the logs are the truth: move it "
+                        "away and rebuild it with `bench runs index DIR...`")
+
+
+def _is_damage(exc: sqlite3.Error) -> bool:
+    """A damaged or foreign file (not a lock another writer holds, which is waited for)."""
+    return isinstance(exc, sqlite3.DatabaseError) and not (
+        isinstance(exc, sqlite3.OperationalError) and ("locked" in str(exc) or "busy" in str(exc)))
+
+
+class _Cursor(sqlite3.Cursor):
+    """Rows are read lazily: a damaged page found while iterating is a CatalogError too."""
+
+    path: Path
+
+    def __next__(self):
+        try:
+            return super().__next__()
+        except sqlite3.Error as exc:
+            if _is_damage(exc):
+                raise _damaged(self.path, exc) from None
+            raise
+
+    def fetchone(self):
+        try:
+            return super().fetchone()
+        except sqlite3.Error as exc:
+            if _is_damage(exc):
+                raise _damaged(self.path, exc) from None
+            raise
+
+    def fetchall(self):
+        return list(self)
+
+
+class _Connection(sqlite3.Connection):
+    """sqlite3's connection with every damaged-file error turned into a CatalogError (one line,
+    exit 2, how to rebuild), at any statement and any row."""
+
+    path: Path = Path("?")
+
+    def execute(self, sql, parameters=(), /):
+        cur = self.cursor(_Cursor)
+        cur.path = self.path
+        try:
+            return cur.execute(sql, parameters)
+        except sqlite3.Error as exc:
+            if _is_damage(exc):
+                raise _damaged(self.path, exc) from None
+            raise
+
+    def executemany(self, sql, parameters, /):
+        cur = self.cursor(_Cursor)
+        cur.path = self.path
+        try:
+            return cur.executemany(sql, parameters)
+        except sqlite3.Error as exc:
+            if _is_damage(exc):
+                raise _damaged(self.path, exc) from None
+            raise
+
+
+def _check_file(path: Path) -> None:
+    """A file that exists must be a SQLite database (an empty file is not: sqlite would silently
+    make a new catalogue of it)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(SQLITE_MAGIC))
+    except OSError as exc:
+        raise CatalogError(f"catalogue {path}: cannot read ({exc.strerror or exc})") from None
+    if head != SQLITE_MAGIC:
+        what = "an empty file" if not head else "not a SQLite file"
+        raise CatalogError(f"catalogue {path} is not a run catalogue ({what}); give another --catalog FILE, "
+                           "or move it away and rebuild the catalogue with `bench runs index DIR...`")
+
+
 class Catalog:
     """One catalogue file. Use as a context manager (or call close())."""
 
     def __init__(self, path: str | os.PathLike | None = None, *, create: bool = True):
         self.path = catalog_path(path)
         if not self.path.exists() and not create:
-            raise ConfigError(f"catalogue {self.path} does not exist (runs are catalogued by `bench run`, "
-                              "`bench demo`, `bench replay`, `bench sweep`; `bench runs index DIR` builds "
-                              "one from logs; --catalog FILE or $BENCH_CATALOG names another)")
+            raise CatalogError(f"catalogue {self.path} does not exist (runs are catalogued by `bench run`, "
+                               "`bench demo`, `bench replay`, `bench sweep`; `bench runs index DIR` builds "
+                               "one from logs; --catalog FILE or $BENCH_CATALOG names another)")
+        if self.path.is_dir():
+            raise CatalogError(f"catalogue {self.path} is a directory; give a file, e.g. "
+                               f"--catalog {self.path / 'catalog.sqlite'}")
+        if not self.path.exists():
+            self._create()
+        _check_file(self.path)
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+            self.db = sqlite3.connect(self.path, timeout=BUSY_TIMEOUT_S, isolation_level=None,
+                                      factory=_Connection)
         except (OSError, sqlite3.Error) as exc:
-            raise ConfigError(f"catalogue {self.path}: cannot open ({exc})") from None
+            raise CatalogError(f"catalogue {self.path}: cannot open ({exc})") from None
+        self.db.path = self.path
         self.db.row_factory = sqlite3.Row
         try:
             self.db.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
@@ -93,10 +227,41 @@ class Catalog:
             self.db.execute("PRAGMA foreign_keys = ON")
             self.db.execute("PRAGMA synchronous = NORMAL")
             self._migrate()
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, ConfigError) as exc:
             self.db.close()
-            raise ConfigError(f"catalogue {self.path}: not a usable SQLite catalogue ({exc}); move it away "
-                              "and rebuild it with `bench runs index DIR...`") from None
+            if isinstance(exc, ConfigError):
+                raise
+            raise CatalogError(f"catalogue {self.path}: not a usable SQLite catalogue ({exc}); move it "
+                               "away and rebuild it with `bench runs index DIR...`") from None
+
+    def _create(self) -> None:
+        """A new catalogue appears whole: built under a temporary name, then linked into place (so a
+        0-byte file is never a catalogue being made, and two processes creating it at once agree)."""
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}-{time.monotonic_ns()}.new")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            db = sqlite3.connect(tmp, isolation_level=None)
+            try:
+                db.execute("PRAGMA journal_mode = WAL")
+                for v in range(1, SCHEMA_VERSION + 1):
+                    for stmt in MIGRATIONS[v].split(";"):
+                        if stmt.strip():
+                            db.execute(stmt)
+                db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            finally:
+                db.close()
+            try:
+                os.link(tmp, self.path)
+            except FileExistsError:
+                pass                              # another process made it first: use theirs
+            except OSError:                       # a file system without hard links
+                if not self.path.exists():
+                    os.replace(tmp, self.path)
+        except (OSError, sqlite3.Error) as exc:
+            raise CatalogError(f"catalogue {self.path}: cannot create ({exc})") from None
+        finally:
+            for p in (tmp, Path(f"{tmp}-wal"), Path(f"{tmp}-shm")):
+                p.unlink(missing_ok=True)
 
     # -- plumbing ----------------------------------------------------------------------------------
     @staticmethod
@@ -127,6 +292,9 @@ class Catalog:
     def _migrate(self) -> None:
         def migrate(db):
             version = db.execute("PRAGMA user_version").fetchone()[0]
+            if version == 0 and db.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()[0]:
+                raise CatalogError(f"catalogue {self.path} is a SQLite database of something else (tables "
+                                   "but no catalogue schema); give another --catalog FILE")
             if version > SCHEMA_VERSION:
                 raise ConfigError(f"catalogue {self.path} has schema version {version}, newer than this "
                                   f"bench's {SCHEMA_VERSION}: update continuum-bench")
@@ -195,6 +363,16 @@ class Catalog:
             return True
         return self._write(write)
 
+    def forget_logs(self, paths: list[str], why: str) -> int:
+        """Runs whose log files at `paths` were deleted: log path cleared, integrity "deleted: WHY"."""
+        def write(db):
+            n = 0
+            for p in paths:
+                n += db.execute("UPDATE runs SET log_path = NULL, log_size = NULL, integrity = ? "
+                                "WHERE log_path = ?", (f"deleted: {why}", p)).rowcount
+            return n
+        return self._write(write)
+
     def set_log_path(self, uid: str, path: str, size: int | None) -> None:
         self._write(lambda db: db.execute("UPDATE runs SET log_path = ?, log_size = ? WHERE uid = ?",
                                           (path, size, uid)))
@@ -246,45 +424,94 @@ class Catalog:
             q, a = q + " WHERE kind = ?", (kind,)
         return [dict(r) for r in self.db.execute(q + " ORDER BY at_utc, key", a)]
 
+    def known(self, what: str) -> list[str]:
+        """What the catalogue's runs hold, for filters and their error messages: "experiment",
+        "sweep", "tag" (tag keys), "param" (experiment parameter names), "point" (sweep point keys)."""
+        each = "SELECT DISTINCT j.key FROM runs, json_each(runs.{0}) j WHERE json_valid({0})"
+        q = {"experiment": "SELECT DISTINCT experiment FROM runs",
+             "sweep": "SELECT DISTINCT sweep FROM runs WHERE sweep IS NOT NULL",
+             "tag": "SELECT DISTINCT key FROM tags",
+             "param": each.format("params"), "point": each.format("point")}[what]
+        return sorted(str(r[0]) for r in self.db.execute(q) if r[0] is not None)
+
     def query(self, *, experiment: str | None = None, since: str | None = None, where=(),
               verdict: str | None = None, sweep: str | None = None, measurements: bool = True) -> list[dict]:
-        """Runs matching every filter, oldest first. `where`: "KEY=VALUE" items (a column of
-        WHERE_COLUMNS, param.NAME for an experiment parameter, otherwise a tag)."""
+        """Runs matching every filter, oldest first. `where`: "KEY=VALUE" items (see `where_clause`).
+        A filter naming nothing the catalogue or the bench knows (a typo) is a ConfigError listing
+        the valid names, never an empty answer."""
         sql, args = ["SELECT * FROM runs WHERE 1"], []
         if experiment:
+            from bench import experiments as registry
+
+            names = set(registry.names()) | set(self.known("experiment"))
+            if experiment not in names:
+                raise ConfigError(f"--experiment {experiment!r}: no such experiment (known: "
+                                  f"{', '.join(sorted(names))})")
             sql.append("AND experiment = ?")
             args.append(experiment)
         if since:
             sql.append("AND started_utc >= ?")
             args.append(normalise_since(since))
         if verdict:
+            if verdict not in VERDICTS:
+                raise ConfigError(f"--verdict {verdict!r}: expected one of {', '.join(VERDICTS)}")
             sql.append("AND verdict = ?")
             args.append(verdict)
         if sweep:
+            sweeps = self.known("sweep")
+            if sweep not in sweeps:
+                raise ConfigError(f"--sweep {sweep!r}: no such sweep in {self.path} (sweeps: "
+                                  f"{', '.join(sweeps) or 'none'})")
             sql.append("AND sweep = ?")
             args.append(sweep)
         for item in where:
-            key, sep, value = str(item).partition("=")
-            if not sep or not key:
-                raise ConfigError(f"--where {item!r}: expected KEY=VALUE (a tag, or one of "
-                                  f"{', '.join(sorted(WHERE_COLUMNS))}, or param.NAME)")
-            if key in WHERE_COLUMNS:
-                if key == "sim":
-                    value = str(int(value.lower() in ("1", "true", "yes")))
-                sql.append(f"AND CAST({key} AS TEXT) = ?")
-            elif key.startswith("param."):
-                sql.append("AND CAST(json_extract(params, ?) AS TEXT) = ?")
-                args.append("$." + json.dumps(key[6:]))
-            elif key.startswith("plant."):
-                sql.append("AND CAST(json_extract(point, ?) AS TEXT) = ?")
-                args.append("$." + json.dumps(key))
-            else:
-                sql.append("AND EXISTS (SELECT 1 FROM tags t WHERE t.uid = runs.uid AND t.key = ? "
-                           "AND t.value = ?)")
-                args.append(key)
-            args.append(value)
+            clause, values = self.where_clause(str(item))
+            sql.append(clause)
+            args.extend(values)
         sql.append("ORDER BY started_utc, uid")
         return [self._row(r, measurements) for r in self.db.execute(" ".join(sql), args)]
+
+    def where_clause(self, item: str) -> tuple[str, list]:
+        """One `--where KEY=VALUE`: KEY is a run column (the names `bench runs export` writes:
+        experiment, operator, verdict or run_verdict, outcome, ...), ``param.NAME`` (an experiment
+        parameter), ``point.NAME`` / ``plant.NAME`` (a sweep point's value), ``tag.NAME``, or a
+        bare tag name. Anything else is an error listing what is valid."""
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"--where {item!r}: expected KEY=VALUE ({self._where_help()})")
+        col = WHERE_ALIASES.get(key, key)
+        if col in WHERE_COLUMNS:
+            if col == "sim":
+                value = str(int(value.lower() in ("1", "true", "yes")))
+            return f"AND CAST({col} AS TEXT) = ?", [value]
+        prefix, _, name = key.partition(".")
+        if prefix == "param" and name:
+            self._must_know("param", name, key)
+            return "AND CAST(json_extract(params, ?) AS TEXT) = ?", ["$." + json.dumps(name), value]
+        if prefix in ("point", "plant") and name:
+            point_key = name if prefix == "point" else key   # point.plant.mu = plant.mu
+            self._must_know("point", point_key, key)
+            return "AND CAST(json_extract(point, ?) AS TEXT) = ?", ["$." + json.dumps(point_key), value]
+        tag = name if prefix == "tag" and name else key
+        if prefix == "tag" or tag in self.known("tag"):
+            self._must_know("tag", tag, key)
+            return ("AND EXISTS (SELECT 1 FROM tags t WHERE t.uid = runs.uid AND t.key = ? AND t.value = ?)",
+                    [tag, value])
+        raise ConfigError(f"--where {item!r}: unknown key {key!r} ({self._where_help()})")
+
+    def _must_know(self, what: str, name: str, key: str) -> None:
+        known = self.known(what)
+        if name not in known:
+            label = {"param": "experiment parameter", "point": "sweep point value", "tag": "tag"}[what]
+            raise ConfigError(f"--where {key}=...: no catalogued run has the {label} {name!r} "
+                              f"(known: {', '.join(known) or 'none'})")
+
+    def _where_help(self) -> str:
+        tags = self.known("tag")
+        return ("a run column: " + ", ".join(sorted(WHERE_COLUMNS | set(WHERE_ALIASES)))
+                + "; or param.NAME, point.NAME (plant.NAME), tag.NAME"
+                + (f"; tags in this catalogue: {', '.join(tags)}" if tags else ""))
 
     def dump(self, *, exclude=BOOKKEEPING) -> dict[str, dict]:
         """Every run by uid (measurements and tags included), bookkeeping columns left out: two
