@@ -10,9 +10,13 @@ Both are written and read with OpenCV's `cv2.FileStorage` (YAML), temporary file
   ``projection_matrix`` as ``{rows, cols, data}``, ``distortion_model: plumb_bob``.
 
 The bench's measurement plane (the board pose in the bending plane) has no place in either
-format; it is written as extra keys (``bench_plane_rvec``, ``bench_plane_tvec_mm``) that other
-tools ignore. A file without them (made by another tool) imports with ``plane=None``: set the
-plane from a view of the board (`vision.calibration.set_plane`) before measuring.
+format. The OpenCV file carries it as extra keys (``bench_plane_rvec``, ``bench_plane_tvec_mm``) that
+other tools ignore. The ROS file stays plain camera_info — written as text, as
+camera_calibration_parsers writes it, so any YAML loader (PyYAML's ``safe_load`` included) reads it
+— and the plane goes into a file of its own beside it, ``NAME.bench-plane.yaml`` (plain numbers and
+lists; `ros_plane_path`), which the import reads when it is there. A file without a plane (made by
+another tool) imports with ``plane=None``: set the plane from a view of the board
+(`vision.calibration.set_plane`) before measuring.
 """
 
 from __future__ import annotations
@@ -48,22 +52,61 @@ def _write(path: Path, fill) -> None:
         raise
 
 
+def ros_plane_path(path) -> Path:
+    """The plane file beside a ROS camera_info export: ``cam.yaml`` → ``cam.bench-plane.yaml``."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}.bench-plane.yaml")
+
+
+def _num(v: float) -> str:
+    return repr(float(v)) if np.isfinite(v) else (".nan" if np.isnan(v) else (".inf" if v > 0 else "-.inf"))
+
+
+def _flow(values) -> str:
+    return "[" + ", ".join(_num(v) for v in np.asarray(values, float).ravel()) + "]"
+
+
+def _ros_text(cal: Calibration, camera_name: str) -> str:
+    """camera_info YAML as camera_calibration_parsers writes it: plain maps, numbers and lists."""
+    k = np.asarray(cal.camera_matrix, float)
+    d = np.asarray(cal.dist_coeffs, float).ravel()
+    w, h = (int(v) for v in cal.image_size)
+    p = np.hstack([k, np.zeros((3, 1))])
+
+    def matrix(name, rows, cols, data):
+        return f"{name}:\n  rows: {rows}\n  cols: {cols}\n  data: {_flow(data)}\n"
+
+    return (f"image_width: {w}\nimage_height: {h}\ncamera_name: {json.dumps(camera_name)}\n"
+            + matrix("camera_matrix", 3, 3, k) + "distortion_model: plumb_bob\n"
+            + matrix("distortion_coefficients", 1, d.size, d)
+            + matrix("rectification_matrix", 3, 3, np.eye(3))
+            + matrix("projection_matrix", 3, 4, p))
+
+
+def _plane_text(cal: Calibration, ros_name: str) -> str:
+    return (f"# the continuum-bench measurement plane of the camera_info {ros_name} (the board pose in the "
+            "bending plane;\n# `bench vision calibrate --import` reads it with that file)\n"
+            f"bench_plane_rvec: {_flow(cal.plane_rvec)}\nbench_plane_tvec_mm: {_flow(cal.plane_tvec_mm)}\n"
+            f"bench_plane_rms_px: {_num(cal.plane_rms_px)}\nbench_board: {json.dumps(cal.board)}\n")
+
+
+def _write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=".cal-", suffix=".yaml", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
 def _plane(fs, cal: Calibration) -> None:
     fs.write("bench_plane_rvec", np.asarray(cal.plane_rvec, float).reshape(3, 1))
     fs.write("bench_plane_tvec_mm", np.asarray(cal.plane_tvec_mm, float).reshape(3, 1))
     fs.write("bench_plane_rms_px", float(cal.plane_rms_px))
     fs.write("bench_board", cal.board)
-
-
-def _struct(fs, name: str, rows: int, cols: int, data) -> None:
-    fs.startWriteStruct(name, cv2.FileNode_MAP)
-    fs.write("rows", rows)
-    fs.write("cols", cols)
-    fs.startWriteStruct("data", cv2.FileNode_SEQ | cv2.FileNode_FLOW)
-    for v in np.asarray(data, float).ravel():
-        fs.write("", float(v))
-    fs.endWriteStruct()
-    fs.endWriteStruct()
 
 
 def export_calibration(cal: Calibration, path, fmt: str, camera_name: str = "bench_camera") -> None:
@@ -79,19 +122,11 @@ def export_calibration(cal: Calibration, path, fmt: str, camera_name: str = "ben
             fs.write("distortion_coefficients", d.reshape(1, -1))
             fs.write("avg_reprojection_error", float(cal.rms_px))
             _plane(fs, cal)
-    elif fmt == "ros":
-        p = np.hstack([k, np.zeros((3, 1))])
-
-        def fill(fs):
-            fs.write("image_width", w)
-            fs.write("image_height", h)
-            fs.write("camera_name", camera_name)
-            _struct(fs, "camera_matrix", 3, 3, k)
-            fs.write("distortion_model", "plumb_bob")
-            _struct(fs, "distortion_coefficients", 1, len(d), d)
-            _struct(fs, "rectification_matrix", 3, 3, np.eye(3))
-            _struct(fs, "projection_matrix", 3, 4, p)
-            _plane(fs, cal)
+    elif fmt == "ros":   # plain camera_info; the plane in a file of its own beside it
+        path = Path(path)
+        _write_text(ros_plane_path(path), _plane_text(cal, path.name))
+        _write_text(path, _ros_text(cal, camera_name))
+        return
     else:
         raise VisionError(f"export format {fmt!r}: choose one of {', '.join(FORMATS)}")
     _write(Path(path), fill)
@@ -101,6 +136,8 @@ def _matrix(fs, name: str, path) -> np.ndarray | None:
     node = fs.getNode(name)
     if node.empty() or node.isNone():
         return None
+    if node.isSeq():  # a plain list
+        return np.asarray([node.at(i).real() for i in range(node.size())], float)
     if node.isMap():  # ROS {rows, cols, data}
         rows, cols = int(node.getNode("rows").real()), int(node.getNode("cols").real())
         data = node.getNode("data")
@@ -146,11 +183,16 @@ def import_calibration(path) -> tuple[Calibration, bool]:
             raise VisionError(f"{path}: camera_matrix must be 3x3 and distortion_coefficients 4 or 5 finite "
                               "values")
         d = np.concatenate([d, np.zeros(5 - d.size)])
-        rvec, tvec = _matrix(fs, "bench_plane_rvec", path), _matrix(fs, "bench_plane_tvec_mm", path)
+        plane_fs, src = fs, path
+        side = ros_plane_path(path)
+        if fs.getNode("bench_plane_rvec").empty() and side.is_file():   # a ROS export's plane file
+            plane_fs = cv2.FileStorage(str(side), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_FORMAT_YAML)
+            src = side
+        rvec, tvec = _matrix(plane_fs, "bench_plane_rvec", src), _matrix(plane_fs, "bench_plane_tvec_mm", src)
         has_plane = rvec is not None and tvec is not None and rvec.size == 3 and tvec.size == 3
         err = fs.getNode("avg_reprojection_error")
-        prms = fs.getNode("bench_plane_rms_px")
-        board = fs.getNode("bench_board")
+        prms = plane_fs.getNode("bench_plane_rms_px")
+        board = plane_fs.getNode("bench_board")
         cal = Calibration((int(w), int(h)), k, d,
                           rvec.ravel() if has_plane else np.full(3, np.nan),
                           tvec.ravel() if has_plane else np.full(3, np.nan),
@@ -158,6 +200,8 @@ def import_calibration(path) -> tuple[Calibration, bool]:
                           plane_rms_px=prms.real() if not prms.empty() else float("nan"),
                           board=board.string() if not board.empty() and board.isString() else "",
                           views=[f"imported from {path.name}"])
+        if plane_fs is not fs:
+            plane_fs.release()
     finally:
         fs.release()
     return cal, has_plane

@@ -126,6 +126,14 @@ def analyse_log(path, override: dict | None = None):
         log.close()
 
 
+def replay_outputs(logs, out_dir) -> list[Path]:
+    """What `bench replay` of `logs` into `out_dir` writes: NAME.scores.json and NAME.series.json (NAME:
+    the log's file name, as `replay_log` names them) and summary.md."""
+    out = Path(out_dir)
+    return [out / "summary.md"] + [out / f"{Path(p).stem}.{kind}.json" for p in logs
+                                   for kind in ("scores", "series")]
+
+
 def replay_log(path, out_dir, override: dict | None = None) -> dict:
     """Score one log; writes NAME.scores.json (NAME = the experiment, or the log's file name when
     it differs, so that several logs of one experiment do not overwrite each other)."""

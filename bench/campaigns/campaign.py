@@ -296,6 +296,8 @@ def fit_many_cli(args) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "fits.json").write_text(json.dumps(res, indent=2) + "\n")
+        from bench.record.outputs import write_text_atomic
+
+        write_text_atomic(out / "fits.json", json.dumps(res, indent=2) + "\n")
         print(f"wrote {out}/fits.json")
     return 0 if not bad else 1

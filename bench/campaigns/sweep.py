@@ -315,8 +315,10 @@ def write_summary(out_dir: str | Path, tasks: list[dict], catalog) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     header, rows, runs = summary(tasks, catalog)
     md = summary_markdown(header, rows)
-    (out / "sweep.md").write_text(md + "\n", encoding="utf-8")
-    (out / "sweep.json").write_text(json.dumps({"header": header, "rows": rows}, indent=1) + "\n")
+    from bench.record.outputs import write_text_atomic
+
+    write_text_atomic(out / "sweep.md", md + "\n")
+    write_text_atomic(out / "sweep.json", json.dumps({"header": header, "rows": rows}, indent=1) + "\n")
     axes = list(tasks[0]["point"]) if tasks else []
     n_axes = len(axes)
     plots = []

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from bench.errors import ConfigError
@@ -28,37 +26,22 @@ def register(sub) -> None:
                    help="the DBC to write (e.g. bench-nodes.dbc)")
     p.add_argument("--bus", metavar="NAME",
                    help="only the devices of this bus (needed when two buses reuse node ids)")
-    p.add_argument("--force", action="store_true", help="replace an existing output file")
+    from bench.record.outputs import add_force_arg
+
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
-def _check_output(path: Path, force: bool) -> None:
-    if path.suffix.lower() != ".dbc":
-        raise ConfigError(f"-o {path}: the output must be a .dbc file")
-    if path.is_dir():
-        raise ConfigError(f"-o {path}: is a directory; give a file name such as {path / 'bench-nodes.dbc'}")
-    if path.exists() and not force:
-        raise ConfigError(f"-o {path}: the file exists; add --force to replace it or choose another name")
-    parent = path.parent
-    if not parent.is_dir():
-        raise ConfigError(f"-o {path}: the directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise ConfigError(f"-o {path}: the directory {parent} is not writable")
-
-
 def run(args) -> int:
+    from bench.record.outputs import check_output_file, write_text_atomic
+
     out = Path(args.output)
-    _check_output(out, args.force)
+    if out.suffix.lower() != ".dbc":
+        raise ConfigError(f"-o {out}: the output must be a .dbc file")
+    check_output_file(out, "-o DBC file", force=args.force)
     cfg = load_config(SIM_CONFIG_PATH if args.sim else args.config)
     text = node_dbc_text(cfg, bus=args.bus)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, out)  # a finished file or none: never a half-written DBC
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise ConfigError(f"-o {out}: cannot write: {exc}") from None
+    write_text_atomic(out, text)   # a finished file or none: never a half-written DBC
     n = len(node_database(cfg, bus=args.bus).messages)
     print(f"wrote {out}: {n} messages for {cfg.name!r}"
           + (f" (bus {args.bus})" if args.bus else ""), file=sys.stderr)

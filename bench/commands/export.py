@@ -15,14 +15,24 @@ import csv
 import hashlib
 import json
 import math
+import os
 import re
+import shutil
+import tempfile
 from datetime import datetime
 from pathlib import Path
 
 import can
 
 from bench.errors import RecordingError
-from bench.record.outputs import atomic_write, check_output_dir, check_output_file, temp_path
+from bench.record.outputs import (
+    OutputError,
+    add_force_arg,
+    atomic_write,
+    check_output_dir,
+    check_output_file,
+    temp_path,
+)
 from bench.record.reader import open_log
 
 CAN_FORMATS = {".asc", ".blf", ".csv", ".log"}
@@ -36,7 +46,8 @@ def register(sub) -> None:
     p = sub.add_parser("export", help="export a log's CAN frames (asc/blf/csv) or decoded topics (CSV)",
                        description="Export the raw CAN frames of a log with python-can's writers (--can "
                                    "FILE.asc|.blf|.csv) and/or one CSV per decoded JSON topic (--csv DIR). "
-                                   "Exit status: 0 written, 2 bad input or output, or nothing to export.")
+                                   "Every output appears only when all of them are complete: an error "
+                                   "writes nothing. An existing output is refused unless --force.")
     p.add_argument("log", help="the .mcap log")
     p.add_argument("--all-parts", action="store_true",
                    help="read a split recording's later parts (NAME.part001.mcap, ...) too")
@@ -46,6 +57,7 @@ def register(sub) -> None:
     p.add_argument("--direction", choices=("rx", "tx", "both"), default="both",
                    help="which frames to export (default both)")
     p.add_argument("--csv", metavar="DIR", help="write one CSV per decoded topic into DIR")
+    add_force_arg(p, "replace an existing --can FILE, write into a non-empty --csv DIR")
     p.set_defaults(func=run)
 
 
@@ -65,10 +77,13 @@ def printable(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
-def export_can(log, path: Path, buses=None, directions=("rx", "tx")) -> int:
+def export_can(log, path: Path, buses=None, directions=("rx", "tx"), *, name: Path | None = None) -> int:
+    """Write the log's CAN frames to `path` (its suffix names the format); `name`: the path to say in
+    messages (the final one, when `path` is a temporary file)."""
+    name = name or path
     suffix = path.suffix.lower()
     if suffix not in CAN_FORMATS:
-        raise RecordingError(f"export: {path}: unsupported CAN log format {suffix!r} "
+        raise RecordingError(f"export: {name}: unsupported CAN log format {suffix!r} "
                              f"(use one of {sorted(CAN_FORMATS)})")
     names = sorted({t.split("/")[2] for t in log.topics if t.startswith("/can/") and t.count("/") >= 3})
     index: dict[str, int] = {}
@@ -86,8 +101,8 @@ def export_can(log, path: Path, buses=None, directions=("rx", "tx")) -> int:
         if n_batches:
             raise RecordingError(f"export: no CAN frame of {log.path} matches --bus {buses or 'all'} "
                                  f"--direction {'/'.join(directions)} (the log's buses: {', '.join(names)}); "
-                                 f"nothing written to {path}")
-        raise RecordingError(f"export: {log.path} holds no CAN frames; nothing written to {path}")
+                                 f"nothing written to {name}")
+        raise RecordingError(f"export: {log.path} holds no CAN frames; nothing written to {name}")
     n = 0
     with atomic_write(path) as tmp:
         # ASC stores the start as a date with millisecond resolution and the frames relative to the
@@ -163,6 +178,7 @@ def csv_names(topics) -> dict[str, str]:
 
 
 def export_csv(log, out_dir: Path) -> dict[str, int]:
+    """One CSV per decoded JSON topic into `out_dir` (made when missing)."""
     out_dir = check_output_dir(out_dir, "CSV output directory")
     topics = [t for t, i in log.topics.items()
               if i.encoding == "json" and i.schema != "bench.CanFrameBatch" and t not in log.undecodable]
@@ -205,22 +221,64 @@ def run(args) -> int:
     if not args.can and not args.csv:
         raise RecordingError("export: nothing to do; give --can FILE and/or --csv DIR")
     if args.can:
-        check_output_file(args.can, "CAN export file")
+        check_output_file(args.can, "CAN export file", force=args.force)
     if args.csv:
-        check_output_dir(args.csv, "CSV output directory")
-    with open_log(args.log, all_parts=args.all_parts) as log:
-        if args.can:
-            dirs = ("rx", "tx") if args.direction == "both" else (args.direction,)
-            n = export_can(log, Path(args.can), args.bus, dirs)
-            print(f"wrote {n} CAN frames to {args.can}")
-            lossy = LOSSY.get(Path(args.can).suffix.lower())
-            if lossy:
-                print(f"note: {lossy}; use .asc or .blf for a lossless copy")
-        if args.csv:
-            written = export_csv(log, Path(args.csv))
-            names = csv_names(written)
-            print(f"wrote {len(written)} CSV files to {args.csv}: "
-                  + ", ".join(f"{printable(t)} -> {names[t]}.csv ({n} rows)" for t, n in written.items()))
-        if log.problem:
-            print(f"note: {log.path}: {printable(log.problem)}")
+        check_output_dir(args.csv, "CSV output directory", create=False)
+        if Path(args.csv).is_dir() and any(Path(args.csv).iterdir()) and not args.force:
+            raise OutputError(f"CSV output directory {args.csv} is not empty; add --force to write into it "
+                              "(files of the same name are replaced), or choose another directory")
+    staged: list[tuple[Path, Path]] = []   # (where it was written, where it goes): moved at the end
+    said = []
+    try:
+        with open_log(args.log, all_parts=args.all_parts) as log:
+            if args.can:
+                can_path = Path(args.can)
+                tmp = temp_path(can_path)
+                staged.append((tmp, can_path))
+                dirs = ("rx", "tx") if args.direction == "both" else (args.direction,)
+                n = export_can(log, tmp, args.bus, dirs, name=can_path)
+                said.append(f"wrote {n} CAN frames to {args.can}")
+                lossy = LOSSY.get(can_path.suffix.lower())
+                if lossy:
+                    said.append(f"note: {lossy}; use .asc or .blf for a lossless copy")
+            if args.csv:
+                target = Path(args.csv)
+                stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp",
+                                              dir=_existing(target)))
+                staged.append((stage, target))
+                written = export_csv(log, stage)
+                names = csv_names(written)
+                said.append(f"wrote {len(written)} CSV files to {args.csv}: "
+                            + ", ".join(f"{printable(t)} -> {names[t]}.csv ({n} rows)"
+                                        for t, n in written.items()))
+            if log.problem:
+                said.append(f"note: {log.path}: {printable(log.problem)}")
+        for tmp, final in staged:   # every output complete: now they appear, each in one rename
+            _commit(tmp, final)
+    finally:
+        for tmp, _ in staged:
+            if tmp.is_dir():
+                shutil.rmtree(tmp, ignore_errors=True)
+            else:
+                tmp.unlink(missing_ok=True)
+    print("\n".join(said))
     return 0
+
+
+def _existing(p: Path) -> Path:
+    """The nearest directory of `p`'s ancestors that exists (staging goes there: same file system)."""
+    return next(q for q in p.absolute().parents if q.is_dir())
+
+
+def _commit(tmp: Path, final: Path) -> None:
+    """Put a finished output in place: a file by one rename, a CSV directory by one rename (or, into an
+    existing directory, file by file)."""
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        if tmp.is_dir() and final.is_dir():
+            for f in sorted(tmp.iterdir()):
+                os.replace(f, final / f.name)
+        else:
+            os.replace(tmp, final)
+    except OSError as exc:
+        raise OutputError(f"export: cannot write {final}: {exc.strerror or exc}") from exc

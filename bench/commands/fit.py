@@ -31,15 +31,19 @@ def register(sub) -> None:
 
     add_executor_args(p)   # --jobs, --dask for many logs
     add_catalog_arg(p)
+    from bench.record.outputs import add_force_arg
+
+    add_force_arg(p, "replace the files a fit wrote into --out DIR before")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from bench.analysis.fit import fit_log, rescore
-    from bench.record.outputs import check_output_dir, write_text_atomic
+    from bench.record.outputs import check_output_dir, refuse_existing, write_text_atomic
 
-    if args.out:
-        check_output_dir(args.out, "--out directory", create=False)  # before the fit runs
+    if args.out:   # before the fit runs
+        check_output_dir(args.out, "--out directory", create=False)
+        refuse_existing(_fit_outputs(args), "--out file", force=args.force)
     if len(args.log) > 1:   # many logs on the local pool / Dask
         from bench.campaigns.campaign import fit_many_cli
 
@@ -76,3 +80,21 @@ def run(args) -> int:
         print(f"bench fit: the log does not identify {', '.join(p.name for p in res.params)}: "
               + "; ".join(res.problems), file=sys.stderr)
     return 0 if res.success and res.identifiable else 1
+
+
+def _fit_outputs(args) -> list[Path]:
+    """The files `bench fit --out DIR` would write: fits.json for many logs, else NAME.fit.json,
+    NAME.fit.toml and NAME.scores.json (NAME: the log's experiment)."""
+    from bench.record import open_log
+
+    out = Path(args.out)
+    if len(args.log) > 1:
+        return [out / "fits.json"]
+    try:
+        with open_log(args.log[0]) as log:
+            name = (log.metadata.get("experiment") or {}).get("name")
+    except Exception:  # noqa: BLE001 - the fit itself names an unreadable log
+        return []
+    if not isinstance(name, str):
+        return []
+    return [out / f"{name}.fit.json", out / f"{name}.fit.toml", out / f"{name}.scores.json"]

@@ -9,7 +9,7 @@ import can
 
 from bench.errors import RecordingError
 from bench.record.canlog import bus_name
-from bench.record.outputs import atomic_write, check_output_file
+from bench.record.outputs import add_force_arg, atomic_write, check_output_file
 from bench.record.recorder import Recorder
 
 FORMATS = {".asc", ".blf", ".csv", ".log", ".trc"}
@@ -27,10 +27,11 @@ def register(sub) -> None:
                                    "write "
                                    "its frames to a bench MCAP log (/can/<bus>/rx|tx). Channel n becomes bus "
                                    "'can<n>'. The output is written to a temporary file and renamed when "
-                                   "complete: a failed import leaves an existing OUTPUT untouched. Exit "
-                                   "status: 0 imported, 2 unreadable input or unwritable output.")
+                                   "complete: a failed import leaves an existing OUTPUT untouched, and an "
+                                   "existing OUTPUT is refused unless --force.")
     p.add_argument("file", help="the CAN log to import")
     p.add_argument("-o", "--output", required=True, help="the .mcap log to write")
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
@@ -62,7 +63,7 @@ def run(args) -> int:
     src, dst = Path(args.file), Path(args.output)
     if dst.suffix != ".mcap":
         raise RecordingError(f"import: the output {dst} must end in .mcap")
-    check_output_file(dst, "import output")
+    check_output_file(dst, "import output", force=args.force)
     n = 0
     try:
         reader = read_can_log(src)

@@ -16,29 +16,23 @@ def register(sub) -> None:
                     "log carries the layout of its own devices (attachment layout.json). See docs/live.md.")
     p.add_argument("--config", metavar="FILE", help="bench config (TOML; default the simulated bench)")
     p.add_argument("-o", "--output", metavar="FILE", default="layout.json",
-                   help="output (default layout.json)")
+                   help="output (default layout.json); an existing file is refused unless --force")
+    from bench.record.outputs import add_force_arg
+
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from bench.record.layout import layout_for, layout_json, panel_ids
+    from bench.record.outputs import check_output_file, write_bytes_atomic
     from drivers.config import load_config, load_sim_config
 
     if args.config is not None and not Path(args.config).is_file():
         raise ConfigError(f"bench config {args.config} not found")
+    out = check_output_file(args.output, "-o layout file", force=args.force)
     cfg = load_config(args.config) if args.config else load_sim_config()
-    out = Path(args.output)
-    if out.is_dir():
-        raise ConfigError(f"-o {out}: is a directory; give a file name, e.g. {out / 'layout.json'}")
-    if not out.parent.is_dir():
-        raise ConfigError(f"-o {out}: the directory {out.parent} does not exist")
-    tmp = out.with_name(out.name + ".tmp")
-    try:
-        tmp.write_bytes(layout_json(cfg))
-        tmp.replace(out)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise ConfigError(f"-o {out}: cannot write ({exc.strerror or exc})") from None
+    write_bytes_atomic(out, layout_json(cfg))
     panels = panel_ids(layout_for(cfg)["layout"])
     print(f"{out}: {len(panels)} panels ({', '.join(panels)})")
     return 0

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bench.errors import RecordingError
-from bench.record.outputs import check_output_file
+from bench.record.outputs import add_force_arg, check_output_file
 from bench.record.reader import open_log
 from bench.record.recover import recover
 
@@ -15,14 +15,19 @@ def register(sub) -> None:
                                    "file (damaged chunks are skipped and reported, duplicated chunks "
                                    "copied once), "
                                    "then check the result. The output is written to a temporary file and "
-                                   "renamed when complete. Exit status: 0 recovered, 2 bad input or output.")
+                                   "renamed when complete; an existing OUTPUT is refused unless --force.")
     p.add_argument("log", help="the damaged .mcap log")
     p.add_argument("-o", "--output", required=True, help="the recovered .mcap file to write")
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    check_output_file(args.output, "recover output")
+    from pathlib import Path
+
+    if Path(args.output).resolve() == Path(args.log).resolve():
+        raise RecordingError(f"recover: the output {args.output} is the input; choose another -o path")
+    check_output_file(args.output, "recover output", force=args.force)
     res = recover(args.log, args.output)
     with open_log(args.output) as out:
         if not out.complete or out.message_count != res.messages:

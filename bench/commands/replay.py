@@ -26,19 +26,23 @@ def register(sub) -> None:
 
     add_executor_args(p)   # --dask ADDRESS
     add_catalog_arg(p)
+    from bench.record.outputs import add_force_arg
+
+    add_force_arg(p, "replace the scores an earlier replay wrote into --out DIR")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from bench.analysis.replaying import collect_logs, load_override, summary_table
+    from bench.analysis.replaying import collect_logs, load_override, replay_outputs, summary_table
     from bench.campaigns.campaign import replay_logs
     from bench.campaigns.executor import dask_address
-    from bench.record.outputs import check_output_dir, write_text_atomic
+    from bench.record.outputs import check_output_dir, refuse_existing, write_text_atomic
 
     logs = collect_logs(args.logs)
     override = load_override(args.params) if args.params else None
     out = Path(args.out) if args.out else logs[0].parent / "replay"
     check_output_dir(out, "--out directory", create=False)  # before any log is replayed
+    refuse_existing(replay_outputs(logs, out), "--out file", force=args.force)
     results = replay_logs(logs, out, override, jobs=args.jobs, dask=dask_address(args.dask),
                           catalog=args.catalog, progress=sys.stderr.isatty())
     scored = [r for r in results if r.get("scores")]

@@ -61,10 +61,10 @@ def _runs_args(p) -> None:
 
 
 def run(args) -> int:
-    from bench.campaigns.catalog import catalogue_outcome, catalogue_runs, forget_logs
+    from bench.campaigns.catalog import catalogue_outcome, catalogue_runs, forget_logs, run_logs
     from bench.live.cli import open_live
     from bench.record.identity import identity_from_args
-    from bench.record.outputs import promote, run_dir, staging_dir
+    from bench.record.outputs import promote, run_dir, set_aside_run
     from bench.running.runner import run_experiment
 
     experiments.get(args.name)  # an unknown name is refused before any directory is chosen
@@ -78,8 +78,10 @@ def run(args) -> int:
             catalogue_runs([moved_to / log.name], args.catalog)   # same uid, its new path
         if replacing:  # the finished run stays until the new one completes
             staging = out_dir / f".{args.name}.incomplete"
-            if staging.exists():   # an earlier unfinished --force rerun: kept beside the new one
-                staging.rename(staging_dir(staging))
+            if staging.exists():   # an earlier unfinished --force rerun: kept, in plain view
+                kept = set_aside_run(staging, out_dir, args.name)
+                print(f"bench run: an earlier unfinished --force rerun is kept in {kept}/", file=sys.stderr)
+                catalogue_runs(run_logs(kept), args.catalog)
     target = staging or out_dir
     created = target is not None and not target.exists()
     live = None if args.dry_run else open_live(args)

@@ -60,6 +60,9 @@ def register(sub) -> None:
     fmt.add_argument("--parquet", metavar="FILE", help="write Parquet (needs pyarrow)")
     _filters(q)
     add_catalog_arg(q)
+    from bench.record.outputs import add_force_arg
+
+    add_force_arg(q)
     q.set_defaults(func=cmd_export)
 
     q = rs.add_parser("index", help="(re)build the catalogue from MCAP logs",
@@ -199,7 +202,10 @@ def cmd_compare(args) -> int:
 
 def cmd_export(args) -> int:
     from bench.campaigns.catalog.export import write_csv, write_parquet
+    from bench.record.outputs import check_output_file
 
+    check_output_file(args.csv or args.parquet, "--csv file" if args.csv else "--parquet file",
+                      force=args.force)
     runs = _query(args)
     if args.csv:
         n = write_csv(args.csv, runs)

@@ -49,9 +49,11 @@ def run(args) -> int:
     from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep, write_summary
     from bench.errors import ConfigError
     from bench.record.identity import identity_from_args
+    from bench.record.outputs import check_output_dir
 
     if not args.sim:
         raise ConfigError("bench sweep runs on the simulated bench only: add --sim")
+    check_output_dir(args.out, "--out directory", create=False)   # before anything is planned or said
     axes = [parse_axis(t) for t in args.param]
     tasks = plan_sweep(args.name, axes, seeds=args.seeds, seed=args.seed, samples=args.samples,
                        out_dir=args.out, demo=args.demo_params, sweep_name=args.sweep_name,
@@ -66,9 +68,13 @@ def run(args) -> int:
               "resume", file=sys.stderr)
         raise
     summ = write_summary(args.out, tasks, args.catalog)
-    print(summ["markdown"])
-    print(f"{st['ok']} run(s) done on {st['where']}, {st['skipped']} already catalogued (skipped), "
-          f"{st['failed']} failed; summary {Path(args.out) / 'sweep.md'}, {len(summ['plots'])} plot(s)")
+    from bench.analysis.terminal import for_terminal
+
+    print(for_terminal(summ["markdown"]))
+    done = (f"nothing to run: all {st['skipped']} run(s) already catalogued" if not st["ok"] + st["failed"]
+            else f"{st['ok']} run(s) done on {st['where']}, {st['skipped']} already catalogued (skipped), "
+                 f"{st['failed']} failed")
+    print(f"{done}; summary {Path(args.out) / 'sweep.md'}, {len(summ['plots'])} plot(s)")
     if st["failed"]:
         from bench.campaigns.catalog import Catalog
 

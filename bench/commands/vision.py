@@ -46,11 +46,14 @@ def register(sub) -> None:
     c = vs.add_parser("calibrate", help="calibrate intrinsics and the measurement plane from board views",
                       description="Calibrate the camera (OpenCV 5-coefficient model) from views of a "
                                   "checkerboard or ChArUco board, and the measurement plane from one view of "
-                                  "the board lying in the bending plane (--plane; default the first IMAGE). "
-                                  "COLSxROWS counts inner corners.")
+                                  "the board lying in the bending plane (--plane, required: it is never "
+                                  "guessed from a calibration view, which is tilted on purpose). COLSxROWS "
+                                  "counts inner corners. An existing output is refused unless --force.")
     c.add_argument("--board",
                    help="checkerboard:COLSxROWS:SQUARE_MM or charuco:COLSxROWS:SQUARE_MM:MARKER_MM:DICT")
-    c.add_argument("--plane", metavar="PLANE_IMAGE", help="view of the board lying in the bending plane")
+    c.add_argument("--plane", metavar="PLANE_IMAGE",
+                   help="view of the board lying in the bending plane (required with board views; it may be "
+                        "one of the IMAGEs)")
     c.add_argument("-o", "--output", metavar="CAL.json", help="calibration file to write")
     c.add_argument("--export", nargs=2, metavar=("opencv|ros", "FILE"),
                    help="also write the calibration as OpenCV FileStorage YAML or ROS camera_info YAML")
@@ -62,6 +65,9 @@ def register(sub) -> None:
                         "instead of stopping")
     c.add_argument("images", nargs="*", metavar="IMAGE",
                    help="board views (10-20, tilted, covering the image)")
+    from bench.record.outputs import add_force_arg
+
+    add_force_arg(c, "replace an existing -o / --export file")
     c.set_defaults(func=run_calibrate)
     m = vs.add_parser("measure",
                       help="measure marker points (mm, ordered from the base) in images, videos or logs",
@@ -125,10 +131,18 @@ def run_calibrate(args) -> int:
         raise ConfigError(f"--export {args.export[0]}: choose opencv or ros")
     from bench.record.outputs import atomic_write, check_output_file
 
-    if args.output:
-        check_output_file(Path(args.output), "-o calibration file")  # before the calibration's work
+    if args.output:  # before the calibration's work
+        check_output_file(Path(args.output), "-o calibration file", force=args.force)
     if args.export:
-        check_output_file(Path(args.export[1]), f"--export {args.export[0]} file")
+        check_output_file(Path(args.export[1]), f"--export {args.export[0]} file", force=args.force)
+        if args.export[0] == "ros":
+            from vision.calibration_io import ros_plane_path
+
+            check_output_file(ros_plane_path(args.export[1]), "--export ros plane file", force=args.force)
+    if not args.import_file and not args.plane:
+        raise ConfigError("give --plane PLANE_IMAGE: the view of the board lying in the bending plane (it "
+                          "may be one of the IMAGEs); the measurement plane is never taken from a "
+                          "calibration view, which is tilted on purpose")
     if args.import_file:
         cal = _import_calibration(args)
     else:
@@ -166,10 +180,19 @@ def run_calibrate(args) -> int:
                     (("fx", k[0, 0]), ("fy", k[1, 1]), ("cx", k[0, 2]), ("cy", k[1, 2]))) + " px")
     print("dist k1 k2 p1 p2 k3: " + " ".join(f"{d:.6g}" for d in cal.dist_coeffs))
     print(f"plane from {cal.plane_image}: distance {float((cal.plane_tvec_mm ** 2).sum() ** 0.5):.2f} mm, "
+          f"tilt {plane_tilt_deg(cal):.1f}° (the board's normal against the optical axis), "
           f"RMS {cal.plane_rms_px:.4f} px")
     if out is not None:
         print(f"wrote {out}")
     return 0
+
+
+def plane_tilt_deg(cal) -> float:
+    """How far the measurement plane turns away from facing the camera (0: square to the axis)."""
+    import cv2
+
+    r, _ = cv2.Rodrigues(np.asarray(cal.plane_rvec, float).reshape(3, 1))
+    return float(np.degrees(np.arccos(min(1.0, abs(float(r[2, 2]))))))
 
 
 def _import_calibration(args):

@@ -13,6 +13,7 @@
   failed to start the run ended before its first step (a device that never answered, a
                   fault during the start-up)
   unfinished      the log ends before the run did (no end event: the process died)
+  unknown         the log's events are damaged: how the run ended cannot be read
   ============== =====================================================================
 
 Only a *complete* run is scored; the others are catalogued with their outcome and no verdict.
@@ -27,10 +28,10 @@ from dataclasses import dataclass
 _CLASS_PREFIX = re.compile(r"^(?:[A-Z][A-Za-z]*(?:Error|Fault|Exception)): ")
 
 INTACT = "intact"
-COMPLETE, ABORTED, SAFETY_STOP, FAILED_TO_START, UNFINISHED = (
-    "complete", "aborted", "safety stop", "failed to start", "unfinished")
+COMPLETE, ABORTED, SAFETY_STOP, FAILED_TO_START, UNFINISHED, UNKNOWN = (
+    "complete", "aborted", "safety stop", "failed to start", "unfinished", "unknown")
 #: every outcome word, in the order of the table above
-OUTCOMES = (COMPLETE, ABORTED, SAFETY_STOP, FAILED_TO_START, UNFINISHED)
+OUTCOMES = (COMPLETE, ABORTED, SAFETY_STOP, FAILED_TO_START, UNFINISHED, UNKNOWN)
 #: the file's integrity words (the first word of `integrity()`)
 INTEGRITY_WORDS = (INTACT, "truncated", "corrupt")
 
@@ -108,14 +109,21 @@ def run_outcome(log) -> Outcome | None:
     md = getattr(log, "metadata", {}) or {}
     if not isinstance(md.get("experiment"), dict):
         return None
+    from bench.errors import BenchError
     from bench.record.messages import EVENTS_TOPIC
 
     events = []
-    for m in log.messages([EVENTS_TOPIC]):
-        try:
-            d = m.data
-        except Exception:  # noqa: BLE001 - an undecodable event says nothing about the outcome
-            continue
-        if isinstance(d, dict):
-            events.append(d)
+    try:
+        for m in log.messages([EVENTS_TOPIC]):
+            try:
+                d = m.data
+            except BenchError:  # an undecodable event says nothing about the outcome
+                continue
+            if isinstance(d, dict):
+                events.append(d)
+    except BenchError as exc:   # a damaged chunk: what was read may not be the end of the story
+        found = outcome_of_events(events)
+        if found.complete:
+            return found
+        return Outcome(UNKNOWN, f"the events cannot all be read ({exc})")
     return outcome_of_events(events)

@@ -44,6 +44,9 @@ def check_output_dir(path, what: str = "output directory", *, create: bool = Tru
     """`path` as a writable directory; OutputError if it cannot be one. `create`: make it now
     (else only check that it could be made: nothing is left behind when the work then fails)."""
     p = Path(path)
+    if _special(p):
+        raise OutputError(f"{what} {p} is on a kernel file system (/proc, /sys), not a place for files; "
+                          "give another directory")
     existing = next((q for q in [p, *p.parents] if q.exists()), Path("."))
     if not existing.is_dir():
         where = "is a file" if existing == p else f"is inside the file {existing}"
@@ -66,15 +69,50 @@ def check_output_dir(path, what: str = "output directory", *, create: bool = Tru
     return p
 
 
-def check_output_file(path, what: str = "output file") -> Path:
-    """`path` as a file that can be written (its directory is checked/created); OutputError if not."""
+def check_output_file(path, what: str = "output file", *, force: bool = False) -> Path:
+    """`path` as a file that can be written (its directory is checked, not created); OutputError if
+    not. An existing file is refused unless `force` (the one overwrite rule: `refuse_existing`)."""
     p = Path(path)
     if p.is_dir():
         raise OutputError(f"{what} {p} is a directory; give a file path")
+    if _special(p):
+        raise OutputError(f"{what} {p} is not a regular file (a device, a pipe, a kernel file); give a "
+                          "file path")
     check_output_dir(p.parent, f"directory of the {what}", create=False)
+    refuse_existing([p], what, force=force)
     if p.exists() and not os.access(p, os.W_OK):
         raise OutputError(f"cannot write the {what} {p}: permission denied")
     return p
+
+
+def refuse_existing(paths, what: str, *, force: bool) -> None:
+    """The overwrite rule of every command that writes where the user says: an output that exists is
+    refused (exit 2) unless --force; with --force it is replaced (atomically, once the new one is
+    complete)."""
+    held = [Path(p) for p in paths if Path(p).exists()]
+    if held and not force:
+        names = ", ".join(str(p) for p in held[:3]) + (", ..." if len(held) > 3 else "")
+        raise OutputError(f"{what} {names} exists; add --force to replace it, or choose another name")
+
+
+def add_force_arg(parser, help: str = "replace an existing output (once the new one is complete)") -> None:
+    """--force on a command that writes files (see `refuse_existing`)."""
+    parser.add_argument("--force", action="store_true", help=help)
+
+
+#: file systems whose files are the kernel's, not the user's: never an output
+_KERNEL_FS = (Path("/proc"), Path("/sys"))
+
+
+def _special(p: Path) -> bool:
+    """A path in /proc or /sys, or an existing file that is not a regular file (a device, a pipe)."""
+    try:
+        a = p.absolute()
+        if any(a == k or k in a.parents for k in _KERNEL_FS):
+            return True
+        return p.exists() and not p.is_file() and not p.is_dir()
+    except OSError:
+        return False
 
 
 def temp_path(path) -> Path:
@@ -107,6 +145,12 @@ def write_text_atomic(path, text: str) -> Path:
     return Path(path)
 
 
+def write_bytes_atomic(path, data: bytes) -> Path:
+    with atomic_write(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
 def run_files(directory, name: str) -> list[Path]:
     """The files of run NAME in DIR (the contract names DIR/NAME.mcap, DIR/NAME.scores.json, ...)."""
     d = Path(directory)
@@ -121,17 +165,18 @@ def held_run(directory, name: str) -> list[Path]:
 
 
 def log_outcome(path):
-    """The outcome (bench.record.outcome.Outcome) of the run recorded at `path`; an unreadable
-    file or a log that is not a run's counts as unfinished."""
+    """The outcome (bench.record.outcome.Outcome) of the run recorded at `path`; None when that cannot
+    be told (not an MCAP file, not a run's log, its events damaged)."""
     from bench.errors import BenchError
-    from bench.record.outcome import UNFINISHED, Outcome, run_outcome
+    from bench.record.outcome import UNKNOWN, run_outcome
     from bench.record.reader import open_log
 
     try:
         with open_log(path) as log:
-            return run_outcome(log) or Outcome(UNFINISHED, "not a run's log")
-    except (BenchError, OSError, ValueError) as exc:
-        return Outcome(UNFINISHED, f"unreadable: {exc}")
+            found = run_outcome(log)
+    except (BenchError, OSError, ValueError):
+        return None
+    return None if found is None or found.word == UNKNOWN else found
 
 
 def set_aside(files: list[Path], directory: Path, name: str, word: str) -> Path:
@@ -147,6 +192,17 @@ def set_aside(files: list[Path], directory: Path, name: str, word: str) -> Path:
     for p in files:
         os.replace(p, d / p.name)
     return d
+
+
+def set_aside_run(staging: Path, directory: Path, name: str) -> Path:
+    """An unfinished run's staging directory (an interrupted --force rerun), kept in
+    DIR/NAME-<outcome>-<time>/."""
+    log = staging / f"{name}.mcap"
+    outcome = log_outcome(log) if log.is_file() else None
+    kept = set_aside(sorted(p for p in staging.iterdir()), directory, name,
+                     outcome.word if outcome is not None else "unfinished")
+    staging.rmdir()
+    return kept
 
 
 def run_dir(out, name: str, *, force: bool = False, root="logs") -> tuple[Path, bool, list]:
@@ -169,7 +225,7 @@ def run_dir(out, name: str, *, force: bool = False, root="logs") -> tuple[Path, 
     log = d / f"{name}.mcap"
     if held and log.is_file():
         outcome = log_outcome(log)
-        if not outcome.complete:
+        if outcome is not None and not outcome.complete:   # a run known to have ended early
             check_output_dir(d, "--out directory")    # writable: the old files can be moved
             moved.append((log, set_aside(held, d, name, outcome.word), outcome))
             held = []

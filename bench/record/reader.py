@@ -44,6 +44,7 @@ from bench.record.records import (
     chunk_records,
     map_file,
     parse,
+    read_error_text,
     records,
 )
 
@@ -450,7 +451,7 @@ class LogReader:
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise RecordingError(f"{self.path}: a CAN frame batch on {m.topic} at t={m.t_s:.6f} s is "
                                  "malformed "
-                                 f"({type(exc).__name__}: {exc}); the log is damaged or not a bench "
+                                 f"({read_error_text(exc)}); the log is damaged or not a bench "
                                  "log") from exc
 
     def close(self) -> None:

@@ -65,6 +65,23 @@ _PARSERS: dict[int, Any] = {int(Opcode.HEADER): Header, _OP_MESSAGE: Message, in
             int(Opcode.DATA_END): DataEnd}
 
 
+def read_error_text(exc: BaseException) -> str:
+    """What a read error means, in words (no Python class names in a user's message)."""
+    if isinstance(exc, RecordError):
+        return exc.reason
+    if isinstance(exc, zstandard.ZstdError):
+        return f"zstd: {exc}"
+    if isinstance(exc, struct.error):
+        return f"a field is cut short ({exc})"
+    if isinstance(exc, MemoryError):
+        return "too large to read"
+    if isinstance(exc, UnicodeDecodeError):
+        return f"text that is not UTF-8 ({exc.reason})"
+    if isinstance(exc, KeyError):
+        return f"the field {exc} is missing"
+    return str(exc) or "damaged"
+
+
 class RecordError(Exception):
     """A record that cannot be framed or parsed; `offset` is where it starts."""
 
@@ -123,7 +140,7 @@ def parse(buf, r: Raw):
         stream = ReadDataStream(io.BytesIO(body))
         return cls.read(stream, len(body)) if cls is Message else cls.read(stream)
     except READ_ERRORS as exc:
-        raise RecordError(r.offset, f"a damaged {cls.__name__} record ({type(exc).__name__}: {exc})") from exc
+        raise RecordError(r.offset, f"a damaged {cls.__name__} record ({read_error_text(exc)})") from exc
 
 
 def decompress(chunk: Chunk) -> bytes:

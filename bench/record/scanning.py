@@ -25,6 +25,7 @@ from bench.record.records import (
     chunk_records,
     frame,
     parse,
+    read_error_text,
     resync,
 )
 
@@ -157,8 +158,7 @@ class ScanningLogReader(LogReader):
                     break
             except (RecordError, *READ_ERRORS) as exc:
                 what = "chunk" if op == _OP["CHUNK"] else f"record (opcode 0x{op:02x})"
-                reason = exc.reason if isinstance(exc, RecordError) else f"{type(exc).__name__}: {exc}"
-                self.dropped.append(f"the {what} at byte {pos} ({reason})")
+                self.dropped.append(f"the {what} at byte {pos} ({read_error_text(exc)})")
             pos = r.end
         close_run()
         self.message_count = n

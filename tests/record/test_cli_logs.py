@@ -41,14 +41,14 @@ def foreign_log(path, encoding="cbor", schema_encoding="", schema_data=b""):
 def test_info_on_a_complete_log(good_log, capsys):
     assert cli(["info", str(good_log)]) == 0
     out = capsys.readouterr().out
-    assert "integrity:    complete" in out
+    assert "integrity:    intact" in out
     assert "/tension" in out and "1000 msgs" in out and "100.0 Hz" in out
     assert "/can/can0/rx" in out and "bench.CanFrameBatch (json)" in out
     assert "experiment:" in out and "stiffness" in out and "seed: 4" in out and "software:" in out
     assert "bench.dbc (" in out and "10.000 s" in out
     assert cli(["info", "--json", "--frames", str(good_log)]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["integrity"] == "complete" and d["topics"]["/tension"]["count"] == 1000
+    assert d["integrity"] == "intact" and d["topics"]["/tension"]["count"] == 1000
     assert d["topics"]["/can/can0/rx"]["frames"] == 1000
 
 

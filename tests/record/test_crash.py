@@ -101,6 +101,8 @@ def test_sigkill_recovers_everything_older_than_one_second(tmp_path, capsys):
     assert rec.complete and rec.problem is None
     assert rec.message_count == log.message_count
     assert [m.data for m in rec.messages("/loadcells/lc0")] == samples
+    recovered = rec.metadata.pop("recovered")        # what the copy lacks, said for whoever scores it
+    assert recovered["source"] == path.name and recovered["problem"].startswith("truncated")
     assert rec.metadata == log.metadata and rec.attachments == log.attachments
 
 

@@ -124,7 +124,7 @@ def test_failed_import_leaves_the_existing_log_intact(tmp_path, capsys):
     before = good.read_bytes()
     garbage = tmp_path / "garbage.asc"
     garbage.write_text("this is not\nan ASC file\n\x00\x01 at all\n")
-    assert cli(["import", str(garbage), "-o", str(good)]) == 2
+    assert cli(["import", str(garbage), "-o", str(good), "--force"]) == 2   # even with --force
     err = capsys.readouterr().err
     assert "no CAN frames" in err and "Traceback" not in err
     assert good.read_bytes() == before and open_log(good).complete

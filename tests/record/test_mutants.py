@@ -9,6 +9,7 @@ import contextlib
 import io
 import json
 import random
+import re
 import struct
 import sys
 from pathlib import Path
@@ -27,6 +28,8 @@ from bench.record.records import chunk_at, chunk_records, frame, records  # noqa
 from bench.running.runner import run_experiment  # noqa: E402
 
 SHORT = {"points": 4, "settle_s": 0.1, "capture_s": 0.1}
+#: a Python class name where a message should speak in words
+CLASS_NAME = re.compile(r"\b[A-Z][a-z]+(?:[A-Z][a-z]+)*(?:Error|Exception)\b")
 N_MUTANTS = 200
 
 
@@ -113,6 +116,7 @@ def test_seeded_mutants_through_every_log_command(run_log, tmp_path):
     assert len(chunks) >= 5
     rnd = random.Random(2026)
     kinds: dict[str, int] = {}
+    partial = {True: 0, False: 0}
     for i in range(N_MUTANTS):
         kind, mutant = mutate(data, rnd, offsets, chunks)
         if mutant == data:
@@ -130,11 +134,23 @@ def test_seeded_mutants_through_every_log_command(run_log, tmp_path):
             if rc == 0:
                 assert open_log(tmp_path / f"r{i}.mcap").complete
                 assert "the source was complete" not in text, (where, text)
+            # a damaged log is never scored (exit 2, nothing written, said in words)
             rc, text = run_cli(["replay", str(m), "--out", str(tmp_path / f"p{i}"), "--jobs", "1"])
-            assert rc in (0, 1, 2), (where, text)
+            assert rc == 2, (where, rc, text)
+            assert not (tmp_path / f"p{i}").exists() and not CLASS_NAME.search(text), (where, text)
+            if (tmp_path / f"r{i}.mcap").exists():   # what recover kept: scored as partial, never a pass
+                rc, text = run_cli(["replay", str(tmp_path / f"r{i}.mcap"), "--out", str(tmp_path / f"q{i}"),
+                                    "--jobs", "1"])
+                assert rc in (0, 1, 2), (where, text)
+                for f in (tmp_path / f"q{i}").glob("*.scores.json"):
+                    scores = json.loads(f.read_text())
+                    partial[scores.get("partial") is not None] += 1
+                    assert scores.get("partial") and scores["verdict"] != "pass", (where, scores)
             rc, text = run_cli(["export", str(m), "--can", str(tmp_path / f"e{i}.blf"),
                                 "--csv", str(tmp_path / f"c{i}")])
             assert rc in (0, 2), (where, text)
+            if rc == 2:   # an export that fails writes nothing
+                assert not (tmp_path / f"e{i}.blf").exists() and not (tmp_path / f"c{i}").exists(), where
         except AssertionError:
             raise
         except BaseException as exc:  # a traceback: what the issue forbids
@@ -144,6 +160,7 @@ def test_seeded_mutants_through_every_log_command(run_log, tmp_path):
             assert not p.name.endswith(".tmp") and ".tmp." not in p.name, (where, p.name)
         m.unlink()
     assert len(kinds) == 7 and sum(kinds.values()) > 170, kinds
+    assert partial[True] > 10 and partial[False] == 0, partial    # recovered logs were scored, as partial
 
 
 def test_info_verifies_chunks_and_names_what_is_corrupt(run_log, tmp_path, capsys):

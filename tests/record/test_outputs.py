@@ -71,8 +71,11 @@ def test_rerun_into_the_same_out_is_refused_and_force_replaces_only_when_complet
     assert cli(["run", "spring-calibration", "--out", str(out), "--force"]) == 0
     assert (out / "spring-calibration.mcap").read_bytes() == b"run 3"
     assert json.loads((out / "spring-calibration.scores.json").read_text()) == {"run": 3}
-    assert sorted(p.name for p in out.iterdir()) == ["spring-calibration.mcap",
-                                                     "spring-calibration.scores.json"]
+    kept = [p for p in out.iterdir() if p.is_dir()]      # the aborted run: kept, in plain view
+    assert [p.name.startswith("spring-calibration-unfinished-") for p in kept] == [True]
+    assert (kept[0] / "spring-calibration.mcap").read_bytes() == b"run 2"
+    assert sorted(p.name for p in out.iterdir() if p.is_file()) == ["spring-calibration.mcap",
+                                                                    "spring-calibration.scores.json"]
 
 
 def test_every_default_run_gets_its_own_directory(fake_runs, tmp_path, monkeypatch, capsys):

@@ -181,6 +181,33 @@ def test_export_import_round_trip(calibration, tmp_path, fmt):
     fs.release()
 
 
+def test_the_ros_export_is_plain_camera_info_for_any_yaml_loader(calibration, tmp_path):
+    """PyYAML (what Python ROS tooling uses) reads the ROS file with safe_load: camera_info keys only,
+    plain numbers and lists; the bench's plane is in NAME.bench-plane.yaml beside it, plain too, and
+    the import puts the two back together."""
+    import yaml
+
+    from vision.calibration_io import export_calibration, import_calibration, ros_plane_path
+
+    path = tmp_path / "camera_info.yaml"
+    export_calibration(calibration, path, "ros")
+    info = yaml.safe_load(path.read_text())
+    assert set(info) == {"image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+                         "distortion_coefficients", "rectification_matrix", "projection_matrix"}
+    assert (info["image_width"], info["image_height"]) == tuple(calibration.image_size)
+    k = np.asarray(info["camera_matrix"]["data"], float).reshape(3, 3)
+    np.testing.assert_allclose(k, calibration.camera_matrix, rtol=1e-15)
+    assert np.asarray(info["projection_matrix"]["data"]).shape == (12,)
+    assert info["distortion_coefficients"]["cols"] == len(info["distortion_coefficients"]["data"]) == 5
+    plane = yaml.safe_load(ros_plane_path(path).read_text())
+    np.testing.assert_allclose(plane["bench_plane_tvec_mm"], calibration.plane_tvec_mm, rtol=1e-15)
+    back, has_plane = import_calibration(path)
+    assert has_plane
+    np.testing.assert_allclose(back.plane_rvec, calibration.plane_rvec, rtol=1e-15)
+    ros_plane_path(path).unlink()     # without its plane file: the camera alone, as another tool's file
+    assert import_calibration(path)[1] is False
+
+
 def test_import_of_a_foreign_ros_file_needs_the_plane(tmp_path, board_files, calibration):
     from bench.cli import main
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import cv2
 import numpy as np
@@ -48,6 +49,27 @@ def test_calibrate_writes_file(board_files, tmp_path, capsys, sim_cam):
     assert d["plane"]["image"] == plane
 
 
+def test_calibrate_needs_the_plane_view_and_reports_its_tilt(board_files, tmp_path, capsys):
+    """Without --plane nothing is guessed (the first view is tilted on purpose): exit 2 before any work;
+    with it the printout says which view and how tilted; an existing file is refused unless --force."""
+    views, plane = board_files
+    out = tmp_path / "cal.json"
+    rc, so, se = _run(capsys, ["vision", "calibrate", "--board", BOARD, "-o", str(out), *views])
+    assert rc == 2 and "give --plane PLANE_IMAGE" in se and not out.exists() and so == ""
+    rc, so, se = _run(capsys, ["vision", "calibrate", "--board", BOARD, "--plane", plane, "-o", str(out),
+                               *views])
+    assert rc == 0, se
+    line = next(ln for ln in so.splitlines() if ln.startswith("plane from"))
+    assert plane in line and re.search(r"tilt \d+\.\d°", line), line
+    first = out.read_bytes()
+    rc, so, se = _run(capsys, ["vision", "calibrate", "--board", BOARD, "--plane", views[0], "-o", str(out),
+                               *views])
+    assert rc == 2 and "--force" in se and out.read_bytes() == first      # the good one is kept
+    rc, so, se = _run(capsys, ["vision", "calibrate", "--board", BOARD, "--plane", views[0], "-o", str(out),
+                               "--force", *views])
+    assert rc == 0 and out.read_bytes() != first
+
+
 @pytest.mark.parametrize("case", ["unreadable", "no_board", "too_few", "bad_board", "no_dir"])
 def test_calibrate_bad_input_writes_nothing(case, board_files, tmp_path, capsys):
     views, plane = board_files
@@ -73,7 +95,8 @@ def test_calibrate_bad_input_writes_nothing(case, board_files, tmp_path, capsys)
     else:
         out = tmp_path / "nodir" / "cal.json"
         expect = "does not exist"
-    rc, so, se = _run(capsys, ["vision", "calibrate", "--board", board, "-o", str(out), *imgs])
+    rc, so, se = _run(capsys, ["vision", "calibrate", "--board", board, "--plane", plane, "-o", str(out),
+                               *imgs])
     assert rc != 0
     assert expect in se and "Traceback" not in se
     assert not out.exists()

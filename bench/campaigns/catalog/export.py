@@ -45,10 +45,10 @@ def export_rows(runs: list[dict]) -> tuple[list[str], list[dict]]:
 
 
 def write_csv(path: str | Path, runs: list[dict]) -> int:
+    from bench.record.outputs import atomic_write
+
     cols, rows = export_rows(runs)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    with open(p, "w", newline="", encoding="utf-8") as f:
+    with atomic_write(Path(path)) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
         w.writerows(rows)
@@ -63,7 +63,9 @@ def write_parquet(path: str | Path, runs: list[dict]) -> int:
         raise ConfigError("--parquet needs the optional extra pyarrow (pip install pyarrow), which is not "
                           "installed; use --csv FILE (pandas.read_csv reads it)") from None
     cols, rows = export_rows(runs)
+    from bench.record.outputs import atomic_write
+
     table = pa.Table.from_pylist(rows, schema=None) if rows else pa.table({c: [] for c in cols})
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(table.select(cols) if rows else table, str(path))
+    with atomic_write(Path(path)) as tmp:
+        pq.write_table(table.select(cols) if rows else table, str(tmp))
     return len(rows)
