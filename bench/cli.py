@@ -1,8 +1,9 @@
 """The `bench` command line.
 
 Subcommands live in `bench/commands/*.py`, one module each, discovered here.
-Expected errors (`BenchError`) print a clear message and exit non-zero; they
-never show a traceback. Signals: Ctrl-C (SIGINT) outside a run exits 130; SIGTERM
+Expected errors (`BenchError`) print a clear message and exit with their code
+(bench/exit_codes.py, the one table of every command's codes); they never show a traceback. A bug
+prints its traceback and exits 70. Signals: Ctrl-C (SIGINT) outside a run exits 130; SIGTERM
 exits 143 after the commands' own clean-up (a run stops its actuators and closes its
 log: bench/running/engine.py); during a run the engine handles both (see README, "Pause and abort").
 """
@@ -41,6 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         module = importlib.import_module(f"bench.commands.{info.name}")
         module.register(sub)
+    from bench.exit_codes import COMMANDS, epilog
+
+    for name, p in sub.choices.items():   # every command's exit codes, from the one table
+        if name in COMMANDS:
+            p.epilog = epilog(name)
     return parser
 
 
@@ -83,6 +89,15 @@ def main(argv: list[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    except Exception:  # a bug: its traceback for the report, and a code of its own (not 1)
+        import traceback
+
+        from bench.exit_codes import INTERNAL
+
+        traceback.print_exc()
+        print(f"bench {args.command}: internal error (a bug): please report it with the traceback above",
+              file=sys.stderr)
+        return INTERNAL
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)

@@ -7,9 +7,10 @@ message (what was wrong, where, how to fix it) and exits non-zero instead of sho
 
 from __future__ import annotations
 
-from drivers.errors import BenchError, ConfigError, LimitError, ProtocolError, SafetyFault
+from drivers.errors import BenchError, ConfigError, LimitError, NoAnswer, ProtocolError, SafetyFault
 
-__all__ = ["BenchError", "ConfigError", "LimitError", "ProtocolError", "RecordingError", "SafetyFault"]
+__all__ = ["BenchError", "ConfigError", "LimitError", "NoAnswer", "ProtocolError", "RecordingError",
+           "SafetyFault"]
 
 
 class RecordingError(BenchError):

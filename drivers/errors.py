@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from models.errors import BenchError, ConfigError
 
-__all__ = ["BenchError", "ConfigError", "LimitError", "ProtocolError", "SafetyFault"]
+__all__ = ["BenchError", "ConfigError", "LimitError", "NoAnswer", "ProtocolError", "SafetyFault"]
 
 
 class ProtocolError(BenchError):
@@ -35,3 +35,10 @@ class SafetyFault(BenchError):
 
     def as_dict(self) -> dict:
         return {"kind": self.kind, "device": self.device, "t_s": self.t_s, "message": str(self)}
+
+
+class NoAnswer(SafetyFault):
+    """A device did not answer before anything moved (a silent bus, a drive without power): exit 4,
+    not a safety stop (bench/exit_codes.py)."""
+
+    exit_code = 4

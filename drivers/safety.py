@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 from drivers.clock import Clock
 from drivers.config import SafetyConfig
-from drivers.errors import SafetyFault
+from drivers.errors import NoAnswer, SafetyFault
 from drivers.events import EventHub
 
 StopAll = Callable[[str, bool], list[tuple[str, BaseException]]]
@@ -235,22 +235,25 @@ class SafetySupervisor:
                 self.trip(
                     w.kind,
                     f"{w.what}: {w.lost} ({seen}; timeout {w.timeout_s:g} s); {w.hint}",
-                    device=w.device,
+                    device=w.device, never_answered=last is None,
                 )
 
     # -- trips
-    def trip(self, kind: str, message: str, *, device: str | None = None) -> SafetyFault | None:
-        """Stop everything and record a fault; None when this (kind, device) already tripped."""
+    def trip(self, kind: str, message: str, *, device: str | None = None,
+             never_answered: bool = False) -> SafetyFault | None:
+        """Stop everything and record a fault; None when this (kind, device) already tripped.
+        `never_answered`: the device was never heard from (a NoAnswer: exit 4, not a safety stop)."""
         with self.lock:
-            return self._trip(kind, message, device)
+            return self._trip(kind, message, device, NoAnswer if never_answered else SafetyFault)
 
-    def _trip(self, kind: str, message: str, device: str | None) -> SafetyFault | None:
+    def _trip(self, kind: str, message: str, device: str | None,
+              cls: type[SafetyFault] = SafetyFault) -> SafetyFault | None:
         key = (kind, device)
         if key in self._keys:
             return None
         self._keys.add(key)
         t = self.clock.now()
-        fault = SafetyFault(kind, message, device=device, t_s=t)
+        fault = cls(kind, message, device=device, t_s=t)
         self.faults.append(fault)
         self.history.append(fault)
         self.tripped.set()

@@ -206,4 +206,6 @@ def _report(out: Path, parts: dict, args) -> int:
         print(f"\nfitted parameters: {out / 'fitted-params.toml'}")
     print(f"report: {out / 'report.md'}")
     print(f"demo finished in {time.perf_counter() - parts['t0']:.0f} s")
-    return 0 if parts["ok"] else 2
+    from bench.exit_codes import NO, OK
+
+    return OK if parts["ok"] else NO

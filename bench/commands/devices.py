@@ -6,6 +6,7 @@ import json
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
 from bench.errors import SafetyFault
+from bench.exit_codes import NO_ANSWER, OK, SAFETY_STOP, USAGE
 from drivers.canopen import describe_row
 from drivers.cli_args import positive
 from drivers.config import camera_calibration_problem
@@ -16,8 +17,7 @@ def register(sub) -> None:
         "devices", help="list every configured device with its state",
         description="Open the bench (hardware config or --sim), listen for a moment and list every "
                     "configured device: name, kind, bus, node, state, last value, age, heartbeat and "
-                    "error counters, then the counters of every bus. Exits 1 when a device faulted, "
-                    "a configured device never answered, or the camera's calibration file is missing.")
+                    "error counters, then the counters of every bus.")
     add_rig_arguments(p)
     p.add_argument("--listen-s", type=positive, default=0.5, metavar="S",
                    help="how long to listen before listing (default 0.5 s)")
@@ -63,7 +63,11 @@ def run(args) -> int:
         print(render_table(rows, buses, faults))
         for p in problems:
             print(f"PROBLEM: {p}")
-    return 1 if fault is not None or problems else 0
+    if cal:
+        return USAGE          # the config names a file that is not there
+    if fault is not None:
+        return SAFETY_STOP    # the safety layer tripped while listening
+    return NO_ANSWER if silent else OK
 
 
 def render_table(rows, buses, faults) -> str:

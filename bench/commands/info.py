@@ -20,8 +20,7 @@ def register(sub) -> None:
                                    "metadata, attachments, the file's integrity (intact / truncated: N "
                                    "messages recoverable / corrupt: what is damaged) and, on a line of its "
                                    "own, the run's outcome (complete / aborted / safety stop / failed to "
-                                   "start / unfinished). Exit status: 0 intact, 1 truncated, corrupt or "
-                                   "partly undecodable, 2 not a readable MCAP file.")
+                                   "start / unfinished / unknown).")
     p.add_argument("log", help="the .mcap log")
     p.add_argument("--all-parts", action="store_true",
                    help="read a split recording's later parts (NAME.part001.mcap, ...) too")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
-from bench.errors import ConfigError, LimitError
+from bench.errors import ConfigError, LimitError, NoAnswer
 from drivers.cli_args import number, positive
 
 
@@ -48,9 +48,8 @@ def run(args) -> int:
             a.jog(args.velocity_mm_s)  # raises the LimitError
         try:
             if not rig.wait_until(lambda: a.state is not None, 2.0):
-                raise LimitError(
-                    f"actuator {a.name!r}: no status within 2 s (node {a.node} on bus {a.bus!r})"
-                )
+                raise NoAnswer("device", f"actuator {a.name!r}: no status within 2 s (node {a.node} on bus "
+                               f"{a.bus!r}): check its power, the bus and the node id", device=a.name)
             if not a.state.enabled:
                 a.enable()
                 rig.wait_until(lambda: a.state.enabled and a.state.t_s > a.last_command_t, 1.0)

@@ -5,16 +5,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-EXIT_CODES = ("Exit status (as `bench run`): 0 every verdict pass or marginal, 1 a verdict fail, 2 a log "
-              "that cannot be replayed (unreadable, damaged, not a bench run) or bad arguments.")
-
 
 def register(sub) -> None:
     p = sub.add_parser(
         "replay", help="re-score recorded runs from their logs",
         description="Re-run each log's analysis from the log alone. With the recorded parameters the "
                     "scores equal the live NAME.scores.json (except generated_at); with --params they "
-                    f"are re-scored. A directory: every *.mcap in it, in parallel processes. {EXIT_CODES}")
+                    "are re-scored. A directory: every *.mcap in it, in parallel processes.")
     p.add_argument("logs", nargs="+", metavar="LOG", help="MCAP log(s) or directories of logs")
     p.add_argument("--params", metavar="FILE",
                    help="TOML of model parameter overrides, tables [gccr] / [notched] / [arm] "

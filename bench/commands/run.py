@@ -7,10 +7,6 @@ from pathlib import Path
 
 from bench import experiments
 
-EXIT_CODES = ("Exit status: 0 verdict pass or marginal, 1 verdict fail, 2 user error (nothing moved; also an "
-              "output directory that cannot be written or already holds the run), 3 safety fault (motion "
-              "stopped, log kept), 130 aborted by the operator.")
-
 
 def register(sub) -> None:
     names = ", ".join(experiments.names())
@@ -20,7 +16,7 @@ def register(sub) -> None:
                     f"Experiments: {names}. Writes DIR/NAME.mcap and DIR/NAME.scores.json (DIR: --out, or a "
                     "new time-stamped directory logs/<UTC time>-NAME/ for every run). A DIR that already "
                     "holds run NAME is refused unless --force; with --force the new run replaces the old "
-                    f"files only when it completes. {EXIT_CODES}")
+                    f"files only when it completes.")
     p.add_argument("name", metavar="NAME", help=f"the experiment ({names})")
     src = p  # --config FILE --sim: the devices of that config on the simulated bench
     src.add_argument("--sim", action="store_true", help="use the simulated bench (default without --config; "

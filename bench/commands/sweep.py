@@ -22,8 +22,7 @@ def register(sub) -> None:
                     "recorded to DIR/pNNNN-sSEED/NAME.mcap, scored and catalogued as it finishes; "
                     "DIR/sweep.md tabulates the headline measurements and DIR/plots/ plots each against "
                     "each swept parameter. Interrupted (Ctrl-C)? The same command again resumes: runs "
-                    "already catalogued with the same parameters and seed are skipped. Exit status 0, or "
-                    "1 when some run failed twice.")
+                    "already catalogued with the same parameters and seed are skipped.")
     p.add_argument("name", metavar="NAME", help=f"the experiment ({', '.join(experiments.names())})")
     p.add_argument("--param", action="append", default=[], metavar="KEY=START:STOP:N",
                    help="a swept parameter (repeatable; KEY=VALUE holds it fixed)")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
-from bench.errors import ConfigError, ProtocolError
+from bench.errors import ConfigError, NoAnswer
 
 
 def register(sub) -> None:
@@ -30,7 +30,8 @@ def run(args) -> int:
             raise ConfigError(f"no force sensor {args.name!r}; configured: {', '.join(sensors)}")
         s = sensors[args.name]
         if not rig.wait_until(lambda: s.state is not None, 2.0):
-            raise ProtocolError(f"{s.describe_short()}: no data within 2 s")
+            raise NoAnswer("device", f"{s.describe_short()}: no data within 2 s: check its power, the bus "
+                           "and the node id", device=args.name)
         before = s.state.raw_n
         tare = s.tare(args.samples, device=args.device)
         rig.wait(0.05)

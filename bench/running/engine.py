@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from bench.errors import BenchError, ConfigError, RecordingError, SafetyFault
+from bench.errors import BenchError, ConfigError, NoAnswer, RecordingError, SafetyFault
 from bench.record.messages import CaptureMessage, EventMessage, MarkersMessage
 from bench.record.messages import plain as _plain
 from bench.running.plan import (
@@ -264,8 +264,9 @@ class Engine:
                         "log: it stopped recording); the log holds only what was flushed before it")
             else:
                 kept = "all actuators stopped; the log is kept"
-            raise SafetyFault(exc.kind, f"run {name!r} faulted at {where}: {exc} — {kept}",
-                              device=exc.device, t_s=exc.t_s) from exc
+            cls = NoAnswer if isinstance(exc, NoAnswer) else SafetyFault   # its exit code stays
+            raise cls(exc.kind, f"run {name!r} faulted at {where}: {exc} — {kept}",
+                      device=exc.device, t_s=exc.t_s) from exc
         except BaseException as exc:
             self._safe_state(f"error: {exc!r}", park=False)
             self._try_event("run_faulted", fault_kind="error", device=None,
@@ -314,7 +315,7 @@ class Engine:
         if not devices or self.wait_until(lambda: all(d.state is not None for _, d in devices), timeout_s):
             return
         silent = [what for what, d in devices if d.state is None]
-        raise SafetyFault("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
+        raise NoAnswer("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
                           "anything moved or was asked): check the power, the bus (interface, channel, "
                           "bitrate) and the node ids; `bench devices --config FILE` lists them",
                           device=None, t_s=self.rig.clock.now())

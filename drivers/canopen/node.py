@@ -19,7 +19,7 @@ from canopen.emcy import EmcyError
 from canopen.nmt import NMT_STATES
 
 from drivers.canopen.network import CanopenLink, sdo_error_text
-from drivers.errors import ConfigError, SafetyFault
+from drivers.errors import ConfigError, NoAnswer, SafetyFault
 from drivers.node import CanNode
 
 NMT_OPERATIONAL = 5
@@ -171,10 +171,10 @@ class CanopenNode(CanNode):
             return
         self.co.nmt.send_command(0x82)  # RESET COMMUNICATION
         if not self._wait(lambda: self.co.nmt._state_received == 0, 2.0):
-            raise ConfigError(
+            raise NoAnswer(   # a node that never answered: exit 4 (bench/exit_codes.py), not a config error
+                "device",
                 f"[{self.where}] CANopen node {self.node} on bus {self.bus!r}: no boot-up message after NMT "
-                "RESET COMMUNICATION; check power, wiring, the bit rate and the node id"
-            )
+                "RESET COMMUNICATION; check power, wiring, the bit rate and the node id", device=self.where)
         self.check_identity()
         self.configure()
         self.map_pdos()

@@ -75,22 +75,45 @@ def test_jog_to_without_homing_says_add_home(capsys):
 
 def test_devices_exits_nonzero_when_no_device_answers(tmp_path, capsys):
     cfg = _silent_config(tmp_path)
-    assert main(["devices", "--config", str(cfg), "--listen-s", "0.3"]) == 1
+    assert main(["devices", "--config", str(cfg), "--listen-s", "0.3"]) == 4   # bench/exit_codes.py
     out = capsys.readouterr().out
     assert "PROBLEM: no device answered within 0.3 s" in out
 
 
-def test_dry_run_rejects_the_missing_calibration_file_the_real_run_would(capsys):
+def _missing_calibration(tmp_path):
+    """The example config, its calibration file named where there is none."""
     example = ROOT / "drivers" / "bench.example.toml"
-    assert main(["run", "shape-vs-length", "--config", str(example), "--dry-run"]) == 2
+    cfg = tmp_path / "lab.toml"
+    cfg.write_text(example.read_text().replace('"camera-cal.example.json"', '"camera-cal.json"'))
+    return cfg
+
+
+def test_dry_run_rejects_the_missing_calibration_file_the_real_run_would(capsys, tmp_path):
+    cfg = _missing_calibration(tmp_path)
+    assert main(["run", "shape-vs-length", "--config", str(cfg), "--dry-run"]) == 2
     err = capsys.readouterr().err
     assert "[camera] calibration" in err and "camera-cal.json" in err and "file not found" in err
 
 
-def test_devices_reports_a_missing_calibration_file():
-    from drivers.config import EXAMPLE_CONFIG_PATH, camera_calibration_problem, load_config
+def test_every_camera_experiment_dry_runs_on_the_example_config(capsys):
+    """The example config names a calibration file that exists (an example, said in the file)."""
+    from bench import experiments
 
-    problem = camera_calibration_problem(load_config(EXAMPLE_CONFIG_PATH))
+    example = ROOT / "drivers" / "bench.example.toml"
+    passed = []
+    for name in experiments.names():
+        rc = main(["run", name, "--config", str(example), "--dry-run"])
+        err = capsys.readouterr().err
+        assert rc == 0 or "needs device(s) the bench config" in err, (name, err)   # its rig is not the GCCR
+        assert "[camera] calibration" not in err, (name, err)
+        passed += [name] if rc == 0 else []
+    assert {"shape-vs-length", "sam-effect"} <= set(passed), passed   # the camera experiments of its rig
+
+
+def test_devices_reports_a_missing_calibration_file(tmp_path):
+    from drivers.config import camera_calibration_problem, load_config
+
+    problem = camera_calibration_problem(load_config(_missing_calibration(tmp_path)))
     assert problem and "camera-cal.json" in problem and "bench vision calibrate" in problem
 
 

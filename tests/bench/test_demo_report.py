@@ -51,7 +51,7 @@ def demo_dir(tmp_path_factory):
         rc = main(["demo", "--out", str(d), "--jobs", "2", "--seed", "7"])
     finally:
         mp.undo()
-    assert rc == 2  # one experiment did not run
+    assert rc == 1  # one experiment did not run: the demo's result says no (bench/exit_codes.py)
     return d
 
 

@@ -36,7 +36,7 @@ def test_devices_on_a_silent_bus(tmp_path, capsys, fw):
     cfg = tmp_path / "bench.toml"
     cfg.write_text(f'[buses.can0]\ninterface = "virtual"\nchannel = "{fw.unique_channel()}"\n'
                    "[actuators.x]\nnode = 9\ntravel_mm = [0, 10]\nmax_speed_mm_s = 1\nmax_accel_mm_s2 = 10\n")
-    assert main(["devices", "--config", str(cfg), "--listen-s", "0.1"]) == 1   # not 0
+    assert main(["devices", "--config", str(cfg), "--listen-s", "0.1"]) == 4   # not 0: no answer
     out = capsys.readouterr().out
     assert "no status" in out and "never" in out
 

@@ -85,7 +85,7 @@ def test_sweep_on_dask_equals_the_local_pool_and_resumes(tmp_path, capsys):
         assert len(r) == 1 and r[0]["source"] == "sweep"
     # the same command again: everything already catalogued is skipped (Ctrl-C, then resume)
     assert bench(*local) == 0
-    assert "0 run(s) done on nothing to do, 2 already catalogued" in capsys.readouterr().out
+    assert "nothing to run: all 2 run(s) already catalogued" in capsys.readouterr().out
     md = (tmp_path / "local" / "sweep.md").read_text()
     assert "k_s (N/m)" in md and md.count("| 0 |") + md.count("| 1 |") >= 2
     plots = sorted(p.name for p in (tmp_path / "local" / "plots").glob("*.png"))

@@ -24,7 +24,8 @@ def test_example_config_opens_on_the_sim_with_emulated_imu_and_camera():
         notes = rig.sim.notes
         assert len(notes) == 2
         assert "/dev/ttyACM0" in notes[0] and "MAVLink IMU emulator" in notes[0]
-        assert "source 0" in notes[1] and "simulated camera" in notes[1] and "camera-cal.json" in notes[1]
+        assert "source 0" in notes[1] and "simulated camera" in notes[1]
+        assert "camera-cal.example.json" in notes[1]
         rig.wait(0.5)
         assert rig.imu.attitude is not None                                   # the emulator talks
         assert isinstance(rig.sim.camera, SimCamera)
@@ -63,4 +64,5 @@ def test_run_on_a_hardware_config_records_the_substitution(tmp_path):
     assert len(notes) == 1 and "[camera] source 0 replaced by the simulated camera" in notes[0]  # no IMU used
     events = [m.data for m in log.messages("/events") if m.data.get("kind") == "note"]
     assert [e["text"] for e in events] == [f"simulation: {notes[0]}"]
-    assert not log.metadata["calibration"] or "camera-cal.json" not in str(log.metadata["calibration"])
+    cal = log.metadata["calibration"]
+    assert not cal or "camera-cal.example.json" not in str(cal)
