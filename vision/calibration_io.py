@@ -22,34 +22,25 @@ another tool) imports with ``plane=None``: set the plane from a view of the boar
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from common.errors import VisionError
+from common.files import atomic_write, write_text_atomic
 from vision.calibration import Calibration
-from vision.errors import VisionError
 
 FORMATS = ("opencv", "ros")
 
 
 def _write(path: Path, fill) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=".cal-", suffix=".yaml", dir=path.parent)
-    os.close(fd)
-    try:
-        fs = cv2.FileStorage(tmp, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
+    with atomic_write(path) as tmp:  # a finished file or none (the temporary name ends in .yaml)
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
         if not fs.isOpened():
             raise VisionError(f"{path}: cannot write")
         fill(fs)
         fs.release()
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def ros_plane_path(path) -> Path:
@@ -90,18 +81,6 @@ def _plane_text(cal: Calibration, ros_name: str) -> str:
             f"bench_plane_rms_px: {_num(cal.plane_rms_px)}\nbench_board: {json.dumps(cal.board)}\n")
 
 
-def _write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=".cal-", suffix=".yaml", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _plane(fs, cal: Calibration) -> None:
     fs.write("bench_plane_rvec", np.asarray(cal.plane_rvec, float).reshape(3, 1))
     fs.write("bench_plane_tvec_mm", np.asarray(cal.plane_tvec_mm, float).reshape(3, 1))
@@ -124,8 +103,8 @@ def export_calibration(cal: Calibration, path, fmt: str, camera_name: str = "ben
             _plane(fs, cal)
     elif fmt == "ros":   # plain camera_info; the plane in a file of its own beside it
         path = Path(path)
-        _write_text(ros_plane_path(path), _plane_text(cal, path.name))
-        _write_text(path, _ros_text(cal, camera_name))
+        write_text_atomic(ros_plane_path(path), _plane_text(cal, path.name))
+        write_text_atomic(path, _ros_text(cal, camera_name))
         return
     else:
         raise VisionError(f"export format {fmt!r}: choose one of {', '.join(FORMATS)}")

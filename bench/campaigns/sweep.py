@@ -24,7 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
+from common.files import write_text_atomic
+from common.jsonsafe import json_safe
 
 PLANT_PREFIX = "plant."
 
@@ -167,21 +169,12 @@ def check_point(name: str, point: dict, demo: bool) -> None:
 
 def with_sim_plants(base, plants: dict):
     """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
-    from drivers.config import parse_config
+    def edit(raw: dict) -> None:
+        tables = raw.setdefault("sim", {}).setdefault("plants", {})
+        for fixture, truth in plants.items():
+            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
 
-    raw = json.loads(json.dumps(base.raw, default=_default))
-    tables = raw.setdefault("sim", {}).setdefault("plants", {})
-    for fixture, truth in plants.items():
-        tables.setdefault(fixture, {}).update(truth)
-    return parse_config(raw, source=f"{base.path} (+ swept plant truth)", path=base.path)
-
-
-def _default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    return str(o)
+    return base.variant("+ swept plant truth", edit)
 
 
 def point_key(name: str, point: dict, seed: int, demo: bool) -> str:
@@ -315,8 +308,6 @@ def write_summary(out_dir: str | Path, tasks: list[dict], catalog) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     header, rows, runs = summary(tasks, catalog)
     md = summary_markdown(header, rows)
-    from bench.record.outputs import write_text_atomic
-
     write_text_atomic(out / "sweep.md", md + "\n")
     write_text_atomic(out / "sweep.json", json.dumps({"header": header, "rows": rows}, indent=1) + "\n")
     axes = list(tasks[0]["point"]) if tasks else []

@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
+from common.files import write_text_atomic
 from drivers.config import SIM_CONFIG_PATH, load_config
 from drivers.protocol import node_database, node_dbc_text
 
@@ -33,7 +34,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from bench.record.outputs import check_output_file, write_text_atomic
+    from bench.record.outputs import check_output_file
 
     out = Path(args.output)
     if out.suffix.lower() != ".dbc":

@@ -39,7 +39,8 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from bench.analysis.fit import fit_log, rescore
-    from bench.record.outputs import check_output_dir, refuse_existing, write_text_atomic
+    from bench.record.outputs import check_output_dir, refuse_existing
+    from common.files import write_text_atomic
 
     if args.out:   # before the fit runs
         check_output_dir(args.out, "--out directory", create=False)

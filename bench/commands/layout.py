@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
+from common.files import write_bytes_atomic
 
 
 def register(sub) -> None:
@@ -25,7 +26,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from bench.record.layout import layout_for, layout_json, panel_ids
-    from bench.record.outputs import check_output_file, write_bytes_atomic
+    from bench.record.outputs import check_output_file
     from drivers.config import load_config, load_sim_config
 
     if args.config is not None and not Path(args.config).is_file():

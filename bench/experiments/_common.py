@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from bench.errors import ConfigError, RecordingError
 from bench.record.messages import EVENTS_TOPIC, TRUTH_TOPIC, CaptureMessage, MarkersMessage
 from bench.record.outcome import outcome_of_events
+from common.errors import ConfigError, RecordingError
 
 
 @dataclass

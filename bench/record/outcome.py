@@ -109,8 +109,8 @@ def run_outcome(log) -> Outcome | None:
     md = getattr(log, "metadata", {}) or {}
     if not isinstance(md.get("experiment"), dict):
         return None
-    from bench.errors import BenchError
     from bench.record.messages import EVENTS_TOPIC
+    from common.errors import BenchError
 
     events = []
     try:

@@ -1,12 +1,11 @@
 """Where commands write: output locations checked before the work, files replaced atomically.
 
-* `check_output_dir(path, what)` / `check_output_file(path, what)` — before any work starts:
+* `check_output_dir(path, what)` / `check_output_file(path, what, force=)` — before any work starts:
   the location must be (or can be made) a writable directory / a writable file path; a
-  regular file where a directory is wanted, a path inside a file, a read-only mount or a
-  missing permission is a one-line `OutputError` (exit 2).
-* `atomic_write(path)` — a context manager yielding a temporary path beside `path`; on
-  success it is renamed over `path` (`os.replace`, atomic on one filesystem), on any
-  failure it is removed: a good file is never replaced by a partial or empty one.
+  regular file where a directory is wanted, a path inside a file, /proc or /sys, a read-only mount
+  or a missing permission is a one-line `OutputError` (exit 2); an existing file is refused unless
+  --force (`refuse_existing`: the one overwrite rule of every writer).
+* files are replaced atomically by `common.files.atomic_write` / `write_text_atomic`;
 * `run_dir(out, name, force)` — the output directory of `bench run NAME`: `--out DIR` as
   given (refused when DIR already holds that run completed, unless --force; an unfinished one is
   `set_aside`), or a new time-stamped directory under `logs/`; with --force the new run is recorded
@@ -17,27 +16,18 @@
 
 from __future__ import annotations
 
-import contextlib
-import errno
 import os
 import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
-from models.errors import BenchError
+from common.errors import OutputError
+from common.files import atomic_write, os_reason, temp_path, write_bytes_atomic, write_text_atomic
 
-
-class OutputError(BenchError):
-    """An output location that cannot be written, or that would overwrite a finished run."""
-
-    exit_code = 2
-
-
-def _why(exc: OSError) -> str:
-    return {errno.EROFS: "read-only file system", errno.EACCES: "permission denied",
-            errno.EPERM: "permission denied", errno.ENOTDIR: "a path component is a file",
-            errno.ENOSPC: "no space left on the device"}.get(exc.errno or 0, exc.strerror or str(exc))
+__all__ = ["OutputError", "add_force_arg", "atomic_write", "check_output_dir", "check_output_file",
+           "held_run", "log_outcome", "promote", "refuse_existing", "replace_dir", "run_dir", "run_files",
+           "set_aside", "set_aside_run", "staging_dir", "temp_path", "write_bytes_atomic",
+           "write_text_atomic"]
 
 
 def check_output_dir(path, what: str = "output directory", *, create: bool = True) -> Path:
@@ -59,13 +49,13 @@ def check_output_dir(path, what: str = "output directory", *, create: bool = Tru
         try:
             p.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise OutputError(f"cannot create the {what} {p}: {_why(exc)}") from exc
+            raise OutputError(f"cannot create the {what} {p}: {os_reason(exc)}") from exc
     try:
         fd, probe = tempfile.mkstemp(prefix=".write-check-", dir=p)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise OutputError(f"cannot write into the {what} {p}: {_why(exc)}") from exc
+        raise OutputError(f"cannot write into the {what} {p}: {os_reason(exc)}") from exc
     return p
 
 
@@ -115,40 +105,8 @@ def _special(p: Path) -> bool:
         return False
 
 
-def temp_path(path) -> Path:
-    """A fresh temporary name beside `path` (same directory, so a rename is atomic), ending in the
-    same suffix (writers that choose the format by suffix, e.g. python-can's, still work)."""
-    p = Path(path)
-    return p.with_name(f".{p.stem}.{os.getpid()}-{time.monotonic_ns() % 10**9}.tmp{p.suffix}")
 
 
-@contextlib.contextmanager
-def atomic_write(path) -> Iterator[Path]:
-    """Yield a temporary path; rename it over `path` when the block succeeds, delete it otherwise."""
-    p = Path(path)
-    tmp = temp_path(p)
-    try:
-        yield tmp
-        if not tmp.exists():
-            raise OutputError(f"internal: nothing was written for {p}")
-        os.replace(tmp, p)
-    except OSError as exc:
-        raise OutputError(f"cannot write {p}: {_why(exc)}") from exc
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-
-
-def write_text_atomic(path, text: str) -> Path:
-    with atomic_write(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return Path(path)
-
-
-def write_bytes_atomic(path, data: bytes) -> Path:
-    with atomic_write(path) as tmp:
-        tmp.write_bytes(data)
-    return Path(path)
 
 
 def run_files(directory, name: str) -> list[Path]:
@@ -167,9 +125,9 @@ def held_run(directory, name: str) -> list[Path]:
 def log_outcome(path):
     """The outcome (bench.record.outcome.Outcome) of the run recorded at `path`; None when that cannot
     be told (not an MCAP file, not a run's log, its events damaged)."""
-    from bench.errors import BenchError
     from bench.record.outcome import UNKNOWN, run_outcome
     from bench.record.reader import open_log
+    from common.errors import BenchError
 
     try:
         with open_log(path) as log:
@@ -277,8 +235,8 @@ def replace_dir(staging: Path, target: Path) -> list[Path]:
             os.replace(p, dest)
         staging.rmdir()
     except OSError as exc:
-        raise OutputError(f"cannot put the new files into {target}: {_why(exc)}; what was not moved is in "
-                          f"{staging}") from exc
+        raise OutputError(f"cannot put the new files into {target}: {os_reason(exc)}; what was not moved "
+                          f"is in {staging}") from exc
     finally:
         shutil.rmtree(trash, ignore_errors=True)
     return replaced

@@ -18,8 +18,8 @@ import canopen
 from canopen.emcy import EmcyError
 from canopen.nmt import NMT_STATES
 
+from common.errors import ConfigError, NoAnswer, SafetyFault
 from drivers.canopen.network import CanopenLink, sdo_error_text
-from drivers.errors import ConfigError, NoAnswer, SafetyFault
 from drivers.node import CanNode
 
 NMT_OPERATIONAL = 5
@@ -317,7 +317,6 @@ class CanopenNode(CanNode):
         """Extra columns of `bench devices` for a CANopen node."""
         ident = " ".join(f"{k} 0x{v:08X}" for k, v in self.identity.items()) or "-"
         return {
-            "protocol": self.protocol,
             "nmt_state": self.hb_state_name,
             "identity": ident,
             "eds": str(self.eds),

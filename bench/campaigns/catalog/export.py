@@ -7,7 +7,8 @@ import csv
 import json
 from pathlib import Path
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
+from common.files import atomic_write
 
 RUN_FIELDS = ("uid", "experiment", "started_utc", "ended_utc", "operator", "specimen", "station", "seed",
               "sim", "git_commit", "source", "sweep", "run_verdict", "outcome", "outcome_detail", "log_path",
@@ -45,10 +46,10 @@ def export_rows(runs: list[dict]) -> tuple[list[str], list[dict]]:
 
 
 def write_csv(path: str | Path, runs: list[dict]) -> int:
-    from bench.record.outputs import atomic_write
-
     cols, rows = export_rows(runs)
-    with atomic_write(Path(path)) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(p) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
         w.writerows(rows)
@@ -63,8 +64,6 @@ def write_parquet(path: str | Path, runs: list[dict]) -> int:
         raise ConfigError("--parquet needs the optional extra pyarrow (pip install pyarrow), which is not "
                           "installed; use --csv FILE (pandas.read_csv reads it)") from None
     cols, rows = export_rows(runs)
-    from bench.record.outputs import atomic_write
-
     table = pa.Table.from_pylist(rows, schema=None) if rows else pa.table({c: [] for c in cols})
     with atomic_write(Path(path)) as tmp:
         pq.write_table(table.select(cols) if rows else table, str(tmp))

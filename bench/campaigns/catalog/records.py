@@ -71,9 +71,9 @@ def record_of_log(path, scores: dict | None = None, *, override: dict | None = N
     and return its record. A run that did not complete (aborted, safety stop, failed to start,
     unfinished) is not scored: its record has its outcome and no verdict."""
     from bench import experiments
-    from bench.errors import ConfigError
     from bench.record import open_log
     from bench.record.outcome import run_outcome
+    from common.errors import ConfigError
 
     log = open_log(path)
     try:
