@@ -9,11 +9,13 @@ STAMP := $(VENV)/.installed
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 
-# Re-install only when pyproject.toml changes (a second run costs seconds).
+# Re-install only when pyproject.toml changes (a second run costs seconds). Quietly: errors only
+# (-qq), so that the first screen of `make demo` / `make test` is the bench's, not pip's.
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test,dev,live,dask]'
-	touch $(STAMP)
+	@echo "installing continuum-bench with its test, dev, live and dask extras into $(VENV)/ (errors only)"
+	@$(BIN)/python -m pip install -qq --disable-pip-version-check --upgrade pip
+	@$(BIN)/python -m pip install -qq --disable-pip-version-check -e '.[test,dev,live,dask]'
+	@touch $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2

@@ -14,6 +14,7 @@ Where: `dask=ADDRESS` (or $DASK_SCHEDULER_ADDRESS) → a `distributed.Client` on
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import traceback
@@ -150,19 +151,23 @@ def _run_local(fn, tasks, done, jobs: int) -> None:
     pool.shutdown(wait=True)
 
 
-def _reachable(address: str) -> None:
-    """A tcp:// scheduler that refuses connections fails at once (not after the client's timeout)."""
-    import socket
-    from urllib.parse import urlsplit
+class SchedulerLost(BenchError):
+    """The Dask scheduler went away in the middle of the tasks (exit 1: the campaign did not finish;
+    what finished is kept, the same command resumes)."""
 
-    u = urlsplit(address if "://" in address else f"tcp://{address}")
-    if u.scheme != "tcp" or not u.hostname or not u.port:
-        return
-    try:
-        socket.create_connection((u.hostname, u.port), timeout=10).close()
-    except OSError as exc:
-        raise ConfigError(f"--dask {address}: cannot reach the Dask scheduler ({exc}); start one with "
-                          "`dask scheduler` and workers with `dask worker ADDRESS`") from None
+    exit_code = 1
+
+
+class _Quiet(logging.Filter):
+    """Drops distributed's records below CRITICAL while the bench's own messages say what matters."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno >= logging.CRITICAL or not record.name.startswith("distributed")
+
+
+def _scheduler_gone(client) -> bool:
+    """The client lost its scheduler (it is reconnecting, or closed)."""
+    return getattr(client, "status", "running") not in ("running", "newly-created")
 
 
 def _run_dask(fn, tasks, done, address, client) -> str:
@@ -173,13 +178,19 @@ def _run_dask(fn, tasks, done, address, client) -> str:
                           "(pip install 'dask[distributed]')") from None
     own = client is None
     if own:
-        _reachable(address)
+        from bench.campaigns.dask_probe import probe
+
+        probe(address)   # a Dask scheduler, or a clear error saying what answered there (bounded time)
         try:
             client = Client(address, timeout="20s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"--dask {address}: cannot reach the Dask scheduler ({exc}); start one with "
                               "`dask scheduler` and workers with `dask worker ADDRESS`") from None
     where = f"Dask at {client.scheduler.address}"
+    quiet = _Quiet()   # distributed's reconnect tracebacks: the bench says what happened in one line
+    logging.getLogger().addFilter(quiet)
+    for name in [n for n in logging.root.manager.loggerDict if n.startswith("distributed")] + ["distributed"]:
+        logging.getLogger(name).addFilter(quiet)
     futs = {}
     ac = as_completed()
 
@@ -188,6 +199,7 @@ def _run_dask(fn, tasks, done, address, client) -> str:
         futs[f.key] = (task, attempt)
         ac.add(f)
 
+    finished = 0
     try:
         for t in tasks:
             submit(t, 1)
@@ -196,14 +208,25 @@ def _run_dask(fn, tasks, done, address, client) -> str:
             try:
                 res = fut.result()
             except Exception as exc:   # KilledWorker, a lost connection...
-                res = {"__error__": f"dask task failed: {type(exc).__name__}: {exc}"}
+                if _scheduler_gone(client):
+                    raise SchedulerLost(
+                        f"the Dask scheduler at {where.removeprefix('Dask at ')} went away after "
+                        f"{finished} of {len(tasks)} task(s); what finished is kept: run the same command "
+                        "again to resume") from None
+                res = {"__error__": f"the Dask task failed on its worker: {exc or type(exc).__name__}"}
             fut.release()
+            finished += 1
             done(task, res, attempt, submit)
+    except SchedulerLost:
+        raise                          # nothing left to cancel: the client dropped every future
     except BaseException:
         for f in list(ac.futures):
             f.cancel()
         raise
     finally:
         if own:
-            client.close()
+            client.close(timeout=2 if _scheduler_gone(client) else None)   # no waiting on a dead scheduler
+        for name in [n for n in logging.root.manager.loggerDict if n.startswith("distributed")]:
+            logging.getLogger(name).removeFilter(quiet)
+        logging.getLogger().removeFilter(quiet)
     return where

@@ -211,13 +211,22 @@ def run_point(task: dict) -> dict:
     from bench import experiments
     from bench.campaigns.catalog.records import record_of_log
     from bench.running.runner import run_experiment
+    from common.errors import BenchError
 
     exp = experiments.get(task["experiment"])
     overrides, plants = split_point(task["point"], exp.fixture)
-    o = run_experiment(task["experiment"], sim=True, seed=task["seed"], overrides=overrides,
-                       out_dir=task["out_dir"], demo=task["demo"], progress=False, interactive=False,
-                       print_fn=lambda *a: None, identity=task["identity"], sim_plants=plants,
-                       pause_handler=_abort)
+    try:
+        o = run_experiment(task["experiment"], sim=True, seed=task["seed"], overrides=overrides,
+                           out_dir=task["out_dir"], demo=task["demo"], progress=False, interactive=False,
+                           print_fn=lambda *a: None, identity=task["identity"], sim_plants=plants,
+                           pause_handler=_abort)
+    except BenchError:
+        log = Path(task["out_dir"]) / f"{task['experiment']}.mcap"
+        if not log.is_file():
+            raise
+        # a run that ended early (a safety stop...) left its log: catalogued with its outcome, and
+        # not tried again on top of it (the sweep resumes it next time, after setting it aside)
+        return record_of_log(log)
     if o.scores is None:  # pragma: no cover - run_experiment scores every run it records
         raise ConfigError(f"{task['experiment']} point {task['index']}: the run produced no scores")
     return record_of_log(o.log_path, o.scores.as_dict())
@@ -237,8 +246,11 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
     from bench.campaigns.executor import run_tasks
 
     with Catalog(catalog) as cat:
-        have = cat.point_keys() if resume else set()
+        have = cat.point_keys(complete=True) if resume else set()
         todo = [t for t in tasks if t["key"] not in have]
+        for t in todo:   # an earlier run of the point that did not complete: kept, out of the way
+            _set_aside_earlier(t, cat)
+        ended_early = []
 
         def on_result(task, res):
             if "error" in res:
@@ -246,10 +258,50 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
                                 f"seed {task['seed']}", task, res["error"], res.get("attempts", 0))
             else:
                 cat.add(res, scored_by="sweep")
+                if res.get("outcome") != "complete":
+                    ended_early.append(task)
 
-        st = run_tasks(run_point, todo, on_result=on_result, jobs=jobs, dask=dask, progress=progress,
-                       desc="sweep", client=client, inline=inline)
+        try:
+            st = run_tasks(run_point, todo, on_result=on_result, jobs=jobs, dask=dask, progress=progress,
+                           desc="sweep", client=client, inline=inline)
+        finally:   # runs that finished (or ended) while their results could not come back: from their logs
+            _catalogue_left_behind(todo, cat)
+    st["ok"] -= len(ended_early)
+    st["failed"] += len(ended_early)
     return {"skipped": len(tasks) - len(todo), **st}
+
+
+def _point_log(task: dict) -> Path:
+    return Path(task["out_dir"]) / f"{task['experiment']}.mcap"
+
+
+def _set_aside_earlier(task: dict, cat) -> None:
+    """An earlier, unfinished run in the point's directory moves to NAME-<outcome>-<time>/ beside it
+    (the new run must not overwrite it) and is catalogued at its new path."""
+    from bench.campaigns.catalog.records import record_of_log
+    from bench.record.outputs import held_run, log_outcome, set_aside
+
+    log = _point_log(task)
+    if not log.is_file():
+        return
+    outcome = log_outcome(log)
+    word = outcome.word if outcome is not None else "unfinished"
+    kept = set_aside(held_run(log.parent, task["experiment"]), log.parent, task["experiment"], word)
+    try:
+        cat.add(record_of_log(kept / log.name), scored_by="sweep")
+    except Exception:  # noqa: BLE001 - an unreadable earlier log is kept on disk all the same
+        pass
+
+
+def _catalogue_left_behind(todo: list[dict], cat) -> None:
+    """Every point's log that is not catalogued at its path (its result was lost with the scheduler, or
+    the sweep was interrupted): catalogued from the log, with its outcome."""
+    from bench.campaigns.catalog import catalogue_runs
+
+    paths = {r[0] for r in cat.db.execute("SELECT log_path FROM runs WHERE log_path IS NOT NULL")}
+    missing = [p for p in map(_point_log, todo) if p.is_file() and str(p.resolve()) not in paths]
+    if missing:
+        catalogue_runs(missing, cat.path, scored_by="sweep")
 
 
 # -- summary -------------------------------------------------------------------------------------------
@@ -260,7 +312,10 @@ def summary(tasks: list[dict], catalog) -> tuple[list[str], list[list], list[dic
     from bench.campaigns.catalog.store import Catalog
 
     with Catalog(catalog) as cat:
-        runs = {r["point_key"]: r for r in cat.by_point_keys([t["key"] for t in tasks])}
+        runs: dict[str, dict] = {}
+        for r in cat.by_point_keys([t["key"] for t in tasks]):   # a completed run before an earlier one
+            if r["point_key"] not in runs or r.get("outcome") == "complete":
+                runs[r["point_key"]] = r
         failures = {f["key"]: f for f in cat.failures("sweep")}
     axes = list(tasks[0]["point"]) if tasks else []
     heads: list[str] = []
@@ -280,7 +335,8 @@ def summary(tasks: list[dict], catalog) -> tuple[list[str], list[list], list[dic
             continue
         done.append(got)
         by = {_label(m): m["value"] for m in got["measurements"]}
-        rows.append([t["index"], t["seed"], *vals, got["verdict"], *(by.get(h) for h in heads)])
+        rows.append([t["index"], t["seed"], *vals, got["verdict"] or got.get("outcome"),
+                     *(by.get(h) for h in heads)])
     return header, rows, done
 
 

@@ -25,9 +25,10 @@ def run(args) -> int:
 
     from bench.live.server import LiveServer, parse_address
     from bench.live.session import announce
-    from bench.live.view import view_log
+    from bench.live.view import check_view, view_log
 
     host, port = parse_address(args.live)
+    check_view(args.log, args.speed)   # a missing or unreadable log: an error before a server starts
     server = LiveServer(host, port)
     announce(server)
     try:
@@ -35,6 +36,6 @@ def run(args) -> int:
                      say=lambda s: print(s, file=sys.stderr, flush=True))
     finally:
         stats = server.close()
-    print(f"{args.log}: {n} messages streamed")
+    print(f"{args.log}: {n} messages streamed" + ("" if stats.viewed else " (no viewer subscribed)"))
     print(stats.summary(), file=sys.stderr)
     return 0

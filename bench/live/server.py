@@ -73,8 +73,13 @@ class LiveStats:
     dropped: int = 0
     slow_clients: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
+    #: a viewer subscribed to at least one channel (else nothing reached anyone: said so)
+    viewed: bool = False
 
     def summary(self) -> str:
+        if not self.viewed and not self.errors:
+            return (f"live view: no viewer subscribed, so none of the {self.offered} messages reached one. "
+                    "The recording is complete either way.")
         s = (f"live view: {self.sent} of {self.offered} messages served, {self.dropped} dropped "
              f"(live queue full)")
         if self.slow_clients:
@@ -281,6 +286,7 @@ class LiveServer:
             stopper.start()
             stopper.join(timeout=stop_timeout_s)
             self._sdk_log.removeHandler(self._log_handler)
+            self.stats.viewed = self._listener.subscribed.is_set()
         return self.stats
 
     def __enter__(self) -> LiveServer:

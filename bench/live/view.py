@@ -22,9 +22,9 @@ def _messages(path: Path):
                    schema.data if schema else b"", channel.message_encoding, message.log_time, message.data)
 
 
-def view_log(path, server, *, speed: float = 1.0, wait_s: float = 0.0, say=print) -> int:
-    """Serve the messages of `path` on `server` (a LiveServer); `speed` x real time (0: as fast as
-    the server takes them). Returns the number of messages served."""
+def check_view(path, speed: float = 1.0) -> Path:
+    """What `view_log` needs, checked before a server is started: a readable log with messages and
+    a speed >= 0; ConfigError otherwise."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such log")
@@ -37,6 +37,13 @@ def view_log(path, server, *, speed: float = 1.0, wait_s: float = 0.0, say=print
                           ) from None
     if first is None:
         raise ConfigError(f"{path}: the log has no messages")
+    return path
+
+
+def view_log(path, server, *, speed: float = 1.0, wait_s: float = 0.0, say=print) -> int:
+    """Serve the messages of `path` on `server` (a LiveServer); `speed` x real time (0: as fast as
+    the server takes them). Returns the number of messages served."""
+    path = check_view(path, speed)
     if wait_s > 0:
         # advertise every channel first so the viewer can subscribe before the stream starts
         seen = set()

@@ -41,6 +41,20 @@ def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
     return MappingProxyType(dict(d or {}))
 
 
+def _kv(d) -> str:
+    """A step's setpoints for a person: {spring: 0.438, branch: 'up'} (numbers to 6 significant
+    digits, numpy scalars as numbers: no ``np.float64(0.438)`` or ``0.30000000000000004``)."""
+    def one(v) -> str:
+        if hasattr(v, "item") and not isinstance(v, (list, tuple, dict)):
+            v = v.item()   # numpy scalar
+        if isinstance(v, float):
+            return f"{v:.6g}"
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(one(x) for x in v) + "]"
+        return repr(v)
+    return "{" + ", ".join(f"{k}: {one(v)}" for k, v in dict(d).items()) + "}"
+
+
 @dataclass(frozen=True)
 class Step:
     """Base class of every plan step."""
@@ -97,7 +111,7 @@ class Move(Step):
 
     def describe(self) -> str:
         sp = "max" if self.speed_mm_s is None else f"{self.speed_mm_s:g}"
-        extra = f" loads {dict(self.expected_loads_n)}" if self.expected_loads_n else ""
+        extra = f" loads {_kv(self.expected_loads_n)}" if self.expected_loads_n else ""
         if self.drive_force_n is not None:
             extra += f" drive ≤ {self.drive_force_n:g} N"
         return f"Move {self.actuator} → {self.position_mm:.3f} mm @ {sp} mm/s{extra}"
@@ -214,7 +228,7 @@ class Capture(Step):
 
     def describe(self) -> str:
         return (f"Capture {', '.join(self.signals)} for {self.duration_s:g} s @ {self.rate_hz:g} Hz"
-                f" [{self.label}] {dict(self.tags)}")
+                f" [{self.label}] {_kv(self.tags)}")
 
     def check(self, ctx: Checker) -> float:
         for s in self.signals:
@@ -253,7 +267,7 @@ class CaptureImage(Step):
         object.__setattr__(self, "tags", _frozen(self.tags))
 
     def describe(self) -> str:
-        return f"CaptureImage [{self.label}] {dict(self.tags)}"
+        return f"CaptureImage [{self.label}] {_kv(self.tags)}"
 
     def check(self, ctx: Checker) -> float:
         ctx.need(ctx.info.camera, "camera", "camera", "camera")
@@ -275,7 +289,7 @@ class Mark(Step):
         object.__setattr__(self, "data", _frozen(data))
 
     def describe(self) -> str:
-        return f"Mark {self.event} {dict(self.data)}"
+        return f"Mark {self.event} {_kv(self.data)}"
 
 
 @dataclass(frozen=True)
@@ -297,7 +311,7 @@ class Prompt(Step):
             object.__setattr__(self, "sim_action", (str(action), _frozen(kwargs)))
 
     def describe(self) -> str:
-        act = f" (sim: {self.sim_action[0]} {dict(self.sim_action[1])})" if self.sim_action else ""
+        act = f" (sim: {self.sim_action[0]} {_kv(self.sim_action[1])})" if self.sim_action else ""
         return f"Prompt {self.message!r}{act}"
 
     def check(self, ctx: Checker) -> float:

@@ -15,6 +15,8 @@ from bench.campaigns.catalog import Catalog
 from bench.cli import main
 from bench.running.runner import run_experiment
 
+pytestmark = pytest.mark.timeout(300)   # each demo runs short experiments, fits and re-scores them
+
 SHORT = {
     "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},
     "shape-vs-length": {"lengths_m": [0.3, 0.5], "settle_s": 0.2, "frames": 1, "sam": False},

@@ -44,7 +44,8 @@ def test_example_config_is_valid_and_documented():
     assert kw == {"interface": "socketcan", "channel": "can0", "bitrate": 1_000_000}
     assert cfg.loadcells["tip"].offset_n == pytest.approx(-0.012)
     # relative calibration paths resolve next to the config file
-    assert cfg.camera.calibration == EXAMPLE_CONFIG_PATH.parent / "camera-cal.json"
+    assert cfg.camera.calibration == EXAMPLE_CONFIG_PATH.parent / "camera-cal.example.json"
+    assert cfg.camera.calibration.is_file()   # camera experiments dry-run on the example config
     text = EXAMPLE_CONFIG_PATH.read_text()
     for key in ("travel_mm", "max_speed_mm_s", "gain_n_per_count", "overload_n", "heartbeat_timeout_s",
                 "connection", "base_axis_plane", "overload_action"):

@@ -406,8 +406,10 @@ class Catalog:
                               + ", ".join(r["uid"] for r in rows[:5]) + ("..." if len(rows) > 5 else ""))
         return self._row(exact[0] if exact else rows[0])
 
-    def point_keys(self) -> set[str]:
-        return {r[0] for r in self.db.execute("SELECT point_key FROM runs WHERE point_key IS NOT NULL")}
+    def point_keys(self, *, complete: bool = False) -> set[str]:
+        """The sweep points catalogued (`complete`: only those whose run completed)."""
+        q = "SELECT point_key FROM runs WHERE point_key IS NOT NULL"
+        return {r[0] for r in self.db.execute(q + (" AND outcome = 'complete'" if complete else ""))}
 
     def by_point_keys(self, keys) -> list[dict]:
         keys = list(keys)
