@@ -79,29 +79,57 @@ def check_param_values(table: str, values: dict, where: str) -> None:
     from_dict(_param_sets()[table], _merged(base, values), where, table)
 
 
-def analyse_log(path, override: dict | None = None):
-    """(experiment name, Scores) of one log. A damaged file (truncated, corrupt: every chunk is
-    checked first) is a RecordingError, never scores from part of the data; a log rewritten by
-    `bench recover` that lost data is scored with its Scores marked `partial` (never a plain pass)."""
+def experiment_of_log(log, given=None):
+    """The descriptor that scores `log`: `given` (a name, file or descriptor; its name must be the
+    log's), else the file the log records as its source when that file is there, else the
+    registered experiment of the log's name. An error says how to point at the experiment."""
     from bench import experiments
+
+    path = getattr(log, "path", "log")
+    md = log.metadata.get("experiment")
+    if not isinstance(md, dict) or "name" not in md:
+        raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+    name = md["name"]
+    if given is not None:
+        exp = experiments.get(given)
+        if exp.name != name:
+            raise ConfigError(f"{path}: a log of experiment {name!r}, not of {exp.name!r} ({given})")
+        return exp
+    src = md.get("source") if isinstance(md.get("source"), dict) else {}
+    if src.get("kind") == "file":
+        ref = Path(str(src.get("ref", "")))
+        if ref.is_file():
+            return experiments.load_file(ref)
+        try:
+            return experiments.get(name)
+        except ConfigError:
+            raise ConfigError(f"{path}: experiment {name!r} was loaded from the file {ref}, which is not "
+                              "there any more: give it with --experiment FILE") from None
+    try:
+        return experiments.get(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}; a log of another lab's experiment? give it with "
+                          "--experiment NAME|FILE") from None
+
+
+def analyse_log(path, override: dict | None = None, *, experiment=None):
+    """(experiment name, Scores) of one log (`experiment`: see `experiment_of_log`)."""
     from bench.record import open_log
     from bench.record.outcome import integrity, verify_log
     from common.errors import RecordingError
 
     log = open_log(path)
     try:
-        md = log.metadata.get("experiment")
-        if not isinstance(md, dict) or not isinstance(md.get("name"), str):
-            raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+        exp = experiment_of_log(log, experiment)
+        md = log.metadata["experiment"]
         verify_log(log)
         state = integrity(log)
         if state != "intact":
             raise RecordingError(f"{path}: the file is {state}; not scored from part of its data: "
                                  f"`bench recover {path} -o OUT` keeps what is intact, and "
                                  "`bench replay OUT` scores that (marked partial)")
-        exp = experiments.get(md["name"])
         try:
-            scores = exp.analyse(log, params_override=override)
+            scores = exp.score(log, params_override=override)
         except BenchError:
             raise
         except (TypeError, KeyError, AttributeError, IndexError, ValueError, RecursionError) as exc:
@@ -126,10 +154,10 @@ def replay_outputs(logs, out_dir) -> list[Path]:
                                    for kind in ("scores", "series")]
 
 
-def replay_log(path, out_dir, override: dict | None = None) -> dict:
+def replay_log(path, out_dir, override: dict | None = None, experiment=None) -> dict:
     """Score one log; writes NAME.scores.json (NAME = the experiment, or the log's file name when
     it differs, so that several logs of one experiment do not overwrite each other)."""
-    name, scores = analyse_log(path, override)
+    name, scores = analyse_log(path, override, experiment=experiment)
     stem = Path(path).stem
     label = name if stem == name else stem
     p = scores.write(out_dir, stem=label)
@@ -203,16 +231,16 @@ def verdict_cause(scores: dict, *, shown=(), most: int = 1) -> str:
 
 
 def headline(experiment: str, ms: list[dict]) -> list[dict]:
-    """The measurements an experiment names in its HEADLINE (fnmatch patterns), else its first three
-    limited ones."""
+    """The measurements an experiment's descriptor names in its headline (fnmatch patterns), else
+    its first three limited ones."""
     from fnmatch import fnmatchcase
 
     from bench import experiments
 
     try:
-        pats = getattr(experiments.get(experiment).module, "HEADLINE", None)
+        pats = experiments.get(experiment).headline
     except BenchError:
-        pats = None
+        pats = ()
     if not pats:
         return [m for m in ms if m.get("limit") is not None][:3]
     return [m for p in pats for m in ms if fnmatchcase(m["name"], p)]

@@ -51,7 +51,7 @@ class MarkersRec:
 class RunLog:
     """The experiment-relevant content of a closed log."""
 
-    def __init__(self, log, params_override: dict | None = None):
+    def __init__(self, log, params_override: dict | None = None, *, experiment=None):
         self.log = log
         md = log.metadata
         if "experiment" not in md:
@@ -59,7 +59,9 @@ class RunLog:
                                  "recorded by `bench run`")
         self.experiment = md["experiment"]
         self.name = self.experiment["name"]
-        self.params = dict(self.experiment.get("params", {}))
+        recorded = dict(self.experiment.get("params", {}))
+        #: the run's parameters: typed by the experiment's schema when it is given
+        self.params: Any = recorded
         self.truth = dict(md.get("truth") or {})
         self.model_params_raw = copy.deepcopy(md.get("model_params") or {})
         self.rig = md.get("rig", {})
@@ -98,6 +100,12 @@ class RunLog:
             damaged = "" if state == "intact" else f"; the file is {state}"
             raise RecordingError(f"{getattr(log, 'path', 'log')}: not scored: the run did not complete "
                                  f"(outcome: {outcome.text()}){damaged}")
+        if experiment is not None:
+            try:
+                self.params = experiment.build_params(recorded, where="the log's recorded parameters")
+            except ConfigError as exc:
+                raise RecordingError(f"{getattr(log, 'path', 'log')}: {exc} (a log of another version of "
+                                     "the experiment?)") from None
 
     def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
         return _select(self.captures, label, tags)

@@ -66,23 +66,20 @@ def record_from(log, scores: dict | None, *, override: dict | None = None, outco
     }, default=str, allow_nan=False))
 
 
-def record_of_log(path, scores: dict | None = None, *, override: dict | None = None) -> dict:
+def record_of_log(path, scores: dict | None = None, *, override: dict | None = None, experiment=None) -> dict:
     """Open `path`, score it unless `scores` are given (the experiment's analysis of the log alone),
     and return its record. A run that did not complete (aborted, safety stop, failed to start,
     unfinished) is not scored: its record has its outcome and no verdict."""
-    from bench import experiments
+    from bench.analysis.replaying import experiment_of_log
     from bench.record import open_log
     from bench.record.outcome import run_outcome
-    from common.errors import ConfigError
 
     log = open_log(path)
     try:
-        md = log.metadata.get("experiment")
-        if not isinstance(md, dict) or "name" not in md:
-            raise ConfigError(f"{path}: not a `bench run` log (no experiment metadata)")
+        exp = experiment_of_log(log, experiment)   # not a run's log: a clear error
         outcome = run_outcome(log)
         if scores is None and outcome is not None and outcome.complete:
-            scores = experiments.get(md["name"]).analyse(log, params_override=override).as_dict()
+            scores = exp.score(log, params_override=override).as_dict()
         return record_from(log, scores if outcome is None or outcome.complete else None,
                            override=override, outcome=outcome)
     finally:
