@@ -198,7 +198,7 @@ def plot(series: dict, d, stem: str) -> list[str]:
         m = np.asarray(fr["measured"], float) * 1000
         st = np.asarray(fr["static"], float) * 1000
         pc = np.asarray(fr["pcc"], float) * 1000
-        a1.plot(st[:, 0], st[:, 1], "-", color=c, label=f"static model {fr['force_n']:.2f} N")
+        a1.plot(st[:, 0], st[:, 1], "-", color=c)
         a1.plot(pc[:, 0], pc[:, 1], ":", color=c)
         a1.plot(m[:, 0], m[:, 1], "o", color=c, mfc="none", ms=4)
         a2.plot(np.arange(len(fr["errors_static_mm"])), fr["errors_static_mm"], "o-", color=c,
@@ -206,12 +206,17 @@ def plot(series: dict, d, stem: str) -> list[str]:
     a1.set_aspect("equal")
     a1.set_xlabel("lateral (mm)")
     a1.set_ylabel("axial (mm)")
-    a1.set_title("(A) shapes: — static model, ··· PCC, o measured", fontsize=8)
-    a1.legend(fontsize=6, loc="lower right", frameon=False)
+    a1.set_title("(A) shapes", fontsize=9)
+    from matplotlib.lines import Line2D
+
+    styles = [Line2D([], [], color="0.3", ls="-", label="static model"),
+              Line2D([], [], color="0.3", ls=":", label="PCC"),
+              Line2D([], [], color="0.3", ls="none", marker="o", mfc="none", label="measured")]
+    a1.legend(handles=styles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
     a2.set_xlabel("feature point (base → tip)")
     a2.set_ylabel("error vs static model (mm)")
     a2.set_title("(B) feature-point errors", fontsize=9)
-    a2.legend(fontsize=7)
+    a2.legend(title="drive force (colours of A too)", title_fontsize=7, fontsize=7)
     fig.suptitle("Notched robot under drive forces (002 Fig 13)")
     return [save(fig, d, stem + "-fig13.png")]
 

@@ -143,7 +143,7 @@ def plot(series: dict, d, stem: str) -> list[str]:
     from bench.analysis.plotting import pyplot, save
 
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(8.5, 4.2))
     for i, L in enumerate(series["lengths_m"]):
         c = f"C{i}"
         ax.plot(*g.ab_mm(series["predicted"][i]), "-", color=c, label=f"model L={L:.2f} m")
@@ -151,11 +151,16 @@ def plot(series: dict, d, stem: str) -> list[str]:
                 label=f"measured L={L:.2f} m")
         if series.get("measured_centreline"):  # the curve scored (older series: markers only)
             ax.plot(*g.ab_mm(series["measured_centreline"][i]), ":", color=c, lw=1)
-    ax.set_aspect("equal")
+    # a 0.75 m robot sags ~0.1 m: drawn to scale it is a line; the sag is drawn k times larger (said
+    # on the axis), so that the shapes and their errors can be seen
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    k = max(1, round(0.4 * (x1 - x0) / max(y1 - y0, 1e-9)))
+    ax.set_aspect(k)
     ax.set_xlabel("x along the base axis (mm)")
-    ax.set_ylabel("y up (mm)")
+    ax.set_ylabel("y up (mm)" + (f", drawn ×{k}" if k > 1 else ""))
     ax.set_title(f"Predicted ({series.get('model', 'paper')} model) and measured shapes (000 Fig 9)")
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # no curve hidden
     files = [save(fig, d, stem + "-fig9.png")]
     L = np.asarray(series["lengths_m"])
     ee = np.array([e["EE_d"] for e in series["errors"]])
