@@ -42,3 +42,12 @@ def test_markdown_tables_are_laid_out_to_the_terminal():
     assert max(len(ln) for ln in text.splitlines()) <= 100
     assert "**" not in text and "|---" not in text
     assert "".join(text.split()).count("x=1.234") == 40       # nothing lost, only wrapped
+
+
+def test_the_first_screen_of_the_readme_says_where_the_report_lands_and_how_long_it_takes():
+    first = "\n".join((ROOT / "README.md").read_text().splitlines()[:30])
+    assert "make demo" in first and "make test" in first
+    assert "report.md" in first and "logs/demo-" in first
+    assert re.search(r"bench demo`?\s+takes about \d+ s", first), first
+    assert re.search(r"make test`?.*?about \d+ minutes", first, re.S), first
+    assert "2-core" in first

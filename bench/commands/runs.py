@@ -18,15 +18,24 @@ def _filters(p) -> None:
     p.add_argument("--sweep", metavar="NAME", help="only the runs of this sweep")
 
 
-def register(sub) -> None:
+def _catalog_args(q) -> None:
+    """--catalog FILE, and --config FILE for the station's catalogue ([bench] catalog of the config)."""
     from bench.campaigns.catalog import add_catalog_arg
+
+    add_catalog_arg(q)
+    q.add_argument("--config", metavar="FILE",
+                   help="a bench config whose [bench] catalog names the station's catalogue")
+
+
+def register(sub) -> None:
     from bench.campaigns.executor import add_executor_args
 
     p = sub.add_parser("runs", help="the run catalogue: list, show, compare, export, index",
-                       description="Query the SQLite catalogue of runs (default logs/catalog.sqlite, or "
-                                   "$BENCH_CATALOG, or --catalog FILE). `bench run`, `demo`, `replay` and "
-                                   "`sweep` add their runs; `bench runs index DIR` rebuilds it from the "
-                                   "logs.")
+                       description="Query the SQLite catalogue of runs: --catalog FILE, else "
+                                   "$BENCH_CATALOG, else the station's ([bench] catalog of --config "
+                                   "FILE), else the per-user ~/.local/share/continuum-bench/catalog.sqlite. "
+                                   "`bench run`, `demo`, `replay` and `sweep` add every run that left a log, "
+                                   "with its outcome; `bench runs index DIR` rebuilds it from the logs.")
     rs = p.add_subparsers(dest="runs_command", metavar="ACTION")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
@@ -34,21 +43,21 @@ def register(sub) -> None:
                       "oldest first; a run whose log is no longer at its path is flagged LOG MISSING.")
     _filters(q)
     q.add_argument("--json", action="store_true", help="print the runs as JSON (with measurements)")
-    add_catalog_arg(q)
+    _catalog_args(q)
     q.set_defaults(func=cmd_list)
 
     q = rs.add_parser("show", help="one run: identity, parameters, measurements, fits, log",
                       description="Everything the catalogue holds about one run (uid or a unique prefix).")
     q.add_argument("uid", metavar="UID")
     q.add_argument("--json", action="store_true", help="print as JSON")
-    add_catalog_arg(q)
+    _catalog_args(q)
     q.set_defaults(func=cmd_show)
 
     q = rs.add_parser("compare", help="measurements of several runs side by side",
                       description="One row per measurement, one column per run (value and verdict).")
     q.add_argument("uids", nargs="+", metavar="UID")
     q.add_argument("--json", action="store_true", help="print as JSON")
-    add_catalog_arg(q)
+    _catalog_args(q)
     q.set_defaults(func=cmd_compare)
 
     q = rs.add_parser("export", help="one row per measurement to CSV or Parquet",
@@ -59,7 +68,7 @@ def register(sub) -> None:
     fmt.add_argument("--csv", metavar="FILE", help="write CSV")
     fmt.add_argument("--parquet", metavar="FILE", help="write Parquet (needs pyarrow)")
     _filters(q)
-    add_catalog_arg(q)
+    _catalog_args(q)
     from bench.record.outputs import add_force_arg
 
     add_force_arg(q)
@@ -70,7 +79,7 @@ def register(sub) -> None:
                                   "identity records keep the uids). Runs whose log is no longer at its path "
                                   "are reported: moved (found elsewhere: path updated) or missing (kept).")
     q.add_argument("dirs", nargs="+", metavar="DIR", help="directories (searched recursively) or logs")
-    add_catalog_arg(q)
+    _catalog_args(q)
     add_executor_args(q)
     q.add_argument("--no-progress", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_index)

@@ -251,6 +251,7 @@ def test_the_default_catalogue_is_per_user_or_per_station(tmp_path, monkeypatch)
     text = SIM_CONFIG_PATH.read_text().replace('name = "sim"', 'name = "sim"\ncatalog = "runs.sqlite"')
     station.write_text(text)
     assert catalog_path(config=station) == tmp_path / "runs.sqlite"
+    assert bench("runs", "list", "--config", station) == 2          # the station's: not made yet
     assert catalog_path("mine.sqlite", config=station) == Path("mine.sqlite")
     monkeypatch.setenv("BENCH_CATALOG", str(tmp_path / "env.sqlite"))
     assert catalog_path(config=station) == tmp_path / "env.sqlite"
