@@ -369,3 +369,54 @@ def test_recover_resynchronises_after_broken_framing(run_log, tmp_path, capsys):
     assert cli(["recover", str(bad), "-o", str(tmp_path / "fixed.mcap")]) == 0
     assert "dropped: bytes" in capsys.readouterr().out
     assert open_log(tmp_path / "fixed.mcap").message_count == total - lost
+
+
+# -- crafted chunk indexes: the summary's CRC recomputed, so only the indexes themselves are wrong --
+def _with_summary_crc(b: bytearray) -> bytes:
+    """The footer's summary CRC made to match the (edited) summary section again."""
+    import zlib
+
+    foot = len(b) - 8 - 29                                   # the footer record before the closing magic
+    summary_start = struct.unpack_from("<Q", b, foot + 9)[0]
+    struct.pack_into("<I", b, foot + 25, zlib.crc32(b[summary_start:foot + 25]))
+    return bytes(b)
+
+
+def _chunk_indexes(data: bytes) -> list:
+    return [r for r in records(data, 8, len(data) - 8) if r.op == 0x08]
+
+
+def crafted_indexes(data: bytes) -> dict[str, bytes]:
+    idx = _chunk_indexes(data)
+    _, chunks = layout(data)
+    out = {}
+    b = bytearray(data)                  # index 1 points at chunk 0: chunk 1 unindexed, chunk 0 twice
+    struct.pack_into("<Q", b, idx[1].offset + 9 + 16, chunks[0][0])
+    out["pointing at another chunk"] = _with_summary_crc(b)
+    b = bytearray(data)                  # index 2 points into the middle of chunk 2
+    struct.pack_into("<Q", b, idx[2].offset + 9 + 16, chunks[2][0] + 7)
+    out["pointing inside a chunk"] = _with_summary_crc(b)
+    b = bytearray(data)                  # index 3 says its chunk is twice as long
+    off = idx[3].offset + 9 + 24
+    struct.pack_into("<Q", b, off, 2 * struct.unpack_from("<Q", b, off)[0])
+    out["with a wrong length"] = _with_summary_crc(b)
+    return out
+
+
+def test_crafted_chunk_indexes_are_never_scored_or_half_exported(run_log, tmp_path):
+    path, data = run_log
+    assert len(_chunk_indexes(data)) >= 4
+    for what, mutant in crafted_indexes(data).items():
+        m = tmp_path / "crafted.mcap"
+        m.write_bytes(mutant)
+        rc, text = run_cli(["info", str(m)])
+        assert rc in (1, 2) and "integrity:    intact" not in text, (what, text)
+        out = tmp_path / f"rp-{len(what)}"
+        rc, text = run_cli(["replay", str(m), "--out", str(out), "--jobs", "1"])
+        assert rc == 2 and not out.exists(), (what, rc, text)
+        assert "Traceback" not in text and not CLASS_NAME.search(text), (what, text)
+        can_out, csv_out = tmp_path / f"e-{len(what)}.csv", tmp_path / f"c-{len(what)}"
+        rc, text = run_cli(["export", str(m), "--can", str(can_out), "--csv", str(csv_out)])
+        assert rc in (0, 2), (what, text)
+        if rc == 2:
+            assert not can_out.exists() and not csv_out.exists(), (what, text)
