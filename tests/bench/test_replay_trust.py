@@ -4,42 +4,27 @@ made it marginal or fail."""
 
 from __future__ import annotations
 
-import json
+import sys
+from pathlib import Path
 
-from mcap.reader import make_reader
-from mcap.writer import Writer
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "record"))
 
-from bench.analysis.replaying import summary_table, verdict_cause
-from bench.cli import main
-from bench.running.runner import run_experiment
+from mcap_rewrite import rewrite  # noqa: E402
+
+from bench.analysis.replaying import summary_table, verdict_cause  # noqa: E402
+from bench.cli import main  # noqa: E402
+from bench.running.runner import run_experiment  # noqa: E402
 
 SHORT = {"lengths_m": [0.3], "settle_s": 0.2, "frames": 1, "sam": False}
 
 
 def with_params(src, dst, **params):
-    """`src` rewritten with its experiment metadata's parameters changed (the official mcap writer)."""
-    with open(src, "rb") as fi, open(dst, "wb") as fo:
-        r = make_reader(fi)
-        w = Writer(fo)
-        w.start("", "edited")
-        sids, cids = {}, {}
-        for schema, channel, msg in r.iter_messages(log_time_order=False):
-            if channel.id not in cids:
-                if schema is not None and schema.id not in sids:
-                    sids[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
-                cids[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
-                                                      sids.get(channel.schema_id, 0), channel.metadata)
-            w.add_message(cids[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
-        for md in r.iter_metadata():
-            meta = md.metadata
-            if md.name == "experiment":
-                exp = json.loads(meta["json"])
-                exp["params"].update(params)
-                meta = {"json": json.dumps(exp)}
-            w.add_metadata(md.name, meta)
-        for a in r.iter_attachments():
-            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
-        w.finish()
+    """`src` rewritten with its experiment metadata's parameters changed."""
+    def edit(exp):
+        exp["params"].update(params)
+        return exp
+
+    rewrite(src, dst, metadata={"experiment": edit}, attachments=True)
 
 
 def test_a_log_recording_a_negative_mass_is_an_error_naming_it(tmp_path, capsys):

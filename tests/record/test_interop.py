@@ -6,14 +6,19 @@ from __future__ import annotations
 
 import gzip
 import random
+import sys
+from pathlib import Path
 
 import can
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import Writer
 
-from bench.cli import main as cli
-from bench.record import Recorder, open_log
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from mcap_rewrite import rewrite  # noqa: E402
+
+from bench.cli import main as cli  # noqa: E402
+from bench.record import Recorder, open_log  # noqa: E402
 
 T0 = 1767225600.0
 
@@ -36,21 +41,7 @@ def can_log(path, t0=T0, n=200, seed=1):
 
 def rewrite_official(src, dst, **writer_kw):
     """src rewritten by the official `mcap` writer (schemas/channels only inside the chunks)."""
-    with open(src, "rb") as fi, open(dst, "wb") as fo:
-        r = make_reader(fi)
-        w = Writer(fo, chunk_size=2048, **writer_kw)
-        w.start("", "official")
-        sids, cids = {}, {}
-        for schema, channel, msg in r.iter_messages(log_time_order=False):
-            if channel.id not in cids:
-                if schema is not None and schema.id not in sids:
-                    sids[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
-                cids[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
-                                                      sids.get(channel.schema_id, 0), channel.metadata)
-            w.add_message(cids[channel.id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
-        for md in r.iter_metadata():
-            w.add_metadata(md.name, md.metadata)
-        w.finish()
+    rewrite(src, dst, chunk_size=2048, **writer_kw)
 
 
 def test_log_rewritten_with_repeat_channels_false_yields_every_frame(tmp_path, capsys):

@@ -133,26 +133,26 @@ def _is_damage(exc: sqlite3.Error) -> bool:
         isinstance(exc, sqlite3.OperationalError) and ("locked" in str(exc) or "busy" in str(exc)))
 
 
+def _guarded(path, fn, *args):
+    """fn(*args), a damaged-file error turned into a CatalogError naming `path`."""
+    try:
+        return fn(*args)
+    except sqlite3.Error as exc:
+        if _is_damage(exc):
+            raise _damaged(path, exc) from None
+        raise
+
+
 class _Cursor(sqlite3.Cursor):
     """Rows are read lazily: a damaged page found while iterating is a CatalogError too."""
 
     path: Path
 
     def __next__(self):
-        try:
-            return super().__next__()
-        except sqlite3.Error as exc:
-            if _is_damage(exc):
-                raise _damaged(self.path, exc) from None
-            raise
+        return _guarded(self.path, super().__next__)
 
     def fetchone(self):
-        try:
-            return super().fetchone()
-        except sqlite3.Error as exc:
-            if _is_damage(exc):
-                raise _damaged(self.path, exc) from None
-            raise
+        return _guarded(self.path, super().fetchone)
 
     def fetchall(self):
         return list(self)
@@ -164,25 +164,16 @@ class _Connection(sqlite3.Connection):
 
     path: Path = Path("?")
 
-    def execute(self, sql, parameters=(), /):
+    def _cursor(self) -> _Cursor:
         cur = self.cursor(_Cursor)
         cur.path = self.path
-        try:
-            return cur.execute(sql, parameters)
-        except sqlite3.Error as exc:
-            if _is_damage(exc):
-                raise _damaged(self.path, exc) from None
-            raise
+        return cur
+
+    def execute(self, sql, parameters=(), /):
+        return _guarded(self.path, self._cursor().execute, sql, parameters)
 
     def executemany(self, sql, parameters, /):
-        cur = self.cursor(_Cursor)
-        cur.path = self.path
-        try:
-            return cur.executemany(sql, parameters)
-        except sqlite3.Error as exc:
-            if _is_damage(exc):
-                raise _damaged(self.path, exc) from None
-            raise
+        return _guarded(self.path, self._cursor().executemany, sql, parameters)
 
 
 def _check_file(path: Path) -> None:
