@@ -82,5 +82,11 @@ def run(args) -> int:
             for f in cat.failures("sweep"):
                 if f["key"] in keys:
                     print(f"bench sweep: failed twice: {f['label']}: {f['error']}", file=sys.stderr)
+            done = {r["point_key"] for r in cat.by_point_keys(keys) if r.get("outcome") == "complete"}
+            for r in cat.by_point_keys(keys):   # runs that ended early: their log is kept and catalogued
+                if r.get("outcome") != "complete" and r["point_key"] not in done:
+                    point = (r.get("identity") or {}).get("sweep", {}).get("index")
+                    print(f"bench sweep: point {point} seed {r.get('seed')}: {r['outcome']}: "
+                          f"{r.get('outcome_detail')} (log {r['log_path']})", file=sys.stderr)
         return 1
     return 0

@@ -265,3 +265,24 @@ def test_the_test_suite_never_uses_the_real_per_user_catalogue():
 
     assert os.environ["BENCH_CATALOG"].startswith(os.environ["XDG_DATA_HOME"].rsplit("/", 1)[0])
     assert not os.environ["XDG_DATA_HOME"].startswith(str(Path.home()))
+
+
+def test_a_sweep_point_that_ends_in_a_safety_stop_is_catalogued_and_resumed(tmp_path, capsys):
+    """A spring 100x too stiff overloads the load cell: that point's run is a safety stop, catalogued
+    with its log and outcome (not retried on top of it); a resume runs it again, the first log kept."""
+    argv = ["sweep", "spring-calibration", "--sim", *SHORT, "--param", "plant.k_n_per_m=43:5000:2", "--out",
+            tmp_path / "sw", "--catalog", tmp_path / "c.sqlite", "--jobs", "1", "--no-progress"]
+    assert bench(*argv) == 1
+    err = capsys.readouterr().err
+    assert "point 1 seed 1: safety stop:" in err and "Traceback" not in err, err
+    with Catalog(tmp_path / "c.sqlite") as c:
+        first = {r["outcome"]: r for r in c.query()}
+    assert set(first) == {"complete", "safety stop"} and first["safety stop"]["verdict"] is None
+    assert bench(*argv) == 1                        # resumed: the stopped point only, stopped again
+    out = capsys.readouterr().out
+    assert "1 already catalogued" in out, out
+    with Catalog(tmp_path / "c.sqlite") as c:
+        runs = c.query()
+    stopped = [r for r in runs if r["outcome"] == "safety stop"]
+    assert len(stopped) == 2 and all(Path(r["log_path"]).is_file() for r in stopped)
+    assert len({r["log_path"] for r in stopped}) == 2                      # the first one set aside
