@@ -50,6 +50,8 @@ COMMANDS: dict[str, dict[int, str]] = {
     "fit": {OK: "converged, every parameter identified", NO: "not converged, or a parameter the data do "
             "not identify (said why)", USAGE: "bad input or output", **_BUG, **_SIGNALS},
     "report": {OK: "written", USAGE: "bad input or output", **_BUG, **_SIGNALS},
+    "experiments": {OK: "listed", USAGE: "an unknown experiment, an experiment file that does not load",
+                    **_BUG, **_SIGNALS},
     "runs": {OK: "done (index: every log read)", USAGE: "not a catalogue or a damaged one, a filter naming "
              "nothing the catalogue knows, index: a log that cannot be read, bad arguments", **_BUG,
              **_SIGNALS},

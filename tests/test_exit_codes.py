@@ -132,6 +132,8 @@ def _cases(e):
         ("layout", 2, ["layout", "--config", str(d / "none.toml")]),
         ("report", 0, ["report", str(d / "r0")]),
         ("report", 2, ["report", str(d / "nowhere")]),
+        ("experiments", 0, ["experiments"]),
+        ("experiments", 2, ["experiments", "stifness"]),
         ("runs", 0, ["runs", "list", "--catalog", e["cat"]]),
         ("runs", 2, ["runs", "list", "--catalog", e["cat"], "--where", "verdcit=pass"]),
         ("vision", 2, ["vision", "calibrate", "--board", "checkerboard:9x6:25", "-o", str(d / "c.json"),

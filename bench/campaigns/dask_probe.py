@@ -18,7 +18,7 @@ from urllib.parse import urlsplit
 from common.errors import ConfigError
 
 #: how long the scheduler has to greet (it does at once) and the longest greeting believed
-GREETING_S = 5.0
+GREETING_S = 10.0   # a loaded machine's scheduler greets late; the hang it prevents was 600 s
 MAX_GREETING_BYTES = 1 << 20
 _HOW = "start one with `dask scheduler` (it listens on 8786; 8787 is its dashboard) and workers with " \
        "`dask worker ADDRESS`"

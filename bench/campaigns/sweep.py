@@ -258,7 +258,7 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
                                 f"seed {task['seed']}", task, res["error"], res.get("attempts", 0))
             else:
                 cat.add(res, scored_by="sweep")
-                if res.get("outcome") != "complete":
+                if res.get("outcome", "complete") != "complete":
                     ended_early.append(task)
 
         try:

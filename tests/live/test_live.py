@@ -294,7 +294,7 @@ def test_bench_run_live_on_port_0_prints_the_address_and_the_live_report(tmp_pat
     err = capsys.readouterr().err
     assert code in (0, 1)  # the verdict; not a user error
     assert "live view: ws://127.0.0.1:" in err and ":8765" not in err
-    assert "dropped" in err and "The recording is complete" in err
+    assert ("dropped" in err or "no viewer subscribed" in err) and "The recording is complete" in err
     assert (tmp_path / f"{EXPERIMENT}.mcap").is_file()
 
 

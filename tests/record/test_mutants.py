@@ -110,6 +110,7 @@ def run_cli(argv) -> tuple[int, str]:
     return rc, out.getvalue() + err.getvalue()
 
 
+@pytest.mark.timeout(300)   # 200 mutants through five commands: ~25 s on a quiet 2-core machine
 def test_seeded_mutants_through_every_log_command(run_log, tmp_path):
     path, data = run_log
     offsets, chunks = layout(data)

@@ -320,6 +320,7 @@ class Catalog:
                 for c in JSON_COLUMNS:
                     row[c] = _dumps(r.get(c))
                 row["sim"] = None if r.get("sim") is None else int(bool(r["sim"]))
+                row["outcome"] = r.get("outcome") or "complete"   # a record without one: a scored run
                 row["scored_by"], row["catalogued_utc"] = scored_by, now
                 row["scored_utc"] = r.get("scored_utc") or now
                 cols = ", ".join(RUN_COLUMNS)
