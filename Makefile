@@ -12,9 +12,9 @@ $(BIN)/python:
 # Re-install only when pyproject.toml changes (a second run costs seconds). Quietly: errors only
 # (-qq), so that the first screen of `make demo` / `make test` is the bench's, not pip's.
 $(STAMP): pyproject.toml | $(BIN)/python
-	@echo "installing continuum-bench with its test, dev, live and dask extras into $(VENV)/ (errors only)"
+	@echo "installing continuum-bench with its test, dev, live, dask and genicam extras into $(VENV)/ (errors only)"
 	@$(BIN)/python -m pip install -qq --disable-pip-version-check --upgrade pip
-	@$(BIN)/python -m pip install -qq --disable-pip-version-check -e '.[test,dev,live,dask]'
+	@$(BIN)/python -m pip install -qq --disable-pip-version-check -e '.[test,dev,live,dask,genicam]'
 	@touch $(STAMP)
 
 test: $(STAMP)

@@ -87,6 +87,9 @@ PIXELS = Range(1, 100_000, unit="px")
 FPS = Range(0.0, 1000.0, lo_open=True, unit="fps")
 #: JPEG quality
 JPEG_QUALITY = Range(1, 100)
+#: a GenICam camera's exposure and gain (drivers/genicam.py; the camera refuses what it cannot do)
+EXPOSURE_US = Range(0.0, 1e8, lo_open=True, unit="µs", why="at most 100 s per frame")
+GAIN_DB = Range(0.0, 100.0, unit="dB", why="camera gains are tens of dB")
 #: MAVLink system / component ids
 MAV_SYSTEM_ID = Range(1, 255, why="a MAVLink system id")
 MAV_COMPONENT_ID = Range(0, 255, why="a MAVLink component id")

@@ -39,7 +39,7 @@ def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Prefli
     sim = rig.sim
     return {
         "experiment": ExperimentInfo(
-            name=exp.name, title=exp.title, paper=exp.paper or "", fixture=exp.fixture,
+            name=exp.name, title=exp.title, paper=exp.paper or "", fixture=exp.fixture_of(params),
             params=params.as_dict(), demo=demo,
             source=exp.source.to_json() if exp.source is not None else None).to_json(),
         "bench_config": config_dict(rig.config),
