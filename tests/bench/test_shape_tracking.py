@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bench.analysis.replaying import replay_log
+from bench.experiments._common import RunLog
 from bench.experiments.shape_tracking import _gccr_limit_step, _rods_within
 from bench.record import open_log
 from bench.running.preflight import ActuatorInfo, RigInfo
@@ -22,10 +23,31 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("robot", list(CASES))
-def test_closed_loop_beats_open_loop_on_a_miscalibrated_plant(robot, tmp_path):
-    out = run_experiment("shape-tracking", sim=True, seed=5, out_dir=tmp_path, overrides=CASES[robot],
-                         progress=False, sim_preset="miscalibrated")
+@pytest.fixture(scope="module", params=list(CASES))
+def tracked(request, tmp_path_factory):
+    """One miscalibrated shape-tracking run per robot, with the simulated plant's own tip (its last
+    marker, robot frame mm) recorded after every physics step: [(t_s, tip_mm)]."""
+    from drivers.sim.plants.gccr import GccrPlant
+    from drivers.sim.plants.notched import NotchedPlant
+
+    robot = request.param
+    plant_cls = GccrPlant if robot == "gccr" else NotchedPlant
+    seen: list[tuple[float, np.ndarray]] = []
+    step = plant_cls.step
+
+    def recording_step(self, t_s, dt_s, positions_mm):
+        step(self, t_s, dt_s, positions_mm)
+        seen.append((t_s + dt_s, self.markers_robot_m()[-1, :2] * 1000.0))
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(plant_cls, "step", recording_step)
+        out = run_experiment("shape-tracking", sim=True, seed=5, out_dir=tmp_path_factory.mktemp(robot),
+                             overrides=CASES[robot], progress=False, sim_preset="miscalibrated")
+    return robot, out, seen
+
+
+def test_closed_loop_beats_open_loop_on_a_miscalibrated_plant(tracked, tmp_path):
+    robot, out, _ = tracked
     m = {x.name: x for x in out.scores.measurements}
     n = len(out.params["targets_x_mm" if robot == "gccr" else "targets_lateral_mm"])
     assert out.scores.verdict == "pass", [(k, v.value, v.verdict) for k, v in m.items()]
@@ -61,3 +83,29 @@ def test_commands_are_shortened_to_stay_in_the_travel():
     from models.gccr_bending import rod_positions_mm
 
     assert short and np.all(rod_positions_mm(v[0], v[1], p) <= 100.0) and np.all(v != u)
+
+
+def test_closed_loop_error_holds_against_the_plants_truth(tracked):
+    """The loop's error is measured by the camera that closes it: check it against the simulated
+    plant's own tip (its last marker, robot frame), recorded at every physics step — independent of
+    the camera, its calibration and the marker detector (seed 5: camera vs plant ≤ 0.016 mm, plant
+    vs target 0.12 / 0.37 mm GCCR (tol 0.5), 0.006 / 0.051 mm notched (tol 0.05))."""
+    robot, out, seen = tracked
+    assert seen, "the plant was never stepped"
+    times = np.array([t for t, _ in seen])
+    tol = out.params["tolerance_mm" if robot == "gccr" else "notched_tolerance_mm"]
+    series = out.scores.series["targets"]
+    with open_log(out.log_path) as log:
+        run = RunLog(log)
+        for i, row in enumerate(series):
+            last = int(row["iterations"])
+            measured = np.asarray(row["tips_mm"][str(last)])
+            target = np.asarray(row["target_mm"])
+            # the plant's tip at each frame of the last iteration: the last physics step before it
+            frames = [r.frame_t_s if np.isfinite(r.frame_t_s) else r.t_s
+                      for r in run.markers_with("track", target=i) if int(r.tags["it"]) == last]
+            assert frames
+            true_tip = np.mean([seen[max(int(np.searchsorted(times, t, side="right")) - 1, 0)][1]
+                                for t in frames], axis=0)
+            assert np.hypot(*(true_tip - measured)) < 0.03, (i, true_tip, measured)  # the camera agrees
+            assert np.hypot(*(true_tip - target)) <= tol + 0.03, (i, true_tip, target)  # the target is met
