@@ -60,7 +60,7 @@ from bench.running.steps import (
     find_handler,
     register_step,
 )
-from common.errors import RecordingError, RunAborted, RunTerminated, SafetyFault
+from common.errors import NoAnswer, RecordingError, RunAborted, RunTerminated, SafetyFault
 from common.jsonsafe import json_safe
 
 if TYPE_CHECKING:
@@ -231,7 +231,8 @@ class Engine:
                              events=self.events)
         except RunAborted as exc:
             self._safe_state("abort", park=not isinstance(exc, RunTerminated))
-            self._try_event("run_aborted", steps=done)
+            self._try_event("run_aborted", steps=done,
+                            reason="SIGTERM" if isinstance(exc, RunTerminated) else "by the operator")
             raise
         except SafetyFault as exc:
             self._safe_state(f"fault: {exc}", park=False)
@@ -243,8 +244,9 @@ class Engine:
                         "log: it stopped recording); the log holds only what was flushed before it")
             else:
                 kept = "all actuators stopped; the log is kept"
-            raise SafetyFault(exc.kind, f"run {name!r} faulted at {where}: {exc} — {kept}",
-                              device=exc.device, t_s=exc.t_s) from exc
+            cls = NoAnswer if isinstance(exc, NoAnswer) else SafetyFault   # its exit code stays
+            raise cls(exc.kind, f"run {name!r} faulted at {where}: {exc} — {kept}",
+                      device=exc.device, t_s=exc.t_s) from exc
         except BaseException as exc:
             self._safe_state(f"error: {exc!r}", park=False)
             self._try_event("run_faulted", fault_kind="error", device=None,
@@ -297,7 +299,7 @@ class Engine:
                                                   timeout_s):
             return
         silent = [what for what, d in devices if d.state is None]
-        raise SafetyFault("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
+        raise NoAnswer("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
                           "anything moved or was asked): check the power, the bus (interface, channel, "
                           "bitrate) and the node ids; `bench devices --config FILE` lists them",
                           device=None, t_s=self.rig.clock.now())

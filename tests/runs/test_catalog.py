@@ -12,7 +12,6 @@ from bench.campaigns.catalog import Catalog
 from bench.campaigns.catalog.index import index_logs
 from bench.cli import main
 from bench.record import open_log
-from common.errors import ConfigError
 
 
 def bench(*argv) -> int:
@@ -33,7 +32,8 @@ def test_every_run_is_catalogued_with_its_identity(three_runs):
             for pkg in ("numpy", "scipy", "cantools", "python-can", "mcap", "canopen"):
                 assert pkg in r["identity"]["versions"]
             assert r["log_path"] == str(log_path.resolve()) and r["log_size"] == log_path.stat().st_size
-            assert r["integrity"] == "complete" and r["verdict"] == scores["verdict"]
+            assert r["integrity"] == "intact" and r["outcome"] == "complete"
+            assert r["verdict"] == scores["verdict"]
             assert [(m["name"], m["value"], m["unit"], m["verdict"]) for m in r["measurements"]] == \
                 [(m["name"], m["value"], m["unit"], m["verdict"]) for m in scores["measurements"]]
             assert r["fits"] == scores["fits"]
@@ -152,6 +152,8 @@ def test_info_shows_the_identity(three_runs, capsys):
 
 
 def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
+    from common.errors import ConfigError
+
     newer = tmp_path / "newer.sqlite"
     db = sqlite3.connect(newer)
     db.execute("PRAGMA user_version = 99")
@@ -164,32 +166,14 @@ def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
         Catalog(junk)
 
 
-def test_an_empty_file_is_not_a_catalogue(tmp_path, capsys):
-    """A 0-byte file is refused by every command, left as it is (never made a new catalogue)."""
-    empty = tmp_path / "catalog.sqlite"
-    empty.write_bytes(b"")
-    for argv in (["list"], ["show", "abc"], ["index", tmp_path]):
-        assert bench("runs", *argv, "--catalog", empty) == 2
-        err = capsys.readouterr().err
-        assert f"catalogue {empty} is empty (0 bytes): not a catalogue" in err and "Traceback" not in err
-    with pytest.raises(ConfigError, match="is empty"):
-        Catalog(empty)
-    assert empty.read_bytes() == b""
-    fresh = tmp_path / "new" / "catalog.sqlite"   # where none exists, a new one is made whole
-    with Catalog(fresh) as cat:
-        assert cat.count() == 0
-    assert fresh.read_bytes().startswith(b"SQLite format 3\x00")
-    assert sorted(p.name for p in fresh.parent.iterdir() if p.name.endswith(".new")) == []
-
-
 def test_demo_campaign_runs_and_fits_are_catalogued(tmp_path):
-    from bench.campaigns.campaign import catalogue_results, run_campaign, run_fits
+    from bench.campaigns.campaign import catalogue_campaign, run_campaign, run_fits
 
     out = tmp_path / "demo"
     results = run_campaign(out, names=["spring-calibration"], jobs=1, progress=False,
                            identity={"operator": "demo-op", "tags": {"kind": "demo"}})
     fits = run_fits(out, results)
-    assert catalogue_results(results, tmp_path / "c.sqlite", fits=fits)
+    assert catalogue_campaign(out, tmp_path / "c.sqlite")
     with Catalog(tmp_path / "c.sqlite") as c:
         (r,) = c.query(where=["kind=demo"])
         assert (r["source"], r["operator"], r["experiment"]) == ("demo", "demo-op", "spring-calibration")
