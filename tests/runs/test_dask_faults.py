@@ -137,8 +137,8 @@ def test_a_scheduler_killed_mid_sweep_is_said_and_what_finished_is_catalogued(tm
                 os.killpg(sched.pid, signal.SIGKILL)
 
         monkeypatch.setattr(Catalog, "add", add_then_kill)
-        argv = [*SWEEP, "--param", "plant.spring_k_n_per_m=40:46:4", "--out", str(tmp_path / "s"), "--catalog",
-                str(tmp_path / "c.sqlite")]
+        argv = [*SWEEP, "--param", "plant.spring_k_n_per_m=40:46:4", "--out", str(tmp_path / "s"),
+                "--catalog", str(tmp_path / "c.sqlite")]
         rc = main([*argv, "--dask", address])
         err = capsys.readouterr().err
         assert rc == 1, err

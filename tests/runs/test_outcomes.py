@@ -270,8 +270,8 @@ def test_the_test_suite_never_uses_the_real_per_user_catalogue():
 def test_a_sweep_point_that_ends_in_a_safety_stop_is_catalogued_and_resumed(tmp_path, capsys):
     """A spring 100x too stiff overloads the load cell: that point's run is a safety stop, catalogued
     with its log and outcome (not retried on top of it); a resume runs it again, the first log kept."""
-    argv = ["sweep", "spring-calibration", "--sim", *SHORT, "--param", "plant.spring_k_n_per_m=43:5000:2", "--out",
-            tmp_path / "sw", "--catalog", tmp_path / "c.sqlite", "--jobs", "1", "--no-progress"]
+    argv = ["sweep", "spring-calibration", "--sim", *SHORT, "--param", "plant.spring_k_n_per_m=43:5000:2",
+            "--out", tmp_path / "sw", "--catalog", tmp_path / "c.sqlite", "--jobs", "1", "--no-progress"]
     assert bench(*argv) == 1
     err = capsys.readouterr().err
     assert "point 1 seed 1: safety stop:" in err and "Traceback" not in err, err
