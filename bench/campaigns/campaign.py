@@ -19,21 +19,33 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from bench import experiments
-from common.errors import BenchError
+from common.errors import BenchError, RunAborted
 from common.files import write_text_atomic
 
 
 def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: str | None = None,
-         identity: dict | None = None, sim_preset: str | None = None, overrides=None) -> dict:
+         identity: dict | None = None, sim_preset: str | None = None, overrides=None,
+         raise_abort: bool = False) -> dict:
+    """One experiment of the demo → its result (an error as text). An abort (a signal) is raised with
+    `raise_abort` (in the demo's own process: the demo ends there); in a pool worker it is a result,
+    and the worker starts no further experiment (bench.campaigns.interrupt)."""
+    from bench.campaigns.interrupt import busy, interrupted, note_interrupted
     from bench.running.runner import run_experiment
 
     t0 = time.perf_counter()
+    if interrupted():   # queued to this worker before the Ctrl-C: never started
+        return {"name": name, "error": "not started: the demo was interrupted", "wall_s": 0.0}
     try:
-        o = run_experiment(name, sim=True, config=config, seed=seed, out_dir=out_dir, demo=True,
-                           progress=False, overrides=overrides, interactive=False, print_fn=lambda *a: None,
-                           recorder_factory=recorder_factory, identity={**(identity or {}), "source": "demo"},
-                           sim_preset=sim_preset)
+        with busy():
+            o = run_experiment(name, sim=True, config=config, seed=seed, out_dir=out_dir, demo=True,
+                               progress=False, overrides=overrides, interactive=False,
+                               print_fn=lambda *a: None, recorder_factory=recorder_factory,
+                               identity={**(identity or {}), "source": "demo"}, sim_preset=sim_preset)
     except BenchError as exc:
+        if isinstance(exc, RunAborted):   # a signal ended the run
+            if raise_abort:
+                raise
+            note_interrupted()            # this worker starts no other experiment
         return {"name": name, "error": str(exc), "wall_s": time.perf_counter() - t0,
                 "log": str(Path(out_dir) / f"{name}.mcap")}
     except Exception as exc:  # a bug in one experiment must not lose the other seven
@@ -62,10 +74,12 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     if jobs <= 1 or recorder_factory is not None:  # a live view (bench demo --live): in this process
         for n in todo:
             results[n] = _one(n, str(out_dir), seed, recorder_factory=recorder_factory, **common,
-                              overrides=over.get(n))
+                              overrides=over.get(n), raise_abort=True)
             bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
+        from bench.campaigns.interrupt import worker_init
+
+        with ProcessPoolExecutor(max_workers=jobs, initializer=worker_init) as pool:
             futs = {pool.submit(_one, n, str(out_dir), seed, **common, overrides=over.get(n)): n
                     for n in todo}
             try:

@@ -4,10 +4,18 @@ On Ctrl-C the parent cancels the work not yet started, forwards SIGINT to the wo
 still running an experiment (their engine aborts: actuators stopped, log closed — an
 aborted log, never a finished one replaced), waits a bounded time, then terminates
 whatever is left. Finished logs stay where they are.
+
+A worker (`worker_init`) starts no experiment once the interrupt reached it: the tasks already
+queued to it (the pool queues one ahead) return at once (`interrupted()`), so a worker whose run
+aborted never starts the next one, and an idle one never starts at all; a SIGINT before the run's
+engine took over its signals (the run setting up) interrupts the run; a SIGTERM to an idle worker
+ends it quietly. A terminated worker gets the time to confirm its stop and close its log
+before it is killed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -16,6 +24,51 @@ from concurrent.futures import Executor
 
 #: how long the workers get to abort cleanly before they are terminated
 GRACE_S = 20.0
+#: how long a terminated worker (its engine aborts on SIGTERM) gets to close its log before it is killed
+TERMINATE_S = 15.0
+
+_interrupted = False
+_busy = False   # a task is running in this worker (its engine, once started, has its own handlers)
+
+
+def _on_sigint(signum=None, frame=None) -> None:
+    note_interrupted()
+    if _busy:   # a run setting up (or scoring): unwind it as Ctrl-C does in `bench run`
+        raise KeyboardInterrupt
+
+
+def _on_sigterm(signum=None, frame=None) -> None:
+    note_interrupted()
+    raise SystemExit(143)   # outside a run (whose engine has its own handler): unwind, no traceback
+
+
+def worker_init() -> None:
+    """ProcessPoolExecutor initializer: a signal outside a run marks the worker interrupted."""
+    global _interrupted
+    _interrupted = False
+    signal.signal(signal.SIGINT, _on_sigint)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def note_interrupted() -> None:
+    """This worker starts no further experiment (a signal reached it, or ended its run)."""
+    global _interrupted
+    _interrupted = True
+
+
+def interrupted() -> bool:
+    return _interrupted
+
+
+@contextlib.contextmanager
+def busy():
+    """A task runs in this worker: a SIGINT outside its engine interrupts it."""
+    global _busy
+    _busy = True
+    try:
+        yield
+    finally:
+        _busy = False
 
 
 def stop_workers(pool: Executor, grace_s: float = GRACE_S) -> None:
@@ -31,7 +84,12 @@ def stop_workers(pool: Executor, grace_s: float = GRACE_S) -> None:
     end = time.monotonic() + grace_s
     for p in children:
         p.join(max(0.0, end - time.monotonic()))
-    for p in children:
+    left = [p for p in children if p.is_alive()]
+    for p in left:
+        p.terminate()
+    end = time.monotonic() + TERMINATE_S
+    for p in left:
+        p.join(max(0.0, end - time.monotonic()))
         if p.is_alive():
-            p.terminate()
+            p.kill()
             p.join(1.0)

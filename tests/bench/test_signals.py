@@ -208,14 +208,26 @@ def _aborted_log(path: Path):
 RUN = ["run", "spring-calibration", "--sim"]
 
 
+def _catalogued(cat: Path) -> dict[str, dict]:
+    """log path → catalogue record."""
+    from bench.campaigns.catalog import Catalog
+
+    with Catalog(cat) as c:
+        return {r["log_path"]: r for r in c.query()}
+
+
 def test_sigterm_stops_closes_the_log_and_exits_143(tmp_path):
-    proc = _start([*RUN, "--out", str(tmp_path)], stdin=subprocess.DEVNULL)
+    out, cat = tmp_path / "o", tmp_path / "cat.sqlite"
+    proc = _start([*RUN, "--out", str(out), "--catalog", str(cat)], stdin=subprocess.DEVNULL)
     err = _Lines(proc.stderr)
-    _wait_recording(tmp_path / "spring-calibration.mcap", proc)
+    _wait_recording(out / "spring-calibration.mcap", proc)
     proc.send_signal(signal.SIGTERM)
     assert _finish(proc, 30) == 143, err.text[-2000:]
     assert "SIGTERM" in err.text
-    _aborted_log(tmp_path / "spring-calibration.mcap")
+    _aborted_log(out / "spring-calibration.mcap")
+    (run,) = _catalogued(cat).values()            # the aborted run is catalogued, with its outcome
+    assert run["log_path"] == str((out / "spring-calibration.mcap").resolve())
+    assert run["outcome"] == "aborted" and "SIGTERM" in run["outcome_detail"] and run["verdict"] is None
 
 
 def test_more_sigterms_during_the_shutdown_still_exit_143_with_the_log_closed(tmp_path):
@@ -281,8 +293,8 @@ def _processes_mentioning(text: str) -> list[int]:
 
 
 def test_ctrl_c_during_the_demo_stops_every_worker(tmp_path):
-    out = tmp_path / "demo"
-    proc = _start(["demo", "--out", str(out), "--jobs", "2"], stdin=subprocess.DEVNULL)
+    out, cat = tmp_path / "demo", tmp_path / "cat.sqlite"
+    proc = _start(["demo", "--out", str(out), "--jobs", "2", "--catalog", str(cat)], stdin=subprocess.DEVNULL)
     err = _Lines(proc.stderr)
     end = time.monotonic() + 120
     while time.monotonic() < end and not any(p.stat().st_size > 30_000 for p in out.glob("*.mcap")):
@@ -292,10 +304,16 @@ def test_ctrl_c_during_the_demo_stops_every_worker(tmp_path):
     proc.send_signal(signal.SIGINT)             # to the parent only (as `kill -INT`)
     assert _finish(proc, 45) == 130, err.text[-2000:]
     assert time.monotonic() - t0 < 45
+    # every worker stopped on the SIGINT: none started another experiment or had to be terminated
+    assert "SIGTERM" not in err.text and "Traceback" not in err.text, err.text[-2000:]
     time.sleep(0.5)
     assert _processes_mentioning(str(out)) == []      # no worker runs on
     logs = list(out.glob("*.mcap"))
     assert logs
     for p in logs:                                    # finished or aborted: every log readable
         assert open_log(p).complete
+    runs = _catalogued(cat)                           # and catalogued with its outcome
+    assert set(runs) == {str(p.resolve()) for p in logs}, (runs, logs)
+    assert {r["outcome"] for r in runs.values()} <= {"complete", "aborted"}
+    assert any(r["outcome"] == "aborted" for r in runs.values())
     assert not (out / "report.md").exists()

@@ -106,6 +106,36 @@ def test_a_rerun_into_the_same_out_sets_the_unfinished_run_aside(jam_config, tmp
     assert "--force" in capsys.readouterr().err
 
 
+def test_a_run_whose_devices_never_answer_is_catalogued_and_never_blocks_a_rerun(tmp_path, capsys):
+    """A hardware config nobody answers on: exit 4 (as README's table says), the log kept and
+    catalogued as 'failed to start'; the same command again is not refused by that log (it is set
+    aside, catalogued at its new path)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from test_exit_codes import silent_config
+
+    cfg = tmp_path / "silent.toml"
+    cfg.write_text(silent_config(f"nobody-outcomes-{id(tmp_path)}"))
+    cat, out = tmp_path / "cat.sqlite", tmp_path / "o"
+    argv = ["run", "spring-calibration", "--config", cfg, "--non-interactive", "--no-progress", "--out", out,
+            "--catalog", cat]
+    assert bench(*argv) == 4
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and not CLASS_NAME.search(err), err
+    with Catalog(cat) as c:
+        (r,) = c.query()
+    assert r["outcome"] == "failed to start" and r["verdict"] is None
+    assert r["log_path"] == str((out / "spring-calibration.mcap").resolve())
+    assert bench(*argv) == 4                       # not "--out holds the run; add --force"
+    err = capsys.readouterr().err
+    assert "--force" not in err and "did not complete (failed to start" in err, err
+    with Catalog(cat) as c:
+        runs = c.query()
+    assert [x["outcome"] for x in runs] == ["failed to start"] * 2
+    assert len({x["log_path"] for x in runs}) == 2 and all(Path(x["log_path"]).is_file() for x in runs)
+
+
 def test_a_forced_rerun_forgets_the_replaced_log(tmp_path, capsys):
     cat, out = tmp_path / "cat.sqlite", tmp_path / "o"
     argv = ["run", "spring-calibration", "--sim", *SHORT, "--out", out, "--no-progress", "--catalog", cat]
