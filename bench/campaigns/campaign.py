@@ -24,12 +24,11 @@ from common.files import write_text_atomic
 
 
 def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: str | None = None,
-         identity: dict | None = None, sim_preset: str | None = None, overrides=None,
-         raise_abort: bool = False) -> dict:
-    """One experiment of the demo → its result (an error as text). An abort (a signal) is raised with
-    `raise_abort` (in the demo's own process: the demo ends there); in a pool worker it is a result,
-    and the worker starts no further experiment (bench.campaigns.interrupt)."""
-    from bench.campaigns.interrupt import busy, interrupted, note_interrupted
+         identity: dict | None = None, sim_preset: str | None = None, overrides=None) -> dict:
+    """One experiment of the demo → its result (an error as text). A run ended by a signal: in a pool
+    worker a result, and the worker starts no further experiment; in the demo's own process the demo
+    ends there (bench.campaigns.interrupt)."""
+    from bench.campaigns.interrupt import busy, ended_by_signal, interrupted
     from bench.running.runner import run_experiment
 
     t0 = time.perf_counter()
@@ -43,9 +42,7 @@ def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: s
                                identity={**(identity or {}), "source": "demo"}, sim_preset=sim_preset)
     except BenchError as exc:
         if isinstance(exc, RunAborted):   # a signal ended the run
-            if raise_abort:
-                raise
-            note_interrupted()            # this worker starts no other experiment
+            ended_by_signal(exc)
         return {"name": name, "error": str(exc), "wall_s": time.perf_counter() - t0,
                 "log": str(Path(out_dir) / f"{name}.mcap")}
     except Exception as exc:  # a bug in one experiment must not lose the other seven
@@ -74,7 +71,7 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     if jobs <= 1 or recorder_factory is not None:  # a live view (bench demo --live): in this process
         for n in todo:
             results[n] = _one(n, str(out_dir), seed, recorder_factory=recorder_factory, **common,
-                              overrides=over.get(n), raise_abort=True)
+                              overrides=over.get(n))
             bar.update(1)
     else:
         from bench.campaigns.interrupt import worker_init

@@ -21,7 +21,7 @@ import traceback
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-from common.errors import BenchError, ConfigError
+from common.errors import BenchError, ConfigError, RunAborted
 
 ENV_DASK = "DASK_SCHEDULER_ADDRESS"
 ATTEMPTS = 2
@@ -44,9 +44,17 @@ def add_executor_args(parser, jobs_default: int = 2) -> None:
 
 def call(fn: Callable[[dict], dict], task: dict) -> dict:
     """fn(task) with every exception turned into {"__error__": text} (so that nothing a worker
-    raises has to be unpickled, and a bench error keeps its message)."""
+    raises has to be unpickled, and a bench error keeps its message). A worker the interrupt reached
+    starts no task; a run ended by a signal in this process ends the command (its RunAborted)."""
+    from bench.campaigns.interrupt import busy, interrupted
+
+    if interrupted():
+        return {"__error__": "not started: interrupted"}
     try:
-        out = fn(task)
+        with busy():
+            out = fn(task)
+    except RunAborted:
+        raise
     except BenchError as exc:   # its message says what, where and how to fix it
         return {"__error__": str(exc)}
     except Exception as exc:  # a bug in one task must not stop the others
@@ -116,7 +124,9 @@ def noop(task: dict) -> dict:
 
 
 def _run_local(fn, tasks, done, jobs: int) -> None:
-    pool = ProcessPoolExecutor(max_workers=jobs)
+    from bench.campaigns.interrupt import stop_workers, worker_init
+
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=worker_init)
     pending: dict = {}
 
     def submit(task, attempt):
@@ -137,16 +147,14 @@ def _run_local(fn, tasks, done, jobs: int) -> None:
                     res = {"__error__": f"worker failed: {type(exc).__name__}: {exc}"}
                     if "Broken" in type(exc).__name__:   # a dead pool takes every pending task with it
                         pool.shutdown(wait=False, cancel_futures=True)
-                        pool = ProcessPoolExecutor(max_workers=jobs)
+                        pool = ProcessPoolExecutor(max_workers=jobs, initializer=worker_init)
                         lost = list(pending.values())
                         pending.clear()
                         for t2, a2 in lost:
                             submit(t2, a2)
                 done(task, res, attempt, submit)
     except BaseException:   # Ctrl-C: what finished is kept by the caller; the running tasks are ended
-        for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            proc.terminate()   # (a worker in the middle of a run must not keep the exit waiting)
-        pool.shutdown(wait=False, cancel_futures=True)
+        stop_workers(pool)   # (bounded: their runs abort and close their logs before the caller reads them)
         raise
     pool.shutdown(wait=True)
 

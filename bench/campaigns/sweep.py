@@ -19,6 +19,7 @@ import hashlib
 import itertools
 import json
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -220,8 +221,9 @@ def run_point(task: dict) -> dict:
     """Worker task: run one sweep point on the simulated bench → its catalogue record."""
     from bench import experiments
     from bench.campaigns.catalog.records import record_of_log
+    from bench.campaigns.interrupt import ended_by_signal
     from bench.running.runner import run_experiment
-    from common.errors import BenchError
+    from common.errors import BenchError, RunAborted
 
     exp = experiments.get(task["experiment"])
     overrides, plants = split_point(task["point"], point_fixture(exp, task["point"]))
@@ -230,7 +232,9 @@ def run_point(task: dict) -> dict:
                            out_dir=task["out_dir"], demo=task["demo"], progress=False, interactive=False,
                            print_fn=lambda *a: None, identity=task["identity"], sim_plants=plants,
                            pause_handler=_abort)
-    except BenchError:
+    except BenchError as exc:
+        if isinstance(exc, RunAborted):   # a signal: this worker starts no other point (--jobs 1: raised)
+            ended_by_signal(exc)
         log = Path(task["out_dir"]) / f"{task['experiment']}.mcap"
         if not log.is_file():
             raise
@@ -253,7 +257,7 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
     """Run the tasks not yet in the catalogue, cataloguing each as it finishes.
     Returns {"skipped", "ok", "failed", "where"}."""
     from bench.campaigns.catalog.store import Catalog
-    from bench.campaigns.executor import run_tasks
+    from bench.campaigns.executor import SchedulerLost, run_tasks
 
     with Catalog(catalog) as cat:
         have = cat.point_keys(complete=True) if resume else set()
@@ -274,6 +278,9 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
         try:
             st = run_tasks(run_point, todo, on_result=on_result, jobs=jobs, dask=dask, progress=progress,
                            desc="sweep", client=client, inline=inline)
+        except SchedulerLost:   # its workers may still be closing the logs of the points they ran
+            _await_logs(todo)
+            raise
         finally:   # runs that finished (or ended) while their results could not come back: from their logs
             _catalogue_left_behind(todo, cat)
     st["ok"] -= len(ended_early)
@@ -301,6 +308,41 @@ def _set_aside_earlier(task: dict, cat) -> None:
         cat.add(record_of_log(kept / log.name), scored_by="sweep")
     except Exception:  # noqa: BLE001 - an unreadable earlier log is kept on disk all the same
         pass
+
+
+#: after a lost scheduler: how long its workers' logs may take to close, and how long one must rest
+AWAIT_LOGS_S, QUIET_S = 30.0, 5.0
+
+
+def _await_logs(todo: list[dict], limit_s: float = AWAIT_LOGS_S, quiet_s: float = QUIET_S) -> None:
+    """Until no point's log has appeared or changed for `quiet_s` (every log closed, its MCAP footer
+    written, or a worker cut off mid-run: the log stays truncated), at most `limit_s`: the logs a
+    worker was writing when the scheduler went away are catalogued as they end, not half-written."""
+    from bench.record.reader import MAGIC
+
+    def state() -> dict[Path, tuple[int, int, bool]]:
+        out = {}
+        for log in map(_point_log, todo):
+            try:
+                st = log.stat()
+                with log.open("rb") as f:
+                    f.seek(max(0, st.st_size - len(MAGIC)))
+                    closed = f.read() == MAGIC
+                out[log] = (st.st_size, st.st_mtime_ns, closed)
+            except OSError:
+                pass
+        return out
+
+    end = time.monotonic() + limit_s
+    last, quiet_since = state(), time.monotonic()
+    while time.monotonic() < end:   # (a log may also appear: a task the worker had already started)
+        time.sleep(0.2)
+        now = state()
+        if now != last:
+            last, quiet_since = now, time.monotonic()
+        elif time.monotonic() - quiet_since >= quiet_s or (now and all(c for *_, c in now.values())
+                                                            and len(now) == len(todo)):
+            break
 
 
 def _catalogue_left_behind(todo: list[dict], cat) -> None:

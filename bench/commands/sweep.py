@@ -48,7 +48,7 @@ def run(args) -> int:
     from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep, write_summary
     from bench.record.identity import identity_from_args
     from bench.record.outputs import check_output_dir
-    from common.errors import ConfigError
+    from common.errors import ConfigError, RunAborted
 
     if not args.sim:
         raise ConfigError("bench sweep runs on the simulated bench only: add --sim")
@@ -62,7 +62,7 @@ def run(args) -> int:
     try:
         st = run_sweep(tasks, args.catalog, jobs=args.jobs, dask=where, progress=not args.no_progress
                        and sys.stderr.isatty(), resume=not args.no_resume)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RunAborted):   # Ctrl-C (--jobs 1: the point's run aborted by it)
         print("bench sweep: interrupted; the finished runs are catalogued: run the same command again to "
               "resume", file=sys.stderr)
         raise

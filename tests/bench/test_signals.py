@@ -317,3 +317,26 @@ def test_ctrl_c_during_the_demo_stops_every_worker(tmp_path):
     assert {r["outcome"] for r in runs.values()} <= {"complete", "aborted"}
     assert any(r["outcome"] == "aborted" for r in runs.values())
     assert not (out / "report.md").exists()
+
+
+def test_ctrl_c_during_a_sweep_stops_every_worker_and_catalogues_every_log(tmp_path):
+    """The local pool of `bench sweep`: the running points abort (logs closed, catalogued as aborted),
+    no worker starts the point queued to it after the Ctrl-C, none has to be terminated."""
+    out, cat = tmp_path / "sw", tmp_path / "cat.sqlite"
+    proc = _start(["sweep", "friction", "--sim", "--param", "cycles=1:4:4", "--jobs", "2", "--no-progress",
+                   "--out", str(out), "--catalog", str(cat)], stdin=subprocess.DEVNULL)
+    err = _Lines(proc.stderr)
+    end = time.monotonic() + 120
+    while time.monotonic() < end and not any(p.stat().st_size > 30_000 for p in out.rglob("*.mcap")):
+        assert proc.poll() is None, err.text[-2000:]
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    assert _finish(proc, 45) == 130, err.text[-2000:]
+    assert "SIGTERM" not in err.text and "Traceback" not in err.text, err.text[-2000:]
+    time.sleep(0.5)
+    assert _processes_mentioning(str(out)) == []
+    logs = sorted(out.rglob("*.mcap"))
+    assert logs and all(open_log(p).complete for p in logs)
+    runs = _catalogued(cat)
+    assert set(runs) == {str(p.resolve()) for p in logs}, (runs, logs)
+    assert any(r["outcome"] == "aborted" for r in runs.values())

@@ -20,6 +20,7 @@ import pytest
 from bench.campaigns import dask_probe
 from bench.campaigns.catalog import Catalog
 from bench.cli import main
+from bench.record import open_log
 
 SWEEP = ["sweep", "spring-calibration", "--sim", "--demo-params", "--param", "points=3", "--param",
          "settle_s=0.05", "--param", "capture_s=0.1", "--no-progress"]
@@ -149,7 +150,8 @@ def test_a_scheduler_killed_mid_sweep_is_said_and_what_finished_is_catalogued(tm
             runs = c.query()
         assert added[0] in {r["uid"] for r in runs}
         logs = {str(p.resolve()) for p in (tmp_path / "s").rglob("spring-calibration.mcap")}
-        assert logs <= {r["log_path"] for r in runs}       # every run that left a log is catalogued
+        missing = logs - {r["log_path"] for r in runs}     # every run that left a log is catalogued
+        assert not missing, [(p, open_log(p).problem, err) for p in missing]
         monkeypatch.setattr(Catalog, "add", real_add)
         # the same command (on the local pool now) resumes: only what did not complete runs again
         assert main([*argv, "--jobs", "1"]) == 0
