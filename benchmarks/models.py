@@ -7,6 +7,8 @@ Cases (target solves/s on one core):
 * GCCR paper shape (000 eq 8–21, with SAM, eq-21 circle)        ≥ 5,000
 * exact elastica (GCCR: weight + end load + SAM moment), single  ≥ 500
 * exact elastica, batched (``solve_cantilever_batch``)           ≥ 20,000
+* notched batch of 10,000 forces against the per-force loop of the scalar kernel it must
+  equal (``solve_static`` over the same forces, measured in the same run)   ≥ 5×
 
 Each line prints the rate (solves per CPU second of this process, so that other load on
 the machine does not count), the target, the ratio to the paper's 1,000 solves/s (002 Fig 13C),
@@ -44,6 +46,7 @@ from scipy.optimize import brentq  # noqa: E402
 from models import elastica, gccr, notched  # noqa: E402
 
 PAPER_RATE = 1000.0  # solves/s, 002 Fig 13C
+BATCH_VS_LOOP = 5.0  # notched: a batch of 10k forces against solve_static per force (issue 22)
 
 
 def _rate(fn, items, seconds: float) -> tuple[float, float]:
@@ -147,6 +150,16 @@ def main(argv=None) -> int:
         failed += not ok
         print(f"  {name:34s} {rate:12,.0f} /s   target {target:>9,} /s   "
               f"x{rate / PAPER_RATE:8.1f} paper   {'PASS' if ok else 'FAIL'}   (wall {wall:,.0f} /s)")
+
+    # in-run baseline for the notched batch: the plain per-force loop over the same 10k forces
+    tenk = force_batch[:10_000]
+    batch10k = _batch_rate(lambda b: notched.solve_static_batch(b), tenk, T)[0]
+    loop10k = _batch_rate(lambda b: [notched.solve_static(float(f)) for f in b], tenk, T)[0]
+    ratio = batch10k / loop10k
+    ok = ratio >= BATCH_VS_LOOP
+    failed += not ok
+    print(f"  notched batch (10k) vs per-force loop: {batch10k:,.0f} vs {loop10k:,.0f} /s (x{ratio:.1f},"
+          f" target x{BATCH_VS_LOOP:g})   {'PASS' if ok else 'FAIL'}")
 
     # in-run baseline for the GCCR paper model: the textbook quad + brentq implementation
     Ls = [0.45, 0.6, 0.75]

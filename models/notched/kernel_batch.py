@@ -25,11 +25,8 @@ CHUNK = 16384
 #: batches at least this large warm-start every joint from a table of the one-joint solution
 TABLE_MIN = 4096
 _TABLE_NODES = 4097
-
-
-def _k_batch(b, mu, sgn, printed):
-    """Tension ratio for turns b >= 0 (arrays), as in `tension_ratio`."""
-    return _k_from_u(np.abs(np.tan(0.5 * b)), mu, sgn, printed)
+#: every _COARSE-th table node is solved first, to warm-start the others ((_TABLE_NODES - 1) % _COARSE == 0)
+_COARSE = 16
 
 
 def _k_from_u(au, mu, sgn, printed):
@@ -104,7 +101,9 @@ def _joint_batch(fin, th, X, Z, om, kern, tol, max_iter, joint, f0):
         r = tn - th
         done = np.abs(r) <= tol
         if done.all():
-            sel = slice(None) if idx is None else idx
+            if idx is None:  # every element at once (the table path's usual case): no copies
+                return tn, yn, xn, k, P, np.full(M, it, dtype=np.int64), om
+            sel = idx
             th_o[sel], x_o[sel], z_o[sel] = tn, yn, xn
             k_o[sel], p_o[sel], om_o[sel] = k, P, om
             its[sel] = it
@@ -147,10 +146,18 @@ def joint_table(f_hi, kern, max_iter, fs):
     f_hi (non-dimensional) comes from solving the batch's largest drive force with the scalar
     kernel first (which also raises the proper error if that force is out of range).
     """
+    from scipy.interpolate import CubicSpline  # only large batches pay for the import
+
     nodes = np.linspace(0.0, f_hi, _TABLE_NODES)
-    th0 = kern[0] * nodes
-    th, X, Z, *_ = _joint_batch(nodes, th0, 0.5 * th0, np.ones_like(nodes), np.ones_like(nodes), kern,
-                                1e-14, max(max_iter, 200), 0, nodes / fs)
+    its = max(max_iter, 200)
+    # every _COARSE-th node from the proportional guess (~5 evaluations), the others from a
+    # cubic spline through those (then ~1 evaluation each)
+    coarse = nodes[::_COARSE]
+    th0 = kern[0] * coarse
+    one = np.ones_like(coarse)
+    th, X, Z, *_ = _joint_batch(coarse, th0, 0.5 * th0, one, one, kern, 1e-14, its, 0, coarse / fs)
+    g_th, g_x, g_z = CubicSpline(coarse, np.stack((th, X, Z), axis=1))(nodes).T
+    th, X, Z, *_ = _joint_batch(nodes, g_th, g_x, g_z, np.ones_like(nodes), kern, 1e-14, its, 0, nodes / fs)
     W = 1.0 - Z
     inv_h = (_TABLE_NODES - 1) / f_hi
     return inv_h, (th, np.diff(th)), (X, np.diff(X)), (W, np.diff(W))
@@ -173,6 +180,7 @@ def solve_chunk(f0, fs, n, kern, opts, table, th_out, x_out, z_out, ten_out, its
     M = f_in.shape[0]
     om = np.ones(M)
     fin_hist = np.empty((n, M))
+    sin_t, cos_t = np.empty((n, M)), np.empty((n, M))
     for j in range(n):
         if table is None:
             th, X, W = _guess_batch(f_in, rb, j, fin_hist, th_out, x_out, z_out)
@@ -182,34 +190,33 @@ def solve_chunk(f0, fs, n, kern, opts, table, th_out, x_out, z_out, ten_out, its
         th_out[j], x_out[j], z_out[j] = thj, xj, zj
         its += it
         _check_batch(xj, PP, kk, max_defl, j + 1, f0)
-        kj = _k_batch(np.abs(0.5 * thj), mu, sgn, printed)
+        sin_t[j], cos_t[j], au = _sincos_quarter(thj)  # one tan: k(θ_j/2) now, the chain below
+        kj = _k_from_u(au, mu, sgn, printed)
         fin_hist[j] = f_in
         ten_out[j] = f_in * kj
         f_in = ten_out[j] * kj
     # forward kinematics (eq 38–39, Φ = 0) and cable length (eq 40), as in solve_static;
-    # the heading's cos/sin by angle addition (one sin/cos pair per joint)
-    ph = np.zeros(M)
+    # the joints' sin/cos from the solve above, the heading's cos/sin by angle addition
+    s, c = sin_t, cos_t
+    u = rb * (1.0 - c) - x_out
+    v = rb * s - z_out
+    seg = np.sqrt(u * u + v * v)
+    cab = np.full(M, (n + 1) * hg)
     cph = np.ones(M)
     sph = np.zeros(M)
     px = np.zeros(M)
     pz = np.full(M, hg)
-    cab = np.full(M, (n + 1) * hg)
     for j in range(n):
-        thj, xj, zj = th_out[j], x_out[j], z_out[j]
-        bx, bz = xj * l, zj * l
+        bx, bz = x_out[j] * l, z_out[j] * l
         px += bz * sph + bx * cph
         pz += bz * cph - bx * sph
-        s, c, _ = _sincos_quarter(thj)
-        u = rb * (1.0 - c) - xj
-        v = rb * s - zj
-        cab += l * np.sqrt(u * u + v * v)
-        ph += thj
-        cph, sph = cph * c - sph * s, sph * c + cph * s
+        cab += l * seg[j]
+        cph, sph = cph * c[j] - sph * s[j], sph * c[j] + cph * s[j]
         px += hg * sph
         pz += hg * cph
     tip[0] = px
     tip[2] = pz
-    phi[:] = ph
+    np.sum(th_out, axis=0, out=phi)
     cable[:] = cab
 
 
