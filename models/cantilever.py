@@ -286,7 +286,7 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
         def integrals(th0):
             return _gl_over(sigma - 2.0 * math.sin(0.25 * math.pi - 0.5 * th0) ** 2, th0)  # δ = c − 1
 
-        def rvec(xs):
+        def rvec_aiding(xs):
             out = []
             for x in xs:
                 j = integrals(x)
@@ -298,14 +298,14 @@ def tip_load_solution(load_factor, moment_factor=0.0, *, sense: str = "resisting
             hi = (math.pi - math.asin(1.0 - sigma)) * (1.0 - 1e-15)
         else:
             lo, hi = 0.0, math.pi
-        if not rvec([hi])[0][0] > 0:
+        if not rvec_aiding([hi])[0][0] > 0:
             if hi == math.pi:
                 raise ValueError(f"cantilever: aiding moment ML/EI = {m:.4g} with PL²/EI = {lam:.4g} turns"
                                  " the tip past π; outside the paper model's range (use models.elastica)")
             raise ValueError(f"cantilever: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} (aiding) is beyond"
                              " the model's numerical range (the tip hangs past vertical)")
         guess = min(max(0.5 * lam + m, lo + 0.05 * (hi - lo)), lo + 0.5 * (hi - lo))  # linear: λ/2 + m
-        th0, r, (j0, js, jc) = _solve_root(rvec, lo, hi, guess, _scale(guess, lo), kinks=(_HALF_PI,))
+        th0, r, (j0, js, jc) = _solve_root(rvec_aiding, lo, hi, guess, _scale(guess, lo), kinks=(_HALF_PI,))
         if not abs(r) <= 1e-9:
             raise ValueError(f"cantilever: PL²/EI = {lam:.4g}, ML/EI = {m:.4g} is beyond the model's range")
         return TipSolution(th0, js / j0, jc / j0, None, math.sqrt(m * m + 2 * lam * math.sin(th0)),
@@ -398,6 +398,7 @@ def _resisting_j(ys, lam, sigma, aiding=False, shift=0.0):
             out.append([math.inf, 0.0, 0.0, th0, ts, k])
             continue
         out.append([0.0, 0.0, 0.0, th0, ts, k])
+        bounds: tuple[tuple[float, float], ...]
         if aiding:
             bounds = ((d, ts),)
         else:
@@ -505,7 +506,7 @@ def _solve_root(rvec, lo, hi, x, scale, kinks=(), tol=1e-10, maxiter=80):
             rho = max(min(x - lo0, hi0 - x, scale, *(abs(x - k) for k in kinks)), h)
             fac = (h / rho) * abs(u * (u * u - 1.0)) / 6.0
             ok = True
-            out = []
+            out: list[float | None] = []
             for a, b, c in zip((rm, *em), (r0, *e0), (rp, *ep), strict=True):
                 if a is None:
                     out.append(None)

@@ -111,7 +111,7 @@ def _positive(value, name: str) -> float:
     return v
 
 
-def _branch(load, defl, name: str, min_points: int = 2):
+def _branch(load, defl, name: str, min_points: int = 2) -> tuple[np.ndarray, np.ndarray]:
     x = np.asarray(load, dtype=float).ravel()
     y = np.asarray(defl, dtype=float).ravel()
     if x.size != y.size:

@@ -417,13 +417,14 @@ def _from_dict(cls, data, source, table, given, defaults):
 
 def replace(obj: T, source: str = "", table: str = "", **changes: Any) -> T:
     """`dataclasses.replace` with the converter's checks of the changed values."""
-    hints = _hints(type(obj))
+    cls: type = type(obj)
+    hints = _hints(cls)
     try:
         for k, v in changes.items():
             if k not in hints:
                 raise _Error(table, "", unknown_keys_message([k], field_names(type(obj))))
             _convert(hints[k], v, table, k, source)
-        return dataclasses.replace(obj, **changes)
+        return dataclasses.replace(obj, **changes)  # type: ignore[type-var]  # T: a dataclass
     except Invalid as exc:
         raise ConfigError(f"{_prefix(source, table)}{exc.key}: {exc.message}") from None
     except _Error as exc:

@@ -86,6 +86,8 @@ class BoardSpec:
         """The ``cv2.aruco.CharucoBoard``; its frame origin is the outer top-left corner."""
         if self.kind != "charuco":
             raise ConfigError(f"{self} is not a ChArUco board")
+        if self.marker_mm is None or self.dictionary is None:
+            raise ConfigError(f"{self}: a ChArUco board needs its marker size and dictionary")
         return cv2.aruco.CharucoBoard((self.cols + 1, self.rows + 1), self.square_mm, self.marker_mm,
                                       aruco_dictionary(self.dictionary))
 

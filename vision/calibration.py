@@ -173,7 +173,7 @@ def calibrate(images: Sequence, board: BoardSpec | str, plane_image=None, *, min
     sizes and a degenerate set."""
     spec = BoardSpec.parse(board) if isinstance(board, str) else board
     warn = warn or (lambda text: warnings.warn(text, stacklevel=3))
-    size = None
+    size: tuple[int, int] | None = None
     objs, imgs, names, pixels, skipped = [], [], [], [], []
     for item in images:
         try:
@@ -212,8 +212,10 @@ def calibrate(images: Sequence, board: BoardSpec | str, plane_image=None, *, min
         raise VisionError(f"{need}{detail}. Take 10-20 views with the board tilted in different "
                           "directions and covering the image")
     flags = cv2.CALIB_FIX_K3 if fix_k3 else 0
+    if size is None:
+        raise VisionError("no usable board views: nothing to calibrate from")
     try:
-        rms, k, dist, rvecs, tvecs, std_int, _, per_view = cv2.calibrateCameraExtended(
+        rms, k, dist, rvecs, tvecs, std_int, _, per_view = cv2.calibrateCameraExtended(  # type: ignore[call-overload]  # the stubs want arrays; None asks OpenCV to estimate
             objs, imgs, size, None, None, flags=flags)
     except cv2.error as exc:
         raise VisionError(f"calibration failed: the views are degenerate ({exc.err})") from None

@@ -139,12 +139,13 @@ def import_calibration(path) -> tuple[Calibration, bool]:
         d = np.concatenate([d, np.zeros(5 - d.size)])
         rvec, tvec = _matrix(fs, "bench_plane_rvec", path), _matrix(fs, "bench_plane_tvec_mm", path)
         has_plane = rvec is not None and tvec is not None and rvec.size == 3 and tvec.size == 3
+        plane_r = rvec.ravel() if rvec is not None and has_plane else np.full(3, np.nan)
+        plane_t = tvec.ravel() if tvec is not None and has_plane else np.full(3, np.nan)
         err = fs.getNode("avg_reprojection_error")
         prms = fs.getNode("bench_plane_rms_px")
         board = fs.getNode("bench_board")
         cal = Calibration((int(w), int(h)), k, d,
-                          rvec.ravel() if has_plane else np.full(3, np.nan),
-                          tvec.ravel() if has_plane else np.full(3, np.nan),
+                          plane_r, plane_t,
                           rms_px=err.real() if not err.empty() else float("nan"),
                           plane_rms_px=prms.real() if not prms.empty() else float("nan"),
                           board=board.string() if not board.empty() and board.isString() else "",

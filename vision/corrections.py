@@ -186,7 +186,7 @@ def apply_corrections(points_mm, corrections: list[Correction],
     changes = []
     for c in corrections:
         if c.action != "delete":
-            if c.x_mm is not None:
+            if c.x_mm is not None and c.y_mm is not None:  # the parser takes both or neither
                 new = (float(c.x_mm), float(c.y_mm))
             else:
                 if px_to_mm is None:

@@ -49,6 +49,24 @@ class MarkerSpec:
     min_center_ratio: float = 0.6  # score at the centre / peak score (rings have a hole)
     decimation: int | None = None  # candidate search step (px); None: ~1.2 x min_radius_px
 
+    def __post_init__(self) -> None:
+        if self.kind == "hue" and self.hue_deg is None:
+            raise ConfigError("MarkerSpec(kind='hue') needs hue_deg=(H1, H2) degrees")
+        if self.kind == "aruco" and self.dictionary is None:
+            raise ConfigError("MarkerSpec(kind='aruco') needs dictionary (e.g. 'DICT_4X4_50')")
+
+    @property
+    def hue_window(self) -> tuple[float, float]:
+        """(H1, H2) degrees of a ``hue`` spec."""
+        assert self.hue_deg is not None  # __post_init__
+        return self.hue_deg
+
+    @property
+    def aruco_name(self) -> str:
+        """The ArUco dictionary name of an ``aruco`` spec."""
+        assert self.dictionary is not None  # __post_init__
+        return self.dictionary
+
     @property
     def step(self) -> int:
         """Candidate-search decimation: a dot of radius >= min_radius_px always contains a
@@ -79,7 +97,7 @@ class MarkerSpec:
 
     def __str__(self) -> str:
         if self.kind == "hue":
-            return f"hue:{self.hue_deg[0]:g}-{self.hue_deg[1]:g}"
+            return f"hue:{self.hue_window[0]:g}-{self.hue_window[1]:g}"
         if self.kind == "aruco":
             return f"aruco:{self.dictionary}"
         return "red"
@@ -121,7 +139,7 @@ def _hue_score(bgr: np.ndarray, hue_deg: tuple[float, float]) -> np.ndarray:
 def colour_score(bgr: np.ndarray, spec: MarkerSpec) -> np.ndarray:
     """Float32 colour score of a (..., 3) BGR array (red: R - max(G, B), may be negative)."""
     if spec.kind == "hue":
-        return _hue_score(bgr, spec.hue_deg)
+        return _hue_score(bgr, spec.hue_window)
     b = bgr[..., 0].astype(np.int16)
     g = bgr[..., 1].astype(np.int16)
     r = bgr[..., 2].astype(np.int16)
@@ -130,7 +148,7 @@ def colour_score(bgr: np.ndarray, spec: MarkerSpec) -> np.ndarray:
 
 def _score_mask_small(small: np.ndarray, spec: MarkerSpec) -> np.ndarray:
     if spec.kind == "hue":
-        return (_hue_score(small, spec.hue_deg) > spec.threshold * 0.5).astype(np.uint8)
+        return (_hue_score(small, spec.hue_window) > spec.threshold * 0.5).astype(np.uint8)
     b, g, r = cv2.split(small)
     d = cv2.subtract(r, cv2.max(b, g))
     _, bw = cv2.threshold(d, spec.threshold * 0.5, 255, cv2.THRESH_BINARY)
@@ -146,7 +164,7 @@ class Refined:
     aspect: np.ndarray  # (M,)
     center_ratio: np.ndarray  # (M,)
     at_border: np.ndarray  # (M,) bool
-    shift: np.ndarray | None = None  # (M,) movement in the last pass (px): convergence
+    shift: np.ndarray  # (M,) movement in the last pass (px): convergence
 
 
 def _roi_score(image: np.ndarray, ys: np.ndarray, xs: np.ndarray, spec: MarkerSpec,
@@ -160,7 +178,7 @@ def _roi_score(image: np.ndarray, ys: np.ndarray, xs: np.ndarray, spec: MarkerSp
         for i, (y0, x0) in enumerate(zip(ys[:, 0].tolist(), xs[:, 0].tolist())):
             roi[i] = image[y0:y0 + k, x0:x0 + k]
     if spec.kind == "hue":
-        return _hue_score(roi, spec.hue_deg)
+        return _hue_score(roi, spec.hue_window)
     mosaic = roi.reshape(m * k, k, 3)
     b, g, r = cv2.split(mosaic)
     return cv2.subtract(r.astype(np.float32), cv2.max(b, g).astype(np.float32)).reshape(m, k, k)
@@ -276,7 +294,7 @@ def check_image(image) -> np.ndarray:
 def _detect_aruco(image: np.ndarray, spec: MarkerSpec) -> Detections:
     p = cv2.aruco.DetectorParameters()
     p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    det = cv2.aruco.ArucoDetector(aruco_dictionary(spec.dictionary), p)
+    det = cv2.aruco.ArucoDetector(aruco_dictionary(spec.aruco_name), p)
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     corners, ids, rejected = det.detectMarkers(gray)
     ids = np.asarray(ids).reshape(-1).astype(np.int64) if ids is not None else np.zeros(0, np.int64)

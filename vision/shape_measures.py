@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,8 @@ def parse_tools(specs) -> Tools:
     """``["0-4", "0-2-4"]`` (or one comma-separated string) → Tools; ids are marker ids from the base."""
     if isinstance(specs, str):
         specs = [s for s in specs.split(",") if s.strip()]
-    pairs, triples = [], []
+    pairs: list[tuple[int, int]] = []
+    triples: list[tuple[int, int, int]] = []
     for raw in specs or ():
         s = str(raw).strip()
         if not re.fullmatch(r"\d+(-\d+){1,2}", s):
@@ -60,7 +62,10 @@ def parse_tools(specs) -> Tools:
         ids = tuple(int(v) for v in s.split("-"))
         if len(set(ids)) != len(ids):
             raise VisionError(f"measurement tool {raw!r}: the markers must differ")
-        (pairs if len(ids) == 2 else triples).append(ids)
+        if len(ids) == 2:
+            pairs.append((ids[0], ids[1]))
+        else:
+            triples.append((ids[0], ids[1], ids[2]))
     return Tools(tuple(pairs), tuple(triples))
 
 
@@ -95,7 +100,7 @@ class ShapeMeasures:
         return out
 
     def to_json(self) -> dict:
-        d = {k: _num(v) for k, v in self.columns().items()}
+        d: dict[str, Any] = {k: _num(v) for k, v in self.columns().items()}
         d["s_mm"] = [_num(v) for v in self.s_mm]
         d["curvature_1_m"] = [_num(v) for v in self.curvature_1_m]
         return d

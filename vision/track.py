@@ -30,7 +30,9 @@ fastest, for live high-rate tracking; a blob elsewhere goes unseen until a full 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -56,7 +58,7 @@ class TrackFrame:
     untracked_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # blobs not tracked, not new
 
     def to_json(self, file: str) -> dict:
-        markers = []
+        markers: list[dict[str, Any]] = []
         for i in range(len(self.missing)):
             if self.missing[i]:
                 markers.append({"id": i, "x_mm": None, "y_mm": None, "u_px": None, "v_px": None,
@@ -91,18 +93,21 @@ class Tracker:
         self.offset = plane_offset_mm
         self.base_mm = base_mm
         self.base_px = base_px
-        self.gate_px = gate_px
-        self.roi_half = roi_half
-        self.pos: np.ndarray | None = None  # (K, 2) last known positions
-        self.vel: np.ndarray | None = None  # (K, 2) px/frame
-        self.seen: np.ndarray | None = None  # (K,) bool: seen in the previous frame
-        self.radius: np.ndarray | None = None
-        self.missed: np.ndarray | None = None  # (K,) consecutive frames missing
+        # None: derived from the first frame's markers (spacing, size)
+        self._auto_gate, self._auto_roi = gate_px is None, roi_half is None
+        self.gate_px: float = 0.0 if gate_px is None else gate_px
+        self.roi_half: int = 0 if roi_half is None else roi_half
+        # the tracks, empty until the first frame (which finds at least one marker or raises)
+        self.pos = np.zeros((0, 2))  # (K, 2) last known positions
+        self.vel = np.zeros((0, 2))  # (K, 2) px/frame
+        self.seen = np.zeros(0, bool)  # (K,) bool: seen in the previous frame
+        self.radius = np.zeros(0)
+        self.missed = np.zeros(0, np.int64)  # (K,) consecutive frames missing
         self.index = -1
 
     @property
     def n_markers(self) -> int:
-        return 0 if self.pos is None else len(self.pos)
+        return len(self.pos)
 
     def _init(self, image: np.ndarray) -> TrackFrame:
         det = find_markers(image, self.spec)
@@ -118,14 +123,14 @@ class Tracker:
         self.vel = np.zeros_like(self.pos)
         self.seen = np.ones(len(chain), bool)
         self.missed = np.zeros(len(chain), np.int64)
-        if self.gate_px is None:
+        if self._auto_gate:
             if len(chain) >= 2:
                 dd = np.linalg.norm(self.pos[:, None] - self.pos[None], axis=2)
                 np.fill_diagonal(dd, np.inf)
                 self.gate_px = 0.45 * float(np.median(dd.min(axis=1)))
             else:
                 self.gate_px = 4.0 * float(self.radius[0])
-        if self.roi_half is None:
+        if self._auto_roi:
             rmax = float(self.radius.max())
             self.roi_half = int(np.ceil(1.35 * rmax + 3.5))
         fr = self._frame(self.pos.copy(), np.zeros(len(chain), bool), len(det.rejected), len(off), True)
@@ -160,7 +165,7 @@ class Tracker:
         self.index += 1
         if self.cal is not None:
             self.cal.check_image(image, f"frame {self.index}")
-        if self.pos is None:
+        if not self.n_markers:
             fr = self._init(image)
         elif self.new_tracks:
             fr = self._full(image, self.pos + np.where(self.seen[:, None], self.vel, 0.0))
@@ -237,6 +242,7 @@ class Tracker:
             cost = np.linalg.norm(pred[:, None, :] - det.centers_px[None, :, :], axis=2)
             # a marker hidden for n frames may have moved: its gate grows up to 2x
             gate = (self.gate_px * np.minimum(1.0 + 0.25 * self.missed, 2.0))[:, None]
+            pairs: Iterable[tuple[int, int]]
             if self.new_tracks:  # a growing robot: identities follow the chain (see _chain_pairs)
                 pairs = _chain_pairs(cost, det.centers_px, pred, self.gate_px)
                 gate = np.full_like(gate, np.inf)
@@ -251,7 +257,7 @@ class Tracker:
                     used[c] = True
                     unassigned -= 1
         self._commit(pts, missing)
-        new_ids = ()
+        new_ids: tuple[int, ...] | np.ndarray = ()
         if self.new_tracks and unassigned:
             new = np.flatnonzero(~used)
             new = new[np.argsort(np.linalg.norm(det.centers_px[new] - self.pos[0], axis=1), kind="stable")]

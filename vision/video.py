@@ -108,13 +108,15 @@ class VideoWriter:
         if image.ndim == 2:
             image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
         h, w = image.shape[:2]
+        if self.size is None:
+            self.size = (w, h)
+        size = self.size
         if self._w is None:
-            self.size = self.size or (w, h)
-            self._w = cv2.VideoWriter(self.path, cv2.VideoWriter_fourcc(*"mp4v"), self.fps, self.size)
+            self._w = cv2.VideoWriter(self.path, cv2.VideoWriter.fourcc(*"mp4v"), self.fps, size)
             if not self._w.isOpened():
                 raise VisionError(f"cannot write video {self.path} (the mp4v encoder did not open)")
-        if (w, h) != tuple(self.size):
-            image = cv2.resize(image, tuple(self.size), interpolation=cv2.INTER_AREA)
+        if (w, h) != tuple(size):
+            image = cv2.resize(image, tuple(size), interpolation=cv2.INTER_AREA)
         self._w.write(np.ascontiguousarray(image))
         self.frames += 1
 

@@ -66,8 +66,9 @@ def _joint_batch(fin, th, X, Z, om, kern, tol, max_iter, joint, f0):
     th_o, x_o, z_o = np.empty(M), np.empty(M), np.empty(M)
     k_o, p_o, om_o = np.empty(M), np.empty(M), np.empty(M)
     its = np.empty(M, dtype=np.int64)
-    idx = None  # None: every element still active
-    th_p = r_p = None
+    idx: np.ndarray | None = None  # None: every element still active
+    th_p: np.ndarray | None = None
+    r_p: np.ndarray | None = None
     for it in range(1, max_iter + 1):
         s, c, au = _sincos_quarter(th)
         ux0 = 1.0 - c
@@ -116,7 +117,7 @@ def _joint_batch(fin, th, X, Z, om, kern, tol, max_iter, joint, f0):
             keep = ~done
             idx = np.flatnonzero(keep) if idx is None else idx[keep]
             th, om, fin, r, yn, xn = th[keep], om[keep], fin[keep], r[keep], yn[keep], xn[keep]
-            if th_p is not None:
+            if th_p is not None and r_p is not None:
                 th_p, r_p = th_p[keep], r_p[keep]
         if not np.all(np.isfinite(r)):
             bad = np.flatnonzero(~np.isfinite(r))[0]
@@ -124,7 +125,7 @@ def _joint_batch(fin, th, X, Z, om, kern, tol, max_iter, joint, f0):
             raise ConvergenceError(
                 f"notched static model diverged at joint {joint} for drive force {f0[i]:g} N"
             )
-        if th_p is not None:
+        if th_p is not None and r_p is not None:
             dth = th - th_p
             sl = (r - r_p) / dth
             upd = (np.abs(dth) > 1e-13) & (sl < -0.2)
