@@ -60,7 +60,8 @@ def correct_log(src, corrections: Corrections, dst) -> CorrectionResult:
             raise ConfigError(f"{src} is already a corrected log ({CORRECTED_MARKERS_TOPIC}); correct its "
                               "source, with every correction in one file")
         md = log.metadata
-        rig = md.get("rig") if isinstance(md.get("rig"), dict) else {}
+        rig_md = md.get("rig")
+        rig = rig_md if isinstance(rig_md, dict) else {}
         frame_cfg = dict(rig.get("camera_frame") or {})
         cal = None
         raw_cal = md.get("calibration")
@@ -72,7 +73,8 @@ def correct_log(src, corrections: Corrections, dst) -> CorrectionResult:
             for i, m in enumerate(log.messages(CAMERA_IMAGE_TOPIC)):
                 index.setdefault(round(m.t_s, 6), []).append(i)
         prov = corrections.provenance()
-        extra, used, corrected_frames, n_changes = [], set(), [], 0
+        extra, corrected_frames, n_changes = [], [], 0
+        used: set[int] = set()
         for m in log.messages(MARKERS_TOPIC):
             mk = MarkersMessage.from_json(m.data)
             same = index.get(round(mk.frame_t_s, 6))

@@ -95,7 +95,8 @@ def experiment_of_log(log, given=None):
         if exp.name != name:
             raise ConfigError(f"{path}: a log of experiment {name!r}, not of {exp.name!r} ({given})")
         return exp
-    src = md.get("source") if isinstance(md.get("source"), dict) else {}
+    src_md = md.get("source")
+    src = src_md if isinstance(src_md, dict) else {}
     if src.get("kind") == "file":
         ref = Path(str(src.get("ref", "")))
         if ref.is_file():

@@ -85,7 +85,7 @@ BASIS_TEXT = {"model": "model", "paper": "paper", "truth": "plant truth (sim onl
 def _basis(m: dict) -> str:
     if m.get("limit") is None:
         return "—"
-    return BASIS_TEXT.get(m.get("basis"), "unspecified")
+    return BASIS_TEXT.get(str(m.get("basis")), "unspecified")
 
 
 def _limit_cell(m: dict) -> str:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -93,7 +94,7 @@ class LogFrames:
         The plane offset is the one the engine recorded with its measurements (``/markers``
         ``plane_offset_mm``, the first frame that has it); older logs without it fall back to
         the experiment's ``marker_offset_mm`` parameter."""
-        out = {}
+        out: dict[str, Any] = {}
         md = self.log.metadata
         frame = self.camera_frame()
         if frame:

@@ -55,7 +55,7 @@ class Products:
         self._times: list[float] = []
         self._trails: dict[int, deque] = {}
         self.source: str | None = None
-        self.frame = {}  # the robot camera frame of the source (measures in the robot frame), or {}
+        self.frame: dict = {}  # the robot camera frame of the source (measures in the robot frame), or {}
         self.model_mm: dict[float, np.ndarray] = {}
         self.calibration = None
         self.offset_mm = 0.0
@@ -127,10 +127,12 @@ class Products:
                                        np.asarray(points_mm, float), np.asarray(points_px, float), m,
                                        int(rejected), len(untracked_px), list(flags)))
         if self.video_path is not None:
-            self._draw(image, frame_index, t_s, points_mm, points_px, missing, untracked_px, last_px)
+            self._draw(self.video_path, image, frame_index, t_s, points_mm, points_px, missing, untracked_px,
+                       last_px)
         return m
 
-    def _draw(self, image, frame_index, t_s, points_mm, points_px, missing, untracked_px, last_px) -> None:
+    def _draw(self, video_path: Path, image, frame_index, t_s, points_mm, points_px, missing, untracked_px,
+              last_px) -> None:
         from types import SimpleNamespace
 
         px = np.asarray(points_px, float).reshape(-1, 2)
@@ -150,7 +152,7 @@ class Products:
                                    else last_px[missing])
         img = draw_overlay(image, groups)
         if self._video is None:
-            self._frames_tmp = _tmp_beside(self.video_path, ".mp4")
+            self._frames_tmp = _tmp_beside(video_path, ".mp4")
             self._video = VideoWriter(str(self._frames_tmp), self.video_fps or 10.0)
         self._video.write(img)
         self._times.append(float(t_s))
@@ -170,7 +172,7 @@ class Products:
             with atomic_write(self.csv_path) as tmp:
                 n = write_trajectories_csv(tmp, self.rows)
             said.append(f"wrote {self.csv_path} ({n} frames)")
-        if self.video_path is not None and self._video is not None:
+        if self.video_path is not None and self._video is not None and self._frames_tmp is not None:
             self._video.close()
             os.replace(self._frames_tmp, self.video_path)
             self._frames_tmp = None

@@ -17,6 +17,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Any
 
 from bench import experiments
 from common.errors import BenchError
@@ -41,6 +42,8 @@ def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: s
         where = traceback.extract_tb(exc.__traceback__)[-1]
         msg = f"internal error {type(exc).__name__}: {exc} ({where.filename}:{where.lineno})"
         return {"name": name, "error": msg, "wall_s": time.perf_counter() - t0}
+    if o.scores is None:  # a demo run always scores (not a dry run)
+        return {"name": name, "error": "the run produced no scores", "wall_s": time.perf_counter() - t0}
     return {"name": name, "scores": o.scores.as_dict(), "wall_s": time.perf_counter() - t0,
             "log": str(o.log_path), "params": o.params,
             "virtual_s": o.preflight.duration_s}
@@ -49,7 +52,7 @@ def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: s
 def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = True,
                  names: list[str] | None = None, recorder_factory=None,
                  config: str | None = None, identity: dict | None = None, sim_preset: str | None = None,
-                 overrides: dict[str, list[str]] | None = None) -> list[dict]:
+                 overrides: dict[str, Any] | None = None) -> list[dict]:
     from bench.running.progress import progress_bar
 
     names = names or [n for n in experiments.names() if experiments.get(n).in_demo]
@@ -57,16 +60,16 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}
     bar = progress_bar(total=len(todo), desc="demo", unit="experiment", disable=not progress)
-    common = {"config": config, "identity": identity, "sim_preset": sim_preset}
     over = overrides or {}
     if jobs <= 1 or recorder_factory is not None:  # a live view (bench demo --live): in this process
         for n in todo:
-            results[n] = _one(n, str(out_dir), seed, recorder_factory=recorder_factory, **common,
-                              overrides=over.get(n))
+            results[n] = _one(n, str(out_dir), seed, recorder_factory=recorder_factory, config=config,
+                              identity=identity, sim_preset=sim_preset, overrides=over.get(n))
             bar.update(1)
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = {pool.submit(_one, n, str(out_dir), seed, **common, overrides=over.get(n)): n
+            futs = {pool.submit(_one, n, str(out_dir), seed, config=config, identity=identity,
+                                sim_preset=sim_preset, overrides=over.get(n)): n
                     for n in todo}
             try:
                 for f in as_completed(futs):

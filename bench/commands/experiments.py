@@ -37,9 +37,8 @@ def run(args) -> int:
             print(f"{r[0]:<{w}}  {r[1]:<11}  {r[2]:<9}  {r[3]:<5}  {r[4]}")
         return 0
     e = experiments.get(args.name)
-    src = e.source
     print(f"{e.name}: {e.title}")
-    print(f"  source   {src.kind} {src.ref}" if src else "  source   ?")
+    print(f"  source   {e.source.kind} {e.source.ref}" if e.source else "  source   ?")
     print(f"  values   {e.toml_path or '(the TOML string of the file, or the schema defaults)'}")
     print(f"  fixture  {e.fixture or 'any'};  paper {e.paper or 'none'}")
     print("  parameters:")

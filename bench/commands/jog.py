@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
 from common.errors import ConfigError, LimitError
+from drivers.actuator import ActuatorState
 from drivers.cli_args import number, positive
 
 
@@ -28,6 +29,13 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _state(a) -> ActuatorState:
+    """The drive's latest status (every use follows the wait for its first one)."""
+    if a.state is None:
+        raise LimitError(f"actuator {a.name!r}: no status from the drive")
+    return a.state
+
+
 def run(args) -> int:
     if args.velocity_mm_s is not None and args.duration_s is None:
         raise ConfigError("--velocity-mm-s needs --duration-s")
@@ -41,7 +49,7 @@ def run(args) -> int:
         if args.to is not None:  # refuse a bad target before anything moves (also before homing)
             a.check_move(args.to, args.speed_mm_s or a.max_speed_mm_s / 2)
             if a.config.require_homed and not args.home and rig.wait_until(lambda: a.state is not None, 2.0) \
-                    and not a.state.homed:
+                    and not _state(a).homed:
                 raise LimitError(f"actuator {a.name!r} is not homed: add --home (`bench jog {a.name} --home "
                                  f"--to {args.to:g}`), or set [actuators.{a.name}] require_homed = false")
         elif abs(args.velocity_mm_s) > a.max_speed_mm_s:
@@ -51,14 +59,14 @@ def run(args) -> int:
                 raise LimitError(
                     f"actuator {a.name!r}: no status within 2 s (node {a.node} on bus {a.bus!r})"
                 )
-            if not a.state.enabled:
+            if not _state(a).enabled:
                 a.enable()
-                rig.wait_until(lambda: a.state.enabled and a.state.t_s > a.last_command_t, 1.0)
+                rig.wait_until(lambda: _state(a).enabled and _state(a).t_s > a.last_command_t, 1.0)
             if args.home:
                 a.home()
                 lo, hi = a.limits_mm
                 budget = args.timeout_s or (hi - lo) / a.config.home_speed_mm_s * 2 + 5
-                if not rig.wait_until(lambda: a.state.homed and a.idle(), budget):
+                if not rig.wait_until(lambda: _state(a).homed and a.idle(), budget):
                     raise LimitError(f"actuator {a.name!r}: homing did not finish within {budget:.3g} s")
                 print(f"{a.name}: homed")
             if args.velocity_mm_s is not None:
@@ -69,16 +77,16 @@ def run(args) -> int:
                 rig.wait_until(a.idle, args.timeout_s or 5.0)
                 lo, hi = a.limits_mm
                 note = f" (stopped at the soft travel limits [{lo:g}, {hi:g}] mm)" if at_limit else ""
-                print(f"{a.name}: {a.state.position_mm:.3f} mm after jogging at {args.velocity_mm_s:g} mm/s "
-                      f"for {args.duration_s:g} s{note}")
+                print(f"{a.name}: {_state(a).position_mm:.3f} mm after jogging at "
+                      f"{args.velocity_mm_s:g} mm/s for {args.duration_s:g} s{note}")
             else:
                 speed = args.speed_mm_s or a.max_speed_mm_s / 2
                 a.move_to(args.to, speed)
                 budget = args.timeout_s or a.estimate_move_s(args.to, speed) * 1.5 + 2.0
                 if not rig.wait_until(a.at_target, budget):
                     raise LimitError(f"actuator {a.name!r}: not at {args.to:g} mm within {budget:.1f} s "
-                                     f"(at {a.state.position_mm:.3f} mm)")
-                print(f"{a.name}: at {a.state.position_mm:.3f} mm")
+                                     f"(at {_state(a).position_mm:.3f} mm)")
+                print(f"{a.name}: at {_state(a).position_mm:.3f} mm")
         except BaseException:
             try:
                 a.stop(reason="bench jog: error or interrupt")

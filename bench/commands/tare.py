@@ -29,7 +29,7 @@ def run(args) -> int:
         if args.name not in sensors:
             raise ConfigError(f"no force sensor {args.name!r}; configured: {', '.join(sensors)}")
         s = sensors[args.name]
-        if not rig.wait_until(lambda: s.state is not None, 2.0):
+        if not rig.wait_until(lambda: s.state is not None, 2.0) or s.state is None:
             raise ProtocolError(f"{s.describe_short()}: no data within 2 s")
         before = s.state.raw_n
         tare = s.tare(args.samples, device=args.device)

@@ -297,7 +297,7 @@ class _Overlays:
         cv2.imwrite(str(self.tmp / f"{stem}.png"), image)
 
     def commit(self) -> None:
-        if self.tmp is None:
+        if self.tmp is None or self.target is None:  # tmp only with a target
             return
         if not self.target.exists():
             os.replace(self.tmp, self.target)
@@ -347,7 +347,8 @@ def _track_stream(path, frames, total, tracker, overlays, progress, products):
             if overlays.tmp is not None:
                 ids = [int(j) for j in np.flatnonzero(missing)]
                 last_ok = last is not None and len(last) == len(missing)
-                groups = vision.annotation_groups(fr, missing_px=last[missing] if last_ok else None,
+                groups = vision.annotation_groups(fr, missing_px=last[missing] if last is not None and last_ok
+                                                  else None,
                                                   missing_ids=ids)
                 overlays.write(f"{stem}_f{fr.index:06d}", vision.draw_overlay(frame, groups))
             bar.update(1)

@@ -431,7 +431,7 @@ def read_values(exp: Experiment, module: Any | None = None, path: Path | None = 
     if module is None:
         module = sys.modules.get(getattr(exp.plan, "__module__", "") or "")
     if path is None and module is not None and getattr(module, "__file__", None):
-        path = Path(module.__file__)
+        path = Path(str(module.__file__))
     text, where = None, f"experiment {exp.name!r}"
     toml_path = None
     if path is not None:

@@ -65,7 +65,7 @@ def analyse(run: RunLog) -> Scores:
     p = run.params
     s = Scores(NAME)
     series = {}
-    res = {}
+    res: dict[str, tuple] = {}
     steps = loads(p)
     for engaged, key in ((True, "sam"), (False, "nosam")):
         sag = np.array([g.tip_sag_m(run.markers_with("load", sam=engaged, index=i))

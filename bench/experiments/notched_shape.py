@@ -11,6 +11,8 @@ same total bend (002 eq 33–37: every joint bends Θ/n), as feature-point RMSE
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
@@ -109,7 +111,7 @@ def analyse(run: RunLog) -> Scores:
     params = load_notched_params_from(run)
     length = params.length_m
     s = Scores(NAME)
-    series = {"forces": []}
+    series: dict[str, Any] = {"forces": []}
     ratios = []
     for target in p["forces_n"]:
         fcap = run.captures_with("force", target_n=target)

@@ -72,7 +72,8 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
     # paper's model is always scored as published (000 eq 8–21: its P_s lumps weight at the tip)
     with_end = model == "exact" and run.params.get("exact_with_guided_end", False)
     tip_n = float(run.params.get("guided_end_mass_kg", 0.0)) * g.G if with_end else 0.0
-    series = {"lengths_m": [], "measured": [], "measured_centreline": [], "predicted": [], "errors": []}
+    series: dict[str, list] = {"lengths_m": [], "measured": [], "measured_centreline": [], "predicted": [],
+                               "errors": []}
     for L in lengths:
         recs = run.markers_with("shape", length_m=L, sam=sam)
         meas = g.measured_shape(recs)

@@ -4,6 +4,7 @@ bench config reduced to the devices a plan uses (the simulated bench then emulat
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -41,8 +42,9 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
 
 def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
     """`rig_info` from a bench config alone (before any device is opened)."""
-    acts = {n: ActuatorInfo(n, tuple(map(float, a.travel_mm)), float(a.max_speed_mm_s), float(a.travel_mm[0]),
-                            a.home_speed_mm_s, max_force_n=a.max_force_n) for n, a in cfg.actuators.items()}
+    acts = {n: ActuatorInfo(n, (float(a.travel_mm[0]), float(a.travel_mm[1])), float(a.max_speed_mm_s),
+                            float(a.travel_mm[0]), a.home_speed_mm_s, max_force_n=a.max_force_n)
+            for n, a in cfg.actuators.items()}
     cells = {n: _capacity(c) for n, c in cfg.loadcells.items()}
     tension: Any = False
     if cfg.tension is not None:
@@ -67,7 +69,7 @@ def _camera_frame(camera_cfg) -> dict:
 
 
 def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = None,
-                  sim_camera: dict | None = None):
+                  sim_camera: Mapping[str, Any] | None = None):
     """The bench config with only the devices a plan uses (the simulated bench then emulates
     only those: far fewer frames per virtual second)."""
     def edit(raw: dict) -> None:

@@ -1,0 +1,28 @@
+"""The type check covers the whole project and the packages ship their types (PEP 561).
+
+`.ci/run` runs mypy with pyproject.toml [tool.mypy]; this test keeps that table from shrinking
+back to part of the tree, and every package's `py.typed` marker in place and packaged.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+PACKAGES = PYPROJECT["tool"]["importlinter"]["root_packages"]
+
+
+def test_mypy_checks_every_package_whole():
+    mypy = PYPROJECT["tool"]["mypy"]
+    assert sorted(mypy["files"]) == sorted(PACKAGES)
+    assert mypy.get("follow_imports", "normal") == "normal"  # "silent"/"skip" would hide errors
+    assert mypy.get("check_untyped_defs") is True
+
+
+def test_every_package_ships_py_typed():
+    data = PYPROJECT["tool"]["setuptools"]["package-data"]
+    for pkg in PACKAGES:
+        assert (ROOT / pkg / "py.typed").is_file(), f"{pkg}/py.typed missing"
+        assert "py.typed" in data.get(pkg, []), f"[tool.setuptools.package-data] {pkg} lacks py.typed"
