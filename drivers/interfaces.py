@@ -1,10 +1,13 @@
 """What the engine, the plans and the CLI may use of a rig and its devices, as `typing.Protocol`s.
 
-The CAN drivers (`drivers.actuator.Actuator`, `drivers.force.ForceSensor`, `drivers.imu.TipImu`,
+Each protocol is named for the class it describes plus ``Api`` (`RigApi`, `ActuatorApi`,
+`ForceSensorApi`, `TipImuApi`, `CameraApi`), so the contract and an implementation never share
+a name. The CAN drivers (`drivers.actuator.Actuator`, `drivers.force.ForceSensor`, `drivers.imu.TipImu`,
 `drivers.camera.Camera`) and the `drivers.rig.Rig` satisfy these structurally (mypy checks it:
 `_conformance` below); another implementation — a CiA 402 drive over `canopen`, a test double —
-satisfies them by having the same members, no base class needed. The bench (`bench/`) should
-type its rig and device arguments with these, not with the CAN classes.
+satisfies them by having the same members, no base class needed. The bench (`bench/`) types
+its rig and device arguments with these (the engine, the step context, the runner), not with the
+CAN classes.
 
 Units are in the names (mm, mm/s, N, rad, s of the bench clock `rig.clock`).
 """
@@ -21,12 +24,14 @@ from drivers.clock import Clock
 from drivers.config import BenchConfig
 from drivers.events import RigEvent
 from drivers.force import ForceState
+from drivers.safety import SafetySupervisor
 
-__all__ = ["Actuator", "ActuatorState", "Camera", "ForceSensor", "ForceState", "Frame", "Rig", "TipImu"]
+__all__ = ["ActuatorApi", "ActuatorState", "CameraApi", "ForceSensorApi", "ForceState", "Frame", "RigApi",
+           "TipImuApi"]
 
 
 @runtime_checkable
-class Actuator(Protocol):
+class ActuatorApi(Protocol):
     """A linear axis (a lead-screw stage, a tendon drive), positions in mm from its home end.
 
     Attributes:
@@ -83,7 +88,7 @@ class Actuator(Protocol):
 
 
 @runtime_checkable
-class ForceSensor(Protocol):
+class ForceSensorApi(Protocol):
     """A load cell or the cable tension sensor: ``force_n`` (latest, calibrated and tared, N; None
     before the first sample), ``state`` (`ForceState`), ``tare(n)`` (average n samples as the new
     zero; returns the offset, N), ``device_info()`` (extra columns of ``bench devices``, a dict;
@@ -102,7 +107,7 @@ class ForceSensor(Protocol):
 
 
 @runtime_checkable
-class TipImu(Protocol):
+class TipImuApi(Protocol):
     """The tip IMU: ``attitude`` = (t_s, roll_rad, pitch_rad, yaw_rad), None before the first message."""
 
     attitude: tuple[float, float, float, float] | None
@@ -111,7 +116,7 @@ class TipImu(Protocol):
 
 
 @runtime_checkable
-class Camera(Protocol):
+class CameraApi(Protocol):
     """The bench camera: ``grab()`` -> `Frame` (t_s, BGR image (H, W, 3) uint8, encoded bytes, format)."""
 
     def grab(self) -> Frame: ...
@@ -120,7 +125,7 @@ class Camera(Protocol):
 
 
 @runtime_checkable
-class Rig(Protocol):
+class RigApi(Protocol):
     """One bench's devices and time (docs/contracts.md "Rig"; `drivers.rig.Rig` on any backend)."""
 
     # read-only members (properties): an implementation may hold more specific types
@@ -131,19 +136,19 @@ class Rig(Protocol):
     def config(self) -> BenchConfig: ...
 
     @property
-    def actuators(self) -> Mapping[str, Actuator]: ...
+    def actuators(self) -> Mapping[str, ActuatorApi]: ...
 
     @property
-    def loadcells(self) -> Mapping[str, ForceSensor]: ...
+    def loadcells(self) -> Mapping[str, ForceSensorApi]: ...
 
     @property
-    def tension(self) -> ForceSensor | None: ...
+    def tension(self) -> ForceSensorApi | None: ...
 
     @property
-    def imu(self) -> TipImu | None: ...
+    def imu(self) -> TipImuApi | None: ...
 
     @property
-    def camera(self) -> Camera | None: ...
+    def camera(self) -> CameraApi | None: ...
 
     @property
     def sim(self) -> Any:
@@ -151,6 +156,19 @@ class Rig(Protocol):
 
     @property
     def faults(self) -> list[SafetyFault]: ...
+
+    @property
+    def safety(self) -> SafetySupervisor:
+        """The safety layer (`drivers.safety`): the engine trips it on a recorder failure and asks
+        it for the stop-path state; `wait`/`wait_until` raise its `SafetyFault`s."""
+
+    @property
+    def threaded(self) -> bool:
+        """True when receive threads service the devices; else the caller services them (`pump`)."""
+
+    def pump(self) -> int:
+        """Service the devices once (receive what the buses hold, run the safety checks); the frames
+        handled."""
 
     def wait(self, duration_s: float) -> None: ...
 
@@ -180,8 +198,8 @@ if TYPE_CHECKING:  # the static check that the CAN drivers satisfy the protocols
 
     def _conformance(a: drivers.actuator.Actuator, f: drivers.force.ForceSensor, i: drivers.imu.TipImu,
                      c: drivers.camera.Camera, r: drivers.rig.Rig) -> None:
-        _a: Actuator = a
-        _f: ForceSensor = f
-        _i: TipImu = i
-        _c: Camera = c
-        _r: Rig = r
+        _a: ActuatorApi = a
+        _f: ForceSensorApi = f
+        _i: TipImuApi = i
+        _c: CameraApi = c
+        _r: RigApi = r

@@ -65,6 +65,7 @@ from common.jsonsafe import json_safe
 
 if TYPE_CHECKING:
     from bench.record.recorder import Recorder
+    from drivers.interfaces import RigApi
 
 __all__ = ["DEVICE_ANSWER_S", "LONG_STEP_S", "POLL_S", "STEP_HANDLERS", "Engine", "RunResult", "StepContext",
            "register_step"]
@@ -86,8 +87,8 @@ class RunResult:
 class Engine:
     """Execute plans against `rig`.
 
-    rig: a `drivers.rig.Rig` (the `drivers.interfaces.Rig` contract plus its `safety` supervisor:
-    `trip`, `confirm_stop()`, `confirming`, `max_confirm_s`, `stop_report()`; `threaded`, `pump()`).
+    rig: any `drivers.interfaces.RigApi` (`drivers.rig.Rig` on every backend; the engine uses its
+    `safety` supervisor's `trip`, `confirm_stop()`, `confirming`, `max_confirm_s`, `stop_report()`).
     recorder: a `bench.record.recorder.Recorder` (or None: no log).
     interactive: operator prompts read stdin (default: stdin is a terminal).
     pause_handler(engine) -> "resume" | "abort": called before the next step after a pause
@@ -96,7 +97,7 @@ class Engine:
     park: actuator → position (mm) to move to after an abort.
     """
 
-    def __init__(self, rig, *, recorder: Recorder | None = None, progress: bool = True,
+    def __init__(self, rig: RigApi, *, recorder: Recorder | None = None, progress: bool = True,
                  interactive: bool | None = None,
                  pause_handler: Callable[[Engine], str] | None = None,
                  park: Mapping[str, float] | None = None, measure_frame: MeasureFrame | None = None,
@@ -274,9 +275,9 @@ class Engine:
                     act = self.rig.actuators[name]
                     act.move_to(pos, act.max_speed_mm_s)
                 def parked() -> bool:
-                    return all(not self.rig.actuators[n].state.moving
-                               and abs(self.rig.actuators[n].state.position_mm - p) <= 0.05
-                               for n, p in self.park.items())
+                    states = [(self.rig.actuators[n].state, p) for n, p in self.park.items()]
+                    return all(st is not None and not st.moving and abs(st.position_mm - p) <= 0.05
+                               for st, p in states)
 
                 if not self.rig.wait_until(parked, 60.0):
                     _say("warning: parking did not complete within 60 s")

@@ -33,9 +33,9 @@ def test_sim_run_replays_bit_for_bit(tmp_path):
     try:
         assert live.backend.name == "sim" and live.scheduling is Scheduling.VIRTUAL
         assert live.sim is not None and live.sim.calibrator is not None  # bench.backends.simcal, passed in
-        assert isinstance(live, interfaces.Rig)
-        assert isinstance(live.actuators["a1"], interfaces.Actuator)
-        assert isinstance(live.loadcells["lc"], interfaces.ForceSensor)
+        assert isinstance(live, interfaces.RigApi)
+        assert isinstance(live.actuators["a1"], interfaces.ActuatorApi)
+        assert isinstance(live.loadcells["lc"], interfaces.ForceSensorApi)
         events = []
         live.subscribe(events.append)
         with Recorder(path, flush_thread=False) as rec:

@@ -19,6 +19,7 @@ from common.jsonsafe import json_safe
 
 if TYPE_CHECKING:
     from bench.running.rig_info import RigInfo
+    from drivers.interfaces import RigApi
 
 __all__ = ["LONG_STEP_S", "POLL_S", "STEP_HANDLERS", "MeasureFrame", "StepContext", "StepHandler",
            "find_handler", "register_step"]
@@ -66,7 +67,7 @@ def find_handler(handlers: dict[type, StepHandler], step_type: type) -> StepHand
 class RunControl(Protocol):
     """What the context needs from the engine that runs it (`bench.running.engine.Engine`)."""
 
-    rig: Any
+    rig: RigApi
     abort_requested: bool
     progress: bool
     interactive: bool
@@ -89,7 +90,7 @@ class StepContext:
     """What a step handler may use (one per run; docs/contracts.md "Steps").
 
     Devices and knowledge:
-      ``ctx.rig``            the `drivers.interfaces.Rig` (actuators, loadcells, tension, imu, camera,
+      ``ctx.rig``            the `drivers.interfaces.RigApi` (actuators, loadcells, tension, imu, camera,
                              ``sim`` (None on hardware and replay), ``stop_all(reason)``, ``clock``)
       ``ctx.info``           the `RigInfo` the plan was checked against (limits, capacities), or None
       ``ctx.step_index``     the index of the running step (also on every event it records)
