@@ -7,7 +7,10 @@
 common imports nothing of the project (every layer may import it); models imports nothing of the
 project but common; vision never imports bench or drivers; drivers (outside drivers/sim) never
 imports bench or drivers.sim; drivers.sim never imports bench.
-(`.ci/run` checks the same rules with import-linter, pyproject.toml [tool.importlinter].)
+Inside bench/, every child has a layer along the run's flow (BENCH_LAYERS; only the experiment
+registry's lookups by name go upward, BENCH_UPWARD).
+(`.ci/run` checks the same rules with import-linter, pyproject.toml [tool.importlinter]; a test
+below keeps the two declarations equal.)
 """
 
 from __future__ import annotations
@@ -174,3 +177,112 @@ def test_the_cycle_finder_finds_a_cycle(tmp_path):
                                               "    import drivers.a\n")
     (tmp_path / "drivers" / "c.py").write_text("import drivers.a\n")
     assert import_cycles(tmp_path) == [["drivers.a", "drivers.b"]]
+
+
+# -- bench/ along the run's flow: every subpackage in a declared order (exhaustive) ----------------
+
+#: bench's children, top → bottom; names in one tuple are independent siblings (neither imports
+#: the other). A module may import its own child or one of a lower layer, never a higher one.
+#: The same order is pyproject.toml's "bench/ is layered" contract (checked below).
+BENCH_LAYERS: tuple[tuple[str, ...], ...] = (
+    ("cli",),
+    ("commands", "api"),
+    ("live", "campaigns"),
+    ("experiments",),
+    ("running",),
+    ("analysis",),
+    ("backends",),
+    ("record",),
+    ("termination",),
+)
+
+#: the upward imports allowed: lookups of the experiment registry by name from below it (the
+#: runner loads the experiment it runs; the log analyses find the experiment of a log)
+BENCH_UPWARD: frozenset[tuple[str, str]] = frozenset({
+    ("bench.running.runner", "bench.experiments"),
+    ("bench.analysis.demo_report", "bench.experiments"),
+    ("bench.analysis.fit", "bench.experiments"),
+    ("bench.analysis.fit", "bench.experiments._common"),
+    ("bench.analysis.replaying", "bench.experiments"),
+    ("bench.analysis.report", "bench.experiments"),
+    ("bench.analysis.vision_log", "bench.experiments"),
+    ("bench.analysis.vision_log", "bench.experiments._common"),
+})
+
+
+def bench_children(root: Path = ROOT) -> set[str]:
+    """The modules and packages directly inside bench/ (what the layers must list)."""
+    base = root / "bench"
+    out = {p.stem for p in base.glob("*.py") if p.name != "__init__.py"}
+    out |= {p.name for p in base.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+    return out
+
+
+def bench_layer_problems(root: Path = ROOT, layers=BENCH_LAYERS, upward=BENCH_UPWARD) -> list[str]:
+    rank = {child: (i, j) for i, layer in enumerate(layers) for j, child in enumerate(layer)}
+    problems = [f"bench/{c}: in no layer of BENCH_LAYERS" for c in sorted(bench_children(root) - set(rank))]
+    mods = {module_name(p, root) for p in (root / "bench").rglob("*.py")}
+    for path in sorted((root / "bench").rglob("*.py")):
+        src = module_name(path, root)
+        parts = src.split(".")
+        if len(parts) < 2 or parts[1] not in rank:
+            continue
+        for line, mod in imported_modules(path, root):
+            while mod and mod not in mods:  # `from bench.x import name` → bench.x
+                mod = mod.rpartition(".")[0]
+            dparts = mod.split(".")
+            if len(dparts) < 2 or dparts[1] == parts[1] or dparts[1] not in rank or (src, mod) in upward:
+                continue
+            (si, sj), (di, dj) = rank[parts[1]], rank[dparts[1]]
+            if di < si or (di == si and sj != dj):
+                why = "a higher layer" if di < si else "an independent sibling"
+                problems.append(f"{path.relative_to(root)}:{line}: {src} imports {mod} ({why})")
+    return problems
+
+
+def test_bench_is_layered_along_the_run():
+    problems = bench_layer_problems()
+    assert not problems, "bench/ layer order broken (BENCH_LAYERS):\n" + "\n".join(problems)
+
+
+def test_import_linter_declares_the_same_bench_layers():
+    """pyproject's exhaustive layers contract for bench/ says what BENCH_LAYERS says, and the top-level
+    contract lists every root package."""
+    import tomllib
+
+    tool = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["importlinter"]
+    assert sorted(tool["root_packages"]) == sorted(PACKAGES)
+    contracts = {c["name"]: c for c in tool["contracts"]}
+    top = [c for c in contracts.values() if c["type"] == "layers" and not c.get("containers")]
+    assert [sorted(c["layers"]) for c in top] == [sorted(PACKAGES)]
+    (bench,) = [c for c in contracts.values() if c.get("containers") == ["bench"]]
+    assert bench["type"] == "layers" and bench["exhaustive"] is True
+    assert [tuple(s.strip() for s in layer.split("|")) for layer in bench["layers"]] == list(BENCH_LAYERS)
+    ignored = {tuple(s.strip() for s in i.split("->")) for i in bench.get("ignored_imports", [])}
+    assert ignored == set(BENCH_UPWARD)
+
+
+@pytest.mark.parametrize("files, bad", [
+    ({"bench/record/x.py": "from bench.running.plan import Step\n"}, "a higher layer"),
+    ({"bench/live/x.py": "def f():\n    from bench.campaigns import sweep\n"}, "an independent sibling"),
+    ({"bench/new_thing.py": ""}, "in no layer"),
+    ({"bench/running/x.py": "from bench.analysis.score import Scores\nfrom ..record import messages\n"},
+     None),
+    ({"bench/running/runner.py": "from bench import experiments\n"}, None),
+    ({"bench/running/other.py": "from bench import experiments\n"}, "a higher layer"),
+])
+def test_the_bench_layer_check_finds_upward_imports(tmp_path, files, bad):
+    for pkg in ("bench", *(c for layer in BENCH_LAYERS for c in layer)):
+        d = tmp_path / "bench" / pkg if pkg != "bench" else tmp_path / "bench"
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "__init__.py").write_text("")
+    for name, code in files.items():
+        (tmp_path / name).write_text(code)
+    for d in ("running", "analysis", "record", "experiments"):
+        for m in ("plan", "score", "messages", "_common"):
+            (tmp_path / "bench" / d / f"{m}.py").touch()
+    found = bench_layer_problems(tmp_path)
+    if bad is None:
+        assert not found, found
+    else:
+        assert found and all(bad in p for p in found), found

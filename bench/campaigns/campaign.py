@@ -109,19 +109,6 @@ def longest_first(names: list[str], config: str | None = None) -> list[str]:
     return sorted(names, key=lambda n: -est[n])
 
 
-def demo_params_text(results: list[dict]) -> str:
-    lines = ["### Demo parameters", "",
-             "The demo runs every experiment with the shortened `[demo]` parameters of its TOML "
-             "(`bench/experiments/*.toml`) so the whole campaign fits in 3 minutes; everything else "
-             "is the paper's value. `bench run NAME --sim` runs the full parameter set.", "",
-             "| experiment | demo overrides | virtual time (s) | wall time (s) |", "|---|---|---|---|"]
-    for r in results:
-        exp = experiments.get(r["name"])
-        over = ", ".join(f"`{k}={json.dumps(v)}`" for k, v in exp.demo.items()) or "—"
-        vt = r.get("virtual_s")
-        lines.append(f"| {r['name']} | {over} | {'—' if vt is None else f'{vt:.0f}'} | {r['wall_s']:.1f} |")
-    return "\n".join(lines)
-
 
 def run_fits(out_dir: Path, results: list[dict]) -> list[dict]:
     """Each experiment's demo fit (its descriptor's ``demo_fit``) on the campaign's logs
@@ -146,24 +133,6 @@ def run_fits(out_dir: Path, results: list[dict]) -> list[dict]:
     write_text_atomic(out_dir / "fits.json", json.dumps(out, indent=2) + "\n")
     return out
 
-
-def fits_text(fits: list[dict]) -> str:
-    lines = ["### Fits vs plant truth (`bench fit`)", "",
-             "Least-squares fits of model parameters to the demo's logs (standard errors from the "
-             "covariance); the simulated plant's truth is in each log's metadata.", "",
-             "| log | model | parameter | fitted | ± stderr | truth | error |",
-             "|---|---|---|---|---|---|---|"]
-    for f in fits:
-        if "error" in f:
-            lines.append(f"| {f['experiment']} | {f['model']} | — | fit failed: {f['error']} | | | |")
-            continue
-        for name, p in f["params"].items():
-            t = p.get("truth")
-            err = "—" if t is None else (f"{p['error_pct']:+.2f} %" if p.get("error_pct") is not None
-                                         else f"{p['error']:+.3g}")
-            lines.append(f"| {f['experiment']} | {f['model']} | {name} ({p['key']}) | {p['value']:.5g} | "
-                         f"{p['stderr']:.2g} | {'—' if t is None else f'{t:.5g}'} | {err} |")
-    return "\n".join(lines)
 
 
 # -- many logs: replay and fit on the executor ---------------------------------------------

@@ -77,10 +77,10 @@ def _calibration_part(out: Path, args) -> bool:
 
 def run(args) -> int:
     from bench.analysis.calibrate import close_loop
-    from bench.analysis.demo_report import load_demo, write_demo_info, write_demo_report
+    from bench.analysis.demo_report import fits_text, load_demo, write_demo_info, write_demo_report
     from bench.analysis.predictions import predictions_text
     from bench.analysis.replaying import summary_table
-    from bench.campaigns.campaign import fits_text, run_campaign, run_fits
+    from bench.campaigns.campaign import run_campaign, run_fits
 
     if args.calibration_preset != "none":
         from drivers.sim.presets import preset

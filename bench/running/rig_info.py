@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from bench.running.preflight import ActuatorInfo, RigInfo
+from common.jsonsafe import json_safe
 
 
 def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
@@ -90,3 +91,12 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
             sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
 
     return cfg.variant(f"devices of {label}", edit)
+
+def with_sim_plants(base, plants: dict):
+    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
+    def edit(raw: dict) -> None:
+        tables = raw.setdefault("sim", {}).setdefault("plants", {})
+        for fixture, truth in plants.items():
+            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
+
+    return base.variant("+ swept plant truth", edit)

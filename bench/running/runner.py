@@ -13,7 +13,7 @@
 
 The parts live in modules of their own: `bench.backends.compose` (opening the bench),
 `bench.running.rig_info` (what a plan may know; the config reduced to the plan's devices),
-`bench.running.measuring` (calibration and marker measurement), `bench.record.run_metadata` (the log's
+`bench.running.measuring` (calibration and marker measurement), `bench.running.run_metadata` (the log's
 metadata and attachments).
 """
 
@@ -29,12 +29,12 @@ from bench import experiments
 from bench.analysis.score import Scores
 from bench.backends.compose import open_bench
 from bench.record import Recorder
-from bench.record.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
 from bench.running.engine import Engine
 from bench.running.measuring import camera_calibration, make_measurer, plane_to_robot_mm
 from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
+from bench.running.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
 from common.errors import ConfigError
 from drivers.config import load_config, load_sim_config
 from drivers.device_protocols import log_attachments
@@ -86,7 +86,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
 
             base = apply_preset(base, sim_preset)
         if sim_plants:
-            from bench.campaigns.sweep import with_sim_plants
+            from bench.running.rig_info import with_sim_plants
 
             base = with_sim_plants(base, sim_plants)
         info0 = rig_info_from_config(base, sim=sim)

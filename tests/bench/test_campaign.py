@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import json
 
+from bench.analysis.demo_report import fits_text
 from bench.analysis.replaying import summary_table
 from bench.analysis.report import write_report
-from bench.campaigns.campaign import fits_text, run_campaign, run_fits
+from bench.campaigns.campaign import run_campaign, run_fits
 
 
 def test_campaign_subset_in_two_processes(tmp_path):

@@ -50,11 +50,11 @@ def _record_a_short_run(config_path, out):
     one camera capture of the GCCR."""
     from bench.backends.simcal import sim_calibration
     from bench.record import Recorder, open_log
-    from bench.record.run_metadata import calibration_json
     from bench.running.engine import Engine
     from bench.running.measuring import make_measurer
     from bench.running.plan import CaptureImage, Wait
     from bench.running.rig_info import rig_info
+    from bench.running.run_metadata import calibration_json
     from drivers.sim.bench import open_sim_rig
 
     rig = open_sim_rig(config_path, seed=1, fixture="gccr")
