@@ -193,7 +193,7 @@ BENCH_LAYERS: tuple[tuple[str, ...], ...] = (
     ("analysis",),
     ("backends",),
     ("record",),
-    ("termination",),
+    ("termination", "exit_codes"),
 )
 
 #: the upward imports allowed: lookups of the experiment registry by name from below it (the

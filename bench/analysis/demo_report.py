@@ -5,7 +5,7 @@ run info — wall and virtual time, error — and, when the calibration ran, the
 re-score of every log) next to the ``NAME.scores.json``, ``fits.json``,
 ``fitted-params.toml`` and ``fitted/NAME.scores.json`` it already writes.
 `write_demo_report(DIR)` rebuilds the report from those files: the demo
-parameters and fits-vs-truth preamble (bench/campaigns/campaign.py) and the
+parameters and fits-vs-truth preamble (`demo_params_text`, `fits_text` below) and the
 "nominal params" vs "fitted params" summary (bench/analysis/calibrate.py). Both
 `bench demo` and `bench report DIR` call it, so the two write the same
 report.md; nothing is re-run.
