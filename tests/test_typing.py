@@ -31,7 +31,7 @@ def test_every_package_ships_py_typed():
 def test_protocols_and_their_classes_have_different_names():
     """A `typing.Protocol` of drivers.interfaces never shares its name with a class of the project
     (the CAN drivers' `Actuator`, `Rig`, ... are implementations of `ActuatorApi`, `RigApi`, ...)."""
-    import ast
+    import re
     from typing import Protocol
 
     import drivers.interfaces as ifc
@@ -39,13 +39,12 @@ def test_protocols_and_their_classes_have_different_names():
     protocols = {n for n, v in vars(ifc).items() if isinstance(v, type) and v.__module__ == ifc.__name__
                  and Protocol in v.__mro__}
     assert {"RigApi", "ActuatorApi", "ForceSensorApi", "TipImuApi", "CameraApi"} <= protocols
+    defines = re.compile(rf"^\s*class ({'|'.join(sorted(protocols))})\b", re.M)
     classes = {}
     for pkg in PACKAGES:
         for path in (ROOT / pkg).rglob("*.py"):
-            if path.name == "interfaces.py" and path.parent.name == "drivers":
+            if path == ROOT / "drivers" / "interfaces.py":
                 continue
-            tree = ast.parse(path.read_text(encoding="utf-8"))
-            for node in ast.walk(tree):
-                if isinstance(node, ast.ClassDef) and node.name in protocols:
-                    classes[node.name] = path.relative_to(ROOT)
+            for m in defines.finditer(path.read_text(encoding="utf-8")):
+                classes[m.group(1)] = path.relative_to(ROOT)
     assert not classes, f"classes named like a protocol of drivers/interfaces.py: {classes}"
