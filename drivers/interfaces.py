@@ -4,10 +4,10 @@ Each protocol is named for the class it describes plus ``Api`` (`RigApi`, `Actua
 `ForceSensorApi`, `TipImuApi`, `CameraApi`), so the contract and an implementation never share
 a name. The CAN drivers (`drivers.actuator.Actuator`, `drivers.force.ForceSensor`, `drivers.imu.TipImu`,
 `drivers.camera.Camera`) and the `drivers.rig.Rig` satisfy these structurally (mypy checks it:
-`_conformance` below); another implementation — a CiA 402 drive over `canopen`, a test double —
-satisfies them by having the same members, no base class needed. The bench (`bench/`) types
-its rig and device arguments with these (the engine, the step context, the runner), not with the
-CAN classes.
+`_conformance` below, with the CANopen drivers); another implementation — a test double, a
+new device protocol — satisfies them by having the same members, no base class needed. The
+bench (`bench/`) types its rig and device arguments with these (the engine, the step context),
+not with the CAN classes.
 
 Units are in the names (mm, mm/s, N, rad, s of the bench clock `rig.clock`).
 """
@@ -192,6 +192,8 @@ class RigApi(Protocol):
 if TYPE_CHECKING:  # the static check that the CAN drivers satisfy the protocols (mypy, .ci/run)
     import drivers.actuator
     import drivers.camera
+    import drivers.canopen.actuator
+    import drivers.canopen.force
     import drivers.force
     import drivers.imu
     import drivers.rig
@@ -203,3 +205,8 @@ if TYPE_CHECKING:  # the static check that the CAN drivers satisfy the protocols
         _i: TipImuApi = i
         _c: CameraApi = c
         _r: RigApi = r
+
+    def _canopen_conformance(a: drivers.canopen.actuator.Cia402Actuator,
+                             f: drivers.canopen.force.CanopenForceSensor) -> None:
+        _a: ActuatorApi = a
+        _f: ForceSensorApi = f
