@@ -15,11 +15,18 @@ changelog one release ahead). Internal modules (``bench.running.*``, ``bench.exp
 
 from __future__ import annotations
 
-from bench.analysis.fit import Problem
 from bench.analysis.plotting import pyplot, save
 from bench.analysis.score import Limit, Measurement, Scores
 from bench.experiments._common import CaptureRec, MarkersRec, RunLog, linear_fit, rel_error_pct, truth_value
-from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, ParamSpec, param
+from bench.experiments._descriptor import (
+    Experiment,
+    FitModel,
+    FitParameter,
+    Params,
+    ParamSpec,
+    Problem,
+    param,
+)
 from bench.running.plan import (
     Capture,
     CaptureImage,

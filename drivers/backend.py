@@ -13,7 +13,10 @@ As python-can draws `can.BusABC` under every interface, a `Backend` is everythin
 * ``supervise``, ``host_heartbeat``  whether safety watches data loss and the host beats
                          (off in replay: the log holds the recorded heartbeats and faults);
 * ``pumps_rig``          the backend calls ``rig.pump()`` itself (the simulated bench's tick);
-* ``attach(rig)``        called once the Rig's devices are open; ``close()`` when the Rig closes.
+* ``attach(rig)``        called once the Rig's devices are open; ``close()`` when the Rig closes;
+* ``capabilities()``     what the backend answers itself (`Capabilities`: operator actions, the
+                         world's truth, a camera calibration of its own, whether devices must be
+                         heard from in real time), so the bench never asks which backend it is.
 
 Backends: `HardwareBackend` (here: real buses, `WallClock`, OpenCV camera), the simulated
 bench's `drivers.sim.backend.SimBackend`, and replay's `bench.backends.replay.ReplayBackend`.
@@ -24,8 +27,9 @@ one place that chooses and builds a backend (docs/contracts.md "Backends").
 from __future__ import annotations
 
 import enum
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 import can
 
@@ -34,7 +38,7 @@ from drivers.can_link import open_bus
 from drivers.clock import Clock, WallClock
 from drivers.config import BusConfig, CameraConfig
 
-__all__ = ["Backend", "HardwareBackend", "Scheduling"]
+__all__ = ["Backend", "Capabilities", "HardwareBackend", "OperatorCapability", "Scheduling"]
 
 
 class Scheduling(enum.Enum):
@@ -61,6 +65,38 @@ class Scheduling(enum.Enum):
         if advances == "log":
             return cls.LOG
         return cls.THREADS if threaded is None else cls.POLL
+
+
+class OperatorCapability(Protocol):
+    """Answers an operator action (duck-typed: ``action.kind``, ``action.params()``,
+    ``action.instruction()``; bench.running.actions) without a person: returns what is recorded of
+    the answer (a dict, e.g. ``{"automated": True}``), or raises naming what it cannot do."""
+
+    def perform(self, action: Any) -> dict[str, Any]: ...
+
+
+@dataclass(frozen=True)
+class Capabilities:
+    """What a backend declares it answers itself (docs/contracts.md "Backends").
+
+    * ``mode``: "hardware", "sim", "replay" (or a lab's backend name), recorded in the log;
+    * ``operator``: answers operator actions (`OperatorCapability`); None: a person is asked;
+    * ``truth``: ``() -> dict``, the world's true state now (the simulated plants); None: unknown;
+    * ``truth_snapshot``: ``() -> dict``, the truth with the plant's diagnostics (for `RecordTruth`);
+    * ``calibrate_camera``: ``() -> Calibration`` made by the backend itself (the simulated camera's
+      rendered boards); None: the config's calibration file;
+    * ``notes``: what the backend replaced (one line each, e.g. a simulated IMU), recorded;
+    * ``check_devices_answer``: devices answer in their own (real) time: before the first step the
+      engine checks each device the plan uses has been heard from (off in virtual time).
+    """
+
+    mode: str = "hardware"
+    operator: OperatorCapability | None = None
+    truth: Callable[[], dict] | None = None
+    truth_snapshot: Callable[[], dict] | None = None
+    calibrate_camera: Callable[[], Any] | None = None
+    notes: tuple[str, ...] = ()
+    check_devices_answer: bool = True
 
 
 class Backend:
@@ -118,6 +154,10 @@ class Backend:
 
     def close(self) -> None:
         """Called when the rig closes, after its devices and buses."""
+
+    def capabilities(self) -> Capabilities:
+        """What this backend answers itself (default: nothing; a person answers the operator)."""
+        return Capabilities(mode=self.name)
 
 
 class HardwareBackend(Backend):

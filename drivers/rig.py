@@ -10,7 +10,8 @@
     rig.subscribe(cb) -> unsubscribe   cb(RigEvent) for every frame, state, IMU message, image, command, fault
     rig.stop_all(reason)           every actuator gets STOP
     rig.faults                     list[SafetyFault], the first one is why the run stopped
-    rig.sim                        SimControl | None
+    rig.sim                        SimControl | None (the simulated bench's knobs: tests, `bench sim`)
+    rig.capabilities               what the backend answers itself (`drivers.backend.Capabilities`)
     rig.close()
 
 The Rig runs on one `drivers.backend.Backend` (clock, buses, IMU link, camera, scheduling,
@@ -67,7 +68,7 @@ import can
 
 from common.errors import ConfigError, SafetyFault
 from drivers.actuator import Actuator
-from drivers.backend import Backend, HardwareBackend, Scheduling
+from drivers.backend import Backend, Capabilities, HardwareBackend, Scheduling
 from drivers.camera import Camera, CameraBackend, GrabBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
 from drivers.clock import Clock, LogClock, VirtualClock, WallClock
@@ -214,6 +215,11 @@ class Rig:
         """Use `backend` (read(t_s) -> Frame, or grab() -> Frame) as rig.camera."""
         self.camera = Camera(self.config.camera, backend, self.clock, self.hub)
         return self.camera
+
+    @property
+    def capabilities(self) -> Capabilities:
+        """What the backend answers itself: operator actions, truth, camera calibration (`Capabilities`)."""
+        return self.backend.capabilities()
 
     @property
     def force_sensors(self) -> dict[str, ForceSensor]:

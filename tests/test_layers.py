@@ -6,7 +6,8 @@
 
 common imports nothing of the project (every layer may import it); models imports nothing of the
 project but common; vision never imports bench or drivers; drivers (outside drivers/sim) never
-imports bench or drivers.sim; drivers.sim never imports bench.
+imports bench or drivers.sim; drivers.sim never imports bench; bench.experiments never imports
+drivers (plans ask the backend through its capabilities; analyses read closed logs).
 (`.ci/run` checks the same rules with import-linter, pyproject.toml [tool.importlinter].)
 """
 
@@ -27,6 +28,7 @@ FORBIDDEN = {
     "vision": {"bench", "drivers", "drivers.sim"},
     "drivers": {"bench", "drivers.sim"},
     "drivers.sim": {"bench"},
+    "bench.experiments": {"drivers", "drivers.sim"},   # plans ask the backend's capabilities
     "bench": set(),
 }
 
@@ -38,6 +40,8 @@ def layer_of(module: str) -> str | None:
         return None
     if parts[:2] == ["drivers", "sim"]:
         return "drivers.sim"
+    if parts[:2] == ["bench", "experiments"]:
+        return "bench.experiments"
     return parts[0]
 
 
@@ -78,7 +82,7 @@ def forbidden_edges(root: Path = ROOT) -> list[str]:
             src = layer_of(module_name(path, root))
             for line, mod in imported_modules(path, root):
                 dst = layer_of(mod)
-                if dst is not None and dst in FORBIDDEN[src]:
+                if dst is not None and (dst in FORBIDDEN[src] or dst.split(".")[0] in FORBIDDEN[src]):
                     problems.append(f"{path.relative_to(root)}:{line}: {src} imports {mod} ({dst})")
     return problems
 
@@ -104,6 +108,8 @@ def test_no_forbidden_imports():
     ("common/x.py", "from .errors import ConfigError\nimport numpy\n", False),
     ("vision/x.py", "from common.files import atomic_write\n", False),
     ("bench/x.py", "from drivers.sim.bench import open_sim_rig\n", False),
+    ("bench/experiments/x.py", "def f():\n    from drivers.sim.plants.gccr import GccrPlant\n", True),
+    ("bench/experiments/x.py", "from bench.running.plan import Move\nimport models.gccr\n", False),
 ])
 def test_the_walker_finds_forbidden_edges(tmp_path, src, code, bad):
     """The check itself: lazy, relative and `from pkg import sub` imports are all seen."""

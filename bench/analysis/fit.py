@@ -20,12 +20,12 @@ declares (`models_of`; ``bench fit --help`` lists them for the registered experi
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from bench.experiments._descriptor import Problem
 from common.errors import ConfigError
 
 
@@ -115,17 +115,6 @@ class FitResult:
             for k, v in kv.items():
                 lines.append(f"{k} = {v!r}")
         return "\n".join(lines) + "\n"
-
-
-@dataclass
-class Problem:
-    """Residuals r(x) of the named parameters x (in the parameter sets' units)."""
-
-    residuals: Callable[[np.ndarray], np.ndarray]
-    x0: np.ndarray
-    x_scale: np.ndarray
-    truth: list[float | None]
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -260,21 +249,6 @@ def rescore(path, fit: FitResult, experiment=None):
     from bench.analysis.replaying import analyse_log
 
     return analyse_log(path, fit.override(), experiment=experiment)[1]
-
-
-def nan_to_big(r: np.ndarray, big: float = 1e3) -> np.ndarray:
-    r = np.asarray(r, float)
-    return np.where(np.isfinite(r), r, big)
-
-
-def truth_of(truth: dict, *keys: str) -> float | None:
-    from bench.experiments._common import truth_value
-
-    v = truth_value(truth, *keys)
-    try:
-        return None if v is None else float(v)
-    except (TypeError, ValueError):
-        return None
 
 
 def finite(x: Any) -> bool:

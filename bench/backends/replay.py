@@ -14,13 +14,37 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from bench.record.messages import EVENTS_TOPIC
 from bench.record.reader import open_log
 from bench.record.replay_bus import ReplayBus
 from bench.record.replay_camera import ReplayCamera
 from bench.record.topics import CAMERA_IMAGE_TOPIC
-from drivers.backend import Backend, Scheduling
+from drivers.backend import Backend, Capabilities, Scheduling
 from drivers.clock import LogClock
 from drivers.config import BenchConfig
+
+
+class ReplayOperator:
+    """The operator capability on replay: the answers the log recorded, in order. The run's operator
+    steps must be the recorded ones (same action kinds in the same order); the fixture mount, which
+    a simulated or automated run did before its recording, is answered without a record."""
+
+    def __init__(self, log_path: str | Path):
+        with open_log(log_path) as log:
+            self.recorded = [dict(m.data) for m in log.messages([EVENTS_TOPIC])
+                             if isinstance(m.data, dict) and m.data.get("kind") == "prompt"]
+        self.used = 0
+
+    def perform(self, action) -> dict:
+        nxt = self.recorded[self.used] if self.used < len(self.recorded) else None
+        if nxt is None or nxt.get("action") != action.kind:
+            if action.kind == "mount":   # mounted before the recording started
+                return {"automated": True, "replayed": True, "recorded": False}
+            what = "nothing more" if nxt is None else f"{nxt.get('action')!r} ({nxt.get('message')!r})"
+            raise ValueError(f"replay: the plan asks for {action.kind!r} ({action.instruction()!r}) where "
+                             f"the log recorded {what}")
+        self.used += 1
+        return {"automated": True, "replayed": True, "recorded_automated": bool(nxt.get("automated"))}
 
 
 def replay_config(config: BenchConfig) -> BenchConfig:
@@ -43,6 +67,11 @@ class ReplayBackend(Backend):
         if config.camera is not None and CAMERA_IMAGE_TOPIC in topics:
             camera = ReplayCamera(str(log_path), clock=clock)
         super().__init__(clock, buses=self._buses, scheduling=Scheduling.LOG, camera_backend=camera)
+        self.operator = ReplayOperator(log_path)
+
+    def capabilities(self) -> Capabilities:
+        """The recorded answers of the operator steps; no truth (the log's metadata has what was known)."""
+        return Capabilities(mode="replay", operator=self.operator)
 
     @property
     def finished(self) -> bool:

@@ -87,8 +87,9 @@ class RunLog:
                 self.events.append(dict(d, t_s=m.t_s))
             else:
                 self.truth_updates.append(d)
-        if self.truth_updates and not self.truth:
-            self.truth = dict(self.truth_updates[-1].get("truth", {}))
+        mounts = [u for u in self.truth_updates if "label" not in u]   # the truth after a mount
+        if mounts and not self.truth:
+            self.truth = dict(mounts[-1].get("truth", {}))
         self.complete = bool(getattr(log, "complete", True))
         self.faulted = any(e.get("kind") in ("run_faulted", "run_aborted") for e in self.events)
         if not any(e.get("kind") == "run_end" for e in self.events):
@@ -100,6 +101,13 @@ class RunLog:
             except ConfigError as exc:
                 raise RecordingError(f"{getattr(log, 'path', 'log')}: {exc} (a log of another version of "
                                      "the experiment?)") from None
+
+    def truth_snapshots(self, label: str | None = None, **tags) -> list[dict]:
+        """The truth the plan asked the backend for (`RecordTruth`) with this label and these tags,
+        in log order ([] on a backend that knows none, e.g. a real bench)."""
+        return [u.get("truth") or {} for u in self.truth_updates if "label" in u
+                and (label is None or u["label"] == label)
+                and all((u.get("tags") or {}).get(k) == v for k, v in tags.items())]
 
     def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
         return _select(self.captures, label, tags)
@@ -159,3 +167,18 @@ def rel_error_pct(value: float, reference: float) -> float:
     if reference is None or not np.isfinite(reference) or reference == 0:
         return float("nan")
     return float(abs(value - reference) / abs(reference) * 100.0)
+
+
+def truth_of(truth: dict, *keys: str) -> float | None:
+    """`truth_value` as a float (None: not in the truth, or not a number)."""
+    v = truth_value(truth, *keys)
+    try:
+        return None if v is None else float(v)
+    except (TypeError, ValueError):
+        return None
+
+
+def nan_to_big(r, big: float = 1e3) -> np.ndarray:
+    """Residuals with NaN/inf replaced by `big` (a model that cannot be evaluated is far off)."""
+    r = np.asarray(r, float)
+    return np.where(np.isfinite(r), r, big)

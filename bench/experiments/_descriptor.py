@@ -39,13 +39,12 @@ from bench.running.param_ranges import check_range
 from common.errors import ConfigError
 
 if TYPE_CHECKING:
-    from bench.analysis.fit import Problem
     from bench.analysis.score import Scores
     from bench.experiments._common import RunLog
     from bench.running.plan import Plan
     from bench.running.preflight import RigInfo
 
-__all__ = ["Experiment", "FitModel", "FitParameter", "Params", "ParamSpec", "Source", "param"]
+__all__ = ["Experiment", "FitModel", "FitParameter", "ParamSpec", "Params", "Problem", "Source", "param"]
 
 P = TypeVar("P", bound="Params")
 
@@ -162,6 +161,19 @@ def _type_name(tp: Any) -> str:
         args = [a for a in typing.get_args(tp) if a is not Ellipsis]
         return f"list[{_type_name(args[0]) if args else 'float'}]"
     return getattr(tp, "__name__", str(tp))
+
+
+@dataclass
+class Problem:
+    """A fit's residuals r(x) of the named parameters x (in the parameter sets' units), its start
+    `x0` and scale, the plant truth of each parameter where known (None: not known), and extra
+    notes for the fit's record (`bench.analysis.fit.fit_log` solves it)."""
+
+    residuals: Callable[[Any], Any]
+    x0: Any
+    x_scale: Any
+    truth: list[float | None]
+    extra: dict = field(default_factory=dict)
 
 
 class FitParameter(NamedTuple):

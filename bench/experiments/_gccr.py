@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from bench.experiments._descriptor import FitModel, FitParameter, Params, param
+from bench.running.actions import EngageSam, HangLoad
 from bench.running.plan import CaptureImage, Mark, Move, MoveMany, Prompt, Wait
 from common.errors import ConfigError
 
@@ -51,14 +52,13 @@ def set_length(length_m: float, p: dict):
 
 def hang(load_n: float):
     """The operator hangs `load_n` (total) on the tip."""
-    yield Prompt(f"hang a total of {load_n:g} N on the robot tip",
-                 sim_action=("hang_load", {"load_n": float(load_n)}))
+    yield Prompt(HangLoad(load_n))
     yield Mark("tip_load", load_n=float(load_n))
 
 
 def sam(engaged: bool):
-    yield Prompt(("engage" if engaged else "disengage") + " the stiffness adjustment mechanism (SAM)",
-                 sim_action=("sam", {"engaged": bool(engaged)}))
+    """The operator engages (or disengages) the SAM."""
+    yield Prompt(EngageSam(engaged))
     yield Mark("sam", engaged=bool(engaged))
 
 
@@ -151,7 +151,8 @@ def paired_residuals_mm(pred_ab: np.ndarray, meas_ab: np.ndarray, length_m: floa
 
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model gccr: the measured shapes vs `models.gccr.exact_shape` (or paper_shape)."""
-    from bench.analysis.fit import Problem, nan_to_big, truth_of
+    from bench.experiments._common import nan_to_big, truth_of
+    from bench.experiments._descriptor import Problem
     from models.gccr import exact_shape, paper_shape
 
     fn = exact_shape if shape_model == "exact" else paper_shape

@@ -16,6 +16,7 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
+from bench.running.actions import HangWeight, SetHeight
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
 from common.errors import ConfigError
 
@@ -60,11 +61,9 @@ def plan(p: dict, info):
     yield Mark("experiment", name=NAME, mass_kg=p["mass_kg"])
     yield Home((ACT,))
     yield Tare((TENSION,))
-    yield Prompt(f"hang the {p['mass_kg']:g} kg weight on the cable",
-                 sim_action=("hang_weight", {"mass_kg": p["mass_kg"]}), expected_loads_n={TENSION: 3 * W})
-    for i, h in enumerate(p["heights_m"]):
-        yield Prompt(f"set the rig height H = {h * 1000:g} mm (angle {i + 1} of {len(p['heights_m'])})",
-                     sim_action=("set_height", {"height_m": float(h)}))
+    yield Prompt(HangWeight(p.mass_kg), expected_loads_n={TENSION: 3 * W})
+    for i, h in enumerate(p.heights_m):
+        yield Prompt(SetHeight(h, note=f"angle {i + 1} of {len(p.heights_m)}"))
         yield Move(ACT, x0, p["speed_mm_s"])
         yield Wait(p["settle_s"])
         for c in range(p["cycles"]):
@@ -175,7 +174,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     (ᾱ the mean angle) fitted to the loading forces through eq 45–46:
     F1 = mg / k(α)², k = (1 − μ tan(α/2)) / (1 + μ tan(α/2)). Without mu_slope the slope s is
     the regression of the per-angle eq-47 values (the data's own trend), so μ is μ at ᾱ."""
-    from bench.analysis.fit import Problem
+    from bench.experiments._descriptor import Problem
     from models.notched import tension_ratio
 
     names = [k for _, k, _, _ in keys]

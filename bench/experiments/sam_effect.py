@@ -9,9 +9,10 @@ The measured shape scored is the vision centreline through the markers
 (`shape_vs_length.score_shapes` → `_gccr.measured_centreline`); the tip sag is
 the tip marker itself (the centreline passes through it).
 
-On the simulated bench the report adds a diagnostic (`friction_diagnostic`, plot
-``sam-effect-friction.png``): the plant's rod–disk friction and sliding along the robot after
-growth, with and without the SAM — why the SAM holds back part of the sag.
+Where the backend knows the truth (the simulated bench) the report adds a diagnostic
+(`friction_diagnostic`, plot ``sam-effect-friction.png``): the plant's rod–disk friction and
+sliding along the robot after growth, with and without the SAM — why the SAM holds back part of
+the sag — from the truth snapshots the plan asks for (`RecordTruth`).
 Rows where 000 contradicts itself are marked paper-inconsistent (docs/paper-consistency.md).
 """
 
@@ -22,7 +23,7 @@ from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
 from bench.experiments._descriptor import Experiment, param
 from bench.experiments.shape_vs_length import score_shapes
-from bench.running.plan import Checkpoint, Home, Mark
+from bench.running.plan import Checkpoint, Home, Mark, RecordTruth
 
 NAME = "sam-effect"
 L_NORM = 0.75
@@ -54,6 +55,7 @@ def plan(p: dict, info):
         yield from g.sam(engaged)
         yield from g.set_length(p["length_m"], p)
         yield from g.shape(p, "shape", length_m=p["length_m"], sam=engaged, load_n=0.0)
+        yield RecordTruth("after growth", {"length_m": p["length_m"], "sam": engaged})  # the diagnostic
         yield Checkpoint("sam" if engaged else "no sam")
     yield from g.set_length(p["l0_m"], p)
     yield from g.sam(True)
@@ -85,45 +87,24 @@ def analyse(run: RunLog) -> Scores:
         g.add_paper_check(s, "CD_e", cd_e * 1000, CD_E * 1000)
     s.truth = run.truth
     s.series = {**series, "cd_p_m": cd_p, "cd_e_m": cd_e, "length_m": L}
-    state = friction_diagnostic(run.truth, p["l0_m"], L)
+    state = friction_diagnostic(run, L)
     if state:
         s.series["friction_state"] = state
     return s
 
 
-def friction_diagnostic(truth: dict, l0_m: float, length_m: float) -> dict:
-    """The simulated plant's rod–disk friction state along the robot after growing to `length_m`,
-    with and without the SAM (the diagnostic of the SAM's compensation): the GCCR plant re-run from the log's
-    recorded plant truth along the experiment's path (SAM set at L0, growth re-solved every
-    10 mm; the sim bench re-solves every 2 mm: the tip sag agrees within ~1 mm). {} for a log
-    without a GCCR plant truth (a real bench)."""
-    import dataclasses
-
-    import numpy as np
-
-    try:
-        from drivers.sim.plants.gccr import GccrPlant, GccrTruth
-    except ImportError:
-        return {}
-    keys = {f.name for f in dataclasses.fields(GccrTruth)}
-    truth = dict(truth or {})
-    if isinstance(truth.get("plant"), dict):  # the sim bench's record: {"fixture", "plant", ...}
-        if truth.get("fixture", "gccr") != "gccr":
-            return {}
-        truth = truth["plant"]
-    t = {k: v for k, v in truth.items() if k in keys}
-    if "friction_efficiency" not in t:
-        return {}
+def friction_diagnostic(run: RunLog, length_m: float) -> dict:
+    """The plant's rod–disk friction along the robot when each shape was measured, with and without
+    the SAM (why the SAM holds back part of the sag): the truth snapshots the plan asked the backend
+    for (`RecordTruth` "after growth"; the simulated GCCR plant records its `friction_state`). {} when
+    the backend had none (a real bench)."""
     out = {}
     for engaged, key in ((True, "sam"), (False, "nosam")):
-        plant = GccrPlant({**t, "sam_engaged": False, "l0_m": l0_m})
-        rods = ("rod_1", "rod_2", "rod_3")
-        plant.step(0.0, 0.01, dict.fromkeys(rods, 0.0))
-        plant.operator("sam", engaged=engaged)
-        for x in np.arange(0.0, (length_m - l0_m) * 1000, 10.0)[1:]:
-            plant.step(0.0, 0.01, dict.fromkeys(rods, float(x)))
-        plant.step(0.0, 0.01, dict.fromkeys(rods, (length_m - l0_m) * 1000))
-        out[key] = {**plant.friction_state(), "tip_sag_m": -plant.tip_m()[1]}
+        snaps = run.truth_snapshots("after growth", length_m=length_m, sam=engaged)
+        diag = (snaps[-1].get("diagnostics") or {}) if snaps else {}
+        if "friction_state" not in diag:
+            return {}
+        out[key] = {**diag["friction_state"], "tip_sag_m": diag["tip_sag_m"]}
     return out
 
 

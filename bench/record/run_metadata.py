@@ -36,7 +36,7 @@ def model_param_sets() -> dict:
 def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Preflight, seed: int,
                  calibration: dict | None) -> dict[str, Any]:
     """The metadata records of a run of experiment `exp` on `rig` (the log's "experiment", "run", ...)."""
-    sim = rig.sim
+    caps = rig.capabilities
     return {
         "experiment": ExperimentInfo(
             name=exp.name, title=exp.title, paper=exp.paper or "", fixture=exp.fixture,
@@ -45,10 +45,9 @@ def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Prefli
         "bench_config": config_dict(rig.config),
         "calibration": calibration or {},
         "model_params": model_param_sets(),
-        "run": RunInfo(seed=seed, sim=sim is not None, planned_steps=len(checked.steps),
-                       estimated_s=checked.duration_s,
-                       sim_notes=list(sim.notes) if sim is not None else []).to_json(),
-        "truth": sim.truth() if sim is not None else {},
+        "run": RunInfo(seed=seed, sim=caps.mode == "sim", planned_steps=len(checked.steps),
+                       estimated_s=checked.duration_s, sim_notes=list(caps.notes)).to_json(),
+        "truth": caps.truth() if caps.truth is not None else {},
         "rig": {"camera_frame": dict(info.camera_frame),
                 "actuators": {n: {"limits_mm": list(a.limits_mm), "max_speed_mm_s": a.max_speed_mm_s}
                               for n, a in info.actuators.items()}},

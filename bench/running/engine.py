@@ -278,10 +278,11 @@ class Engine:
                 self.rig.stop_all("park failed")
 
     def _devices_answer(self, checked: Preflight | None, timeout_s: float = DEVICE_ANSWER_S) -> None:
-        """On hardware, before the first step (and so before any operator prompt): every actuator the
-        plan uses has sent a status, or the run faults naming the silent ones (a silent bus, a drive
-        without power). Force sensors are checked by their own data watch and by `Tare`."""
-        if self.rig.sim is not None:
+        """Where devices answer in their own time (hardware; the backend's `check_devices_answer`),
+        before the first step (and so before any operator prompt): every actuator the plan uses has
+        sent a status, or the run faults naming the silent ones (a silent bus, a drive without
+        power). Force sensors are checked by their own data watch and by `Tare`."""
+        if not self.rig.capabilities.check_devices_answer:
             return
         names = checked.used.get("actuator", set()) if checked is not None else set(self.rig.actuators)
         acts = self.rig.actuators

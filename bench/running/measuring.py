@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 
 import vision
-from bench.backends.simcal import sim_calibration
 from bench.running.plan import ImageResult
 from bench.running.preflight import RigInfo
 from common.errors import ConfigError
@@ -51,8 +50,8 @@ def make_measurer(rig, info: RigInfo, calibration) -> Callable:
 
 
 def camera_calibration(rig):
-    """The config's calibration file; on the simulated bench without one, a calibration made from
-    rendered checkerboard views (`bench.backends.simcal`)."""
+    """The config's calibration file; without one, the calibration the backend makes itself (the
+    simulated bench: from rendered checkerboard views, `bench.backends.simcal`), if it can."""
     cam = rig.config.camera
     cfg_cal = cam.calibration if cam is not None else None
     if cfg_cal:
@@ -60,8 +59,9 @@ def camera_calibration(rig):
             raise ConfigError(f"[camera] calibration = {cfg_cal}: file not found (make one with "
                               "`bench vision calibrate`)")
         return vision.load_calibration(cfg_cal)
-    if rig.sim is not None and rig.sim.camera is not None:
-        return sim_calibration(rig)
+    calibrate = rig.capabilities.calibrate_camera
+    if calibrate is not None:
+        return calibrate()
     raise ConfigError("the plan captures images but the bench config's [camera] has no calibration file "
                       "(make one with `bench vision calibrate`)")
 

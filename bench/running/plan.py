@@ -29,6 +29,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bench.running.actions import Instruction, OperatorAction
+
 if TYPE_CHECKING:  # the checker walks the plan; plans themselves never need it
     from bench.running.preflight import Checker
 
@@ -280,30 +282,61 @@ class Mark(Step):
 
 @dataclass(frozen=True)
 class Prompt(Step):
-    """A manual step: ask the operator on real hardware; automate it in simulation.
+    """A manual step: an operator action (`bench.running.actions`, e.g. ``HangLoad(0.5)``; a text is
+    an `Instruction`) that the backend answers — a person on hardware, the plant in simulation, the
+    recorded answer on replay. The plan does not know which. `expected_loads_n`: forces the plan
+    expects after the step (dry-run check)."""
 
-    `sim_action` = (action, kwargs) passed to ``rig.sim.operator`` in simulation.
-    `expected_loads_n`: forces the plan expects after the step (dry-run check).
-    """
-
-    message: str
-    sim_action: tuple[str, Mapping[str, Any]] | None = None
+    action: OperatorAction | str
     expected_loads_n: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
         object.__setattr__(self, "expected_loads_n", _frozen(self.expected_loads_n))
-        if self.sim_action is not None:
-            action, kwargs = self.sim_action
-            object.__setattr__(self, "sim_action", (str(action), _frozen(kwargs)))
+        if isinstance(self.action, str):
+            object.__setattr__(self, "action", Instruction(self.action))
+        if not isinstance(self.action, OperatorAction):
+            raise TypeError(f"Prompt: an OperatorAction or a text, got {self.action!r}")
+
+    @property
+    def operator_action(self) -> OperatorAction:
+        assert isinstance(self.action, OperatorAction)
+        return self.action
+
+    @property
+    def message(self) -> str:
+        """What the person at the bench is told."""
+        return self.operator_action.instruction()
+
+    def setpoints(self) -> dict[str, Any]:
+        return {"action": self.operator_action.kind, **self.operator_action.params(),
+                "expected_loads_n": dict(self.expected_loads_n)}
 
     def describe(self) -> str:
-        act = f" (sim: {self.sim_action[0]} {dict(self.sim_action[1])})" if self.sim_action else ""
-        return f"Prompt {self.message!r}{act}"
+        a = self.operator_action
+        params = " ".join(f"{k}={v!r}" for k, v in a.params().items())
+        return f"Prompt {self.message!r} [{a.kind}{' ' + params if params else ''}]"
 
     def check(self, ctx: Checker) -> float:
         ctx.prompts.append(self.message)
         ctx.check_loads(self.expected_loads_n)
         return 0.0
+
+
+@dataclass(frozen=True)
+class RecordTruth(Step):
+    """Ask the backend for the world's true state now and record it on ``/truth`` with `label` and
+    `tags` (the simulated plant's truth and diagnostics; a real bench has none: nothing is recorded).
+    What an analysis compares with the truth reads it back (`RunLog.truth_snapshots`); the plan
+    gets nothing back, so it cannot behave differently in simulation."""
+
+    label: str = ""
+    tags: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "tags", _frozen(self.tags))
+
+    def describe(self) -> str:
+        return f"RecordTruth [{self.label}] {dict(self.tags)}"
 
 
 @dataclass(frozen=True)

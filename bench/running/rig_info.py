@@ -35,7 +35,7 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
     if rig.tension is not None:
         tension = _capacity(cfg.tension if cfg is not None else None)
     cam = _camera_frame(cfg.camera) if cfg is not None else {}
-    is_sim = (rig.sim is not None) if sim is None else sim
+    is_sim = (rig.capabilities.mode == "sim") if sim is None else sim
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=rig.camera is not None,
                    imu=rig.imu is not None, sim=is_sim,
                    config_path=str((cfg.path if cfg is not None else None) or "<sim config>"),

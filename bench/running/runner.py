@@ -30,6 +30,7 @@ from bench.analysis.score import Scores
 from bench.backends.compose import open_bench
 from bench.record import Recorder
 from bench.record.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
+from bench.running.actions import MountFixture
 from bench.running.engine import Engine
 from bench.running.measuring import camera_calibration, make_measurer, plane_to_robot_mm
 from bench.running.plan import Mount
@@ -106,7 +107,9 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
             checked = preflight(exp.plan(params, info), info)
             checked.raise_for_problems(name, info.config_path, sim=info.sim)
         engine_interactive = sys.stdin.isatty() if interactive is None else interactive
-        if not info.sim and checked.prompts and not engine_interactive and not dry_run:
+        # who does the operator's actions: the backend (its operator capability), or a person
+        automated = rig is not None and rig.capabilities.operator is not None
+        if not dry_run and not automated and checked.prompts and not engine_interactive:
             raise ConfigError(
                 f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
                 f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
@@ -122,15 +125,16 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
-        if rig.sim is not None and rig.sim.fixture != exp.fixture:
-            rig.sim.mount(exp.fixture)
+        caps = rig.capabilities
+        if automated and exp.fixture:  # the backend mounts it itself, before the recording starts
+            caps.operator.perform(MountFixture(exp.fixture))   # so the log's truth is of that rig
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
         from bench.record.identity import new_identity
 
         metadata = {"identity": new_identity(identity, station=getattr(rig.config, "name", None), seed=seed,
-                                             sim=rig.sim is not None),
+                                             sim=caps.mode == "sim"),
                     **run_metadata(exp, params, demo=demo, rig=rig, info=info, checked=checked, seed=seed,
                                    calibration=cal_json)}
         factory = recorder_factory or default_recorder
@@ -144,10 +148,9 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
             engine = Engine(rig, recorder=rec, progress=progress, interactive=engine_interactive,
                             pause_handler=pause_handler, measure_frame=measurer, info=info,
                             park=exp.park or None)
-            if rig.sim is None:
-                plan = _with_mount(exp.fixture, exp.plan(params, info))
-            else:
-                plan = exp.plan(params, info)
+            plan = exp.plan(params, info)
+            if exp.fixture and not automated:  # a person mounts it: the first step of the recorded run
+                plan = _with_mount(exp.fixture, plan)
             engine.run(plan, name=name, checked=checked)
         finally:
             rec.close()

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import can
 
-from drivers.backend import Backend, Scheduling
+from drivers.backend import Backend, Capabilities, Scheduling
 from drivers.config import CameraConfig
 from drivers.sim.control import SimControl
 
@@ -32,6 +32,7 @@ class SimBackend(Backend):
         super().__init__(bench.clock, buses=bench.host_buses(), scheduling=Scheduling.VIRTUAL, pumps_rig=True)
         self.bench = bench
         self.calibrator = calibrator
+        self.control: SimControl | None = None
 
     def wrap_host_bus(self, name: str, bus: can.BusABC) -> can.BusABC:
         return self.bench.wrap_host_bus(name, bus)
@@ -41,8 +42,21 @@ class SimBackend(Backend):
 
     def attach(self, rig: Rig) -> None:
         calibrate = self.calibrator
-        rig.sim = SimControl(self.bench, None if calibrate is None else (lambda: calibrate(rig)))
+        self.control = SimControl(self.bench, None if calibrate is None else (lambda: calibrate(rig)))
+        rig.sim = self.control
         self.bench.attach(rig)
+
+    def capabilities(self) -> Capabilities:
+        """The plants answer the operator and know the truth; the rendered camera calibrates itself
+        (when a calibrator was given); virtual time: no real-time answer check of the devices."""
+        control = self.control
+        if control is None:  # not attached yet
+            return Capabilities(mode="sim", check_devices_answer=False)
+        cal = control.camera_calibration if control.calibrator is not None and self.bench.camera is not None \
+            else None
+        return Capabilities(mode="sim", operator=control, truth=control.truth,
+                            truth_snapshot=control.truth_snapshot, calibrate_camera=cal,
+                            notes=tuple(self.bench.notes), check_devices_answer=False)
 
     def close(self) -> None:
         self.bench.close()

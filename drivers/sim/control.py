@@ -50,8 +50,28 @@ class SimControl:
             raise ConfigError(f"sim operator {action!r}: no fixture mounted (rig.sim.mount(...) first)")
         self.bench.plant.operator(action, **kw)
 
+    def perform(self, action) -> dict:
+        """The operator capability of the simulated bench (`drivers.backend.OperatorCapability`):
+        the plant does what the operator would (``kind`` + ``params()`` of a bench.running.actions
+        value); mounting a fixture mounts its plant (unless it is the one mounted); an instruction
+        has nothing to simulate. A plant that does not know the action raises ValueError naming it."""
+        kind, params = action.kind, action.params()
+        if kind == "mount":
+            if self.bench.fixture != params["fixture"]:
+                self.mount(params["fixture"])
+            return {"automated": True}
+        if kind == "instruction":
+            return {"automated": True, "note": "nothing to simulate"}
+        self.operator(kind, **params)
+        return {"automated": True}
+
     def truth(self) -> dict:
         return self.bench.truth()
+
+    def truth_snapshot(self) -> dict:
+        """The truth now with the mounted plant's diagnostics (`Plant.diagnostics`)."""
+        plant = self.bench.plant
+        return {**self.bench.truth(), "diagnostics": plant.diagnostics() if plant is not None else {}}
 
     def inject(self, fault: str, **kw):
         """Arm a fault (drivers/sim/faults.py lists the kinds and their options); returns it."""

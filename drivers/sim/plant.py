@@ -74,3 +74,8 @@ class Plant(ABC):
     @abstractmethod
     def truth(self) -> dict:
         """The plant's true parameters (JSON-able, SI), recorded into the log."""
+
+    def diagnostics(self) -> dict:
+        """The plant's internal state worth recording at a moment a plan asks for (`RecordTruth`):
+        what explains a measurement, e.g. the GCCR's rod–disk friction (JSON-able, SI); {} here."""
+        return {}

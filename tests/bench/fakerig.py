@@ -113,9 +113,19 @@ class FakeSim:
 
     def mount(self, fixture):
         self.mounted.append(fixture)
+        self.fixture = fixture
 
     def operator(self, action, **kw):
         self.actions.append((action, kw))
+
+    def perform(self, action):
+        """The operator capability (as SimControl.perform): record what the plant would do."""
+        if action.kind == "mount":
+            if self.fixture != action.fixture:
+                self.mount(action.fixture)
+        else:
+            self.operator(action.kind, **action.params())
+        return {"automated": True}
 
     def truth(self):
         return {"spring": {"k_n_per_m": self.rig.k_n_per_m, "preload_n": self.rig.preload_n}}
@@ -174,6 +184,15 @@ class FakeRig:
         self.on_wait = None  # hook(rig) called on every wait (tests: simulated SIGINT)
         self.stops: list[str] = []
         self.closed = False
+
+    @property
+    def capabilities(self):
+        """As a Rig's: the fake sim answers the operator and knows the truth; without it, a person."""
+        from drivers.backend import Capabilities
+
+        if self.sim is None:
+            return Capabilities(mode="hardware")
+        return Capabilities(mode="sim", operator=self.sim, truth=self.sim.truth, check_devices_answer=False)
 
     def _spring_force(self):
         x = self.actuators["spring"].state.position_mm / 1000.0

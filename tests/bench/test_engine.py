@@ -17,6 +17,7 @@ from bench import experiments  # noqa: E402
 from bench.analysis.replaying import replay_log  # noqa: E402
 from bench.analysis.score import Limit, Scores, combine  # noqa: E402
 from bench.record import Recorder, open_log  # noqa: E402
+from bench.running.actions import HangLoad  # noqa: E402
 from bench.running.engine import Engine  # noqa: E402
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Wait  # noqa: E402
 from bench.running.preflight import preflight  # noqa: E402
@@ -232,11 +233,11 @@ def test_prompts_on_hardware_need_an_operator(tmp_path):
     rig = FakeRig(sim=False)
 
     def plan():
-        yield Prompt("hang 0.1 N", sim_action=("hang_load", {"load_n": 0.1}))
+        yield Prompt(HangLoad(0.1))
         yield Wait(0.1)
 
     eng, rec = _engine(rig, tmp_path, interactive=False)
-    with pytest.raises(ConfigError, match="needs a person at the bench"):
+    with pytest.raises(ConfigError, match="'hang a total of 0.1 N on the robot tip' needs a person"):
         eng.run(plan(), name="x")
     rec.close()
     # in simulation the same prompt is automated

@@ -71,12 +71,12 @@ def test_plans_use_the_right_fixture_devices(info):
         assert pf.used["imu"] == used.get("imu", set()), name
 
 
-def test_gccr_plans_automate_the_operator_in_simulation(info):
+def test_gccr_plans_ask_for_typed_operator_actions(info):
     from bench.running.preflight import preflight
 
     e = experiments.get("hysteresis")
     pf = preflight(e.plan(e.resolve(), info), info)
-    actions = [p.step.sim_action for p in pf.steps if isinstance(p.step, Prompt)]
+    actions = [(p.step.action.kind, p.step.action.params()) for p in pf.steps if isinstance(p.step, Prompt)]
     loads = [dict(kw)["load_n"] for a, kw in actions if a == "hang_load"]
     # 0 → 0.5 N → 0 in 0.1 N steps, twice (with and without SAM), plus the unloads between
     assert max(loads) == pytest.approx(0.5) and loads.count(0.5) == 2

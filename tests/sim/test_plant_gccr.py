@@ -313,9 +313,10 @@ def test_report_marks_paper_inconsistent_rows(tmp_path):
 
 def test_sam_effect_diagnostic_shows_the_friction_holding_the_sag(tmp_path):
     """The sam-effect report's diagnostic: the plant's rod–disk state along the robot after growth."""
-    from bench.experiments.sam_effect import friction_diagnostic, plot_friction_state
+    from bench.experiments.sam_effect import plot_friction_state
+    from drivers.sim.plants.gccr import friction_after_growth
 
-    st = friction_diagnostic(make_plant("gccr").truth(), 0.2, 0.75)
+    st = friction_after_growth(make_plant("gccr").truth(), 0.2, 0.75)
     on, off = st["sam"], st["nosam"]
     assert on["rides"] and not off["rides"]
     u = np.asarray(on["utilisation"])
@@ -323,9 +324,9 @@ def test_sam_effect_diagnostic_shows_the_friction_holding_the_sag(tmp_path):
     assert np.all(u[[0, 2]] > 0.99)               # rods above the neutral axis slip against the sag
     assert np.all(np.asarray(off["utilisation"]) == 0.0)      # slack cables: no SAM friction
     assert 0.75 * 0.069 < off["tip_sag_m"] - on["tip_sag_m"] < 1.25 * 0.069
-    assert friction_diagnostic({}, 0.2, 0.75) == {}           # a real bench's log: no plant truth
+    assert friction_after_growth({}, 0.2, 0.75) == {}           # a real bench's log: no plant truth
     rec = {"fixture": "gccr", "plant": make_plant("gccr").truth(), "seed": 1}   # as the sim bench records it
-    assert friction_diagnostic(rec, 0.2, 0.75)["sam"]["utilisation"] == on["utilisation"]
+    assert friction_after_growth(rec, 0.2, 0.75)["sam"]["utilisation"] == on["utilisation"]
     assert Path(plot_friction_state(st, tmp_path, "sam-effect")).exists()
 
 

@@ -446,6 +446,10 @@ class GccrPlant(Plant):
     def tip_m(self) -> tuple[float, float]:
         return float(self._xy[-1, 0]), float(self._xy[-1, 1])
 
+    def diagnostics(self) -> dict:
+        """The rod–disk friction along the robot now (`friction_state`) and the tip sag (m)."""
+        return {"friction_state": self.friction_state(), "tip_sag_m": -self.tip_m()[1]}
+
     def truth(self) -> dict:
         d = dataclasses.asdict(self.t)
         d.update(sam_now=self.sam, load_now_n=self.load_n, length_now_m=self.length_m,
@@ -456,6 +460,33 @@ class GccrPlant(Plant):
                  w_n_per_m=self.t.xi_kg_per_m * G,
                  model="discrete elastica + per-rod Jenkins rod–disk friction (Iwan)")
         return d
+
+
+def friction_after_growth(truth: dict, l0_m: float, length_m: float, step_mm: float = 10.0) -> dict:
+    """The plant's rod–disk friction state after growing from `l0_m` to `length_m`, with and without
+    the SAM (set at L0): a plant built from `truth` (a `GccrTruth` dict, or the sim bench's record
+    {"fixture", "plant", ...}) stepped along that path, re-solved every `step_mm`. {} for a truth
+    without the GCCR plant's fields. The physics behind the sam-effect diagnostic (tests, docs)."""
+    truth = dict(truth or {})
+    if isinstance(truth.get("plant"), dict):  # the sim bench's record
+        if truth.get("fixture", "gccr") != "gccr":
+            return {}
+        truth = truth["plant"]
+    keys = {f.name for f in dataclasses.fields(GccrTruth)}
+    t = {k: v for k, v in truth.items() if k in keys}
+    if "friction_efficiency" not in t:
+        return {}
+    out = {}
+    for engaged, key in ((True, "sam"), (False, "nosam")):
+        plant = GccrPlant({**t, "sam_engaged": False, "l0_m": l0_m})
+        plant.step(0.0, 0.01, dict.fromkeys(RODS, 0.0))
+        plant.operator("sam", engaged=engaged)
+        for x in np.arange(0.0, (length_m - l0_m) * 1000, step_mm)[1:]:
+            plant.step(0.0, 0.01, dict.fromkeys(RODS, float(x)))
+        plant.step(0.0, 0.01, dict.fromkeys(RODS, (length_m - l0_m) * 1000))
+        d = plant.diagnostics()
+        out[key] = {**d["friction_state"], "tip_sag_m": d["tip_sag_m"]}
+    return out
 
 
 def _only(action: str, kw: dict, allowed: tuple[str, ...]) -> None:
