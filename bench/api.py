@@ -7,10 +7,12 @@ changelog one release ahead). Internal modules (``bench.running.*``, ``bench.exp
 
 * the descriptor: `Experiment`, `Params`, `param`, `FitModel`, `FitParameter`;
 * plan steps: `Home`, `Move`, `MoveMany`, `Tare`, `Wait`, `WaitSettle`, `Capture`, `CaptureImage`,
-  `Mark`, `Prompt`, `Checkpoint` (and their results `CaptureResult`, `ImageResult`), `RigInfo`;
+  `Mark`, `Prompt`, `RecordTruth`, `Checkpoint` (and their results `CaptureResult`, `ImageResult`),
+  `RigInfo`; the operator actions a `Prompt` asks for: `HangLoad`, `HangWeight`, `SetHeight`,
+  `EngageSam`, `MountFixture`, `Instruction` (and their base `OperatorAction`);
 * analysis: `RunLog` (the closed log: captures, markers, events, parameters, model parameter sets,
   plant truth), `Scores`, `Limit`, the helpers `linear_fit`, `rel_error_pct`, `truth_value`;
-  `Problem` (a fit's residuals); `pyplot`, `save` (plots).
+  `Problem` (a fit's residuals); `pyplot`, `save` (plots); the errors `BenchError`, `ConfigError`.
 """
 
 from __future__ import annotations
@@ -27,6 +29,15 @@ from bench.experiments._descriptor import (
     Problem,
     param,
 )
+from bench.running.actions import (
+    EngageSam,
+    HangLoad,
+    HangWeight,
+    Instruction,
+    MountFixture,
+    OperatorAction,
+    SetHeight,
+)
 from bench.running.plan import (
     Capture,
     CaptureImage,
@@ -39,16 +50,20 @@ from bench.running.plan import (
     MoveMany,
     Plan,
     Prompt,
+    RecordTruth,
     Step,
     Tare,
     Wait,
     WaitSettle,
 )
 from bench.running.preflight import ActuatorInfo, RigInfo
+from common.errors import BenchError, ConfigError
 
 __all__ = [
-    "ActuatorInfo", "Capture", "CaptureImage", "CaptureRec", "CaptureResult", "Checkpoint", "Experiment",
-    "FitModel", "FitParameter", "Home", "ImageResult", "Limit", "Mark", "MarkersRec", "Measurement", "Move",
-    "MoveMany", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "RigInfo", "RunLog", "Scores", "Step",
-    "Tare", "Wait", "WaitSettle", "linear_fit", "param", "pyplot", "rel_error_pct", "save", "truth_value",
+    "ActuatorInfo", "BenchError", "Capture", "CaptureImage", "CaptureRec", "CaptureResult", "Checkpoint",
+    "ConfigError", "EngageSam", "Experiment", "FitModel", "FitParameter", "HangLoad", "HangWeight", "Home",
+    "ImageResult", "Instruction", "Limit", "Mark", "MarkersRec", "Measurement", "MountFixture", "Move",
+    "MoveMany", "OperatorAction", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "RecordTruth",
+    "RigInfo", "RunLog", "Scores", "SetHeight", "Step", "Tare", "Wait", "WaitSettle", "linear_fit", "param",
+    "pyplot", "rel_error_pct", "save", "truth_value",
 ]

@@ -108,11 +108,11 @@ def experiment_of_log(log, given=None):
         ref = Path(str(src.get("ref", "")))
         if ref.is_file():
             return experiments.load_file(ref)
-        try:
-            return experiments.get(name)
-        except ConfigError:
-            raise ConfigError(f"{path}: experiment {name!r} was loaded from the file {ref}, which is not "
-                              "there any more: give it with --experiment FILE") from None
+        same = experiments.loaded_file(name, src.get("sha256"))   # the very code, loaded in this process
+        if same is not None:
+            return same
+        raise ConfigError(f"{path}: experiment {name!r} was loaded from the file {ref}, which is not "
+                          "there any more: give it with --experiment FILE")
     try:
         return experiments.get(name)
     except ConfigError as exc:

@@ -167,15 +167,20 @@ def check_point(name: str, point: dict, demo: bool) -> None:
                               f"{name!r})") from None
 
 
-def with_sim_plants(base, plants: dict):
-    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
+def with_sim(base, plants: dict | None = None, faults=()):
+    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants` and the
+    `faults` (dicts: kind, device, at_s, ...; drivers/sim/faults.py) added to [[sim.faults]]."""
     from drivers.config import parse_config
 
     raw = json.loads(json.dumps(base.raw, default=lambda o: json_safe(o, default=str)))
-    tables = raw.setdefault("sim", {}).setdefault("plants", {})
-    for fixture, truth in plants.items():
+    sim = raw.setdefault("sim", {})
+    tables = sim.setdefault("plants", {})
+    for fixture, truth in (plants or {}).items():
         tables.setdefault(fixture, {}).update(truth)
-    return parse_config(raw, source=f"{base.path} (+ swept plant truth)", path=base.path)
+    if faults:
+        sim["faults"] = list(sim.get("faults", [])) + [dict(f) for f in faults]
+    what = " + ".join(w for w, on in (("plant truth", plants), ("faults", faults)) if on)
+    return parse_config(raw, source=f"{base.path} (+ {what})", path=base.path)
 
 
 def point_key(name: str, point: dict, seed: int, demo: bool) -> str:
@@ -187,13 +192,18 @@ def point_key(name: str, point: dict, seed: int, demo: bool) -> str:
 def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, samples: int | None = None,
                out_dir: str | Path, demo: bool = False, sweep_name: str | None = None,
                identity: dict | None = None) -> list[dict]:
-    """Every task of the sweep (plain dicts), point-major then seed."""
+    """Every task of the sweep (plain dicts), point-major then seed. `name`: a registered experiment
+    or an experiment file (each task names it so that a worker process finds it again)."""
+    from bench import experiments
+
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
-    axes = canonical_axes(name, axes)
+    exp = experiments.get(name)
+    ref, name = experiments.ref_of(exp), exp.name
+    axes = canonical_axes(ref, axes)
     pts = points(axes, samples, seed=seed)
     for p in pts[:1] + pts[-1:]:   # the extremes: every key and value kind is checked once
-        check_point(name, p, demo)
+        check_point(ref, p, demo)
     out = Path(out_dir).resolve()
     label = sweep_name or out.name
     tasks = []
@@ -202,7 +212,7 @@ def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, sa
             key = point_key(name, p, s, demo)
             ident = {**(identity or {}), "source": "sweep",
                      "sweep": {"name": label, "index": i, "point": p, "key": key}}
-            tasks.append({"experiment": name, "point": p, "seed": s, "demo": demo, "index": i, "key": key,
+            tasks.append({"experiment": ref, "point": p, "seed": s, "demo": demo, "index": i, "key": key,
                           "out_dir": str(out / f"p{i:04d}-s{s}"), "identity": ident})
     return tasks
 

@@ -8,7 +8,8 @@ from pathlib import Path
 
 
 def _filters(p) -> None:
-    p.add_argument("--experiment", metavar="NAME", help="only runs of this experiment")
+    p.add_argument("--experiment", metavar="NAME|FILE",
+                   help="only runs of this experiment (a name, or an experiment file: its experiment's name)")
     p.add_argument("--since", metavar="DATE",
                    help="only runs started at or after DATE (YYYY-MM-DD or ISO time, UTC)")
     p.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
@@ -76,8 +77,14 @@ def register(sub) -> None:
 def _query(args, measurements: bool = True):
     from bench.campaigns.catalog import Catalog
 
+    experiment = args.experiment
+    if experiment is not None:
+        from bench import experiments
+
+        if experiments.is_file_ref(experiment):  # a file: the runs of the experiment it defines
+            experiment = experiments.load_file(experiment).name
     with Catalog(args.catalog, create=False) as cat:
-        return cat.query(experiment=args.experiment, since=args.since, where=args.where, verdict=args.verdict,
+        return cat.query(experiment=experiment, since=args.since, where=args.where, verdict=args.verdict,
                          sweep=args.sweep, measurements=measurements)
 
 

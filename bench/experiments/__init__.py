@@ -7,7 +7,8 @@ docs/api.md) with its TOML of values beside it (``NAME.toml``) or in it (a ``TOM
 * a **built-in** name: a module of this package (``shape_vs_length.py`` → "shape-vs-length"),
 * an **entry point** of the group ``continuum_bench.experiments`` of an installed package
   (``creep = "lab_project.creep:EXPERIMENT"``; the entry point's name is the experiment's), or
-* a **file**: ``path/to/my_experiment.py`` (any ref ending in ``.py`` or naming an existing file).
+* a **file**: ``path/to/my_experiment.py`` (any ref ending in ``.py`` or naming an existing file);
+  once loaded, a file's experiment also answers to its name in this process.
 
 Every command that takes an experiment takes any of the three (run, replay, fit, sweep, report,
 ``runs list --experiment``). `names()` lists the built-ins and the installed ones.
@@ -27,8 +28,8 @@ from typing import Any
 from bench.experiments._descriptor import Experiment, Source, parse_override, read_values
 from common.errors import ConfigError
 
-__all__ = ["ENTRY_POINT_GROUP", "Experiment", "get", "is_file_ref", "load_file", "names", "parse_override",
-           "ref_of"]
+__all__ = ["ENTRY_POINT_GROUP", "Experiment", "get", "is_file_ref", "load_file", "loaded_file", "names",
+           "parse_override", "ref_of"]
 
 HERE = Path(__file__).resolve().parent
 #: the entry-point group an installed package registers its experiments under
@@ -83,6 +84,9 @@ def get(ref: str | Path | Experiment) -> Experiment:
                           f"({', '.join(_dist_name(e) for e in eps)}): uninstall one or rename it")
     if eps:
         return _entry_point(eps[0])
+    loaded = [e for e in _FILES.values() if e.name == name]
+    if loaded:   # a file loaded in this process answers to its name from then on
+        return loaded[-1]
     raise ConfigError(f"unknown experiment {name!r} (known: {', '.join(names())}; or give an experiment "
                       "file, path/to/experiment.py)")
 
@@ -171,6 +175,11 @@ def load_file(path: str | Path) -> Experiment:
     exp = _with_source(read_values(exp, mod, p), Source("file", str(p), digest))
     _FILES[key] = exp
     return exp
+
+
+def loaded_file(name: str, sha256: str | None) -> Experiment | None:
+    """The experiment `name` of a file loaded in this process with that content (None: none)."""
+    return next((e for (_, digest), e in _FILES.items() if e.name == name and digest == sha256), None)
 
 
 def _descriptor_of(obj: Any, where: str, name: str | None) -> Experiment:

@@ -63,11 +63,12 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
                    identity: dict | None = None, sim_plants: dict | None = None,
-                   sim_preset: str | None = None) -> Outcome:
+                   sim_preset: str | None = None, sim_faults=()) -> Outcome:
     """Run one experiment (`name`: a registered name, an experiment file or an `Experiment`); see
     the module docstring. `rig` may be given (tests). `identity`: operator,
     specimen, tags... of the run (bench/record/identity.py);
-    `sim_plants`: {fixture: truth overrides} (sweeps);
+    `sim_plants`: {fixture: truth overrides} (sweeps); `sim_faults`: faults to inject (dicts of
+    drivers/sim/faults.py: kind, device, at_s, ...; the pytest plugin's fault injection);
     `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py)."""
     exp = experiments.get(name)
     name = exp.name
@@ -85,10 +86,10 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
             from drivers.sim.presets import apply_preset
 
             base = apply_preset(base, sim_preset)
-        if sim_plants:
-            from bench.campaigns.sweep import with_sim_plants
+        if sim and (sim_plants or sim_faults):
+            from bench.campaigns.sweep import with_sim
 
-            base = with_sim_plants(base, sim_plants)
+            base = with_sim(base, sim_plants, sim_faults)
         info0 = rig_info_from_config(base, sim=sim)
         pre = preflight(exp.plan(params, info0), info0)
         pre.raise_for_problems(name, info0.config_path, sim=info0.sim)

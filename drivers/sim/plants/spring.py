@@ -6,6 +6,12 @@ k_s: slack (F = 0) while the hook-to-hook distance is below the free length, the
 F = F₀ + k_s·extension. The actuator position x (mm, from home) sets the distance
 l = free_length − slack + x/1000, so the spring engages after `slack_mm` of travel.
 Truth: k_s = nominal·(1 + spread·N(0,1)) from the seed (manufacturing spread).
+
+Optionally viscoelastic (a standard linear solid: a Maxwell arm of stiffness `relax_k_n_per_m`
+and time constant `relax_tau_s` in parallel with the spring; both 0 by default, then the truth
+does not list them): after a stretch the force relaxes as F∞ + ΔF·exp(−t/τ), ΔF = k_r·Δx for a
+fast stretch. The arm force is integrated exactly for a constant extension rate over each step:
+F_r ← F_r·e^(−dt/τ) + k_r·(Δx/dt)·τ·(1 − e^(−dt/τ)).
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ class SpringTruth:
     preload_n: float = 0.3               # initial tension of the coils
     free_length_m: float = 0.08
     slack_mm: float = 2.0                # actuator travel before the spring engages
+    relax_k_n_per_m: float = 0.0         # viscoelastic Maxwell arm stiffness (0: an elastic spring)
+    relax_tau_s: float = 0.0             # its relaxation time constant τ
 
 
 class SpringPlant(Plant):
@@ -41,16 +49,29 @@ class SpringPlant(Plant):
             t = dataclasses.replace(t, k_n_per_m=k)
         assert t.k_n_per_m is not None  # drawn above when not given
         positive(self.fixture, k_n_per_m=t.k_n_per_m, free_length_m=t.free_length_m)
-        non_negative(self.fixture, preload_n=t.preload_n, slack_mm=t.slack_mm, k_spread=t.k_spread)
+        non_negative(self.fixture, preload_n=t.preload_n, slack_mm=t.slack_mm, k_spread=t.k_spread,
+                     relax_k_n_per_m=t.relax_k_n_per_m, relax_tau_s=t.relax_tau_s)
+        if t.relax_k_n_per_m > 0 and not t.relax_tau_s > 0:
+            raise ValueError("plant 'spring': relax_k_n_per_m > 0 needs a relax_tau_s > 0")
         self.t = t
         self._force = 0.0
+        self._arm_n = 0.0          # the Maxwell arm's force
+        self._ext_m: float | None = None
 
     def step(self, t_s, dt_s, positions_mm) -> None:
         x = position(positions_mm, "spring", self.fixture)
         ext_m = (x - self.t.slack_mm) / 1000.0
         k = self.t.k_n_per_m
         assert k is not None  # set in __init__
-        self._force = self.t.preload_n + k * ext_m if ext_m > 0 else 0.0
+        ext = max(ext_m, 0.0)
+        if self.t.relax_k_n_per_m > 0:
+            prev = ext if self._ext_m is None else self._ext_m
+            tau, kr = self.t.relax_tau_s, self.t.relax_k_n_per_m
+            if dt_s > 0:
+                decay = np.exp(-dt_s / tau)
+                self._arm_n = self._arm_n * decay + kr * (ext - prev) / dt_s * tau * (1.0 - decay)
+            self._ext_m = ext
+        self._force = self.t.preload_n + k * ext_m + self._arm_n if ext_m > 0 else 0.0
 
     def forces_n(self) -> dict[str, float]:
         return {"spring": self._force}
@@ -61,4 +82,6 @@ class SpringPlant(Plant):
     def truth(self) -> dict:
         d = dataclasses.asdict(self.t)
         d["k_s_n_m"] = d["k_n_per_m"]
+        if not self.t.relax_k_n_per_m > 0:   # an elastic spring: the viscoelastic keys do not apply
+            del d["relax_k_n_per_m"], d["relax_tau_s"]
         return d
