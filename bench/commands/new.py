@@ -24,7 +24,8 @@ def register(sub) -> None:
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
     e = kinds.add_parser("experiment", help="a new experiment (file, TOML, tests)",
                          description="Write a working experiment template (see `bench new --help`).")
-    e.add_argument("name", metavar="NAME", help="the experiment's name (letters, digits, - and _; e.g. creep)")
+    e.add_argument("name", metavar="NAME",
+                   help="the experiment's name (letters, digits, - and _; e.g. creep)")
     e.add_argument("--dir", default=".", metavar="DIR", help="where to write the files (default: here)")
     e.add_argument("--title", help="the experiment's title (default: a description of the template)")
     e.add_argument("--force", action="store_true", help="replace files that exist")

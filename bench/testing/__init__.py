@@ -79,7 +79,8 @@ def run(experiment: Any, params: Mapping[str, Any] | None = None, *, out_dir: st
     o = run_experiment(experiment, sim=not hardware, config=None if config is None else str(config),
                        seed=seed, overrides=dict(params or {}), out_dir=out, demo=demo, progress=False,
                        interactive=False if not hardware else None, print_fn=lambda *a: None,
-                       identity={"source": "test"}, sim_faults=list(faults), sim_plants=dict(sim_plants or {}))
+                       identity={"source": "test"}, sim_faults=list(faults),
+                       sim_plants=dict(sim_plants or {}))
     assert o.scores is not None and o.log_path is not None
     rec = record_of_log(o.log_path, o.scores.as_dict())
     with Catalog(catalog or out / "catalog.sqlite") as cat:
