@@ -170,17 +170,16 @@ def check_point(name: str, point: dict, demo: bool) -> None:
 def with_sim(base, plants: dict | None = None, faults=()):
     """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants` and the
     `faults` (dicts: kind, device, at_s, ...; drivers/sim/faults.py) added to [[sim.faults]]."""
-    from drivers.config import parse_config
+    def edit(raw: dict) -> None:
+        sim = raw.setdefault("sim", {})
+        tables = sim.setdefault("plants", {})
+        for fixture, truth in (plants or {}).items():
+            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
+        if faults:
+            sim["faults"] = list(sim.get("faults", [])) + [json_safe(dict(f), default=str) for f in faults]
 
-    raw = json.loads(json.dumps(base.raw, default=lambda o: json_safe(o, default=str)))
-    sim = raw.setdefault("sim", {})
-    tables = sim.setdefault("plants", {})
-    for fixture, truth in (plants or {}).items():
-        tables.setdefault(fixture, {}).update(truth)
-    if faults:
-        sim["faults"] = list(sim.get("faults", [])) + [dict(f) for f in faults]
     what = " + ".join(w for w, on in (("plant truth", plants), ("faults", faults)) if on)
-    return parse_config(raw, source=f"{base.path} (+ {what})", path=base.path)
+    return base.variant(f"+ {what}", edit)
 
 
 def point_key(name: str, point: dict, seed: int, demo: bool) -> str:
