@@ -33,6 +33,10 @@ FORBIDDEN = {
 }
 
 
+#: (module, imported module) edges the layers allow (pyproject.toml ignored_imports says why)
+ALLOWED = {("bench.experiments._descriptor", "drivers.limits")}
+
+
 def layer_of(module: str) -> str | None:
     """The layer of a dotted module name (None: not the project's)."""
     parts = module.split(".")
@@ -79,8 +83,11 @@ def forbidden_edges(root: Path = ROOT) -> list[str]:
     problems = []
     for pkg in PACKAGES:
         for path in sorted((root / pkg).rglob("*.py")):
-            src = layer_of(module_name(path, root))
+            here = module_name(path, root)
+            src = layer_of(here)
             for line, mod in imported_modules(path, root):
+                if (here, mod) in ALLOWED or (here, mod.rpartition(".")[0]) in ALLOWED:
+                    continue
                 dst = layer_of(mod)
                 if dst is not None and (dst in FORBIDDEN[src] or dst.split(".")[0] in FORBIDDEN[src]):
                     problems.append(f"{path.relative_to(root)}:{line}: {src} imports {mod} ({dst})")

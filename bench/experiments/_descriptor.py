@@ -25,17 +25,15 @@ docs/api.md is the reference; the eight built-ins are examples of every field.
 from __future__ import annotations
 
 import dataclasses
-import math
+import functools
 import sys
 import tomllib
-import types
 import typing
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar, dataclass_transform
 
-from bench.running.param_ranges import check_range
 from common.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -277,8 +275,11 @@ class Experiment:
         names = self.params.field_names()
         for key, value in items:
             if key not in names:
-                raise ConfigError(f"experiment {self.name!r}: unknown parameter {key!r} "
-                                  f"(known: {', '.join(sorted(names))}; see {self._where()})")
+                from models.schema import did_you_mean
+
+                raise ConfigError(f"experiment {self.name!r}: unknown parameter {key!r}"
+                                  f"{did_you_mean(key, list(names))} (known: {', '.join(sorted(names))}; "
+                                  f"see {self._where()})")
             values[key] = value
         params = self.build_params(values)
         if self.validate is not None:
@@ -309,81 +310,56 @@ class Experiment:
 
 
 def build_params(cls: type[P], values: Mapping[str, Any], who: str, where: str) -> P:
-    """`cls` from `values`: unknown keys, missing keys, wrong types and out-of-range numbers are a
-    `ConfigError` naming the parameter (``who: parameter 'x': ...``) and `where` the values are."""
+    """`cls` from `values` through the one converter (`models.schema.from_dict`): unknown keys,
+    missing keys, wrong types and out-of-range numbers are a `ConfigError` naming the parameter,
+    `who` and `where` the values are. A scalar given for a list parameter is a 1-list."""
+    from models.schema import from_dict
+
+    twin = _schema_twin(cls)
+    lists = {f.name for f in dataclasses.fields(twin) if f.metadata.get("is_list")}
+    data = {k: ([v] if k in lists and not isinstance(v, (list, tuple)) else v) for k, v in values.items()}
+    done = from_dict(twin, data, f"{who} ({where})")
+    try:   # the keys given (the others keep the schema's own defaults)
+        return cls(**{k: getattr(done, k) for k in data})
+    except (TypeError, ValueError) as exc:   # the schema's own __post_init__ checks
+        raise ConfigError(f"{who} ({where}): {exc}") from None
+
+
+@functools.cache
+def _schema_twin(cls: type[Params]) -> type:
+    """The dataclass `models.schema.from_dict` reads for a `Params` schema: each field's type
+    annotated with its constraints — `param(min, max, choices)`, else the range of its unit suffix
+    (`drivers.limits.by_suffix`, the one range table; counts 1…100 000) — and lists non-empty."""
+    from typing import Annotated, Literal
+
+    from drivers.limits import by_suffix
+    from models.schema import Length, Range
+
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    unknown = sorted(set(values) - set(fields))
-    if unknown:
-        raise ConfigError(f"{who}: unknown parameter(s) {', '.join(map(repr, unknown))} in {where} "
-                          f"(known: {', '.join(fields)})")
-    kwargs: dict[str, Any] = {}
-    for name, f in fields.items():
-        if name not in values:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise ConfigError(f"{who}: parameter {name!r} has no value: give it in {where} [params]")
-            continue
-        kwargs[name] = check_value(who, name, values[name], hints[name], f.metadata)
-    return cls(**kwargs)
-
-
-def check_value(who: str, key: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
-    """Coerce `value` to the annotated type `tp` (int → float allowed; a scalar → a 1-list), with
-    the field's range (`meta`) and the unit-suffix ranges of `bench.running.param_ranges`."""
-    where = f"{who}: parameter {key!r}"
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if value is None:
-            return None
-        tp, origin = args[0], typing.get_origin(args[0])
-    if origin in (list, tuple):
-        if not isinstance(value, (list, tuple)):
-            value = [value]
-        if not value:
-            raise ConfigError(f"{where}: expected a non-empty list")
-        args = [a for a in typing.get_args(tp) if a is not Ellipsis]
-        item = args[0] if args else float
-        items = [check_value(who, f"{key}[{i}]", v, item, meta) for i, v in enumerate(value)]
-        return tuple(items) if origin is tuple else items
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        check_range(where, key, value)
-        _check_bounds(where, value, meta)
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        check_range(where, key, float(value))
-        _check_bounds(where, float(value), meta)
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        choices = meta.get("choices")
-        if choices and value not in choices:
-            allowed = " or ".join(f'"{c}"' for c in choices)
-            raise ConfigError(f"{where} must be {allowed}, got {value!r}")
-        return value
-    return value
-
-
-def _check_bounds(where: str, v: float, meta: Mapping[str, Any]) -> None:
-    if isinstance(v, float) and not math.isfinite(v):
-        raise ConfigError(f"{where}: must be a finite number, got {v!r}")
-    lo, hi = meta.get("min"), meta.get("max")
-    if lo is not None and not (v > lo if meta.get("min_exclusive") else v >= lo):
-        raise ConfigError(f"{where}: must be {'>' if meta.get('min_exclusive') else '>='} {lo:g}, got {v!r}")
-    if hi is not None and not v <= hi:
-        raise ConfigError(f"{where}: must be <= {hi:g}, got {v!r}")
-    choices = meta.get("choices")
-    if choices and v not in choices:
-        raise ConfigError(f"{where}: must be one of {', '.join(map(repr, choices))}, got {v!r}")
+    specs = []
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        tp, meta = hints[f.name], f.metadata
+        origin = typing.get_origin(tp)
+        is_list = origin in (list, tuple)
+        item = (typing.get_args(tp) or (float,))[0] if is_list else tp
+        if meta.get("choices"):
+            item = Literal[tuple(meta["choices"])]  # type: ignore[valid-type]
+        elif item in (int, float):
+            lo, hi = meta.get("min"), meta.get("max")
+            ranges = [r for r in (by_suffix(f.name, 1 if item is int else 1.0),   # the physical range
+                                  Range(lo, hi, lo_open=bool(meta.get("min_exclusive")),
+                                        unit=meta.get("unit") or unit_of(f.name))
+                                  if lo is not None or hi is not None else None) if r is not None]
+            if ranges:
+                item = Annotated[(item, *ranges)]  # type: ignore[valid-type]
+        full = Annotated[list[item], Length(1, 100_000)] if is_list else item  # type: ignore[valid-type]
+        has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+        default: Any = dataclasses.field(default=None, metadata={"is_list": is_list}) if has_default \
+            else dataclasses.field(metadata={"is_list": is_list})
+        if has_default:   # the converter only needs to know the key may be left out
+            full = full | None  # type: ignore[operator]
+        specs.append((f.name, full, default))
+    return dataclasses.make_dataclass(f"{cls.__name__}Schema", specs, frozen=True, kw_only=True)
 
 
 def parse_override(text: str) -> tuple[str, Any]:

@@ -64,11 +64,13 @@ def test_params_are_typed_with_units_and_ranges():
     assert p.cycles == 2 and p["heights_m"] == [0.1] and isinstance(p.speed_mm_s, float)
     units = {s.name: s.unit for s in e.params.schema()}
     assert units["speed_mm_s"] == "mm/s" and units["balance_s"] == "s" and units["heights_m"] == "m"
-    with pytest.raises(ConfigError, match="parameter 'middle': must be <= 1"):
+    with pytest.raises(ConfigError, match=r"middle: must be in \(0, 1\], got 1.5"):
         e.resolve(["middle=1.5"])
-    with pytest.raises(ConfigError, match="parameter 'mass_kg': must be > 0"):
+    with pytest.raises(ConfigError, match="mass_kg: must be > 0 kg"):
         e.resolve(["mass_kg=0"])
-    with pytest.raises(ConfigError, match="'arm' must be \"small\" or \"big\""):
+    with pytest.raises(ConfigError, match="cycles: must be in \\[1, 100000\\]"):
+        e.resolve(["cycles=1000000"])    # the count range and the schema's own min together
+    with pytest.raises(ConfigError, match="arm: must be one of 'small', 'big'"):
         experiments.get("cylinder-stiffness").resolve(["arm=medium"])
     with pytest.raises(AttributeError):
         p.cycles = 3   # frozen
@@ -88,11 +90,11 @@ def test_a_file_experiment_loads_with_its_toml_beside_it_or_inside(tmp_path):
 
 
 @pytest.mark.parametrize("toml,body,msg", [
-    ("[params]\nposition_mm = 20.0\n", EXAMPLE, "parameter 'hold_s' has no value"),
-    ("[params]\nposition_mm = 20.0\nhold_s = 1.0\nhold = 2\n", EXAMPLE, "unknown parameter.*'hold'"),
+    ("[params]\nposition_mm = 20.0\n", EXAMPLE, "hold_s: missing"),
+    ("[params]\nposition_mm = 20.0\nhold_s = 1.0\nhold = 2\n", EXAMPLE, "unknown key 'hold' .did you mean"),
     ("[params]\nposition_mm = 20.0\nhold_s = 1.0\n[demo]\nhold = 2\n", EXAMPLE, r"\[demo\] key\(s\) 'hold'"),
     ("[parms]\n", EXAMPLE, "unknown table"),
-    ("[params]\nposition_mm = -1.0\nhold_s = 1.0\n", EXAMPLE, "'position_mm': must be >= 0"),
+    ("[params]\nposition_mm = -1.0\nhold_s = 1.0\n", EXAMPLE, "position_mm: must be >= 0 mm"),
     (None, "x = 1\n", "defines no EXPERIMENT"),
     (None, "raise RuntimeError('boom')\n", "line 1: RuntimeError: boom"),
     (None, EXAMPLE.replace('name="{name}"', 'name="friction"'), "taken by a registered experiment"),

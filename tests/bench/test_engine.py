@@ -111,7 +111,7 @@ def test_user_errors_are_clear():
     exp = experiments.get("spring-calibration")
     with pytest.raises(ConfigError, match="unknown parameter 'pointz'"):
         exp.resolve(["pointz=3"])
-    with pytest.raises(ConfigError, match="'points': expected an integer"):
+    with pytest.raises(ConfigError, match="points: expected an integer"):
         exp.resolve(["points=3.5"])
     with pytest.raises(ConfigError, match="expected a number"):
         exp.resolve(["speed_mm_s=fast"])
@@ -119,7 +119,7 @@ def test_user_errors_are_clear():
         exp.resolve(["points"])
     with pytest.raises(ConfigError, match="extension_min_mm < extension_max_mm"):
         exp.resolve(["extension_min_mm=70"])
-    with pytest.raises(ConfigError, match="'model' must be \"paper\" or \"exact\""):
+    with pytest.raises(ConfigError, match="model: must be one of 'paper', 'exact'"):
         experiments.get("shape-vs-length").resolve(["model=fancy"])
     assert experiments.get("shape-vs-length").resolve(["lengths_m=0.2,0.35"])["lengths_m"] == [0.2, 0.35]
     p = exp.resolve(["speed_mm_s=4", "points=6"])
