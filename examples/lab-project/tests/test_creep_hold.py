@@ -48,7 +48,7 @@ def test_a_drive_that_goes_silent_mid_hold_stops_the_run_safely(run_experiment, 
 def test_parameters_are_checked_before_anything_moves(run_experiment):
     from common.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="parameter 'position_mm': must be >= 0"):
+    with pytest.raises(ConfigError, match="position_mm: must be >= 0 mm"):
         run_experiment(NAME, {"position_mm": -5.0})
     with pytest.raises(ConfigError, match="the fit needs >= 10"):
         run_experiment(NAME, {"hold_s": 1.0, "rate_hz": 2.0})
