@@ -141,6 +141,9 @@ class ActuatorConfig(DeviceConfig):
     role: Label = ""
     #: the axial force the drive can push with (N; it stalls above); inf: not stated
     max_force_n: Annotated[float, L.FORCE_LIMIT_N] = math.inf
+    #: the drive's own watchdog on the host's HEARTBEAT (s, as set in its firmware; 0: none): how long
+    #: the host waits for it after an escalation silenced its heartbeat (drivers/stop_confirm.py)
+    host_timeout_s: Annotated[float, L.TIMEOUT_OR_OFF_S] = 0.5
 
     def __post_init__(self) -> None:
         lo, hi = self.travel_mm
@@ -238,6 +241,13 @@ class CameraConfig:
     base_mm: tuple[PlaneMm, PlaneMm] = (0.0, 0.0)
     base_axis_plane: tuple[float, float] = (1.0, 0.0)
     up_plane: tuple[float, float] = (0.0, 1.0)
+    # a GenICam camera (source = "genicam:DEVICE", drivers/genicam.py): None leaves the camera's own
+    exposure_us: Annotated[float, L.EXPOSURE_US] | None = None
+    gain_db: Annotated[float, L.GAIN_DB] | None = None
+    trigger: Annotated[str, Text(max_len=40, empty=False, hint="off, software, Line0, Line1, ...")] = "off"
+    pixel_format: Annotated[str, Text(max_len=40, empty=False,
+                                      hint="Mono8, BayerRG8, RGB8, ...")] | None = None
+    timeout_s: Annotated[float, L.TIMEOUT_S] = 2.0
 
     def __post_init__(self) -> None:
         ax, ay = _direction("base_axis_plane", self.base_axis_plane)

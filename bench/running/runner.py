@@ -99,7 +99,8 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
             rig, own_rig = None, False
             info, checked = info0, pre
         elif sim:
-            rig = open_bench(config_subset(base, pre.used, name, exp.fixture, exp.sim_camera), mode="sim",
+            rig = open_bench(config_subset(base, pre.used, name, exp.fixture_of(params),
+                                           exp.sim_camera_of(params)), mode="sim",
                              seed=seed)
         else:
             rig = open_bench(base, mode="hardware")  # the config read above
@@ -128,8 +129,9 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
         caps = rig.capabilities
-        if automated and exp.fixture:  # the backend mounts it itself, before the recording starts
-            caps.operator.perform(MountFixture(exp.fixture))   # so the log's truth is of that rig
+        fixture = exp.fixture_of(params)
+        if automated and fixture:  # the backend mounts it itself, before the recording starts
+            caps.operator.perform(MountFixture(fixture))   # so the log's truth is of that rig
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
@@ -159,8 +161,8 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
                             pause_handler=pause_handler, measure_frame=measurer, info=info,
                             park=exp.park or None)
             plan = exp.plan(params, info)
-            if exp.fixture and not automated:  # a person mounts it: the first step of the recorded run
-                plan = _with_mount(exp.fixture, plan)
+            if fixture and not automated:  # a person mounts it: the first step of the recorded run
+                plan = _with_mount(fixture, plan)
             engine.run(plan, name=name, checked=checked)
         finally:
             try:
