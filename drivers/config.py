@@ -17,6 +17,9 @@ Tables:
                   data_timeout_s, stuck_timeout_s
 ``[imu]``         connection ("udpin:HOST:PORT", "udpout:HOST:PORT", "/dev/ttyUSB0"), baud, system_id
 ``[camera]``      source (index | file | URL | "sim"), width, height, calibration, base_mm, ...
+``[robot]``       the lab's own robot: ``[robot.gccr]``, ``[robot.notched]``, ``[robot.arm]`` override the
+                  papers' prototypes (models/params/*.toml) key by key (`models.robot`): the models,
+                  the experiments and the simulated plants read that one description
 ``[sim]``         the simulated bench's options: kept as read, parsed and checked by the simulated
                   bench (drivers/sim/options.py) — the drivers never import the simulator
 
@@ -60,7 +63,7 @@ CAMERA_ENCODINGS = ("jpeg", "png", "none")
 #: samples of force history kept per sensor (rate_hz · history_s): bounds the memory
 MAX_HISTORY_SAMPLES = 2_000_000
 #: the top-level tables of a bench config
-TABLES = ("bench", "safety", "buses", "actuators", "loadcells", "tension", "imu", "camera", "sim")
+TABLES = ("bench", "safety", "buses", "actuators", "loadcells", "tension", "imu", "camera", "robot", "sim")
 
 Position = Annotated[float, L.POSITION_MM]
 Speed = Annotated[float, L.SPEED_MM_S]
@@ -305,6 +308,14 @@ class BenchConfig:
     dbc_path: Path = DBC_PATH
     #: node id of the host's HEARTBEAT (0x700 + host_node), supervised by the devices' watchdogs
     host_node: int = DEFAULT_HOST_NODE
+    #: the [robot] table as read (checked): overrides of the papers' prototypes, per parameter set
+    robot: dict[str, Any] = field(default_factory=dict)
+
+    def robot_tables(self) -> dict[str, dict[str, Any]]:
+        """The robot description: the prototypes with this config's [robot] overrides (`models.robot`)."""
+        from models.robot import robot_tables
+
+        return robot_tables(self.robot, str(self.path or "<config>"))
 
     @property
     def force_sensors(self) -> dict[str, ForceSensorConfig]:
@@ -561,6 +572,13 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
     if not isinstance(sim, dict):
         raise ConfigError(f"{source}: [sim] must be a table")
     _check_sim(sim, source)
+    robot = data.get("robot", {})
+    if not isinstance(robot, dict):
+        raise ConfigError(f"{source}: [robot] must be a table of parameter sets ([robot.gccr], ...)")
+    if robot:   # checked here: a bad description is an error of the config, before anything opens
+        from models.robot import robot_tables
+
+        robot_tables(robot, source)
     return BenchConfig(
         path=path,
         name=bench.name,
@@ -576,6 +594,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         raw=data,
         dbc_path=dbc_path,
         host_node=host_node,
+        robot=dict(robot),
     )
 
 

@@ -88,6 +88,11 @@ class GccrParams:
     cable_d1_m: NonNegative
     cable_d2_m: NonNegative
     tip_load_max_n: NonNegative
+    #: the weighed guided end (end plate, rod and cable terminations): not in 000's model (a reading)
+    guided_end_mass_kg: NonNegative = 0.0
+    #: constraint-disk pitch along the robot (not given in 000; reading: the marker dots sit on the
+    #: disks, every 50 mm on the prototype)
+    disk_pitch_m: Positive = 0.05
     sam_dls: Literal["printed", "linear", "cable"] = "printed"
     sam_friction: Literal["mu_fc", "mu_fn"] = "mu_fc"
     sam_sense: Literal["resisting", "aiding"] = "resisting"

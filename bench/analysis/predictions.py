@@ -1,4 +1,5 @@
-"""The models' predictions for the three prototypes of the papers, as readable tables.
+"""The models' predictions for the bench's robots (the papers' three prototypes unless the bench
+config's [robot] describes others: `models.robot`), as readable tables.
 
 `print_predictions()` (or `predictions_text()`) is what `bench demo` prints before the
 experiments:
@@ -22,19 +23,20 @@ import numpy as np
 
 from models import arm, gccr, notched, stiffness
 
-GCCR_LENGTHS_M = (0.20, 0.35, 0.45, 0.60, 0.75)  # 000 Table 3
 NOTCHED_FORCES_N = (3.0, 5.0, 7.0)  # 002 Fig 12B
 
 
-def _gccr_lines() -> list[str]:
-    p = gccr.load_gccr_params()
+def _gccr_lines(robot: dict) -> list[str]:
+    from bench.experiments._gccr import robot_lengths
+
+    p = gccr.load_gccr_params(robot["gccr"])
     out = [f"GCCR with SAM (paper 000, docs/errata.md readings; EI = {p.ei_nm2:.4g} N·m²,"
            f" Ξ = {p.linear_density_kg_m:.3g} kg/m)"]
     for load in (0.0, p.tip_load_max_n):
         out.append(f"  end load F_cp = {load:.2f} N      a = sag along gravity, b = along the base axis (mm)")
         out.append("   L (m)  M_s (N·m) | paper SAM: a      b    θ0(°) | paper no SAM: a | "
                    "exact SAM: a      b    θ0(°) | exact no SAM: a")
-        for L in GCCR_LENGTHS_M:
+        for L in robot_lengths(robot):
             ps = gccr.paper_shape(L, p, tip_load_n=load, n_points=2)
             pn = gccr.paper_shape(L, p, tip_load_n=load, sam=False, n_points=2)
             es = gccr.exact_shape(L, p, tip_load_n=load, n_points=2)
@@ -60,8 +62,8 @@ def _gccr_lines() -> list[str]:
     return out
 
 
-def _notched_lines() -> list[str]:
-    p = notched.load_notched_params()
+def _notched_lines(robot: dict) -> list[str]:
+    p = notched.load_notched_params(robot["notched"])
     out = [f"Notched continuum robot (paper 002, Algorithm 1; {p.n_joints} joints,"
            f" length {1e3 * p.length_m:.0f} mm)"]
     out.append("   F (N)  direction |  tip x (mm)  tip z (mm)  tip angle (°) | iterations")
@@ -76,8 +78,8 @@ def _notched_lines() -> list[str]:
 ARM_POSTURES_DEG = ((-30.0, -65.0), (0.0, -30.0), (30.0, -30.0), (65.0, 0.0))  # (β1, ψ)
 
 
-def _arm_lines() -> list[str]:
-    p = arm.load_arm_params()
+def _arm_lines(robot: dict) -> list[str]:
+    p = arm.load_arm_params(robot["arm"])
     out = ["Arm with lead-screw cylinders (paper 004; series stiffness eq 13, compliance eq 6–12)"]
     for name, cyl in (("big", p.big_cylinder), ("small", p.small_cylinder)):
         ks = [stiffness.cylinder_stiffness_n_per_m(L, cyl)
@@ -97,16 +99,20 @@ def _arm_lines() -> list[str]:
     return out
 
 
-def print_predictions(file=sys.stdout) -> None:
-    """Print the tables of the three prototypes' model predictions to ``file``."""
-    for block in (_gccr_lines(), _notched_lines(), _arm_lines()):
+def print_predictions(file=sys.stdout, robot: dict | None = None) -> None:
+    """Print the tables of the model predictions of the robot description `robot` (`models.robot`
+    tables; None: the papers' three prototypes) to ``file``."""
+    from models.robot import robot_tables
+
+    robot = robot if robot is not None else robot_tables()
+    for block in (_gccr_lines(robot), _notched_lines(robot), _arm_lines(robot)):
         for line in block:
             print(line, file=file)
         print(file=file)
 
 
-def predictions_text() -> str:
+def predictions_text(robot: dict | None = None) -> str:
     """The tables of :func:`print_predictions` as one string (``bench demo`` prints it)."""
     buf = io.StringIO()
-    print_predictions(buf)
+    print_predictions(buf, robot)
     return buf.getvalue().rstrip("\n")

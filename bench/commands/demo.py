@@ -87,7 +87,11 @@ def run(args) -> int:
 
         preset(args.calibration_preset)  # an unknown name: a clear error before anything runs
     t0 = time.perf_counter()
-    pre = predictions_text()  # the model predictions preamble (bench/analysis/predictions.py)
+    # the model predictions preamble (bench/analysis/predictions.py), of the config's robot
+    from drivers.config import load_config
+
+    robot = load_config(args.config).robot_tables() if args.config else None
+    pre = predictions_text(robot)
     if pre:
         print(pre)
         print()

@@ -58,14 +58,18 @@ _UNIT_SUFFIXES = (("_n_per_um", "N/µm"), ("_mm_per_n", "mm/N"), ("_mm_s", "mm/s
 
 def param(default: Any = dataclasses.MISSING, *, unit: str | None = None, doc: str = "",
           min: float | None = None, max: float | None = None, min_exclusive: bool = False,
-          choices: Sequence[Any] | None = None) -> Any:
+          choices: Sequence[Any] | None = None,
+          robot: str | Callable[[Mapping[str, Any]], Any] | None = None) -> Any:
     """A parameter of a `Params` schema: its unit, range, allowed values and one-line doc.
 
-    Without `default` the value must come from the experiment's TOML ``[params]`` table.
+    Without `default` the value must come from the experiment's TOML ``[params]`` table, or from
+    the robot description (`robot`: ``"gccr.length_min_m"``, a key of a set of the bench config's
+    [robot] tables, `models.robot`; or a function of those tables), used when neither the TOML nor
+    the command line gives the value: the run follows the bench's own robot.
     `unit` None: read from the name's suffix (``settle_s`` → s, ``speed_mm_s`` → mm/s).
     """
     meta = {"unit": unit, "doc": doc, "min": min, "max": max, "min_exclusive": min_exclusive,
-            "choices": tuple(choices) if choices is not None else None}
+            "choices": tuple(choices) if choices is not None else None, "robot": robot}
     if isinstance(default, list):
         value = list(default)
         return field(default_factory=lambda: list(value), metadata=meta)
@@ -85,6 +89,9 @@ class ParamSpec:
     max: float | None = None
     min_exclusive: bool = False
     choices: tuple[Any, ...] | None = None
+    #: where the value comes from when the TOML leaves it out: a key of the robot description
+    #: ("gccr.length_min_m"), "robot" (a function of it) or "" (none)
+    robot: str = ""
 
     def range_text(self) -> str:
         if self.choices:
@@ -145,8 +152,41 @@ class Params:
                 default = f.default_factory()
             out.append(ParamSpec(f.name, _type_name(hints[f.name]), m.get("unit") or unit_of(f.name),
                                  m.get("doc", ""), default, m.get("min"), m.get("max"),
-                                 bool(m.get("min_exclusive")), m.get("choices")))
+                                 bool(m.get("min_exclusive")), m.get("choices"),
+                                 _robot_text(m.get("robot"))))
         return out
+
+    @classmethod
+    def from_robot(cls, values: Mapping[str, Any], robot: Mapping[str, Any] | None) -> dict[str, Any]:
+        """`values` with every parameter bound to the robot description (`param(robot=...)`) that
+        `values` leaves out, read from `robot` (the bench config's robot tables; None: the papers'
+        prototypes, `models.robot.robot_tables()`)."""
+        out = dict(values)
+        bound = [f for f in dataclasses.fields(cls) if f.metadata.get("robot") and f.name not in out]  # type: ignore[arg-type]
+        if bound:
+            if robot is None:
+                from models.robot import robot_tables
+
+                robot = robot_tables()
+            for f in bound:
+                out[f.name] = robot_value(f.metadata["robot"], robot)
+        return out
+
+
+def _robot_text(binding: Any) -> str:
+    return "" if not binding else binding if isinstance(binding, str) else "robot"
+
+
+def robot_value(binding: str | Callable[[Mapping[str, Any]], Any], robot: Mapping[str, Any]) -> Any:
+    """The value of a `param(robot=...)` binding in the robot description `robot`."""
+    if callable(binding):
+        return binding(robot)
+    table, _, key = binding.partition(".")
+    try:
+        return robot[table][key]
+    except KeyError:
+        raise ConfigError(f"param(robot={binding!r}): the robot description has no [robot.{table}] "
+                          f"{key or '(key)'}") from None
 
 
 def unit_of(name: str) -> str:
@@ -275,9 +315,11 @@ class Experiment:
 
     # -- parameters
     def resolve(self, overrides: list[str] | Mapping[str, Any] | None = None, *,
-                demo: bool = False) -> Params:
+                demo: bool = False, robot: Mapping[str, Any] | None = None) -> Params:
         """The TOML's defaults (+ its ``[demo]`` table) + `overrides` (``key=value`` texts, read as
-        TOML values, or a dict), type-checked against the schema, range-checked and validated."""
+        TOML values, or a dict), type-checked against the schema, range-checked and validated.
+        Parameters bound to the robot description and given by none of those come from `robot`
+        (the bench config's `robot_tables()`; None: the papers' prototypes)."""
         values = dict(self.defaults)
         if demo:
             values.update(self.demo)
@@ -294,7 +336,7 @@ class Experiment:
                                   f"{did_you_mean(key, list(names))} (known: {', '.join(sorted(names))}; "
                                   f"see {self._where()})")
             values[key] = value
-        params = self.build_params(values)
+        params = self.build_params(self.params.from_robot(values, robot))
         if self.validate is not None:
             self.validate(params)
         return params
@@ -457,7 +499,8 @@ def read_values(exp: Experiment, module: Any | None = None, path: Path | None = 
                               calibration_demo=None if cal is None else dict(cal),
                               toml_path=toml_path)
     who = f"experiment {exp.name!r}"
-    out.build_params(defaults, where)   # every default typed and in range, no unknown key
+    # every default typed and in range (those of the robot: the prototypes'), no unknown key
+    out.build_params(exp.params.from_robot(defaults, None), where)
     for table, over in (("demo", demo), ("calibration_demo", cal or {})):
         bad = sorted(set(over) - set(exp.params.field_names()))
         if bad:

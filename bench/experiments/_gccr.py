@@ -24,16 +24,58 @@ RODS = ("rod_1", "rod_2", "rod_3")
 MODELS = ("paper", "exact")
 
 
-class GccrRigParams(Params):
-    """The parameters every GCCR experiment has: the rig's motion and its camera measurement."""
+#: the lengths the paper measured (000 Table 3, Fig 12) on its 0.20–0.75 m prototype
+PAPER_LENGTHS_M = (0.20, 0.35, 0.45, 0.60, 0.75)
 
-    l0_m: float = param(min=0.0, min_exclusive=True, doc="minimum length (rods at 0 mm)")
+
+def robot_lengths(robot) -> list[float]:
+    """The paper's measured lengths (Table 3) placed on the robot's own length range: the same
+    fractions of [length_min_m, length_max_m] as on the prototype's [0.20, 0.75] m (for the
+    prototype: Table 3's lengths)."""
+    r = robot["gccr"]
+    lo, hi = PAPER_LENGTHS_M[0], PAPER_LENGTHS_M[-1]
+    return [round(r["length_min_m"] + (L - lo) / (hi - lo) * (r["length_max_m"] - r["length_min_m"]), 6)
+            for L in PAPER_LENGTHS_M]
+
+
+def norm_length_m(run) -> float:
+    """The "%" normaliser of Table 3/4 (docs/errata.md#000-tables-3-and-4): the robot's longest
+    length (0.75 m on the paper's prototype), from the log's robot description."""
+    return float(run.model_params("gccr").get("length_max_m", 0.75))
+
+
+def paper_robot_run(run) -> bool:
+    """The run's GCCR (the log's robot description) is the paper's prototype: its numbers may be set
+    beside the paper's."""
+    return is_paper_robot({"gccr": run.model_params("gccr")})
+
+
+def paper_of(run, value):
+    """`value` (a paper's number) when the run's robot is the paper's prototype, else None."""
+    return value if paper_robot_run(run) else None
+
+
+def is_paper_robot(robot) -> bool:
+    """The bench's GCCR is the paper's prototype (every value of models/params/gccr.toml): only
+    then are its measurements compared with the paper's published numbers."""
+    from models.robot import is_prototype
+
+    return is_prototype(robot, "gccr")
+
+
+class GccrRigParams(Params):
+    """The parameters every GCCR experiment has: the rig's motion and its camera measurement.
+    Those of the robot itself come from the bench's robot description ([robot.gccr]) unless given."""
+
+    l0_m: float = param(min=0.0, min_exclusive=True, doc="minimum length (rods at 0 mm)",
+                        robot="gccr.length_min_m")
     rod_speed_mm_s: float = param(doc="rod actuator speed")
     settle_s: float = param(doc="wait after each change before measuring")
     frames: int = param(doc="camera frames averaged per shape")
-    marker_offset_mm: float = param(doc="marker dots on the robot's surface: its radius toward the camera")
+    marker_offset_mm: float = param(doc="marker dots on the robot's surface: its radius toward the camera",
+                                    robot=lambda r: r["gccr"]["outer_diameter_m"] * 500.0)
     guided_end_mass_kg: float = param(min=0.0, doc="weighed guided end (end plate, rod/cable ends): "
-                                                   "the fits add its weight")
+                                                   "the fits add its weight", robot="gccr.guided_end_mass_kg")
 
 
 def check_lengths(name: str, lengths, p) -> None:

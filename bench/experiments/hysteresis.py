@@ -25,8 +25,10 @@ K = {"sam": 3.18, "nosam": 1.77}  # N/m
 
 class HysteresisParams(g.GccrRigParams):
     paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
-                                   "numbers")
-    length_m: float = param(doc="the robot length of Fig 13")
+                                   "numbers (default: only when the robot is the paper's prototype)",
+                               robot=g.is_paper_robot)
+    length_m: float = param(doc="the robot length of Fig 13 (default: the robot's longest)",
+                            robot="gccr.length_max_m")
     load_max_n: float = param(min=0.0, min_exclusive=True, doc="largest end load")
     load_steps: int = param(doc="steps from 0 to load_max_n (and back)")
     min_fit_load_n: float = param(min=0.0, doc="the linear stiffness is fitted above this load (000 §5.4)")
@@ -84,11 +86,12 @@ def analyse(run: RunLog) -> Scores:
             k = icpt = r2 = float("nan")
         res[key] = (h, k)
         s.add(f"max_hysteresis_{key}", float(h["max_gap"]) * 1000, "mm",
-              doc="largest deflection gap between the branches at equal load", paper=GAP[key])
+              doc="largest deflection gap between the branches at equal load",
+              paper=g.paper_of(run, GAP[key]))
         s.add(f"loop_area_{key}", float(h["loop_area"]) * 1000, "N·mm",
               doc="area of the load–deflection loop")
         s.add(f"k_r_{key}", float(k), "N/m", doc=f"loading-branch slope above {p['min_fit_load_n']:g} N",
-              paper=K[key], **g.paper_flags(g.KR_SAM_NOTE if engaged else g.KR_NOSAM_NOTE))
+              paper=g.paper_of(run, K[key]), **g.paper_flags(g.KR_SAM_NOTE if engaged else g.KR_NOSAM_NOTE))
         s.add(f"k_r_r2_{key}", float(r2), "", doc="R² of that fit")
         k_sec = float(lu[-1] / du[-1]) if du[-1] > 0 else float("nan")
         s.add(f"k_r_secant_{key}", k_sec, "N/m", doc="F_max / ΔX(F_max) on the loading branch (eq 22)")
@@ -99,11 +102,12 @@ def analyse(run: RunLog) -> Scores:
     s.add("hysteresis_ratio", float(gs / gn) if gn > 0 else float("nan"), "", Limit.at_least(1.0),
           basis="paper",
           doc="max hysteresis with SAM / without (paper 26.3/5.2 = 5.1: the SAM's friction adds hysteresis)",
-          paper=GAP["sam"] / GAP["nosam"])
+          paper=g.paper_of(run, GAP["sam"] / GAP["nosam"]))
     ks, kn = res["sam"][1], res["nosam"][1]
     s.add("enhancement", (ks / kn - 1) * 100 if kn > 0 else float("nan"), "%", Limit.at_least(0.0),
           basis="paper",
-          doc="loading-branch slope with SAM / without − 1 (000 §5.4: the SAM must stiffen)", paper=79.6)
+          doc="loading-branch slope with SAM / without − 1 (000 §5.4: the SAM must stiffen)",
+          paper=g.paper_of(run, 79.6))
     if p["paper_checks"] and g.at_paper_condition(p["length_m"], 0.75) \
             and g.at_paper_condition(p["load_max_n"], 0.5):
         # Fig 13's own condition: compare with the published loops where they are consistent (the

@@ -36,7 +36,8 @@ class NotchedShapeParams(Params):
     settle_s: float = param()
     capture_s: float = param(doc="tension sampling per move")
     frames: int = param(doc="camera frames averaged per shape")
-    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius")
+    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius",
+                                    robot=lambda r: r["notched"]["outer_diameter_m"] * 500.0)
     rmse_limit_pct: float = param(min=0.0, doc="static-model RMSE / length: pass band (marginal twice)")
 
 

@@ -26,7 +26,6 @@ from bench.experiments.shape_vs_length import score_shapes
 from bench.running.plan import Checkpoint, Home, Mark, RecordTruth
 
 NAME = "sam-effect"
-L_NORM = 0.75
 TABLE4 = {True: {0.75: (0.021, 2.71, 0.042, 5.56)}, False: {0.75: (0.023, 3.03, 0.051, 6.82)}}
 CD_P, CD_E = 0.097, 0.069  # m
 CD_PL, CD_EL = 12.91, 9.27  # %
@@ -34,8 +33,10 @@ CD_PL, CD_EL = 12.91, 9.27  # %
 
 class SamEffectParams(g.GccrRigParams):
     paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
-                                   "numbers")
-    length_m: float = param(doc="the robot length of Table 4")
+                                   "numbers (default: only when the robot is the paper's prototype)",
+                               robot=g.is_paper_robot)
+    length_m: float = param(doc="the robot length of Table 4 (default: the robot's longest)",
+                            robot="gccr.length_max_m")
     exact_with_guided_end: bool = param(doc='model = "exact": add the guided end\'s weight to the end load')
     model: str = param(choices=g.MODELS, doc="scoring model: paper (eq 8–21) or exact (elastica)")
     ae_limit_pct: float = param(min=0.0, doc="AE_L pass band (marginal +2)")
@@ -77,11 +78,16 @@ def analyse(run: RunLog) -> Scores:
     sag_sam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=True))
     sag_nosam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=False))
     cd_e = sag_nosam - sag_sam
-    s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM", paper=CD_P * 1000)
-    s.add("CD_pL", cd_p / L_NORM * 100, "%", doc="CD_p / 0.75 m", paper=CD_PL)
+    l_norm = g.norm_length_m(run)   # Table 4's numbers only beside its robot (g.paper_of)
+    s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM",
+          paper=g.paper_of(run, CD_P * 1000))
+    s.add("CD_pL", cd_p / l_norm * 100, "%", doc="CD_p / the longest length (0.75 m)",
+          paper=g.paper_of(run, CD_PL))
     s.add("CD_e", cd_e * 1000, "mm", Limit.at_least(0.0), basis="sanity",
-          doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)", paper=CD_E * 1000)
-    s.add("CD_eL", cd_e / L_NORM * 100, "%", doc="CD_e / 0.75 m", paper=CD_EL)
+          doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)",
+          paper=g.paper_of(run, CD_E * 1000))
+    s.add("CD_eL", cd_e / l_norm * 100, "%", doc="CD_e / the longest length (0.75 m)",
+          paper=g.paper_of(run, CD_EL))
     s.add("CD_e_minus_CD_p", (cd_e - cd_p) * 1000, "mm", doc="measured − predicted compensation")
     if p["paper_checks"] and g.at_paper_condition(L, 0.75):  # Table 4: measured compensation vs paper
         g.add_paper_check(s, "CD_e", cd_e * 1000, CD_E * 1000)

@@ -24,7 +24,6 @@ from bench.experiments._descriptor import Experiment, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark
 
 NAME = "shape-vs-length"
-L_NORM = 0.75
 #: Table 3: length → (EE_d m, EE_L %, AE_d m, AE_L %), "%" normalised by 0.75 m
 #: (docs/errata.md#000-tables-3-and-4)
 TABLE3 = {0.20: (0.013, 1.44, 0.011, 1.53), 0.35: (0.010, 1.17, 0.009, 1.22),
@@ -33,7 +32,8 @@ TABLE3 = {0.20: (0.013, 1.44, 0.011, 1.53), 0.35: (0.010, 1.17, 0.009, 1.22),
 
 
 class ShapeParams(g.GccrRigParams):
-    lengths_m: list[float] = param(doc="robot lengths (Table 3)")
+    lengths_m: list[float] = param(doc="robot lengths (Table 3; default: Table 3's on the robot's length "
+                                       "range)", robot=g.robot_lengths)
     exact_with_guided_end: bool = param(doc='model = "exact": add the guided end\'s weight to the end load')
     sam: bool = param(doc="SAM engaged (Table 3: with SAM)")
     model: str = param(choices=g.MODELS, doc="scoring model: paper (eq 8–21) or exact (elastica)")
@@ -73,6 +73,9 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
     with_end = model == "exact" and run.params.get("exact_with_guided_end", False)
     tip_n = float(run.params.get("guided_end_mass_kg", 0.0)) * g.G if with_end else 0.0
     series = {"lengths_m": [], "measured": [], "measured_centreline": [], "predicted": [], "errors": []}
+    l_norm = g.norm_length_m(run)
+    if not g.paper_robot_run(run):   # another robot: nothing of it is the paper's to compare with
+        paper = None
     for L in lengths:
         recs = run.markers_with("shape", length_m=L, sam=sam)
         meas = g.measured_shape(recs)
@@ -90,14 +93,16 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
         # rows where the paper contradicts itself (docs/paper-consistency.md)
         ee_flag = g.paper_flags(None if pv is None else g.pct_note(pv[0], pv[1]))
         ae_flag = g.paper_flags(None if pv is None else g.ae_note(L, sam, pv[2], pv[0]))
-        s.add(f"EE_L075@{tag}", ee_d / L_NORM * 100, "%", Limit.at_most(ee_lim, ee_lim + 2), basis="model",
-              doc="EE_d / 0.75 m (Table 3's normalisation)", paper=None if pv is None else pv[1], **ee_flag)
+        s.add(f"EE_L075@{tag}", ee_d / l_norm * 100, "%", Limit.at_most(ee_lim, ee_lim + 2),
+              basis="model", doc="EE_d / the longest length (0.75 m: Table 3's normalisation)",
+              paper=None if pv is None else pv[1], **ee_flag)
         s.add(f"AE_d@{tag}", ae_d * 1000, "mm", doc="mean distance between the curves, paired by arc length",
               paper=None if pv is None else pv[2] * 1000, **ae_flag)
         s.add(f"AE_L@{tag}", ae_d / L * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), basis="model",
               doc="AE_d / L")
-        s.add(f"AE_L075@{tag}", ae_d / L_NORM * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), basis="model",
-              doc="AE_d / 0.75 m (Table 3's normalisation)", paper=None if pv is None else pv[3], **ae_flag)
+        s.add(f"AE_L075@{tag}", ae_d / l_norm * 100, "%", Limit.at_most(ae_lim, ae_lim + 2),
+              basis="model", doc="AE_d / the longest length (0.75 m: Table 3's normalisation)",
+              paper=None if pv is None else pv[3], **ae_flag)
         series["lengths_m"].append(L)
         series["measured"].append(meas.tolist())
         series["measured_centreline"].append(centre.tolist())

@@ -16,6 +16,7 @@ from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_v
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 from common.errors import ConfigError
+from models.robot import is_prototype
 
 NAME = "spring-calibration"
 PAPER_K_S = 43.8  # N/m, Table 2
@@ -44,7 +45,7 @@ def validate(p: SpringParams) -> None:
 
 def plan(p: dict, info):
     xs = np.linspace(p["extension_min_mm"], p["extension_max_mm"], p["points"])
-    k_nominal = 43.8
+    k_nominal = float((info.robot or {}).get("gccr", {}).get("spring_k_n_m", PAPER_K_S))  # the robot's k_s
     yield Mark("experiment", name=NAME, points=int(p["points"]))
     yield Home(("spring",))
     yield Tare(("spring",))
@@ -73,8 +74,9 @@ def analyse(run: RunLog) -> Scores:
     k = fit["slope"]
     s = Scores(NAME)
     tol = p["tolerance_pct"]
+    paper_k_s = PAPER_K_S if is_prototype(run.model_params_raw, "gccr") else None  # Table 2's spring only
     s.add("k_s", k, "N/m", Limit.within(k_model, k_model * tol / 100, k_model * 2 * tol / 100),
-          basis="paper", doc="spring stiffness, slope of force vs extension (both branches)", paper=PAPER_K_S)
+          basis="paper", doc="spring stiffness, slope of force vs extension (both branches)", paper=paper_k_s)
     s.add("k_s_stderr", fit["slope_stderr"], "N/m", doc="standard error of k_s")
     s.add("k_s_vs_model", rel_error_pct(k, k_model), "%", Limit.at_most(tol, 2 * tol), basis="paper",
           doc=f"|k_s − model k_s| / model k_s (model {k_model:g} N/m)")

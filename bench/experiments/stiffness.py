@@ -24,8 +24,10 @@ K_SAM, K_NOSAM, ENH = 3.18, 1.77, 79.6
 
 class StiffnessParams(g.GccrRigParams):
     paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
-                                   "numbers")
-    lengths_m: list[float] = param(doc="robot lengths (Fig 12)")
+                                   "numbers (default: only when the robot is the paper's prototype)",
+                               robot=g.is_paper_robot)
+    lengths_m: list[float] = param(doc="robot lengths (Fig 12; default: Table 3's on the robot's length "
+                                       "range)", robot=g.robot_lengths)
     load_n: float = param(min=0.0, min_exclusive=True, doc="end load F_cp")
     model: str = param(choices=g.MODELS, doc="model k_r for comparison: paper or exact")
     model_tolerance_pct: float = param(min=0.0,
@@ -87,7 +89,7 @@ def analyse(run: RunLog) -> Scores:
             if not engaged:
                 t = p["model_tolerance_pct"]
                 lim = Limit.at_most(t, 2 * t)
-            at_075 = abs(L - 0.75) < 1e-9
+            at_075 = abs(L - 0.75) < 1e-9 and g.paper_robot_run(run)
             s.add(f"k_r@{L:.2f}m_{key}", k, "N/m", doc="F_cp / ΔX (eq 22)",
                   paper=(K_SAM if engaged else K_NOSAM) if at_075 else None,
                   **g.paper_flags((g.KR_SAM_NOTE if engaged else g.KR_NOSAM_NOTE) if at_075 else None))
@@ -102,7 +104,8 @@ def analyse(run: RunLog) -> Scores:
     enh = (k_sam / k_nosam - 1) * 100 if k_nosam > 0 else float("nan")
     L_last = p["lengths_m"][-1]
     s.add(f"enhancement@{L_last:.2f}m", enh, "%", Limit.at_least(0.0), basis="paper",
-          doc="k_r with SAM / without − 1 at the longest length (the SAM must stiffen)", paper=ENH)
+          doc="k_r with SAM / without − 1 at the longest length (the SAM must stiffen)",
+          paper=g.paper_of(run, ENH))
     if p["paper_checks"] and g.at_paper_condition(L_last, 0.75):  # Fig 12 at 0.75 m: vs the paper
         g.add_paper_check(s, f"enhancement@{L_last:.2f}m", enh, ENH)
     s.truth = run.truth

@@ -12,7 +12,7 @@ from bench.record.messages import ExperimentInfo, RunInfo
 from bench.running.preflight import Preflight, RigInfo
 from common.jsonsafe import json_safe
 from drivers.config import DBC_PATH
-from models.params import PARAMS_DIR, read_toml
+from models.robot import robot_tables
 
 if TYPE_CHECKING:
     from vision.calibration import Calibration
@@ -25,12 +25,10 @@ def calibration_json(cal: Calibration | None) -> dict | None:
     return json_safe(cal.to_dict())
 
 
-def model_param_sets() -> dict:
-    """The bundled model parameter sets (raw TOML tables) for the log's metadata."""
-    out = {}
-    for p in sorted(PARAMS_DIR.glob("*.toml")):
-        out[p.stem], _ = read_toml(p)
-    return out
+def model_param_sets(cfg=None) -> dict:
+    """The robot description the run's models read (raw TOML tables, for the log's metadata): the
+    papers' prototypes with the bench config's [robot] overrides (`models.robot`)."""
+    return robot_tables(getattr(cfg, "robot", None) or {}, str(getattr(cfg, "path", None) or "<config>"))
 
 
 def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Preflight, seed: int,
@@ -44,7 +42,7 @@ def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Prefli
             source=exp.source.to_json() if exp.source is not None else None).to_json(),
         "bench_config": config_dict(rig.config),
         "calibration": calibration or {},
-        "model_params": model_param_sets(),
+        "model_params": model_param_sets(rig.config),
         "run": RunInfo(seed=seed, sim=caps.mode == "sim", planned_steps=len(checked.steps),
                        estimated_s=checked.duration_s, sim_notes=list(caps.notes)).to_json(),
         "truth": caps.truth() if caps.truth is not None else {},

@@ -48,6 +48,8 @@ class RigInfo:
     config_path: str = "<config>"
     camera_frame: Mapping[str, Any] = field(default_factory=dict)  # base_mm, base_axis_plane, up_plane
     extra: Mapping[str, Any] = field(default_factory=dict)  # fixture geometry etc. from the config
+    #: the robot description (`models.robot`: the prototypes with the config's [robot]); {}: not known
+    robot: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def has_tension(self) -> bool:

@@ -36,7 +36,8 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=rig.camera is not None,
                    imu=rig.imu is not None, sim=is_sim,
                    config_path=str((cfg.path if cfg is not None else None) or "<sim config>"),
-                   camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {})
+                   camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {},
+                   robot=_robot(cfg))
 
 
 def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
@@ -49,7 +50,15 @@ def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
         tension = _capacity(cfg.tension)
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=cfg.camera is not None,
                    imu=cfg.imu is not None, sim=sim, config_path=str(cfg.path or "<sim config>"),
-                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {})
+                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {},
+                   robot=_robot(cfg))
+
+
+def _robot(cfg) -> dict:
+    """The robot description of the bench (`models.robot`), for plans that need its geometry."""
+    from bench.record.run_metadata import model_param_sets
+
+    return model_param_sets(cfg)
 
 
 def _capacity(sensor_cfg) -> float | None:

@@ -73,16 +73,18 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py)."""
     exp = experiments.get(name)
     name = exp.name
-    params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
     if own_rig:
-        # preflight on the config first: a missing device, a limit or a dry run opens no device;
-        # the simulated bench then emulates only the devices the plan uses
         if not sim and config is None:
             raise ConfigError("give --sim or --config FILE (a bench config, see drivers/bench.example.toml)")
         if config is not None and not Path(config).exists():
             raise ConfigError(f"bench config {config} not found")
         base = load_sim_config() if config is None else load_config(config)
+    # the parameters of the bench's own robot (its config's [robot] description) unless given
+    params = exp.resolve(overrides, demo=demo, robot=robot_of(base if own_rig else rig.config))
+    if own_rig:
+        # preflight on the config first: a missing device, a limit or a dry run opens no device;
+        # the simulated bench then emulates only the devices the plan uses
         if sim and sim_preset is not None:  # a named plant truth (drivers/sim/presets.py)
             from drivers.sim.presets import apply_preset
 
@@ -182,6 +184,14 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     outcome.scores = scores
     outcome.scores_path = scores.write(out)
     return outcome
+
+
+def robot_of(cfg) -> dict:
+    """The robot description of a bench config (`models.robot`: the papers' prototypes with its
+    [robot] overrides); the prototypes for a config without one (or a test's stand-in)."""
+    from bench.record.run_metadata import model_param_sets
+
+    return model_param_sets(cfg)
 
 
 def _with_mount(fixture, plan):

@@ -76,7 +76,7 @@ from drivers.sim.firmware import (
 from drivers.sim.mavlink_imu import MavlinkImuEmulator
 from drivers.sim.options import SIM_IMU_CONNECTION, SIM_KEYS, SimOptions
 from drivers.sim.plant import Plant
-from drivers.sim.plants import make_plant
+from drivers.sim.plants import make_plant, robot_truth
 from drivers.sim.sim_camera import SimCamera
 
 _instances = itertools.count(1)
@@ -130,6 +130,8 @@ class SimBench:
         self._rng_faults = device_rng(self.seed, "__faults__")
         self.faults = FaultInjector(self, self._rng_faults)
         self.plant_params: dict[str, dict] = {**dict(sim.get("plants", {})), **opts.plants}
+        #: the robot description the plants follow (the papers' prototypes with the config's [robot])
+        self.robot = config.robot_tables() if hasattr(config, "robot_tables") else None
 
         # buses: unique channels per instance, the host config points at them
         self.channels: dict[str, str] = {}
@@ -287,7 +289,8 @@ class SimBench:
         else:
             if fixture not in FIXTURES:
                 raise ConfigError(f"sim: unknown fixture {fixture!r}; known: {', '.join(FIXTURES)}")
-            merged = {**dict(self.plant_params.get(fixture, {})), **params}
+            # the bench's robot description ([robot]), then [sim.plants.<fixture>], then `params`
+            merged = robot_truth(fixture, self.robot, {**dict(self.plant_params.get(fixture, {})), **params})
             try:
                 self.plant = make_plant(fixture, truth=merged or None, seed=self.seed)
             except ValueError as exc:

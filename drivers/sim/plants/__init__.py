@@ -5,7 +5,51 @@ from __future__ import annotations
 from drivers.fixtures import FIXTURES
 from drivers.sim.plant import Plant
 
-__all__ = ["FIXTURES", "make_plant"]
+__all__ = ["FIXTURES", "ROBOT_TRUTH", "make_plant", "robot_truth"]
+
+#: the plants' truths that are the robot description's (`models.robot`): fixture → {truth field:
+#: (parameter set, key path)}. A plant built for a bench follows that bench's [robot] description (the
+#: papers' prototypes by default); [sim.plants.<fixture>] still overrides it (a plant unlike the
+#: model, e.g. the "miscalibrated" preset). The rest of a truth (friction calibration, backlash,
+#: noise) is the plant's own.
+ROBOT_TRUTH: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {
+    "gccr": {"ei_nm2": ("gccr", ("ei_nm2",)), "xi_kg_per_m": ("gccr", ("linear_density_kg_m",)),
+             "tip_mass_kg": ("gccr", ("guided_end_mass_kg",)), "l0_m": ("gccr", ("length_min_m",)),
+             "rod_radius_m": ("gccr", ("rod_offset_m",)), "mu": ("gccr", ("mu",)),
+             "spring_k_n_per_m": ("gccr", ("spring_k_n_m",)),
+             "marker_spacing_m": ("gccr", ("disk_pitch_m",))},
+    "notched": {k: ("notched", (k,)) for k in ("youngs_modulus_pa", "beam_length_m", "beam_thickness_m",
+                                                "beam_depth_m", "n_joints", "disk_height_m", "cable_offset_m",
+                                                "outer_diameter_m")},
+    "spring": {"k_nominal_n_per_m": ("gccr", ("spring_k_n_m",))},
+    "cylinder": {"k_rod_n_per_um": ("arm", ("small_cylinder", "rod_stiffness_n_per_um")),
+                 "k_nut_n_per_um": ("arm", ("small_cylinder", "nut_stiffness_n_per_um")),
+                 "k_bearing_n_per_um": ("arm", ("small_cylinder", "bearing_stiffness_n_per_um")),
+                 "screw_modulus_pa": ("arm", ("small_cylinder", "screw_modulus_pa")),
+                 "screw_root_diameter_m": ("arm", ("small_cylinder", "screw_root_diameter_m")),
+                 "screw_free_length_at_home_m": ("arm", ("small_cylinder", "screw_free_length_at_min_m"))},
+}
+
+
+def robot_truth(fixture: str, robot: dict | None, overrides: dict | None = None) -> dict:
+    """The truth of `fixture`'s plant from the robot description `robot` (`models.robot` tables;
+    None: nothing from it), with `overrides` ([sim.plants.<fixture>]) on top; an override given by
+    an alias of a field (the GCCR's model names, e.g. spring_k_n_m) replaces that field too."""
+    out: dict = {}
+    for field, (table, path) in ROBOT_TRUTH.get(fixture, {}).items() if robot else ():
+        v = (robot or {}).get(table, {})
+        for k in path:
+            v = v[k]
+        out[field] = v
+    over = dict(overrides or {})
+    if fixture == "gccr":
+        from drivers.sim.plants.gccr import ALIASES
+
+        for alias, key in ALIASES.items():
+            if alias in over:
+                out.pop(key, None)
+    out.update(over)
+    return out
 
 
 def _classes() -> dict:

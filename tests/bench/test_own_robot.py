@@ -1,0 +1,102 @@
+"""Issue 18, "Your own robot": the bench config's [robot] description is what the models, the
+experiments' parameters and predictions, and the simulated plant read (examples/own-robot: a
+0.5 m GCCR); the papers' prototypes stay the default."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from bench import experiments
+from bench.backends.compose import open_bench
+from bench.running.runner import run_experiment
+from common.errors import ConfigError
+from drivers.config import load_config, load_sim_config, parse_config
+
+ROOT = Path(__file__).resolve().parents[2]
+OWN = ROOT / "examples" / "own-robot" / "bench.sim.toml"
+
+
+def _with_robot(robot: dict):
+    raw = dict(load_sim_config().raw)
+    raw["robot"] = robot
+    return parse_config(raw, source="lab.toml")
+
+
+def test_a_bad_description_is_an_error_of_the_config():
+    with pytest.raises(ConfigError, match=r"lab\.toml: \[robot\.gccr\].*ei_nm3.*ei_nm2"):
+        _with_robot({"gccr": {"ei_nm3": 0.3}})          # unknown key, with a did-you-mean
+    with pytest.raises(ConfigError, match=r"\[robot\.gccr\].*ei_nm2.*> 0"):
+        _with_robot({"gccr": {"ei_nm2": -1.0}})
+    with pytest.raises(ConfigError, match=r"\[robot\.gccr\].*length_max_m.*length_min_m"):
+        _with_robot({"gccr": {"length_max_m": 0.1}})     # a check across keys
+    with pytest.raises(ConfigError, match=r"\[robot\].*gcrr.*gccr"):
+        _with_robot({"gcrr": {"mu": 0.1}})
+    with pytest.raises(ConfigError, match=r"\[robot\.notched\].*n_joints"):
+        _with_robot({"notched": {"n_joints": 0}})
+
+
+def test_the_description_sets_the_parameters_and_the_plant():
+    cfg = load_config(OWN)
+    robot = cfg.robot_tables()
+    assert robot["gccr"]["length_max_m"] == 0.5
+    assert robot["notched"] == load_sim_config().robot_tables()["notched"]   # what it leaves out
+    svl = experiments.get("shape-vs-length").resolve(robot=robot)
+    assert svl.l0_m == 0.15 and svl.marker_offset_mm == pytest.approx(35.0)
+    assert svl.guided_end_mass_kg == 0.005
+    assert svl.lengths_m[0] == 0.15 and svl.lengths_m[-1] == 0.5 and len(svl.lengths_m) == 5
+    hyst = experiments.get("hysteresis").resolve(robot=robot)
+    assert hyst.length_m == 0.5 and hyst.paper_checks is False   # not the paper's robot: no paper checks
+    # the prototype is the default, and the command line still wins over the description
+    assert experiments.get("hysteresis").resolve().length_m == 0.75
+    assert experiments.get("hysteresis").resolve(["length_m=0.4"], robot=robot).length_m == 0.4
+
+    rig = open_bench(cfg, mode="sim", seed=3)
+    try:
+        rig.sim.mount("gccr")
+        t = rig.sim.bench.plant.t
+        assert (t.ei_nm2, t.l0_m, t.rod_radius_m, t.spring_k_n_per_m, t.marker_spacing_m, t.tip_mass_kg) == \
+            (0.1767, 0.15, 0.035, 60.0, 0.04, 0.005)
+        rig.sim.mount("spring")
+        assert rig.sim.bench.plant.t.k_nominal_n_per_m == 60.0
+    finally:
+        rig.close()
+
+
+def test_sim_plants_override_the_description():
+    cfg = _with_robot({"gccr": {"ei_nm2": 0.3}}).variant(
+        "plant", lambda raw: raw["sim"].setdefault("plants", {}).update({"gccr": {"ei_nm2": 0.35,
+                                                                                 "spring_k_n_m": 50.0}}))
+    rig = open_bench(cfg, mode="sim", seed=1)
+    try:
+        rig.sim.mount("gccr")
+        t = rig.sim.bench.plant.t
+        assert t.ei_nm2 == 0.35 and t.spring_k_n_per_m == 50.0 and t.mu == 0.128
+    finally:
+        rig.close()
+
+
+def test_own_robot_is_scored_against_its_own_model(tmp_path):
+    """A 0.5 m GCCR: the log records its description, the plant is that robot, and the verdicts
+    are against the model of that robot; scored against the prototype's model the same log fails.
+    (SAM disengaged, the exact elastica: the shape is EI's and Ξ's, not the SAM friction's.)"""
+    out = run_experiment("shape-vs-length", config=str(OWN), sim=True, seed=2, demo=True, progress=False,
+                         out_dir=tmp_path, print_fn=lambda *a: None,
+                         overrides=["lengths_m=[0.15, 0.5]", "imu=false", "sam=false", "model=exact",
+                                    "exact_with_guided_end=true"])
+    s = out.scores
+    assert s.verdict == "pass", [(m.name, m.value, m.verdict) for m in s.measurements]
+    assert s.get("AE_L@0.50m").paper is None   # nothing of the paper's to compare with
+    import bench.record
+
+    log = bench.record.open_log(out.log_path)
+    try:
+        md = log.metadata
+        assert md["model_params"]["gccr"]["ei_nm2"] == 0.1767
+        assert md["truth"]["plant"]["ei_nm2"] == 0.1767 and md["truth"]["plant"]["l0_m"] == 0.15
+        proto = load_sim_config().robot_tables()["gccr"]
+        wrong = experiments.get("shape-vs-length").score(log, {"gccr": proto})
+    finally:
+        log.close()
+    assert s.get("EE_L@0.50m").value < 0.5 and wrong.get("EE_L@0.50m").verdict == "fail"
