@@ -44,11 +44,16 @@ def run(args) -> int:
     print(f"  fixture  {e.fixture or 'any'};  paper {e.paper or 'none'}")
     print("  parameters:")
     specs = e.params.schema()
+    robot = e.params.from_robot({}, None)   # the robot-bound values on the papers' prototypes
     w = max((len(s.name) for s in specs), default=4)
     for s in specs:
         default = e.defaults.get(s.name, s.default)
         demo = e.demo.get(s.name)
         shown = "—" if default is _missing() else json.dumps(default)
+        if s.robot and s.name not in e.defaults:   # from the bench's robot description
+            shown = f"robot: {json.dumps(robot[s.name])}"
+            if s.robot != "robot":
+                shown += f" ({s.robot})"
         line = f"    {s.name:<{w}}  {s.type:<11} {s.unit or '-':<5} {shown}"
         if demo is not None:
             line += f"  (demo {json.dumps(demo)})"

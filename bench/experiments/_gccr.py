@@ -45,9 +45,9 @@ def norm_length_m(run) -> float:
 
 
 def paper_robot_run(run) -> bool:
-    """The run's GCCR (the log's robot description) is the paper's prototype: its numbers may be set
-    beside the paper's."""
-    return is_paper_robot({"gccr": run.model_params("gccr")})
+    """The run's GCCR (the robot description the log recorded, not a re-scoring's fitted values) is
+    the paper's prototype: its numbers may be set beside the paper's."""
+    return is_paper_robot({"gccr": run.model_params_raw.get("gccr") or {}})
 
 
 def paper_of(run, value):

@@ -81,12 +81,12 @@ def analyse(run: RunLog) -> Scores:
     l_norm = g.norm_length_m(run)   # Table 4's numbers only beside its robot (g.paper_of)
     s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM",
           paper=g.paper_of(run, CD_P * 1000))
-    s.add("CD_pL", cd_p / l_norm * 100, "%", doc="CD_p / the longest length (0.75 m)",
+    s.add("CD_pL", cd_p / l_norm * 100, "%", doc=f"CD_p / {l_norm:g} m",
           paper=g.paper_of(run, CD_PL))
     s.add("CD_e", cd_e * 1000, "mm", Limit.at_least(0.0), basis="sanity",
           doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)",
           paper=g.paper_of(run, CD_E * 1000))
-    s.add("CD_eL", cd_e / l_norm * 100, "%", doc="CD_e / the longest length (0.75 m)",
+    s.add("CD_eL", cd_e / l_norm * 100, "%", doc=f"CD_e / {l_norm:g} m",
           paper=g.paper_of(run, CD_EL))
     s.add("CD_e_minus_CD_p", (cd_e - cd_p) * 1000, "mm", doc="measured − predicted compensation")
     if p["paper_checks"] and g.at_paper_condition(L, 0.75):  # Table 4: measured compensation vs paper

@@ -95,10 +95,19 @@ def validate(p) -> None:
 
 
 # ------------------------------------------------------------------------------ models
-def _gccr_params():
+def _gccr_params(robot=None):
+    """The GCCR of the bench's robot description (`info.robot`, a log's `model_params_raw`; None or
+    {}: the paper's prototype)."""
     from models.gccr import load_gccr_params
 
-    return load_gccr_params()
+    return load_gccr_params(robot["gccr"]) if robot and "gccr" in robot else load_gccr_params()
+
+
+def _notched_params(robot=None):
+    """The notched robot of the bench's robot description (as `_gccr_params`)."""
+    from models.notched import load_notched_params
+
+    return load_notched_params(robot["notched"]) if robot and "notched" in robot else load_notched_params()
 
 
 def _gccr_kw(p: dict) -> dict:
@@ -162,11 +171,11 @@ class NotchedCurve:
         return self.at(self.force_for_lateral(lateral_mm))
 
 
-def targets_mm(p: dict) -> list[np.ndarray]:
-    """The target tip points (robot frame mm) of the run's parameters."""
+def targets_mm(p: dict, robot=None) -> list[np.ndarray]:
+    """The target tip points (robot frame mm) of the run's parameters (on the robot `robot`)."""
     if p["robot"] == "gccr":
         return [np.array([x, y], float) for x, y in zip(p["targets_x_mm"], p["targets_y_mm"])]
-    curve = NotchedCurve()
+    curve = NotchedCurve(_notched_params(robot))
     return [curve.target(v) for v in p["targets_lateral_mm"]]
 
 
@@ -184,8 +193,8 @@ def plan(p: dict, info):
         yield from _plan_notched(p, info)
 
 
-def _capture(p: dict, i: int, it: int, target, model_mm=None):
-    offset = _marker_offset_mm(p)
+def _capture(p: dict, i: int, it: int, target, model_mm=None, robot=None):
+    offset = _marker_offset_mm(p, robot)
     overlay = {"target_robot_mm": [list(map(float, target))]}
     if model_mm is not None:
         overlay["model_robot_mm"] = np.asarray(model_mm, float).tolist()
@@ -193,19 +202,17 @@ def _capture(p: dict, i: int, it: int, target, model_mm=None):
                         frames=p["frames"], overlay=overlay)
 
 
-def _marker_offset_mm(p: dict) -> float:
+def _marker_offset_mm(p: dict, robot=None) -> float:
     """Marker dots sit on the robot's surface: its outer radius toward the camera."""
     if p["robot"] == "gccr":
-        return 0.5 * _gccr_params().outer_diameter_m * 1000.0
-    from models.notched import load_notched_params
-
-    return 0.5 * load_notched_params().outer_diameter_m * 1000.0
+        return 0.5 * _gccr_params(robot).outer_diameter_m * 1000.0
+    return 0.5 * _notched_params(robot).outer_diameter_m * 1000.0
 
 
 def _plan_gccr(p: dict, info):
     from models.gccr_bending import bent_shape_m, bent_tip, inverse_tip, rod_positions_mm, tip_jacobian
 
-    params = _gccr_params()
+    params = _gccr_params(info.robot)
     kw = _gccr_kw(p)
     tol = p["tolerance_mm"]
     lmax = min((info.actuators[r].limits_mm[1] for r in g.RODS if r in info.actuators), default=600.0)
@@ -213,7 +220,7 @@ def _plan_gccr(p: dict, info):
     yield Home(g.RODS)
     yield from g.sam(False)  # the SAM's stick-slip is not in the feed-forward model
     yield from g.hang(0.0)
-    for i, target in enumerate(targets_mm(p)):
+    for i, target in enumerate(targets_mm(p, info.robot)):
         L, th, res = inverse_tip(target / 1000.0, params, bounds=bounds, **kw)
         u = np.array([L, th])
         yield Mark("target", target=i, target_mm=target.tolist(), length_m=L, theta_rad=th,
@@ -226,7 +233,7 @@ def _plan_gccr(p: dict, info):
             yield Mark("length", length_m=float(pos.mean() / 1000.0 + params.length_min_m))  # it grows
             yield Wait(p["settle_s"])
             model = bent_shape_m(bent_tip(u[0], u[1], params, **kw)) * 1000.0
-            r = yield _capture(p, i, it, target, model)
+            r = yield _capture(p, i, it, target, model, info.robot)
             tip = _tip(r)
             if tip is None or it == p["max_iterations"]:  # a dry run's placeholder; the budget
                 break
@@ -266,7 +273,7 @@ def seek_force(target_n: float, x: float, comp: float, p: dict, lo_hi, tags: dic
 
 def _plan_notched(p: dict, info):
     lo, hi = info.actuators[DRIVE].limits_mm if DRIVE in info.actuators else (0.0, 50.0)
-    curve = NotchedCurve()
+    curve = NotchedCurve(_notched_params(info.robot))
     tol = p["notched_tolerance_mm"]
     yield Home((DRIVE,))
     yield Tare((TENSION,))
@@ -281,7 +288,7 @@ def _plan_notched(p: dict, info):
         for it in range(p["max_iterations"] + 1):
             yield Mark("command", target=i, it=it, drive_mm=x, drive_force_n=force)
             yield Wait(p["settle_s"])
-            r = yield _capture(p, i, it, target, _notched_model_mm(curve.params, force))
+            r = yield _capture(p, i, it, target, _notched_model_mm(curve.params, force), info.robot)
             tip = _tip(r)
             if tip is None or it == p["max_iterations"]:
                 break
@@ -332,7 +339,7 @@ def analyse(run: RunLog) -> Scores:
     p = run.params
     s = Scores(NAME)
     tol = p["tolerance_mm"] if p["robot"] == "gccr" else p["notched_tolerance_mm"]
-    targets = targets_mm(p)
+    targets = targets_mm(p, run.model_params_raw)
     starts = {e.get("target"): e["t_s"] for e in run.events if e.get("kind") == "target"}
     open_e, closed_e, rows = [], [], []
     for i, target in enumerate(targets):
@@ -392,13 +399,14 @@ def model_shapes(run) -> dict[float, np.ndarray]:
     p = run.params
     cmds = {(e.get("target"), e.get("it")): e for e in run.events if e.get("kind") == "command"}
     out = {}
-    curve = NotchedCurve() if p["robot"] == "notched" else None
+    robot = run.model_params_raw
+    curve = NotchedCurve(_notched_params(robot)) if p["robot"] == "notched" else None
     for r in run.markers_with("track"):
         c = cmds.get((r.tags.get("target"), r.tags.get("it")))
         if c is None:
             continue
         if curve is None:
-            out[r.frame_t_s] = bent_shape_m(bent_tip(c["length_m"], c["theta_rad"], _gccr_params(),
+            out[r.frame_t_s] = bent_shape_m(bent_tip(c["length_m"], c["theta_rad"], _gccr_params(robot),
                                                      **_gccr_kw(p))) * 1000.0
         else:
             out[r.frame_t_s] = _notched_model_mm(curve.params, c["drive_force_n"])

@@ -94,14 +94,14 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
         ee_flag = g.paper_flags(None if pv is None else g.pct_note(pv[0], pv[1]))
         ae_flag = g.paper_flags(None if pv is None else g.ae_note(L, sam, pv[2], pv[0]))
         s.add(f"EE_L075@{tag}", ee_d / l_norm * 100, "%", Limit.at_most(ee_lim, ee_lim + 2),
-              basis="model", doc="EE_d / the longest length (0.75 m: Table 3's normalisation)",
+              basis="model", doc=f"EE_d / {l_norm:g} m (Table 3's normalisation)",
               paper=None if pv is None else pv[1], **ee_flag)
         s.add(f"AE_d@{tag}", ae_d * 1000, "mm", doc="mean distance between the curves, paired by arc length",
               paper=None if pv is None else pv[2] * 1000, **ae_flag)
         s.add(f"AE_L@{tag}", ae_d / L * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), basis="model",
               doc="AE_d / L")
         s.add(f"AE_L075@{tag}", ae_d / l_norm * 100, "%", Limit.at_most(ae_lim, ae_lim + 2),
-              basis="model", doc="AE_d / the longest length (0.75 m: Table 3's normalisation)",
+              basis="model", doc=f"AE_d / {l_norm:g} m (Table 3's normalisation)",
               paper=None if pv is None else pv[3], **ae_flag)
         series["lengths_m"].append(L)
         series["measured"].append(meas.tolist())

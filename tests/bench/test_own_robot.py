@@ -100,3 +100,17 @@ def test_own_robot_is_scored_against_its_own_model(tmp_path):
     finally:
         log.close()
     assert s.get("EE_L@0.50m").value < 0.5 and wrong.get("EE_L@0.50m").verdict == "fail"
+
+
+def test_the_docs_robot_table_is_a_working_description():
+    """docs/api.md "Your own robot": its [robot] example is a valid description, each key landing."""
+    import re
+    import tomllib
+
+    text = (ROOT / "docs" / "api.md").read_text(encoding="utf-8")
+    part = text[text.index("## Your own robot"):]
+    robot = tomllib.loads(re.search(r"```toml\n(.*?)```", part, re.S).group(1))["robot"]
+    tables = _with_robot(robot).robot_tables()
+    assert tables["gccr"]["length_max_m"] == 0.5 and tables["notched"]["n_joints"] == 9
+    assert tables["arm"]["small_cylinder"]["nut_stiffness_n_per_um"] == 1800.0
+    assert tables["arm"]["small_cylinder"]["rod_stiffness_n_per_um"] == 1416.0   # left out: the prototype's
