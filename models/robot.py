@@ -4,10 +4,12 @@ A bench config's ``[robot]`` table describes the lab's own robots, one sub-table
 parameter set of `models.params` — ``[robot.gccr]`` (the GCCR of 000: lengths, rod offset and
 count, disk pitch, EI or E and I, Ξ, spring rate, friction coefficient, guided end),
 ``[robot.notched]`` (the segment geometry of 002 Table 2, its ``[robot.notched.friction_rig]``)
-and ``[robot.arm]`` (004: the links and the cylinders' stiffness chain, ``[robot.arm.small_cylinder]``).
+and ``[robot.arm]`` (004: the links and the cylinders' stiffness chain,
+``[robot.arm.small_cylinder]``).
 Each key overrides the shipped default, the papers' prototype (``models/params/*.toml``); what a
-sub-table leaves out keeps the prototype's value. The merged tables are what the models, the
-experiments' predictions (through the run log's ``model_params``) and the simulated plants read.
+sub-table leaves out keeps the prototype's value — but a GCCR given by its rods (``rod_e_pa``,
+``rod_i_m4``, ``n_rods``) without ``ei_nm2`` gets E_e I_e = n E_i I_i (000 eq 7). The merged
+tables are what the models, the experiments' predictions (through the run log's ``model_params``) and the simulated plants read.
 
 `robot_tables(overrides)` merges and checks them (every error names ``[robot.NAME]``, the key
 and the file); `is_prototype(tables, name)` says whether a set is still the paper's.
@@ -76,6 +78,9 @@ def robot_tables(overrides: Mapping[str, Any] | None = None, source: str = "<con
         if not isinstance(over, Mapping):
             raise ParamError(f"{source}: [robot] {name}: must be a table ([robot.{name}]), got {over!r}")
         tables[name] = _merge(tables[name], over)
+        if name == "gccr" and "ei_nm2" not in over and {"n_rods", "rod_e_pa", "rod_i_m4"} & set(over):
+            t = tables[name]   # "EI or E and I": the rods' data give E_e I_e = n E_i I_i (000 eq 7)
+            t["ei_nm2"] = float(t["n_rods"] * t["rod_e_pa"] * t["rod_i_m4"])
         try:
             _loader(name)(tables[name])
         except ParamError as exc:   # "<dict>: key: ..." → the config file and the table

@@ -114,3 +114,12 @@ def test_the_docs_robot_table_is_a_working_description():
     assert tables["gccr"]["length_max_m"] == 0.5 and tables["notched"]["n_joints"] == 9
     assert tables["arm"]["small_cylinder"]["nut_stiffness_n_per_um"] == 1800.0
     assert tables["arm"]["small_cylinder"]["rod_stiffness_n_per_um"] == 1416.0   # left out: the prototype's
+
+
+def test_a_gccr_given_by_its_rods_and_a_rod_count_the_plant_cannot_simulate():
+    t = _with_robot({"gccr": {"rod_i_m4": 1.0e-12}}).robot_tables()["gccr"]
+    assert t["ei_nm2"] == pytest.approx(3 * 7.5e10 * 1.0e-12)     # E and I → EI (000 eq 7)
+    t = _with_robot({"gccr": {"rod_i_m4": 1.0e-12, "ei_nm2": 0.3}}).robot_tables()["gccr"]
+    assert t["ei_nm2"] == 0.3                                      # EI given: a calibrated value wins
+    with pytest.raises(ConfigError, match="n_rods = 4.*three rods"):   # the sim bench mounts the GCCR
+        open_bench(_with_robot({"gccr": {"n_rods": 4}}), mode="sim", seed=1)

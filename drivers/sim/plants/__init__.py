@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from common.errors import ConfigError
 from drivers.fixtures import FIXTURES
 from drivers.sim.plant import Plant
 
@@ -36,6 +37,10 @@ def robot_truth(fixture: str, robot: dict | None, overrides: dict | None = None)
     None: nothing from it), with `overrides` ([sim.plants.<fixture>]) on top; an override given by
     an alias of a field (the GCCR's model names, e.g. spring_k_n_m) replaces that field too."""
     out: dict = {}
+    if fixture == "gccr" and robot and robot.get("gccr", {}).get("n_rods", 3) != 3:
+        raise ConfigError(f"[robot.gccr] n_rods = {robot['gccr']['n_rods']}: the simulated GCCR plant has "
+                          "the three rods of 000's prototype (three rod actuators); the models take any "
+                          "count, the simulation does not")
     for field, (table, path) in ROBOT_TRUTH.get(fixture, {}).items() if robot else ():
         v = (robot or {}).get(table, {})
         for k in path:
