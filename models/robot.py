@@ -9,7 +9,8 @@ and ``[robot.arm]`` (004: the links and the cylinders' stiffness chain,
 Each key overrides the shipped default, the papers' prototype (``models/params/*.toml``); what a
 sub-table leaves out keeps the prototype's value — but a GCCR given by its rods (``rod_e_pa``,
 ``rod_i_m4``, ``n_rods``) without ``ei_nm2`` gets E_e I_e = n E_i I_i (000 eq 7). The merged
-tables are what the models, the experiments' predictions (through the run log's ``model_params``) and the simulated plants read.
+tables are what the models, the experiments' predictions (through the run log's ``model_params``)
+and the simulated plants read.
 
 `robot_tables(overrides)` merges and checks them (every error names ``[robot.NAME]``, the key
 and the file); `is_prototype(tables, name)` says whether a set is still the paper's.
