@@ -23,6 +23,7 @@ from bench.record.messages import (
     CaptureMessage,
     MarkersMessage,
 )
+from bench.record.outcome import outcome_of_events
 from common.errors import ConfigError, RecordingError
 
 
@@ -105,9 +106,14 @@ class RunLog:
             self.truth = dict(mounts[-1].get("truth", {}))
         self.complete = bool(getattr(log, "complete", True))
         self.faulted = any(e.get("kind") in ("run_faulted", "run_aborted") for e in self.events)
-        if not any(e.get("kind") == "run_end" for e in self.events):
-            why = getattr(log, "problem", None) or "the run did not finish (no run_end event)"
-            raise RecordingError(f"{getattr(log, 'path', 'log')}: cannot score an unfinished run: {why}")
+        outcome = outcome_of_events(self.events)
+        if not outcome.complete:
+            from bench.record.outcome import integrity
+
+            state = integrity(log)
+            damaged = "" if state == "intact" else f"; the file is {state}"
+            raise RecordingError(f"{getattr(log, 'path', 'log')}: not scored: the run did not complete "
+                                 f"(outcome: {outcome.text()}){damaged}")
         if experiment is not None:
             try:
                 self.params = experiment.build_params(recorded, where="the log's recorded parameters")

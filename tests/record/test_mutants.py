@@ -9,6 +9,7 @@ import contextlib
 import io
 import json
 import random
+import re
 import struct
 import sys
 from pathlib import Path
@@ -27,6 +28,8 @@ from bench.record.records import chunk_at, chunk_records, frame, records  # noqa
 from bench.running.runner import run_experiment  # noqa: E402
 
 SHORT = {"points": 4, "settle_s": 0.1, "capture_s": 0.1}
+#: a Python class name where a message should speak in words
+CLASS_NAME = re.compile(r"\b[A-Z][a-z]+(?:[A-Z][a-z]+)*(?:Error|Exception)\b")
 N_MUTANTS = 200
 
 
@@ -107,12 +110,14 @@ def run_cli(argv) -> tuple[int, str]:
     return rc, out.getvalue() + err.getvalue()
 
 
+@pytest.mark.timeout(300)   # 200 mutants through five commands: ~25 s on a quiet 2-core machine
 def test_seeded_mutants_through_every_log_command(run_log, tmp_path):
     path, data = run_log
     offsets, chunks = layout(data)
     assert len(chunks) >= 5
     rnd = random.Random(2026)
     kinds: dict[str, int] = {}
+    partial = {True: 0, False: 0}
     for i in range(N_MUTANTS):
         kind, mutant = mutate(data, rnd, offsets, chunks)
         if mutant == data:
@@ -130,11 +135,23 @@ def test_seeded_mutants_through_every_log_command(run_log, tmp_path):
             if rc == 0:
                 assert open_log(tmp_path / f"r{i}.mcap").complete
                 assert "the source was complete" not in text, (where, text)
+            # a damaged log is never scored (exit 2, nothing written, said in words)
             rc, text = run_cli(["replay", str(m), "--out", str(tmp_path / f"p{i}"), "--jobs", "1"])
-            assert rc in (0, 1, 2), (where, text)
+            assert rc == 2, (where, rc, text)
+            assert not (tmp_path / f"p{i}").exists() and not CLASS_NAME.search(text), (where, text)
+            if i % 4 == 0 and (tmp_path / f"r{i}.mcap").exists():   # what recover kept: partial, never a pass
+                rc, text = run_cli(["replay", str(tmp_path / f"r{i}.mcap"), "--out", str(tmp_path / f"q{i}"),
+                                    "--jobs", "1"])
+                assert rc in (0, 1, 2), (where, text)
+                for f in (tmp_path / f"q{i}").glob("*.scores.json"):
+                    scores = json.loads(f.read_text())
+                    partial[scores.get("partial") is not None] += 1
+                    assert scores.get("partial") and scores["verdict"] != "pass", (where, scores)
             rc, text = run_cli(["export", str(m), "--can", str(tmp_path / f"e{i}.blf"),
                                 "--csv", str(tmp_path / f"c{i}")])
             assert rc in (0, 2), (where, text)
+            if rc == 2:   # an export that fails writes nothing
+                assert not (tmp_path / f"e{i}.blf").exists() and not (tmp_path / f"c{i}").exists(), where
         except AssertionError:
             raise
         except BaseException as exc:  # a traceback: what the issue forbids
@@ -144,6 +161,7 @@ def test_seeded_mutants_through_every_log_command(run_log, tmp_path):
             assert not p.name.endswith(".tmp") and ".tmp." not in p.name, (where, p.name)
         m.unlink()
     assert len(kinds) == 7 and sum(kinds.values()) > 170, kinds
+    assert partial[True] > 5 and partial[False] == 0, partial    # recovered logs were scored, as partial
 
 
 def test_info_verifies_chunks_and_names_what_is_corrupt(run_log, tmp_path, capsys):
@@ -352,3 +370,54 @@ def test_recover_resynchronises_after_broken_framing(run_log, tmp_path, capsys):
     assert cli(["recover", str(bad), "-o", str(tmp_path / "fixed.mcap")]) == 0
     assert "dropped: bytes" in capsys.readouterr().out
     assert open_log(tmp_path / "fixed.mcap").message_count == total - lost
+
+
+# -- crafted chunk indexes: the summary's CRC recomputed, so only the indexes themselves are wrong --
+def _with_summary_crc(b: bytearray) -> bytes:
+    """The footer's summary CRC made to match the (edited) summary section again."""
+    import zlib
+
+    foot = len(b) - 8 - 29                                   # the footer record before the closing magic
+    summary_start = struct.unpack_from("<Q", b, foot + 9)[0]
+    struct.pack_into("<I", b, foot + 25, zlib.crc32(b[summary_start:foot + 25]))
+    return bytes(b)
+
+
+def _chunk_indexes(data: bytes) -> list:
+    return [r for r in records(data, 8, len(data) - 8) if r.op == 0x08]
+
+
+def crafted_indexes(data: bytes) -> dict[str, bytes]:
+    idx = _chunk_indexes(data)
+    _, chunks = layout(data)
+    out = {}
+    b = bytearray(data)                  # index 1 points at chunk 0: chunk 1 unindexed, chunk 0 twice
+    struct.pack_into("<Q", b, idx[1].offset + 9 + 16, chunks[0][0])
+    out["pointing at another chunk"] = _with_summary_crc(b)
+    b = bytearray(data)                  # index 2 points into the middle of chunk 2
+    struct.pack_into("<Q", b, idx[2].offset + 9 + 16, chunks[2][0] + 7)
+    out["pointing inside a chunk"] = _with_summary_crc(b)
+    b = bytearray(data)                  # index 3 says its chunk is twice as long
+    off = idx[3].offset + 9 + 24
+    struct.pack_into("<Q", b, off, 2 * struct.unpack_from("<Q", b, off)[0])
+    out["with a wrong length"] = _with_summary_crc(b)
+    return out
+
+
+def test_crafted_chunk_indexes_are_never_scored_or_half_exported(run_log, tmp_path):
+    path, data = run_log
+    assert len(_chunk_indexes(data)) >= 4
+    for what, mutant in crafted_indexes(data).items():
+        m = tmp_path / "crafted.mcap"
+        m.write_bytes(mutant)
+        rc, text = run_cli(["info", str(m)])
+        assert rc in (1, 2) and "integrity:    intact" not in text, (what, text)
+        out = tmp_path / f"rp-{len(what)}"
+        rc, text = run_cli(["replay", str(m), "--out", str(out), "--jobs", "1"])
+        assert rc == 2 and not out.exists(), (what, rc, text)
+        assert "Traceback" not in text and not CLASS_NAME.search(text), (what, text)
+        can_out, csv_out = tmp_path / f"e-{len(what)}.csv", tmp_path / f"c-{len(what)}"
+        rc, text = run_cli(["export", str(m), "--can", str(can_out), "--csv", str(csv_out)])
+        assert rc in (0, 2), (what, text)
+        if rc == 2:
+            assert not can_out.exists() and not csv_out.exists(), (what, text)
