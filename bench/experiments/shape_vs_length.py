@@ -119,8 +119,8 @@ def analyse(run: RunLog) -> Scores:
     ae = [e["AE_d"] / L for e, L in zip(series["errors"], series["lengths_m"])]
     lim = p["ae_limit_pct"]
     s.add("AE_L_max", float(np.nanmax(ae)) * 100, "%", Limit.at_most(lim, lim + 2), basis="model",
-          doc="largest AE_d / L over the lengths (paper: within 5.65 %)", paper=5.65,
-          **g.paper_flags(g.ae_note(0.75, True, 0.042, 0.021)))
+          doc="largest AE_d / L over the lengths (paper: within 5.65 %)", paper=g.paper_of(run, 5.65),
+          **g.paper_flags(g.ae_note(0.75, True, 0.042, 0.021) if g.paper_robot_run(run) else None))
     if p["imu"]:
         from models.gccr import exact_shape, paper_shape
 

@@ -87,7 +87,7 @@ def test_own_robot_is_scored_against_its_own_model(tmp_path):
                                     "exact_with_guided_end=true"])
     s = out.scores
     assert s.verdict == "pass", [(m.name, m.value, m.verdict) for m in s.measurements]
-    assert s.get("AE_L@0.50m").paper is None   # nothing of the paper's to compare with
+    assert [m.name for m in s.measurements if m.paper is not None] == []   # nothing of the paper's to compare
     import bench.record
 
     log = bench.record.open_log(out.log_path)
