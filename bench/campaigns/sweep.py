@@ -159,14 +159,15 @@ def canonical_axes(name: str, axes: list[Axis]) -> list[Axis]:
     return out
 
 
-def check_point(name: str, point: dict, demo: bool) -> None:
+def check_point(name: str, point: dict, demo: bool, robot: dict | None = None) -> None:
     """Validate a point before anything runs: experiment keys through the experiment's own
-    resolution, plant keys by building the plant (its truth dataclass rejects unknown fields)."""
+    resolution (on the robot description `robot` of the sweep's config), plant keys by building the
+    plant (its truth dataclass rejects unknown fields)."""
     from bench import experiments
 
     exp = experiments.get(name)
     overrides, plants = split_point(point, point_fixture(exp, point))
-    exp.resolve(overrides, demo=demo)
+    exp.resolve(overrides, demo=demo, robot=robot)
     for fixture, truth in plants.items():
         from drivers.sim.plants import make_plant
 
@@ -192,18 +193,24 @@ def with_sim(base, plants: dict | None = None, faults=()):
     return base.variant(f"+ {what}", edit)
 
 
-def point_key(name: str, point: dict, seed: int, demo: bool) -> str:
-    """What makes two sweep runs the same run: experiment, parameter values, seed, demo set."""
-    text = json.dumps({"experiment": name, "point": point, "seed": seed, "demo": bool(demo)}, sort_keys=True)
+def point_key(name: str, point: dict, seed: int, demo: bool, config: str | None = None) -> str:
+    """What makes two sweep runs the same run: experiment, parameter values, seed, demo set (and the
+    bench config simulated, when not the shipped one)."""
+    key: dict = {"experiment": name, "point": point, "seed": seed, "demo": bool(demo)}
+    if config is not None:
+        key["config"] = config
+    text = json.dumps(key, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
 def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, samples: int | None = None,
                out_dir: str | Path, demo: bool = False, sweep_name: str | None = None,
-               identity: dict | None = None) -> list[dict]:
+               identity: dict | None = None, config: str | Path | None = None) -> list[dict]:
     """Every task of the sweep (plain dicts), point-major then seed. `name`: a registered experiment
-    or an experiment file (each task names it so that a worker process finds it again)."""
+    or an experiment file (each task names it so that a worker process finds it again); `config`:
+    the bench config simulated (None: the shipped drivers/bench.sim.toml)."""
     from bench import experiments
+    from drivers.config import load_config
 
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
@@ -211,18 +218,20 @@ def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, sa
     ref, name = experiments.ref_of(exp), exp.name
     axes = canonical_axes(ref, axes)
     pts = points(axes, samples, seed=seed)
+    cfg = None if config is None else str(Path(config).resolve())
+    robot = None if cfg is None else load_config(cfg).robot_tables()
     for p in pts[:1] + pts[-1:]:   # the extremes: every key and value kind is checked once
-        check_point(ref, p, demo)
+        check_point(ref, p, demo, robot)
     out = Path(out_dir).resolve()
     label = sweep_name or out.name
     tasks = []
     for i, p in enumerate(pts):
         for s in range(seed, seed + seeds):
-            key = point_key(name, p, s, demo)
+            key = point_key(name, p, s, demo, cfg)
             ident = {**(identity or {}), "source": "sweep",
                      "sweep": {"name": label, "index": i, "point": p, "key": key}}
             tasks.append({"experiment": ref, "point": p, "seed": s, "demo": demo, "index": i, "key": key,
-                          "out_dir": str(out / f"p{i:04d}-s{s}"), "identity": ident})
+                          "out_dir": str(out / f"p{i:04d}-s{s}"), "identity": ident, "config": cfg})
     return tasks
 
 
@@ -236,7 +245,8 @@ def run_point(task: dict) -> dict:
     exp = experiments.get(task["experiment"])
     overrides, plants = split_point(task["point"], point_fixture(exp, task["point"]))
     try:
-        o = run_experiment(task["experiment"], sim=True, seed=task["seed"], overrides=overrides,
+        o = run_experiment(task["experiment"], sim=True, config=task.get("config"), seed=task["seed"],
+                           overrides=overrides,
                            out_dir=task["out_dir"], demo=task["demo"], progress=False, interactive=False,
                            print_fn=lambda *a: None, identity=task["identity"], sim_plants=plants,
                            pause_handler=_abort)

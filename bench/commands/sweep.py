@@ -31,6 +31,9 @@ def register(sub) -> None:
     p.add_argument("--seeds", type=int, default=1, metavar="N", help="runs per point, seeds SEED..SEED+N-1")
     p.add_argument("--seed", type=int, default=1, help="first seed (and the Latin hypercube's; default 1)")
     p.add_argument("--sim", action="store_true", help="on the simulated bench (the only kind of sweep)")
+    p.add_argument("--config", metavar="FILE",
+                   help="the bench config whose devices are simulated (default drivers/bench.sim.toml), e.g. "
+                        "one describing the lab's own robot ([robot], examples/own-robot/bench.sim.toml)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (logs, sweep.md, plots/)")
     p.add_argument("--demo-params", action="store_true", help="start from the shortened `bench demo` set")
     p.add_argument("--name", dest="sweep_name", metavar="LABEL",
@@ -56,7 +59,7 @@ def run(args) -> int:
     axes = [parse_axis(t) for t in args.param]
     tasks = plan_sweep(args.name, axes, seeds=args.seeds, seed=args.seed, samples=args.samples,
                        out_dir=args.out, demo=args.demo_params, sweep_name=args.sweep_name,
-                       identity=identity_from_args(args, source="sweep"))
+                       identity=identity_from_args(args, source="sweep"), config=args.config)
     where = dask_address(args.dask)
     print(f"sweep of {args.name}: {len(tasks)} run(s) → {args.out}/", flush=True)
     try:

@@ -123,3 +123,21 @@ def test_a_gccr_given_by_its_rods_and_a_rod_count_the_plant_cannot_simulate():
     assert t["ei_nm2"] == 0.3                                      # EI given: a calibrated value wins
     with pytest.raises(ConfigError, match="n_rods = 4.*three rods"):   # the sim bench mounts the GCCR
         open_bench(_with_robot({"gccr": {"n_rods": 4}}), mode="sim", seed=1)
+
+
+def test_a_sweep_on_the_labs_own_robot(tmp_path):
+    """bench sweep --config: every point on the simulated bench of that config, scored against its
+    robot (the spring of this GCCR is 60 N/m, the prototype's 43.8)."""
+    import json
+
+    from bench.cli import main
+
+    out = tmp_path / "sweep"
+    assert main(["sweep", "spring-calibration", "--sim", "--config", str(OWN), "--demo-params",
+                 "--param", "points=4:6:2", "--out", str(out), "--catalog", str(tmp_path / "c.sqlite"),
+                 "--jobs", "1", "--no-progress"]) == 0
+    scores = sorted(out.rglob("spring-calibration.scores.json"))
+    assert len(scores) == 2
+    for p in scores:
+        m = {x["name"]: x for x in json.loads(p.read_text(encoding="utf-8"))["measurements"]}
+        assert m["k_s"]["value"] == pytest.approx(60.0, rel=0.05) and m["k_s_vs_model"]["verdict"] == "pass"
