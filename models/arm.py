@@ -81,6 +81,8 @@ class ArmParams:
     small_link_thickness_m: Positive
     big_cylinder: CylinderParams
     small_cylinder: CylinderParams
+    #: the load-cell fixture pad in series with a cylinder on the bench's cylinder test rig (not 004's)
+    fixture_stiffness_n_per_um: Positive = 2.0
 
 
 @checked

@@ -45,7 +45,8 @@ class CylinderParams(Params):
     fit_hi: float = param(min=0.0, max=1.0, unit="", doc="... and below this one")
     arm: str = param(choices=tuple(GIVEN), doc="which cylinder of 004 eq 13 ([small_cylinder] of arm.toml)")
     fixture_stiffness_n_per_um: float = param(min=0.0, min_exclusive=True,
-                                              doc="load-cell fixture pad in series with the cylinder")
+                                              doc="load-cell fixture pad in series with the cylinder",
+                                              robot="arm.fixture_stiffness_n_per_um")
     tolerance_pct: float = param(min=0.0, doc="|K − model| / model: pass band (marginal twice)")
 
 

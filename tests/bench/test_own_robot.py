@@ -141,3 +141,22 @@ def test_a_sweep_on_the_labs_own_robot(tmp_path):
     for p in scores:
         m = {x["name"]: x for x in json.loads(p.read_text(encoding="utf-8"))["measurements"]}
         assert m["k_s"]["value"] == pytest.approx(60.0, rel=0.05) and m["k_s_vs_model"]["verdict"] == "pass"
+
+
+def test_the_cylinder_rig_and_the_notched_segments_of_the_description():
+    cfg = _with_robot({"arm": {"fixture_stiffness_n_per_um": 3.0,
+                               "small_cylinder": {"nut_stiffness_n_per_um": 1800.0}},
+                       "notched": {"n_joints": 9, "beam_thickness_m": 0.0012}})
+    robot = cfg.robot_tables()
+    assert experiments.get("cylinder-stiffness").resolve(robot=robot).fixture_stiffness_n_per_um == 3.0
+    assert experiments.get("notched-shape").resolve(robot=robot).marker_offset_mm == pytest.approx(5.5)
+    rig = open_bench(cfg, mode="sim", seed=1)
+    try:
+        rig.sim.mount("cylinder")
+        t = rig.sim.bench.plant.t
+        assert (t.contact_stiffness_n_per_um, t.k_nut_n_per_um, t.k_rod_n_per_um) == (3.0, 1800.0, 1416.0)
+        rig.sim.mount("notched")
+        t = rig.sim.bench.plant.t
+        assert (t.n_joints, t.beam_thickness_m, t.beam_length_m) == (9, 0.0012, 0.006)
+    finally:
+        rig.close()

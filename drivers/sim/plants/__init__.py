@@ -28,7 +28,8 @@ ROBOT_TRUTH: dict[str, dict[str, tuple[str, tuple[str, ...]]]] = {
                  "k_bearing_n_per_um": ("arm", ("small_cylinder", "bearing_stiffness_n_per_um")),
                  "screw_modulus_pa": ("arm", ("small_cylinder", "screw_modulus_pa")),
                  "screw_root_diameter_m": ("arm", ("small_cylinder", "screw_root_diameter_m")),
-                 "screw_free_length_at_home_m": ("arm", ("small_cylinder", "screw_free_length_at_min_m"))},
+                 "screw_free_length_at_home_m": ("arm", ("small_cylinder", "screw_free_length_at_min_m")),
+                 "contact_stiffness_n_per_um": ("arm", ("fixture_stiffness_n_per_um",))},
 }
 
 
