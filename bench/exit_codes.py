@@ -73,6 +73,8 @@ COMMANDS: dict[str, dict[int, str]] = {
     "import": {OK: "written", USAGE: "bad input or output, no frames (nothing written)", **_BUG, **_SIGNALS},
     "dbc": {OK: "written", USAGE: "bad input or output", **_BUG, **_SIGNALS},
     "layout": {OK: "written", USAGE: "bad input or output", **_BUG, **_SIGNALS},
+    "new": {OK: "written (the experiment, its TOML and its tests)", USAGE: "a bad or registered name, "
+            "files that exist already, an unwritable --dir", **_BUG, **_SIGNALS},
     "view": {OK: "served", USAGE: "bad input (a missing or unreadable log), a bad address", **_BUG,
              **_SIGNALS},
 }

@@ -132,6 +132,8 @@ def _cases(e):
         ("layout", 2, ["layout", "--config", str(d / "none.toml")]),
         ("report", 0, ["report", str(d / "r0")]),
         ("report", 2, ["report", str(d / "nowhere")]),
+        ("new", 0, ["new", "experiment", "hold-check", "--dir", str(d / "new")]),
+        ("new", 2, ["new", "experiment", "friction", "--dir", str(d / "new2")]),
         ("experiments", 0, ["experiments"]),
         ("experiments", 2, ["experiments", "stifness"]),
         ("runs", 0, ["runs", "list", "--catalog", e["cat"]]),

@@ -15,6 +15,9 @@ def register(sub) -> None:
                     "(docs/api.md).")
     p.add_argument("name", nargs="?", metavar="NAME|FILE",
                    help="one experiment (a name or an experiment file)")
+    p.add_argument("--config", metavar="FILE",
+                   help="with NAME: the values its robot-bound parameters take on this bench config's robot "
+                        "([robot]; default: the papers' prototypes)")
     p.set_defaults(func=run)
 
 
@@ -44,7 +47,10 @@ def run(args) -> int:
     print(f"  fixture  {e.fixture or 'any'};  paper {e.paper or 'none'}")
     print("  parameters:")
     specs = e.params.schema()
-    robot = e.params.from_robot({}, None)   # the robot-bound values on the papers' prototypes
+    from drivers.config import load_config
+
+    # the robot-bound values on the config's robot (default: the papers' prototypes)
+    robot = e.params.from_robot({}, load_config(args.config).robot_tables() if args.config else None)
     w = max((len(s.name) for s in specs), default=4)
     for s in specs:
         default = e.defaults.get(s.name, s.default)

@@ -160,3 +160,13 @@ def test_the_cylinder_rig_and_the_notched_segments_of_the_description():
         assert (t.n_joints, t.beam_thickness_m, t.beam_length_m) == (9, 0.0012, 0.006)
     finally:
         rig.close()
+
+
+def test_bench_experiments_shows_the_values_of_a_configs_robot(capsys):
+    from bench.cli import main
+
+    assert main(["experiments", "shape-vs-length", "--config", str(OWN)]) == 0
+    out = capsys.readouterr().out
+    assert "robot: 0.15 (gccr.length_min_m)" in out and "robot: [0.15, 0.245455, 0.309091, 0.404545, 0.5]" in out
+    assert main(["experiments", "shape-vs-length"]) == 0
+    assert "robot: 0.2 (gccr.length_min_m)" in capsys.readouterr().out
