@@ -167,6 +167,7 @@ def test_bench_experiments_shows_the_values_of_a_configs_robot(capsys):
 
     assert main(["experiments", "shape-vs-length", "--config", str(OWN)]) == 0
     out = capsys.readouterr().out
-    assert "robot: 0.15 (gccr.length_min_m)" in out and "robot: [0.15, 0.245455, 0.309091, 0.404545, 0.5]" in out
+    assert "robot: 0.15 (gccr.length_min_m)" in out
+    assert "robot: [0.15, 0.245455, 0.309091, 0.404545, 0.5]" in out   # Table 3's fractions of 0.15–0.50 m
     assert main(["experiments", "shape-vs-length"]) == 0
     assert "robot: 0.2 (gccr.length_min_m)" in capsys.readouterr().out
