@@ -36,7 +36,8 @@ class NotchedShapeParams(Params):
     settle_s: float = param()
     capture_s: float = param(doc="tension sampling per move")
     frames: int = param(doc="camera frames averaged per shape")
-    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius")
+    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius",
+                                    robot=lambda r: r["notched"]["outer_diameter_m"] * 500.0)
     rmse_limit_pct: float = param(min=0.0, doc="static-model RMSE / length: pass band (marginal twice)")
 
 
@@ -157,7 +158,8 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
     import dataclasses
 
-    from bench.analysis.fit import Problem, truth_of
+    from bench.experiments._common import truth_of
+    from bench.experiments._descriptor import Problem
     from models.notched import solve_static
 
     base = load_notched_params_from(run)
