@@ -163,6 +163,10 @@ class RigApi(Protocol):
         it for the stop-path state; `wait`/`wait_until` raise its `SafetyFault`s."""
 
     @property
+    def capabilities(self) -> Capabilities:
+        """What the backend answers itself (`drivers.backend.Capabilities`)."""
+
+    @property
     def threaded(self) -> bool:
         """True when receive threads service the devices; else the caller services them (`pump`)."""
 
@@ -188,6 +192,9 @@ class RigApi(Protocol):
 
     def close(self) -> None: ...
 
+
+if TYPE_CHECKING:
+    from drivers.backend import Capabilities
 
 if TYPE_CHECKING:  # the static check that the CAN drivers satisfy the protocols (mypy, .ci/run)
     import drivers.actuator

@@ -148,7 +148,11 @@ def _run_demo(out: Path, args) -> tuple[bool, dict]:
 
     t0 = time.perf_counter()
     live = open_live(args)   # a bad --live address: an error before anything is printed or run
-    pre = predictions_text()  # the model predictions preamble (bench/analysis/predictions.py)
+    # the model predictions preamble (bench/analysis/predictions.py), of the config's robot
+    from drivers.config import load_config
+
+    robot = load_config(args.config).robot_tables() if args.config else None
+    pre = predictions_text(robot)
     if pre:
         print(pre)
         print()

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from bench.experiments._descriptor import FitModel, FitParameter, Params, param
+from bench.running.actions import EngageSam, HangLoad
 from bench.running.plan import CaptureImage, Mark, Move, MoveMany, Prompt, Wait
 from common.errors import ConfigError
 
@@ -23,16 +24,58 @@ RODS = ("rod_1", "rod_2", "rod_3")
 MODELS = ("paper", "exact")
 
 
-class GccrRigParams(Params):
-    """The parameters every GCCR experiment has: the rig's motion and its camera measurement."""
+#: the lengths the paper measured (000 Table 3, Fig 12) on its 0.20–0.75 m prototype
+PAPER_LENGTHS_M = (0.20, 0.35, 0.45, 0.60, 0.75)
 
-    l0_m: float = param(min=0.0, min_exclusive=True, doc="minimum length (rods at 0 mm)")
+
+def robot_lengths(robot) -> list[float]:
+    """The paper's measured lengths (Table 3) placed on the robot's own length range: the same
+    fractions of [length_min_m, length_max_m] as on the prototype's [0.20, 0.75] m (for the
+    prototype: Table 3's lengths)."""
+    r = robot["gccr"]
+    lo, hi = PAPER_LENGTHS_M[0], PAPER_LENGTHS_M[-1]
+    return [round(r["length_min_m"] + (L - lo) / (hi - lo) * (r["length_max_m"] - r["length_min_m"]), 6)
+            for L in PAPER_LENGTHS_M]
+
+
+def norm_length_m(run) -> float:
+    """The "%" normaliser of Table 3/4 (docs/errata.md#000-tables-3-and-4): the robot's longest
+    length (0.75 m on the paper's prototype), from the log's robot description."""
+    return float(run.model_params("gccr").get("length_max_m", 0.75))
+
+
+def paper_robot_run(run) -> bool:
+    """The run's GCCR (the robot description the log recorded, not a re-scoring's fitted values) is
+    the paper's prototype: its numbers may be set beside the paper's."""
+    return is_paper_robot({"gccr": run.model_params_raw.get("gccr") or {}})
+
+
+def paper_of(run, value):
+    """`value` (a paper's number) when the run's robot is the paper's prototype, else None."""
+    return value if paper_robot_run(run) else None
+
+
+def is_paper_robot(robot) -> bool:
+    """The bench's GCCR is the paper's prototype (every value of models/params/gccr.toml): only
+    then are its measurements compared with the paper's published numbers."""
+    from models.robot import is_prototype
+
+    return is_prototype(robot, "gccr")
+
+
+class GccrRigParams(Params):
+    """The parameters every GCCR experiment has: the rig's motion and its camera measurement.
+    Those of the robot itself come from the bench's robot description ([robot.gccr]) unless given."""
+
+    l0_m: float = param(min=0.0, min_exclusive=True, doc="minimum length (rods at 0 mm)",
+                        robot="gccr.length_min_m")
     rod_speed_mm_s: float = param(doc="rod actuator speed")
     settle_s: float = param(doc="wait after each change before measuring")
     frames: int = param(doc="camera frames averaged per shape")
-    marker_offset_mm: float = param(doc="marker dots on the robot's surface: its radius toward the camera")
+    marker_offset_mm: float = param(doc="marker dots on the robot's surface: its radius toward the camera",
+                                    robot=lambda r: r["gccr"]["outer_diameter_m"] * 500.0)
     guided_end_mass_kg: float = param(min=0.0, doc="weighed guided end (end plate, rod/cable ends): "
-                                                   "the fits add its weight")
+                                                   "the fits add its weight", robot="gccr.guided_end_mass_kg")
 
 
 def check_lengths(name: str, lengths, p) -> None:
@@ -51,14 +94,13 @@ def set_length(length_m: float, p: dict):
 
 def hang(load_n: float):
     """The operator hangs `load_n` (total) on the tip."""
-    yield Prompt(f"hang a total of {load_n:g} N on the robot tip",
-                 sim_action=("hang_load", {"load_n": float(load_n)}))
+    yield Prompt(HangLoad(load_n))
     yield Mark("tip_load", load_n=float(load_n))
 
 
 def sam(engaged: bool):
-    yield Prompt(("engage" if engaged else "disengage") + " the stiffness adjustment mechanism (SAM)",
-                 sim_action=("sam", {"engaged": bool(engaged)}))
+    """The operator engages (or disengages) the SAM."""
+    yield Prompt(EngageSam(engaged))
     yield Mark("sam", engaged=bool(engaged))
 
 
@@ -175,7 +217,8 @@ def paired_residuals_mm(pred_ab: np.ndarray, meas_ab: np.ndarray, length_m: floa
 
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model gccr: the measured shapes vs `models.gccr.exact_shape` (or paper_shape)."""
-    from bench.analysis.fit import Problem, nan_to_big, truth_of
+    from bench.experiments._common import nan_to_big, truth_of
+    from bench.experiments._descriptor import Problem
     from models.gccr import exact_shape, paper_shape
 
     fn = exact_shape if shape_model == "exact" else paper_shape

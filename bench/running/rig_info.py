@@ -34,11 +34,12 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
     if rig.tension is not None:
         tension = _capacity(cfg.tension if cfg is not None else None)
     cam = _camera_frame(cfg.camera) if cfg is not None else {}
-    is_sim = (rig.sim is not None) if sim is None else sim
+    is_sim = (rig.capabilities.mode == "sim") if sim is None else sim
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=rig.camera is not None,
                    imu=rig.imu is not None, sim=is_sim,
                    config_path=str((cfg.path if cfg is not None else None) or "<sim config>"),
-                   camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {})
+                   camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {},
+                   robot=_robot(cfg))
 
 
 def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
@@ -52,7 +53,15 @@ def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
         tension = _capacity(cfg.tension)
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=cfg.camera is not None,
                    imu=cfg.imu is not None, sim=sim, config_path=str(cfg.path or "<sim config>"),
-                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {})
+                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {},
+                   robot=_robot(cfg))
+
+
+def _robot(cfg) -> dict:
+    """The robot description of the bench (`models.robot`), for plans that need its geometry."""
+    from bench.running.run_metadata import model_param_sets
+
+    return model_param_sets(cfg)
 
 
 def _capacity(sensor_cfg) -> float | None:
@@ -92,11 +101,16 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
 
     return cfg.variant(f"devices of {label}", edit)
 
-def with_sim_plants(base, plants: dict):
-    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
+def with_sim(base, plants: dict | None = None, faults=()):
+    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants` and the
+    `faults` (dicts: kind, device, at_s, ...; drivers/sim/faults.py) added to [[sim.faults]]."""
     def edit(raw: dict) -> None:
-        tables = raw.setdefault("sim", {}).setdefault("plants", {})
-        for fixture, truth in plants.items():
+        sim = raw.setdefault("sim", {})
+        tables = sim.setdefault("plants", {})
+        for fixture, truth in (plants or {}).items():
             tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
+        if faults:
+            sim["faults"] = list(sim.get("faults", [])) + [json_safe(dict(f), default=str) for f in faults]
 
-    return base.variant("+ swept plant truth", edit)
+    what = " + ".join(w for w, on in (("plant truth", plants), ("faults", faults)) if on)
+    return base.variant(f"+ {what}", edit)
