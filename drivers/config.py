@@ -11,7 +11,7 @@ Tables:
 ``[safety]``      heartbeat_timeout_s, overload_action ("stop" | "disable"), check_period_s,
                   host_heartbeat_hz (the host's own HEARTBEAT, which the devices' watchdogs supervise)
 ``[buses.NAME]``  interface, channel, bitrate + parameters of that python-can interface (checked
-                  against the interface's own parameters)
+                  against the interface's own parameters); sync_period_ms: the host's CANopen SYNC
 ``[actuators.NAME]`` bus, node, travel_mm = [lo, hi], max_speed_mm_s, max_accel_mm_s2, ...
 ``[loadcells.NAME]`` / ``[tension]`` bus, node, gain_n_per_count, offset_n, overload_n, rate_hz,
                   data_timeout_s, stuck_timeout_s
@@ -80,6 +80,9 @@ class BusConfig:
     interface: Annotated[str, Text(max_len=64, empty=False)]
     channel: Annotated[str, Text(max_len=200, empty=False)] | int | None = None
     bitrate: Annotated[int, L.BITRATE] | None = None
+    #: the host's CANopen SYNC on this bus (COB-ID 0x080) every this many ms, for the CANopen devices that
+    #: need it (cyclic synchronous position drives, TPDOs sent on SYNC; docs/canopen.md); None: no SYNC
+    sync_period_ms: Annotated[float, L.SYNC_PERIOD_MS] | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
 
     def bus_kwargs(self) -> dict[str, Any]:
@@ -376,7 +379,7 @@ def _parse_bus(name: str, data: Any, source: str) -> BusConfig:
     table = f"buses.{name}"
     if not isinstance(data, dict):
         raise _err(source, table, "", f"must be a table, got {data!r}")
-    own = ("interface", "channel", "bitrate")
+    own = ("interface", "channel", "bitrate", "sync_period_ms")
     rest = {k: v for k, v in data.items() if k not in own}
     cfg = from_dict(BusConfig, {k: v for k, v in data.items() if k in own}, source, table,
                     given={"name": name, "kwargs": rest})

@@ -95,6 +95,8 @@ MAV_SYSTEM_ID = Range(1, 255, why="a MAVLink system id")
 MAV_COMPONENT_ID = Range(0, 255, why="a MAVLink component id")
 #: serial baud rate
 BAUD = Range(1, 100_000_000, unit="baud")
+#: the CANopen SYNC period of a bus (CiA 301 0x1006): up to 1 kHz; longer than 0.1 s is no cyclic control
+SYNC_PERIOD_MS = Range(1.0, 100.0, unit="ms", why="a SYNC at up to 1 kHz; slower is no cyclic control")
 #: CAN bit rate (CAN FD data phases reach a few Mbit/s)
 BITRATE = Range(1, 20_000_000, unit="bit/s")
 #: the simulated bench's seed

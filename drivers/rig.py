@@ -137,6 +137,9 @@ class Rig:
         self.pump_period_s = float(pump_period_s)
         self.estop_stats = DeviceStats()
         self._startup_notes: list[str] = []
+        #: periodic tasks of the devices run by `pump` when nothing else schedules them (POLL scheduling,
+        #: e.g. a CANopen SYNC producer): fn(now)
+        self.services: list[Callable[[float], None]] = []
         self.links: dict[str, CanLink] = {}
         self.actuators: dict[str, Actuator] = {}
         self.loadcells: dict[str, ForceSensor] = {}
@@ -255,6 +258,8 @@ class Rig:
         hb = self.host_heartbeat
         if hb.running and self.scheduling in (Scheduling.LOG, Scheduling.POLL):
             hb.service(now)
+        for fn in self.services:
+            fn(now)
         imu = self.imu
         if imu is not None and now >= self._next_imu_poll:
             self._next_imu_poll = now + self._imu_period

@@ -49,6 +49,13 @@ class CanopenNodeConfig:
     #: producer heartbeat time written to 0x1017 (ms)
     heartbeat_ms: int = 100
     sdo_timeout_s: float = 0.3
+    #: the SYNC period of the device's bus (``[buses.NAME] sync_period_ms``); None: the bus has no SYNC
+    sync_period_ms: float | None = None
+
+    def sync_every(self, rate_hz: float) -> int:
+        """Transmission type of a TPDO sent on SYNC at about `rate_hz`: every n-th SYNC (1..240)."""
+        assert self.sync_period_ms is not None
+        return max(1, min(240, int(round(1000.0 / rate_hz / self.sync_period_ms))))
 
 
 @dataclass(frozen=True)
@@ -71,6 +78,9 @@ class Cia402ActuatorConfig(CanopenNodeConfig, ActuatorConfig):
     allow_no_host_watchdog: bool = False
     #: run a drive whose EDS has no quick stop option code (0x605A: its QUICK STOP reaction is unknown)
     allow_no_quick_stop_option: bool = False
+    #: "pp": profile position (the drive plans each move); "csp": cyclic synchronous position (the host
+    #: streams a target every SYNC of the bus, docs/canopen.md "Cyclic synchronous position")
+    mode: str = "pp"
 
     @property
     def mm_per_count(self) -> float:
@@ -147,6 +157,8 @@ class _DriveKeys(_NodeKeys):
     #: run a drive whose EDS lacks 0x1016 / 0x605A (docs/canopen.md "Vendor EDS files")
     allow_no_host_watchdog: bool = False
     allow_no_quick_stop_option: bool = False
+    #: "pp" profile position, "csp" cyclic synchronous position (needs the bus's sync_period_ms)
+    mode: Literal["pp", "csp"] = "pp"
 
 
 @dataclass(frozen=True)
@@ -226,6 +238,28 @@ def _heartbeat_ms(own: _NodeKeys, heartbeat_timeout_s: float, source: str, where
     return own.heartbeat_ms
 
 
+def _sync_period_ms(base, buses, source: str, where: str, rate_key: str, rate_hz: float,
+                    csp: bool) -> float | None:
+    """The SYNC period of the device's bus; a CSP drive needs one, and a status rate it can divide."""
+    period = buses[base.bus].sync_period_ms
+    if period is None:
+        if csp:
+            raise _err(source, where, "mode",
+                       f"\"csp\" (cyclic synchronous position) needs the SYNC of its bus: set "
+                       f"[buses.{base.bus}] sync_period_ms (1 … 100 ms; 1 = 1 kHz), or use mode = \"pp\" "
+                       "(profile position)")
+        return None
+    if csp and rate_hz > 1000.0 / period * 1.0001:
+        raise _err(source, where, rate_key,
+                   f"{rate_hz:g} Hz exceeds the SYNC rate of bus {base.bus!r} ({1000.0 / period:g} Hz, "
+                   "sync_period_ms): a CSP drive sends its TPDOs on SYNC")
+    if csp and 1000.0 / rate_hz / period > 240.5:
+        raise _err(source, where, rate_key,
+                   f"{rate_hz:g} Hz is slower than every 240th SYNC of bus {base.bus!r} (transmission types "
+                   "1 … 240): raise it or lengthen sync_period_ms")
+    return period
+
+
 def _identity(own: _NodeKeys) -> CanopenIdentity:
     return CanopenIdentity(own.vendor_id, own.product_code, own.revision)
 
@@ -268,6 +302,7 @@ def parse_actuator(name: str, kind: str, where: str, data: Any, source: str, bus
                    "make them agree")
     hb_ms = _heartbeat_ms(own, base.heartbeat_timeout_s, source, where)
     rate = base.status_rate_hz
+    sync_ms = _sync_period_ms(base, buses, source, where, "status_rate_hz", rate, own.mode == "csp")
     if rate > 1000:
         raise _err(source, where, "status_rate_hz",
                    f"{rate:g} Hz exceeds 1000 Hz (the TPDO event timer counts whole milliseconds)")
@@ -292,7 +327,9 @@ def parse_actuator(name: str, kind: str, where: str, data: Any, source: str, bus
         rated_current_a=own.rated_current_a,
         allow_no_host_watchdog=own.allow_no_host_watchdog,
         allow_no_quick_stop_option=own.allow_no_quick_stop_option,
+        mode=own.mode,
         sdo_timeout_s=own.sdo_timeout_s,
+        sync_period_ms=sync_ms,
     )
 
 
@@ -323,6 +360,7 @@ def parse_force(name: str, kind: str, where: str, data: Any, source: str, buses,
         identity=_identity(own),
         heartbeat_ms=hb_ms,
         sdo_timeout_s=own.sdo_timeout_s,
+        sync_period_ms=_sync_period_ms(base, buses, source, where, "rate_hz", base.rate_hz, False),
     )
 
 

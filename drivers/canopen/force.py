@@ -54,7 +54,7 @@ class CanopenForceSensor(CanopenNode, ForceSensor):
 
     def map_pdos(self) -> None:
         self.plan_mapping(tx_wants(self.config), [])
-        self.apply_plan(max(1, int(round(1000.0 / self.rate_hz))))
+        self.apply_plan(self.rate_hz)
 
     state_field = "process_value"
 
@@ -90,7 +90,7 @@ class CanopenForceSensor(CanopenNode, ForceSensor):
                              "host tare")
         if command == "RESET" and not device_offset:
             return  # no device tare to clear
-        if command == "SET_RATE" and "TPDO1" in self.plan.sync_tpdos:
+        if command == "SET_RATE" and "TPDO1" in self.sync_tpdos:
             return  # sent on SYNC: the rate is the SYNC producer's
         if command == "TARE":
             st = self.state

@@ -27,6 +27,7 @@ import can
 import canopen
 
 from drivers.backend import Scheduling
+from drivers.canopen.sync import SyncProducer
 
 
 class LinkAdapter:
@@ -55,6 +56,8 @@ class CanopenLink:
         # not a can.BusABC: never connect()ed, the package only sends through it (frames come in by notify)
         self.network = canopen.Network(cast(can.BusABC, LinkAdapter(link)))
         self._registered: set[int] = set()
+        #: the bus's SYNC producer (`drivers.canopen.sync`), made by the first node that needs it
+        self.sync_producer: SyncProducer | None = None
 
     @classmethod
     def of(cls, link, rig) -> CanopenLink:
@@ -64,6 +67,12 @@ class CanopenLink:
             net = cls(link, rig)
             link.canopen = net
         return net
+
+    def sync_for(self, period_s: float) -> SyncProducer:
+        """The bus's SYNC producer (created on first use; ``[buses.NAME] sync_period_ms``)."""
+        if self.sync_producer is None:
+            self.sync_producer = SyncProducer(self, period_s)
+        return self.sync_producer
 
     def add_node(self, node: canopen.RemoteNode) -> None:
         self.network.add_node(node)

@@ -94,6 +94,8 @@ class CanopenNode(CanNode):
         #: the PDO mapping as read back from the node: "TPDO1" -> [(index, subindex), ...]
         self.pdo_mapping: dict[str, list[tuple[int, int]]] = {}
         self.plan: PdoPlan = PdoPlan()
+        #: the TPDOs sent on SYNC ("TPDO1", ...; `apply_plan`)
+        self.sync_tpdos: set[str] = set()
         #: latest value of every mapped TPDO field
         self.latest: dict[str, Any] = {}
         self.last_emcy: EmcyError | None = None
@@ -208,12 +210,13 @@ class CanopenNode(CanNode):
         optional object the EDS lacks, a ConfigError for a required one."""
         self.plan = plan = plan_pdos(self.co.object_dictionary, tx, rx)
         self.refuse_missing([])
-        if plan.sync_tpdos:
+        if plan.sync_tpdos and self.config.sync_period_ms is None:
             names = ", ".join(sorted(plan.sync_tpdos))
             raise ConfigError(
                 f"[{self.where}] CANopen node {self.node} on bus {self.bus!r}: {names} of the EDS "
-                f"{self.eds.name!r} has no event timer (0x1800:5): the node sends it only on SYNC, "
-                "which this bench does not produce; use an EDS (or firmware) with TPDO event timers"
+                f"{self.eds.name!r} has no event timer (0x1800:5): the node sends it only on SYNC, and bus "
+                f"{self.bus!r} has none: set [buses.{self.bus}] sync_period_ms (the host's SYNC, 1 … 100 "
+                "ms), or use an EDS (or firmware) with TPDO event timers"
             )
         for w, why in plan.missing:
             self.note(f"{label(w.index, w.sub)} ({w.field}) {why} ({self.eds.name}): not mapped; {w.purpose}")
@@ -222,19 +225,50 @@ class CanopenNode(CanNode):
                       "with each command")
         return plan
 
-    def apply_plan(self, event_timer_ms: int | None) -> None:
-        """Describe the planned PDOs locally (saved by `start_up`); unplanned PDOs disabled; TPDOs without
-        an event timer sent on SYNC (transmission type 1)."""
+    def apply_plan(self, rate_hz: float, *, all_on_sync: bool = False) -> None:
+        """Describe the planned PDOs locally (saved by `start_up`); unplanned PDOs disabled. TPDOs are sent
+        every ``1 / rate_hz`` (event timer, whole ms), or on every n-th SYNC of the bus (transmission type n,
+        about `rate_hz`): those without an event timer in the EDS, and all of them with `all_on_sync`."""
         co, n = self.co, self.node
+        timer_ms = max(1, int(round(1000.0 / rate_hz)))
+        every = self.config.sync_every(rate_hz) if self.config.sync_period_ms is not None else None
+        self.sync_tpdos = set()
         for kind, maps, base, planned in (("T", co.tpdo, 0x180, self.plan.tpdos),
                                           ("R", co.rpdo, 0x200, self.plan.rpdos)):
             for num, m in maps.map.items():
                 name = f"{kind}PDO{num}"
                 entries = planned.get(name, [])
-                sync = name in self.plan.sync_tpdos
+                sync = kind == "T" and entries and every is not None and (
+                    all_on_sync or name in self.plan.sync_tpdos)
+                if sync:
+                    self.sync_tpdos.add(name)
                 set_map(m, m.predefined_cob_id or base + 0x100 * (num - 1) + n,
-                        [(e.index, e.sub) for e in entries], trans_type=1 if sync else 255,
-                        event_timer_ms=event_timer_ms if kind == "T" and not sync else None)
+                        [(e.index, e.sub) for e in entries], trans_type=every if sync else 255,
+                        event_timer_ms=timer_ms if kind == "T" and not sync else None)
+        if self.sync_tpdos and every is not None:
+            period_ms = float(self.config.sync_period_ms or 0.0)
+            plural = "s" if every > 1 else ""
+            self.note(f"{', '.join(sorted(self.sync_tpdos))} sent on SYNC (transmission type {every}: every "
+                      f"{every} SYNC{plural} of bus {self.bus!r}, {every * period_ms:g} ms, "
+                      f"{1000.0 / (every * period_ms):g} Hz)")
+
+    @property
+    def needs_sync(self) -> bool:
+        """The node follows the bus's SYNC (its TPDOs are sent on SYNC)."""
+        return bool(self.sync_tpdos)
+
+    def configure_sync(self) -> None:
+        """A node that follows the SYNC: COB-ID SYNC 0x1005 = 0x080 (a consumer), communication cycle period
+        0x1006 = the bus's ``sync_period_ms`` in µs (its SYNC supervision), where the EDS has them."""
+        period_ms = self.config.sync_period_ms
+        if period_ms is None:
+            return
+        why = f"[buses.{self.bus}] sync_period_ms"
+        self.write_optional(0x1005, None, 0x80, "COB-ID SYNC: a consumer of 0x080",
+                            "the node's own COB-ID SYNC applies")
+        period_us = int(round(period_ms * 1000.0))
+        self.write_optional(0x1006, None, period_us, f"communication cycle period, {why}",
+                            "the node does not supervise the SYNC period")
 
     def _on_tpdo(self, m) -> None:
         """Every TPDO: its fields into `latest`; the one carrying `state_field` completes a sample."""
@@ -272,6 +306,8 @@ class CanopenNode(CanNode):
         self.check_identity()
         self.configure()
         self.map_pdos()
+        if self.needs_sync:
+            self.configure_sync()
         try:
             self.co.tpdo.save()
             self.co.rpdo.save()
@@ -287,6 +323,8 @@ class CanopenNode(CanNode):
         self.nmt_state = None  # until its next heartbeat confirms OPERATIONAL
         self.start_t = self.clock.now()
         self.started = True
+        if self.needs_sync:
+            self.net.sync_for(float(self.config.sync_period_ms) / 1000.0).start()
 
     def check_identity(self) -> None:
         ident = {"vendor_id": self.sdo_read(0x1018, 1, "identity")}

@@ -9,6 +9,9 @@
 * Everything periodic (TPDOs, heartbeat) is sent by the firmware's `service()` on the bench's
   `VirtualClock`; the package's own periodic machinery (`NmtSlave.start_heartbeat`, `send_periodic`,
   threads) is never used.
+* SYNC (0x080, the host's): in OPERATIONAL the firmware's ``on_sync(t, due)`` gets it at once, with the
+  TPDOs due on it (transmission type n: every n-th SYNC); the TPDOs of transmission type 254 / 255 are
+  the firmware's periodic ones (`event_tpdos`).
 * NMT: the package's `NmtSlave.on_command` keeps the state; this class adds what the package leaves to the
   application: the boot-up message after a reset, resetting the communication objects, refusing to leave
   PRE-OPERATIONAL (fault injection ``stuck_preop``).
@@ -28,7 +31,8 @@ from can.interfaces import virtual
 from drivers.canopen.mapping import variable
 
 NMT_BOOT, NMT_STOPPED, NMT_OPERATIONAL, NMT_PRE_OPERATIONAL = 0, 4, 5, 127
-_HOST_FUNCTIONS = (0x000, 0x200, 0x300, 0x400, 0x500, 0x600)  # NMT, RPDO 1-4, SDO request
+_HOST_FUNCTIONS = (0x000, 0x080, 0x200, 0x300, 0x400, 0x500, 0x600)  # NMT, SYNC, RPDO 1-4, SDO request
+SYNC_ID = 0x080
 _OD_CACHE: dict[tuple[str, int], Any] = {}
 
 
@@ -138,6 +142,10 @@ class CanopenSlave:
         self.local.nmt.stop_heartbeat = lambda: None  # type: ignore[method-assign]
         self.local.nmt._state = NMT_PRE_OPERATIONAL  # powered on (its boot-up went unheard)
         self.net.subscribe(0, self._after_nmt)  # after the package's NmtSlave.on_command
+        self.net.subscribe(SYNC_ID, self._on_sync)
+        #: SYNCs received in OPERATIONAL, and per TPDO number the SYNCs since it was last sent
+        self.syncs = 0
+        self._sync_counts: dict[int, int] = {}
         self.stuck_preop = stuck_preop
         self.identity = dict(identity or {})
         self.sdo_abort = sdo_abort
@@ -214,6 +222,7 @@ class CanopenSlave:
                 return
             self.local.tpdo.read(from_od=False)
             self.local.rpdo.read(from_od=False)
+            self._sync_counts = {}
             self.on_operational()
 
     def boot(self) -> None:
@@ -260,13 +269,35 @@ class CanopenSlave:
             return default
         return obj.decode_raw(self.local.get_data(index, subindex))
 
+    # -- SYNC
+    def _on_sync(self, can_id: int, data, timestamp: float) -> None:
+        if self.nmt_state != NMT_OPERATIONAL:
+            return
+        self.syncs += 1
+        due = []
+        for num, m in self.local.tpdo.map.items():
+            n = m.trans_type
+            if not m.enabled or n is None or not 1 <= n <= 240:
+                continue
+            c = self._sync_counts.get(num, 0) + 1
+            if c >= n:
+                due.append(m)
+                c = 0
+            self._sync_counts[num] = c
+        self.fw.on_sync(self.now, due)
+
+    def event_tpdos(self) -> list:
+        """The enabled TPDO maps the firmware sends on its own period (transmission type 254 / 255)."""
+        return [m for m in self.local.tpdo.map.values()
+                if m.enabled and not (m.trans_type is not None and m.trans_type <= 240)]
+
     def pdo_frames(self, maps) -> list[tuple[int, bytes]]:
-        """(COB-ID, data) of every enabled PDO map, its variables filled from `fw.object_value` and
-        encoded by the object dictionary (`ODVariable.encode_raw` for byte-aligned mappings, else through
-        `PdoVariable.raw`)."""
+        """(COB-ID, data) of every enabled PDO map of `maps` (a list, or the node's `PdoMaps`), its variables
+        filled from `fw.object_value` and encoded by the object dictionary (`ODVariable.encode_raw` for
+        byte-aligned mappings, else through `PdoVariable.raw`)."""
         out = []
         value = self.fw.object_value
-        for m in maps.map.values():
+        for m in (maps.map.values() if hasattr(maps, "map") else maps):
             if not m.enabled:
                 continue
             if all(var.offset % 8 == 0 and var.length == len(var.od) for var in m.map):
