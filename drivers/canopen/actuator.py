@@ -24,6 +24,7 @@ Trips: drive FAULT (with the last EMCY), homing error, plus `CanopenNode`'s hear
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import canopen
@@ -31,8 +32,10 @@ from canopen.profiles.p402 import State402
 
 from common.errors import ConfigError, LimitError, SafetyFault
 from drivers.actuator import Actuator, ActuatorState
+from drivers.canopen.csp import CSP, CSP_MODE_BIT, CspStream, drive_modes, interpolation_period
+from drivers.canopen.mapping import label, variable
 from drivers.canopen.node import CanopenNode, emcy_text
-from drivers.canopen.objects import REQUIRED, RX_WANTS, TX_WANTS
+from drivers.canopen.objects import CSP_TX_WANTS, REQUIRED, RX_WANTS, TX_WANTS
 
 PP, PV, HM = 1, 3, 6
 CW_ENABLE = State402.CW_OPERATION_ENABLED  # 0x000F
@@ -72,6 +75,13 @@ class Cia402Actuator(CanopenNode, Actuator):
         self._velocity_mm_s = 0.0
         self._inputs = 0
         self.rated_current_a = config.rated_current_a or 1.0
+        #: cyclic synchronous position (``mode = "csp"``): the trajectory streamed one target per SYNC
+        self.csp: CspStream | None = None
+        if config.mode == "csp":
+            self.csp = CspStream(float(config.sync_period_ms) / 1000.0, config.max_accel_mm_s2,
+                                 self.limits_mm)
+        #: the drive's following error 0x60F4 (mm; None: not mapped / not received)
+        self.following_error_mm: float | None = None
         #: safety objects the drive lacks: (what, config key allowing it, allowed)
         self._safety_gaps: list[tuple[str, str, bool]] = []
         rig.safety.watch(
@@ -84,6 +94,8 @@ class Cia402Actuator(CanopenNode, Actuator):
             lost="status lost (no TPDO 1)",
         )
         self.start_up()
+        if self.csp is not None and self.net.sync_producer is not None:
+            self.net.sync_producer.add(self._sync_cycle)
 
     # ------------------------------------------------------------------ start-up
     def configure(self) -> None:
@@ -130,6 +142,39 @@ class Cia402Actuator(CanopenNode, Actuator):
         opt(0x6099, 2, max(1, abs(c.velocity_units(c.home_speed_mm_s / 4))), "homing zero search speed", home)
         opt(0x609A, None, amax, "homing acceleration, max_accel_mm_s2", home)
         opt(0x607C, None, 0, "home offset: position 0 at the home switch", home)
+        if c.mode == "csp":
+            self._configure_csp()
+
+    def _configure_csp(self) -> None:
+        """CSP: the drive must support it (0x6502 bit 7, when the EDS has 0x6502) and take the interpolation
+        period 0x60C2 (= the SYNC period); else a ConfigError naming what is missing."""
+        c = self.config
+        head = (f"[{self.where}] CANopen node {self.node} on bus {self.bus!r}: mode = \"csp\" (cyclic "
+                "synchronous position)")
+        od = self.co.object_dictionary
+        lacks = [label(0x60C2, s) for s in (1, 2) if variable(od, 0x60C2, s) is None]
+        if lacks:
+            raise ConfigError(f"{head} needs the interpolation time period 0x60C2 ({', '.join(lacks)}), "
+                              f"which the EDS {self.eds.name!r} lacks: the drive cannot interpolate between "
+                              "SYNCs. Use mode = \"pp\" (profile position), or the vendor's EDS of a "
+                              "firmware with CSP")
+        if self.has_object(0x6502):
+            modes = self.sdo_read(0x6502, None, "supported drive modes")
+            if not modes & CSP_MODE_BIT:
+                raise ConfigError(f"{head}: the drive does not support it: supported drive modes 0x6502 = "
+                                  f"0x{modes:08X} ({drive_modes(modes)}) has no bit 7 (csp). Use "
+                                  "mode = \"pp\" (profile position)")
+        else:
+            self.note(f"0x6502 (supported drive modes) not in the EDS {self.eds.name}: CSP is assumed "
+                      "supported (the drive refuses modes of operation 8 otherwise)")
+        value, index = interpolation_period(float(c.sync_period_ms))
+        why = f"interpolation time period = the SYNC period, [buses.{self.bus}] sync_period_ms"
+        self.sdo_write(0x60C2, 1, value, why)
+        self.sdo_write(0x60C2, 2, index, f"{why} (10^index s)")
+        exact = value * 10.0 ** (index + 3)
+        if abs(exact - float(c.sync_period_ms)) > 1e-9:
+            self.note(f"0x60C2 interpolation time period {exact:g} ms (value {value}, index {index}): the "
+                      f"nearest to sync_period_ms = {c.sync_period_ms:g} ms")
 
     def _safety_gap(self, what: str, key: str, allowed: bool) -> None:
         """A safety object the drive lacks: motion is refused unless the config allows it (`key`)."""
@@ -139,9 +184,21 @@ class Cia402Actuator(CanopenNode, Actuator):
         self.note(f"{what}; {verdict}")
 
     def map_pdos(self) -> None:
-        self.plan_mapping(TX_WANTS, RX_WANTS)
-        self.apply_plan(max(1, int(round(1000.0 / self.config.status_rate_hz))))
+        csp = self.config.mode == "csp"
+        plan = self.plan_mapping(TX_WANTS + (CSP_TX_WANTS if csp else []), RX_WANTS)
+        where = plan.where("target_position")
+        if csp and not (where or "").startswith("RPDO"):
+            raise ConfigError(
+                f"[{self.where}] CANopen node {self.node} on bus {self.bus!r}: mode = \"csp\" sends the "
+                f"target position every SYNC, but 0x607A is not in an RPDO of the EDS {self.eds.name!r} "
+                f"({where}); "
+                "use mode = \"pp\" (profile position)")
+        self.apply_plan(self.config.status_rate_hz, all_on_sync=csp)
         self._index_rpdos()
+
+    @property
+    def needs_sync(self) -> bool:
+        return self.csp is not None or super().needs_sync
 
     def verify_pdos(self) -> None:
         super().verify_pdos()
@@ -181,6 +238,7 @@ class Cia402Actuator(CanopenNode, Actuator):
         """DISABLE VOLTAGE (→ SWITCH ON DISABLED); always allowed."""
         self._want = None
         self._jog_velocity = 0.0
+        self._csp_reset()
         self._event("DISABLE")
         self._controlword(State402.CW_DISABLE_VOLTAGE)
 
@@ -190,6 +248,7 @@ class Cia402Actuator(CanopenNode, Actuator):
         self._require_enabled("home")
         self._homed = False
         self._homing = True
+        self._csp_reset()
         self._event("HOME", 0.0, self.config.home_speed_mm_s * (-1 if self.config.home == "low" else 1))
         self._stage("mode", HM)
         self.mode = HM
@@ -208,6 +267,10 @@ class Cia402Actuator(CanopenNode, Actuator):
             )
         c = self.config
         self._event("MOVE", float(position_mm), abs(float(speed_mm_s)))
+        if self.csp is not None:
+            self._csp_move(float(position_mm), abs(float(speed_mm_s)))
+            self.target_mm = float(position_mm)
+            return
         if "target_velocity" in self._rx:
             self._stage("target_velocity", 0)
         self._stage("profile_velocity", max(1, abs(c.velocity_units(speed_mm_s))))
@@ -219,7 +282,21 @@ class Cia402Actuator(CanopenNode, Actuator):
         self.target_mm = float(position_mm)
 
     def jog(self, velocity_mm_s: float) -> None:
-        """Profile velocity at a signed speed until stop(); stops inside the soft limits once homed."""
+        """Profile velocity at a signed speed until stop(); stops inside the soft limits once homed. In CSP:
+        a streamed move toward the soft limit (once homed: it ends there), or the travel's length away."""
+        if self.csp is not None:
+            self._check_jog(velocity_mm_s, lambda st: self._homed)
+            self._event("JOG", 0.0, float(velocity_mm_s))
+            v = float(velocity_mm_s)
+            if v == 0.0:
+                self.csp.halt(self.clock.now(), self._actual_mm())
+            else:
+                lo, hi = self.limits_mm
+                far = (hi if v > 0 else lo) if self._homed else self._actual_mm() + math.copysign(hi - lo, v)
+                self._csp_move(far, abs(v))
+            self._jog_velocity = v
+            self.target_mm = None
+            return
         if self.plan.where("target_velocity") is None:
             raise LimitError(f"actuator {self.name!r}: jog refused: the drive's EDS {self.eds.name!r} has no "
                              "target velocity (0x60FF, profile velocity mode); use move_to")
@@ -238,12 +315,14 @@ class Cia402Actuator(CanopenNode, Actuator):
         """QUICK STOP: ramp to rest; always allowed (also while the safety layer is tripped)."""
         self._jog_velocity = 0.0
         self._homing = False
+        self._csp_reset()
         self._event("STOP", reason=reason)
         self._controlword(State402.CW_QUICK_STOP)
 
     def reset_fault(self) -> None:
         """FAULT RESET (controlword bit 7 rising edge): FAULT → SWITCH ON DISABLED."""
         self._event("RESET_FAULT")
+        self._csp_reset()
         self._controlword(State402.CW_DISABLE_VOLTAGE)
         self._controlword(CW_FAULT_RESET)
 
@@ -259,6 +338,46 @@ class Cia402Actuator(CanopenNode, Actuator):
         if not self.state.fault:
             return "NONE"
         return self.fault_names.get(self.state.fault, f"0x{self.state.fault:04X}")
+
+    # ------------------------------------------------------------------ cyclic synchronous position
+    def _actual_mm(self) -> float:
+        st = self.state
+        return 0.0 if st is None else st.position_mm
+
+    def _csp_move(self, target_mm: float, speed_mm_s: float) -> None:
+        """Plan the streamed motion (`CspStream.move`); the drive into CSP, powered (after a QUICK STOP)."""
+        csp = self.csp
+        assert csp is not None
+        with self.rig._lock:  # the SYNC thread streams the same RPDO (hardware)
+            if self.mode != CSP or csp.hold_mm is None:
+                # into CSP, or powered again after a QUICK STOP: the drive starts from its actual position,
+                # so its target is that position (not the last one streamed before)
+                csp.reset()
+                csp.hold_mm = start = self._actual_mm()
+                self._stage("target_position", self.config.counts(start))
+                if self.mode != CSP:
+                    self._stage("mode", CSP)
+                    self.mode = CSP
+            csp.move(self.clock.now(), target_mm, speed_mm_s, self._actual_mm())
+            self._controlword(CW_ENABLE)
+
+    def _csp_reset(self) -> None:
+        if self.csp is not None:
+            self.csp.reset()
+
+    def _sync_cycle(self, t: float) -> None:
+        """After every SYNC of the bus: the trajectory's next target in the RPDO (`CspStream.next_target`)."""
+        csp = self.csp
+        if csp is None or self.mode != CSP:
+            return
+        p = csp.next_target(t, clamp=self._homed)
+        if p is None:
+            return
+        if not csp.active and self._jog_velocity:
+            self._jog_velocity = 0.0  # the jog reached its end (the soft limit)
+        m, var = self._rx["target_position"]
+        var.raw = self.config.counts(p)
+        self._transmit(m)
 
     # ------------------------------------------------------------------ internals
     def _require_enabled(self, what: str) -> None:
@@ -358,10 +477,15 @@ class Cia402Actuator(CanopenNode, Actuator):
         self.ds402 = state = state_of(sw)
         enabled = state in ENABLED_STATES
         v = self._velocity_mm_s
-        reached = bool(sw & SW_TARGET_REACHED)
-        moving = (enabled and (not reached or abs(v) > 1e-6)) or abs(v) > 1e-6
+        if self.mode == CSP:  # bit 10 is reserved in CSP: the host knows whether it streams a motion
+            streaming = self.csp is not None and self.csp.active
+            moving = (enabled and streaming) or abs(v) > 1e-6
+        else:
+            reached = bool(sw & SW_TARGET_REACHED)
+            moving = (enabled and (not reached or abs(v) > 1e-6)) or abs(v) > 1e-6
         fresh = t >= self.last_command_t + self._settle_s  # not a status from before the command acted
-        if self._homing and self.mode == HM and reached and sw & (SW_BIT12 | SW_BIT13) and fresh:
+        homing_done = sw & SW_TARGET_REACHED and sw & (SW_BIT12 | SW_BIT13)
+        if self._homing and self.mode == HM and homing_done and fresh:
             self._homing = False
             if sw & SW_BIT13:
                 self.rig.safety.device_fault(
@@ -374,12 +498,22 @@ class Cia402Actuator(CanopenNode, Actuator):
             self._controlword(CW_ENABLE)  # bit 4 back to 0
         elif self.mode == PP and self._cw & CW_NEW_SETPOINT and sw & SW_BIT12:
             self._controlword(self._cw & ~CW_NEW_SETPOINT)  # set-point acknowledged
-        if self.mode in (PP, PV) and enabled and sw & SW_BIT13:  # following error / max slippage
+        if self.mode in (PP, PV, CSP) and enabled and sw & SW_BIT13:  # following error / max slippage
             self.rig.safety.device_fault(
                 self.name,
                 self.describe_short(),
                 f"following error (statusword 0x{sw:04X} bit 13) at {c.mm(pos):.3f} mm",
             )
+        fe = latest.get("following_error_actual")
+        if fe is not None:
+            self.following_error_mm = fe_mm = c.mm(fe)
+            if self.mode == CSP and enabled and abs(fe_mm) > c.following_error_mm:
+                self.rig.safety.device_fault(
+                    self.name,
+                    self.describe_short(),
+                    f"following error {fe_mm:+.3f} mm (0x60F4) exceeds following_error_mm = "
+                    f"{c.following_error_mm:g} mm at {c.mm(pos):.3f} mm",
+                )
         low_bit, high_bit = (1, 2) if c.sign > 0 else (2, 1)
         fault = 0
         if state in ("FAULT", "FAULT REACTION ACTIVE"):
@@ -413,7 +547,8 @@ class Cia402Actuator(CanopenNode, Actuator):
             self.first_status_t = t
         if self._want is not None:
             self._advance()
-        self._stop_jog_at_soft_limit(st, self._homed)
+        if self.csp is None:  # a CSP jog is planned to end at the soft limit
+            self._stop_jog_at_soft_limit(st, self._homed)
         if self.hub.subscribers:
             self.hub.emit("state", self.topic, t, st._asdict())
 
@@ -421,6 +556,7 @@ class Cia402Actuator(CanopenNode, Actuator):
         super().on_reboot()
         self._homed = False
         self._homing = False
+        self._csp_reset()
 
     def device_info(self) -> dict[str, Any]:
         info = super().device_info()

@@ -18,6 +18,11 @@ TX_WANTS = [
     Want(0x606C, 0, "velocity_actual", False, "velocity_mm_s from the position's change"),
     Want(0x60FD, 0, "digital_inputs", False, "the limit switches are reported open"),
 ]
+#: TPDO objects a drive in cyclic synchronous position adds
+CSP_TX_WANTS = [
+    Want(0x60F4, 0, "following_error_actual", False,
+         "the host does not see the following error (the drive's window 0x6065 still stops it)"),
+]
 #: RPDO objects (one not PDO-mappable is written over SDO with each command)
 RX_WANTS = [
     Want(0x6040, 0, "controlword", True, "every command"),
