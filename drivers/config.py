@@ -144,6 +144,9 @@ class ActuatorConfig(DeviceConfig):
     role: Label = ""
     #: the axial force the drive can push with (N; it stalls above); inf: not stated
     max_force_n: Annotated[float, L.FORCE_LIMIT_N] = math.inf
+    #: the drive's own watchdog on the host's HEARTBEAT (s, as set in its firmware; 0: none): how long
+    #: the host waits for it after an escalation silenced its heartbeat (drivers/stop_confirm.py)
+    host_timeout_s: Annotated[float, L.TIMEOUT_OR_OFF_S] = 0.5
 
     def __post_init__(self) -> None:
         lo, hi = self.travel_mm
