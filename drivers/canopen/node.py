@@ -238,12 +238,13 @@ class CanopenNode(CanNode):
             for num, m in maps.map.items():
                 name = f"{kind}PDO{num}"
                 entries = planned.get(name, [])
-                sync = kind == "T" and entries and every is not None and (
-                    all_on_sync or name in self.plan.sync_tpdos)
+                on_sync = every if kind == "T" and entries and (all_on_sync or name in self.plan.sync_tpdos) \
+                    else None
+                sync = on_sync is not None
                 if sync:
                     self.sync_tpdos.add(name)
                 set_map(m, m.predefined_cob_id or base + 0x100 * (num - 1) + n,
-                        [(e.index, e.sub) for e in entries], trans_type=every if sync else 255,
+                        [(e.index, e.sub) for e in entries], trans_type=255 if on_sync is None else on_sync,
                         event_timer_ms=timer_ms if kind == "T" and not sync else None)
         if self.sync_tpdos and every is not None:
             period_ms = float(self.config.sync_period_ms or 0.0)

@@ -129,10 +129,32 @@ seed = 3
 
 
 def test_python_canopen_sample_as_an_amplifier_needs_sync():
-    """Its TPDOs have no event timer (0x1800:5): they are only sent on SYNC."""
+    """Its TPDOs have no event timer (0x1800:5): they are only sent on SYNC, which the bus must produce."""
     cfg = parse_config(tomllib.loads(AMPLIFIER.format(eds=EDS / "python-canopen-sample.eds")), source="<amp>")
-    with pytest.raises(ConfigError, match=r"TPDO1 .*no event timer \(0x1800:5\).*SYNC"):
+    with pytest.raises(ConfigError, match=r"TPDO1 .*no event timer \(0x1800:5\).*set \[buses.can0\] "
+                                          r"sync_period_ms"):
         open_sim_rig(cfg, fixture="none")
+
+
+def test_python_canopen_sample_as_an_amplifier_runs_on_the_bus_sync():
+    """With ``[buses.can0] sync_period_ms`` its TPDO 1 is sent on every n-th SYNC (transmission type n for
+    rate_hz) and the readings arrive at that rate."""
+    text = AMPLIFIER.format(eds=EDS / "python-canopen-sample.eds").replace(
+        'interface = "virtual"', 'interface = "virtual"\nsync_period_ms = 2.0')
+    rig = open_sim_rig(parse_config(tomllib.loads(text), source="<amp>"), fixture="none")
+    try:
+        f = rig.loadcells["f"]
+        fw = rig.sim.bench.fw.forces["f"]
+        assert f.sync_tpdos == {"TPDO1"} and fw.slave.local.tpdo.map[1].trans_type == 5   # 100 Hz / 500 Hz
+        noted(f, "TPDO1 sent on SYNC (transmission type 5")
+        samples = []
+        rig.subscribe(lambda ev: samples.append(ev.t_s) if ev.kind == "state" and ev.topic == f.topic
+                      else None)
+        rig.wait_until(lambda: False, 1.0)
+        assert len(samples) == pytest.approx(100, abs=2) and f.state is not None
+        assert not rig.safety.tripped.is_set()
+    finally:
+        rig.close()
 
 
 def test_an_emulated_identity_comes_from_the_config_the_eds_or_the_seed():

@@ -46,7 +46,8 @@ def run_dry(tmp_path, text: str, capsys, experiment: str = "spring-calibration")
 CASES = [
     ("bus key typo", "buses.can0", "bitrat = 1_000_000", None,
      "[buses.can0] unknown key 'bitrat' (did you mean 'bitrate'?); valid keys: bitrate, can_filters, "
-     "channel, interface, preserve_timestamps, protocol, receive_own_messages, rx_queue_size (the "
+     "channel, interface, preserve_timestamps, protocol, receive_own_messages, rx_queue_size, "
+     "sync_period_ms (the "
      "parameters of python-can's 'virtual' interface)"),
     ("bus key of another interface", "buses.can0", "f_clock = 80000000", None,
      "unknown key 'f_clock'; valid keys: "),

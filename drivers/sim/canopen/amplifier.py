@@ -3,7 +3,8 @@
 The process value (the mapped object, 0x9130:1 INTEGER32 counts in the generic EDS) is the firmware's
 noisy, quantised reading minus the AI input offset 0x6124:1 (the device tare); the AI status 0x6150:1
 carries bit 0 (not valid: ADC error) and bits 1 / 2 (positive / negative overload). TPDO 1 at its event
-timer (0x1800:5), heartbeat at 0x1017, the object dictionary and SDO server from `CanopenSlave`.
+timer (0x1800:5), or on SYNC (transmission type 1..240: a reading taken at the SYNC); heartbeat at
+0x1017, the object dictionary and SDO server from `CanopenSlave`.
 Build-time faults (`[sim.canopen.NAME]`) as for the drive.
 """
 
@@ -60,6 +61,23 @@ class CanopenAmplifierEmulator(CanopenEmulator, ForceSensorFirmware):
         elif index == 0x1800 and sub == 5 and value:
             self._period_s = int(value) / 1000.0
 
+    def _sample(self) -> None:
+        """One ADC reading into the process value (minus the device tare, clipped to the counts)."""
+        raw = self.raw_counts() if self.stuck_counts is None else self.stuck_counts
+        self._recent.append(raw)
+        c = raw - self.tare_counts
+        self.counts = self.pv = COUNTS_MAX if c > COUNTS_MAX else COUNTS_MIN if c < COUNTS_MIN else c
+
+    def on_sync(self, t_s: float, due: list) -> None:
+        """A SYNC (OPERATIONAL): the TPDOs due on it carry a reading taken at the SYNC."""
+        self.slave.now = t_s
+        if self.silent or not due:
+            return
+        self._sample()
+        for cob, data in self.slave.pdo_frames(due):
+            self.slave.transmit(cob, data)
+            self.frames_sent += 1
+
     def service(self, t_s: float, dt_s: float) -> None:
         self.slave.now = t_s
         if self.silent:
@@ -72,12 +90,9 @@ class CanopenAmplifierEmulator(CanopenEmulator, ForceSensorFirmware):
             nxt += period
             if nxt <= t_s + half:
                 nxt = t_s + period
-            raw = self.raw_counts() if self.stuck_counts is None else self.stuck_counts
-            self._recent.append(raw)
-            c = raw - self.tare_counts
-            self.counts = self.pv = COUNTS_MAX if c > COUNTS_MAX else COUNTS_MIN if c < COUNTS_MIN else c
+            self._sample()
             if self.slave.nmt_state == NMT_OPERATIONAL:
-                for cob, data in self.slave.pdo_frames(self.slave.local.tpdo):
+                for cob, data in self.slave.pdo_frames(self.slave.event_tpdos()):
                     self.slave.transmit(cob, data)
                     self.frames_sent += 1
         self._next_s = nxt

@@ -8,6 +8,15 @@ velocity, homing (methods 1, 2, 17, 18, 35, 37), quick stop (option code 5/6: st
 software position limits 0x607D, following error, EMCY on every fault, heartbeat producer 0x1017, and
 a heartbeat consumer of the host (0x1016, the firmware's host watchdog).
 
+Cyclic synchronous position (modes of operation 8): at every SYNC the drive first runs its servo up to the
+SYNC's time, then latches the last target position 0x607A received (clamped to 0x607D once homed) and
+interpolates linearly from where its demand is to it over the interpolation time period 0x60C2 (the SYNC
+interval when the EDS has none); the TPDOs of transmission type 1..240 due on that SYNC follow. The servo:
+velocity = the demand's velocity + (demand − actual) / `CSP_SERVO_TAU_S`, within `CSP_SPEED_RESERVE` × the
+top speed and `CSP_ACCEL_RESERVE` × the acceleration limit (the motor's reserve over the configured
+profile); a stalled or jammed screw does not move. Following error 0x60F4 = demand − actual; beyond the
+following error window 0x6065 for longer than the time out 0x6066 (ms) → FAULT (EMCY 0x8611).
+
 Fault injection (`[sim.canopen.NAME]` at build time; methods at run time): ``sdo_abort = [index,
 subindex, code]``, ``vendor_id`` / ``product_code`` (wrong identity), ``stuck_preop``;
 `inject_emcy(code)`, `drive_fault(code)`, `heartbeat_loss(on)`, `leave_operational(state)`.
@@ -17,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+from drivers.canopen.mapping import variable
 from drivers.sim.canopen.slave import NMT_OPERATIONAL, CanopenEmulator
 from drivers.sim.firmware import (
     CMD_DISABLE,
@@ -38,7 +48,11 @@ from drivers.sim.firmware import (
 )
 
 CMD_402 = 100
-PP, PV, HM = 1, 3, 6
+PP, PV, HM, CSP = 1, 3, 6, 8
+#: CSP servo (module doc): position loop time constant; speed / acceleration reserve over the profile's limits
+CSP_SERVO_TAU_S = 0.005
+CSP_SPEED_RESERVE = 1.25
+CSP_ACCEL_RESERVE = 4.0
 SOD, RTSO, SO, OE, QSA, FAULT = (
     "SWITCH ON DISABLED",
     "READY TO SWITCH ON",
@@ -88,6 +102,15 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
         self.emcy_sent: list[int] = []
         self._code_override: int | None = None
         self._rated_a = 1.0
+        # CSP: the last target received (counts), the interpolation (from, to, SYNC time, period), the
+        # demand's velocity, the following error and since when it is beyond the window
+        self._csp_rx: int | None = None
+        self._csp_from_mm = self._csp_to_mm = 0.0
+        self._csp_t_s = 0.0
+        self._csp_period_s = 0.0
+        self._last_sync_s: float | None = None
+        self.following_error_mm = 0.0
+        self._fe_since_s: float | None = None
 
     # -- frames from the host
     def on_frame(self, name: str, values: dict, t_s: float) -> None:
@@ -99,6 +122,8 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
             return
         values = {v.index: v.raw for v in m.map}
         self.commands_received += 1
+        if 0x607A in values:  # a synchronous target: latched at the next SYNC (CSP)
+            self._csp_rx = int(values[0x607A])
         self._pending.append((m.timestamp + self.p.latency_s, CMD_402, values))
 
     def _on_operational(self) -> None:
@@ -145,6 +170,11 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
             return self.op_mode
         if index == 0x603F:
             return self.error_code
+        if index == 0x60F4:
+            return self.cfg.counts(self.following_error_mm)
+        if index == 0x6062:
+            return self.cfg.counts(self._csp_demand(self.slave.now)[0] if self.mode == "csp"
+                                   else self.cmd_mm - self.origin_mm)
         if index == 0x1001:
             return self.error_register
         return None
@@ -176,6 +206,8 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
             elif mode == HM:
                 sw |= 0x0400 if self.mode != "home" else 0
                 sw |= 0x1000 if self.homed and self.mode != "home" else 0
+            elif mode == CSP:
+                sw |= 0x1000 if self.mode == "csp" else 0  # bit 12: the drive follows the target
             else:
                 sw |= 0x0400 if not self.moving else 0
         if self.internal_limit:
@@ -264,6 +296,9 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
                 self.ack = False
         elif mode == PV:
             self._velocity_mode()
+        elif mode == CSP:
+            if self.mode != "csp":
+                self._csp_enter()
         elif mode == HM:
             if rising:
                 # an EDS without these objects: the drive's commissioned homing (the config's)
@@ -279,6 +314,92 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
                 super()._apply(CMD_HOME, _cmd({}, offset, side * speed))
             elif not cw & 0x10 and prev & 0x10 and self.mode == "home":
                 super()._apply(CMD_STOP, _cmd({}))  # homing interrupted
+
+    # -- cyclic synchronous position
+    def _csp_enter(self) -> None:
+        """Into CSP: the demand starts where the drive is (it holds there until a new target is latched;
+        a drive still moving is braked by its servo)."""
+        pos = self.motor_mm - self.origin_mm
+        self._csp_from_mm = self._csp_to_mm = pos
+        self._csp_t_s = self.slave.now
+        self._csp_period_s = 0.0
+        self.following_error_mm = 0.0
+        self._fe_since_s = None
+        self.mode = "csp"
+
+    def _interpolation_period_s(self) -> float | None:
+        """0x60C2 (value · 10^index s), None when the EDS has none."""
+        od = self.slave.local.object_dictionary
+        if variable(od, 0x60C2, 1) is None or variable(od, 0x60C2, 2) is None:
+            return None
+        value, index = self.slave.value(0x60C2, 1), self.slave.value(0x60C2, 2)
+        return value * 10.0 ** index if value else None
+
+    def _csp_demand(self, t_s: float) -> tuple[float, float]:
+        """(position mm, velocity mm/s) of the interpolated demand at `t_s` (drive coordinates)."""
+        a, b, T = self._csp_from_mm, self._csp_to_mm, self._csp_period_s
+        if T <= 0 or t_s >= self._csp_t_s + T:
+            return b, 0.0
+        f = max(0.0, (t_s - self._csp_t_s) / T)
+        return a + (b - a) * f, (b - a) / T
+
+    def _csp_latch(self, t_s: float) -> None:
+        """At a SYNC: the demand goes from where it is to the last target received."""
+        last, self._last_sync_s = self._last_sync_s, t_s
+        if self.mode != "csp" or self._csp_rx is None:
+            return
+        target = self.cfg.mm(self._csp_rx)
+        if self.homed:
+            lo, hi = self._soft_limits()
+            target = min(max(target, lo), hi)
+        period = self._interpolation_period_s()
+        if period is None:
+            period = t_s - last if last is not None and t_s > last else 0.0
+        self._csp_from_mm = self._csp_demand(t_s)[0]
+        self._csp_to_mm = target
+        self._csp_t_s = t_s
+        self._csp_period_s = period
+
+    def _profile_step(self, dt: float) -> None:
+        if self.mode != "csp":
+            super()._profile_step(dt)
+            return
+        t = self.last_service_s if self.last_service_s is not None else self.slave.now
+        d, vd = self._csp_demand(t)
+        d += self.origin_mm
+        p = self.p
+        v = vd + (d - self.motor_mm) / max(CSP_SERVO_TAU_S, dt)
+        vmax = CSP_SPEED_RESERVE * p.max_speed_mm_s
+        dv = CSP_ACCEL_RESERVE * p.max_accel_mm_s2 * dt
+        v = min(max(v, self.v_mm_s - dv, -vmax), self.v_mm_s + dv, vmax)
+        self.cmd_mm = self.motor_mm + v * dt
+        self.v_mm_s = v
+        self.following_error_mm = d - self.cmd_mm  # the motor reaches cmd_mm unless it stalls
+
+    def _csp_following(self, t_s: float) -> None:
+        """0x60F4 = demand − actual; beyond the window 0x6065 for longer than 0x6066 → FAULT."""
+        d = self._csp_demand(t_s)[0] + self.origin_mm
+        fe = self.following_error_mm = d - self.motor_mm
+        window = abs(self.cfg.mm(self.slave.value(0x6065, 0, self.cfg.counts(self.p.following_error_mm))))
+        if abs(fe) <= window:
+            self._fe_since_s = None
+            return
+        if self._fe_since_s is None:
+            self._fe_since_s = t_s
+        timeout_s = self.slave.value(0x6066, 0, 0) / 1000.0
+        if t_s - self._fe_since_s >= timeout_s:
+            self.trip(FAULT_FOLLOWING_ERROR)
+
+    def on_sync(self, t_s: float, due: list) -> None:
+        """A SYNC (OPERATIONAL): the servo up to now, the CSP latch, then the TPDOs due on it."""
+        last = self.last_service_s
+        self.service(t_s, 0.0 if last is None else max(0.0, t_s - last))
+        self._csp_latch(t_s)
+        if self.silent or not due:
+            return
+        for cob, data in reversed(self.slave.pdo_frames(due)):  # TPDO 1 last, as in `emit_status`
+            self.slave.transmit(cob, data)
+            self.frames_sent += 1
 
     def _soft_limits(self) -> tuple[float, float]:
         """0x607D in mm (no such object in the EDS: no drive-side limits)."""
@@ -303,6 +424,8 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
 
     # -- per tick
     def _sync_faults(self) -> None:
+        if self.mode == "csp" and self.enabled and not self.fault:
+            self._csp_following(self.slave.now)
         if self.fault and self.ds402 != FAULT:
             code = self._code_override or EMCY_OF_FAULT.get(self.fault, 0x1000)
             self._code_override = None
@@ -341,7 +464,7 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
         self.next_due_s = min(self._next_status_s, self._next_hb_s)
 
     def emit_status(self, t_s: float) -> None:
-        frames = self.slave.pdo_frames(self.slave.local.tpdo)
+        frames = self.slave.pdo_frames(self.slave.event_tpdos())
         for cob, data in reversed(frames):  # TPDO 2 before TPDO 1: the host's state is complete on TPDO 1
             self.slave.transmit(cob, data)
             self.frames_sent += 1
@@ -366,6 +489,7 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
         self.op_mode = 0
         self.cw = 0
         self.ack = False
+        self._csp_rx = None
         self.p.host_timeout_s = 0.0
         self.slave.now = self.last_service_s or self.slave.now
         self.slave.boot()

@@ -275,7 +275,9 @@ class CanopenSlave:
             return
         self.syncs += 1
         due = []
-        for num, m in self.local.tpdo.map.items():
+        maps = self.local.tpdo.map
+        assert maps is not None  # TPDO builds its maps in __init__
+        for num, m in maps.items():
             n = m.trans_type
             if not m.enabled or n is None or not 1 <= n <= 240:
                 continue
@@ -288,7 +290,9 @@ class CanopenSlave:
 
     def event_tpdos(self) -> list:
         """The enabled TPDO maps the firmware sends on its own period (transmission type 254 / 255)."""
-        return [m for m in self.local.tpdo.map.values()
+        maps = self.local.tpdo.map
+        assert maps is not None
+        return [m for m in maps.values()
                 if m.enabled and not (m.trans_type is not None and m.trans_type <= 240)]
 
     def pdo_frames(self, maps) -> list[tuple[int, bytes]]:
