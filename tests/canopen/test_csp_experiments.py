@@ -1,0 +1,61 @@
+"""Experiments run unchanged on CiA 402 drives in cyclic synchronous position: the CANopen sim config with
+every drive in ``mode = "csp"`` on a 250 Hz SYNC gives profile position's verdicts, scores within the
+sensors' noise."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from bench.record import open_log
+from bench.running.runner import run_experiment
+from drivers.config import DRIVERS_DIR, load_config
+
+CANOPEN = DRIVERS_DIR / "bench.cia402.sim.toml"
+SHORT = {
+    "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},
+    "cylinder-stiffness": {"settle_s": 0.05, "capture_s": 0.05, "max_force_n": 250.0},
+}
+#: scores compared: relative tolerance (a few times the sensors' noise over the captures)
+COMPARED = {
+    "spring-calibration": {"k_s": 0.005, "r2": 1e-4},
+    "cylinder-stiffness": {"stiffness": 0.02},
+}
+
+
+def csp_config(tmp_path, period_ms: float = 4.0):
+    """The CANopen sim config, its bus with a SYNC and every CiA 402 drive in CSP."""
+    text = CANOPEN.read_text()
+    text = text.replace('[buses.can0]\n', f'[buses.can0]\nsync_period_ms = {period_ms}\n', 1)
+    text = re.sub(r'(protocol = "cia402"\n)', r'\1mode = "csp"\n', text)
+    p = tmp_path / "bench.csp.toml"
+    p.write_text(text)
+    cfg = load_config(p)
+    assert {a.mode for a in cfg.actuators.values()} == {"csp"}
+    return p
+
+
+@pytest.mark.parametrize("name", list(SHORT))
+def test_same_verdicts_as_profile_position(name, tmp_path):
+    runs = {}
+    for mode, config in (("csp", csp_config(tmp_path)), ("pp", CANOPEN)):
+        runs[mode] = run_experiment(name, sim=True, config=str(config), seed=7, out_dir=tmp_path / mode,
+                                    overrides=SHORT[name], progress=False, print_fn=lambda *a: None)
+    csp, pp = runs["csp"].scores, runs["pp"].scores
+    assert csp.verdict == pp.verdict
+    mc = {m.name: m for m in csp.measurements}
+    mp = {m.name: m for m in pp.measurements}
+    assert {n: m.verdict for n, m in mc.items()} == {n: m.verdict for n, m in mp.items()}
+    for key, rel in COMPARED[name].items():
+        assert mc[key].value == pytest.approx(mp[key].value, rel=rel), key
+    # the CSP run was one: the host's SYNC every 4 ms is in its log, with the targets streamed after it
+    log = open_log(runs["csp"].log_path)
+    try:
+        ids = (0x080, 0x200 + 7, 0x200 + 8)   # SYNC, RPDO 1 of the cylinder and the spring drives
+        tx = [m for m in log.can_frames(directions=("tx",)) if m.arbitration_id in ids]
+    finally:
+        log.close()
+    sync_t = [m.timestamp for m in tx if m.arbitration_id == 0x080]
+    assert len(sync_t) > 500 and max(b - a for a, b in zip(sync_t, sync_t[1:], strict=False)) < 0.0041
+    assert len(tx) - len(sync_t) > 100
