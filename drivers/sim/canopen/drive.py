@@ -12,9 +12,10 @@ Cyclic synchronous position (modes of operation 8): at every SYNC the drive firs
 SYNC's time, then latches the last target position 0x607A received (clamped to 0x607D once homed) and
 interpolates linearly from where its demand is to it over the interpolation time period 0x60C2 (the SYNC
 interval when the EDS has none); the TPDOs of transmission type 1..240 due on that SYNC follow. The servo:
-velocity = the demand's velocity + (demand − actual) / `CSP_SERVO_TAU_S`, within `CSP_SPEED_RESERVE` × the
-top speed and `CSP_ACCEL_RESERVE` × the acceleration limit (the motor's reserve over the configured
-profile); a stalled or jammed screw does not move. Following error 0x60F4 = demand − actual; beyond the
+a first-order position loop with the demand's velocity fed forward (the error to the demand decays with
+the time constant `CSP_SERVO_TAU_S`), within `CSP_SPEED_RESERVE` × the top speed and `CSP_ACCEL_RESERVE` ×
+the acceleration limit (the motor's reserve over the configured profile); a stalled or jammed screw does
+not move. Following error 0x60F4 = demand − actual; beyond the
 following error window 0x6065 for longer than the time out 0x6066 (ms) → FAULT (EMCY 0x8611).
 
 Fault injection (`[sim.canopen.NAME]` at build time; methods at run time): ``sdo_abort = [index,
@@ -364,17 +365,21 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
         if self.mode != "csp":
             super()._profile_step(dt)
             return
+        if dt <= 0:
+            return
         t = self.last_service_s if self.last_service_s is not None else self.slave.now
-        d, vd = self._csp_demand(t)
-        d += self.origin_mm
+        # over [t - dt, t] the error to the demand decays by exp(-dt / tau) (exact for a first-order loop
+        # with the demand's velocity fed forward), within the motor's speed and acceleration
+        d0 = self._csp_demand(t - dt)[0] + self.origin_mm
+        d1 = self._csp_demand(t)[0] + self.origin_mm
+        x1 = d1 - (d0 - self.motor_mm) * math.exp(-dt / CSP_SERVO_TAU_S)
         p = self.p
-        v = vd + (d - self.motor_mm) / max(CSP_SERVO_TAU_S, dt)
         vmax = CSP_SPEED_RESERVE * p.max_speed_mm_s
         dv = CSP_ACCEL_RESERVE * p.max_accel_mm_s2 * dt
-        v = min(max(v, self.v_mm_s - dv, -vmax), self.v_mm_s + dv, vmax)
+        v = min(max((x1 - self.motor_mm) / dt, self.v_mm_s - dv, -vmax), self.v_mm_s + dv, vmax)
         self.cmd_mm = self.motor_mm + v * dt
         self.v_mm_s = v
-        self.following_error_mm = d - self.cmd_mm  # the motor reaches cmd_mm unless it stalls
+        self.following_error_mm = d1 - self.cmd_mm  # the motor reaches cmd_mm unless it stalls
 
     def _csp_following(self, t_s: float) -> None:
         """0x60F4 = demand − actual; beyond the window 0x6065 for longer than 0x6066 → FAULT."""
