@@ -179,6 +179,22 @@ def test_csp_moves_are_refused_outside_the_travel_and_jogs_end_at_the_soft_limit
         rig.close()
 
 
+def test_a_csp_drive_parks_on_its_home_switch_without_a_limit_trip():
+    """Position 0 is the low limit switch: a streamed move back to it ends on it (whole counts: the demand's
+    last steps are one count per cycle) and is not a drive into the switch."""
+    rig = csp_bench(4.0)
+    try:
+        a = enabled_and_homed(rig)
+        fw = rig.sim.bench.fw.actuators["x"]
+        for target in (2.0, 0.0, 1.0, 0.0):
+            a.move_to(target, 10.0)
+            assert rig.wait_until(lambda: a.at_target(0.001), 5.0)
+        run_for(rig, 0.2)
+        assert fw.limit_low and a.state.limit_low and not rig.safety.tripped.is_set()
+    finally:
+        rig.close()
+
+
 # ------------------------------------------------------------------ faults and the stop path
 def test_a_trip_mid_csp_move_stops_the_stream_and_the_drive_is_confirmed_at_rest():
     rig = csp_bench(4.0)

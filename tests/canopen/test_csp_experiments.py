@@ -4,6 +4,7 @@ sensors' noise."""
 
 from __future__ import annotations
 
+import math
 import re
 
 import pytest
@@ -17,9 +18,10 @@ SHORT = {
     "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},
     "cylinder-stiffness": {"settle_s": 0.05, "capture_s": 0.05, "max_force_n": 250.0},
 }
-#: scores compared: relative tolerance (a few times the sensors' noise over the captures)
+#: scores compared: relative tolerance; None: within 3 combined standard errors (`<name>_stderr`: the two
+#: runs sample the sensors' noise at other instants, so their fits differ by that noise)
 COMPARED = {
-    "spring-calibration": {"k_s": 0.005, "r2": 1e-4},
+    "spring-calibration": {"k_s": None, "r2": 1e-4},
     "cylinder-stiffness": {"stiffness": 0.02},
 }
 
@@ -48,7 +50,23 @@ def test_same_verdicts_as_profile_position(name, tmp_path):
     mp = {m.name: m for m in pp.measurements}
     assert {n: m.verdict for n, m in mc.items()} == {n: m.verdict for n, m in mp.items()}
     for key, rel in COMPARED[name].items():
-        assert mc[key].value == pytest.approx(mp[key].value, rel=rel), key
+        if rel is None:
+            se = math.hypot(mc[f"{key}_stderr"].value, mp[f"{key}_stderr"].value)
+            assert abs(mc[key].value - mp[key].value) <= 3.0 * se, key
+        else:
+            assert mc[key].value == pytest.approx(mp[key].value, rel=rel), key
+    # the drives stood where profile position put them at every capture (within one count)
+    held = {}
+    for mode, run in runs.items():
+        log = open_log(run.log_path)
+        try:
+            held[mode] = [{k: v for k, v in m.data["mean"].items() if k.endswith("position_mm")}
+                          for m in log.messages("/capture")]
+        finally:
+            log.close()
+    assert len(held["csp"]) == len(held["pp"]) > 0
+    for c, p in zip(held["csp"], held["pp"], strict=True):
+        assert c.keys() == p.keys() and all(c[k] == pytest.approx(p[k], abs=1e-3) for k in c)
     # the CSP run was one: the host's SYNC every 4 ms is in its log, with the targets streamed after it
     log = open_log(runs["csp"].log_path)
     try:

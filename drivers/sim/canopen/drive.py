@@ -14,8 +14,8 @@ interpolates linearly from where its demand is to it over the interpolation time
 interval when the EDS has none); the TPDOs of transmission type 1..240 due on that SYNC follow. The servo:
 a first-order position loop with the demand's velocity fed forward (the error to the demand decays with
 the time constant `CSP_SERVO_TAU_S`), within `CSP_SPEED_RESERVE` × the top speed and `CSP_ACCEL_RESERVE` ×
-the acceleration limit (the motor's reserve over the configured profile); a stalled or jammed screw does
-not move. Following error 0x60F4 = demand − actual; beyond the
+the acceleration limit (the motor's reserve over the configured profile; at least `CSP_MIN_ACCEL_MM_S2`); a
+stalled or jammed screw does not move. Following error 0x60F4 = demand − actual; beyond the
 following error window 0x6065 for longer than the time out 0x6066 (ms) → FAULT (EMCY 0x8611).
 
 Fault injection (`[sim.canopen.NAME]` at build time; methods at run time): ``sdo_abort = [index,
@@ -54,6 +54,11 @@ PP, PV, HM, CSP = 1, 3, 6, 8
 CSP_SERVO_TAU_S = 0.005
 CSP_SPEED_RESERVE = 1.25
 CSP_ACCEL_RESERVE = 4.0
+#: ... and at least this acceleration: the streamed targets are whole counts, so the demand steps by a count
+#: per cycle at the end of a move (1 count / T^2: ~1,600 mm/s^2 for 1.6 µm counts at 1 kHz)
+CSP_MIN_ACCEL_MM_S2 = 2000.0
+#: closer than this to a demand at rest the drive is at rest there (far below one count of any encoder)
+CSP_AT_DEMAND_MM = 1e-6
 SOD, RTSO, SO, OE, QSA, FAULT = (
     "SWITCH ON DISABLED",
     "READY TO SWITCH ON",
@@ -375,11 +380,28 @@ class Cia402DriveEmulator(CanopenEmulator, ActuatorFirmware):
         x1 = d1 - (d0 - self.motor_mm) * math.exp(-dt / CSP_SERVO_TAU_S)
         p = self.p
         vmax = CSP_SPEED_RESERVE * p.max_speed_mm_s
-        dv = CSP_ACCEL_RESERVE * p.max_accel_mm_s2 * dt
+        dv = max(CSP_ACCEL_RESERVE * p.max_accel_mm_s2, CSP_MIN_ACCEL_MM_S2) * dt
         v = min(max((x1 - self.motor_mm) / dt, self.v_mm_s - dv, -vmax), self.v_mm_s + dv, vmax)
-        self.cmd_mm = self.motor_mm + v * dt
-        self.v_mm_s = v
+        if d0 == d1 and abs(d1 - self.motor_mm) < CSP_AT_DEMAND_MM and abs(v) < 1e-3:
+            self.cmd_mm, self.v_mm_s = d1, 0.0  # at rest at its demand (not creeping toward it forever)
+        else:
+            self.cmd_mm = self.motor_mm + v * dt
+            self.v_mm_s = v
         self.following_error_mm = d1 - self.cmd_mm  # the motor reaches cmd_mm unless it stalls
+
+    def _check_switches(self) -> None:
+        """In CSP a limit switch trips when the demand drives into it (or lies beyond it): a drive parked on
+        its switch by a target there is not driving into it while its servo settles."""
+        if self.mode != "csp":
+            super()._check_switches()
+            return
+        t = self.last_service_s if self.last_service_s is not None else self.slave.now
+        d, vd = self._csp_demand(t)
+        d += self.origin_mm
+        p = self.p
+        if (self.limit_low and (vd < 0 or d < p.low_switch_mm)) or (
+                self.limit_high and (vd > 0 or d > p.travel_mm)):
+            self.trip(FAULT_LIMIT_HIT)
 
     def _csp_following(self, t_s: float) -> None:
         """0x60F4 = demand − actual; beyond the window 0x6065 for longer than 0x6066 → FAULT."""
