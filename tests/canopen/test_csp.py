@@ -6,6 +6,7 @@ the drive is confirmed at rest or escalated on). Virtual time throughout."""
 from __future__ import annotations
 
 import re
+from contextlib import contextmanager
 
 import pytest
 from canopen_testlib import config, enabled_and_homed, open_bench
@@ -196,13 +197,22 @@ def test_a_csp_drive_parks_on_its_home_switch_without_a_limit_trip():
 
 
 # ------------------------------------------------------------------ faults and the stop path
-def test_a_trip_mid_csp_move_stops_the_stream_and_the_drive_is_confirmed_at_rest():
+@contextmanager
+def moving(target_mm: float, past_mm: float):
+    """A homed CSP drive moving to `target_mm` at 10 mm/s, past `past_mm`: (rig, actuator, emulator, spy)."""
     rig = csp_bench(4.0)
     try:
         a = enabled_and_homed(rig)
         spy = Targets(a)
-        a.move_to(60.0, 10.0)
-        assert rig.wait_until(lambda: a.state.position_mm > 20.0, 10.0)
+        a.move_to(target_mm, 10.0)
+        assert rig.wait_until(lambda: a.state.position_mm > past_mm, 10.0)
+        yield rig, a, rig.sim.bench.fw.actuators["x"], spy
+    finally:
+        rig.close()
+
+
+def test_a_trip_mid_csp_move_stops_the_stream_and_the_drive_is_confirmed_at_rest():
+    with moving(60.0, 20.0) as (rig, a, fw, spy):
         moving_v = a.state.velocity_mm_s
         cell = rig.sim.bench.fw.forces["f"]
         cell.extra_force_n += 1.2 * cell.p.overload_n
@@ -213,37 +223,22 @@ def test_a_trip_mid_csp_move_stops_the_stream_and_the_drive_is_confirmed_at_rest
         assert rig.safety.escalations == []                       # QUICK STOP acted: no escalation
         st = a.state
         assert not st.moving and abs(st.velocity_mm_s) < 1e-6 and st.position_mm < 60.0
-        fw = rig.sim.bench.fw.actuators["x"]
         assert fw.ds402 == "QUICK STOP ACTIVE" and moving_v > 5.0
         with pytest.raises(Exception, match="tripped|safety"):
             a.move_to(10.0, 5.0)                                   # refused while tripped
-    finally:
-        rig.close()
 
 
 def test_a_csp_drive_that_ignores_the_quick_stop_stops_at_the_last_target_streamed():
-    rig = csp_bench(4.0)
-    try:
-        a = enabled_and_homed(rig)
-        fw = rig.sim.bench.fw.actuators["x"]
-        a.move_to(80.0, 10.0)
-        assert rig.wait_until(lambda: a.state.position_mm > 10.0, 10.0)
+    with moving(80.0, 10.0) as (rig, a, fw, _):
         fw._controlword = lambda cw: None       # QUICK STOP (and any controlword) has no effect
         rig.safety.trip("device", "test trip", device="x")
         assert tripped_until(rig, lambda: rig.safety.stop_confirmed, 3.0)
         # no more targets: the drive holds the last one (two SYNCs ahead), no escalation needed
         assert rig.safety.escalations == [] and fw.ds402 == "OPERATION ENABLED" and not a.state.moving
-    finally:
-        rig.close()
 
 
 def test_a_runaway_csp_drive_is_escalated_on_until_its_host_watchdog_stops_it():
-    rig = csp_bench(4.0)
-    try:
-        a = enabled_and_homed(rig)
-        fw = rig.sim.bench.fw.actuators["x"]
-        a.move_to(80.0, 10.0)
-        assert rig.wait_until(lambda: a.state.position_mm > 10.0, 10.0)
+    with moving(80.0, 10.0) as (rig, a, fw, _):
         # the drive runs on by itself at 5 mm/s, deaf to every controlword
         t0, p0 = rig.clock.now(), fw.motor_mm - fw.origin_mm
         fw._csp_demand = lambda t: (p0 + 5.0 * (t - t0), 5.0)
@@ -255,17 +250,10 @@ def test_a_runaway_csp_drive_is_escalated_on_until_its_host_watchdog_stops_it():
         # the drive's heartbeat consumer (0x1016) ramps it down once the host's heartbeat is gone
         assert tripped_until(rig, lambda: rig.safety.stop_confirmed, 5.0)
         assert fw.host_timeouts == 1 and not a.state.moving
-    finally:
-        rig.close()
 
 
 def test_a_jammed_csp_drive_faults_on_its_following_error_and_the_host_stops():
-    rig = csp_bench(4.0)
-    try:
-        a = enabled_and_homed(rig)
-        fw = rig.sim.bench.fw.actuators["x"]
-        a.move_to(50.0, 10.0)
-        assert rig.wait_until(lambda: a.state.position_mm > 5.0, 10.0)
+    with moving(50.0, 5.0) as (rig, a, fw, _):
         fw.jammed = True
         t_jam = rig.clock.now()
         assert tripped_until(rig, rig.safety.tripped.is_set, 1.0)
@@ -275,5 +263,3 @@ def test_a_jammed_csp_drive_faults_on_its_following_error_and_the_host_stops():
         assert tripped_until(rig, lambda: fw.ds402 == "FAULT", 1.0)
         assert rig.clock.now() - t_jam == pytest.approx(0.05, abs=0.03)
         assert fw.emcy_sent[-1] == 0x8611
-    finally:
-        rig.close()
