@@ -180,7 +180,7 @@ def test_csp_moves_are_refused_outside_the_travel_and_jogs_end_at_the_soft_limit
         rig.close()
 
 
-def test_a_csp_drive_parks_on_its_home_switch_without_a_limit_trip():
+def test_a_csp_drive_parks_on_its_home_switch_and_moves_again_after_a_stop():
     """Position 0 is the low limit switch: a streamed move back to it ends on it (whole counts: the demand's
     last steps are one count per cycle) and is not a drive into the switch."""
     rig = csp_bench(4.0)
@@ -192,6 +192,15 @@ def test_a_csp_drive_parks_on_its_home_switch_without_a_limit_trip():
             assert rig.wait_until(lambda: a.at_target(0.001), 5.0)
         run_for(rig, 0.2)
         assert fw.limit_low and a.state.limit_low and not rig.safety.tripped.is_set()
+        # stop() mid-move (QUICK STOP ACTIVE), then a move again: re-enabled, streamed from where it stopped
+        a.move_to(30.0, 10.0)
+        assert rig.wait_until(lambda: a.state.position_mm > 10.0, 5.0)
+        a.stop()
+        assert rig.wait_until(lambda: a.idle() and fw.ds402 == "QUICK STOP ACTIVE", 2.0)
+        stopped = a.state.position_mm
+        assert 10.0 < stopped < 30.0 and not a.csp.active
+        a.move_to(5.0, 10.0)
+        assert rig.wait_until(lambda: a.at_target(0.001), 5.0) and fw.ds402 == "OPERATION ENABLED"
     finally:
         rig.close()
 
