@@ -26,7 +26,6 @@ import numpy as np
 
 from common.errors import ConfigError
 from common.files import write_text_atomic
-from common.jsonsafe import json_safe
 
 PLANT_PREFIX = "plant."
 
@@ -177,20 +176,6 @@ def check_point(name: str, point: dict, demo: bool, robot: dict | None = None) -
             raise ConfigError(f"--param plant.*: {exc} (the [sim.plants.{fixture}] truth of experiment "
                               f"{name!r})") from None
 
-
-def with_sim(base, plants: dict | None = None, faults=()):
-    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants` and the
-    `faults` (dicts: kind, device, at_s, ...; drivers/sim/faults.py) added to [[sim.faults]]."""
-    def edit(raw: dict) -> None:
-        sim = raw.setdefault("sim", {})
-        tables = sim.setdefault("plants", {})
-        for fixture, truth in (plants or {}).items():
-            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
-        if faults:
-            sim["faults"] = list(sim.get("faults", [])) + [json_safe(dict(f), default=str) for f in faults]
-
-    what = " + ".join(w for w, on in (("plant truth", plants), ("faults", faults)) if on)
-    return base.variant(f"+ {what}", edit)
 
 
 def point_key(name: str, point: dict, seed: int, demo: bool, config: str | None = None) -> str:

@@ -186,10 +186,9 @@ def _run_demo(out: Path, args) -> tuple[bool, dict]:
 
 def _report(out: Path, parts: dict, args) -> int:
     """The demo's printout, from the files in `out` (where they stay)."""
-    from bench.analysis.demo_report import load_demo
+    from bench.analysis.demo_report import fits_text, load_demo
     from bench.analysis.replaying import summary_table
     from bench.analysis.terminal import for_terminal
-    from bench.campaigns.campaign import fits_text
 
     results, loop, bad = parts["results"], parts["loop"], parts["bad"]
     demo = load_demo(out)

@@ -4,11 +4,13 @@ bench config reduced to the devices a plan uses (the simulated bench then emulat
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from bench.running.preflight import ActuatorInfo, RigInfo
+from common.jsonsafe import json_safe
 
 
 def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
@@ -42,8 +44,9 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
 
 def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
     """`rig_info` from a bench config alone (before any device is opened)."""
-    acts = {n: ActuatorInfo(n, tuple(map(float, a.travel_mm)), float(a.max_speed_mm_s), float(a.travel_mm[0]),
-                            a.home_speed_mm_s, max_force_n=a.max_force_n) for n, a in cfg.actuators.items()}
+    acts = {n: ActuatorInfo(n, (float(a.travel_mm[0]), float(a.travel_mm[1])), float(a.max_speed_mm_s),
+                            float(a.travel_mm[0]), a.home_speed_mm_s, max_force_n=a.max_force_n)
+            for n, a in cfg.actuators.items()}
     cells = {n: _capacity(c) for n, c in cfg.loadcells.items()}
     tension: Any = False
     if cfg.tension is not None:
@@ -56,7 +59,7 @@ def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
 
 def _robot(cfg) -> dict:
     """The robot description of the bench (`models.robot`), for plans that need its geometry."""
-    from bench.record.run_metadata import model_param_sets
+    from bench.running.run_metadata import model_param_sets
 
     return model_param_sets(cfg)
 
@@ -76,7 +79,7 @@ def _camera_frame(camera_cfg) -> dict:
 
 
 def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = None,
-                  sim_camera: dict | None = None):
+                  sim_camera: Mapping[str, Any] | None = None):
     """The bench config with only the devices a plan uses (the simulated bench then emulates
     only those: far fewer frames per virtual second)."""
     def edit(raw: dict) -> None:
@@ -97,3 +100,17 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
             sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
 
     return cfg.variant(f"devices of {label}", edit)
+
+def with_sim(base, plants: dict | None = None, faults=()):
+    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants` and the
+    `faults` (dicts: kind, device, at_s, ...; drivers/sim/faults.py) added to [[sim.faults]]."""
+    def edit(raw: dict) -> None:
+        sim = raw.setdefault("sim", {})
+        tables = sim.setdefault("plants", {})
+        for fixture, truth in (plants or {}).items():
+            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
+        if faults:
+            sim["faults"] = list(sim.get("faults", [])) + [json_safe(dict(f), default=str) for f in faults]
+
+    what = " + ".join(w for w, on in (("plant truth", plants), ("faults", faults)) if on)
+    return base.variant(f"+ {what}", edit)
