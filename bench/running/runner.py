@@ -13,7 +13,7 @@
 
 The parts live in modules of their own: `bench.backends.compose` (opening the bench),
 `bench.running.rig_info` (what a plan may know; the config reduced to the plan's devices),
-`bench.running.measuring` (calibration and marker measurement), `bench.record.run_metadata` (the log's
+`bench.running.measuring` (calibration and marker measurement), `bench.running.run_metadata` (the log's
 metadata and attachments).
 """
 
@@ -29,12 +29,13 @@ from bench import experiments
 from bench.analysis.score import Scores
 from bench.backends.compose import open_bench
 from bench.record import Recorder
-from bench.record.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
+from bench.running.actions import MountFixture
 from bench.running.engine import Engine
 from bench.running.measuring import camera_calibration, make_measurer, plane_to_robot_mm
 from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
+from bench.running.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
 from common.errors import ConfigError
 from drivers.config import load_config, load_sim_config
 from drivers.device_protocols import log_attachments
@@ -63,32 +64,35 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
                    identity: dict | None = None, sim_plants: dict | None = None,
-                   sim_preset: str | None = None) -> Outcome:
+                   sim_preset: str | None = None, sim_faults=()) -> Outcome:
     """Run one experiment (`name`: a registered name, an experiment file or an `Experiment`); see
     the module docstring. `rig` may be given (tests). `identity`: operator,
     specimen, tags... of the run (bench/record/identity.py);
-    `sim_plants`: {fixture: truth overrides} (sweeps);
+    `sim_plants`: {fixture: truth overrides} (sweeps); `sim_faults`: faults to inject (dicts of
+    drivers/sim/faults.py: kind, device, at_s, ...; the pytest plugin's fault injection);
     `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py)."""
     exp = experiments.get(name)
     name = exp.name
-    params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
     if own_rig:
-        # preflight on the config first: a missing device, a limit or a dry run opens no device;
-        # the simulated bench then emulates only the devices the plan uses
         if not sim and config is None:
             raise ConfigError("give --sim or --config FILE (a bench config, see drivers/bench.example.toml)")
         if config is not None and not Path(config).exists():
             raise ConfigError(f"bench config {config} not found")
         base = load_sim_config() if config is None else load_config(config)
+    # the parameters of the bench's own robot (its config's [robot] description) unless given
+    params = exp.resolve(overrides, demo=demo, robot=robot_of(base if own_rig else rig.config))
+    if own_rig:
+        # preflight on the config first: a missing device, a limit or a dry run opens no device;
+        # the simulated bench then emulates only the devices the plan uses
         if sim and sim_preset is not None:  # a named plant truth (drivers/sim/presets.py)
             from drivers.sim.presets import apply_preset
 
             base = apply_preset(base, sim_preset)
-        if sim_plants:
-            from bench.campaigns.sweep import with_sim_plants
+        if sim and (sim_plants or sim_faults):
+            from bench.running.rig_info import with_sim
 
-            base = with_sim_plants(base, sim_plants)
+            base = with_sim(base, sim_plants, sim_faults)
         info0 = rig_info_from_config(base, sim=sim)
         pre = preflight(exp.plan(params, info0), info0)
         pre.raise_for_problems(name, info0.config_path, sim=info0.sim)
@@ -108,7 +112,9 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
             checked = preflight(exp.plan(params, info), info)
             checked.raise_for_problems(name, info.config_path, sim=info.sim)
         engine_interactive = sys.stdin.isatty() if interactive is None else interactive
-        if not info.sim and checked.prompts and not engine_interactive and not dry_run:
+        # who does the operator's actions: the backend (its operator capability), or a person
+        automated = rig is not None and rig.capabilities.operator is not None
+        if not dry_run and not automated and checked.prompts and not engine_interactive:
             raise ConfigError(
                 f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
                 f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
@@ -124,16 +130,17 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
+        caps = rig.capabilities
         fixture = exp.fixture_of(params)
-        if rig.sim is not None and rig.sim.fixture != fixture:
-            rig.sim.mount(fixture)
+        if automated and fixture:  # the backend mounts it itself, before the recording starts
+            caps.operator.perform(MountFixture(fixture))   # so the log's truth is of that rig
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
         from bench.record.identity import new_identity
 
         metadata = {"identity": new_identity(identity, station=getattr(rig.config, "name", None), seed=seed,
-                                             sim=rig.sim is not None),
+                                             sim=caps.mode == "sim"),
                     **run_metadata(exp, params, demo=demo, rig=rig, info=info, checked=checked, seed=seed,
                                    calibration=cal_json)}
         factory = recorder_factory or default_recorder
@@ -155,10 +162,9 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
             engine = Engine(rig, recorder=rec, progress=progress, interactive=engine_interactive,
                             pause_handler=pause_handler, measure_frame=measurer, info=info,
                             park=exp.park or None)
-            if rig.sim is None:
-                plan = _with_mount(fixture, exp.plan(params, info))
-            else:
-                plan = exp.plan(params, info)
+            plan = exp.plan(params, info)
+            if fixture and not automated:  # a person mounts it: the first step of the recorded run
+                plan = _with_mount(fixture, plan)
             engine.run(plan, name=name, checked=checked)
         finally:
             try:
@@ -178,6 +184,14 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     outcome.scores = scores
     outcome.scores_path = scores.write(out)
     return outcome
+
+
+def robot_of(cfg) -> dict:
+    """The robot description of a bench config (`models.robot`: the papers' prototypes with its
+    [robot] overrides); the prototypes for a config without one (or a test's stand-in)."""
+    from bench.running.run_metadata import model_param_sets
+
+    return model_param_sets(cfg)
 
 
 def _with_mount(fixture, plan):

@@ -71,12 +71,12 @@ def test_plans_use_the_right_fixture_devices(info):
         assert pf.used["imu"] == used.get("imu", set()), name
 
 
-def test_gccr_plans_automate_the_operator_in_simulation(info):
+def test_gccr_plans_ask_for_typed_operator_actions(info):
     from bench.running.preflight import preflight
 
     e = experiments.get("hysteresis")
     pf = preflight(e.plan(e.resolve(), info), info)
-    actions = [p.step.sim_action for p in pf.steps if isinstance(p.step, Prompt)]
+    actions = [(p.step.action.kind, p.step.action.params()) for p in pf.steps if isinstance(p.step, Prompt)]
     loads = [dict(kw)["load_n"] for a, kw in actions if a == "hang_load"]
     # 0 → 0.5 N → 0 in 0.1 N steps, twice (with and without SAM), plus the unloads between
     assert max(loads) == pytest.approx(0.5) and loads.count(0.5) == 2
@@ -207,10 +207,10 @@ def test_a_stall_is_reported_as_a_stall():
 
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("name,param,words", [
-    ("friction", "rate_hz=1e9", "parameter 'rate_hz': must be > 0 and ≤ 10000"),      # hung for > 10 min
-    ("friction", "speed_mm_s=0", "parameter 'speed_mm_s': must be > 0"),              # a traceback
-    ("friction", "heights_m=[nan]", "parameter 'heights_m[0]': must be a finite number"),
-    ("hysteresis", "load_steps=0", "parameter 'load_steps': must be an integer in 1…"),
+    ("friction", "rate_hz=1e9", "rate_hz: must be in (0, 10000] Hz"),                  # hung for > 10 min
+    ("friction", "speed_mm_s=0", "speed_mm_s: must be in (0, 300] mm/s"),              # a traceback
+    ("friction", "heights_m=[nan]", "heights_m[0]: must be a finite number"),
+    ("hysteresis", "load_steps=0", "load_steps: must be in [1, 100000]"),
     ("cylinder-stiffness", "contact_n=400", "need 0 < contact_n < max_force_n"),
 ])
 def test_parameters_outside_their_physical_range_are_refused(capsys, name, param, words):

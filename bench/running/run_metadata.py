@@ -12,7 +12,7 @@ from bench.record.messages import ExperimentInfo, RunInfo
 from bench.running.preflight import Preflight, RigInfo
 from common.jsonsafe import json_safe
 from drivers.config import DBC_PATH
-from models.params import PARAMS_DIR, read_toml
+from models.robot import robot_tables
 
 if TYPE_CHECKING:
     from vision.calibration import Calibration
@@ -25,18 +25,16 @@ def calibration_json(cal: Calibration | None) -> dict | None:
     return json_safe(cal.to_dict())
 
 
-def model_param_sets() -> dict:
-    """The bundled model parameter sets (raw TOML tables) for the log's metadata."""
-    out = {}
-    for p in sorted(PARAMS_DIR.glob("*.toml")):
-        out[p.stem], _ = read_toml(p)
-    return out
+def model_param_sets(cfg=None) -> dict:
+    """The robot description the run's models read (raw TOML tables, for the log's metadata): the
+    papers' prototypes with the bench config's [robot] overrides (`models.robot`)."""
+    return robot_tables(getattr(cfg, "robot", None) or {}, str(getattr(cfg, "path", None) or "<config>"))
 
 
 def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Preflight, seed: int,
                  calibration: dict | None) -> dict[str, Any]:
     """The metadata records of a run of experiment `exp` on `rig` (the log's "experiment", "run", ...)."""
-    sim = rig.sim
+    caps = rig.capabilities
     return {
         "experiment": ExperimentInfo(
             name=exp.name, title=exp.title, paper=exp.paper or "", fixture=exp.fixture_of(params),
@@ -44,11 +42,10 @@ def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Prefli
             source=exp.source.to_json() if exp.source is not None else None).to_json(),
         "bench_config": config_dict(rig.config),
         "calibration": calibration or {},
-        "model_params": model_param_sets(),
-        "run": RunInfo(seed=seed, sim=sim is not None, planned_steps=len(checked.steps),
-                       estimated_s=checked.duration_s,
-                       sim_notes=list(sim.notes) if sim is not None else []).to_json(),
-        "truth": sim.truth() if sim is not None else {},
+        "model_params": model_param_sets(rig.config),
+        "run": RunInfo(seed=seed, sim=caps.mode == "sim", planned_steps=len(checked.steps),
+                       estimated_s=checked.duration_s, sim_notes=list(caps.notes)).to_json(),
+        "truth": caps.truth() if caps.truth is not None else {},
         "rig": {"camera_frame": dict(info.camera_frame),
                 "actuators": {n: {"limits_mm": list(a.limits_mm), "max_speed_mm_s": a.max_speed_mm_s}
                               for n, a in info.actuators.items()}},
