@@ -18,6 +18,7 @@ import hashlib
 import itertools
 import json
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -119,14 +120,15 @@ def point_fixture(exp, point: dict) -> str | None:
         return exp.fixture  # check_point names what is wrong with the point
 
 
-def check_point(name: str, point: dict, demo: bool) -> None:
+def check_point(name: str, point: dict, demo: bool, robot: dict | None = None) -> None:
     """Validate a point before anything runs: experiment keys through the experiment's own
-    resolution, plant keys by building the plant (its truth dataclass rejects unknown fields)."""
+    resolution (on the robot description `robot` of the sweep's config), plant keys by the one converter
+    on the plant's truth dataclass (unknown fields, types and ranges, as [sim.plants.FIXTURE])."""
     from bench import experiments
 
     exp = experiments.get(name)
     overrides, plants = split_point(point, point_fixture(exp, point))
-    exp.resolve(overrides, demo=demo)
+    exp.resolve(overrides, demo=demo, robot=robot)
     for fixture, truth in plants.items():
         from drivers.sim.plants import truth_class
         from models.schema import from_dict
@@ -138,41 +140,44 @@ def check_point(name: str, point: dict, demo: bool) -> None:
             raise ConfigError(f"{exc} (the plant truth of experiment {name!r})") from None
 
 
-def with_sim_plants(base, plants: dict):
-    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
-    def edit(raw: dict) -> None:
-        tables = raw.setdefault("sim", {}).setdefault("plants", {})
-        for fixture, truth in plants.items():
-            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
-
-    return base.variant("+ swept plant truth", edit)
-
-
-def point_key(name: str, point: dict, seed: int, demo: bool) -> str:
-    """What makes two sweep runs the same run: experiment, parameter values, seed, demo set."""
-    text = json.dumps({"experiment": name, "point": point, "seed": seed, "demo": bool(demo)}, sort_keys=True)
+def point_key(name: str, point: dict, seed: int, demo: bool, config: str | None = None) -> str:
+    """What makes two sweep runs the same run: experiment, parameter values, seed, demo set (and the
+    bench config simulated, when not the shipped one)."""
+    key: dict = {"experiment": name, "point": point, "seed": seed, "demo": bool(demo)}
+    if config is not None:
+        key["config"] = config
+    text = json.dumps(key, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
 def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, samples: int | None = None,
                out_dir: str | Path, demo: bool = False, sweep_name: str | None = None,
-               identity: dict | None = None) -> list[dict]:
-    """Every task of the sweep (plain dicts), point-major then seed."""
+               identity: dict | None = None, config: str | Path | None = None) -> list[dict]:
+    """Every task of the sweep (plain dicts), point-major then seed. `name`: a registered experiment
+    or an experiment file (each task names it so that a worker process finds it again); `config`:
+    the bench config simulated (None: the shipped drivers/bench.sim.toml)."""
+    from bench import experiments
+    from drivers.config import load_config
+
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+    exp = experiments.get(name)
+    ref, name = experiments.ref_of(exp), exp.name
     pts = points(axes, samples, seed=seed)
+    cfg = None if config is None else str(Path(config).resolve())
+    robot = None if cfg is None else load_config(cfg).robot_tables()
     for p in pts[:1] + pts[-1:]:   # the extremes: every key and value kind is checked once
-        check_point(name, p, demo)
+        check_point(ref, p, demo, robot)
     out = Path(out_dir).resolve()
     label = sweep_name or out.name
     tasks = []
     for i, p in enumerate(pts):
         for s in range(seed, seed + seeds):
-            key = point_key(name, p, s, demo)
+            key = point_key(name, p, s, demo, cfg)
             ident = {**(identity or {}), "source": "sweep",
                      "sweep": {"name": label, "index": i, "point": p, "key": key}}
-            tasks.append({"experiment": name, "point": p, "seed": s, "demo": demo, "index": i, "key": key,
-                          "out_dir": str(out / f"p{i:04d}-s{s}"), "identity": ident})
+            tasks.append({"experiment": ref, "point": p, "seed": s, "demo": demo, "index": i, "key": key,
+                          "out_dir": str(out / f"p{i:04d}-s{s}"), "identity": ident, "config": cfg})
     return tasks
 
 
@@ -180,17 +185,21 @@ def run_point(task: dict) -> dict:
     """Worker task: run one sweep point on the simulated bench → its catalogue record."""
     from bench import experiments
     from bench.campaigns.catalog.records import record_of_log
+    from bench.campaigns.interrupt import ended_by_signal
     from bench.running.runner import run_experiment
-    from common.errors import BenchError
+    from common.errors import BenchError, RunAborted
 
     exp = experiments.get(task["experiment"])
     overrides, plants = split_point(task["point"], point_fixture(exp, task["point"]))
     try:
-        o = run_experiment(task["experiment"], sim=True, seed=task["seed"], overrides=overrides,
+        o = run_experiment(task["experiment"], sim=True, config=task.get("config"), seed=task["seed"],
+                           overrides=overrides,
                            out_dir=task["out_dir"], demo=task["demo"], progress=False, interactive=False,
                            print_fn=lambda *a: None, identity=task["identity"], sim_plants=plants,
                            pause_handler=_abort)
-    except BenchError:
+    except BenchError as exc:
+        if isinstance(exc, RunAborted):   # a signal: this worker starts no other point (--jobs 1: raised)
+            ended_by_signal(exc)
         log = Path(task["out_dir"]) / f"{task['experiment']}.mcap"
         if not log.is_file():
             raise
@@ -213,7 +222,7 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
     """Run the tasks not yet in the catalogue, cataloguing each as it finishes.
     Returns {"skipped", "ok", "failed", "where"}."""
     from bench.campaigns.catalog.store import Catalog
-    from bench.campaigns.executor import run_tasks
+    from bench.campaigns.executor import SchedulerLost, run_tasks
 
     with Catalog(catalog) as cat:
         have = cat.point_keys(complete=True) if resume else set()
@@ -234,6 +243,9 @@ def run_sweep(tasks: list[dict], catalog, *, jobs: int = 2, dask: str | None = N
         try:
             st = run_tasks(run_point, todo, on_result=on_result, jobs=jobs, dask=dask, progress=progress,
                            desc="sweep", client=client, inline=inline)
+        except SchedulerLost:   # its workers may still be closing the logs of the points they ran
+            _await_logs(todo)
+            raise
         finally:   # runs that finished (or ended) while their results could not come back: from their logs
             _catalogue_left_behind(todo, cat)
     st["ok"] -= len(ended_early)
@@ -261,6 +273,41 @@ def _set_aside_earlier(task: dict, cat) -> None:
         cat.add(record_of_log(kept / log.name), scored_by="sweep")
     except Exception:  # noqa: BLE001 - an unreadable earlier log is kept on disk all the same
         pass
+
+
+#: after a lost scheduler: how long its workers' logs may take to close, and how long one must rest
+AWAIT_LOGS_S, QUIET_S = 30.0, 5.0
+
+
+def _await_logs(todo: list[dict], limit_s: float = AWAIT_LOGS_S, quiet_s: float = QUIET_S) -> None:
+    """Until no point's log has appeared or changed for `quiet_s` (every log closed, its MCAP footer
+    written, or a worker cut off mid-run: the log stays truncated), at most `limit_s`: the logs a
+    worker was writing when the scheduler went away are catalogued as they end, not half-written."""
+    from bench.record.reader import MAGIC
+
+    def state() -> dict[Path, tuple[int, int, bool]]:
+        out = {}
+        for log in map(_point_log, todo):
+            try:
+                st = log.stat()
+                with log.open("rb") as f:
+                    f.seek(max(0, st.st_size - len(MAGIC)))
+                    closed = f.read() == MAGIC
+                out[log] = (st.st_size, st.st_mtime_ns, closed)
+            except OSError:
+                pass
+        return out
+
+    end = time.monotonic() + limit_s
+    last, quiet_since = state(), time.monotonic()
+    while time.monotonic() < end:   # (a log may also appear: a task the worker had already started)
+        time.sleep(0.2)
+        now = state()
+        if now != last:
+            last, quiet_since = now, time.monotonic()
+        elif time.monotonic() - quiet_since >= quiet_s or (now and all(c for *_, c in now.values())
+                                                            and len(now) == len(todo)):
+            break
 
 
 def _catalogue_left_behind(todo: list[dict], cat) -> None:

@@ -81,13 +81,13 @@ def export_can(log, path: Path, buses=None, directions=("rx", "tx"), *, name: Pa
                              f"(use one of {sorted(CAN_FORMATS)})")
     names = sorted({t.split("/")[2] for t in log.topics if t.startswith("/can/") and t.count("/") >= 3})
     index: dict[str, int] = {}
-    for name in names:  # bus -> channel number: "can3" keeps 3, other names get free numbers
-        m = re.fullmatch(r"[A-Za-z_]*?(\d+)", name)
+    for bus in names:  # bus -> channel number: "can3" keeps 3, other names get free numbers
+        m = re.fullmatch(r"[A-Za-z_]*?(\d+)", bus)
         if m and int(m.group(1)) not in index.values():
-            index[name] = int(m.group(1))
-    for name in names:
-        if name not in index:
-            index[name] = max(index.values(), default=-1) + 1
+            index[bus] = int(m.group(1))
+    for bus in names:
+        if bus not in index:
+            index[bus] = max(index.values(), default=-1) + 1
     frames = log.can_frames(buses, directions)
     first = next(frames, None)
     if first is None:

@@ -31,6 +31,9 @@ def register(sub) -> None:
     p.add_argument("--seeds", type=int, default=1, metavar="N", help="runs per point, seeds SEED..SEED+N-1")
     p.add_argument("--seed", type=int, default=1, help="first seed (and the Latin hypercube's; default 1)")
     p.add_argument("--sim", action="store_true", help="on the simulated bench (the only kind of sweep)")
+    p.add_argument("--config", metavar="FILE",
+                   help="the bench config whose devices are simulated (default drivers/bench.sim.toml), e.g. "
+                        "one describing the lab's own robot ([robot], examples/own-robot/bench.sim.toml)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (logs, sweep.md, plots/)")
     p.add_argument("--demo-params", action="store_true", help="start from the shortened `bench demo` set")
     p.add_argument("--name", dest="sweep_name", metavar="LABEL",
@@ -48,7 +51,7 @@ def run(args) -> int:
     from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep, write_summary
     from bench.record.identity import identity_from_args
     from bench.record.outputs import check_output_dir
-    from common.errors import ConfigError
+    from common.errors import ConfigError, RunAborted
 
     if not args.sim:
         raise ConfigError("bench sweep runs on the simulated bench only: add --sim")
@@ -56,13 +59,13 @@ def run(args) -> int:
     axes = [parse_axis(t) for t in args.param]
     tasks = plan_sweep(args.name, axes, seeds=args.seeds, seed=args.seed, samples=args.samples,
                        out_dir=args.out, demo=args.demo_params, sweep_name=args.sweep_name,
-                       identity=identity_from_args(args, source="sweep"))
+                       identity=identity_from_args(args, source="sweep"), config=args.config)
     where = dask_address(args.dask)
     print(f"sweep of {args.name}: {len(tasks)} run(s) → {args.out}/", flush=True)
     try:
         st = run_sweep(tasks, args.catalog, jobs=args.jobs, dask=where, progress=not args.no_progress
                        and sys.stderr.isatty(), resume=not args.no_resume)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RunAborted):   # Ctrl-C (--jobs 1: the point's run aborted by it)
         print("bench sweep: interrupted; the finished runs are catalogued: run the same command again to "
               "resume", file=sys.stderr)
         raise
@@ -82,9 +85,9 @@ def run(args) -> int:
             for f in cat.failures("sweep"):
                 if f["key"] in keys:
                     print(f"bench sweep: failed twice: {f['label']}: {f['error']}", file=sys.stderr)
-            done = {r["point_key"] for r in cat.by_point_keys(keys) if r.get("outcome") == "complete"}
+            complete = {r["point_key"] for r in cat.by_point_keys(keys) if r.get("outcome") == "complete"}
             for r in cat.by_point_keys(keys):   # runs that ended early: their log is kept and catalogued
-                if r.get("outcome") != "complete" and r["point_key"] not in done:
+                if r.get("outcome") != "complete" and r["point_key"] not in complete:
                     point = (r.get("identity") or {}).get("sweep", {}).get("index")
                     print(f"bench sweep: point {point} seed {r.get('seed')}: {r['outcome']}: "
                           f"{r.get('outcome_detail')} (log {r['log_path']})", file=sys.stderr)

@@ -104,8 +104,9 @@ class RunLog:
                 self.events.append(dict(d, t_s=m.t_s))
             else:
                 self.truth_updates.append(d)
-        if self.truth_updates and not self.truth:
-            self.truth = legacy.upgrade_truth(dict(self.truth_updates[-1].get("truth", {})), md)
+        mounts = [u for u in self.truth_updates if "label" not in u]   # the truth after a mount
+        if mounts and not self.truth:
+            self.truth = legacy.upgrade_truth(dict(mounts[-1].get("truth", {})), md)
         self.complete = bool(getattr(log, "complete", True))
         self.faulted = any(e.get("kind") in ("run_faulted", "run_aborted") for e in self.events)
         outcome = outcome_of_events(self.events)
@@ -122,6 +123,13 @@ class RunLog:
             except ConfigError as exc:
                 raise RecordingError(f"{getattr(log, 'path', 'log')}: {exc} (a log of another version of "
                                      "the experiment?)") from None
+
+    def truth_snapshots(self, label: str | None = None, **tags) -> list[dict]:
+        """The truth the plan asked the backend for (`RecordTruth`) with this label and these tags,
+        in log order ([] on a backend that knows none, e.g. a real bench)."""
+        return [u.get("truth") or {} for u in self.truth_updates if "label" in u
+                and (label is None or u["label"] == label)
+                and all((u.get("tags") or {}).get(k) == v for k, v in tags.items())]
 
     def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
         return _select(self.captures, label, tags)
@@ -153,6 +161,21 @@ def _select(recs: list, label: str | None, tags: dict) -> list:
             and all(r.tags.get(k) == v for k, v in tags.items())]
 
 
+def truth_value(truth: dict, *keys: str, default: Any = None) -> Any:
+    """First of `keys` found in `truth` (searching nested dicts too). Kept for experiment files
+    written against it (bench.api); the project's analyses read `RunLog.plant_truth(key)`, the
+    plant's own field."""
+    for k in keys:
+        if k in truth:
+            return truth[k]
+    for v in truth.values():
+        if isinstance(v, dict):
+            r = truth_value(v, *keys, default=None)
+            if r is not None:
+                return r
+    return default
+
+
 def linear_fit(x, y) -> dict:
     """Least-squares line y = a x + b with standard errors and R² (scipy.stats.linregress)."""
     from scipy import stats
@@ -173,3 +196,9 @@ def rel_error_pct(value: float, reference: float) -> float:
     if reference is None or not np.isfinite(reference) or reference == 0:
         return float("nan")
     return float(abs(value - reference) / abs(reference) * 100.0)
+
+
+def nan_to_big(r, big: float = 1e3) -> np.ndarray:
+    """Residuals with NaN/inf replaced by `big` (a model that cannot be evaluated is far off)."""
+    r = np.asarray(r, float)
+    return np.where(np.isfinite(r), r, big)

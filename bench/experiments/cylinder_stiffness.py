@@ -46,7 +46,8 @@ class CylinderParams(Params):
     fit_hi: float = param(min=0.0, max=1.0, unit="", doc="... and below this one")
     arm: str = param(choices=tuple(GIVEN), doc="which cylinder of 004 eq 13 ([small_cylinder] of arm.toml)")
     fixture_stiffness_n_per_um: float = param(min=0.0, min_exclusive=True,
-                                              doc="load-cell fixture pad in series with the cylinder")
+                                              doc="load-cell fixture pad in series with the cylinder",
+                                              robot="arm.fixture_stiffness_n_per_um")
     tolerance_pct: float = param(min=0.0, doc="|K − model| / model: pass band (marginal twice)")
 
 
@@ -237,7 +238,7 @@ def analyse(run: RunLog) -> Scores:
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model cylinder --params stiffness,backlash: both branches at once,
     F = K·(x − x0) loading and F = K·(x − x0 + b) unloading (x0 profiled out)."""
-    from bench.analysis.fit import Problem
+    from bench.experiments._descriptor import Problem
 
     names = [k for _, k, _, _ in keys]
     p = run.params

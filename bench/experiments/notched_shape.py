@@ -11,6 +11,8 @@ same total bend (002 eq 33–37: every joint bends Θ/n), as feature-point RMSE
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
@@ -36,7 +38,8 @@ class NotchedShapeParams(Params):
     settle_s: float = param()
     capture_s: float = param(doc="tension sampling per move")
     frames: int = param(doc="camera frames averaged per shape")
-    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius")
+    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius",
+                                    robot=lambda r: r["notched"]["outer_diameter_m"] * 500.0)
     rmse_limit_pct: float = param(min=0.0, doc="static-model RMSE / length: pass band (marginal twice)")
 
 
@@ -109,7 +112,7 @@ def analyse(run: RunLog) -> Scores:
     params = load_notched_params_from(run)
     length = params.length_m
     s = Scores(NAME)
-    series = {"forces": []}
+    series: dict[str, Any] = {"forces": []}
     ratios = []
     for target in p["forces_n"]:
         fcap = run.captures_with("force", target_n=target)
@@ -157,7 +160,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
     import dataclasses
 
-    from bench.analysis.fit import Problem
+    from bench.experiments._descriptor import Problem
     from models.notched import solve_static
 
     base = load_notched_params_from(run)

@@ -22,12 +22,12 @@ class HoldParams(Params):
 def plan(p, info):
     yield Home(("spring",))
     yield Move("spring", p.position_mm, 5.0)
-    yield Capture(("loadcell.spring",), p.hold_s, p.rate_hz, label="hold")
+    yield Capture(("loadcell.spring_cell",), p.hold_s, p.rate_hz, label="hold")
 
 def analyse(run):
     s = Scores("{name}")
     c = run.captures_with("hold")[0]
-    s.add("force_mean", c.mean["loadcell.spring"], "N", Limit.at_least(0.0), basis="sanity")
+    s.add("force_mean", c.mean["loadcell.spring_cell"], "N", Limit.at_least(0.0), basis="sanity")
     return s
 
 EXPERIMENT = Experiment(name="{name}", title="Hold", fixture="spring", params=HoldParams, plan=plan,
@@ -66,9 +66,11 @@ def test_params_are_typed_with_units_and_ranges():
     assert units["speed_mm_s"] == "mm/s" and units["balance_s"] == "s" and units["heights_m"] == "m"
     with pytest.raises(ConfigError, match=r"middle: must be in \(0, 1\], got 1.5"):
         e.resolve(["middle=1.5"])
-    with pytest.raises(ConfigError, match="mass_kg: must be > 0, got 0"):
+    with pytest.raises(ConfigError, match="mass_kg: must be > 0 kg"):
         e.resolve(["mass_kg=0"])
-    with pytest.raises(ConfigError, match="arm: must be one of 'small', 'big', got 'medium'"):
+    with pytest.raises(ConfigError, match="cycles: must be in \\[1, 100000\\]"):
+        e.resolve(["cycles=1000000"])    # the count range and the schema's own min together
+    with pytest.raises(ConfigError, match="arm: must be one of 'small', 'big'"):
         experiments.get("cylinder-stiffness").resolve(["arm=medium"])
     with pytest.raises(AttributeError):
         p.cycles = 3   # frozen
@@ -88,14 +90,11 @@ def test_a_file_experiment_loads_with_its_toml_beside_it_or_inside(tmp_path):
 
 
 @pytest.mark.parametrize("toml,body,msg", [
-    ("[params]\nposition_mm = 20.0\n", EXAMPLE, r"hold_s: missing \(required: a number\): give it in "
-                                           r".*hold_test.toml \[params\]"),
-    ("[params]\nposition_mm = 20.0\nhold_s = 1.0\nhold = 2\n", EXAMPLE,
-     r"unknown key 'hold' \(did you mean 'hold_s'\?\); valid keys: hold_s, position_mm, rate_hz \(in "
-     r".*hold_test.toml"),
+    ("[params]\nposition_mm = 20.0\n", EXAMPLE, "hold_s: missing"),
+    ("[params]\nposition_mm = 20.0\nhold_s = 1.0\nhold = 2\n", EXAMPLE, "unknown key 'hold' .did you mean"),
     ("[params]\nposition_mm = 20.0\nhold_s = 1.0\n[demo]\nhold = 2\n", EXAMPLE, r"\[demo\] key\(s\) 'hold'"),
     ("[parms]\n", EXAMPLE, "unknown table"),
-    ("[params]\nposition_mm = -1.0\nhold_s = 1.0\n", EXAMPLE, "position_mm: must be >= 0, got -1.0"),
+    ("[params]\nposition_mm = -1.0\nhold_s = 1.0\n", EXAMPLE, "position_mm: must be >= 0 mm"),
     (None, "x = 1\n", "defines no EXPERIMENT"),
     (None, "raise RuntimeError('boom')\n", "line 1: RuntimeError: boom"),
     (None, EXAMPLE.replace('name="{name}"', 'name="friction"'), "taken by a registered experiment"),
