@@ -17,9 +17,26 @@ import cv2
 import numpy as np
 
 from common.errors import CameraError, ConfigError
+from common.events import EventHub
 from drivers.clock import Clock
 from drivers.config import CameraConfig
-from drivers.events import EventHub
+
+
+def encode_image(image: np.ndarray, fmt: str = "jpeg", quality: int = 90, *,
+                 subsampling_444: bool = False) -> bytes:
+    """The one image encoder of the bench (camera frames, the recorder, the simulated camera):
+    `fmt` "png" (lossless) or "jpeg" at `quality` (1-100; `subsampling_444`: full-resolution
+    chroma, no 4:2:0). CameraError when OpenCV cannot encode the image."""
+    if fmt == "png":
+        ok, buf = cv2.imencode(".png", image)
+    else:
+        params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+        if subsampling_444:
+            params += [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
+        ok, buf = cv2.imencode(".jpg", image, params)
+    if not ok:
+        raise CameraError(f"camera: cannot encode a frame of shape {np.shape(image)} as {fmt}")
+    return buf.tobytes()
 
 
 class Frame(NamedTuple):
@@ -125,13 +142,7 @@ class Camera:
         return frame
 
     def encode(self, image: np.ndarray) -> bytes:
-        if self.encoding == "png":
-            ok, buf = cv2.imencode(".png", image)
-        else:
-            ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
-        if not ok:
-            raise CameraError(f"camera: cannot encode a frame of shape {image.shape} as {self.encoding}")
-        return buf.tobytes()
+        return encode_image(image, self.encoding, self.jpeg_quality)
 
     def close(self) -> None:
         try:

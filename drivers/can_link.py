@@ -51,9 +51,9 @@ from typing import Any
 import can
 
 from common.errors import ConfigError
+from common.events import EventHub
 from drivers.clock import Clock
 from drivers.config import BusConfig
-from drivers.events import EventHub
 from drivers.protocol import ESTOP_ID, NODE_MASK, TEMPLATE_MASK, Codec, check_and_decode, load_dbc
 
 __all__ = ["ESTOP_ID", "NODE_MASK", "TEMPLATE_MASK", "BusStats", "CanLink", "Codec", "DeviceStats",

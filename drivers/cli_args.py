@@ -1,7 +1,7 @@
 """Argument types shared by the device commands (`bench devices`, `bench jog`, `bench tare`).
 
-Opening the rig the arguments name is the composition root's: `bench.backends.compose.add_rig_arguments` /
-`open_rig_from_args`.
+Opening the rig the arguments name is the composition root's: `bench.backends.modes.add_bench_arguments` /
+`open_bench_from_args` (docs/contracts.md "Backend modes").
 """
 
 from __future__ import annotations

@@ -28,9 +28,9 @@ os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2 framing (pymavlink reads it
 from pymavlink import mavutil  # noqa: E402
 
 from common.errors import ConfigError  # noqa: E402
+from common.events import EventHub  # noqa: E402
 from drivers.clock import Clock  # noqa: E402
 from drivers.config import ImuConfig  # noqa: E402
-from drivers.events import EventHub  # noqa: E402
 
 RAW_TYPES = ("RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "HIGHRES_IMU")
 _RAW_FIELDS = ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag")

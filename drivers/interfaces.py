@@ -15,11 +15,11 @@ from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from common.errors import SafetyFault
+from common.events import EventHub, RigEvent
 from drivers.actuator import ActuatorState
 from drivers.camera import Frame
 from drivers.clock import Clock
 from drivers.config import BenchConfig
-from drivers.events import RigEvent
 from drivers.force import ForceState
 
 __all__ = ["Actuator", "ActuatorState", "Camera", "ForceSensor", "ForceState", "Frame", "Rig", "TipImu"]
@@ -155,6 +155,10 @@ class Rig(Protocol):
     def wait(self, duration_s: float) -> None: ...
 
     def wait_until(self, pred: Callable[[], bool], timeout_s: float) -> bool: ...
+
+    @property
+    def hub(self) -> EventHub:
+        """The rig's event stream (`common.events`): the run's bus, which the engine publishes on too."""
 
     def subscribe(self, cb: Callable[[RigEvent], None]) -> Callable[[], None]: ...
 

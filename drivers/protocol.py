@@ -27,7 +27,7 @@ from __future__ import annotations
 import copy
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -367,7 +367,7 @@ def node_dbc_text(config, *, bus: str | None = None) -> str:
     return text
 
 
-def node_dbc_attachment(metadata: dict) -> dict[str, bytes]:
+def node_dbc_attachment(metadata: Mapping[str, Any]) -> dict[str, bytes]:
     """{"bench-nodes.dbc": …} for a log whose metadata holds the run's "bench_config" tables.
 
     Empty when there is no bench config, or when it has buses reusing node ids (one DBC cannot

@@ -45,6 +45,8 @@ imu_connection, dbc_path, set_rates, supervise, host_heartbeat)`:
 * ``camera_backend``: a `drivers.camera.CameraBackend` (default from ``[camera] source``;
   "sim" leaves it to the simulated bench);
 * ``imu_connection``: a ready pymavlink connection instead of ``[imu] connection``;
+* ``hub``: the `common.events.EventHub` to emit into (the run's bus, subscribed before the rig
+  opens; default: a new one);
 * ``set_rates``: send FORCE_CMD SET_RATE with each sensor's ``rate_hz`` when opening;
 * ``supervise``: heartbeat/data-loss watches (default: the backend's, off for replay);
 * ``host_heartbeat``: send the host's own HEARTBEAT (0x700 + ``[bench] host_node``) at
@@ -66,6 +68,7 @@ from typing import TYPE_CHECKING, Any, cast
 import can
 
 from common.errors import ConfigError, SafetyFault
+from common.events import EventHub, RigEvent, Subscriber
 from drivers.actuator import Actuator
 from drivers.backend import Backend, HardwareBackend, Scheduling
 from drivers.camera import Camera, CameraBackend, GrabBackend
@@ -73,7 +76,6 @@ from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
 from drivers.canopen import device_class
 from drivers.clock import Clock, LogClock, VirtualClock, WallClock
 from drivers.config import BenchConfig, load_config
-from drivers.events import EventHub, RigEvent, Subscriber
 from drivers.force import ForceSensor
 from drivers.host_heartbeat import HostHeartbeat
 from drivers.safety import SafetySupervisor
@@ -103,6 +105,7 @@ class Rig:
         set_rates: bool = True,
         supervise: bool | None = None,
         host_heartbeat: bool | None = None,
+        hub: EventHub | None = None,
     ):
         self.config: BenchConfig = load_config(config)
         if backend is None:
@@ -126,7 +129,9 @@ class Rig:
         self.sim: Any = None
         self.closed = False
         self._lock = threading.RLock()
-        self.hub = EventHub()
+        #: the event stream the rig emits into: the run's bus when one was given (its subscribers
+        #: then see everything from the first frame the rig sends while opening)
+        self.hub = hub if hub is not None else EventHub()
         self.hub.on_error = self._subscriber_error
         self.codec = Codec(dbc_path if dbc_path is not None else self.config.dbc_path)
         self.safety = SafetySupervisor(self.config.safety, self.clock, self.hub, self._stop_all_for_safety,
@@ -508,7 +513,6 @@ class Rig:
 def open_rig(
     config: BenchConfig | str | Path | None = None,
     *,
-    sim: Any = False,
     backend: Backend | None = None,
     clock: Clock | None = None,
     buses: Mapping[str, can.BusABC] | None = None,
@@ -521,10 +525,6 @@ def open_rig(
     The simulated bench is not opened here (drivers never import drivers.sim): use
     ``bench.backends.compose.open_bench(config, mode="sim")`` or `drivers.sim.bench.open_sim_rig`.
     """
-    if sim not in (False, None):
-        raise ConfigError("open_rig opens hardware only; for the simulated bench use "
-                          "bench.backends.compose.open_bench(config, mode='sim') "
-                          "(or drivers.sim.bench.open_sim_rig)")
     if config is None:
         raise ConfigError("open_rig: no bench config given (pass a TOML path; the simulated bench: "
                           "bench.backends.compose.open_bench(mode='sim'))")

@@ -31,9 +31,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from common.errors import SafetyFault, SafetyKind
+from common.events import EventHub
 from drivers.clock import Clock
 from drivers.config import SafetyConfig
-from drivers.events import EventHub
 
 StopAll = Callable[[str, bool], list[tuple[str, BaseException]]]
 

@@ -11,16 +11,21 @@ The tip IMU link cannot be replayed: `replay_config` drops ``[imu]`` (the record
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from pathlib import Path
 
+from bench.backends.modes import BackendMode, Flag, load_config_arg
 from bench.record.reader import open_log
 from bench.record.replay_bus import ReplayBus
 from bench.record.replay_camera import ReplayCamera
 from bench.record.topics import CAMERA_IMAGE_TOPIC
+from common.errors import ConfigError
+from common.events import EventHub
 from drivers.backend import Backend, Scheduling
 from drivers.clock import LogClock
 from drivers.config import BenchConfig
+from drivers.rig import Rig
 
 
 def replay_config(config: BenchConfig) -> BenchConfig:
@@ -52,3 +57,42 @@ class ReplayBackend(Backend):
     def close(self) -> None:
         for bus in self._buses.values():
             bus.shutdown()
+
+
+class ReplayMode(BackendMode):
+    """``--replay LOG``: the drivers on the recorded frames of LOG (the config of ``--config FILE``,
+    else the one LOG recorded); no motion, no supervision: what was on the buses, as it was."""
+
+    name = "replay"
+    summary = "the recorded traffic of a log"
+    selector = Flag("--replay", dict(default=None, metavar="LOG",
+                                     help="replay LOG: the drivers on its recorded frames (the config of "
+                                          "--config FILE, else the one LOG recorded)"))
+
+    @classmethod
+    def config(cls, args: argparse.Namespace) -> BenchConfig:
+        if args.config is not None:
+            return load_config_arg(args.config)
+        return recorded_config(args.replay)
+
+    @classmethod
+    def open(cls, config: BenchConfig, args: argparse.Namespace | None = None, *,
+             hub: EventHub | None = None, log: str | Path | None = None, rate: float | None = None) -> Rig:
+        log = log if log is not None else getattr(args, "replay", None)
+        if log is None:
+            raise ConfigError("replay: give the log to replay (--replay LOG, or log=PATH)")
+        cfg = replay_config(config)
+        return Rig(cfg, backend=ReplayBackend(log, cfg, rate=rate), hub=hub)
+
+
+def recorded_config(log_path: str | Path) -> BenchConfig:
+    """The bench config a log recorded (its metadata "bench_config"); ConfigError without one."""
+    from drivers.config import parse_config
+
+    if not Path(log_path).exists():
+        raise ConfigError(f"--replay {log_path}: no such log")
+    with open_log(log_path) as log:
+        raw = log.metadata.get("bench_config")
+    if not isinstance(raw, dict) or not raw:
+        raise ConfigError(f"--replay {log_path}: the log recorded no bench config; give --config FILE")
+    return parse_config(raw, source=f"{log_path} (the recorded bench config)")

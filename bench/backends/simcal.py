@@ -71,7 +71,7 @@ def _code_digest() -> str:
 
     h = hashlib.sha256()
     for mod in (drivers.sim.camera, vision.boards, vision.calibration, sys.modules[__name__]):
-        h.update(Path(mod.__file__).read_bytes())
+        h.update(Path(str(mod.__file__)).read_bytes())
     return h.hexdigest()[:16]
 
 

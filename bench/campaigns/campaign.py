@@ -35,15 +35,18 @@ ORDER_HINT = ["friction", "hysteresis", "stiffness", "shape-vs-length", "notched
 
 
 def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: str | None = None,
-         identity: dict | None = None, sim_preset: str | None = None, overrides=None) -> dict:
+         identity: dict | None = None, sim_preset: str | None = None, overrides=None, catalog=None,
+         subscribers=()) -> dict:
+    from bench.campaigns.catalog import Cataloguer
     from bench.running.runner import run_experiment
 
     t0 = time.perf_counter()
+    subs = [*subscribers, *([Cataloguer(catalog)] if catalog is not False else [])]
     try:
         o = run_experiment(name, sim=True, config=config, seed=seed, out_dir=out_dir, demo=True,
                            progress=False, overrides=overrides, interactive=False, print_fn=lambda *a: None,
                            recorder_factory=recorder_factory, identity={**(identity or {}), "source": "demo"},
-                           sim_preset=sim_preset)
+                           sim_preset=sim_preset, subscribers=subs)
     except BenchError as exc:
         return {"name": name, "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - t0}
     except Exception as exc:  # a bug in one experiment must not lose the other seven
@@ -60,7 +63,10 @@ def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: s
 def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = True,
                  names: list[str] | None = None, recorder_factory=None,
                  config: str | None = None, identity: dict | None = None, sim_preset: str | None = None,
-                 overrides: dict[str, list[str]] | None = None) -> list[dict]:
+                 overrides: dict[str, list[str]] | None = None, catalog=False, subscribers=()) -> list[dict]:
+    """Every experiment (or `names`) with its demo parameters (see the module docstring). Each run is
+    catalogued as it ends into `catalog` (a path, None: the default catalogue; False: none);
+    `subscribers` (in-process runs only, e.g. the live view's pacer) get each run's bus."""
     from bench.running.progress import progress_bar
 
     names = names or experiments.names()
@@ -68,12 +74,12 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}
     bar = progress_bar(total=len(todo), desc="demo", unit="experiment", disable=not progress)
-    common = {"config": config, "identity": identity, "sim_preset": sim_preset}
+    common = {"config": config, "identity": identity, "sim_preset": sim_preset, "catalog": catalog}
     over = overrides or {}
-    if jobs <= 1 or recorder_factory is not None:  # a live view (bench demo --live): in this process
+    if jobs <= 1 or recorder_factory is not None or subscribers:  # a live view: in this process
         for n in todo:
             results[n] = _one(n, str(out_dir), seed, recorder_factory=recorder_factory, **common,
-                              overrides=over.get(n))
+                              overrides=over.get(n), subscribers=subscribers)
             bar.update(1)
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -150,15 +156,11 @@ def fits_text(fits: list[dict]) -> str:
 
 
 # -- many logs: replay and fit on the executor ---------------------------------------------
-def catalogue_results(results: list[dict], catalog=None, scored_by: str = "run",
-                      fits: list[dict] | None = None) -> bool:
-    """The demo's results with a log and scores into the catalogue, with the demo's fits (`run_fits`)."""
-    from bench.campaigns.catalog import catalogue_logs
-
-    ok = catalogue_logs([(r["log"], r["scores"]) for r in results if r.get("scores") and r.get("log")],
-                        catalog, scored_by=scored_by)
+def catalogue_fits(results: list[dict], fits: list[dict], catalog=None) -> bool:
+    """The demo's fits (`run_fits`) into its catalogued runs (`run_campaign` catalogued the runs)."""
+    ok = True
     logs = {r["name"]: r["log"] for r in results if r.get("scores") and r.get("log")}
-    for f in fits or []:
+    for f in fits:
         if "error" not in f and f.get("experiment") in logs:
             fit = {k: v for k, v in f.items() if k != "experiment"}
             ok = catalogue_fit(logs[f["experiment"]], f["model"], fit, catalog) and ok

@@ -178,16 +178,21 @@ def with_sim_plants(base, plants: dict):
     return parse_config(raw, source=f"{base.path} (+ swept plant truth)", path=base.path)
 
 
-def point_key(name: str, point: dict, seed: int, demo: bool) -> str:
-    """What makes two sweep runs the same run: experiment, parameter values, seed, demo set."""
-    text = json.dumps({"experiment": name, "point": point, "seed": seed, "demo": bool(demo)}, sort_keys=True)
+def point_key(name: str, point: dict, seed: int, demo: bool, config: str | None = None) -> str:
+    """What makes two sweep runs the same run: experiment, parameter values, seed, demo set (and the
+    bench config simulated, when it is not the shipped one)."""
+    key = {"experiment": name, "point": point, "seed": seed, "demo": bool(demo)}
+    if config is not None:
+        key["config"] = str(config)
+    text = json.dumps(key, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
 def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, samples: int | None = None,
                out_dir: str | Path, demo: bool = False, sweep_name: str | None = None,
-               identity: dict | None = None) -> list[dict]:
-    """Every task of the sweep (plain dicts), point-major then seed."""
+               identity: dict | None = None, config: str | Path | None = None) -> list[dict]:
+    """Every task of the sweep (plain dicts), point-major then seed; `config`: the bench config
+    simulated (None: the shipped drivers/bench.sim.toml)."""
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
     axes = canonical_axes(name, axes)
@@ -199,11 +204,12 @@ def plan_sweep(name: str, axes: list[Axis], *, seeds: int = 1, seed: int = 1, sa
     tasks = []
     for i, p in enumerate(pts):
         for s in range(seed, seed + seeds):
-            key = point_key(name, p, s, demo)
+            key = point_key(name, p, s, demo, None if config is None else str(Path(config).resolve()))
             ident = {**(identity or {}), "source": "sweep",
                      "sweep": {"name": label, "index": i, "point": p, "key": key}}
             tasks.append({"experiment": name, "point": p, "seed": s, "demo": demo, "index": i, "key": key,
-                          "out_dir": str(out / f"p{i:04d}-s{s}"), "identity": ident})
+                          "out_dir": str(out / f"p{i:04d}-s{s}"), "identity": ident,
+                          "config": None if config is None else str(Path(config).resolve())})
     return tasks
 
 
@@ -215,7 +221,8 @@ def run_point(task: dict) -> dict:
 
     exp = experiments.get(task["experiment"])
     overrides, plants = split_point(task["point"], exp.fixture)
-    o = run_experiment(task["experiment"], sim=True, seed=task["seed"], overrides=overrides,
+    o = run_experiment(task["experiment"], sim=True, config=task.get("config"), seed=task["seed"],
+                       overrides=overrides,
                        out_dir=task["out_dir"], demo=task["demo"], progress=False, interactive=False,
                        print_fn=lambda *a: None, identity=task["identity"], sim_plants=plants,
                        pause_handler=_abort)

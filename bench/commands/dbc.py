@@ -6,9 +6,9 @@ import os
 import sys
 from pathlib import Path
 
+from bench.backends.modes import add_bench_arguments, bench_config
 from common.errors import ConfigError, OutputError
 from common.files import write_text_atomic
-from drivers.config import SIM_CONFIG_PATH, load_config
 from drivers.protocol import node_database, node_dbc_text
 
 
@@ -21,9 +21,7 @@ def register(sub) -> None:
                     "its concrete id (ACT_STATUS_rod_1 at 0x281, HEARTBEAT_actuator_rod_1 at 0x701, …), "
                     "plus ESTOP and the host's heartbeat. Every recorded log carries the same file as the "
                     "attachment bench-nodes.dbc.")
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--config", metavar="FILE", help="bench config TOML (see drivers/bench.example.toml)")
-    g.add_argument("--sim", action="store_true", help=f"the simulated bench (drivers/{SIM_CONFIG_PATH.name})")
+    add_bench_arguments(p, modes=("hardware", "sim"), exclude=("--seed", "--fixture", "--sim-preset"))
     p.add_argument("-o", "--output", metavar="FILE", required=True,
                    help="the DBC to write (e.g. bench-nodes.dbc)")
     p.add_argument("--bus", metavar="NAME",
@@ -49,7 +47,7 @@ def _check_output(path: Path, force: bool) -> None:
 def run(args) -> int:
     out = Path(args.output)
     _check_output(out, args.force)
-    cfg = load_config(SIM_CONFIG_PATH if args.sim else args.config)
+    cfg = bench_config(args)
     text = node_dbc_text(cfg, bus=args.bus)
     try:
         write_text_atomic(out, text)  # a finished file or none: never a half-written DBC

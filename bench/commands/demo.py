@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from bench.backends.modes import add_bench_arguments, bench_mode
+
 #: part 2 of the demo: calibrate-then-score on this sim preset, with these experiments
 CAL_PRESET = "miscalibrated"
 CAL_NAMES = ("shape-vs-length", "stiffness")
@@ -30,14 +32,13 @@ def register(sub) -> None:
                                    "demo.json keeps the run info (wall and virtual times), so "
                                    "`bench report DIR` writes the same report.md again from DIR's files.")
     p.add_argument("--out", help="output directory (default logs/demo-<time>)")
-    p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     from bench.live.cli import add_live_arguments
 
     add_live_arguments(p)  # with --live the experiments run one after the other, in this process
-    p.add_argument("--config", metavar="FILE",
-                   help="the bench config whose devices are simulated (default drivers/bench.sim.toml; "
-                        "e.g. drivers/bench.cia402.sim.toml: every device on CANopen)")
+    # the simulated bench only (--sim implied): --config FILE simulates FILE's devices, e.g.
+    # drivers/bench.cia402.sim.toml (every device on CANopen)
+    add_bench_arguments(p, modes=("sim",), default="sim", exclude=("--fixture", "--sim-preset"))
     from bench.campaigns.catalog import add_catalog_arg
     from bench.record.identity import add_identity_args
 
@@ -81,6 +82,8 @@ def run(args) -> int:
     from bench.analysis.replaying import summary_table
     from bench.campaigns.campaign import fits_text, run_campaign, run_fits
 
+    bench_mode(args)   # the demo runs on the simulated bench only
+    args.seed = 1 if args.seed is None else args.seed
     if args.calibration_preset != "none":
         from drivers.sim.presets import preset
 
@@ -96,22 +99,22 @@ def run(args) -> int:
 
     check_output_dir(out, "--out directory", create=False)  # before any work: a one-line error, exit 2
     print(f"running the eight experiments on the simulated bench (seed {args.seed}) → {out}/", flush=True)
-    from bench.campaigns.campaign import catalogue_results
+    from bench.campaigns.campaign import catalogue_fits
     from bench.live.cli import open_live
     from bench.record.identity import identity_from_args
 
     live = open_live(args)
     try:
-        kw = {"recorder_factory": live.factory} if live else {}
+        kw = {"recorder_factory": live.factory, "subscribers": live.subscribers} if live else {}
         if args.config:
             kw["config"] = args.config  # e.g. every device on CANopen
         results = run_campaign(out, seed=args.seed, jobs=args.jobs, progress=True,  # plain lines off a tty
-                               identity=identity_from_args(args, source="demo"), **kw)
+                               identity=identity_from_args(args, source="demo"), catalog=args.catalog, **kw)
     finally:
         if live:
             live.close()
     fits = run_fits(out, results)
-    catalogue_results(results, args.catalog, fits=fits)
+    catalogue_fits(results, fits, args.catalog)   # the runs were catalogued as each ended
     cal_error = None
     try:
         loop = close_loop(out, results, fits, jobs=args.jobs)  # calibrate, then score

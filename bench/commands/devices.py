@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from bench.backends.compose import add_rig_arguments, open_rig_from_args
+from bench.backends.compose import add_bench_arguments, open_bench_from_args
 from common.errors import SafetyFault
 from drivers.canopen import describe_row
 from drivers.cli_args import positive
@@ -14,11 +14,12 @@ from drivers.config import camera_calibration_problem
 def register(sub) -> None:
     p = sub.add_parser(
         "devices", help="list every configured device with its state",
-        description="Open the bench (hardware config or --sim), listen for a moment and list every "
+        description="Open the bench (--config FILE: hardware; --sim; --replay LOG: the traffic a log "
+                    "recorded), listen for a moment and list every "
                     "configured device: name, kind, bus, node, state, last value, age, heartbeat and "
                     "error counters, then the counters of every bus. Exits 1 when a device faulted, "
                     "a configured device never answered, or the camera's calibration file is missing.")
-    add_rig_arguments(p)
+    add_bench_arguments(p, modes=("hardware", "sim", "replay"))
     p.add_argument("--listen-s", type=positive, default=0.5, metavar="S",
                    help="how long to listen before listing (default 0.5 s)")
     p.add_argument("--json", action="store_true", help="print one JSON document instead of a table")
@@ -32,7 +33,7 @@ def _fmt_age(age):
 
 
 def run(args) -> int:
-    rig = open_rig_from_args(args)
+    rig = open_bench_from_args(args)
     try:
         fault: SafetyFault | None = None
         try:

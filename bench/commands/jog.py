@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from bench.backends.compose import add_rig_arguments, open_rig_from_args
+from bench.backends.compose import add_bench_arguments, open_bench_from_args
 from common.errors import ConfigError, LimitError
 from drivers.cli_args import number, positive
 
@@ -24,7 +24,7 @@ def register(sub) -> None:
     p.add_argument("--home", action="store_true", help="home the actuator first")
     p.add_argument("--timeout-s", type=positive, default=None, metavar="T",
                    help="give up (and stop) after T s (default: from the move's length)")
-    add_rig_arguments(p)
+    add_bench_arguments(p, modes=("hardware", "sim"))
     p.set_defaults(func=run)
 
 
@@ -33,7 +33,7 @@ def run(args) -> int:
         raise ConfigError("--velocity-mm-s needs --duration-s")
     if args.to is not None and args.duration_s is not None:
         raise ConfigError("--duration-s only applies to --velocity-mm-s")
-    rig = open_rig_from_args(args)
+    rig = open_bench_from_args(args)
     try:
         if args.name not in rig.actuators:
             raise ConfigError(f"no actuator {args.name!r}; configured: {', '.join(rig.actuators)}")

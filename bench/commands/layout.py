@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bench.backends.modes import add_bench_arguments, bench_config
 from common.errors import ConfigError, OutputError
 from common.files import write_bytes_atomic
 
@@ -15,7 +16,8 @@ def register(sub) -> None:
                     "for exactly the devices of the config: camera image with marker overlay, "
                     "forces, actuator positions, IMU attitude, measured shape, events and commands. Every "
                     "log carries the layout of its own devices (attachment layout.json). See docs/live.md.")
-    p.add_argument("--config", metavar="FILE", help="bench config (TOML; default the simulated bench)")
+    add_bench_arguments(p, modes=("hardware", "sim"), default="sim",   # default: the simulated bench's
+                        exclude=("--seed", "--fixture", "--sim-preset"))
     p.add_argument("-o", "--output", metavar="FILE", default="layout.json",
                    help="output (default layout.json)")
     p.set_defaults(func=run)
@@ -23,11 +25,8 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from bench.record.layout import layout_for, layout_json, panel_ids
-    from drivers.config import load_config, load_sim_config
 
-    if args.config is not None and not Path(args.config).is_file():
-        raise ConfigError(f"bench config {args.config} not found")
-    cfg = load_config(args.config) if args.config else load_sim_config()
+    cfg = bench_config(args)
     out = Path(args.output)
     if out.is_dir():
         raise ConfigError(f"-o {out}: is a directory; give a file name, e.g. {out / 'layout.json'}")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import shutil
 import sys
-from pathlib import Path
 
 from bench import experiments
+from bench.backends.modes import add_bench_arguments, bench_mode
 
 EXIT_CODES = ("Exit status: 0 verdict pass or marginal, 1 verdict fail, 2 user error (nothing moved; also an "
               "output directory that cannot be written or already holds the run), 3 safety fault (motion "
@@ -23,14 +23,8 @@ def register(sub) -> None:
                     "holds run NAME is refused unless --force; with --force the new run replaces the old "
                     f"files only when it completes. {EXIT_CODES}")
     p.add_argument("name", metavar="NAME", help=f"the experiment ({names})")
-    src = p  # --config FILE --sim: the devices of that config on the simulated bench
-    src.add_argument("--sim", action="store_true", help="use the simulated bench (default without --config; "
-                                                        "with --config: that config's devices simulated)")
-    src.add_argument("--config", metavar="FILE", help="bench config (TOML) of real hardware")
-    p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench (default 1)")
-    p.add_argument("--sim-preset", metavar="NAME", default=None,
-                   help="simulated bench: a named plant truth (nominal = the papers' prototypes, "
-                        "the default; miscalibrated = GCCR true EI 0.30 vs nominal 0.4565)")
+    # --sim, --config FILE (hardware), --sim --config FILE (its devices simulated): docs/contracts.md
+    add_bench_arguments(p, modes=("hardware", "sim"), exclude=("--fixture",))  # the experiment mounts its own
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="override an experiment parameter (TOML value; repeatable)")
     p.add_argument("--out", default=None, metavar="DIR",
@@ -62,14 +56,14 @@ def _runs_args(p) -> None:
 
 
 def run(args) -> int:
-    from bench.campaigns.catalog import catalogue_outcome
+    from bench.campaigns.catalog import Cataloguer
     from bench.live.cli import open_live
     from bench.record.identity import identity_from_args
-    from bench.record.outputs import promote, run_dir
+    from bench.record.outputs import run_dir
     from bench.running.runner import run_experiment
 
     experiments.get(args.name)  # an unknown name is refused before any directory is chosen
-    sim = args.sim or args.config is None
+    sim = bench_mode(args).name == "sim"   # no bench given: an error naming the choices, nothing opened
     out_dir, replacing, staging = None, False, None
     if not args.dry_run:
         out_dir, replacing = run_dir(args.out, args.name, force=args.force)
@@ -81,13 +75,18 @@ def run(args) -> int:
     created = target is not None and not target.exists()
     live = None if args.dry_run else open_live(args)
     try:
-        out = run_experiment(args.name, sim=sim, config=args.config, seed=args.seed, overrides=args.param,
+        seed = 1 if args.seed is None else args.seed
+        out = run_experiment(args.name, sim=sim, config=args.config, seed=seed, overrides=args.param,
                              out_dir=target if target is not None else "logs", dry_run=args.dry_run,
                              demo=args.demo_params,
                              progress=not args.no_progress,  # plain lines when stderr is not a terminal
                              interactive=False if args.non_interactive else None,
                              recorder_factory=live.factory if live else None,
-                             identity=identity_from_args(args), sim_preset=args.sim_preset)
+                             identity=identity_from_args(args), sim_preset=args.sim_preset,
+                             # the catalogue subscribes to the run: it adds the run once its files
+                             # sit where they stay (promoted out of the staging directory)
+                             subscribers=[*(live.subscribers if live else []), Cataloguer(args.catalog)],
+                             promote_to=out_dir if staging is not None else None)
     except BaseException:
         assert target is not None or args.dry_run
         if created and target is not None and target.is_dir() and not any(target.iterdir()):
@@ -104,11 +103,6 @@ def run(args) -> int:
             live.close()
     if args.dry_run:
         return 0
-    if staging is not None and out_dir is not None:
-        moved = {p.name: p for p in promote(staging, out_dir)}
-        out.log_path = moved.get(Path(str(out.log_path)).name, out.log_path)
-        out.scores_path = moved.get(Path(str(out.scores_path)).name, out.scores_path)
-    catalogue_outcome(out, args)  # after the files sit where they stay
     s = out.scores
     assert s is not None
     print(f"{args.name}: {s.verdict}  ({out.log_path}, {out.scores_path})")

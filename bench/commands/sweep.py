@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from bench import experiments
+from bench.backends.modes import add_bench_arguments, bench_mode
 
 
 def register(sub) -> None:
@@ -30,8 +31,8 @@ def register(sub) -> None:
     p.add_argument("--samples", type=int, metavar="N",
                    help="N Latin-hypercube points over the [START, STOP] boxes instead of the grid")
     p.add_argument("--seeds", type=int, default=1, metavar="N", help="runs per point, seeds SEED..SEED+N-1")
-    p.add_argument("--seed", type=int, default=1, help="first seed (and the Latin hypercube's; default 1)")
-    p.add_argument("--sim", action="store_true", help="on the simulated bench (the only kind of sweep)")
+    # the simulated bench only (--sim implied; --seed: the first seed and the Latin hypercube's)
+    add_bench_arguments(p, modes=("sim",), default="sim", exclude=("--fixture", "--sim-preset"))
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (logs, sweep.md, plots/)")
     p.add_argument("--demo-params", action="store_true", help="start from the shortened `bench demo` set")
     p.add_argument("--name", dest="sweep_name", metavar="LABEL",
@@ -48,14 +49,12 @@ def run(args) -> int:
     from bench.campaigns.executor import dask_address
     from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep, write_summary
     from bench.record.identity import identity_from_args
-    from common.errors import ConfigError
-
-    if not args.sim:
-        raise ConfigError("bench sweep runs on the simulated bench only: add --sim")
+    bench_mode(args)   # the simulated bench only
+    args.seed = 1 if args.seed is None else args.seed
     axes = [parse_axis(t) for t in args.param]
     tasks = plan_sweep(args.name, axes, seeds=args.seeds, seed=args.seed, samples=args.samples,
                        out_dir=args.out, demo=args.demo_params, sweep_name=args.sweep_name,
-                       identity=identity_from_args(args, source="sweep"))
+                       identity=identity_from_args(args, source="sweep"), config=args.config)
     where = dask_address(args.dask)
     print(f"sweep of {args.name}: {len(tasks)} run(s) → {args.out}/", flush=True)
     try:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from bench.backends.compose import add_rig_arguments, open_rig_from_args
+from bench.backends.compose import add_bench_arguments, open_bench_from_args
 from common.errors import ConfigError, ProtocolError
 
 
@@ -16,14 +16,14 @@ def register(sub) -> None:
     p.add_argument("name", help="load cell name from the config (e.g. tip) or the tension sensor's name")
     p.add_argument("--samples", type=int, default=200, metavar="N", help="samples to average (default 200)")
     p.add_argument("--device", action="store_true", help="also tare in the sensor (FORCE_CMD TARE)")
-    add_rig_arguments(p)
+    add_bench_arguments(p, modes=("hardware", "sim"))
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     if args.samples < 1:
         raise ConfigError(f"--samples must be >= 1, got {args.samples}")
-    rig = open_rig_from_args(args)
+    rig = open_bench_from_args(args)
     try:
         sensors = rig.force_sensors
         if args.name not in sensors:

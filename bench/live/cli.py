@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from bench.live.server import DEFAULT_HOST, DEFAULT_PORT, LiveServer, parse_address
-from bench.live.session import announce, live_recorder_factory
+from bench.live.session import Pacer, announce, live_recorder_factory
 from common.errors import ConfigError
 
 
@@ -24,11 +24,13 @@ def add_live_arguments(p) -> None:
 
 
 class LiveSession:
-    """The server of one command (`open_live(args)`); `factory` is the run's recorder_factory."""
+    """The server of one command (`open_live(args)`): `factory` is the run's recorder_factory,
+    `subscribers` what the run's bus gets (the `Pacer` of --live-rate)."""
 
     def __init__(self, server: LiveServer, rate: float | None, wait_s: float):
         self.server = server
-        self.factory = live_recorder_factory(server, rate=rate, wait_s=wait_s)
+        self.factory = live_recorder_factory(server, wait_s=wait_s)
+        self.subscribers = [Pacer(rate)] if rate else []
 
     def close(self) -> None:
         stats = self.server.close()

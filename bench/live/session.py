@@ -1,14 +1,15 @@
-"""Wiring the live view into a run: a recorder whose stream is also served, optionally paced.
+"""Wiring the live view into a run: the recorder's stream is also served, optionally paced.
 
-`live_recorder_factory(server, rate=None)` is a `recorder_factory` for
-`bench.running.runner.run_experiment`: it makes the usual `Recorder` (same path, metadata,
-attachments), advertises the topics the run's config will write (so a viewer can subscribe
-before the first message), and adds the server as a sink of the recorder's stream.
+`live_recorder_factory(server)` is a `recorder_factory` for `bench.running.runner.run_experiment`:
+it makes the usual `Recorder` (same path, metadata, attachments), advertises the topics the run's
+config will write (so a viewer can subscribe before the first message), and adds the server as a
+sink of the recorder's stream (the viewer sees exactly what is recorded).
 
-`rate` paces the bench clock to wall time (1.0 = real time, 2.0 = twice as fast): a rig
-event whose time is ahead of the wall clock waits (wall time) before it is recorded. This is
-the only way the live path changes the run's timing, and only when asked for; the recorded
-messages (and so the scores) do not depend on it.
+`Pacer(rate)` is a subscriber of the run's bus (`common.events`; subscribed before the recorder)
+that paces the bench clock to wall time (1.0 = real time, 2.0 = twice as fast): an event whose
+time is ahead of the wall clock waits (wall time) before it is recorded. This is the only way the
+live path changes the run's timing, and only when asked for; the recorded messages (and so the
+scores) do not depend on it.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from bench.record.recorder import schema_record
 
 
 class Pacer:
-    """Sleeps so that bench time advances at most `rate` times as fast as wall time."""
+    """Sleeps so that bench time advances at most `rate` times as fast as wall time (a bus
+    subscriber: ``pacer(event)``; or ``pacer.pace(t_s)``)."""
 
     def __init__(self, rate: float):
         if not rate > 0:
@@ -30,24 +32,16 @@ class Pacer:
         self._t0: float | None = None
         self._w0 = 0.0
 
-    def __call__(self, t_s: float) -> None:
+    def __call__(self, event) -> None:
+        self.pace(event.t_s)
+
+    def pace(self, t_s: float) -> None:
         if self._t0 is None:
             self._t0, self._w0 = t_s, time.monotonic()
             return
         ahead = self._w0 + (t_s - self._t0) / self.rate - time.monotonic()
         if ahead > 0.002:
             time.sleep(min(ahead, 1.0))
-
-
-class LiveRecorder(Recorder):
-    """A Recorder whose rig events are paced (see `Pacer`) before they are recorded."""
-
-    pacer: Pacer | None = None
-
-    def on_rig_event(self, event) -> None:
-        if self.pacer is not None:
-            self.pacer(event.t_s)
-        super().on_rig_event(event)
 
 
 def advertise_config(server, bench_config) -> list[str]:
@@ -61,14 +55,12 @@ def advertise_config(server, bench_config) -> list[str]:
     return list(topics)
 
 
-def live_recorder_factory(server, *, rate: float | None = None, wait_s: float = 0.0, say=None):
+def live_recorder_factory(server, *, wait_s: float = 0.0, say=None):
     """A recorder_factory (path, metadata, attachments) -> Recorder serving its stream live."""
     say = say or (lambda text: print(text, file=sys.stderr, flush=True))
 
     def factory(path, metadata, attachments):
-        rec = LiveRecorder(path, metadata=metadata, attachments=attachments)
-        if rate:
-            rec.pacer = Pacer(rate)
+        rec = Recorder(path, metadata=metadata, attachments=attachments)
         advertise_config(server, metadata.get("bench_config"))
         if wait_s > 0:
             say(f"live: waiting up to {wait_s:g} s for a viewer to subscribe ...")

@@ -17,7 +17,10 @@ import datetime as _dt
 import getpass
 import importlib.metadata
 import os
+import platform
+import subprocess
 import uuid
+from pathlib import Path
 from typing import Any
 
 from common.errors import ConfigError
@@ -32,6 +35,36 @@ _versions: dict[str, str] | None = None
 
 def now_utc() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+_software: dict | None = None
+
+
+def software_info() -> dict:
+    """bench version, git commit (None outside a checkout), python and library versions."""
+    global _software
+    if _software is None:
+        import can
+        import mcap
+
+        import bench
+
+        info = {"bench_version": bench.__version__, "git_commit": None, "git_dirty": None,
+                "python": platform.python_version(), "python_can": can.__version__,
+                "mcap": getattr(mcap, "__version__", None), "platform": platform.platform()}
+        root = Path(bench.__file__).resolve().parent.parent
+        try:
+            out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                                 text=True, timeout=5)
+            if out.returncode == 0:
+                info["git_commit"] = out.stdout.strip()
+                st = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                    capture_output=True, text=True, timeout=5)
+                info["git_dirty"] = bool(st.stdout.strip()) if st.returncode == 0 else None
+        except (OSError, subprocess.SubprocessError):
+            pass
+        _software = info
+    return dict(_software)
 
 
 def versions() -> dict[str, str]:
@@ -78,8 +111,6 @@ def parse_tags(items) -> dict[str, str]:
 def new_identity(base: dict | None = None, *, station: str | None, seed: int | None, sim: bool) -> dict:
     """The identity record of a run about to start: `base` (operator, specimen, tags, uid, source,
     sweep — from the CLI or a sweep) completed with a fresh uid, the start time, station, software."""
-    from bench.record.recorder import software_info
-
     base = dict(base or {})
     sw = software_info()
     ident: dict[str, Any] = {

@@ -1,7 +1,10 @@
-"""The bench recorder: every frame, sample, image and event of a run into MCAP.
+"""The bench recorder's core: the MCAP file of a run, fed by the run's event stream.
 
-Topics and schemas: `bench.record.topics` (the TOPICS table). The recorder drives
-`mcap.writer.Writer` directly (zstd chunks, every index) and
+`Recorder` is a subscriber of the run's bus (`on_event`, `common.events`): rig events, the
+engine's messages and overlays. Topics and schemas: `bench.record.topics` (the TOPICS table). The
+kinds that need encoding go to the encoder sinks of `bench.record.encoders` (images,
+annotations, the calibration, the attachments made from the metadata); everything else is a
+JSON message. The core drives `mcap.writer.Writer` directly (zstd chunks, every index) and
 
 * batches raw CAN frames: one `bench.CanFrameBatch` message per bus and direction per
   `can_batch_s` (10 ms) window of log time; the batch's log time is the window's end
@@ -12,8 +15,9 @@ Topics and schemas: `bench.record.topics` (the TOPICS table). The recorder drive
   is in complete chunks that `open_log` / `bench recover` read back (`fsync=True`
   also syncs the disk at every flush, against power loss);
 * on a write error (full disk, I/O error) stops writing, sets `rec.error`
-  (`RecordingError` saying what was kept) and calls `on_error(error)` so the engine
-  stops the motion; the bytes already written stay readable;
+  (`RecordingError` saying what was kept) and calls `on_error(error)` — wired by
+  `bench.running.events.attach_recorder` to a "recorder_failed" event on the bus, on which the
+  safety subscriber stops the motion; the bytes already written stay readable;
 * optionally splits into parts by size or duration (`split_bytes`, `split_s`); every
   part carries the metadata and attachments (paths: `rec.paths`).
 """
@@ -24,47 +28,33 @@ import json
 import math
 import mimetypes
 import os
-import platform
-import subprocess
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import can
-from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
-from foxglove_schemas_protobuf.Color_pb2 import Color
-from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
-from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
-from foxglove_schemas_protobuf.Point2_pb2 import Point2
-from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
-from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
 from mcap.writer import CompressionType, Writer
-from mcap_protobuf.schema import build_file_descriptor_set
 
 from bench.record import canframes
+from bench.record.encoders import (
+    ATTACHMENT_ENCODERS,
+    PROTOBUF_SCHEMAS,
+    AnnotationEncoder,
+    CalibrationEncoder,
+    ImageEncoder,
+    schema_record,
+)
+from bench.record.identity import now_utc, software_info
 from bench.record.messages import EventMessage
-from bench.record.topics import SCHEMA_VERSION, schema_bytes, schema_for_topic
+from bench.record.topics import SCHEMA_VERSION, schema_for_topic
 from common.errors import RecordingError
+from common.events import NOT_RECORDED, RigEvent
 from common.jsonsafe import json_safe
-from drivers.protocol import node_dbc_attachment
 
 PROFILE = ""
 LIBRARY = "continuum-bench recorder"
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-_PROTO = {"foxglove.CompressedImage": CompressedImage, "foxglove.ImageAnnotations": ImageAnnotations,
-          "foxglove.CameraCalibration": CameraCalibration}
-#: how often (log time) /camera/calibration is repeated next to the images (late live viewers, seeking)
-CALIBRATION_EVERY_S = 1.0
-
-
-def schema_record(name: str) -> tuple[str, bytes]:
-    """(schema encoding, schema data) of a schema name, exactly as the recorder registers it."""
-    cls = _PROTO.get(name)
-    if cls is not None:
-        return "protobuf", build_file_descriptor_set(cls).SerializeToString()
-    return "jsonschema", schema_bytes(name)
-
 
 _encode = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=json_safe).encode
 
@@ -78,27 +68,6 @@ def dumps(obj) -> str:
         return _encode(json_safe(obj))
 
 
-def _calibration_message(cal) -> CameraCalibration | None:
-    """foxglove.CameraCalibration from a calibration dict (`vision.Calibration.to_dict()`): the
-    pinhole K, the OpenCV distortion (plumb_bob for 5 coefficients, rational_polynomial for 8),
-    R = I and P = [K | 0] (a single, unrectified camera); None without a usable calibration."""
-    if not isinstance(cal, dict) or "camera_matrix" not in cal or "image_size" not in cal:
-        return None
-    try:
-        k = [float(v) for row in cal["camera_matrix"] for v in row]
-        d = [float(v) for v in cal.get("dist_coeffs") or []]
-        w, h = (int(v) for v in cal["image_size"])
-    except (TypeError, ValueError):
-        return None
-    if len(k) != 9 or not all(math.isfinite(v) for v in k + d):
-        return None
-    model = "plumb_bob" if len(d) <= 5 else "rational_polynomial"
-    d = d + [0.0] * ((5 if len(d) <= 5 else 8) - len(d))
-    return CameraCalibration(width=w, height=h, distortion_model=model, D=d, K=k,
-                             R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
-                             P=[k[0], k[1], k[2], 0.0, k[3], k[4], k[5], 0.0, k[6], k[7], k[8], 0.0])
-
-
 def _ns(t_s) -> int:
     """Seconds -> integer nanoseconds of log time; a clear error for NaN, None, negative."""
     try:
@@ -108,40 +77,6 @@ def _ns(t_s) -> int:
     if t_ns < 0:
         raise ValueError(f"Recorder: t_s must be >= 0 (epoch-like seconds), got {t_s!r}")
     return t_ns
-
-
-_software: dict | None = None
-
-
-def software_info() -> dict:
-    """bench version, git commit (None outside a checkout), python and library versions."""
-    global _software
-    if _software is None:
-        import mcap
-
-        import bench
-
-        info = {"bench_version": bench.__version__, "git_commit": None, "git_dirty": None,
-                "python": platform.python_version(), "python_can": can.__version__,
-                "mcap": getattr(mcap, "__version__", None), "platform": platform.platform()}
-        root = Path(bench.__file__).resolve().parent.parent
-        try:
-            out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                                 text=True, timeout=5)
-            if out.returncode == 0:
-                info["git_commit"] = out.stdout.strip()
-                st = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                    capture_output=True, text=True, timeout=5)
-                info["git_dirty"] = bool(st.stdout.strip()) if st.returncode == 0 else None
-        except (OSError, subprocess.SubprocessError):
-            pass
-        _software = info
-    return dict(_software)
-
-
-def _utc_now_ms() -> str:
-    t = time.time()
-    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(t)) + f".{int(t % 1 * 1000):03d}Z"
 
 
 def part_path(path: Path, part: int) -> Path:
@@ -187,9 +122,12 @@ class Recorder:
         #: called with the recorder's lock held, so it must not block; a raising sink is dropped
         self.sinks: list = []
         self.sink_errors: list[str] = []
-        self._calibration = _calibration_message((metadata or {}).get("calibration"))
-        self._calibration_ns: int | None = None
         self._metadata = {"software": software_info(), **(metadata or {})}
+        self.calibration = CalibrationEncoder(self._metadata.get("calibration"))
+        self.images = ImageEncoder(self.calibration)
+        self.annotations = AnnotationEncoder()
+        #: event kind → encoder sink (`bench.record.encoders`); other kinds are JSON messages
+        self.encoders = {k: e for e in (self.images, self.annotations) for k in e.kinds}
         for k in self._metadata:
             if not isinstance(k, str) or not k:
                 raise ValueError(f"Recorder: metadata names must be non-empty strings, got {k!r}")
@@ -201,11 +139,9 @@ class Recorder:
                 raise ValueError(f"Recorder: metadata {k!r} is not JSON-serialisable ({exc})") from exc
         self._attachments = {}
         attachments = dict(attachments or {})
-        cfg = self._metadata.get("bench_config")
-        if "layout.json" not in attachments and isinstance(cfg, dict) and cfg:
-            from bench.record.layout import layout_json  # the Foxglove layout of the run's own devices
-
-            attachments["layout.json"] = layout_json(cfg)
+        for make in ATTACHMENT_ENCODERS:  # layout.json, bench-nodes.dbc (unless given by name)
+            for name, data in make(self._metadata).items():
+                attachments.setdefault(name, data)
         for name, a in attachments.items():
             if isinstance(a, (str, Path)):
                 try:
@@ -216,7 +152,6 @@ class Recorder:
                 raise ValueError(f"Recorder: attachment {name!r} must be bytes or a path, "
                                  f"got {type(a).__name__}")
             self._attachments[name] = bytes(a)
-        self._attachments.update(node_dbc_attachment(self._metadata))  # per-node DBC for DBC tools
         self._flush_ns = int(flush_interval_s * 1e9)
         self._flush_interval_s = float(flush_interval_s)
         self._split_bytes = split_bytes
@@ -303,7 +238,7 @@ class Recorder:
 
     def _channel(self, topic: str, schema: str | None = None) -> int:
         schema = schema or schema_for_topic(topic)
-        encoding = "protobuf" if schema in _PROTO else "json"
+        encoding = "protobuf" if schema in PROTOBUF_SCHEMAS else "json"
         cid = self._writer.register_channel(topic, encoding, self._schema_id(schema))
         self._channels[topic] = cid
         self._channel_info[cid] = (topic, schema, *self._schema_records[schema], encoding)
@@ -320,9 +255,19 @@ class Recorder:
             self._emit_batches()
         return True
 
-    def _put(self, topic: str, t_ns: int, encode: Callable[[], bytes], schema: str | None = None) -> None:
+    @property
+    def last_t_s(self) -> float:
+        """The latest log time written or pending (s)."""
+        return self._last_ns / 1e9
+
+    @staticmethod
+    def ns(t_s) -> int:
+        """Seconds → integer nanoseconds of log time (a clear error for NaN, None, negative)."""
+        return _ns(t_s)
+
+    def put(self, topic: str, t_ns: int, encode: Callable[[], bytes], schema: str | None = None) -> None:
         """Write one message on `topic` (its channel made on first use, schema by topic unless
-        given); `encode()` runs only for a message that is written."""
+        given); `encode()` runs only for a message that is written. What encoders call."""
         with self._lock:
             if not self._admit(t_ns):
                 return
@@ -363,26 +308,11 @@ class Recorder:
 
     def write(self, topic: str, payload: dict, t_s: float) -> None:
         """A bench JSON message (schema by topic, see TOPICS); log time = t_s."""
-        self._put(topic, _ns(t_s), lambda: dumps(payload).encode())
+        self.put(topic, _ns(t_s), lambda: dumps(payload).encode())
 
     def event(self, kind: str, t_s: float, **fields) -> None:
         """An experiment event on /events (step_start, step_end, note, ...)."""
         self.write(EventMessage.TOPIC, EventMessage(kind=kind, t_s=t_s, fields=fields).to_json(), t_s)
-
-    def note(self, text: str, t_s: float) -> None:
-        """An operator note on /events."""
-        self.event("note", t_s, text=text)
-
-    def write_shape(self, topic: str, t_s: float, points_mm, *, source: str | None = None, **extra) -> None:
-        """A shape in plane coordinates: points_mm = [(x_mm, y_mm), ...] (e.g. /shape/measured)."""
-        pts = [{"x_mm": float(x), "y_mm": float(y)} for x, y in points_mm]
-        src = source or topic.rsplit("/", 1)[-1]
-        self.write(topic, {"t_s": t_s, "source": src, "points": pts, **extra}, t_s)
-
-    def write_score(self, t_s: float, name: str, value, unit: str, limit=None, verdict: str | None = None,
-                    **extra) -> None:
-        self.write("/scores", {"t_s": t_s, "name": name, "value": value, "unit": unit, "limit": limit,
-                               "verdict": verdict, **extra}, t_s)
 
     def write_can(self, msg: can.Message, bus: str, direction: str, t_s: float | None = None) -> None:
         """A raw frame of `bus` ("rx" or "tx"); its time is `t_s` or else `msg.timestamp`."""
@@ -425,101 +355,36 @@ class Recorder:
                 return
 
     def write_image(self, topic: str, t_s: float, data: bytes, format: str, frame_id: str = "camera") -> None:
-        """A camera frame as foxglove.CompressedImage (format "jpeg" or "png")."""
-        t_ns = _ns(t_s)
-        sec, nsec = divmod(t_ns, 1_000_000_000)
-        if self._calibration is not None and (self._calibration_ns is None
-                                              or t_ns - self._calibration_ns >= CALIBRATION_EVERY_S * 1e9):
-            self._calibration_ns = t_ns
-            self.write_calibration(t_s, frame_id)
-        msg = CompressedImage(frame_id=frame_id, data=data, format=format)
-        msg.timestamp.seconds = sec
-        msg.timestamp.nanos = nsec
-        blob = msg.SerializeToString()
-        self._put(topic, t_ns, lambda: blob, "foxglove.CompressedImage")
+        """A camera frame as foxglove.CompressedImage (format "jpeg" or "png"; `ImageEncoder`)."""
+        self.images.write(self, topic, _ns(t_s), data, format, frame_id)
 
-    def write_calibration(self, t_s: float, frame_id: str = "camera") -> None:
-        """The run's camera calibration (metadata "calibration") as foxglove.CameraCalibration on
-        /camera/calibration; written with the first image and then every CALIBRATION_EVERY_S."""
-        if self._calibration is None:
-            return
-        t_ns = _ns(t_s)
-        msg = CameraCalibration()
-        msg.CopyFrom(self._calibration)
-        msg.frame_id = frame_id
-        msg.timestamp.seconds, msg.timestamp.nanos = divmod(t_ns, 1_000_000_000)
-        blob = msg.SerializeToString()
-        self._put("/camera/calibration", t_ns, lambda: blob, "foxglove.CameraCalibration")
-
-    @staticmethod
-    def _annotation_group(ann: ImageAnnotations, sec: int, nsec: int, points_px, labels=None, *,
-                          color=(1.0, 0.2, 0.1, 1.0), thickness_px: float = 6.0, font_size_px: float = 14.0,
-                          lines_px=None) -> None:
-        col = Color(r=color[0], g=color[1], b=color[2], a=color[3])
-        pa = PointsAnnotation(type=PointsAnnotation.POINTS, thickness=thickness_px, outline_color=col)
-        pa.timestamp.seconds, pa.timestamp.nanos = sec, nsec
-        pa.points.extend(Point2(x=float(u), y=float(v)) for u, v in points_px)
-        ann.points.append(pa)
-        if lines_px is not None and len(lines_px) >= 2:
-            la = PointsAnnotation(type=PointsAnnotation.LINE_STRIP, thickness=2.0, outline_color=col)
-            la.timestamp.seconds, la.timestamp.nanos = sec, nsec
-            la.points.extend(Point2(x=float(u), y=float(v)) for u, v in lines_px)
-            ann.points.append(la)
-        for (u, v), text in zip(points_px, labels or ()):
-            ta = TextAnnotation(position=Point2(x=float(u) + 6, y=float(v) - 6), text=str(text),
-                                font_size=font_size_px, text_color=col,
-                                background_color=Color(r=0, g=0, b=0, a=0.5))
-            ta.timestamp.seconds, ta.timestamp.nanos = sec, nsec
-            ann.texts.append(ta)
-
-    def write_annotations(self, topic: str, t_s: float, points_px, labels=None, *,
-                          color=(1.0, 0.2, 0.1, 1.0), thickness_px: float = 6.0, font_size_px: float = 14.0,
-                          lines_px=None) -> None:
-        """Detected markers as foxglove.ImageAnnotations: POINTS at points_px [(u, v) px, origin
-        top-left], optional text labels next to them and an optional LINE_STRIP (e.g. a fitted curve).
-        Colours are RGBA in 0..1."""
-        self.write_annotation_groups(topic, t_s, [dict(points_px=points_px, labels=labels, color=color,
-                                                       thickness_px=thickness_px, font_size_px=font_size_px,
-                                                       lines_px=lines_px)])
+    def write_annotations(self, topic: str, t_s: float, points_px, labels=None, **group) -> None:
+        """Markers as foxglove.ImageAnnotations (one group; `AnnotationEncoder`)."""
+        self.write_annotation_groups(topic, t_s, [dict(points_px=points_px, labels=labels, **group)])
 
     def write_annotation_groups(self, topic: str, t_s: float, groups: list[dict]) -> None:
-        """Several annotation groups (each: the keyword arguments of `write_annotations`, e.g. from
-        `vision.annotation_groups`) in ONE foxglove.ImageAnnotations message — Foxglove shows the
-        latest message of a topic, so one frame's groups must travel together."""
-        t_ns = _ns(t_s)
-        sec, nsec = divmod(t_ns, 1_000_000_000)
-        ann = ImageAnnotations()
-        for g in groups:
-            self._annotation_group(ann, sec, nsec, **g)
-        blob = ann.SerializeToString()
-        self._put(topic, t_ns, lambda: blob, "foxglove.ImageAnnotations")
+        """Several annotation groups in ONE foxglove.ImageAnnotations message (`AnnotationEncoder`)."""
+        self.annotations.write(self, topic, _ns(t_s), groups)
 
-    def on_rig_event(self, event) -> None:
-        """Route a RigEvent (docs/contracts.md) to the right writer."""
+    def on_event(self, event: RigEvent) -> None:
+        """The run's bus subscriber: route one event (`common.events`) to its writer."""
         kind = event.kind
         if kind == "can":
             bd = self._bus_topics.get(event.topic)
             if bd is None:
                 parts = event.topic.strip("/").split("/")
                 if len(parts) != 3 or parts[0] != "can" or parts[2] not in ("rx", "tx"):
-                    raise ValueError(f"on_rig_event: CAN topic must be /can/<bus>/rx|tx, got {event.topic!r}")
+                    raise ValueError(f"on_event: CAN topic must be /can/<bus>/rx|tx, got {event.topic!r}")
                 bd = self._bus_topics[event.topic] = (parts[1], parts[2])
             self.write_can(event.payload, bd[0], bd[1], event.t_s)
-        elif kind == "image":
-            frame = event.payload
-            data, fmt = frame.encoded, frame.format
-            if data is None:
-                import cv2
-
-                ok, buf = cv2.imencode(".jpg", frame.image, [cv2.IMWRITE_JPEG_QUALITY, 90])
-                if not ok:
-                    raise RecordingError(f"cannot JPEG-encode the camera frame at t={event.t_s}")
-                data, fmt = buf.tobytes(), "jpeg"
-            self.write_image(event.topic, event.t_s, data, fmt)
+            return
+        encoder = self.encoders.get(kind)
+        if encoder is not None:
+            encoder.on_event(self, event)
         elif kind == "fault":
             p = event.payload
             self.write(event.topic, p.as_dict() if hasattr(p, "as_dict") else p, event.t_s)
-        else:  # "state", "imu", "command" and anything else JSON-able
+        elif kind not in NOT_RECORDED:  # MESSAGE, "state", "imu", "command" and anything else JSON-able
             self.write(event.topic, event.payload, event.t_s)
 
     # -- flushing, splitting, errors ------------------------------------------------------------
@@ -619,7 +484,7 @@ class Recorder:
                         ident = self._metadata.get("identity")
                         if isinstance(ident, dict):   # the run's end time, when it closes
                             self._writer.add_metadata("run_end", {"json": dumps(
-                                {"uid": ident.get("uid"), "end_utc": _utc_now_ms()})})
+                                {"uid": ident.get("uid"), "end_utc": now_utc()})})
                         self._finish_part()
                 except OSError as exc:
                     self._fail(exc)

@@ -11,14 +11,14 @@ The engine iterates the plan, runs each step through the handler registered for 
   marks, prompts, settling, ...); the handlers' messages (``/capture``, ``/markers``,
   ``/shape/measured``, ``/camera/markers``, ``/truth``) go out through `publish`. Device traffic
   comes from the rig.
-* **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`), a recorder
-  error or any other failure → every actuator stops, the run is marked
-  faulted, the fault is recorded, the log is closed, and the error is
-  re-raised with what happened (non-zero exit in the CLI). After a trip the
-  engine waits until the safety layer confirmed the stop (or escalated it:
-  drivers/safety.py). A recorder failure stops the motion from the recorder's
-  `on_error`, on the failure itself. On hardware, every device the plan uses
-  must answer before the first step (a silent bus faults before any prompt).
+* **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`) or any other
+  failure → every actuator stops, the run is marked faulted, the fault is
+  recorded, and the error is re-raised with what happened (non-zero exit in the
+  CLI). After a trip the engine waits until the safety layer confirmed the stop
+  (or escalated it: drivers/safety.py). A failed recorder is such a rig fault:
+  its failure is an event on the bus that the safety subscriber acts on
+  (`bench.running.events`), on the failure itself. On hardware, every device the
+  plan uses must answer before the first step (a silent bus faults before any prompt).
 * **Pause/abort.** SIGINT once asks for a pause before the next step (after a
   move started without waiting has ended; motion stopped, log consistent);
   SIGINT again aborts — also out of the pause or an operator prompt at once.
@@ -40,12 +40,12 @@ import sys
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from bench.record.messages import EventMessage
 from bench.running.plan import Checkpoint, Step
 from bench.running.preflight import Preflight, RigInfo, describe, iterate
+from bench.running.progress import RunProgress
 from bench.running.steps import (
     LONG_STEP_S,
     POLL_S,
@@ -56,11 +56,9 @@ from bench.running.steps import (
     find_handler,
     register_step,
 )
-from common.errors import RecordingError, RunAborted, RunTerminated, SafetyFault
+from common.errors import RunAborted, RunTerminated, SafetyFault, SafetyKind
+from common.events import MESSAGE, EventHub
 from common.jsonsafe import json_safe
-
-if TYPE_CHECKING:
-    from bench.record.recorder import Recorder
 
 __all__ = ["DEVICE_ANSWER_S", "LONG_STEP_S", "POLL_S", "STEP_HANDLERS", "Engine", "RunResult", "StepContext",
            "register_step"]
@@ -71,11 +69,10 @@ DEVICE_ANSWER_S = 2.0
 
 @dataclass
 class RunResult:
-    log_path: Path
+    """A plan run to its end: the steps done, the bench-clock duration, the engine's events."""
+
     steps_done: int
     duration_s: float
-    faulted: bool = False
-    aborted: bool = False
     events: list[dict] = field(default_factory=list)
 
 
@@ -84,7 +81,9 @@ class Engine:
 
     rig: a `drivers.rig.Rig` (the `drivers.interfaces.Rig` contract plus its `safety` supervisor:
     `trip`, `confirming`, `escalations`, `stop_confirmed`; `threaded`, `pump()`).
-    recorder: a `bench.record.recorder.Recorder` (or None: no log).
+    bus: the run's event stream the engine publishes on (default `rig.hub`; `common.events`):
+    whoever records the run subscribes to it (`bench.running.events.attach_recorder`).
+    progress: a bar over the plan on stderr (a `RunProgress` subscriber) and the steps' own bars.
     interactive: operator prompts read stdin (default: stdin is a terminal).
     pause_handler(engine) -> "resume" | "abort": called before the next step after a pause
     request (default: ask on stdin; without a terminal SIGINT aborts instead of pausing;
@@ -92,13 +91,13 @@ class Engine:
     park: actuator → position (mm) to move to after an abort.
     """
 
-    def __init__(self, rig, *, recorder: Recorder | None = None, progress: bool = True,
+    def __init__(self, rig, *, bus: EventHub | None = None, progress: bool = True,
                  interactive: bool | None = None,
                  pause_handler: Callable[[Engine], str] | None = None,
                  park: Mapping[str, float] | None = None, measure_frame: MeasureFrame | None = None,
                  info: RigInfo | None = None):
         self.rig = rig
-        self.rec = recorder
+        self.bus: EventHub = bus if bus is not None else rig.hub
         self.progress = progress
         self.interactive = sys.stdin.isatty() if interactive is None else interactive
         self.pause_handler = pause_handler or _default_pause_handler
@@ -113,15 +112,9 @@ class Engine:
         self._blocked = False
         self.events: list[dict] = []
         self.step_index = -1
-        self._bar: Any = None
         self.handlers: dict[type, StepHandler] = dict(STEP_HANDLERS)
         #: what every step handler gets (bench.running.steps.StepContext)
         self.context = StepContext(self)
-        self.recorder_failed_t: float | None = None
-        self._chained_on_error: Callable[[RecordingError], None] | None = None
-        if recorder is not None:  # a failed recorder stops the motion on the failure itself
-            self._chained_on_error = recorder.on_error
-            recorder.on_error = self.on_recorder_error
 
     # ----------------------------------------------------------------- signals
     def handle_sigint(self, signum=None, frame=None) -> None:
@@ -159,39 +152,12 @@ class Engine:
 
     # ----------------------------------------------------------------- recording
     def publish(self, kind: str, topic: str, t_s: float, payload: Any) -> None:
-        """Record one item of the run: kind "message" (a JSON payload on `topic`) or "annotations"
-        (annotation groups over the camera image, `Recorder.write_annotation_groups`)."""
-        if self.rec is None:
-            return
-        if kind == "annotations":
-            self.rec.write_annotation_groups(topic, t_s, payload)
-        else:
-            self.rec.write(topic, payload, t_s)
-        self._check_recorder()
+        """Put one item of the run on its bus (`common.events`: "message", "annotations", ...)."""
+        self.bus.emit(kind, topic, t_s, payload)
 
     def write(self, topic: str, payload: dict) -> None:
-        """Record `payload` (made JSON-able) on `topic` at the rig clock's time."""
-        self.publish("message", topic, self.rig.clock.now(), json_safe(payload))
-
-    def on_recorder_error(self, err: RecordingError) -> None:
-        """The recorder's `on_error` (full disk, I/O error): stop every actuator now — from the
-        thread that saw the failure, not at the engine's next poll — and make the run fault."""
-        t = self.rig.clock.now()
-        if self.recorder_failed_t is None:
-            self.recorder_failed_t = t
-            try:
-                self.rig.safety.trip("recorder", f"recording failed: {err}", device="recorder")
-            except Exception as exc:  # noqa: BLE001 - the run faults on the recorder error anyway
-                _say(f"warning: stopping after the recorder failure failed: {exc}")
-            _say(f"recording failed at {t:.3f} s: STOP sent to every actuator ({err})")
-        if self._chained_on_error is not None:
-            self._chained_on_error(err)
-
-    def _check_recorder(self) -> None:
-        """A failed recorder is a fault: the run must not go on unrecorded."""
-        err = self.rec.error if self.rec is not None else None
-        if err is not None:
-            raise SafetyFault("recorder", f"recording failed: {err}", t_s=self.rig.clock.now())
+        """Publish `payload` (made JSON-safe) as a message on `topic` at the rig clock's time."""
+        self.publish(MESSAGE, topic, self.rig.clock.now(), json_safe(payload))
 
     def event(self, event: str, text: str = "", **data: Any) -> None:
         """Record an event on /events (schema bench.Event: kind, step, text + fields)."""
@@ -208,7 +174,8 @@ class Engine:
                 self.handler_for(t)
         t0 = self.rig.clock.now()
         old_handlers = self._install_signals()
-        self._bar = _tqdm(total=n_steps, desc=name, unit="step", disable=not self.progress)
+        bar = RunProgress() if self.progress else None
+        off_bar = self.bus.subscribe(bar) if bar is not None else None
         done = 0
         try:
             self.event("run_start", experiment=name, planned_steps=n_steps,
@@ -216,14 +183,10 @@ class Engine:
             self._devices_answer(checked)
             for _step in iterate(plan, self._execute_and_respond):
                 done += 1
-                self._bar.update(1)
             self.step_index = -1
-            self._bar.total = done       # a data-dependent plan may take fewer steps than planned
-            self._bar.refresh()
             duration_s = self.rig.clock.now() - t0
             self.event("run_end", steps=done, duration_s=duration_s)
-            return RunResult(Path(self.rec.path if self.rec is not None else ""), done, duration_s,
-                             events=self.events)
+            return RunResult(done, duration_s, events=self.events)
         except RunAborted as exc:
             self._safe_state("abort", park=not isinstance(exc, RunTerminated))
             self._try_event("run_aborted", steps=done)
@@ -233,8 +196,9 @@ class Engine:
             self._confirm_stop()
             self._try_event("run_faulted", fault_kind=exc.kind, device=exc.device, message=str(exc))
             where = f"step {self.step_index}" if self.step_index >= 0 else "start"
-            if self.recorder_failed_t is not None or exc.kind == "recorder":
-                t_stop = self.recorder_failed_t if self.recorder_failed_t is not None else exc.t_s
+            failed = next((f for f in [exc, *self.rig.faults] if f.kind == SafetyKind.RECORDER), None)
+            if failed is not None:
+                t_stop = failed.t_s if failed.t_s is not None else self.rig.clock.now()
                 kept = (f"all actuators stopped at {t_stop:.3f} s on the recorder's failure (not in the "
                         "log: it stopped recording); the log holds only what was flushed before it")
             else:
@@ -247,13 +211,15 @@ class Engine:
                             message=f"{type(exc).__name__}: {exc}")
             raise
         finally:
-            self._bar.close()
+            if off_bar is not None and bar is not None:
+                off_bar()
+                bar.close()
             self._restore_signals(old_handlers)
 
     def _try_event(self, event: str, **data) -> None:
         try:
             self.event(event, **data)
-        except Exception:  # the recorder itself may be what failed
+        except Exception:  # noqa: BLE001 - the run's end is recorded where it still can be
             pass
 
     def _safe_state(self, reason: str, *, park: bool) -> None:
@@ -330,14 +296,13 @@ class Engine:
                 signal.signal(sig, h)
 
     def check(self) -> None:
-        """Raise what must end the run now: an abort, a rig fault, a failed recorder."""
+        """Raise what must end the run now: an abort, a rig fault (a failed recorder is one)."""
         if self.abort_requested:
             if self.terminated:
                 raise RunTerminated("run terminated (SIGTERM); actuators stopped, log closed")
             raise RunAborted("run aborted by the operator (Ctrl-C); actuators stopped")
         if self.rig.faults:
             raise self.rig.faults[0]
-        self._check_recorder()
 
     def _execute_and_respond(self, step: Step) -> Any:
         self.step_index += 1
@@ -411,8 +376,4 @@ def _say(msg: str) -> None:
     print(f"bench: {msg}", file=sys.stderr, flush=True)
 
 
-def _tqdm(**kw):
-    """The run's bar: tqdm on a terminal, plain lines otherwise (`bench.running.progress`)."""
-    from bench.running.progress import progress_bar
 
-    return progress_bar(leave=True, plain=True, **kw)

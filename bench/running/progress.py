@@ -4,6 +4,7 @@
 not, a `PlainProgress` that prints ``bench: DESC: 120/850 step (14 %)`` at every further
 tenth of the total (or every `PLAIN_PERIOD_S` of wall time without a known total) and a last
 line at `close()`. ``plain=False`` (inner bars of a step): nothing without a terminal.
+`RunProgress` is the run's bar over its plan, a subscriber of the run's event stream.
 """
 
 from __future__ import annotations
@@ -71,3 +72,36 @@ def progress_bar(*, total: float | None = None, desc: str | None = None, unit: s
     if plain:
         return PlainProgress(total, desc, unit)
     return tqdm(total=total, disable=True)
+
+
+class RunProgress:
+    """The bar over a run's plan, as a subscriber of the run's bus (`common.events`): it opens on
+    the engine's ``run_start`` event (total: the planned steps), counts ``step`` events, ends at
+    the steps done on ``run_end``, and closes on the run's end (however it ended)."""
+
+    def __init__(self) -> None:
+        self.bar: Any = None
+
+    def __call__(self, ev: Any) -> None:
+        if ev.kind != "message" or ev.topic != "/events":
+            return
+        kind = ev.payload.get("kind")
+        if kind == "run_start":
+            self.close()
+            self.bar = progress_bar(total=ev.payload.get("planned_steps"),
+                                    desc=ev.payload.get("experiment"), unit="step")
+        elif self.bar is None:
+            return
+        elif kind == "step":
+            self.bar.update(1)
+        elif kind == "run_end":
+            self.bar.total = ev.payload.get("steps")  # a data-dependent plan may take fewer steps
+            self.bar.refresh()
+            self.close()
+        elif kind in ("run_aborted", "run_faulted"):
+            self.close()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

@@ -1,26 +1,34 @@
-"""One experiment, end to end: parameters → rig → preflight → recorded run → scores.
+"""One experiment, end to end: parameters → preflight → rig → recorded run → scores → subscribers.
 
-`run_experiment(...)` is what `bench run`, `bench demo` and the tests call:
+`run_experiment(...)` is what `bench run`, `bench demo`, sweeps and the tests call:
 
 1. resolve the experiment and its parameters (unknown name / bad value → ConfigError);
-2. open the bench (simulated or from a config);
-3. preflight the plan (missing device, limits, prompts without an operator → error,
+2. build the plan once — one factory of the experiment's plan for its parameters and the bench
+   (on hardware with the fixture's `Mount` first) — and preflight it once, against the config
+   before any device opens (missing device, limits, prompts without an operator → error,
    nothing has moved); `dry_run` stops here and returns the listing;
-4. mount the fixture (simulation) and open the recorder with the run's metadata;
-5. execute the plan with the engine; close the log;
-6. analyse the *closed log* (`experiment.analyse(open_log(path))`) and write
-   ``NAME.scores.json``.
+3. make the run's bus (`common.events.EventHub`, held: it keeps the traffic until the recorder
+   starts) and open the bench on it (simulated or from a config): the log holds the rig's
+   traffic from its first frame;
+4. mount the fixture (simulation), open the recorder with the run's metadata and attach it and
+   the safety subscriber to the bus (`bench.running.events`); publish `RunStart`;
+5. run the plan with the engine; close the rig (its last frames are recorded), then the log;
+6. analyse the *closed log* (`experiment.analyse(open_log(path))`), write ``NAME.scores.json``
+   (and move the run's files to `promote_to`);
+7. publish `RunStop` — also when the run ended otherwise (aborted, a safety stop, an error,
+   before anything moved): the catalogue and every other `subscribers` entry act on it.
 
 The parts live in modules of their own: `bench.backends.compose` (opening the bench),
 `bench.running.rig_info` (what a plan may know; the config reduced to the plan's devices),
 `bench.running.measuring` (calibration and marker measurement), `bench.record.run_metadata` (the log's
-metadata and attachments).
+metadata and attachments), `bench.running.events` (the bus's subscribers and documents).
 """
 
 from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,18 +37,22 @@ from bench import experiments
 from bench.analysis.score import Scores
 from bench.backends.compose import open_bench
 from bench.record import Recorder
-from bench.record.run_metadata import attachments, calibration_json, model_param_sets, run_metadata
+from bench.record.identity import new_identity
+from bench.record.messages import EventMessage
+from bench.record.outputs import promote
+from bench.record.run_metadata import attachments, calibration_json, run_metadata
 from bench.running.engine import Engine
-from bench.running.measuring import camera_calibration, make_measurer, plane_to_robot_mm
+from bench.running.events import RunStart, RunStop, attach_recorder, attach_safety
+from bench.running.measuring import camera_calibration, make_measurer
 from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
 from common.errors import ConfigError
+from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
 from drivers.canopen import eds_attachments
 from drivers.config import load_config, load_sim_config
 
-__all__ = ["Outcome", "config_subset", "default_recorder", "make_measurer", "model_param_sets",
-           "plane_to_robot_mm", "rig_info", "rig_info_from_config", "run_experiment"]
+__all__ = ["Outcome", "default_recorder", "run_experiment"]
 
 
 @dataclass
@@ -62,109 +74,171 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
                    identity: dict | None = None, sim_plants: dict | None = None,
-                   sim_preset: str | None = None) -> Outcome:
-    """Run one experiment; see the module docstring. `rig` may be given (tests). `identity`: operator,
-    specimen, tags... of the run (bench/record/identity.py);
-    `sim_plants`: {fixture: truth overrides} (sweeps);
-    `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py)."""
+                   sim_preset: str | None = None, subscribers: Iterable[Subscriber] = (),
+                   promote_to: str | Path | None = None) -> Outcome:
+    """Run one experiment; see the module docstring. `rig` may be given (tests; its hub is then the
+    run's bus). `identity`: operator, specimen, tags... of the run (bench/record/identity.py);
+    `sim_plants`: {fixture: truth overrides} (sweeps); `sim_preset`: a named plant truth of the
+    simulated bench (drivers/sim/presets.py); `subscribers`: callables of the run's bus
+    (`common.events`), subscribed before the rig opens (e.g. `bench.campaigns.catalog.Cataloguer`);
+    `promote_to`: the directory the run's files move to once it is scored (`bench run --force`)."""
     exp = experiments.get(name)
     params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
+    base = None
     if own_rig:
-        # preflight on the config first: a missing device, a limit or a dry run opens no device;
+        # preflight on the config: a missing device, a limit or a dry run opens no device;
         # the simulated bench then emulates only the devices the plan uses
-        if not sim and config is None:
-            raise ConfigError("give --sim or --config FILE (a bench config, see drivers/bench.example.toml)")
-        if config is not None and not Path(config).exists():
-            raise ConfigError(f"bench config {config} not found")
-        base = load_sim_config() if config is None else load_config(config)
-        if sim and sim_preset is not None:  # a named plant truth (drivers/sim/presets.py)
-            from drivers.sim.presets import apply_preset
+        base = _bench_config(sim, config, sim_preset, sim_plants)
+        info = rig_info_from_config(base, sim=sim)
+    else:
+        info = rig_info(rig)
+    mount = own_rig and not sim  # hardware: the operator mounts the fixture (a prompt) first
 
-            base = apply_preset(base, sim_preset)
-        if sim_plants:
-            from bench.campaigns.sweep import with_sim_plants
+    def make_plan():
+        """The plan (built here only): a fresh generator for the preflight and for the run."""
+        plan = exp.plan(params, info)
+        return _with_mount(exp.fixture, plan) if mount else plan
 
-            base = with_sim_plants(base, sim_plants)
-        info0 = rig_info_from_config(base, sim=sim)
-        pre = preflight(exp.plan(params, info0), info0)
-        pre.raise_for_problems(name, info0.config_path, sim=info0.sim)
-        check_config_files(base, pre, sim=sim)   # what the real run would reject, also for a dry run
-        if dry_run:
-            rig, own_rig = None, False
-            info, checked = info0, pre
-        elif sim:
-            rig = open_bench(config_subset(base, pre.used, name, exp.fixture,
-                                           getattr(exp.module, "SIM_CAMERA", None)), mode="sim", seed=seed)
-        else:
-            rig = open_bench(base, mode="hardware")  # the config read above
+    checked = preflight(make_plan(), info)
+    checked.raise_for_problems(name, info.config_path, sim=info.sim)
+    if own_rig:
+        check_config_files(base, checked, sim=sim)   # what the real run would reject, also for a dry run
+    engine_interactive = sys.stdin.isatty() if interactive is None else interactive
+    if not info.sim and checked.prompts and not engine_interactive and not dry_run:
+        raise ConfigError(
+            f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
+            f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
+    outcome = Outcome(name, params, checked)
+    if dry_run:
+        print_fn(f"dry run of {name!r} ({exp.title}) on {info.config_path}")
+        print_fn(f"parameters: {json.dumps(params)}")
+        print_fn(checked.listing())
+        print_fn(f"{len(checked.steps)} steps; estimated duration {checked.duration_s:.1f} s "
+                 f"(+ operator time for {len(checked.prompts)} prompt(s)); limits OK")
+        return outcome
+
+    bus: EventHub = EventHub() if own_rig else rig.hub   # the run's one event stream
+    off = [bus.subscribe(s) for s in subscribers]
+    started: list[bool] = []
     try:
-        if rig is not None:
-            info = rig_info(rig)
-            checked = preflight(exp.plan(params, info), info)
-            checked.raise_for_problems(name, info.config_path, sim=info.sim)
-        engine_interactive = sys.stdin.isatty() if interactive is None else interactive
-        if not info.sim and checked.prompts and not engine_interactive and not dry_run:
-            raise ConfigError(
-                f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
-                f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
-        outcome = Outcome(name, params, checked)
-        if dry_run:
-            print_fn(f"dry run of {name!r} ({exp.title}) on {info.config_path}")
-            print_fn(f"parameters: {json.dumps(params)}")
-            print_fn(checked.listing())
-            print_fn(f"{len(checked.steps)} steps; estimated duration {checked.duration_s:.1f} s "
-                     f"(+ operator time for {len(checked.prompts)} prompt(s)); limits OK")
-            return outcome
-
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
+        if own_rig:
+            bus.hold()   # the recorder starts once the rig is open: it gets the traffic from the first frame
+            try:
+                if sim:
+                    rig = open_bench(config_subset(base, checked.used, name, exp.fixture,
+                                                   getattr(exp.module, "SIM_CAMERA", None)),
+                                     mode="sim", seed=seed, hub=bus)
+                else:
+                    rig = open_bench(base, mode="hardware", hub=bus)  # the config read above
+            except BaseException:
+                bus.release()
+                raise
+        try:
+            _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, outcome,
+                            seed=seed, demo=demo, identity=identity, progress=progress,
+                            interactive=engine_interactive, pause_handler=pause_handler,
+                            recorder_factory=recorder_factory or default_recorder,
+                            own_rig=own_rig, started=started)
+        finally:
+            bus.release()
+        log = (open_log or bench.record.open_log)(log_path)
+        try:
+            scores = exp.analyse(log)
+        finally:
+            log.close()  # as bench.analysis.replaying.analyse_log: no file left open
+        outcome.scores = scores
+        outcome.scores_path = scores.write(out)
+        if promote_to is not None:
+            moved = {p.name: p for p in promote(out, Path(promote_to))}
+            outcome.log_path = moved.get(log_path.name, outcome.log_path)
+            outcome.scores_path = moved.get(outcome.scores_path.name, outcome.scores_path)
+    except BaseException as exc:
+        _stop(bus, rig, RunStop(name, outcome, exc, bool(started)), off)
+        raise
+    _stop(bus, rig, RunStop(name, outcome, None, True), off)
+    return outcome
+
+
+def _stop(bus: EventHub, rig, stop: RunStop, off: list[Callable[[], None]]) -> None:
+    """Publish the run's `RunStop`, then detach the run's subscribers."""
+    bus.emit(RUN_STOP, "", _now(rig), stop)
+    for f in off:
+        f()
+
+
+def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, outcome, *, seed, demo,
+                    identity, progress, interactive, pause_handler, recorder_factory, own_rig,
+                    started: list) -> None:
+    """Steps 4-5 of the module docstring: the recorder on the bus, the engine, then closing."""
+    rec = None
+    detach: list[Callable[[], None]] = []
+    try:
+        info = rig_info(rig)   # the opened bench: what the engine, the measurement and the metadata know
         if rig.sim is not None and rig.sim.fixture != exp.fixture:
             rig.sim.mount(exp.fixture)
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
-        from bench.record.identity import new_identity
-
         metadata = {"identity": new_identity(identity, station=getattr(rig.config, "name", None), seed=seed,
                                              sim=rig.sim is not None),
                     **run_metadata(exp, params, demo=demo, rig=rig, info=info, checked=checked, seed=seed,
                                    calibration=cal_json)}
-        factory = recorder_factory or default_recorder
         atts = attachments(cal_json)
         atts.update(eds_attachments(rig.config))  # CANopen nodes: their EDS, by bus and node id
-        rec = factory(log_path, metadata, atts)
-        try:
-            for note in metadata["run"]["sim_notes"]:   # what the simulation replaced, on /events too
-                rec.event("note", rig.clock.now(), text=f"simulation: {note}")
-            rig.subscribe(rec.on_rig_event)
-            engine = Engine(rig, recorder=rec, progress=progress, interactive=engine_interactive,
-                            pause_handler=pause_handler, measure_frame=measurer, info=info,
-                            park=getattr(exp.module, "PARK", None))
-            if rig.sim is None:
-                plan = _with_mount(exp.fixture, exp.plan(params, info))
-            else:
-                plan = exp.plan(params, info)
-            engine.run(plan, name=name, checked=checked)
-        finally:
-            rec.close()
+        rec = recorder_factory(log_path, metadata, atts)
         outcome.log_path = log_path
+        detach.append(attach_safety(bus, rig))
+        detach.append(attach_recorder(bus, rec, backlog=True))
+        bus.release()
+        t = rig.clock.now()
+        for note in metadata["run"]["sim_notes"]:   # what the simulation replaced, on /events too
+            msg = EventMessage(kind="note", t_s=t, fields={"text": f"simulation: {note}"})
+            bus.emit(MESSAGE, EventMessage.TOPIC, t, msg.to_json())
+        bus.emit(RUN_START, "", t, RunStart(name, params, log_path, metadata))
+        engine = Engine(rig, bus=bus, progress=progress, interactive=interactive,
+                        pause_handler=pause_handler, measure_frame=measurer, info=info,
+                        park=getattr(exp.module, "PARK", None))
+        started.append(True)
+        engine.run(make_plan(), name=name, checked=checked)
     finally:
         if own_rig:
-            rig.close()
-    log = (open_log or bench.record.open_log)(log_path)
+            rig.close()   # its last frames (the STOPs, NMT stop ...) are still recorded
+        for f in detach[::-1]:
+            f()
+        if rec is not None:
+            rec.close()
+
+
+def _bench_config(sim: bool, config: str | None, sim_preset: str | None, sim_plants: dict | None):
+    """The bench config a run opens: the simulated bench's (or `config` simulated) or `config`."""
+    if not sim and config is None:
+        raise ConfigError("give --sim or --config FILE (a bench config, see drivers/bench.example.toml)")
+    if config is not None and not Path(config).exists():
+        raise ConfigError(f"bench config {config} not found")
+    base = load_sim_config() if config is None else load_config(config)
+    if sim and sim_preset is not None:  # a named plant truth (drivers/sim/presets.py)
+        from drivers.sim.presets import apply_preset
+
+        base = apply_preset(base, sim_preset)
+    if sim_plants:
+        from bench.campaigns.sweep import with_sim_plants
+
+        base = with_sim_plants(base, sim_plants)
+    return base
+
+
+def _now(rig) -> float:
     try:
-        scores = exp.analyse(log)
-    finally:
-        log.close()  # as bench.analysis.replaying.analyse_log: no file left open
-    outcome.scores = scores
-    outcome.scores_path = scores.write(out)
-    return outcome
+        return float(rig.clock.now())
+    except Exception:  # noqa: BLE001 - no rig (it failed to open)
+        return 0.0
 
 
 def _with_mount(fixture, plan):
     yield Mount(fixture)
     result = yield from plan
     return result
-

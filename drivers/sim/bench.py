@@ -54,6 +54,7 @@ from typing import Any
 import can
 
 from common.errors import ConfigError
+from common.events import EventHub
 from drivers.clock import VirtualClock
 from drivers.config import BenchConfig, load_config, load_sim_config
 from drivers.fixtures import FIXTURES
@@ -537,14 +538,16 @@ def _load(config) -> BenchConfig:
 
 
 def open_sim_rig(config=None, *, seed: int | None = None, fixture: str | None = None, faults: Iterable = (),
-                 options: SimOptions | None = None, calibrator: Callable[[Rig], Any] | None = None) -> Rig:
+                 options: SimOptions | None = None, calibrator: Callable[[Rig], Any] | None = None,
+                 hub: EventHub | None = None) -> Rig:
     """A Rig (drivers/rig.py) on the simulated bench; `rig.sim` is its SimControl.
 
     `config`: a BenchConfig, a TOML path or None (drivers/bench.sim.toml); `seed` (default the
     config's [sim] seed, else 0) seeds every noise source; `fixture` (default [sim] fixture;
     "none": nothing) is mounted; `faults` are armed like ``[[sim.faults]]`` entries;
     `calibrator(rig)` makes the simulated camera's calibration (`rig.sim.camera_calibration()`;
-    the composition root `bench.backends.compose` passes `bench.backends.simcal.sim_calibration`).
+    the composition root `bench.backends.compose` passes `bench.backends.simcal.sim_calibration`);
+    `hub`: the event stream the rig emits into (`drivers.rig.Rig`).
     """
     cfg = _load(config)
     opts = dataclasses.replace(options) if options is not None else SimOptions()
@@ -559,7 +562,7 @@ def open_sim_rig(config=None, *, seed: int | None = None, fixture: str | None = 
     except BaseException:
         bench.close()
         raise
-    return Rig(bench.host_config, backend=backend)
+    return Rig(bench.host_config, backend=backend, hub=hub)
 
 
 __all__ = ["FIXTURES", "SIM_IMU_CONNECTION", "SimBench", "SimCamera", "SimControl", "SimOptions",

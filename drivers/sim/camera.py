@@ -31,6 +31,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from drivers.camera import encode_image
 from vision.boards import BoardSpec
 
 _CRIT = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 60, 1e-10)
@@ -517,14 +518,8 @@ def calibration_poses(model: SimCameraModel, board, n: int, *, seed: int = 0, ma
 
 
 def encode_jpeg(image: np.ndarray, quality: int = 95, subsampling_444: bool = True) -> bytes:
-    """JPEG bytes of a BGR image (for the sim camera's ``Frame.encoded``)."""
-    params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
-    if subsampling_444:
-        params += [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
-    ok, buf = cv2.imencode(".jpg", image, params)
-    if not ok:
-        raise ValueError("JPEG encoding failed")
-    return buf.tobytes()
+    """JPEG bytes of a BGR image (for the sim camera's ``Frame.encoded``; `drivers.camera.encode_image`)."""
+    return encode_image(image, "jpeg", quality, subsampling_444=subsampling_444)
 
 
 def jpeg_roundtrip(image: np.ndarray, quality: int = 95, subsampling_444: bool = True) -> np.ndarray:

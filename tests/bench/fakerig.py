@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from common.errors import LimitError, SafetyFault
+from common.events import EventHub
 from drivers.clock import VirtualClock
 
 
@@ -125,8 +126,8 @@ class FakeSim:
 
 
 class FakeSafety:
-    """The part of `drivers.safety.SafetySupervisor` the engine uses: a trip stops every actuator
-    (nothing to confirm: the fake actuators stop at once)."""
+    """The part of `drivers.safety.SafetySupervisor` the engine uses: a trip records the fault and
+    stops every actuator (nothing to confirm: the fake actuators stop at once)."""
 
     def __init__(self, rig):
         self.rig = rig
@@ -137,7 +138,10 @@ class FakeSafety:
 
     def trip(self, kind, message, *, device=None):
         self.trips.append((kind, message, device))
+        fault = SafetyFault(kind, message, device=device, t_s=self.rig.clock.now())
+        self.rig.faults.append(fault)
         self.rig.stop_all(message)
+        return fault
 
 
 @dataclass
@@ -169,7 +173,10 @@ class FakeRig:
         self.sim = FakeSim(self) if sim else None
         self.faults: list[SafetyFault] = []
         self.safety = FakeSafety(self)
-        self.subscribers = []
+        #: the rig's event stream (the run's bus); a raising subscriber trips safety, as on a Rig
+        self.hub = EventHub()
+        self.hub.on_error = lambda cb, exc: self.safety.trip("recorder", f"event subscriber raised {exc}",
+                                                             device="subscriber")
         self.fault_at: float | None = None
         self.on_wait = None  # hook(rig) called on every wait (tests: simulated SIGINT)
         self.stops: list[str] = []
@@ -180,14 +187,10 @@ class FakeRig:
         return self.preload_n + self.k_n_per_m * x
 
     def emit(self, kind, topic, payload):
-        from types import SimpleNamespace
-
-        ev = SimpleNamespace(kind=kind, topic=topic, t_s=self.clock.now(), payload=payload)
-        for cb in self.subscribers:
-            cb(ev)
+        self.hub.emit(kind, topic, self.clock.now(), payload)
 
     def subscribe(self, cb):
-        self.subscribers.append(cb)
+        return self.hub.subscribe(cb)
 
     def wait(self, duration_s):
         if self.on_wait is not None:

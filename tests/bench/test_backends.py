@@ -13,7 +13,6 @@ from common.errors import ConfigError
 from drivers import interfaces
 from drivers.backend import Scheduling
 from drivers.config import parse_config
-from drivers.rig import open_rig
 
 
 def _config(channel: str):
@@ -39,7 +38,7 @@ def test_sim_run_replays_bit_for_bit(tmp_path):
         events = []
         live.subscribe(events.append)
         with Recorder(path, flush_thread=False) as rec:
-            live.subscribe(rec.on_rig_event)
+            live.subscribe(rec.on_event)
             a1 = live.actuators["a1"]
             a1.enable()
             live.wait_until(lambda: a1.state is not None and a1.state.enabled, 1.0)
@@ -81,9 +80,10 @@ def test_hardware_mode_opens_the_config_buses_with_threads():
     (lambda: open_bench(None, mode="hardware"), ["--config"]),
     (lambda: open_bench(_config("x"), mode="warp"), ["hardware, sim, replay"]),
     (lambda: open_bench(_config("x"), mode="replay"), ["log=PATH"]),
-    (lambda: open_bench(_config("x"), mode="hardware", fixture="spring"), ["simulated bench"]),
+    (lambda: open_bench(_config("x"), mode="hardware", fixture="spring"),
+     ["fixture is not an option of the hardware of --config FILE"]),
+    (lambda: open_bench(_config("x"), mode="sim", log="x.mcap"), ["log is not an option", "seed, fixture"]),
     (lambda: open_bench("/nonexistent/bench.toml"), ["not found"]),
-    (lambda: open_rig(_config("x"), sim=True), ["bench.backends.compose.open_bench"]),
 ])
 def test_bad_requests_are_clear_config_errors(call, words):
     with pytest.raises(ConfigError) as ei:

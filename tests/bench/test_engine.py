@@ -18,9 +18,11 @@ from bench.analysis.replaying import replay_log  # noqa: E402
 from bench.analysis.score import Limit, Scores, combine  # noqa: E402
 from bench.record import Recorder, open_log  # noqa: E402
 from bench.running.engine import Engine  # noqa: E402
+from bench.running.events import record_rig  # noqa: E402
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Wait  # noqa: E402
 from bench.running.preflight import preflight  # noqa: E402
-from bench.running.runner import rig_info, run_experiment  # noqa: E402
+from bench.running.rig_info import rig_info  # noqa: E402
+from bench.running.runner import run_experiment  # noqa: E402
 from common.errors import (  # noqa: E402
     ConfigError,
     LimitError,
@@ -145,8 +147,8 @@ def _plan_with_checkpoints():
 
 def _engine(rig, tmp_path, **kw):
     rec = Recorder(tmp_path / "run.mcap", metadata={"experiment": {"name": "x"}}, flush_thread=False)
-    rig.subscribe(rec.on_rig_event)
-    return Engine(rig, recorder=rec, progress=False, **kw), rec
+    record_rig(rig, rec)
+    return Engine(rig, progress=False, **kw), rec
 
 
 def test_sigint_pauses_at_the_next_step_then_resumes(tmp_path):
@@ -350,7 +352,7 @@ def test_a_full_disk_stops_the_motion_on_the_failure_itself(tmp_path):
     commands = []
     rig.subscribe(lambda ev: commands.append(ev.payload) if ev.kind == "command" else None)
     rec = Recorder(tmp_path / "full.mcap", flush_thread=False)
-    rig.subscribe(rec.on_rig_event)
+    record_rig(rig, rec)   # the recorder and the safety subscriber that acts on its failure
     failed_at = []   # when the disk first refused bytes (the recorder's buffered data hits it late)
 
     class Full(io.RawIOBase):
@@ -373,7 +375,7 @@ def test_a_full_disk_stops_the_motion_on_the_failure_itself(tmp_path):
         rec._writer._Writer__stream = rec._stream
         yield Wait(5.0)
 
-    eng = Engine(rig, recorder=rec, progress=False, interactive=False)
+    eng = Engine(rig, progress=False, interactive=False)
     try:
         with pytest.raises(SafetyFault) as ei:
             eng.run(plan(), name="full")
@@ -384,7 +386,7 @@ def test_a_full_disk_stops_the_motion_on_the_failure_itself(tmp_path):
         assert ei.value.kind == "recorder" and "No space left" in msg
         assert "not in the log" in msg and "the log is kept" not in msg
         assert "at least the" in str(rec.error) and "flushed before the failure" in str(rec.error)
-        assert eng.recorder_failed_t == pytest.approx(stops[0]["t_s"])
+        assert ei.value.t_s == pytest.approx(stops[0]["t_s"])
         drive = rig.sim.bench.fw.actuators["a1"]
         assert drive.v_mm_s == 0.0 and drive.motor_mm < 10.0
     finally:

@@ -10,7 +10,8 @@ import pytest
 from bench import experiments
 from bench.cli import main
 from bench.running.plan import CaptureImage, Home, Move, MoveMany, Prompt
-from bench.running.runner import rig_info_from_config, run_experiment
+from bench.running.rig_info import rig_info_from_config
+from bench.running.runner import run_experiment
 
 
 @pytest.fixture(scope="module")

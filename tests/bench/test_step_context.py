@@ -16,6 +16,7 @@ from fakerig import FakeRig  # noqa: E402
 
 from bench.record import Recorder, open_log  # noqa: E402
 from bench.running.engine import Engine  # noqa: E402
+from bench.running.events import record_rig  # noqa: E402
 from bench.running.plan import Home, Mark, Move, Step  # noqa: E402
 from bench.running.preflight import preflight  # noqa: E402
 from bench.running.rig_info import rig_info  # noqa: E402
@@ -87,7 +88,8 @@ def test_a_third_party_step_runs_through_the_public_context(registered, tmp_path
     assert [p.describe() for p in pf.steps][1] == "Sweep spring → 60 mm reading spring"
     assert pf.steps[1].duration_s == pytest.approx(60.0 / 10.0)   # from the step's own check
     rec = Recorder(tmp_path / "sweep.mcap", flush_thread=False)
-    eng = Engine(rig, recorder=rec, progress=False, interactive=False, info=info)
+    record_rig(rig, rec)
+    eng = Engine(rig, progress=False, interactive=False, info=info)
     eng.run(_plan(), name="sweep", checked=pf)
     rec.close()
     expected = 50.0 * 60.0 / 1000.0   # the fake spring: k (N/m) × extension from 0 mm

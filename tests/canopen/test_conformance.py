@@ -343,7 +343,7 @@ def test_recorded_canopen_run_replays_through_the_drivers(tmp_path):
     live = []
     rig.subscribe(live.append)
     rec = Recorder(path, metadata={"test": "canopen replay"}, flush_thread=False)
-    rig.subscribe(rec.on_rig_event)
+    rig.subscribe(rec.on_event)
     a = enabled_and_homed(rig)
     a.move_to(20.0, 10.0)
     rig.wait(1.0)

@@ -55,13 +55,15 @@ def test_jog_velocity_and_to(capsys):
     (["jog", "rod_1", "--sim", "--velocity-mm-s", "99", "--duration-s", "1"], "exceeds max_speed_mm_s = 20"),
     (["jog", "rod_1", "--sim", "--velocity-mm-s", "1"], "--velocity-mm-s needs --duration-s"),
     (["jog", "nope", "--sim", "--to", "1"], "no actuator 'nope'; configured: rod_1"),
-    (["jog", "rod_1", "--to", "1"], "use --config FILE for hardware or --sim"),
+    (["jog", "rod_1", "--to", "1"], "no bench given: --config FILE for hardware or --sim"),
     (["tare", "nope", "--sim"], "no force sensor 'nope'"),
     (["jog", "rod_1", "--sim", "--home", "--to", "5", "--timeout-s", "0.1"],
      "homing did not finish within 0.1 s"),
     (["devices", "--config", "/nonexistent.toml"], "not found"),
-    (["devices", "--sim-config", "/nonexistent.toml"], "--sim-config only applies to the simulated bench"),
-    (["devices", "--sim", "--sim-config", "/nonexistent.toml"], "not found"),
+    (["devices", "--config", "drivers/bench.sim.toml", "--seed", "3"],
+     "--seed only applies to the simulated bench (--sim)"),
+    (["devices", "--sim", "--config", "/nonexistent.toml"], "not found"),
+    (["devices", "--replay", "/nonexistent.mcap"], "no such log"),
 ])
 def test_user_errors_are_clear(capsys, argv, msg):
     assert main(argv) == 2

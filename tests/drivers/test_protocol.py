@@ -15,10 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.errors import ConfigError, ProtocolError
+from common.events import EventHub
 from drivers.can_link import CanLink, Codec, DeviceStats
 from drivers.clock import VirtualClock
 from drivers.config import DBC_PATH
-from drivers.events import EventHub
 
 
 def test_dbc_loads_strict_without_warnings():

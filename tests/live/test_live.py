@@ -321,6 +321,7 @@ def test_an_operator_prompt_is_live_before_the_operator_answers(monkeypatch, tmp
 
     from bench.record import Recorder
     from bench.running.engine import Engine
+    from bench.running.events import record_rig
     from bench.running.plan import Prompt
 
     server = LiveServer("127.0.0.1", 0)
@@ -346,7 +347,8 @@ def test_an_operator_prompt_is_live_before_the_operator_answers(monkeypatch, tmp
             def plan():
                 yield Prompt("hang 0.1 N")
 
-            Engine(rig, recorder=rec, progress=False, interactive=True).run(plan())
+            record_rig(rig, rec)
+            Engine(rig, progress=False, interactive=True).run(plan())
     finally:
         server.close()
         client.stop.set()
@@ -361,7 +363,7 @@ def test_live_rate_paces_the_bench_clock_to_wall_time():
     pace = Pacer(10.0)  # 10x real time: 0.3 s of bench time take 0.03 s
     t0 = time.monotonic()
     for i in range(31):
-        pace(1000.0 + i * 0.01)
+        pace.pace(1000.0 + i * 0.01)
     assert 0.025 <= time.monotonic() - t0 < 0.5
     with pytest.raises(ValueError):
         Pacer(0)

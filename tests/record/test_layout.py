@@ -52,6 +52,7 @@ def _record_a_short_run(config_path, out):
     from bench.record import Recorder, open_log
     from bench.record.run_metadata import calibration_json
     from bench.running.engine import Engine
+    from bench.running.events import record_rig
     from bench.running.measuring import make_measurer
     from bench.running.plan import CaptureImage, Wait
     from bench.running.rig_info import rig_info
@@ -63,8 +64,8 @@ def _record_a_short_run(config_path, out):
         cal = sim_calibration(rig)
         meta = {"bench_config": rig.config.to_dict(), "calibration": calibration_json(cal)}
         with Recorder(out, metadata=meta, flush_thread=False) as rec:
-            rig.subscribe(rec.on_rig_event)
-            engine = Engine(rig, recorder=rec, progress=False, interactive=False,
+            record_rig(rig, rec)
+            engine = Engine(rig, progress=False, interactive=False,
                             measure_frame=make_measurer(rig, info, cal), info=info)
 
             def plan():

@@ -15,20 +15,21 @@ import pytest
 import bench.running.runner
 from bench.cli import main as cli
 from bench.record import Recorder
-from bench.record.outputs import check_output_dir, check_output_file
+from bench.record.outputs import check_output_dir, check_output_file, promote
 from common.errors import OutputError
 from common.files import atomic_write
 
 
 class FakeRuns:
-    """bench.running.runner.run_experiment stand-in: writes DIR/NAME.mcap, NAME.scores.json (or aborts)."""
+    """bench.running.runner.run_experiment stand-in: writes DIR/NAME.mcap, NAME.scores.json (or aborts),
+    then moves them to `promote_to` as the runner does."""
 
     def __init__(self):
         self.calls = []
         self.abort = False
         self.verdict = "pass"
 
-    def __call__(self, name, *, out_dir, dry_run=False, **kw):
+    def __call__(self, name, *, out_dir, dry_run=False, promote_to=None, **kw):
         out = Path(out_dir)
         self.calls.append(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -39,6 +40,9 @@ class FakeRuns:
         scores = out / f"{name}.scores.json"
         scores.write_text(json.dumps({"run": len(self.calls)}))
         verdict = self.verdict
+        if promote_to is not None:
+            moved = {p.name: p for p in promote(out, Path(promote_to))}
+            log, scores = moved[log.name], moved[scores.name]
         return SimpleNamespace(log_path=log, scores_path=scores,
                                scores=SimpleNamespace(verdict=verdict, measurements=[],
                                                       as_dict=lambda: {"experiment": name, "verdict": verdict,
@@ -55,22 +59,22 @@ def fake_runs(monkeypatch):
 def test_rerun_into_the_same_out_is_refused_and_force_replaces_only_when_complete(fake_runs, tmp_path,
                                                                                  capsys):
     out = tmp_path / "o"
-    assert cli(["run", "spring-calibration", "--out", str(out)]) == 0
+    assert cli(["run", "spring-calibration", "--sim", "--out", str(out)]) == 0
     first = (out / "spring-calibration.mcap").read_bytes()
     capsys.readouterr()  # the first run's own output (the fake log is no MCAP: not catalogued)
-    assert cli(["run", "spring-calibration", "--out", str(out)]) == 2
+    assert cli(["run", "spring-calibration", "--sim", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "already holds run 'spring-calibration'" in err and "--force" in err and "another --out" in err
     assert err.count("\n") == 1 and (out / "spring-calibration.mcap").read_bytes() == first
     # --force, but the run is aborted: the finished run stays, the aborted one is kept aside
     fake_runs.abort = True
-    assert cli(["run", "spring-calibration", "--out", str(out), "--force"]) == 130
+    assert cli(["run", "spring-calibration", "--sim", "--out", str(out), "--force"]) == 130
     assert (out / "spring-calibration.mcap").read_bytes() == first
     assert json.loads((out / "spring-calibration.scores.json").read_text()) == {"run": 1}
     assert "untouched" in capsys.readouterr().err
     # --force and the run completes: log and scores replaced together, beside each other
     fake_runs.abort = False
-    assert cli(["run", "spring-calibration", "--out", str(out), "--force"]) == 0
+    assert cli(["run", "spring-calibration", "--sim", "--out", str(out), "--force"]) == 0
     assert (out / "spring-calibration.mcap").read_bytes() == b"run 3"
     assert json.loads((out / "spring-calibration.scores.json").read_text()) == {"run": 3}
     assert sorted(p.name for p in out.iterdir()) == ["spring-calibration.mcap",
@@ -79,15 +83,15 @@ def test_rerun_into_the_same_out_is_refused_and_force_replaces_only_when_complet
 
 def test_every_default_run_gets_its_own_directory(fake_runs, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert cli(["run", "spring-calibration"]) == 0
-    assert cli(["run", "spring-calibration"]) == 0
+    assert cli(["run", "spring-calibration", "--sim"]) == 0
+    assert cli(["run", "spring-calibration", "--sim"]) == 0
     a, b = fake_runs.calls
     assert a != b and a.parent == b.parent == Path("logs")
     assert a.name.endswith("-spring-calibration") and (a / "spring-calibration.mcap").read_bytes() == b"run 1"
     assert (b / "spring-calibration.mcap").read_bytes() == b"run 2"
     fake_runs.verdict = "fail"
-    assert cli(["run", "spring-calibration"]) == 1
-    assert cli(["run", "no-such-experiment"]) == 2  # refused before a directory is made
+    assert cli(["run", "spring-calibration", "--sim"]) == 1
+    assert cli(["run", "no-such-experiment", "--sim"]) == 2  # refused before a directory is made
     assert len(list(Path("logs").iterdir())) == 3
 
 
@@ -100,7 +104,7 @@ def test_failed_default_run_leaves_no_empty_directory(fake_runs, tmp_path, monke
         raise ConfigError("bad parameter")
 
     monkeypatch.setattr(bench.running.runner, "run_experiment", fails)
-    assert cli(["run", "spring-calibration"]) == 2
+    assert cli(["run", "spring-calibration", "--sim"]) == 2
     assert not Path("logs").exists()
 
 
@@ -155,7 +159,7 @@ def test_every_command_checks_its_output_before_the_work(bad_outputs, small_log,
     for kind in ("file", "inside"):
         bad = str(bad_outputs[kind])
         cases = {
-            "run": ["run", "spring-calibration", "--out", bad],
+            "run": ["run", "spring-calibration", "--sim", "--out", bad],
             "demo": ["demo", "--out", bad],
             "replay": ["replay", str(small_log), "--out", bad],
             "export --csv": ["export", str(small_log), "--csv", bad],

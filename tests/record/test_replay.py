@@ -133,8 +133,8 @@ def test_replay_camera(tmp_path):
     with pytest.raises(RecordingError, match="no camera topic"):
         ReplayCamera(path, topic="/camera/other")
     # as the backend of the normal camera driver, in log time: the recorded bytes, re-emitted
+    from common.events import EventHub
     from drivers.camera import Camera
-    from drivers.events import EventHub
 
     hub, seen = EventHub(), []
     hub.subscribe(seen.append)
@@ -195,7 +195,7 @@ def live_run(path, seconds=1.5):
     events = []
     rig.subscribe(events.append)
     rec = Recorder(path, metadata={"config": data}, flush_thread=False)
-    rig.subscribe(rec.on_rig_event)
+    rig.subscribe(rec.on_event)
     rig.actuators["a1"].enable()
     rig.wait(seconds)
     rig.close(stop=False)

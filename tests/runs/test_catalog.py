@@ -166,13 +166,18 @@ def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
 
 
 def test_demo_campaign_runs_and_fits_are_catalogued(tmp_path):
-    from bench.campaigns.campaign import catalogue_results, run_campaign, run_fits
+    from bench.campaigns.campaign import catalogue_fits, run_campaign, run_fits
 
     out = tmp_path / "demo"
     results = run_campaign(out, names=["spring-calibration"], jobs=1, progress=False,
-                           identity={"operator": "demo-op", "tags": {"kind": "demo"}})
+                           identity={"operator": "demo-op", "tags": {"kind": "demo"}},
+                           catalog=tmp_path / "c.sqlite")
+    with Catalog(tmp_path / "c.sqlite") as c:   # catalogued inside the run's pipeline, as it ended
+        (r,) = c.query(where=["kind=demo"])
+        assert r["log_path"] == str((out / "spring-calibration.mcap").resolve())
+        assert "ks" not in str(r["fits"])   # the demo's own fit comes next
     fits = run_fits(out, results)
-    assert catalogue_results(results, tmp_path / "c.sqlite", fits=fits)
+    assert catalogue_fits(results, fits, tmp_path / "c.sqlite")
     with Catalog(tmp_path / "c.sqlite") as c:
         (r,) = c.query(where=["kind=demo"])
         assert (r["source"], r["operator"], r["experiment"]) == ("demo", "demo-op", "spring-calibration")

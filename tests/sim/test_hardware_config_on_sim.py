@@ -43,7 +43,7 @@ def test_sim_config_needs_no_substitution():
 
 
 def test_bench_devices_dry_runs_a_hardware_config(capsys):
-    assert main(["devices", "--sim", "--sim-config", str(EXAMPLE)]) == 0
+    assert main(["devices", "--sim", "--config", str(EXAMPLE)]) == 0
     cap = capsys.readouterr()
     assert "note: [imu] connection '/dev/ttyACM0' replaced" in cap.err
     assert "note: [camera] source 0 replaced by the simulated camera" in cap.err

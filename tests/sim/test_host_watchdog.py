@@ -320,7 +320,7 @@ def test_recorded_sim_run_with_a_watchdog_trip_replays_bit_for_bit(sim_rig, tmp_
     live = []
     rig.subscribe(live.append)
     rec = Recorder(path, metadata={"test": "host watchdog"}, flush_thread=False)
-    rig.subscribe(rec.on_rig_event)
+    rig.subscribe(rec.on_event)
     a = _ready_moving(rig, target=60.0)
     rig.sim.inject("host_drop", message="HEARTBEAT")
     with pytest.raises(SafetyFault):

@@ -2,7 +2,9 @@
 
 `Catalog(path)` (store.py) holds the runs; `record_of_log` / `record_from` (records.py) make the
 record of a log; `index_logs` (index.py) rebuilds from MCAP logs; `export_rows` (export.py) gives one
-row per measurement. `catalogue(records, ...)` is what `bench run`, `demo`, `replay` call after a run.
+row per measurement. `Cataloguer` is the catalogue as a subscriber of a run's event stream
+(`bench run` and `bench demo` catalogue inside the run's pipeline); `catalogue(records, ...)` adds
+records (replay, index).
 """
 
 from __future__ import annotations
@@ -11,9 +13,10 @@ import sys
 
 from bench.campaigns.catalog.records import record_from, record_of_log
 from bench.campaigns.catalog.store import Catalog, catalog_path
+from common.events import RUN_STOP
 
-__all__ = ["Catalog", "catalog_path", "record_from", "record_of_log", "catalogue", "catalogue_logs",
-           "add_catalog_arg"]
+__all__ = ["Catalog", "Cataloguer", "catalog_path", "record_from", "record_of_log", "catalogue",
+           "catalogue_logs", "add_catalog_arg"]
 
 
 def add_catalog_arg(parser) -> None:
@@ -49,9 +52,27 @@ def catalogue_logs(items, catalog=None, *, scored_by: str = "run", warn=None) ->
     return catalogue(records, catalog, scored_by=scored_by, warn=warn)
 
 
-def catalogue_outcome(outcome, args, scored_by: str = "run") -> bool:
-    """After `run_experiment`: its log and scores into the catalogue of args.catalog."""
-    if outcome is None or outcome.log_path is None or outcome.scores is None:
-        return False
-    return catalogue_logs([(outcome.log_path, outcome.scores.as_dict())], getattr(args, "catalog", None),
-                          scored_by=scored_by)
+class Cataloguer:
+    """The catalogue as a subscriber of a run's bus (`common.events`): on the run's ``run_stop``
+    (`bench.running.events.RunStop`, published once the run's files sit where they stay) it adds
+    the run. `record(stop)` is the one place that decides what a run's end puts into the
+    catalogue: today the runs that completed and were scored (their closed log and scores)."""
+
+    def __init__(self, catalog=None, *, scored_by: str = "run", warn=None):
+        self.catalog = catalog
+        self.scored_by = scored_by
+        self.warn = warn
+        #: what the last run_stop did: True catalogued, False not (a warning said why), None nothing
+        self.catalogued: bool | None = None
+
+    def __call__(self, ev) -> None:
+        if ev.kind == RUN_STOP:
+            self.catalogued = self.record(ev.payload)
+
+    def record(self, stop) -> bool | None:
+        """Catalogue the run `stop` ended (None: nothing to catalogue for it)."""
+        out = stop.outcome
+        if not stop.complete or out is None or out.log_path is None:
+            return None
+        return catalogue_logs([(out.log_path, out.scores.as_dict())], self.catalog, scored_by=self.scored_by,
+                              warn=self.warn)
