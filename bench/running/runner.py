@@ -49,8 +49,8 @@ from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
 from common.errors import ConfigError
 from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
-from drivers.canopen import eds_attachments
 from drivers.config import load_config, load_sim_config
+from drivers.device_protocols import log_attachments
 
 __all__ = ["Outcome", "default_recorder", "run_experiment"]
 
@@ -69,20 +69,22 @@ def default_recorder(path: Path, metadata: dict, attachments: dict) -> Recorder:
     return Recorder(path, metadata=metadata, attachments=attachments)
 
 
-def run_experiment(name: str, *, sim: bool = True, config: str | None = None, seed: int = 1,
+def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: int = 1,
                    overrides=None, out_dir: str | Path = "logs", dry_run: bool = False, demo: bool = False,
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
                    identity: dict | None = None, sim_plants: dict | None = None,
                    sim_preset: str | None = None, subscribers: Iterable[Subscriber] = (),
                    promote_to: str | Path | None = None) -> Outcome:
-    """Run one experiment; see the module docstring. `rig` may be given (tests; its hub is then the
-    run's bus). `identity`: operator, specimen, tags... of the run (bench/record/identity.py);
+    """Run one experiment (`name`: a registered name, an experiment file or an `Experiment`); see
+    the module docstring. `rig` may be given (tests; its hub is then the run's bus). `identity`:
+    operator, specimen, tags... of the run (bench/record/identity.py);
     `sim_plants`: {fixture: truth overrides} (sweeps); `sim_preset`: a named plant truth of the
     simulated bench (drivers/sim/presets.py); `subscribers`: callables of the run's bus
     (`common.events`), subscribed before the rig opens (e.g. `bench.campaigns.catalog.Cataloguer`);
     `promote_to`: the directory the run's files move to once it is scored (`bench run --force`)."""
     exp = experiments.get(name)
+    name = exp.name
     params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
     base = None
@@ -93,7 +95,8 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         info = rig_info_from_config(base, sim=sim)
     else:
         info = rig_info(rig)
-    mount = own_rig and not sim  # hardware: the operator mounts the fixture (a prompt) first
+    # hardware: the operator mounts the fixture (a prompt) first
+    mount = not sim if own_rig else rig.sim is None
 
     def make_plan():
         """The plan (built here only): a fresh generator for the preflight and for the run."""
@@ -109,10 +112,10 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
         raise ConfigError(
             f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
             f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
-    outcome = Outcome(name, params, checked)
+    outcome = Outcome(name, params.as_dict(), checked)
     if dry_run:
         print_fn(f"dry run of {name!r} ({exp.title}) on {info.config_path}")
-        print_fn(f"parameters: {json.dumps(params)}")
+        print_fn(f"parameters: {json.dumps(params.as_dict())}")
         print_fn(checked.listing())
         print_fn(f"{len(checked.steps)} steps; estimated duration {checked.duration_s:.1f} s "
                  f"(+ operator time for {len(checked.prompts)} prompt(s)); limits OK")
@@ -129,8 +132,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             bus.hold()   # the recorder starts once the rig is open: it gets the traffic from the first frame
             try:
                 if sim:
-                    rig = open_bench(config_subset(base, checked.used, name, exp.fixture,
-                                                   getattr(exp.module, "SIM_CAMERA", None)),
+                    rig = open_bench(config_subset(base, checked.used, name, exp.fixture, exp.sim_camera),
                                      mode="sim", seed=seed, hub=bus)
                 else:
                     rig = open_bench(base, mode="hardware", hub=bus)  # the config read above
@@ -147,7 +149,7 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             bus.release()
         log = (open_log or bench.record.open_log)(log_path)
         try:
-            scores = exp.analyse(log)
+            scores = exp.score(log)
         finally:
             log.close()  # as bench.analysis.replaying.analyse_log: no file left open
         outcome.scores = scores
@@ -188,7 +190,7 @@ def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, o
                     **run_metadata(exp, params, demo=demo, rig=rig, info=info, checked=checked, seed=seed,
                                    calibration=cal_json)}
         atts = attachments(cal_json)
-        atts.update(eds_attachments(rig.config))  # CANopen nodes: their EDS, by bus and node id
+        atts.update(log_attachments(rig.config))  # per protocol: e.g. a CANopen node's EDS
         rec = recorder_factory(log_path, metadata, atts)
         outcome.log_path = log_path
         detach.append(attach_safety(bus, rig))
@@ -198,10 +200,10 @@ def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, o
         for note in metadata["run"]["sim_notes"]:   # what the simulation replaced, on /events too
             msg = EventMessage(kind="note", t_s=t, fields={"text": f"simulation: {note}"})
             bus.emit(MESSAGE, EventMessage.TOPIC, t, msg.to_json())
-        bus.emit(RUN_START, "", t, RunStart(name, params, log_path, metadata))
+        bus.emit(RUN_START, "", t, RunStart(name, params.as_dict(), log_path, metadata))
         engine = Engine(rig, bus=bus, progress=progress, interactive=interactive,
                         pause_handler=pause_handler, measure_frame=measurer, info=info,
-                        park=getattr(exp.module, "PARK", None))
+                        park=exp.park or None)
         started.append(True)
         engine.run(make_plan(), name=name, checked=checked)
     finally:

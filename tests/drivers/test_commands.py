@@ -119,5 +119,5 @@ def test_help_for_every_command(capsys):
             main([cmd, "--help"])
         assert ei.value.code == 0
         out = capsys.readouterr().out
-        assert "--sim" in out and "--sim-config FILE" in out
-        assert "--config for its devices" not in out  # --config and --sim exclude each other
+        assert "--sim" in out and "--config FILE" in out and "--sim-config" not in out
+        assert ("--replay LOG" in out) == (cmd == "devices")
