@@ -15,7 +15,7 @@ changelog one release ahead). Internal modules (``bench.running.*``, ``bench.exp
 
 from __future__ import annotations
 
-from bench.analysis.fit import Problem
+from bench.analysis.lsq import Problem
 from bench.analysis.plotting import pyplot, save
 from bench.analysis.score import Limit, Measurement, Scores
 from bench.experiments._common import CaptureRec, MarkersRec, RunLog, linear_fit, rel_error_pct, truth_value
@@ -37,7 +37,7 @@ from bench.running.plan import (
     Wait,
     WaitSettle,
 )
-from bench.running.preflight import ActuatorInfo, RigInfo
+from bench.running.rig_info import ActuatorInfo, RigInfo
 
 __all__ = [
     "ActuatorInfo", "Capture", "CaptureImage", "CaptureRec", "CaptureResult", "Checkpoint", "Experiment",

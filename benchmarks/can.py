@@ -33,6 +33,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
 import can  # noqa: E402
 import numpy as np  # noqa: E402
 
+from drivers.backend import HardwareBackend  # noqa: E402
 from drivers.can_link import ESTOP_ID, TEMPLATE_MASK, load_dbc  # noqa: E402
 from drivers.clock import VIRTUAL_EPOCH_S, VirtualClock  # noqa: E402
 from drivers.config import load_sim_config  # noqa: E402
@@ -96,7 +97,8 @@ def make_traffic(seconds: float, cfg, seed: int = 1) -> list[can.Message]:
 def open_bench_rig(bus: can.BusABC) -> Rig:
     cfg = load_sim_config()
     cfg = type(cfg)(**{**cfg.__dict__, "imu": None, "camera": None})
-    rig = Rig(cfg, clock=VirtualClock(), buses={"can0": bus}, schedule_pump=False, set_rates=False)
+    rig = Rig(cfg, backend=HardwareBackend(VirtualClock(), buses={"can0": bus}), schedule_pump=False,
+              set_rates=False)
     rig.safety.enabled = False  # no heartbeat checks in the timed loop (they are not per frame)
     return rig
 

@@ -33,6 +33,7 @@ sys.path[:] = [
 
 import can  # noqa: E402
 
+from drivers.backend import HardwareBackend  # noqa: E402
 from drivers.can_link import load_dbc  # noqa: E402
 from drivers.clock import VIRTUAL_EPOCH_S, VirtualClock  # noqa: E402
 from drivers.config import parse_config  # noqa: E402
@@ -107,7 +108,8 @@ class NullBus(can.BusABC):
 
 def bench_rig():
     cfg = parse_config(tomllib.loads(_config(False)), source="<benchmark>")
-    rig = Rig(cfg, clock=VirtualClock(), buses={"can0": NullBus()}, schedule_pump=False, set_rates=False)
+    rig = Rig(cfg, backend=HardwareBackend(VirtualClock(), buses={"can0": NullBus()}), schedule_pump=False,
+              set_rates=False)
     rig.safety.enabled = False
     return rig
 

@@ -73,9 +73,6 @@ class VirtualClock(Clock):
         """Run `fn()` when virtual time reaches `t_s` (immediately-next if in the past)."""
         heapq.heappush(self._queue, (max(float(t_s), self._t), next(self._seq), fn))
 
-    def call_later(self, delay_s: float, fn: Callable[[], object]) -> None:
-        self.call_at(self._t + delay_s, fn)
-
     def call_every(
         self, period_s: float, fn: Callable[[], object], *, phase_s: float = 0.0
     ) -> Callable[[], None]:

@@ -158,9 +158,6 @@ class ForceSensor(CanNode):
             self.state = st._replace(force_n=st.raw_n - self.tare_n)
         return self.tare_n
 
-    def clear_tare(self) -> None:
-        self.tare_n = 0.0
-
     def set_rate(self, rate_hz: float) -> None:
         """FORCE_CMD SET_RATE (Hz, 1..5000)."""
         if not 1 <= rate_hz <= 5000:

@@ -2,8 +2,8 @@
 
 ::
 
-    rig = open_rig(config, *, backend=None, clock=None, buses=None) -> Rig   (hardware)
-    rig = Rig(config, backend=Backend)                                       (any backend)
+    rig = open_rig(config, *, backend=None, hub=None) -> Rig   (hardware: HardwareBackend by default)
+    rig = Rig(config, backend=Backend)                         (any backend)
     rig.clock  rig.config  rig.actuators[name]  rig.loadcells[name]  rig.tension  rig.imu  rig.camera
     rig.wait(duration_s)           time passes while devices are serviced; raises SafetyFault once tripped
     rig.wait_until(pred, timeout_s) -> bool   (also raises SafetyFault once tripped)
@@ -26,33 +26,29 @@ hooks) and switches on its `Scheduling` only, never on a clock's type:
   the clock follows the frames' timestamps and `wait` pumps until the log time has passed.
 * POLL: no threads on a real clock; `wait` pumps the buses.
 
-The legacy keywords (``clock``, ``buses``, ``threaded``, ``camera_backend``, ``imu_connection``,
-``supervise``, ``host_heartbeat``) build a plain `Backend` when no ``backend`` is given.
-The simulated bench is composed by `bench.backends.compose` (drivers never import drivers.sim).
+What the rig runs on (clock, ready-made buses, IMU link, camera, scheduling, supervision, the
+host heartbeat) is the backend's to say: ``Rig(config, backend=HardwareBackend(clock, buses=...,
+scheduling=..., supervise=..., host_heartbeat=...))``. The simulated bench is composed by
+`bench.backends.compose` (drivers never import drivers.sim).
 
 Extensions beyond the contract: `pump()`, `safety` (the `SafetySupervisor`),
 `clear_faults()`, `links` (per-bus `CanLink` with counters), `bus_stats()`,
 `devices()` (rows for `bench devices`), `force_sensors`, `attach_camera(backend)`, `hub`.
 `Actuator.state` / `ForceSensor.force_n` are None until the first frame arrives.
 
-`Rig(config, *, backend, clock, buses, threaded, schedule_pump, pump_period_s, camera_backend,
-imu_connection, dbc_path, set_rates, supervise, host_heartbeat)`:
+`Rig(config, *, backend=None, schedule_pump=None, pump_period_s=0.001, dbc_path=None, set_rates=True,
+hub=None)`:
 
-* ``buses``: already-open python-can buses by config name (not closed by the rig);
-* ``threaded``: receive threads (default: for a wall clock; `Scheduling.for_clock`);
+* ``backend``: what the rig runs on (default `HardwareBackend()`: the config's buses, a wall clock);
+  its ``supervise`` (heartbeat/data-loss watches) and ``host_heartbeat`` (the host's own HEARTBEAT,
+  0x700 + ``[bench] host_node`` at ``[safety] host_heartbeat_hz``, `drivers.host_heartbeat`; both
+  off for LogClock replay, whose log holds the recorded ones). On a virtual clock the heartbeat
+  beats from a clock task, on hardware from the supervisor thread (or `pump`). `rig.host_heartbeat`;
 * ``schedule_pump``: on a virtual clock, pump every ``pump_period_s`` (default: unless the
   backend pumps);
-* ``camera_backend``: a `drivers.camera.CameraBackend` (default from ``[camera] source``;
-  "sim" leaves it to the simulated bench);
-* ``imu_connection``: a ready pymavlink connection instead of ``[imu] connection``;
 * ``hub``: the `common.events.EventHub` to emit into (the run's bus, subscribed before the rig
   opens; default: a new one);
-* ``set_rates``: send FORCE_CMD SET_RATE with each sensor's ``rate_hz`` when opening;
-* ``supervise``: heartbeat/data-loss watches (default: the backend's, off for replay);
-* ``host_heartbeat``: send the host's own HEARTBEAT (0x700 + ``[bench] host_node``) at
-  ``[safety] host_heartbeat_hz`` on every bus (`drivers.host_heartbeat`; default: on, off for
-  LogClock replay, whose log already holds the recorded ones). On a virtual clock it beats
-  from a clock task, on hardware from the supervisor thread (or `pump`). `rig.host_heartbeat`.
+* ``set_rates``: send FORCE_CMD SET_RATE with each sensor's ``rate_hz`` when opening.
 """
 
 from __future__ import annotations
@@ -60,7 +56,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -73,7 +69,7 @@ from drivers.actuator import Actuator
 from drivers.backend import Backend, HardwareBackend, Scheduling
 from drivers.camera import Camera, CameraBackend, GrabBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
-from drivers.clock import Clock, LogClock, VirtualClock, WallClock
+from drivers.clock import Clock, LogClock, VirtualClock
 from drivers.config import BenchConfig, load_config
 from drivers.device_protocols import driver_class
 from drivers.force import ForceSensor
@@ -94,33 +90,15 @@ class Rig:
         config: BenchConfig | str | Path,
         *,
         backend: Backend | None = None,
-        clock: Clock | None = None,
-        buses: Mapping[str, can.BusABC] | None = None,
-        threaded: bool | None = None,
         schedule_pump: bool | None = None,
         pump_period_s: float = 0.001,
-        camera_backend: CameraBackend | None = None,
-        imu_connection: Any = None,
         dbc_path: str | Path | None = None,
         set_rates: bool = True,
-        supervise: bool | None = None,
-        host_heartbeat: bool | None = None,
         hub: EventHub | None = None,
     ):
         self.config: BenchConfig = load_config(config)
         if backend is None:
-            clock = clock if clock is not None else WallClock()
-            backend = HardwareBackend(clock, buses=buses, imu_connection=imu_connection,
-                                      camera_backend=camera_backend,
-                                      scheduling=Scheduling.for_clock(clock, threaded=threaded),
-                                      supervise=supervise, host_heartbeat=host_heartbeat)
-        elif any(v is not None for v in (clock, buses, imu_connection, camera_backend)):
-            raise ConfigError("Rig: give either a backend or clock/buses/imu_connection/camera_backend")
-        else:
-            if supervise is not None:
-                backend.supervise = bool(supervise)
-            if host_heartbeat is not None:
-                backend.host_heartbeat = bool(host_heartbeat)
+            backend = HardwareBackend()
         #: what the rig runs on (drivers/backend.py)
         self.backend: Backend = backend
         self.scheduling: Scheduling = backend.scheduling
@@ -511,22 +489,14 @@ class Rig:
         self.close()
 
 
-def open_rig(
-    config: BenchConfig | str | Path | None = None,
-    *,
-    backend: Backend | None = None,
-    clock: Clock | None = None,
-    buses: Mapping[str, can.BusABC] | None = None,
-    **kwargs: Any,
-) -> Rig:
-    """Open the bench of `config` (a BenchConfig or a TOML path) on hardware.
-
-    Buses from the config, a `WallClock` unless `clock` is given, receive threads;
-    ``buses={"can0": bus}`` uses already-open buses; ``backend=`` any `Backend`.
-    The simulated bench is not opened here (drivers never import drivers.sim): use
+def open_rig(config: BenchConfig | str | Path | None = None, *, backend: Backend | None = None,
+             **kwargs: Any) -> Rig:
+    """Open the bench of `config` (a BenchConfig or a TOML path) on hardware: `HardwareBackend()`
+    (the config's buses, a `WallClock`, receive threads) unless another ``backend=`` is given;
+    `kwargs` as `Rig`. The simulated bench is not opened here (drivers never import drivers.sim):
     ``bench.backends.compose.open_bench(config, mode="sim")`` or `drivers.sim.bench.open_sim_rig`.
     """
     if config is None:
         raise ConfigError("open_rig: no bench config given (pass a TOML path; the simulated bench: "
                           "bench.backends.compose.open_bench(mode='sim'))")
-    return Rig(config, backend=backend, clock=clock, buses=buses, **kwargs)
+    return Rig(config, backend=backend, **kwargs)

@@ -72,10 +72,6 @@ class BoardSpec:
             base += f":{self.marker_mm:g}:{self.dictionary}"
         return base
 
-    @property
-    def n_corners(self) -> int:
-        return self.cols * self.rows
-
     def object_points(self) -> np.ndarray:
         """(COLS*ROWS, 3) inner-corner coordinates in the plane frame (mm), row by row."""
         jj, ii = np.mgrid[0:self.rows, 0:self.cols]

@@ -288,7 +288,3 @@ def now_iso() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
 
 
-def load_scores(path: str | Path) -> dict:
-    """Read a NAME.scores.json (a dict as written)."""
-    with open(path, encoding="utf-8") as f:
-        return json.load(f)

@@ -38,7 +38,7 @@ from drivers.rig import Rig
 from drivers.sim.options import SimOptions
 
 __all__ = ["SimOptions", "add_bench_arguments", "bench_config", "bench_mode", "mode_names", "open_bench",
-           "open_bench_from_args", "open_sim_bench"]
+           "open_bench_from_args"]
 
 
 def open_bench(config: BenchConfig | str | Path | None = None, *, mode: str = "hardware",
@@ -60,6 +60,3 @@ def open_bench(config: BenchConfig | str | Path | None = None, *, mode: str = "h
     return cls.open(cfg, hub=hub, **options)
 
 
-def open_sim_bench(config: BenchConfig | str | Path | None = None, **options: Any) -> Rig:
-    """The simulated bench: ``open_bench(config, mode="sim", ...)``."""
-    return open_bench(config, mode="sim", **options)

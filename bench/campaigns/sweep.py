@@ -26,7 +26,6 @@ import numpy as np
 
 from common.errors import ConfigError
 from common.files import write_text_atomic
-from common.jsonsafe import json_safe
 
 PLANT_PREFIX = "plant."
 
@@ -165,16 +164,6 @@ def check_point(name: str, point: dict, demo: bool) -> None:
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"--param plant.*: {exc} (the [sim.plants.{fixture}] truth of experiment "
                               f"{name!r})") from None
-
-
-def with_sim_plants(base, plants: dict):
-    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
-    def edit(raw: dict) -> None:
-        tables = raw.setdefault("sim", {}).setdefault("plants", {})
-        for fixture, truth in plants.items():
-            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
-
-    return base.variant("+ swept plant truth", edit)
 
 
 def point_key(name: str, point: dict, seed: int, demo: bool, config: str | None = None) -> str:

@@ -39,11 +39,11 @@ from bench.running.param_ranges import check_range
 from common.errors import ConfigError
 
 if TYPE_CHECKING:
-    from bench.analysis.fit import Problem
+    from bench.analysis.lsq import Problem
     from bench.analysis.score import Scores
     from bench.experiments._common import RunLog
     from bench.running.plan import Plan
-    from bench.running.preflight import RigInfo
+    from bench.running.rig_info import RigInfo
 
 __all__ = ["Experiment", "FitModel", "FitParameter", "Params", "ParamSpec", "Source", "param"]
 
@@ -178,7 +178,7 @@ class FitModel:
     """What `bench fit --model NAME --params a,b` fits to a log of an experiment.
 
     `params`: command-line name → `FitParameter`; `problem(run, keys, shape_model=...)` builds
-    the least-squares `bench.analysis.fit.Problem` of the chosen parameters (`keys`, the
+    the least-squares `bench.analysis.lsq.Problem` of the chosen parameters (`keys`, the
     `FitParameter`s in the order asked for) from the log's data."""
 
     name: str

@@ -151,7 +151,7 @@ def paired_residuals_mm(pred_ab: np.ndarray, meas_ab: np.ndarray, length_m: floa
 
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model gccr: the measured shapes vs `models.gccr.exact_shape` (or paper_shape)."""
-    from bench.analysis.fit import Problem, nan_to_big, truth_of
+    from bench.analysis.lsq import Problem, nan_to_big, truth_of
     from models.gccr import exact_shape, paper_shape
 
     fn = exact_shape if shape_model == "exact" else paper_shape

@@ -236,7 +236,7 @@ def analyse(run: RunLog) -> Scores:
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model cylinder --params stiffness,backlash: both branches at once,
     F = K·(x − x0) loading and F = K·(x − x0 + b) unloading (x0 profiled out)."""
-    from bench.analysis.fit import Problem, truth_of
+    from bench.analysis.lsq import Problem, truth_of
 
     names = [k for _, k, _, _ in keys]
     p = run.params

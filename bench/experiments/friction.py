@@ -175,7 +175,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     (ᾱ the mean angle) fitted to the loading forces through eq 45–46:
     F1 = mg / k(α)², k = (1 − μ tan(α/2)) / (1 + μ tan(α/2)). Without mu_slope the slope s is
     the regression of the per-angle eq-47 values (the data's own trend), so μ is μ at ᾱ."""
-    from bench.analysis.fit import Problem
+    from bench.analysis.lsq import Problem
     from models.notched import tension_ratio
 
     names = [k for _, k, _, _ in keys]

@@ -157,7 +157,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
     import dataclasses
 
-    from bench.analysis.fit import Problem, truth_of
+    from bench.analysis.lsq import Problem, truth_of
     from models.notched import solve_static
 
     base = load_notched_params_from(run)

@@ -101,7 +101,7 @@ def analyse(run: RunLog) -> Scores:
 
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model spring --params ks: force = k_s · extension + preload (preload profiled out)."""
-    from bench.analysis.fit import Problem, truth_of
+    from bench.analysis.lsq import Problem, truth_of
 
     pts = run.captures_with("point")
     x = np.array([c.mean[ACT] for c in pts]) / 1000.0

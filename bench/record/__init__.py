@@ -12,8 +12,7 @@
 
 from bench.record.reader import LogMessage, LogReader, open_log
 from bench.record.recorder import Recorder
-from bench.record.shutdown import stop_on_signals
 from bench.record.topics import TOPICS
 from common.errors import RecordingError
 
-__all__ = ["Recorder", "open_log", "LogReader", "LogMessage", "RecordingError", "TOPICS", "stop_on_signals"]
+__all__ = ["Recorder", "open_log", "LogReader", "LogMessage", "RecordingError", "TOPICS"]

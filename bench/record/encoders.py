@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.Color_pb2 import Color
@@ -40,11 +40,16 @@ from common.events import ANNOTATIONS, RigEvent
 from drivers.camera import encode_image
 from drivers.protocol import node_dbc_attachment
 
-if TYPE_CHECKING:
-    from bench.record.recorder import Recorder
-
 __all__ = ["ATTACHMENT_ENCODERS", "CALIBRATION_EVERY_S", "AnnotationEncoder", "CalibrationEncoder",
-           "ImageEncoder", "PROTOBUF_SCHEMAS", "layout_attachment", "schema_record"]
+           "ImageEncoder", "MessageSink", "PROTOBUF_SCHEMAS", "layout_attachment", "schema_record"]
+
+class MessageSink(Protocol):
+    """What an encoder writes into: the recorder core (`bench.record.recorder.Recorder`)."""
+
+    def put(self, topic: str, t_ns: int, encode: Callable[[], bytes], schema: str | None = None) -> None: ...
+
+    def ns(self, t_s: float) -> int: ...
+
 
 #: the protobuf schemas the encoders write (every other schema is a JSON Schema of `topics`)
 PROTOBUF_SCHEMAS = {"foxglove.CompressedImage": CompressedImage,
@@ -103,7 +108,7 @@ class CalibrationEncoder:
         return self.message is not None and (self._last_ns is None
                                              or t_ns - self._last_ns >= CALIBRATION_EVERY_S * 1e9)
 
-    def write(self, rec: Recorder, t_ns: int, frame_id: str = "camera") -> None:
+    def write(self, rec: MessageSink, t_ns: int, frame_id: str = "camera") -> None:
         if self.message is None:
             return
         self._last_ns = t_ns
@@ -123,7 +128,7 @@ class ImageEncoder:
     def __init__(self, calibration: CalibrationEncoder):
         self.calibration = calibration
 
-    def on_event(self, rec: Recorder, ev: RigEvent) -> None:
+    def on_event(self, rec: MessageSink, ev: RigEvent) -> None:
         frame = ev.payload
         data, fmt = frame.encoded, frame.format
         if data is None:
@@ -133,7 +138,7 @@ class ImageEncoder:
                 raise RecordingError(f"cannot JPEG-encode the camera frame at t={ev.t_s}: {exc}") from exc
         self.write(rec, ev.topic, rec.ns(ev.t_s), data, fmt)
 
-    def write(self, rec: Recorder, topic: str, t_ns: int, data: bytes, fmt: str,
+    def write(self, rec: MessageSink, topic: str, t_ns: int, data: bytes, fmt: str,
               frame_id: str = "camera") -> None:
         if self.calibration.due(t_ns):
             self.calibration.write(rec, t_ns, frame_id)
@@ -151,10 +156,10 @@ class AnnotationEncoder:
 
     kinds = (ANNOTATIONS,)
 
-    def on_event(self, rec: Recorder, ev: RigEvent) -> None:
+    def on_event(self, rec: MessageSink, ev: RigEvent) -> None:
         self.write(rec, ev.topic, rec.ns(ev.t_s), ev.payload)
 
-    def write(self, rec: Recorder, topic: str, t_ns: int, groups: Sequence[Mapping[str, Any]]) -> None:
+    def write(self, rec: MessageSink, topic: str, t_ns: int, groups: Sequence[Mapping[str, Any]]) -> None:
         sec, nsec = divmod(t_ns, 1_000_000_000)
         ann = ImageAnnotations()
         for g in groups:

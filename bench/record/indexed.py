@@ -29,7 +29,7 @@ from mcap.records import (
     Statistics,
 )
 
-from bench.record.reader import LogReader, Segment
+from bench.record.logreader import LogReader, Segment
 from bench.record.records import (
     FOOTER_LEN,
     MAGIC,

@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from bench.record.messages import ExperimentInfo, RunInfo
-from bench.running.preflight import Preflight, RigInfo
+from bench.running.preflight import Preflight
+from bench.running.rig_info import RigInfo
 from common.jsonsafe import json_safe
 from drivers.config import DBC_PATH
 from models.params import PARAMS_DIR, read_toml

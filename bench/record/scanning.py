@@ -16,7 +16,7 @@ import zlib
 from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, DataEnd, Footer, Header, Metadata, Schema
 
-from bench.record.reader import LogReader, Segment
+from bench.record.logreader import LogReader, Segment
 from bench.record.records import (
     MAGIC,
     READ_ERRORS,

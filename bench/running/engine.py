@@ -44,8 +44,9 @@ from typing import Any
 
 from bench.record.messages import EventMessage
 from bench.running.plan import Checkpoint, Step
-from bench.running.preflight import Preflight, RigInfo, describe, iterate
+from bench.running.preflight import Preflight, describe, iterate
 from bench.running.progress import RunProgress
+from bench.running.rig_info import RigInfo
 from bench.running.steps import (
     LONG_STEP_S,
     POLL_S,

@@ -12,7 +12,7 @@ import numpy as np
 import vision
 from bench.backends.simcal import sim_calibration
 from bench.running.plan import ImageResult
-from bench.running.preflight import RigInfo
+from bench.running.rig_info import RigInfo
 from common.errors import ConfigError
 
 

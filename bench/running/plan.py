@@ -9,8 +9,8 @@ without a rig — the bluesky idea of plans as generators of messages
 (bluesky's plans).
 
 Each step type knows itself: `describe()` (one line for the dry-run listing
-and ``/events``), `check(ctx)` (the pre-run checks against the bench, through
-`bench.running.preflight.Checker`; returns the estimated duration in s) and
+and ``/events``), `check(ctx)` (the pre-run checks against the bench, through a `CheckContext`
+— the preflight's `bench.running.preflight.Checker`; returns the estimated duration in s) and
 `placeholder()` (what a dry run sends back into the plan). The engine runs a
 step through the handler registered for its type (`bench.running.steps.register_step`);
 docs/contracts.md "Steps" shows how to add a step type.
@@ -25,12 +25,12 @@ from __future__ import annotations
 from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:  # the checker walks the plan; plans themselves never need it
-    from bench.running.preflight import Checker
+if TYPE_CHECKING:
+    from bench.running.rig_info import RigInfo
 
 
 #: samples one `Capture` may take (the engine holds them in memory)
@@ -39,6 +39,33 @@ MAX_CAPTURE_SAMPLES = 10_000_000
 
 def _frozen(d: Mapping[str, Any] | None) -> Mapping[str, Any]:
     return MappingProxyType(dict(d or {}))
+
+
+class CheckContext(Protocol):
+    """What a step's `check(ctx)` gets (the preflight's `bench.running.preflight.Checker`): the bench
+    (`info`), the planned actuator positions (`pos`), the operator `prompts` so far, and the checks."""
+
+    info: RigInfo
+    pos: dict[str, float]
+    prompts: list[str]
+
+    def need(self, ok: bool, what: str, kind: str | None = None, name: str = "") -> bool: ...
+
+    def violation(self, text: str) -> None: ...
+
+    def need_actuator(self, name: str) -> bool: ...
+
+    def need_sensor(self, sensor: str) -> bool: ...
+
+    def need_signal(self, signal: str) -> None: ...
+
+    def check_loads(self, loads: Mapping[str, float]) -> None: ...
+
+    def check_move(self, m: Move) -> float: ...
+
+    def check_home(self, name: str) -> float: ...
+
+    def check_fixture(self, fixture: str) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -64,7 +91,7 @@ class Step:
         """One line naming the step and its setpoints."""
         return repr(self)
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         """Check the step against the bench (`ctx.need`, `ctx.violation`, ...); the estimated duration (s)."""
         return 0.0
 
@@ -102,7 +129,7 @@ class Move(Step):
             extra += f" drive ≤ {self.drive_force_n:g} N"
         return f"Move {self.actuator} → {self.position_mm:.3f} mm @ {sp} mm/s{extra}"
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         return ctx.check_move(self)
 
 
@@ -119,7 +146,7 @@ class MoveMany(Step):
     def describe(self) -> str:
         return "MoveMany " + ", ".join(f"{m.actuator} → {m.position_mm:.3f} mm" for m in self.moves)
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         durations = [ctx.check_move(m) for m in self.moves]
         return max(durations or [0.0]) if self.wait else 0.0
 
@@ -136,7 +163,7 @@ class Home(Step):
     def describe(self) -> str:
         return "Home " + ", ".join(self.actuators)
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         return max([ctx.check_home(name) for name in self.actuators] or [0.0])
 
 
@@ -152,7 +179,7 @@ class Tare(Step):
     def describe(self) -> str:
         return "Tare " + ", ".join(self.sensors)
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         for s in self.sensors:
             ctx.need_sensor(s)
         return 0.2
@@ -167,7 +194,7 @@ class Wait(Step):
     def describe(self) -> str:
         return f"Wait {self.duration_s:g} s"
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         if not self.duration_s >= 0:
             ctx.violation(f"Wait of {self.duration_s} s")
         return max(0.0, self.duration_s)
@@ -189,7 +216,7 @@ class WaitSettle(Step):
         return (f"WaitSettle {self.signal} ±{self.tolerance:g} for {self.window_s:g} s "
                 f"(timeout {self.timeout_s:g} s)")
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         ctx.need_signal(self.signal)
         return self.window_s
 
@@ -216,7 +243,7 @@ class Capture(Step):
         return (f"Capture {', '.join(self.signals)} for {self.duration_s:g} s @ {self.rate_hz:g} Hz"
                 f" [{self.label}] {dict(self.tags)}")
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         for s in self.signals:
             ctx.need_signal(s)
         if not (self.duration_s > 0 and self.rate_hz > 0):
@@ -255,7 +282,7 @@ class CaptureImage(Step):
     def describe(self) -> str:
         return f"CaptureImage [{self.label}] {dict(self.tags)}"
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         ctx.need(ctx.info.camera, "camera", "camera", "camera")
         return 0.05 * self.frames
 
@@ -300,7 +327,7 @@ class Prompt(Step):
         act = f" (sim: {self.sim_action[0]} {dict(self.sim_action[1])})" if self.sim_action else ""
         return f"Prompt {self.message!r}{act}"
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         ctx.prompts.append(self.message)
         ctx.check_loads(self.expected_loads_n)
         return 0.0
@@ -315,7 +342,7 @@ class Mount(Step):
     def describe(self) -> str:
         return f"Mount {self.fixture}"
 
-    def check(self, ctx: Checker) -> float:
+    def check(self, ctx: CheckContext) -> float:
         ctx.check_fixture(self.fixture)
         return 0.0
 

@@ -17,41 +17,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from bench.running.plan import Move, Step, signal_device
+from bench.running.rig_info import RigInfo
 from common.errors import ConfigError, LimitError
 from drivers.fixtures import FIXTURES  # one definition for plans, configs and the sim
 
 #: plans with more steps than this are refused (a runaway generator)
 MAX_STEPS = 200_000
-
-
-@dataclass(frozen=True)
-class ActuatorInfo:
-    name: str
-    limits_mm: tuple[float, float]
-    max_speed_mm_s: float
-    position_mm: float = 0.0
-    home_speed_mm_s: float | None = None
-    #: the axial force the drive can push with (N; it stalls above); inf: not stated
-    max_force_n: float = math.inf
-
-
-@dataclass(frozen=True)
-class RigInfo:
-    """What a plan and its checks may know about the bench (no live devices)."""
-
-    actuators: Mapping[str, ActuatorInfo]
-    loadcells: Mapping[str, float | None]  # name → capacity (N) or None
-    tension: float | None | bool = False  # False: no tension sensor; else capacity (N) or None
-    camera: bool = False
-    imu: bool = False
-    sim: bool = False
-    config_path: str = "<config>"
-    camera_frame: Mapping[str, Any] = field(default_factory=dict)  # base_mm, base_axis_plane, up_plane
-    extra: Mapping[str, Any] = field(default_factory=dict)  # fixture geometry etc. from the config
-
-    @property
-    def has_tension(self) -> bool:
-        return self.tension is not False
 
 
 @dataclass
@@ -126,8 +97,9 @@ def iterate(plan, respond: Callable[[Step], Any]) -> Iterable[Step]:
 
 
 class Checker:
-    """The state of a pre-run walk that each step's `check(ctx)` reads and updates: the bench
-    (`info`), the planned actuator positions (`pos`), the homed actuators, and what was found
+    """The state of a pre-run walk that each step's `check(ctx)` reads and updates (it is the
+    `bench.running.plan.CheckContext`): the bench (`info`), the planned actuator positions (`pos`),
+    the homed actuators, and what was found
     (`missing` devices, limit `violations`, operator `prompts`, the devices `used`)."""
 
     def __init__(self, info: RigInfo):

@@ -1,14 +1,47 @@
-"""What a plan may know of the bench before and while it runs (`bench.running.preflight.RigInfo`), and the
-bench config reduced to the devices a plan uses (the simulated bench then emulates only those)."""
+"""What a plan may know of the bench before and while it runs (`RigInfo`, `ActuatorInfo`), and the
+bench config reduced to the devices a plan uses (the simulated bench then emulates only those), or
+with swept plant truths (`with_sim_plants`)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from bench.running.preflight import ActuatorInfo, RigInfo
+from common.jsonsafe import json_safe
+
+
+@dataclass(frozen=True)
+class ActuatorInfo:
+    name: str
+    limits_mm: tuple[float, float]
+    max_speed_mm_s: float
+    position_mm: float = 0.0
+    home_speed_mm_s: float | None = None
+    #: the axial force the drive can push with (N; it stalls above); inf: not stated
+    max_force_n: float = math.inf
+
+
+@dataclass(frozen=True)
+class RigInfo:
+    """What a plan and its checks may know about the bench (no live devices)."""
+
+    actuators: Mapping[str, ActuatorInfo]
+    loadcells: Mapping[str, float | None]  # name → capacity (N) or None
+    tension: float | None | bool = False  # False: no tension sensor; else capacity (N) or None
+    camera: bool = False
+    imu: bool = False
+    sim: bool = False
+    config_path: str = "<config>"
+    camera_frame: Mapping[str, Any] = field(default_factory=dict)  # base_mm, base_axis_plane, up_plane
+    extra: Mapping[str, Any] = field(default_factory=dict)  # fixture geometry etc. from the config
+
+    @property
+    def has_tension(self) -> bool:
+        return self.tension is not False
 
 
 def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
@@ -88,3 +121,13 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
             sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
 
     return cfg.variant(f"devices of {label}", edit)
+
+
+def with_sim_plants(base, plants: dict):
+    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
+    def edit(raw: dict) -> None:
+        tables = raw.setdefault("sim", {}).setdefault("plants", {})
+        for fixture, truth in plants.items():
+            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
+
+    return base.variant("+ swept plant truth", edit)

@@ -46,7 +46,7 @@ from bench.running.events import RunStart, RunStop, attach_recorder, attach_safe
 from bench.running.measuring import camera_calibration, make_measurer
 from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
-from bench.running.rig_info import config_subset, rig_info, rig_info_from_config
+from bench.running.rig_info import config_subset, rig_info, rig_info_from_config, with_sim_plants
 from common.errors import ConfigError
 from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
 from drivers.config import load_config, load_sim_config
@@ -227,8 +227,6 @@ def _bench_config(sim: bool, config: str | None, sim_preset: str | None, sim_pla
 
         base = apply_preset(base, sim_preset)
     if sim_plants:
-        from bench.campaigns.sweep import with_sim_plants
-
         base = with_sim_plants(base, sim_plants)
     return base
 

@@ -87,14 +87,6 @@ class MavlinkImuEmulator:
         self.counts = {"attitude": 0, "raw": 0, "heartbeat": 0}
         self.host_datagrams = 0
 
-    @property
-    def source_address(self) -> tuple[str, int]:
-        return self._file.sock.getsockname()
-
-    @property
-    def datagrams_sent(self) -> int:
-        return self._file.sent
-
     def _update_rates(self, t_s: float, rpy: tuple[float, float, float]) -> None:
         if self._last is not None and t_s > self._last[0]:
             dt = t_s - self._last[0]

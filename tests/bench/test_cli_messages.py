@@ -55,7 +55,8 @@ def test_limit_errors_are_one_line_with_a_count(capsys, tmp_path):
 
 
 def test_a_zero_speed_must_be_positive_not_over_the_limit():
-    from bench.running.preflight import ActuatorInfo, RigInfo, preflight
+    from bench.running.preflight import preflight
+    from bench.running.rig_info import ActuatorInfo, RigInfo
 
     info = RigInfo({"a": ActuatorInfo("a", (0.0, 100.0), 10.0)}, {})
     pf = preflight(_one(Move("a", 5.0, 0.0)), info)

@@ -14,7 +14,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fakerig import FakeRig  # noqa: E402
 
-from bench.analysis.fit import Problem, diagnose, solve  # noqa: E402
+from bench.analysis.lsq import Problem, diagnose, solve  # noqa: E402
 from bench.analysis.report import write_report  # noqa: E402
 from bench.analysis.score import BASES, Limit, Scores  # noqa: E402
 from bench.cli import main  # noqa: E402

@@ -335,6 +335,7 @@ def test_recorded_canopen_run_replays_through_the_drivers(tmp_path):
     knowledge, from the homing it commanded: not in the received frames.)"""
     from bench.record import Recorder, open_log
     from bench.record.replay_bus import ReplayBus
+    from drivers.backend import HardwareBackend
     from drivers.clock import LogClock
     from drivers.rig import Rig
 
@@ -355,7 +356,7 @@ def test_recorded_canopen_run_replays_through_the_drivers(tmp_path):
     rec.close()
     log = open_log(path)
     bus = ReplayBus(str(path), bus="can0")
-    replay = Rig(cfg, clock=LogClock(log.start_s), buses={"can0": bus})
+    replay = Rig(cfg, backend=HardwareBackend(LogClock(log.start_s), buses={"can0": bus}))
     again = []
     replay.subscribe(again.append)
     try:

@@ -18,6 +18,7 @@ import can
 import cantools
 import pytest
 
+from drivers.backend import HardwareBackend
 from drivers.clock import VirtualClock
 from drivers.config import DBC_PATH, parse_config
 from drivers.rig import Rig
@@ -247,7 +248,7 @@ def make_bench(toml: dict | None = None, *, start=True, rig_kwargs=None, wrap_bu
         clock.call_every(0.002, f.sample, phase_s=0.0007)
     for d in list(env.actuators.values()) + list(env.forces.values()):
         clock.call_every(0.1, d.heartbeat, phase_s=0.0003)
-    env.rig = Rig(cfg, clock=clock, buses=buses, **(rig_kwargs or {}))
+    env.rig = Rig(cfg, backend=HardwareBackend(clock, buses=buses), **(rig_kwargs or {}))
     env.rig.subscribe(env.events.append)
     if start:
         env.rig.wait(0.2)

@@ -89,11 +89,6 @@ def test_the_rig_uses_its_backend_hooks_once_each():
                         ("attach", "can0"), ("close",)]
 
 
-def test_a_backend_excludes_the_legacy_keywords():
-    with pytest.raises(ConfigError, match="either a backend or"):
-        Rig(_cfg("x"), backend=Recording("x2"), clock=VirtualClock())
-
-
 def test_a_failing_attach_closes_the_backend():
     class Broken(Recording):
         def attach(self, rig):

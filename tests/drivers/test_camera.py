@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from common.errors import CameraError, ConfigError
+from drivers.backend import HardwareBackend
 from drivers.camera import Frame, OpenCVBackend
 from drivers.clock import VirtualClock
 from drivers.config import parse_config
@@ -27,7 +28,7 @@ def test_video_file_frames_stamped_by_the_bench_clock(tmp_path):
     path = tmp_path / "run.avi"
     _video(path)
     rig = Rig(parse_config({"camera": {"source": str(path), "encoding": "png"}}, source="<t>"),
-              clock=VirtualClock())
+              backend=HardwareBackend(VirtualClock()))
     events = []
     rig.subscribe(events.append)
     try:
@@ -80,7 +81,8 @@ class GrabOnlyBackend:
 
 
 def test_backends_can_stamp_and_encode_themselves():
-    rig = Rig(parse_config({"camera": {"source": "sim"}}, source="<t>"), clock=VirtualClock())
+    rig = Rig(parse_config({"camera": {"source": "sim"}}, source="<t>"),
+              backend=HardwareBackend(VirtualClock()))
     assert rig.camera is None  # "sim": the simulated bench attaches its camera
     cam = rig.attach_camera(StampedBackend())
     f = cam.grab()

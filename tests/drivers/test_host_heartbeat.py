@@ -6,6 +6,7 @@ from __future__ import annotations
 import can
 import pytest
 
+from drivers.backend import HardwareBackend, Scheduling
 from drivers.clock import Clock, LogClock
 from drivers.config import parse_config
 from drivers.rig import Rig
@@ -73,7 +74,7 @@ def test_hardware_scheduling_from_pump_catches_up_by_one_beat_only():
     cfg = _cfg()
     dev = can.Bus(interface="virtual", channel=cfg.buses["can0"].channel)
     clock = ManualClock()
-    rig = Rig(cfg, clock=clock, threaded=False, supervise=False)
+    rig = Rig(cfg, backend=HardwareBackend(clock, supervise=False, scheduling=Scheduling.POLL))
     try:
         def beats():
             out = []
@@ -132,7 +133,8 @@ def test_heartbeat_send_failure_is_a_bus_fault_and_beating_goes_on():
     inner = can.Bus(interface="virtual", channel=cfg.buses["can0"].channel)
     bus = Broken(inner)
     clock = ManualClock()
-    rig = Rig(cfg, clock=clock, buses={"can0": bus}, threaded=False, supervise=False, set_rates=False)
+    rig = Rig(cfg, backend=HardwareBackend(clock, buses={"can0": bus}, supervise=False,
+                                           scheduling=Scheduling.POLL), set_rates=False)
     try:
         rig.pump()
         bus.fail = True
@@ -152,7 +154,7 @@ def test_heartbeat_send_failure_is_a_bus_fault_and_beating_goes_on():
 
 def test_no_host_heartbeat_in_replay_or_when_off():
     cfg = _cfg()
-    rig = Rig(cfg, clock=LogClock(0.0), threaded=False, set_rates=False)
+    rig = Rig(cfg, backend=HardwareBackend(LogClock(0.0)), set_rates=False)
     try:
         assert rig.host_heartbeat.running is False
         rig.pump()

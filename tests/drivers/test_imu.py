@@ -11,6 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mav2
 
 from common.errors import ConfigError, SafetyFault
+from drivers.backend import HardwareBackend
 from drivers.clock import VirtualClock
 from drivers.config import parse_config
 from drivers.rig import Rig
@@ -44,7 +45,7 @@ class Sender:
 def _imu_rig(extra=None, connection="udpin:127.0.0.1:0", **imu):
     data = {"imu": {"connection": connection, "system_id": 1, "heartbeat_timeout_s": 1.0, **imu}}
     data.update(extra or {})
-    return Rig(parse_config(data, source="<imu test>"), clock=VirtualClock())
+    return Rig(parse_config(data, source="<imu test>"), backend=HardwareBackend(VirtualClock()))
 
 
 def _pump_until(rig, pred, timeout_s=2.0):

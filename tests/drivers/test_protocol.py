@@ -228,6 +228,7 @@ _frames = st.lists(st.tuples(
 def test_fuzzed_frames_never_crash_never_pass_bad_values(frames):
     """Random ids and payloads: no exception escapes, every accepted reading is within the DBC ranges,
     and every frame is accounted for (accepted, unknown, ignored or protocol error)."""
+    from drivers.backend import HardwareBackend
     from drivers.config import parse_config
     from drivers.rig import Rig
 
@@ -240,7 +241,7 @@ def test_fuzzed_frames_never_crash_never_pass_bad_values(frames):
         "tension": {"node": 20, "gain_n_per_count": 1e-3},
     }, source="<fuzz>")
     bus = _NullBus()
-    rig = Rig(cfg, clock=VirtualClock(), buses={"can0": bus}, set_rates=False)
+    rig = Rig(cfg, backend=HardwareBackend(VirtualClock(), buses={"can0": bus}), set_rates=False)
     states = []
     rig.subscribe(lambda e: states.append(e) if e.kind == "state" else None)
     link = rig.links["can0"]

@@ -8,6 +8,7 @@ import can
 import pytest
 
 from common.errors import ConfigError, SafetyFault
+from drivers.backend import HardwareBackend
 from drivers.clock import LogClock, VirtualClock, WallClock
 from drivers.config import parse_config
 from drivers.rig import Rig, open_rig
@@ -27,7 +28,7 @@ def _cfg(channel, **extra):
 def test_threaded_receive_on_wall_clock(fw):
     ch = fw.unique_channel()
     dev = can.Bus(interface="virtual", channel=ch)
-    rig = Rig(_cfg(ch), clock=WallClock())
+    rig = Rig(_cfg(ch), backend=HardwareBackend(WallClock()))
     try:
         assert rig.threaded and len(rig._threads) == 2
         got = threading.Event()
@@ -71,7 +72,7 @@ class FlakyBus(can.BusABC):
 
 def test_receive_thread_exception_becomes_a_fault(fw):
     bus = FlakyBus()
-    rig = Rig(_cfg("unused"), clock=WallClock(), buses={"can0": bus})
+    rig = Rig(_cfg("unused"), backend=HardwareBackend(WallClock(), buses={"can0": bus}))
     try:
         assert rig.safety.tripped.wait(5.0)
         f = rig.faults[0]
@@ -117,7 +118,7 @@ def test_replay_on_a_log_clock_reproduces_states(bench, fw):
     cfg = _cfg("unused", safety={"heartbeat_timeout_s": 0.3},
                loadcells=fw.BASE_TOML["loadcells"], tension=fw.BASE_TOML["tension"],
                actuators=fw.BASE_TOML["actuators"])
-    replay = Rig(cfg, clock=clock, buses={"can0": ListBus(frames)})
+    replay = Rig(cfg, backend=HardwareBackend(clock, buses={"can0": ListBus(frames)}))
     got = []
     replay.subscribe(lambda e: got.append((e.topic, e.payload)) if e.kind == "state" else None)
     assert not replay.threaded
@@ -164,7 +165,7 @@ def test_open_rig_errors(tmp_path):
     with pytest.raises(ConfigError, match="no bench config"):
         open_rig(None)
     with pytest.raises(ConfigError, match=r"buses \['nope'\] are not in the config"):
-        open_rig(_cfg("x"), clock=VirtualClock(), buses={"nope": None})
+        open_rig(_cfg("x"), backend=HardwareBackend(VirtualClock(), buses={"nope": None}))
     with pytest.raises(ConfigError, match=r"\[buses.can0\] interface: 'no-such-interface' is not a "
                                           r"python-can interface"):
         _cfg("x", buses={"can0": {"interface": "no-such-interface"}})
@@ -202,6 +203,6 @@ def test_bus_dead_at_open_is_a_clear_fault():
     try:
         msg = r"SET_RATE to loadcell 'tip' \(node 17 on bus 'can0'\) could not"
         with pytest.raises(SafetyFault, match=msg):
-            Rig(_cfg("x"), clock=VirtualClock(), buses={"can0": bus})
+            Rig(_cfg("x"), backend=HardwareBackend(VirtualClock(), buses={"can0": bus}))
     finally:
         bus.shutdown()

@@ -8,8 +8,6 @@ numbered 0, 1, 2, ... on /loadcells/lc0, a JPEG-like image now and then — and 
 follow its progress through the pipe. MODE:
 
 * `kill`  — run until killed (the parent sends SIGKILL);
-* `term`  — the same inside `stop_on_signals` with a stop callback that prints `STOPPED`
-  (SIGTERM -> exit 143, SIGINT -> KeyboardInterrupt -> `INTERRUPTED`, exit 130);
 * `stall` — 300 samples, then log time stops; `WAITED` 1.5 s later (the parent kills it);
 * `full`  — the file size is limited (RLIMIT_FSIZE set by the parent): record until the
   write fails, print `ERROR <message>` from on_error and `DONE <rec.error>`, exit 0.
@@ -21,7 +19,7 @@ import time
 
 import can
 
-from bench.record import Recorder, stop_on_signals
+from bench.record import Recorder
 from drivers.clock import WallClock
 
 
@@ -38,9 +36,6 @@ def main() -> int:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     rec = Recorder(path, metadata={"experiment": {"name": "crash-test", "mode": mode}, "seed": 5},
                    attachments={"notes.txt": b"crash test"}, on_error=on_error)
-
-    def stop(reason):
-        print(f"STOPPED {reason}", flush=True)
 
     def loop():
         i = 0
@@ -69,15 +64,7 @@ def main() -> int:
         print("WAITED", flush=True)
         time.sleep(60)
         return 0
-    if mode == "term":
-        try:
-            with stop_on_signals(rec, stop, clock=clock):
-                loop()
-        except KeyboardInterrupt:  # SIGINT: the handler closed the log, then raised this
-            print("INTERRUPTED", flush=True)
-            return 130
-    else:
-        loop()
+    loop()
     rec.close()
     print(f"DONE {rec.error}", flush=True)
     return 0

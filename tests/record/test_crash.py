@@ -1,4 +1,5 @@
-"""Crash safety: SIGKILL mid-run, SIGTERM, a full disk."""
+"""Crash safety: SIGKILL mid-run, a stalled log time, a full disk (SIGINT/SIGTERM during a run: the
+engine's, tests/bench/test_signals.py)."""
 
 import contextlib
 import os
@@ -114,25 +115,6 @@ def test_stalled_log_time_is_still_flushed_by_wall_time(tmp_path):
     assert not log.complete
     assert [m.data["i"] for m in log.messages("/loadcells/lc0")] == list(range(300))
     assert [int.from_bytes(f.data, "little") for f in log.can_frames()] == list(range(300))
-
-
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_sigterm_sigint_stop_motion_and_close_the_file(tmp_path, sig):
-    path = tmp_path / "term.mcap"
-    with child("term", path) as proc:
-        follow(proc, lambda ln: ln.startswith("P ") and int(ln.split()[1]) >= 200)
-        proc.send_signal(sig)
-        out, err = proc.communicate(timeout=20)
-    name = signal.Signals(sig).name
-    assert f"STOPPED {name} received" in out, (out[-500:], err[-2000:])
-    assert proc.returncode == 128 + sig, err[-2000:]
-    assert ("INTERRUPTED" in out) == (sig == signal.SIGINT)
-    log = open_log(path)
-    assert log.complete and log.problem is None
-    events = [m.data for m in log.messages("/events")]
-    assert events[-1]["kind"] == "signal" and events[-1]["signal"] == name
-    samples = [m.data["i"] for m in log.messages("/loadcells/lc0")]
-    assert samples == list(range(len(samples))) and len(samples) >= 200
 
 
 def test_full_disk_sets_error_calls_back_and_keeps_the_data(tmp_path):

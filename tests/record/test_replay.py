@@ -13,6 +13,7 @@ from bench.record import Recorder, open_log
 from bench.record.replay_bus import ReplayBus
 from bench.record.replay_camera import ReplayCamera
 from common.errors import RecordingError
+from drivers.backend import HardwareBackend
 from drivers.clock import LogClock, VirtualClock
 from drivers.config import DBC_PATH, parse_config
 from drivers.rig import Rig
@@ -191,7 +192,7 @@ def live_run(path, seconds=1.5):
     clock.call_every(0.01, status, phase_s=0.0005)
     clock.call_every(0.002, force, phase_s=0.0007)
     clock.call_every(0.1, heartbeat, phase_s=0.0003)
-    rig = Rig(cfg, clock=clock)
+    rig = Rig(cfg, backend=HardwareBackend(clock))
     events = []
     rig.subscribe(events.append)
     rec = Recorder(path, metadata={"config": data}, flush_thread=False)
@@ -216,7 +217,7 @@ def test_drivers_on_a_log_reproduce_the_decoded_states_bit_for_bit(tmp_path):
     assert [(tp, p) for tp, _, p in logged] == [(tp, p) for tp, _, p in live_states]
 
     bus = ReplayBus(str(path), bus="can0")
-    rig = Rig(cfg, clock=LogClock(open_log(path).start_s), buses={"can0": bus})
+    rig = Rig(cfg, backend=HardwareBackend(LogClock(open_log(path).start_s), buses={"can0": bus}))
     replayed = []
     rig.subscribe(replayed.append)
     while not bus.finished:

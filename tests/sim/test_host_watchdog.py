@@ -312,6 +312,7 @@ def test_recorded_sim_run_with_a_watchdog_trip_replays_bit_for_bit(sim_rig, tmp_
     device's COMMAND_TIMEOUT again."""
     from bench.record import Recorder, open_log
     from bench.record.replay_bus import ReplayBus
+    from drivers.backend import HardwareBackend
     from drivers.clock import LogClock
     from drivers.rig import Rig
 
@@ -336,7 +337,7 @@ def test_recorded_sim_run_with_a_watchdog_trip_replays_bit_for_bit(sim_rig, tmp_
     assert len(tx) == rig.host_heartbeat.sent >= 10
     live_states = [(e.topic, e.t_s, e.payload) for e in live if e.kind == "state"]
     bus = ReplayBus(str(path), bus="can0")
-    replay = Rig(cfg, clock=LogClock(log.start_s), buses={"can0": bus})
+    replay = Rig(cfg, backend=HardwareBackend(LogClock(log.start_s), buses={"can0": bus}))
     again = []
     replay.subscribe(again.append)
     try:

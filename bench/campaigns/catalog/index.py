@@ -69,6 +69,3 @@ def index_logs(cat: Catalog, items, *, jobs: int = 2, dask: str | None = None, p
     return out
 
 
-def missing_logs(runs: list[dict]) -> list[dict]:
-    """The runs whose log is not at its catalogued path."""
-    return [r for r in runs if not r.get("log_path") or not Path(r["log_path"]).exists()]

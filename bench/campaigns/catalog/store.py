@@ -195,10 +195,6 @@ class Catalog:
             return True
         return self._write(write)
 
-    def set_log_path(self, uid: str, path: str, size: int | None) -> None:
-        self._write(lambda db: db.execute("UPDATE runs SET log_path = ?, log_size = ? WHERE uid = ?",
-                                          (path, size, uid)))
-
     # -- reading -----------------------------------------------------------------------------------
     def _row(self, row: sqlite3.Row, measurements: bool = True) -> dict:
         d = dict(row)

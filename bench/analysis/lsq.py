@@ -1,0 +1,142 @@
+"""The least-squares toolbox of the fits: a `Problem` (residuals of named parameters), `solve`
+(`scipy.optimize.least_squares` in scaled variables, standard errors from s²·(JᵀJ)⁻¹),
+`diagnose` (which parameters the data does not identify) and the small helpers the experiments'
+problem builders use (`nan_to_big`, `truth_of`, `finite`). `bench.analysis.fit` drives it over a
+log; the experiments build their problems with it (neither imports the other's registry).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = ["CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Problem", "Solution", "diagnose", "finite",
+           "nan_to_big", "solve", "truth_of"]
+
+
+@dataclass
+class Problem:
+    """Residuals r(x) of the named parameters x (in the parameter sets' units)."""
+
+    residuals: Callable[[np.ndarray], np.ndarray]
+    x0: np.ndarray
+    x_scale: np.ndarray
+    truth: list[float | None]
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class Solution:
+    x: np.ndarray
+    stderr: np.ndarray
+    rms: float
+    n_residuals: int
+    success: bool
+    message: str
+    cov: np.ndarray | None
+    cost_change: np.ndarray  # per parameter: relative change of the cost when it moves by 10 %
+
+
+#: thresholds of `diagnose`
+REL_STDERR_MAX = 0.5
+CORRELATION_MAX = 0.95
+FLAT_COST = 1e-6
+
+
+def solve(problem: Problem, lo, hi) -> Solution:
+    """least_squares in scaled variables (x, stderr from s²·(JᵀJ)⁻¹, rms, diagnostics)."""
+    from scipy.optimize import least_squares
+
+    sc = problem.x_scale
+
+    def f(z):
+        return problem.residuals(z * sc)
+
+    z0 = np.clip(problem.x0, lo, hi) / sc
+    res = least_squares(f, z0, bounds=(np.asarray(lo) / sc, np.asarray(hi) / sc), x_scale="jac",
+                        method="trf", diff_step=1e-6)
+    m, n = len(res.fun), len(z0)
+    dof = max(1, m - n)
+    s2 = float(2 * res.cost / dof)
+    jz = np.asarray(res.jac, float)
+    cov: np.ndarray | None
+    try:
+        jtj = jz.T @ jz
+        if not np.all(np.isfinite(jtj)) or np.linalg.cond(jtj) > 1e14:
+            raise np.linalg.LinAlgError("singular")
+        cov_z = np.linalg.inv(jtj) * s2
+        cov = cov_z * np.outer(sc, sc)
+        err = np.sqrt(np.clip(np.diag(cov_z), 0, None)) * sc
+    except np.linalg.LinAlgError:
+        cov, err = None, np.full(n, np.nan)
+    rms = float(np.sqrt(np.mean(res.fun ** 2))) if m else float("nan")
+    x = res.x * sc
+    cost = float(np.sum(res.fun ** 2))
+    change = np.zeros(n)
+    for i in range(n):  # does the cost depend on the parameter at all? (±10 % of it, or of its scale)
+        best = 0.0
+        for sign in (-1.0, 1.0):
+            xi = x.copy()
+            xi[i] = np.clip(x[i] + sign * 0.1 * (abs(x[i]) if x[i] else sc[i]), lo[i], hi[i])
+            if xi[i] == x[i]:
+                continue
+            r = np.asarray(problem.residuals(xi), float)
+            best = max(best, abs(float(np.sum(r ** 2)) - cost) / max(cost, 1e-300))
+        change[i] = best
+    return Solution(x, err, rms, m, bool(res.success), str(res.message), cov, change)
+
+
+def diagnose(names: list[str], sol: Solution, lo, hi) -> tuple[list[str], list[list[float]] | None]:
+    """Why the data do not identify the parameters (empty: they do), and the correlation matrix."""
+    problems: list[str] = []
+    for i, name in enumerate(names):
+        v, e = float(sol.x[i]), float(sol.stderr[i])
+        span = float(hi[i]) - float(lo[i])
+        if min(abs(v - float(lo[i])), abs(float(hi[i]) - v)) <= 1e-6 * max(span, abs(v), 1e-12):
+            bound = lo[i] if abs(v - float(lo[i])) <= abs(float(hi[i]) - v) else hi[i]
+            problems.append(f"{name} = {v:.4g} sits at its bound {float(bound):.4g}")
+        if sol.cost_change[i] < FLAT_COST:
+            problems.append(f"the cost is flat in {name} (a 10 % change moves it by "
+                            f"{sol.cost_change[i]:.1e}): the data do not constrain it")
+        elif not math.isfinite(e):
+            problems.append(f"{name} has no finite standard error")
+        elif abs(e) >= REL_STDERR_MAX * max(abs(v), 1e-300):
+            problems.append(f"{name} = {v:.4g} ± {e:.2g}: the standard error is "
+                            f"{abs(e) / max(abs(v), 1e-300) * 100:.0f} % of the value")
+    corr = None
+    if sol.cov is not None:
+        d = np.sqrt(np.clip(np.diag(sol.cov), 1e-300, None))
+        c = sol.cov / np.outer(d, d)
+        corr = [[float(round(x, 6)) for x in row] for row in c]
+        for i in range(len(names)):
+            for j in range(i + 1, len(names)):
+                if abs(c[i, j]) >= CORRELATION_MAX:
+                    problems.append(f"{names[i]} and {names[j]} are correlated (ρ = {c[i, j]:+.3f}): "
+                                    "fit one of them, or add data that separates them")
+    return problems, corr
+
+
+def nan_to_big(r: np.ndarray, big: float = 1e3) -> np.ndarray:
+    r = np.asarray(r, float)
+    return np.where(np.isfinite(r), r, big)
+
+
+def truth_of(truth: dict, *keys: str) -> float | None:
+    from bench.experiments._common import truth_value
+
+    v = truth_value(truth, *keys)
+    try:
+        return None if v is None else float(v)
+    except (TypeError, ValueError):
+        return None
+
+
+def finite(x: Any) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
