@@ -358,9 +358,14 @@ class Recorder:
         """A camera frame as foxglove.CompressedImage (format "jpeg" or "png"; `ImageEncoder`)."""
         self.images.write(self, topic, _ns(t_s), data, format, frame_id)
 
-    def write_annotations(self, topic: str, t_s: float, points_px, labels=None, **group) -> None:
-        """Markers as foxglove.ImageAnnotations (one group; `AnnotationEncoder`)."""
-        self.write_annotation_groups(topic, t_s, [dict(points_px=points_px, labels=labels, **group)])
+    def write_annotations(self, topic: str, t_s: float, points_px, labels=None, *,
+                          color=(1.0, 0.2, 0.1, 1.0), thickness_px: float = 6.0, font_size_px: float = 14.0,
+                          lines_px=None) -> None:
+        """Markers as foxglove.ImageAnnotations: POINTS at points_px [(u, v) px, origin top-left],
+        optional text labels and an optional LINE_STRIP; RGBA colours in 0..1 (`AnnotationEncoder`)."""
+        self.write_annotation_groups(topic, t_s, [dict(points_px=points_px, labels=labels, color=color,
+                                                       thickness_px=thickness_px, font_size_px=font_size_px,
+                                                       lines_px=lines_px)])
 
     def write_annotation_groups(self, topic: str, t_s: float, groups: list[dict]) -> None:
         """Several annotation groups in ONE foxglove.ImageAnnotations message (`AnnotationEncoder`)."""

@@ -289,7 +289,7 @@ def test_a_run_log_carries_a_layout_of_only_its_own_topics(runs):
 def test_bench_run_live_on_port_0_prints_the_address_and_the_live_report(tmp_path, capsys):
     from bench.cli import main
 
-    code = main(["run", EXPERIMENT, "--demo-params", "--out", str(tmp_path), "--no-progress",
+    code = main(["run", EXPERIMENT, "--sim", "--demo-params", "--out", str(tmp_path), "--no-progress",
                  "--live=127.0.0.1:0"])
     err = capsys.readouterr().err
     assert code in (0, 1)  # the verdict; not a user error
@@ -304,11 +304,11 @@ def test_live_without_the_sdk_says_how_to_install_it(monkeypatch, tmp_path, caps
     from bench.cli import main
 
     monkeypatch.setitem(sys.modules, "foxglove", None)  # import foxglove -> ImportError
-    assert main(["run", EXPERIMENT, "--demo-params", "--out", str(tmp_path), "--live"]) == 2
+    assert main(["run", EXPERIMENT, "--sim", "--demo-params", "--out", str(tmp_path), "--live"]) == 2
     err = capsys.readouterr().err
     assert "pip install 'continuum-bench[live]'" in err and "Traceback" not in err
     assert not (tmp_path / f"{EXPERIMENT}.mcap").exists()  # refused before anything ran
-    assert main(["run", EXPERIMENT, "--out", str(tmp_path), "--live-rate", "1"]) == 2  # needs --live
+    assert main(["run", EXPERIMENT, "--sim", "--out", str(tmp_path), "--live-rate", "1"]) == 2  # needs --live
 
 
 def test_an_operator_prompt_is_live_before_the_operator_answers(monkeypatch, tmp_path):

@@ -47,8 +47,6 @@ def test_unknown_names_are_clear_errors(tmp_path, capsys):
     assert "nope" in err and "k_n_per_m" in err        # the plant's own truth fields are listed
     assert bench("sweep", "spring-calibration", "--param", "pointz=1:2:2", "--sim", "--out", out) == 2
     assert "pointz" in capsys.readouterr().err
-    assert bench("sweep", "spring-calibration", "--param", "points=4:6:2", "--out", out) == 2
-    assert "--sim" in capsys.readouterr().err
     assert not out.exists()   # nothing ran
 
 
