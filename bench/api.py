@@ -8,6 +8,8 @@ changelog one release ahead). Internal modules (``bench.running.*``, ``bench.exp
 * the descriptor: `Experiment`, `Params`, `param`, `FitModel`, `FitParameter`;
 * plan steps: `Home`, `Move`, `MoveMany`, `Tare`, `Wait`, `WaitSettle`, `Capture`, `CaptureImage`,
   `Mark`, `Prompt`, `Checkpoint` (and their results `CaptureResult`, `ImageResult`), `RigInfo`;
+  a lab's own step type: `Step`, `register_step` and the `StepContext` its handler gets
+  (docs/contracts.md "Steps");
 * analysis: `RunLog` (the closed log: captures, markers, events, parameters, model parameter sets,
   plant truth), `Scores`, `Limit`, the helpers `linear_fit`, `rel_error_pct`, `truth_value`;
   `Problem` (a fit's residuals); `pyplot`, `save` (plots).
@@ -38,10 +40,12 @@ from bench.running.plan import (
     WaitSettle,
 )
 from bench.running.rig_info import ActuatorInfo, RigInfo
+from bench.running.steps import StepContext, register_step
 
 __all__ = [
     "ActuatorInfo", "Capture", "CaptureImage", "CaptureRec", "CaptureResult", "Checkpoint", "Experiment",
     "FitModel", "FitParameter", "Home", "ImageResult", "Limit", "Mark", "MarkersRec", "Measurement", "Move",
     "MoveMany", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "RigInfo", "RunLog", "Scores", "Step",
-    "Tare", "Wait", "WaitSettle", "linear_fit", "param", "pyplot", "rel_error_pct", "save", "truth_value",
+    "StepContext", "Tare", "Wait", "WaitSettle", "linear_fit", "param", "pyplot", "register_step",
+    "rel_error_pct", "save", "truth_value",
 ]

@@ -47,22 +47,12 @@ from bench.running.plan import Checkpoint, Step
 from bench.running.preflight import Preflight, describe, iterate
 from bench.running.progress import RunProgress
 from bench.running.rig_info import RigInfo
-from bench.running.steps import (
-    LONG_STEP_S,
-    POLL_S,
-    STEP_HANDLERS,
-    MeasureFrame,
-    StepContext,
-    StepHandler,
-    find_handler,
-    register_step,
-)
+from bench.running.steps import POLL_S, STEP_HANDLERS, MeasureFrame, StepContext, StepHandler, find_handler
 from common.errors import RunAborted, RunTerminated, SafetyFault, SafetyKind
 from common.events import MESSAGE, EventHub
 from common.jsonsafe import json_safe
 
-__all__ = ["DEVICE_ANSWER_S", "LONG_STEP_S", "POLL_S", "STEP_HANDLERS", "Engine", "RunResult", "StepContext",
-           "register_step"]
+__all__ = ["DEVICE_ANSWER_S", "Engine", "RunResult"]
 
 #: on hardware, every device the plan uses must have answered within this before the first step
 DEVICE_ANSWER_S = 2.0

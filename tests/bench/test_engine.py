@@ -399,8 +399,8 @@ def test_a_new_step_type_describes_checks_and_runs_through_the_registry():
     engine; the preflight uses its check (duration, violations) and the listing its describe."""
     from dataclasses import dataclass
 
-    from bench.running.engine import STEP_HANDLERS, register_step
     from bench.running.plan import Step
+    from bench.running.steps import STEP_HANDLERS, register_step
 
     @dataclass(frozen=True)
     class Dwell(Step):
