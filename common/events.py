@@ -73,6 +73,8 @@ class EventHub:
         self.on_error: Callable[[Subscriber, BaseException], None] | None = None
         self._in_error = False
         self._backlog: list[RigEvent] | None = None
+        self._limit: int | None = None
+        self._overflow = False
 
     def subscribe(self, cb: Subscriber, *, backlog: bool = False) -> Callable[[], None]:
         """Add `cb` (with `backlog`: first hand it every event held since `hold()`, in order);
@@ -93,20 +95,38 @@ class EventHub:
 
         return unsubscribe
 
-    def hold(self) -> None:
-        """Keep every event from now on (also delivered as usual) for ``subscribe(backlog=True)``."""
+    def hold(self, limit: int | None = None) -> None:
+        """Keep every event from now on (also delivered as usual) for ``subscribe(backlog=True)``;
+        at most `limit` of them (then keeping stops: `release` says so)."""
         if self._backlog is None:
             self._backlog = []
+            self._limit = limit
+            self._overflow = False
             self.subscribers = [*self.subscribers, self._keep]
 
-    def release(self) -> None:
-        """Stop keeping events and drop the backlog."""
-        self.subscribers = [s for s in self.subscribers if s != self._keep]
+    def release(self) -> bool:
+        """Stop keeping events and drop the backlog; True when more came than the limit kept."""
+        self._stop_keeping()
         self._backlog = None
+        overflow, self._overflow = self._overflow, False
+        return overflow
+
+    def _stop_keeping(self) -> None:
+        self.subscribers = [s for s in self.subscribers if s != self._keep]
+
+    @property
+    def holding(self) -> bool:
+        return self._backlog is not None
 
     def _keep(self, ev: RigEvent) -> None:
-        if self._backlog is not None:
-            self._backlog.append(ev)
+        backlog = self._backlog
+        if backlog is None:
+            return
+        if self._limit is None or len(backlog) < self._limit:
+            backlog.append(ev)
+        else:  # full: keep no more (a hub nobody takes the backlog of costs nothing from here on)
+            self._overflow = True
+            self._stop_keeping()
 
     def emit(self, kind: str, topic: str, t_s: float, payload: Any) -> None:
         subs = self.subscribers

@@ -160,7 +160,15 @@ class Rig(Protocol):
     def hub(self) -> EventHub:
         """The rig's event stream (`common.events`): the run's bus, which the engine publishes on too."""
 
-    def subscribe(self, cb: Callable[[RigEvent], None]) -> Callable[[], None]: ...
+    def subscribe(self, cb: Callable[[RigEvent], None], *, startup: bool = False) -> Callable[[], None]:
+        """``startup=True``: the events since the rig started opening first (the devices' start-up)."""
+
+    @property
+    def notes(self) -> list[str]:
+        """What opening the devices skipped or decided, one line each (the log's events, the console)."""
+
+    def device_records(self) -> dict[str, dict[str, Any]]:
+        """What the log's metadata keeps of each device ("actuators.NAME": a CANopen node's mapping)."""
 
     def stop_all(self, reason: str = "stop_all") -> list[tuple[str, BaseException]]: ...
 

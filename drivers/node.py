@@ -45,6 +45,8 @@ class CanNode:
         self.clock = rig.clock
         self.hub = rig.hub
         self.stats = DeviceStats()
+        #: what opening the device skipped or decided, one line each (`Rig.notes`: the log and the console)
+        self.notes: list[str] = []
 
     @property
     def safety_device(self) -> str:
@@ -61,6 +63,11 @@ class CanNode:
 
     def device_info(self) -> dict[str, Any]:
         """Extra columns of `bench devices` (`Rig.devices`): none for a bench-protocol node."""
+        return {}
+
+    def log_record(self) -> dict[str, Any]:
+        """What the log's metadata keeps of this device (`Rig.device_records`): nothing for a bench-protocol
+        node (bench.dbc describes it)."""
         return {}
 
     def _on_heartbeat(self, v: dict, t: float) -> None:

@@ -71,7 +71,7 @@ from drivers.camera import Camera, CameraBackend, GrabBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
 from drivers.clock import Clock, LogClock, VirtualClock
 from drivers.config import BenchConfig, load_config
-from drivers.device_protocols import driver_class
+from drivers.device_protocols import driver_class, host_heartbeat_formats, table_of
 from drivers.force import ForceSensor
 from drivers.host_heartbeat import HostHeartbeat
 from drivers.safety import SafetySupervisor
@@ -79,7 +79,10 @@ from drivers.safety import SafetySupervisor
 if TYPE_CHECKING:
     from drivers.imu import TipImu
 
-__all__ = ["Backend", "Rig", "RigEvent", "Scheduling", "open_rig"]
+__all__ = ["STARTUP_EVENTS", "Backend", "Rig", "RigEvent", "Scheduling", "open_rig"]
+
+#: the events a rig keeps from the start of its opening until a subscriber takes them
+STARTUP_EVENTS = 50_000
 
 
 class Rig:
@@ -111,6 +114,9 @@ class Rig:
         #: then see everything from the first frame the rig sends while opening)
         self.hub = hub if hub is not None else EventHub()
         self.hub.on_error = self._subscriber_error
+        # the devices' start-up (NMT reset, boot-up, SDO configuration) happens before anything can
+        # subscribe: keep it until a subscriber takes it (`subscribe(cb, startup=True)`)
+        self.hub.hold(limit=STARTUP_EVENTS)
         self.codec = Codec(dbc_path if dbc_path is not None else self.config.dbc_path)
         self.safety = SafetySupervisor(self.config.safety, self.clock, self.hub, self._stop_all_for_safety,
                                        lock=self._lock)
@@ -119,6 +125,7 @@ class Rig:
         self._cancel_pump: Callable[[], None] | None = None
         self.pump_period_s = float(pump_period_s)
         self.estop_stats = DeviceStats()
+        self._startup_notes: list[str] = []
         self.links: dict[str, CanLink] = {}
         self.actuators: dict[str, Actuator] = {}
         self.loadcells: dict[str, ForceSensor] = {}
@@ -143,7 +150,8 @@ class Rig:
         self.safety.enabled = backend.supervise
         #: the host's own HEARTBEAT, which the devices' watchdogs supervise
         self.host_heartbeat = HostHeartbeat(self._link_list, self.codec, self.clock, self.config.host_node,
-                                            self.config.safety.host_heartbeat_hz)
+                                            self.config.safety.host_heartbeat_hz,
+                                            host_heartbeat_formats(self.config))
         if backend.host_heartbeat:
             if self.scheduling is Scheduling.VIRTUAL:
                 self.host_heartbeat.start_virtual()
@@ -197,6 +205,20 @@ class Rig:
         """Use `backend` (read(t_s) -> Frame, or grab() -> Frame) as rig.camera."""
         self.camera = Camera(self.config.camera, backend, self.clock, self.hub)
         return self.camera
+
+    def device_records(self) -> dict[str, dict[str, Any]]:
+        """What each device's protocol records in a log about it (a CANopen node: identity and its PDO
+        mapping as read back), by config table ("actuators.NAME", `table_of`); devices with nothing to
+        record are left out."""
+        devs = (*self.actuators.values(), *self.force_sensors.values())
+        return {table_of(d.config): rec for d in devs if (rec := d.log_record())}
+
+    @property
+    def notes(self) -> list[str]:
+        """What opening the devices skipped or decided (e.g. an object a vendor's EDS lacks), one line
+        each: the runner writes them to the log's events and the console."""
+        devs = (*self.actuators.values(), *self.force_sensors.values())
+        return [n for dev in devs for n in dev.notes] + self._startup_notes
 
     @property
     def force_sensors(self) -> dict[str, ForceSensor]:
@@ -341,9 +363,21 @@ class Rig:
                 return True
 
     # ------------------------------------------------------------------ events and safety
-    def subscribe(self, cb: Subscriber) -> Callable[[], None]:
-        """cb(RigEvent) for every raw frame, decoded state, IMU message, image, command and fault."""
-        return self.hub.subscribe(cb)
+    def subscribe(self, cb: Subscriber, *, startup: bool = False) -> Callable[[], None]:
+        """cb(RigEvent) for every raw frame, decoded state, IMU message, image, command and fault.
+
+        ``startup=True`` (the recorder): first every event since the rig started opening (the NMT
+        reset, boot-up, SDO configuration and identity reads of the start-up), held by the rig's hub
+        until then (at most STARTUP_EVENTS; `notes` says how many were not kept), then the live
+        events. The held events go to the first such subscriber."""
+        with self._lock:
+            if not startup:
+                return self.hub.subscribe(cb)
+            off = self.hub.subscribe(cb, backlog=True)
+            if self.hub.release():
+                self._startup_notes.append(f"the start-up held more than {STARTUP_EVENTS} events before the "
+                                           f"recording started: the first {STARTUP_EVENTS} are in the log")
+            return off
 
     @property
     def faults(self) -> list[SafetyFault]:

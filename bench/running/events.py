@@ -1,10 +1,11 @@
 """The run's subscribers and documents on its one event stream (`common.events`).
 
-The run's bus is the rig's hub (`rig.hub`): the runner makes it before the rig opens, so every
-subscriber sees the rig's traffic from its first frame; the engine, its step handlers and the runner
-publish on it too. What a run wires onto it:
+The run's bus is the rig's hub (`rig.hub`): the runner makes it before the rig opens (subscribers
+such as the catalogue are on it from the start), the rig holds its events from before its first
+frame until the recorder subscribes with ``startup=True``; the engine, its step handlers and the
+runner publish on it too. What a run wires onto it:
 
-* the recorder — `attach_recorder(bus, rec)`: every event into the log; its failure is published
+* the recorder — `attach_recorder(bus, rec, subscribe=)`: every event into the log; its failure is published
   as a ``recorder_failed`` event (no back-channel from the recorder into the engine);
 * the safety subscriber — `attach_safety(bus, rig)`: on ``recorder_failed`` the rig's safety trips
   ("recorder"): every actuator stops on the failure itself and the run ends in that safety stop;
@@ -25,7 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from common.errors import RecordingError, SafetyKind
-from common.events import RECORDER_FAILED, RUN_START, RUN_STOP, EventHub, RigEvent
+from common.events import RECORDER_FAILED, RUN_START, RUN_STOP, EventHub, RigEvent, Subscriber
 
 if TYPE_CHECKING:
     from bench.record.recorder import Recorder
@@ -60,15 +61,17 @@ class RunStop:
         return self.error is None and getattr(self.outcome, "scores", None) is not None
 
 
-def attach_recorder(bus: EventHub, rec: Recorder, *, backlog: bool = False) -> Callable[[], None]:
-    """Subscribe `rec` to the bus (with `backlog`: first the events held since ``bus.hold()``) and
-    publish its failure (full disk, I/O error) as a ``recorder_failed`` event, from the thread that
-    hit it. Returns the function that unsubscribes it."""
+def attach_recorder(bus: EventHub, rec: Recorder, *, subscribe: Callable[[Subscriber], Callable[[], None]]
+                    | None = None) -> Callable[[], None]:
+    """Subscribe `rec` to the bus (through `subscribe`, e.g. ``partial(rig.subscribe, startup=True)``:
+    first the events the rig held since it started opening) and publish its failure (full disk, I/O
+    error) as a ``recorder_failed`` event, from the thread that hit it. Returns the function that
+    unsubscribes it."""
     def failed(err: RecordingError) -> None:
         bus.emit(RECORDER_FAILED, "", rec.last_t_s, err)
 
     rec.on_error = failed
-    return bus.subscribe(rec.on_event, backlog=backlog)
+    return (subscribe or bus.subscribe)(rec.on_event)
 
 
 def attach_safety(bus: EventHub, rig: Any) -> Callable[[], None]:

@@ -7,9 +7,9 @@
    (on hardware with the fixture's `Mount` first) — and preflight it once, against the config
    before any device opens (missing device, limits, prompts without an operator → error,
    nothing has moved); `dry_run` stops here and returns the listing;
-3. make the run's bus (`common.events.EventHub`, held: it keeps the traffic until the recorder
-   starts) and open the bench on it (simulated or from a config): the log holds the rig's
-   traffic from its first frame;
+3. make the run's bus (`common.events.EventHub`) and open the bench on it (simulated or from a
+   config); the rig holds its events from before its first frame until the recorder subscribes
+   (``rig.subscribe(cb, startup=True)``): the log holds the rig's traffic from its first frame;
 4. mount the fixture (simulation), open the recorder with the run's metadata and attach it and
    the safety subscriber to the bus (`bench.running.events`); publish `RunStart`;
 5. run the plan with the engine; close the rig (its last frames are recorded), then the log;
@@ -30,6 +30,7 @@ import json
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import bench.record
@@ -51,6 +52,7 @@ from common.errors import ConfigError
 from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
 from drivers.config import load_config, load_sim_config
 from drivers.device_protocols import log_attachments
+from drivers.protocol import node_dbc_text
 
 __all__ = ["Outcome", "default_recorder", "run_experiment"]
 
@@ -128,25 +130,17 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
-        if own_rig:
-            bus.hold()   # the recorder starts once the rig is open: it gets the traffic from the first frame
-            try:
-                if sim:
-                    rig = open_bench(config_subset(base, checked.used, name, exp.fixture, exp.sim_camera),
-                                     mode="sim", seed=seed, hub=bus)
-                else:
-                    rig = open_bench(base, mode="hardware", hub=bus)  # the config read above
-            except BaseException:
-                bus.release()
-                raise
-        try:
-            _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, outcome,
-                            seed=seed, demo=demo, identity=identity, progress=progress,
-                            interactive=engine_interactive, pause_handler=pause_handler,
-                            recorder_factory=recorder_factory or default_recorder,
-                            own_rig=own_rig, started=started)
-        finally:
-            bus.release()
+        if own_rig:  # on the run's bus: the rig holds its events until the recorder starts
+            if sim:
+                rig = open_bench(config_subset(base, checked.used, name, exp.fixture, exp.sim_camera),
+                                 mode="sim", seed=seed, hub=bus)
+            else:
+                rig = open_bench(base, mode="hardware", hub=bus)  # the config read above
+        _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, outcome,
+                        seed=seed, demo=demo, identity=identity, progress=progress,
+                        interactive=engine_interactive, pause_handler=pause_handler,
+                        recorder_factory=recorder_factory or default_recorder,
+                        own_rig=own_rig, started=started)
         log = (open_log or bench.record.open_log)(log_path)
         try:
             scores = exp.score(log)
@@ -189,16 +183,22 @@ def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, o
                                              sim=rig.sim is not None),
                     **run_metadata(exp, params, demo=demo, rig=rig, info=info, checked=checked, seed=seed,
                                    calibration=cal_json)}
+        records = rig.device_records()  # per device: e.g. a CANopen node's PDO mapping as read back
+        if records:
+            metadata["devices"] = records
         atts = attachments(cal_json)
         atts.update(log_attachments(rig.config))  # per protocol: e.g. a CANopen node's EDS
+        if records:  # the DBC from the mapping the nodes were given (else the recorder writes it)
+            atts["bench-nodes.dbc"] = node_dbc_text(rig.config, records=records).encode()
         rec = recorder_factory(log_path, metadata, atts)
         outcome.log_path = log_path
         detach.append(attach_safety(bus, rig))
-        detach.append(attach_recorder(bus, rec, backlog=True))
-        bus.release()
+        # the events since the rig started opening first (the devices' start-up), then live
+        detach.append(attach_recorder(bus, rec, subscribe=partial(rig.subscribe, startup=True)))
         t = rig.clock.now()
-        for note in metadata["run"]["sim_notes"]:   # what the simulation replaced, on /events too
-            msg = EventMessage(kind="note", t_s=t, fields={"text": f"simulation: {note}"})
+        notes = [f"simulation: {n}" for n in metadata["run"]["sim_notes"]]   # what the simulation replaced
+        for text in [*notes, *rig.notes]:   # ... and what the devices' start-up skipped or decided
+            msg = EventMessage(kind="note", t_s=t, fields={"text": text})
             bus.emit(MESSAGE, EventMessage.TOPIC, t, msg.to_json())
         bus.emit(RUN_START, "", t, RunStart(name, params.as_dict(), log_path, metadata))
         engine = Engine(rig, bus=bus, progress=progress, interactive=interactive,

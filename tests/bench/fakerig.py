@@ -189,7 +189,12 @@ class FakeRig:
     def emit(self, kind, topic, payload):
         self.hub.emit(kind, topic, self.clock.now(), payload)
 
-    def subscribe(self, cb):
+    notes: list = []  # no device start-up notes
+
+    def device_records(self):
+        return {}
+
+    def subscribe(self, cb, *, startup=False):
         return self.hub.subscribe(cb)
 
     def wait(self, duration_s):
