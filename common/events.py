@@ -14,6 +14,8 @@ kind               topic                               payload
                    ``/loadcells/<name>``, ``/tension``
 ``imu``            ``/imu/attitude``, ``/imu/raw``       dict
 ``image``          ``/camera/image``                    `drivers.camera.Frame`
+``state``          ``/camera/info``                     dict (a GenICam camera's frame id, timestamps,
+                                                        exposure, gain, trigger; drivers/genicam.py)
 ``command``        ``/commands``                        dict(device, command, setpoints, t_s)
 ``fault``          ``/faults``                          `SafetyFault.as_dict()`
 ``message``        any bench topic (``/events``,        a JSON-safe dict (the engine, its step

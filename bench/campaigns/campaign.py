@@ -58,7 +58,7 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     `subscribers` (in-process runs only, e.g. the live view's pacer) get each run's bus."""
     from bench.running.progress import progress_bar
 
-    names = names or experiments.names()
+    names = names or [n for n in experiments.names() if experiments.get(n).in_demo]
     todo = longest_first(names, config)
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}

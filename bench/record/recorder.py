@@ -368,7 +368,10 @@ class Recorder:
                                                        lines_px=lines_px)])
 
     def write_annotation_groups(self, topic: str, t_s: float, groups: list[dict]) -> None:
-        """Several annotation groups in ONE foxglove.ImageAnnotations message (`AnnotationEncoder`)."""
+        """Several annotation groups (each: the keyword arguments of `write_annotations`, plus
+        ``strips_px`` (more polylines), ``texts`` ((u, v, text) at a pixel) and ``line_px`` (the
+        polylines' width), e.g. from `vision.annotation_groups` / `vision.overlay.frame_annotations`)
+        in ONE foxglove.ImageAnnotations message (`AnnotationEncoder`)."""
         self.annotations.write(self, topic, _ns(t_s), groups)
 
     def on_event(self, event: RigEvent) -> None:

@@ -103,7 +103,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     def make_plan():
         """The plan (built here only): a fresh generator for the preflight and for the run."""
         plan = exp.plan(params, info)
-        return _with_mount(exp.fixture, plan) if mount else plan
+        return _with_mount(exp.fixture_of(params), plan) if mount else plan
 
     checked = preflight(make_plan(), info)
     checked.raise_for_problems(name, info.config_path, sim=info.sim)
@@ -132,7 +132,8 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         log_path = out / f"{name}.mcap"
         if own_rig:  # on the run's bus: the rig holds its events until the recorder starts
             if sim:
-                rig = open_bench(config_subset(base, checked.used, name, exp.fixture, exp.sim_camera),
+                rig = open_bench(config_subset(base, checked.used, name, exp.fixture_of(params),
+                                               exp.sim_camera_of(params)),
                                  mode="sim", seed=seed, hub=bus)
             else:
                 rig = open_bench(base, mode="hardware", hub=bus)  # the config read above
@@ -174,8 +175,9 @@ def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, o
     detach: list[Callable[[], None]] = []
     try:
         info = rig_info(rig)   # the opened bench: what the engine, the measurement and the metadata know
-        if rig.sim is not None and rig.sim.fixture != exp.fixture:
-            rig.sim.mount(exp.fixture)
+        fixture = exp.fixture_of(params)
+        if rig.sim is not None and rig.sim.fixture != fixture:
+            rig.sim.mount(fixture)
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
