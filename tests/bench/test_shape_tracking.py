@@ -13,7 +13,7 @@ import pytest
 from bench.analysis.replaying import replay_log
 from bench.experiments.shape_tracking import _gccr_limit_step, _rods_within
 from bench.record import open_log
-from bench.running.preflight import ActuatorInfo, RigInfo
+from bench.running.rig_info import ActuatorInfo, RigInfo
 from bench.running.runner import run_experiment
 
 CASES = {

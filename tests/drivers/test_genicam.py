@@ -10,10 +10,10 @@ import pytest
 
 from bench.record import Recorder, open_log
 from common.errors import ConfigError
+from common.events import EventHub
 from drivers.camera import Camera
 from drivers.clock import VirtualClock
 from drivers.config import CameraConfig
-from common.events import EventHub
 
 
 def _aravis():

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import pytest
 
+from common.events import EventHub
 from drivers.clock import VirtualClock
 from drivers.config import SafetyConfig
-from common.events import EventHub
 from drivers.safety import SafetySupervisor
 from drivers.stop_confirm import CONFIRM_MARGIN_S, Drive, Stage
 
