@@ -17,7 +17,7 @@ The engine iterates the plan, runs each step through the handler registered for 
   CLI). After a trip or an abort the engine keeps recording until the safety
   layer has seen every drive at rest (or gone through its escalation and the
   drives' watchdog time: drivers/stop_confirm.py), then records the final state
-  (``stop_confirmed`` / ``stop_escalated`` on /events). A failed recorder is such
+  (``stop_confirmed`` / ``stop_escalated`` on /events; `bench.running.safe_stop`). A failed recorder is such
   a rig fault: its failure is an event on the bus that the safety subscriber acts
   on (`bench.running.events`), on the failure itself. On hardware, every device
   the plan uses must answer before the first step (a silent bus faults before any prompt).
@@ -51,15 +51,13 @@ from bench.running.plan import Checkpoint, Step
 from bench.running.preflight import Preflight, describe, iterate
 from bench.running.progress import RunProgress
 from bench.running.rig_info import RigInfo
+from bench.running.safe_stop import DEVICE_ANSWER_S, devices_answer, safe_state
 from bench.running.steps import POLL_S, STEP_HANDLERS, MeasureFrame, StepContext, StepHandler, find_handler
 from common.errors import RunAborted, RunTerminated, SafetyFault, SafetyKind
 from common.events import MESSAGE, EventHub
 from common.jsonsafe import json_safe
 
 __all__ = ["DEVICE_ANSWER_S", "Engine", "RunResult"]
-
-#: on hardware, every device the plan uses must have answered within this before the first step
-DEVICE_ANSWER_S = 2.0
 
 
 @dataclass
@@ -176,7 +174,8 @@ class Engine:
         try:
             self.event("run_start", experiment=name, planned_steps=n_steps,
                        estimated_s=None if checked is None else checked.duration_s)
-            self._devices_answer(checked)
+            devices_answer(self.rig, checked.used.get("actuator", set()) if checked is not None else None,
+                           self.context.wait_until)
             for _step in iterate(plan, self._execute_and_respond):
                 done += 1
             self.step_index = -1
@@ -218,71 +217,9 @@ class Engine:
             pass
 
     def _safe_state(self, reason: str, *, park: bool) -> None:
-        """STOP every actuator and confirm it (drivers/stop_confirm.py: the escalation included), then
-        the park moves if asked and nothing faulted."""
-        try:
-            self.rig.stop_all(reason)
-        except Exception as exc:  # pragma: no cover - best effort on a broken rig
-            _say(f"warning: stop_all failed: {exc}")
-        self._confirm_stop()
-        if park and self.park and not self.rig.faults:
-            try:
-                for name, pos in self.park.items():
-                    act = self.rig.actuators[name]
-                    act.move_to(pos, act.max_speed_mm_s)
-                def parked() -> bool:
-                    return all(not self.rig.actuators[n].state.moving
-                               and abs(self.rig.actuators[n].state.position_mm - p) <= 0.05
-                               for n, p in self.park.items())
-
-                if not self.rig.wait_until(parked, 60.0):
-                    _say("warning: parking did not complete within 60 s")
-            except Exception as exc:
-                _say(f"warning: parking failed: {exc}")
-                self.rig.stop_all("park failed")
-
-    def _devices_answer(self, checked: Preflight | None, timeout_s: float = DEVICE_ANSWER_S) -> None:
-        """On hardware, before the first step (and so before any operator prompt): every actuator the
-        plan uses has sent a status, or the run faults naming the silent ones (a silent bus, a drive
-        without power). Force sensors are checked by their own data watch and by `Tare`."""
-        if self.rig.sim is not None:
-            return
-        names = checked.used.get("actuator", set()) if checked is not None else set(self.rig.actuators)
-        acts = self.rig.actuators
-        devices = [(f"actuator {n!r}", acts[n]) for n in sorted(names) if n in acts]
-        if not devices or self.context.wait_until(lambda: all(d.state is not None for _, d in devices),
-                                                  timeout_s):
-            return
-        silent = [what for what, d in devices if d.state is None]
-        raise SafetyFault("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
-                          "anything moved or was asked): check the power, the bus (interface, channel, "
-                          "bitrate) and the node ids; `bench devices --config FILE` lists them",
-                          device=None, t_s=self.rig.clock.now())
-
-    def _confirm_stop(self, limit_s: float = 10.0) -> None:
-        """Let time pass (and keep recording) until the safety layer has seen every drive at rest after
-        the STOP, or has gone through its escalation and the drives' watchdog time (drivers/stop_confirm.py;
-        at most the escalation's own bound, at least `limit_s`); then record the drives' final state."""
-        safety = self.rig.safety
-        clock = self.rig.clock
-        t0 = clock.now()
-        try:
-            safety.confirm_stop()   # an abort's STOP (a trip's is being confirmed already)
-            end = t0 + max(limit_s, safety.max_confirm_s + 1.0)
-            while safety.confirming and clock.now() < end:
-                if not (self.rig.threaded or clock.virtual):
-                    self.rig.pump()      # a rig without threads is serviced by its caller
-                clock.sleep(0.01)
-        except Exception as exc:  # noqa: BLE001 - best effort on a broken rig
-            _say(f"warning: confirming the stop failed: {exc}")
-        report = {**safety.stop_report(), "waited_s": clock.now() - t0}
-        if report["escalations"]:
-            state = "confirmed at rest" if report["confirmed"] else "NOT confirmed: check the drives"
-            _say(f"the stop was not confirmed within the braking time, escalated: "
-                 f"{', '.join(report['escalations'])} ({state})")
-            self._try_event("stop_escalated", **report)
-        else:
-            self._try_event("stop_confirmed", **report)
+        """STOP every actuator, keep recording until the stop is confirmed, then park if asked
+        (`bench.running.safe_stop`)."""
+        safe_state(self.rig, reason, self._try_event, park=self.park if park else None)
 
     def _install_signals(self):
         if threading.current_thread() is not threading.main_thread():
