@@ -7,7 +7,8 @@ dataclasses by `load_config(path)`. Every bad or missing key raises
 
 Tables:
 
-``[bench]``       name, description, dbc (the wire protocol; default drivers/bench.dbc), host_node
+``[bench]``       name, description, dbc (the wire protocol; default drivers/bench.dbc), host_node,
+                  catalog (the station's run catalogue, relative to the file)
 ``[safety]``      heartbeat_timeout_s, overload_action ("stop" | "disable"), check_period_s,
                   host_heartbeat_hz (the host's own HEARTBEAT, which the devices' watchdogs supervise)
 ``[buses.NAME]``  interface, channel, bitrate + parameters of that python-can interface (checked
@@ -282,6 +283,8 @@ class BenchTable:
     #: the wire protocol, relative to the config file (default drivers/bench.dbc)
     dbc: Path | None = None
     host_node: NodeId = DEFAULT_HOST_NODE
+    #: the station's run catalogue, relative to the config file (read by bench/campaigns/catalog)
+    catalog: Path | None = None
 
 
 @dataclass(frozen=True)

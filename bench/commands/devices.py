@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from bench.backends.compose import add_bench_arguments, open_bench_from_args
+from bench.exit_codes import NO_ANSWER, OK, SAFETY_STOP, USAGE
 from common.errors import SafetyFault
 from drivers.cli_args import positive
 from drivers.config import camera_calibration_problem
@@ -17,8 +18,7 @@ def register(sub) -> None:
         description="Open the bench (--config FILE: hardware; --sim; --replay LOG: the traffic a log "
                     "recorded), listen for a moment and list every "
                     "configured device: name, kind, bus, node, state, last value, age, heartbeat and "
-                    "error counters, then the counters of every bus. Exits 1 when a device faulted, "
-                    "a configured device never answered, or the camera's calibration file is missing.")
+                    "error counters, then the counters of every bus.")
     add_bench_arguments(p, modes=("hardware", "sim", "replay"))
     p.add_argument("--listen-s", type=positive, default=0.5, metavar="S",
                    help="how long to listen before listing (default 0.5 s)")
@@ -64,7 +64,11 @@ def run(args) -> int:
         print(render_table(rows, buses, faults))
         for p in problems:
             print(f"PROBLEM: {p}")
-    return 1 if fault is not None or problems else 0
+    if cal:
+        return USAGE          # the config names a file that is not there
+    if fault is not None:
+        return SAFETY_STOP    # the safety layer tripped while listening
+    return NO_ANSWER if silent else OK
 
 
 def render_table(rows, buses, faults) -> str:

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from bench.backends.modes import add_bench_arguments, bench_config
-from common.errors import ConfigError, OutputError
 from common.files import write_bytes_atomic
 
 
@@ -19,23 +16,20 @@ def register(sub) -> None:
     add_bench_arguments(p, modes=("hardware", "sim"), default="sim",   # default: the simulated bench's
                         exclude=("--seed", "--fixture", "--sim-preset"))
     p.add_argument("-o", "--output", metavar="FILE", default="layout.json",
-                   help="output (default layout.json)")
+                   help="output (default layout.json); an existing file is refused unless --force")
+    from bench.record.outputs import add_force_arg
+
+    add_force_arg(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from bench.record.layout import layout_for, layout_json, panel_ids
+    from bench.record.outputs import check_output_file
 
+    out = check_output_file(args.output, "-o layout file", force=args.force)
     cfg = bench_config(args)
-    out = Path(args.output)
-    if out.is_dir():
-        raise ConfigError(f"-o {out}: is a directory; give a file name, e.g. {out / 'layout.json'}")
-    if not out.parent.is_dir():
-        raise ConfigError(f"-o {out}: the directory {out.parent} does not exist")
-    try:
-        write_bytes_atomic(out, layout_json(cfg))
-    except OutputError as exc:
-        raise ConfigError(f"-o {out}: {exc}") from None
+    write_bytes_atomic(out, layout_json(cfg))
     panels = panel_ids(layout_for(cfg)["layout"])
     print(f"{out}: {len(panels)} panels ({', '.join(panels)})")
     return 0

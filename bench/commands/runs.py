@@ -18,15 +18,24 @@ def _filters(p) -> None:
     p.add_argument("--sweep", metavar="NAME", help="only the runs of this sweep")
 
 
-def register(sub) -> None:
+def _catalog_args(q) -> None:
+    """--catalog FILE, and --config FILE for the station's catalogue ([bench] catalog of the config)."""
     from bench.campaigns.catalog import add_catalog_arg
+
+    add_catalog_arg(q)
+    q.add_argument("--config", metavar="FILE",
+                   help="a bench config whose [bench] catalog names the station's catalogue")
+
+
+def register(sub) -> None:
     from bench.campaigns.executor import add_executor_args
 
     p = sub.add_parser("runs", help="the run catalogue: list, show, compare, export, index",
-                       description="Query the SQLite catalogue of runs (default logs/catalog.sqlite, or "
-                                   "$BENCH_CATALOG, or --catalog FILE). `bench run`, `demo`, `replay` and "
-                                   "`sweep` add their runs; `bench runs index DIR` rebuilds it from the "
-                                   "logs.")
+                       description="Query the SQLite catalogue of runs: --catalog FILE, else "
+                                   "$BENCH_CATALOG, else the station's ([bench] catalog of --config "
+                                   "FILE), else the per-user ~/.local/share/continuum-bench/catalog.sqlite. "
+                                   "`bench run`, `demo`, `replay` and `sweep` add every run that left a log, "
+                                   "with its outcome; `bench runs index DIR` rebuilds it from the logs.")
     rs = p.add_subparsers(dest="runs_command", metavar="ACTION")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
@@ -34,21 +43,21 @@ def register(sub) -> None:
                       "oldest first; a run whose log is no longer at its path is flagged LOG MISSING.")
     _filters(q)
     q.add_argument("--json", action="store_true", help="print the runs as JSON (with measurements)")
-    add_catalog_arg(q)
+    _catalog_args(q)
     q.set_defaults(func=cmd_list)
 
     q = rs.add_parser("show", help="one run: identity, parameters, measurements, fits, log",
                       description="Everything the catalogue holds about one run (uid or a unique prefix).")
     q.add_argument("uid", metavar="UID")
     q.add_argument("--json", action="store_true", help="print as JSON")
-    add_catalog_arg(q)
+    _catalog_args(q)
     q.set_defaults(func=cmd_show)
 
     q = rs.add_parser("compare", help="measurements of several runs side by side",
                       description="One row per measurement, one column per run (value and verdict).")
     q.add_argument("uids", nargs="+", metavar="UID")
     q.add_argument("--json", action="store_true", help="print as JSON")
-    add_catalog_arg(q)
+    _catalog_args(q)
     q.set_defaults(func=cmd_compare)
 
     q = rs.add_parser("export", help="one row per measurement to CSV or Parquet",
@@ -59,7 +68,10 @@ def register(sub) -> None:
     fmt.add_argument("--csv", metavar="FILE", help="write CSV")
     fmt.add_argument("--parquet", metavar="FILE", help="write Parquet (needs pyarrow)")
     _filters(q)
-    add_catalog_arg(q)
+    _catalog_args(q)
+    from bench.record.outputs import add_force_arg
+
+    add_force_arg(q)
     q.set_defaults(func=cmd_export)
 
     q = rs.add_parser("index", help="(re)build the catalogue from MCAP logs",
@@ -67,7 +79,7 @@ def register(sub) -> None:
                                   "identity records keep the uids). Runs whose log is no longer at its path "
                                   "are reported: moved (found elsewhere: path updated) or missing (kept).")
     q.add_argument("dirs", nargs="+", metavar="DIR", help="directories (searched recursively) or logs")
-    add_catalog_arg(q)
+    _catalog_args(q)
     add_executor_args(q)
     q.add_argument("--no-progress", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_index)
@@ -85,6 +97,14 @@ def _exists(r) -> bool:
     return bool(r.get("log_path")) and Path(r["log_path"]).exists()
 
 
+def _log_flag(r) -> str:
+    if _exists(r):
+        return ""
+    if not r.get("log_path"):
+        return f"  NO LOG ({r.get('integrity') or 'deleted'})"
+    return f"  LOG MISSING ({r['log_path']})"
+
+
 def cmd_list(args) -> int:
     runs = _query(args, measurements=args.json)
     if args.json:
@@ -93,15 +113,14 @@ def cmd_list(args) -> int:
     if not runs:
         print("no runs match")
         return 0
-    print(f"{'uid':<8}  {'started (UTC)':<19}  {'experiment':<20} {'verdict':<8} {'operator':<10} "
-          f"{'specimen':<10} tags / log")
+    print(f"{'uid':<8}  {'started (UTC)':<19}  {'experiment':<20} {'outcome':<15} {'verdict':<8} "
+          f"{'operator':<10} {'specimen':<10} tags / log")
     for r in runs:
         tags = " ".join(f"{k}={v}" for k, v in r["tags"].items())
         where = f"sweep {r['sweep']}" if r.get("sweep") else ""
-        flag = "" if _exists(r) else f"  LOG MISSING ({r['log_path']})"
         print(f"{r['uid'][:8]}  {(r['started_utc'] or '')[:19]:<19}  {r['experiment']:<20} "
-              f"{r['verdict'] or '—':<8} {(r['operator'] or '—')[:10]:<10} {(r['specimen'] or '—')[:10]:<10} "
-              f"{' '.join(x for x in (tags, where) if x)}{flag}")
+              f"{r.get('outcome') or '—':<15} {r['verdict'] or '—':<8} {(r['operator'] or '—')[:10]:<10} "
+              f"{(r['specimen'] or '—')[:10]:<10} {' '.join(x for x in (tags, where) if x)}{_log_flag(r)}")
     missing = sum(1 for r in runs if not _exists(r))
     print(f"{len(runs)} run(s)" + (f"; {missing} with the log missing (moved? `bench runs index DIR` "
                                    "finds them again)" if missing else ""))
@@ -118,7 +137,7 @@ def cmd_show(args) -> int:
         print(json.dumps(r, indent=1))
         return 0
     ident = r.get("identity") or {}
-    print(f"run {r['uid']}  ({r['experiment']}, verdict {r['verdict']})")
+    print(f"run {r['uid']}  ({r['experiment']}, {_run_state(r)})")
     for k in ("started_utc", "ended_utc", "operator", "specimen", "station", "seed", "sim", "git_commit",
               "source", "sweep"):
         if r.get(k) is not None:
@@ -130,17 +149,29 @@ def cmd_show(args) -> int:
     print(f"  params       {json.dumps(r['params'])}")
     if ident.get("versions"):
         print("  versions     " + ", ".join(f"{k} {v}" for k, v in ident["versions"].items()))
-    print(f"  log          {r['log_path']} ({(r['log_size'] or 0) / 1e6:.2f} MB, {r['integrity']})"
-          + ("" if r["log_exists"] else "  LOG MISSING"))
+    print(f"  outcome      {r.get('outcome') or '—'}"
+          + (f": {r['outcome_detail']}" if r.get("outcome_detail") else ""))
+    print(f"  integrity    {r['integrity']}")
+    if r.get("log_path"):
+        print(f"  log          {r['log_path']} ({(r['log_size'] or 0) / 1e6:.2f} MB)"
+              + ("" if r["log_exists"] else "  LOG MISSING"))
     if r.get("score_params"):
         print(f"  scored with  {json.dumps(r['score_params'])}")
-    print("  measurements:")
+    print("  measurements:" + ("" if r["measurements"] else " none (the run did not complete: not scored)"))
     for m in r["measurements"]:
         v = "nan" if m["value"] is None else f"{m['value']:.6g}"
         print(f"    {m['name']:<28} {v:>12} {m['unit'] or '':<6} {m['verdict']}")
-    if r.get("fits"):
-        print(f"  fits         {json.dumps(r['fits'])[:200]}")
+    if r.get("fits"):   # whole, as JSON (indented: one parameter a line)
+        print("  fits:")
+        for line in json.dumps(r["fits"], indent=2, sort_keys=True).splitlines():
+            print(f"    {line}")
     return 0
+
+
+def _run_state(r) -> str:
+    """`complete, verdict pass` / `safety stop, not scored`."""
+    outcome = r.get("outcome") or "complete"
+    return f"{outcome}, verdict {r['verdict']}" if r.get("verdict") else f"{outcome}, not scored"
 
 
 def cmd_compare(args) -> int:
@@ -180,7 +211,10 @@ def cmd_compare(args) -> int:
 
 def cmd_export(args) -> int:
     from bench.campaigns.catalog.export import write_csv, write_parquet
+    from bench.record.outputs import check_output_file
 
+    check_output_file(args.csv or args.parquet, "--csv file" if args.csv else "--parquet file",
+                      force=args.force)
     runs = _query(args)
     if args.csv:
         n = write_csv(args.csv, runs)

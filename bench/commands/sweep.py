@@ -23,8 +23,7 @@ def register(sub) -> None:
                     "recorded to DIR/pNNNN-sSEED/NAME.mcap, scored and catalogued as it finishes; "
                     "DIR/sweep.md tabulates the headline measurements and DIR/plots/ plots each against "
                     "each swept parameter. Interrupted (Ctrl-C)? The same command again resumes: runs "
-                    "already catalogued with the same parameters and seed are skipped. Exit status 0, or "
-                    "1 when some run failed twice.")
+                    "already catalogued with the same parameters and seed are skipped.")
     p.add_argument("name", metavar="NAME", help=f"the experiment ({', '.join(experiments.names())})")
     p.add_argument("--param", action="append", default=[], metavar="KEY=START:STOP:N",
                    help="a swept parameter (repeatable; KEY=VALUE holds it fixed)")
@@ -49,8 +48,11 @@ def run(args) -> int:
     from bench.campaigns.executor import dask_address
     from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep, write_summary
     from bench.record.identity import identity_from_args
+    from bench.record.outputs import check_output_dir
+
     bench_mode(args)   # the simulated bench only
     args.seed = 1 if args.seed is None else args.seed
+    check_output_dir(args.out, "--out directory", create=False)   # before anything is planned or said
     axes = [parse_axis(t) for t in args.param]
     tasks = plan_sweep(args.name, axes, seeds=args.seeds, seed=args.seed, samples=args.samples,
                        out_dir=args.out, demo=args.demo_params, sweep_name=args.sweep_name,
@@ -65,9 +67,13 @@ def run(args) -> int:
               "resume", file=sys.stderr)
         raise
     summ = write_summary(args.out, tasks, args.catalog)
-    print(summ["markdown"])
-    print(f"{st['ok']} run(s) done on {st['where']}, {st['skipped']} already catalogued (skipped), "
-          f"{st['failed']} failed; summary {Path(args.out) / 'sweep.md'}, {len(summ['plots'])} plot(s)")
+    from bench.analysis.terminal import for_terminal
+
+    print(for_terminal(summ["markdown"]))
+    done = (f"nothing to run: all {st['skipped']} run(s) already catalogued" if not st["ok"] + st["failed"]
+            else f"{st['ok']} run(s) done on {st['where']}, {st['skipped']} already catalogued (skipped), "
+                 f"{st['failed']} failed")
+    print(f"{done}; summary {Path(args.out) / 'sweep.md'}, {len(summ['plots'])} plot(s)")
     if st["failed"]:
         from bench.campaigns.catalog import Catalog
 
@@ -76,5 +82,11 @@ def run(args) -> int:
             for f in cat.failures("sweep"):
                 if f["key"] in keys:
                     print(f"bench sweep: failed twice: {f['label']}: {f['error']}", file=sys.stderr)
+            done = {r["point_key"] for r in cat.by_point_keys(keys) if r.get("outcome") == "complete"}
+            for r in cat.by_point_keys(keys):   # runs that ended early: their log is kept and catalogued
+                if r.get("outcome") != "complete" and r["point_key"] not in done:
+                    point = (r.get("identity") or {}).get("sweep", {}).get("index")
+                    print(f"bench sweep: point {point} seed {r.get('seed')}: {r['outcome']}: "
+                          f"{r.get('outcome_detail')} (log {r['log_path']})", file=sys.stderr)
         return 1
     return 0

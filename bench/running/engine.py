@@ -53,7 +53,7 @@ from bench.running.progress import RunProgress
 from bench.running.rig_info import RigInfo
 from bench.running.safe_stop import DEVICE_ANSWER_S, devices_answer, safe_state
 from bench.running.steps import POLL_S, STEP_HANDLERS, MeasureFrame, StepContext, StepHandler, find_handler
-from common.errors import RunAborted, RunTerminated, SafetyFault, SafetyKind
+from common.errors import NoAnswer, RunAborted, RunTerminated, SafetyFault, SafetyKind
 from common.events import MESSAGE, EventHub
 from common.jsonsafe import json_safe
 
@@ -184,7 +184,8 @@ class Engine:
             return RunResult(done, duration_s, events=self.events)
         except RunAborted as exc:
             self._safe_state("abort", park=not isinstance(exc, RunTerminated))
-            self._try_event("run_aborted", steps=done)
+            self._try_event("run_aborted", steps=done,
+                            reason="SIGTERM" if isinstance(exc, RunTerminated) else "by the operator")
             raise
         except SafetyFault as exc:
             self._safe_state(f"fault: {exc}", park=False)
@@ -197,8 +198,9 @@ class Engine:
                         "log: it stopped recording); the log holds only what was flushed before it")
             else:
                 kept = "all actuators stopped; the log is kept"
-            raise SafetyFault(exc.kind, f"run {name!r} faulted at {where}: {exc} — {kept}",
-                              device=exc.device, t_s=exc.t_s) from exc
+            cls = NoAnswer if isinstance(exc, NoAnswer) else SafetyFault   # its exit code stays
+            raise cls(exc.kind, f"run {name!r} faulted at {where}: {exc} — {kept}",
+                      device=exc.device, t_s=exc.t_s) from exc
         except BaseException as exc:
             self._safe_state(f"error: {exc!r}", park=False)
             self._try_event("run_faulted", fault_kind="error", device=None,

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from common.errors import SafetyFault
+from common.errors import NoAnswer
 
 __all__ = ["DEVICE_ANSWER_S", "confirm_stop", "devices_answer", "safe_state"]
 
@@ -36,7 +36,7 @@ def devices_answer(rig: Any, used: set[str] | None, wait_until: Callable[[Callab
     if not devices or wait_until(lambda: all(d.state is not None for _, d in devices), timeout_s):
         return
     silent = [what for what, d in devices if d.state is None]
-    raise SafetyFault("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
+    raise NoAnswer("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
                       "anything moved or was asked): check the power, the bus (interface, channel, "
                       "bitrate) and the node ids; `bench devices --config FILE` lists them",
                       device=None, t_s=rig.clock.now())

@@ -32,7 +32,8 @@ def test_every_run_is_catalogued_with_its_identity(three_runs):
             for pkg in ("numpy", "scipy", "cantools", "python-can", "mcap", "canopen"):
                 assert pkg in r["identity"]["versions"]
             assert r["log_path"] == str(log_path.resolve()) and r["log_size"] == log_path.stat().st_size
-            assert r["integrity"] == "complete" and r["verdict"] == scores["verdict"]
+            assert r["integrity"] == "intact" and r["outcome"] == "complete"
+            assert r["verdict"] == scores["verdict"]
             assert [(m["name"], m["value"], m["unit"], m["verdict"]) for m in r["measurements"]] == \
                 [(m["name"], m["value"], m["unit"], m["verdict"]) for m in scores["measurements"]]
             assert r["fits"] == scores["fits"]
@@ -166,7 +167,7 @@ def test_a_newer_or_foreign_catalogue_is_a_clear_error(tmp_path):
 
 
 def test_demo_campaign_runs_and_fits_are_catalogued(tmp_path):
-    from bench.campaigns.campaign import catalogue_fits, run_campaign, run_fits
+    from bench.campaigns.campaign import catalogue_campaign, run_campaign, run_fits
 
     out = tmp_path / "demo"
     results = run_campaign(out, names=["spring-calibration"], jobs=1, progress=False,
@@ -177,7 +178,7 @@ def test_demo_campaign_runs_and_fits_are_catalogued(tmp_path):
         assert r["log_path"] == str((out / "spring-calibration.mcap").resolve())
         assert "ks" not in str(r["fits"])   # the demo's own fit comes next
     fits = run_fits(out, results)
-    assert catalogue_fits(results, fits, tmp_path / "c.sqlite")
+    assert catalogue_campaign(out, tmp_path / "c.sqlite")
     with Catalog(tmp_path / "c.sqlite") as c:
         (r,) = c.query(where=["kind=demo"])
         assert (r["source"], r["operator"], r["experiment"]) == ("demo", "demo-op", "spring-calibration")
