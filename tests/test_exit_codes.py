@@ -139,7 +139,7 @@ def _cases(e):
         ("vision", 2, ["vision", "calibrate", "--board", "checkerboard:9x6:25", "-o", str(d / "c.json"),
                        str(d / "none.png")]),
         ("view", 2, ["view", str(d / "missing.mcap")]),
-        ("sweep", 2, ["sweep", "spring-calibration", "--out", str(d / "sw")]),
+        ("sweep", 2, ["sweep", "spring-calibration", "--out", str(d / "sw"), "--param", "nope=1:2:2"]),
         ("demo", 2, ["demo", "--out", str(d / "silent.toml" / "x")]),
     ]
 
