@@ -3,8 +3,8 @@
 `Catalog(path)` (store.py) holds the runs; `record_of_log` / `record_from` (records.py) make the
 record of a log; `index_logs` (index.py) rebuilds from MCAP logs; `export_rows` (export.py) gives one
 row per measurement. `Cataloguer` is the catalogue as a subscriber of a run's event stream
-(`bench run` and `bench demo` catalogue inside the run's pipeline); `catalogue(records, ...)` adds
-records (replay, index).
+(`bench run` catalogues inside the run's pipeline; `bench demo` once its staging directory is in
+place, `catalogue_runs`); `catalogue(records, ...)` adds records (replay, index).
 """
 
 from __future__ import annotations
