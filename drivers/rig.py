@@ -10,7 +10,8 @@
     rig.subscribe(cb) -> unsubscribe   cb(RigEvent) for every frame, state, IMU message, image, command, fault
     rig.stop_all(reason)           every actuator gets STOP
     rig.faults                     list[SafetyFault], the first one is why the run stopped
-    rig.sim                        SimControl | None
+    rig.sim                        SimControl | None (the simulated bench's knobs: tests, `bench sim`)
+    rig.capabilities               what the backend answers itself (`drivers.backend.Capabilities`)
     rig.close()
 
 The Rig runs on one `drivers.backend.Backend` (clock, buses, IMU link, camera, scheduling,
@@ -66,7 +67,7 @@ import can
 from common.errors import ConfigError, SafetyFault
 from common.events import EventHub, RigEvent, Subscriber
 from drivers.actuator import Actuator
-from drivers.backend import Backend, HardwareBackend, Scheduling
+from drivers.backend import Backend, Capabilities, HardwareBackend, Scheduling
 from drivers.camera import Camera, CameraBackend, GrabBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
 from drivers.clock import Clock, LogClock, VirtualClock
@@ -219,6 +220,11 @@ class Rig:
         each: the runner writes them to the log's events and the console."""
         devs = (*self.actuators.values(), *self.force_sensors.values())
         return [n for dev in devs for n in dev.notes] + self._startup_notes
+
+    @property
+    def capabilities(self) -> Capabilities:
+        """What the backend answers itself: operator actions, truth, camera calibration (`Capabilities`)."""
+        return self.backend.capabilities()
 
     @property
     def force_sensors(self) -> dict[str, ForceSensor]:

@@ -1,32 +1,22 @@
-"""The least-squares toolbox of the fits: a `Problem` (residuals of named parameters), `solve`
-(`scipy.optimize.least_squares` in scaled variables, standard errors from s²·(JᵀJ)⁻¹),
-`diagnose` (which parameters the data does not identify) and the small helpers the experiments'
-problem builders use (`nan_to_big`, `truth_of`, `finite`). `bench.analysis.fit` drives it over a
-log; the experiments build their problems with it (neither imports the other's registry).
+"""The least-squares toolbox of the fits: `solve` a `Problem` (the experiments' residuals of
+named parameters, `bench.experiments._descriptor.Problem`) with `scipy.optimize.least_squares` in
+scaled variables (standard errors from s²·(JᵀJ)⁻¹), `diagnose` which parameters the data does not
+identify, and `finite`. `bench.analysis.fit` drives it over a log; the experiments build their
+problems with their own layer's helpers (`bench.experiments._common.nan_to_big`, `truth_of`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-__all__ = ["CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Problem", "Solution", "diagnose", "finite",
-           "nan_to_big", "solve", "truth_of"]
+if TYPE_CHECKING:
+    from bench.experiments._descriptor import Problem
 
-
-@dataclass
-class Problem:
-    """Residuals r(x) of the named parameters x (in the parameter sets' units)."""
-
-    residuals: Callable[[np.ndarray], np.ndarray]
-    x0: np.ndarray
-    x_scale: np.ndarray
-    truth: list[float | None]
-    extra: dict = field(default_factory=dict)
+__all__ = ["CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Solution", "diagnose", "finite", "solve"]
 
 
 @dataclass
@@ -118,21 +108,6 @@ def diagnose(names: list[str], sol: Solution, lo, hi) -> tuple[list[str], list[l
                     problems.append(f"{names[i]} and {names[j]} are correlated (ρ = {c[i, j]:+.3f}): "
                                     "fit one of them, or add data that separates them")
     return problems, corr
-
-
-def nan_to_big(r: np.ndarray, big: float = 1e3) -> np.ndarray:
-    r = np.asarray(r, float)
-    return np.where(np.isfinite(r), r, big)
-
-
-def truth_of(truth: dict, *keys: str) -> float | None:
-    from bench.experiments._common import truth_value
-
-    v = truth_value(truth, *keys)
-    try:
-        return None if v is None else float(v)
-    except (TypeError, ValueError):
-        return None
 
 
 def finite(x: Any) -> bool:

@@ -113,7 +113,8 @@ def add_bench_arguments(parser: argparse.ArgumentParser, *, modes: Sequence[str]
         raise ValueError(f"add_bench_arguments: default {default!r} is not one of {modes}")
     where = "the hardware, or the devices the other modes run" if "hardware" in modes else "its devices"
     parser.add_argument("--config", metavar="FILE", default=None,
-                        help=f"bench config TOML ({where}; see drivers/bench.example.toml)")
+                        help=f"bench config TOML ({where}, and its [robot] description of a lab's own "
+                             "robot; see drivers/bench.example.toml, examples/own-robot/bench.sim.toml)")
     group = parser.add_mutually_exclusive_group()
     for cls in classes:
         for flag in cls.flags():

@@ -15,6 +15,9 @@ def register(sub) -> None:
                     "(docs/api.md).")
     p.add_argument("name", nargs="?", metavar="NAME|FILE",
                    help="one experiment (a name or an experiment file)")
+    p.add_argument("--config", metavar="FILE",
+                   help="with NAME: the values its robot-bound parameters take on this bench config's robot "
+                        "([robot]; default: the papers' prototypes)")
     p.set_defaults(func=run)
 
 
@@ -44,11 +47,19 @@ def run(args) -> int:
     print(f"  fixture  {e.fixture or 'any'};  paper {e.paper or 'none'}")
     print("  parameters:")
     specs = e.params.schema()
+    from drivers.config import load_config
+
+    # the robot-bound values on the config's robot (default: the papers' prototypes)
+    robot = e.params.from_robot({}, load_config(args.config).robot_tables() if args.config else None)
     w = max((len(s.name) for s in specs), default=4)
     for s in specs:
         default = e.defaults.get(s.name, s.default)
         demo = e.demo.get(s.name)
         shown = "—" if default is _missing() else json.dumps(default)
+        if s.robot and s.name not in e.defaults:   # from the bench's robot description
+            shown = f"robot: {json.dumps(robot[s.name])}"
+            if s.robot != "robot":
+                shown += f" ({s.robot})"
         line = f"    {s.name:<{w}}  {s.type:<11} {s.unit or '-':<5} {shown}"
         if demo is not None:
             line += f"  (demo {json.dumps(demo)})"

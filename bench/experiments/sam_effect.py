@@ -9,9 +9,10 @@ The measured shape scored is the vision centreline through the markers
 (`shape_vs_length.score_shapes` → `_gccr.measured_centreline`); the tip sag is
 the tip marker itself (the centreline passes through it).
 
-On the simulated bench the report adds a diagnostic (`friction_diagnostic`, plot
-``sam-effect-friction.png``): the plant's rod–disk friction and sliding along the robot after
-growth, with and without the SAM — why the SAM holds back part of the sag.
+Where the backend knows the truth (the simulated bench) the report adds a diagnostic
+(`friction_diagnostic`, plot ``sam-effect-friction.png``): the plant's rod–disk friction and
+sliding along the robot after growth, with and without the SAM — why the SAM holds back part of
+the sag — from the truth snapshots the plan asks for (`RecordTruth`).
 Rows where 000 contradicts itself are marked paper-inconsistent (docs/paper-consistency.md).
 """
 
@@ -22,10 +23,9 @@ from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
 from bench.experiments._descriptor import Experiment, param
 from bench.experiments.shape_vs_length import score_shapes
-from bench.running.plan import Checkpoint, Home, Mark
+from bench.running.plan import Checkpoint, Home, Mark, RecordTruth
 
 NAME = "sam-effect"
-L_NORM = 0.75
 TABLE4 = {True: {0.75: (0.021, 2.71, 0.042, 5.56)}, False: {0.75: (0.023, 3.03, 0.051, 6.82)}}
 CD_P, CD_E = 0.097, 0.069  # m
 CD_PL, CD_EL = 12.91, 9.27  # %
@@ -33,8 +33,10 @@ CD_PL, CD_EL = 12.91, 9.27  # %
 
 class SamEffectParams(g.GccrRigParams):
     paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
-                                   "numbers")
-    length_m: float = param(doc="the robot length of Table 4")
+                                   "numbers (default: only when the robot is the paper's prototype)",
+                               robot=g.is_paper_robot)
+    length_m: float = param(doc="the robot length of Table 4 (default: the robot's longest)",
+                            robot="gccr.length_max_m")
     exact_with_guided_end: bool = param(doc='model = "exact": add the guided end\'s weight to the end load')
     model: str = param(choices=g.MODELS, doc="scoring model: paper (eq 8–21) or exact (elastica)")
     ae_limit_pct: float = param(min=0.0, doc="AE_L pass band (marginal +2)")
@@ -54,6 +56,7 @@ def plan(p: dict, info):
         yield from g.sam(engaged)
         yield from g.set_length(p["length_m"], p)
         yield from g.shape(p, "shape", length_m=p["length_m"], sam=engaged, load_n=0.0)
+        yield RecordTruth("after growth", {"length_m": p["length_m"], "sam": engaged})  # the diagnostic
         yield Checkpoint("sam" if engaged else "no sam")
     yield from g.set_length(p["l0_m"], p)
     yield from g.sam(True)
@@ -75,55 +78,39 @@ def analyse(run: RunLog) -> Scores:
     sag_sam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=True))
     sag_nosam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=False))
     cd_e = sag_nosam - sag_sam
-    s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM", paper=CD_P * 1000)
-    s.add("CD_pL", cd_p / L_NORM * 100, "%", doc="CD_p / 0.75 m", paper=CD_PL)
+    l_norm = g.norm_length_m(run)   # Table 4's numbers only beside its robot (g.paper_of)
+    s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM",
+          paper=g.paper_of(run, CD_P * 1000))
+    s.add("CD_pL", cd_p / l_norm * 100, "%", doc=f"CD_p / {l_norm:g} m",
+          paper=g.paper_of(run, CD_PL))
     s.add("CD_e", cd_e * 1000, "mm", Limit.at_least(0.0), basis="sanity",
-          doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)", paper=CD_E * 1000)
-    s.add("CD_eL", cd_e / L_NORM * 100, "%", doc="CD_e / 0.75 m", paper=CD_EL)
+          doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)",
+          paper=g.paper_of(run, CD_E * 1000))
+    s.add("CD_eL", cd_e / l_norm * 100, "%", doc=f"CD_e / {l_norm:g} m",
+          paper=g.paper_of(run, CD_EL))
     s.add("CD_e_minus_CD_p", (cd_e - cd_p) * 1000, "mm", doc="measured − predicted compensation")
     if p["paper_checks"] and g.at_paper_condition(L, 0.75):  # Table 4: measured compensation vs paper
         g.add_paper_check(s, "CD_e", cd_e * 1000, CD_E * 1000)
     s.truth = run.truth
     s.series = {**series, "cd_p_m": cd_p, "cd_e_m": cd_e, "length_m": L}
-    state = friction_diagnostic(run.truth, p["l0_m"], L)
+    state = friction_diagnostic(run, L)
     if state:
         s.series["friction_state"] = state
     return s
 
 
-def friction_diagnostic(truth: dict, l0_m: float, length_m: float) -> dict:
-    """The simulated plant's rod–disk friction state along the robot after growing to `length_m`,
-    with and without the SAM (the diagnostic of the SAM's compensation): the GCCR plant re-run from the log's
-    recorded plant truth along the experiment's path (SAM set at L0, growth re-solved every
-    10 mm; the sim bench re-solves every 2 mm: the tip sag agrees within ~1 mm). {} for a log
-    without a GCCR plant truth (a real bench)."""
-    import dataclasses
-
-    import numpy as np
-
-    try:
-        from drivers.sim.plants.gccr import GccrPlant, GccrTruth
-    except ImportError:
-        return {}
-    keys = {f.name for f in dataclasses.fields(GccrTruth)}
-    truth = dict(truth or {})
-    if isinstance(truth.get("plant"), dict):  # the sim bench's record: {"fixture", "plant", ...}
-        if truth.get("fixture", "gccr") != "gccr":
-            return {}
-        truth = truth["plant"]
-    t = {k: v for k, v in truth.items() if k in keys}
-    if "friction_efficiency" not in t:
-        return {}
+def friction_diagnostic(run: RunLog, length_m: float) -> dict:
+    """The plant's rod–disk friction along the robot when each shape was measured, with and without
+    the SAM (why the SAM holds back part of the sag): the truth snapshots the plan asked the backend
+    for (`RecordTruth` "after growth"; the simulated GCCR plant records its `friction_state`). {} when
+    the backend had none (a real bench)."""
     out = {}
     for engaged, key in ((True, "sam"), (False, "nosam")):
-        plant = GccrPlant({**t, "sam_engaged": False, "l0_m": l0_m})
-        rods = ("rod_1", "rod_2", "rod_3")
-        plant.step(0.0, 0.01, dict.fromkeys(rods, 0.0))
-        plant.operator("sam", engaged=engaged)
-        for x in np.arange(0.0, (length_m - l0_m) * 1000, 10.0)[1:]:
-            plant.step(0.0, 0.01, dict.fromkeys(rods, float(x)))
-        plant.step(0.0, 0.01, dict.fromkeys(rods, (length_m - l0_m) * 1000))
-        out[key] = {**plant.friction_state(), "tip_sag_m": -plant.tip_m()[1]}
+        snaps = run.truth_snapshots("after growth", length_m=length_m, sam=engaged)
+        diag = (snaps[-1].get("diagnostics") or {}) if snaps else {}
+        if "friction_state" not in diag:
+            return {}
+        out[key] = {**diag["friction_state"], "tip_sag_m": diag["tip_sag_m"]}
     return out
 
 

@@ -1,6 +1,6 @@
 """What a plan may know of the bench before and while it runs (`RigInfo`, `ActuatorInfo`), and the
 bench config reduced to the devices a plan uses (the simulated bench then emulates only those), or
-with swept plant truths (`with_sim_plants`)."""
+with swept plant truths and injected faults (`with_sim`)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from common.jsonsafe import json_safe
+from models.robot import robot_tables
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,8 @@ class RigInfo:
     config_path: str = "<config>"
     camera_frame: Mapping[str, Any] = field(default_factory=dict)  # base_mm, base_axis_plane, up_plane
     extra: Mapping[str, Any] = field(default_factory=dict)  # fixture geometry etc. from the config
+    #: the robot description (`models.robot`: the prototypes with the config's [robot]); {}: not known
+    robot: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def has_tension(self) -> bool:
@@ -65,11 +68,12 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
     if rig.tension is not None:
         tension = _capacity(cfg.tension if cfg is not None else None)
     cam = _camera_frame(cfg.camera) if cfg is not None else {}
-    is_sim = (rig.sim is not None) if sim is None else sim
+    is_sim = (rig.capabilities.mode == "sim") if sim is None else sim
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=rig.camera is not None,
                    imu=rig.imu is not None, sim=is_sim,
                    config_path=str((cfg.path if cfg is not None else None) or "<sim config>"),
-                   camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {})
+                   camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {},
+                   robot=robot_of(cfg))
 
 
 def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
@@ -82,7 +86,15 @@ def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
         tension = _capacity(cfg.tension)
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=cfg.camera is not None,
                    imu=cfg.imu is not None, sim=sim, config_path=str(cfg.path or "<sim config>"),
-                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {})
+                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {},
+                   robot=robot_of(cfg))
+
+
+def robot_of(cfg=None) -> dict:
+    """The robot description of a bench config (raw TOML tables: the papers' prototypes with the
+    config's [robot] overrides, `models.robot`): what plans, the experiments' robot-bound
+    parameters and the log's ``model_params`` (the analyses' models) read."""
+    return robot_tables(getattr(cfg, "robot", None) or {}, str(getattr(cfg, "path", None) or "<config>"))
 
 
 def _capacity(sensor_cfg) -> float | None:
@@ -123,11 +135,16 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
     return cfg.variant(f"devices of {label}", edit)
 
 
-def with_sim_plants(base, plants: dict):
-    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants`."""
+def with_sim(base, plants: dict | None = None, faults=()):
+    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants` and the
+    `faults` (dicts: kind, device, at_s, ...; drivers/sim/faults.py) added to [[sim.faults]]."""
     def edit(raw: dict) -> None:
-        tables = raw.setdefault("sim", {}).setdefault("plants", {})
-        for fixture, truth in plants.items():
+        sim = raw.setdefault("sim", {})
+        tables = sim.setdefault("plants", {})
+        for fixture, truth in (plants or {}).items():
             tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
+        if faults:
+            sim["faults"] = list(sim.get("faults", [])) + [json_safe(dict(f), default=str) for f in faults]
 
-    return base.variant("+ swept plant truth", edit)
+    what = " + ".join(w for w, on in (("plant truth", plants), ("faults", faults)) if on)
+    return base.variant(f"+ {what}", edit)

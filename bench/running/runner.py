@@ -2,16 +2,19 @@
 
 `run_experiment(...)` is what `bench run`, `bench demo`, sweeps and the tests call:
 
-1. resolve the experiment and its parameters (unknown name / bad value → ConfigError);
+1. resolve the experiment and its parameters, the robot-bound ones from the bench config's robot
+   description ([robot]) unless given (unknown name / bad value → ConfigError);
 2. build the plan once — one factory of the experiment's plan for its parameters and the bench
-   (on hardware with the fixture's `Mount` first) — and preflight it once, against the config
+   (where a person does the operator's actions, hardware, with the fixture's `Mount` first) — and
+   preflight it once, against the config
    before any device opens (missing device, limits, prompts without an operator → error,
    nothing has moved); `dry_run` stops here and returns the listing;
 3. make the run's bus (`common.events.EventHub`) and open the bench on it (simulated or from a
    config); the rig holds its events from before its first frame until the recorder subscribes
    (``rig.subscribe(cb, startup=True)``): the log holds the rig's traffic from its first frame;
-4. mount the fixture (simulation), open the recorder with the run's metadata and attach it and
-   the safety subscriber to the bus (`bench.running.events`); publish `RunStart`;
+4. the backend mounts the fixture where it answers the operator (simulation); open the recorder
+   with the run's metadata and attach it and the safety subscriber to the bus
+   (`bench.running.events`); publish `RunStart`;
 5. run the plan with the engine; close the rig (its last frames are recorded), then the log;
 6. analyse the *closed log* (`experiment.analyse(open_log(path))`), write ``NAME.scores.json``
    (and move the run's files to `promote_to`);
@@ -42,12 +45,13 @@ from bench.record.identity import new_identity
 from bench.record.messages import EventMessage
 from bench.record.outputs import promote
 from bench.record.run_metadata import attachments, calibration_json, run_metadata
+from bench.running.actions import MountFixture
 from bench.running.engine import Engine
 from bench.running.events import RunStart, RunStop, attach_recorder, attach_safety
 from bench.running.measuring import camera_calibration, make_measurer
 from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
-from bench.running.rig_info import config_subset, rig_info, rig_info_from_config, with_sim_plants
+from bench.running.rig_info import config_subset, rig_info, rig_info_from_config, with_sim
 from common.errors import ConfigError
 from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
 from drivers.config import load_config, load_sim_config
@@ -76,41 +80,44 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
                    identity: dict | None = None, sim_plants: dict | None = None,
-                   sim_preset: str | None = None, subscribers: Iterable[Subscriber] = (),
+                   sim_preset: str | None = None, sim_faults=(), subscribers: Iterable[Subscriber] = (),
                    promote_to: str | Path | None = None) -> Outcome:
     """Run one experiment (`name`: a registered name, an experiment file or an `Experiment`); see
     the module docstring. `rig` may be given (tests; its hub is then the run's bus). `identity`:
     operator, specimen, tags... of the run (bench/record/identity.py);
-    `sim_plants`: {fixture: truth overrides} (sweeps); `sim_preset`: a named plant truth of the
-    simulated bench (drivers/sim/presets.py); `subscribers`: callables of the run's bus
-    (`common.events`), subscribed before the rig opens (e.g. `bench.campaigns.catalog.Cataloguer`);
-    `promote_to`: the directory the run's files move to once it is scored (`bench run --force`)."""
+    `sim_plants`: {fixture: truth overrides} (sweeps); `sim_faults`: faults to inject (dicts of
+    drivers/sim/faults.py: kind, device, at_s, ...; the pytest plugin's fault injection);
+    `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py);
+    `subscribers`: callables of the run's bus (`common.events`), subscribed before the rig opens
+    (e.g. `bench.campaigns.catalog.Cataloguer`); `promote_to`: the directory the run's files move to
+    once it is scored (`bench run --force`)."""
     exp = experiments.get(name)
     name = exp.name
-    params = exp.resolve(overrides, demo=demo)
     own_rig = rig is None
     base = None
     if own_rig:
         # preflight on the config: a missing device, a limit or a dry run opens no device;
         # the simulated bench then emulates only the devices the plan uses
-        base = _bench_config(sim, config, sim_preset, sim_plants)
-        info = rig_info_from_config(base, sim=sim)
-    else:
-        info = rig_info(rig)
-    # hardware: the operator mounts the fixture (a prompt) first
-    mount = not sim if own_rig else rig.sim is None
+        base = _bench_config(sim, config, sim_preset, sim_plants, sim_faults)
+    info = rig_info_from_config(base, sim=sim) if own_rig else rig_info(rig)
+    # the parameters of the bench's own robot (its config's [robot] description) unless given
+    params = exp.resolve(overrides, demo=demo, robot=info.robot)
+    # who does the operator's actions: the backend (its operator capability: the simulated bench's
+    # plants, a replay's recorded answers), or a person, who mounts the fixture first (a prompt)
+    automated = sim if own_rig else rig.capabilities.operator is not None
+    fixture = exp.fixture_of(params)
 
     def make_plan():
         """The plan (built here only): a fresh generator for the preflight and for the run."""
         plan = exp.plan(params, info)
-        return _with_mount(exp.fixture_of(params), plan) if mount else plan
+        return _with_mount(fixture, plan) if fixture and not automated else plan
 
     checked = preflight(make_plan(), info)
     checked.raise_for_problems(name, info.config_path, sim=info.sim)
     if own_rig:
         check_config_files(base, checked, sim=sim)   # what the real run would reject, also for a dry run
     engine_interactive = sys.stdin.isatty() if interactive is None else interactive
-    if not info.sim and checked.prompts and not engine_interactive and not dry_run:
+    if not dry_run and not automated and checked.prompts and not engine_interactive:
         raise ConfigError(
             f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
             f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
@@ -132,8 +139,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         log_path = out / f"{name}.mcap"
         if own_rig:  # on the run's bus: the rig holds its events until the recorder starts
             if sim:
-                rig = open_bench(config_subset(base, checked.used, name, exp.fixture_of(params),
-                                               exp.sim_camera_of(params)),
+                rig = open_bench(config_subset(base, checked.used, name, fixture, exp.sim_camera_of(params)),
                                  mode="sim", seed=seed, hub=bus)
             else:
                 rig = open_bench(base, mode="hardware", hub=bus)  # the config read above
@@ -141,7 +147,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
                         seed=seed, demo=demo, identity=identity, progress=progress,
                         interactive=engine_interactive, pause_handler=pause_handler,
                         recorder_factory=recorder_factory or default_recorder,
-                        own_rig=own_rig, started=started)
+                        own_rig=own_rig, started=started, automated=automated)
         log = (open_log or bench.record.open_log)(log_path)
         try:
             scores = exp.score(log)
@@ -169,20 +175,21 @@ def _stop(bus: EventHub, rig, stop: RunStop, off: list[Callable[[], None]]) -> N
 
 def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, outcome, *, seed, demo,
                     identity, progress, interactive, pause_handler, recorder_factory, own_rig,
-                    started: list) -> None:
+                    started: list, automated: bool) -> None:
     """Steps 4-5 of the module docstring: the recorder on the bus, the engine, then closing."""
     rec = None
     detach: list[Callable[[], None]] = []
     try:
         info = rig_info(rig)   # the opened bench: what the engine, the measurement and the metadata know
+        caps = rig.capabilities
         fixture = exp.fixture_of(params)
-        if rig.sim is not None and rig.sim.fixture != fixture:
-            rig.sim.mount(fixture)
+        if automated and fixture:  # the backend mounts it itself, before the recording starts
+            caps.operator.perform(MountFixture(fixture))   # so the log's truth is of that rig
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
         metadata = {"identity": new_identity(identity, station=getattr(rig.config, "name", None), seed=seed,
-                                             sim=rig.sim is not None),
+                                             sim=caps.mode == "sim"),
                     **run_metadata(exp, params, demo=demo, rig=rig, info=info, checked=checked, seed=seed,
                                    calibration=cal_json)}
         records = rig.device_records()  # per device: e.g. a CANopen node's PDO mapping as read back
@@ -217,7 +224,8 @@ def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, o
             rec.close()
 
 
-def _bench_config(sim: bool, config: str | None, sim_preset: str | None, sim_plants: dict | None):
+def _bench_config(sim: bool, config: str | None, sim_preset: str | None, sim_plants: dict | None,
+                  sim_faults=()):
     """The bench config a run opens: the simulated bench's (or `config` simulated) or `config`."""
     if not sim and config is None:
         raise ConfigError("give --sim or --config FILE (a bench config, see drivers/bench.example.toml)")
@@ -228,8 +236,8 @@ def _bench_config(sim: bool, config: str | None, sim_preset: str | None, sim_pla
         from drivers.sim.presets import apply_preset
 
         base = apply_preset(base, sim_preset)
-    if sim_plants:
-        base = with_sim_plants(base, sim_plants)
+    if sim and (sim_plants or sim_faults):
+        base = with_sim(base, sim_plants, sim_faults)
     return base
 
 

@@ -16,7 +16,8 @@ from common.errors import NoAnswer
 
 __all__ = ["DEVICE_ANSWER_S", "confirm_stop", "devices_answer", "safe_state"]
 
-#: on hardware, every device the plan uses must have answered within this before the first step
+#: where devices answer in their own time (hardware), every device the plan uses must have answered
+#: within this before the first step
 DEVICE_ANSWER_S = 2.0
 
 Event = Callable[..., None]
@@ -24,11 +25,11 @@ Event = Callable[..., None]
 
 def devices_answer(rig: Any, used: set[str] | None, wait_until: Callable[[Callable[[], bool], float], bool],
                    timeout_s: float = DEVICE_ANSWER_S) -> None:
-    """On hardware, before the first step (and so before any operator prompt): every actuator the
-    plan uses (`used`; None: every actuator) has sent a status, or the run faults naming the silent
-    ones (a silent bus, a drive without power). Force sensors are checked by their own data watch
-    and by `Tare`."""
-    if rig.sim is not None:
+    """Where devices answer in their own time (hardware; the backend's `check_devices_answer`),
+    before the first step (and so before any operator prompt): every actuator the plan uses (`used`;
+    None: every actuator) has sent a status, or the run faults naming the silent ones (a silent bus,
+    a drive without power). Force sensors are checked by their own data watch and by `Tare`."""
+    if not rig.capabilities.check_devices_answer:
         return
     names = used if used is not None else set(rig.actuators)
     acts = rig.actuators
