@@ -91,8 +91,8 @@ def run(args) -> int:
                              # once its files sit where they stay (a completed --force rerun promoted
                              # out of the staging directory, the run it replaced forgotten first)
                              subscribers=[*(live.subscribers if live else []), Cataloguer(
-                                 args.catalog, replaces=out_dir / f"{name}.mcap" if staging is not None
-                                 else None)],
+                                 args.catalog, replaces=out_dir / f"{name}.mcap"
+                                 if staging is not None and out_dir is not None else None)],
                              promote_to=out_dir if staging is not None else None)
     except BaseException:
         assert target is not None or args.dry_run   # a log it left is catalogued (the Cataloguer)

@@ -36,7 +36,7 @@ import typing
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar, dataclass_transform
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar, cast, dataclass_transform
 
 from common.errors import ConfigError
 
@@ -382,10 +382,10 @@ def build_params(cls: type[P], values: Mapping[str, Any], who: str, where: str) 
     `who` and `where` the values are. A scalar given for a list parameter is a 1-list."""
     from models.schema import from_dict
 
-    twin = _schema_twin(cls)
+    twin = _schema_twin(cast(Any, cls))
     lists = {f.name for f in dataclasses.fields(twin) if f.metadata.get("is_list")}
     data = {k: ([v] if k in lists and not isinstance(v, (list, tuple)) else v) for k, v in values.items()}
-    done = from_dict(twin, data, f"{who} ({where})")
+    done: Any = from_dict(twin, data, f"{who} ({where})")
     try:   # the keys given (the others keep the schema's own defaults)
         return cls(**{k: getattr(done, k) for k in data})
     except (TypeError, ValueError) as exc:   # the schema's own __post_init__ checks
@@ -410,7 +410,7 @@ def _schema_twin(cls: type[Params]) -> type:
         is_list = origin in (list, tuple)
         item = (typing.get_args(tp) or (float,))[0] if is_list else tp
         if meta.get("choices"):
-            item = Literal[tuple(meta["choices"])]  # type: ignore[valid-type]
+            item = Literal[tuple(meta["choices"])]
         elif item in (int, float):
             lo, hi = meta.get("min"), meta.get("max")
             ranges = [r for r in (by_suffix(f.name, 1 if item is int else 1.0),   # the physical range
@@ -418,13 +418,13 @@ def _schema_twin(cls: type[Params]) -> type:
                                         unit=meta.get("unit") or unit_of(f.name))
                                   if lo is not None or hi is not None else None) if r is not None]
             if ranges:
-                item = Annotated[(item, *ranges)]  # type: ignore[valid-type]
+                item = Annotated[(item, *ranges)]
         full = Annotated[list[item], Length(1, 100_000)] if is_list else item  # type: ignore[valid-type]
         has_default = f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
         default: Any = dataclasses.field(default=None, metadata={"is_list": is_list}) if has_default \
             else dataclasses.field(metadata={"is_list": is_list})
         if has_default:   # the converter only needs to know the key may be left out
-            full = full | None  # type: ignore[operator]
+            full = full | None
         specs.append((f.name, full, default))
     return dataclasses.make_dataclass(f"{cls.__name__}Schema", specs, frozen=True, kw_only=True)
 
@@ -461,7 +461,7 @@ def read_values(exp: Experiment, module: Any | None = None, path: Path | None = 
     if module is None:
         module = sys.modules.get(getattr(exp.plan, "__module__", "") or "")
     if path is None and module is not None and getattr(module, "__file__", None):
-        path = Path(module.__file__)
+        path = Path(str(module.__file__))
     text, where = None, f"experiment {exp.name!r}"
     toml_path = None
     if path is not None:

@@ -11,6 +11,8 @@ averaged over the cycles; Fig 11: μ and f vs angle.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
@@ -54,7 +56,7 @@ def validate(p: FrictionParams) -> None:
                           f"models/params/notched.toml [friction_rig]: {exc}") from None
 
 
-def plan(p: dict, info):
+def plan(p: Any, info):
     W = p["mass_kg"] * G
     x0, x1 = p["start_mm"], p["start_mm"] + p["stroke_mm"]
     t_slide = p["stroke_mm"] / p["speed_mm_s"]

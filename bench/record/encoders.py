@@ -16,7 +16,7 @@ encoder                event kind      writes
 Attachment encoders (``metadata -> {name: bytes}``, `ATTACHMENT_ENCODERS`): ``layout.json`` (the
 Foxglove layout of the run's devices) and ``bench-nodes.dbc`` (the per-node DBC), both from the
 metadata's "bench_config". The CANopen nodes' EDS files come with the run's attachments
-(`bench.record.run_metadata.attachments`).
+(`bench.running.run_metadata.attachments`).
 """
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ import sys
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from bench import termination
 from bench.record.messages import EventMessage
@@ -56,6 +56,9 @@ from bench.running.steps import POLL_S, STEP_HANDLERS, MeasureFrame, StepContext
 from common.errors import NoAnswer, RunAborted, RunTerminated, SafetyFault, SafetyKind
 from common.events import MESSAGE, EventHub
 from common.jsonsafe import json_safe
+
+if TYPE_CHECKING:
+    from drivers.interfaces import RigApi
 
 __all__ = ["DEVICE_ANSWER_S", "Engine", "RunResult"]
 
@@ -72,8 +75,8 @@ class RunResult:
 class Engine:
     """Execute plans against `rig`.
 
-    rig: a `drivers.rig.Rig` (the `drivers.interfaces.Rig` contract plus its `safety` supervisor:
-    `trip`, `confirm_stop()`, `confirming`, `max_confirm_s`, `stop_report()`; `threaded`, `pump()`).
+    rig: any `drivers.interfaces.RigApi` (`drivers.rig.Rig` on every backend; the engine uses its
+    `safety` supervisor's `trip`, `confirm_stop()`, `confirming`, `max_confirm_s`, `stop_report()`).
     bus: the run's event stream the engine publishes on (default `rig.hub`; `common.events`):
     whoever records the run subscribes to it (`bench.running.events.attach_recorder`).
     progress: a bar over the plan on stderr (a `RunProgress` subscriber) and the steps' own bars.
@@ -84,7 +87,7 @@ class Engine:
     park: actuator → position (mm) to move to after an abort.
     """
 
-    def __init__(self, rig, *, bus: EventHub | None = None, progress: bool = True,
+    def __init__(self, rig: RigApi, *, bus: EventHub | None = None, progress: bool = True,
                  interactive: bool | None = None,
                  pause_handler: Callable[[Engine], str] | None = None,
                  park: Mapping[str, float] | None = None, measure_frame: MeasureFrame | None = None,

@@ -23,7 +23,7 @@
 
 The parts live in modules of their own: `bench.backends.compose` (opening the bench),
 `bench.running.rig_info` (what a plan may know; the config reduced to the plan's devices),
-`bench.running.measuring` (calibration and marker measurement), `bench.record.run_metadata` (the log's
+`bench.running.measuring` (calibration and marker measurement), `bench.running.run_metadata` (the log's
 metadata and attachments), `bench.running.events` (the bus's subscribers and documents).
 """
 
@@ -44,7 +44,6 @@ from bench.record import Recorder
 from bench.record.identity import new_identity
 from bench.record.messages import EventMessage
 from bench.record.outputs import promote
-from bench.record.run_metadata import attachments, calibration_json, run_metadata
 from bench.running.actions import MountFixture
 from bench.running.engine import Engine
 from bench.running.events import RunStart, RunStop, attach_recorder, attach_safety
@@ -52,6 +51,7 @@ from bench.running.measuring import camera_calibration, make_measurer
 from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config, with_sim
+from bench.running.run_metadata import attachments, calibration_json, run_metadata
 from common.errors import ConfigError
 from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
 from drivers.config import load_config, load_sim_config

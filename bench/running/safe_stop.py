@@ -58,8 +58,9 @@ def safe_state(rig: Any, reason: str, event: Event, *, park: Mapping[str, float]
                 act.move_to(pos, act.max_speed_mm_s)
 
             def parked() -> bool:
-                return all(not rig.actuators[n].state.moving
-                           and abs(rig.actuators[n].state.position_mm - p) <= 0.05 for n, p in park.items())
+                states = [(rig.actuators[n].state, p) for n, p in park.items()]
+                return all(st is not None and not st.moving and abs(st.position_mm - p) <= 0.05
+                           for st, p in states)
 
             if not rig.wait_until(parked, 60.0):
                 _say("warning: parking did not complete within 60 s")
