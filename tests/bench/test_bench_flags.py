@@ -40,13 +40,19 @@ def _parse(command: str, *flags: str) -> argparse.Namespace:
     return build_parser().parse_args([command, *COMMANDS[command], *flags])
 
 
+#: commands that read a bench config's file without opening any bench (`bench experiments NAME
+#: --config FILE`: the robot-bound values on that config's [robot]): --config, but no mode flag
+CONFIG_ONLY = {"experiments"}
+
+
 def test_every_command_with_bench_flags_is_checked_here():
     with_flags = {name for name, p in _subparsers().items() if "bench_modes" in p._defaults}
     assert with_flags == set(COMMANDS)
     for name, p in _subparsers().items():   # --sim / --config are nowhere else
         if name not in COMMANDS:
             opts = {o for a in p._actions for o in a.option_strings}
-            assert not opts & {"--sim", "--config", "--sim-config", "--replay"}, name
+            flags = {"--sim", "--sim-config", "--replay"} | (set() if name in CONFIG_ONLY else {"--config"})
+            assert not opts & flags, name
 
 
 @pytest.mark.parametrize("command", sorted(COMMANDS))
