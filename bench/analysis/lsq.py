@@ -8,13 +8,23 @@ problems with their own layer's helpers (`bench.experiments._common.nan_to_big`,
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from bench.experiments._descriptor import Problem
+
+class Problem(Protocol):
+    """What `solve` reads of a fit's problem (the experiments' `bench.experiments._descriptor.Problem`;
+    analysis sits below the experiments' layer, so it names only the fields)."""
+
+    @property
+    def residuals(self) -> Callable[[Any], Any]: ...
+    @property
+    def x0(self) -> Any: ...
+    @property
+    def x_scale(self) -> Any: ...
 
 __all__ = ["CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Solution", "diagnose", "finite", "solve"]
 
