@@ -19,6 +19,11 @@ config), bit 4 held until attained; `move_to` profile position (new set-point bi
 bit 5, cleared on the set-point acknowledge, statusword bit 12); `jog` profile velocity; `stop()` QUICK
 STOP (ramp at the configured deceleration, the drive stays powered in QUICK STOP ACTIVE; the next motion
 command re-enables, transition 16); `reset_fault()` FAULT RESET (bit 7 rising edge).
+Cyclic synchronous position (``mode = "csp"``, docs/canopen.md): `move_to` / `jog` plan a trajectory under
+the speed and acceleration limits (`drivers.canopen.csp.CspStream`) and every SYNC of the bus's producer
+(`drivers.canopen.sync`) sends its next target in RPDO 1 (modes of operation 8); 0x60C2 = the SYNC period,
+every TPDO on SYNC, the following error 0x60F4 watched. `stop()`, `disable()`, homing, a fault reset and a
+reboot end the stream.
 Trips: drive FAULT (with the last EMCY), homing error, plus `CanopenNode`'s heartbeat / NMT / EMCY ones.
 After a trip the safety layer confirms the stop from TPDO 1 and escalates (drivers/stop_confirm.py): QUICK
 STOP again, DISABLE VOLTAGE, the host's heartbeat off (the drive's consumer 0x1016 trips its fault

@@ -9,7 +9,8 @@ The drivers ask for objects by role (`Want`: index, subindex, the host's field n
 * a TPDO object the EDS does not allow in a PDO (``PDOMapping=0``) counts as missing; an RPDO object
   that cannot be mapped but can be written goes over SDO at each command (`PdoPlan.sdo`);
 * TPDOs are sent on their event timer (``0x1800+n:5``); a TPDO whose communication record has no
-  event timer is sent on SYNC (transmission type 1, `PdoPlan.sync_tpdos`: the host produces SYNC).
+  event timer is sent on SYNC (`PdoPlan.sync_tpdos`: every n-th SYNC of the bus's ``sync_period_ms``,
+  `CanopenNode.apply_plan`; the node is refused on a bus without SYNC).
 
 The same plan is what the driver writes to the node, what the log records (read back), and what the
 DBC of `bench dbc` describes.
