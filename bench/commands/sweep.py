@@ -49,6 +49,7 @@ def run(args) -> int:
     from bench.campaigns.sweep import parse_axis, plan_sweep, run_sweep, write_summary
     from bench.record.identity import identity_from_args
     from bench.record.outputs import check_output_dir
+    from common.errors import RunAborted
 
     bench_mode(args)   # the simulated bench only
     args.seed = 1 if args.seed is None else args.seed
@@ -62,7 +63,7 @@ def run(args) -> int:
     try:
         st = run_sweep(tasks, args.catalog, jobs=args.jobs, dask=where, progress=not args.no_progress
                        and sys.stderr.isatty(), resume=not args.no_resume)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RunAborted):   # Ctrl-C (--jobs 1: the point's run aborted by it)
         print("bench sweep: interrupted; the finished runs are catalogued: run the same command again to "
               "resume", file=sys.stderr)
         raise
