@@ -28,7 +28,7 @@ import copy
 import math
 import re
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -400,7 +400,7 @@ def node_dbc_text(config, *, bus: str | None = None, records: dict[str, dict] | 
     return text
 
 
-def node_dbc_attachment(metadata: dict) -> dict[str, bytes]:
+def node_dbc_attachment(metadata: Mapping[str, Any]) -> dict[str, bytes]:
     """{"bench-nodes.dbc": …} for a log whose metadata holds the run's "bench_config" tables.
 
     Empty when there is no bench config, or when it has buses reusing node ids (one DBC cannot

@@ -14,6 +14,7 @@ import pytest
 
 from common import errors
 from common.errors import BenchError, OutputError, SafetyFault, SafetyKind
+from common.events import EventHub
 from common.files import atomic_write, write_bytes_atomic, write_text_atomic
 from common.jsonsafe import json_safe
 
@@ -132,3 +133,43 @@ def test_atomic_write_replaces_whole_or_not_at_all(tmp_path):
 def test_atomic_write_names_the_file_and_why(tmp_path):
     with pytest.raises(OutputError, match=r"cannot write .*missing.*out\.txt"):
         write_text_atomic(tmp_path / "missing" / "out.txt", "x")
+
+
+def test_a_held_hub_hands_its_backlog_to_a_late_subscriber_in_order():
+    hub = EventHub()
+    early: list = []
+    hub.subscribe(early.append)
+    hub.hold(limit=3)
+    for i in range(2):
+        hub.emit("can", "/can/x/rx", float(i), i)
+    late: list = []
+    hub.subscribe(late.append, backlog=True)   # the two held, then live
+    hub.emit("state", "/s", 2.0, 2)
+    assert not hub.release()
+    hub.emit("state", "/s", 3.0, 3)
+    assert [e.payload for e in early] == [0, 1, 2, 3] and [e.payload for e in late] == [0, 1, 2, 3]
+    assert hub.subscribe(lambda e: None, backlog=True) and not hub.holding
+
+
+def test_a_full_backlog_stops_keeping_and_says_so():
+    hub = EventHub()
+    hub.hold(limit=2)
+    for i in range(5):
+        hub.emit("can", "/can/x/rx", float(i), i)
+    assert hub.subscribers == []   # nobody listens: nothing is built any more
+    got: list = []
+    hub.subscribe(got.append, backlog=True)
+    assert [e.payload for e in got] == [0, 1] and hub.release() is True
+
+
+def test_a_raising_subscriber_is_reported_not_raised():
+    hub = EventHub()
+    seen: list = []
+    hub.on_error = lambda cb, exc: seen.append(str(exc))
+
+    def bad(ev):
+        raise RuntimeError("boom")
+
+    hub.subscribe(bad)
+    hub.emit("message", "/events", 0.0, {})
+    assert seen == ["boom"]

@@ -25,22 +25,26 @@ from common.files import write_text_atomic
 
 
 def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: str | None = None,
-         identity: dict | None = None, sim_preset: str | None = None, overrides=None) -> dict:
+         identity: dict | None = None, sim_preset: str | None = None, overrides=None, catalog=None,
+         subscribers=()) -> dict:
     """One experiment of the demo → its result (an error as text). A run ended by a signal: in a pool
     worker a result, and the worker starts no further experiment; in the demo's own process the demo
     ends there (bench.campaigns.interrupt)."""
+    from bench.campaigns.catalog import Cataloguer
     from bench.campaigns.interrupt import busy, ended_by_signal, interrupted
     from bench.running.runner import run_experiment
 
     t0 = time.perf_counter()
     if interrupted():   # queued to this worker before the Ctrl-C: never started
         return {"name": name, "error": "not started: the demo was interrupted", "wall_s": 0.0}
+    subs = [*subscribers, *([Cataloguer(catalog)] if catalog is not False else [])]
     try:
         with busy():
             o = run_experiment(name, sim=True, config=config, seed=seed, out_dir=out_dir, demo=True,
                                progress=False, overrides=overrides, interactive=False,
                                print_fn=lambda *a: None, recorder_factory=recorder_factory,
-                               identity={**(identity or {}), "source": "demo"}, sim_preset=sim_preset)
+                               identity={**(identity or {}), "source": "demo"}, sim_preset=sim_preset,
+                               subscribers=subs)
     except BenchError as exc:
         if isinstance(exc, RunAborted):   # a signal ended the run
             ended_by_signal(exc)
@@ -62,7 +66,10 @@ def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: s
 def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = True,
                  names: list[str] | None = None, recorder_factory=None,
                  config: str | None = None, identity: dict | None = None, sim_preset: str | None = None,
-                 overrides: dict[str, Any] | None = None) -> list[dict]:
+                 overrides: dict[str, Any] | None = None, catalog=False, subscribers=()) -> list[dict]:
+    """Every experiment (or `names`) with its demo parameters (see the module docstring). Each run is
+    catalogued as it ends into `catalog` (a path, None: the default catalogue; False: none);
+    `subscribers` (in-process runs only, e.g. the live view's pacer) get each run's bus."""
     from bench.running.progress import progress_bar
 
     names = names or [n for n in experiments.names() if experiments.get(n).in_demo]
@@ -71,17 +78,18 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     results: dict[str, dict] = {}
     bar = progress_bar(total=len(todo), desc="demo", unit="experiment", disable=not progress)
     over = overrides or {}
-    if jobs <= 1 or recorder_factory is not None:  # a live view (bench demo --live): in this process
+    if jobs <= 1 or recorder_factory is not None or subscribers:  # a live view: in this process
         for n in todo:
             results[n] = _one(n, str(out_dir), seed, recorder_factory=recorder_factory, config=config,
-                              identity=identity, sim_preset=sim_preset, overrides=over.get(n))
+                              identity=identity, sim_preset=sim_preset, overrides=over.get(n),
+                              catalog=catalog, subscribers=subscribers)
             bar.update(1)
     else:
         from bench.campaigns.interrupt import worker_init
 
         with ProcessPoolExecutor(max_workers=jobs, initializer=worker_init) as pool:
             futs = {pool.submit(_one, n, str(out_dir), seed, config=config, identity=identity,
-                                sim_preset=sim_preset, overrides=over.get(n)): n
+                                sim_preset=sim_preset, overrides=over.get(n), catalog=catalog): n
                     for n in todo}
             try:
                 for f in as_completed(futs):

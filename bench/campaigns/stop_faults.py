@@ -196,6 +196,7 @@ def run_one(run: StopRun, out_dir: Path | None = None) -> StopResult:
     from bench.backends.compose import open_bench
     from bench.record import Recorder, open_log
     from bench.running.engine import Engine, RunAborted, SafetyFault  # as the engine names them
+    from bench.running.events import record_rig
     from bench.running.plan import Home, Move, Wait
 
     rng = random.Random(f"{run.label}")
@@ -211,8 +212,8 @@ def run_one(run: StopRun, out_dir: Path | None = None) -> StopResult:
                                                               fw.moving)))
     path = out_dir / f"{run.label.replace('/', '-')}.mcap"
     rec = Recorder(path, metadata={"stop_campaign": run.label}, flush_thread=False, fsync_on_close=False)
-    rig.subscribe(rec.on_rig_event)
-    engine = Engine(rig, recorder=rec, progress=False, interactive=False)
+    detach = record_rig(rig, rec)   # the recorder and the safety subscriber on the rig's bus
+    engine = Engine(rig, progress=False, interactive=False)
     armed: dict[str, float] = {}
 
     def arm() -> None:
@@ -252,6 +253,7 @@ def run_one(run: StopRun, out_dir: Path | None = None) -> StopResult:
             res.outcome = f"error {type(exc).__name__}"
             res.failures.append(f"run failed: {exc}")
         finally:
+            detach()
             rec.close()
         t_closed = clock.now()
         closed_moving = fw.moving

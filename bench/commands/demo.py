@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from bench.backends.modes import add_bench_arguments, bench_mode
+
 #: part 2 of the demo: calibrate-then-score on this sim preset (drivers/sim/presets.py), with the
 #: experiments whose TOML has a [calibration_demo] table of parameter overrides
 DEFAULT_CALIBRATION_PRESET = "miscalibrated"
@@ -28,15 +30,13 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace the demo that --out DIR holds, once the new demo completes (until then "
                         "it runs in a hidden directory beside DIR, and DIR is untouched)")
-    p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
     from bench.live.cli import add_live_arguments
 
     add_live_arguments(p)  # with --live the experiments run one after the other, in this process
-    p.add_argument("--config", metavar="FILE",
-                   help="the bench config whose devices are simulated, in both parts (default "
-                        "drivers/bench.sim.toml; e.g. drivers/bench.cia402.sim.toml: every device on "
-                        "CANopen)")
+    # the simulated bench only (--sim implied): --config FILE simulates FILE's devices in both parts,
+    # e.g. drivers/bench.cia402.sim.toml (every device on CANopen)
+    add_bench_arguments(p, modes=("sim",), default="sim", exclude=("--fixture", "--sim-preset"))
     from bench.campaigns.catalog import add_catalog_arg
     from bench.record.identity import add_identity_args
 
@@ -95,6 +95,8 @@ def run(args) -> int:
     from bench.campaigns.catalog import forget_logs
     from bench.record.outputs import OutputError, check_output_dir, replace_dir, staging_dir
 
+    bench_mode(args)   # the demo runs on the simulated bench only
+    args.seed = 1 if args.seed is None else args.seed
     if args.calibration_preset != "none":
         from drivers.sim.presets import preset
 
@@ -158,11 +160,12 @@ def _run_demo(out: Path, args) -> tuple[bool, dict]:
         print()
     print(f"running the eight experiments on the simulated bench (seed {args.seed}) → {out}/", flush=True)
     try:
-        kw = {"recorder_factory": live.factory} if live else {}
+        kw = {"recorder_factory": live.factory, "subscribers": live.subscribers} if live else {}
         if args.config:
             kw["config"] = args.config  # e.g. every device on CANopen
         results = run_campaign(out, seed=args.seed, jobs=args.jobs, progress=True,  # plain lines off a tty
-                               identity=identity_from_args(args, source="demo"), **kw)
+                               # catalogued once the files sit where they stay (catalogue_campaign)
+                               identity=identity_from_args(args, source="demo"), catalog=False, **kw)
     finally:
         if live:
             live.close()

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from common.errors import ConfigError
+from bench.backends.modes import add_bench_arguments, bench_config
 from common.files import write_bytes_atomic
 
 
@@ -15,7 +13,8 @@ def register(sub) -> None:
                     "for exactly the devices of the config: camera image with marker overlay, "
                     "forces, actuator positions, IMU attitude, measured shape, events and commands. Every "
                     "log carries the layout of its own devices (attachment layout.json). See docs/live.md.")
-    p.add_argument("--config", metavar="FILE", help="bench config (TOML; default the simulated bench)")
+    add_bench_arguments(p, modes=("hardware", "sim"), default="sim",   # default: the simulated bench's
+                        exclude=("--seed", "--fixture", "--sim-preset"))
     p.add_argument("-o", "--output", metavar="FILE", default="layout.json",
                    help="output (default layout.json); an existing file is refused unless --force")
     from bench.record.outputs import add_force_arg
@@ -27,12 +26,9 @@ def register(sub) -> None:
 def run(args) -> int:
     from bench.record.layout import layout_for, layout_json, panel_ids
     from bench.record.outputs import check_output_file
-    from drivers.config import load_config, load_sim_config
 
-    if args.config is not None and not Path(args.config).is_file():
-        raise ConfigError(f"bench config {args.config} not found")
     out = check_output_file(args.output, "-o layout file", force=args.force)
-    cfg = load_config(args.config) if args.config else load_sim_config()
+    cfg = bench_config(args)
     write_bytes_atomic(out, layout_json(cfg))
     panels = panel_ids(layout_for(cfg)["layout"])
     print(f"{out}: {len(panels)} panels ({', '.join(panels)})")

@@ -11,7 +11,7 @@ import numpy as np
 
 import vision
 from bench.running.plan import ImageResult
-from bench.running.preflight import RigInfo
+from bench.running.rig_info import RigInfo
 from common.errors import ConfigError
 from vision.plane import plane_to_robot_mm
 

@@ -1,16 +1,50 @@
-"""What a plan may know of the bench before and while it runs (`bench.running.preflight.RigInfo`), and the
-bench config reduced to the devices a plan uses (the simulated bench then emulates only those)."""
+"""What a plan may know of the bench before and while it runs (`RigInfo`, `ActuatorInfo`), and the
+bench config reduced to the devices a plan uses (the simulated bench then emulates only those), or
+with swept plant truths and injected faults (`with_sim`)."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from bench.running.preflight import ActuatorInfo, RigInfo
 from common.jsonsafe import json_safe
+from models.robot import robot_tables
+
+
+@dataclass(frozen=True)
+class ActuatorInfo:
+    name: str
+    limits_mm: tuple[float, float]
+    max_speed_mm_s: float
+    position_mm: float = 0.0
+    home_speed_mm_s: float | None = None
+    #: the axial force the drive can push with (N; it stalls above); inf: not stated
+    max_force_n: float = math.inf
+
+
+@dataclass(frozen=True)
+class RigInfo:
+    """What a plan and its checks may know about the bench (no live devices)."""
+
+    actuators: Mapping[str, ActuatorInfo]
+    loadcells: Mapping[str, float | None]  # name → capacity (N) or None
+    tension: float | None | bool = False  # False: no tension sensor; else capacity (N) or None
+    camera: bool = False
+    imu: bool = False
+    sim: bool = False
+    config_path: str = "<config>"
+    camera_frame: Mapping[str, Any] = field(default_factory=dict)  # base_mm, base_axis_plane, up_plane
+    extra: Mapping[str, Any] = field(default_factory=dict)  # fixture geometry etc. from the config
+    #: the robot description (`models.robot`: the prototypes with the config's [robot]); {}: not known
+    robot: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def has_tension(self) -> bool:
+        return self.tension is not False
 
 
 def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
@@ -39,7 +73,7 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
                    imu=rig.imu is not None, sim=is_sim,
                    config_path=str((cfg.path if cfg is not None else None) or "<sim config>"),
                    camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {},
-                   robot=_robot(cfg))
+                   robot=robot_of(cfg))
 
 
 def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
@@ -54,14 +88,14 @@ def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=cfg.camera is not None,
                    imu=cfg.imu is not None, sim=sim, config_path=str(cfg.path or "<sim config>"),
                    camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {},
-                   robot=_robot(cfg))
+                   robot=robot_of(cfg))
 
 
-def _robot(cfg) -> dict:
-    """The robot description of the bench (`models.robot`), for plans that need its geometry."""
-    from bench.running.run_metadata import model_param_sets
-
-    return model_param_sets(cfg)
+def robot_of(cfg=None) -> dict:
+    """The robot description of a bench config (raw TOML tables: the papers' prototypes with the
+    config's [robot] overrides, `models.robot`): what plans, the experiments' robot-bound
+    parameters and the log's ``model_params`` (the analyses' models) read."""
+    return robot_tables(getattr(cfg, "robot", None) or {}, str(getattr(cfg, "path", None) or "<config>"))
 
 
 def _capacity(sensor_cfg) -> float | None:
@@ -100,6 +134,7 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
             sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
 
     return cfg.variant(f"devices of {label}", edit)
+
 
 def with_sim(base, plants: dict | None = None, faults=()):
     """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants` and the

@@ -9,10 +9,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from bench.record.messages import ExperimentInfo, RunInfo
-from bench.running.preflight import Preflight, RigInfo
+from bench.running.preflight import Preflight
+from bench.running.rig_info import RigInfo, robot_of
 from common.jsonsafe import json_safe
 from drivers.config import DBC_PATH
-from models.robot import robot_tables
 
 if TYPE_CHECKING:
     from vision.calibration import Calibration
@@ -23,12 +23,6 @@ def calibration_json(cal: Calibration | None) -> dict | None:
     if cal is None:
         return None
     return json_safe(cal.to_dict())
-
-
-def model_param_sets(cfg=None) -> dict:
-    """The robot description the run's models read (raw TOML tables, for the log's metadata): the
-    papers' prototypes with the bench config's [robot] overrides (`models.robot`)."""
-    return robot_tables(getattr(cfg, "robot", None) or {}, str(getattr(cfg, "path", None) or "<config>"))
 
 
 def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Preflight, seed: int,
@@ -42,7 +36,7 @@ def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Prefli
             source=exp.source.to_json() if exp.source is not None else None).to_json(),
         "bench_config": config_dict(rig.config),
         "calibration": calibration or {},
-        "model_params": model_param_sets(rig.config),
+        "model_params": robot_of(rig.config),
         "run": RunInfo(seed=seed, sim=caps.mode == "sim", planned_steps=len(checked.steps),
                        estimated_s=checked.duration_s, sim_notes=list(caps.notes)).to_json(),
         "truth": caps.truth() if caps.truth is not None else {},

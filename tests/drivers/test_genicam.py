@@ -10,10 +10,10 @@ import pytest
 
 from bench.record import Recorder, open_log
 from common.errors import ConfigError
+from common.events import EventHub
 from drivers.camera import Camera
 from drivers.clock import VirtualClock
 from drivers.config import CameraConfig
-from drivers.events import EventHub
 
 
 def _aravis():
@@ -36,7 +36,7 @@ def test_fake_genicam_camera_frames_and_metadata_in_the_log(tmp_path):
     clock = VirtualClock(start_s=1767225600.0)
     path = tmp_path / "cam.mcap"
     with Recorder(path, flush_thread=False) as rec:
-        hub.subscribe(rec.on_rig_event)
+        hub.subscribe(rec.on_event)
         cam = Camera(cfg, backend, clock, hub)
         try:
             frames = []

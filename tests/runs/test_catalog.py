@@ -171,7 +171,12 @@ def test_demo_campaign_runs_and_fits_are_catalogued(tmp_path):
 
     out = tmp_path / "demo"
     results = run_campaign(out, names=["spring-calibration"], jobs=1, progress=False,
-                           identity={"operator": "demo-op", "tags": {"kind": "demo"}})
+                           identity={"operator": "demo-op", "tags": {"kind": "demo"}},
+                           catalog=tmp_path / "c.sqlite")
+    with Catalog(tmp_path / "c.sqlite") as c:   # catalogued inside the run's pipeline, as it ended
+        (r,) = c.query(where=["kind=demo"])
+        assert r["log_path"] == str((out / "spring-calibration.mcap").resolve())
+        assert "ks" not in str(r["fits"])   # the demo's own fit comes next
     fits = run_fits(out, results)
     assert catalogue_campaign(out, tmp_path / "c.sqlite")
     with Catalog(tmp_path / "c.sqlite") as c:
