@@ -18,11 +18,11 @@ from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from common.errors import SafetyFault
+from common.events import EventHub, RigEvent
 from drivers.actuator import ActuatorState
 from drivers.camera import Frame
 from drivers.clock import Clock
 from drivers.config import BenchConfig
-from drivers.events import RigEvent
 from drivers.force import ForceState
 from drivers.safety import SafetySupervisor
 
@@ -178,8 +178,12 @@ class RigApi(Protocol):
 
     def wait_until(self, pred: Callable[[], bool], timeout_s: float) -> bool: ...
 
+    @property
+    def hub(self) -> EventHub:
+        """The rig's event stream (`common.events`): the run's bus, which the engine publishes on too."""
+
     def subscribe(self, cb: Callable[[RigEvent], None], *, startup: bool = False) -> Callable[[], None]:
-        """``startup=True``: the frames since the buses opened first (the devices' start-up)."""
+        """``startup=True``: the events since the rig started opening first (the devices' start-up)."""
 
     @property
     def notes(self) -> list[str]:

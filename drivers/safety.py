@@ -34,9 +34,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from common.errors import NoAnswer, SafetyFault, SafetyKind
+from common.events import EventHub
 from drivers.clock import Clock
 from drivers.config import SafetyConfig
-from drivers.events import EventHub
 from drivers.stop_confirm import CONFIRM_MARGIN_S, Drive, Stage, StopRound
 
 __all__ = ["CONFIRM_MARGIN_S", "Drive", "SafetySupervisor", "Stage"]

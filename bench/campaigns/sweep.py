@@ -139,7 +139,6 @@ def check_point(name: str, point: dict, demo: bool, robot: dict | None = None) -
         except ConfigError as exc:
             raise ConfigError(f"{exc} (the plant truth of experiment {name!r})") from None
 
-
 def point_key(name: str, point: dict, seed: int, demo: bool, config: str | None = None) -> str:
     """What makes two sweep runs the same run: experiment, parameter values, seed, demo set (and the
     bench config simulated, when not the shipped one)."""

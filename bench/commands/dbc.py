@@ -5,9 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from bench.backends.modes import add_bench_arguments, bench_config
 from common.errors import ConfigError
 from common.files import write_text_atomic
-from drivers.config import SIM_CONFIG_PATH, load_config
 from drivers.protocol import node_database, node_dbc_text
 
 
@@ -25,9 +25,7 @@ def register(sub) -> None:
                     "description as bench-nodes.dbc, for the devices its run used (a run simulates only "
                     "those: fewer messages than the whole config) and from the mapping the nodes were "
                     "given as read back.")
-    g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--config", metavar="FILE", help="bench config TOML (see drivers/bench.example.toml)")
-    g.add_argument("--sim", action="store_true", help=f"the simulated bench (drivers/{SIM_CONFIG_PATH.name})")
+    add_bench_arguments(p, modes=("hardware", "sim"), exclude=("--seed", "--fixture", "--sim-preset"))
     p.add_argument("-o", "--output", metavar="FILE", required=True,
                    help="the DBC to write (e.g. bench-nodes.dbc)")
     p.add_argument("--bus", metavar="NAME",
@@ -45,7 +43,7 @@ def run(args) -> int:
     if out.suffix.lower() != ".dbc":
         raise ConfigError(f"-o {out}: the output must be a .dbc file")
     check_output_file(out, "-o DBC file", force=args.force)
-    cfg = load_config(SIM_CONFIG_PATH if args.sim else args.config)
+    cfg = bench_config(args)
     text = node_dbc_text(cfg, bus=args.bus)
     write_text_atomic(out, text)   # a finished file or none: never a half-written DBC
     n = len(node_database(cfg, bus=args.bus).messages)

@@ -45,7 +45,7 @@ if TYPE_CHECKING:
     from bench.analysis.score import Scores
     from bench.experiments._common import RunLog
     from bench.running.plan import Plan
-    from bench.running.preflight import RigInfo
+    from bench.running.rig_info import RigInfo
 
 __all__ = ["Experiment", "FitModel", "FitParameter", "ParamSpec", "Params", "Problem", "Source", "param"]
 
@@ -233,7 +233,7 @@ class FitModel:
     """What `bench fit --model NAME --params a,b` fits to a log of an experiment.
 
     `params`: command-line name → `FitParameter`; `problem(run, keys, shape_model=...)` builds
-    the least-squares `bench.analysis.fit.Problem` of the chosen parameters (`keys`, the
+    the least-squares `bench.analysis.lsq.Problem` of the chosen parameters (`keys`, the
     `FitParameter`s in the order asked for) from the log's data."""
 
     name: str

@@ -11,16 +11,16 @@ The engine iterates the plan, runs each step through the handler registered for 
   marks, prompts, settling, ...); the handlers' messages (``/capture``, ``/markers``,
   ``/shape/measured``, ``/camera/markers``, ``/truth``) go out through `publish`. Device traffic
   comes from the rig.
-* **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`), a recorder
-  error or any other failure → every actuator stops, the run is marked
-  faulted, the fault is recorded, the log is closed, and the error is
-  re-raised with what happened (non-zero exit in the CLI). After a trip or an
-  abort the engine keeps recording until the safety layer has seen every drive
-  at rest (or gone through its escalation and the drives' watchdog time:
-  drivers/stop_confirm.py), then records the final state (``stop_confirmed`` /
-  ``stop_escalated`` on /events). A recorder failure stops the motion from the recorder's
-  `on_error`, on the failure itself. On hardware, every device the plan uses
-  must answer before the first step (a silent bus faults before any prompt).
+* **Safety.** A rig fault (`SafetyFault`, raised by `rig.wait`) or any other
+  failure → every actuator stops, the run is marked faulted, the fault is
+  recorded, and the error is re-raised with what happened (non-zero exit in the
+  CLI). After a trip or an abort the engine keeps recording until the safety
+  layer has seen every drive at rest (or gone through its escalation and the
+  drives' watchdog time: drivers/stop_confirm.py), then records the final state
+  (``stop_confirmed`` / ``stop_escalated`` on /events; `bench.running.safe_stop`). A failed recorder is such
+  a rig fault: its failure is an event on the bus that the safety subscriber acts
+  on (`bench.running.events`), on the failure itself. On hardware, every device
+  the plan uses must answer before the first step (a silent bus faults before any prompt).
 * **Pause/abort.** SIGINT once asks for a pause before the next step (after a
   move started without waiting has ended; motion stopped, log consistent);
   SIGINT again aborts — also out of the pause or an operator prompt at once.
@@ -43,44 +43,32 @@ import sys
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from bench import termination
 from bench.record.messages import EventMessage
 from bench.running.plan import Checkpoint, Step
-from bench.running.preflight import Preflight, RigInfo, describe, iterate
-from bench.running.steps import (
-    LONG_STEP_S,
-    POLL_S,
-    STEP_HANDLERS,
-    MeasureFrame,
-    StepContext,
-    StepHandler,
-    find_handler,
-    register_step,
-)
-from common.errors import NoAnswer, RecordingError, RunAborted, RunTerminated, SafetyFault
+from bench.running.preflight import Preflight, describe, iterate
+from bench.running.progress import RunProgress
+from bench.running.rig_info import RigInfo
+from bench.running.safe_stop import DEVICE_ANSWER_S, devices_answer, safe_state
+from bench.running.steps import POLL_S, STEP_HANDLERS, MeasureFrame, StepContext, StepHandler, find_handler
+from common.errors import NoAnswer, RunAborted, RunTerminated, SafetyFault, SafetyKind
+from common.events import MESSAGE, EventHub
 from common.jsonsafe import json_safe
 
 if TYPE_CHECKING:
-    from bench.record.recorder import Recorder
     from drivers.interfaces import RigApi
 
-__all__ = ["DEVICE_ANSWER_S", "LONG_STEP_S", "POLL_S", "STEP_HANDLERS", "Engine", "RunResult", "StepContext",
-           "register_step"]
-
-#: on hardware, every device the plan uses must have answered within this before the first step
-DEVICE_ANSWER_S = 2.0
+__all__ = ["DEVICE_ANSWER_S", "Engine", "RunResult"]
 
 
 @dataclass
 class RunResult:
-    log_path: Path
+    """A plan run to its end: the steps done, the bench-clock duration, the engine's events."""
+
     steps_done: int
     duration_s: float
-    faulted: bool = False
-    aborted: bool = False
     events: list[dict] = field(default_factory=list)
 
 
@@ -89,7 +77,9 @@ class Engine:
 
     rig: any `drivers.interfaces.RigApi` (`drivers.rig.Rig` on every backend; the engine uses its
     `safety` supervisor's `trip`, `confirm_stop()`, `confirming`, `max_confirm_s`, `stop_report()`).
-    recorder: a `bench.record.recorder.Recorder` (or None: no log).
+    bus: the run's event stream the engine publishes on (default `rig.hub`; `common.events`):
+    whoever records the run subscribes to it (`bench.running.events.attach_recorder`).
+    progress: a bar over the plan on stderr (a `RunProgress` subscriber) and the steps' own bars.
     interactive: operator prompts read stdin (default: stdin is a terminal).
     pause_handler(engine) -> "resume" | "abort": called before the next step after a pause
     request (default: ask on stdin; without a terminal SIGINT aborts instead of pausing;
@@ -97,13 +87,13 @@ class Engine:
     park: actuator → position (mm) to move to after an abort.
     """
 
-    def __init__(self, rig: RigApi, *, recorder: Recorder | None = None, progress: bool = True,
+    def __init__(self, rig: RigApi, *, bus: EventHub | None = None, progress: bool = True,
                  interactive: bool | None = None,
                  pause_handler: Callable[[Engine], str] | None = None,
                  park: Mapping[str, float] | None = None, measure_frame: MeasureFrame | None = None,
                  info: RigInfo | None = None):
         self.rig = rig
-        self.rec = recorder
+        self.bus: EventHub = bus if bus is not None else rig.hub
         self.progress = progress
         self.interactive = sys.stdin.isatty() if interactive is None else interactive
         self.pause_handler = pause_handler or _default_pause_handler
@@ -118,15 +108,9 @@ class Engine:
         self._blocked = False
         self.events: list[dict] = []
         self.step_index = -1
-        self._bar: Any = None
         self.handlers: dict[type, StepHandler] = dict(STEP_HANDLERS)
         #: what every step handler gets (bench.running.steps.StepContext)
         self.context = StepContext(self)
-        self.recorder_failed_t: float | None = None
-        self._chained_on_error: Callable[[RecordingError], None] | None = None
-        if recorder is not None:  # a failed recorder stops the motion on the failure itself
-            self._chained_on_error = recorder.on_error
-            recorder.on_error = self.on_recorder_error
 
     # ----------------------------------------------------------------- signals
     def handle_sigint(self, signum=None, frame=None) -> None:
@@ -165,39 +149,12 @@ class Engine:
 
     # ----------------------------------------------------------------- recording
     def publish(self, kind: str, topic: str, t_s: float, payload: Any) -> None:
-        """Record one item of the run: kind "message" (a JSON payload on `topic`) or "annotations"
-        (annotation groups over the camera image, `Recorder.write_annotation_groups`)."""
-        if self.rec is None:
-            return
-        if kind == "annotations":
-            self.rec.write_annotation_groups(topic, t_s, payload)
-        else:
-            self.rec.write(topic, payload, t_s)
-        self._check_recorder()
+        """Put one item of the run on its bus (`common.events`: "message", "annotations", ...)."""
+        self.bus.emit(kind, topic, t_s, payload)
 
     def write(self, topic: str, payload: dict) -> None:
-        """Record `payload` (made JSON-able) on `topic` at the rig clock's time."""
-        self.publish("message", topic, self.rig.clock.now(), json_safe(payload))
-
-    def on_recorder_error(self, err: RecordingError) -> None:
-        """The recorder's `on_error` (full disk, I/O error): stop every actuator now — from the
-        thread that saw the failure, not at the engine's next poll — and make the run fault."""
-        t = self.rig.clock.now()
-        if self.recorder_failed_t is None:
-            self.recorder_failed_t = t
-            try:
-                self.rig.safety.trip("recorder", f"recording failed: {err}", device="recorder")
-            except Exception as exc:  # noqa: BLE001 - the run faults on the recorder error anyway
-                _say(f"warning: stopping after the recorder failure failed: {exc}")
-            _say(f"recording failed at {t:.3f} s: STOP sent to every actuator ({err})")
-        if self._chained_on_error is not None:
-            self._chained_on_error(err)
-
-    def _check_recorder(self) -> None:
-        """A failed recorder is a fault: the run must not go on unrecorded."""
-        err = self.rec.error if self.rec is not None else None
-        if err is not None:
-            raise SafetyFault("recorder", f"recording failed: {err}", t_s=self.rig.clock.now())
+        """Publish `payload` (made JSON-safe) as a message on `topic` at the rig clock's time."""
+        self.publish(MESSAGE, topic, self.rig.clock.now(), json_safe(payload))
 
     def event(self, event: str, text: str = "", **data: Any) -> None:
         """Record an event on /events (schema bench.Event: kind, step, text + fields)."""
@@ -214,22 +171,20 @@ class Engine:
                 self.handler_for(t)
         t0 = self.rig.clock.now()
         old_handlers = self._install_signals()
-        self._bar = _tqdm(total=n_steps, desc=name, unit="step", disable=not self.progress)
+        bar = RunProgress() if self.progress else None
+        off_bar = self.bus.subscribe(bar) if bar is not None else None
         done = 0
         try:
             self.event("run_start", experiment=name, planned_steps=n_steps,
                        estimated_s=None if checked is None else checked.duration_s)
-            self._devices_answer(checked)
+            devices_answer(self.rig, checked.used.get("actuator", set()) if checked is not None else None,
+                           self.context.wait_until)
             for _step in iterate(plan, self._execute_and_respond):
                 done += 1
-                self._bar.update(1)
             self.step_index = -1
-            self._bar.total = done       # a data-dependent plan may take fewer steps than planned
-            self._bar.refresh()
             duration_s = self.rig.clock.now() - t0
             self.event("run_end", steps=done, duration_s=duration_s)
-            return RunResult(Path(self.rec.path if self.rec is not None else ""), done, duration_s,
-                             events=self.events)
+            return RunResult(done, duration_s, events=self.events)
         except RunAborted as exc:
             self._safe_state("abort", park=not isinstance(exc, RunTerminated))
             self._try_event("run_aborted", steps=done,
@@ -239,8 +194,9 @@ class Engine:
             self._safe_state(f"fault: {exc}", park=False)
             self._try_event("run_faulted", fault_kind=exc.kind, device=exc.device, message=str(exc))
             where = f"step {self.step_index}" if self.step_index >= 0 else "start"
-            if self.recorder_failed_t is not None or exc.kind == "recorder":
-                t_stop = self.recorder_failed_t if self.recorder_failed_t is not None else exc.t_s
+            failed = next((f for f in [exc, *self.rig.faults] if f.kind == SafetyKind.RECORDER), None)
+            if failed is not None:
+                t_stop = failed.t_s if failed.t_s is not None else self.rig.clock.now()
                 kept = (f"all actuators stopped at {t_stop:.3f} s on the recorder's failure (not in the "
                         "log: it stopped recording); the log holds only what was flushed before it")
             else:
@@ -254,82 +210,21 @@ class Engine:
                             message=f"{type(exc).__name__}: {exc}")
             raise
         finally:
-            self._bar.close()
+            if off_bar is not None and bar is not None:
+                off_bar()
+                bar.close()
             self._restore_signals(old_handlers)
 
     def _try_event(self, event: str, **data) -> None:
         try:
             self.event(event, **data)
-        except Exception:  # the recorder itself may be what failed
+        except Exception:  # noqa: BLE001 - the run's end is recorded where it still can be
             pass
 
     def _safe_state(self, reason: str, *, park: bool) -> None:
-        """STOP every actuator and confirm it (drivers/stop_confirm.py: the escalation included), then
-        the park moves if asked and nothing faulted."""
-        try:
-            self.rig.stop_all(reason)
-        except Exception as exc:  # pragma: no cover - best effort on a broken rig
-            _say(f"warning: stop_all failed: {exc}")
-        self._confirm_stop()
-        if park and self.park and not self.rig.faults:
-            try:
-                for name, pos in self.park.items():
-                    act = self.rig.actuators[name]
-                    act.move_to(pos, act.max_speed_mm_s)
-                def parked() -> bool:
-                    states = [(self.rig.actuators[n].state, p) for n, p in self.park.items()]
-                    return all(st is not None and not st.moving and abs(st.position_mm - p) <= 0.05
-                               for st, p in states)
-
-                if not self.rig.wait_until(parked, 60.0):
-                    _say("warning: parking did not complete within 60 s")
-            except Exception as exc:
-                _say(f"warning: parking failed: {exc}")
-                self.rig.stop_all("park failed")
-
-    def _devices_answer(self, checked: Preflight | None, timeout_s: float = DEVICE_ANSWER_S) -> None:
-        """Where devices answer in their own time (hardware; the backend's `check_devices_answer`),
-        before the first step (and so before any operator prompt): every actuator the plan uses has
-        sent a status, or the run faults naming the silent ones (a silent bus, a drive without
-        power). Force sensors are checked by their own data watch and by `Tare`."""
-        if not self.rig.capabilities.check_devices_answer:
-            return
-        names = checked.used.get("actuator", set()) if checked is not None else set(self.rig.actuators)
-        acts = self.rig.actuators
-        devices = [(f"actuator {n!r}", acts[n]) for n in sorted(names) if n in acts]
-        if not devices or self.context.wait_until(lambda: all(d.state is not None for _, d in devices),
-                                                  timeout_s):
-            return
-        silent = [what for what, d in devices if d.state is None]
-        raise NoAnswer("device", f"no answer within {timeout_s:g} s from {', '.join(silent)} (before "
-                          "anything moved or was asked): check the power, the bus (interface, channel, "
-                          "bitrate) and the node ids; `bench devices --config FILE` lists them",
-                          device=None, t_s=self.rig.clock.now())
-
-    def _confirm_stop(self, limit_s: float = 10.0) -> None:
-        """Let time pass (and keep recording) until the safety layer has seen every drive at rest after
-        the STOP, or has gone through its escalation and the drives' watchdog time (drivers/stop_confirm.py;
-        at most the escalation's own bound, at least `limit_s`); then record the drives' final state."""
-        safety = self.rig.safety
-        clock = self.rig.clock
-        t0 = clock.now()
-        try:
-            safety.confirm_stop()   # an abort's STOP (a trip's is being confirmed already)
-            end = t0 + max(limit_s, safety.max_confirm_s + 1.0)
-            while safety.confirming and clock.now() < end:
-                if not (self.rig.threaded or clock.virtual):
-                    self.rig.pump()      # a rig without threads is serviced by its caller
-                clock.sleep(0.01)
-        except Exception as exc:  # noqa: BLE001 - best effort on a broken rig
-            _say(f"warning: confirming the stop failed: {exc}")
-        report = {**safety.stop_report(), "waited_s": clock.now() - t0}
-        if report["escalations"]:
-            state = "confirmed at rest" if report["confirmed"] else "NOT confirmed: check the drives"
-            _say(f"the stop was not confirmed within the braking time, escalated: "
-                 f"{', '.join(report['escalations'])} ({state})")
-            self._try_event("stop_escalated", **report)
-        else:
-            self._try_event("stop_confirmed", **report)
+        """STOP every actuator, keep recording until the stop is confirmed, then park if asked
+        (`bench.running.safe_stop`)."""
+        safe_state(self.rig, reason, self._try_event, park=self.park if park else None)
 
     def _install_signals(self):
         if threading.current_thread() is not threading.main_thread():
@@ -346,14 +241,13 @@ class Engine:
                 signal.signal(sig, h)
 
     def check(self) -> None:
-        """Raise what must end the run now: an abort, a rig fault, a failed recorder."""
+        """Raise what must end the run now: an abort, a rig fault (a failed recorder is one)."""
         if self.abort_requested:
             if self.terminated:
                 raise RunTerminated("run terminated (SIGTERM); actuators stopped, log closed")
             raise RunAborted("run aborted by the operator (Ctrl-C); actuators stopped")
         if self.rig.faults:
             raise self.rig.faults[0]
-        self._check_recorder()
 
     def _execute_and_respond(self, step: Step) -> Any:
         self.step_index += 1
@@ -427,8 +321,4 @@ def _say(msg: str) -> None:
     print(f"bench: {msg}", file=sys.stderr, flush=True)
 
 
-def _tqdm(**kw):
-    """The run's bar: tqdm on a terminal, plain lines otherwise (`bench.running.progress`)."""
-    from bench.running.progress import progress_bar
 
-    return progress_bar(leave=True, plain=True, **kw)

@@ -15,10 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.errors import ConfigError, ProtocolError
+from common.events import EventHub
 from drivers.can_link import CanLink, Codec, DeviceStats
 from drivers.clock import VirtualClock
 from drivers.config import DBC_PATH
-from drivers.events import EventHub
 
 
 def test_dbc_loads_strict_without_warnings():
@@ -228,6 +228,7 @@ _frames = st.lists(st.tuples(
 def test_fuzzed_frames_never_crash_never_pass_bad_values(frames):
     """Random ids and payloads: no exception escapes, every accepted reading is within the DBC ranges,
     and every frame is accounted for (accepted, unknown, ignored or protocol error)."""
+    from drivers.backend import HardwareBackend
     from drivers.config import parse_config
     from drivers.rig import Rig
 
@@ -240,7 +241,7 @@ def test_fuzzed_frames_never_crash_never_pass_bad_values(frames):
         "tension": {"node": 20, "gain_n_per_count": 1e-3},
     }, source="<fuzz>")
     bus = _NullBus()
-    rig = Rig(cfg, clock=VirtualClock(), buses={"can0": bus}, set_rates=False)
+    rig = Rig(cfg, backend=HardwareBackend(VirtualClock(), buses={"can0": bus}), set_rates=False)
     states = []
     rig.subscribe(lambda e: states.append(e) if e.kind == "state" else None)
     link = rig.links["can0"]

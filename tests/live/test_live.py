@@ -289,7 +289,7 @@ def test_a_run_log_carries_a_layout_of_only_its_own_topics(runs):
 def test_bench_run_live_on_port_0_prints_the_address_and_the_live_report(tmp_path, capsys):
     from bench.cli import main
 
-    code = main(["run", EXPERIMENT, "--demo-params", "--out", str(tmp_path), "--no-progress",
+    code = main(["run", EXPERIMENT, "--sim", "--demo-params", "--out", str(tmp_path), "--no-progress",
                  "--live=127.0.0.1:0"])
     err = capsys.readouterr().err
     assert code in (0, 1)  # the verdict; not a user error
@@ -304,11 +304,11 @@ def test_live_without_the_sdk_says_how_to_install_it(monkeypatch, tmp_path, caps
     from bench.cli import main
 
     monkeypatch.setitem(sys.modules, "foxglove", None)  # import foxglove -> ImportError
-    assert main(["run", EXPERIMENT, "--demo-params", "--out", str(tmp_path), "--live"]) == 2
+    assert main(["run", EXPERIMENT, "--sim", "--demo-params", "--out", str(tmp_path), "--live"]) == 2
     err = capsys.readouterr().err
     assert "pip install 'continuum-bench[live]'" in err and "Traceback" not in err
     assert not (tmp_path / f"{EXPERIMENT}.mcap").exists()  # refused before anything ran
-    assert main(["run", EXPERIMENT, "--out", str(tmp_path), "--live-rate", "1"]) == 2  # needs --live
+    assert main(["run", EXPERIMENT, "--sim", "--out", str(tmp_path), "--live-rate", "1"]) == 2  # needs --live
 
 
 def test_an_operator_prompt_is_live_before_the_operator_answers(monkeypatch, tmp_path):
@@ -321,6 +321,7 @@ def test_an_operator_prompt_is_live_before_the_operator_answers(monkeypatch, tmp
 
     from bench.record import Recorder
     from bench.running.engine import Engine
+    from bench.running.events import record_rig
     from bench.running.plan import Prompt
 
     server = LiveServer("127.0.0.1", 0)
@@ -346,7 +347,8 @@ def test_an_operator_prompt_is_live_before_the_operator_answers(monkeypatch, tmp
             def plan():
                 yield Prompt("hang 0.1 N")
 
-            Engine(rig, recorder=rec, progress=False, interactive=True).run(plan())
+            record_rig(rig, rec)
+            Engine(rig, progress=False, interactive=True).run(plan())
     finally:
         server.close()
         client.stop.set()
@@ -361,7 +363,7 @@ def test_live_rate_paces_the_bench_clock_to_wall_time():
     pace = Pacer(10.0)  # 10x real time: 0.3 s of bench time take 0.03 s
     t0 = time.monotonic()
     for i in range(31):
-        pace(1000.0 + i * 0.01)
+        pace.pace(1000.0 + i * 0.01)
     assert 0.025 <= time.monotonic() - t0 < 0.5
     with pytest.raises(ValueError):
         Pacer(0)

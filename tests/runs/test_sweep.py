@@ -45,8 +45,6 @@ def test_unknown_names_are_clear_errors(tmp_path, capsys):
     assert "unknown key 'spring_k_n_m' (did you mean 'spring_k_n_per_m'?)" in capsys.readouterr().err
     assert bench("sweep", "spring-calibration", "--param", "pointz=1:2:2", "--sim", "--out", out) == 2
     assert "pointz" in capsys.readouterr().err
-    assert bench("sweep", "spring-calibration", "--param", "points=4:6:2", "--out", out) == 2
-    assert "--sim" in capsys.readouterr().err
     assert not out.exists()   # nothing ran
 
 

@@ -312,6 +312,7 @@ def test_recorded_sim_run_with_a_watchdog_trip_replays_bit_for_bit(sim_rig, tmp_
     device's COMMAND_TIMEOUT again."""
     from bench.record import Recorder, open_log
     from bench.record.replay_bus import ReplayBus
+    from drivers.backend import HardwareBackend
     from drivers.clock import LogClock
     from drivers.rig import Rig
 
@@ -320,7 +321,7 @@ def test_recorded_sim_run_with_a_watchdog_trip_replays_bit_for_bit(sim_rig, tmp_
     live = []
     rig.subscribe(live.append)
     rec = Recorder(path, metadata={"test": "host watchdog"}, flush_thread=False)
-    rig.subscribe(rec.on_rig_event)
+    rig.subscribe(rec.on_event)
     a = _ready_moving(rig, target=60.0)
     rig.sim.inject("host_drop", message="HEARTBEAT")
     with pytest.raises(SafetyFault):
@@ -336,7 +337,7 @@ def test_recorded_sim_run_with_a_watchdog_trip_replays_bit_for_bit(sim_rig, tmp_
     assert len(tx) == rig.host_heartbeat.sent >= 10
     live_states = [(e.topic, e.t_s, e.payload) for e in live if e.kind == "state"]
     bus = ReplayBus(str(path), bus="can0")
-    replay = Rig(cfg, clock=LogClock(log.start_s), buses={"can0": bus})
+    replay = Rig(cfg, backend=HardwareBackend(LogClock(log.start_s), buses={"can0": bus}))
     again = []
     replay.subscribe(again.append)
     try:
