@@ -23,6 +23,7 @@ import functools
 from collections.abc import Mapping
 from typing import Any
 
+from models.inputs import checked
 from models.params import PARAMS_DIR, ParamError, read_toml
 
 __all__ = ["ROBOT_SETS", "is_prototype", "prototype_tables", "robot_tables"]
@@ -37,6 +38,7 @@ def _prototype(name: str) -> dict[str, Any]:
     return data
 
 
+@checked
 def prototype_tables() -> dict[str, dict[str, Any]]:
     """The shipped parameter sets (the papers' prototypes), raw TOML tables (a copy)."""
     return {name: copy.deepcopy(_prototype(name)) for name in ROBOT_SETS}
@@ -66,6 +68,7 @@ def _loader(name: str):
     return load_arm_params
 
 
+@checked
 def robot_tables(overrides: Mapping[str, Any] | None = None, source: str = "<config>") -> dict[str, dict]:
     """The robot description: the prototypes' tables with `overrides` (a ``[robot]`` table:
     ``{"gccr": {...}, ...}``) merged in, each set checked by its typed loader (ranges, unknown
@@ -92,6 +95,7 @@ def robot_tables(overrides: Mapping[str, Any] | None = None, source: str = "<con
     return tables
 
 
+@checked
 def is_prototype(tables: Mapping[str, Any], name: str) -> bool:
     """Whether the description's set `name` is the paper's prototype: every value it has is the
     shipped one (a key it lacks — a log recorded before the key existed — counts as the prototype's)."""

@@ -153,7 +153,7 @@ def test_devices_refuses_what_the_dry_run_refuses(tmp_path, capsys, name, table,
     """`bench devices --sim` reads the config as the run does: the same error, before any device opens."""
     path = tmp_path / "bench.toml"
     path.write_text(edited(table, line, replace=replace), encoding="utf-8")
-    code = main(["devices", "--sim", "--sim-config", str(path), "--listen-s", "0.1"])
+    code = main(["devices", "--sim", "--config", str(path), "--listen-s", "0.1"])
     err = capsys.readouterr().err
     assert code == 2, err
     assert fragment in err and "Traceback" not in err, err
