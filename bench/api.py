@@ -5,7 +5,7 @@ and their import path across versions (new names may be added; a removal is anno
 changelog one release ahead). Internal modules (``bench.running.*``, ``bench.experiments._*``,
 ...) may move; import from ``bench.api`` (experiments) and ``bench.testing`` (tests).
 
-* the descriptor: `Experiment`, `Params`, `param`, `FitModel`, `FitParameter`;
+* the descriptor: `Experiment`, `Params`, `param`, `FitModel`, `FitParameter`, `Published`;
 * plan steps: `Home`, `Move`, `MoveMany`, `Tare`, `Wait`, `WaitSettle`, `Capture`, `CaptureImage`,
   `Mark`, `Prompt`, `Checkpoint` (and their results `CaptureResult`, `ImageResult`), `RigInfo`;
 * analysis: `RunLog` (the closed log: captures, markers, events, parameters, model parameter sets,
@@ -19,7 +19,15 @@ from bench.analysis.fit import Problem
 from bench.analysis.plotting import pyplot, save
 from bench.analysis.score import Limit, Measurement, Scores
 from bench.experiments._common import CaptureRec, MarkersRec, RunLog, linear_fit, rel_error_pct, truth_value
-from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, ParamSpec, param
+from bench.experiments._descriptor import (
+    Experiment,
+    FitModel,
+    FitParameter,
+    Params,
+    ParamSpec,
+    Published,
+    param,
+)
 from bench.running.plan import (
     Capture,
     CaptureImage,
@@ -42,6 +50,6 @@ from bench.running.preflight import ActuatorInfo, RigInfo
 __all__ = [
     "ActuatorInfo", "Capture", "CaptureImage", "CaptureRec", "CaptureResult", "Checkpoint", "Experiment",
     "FitModel", "FitParameter", "Home", "ImageResult", "Limit", "Mark", "MarkersRec", "Measurement", "Move",
-    "MoveMany", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "RigInfo", "RunLog", "Scores", "Step",
+    "MoveMany", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "Published", "RigInfo", "RunLog", "Scores", "Step",
     "Tare", "Wait", "WaitSettle", "linear_fit", "param", "pyplot", "rel_error_pct", "save", "truth_value",
 ]

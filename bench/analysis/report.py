@@ -14,7 +14,7 @@ import math
 from pathlib import Path
 
 from bench import experiments
-from bench.analysis.score import PAPER_TOLERANCE, combine, paper_agreement, paper_diff_pct
+from bench.analysis.score import COVERAGE_K, combine, paper_agreement, paper_diff_pct
 from bench.experiments import Experiment
 from common.errors import BenchError, ConfigError
 
@@ -71,21 +71,27 @@ def check_scores(scores, path) -> dict:
 
 #: what the "Paper vs this run" table says about its columns
 PAPER_TABLE_NOTE = (
-    "Every published number the experiments reproduce (units as in the scores). *Agreement* compares "
-    "this run with the paper's number (within the tolerance given in the scores, 25 % unless said "
-    "otherwise); *paper inconsistent* marks a published number that contradicts the paper's own data "
-    "(docs/paper-consistency.md). The *verdict* is the measurement's limit, which may compare with "
-    "something else than the paper: the column before it says with what (model, paper, plant truth "
-    "in simulation, or a sanity check).")
+    "Every published number an experiment compares with (docs/paper-consistency.md). *this run* is the "
+    f"value ± the half-width of its {COVERAGE_K:g}σ interval (≈ 95 %), from its combined standard "
+    "uncertainty: the run's own (sensor noise, seeds) and, on the simulated bench, the plant's (its "
+    "sensitivity to each tuned reading); *paper* is ± its print rounding. *Agreement*: **agrees** when "
+    "the two intervals overlap, **differs** when they do not; **by construction** when the paper's number "
+    "is a calibration target or an input of the simulated plant (no evidence: never counted); **paper "
+    "inconsistent** only where the paper's own numbers contradict each other. *Reading* names the "
+    "reading, metric or protocol the comparison assumes where the paper is ambiguous. The *verdict* is "
+    "the measurement's limit, which may compare with something else than the paper: the column before it "
+    "says with what (model, paper, plant truth or a calibration target in simulation, a sanity check).")
 
 #: how the report names a measurement's basis
-BASIS_TEXT = {"model": "model", "paper": "paper", "truth": "plant truth (sim only)", "sanity": "sanity check"}
+BASIS_TEXT = {"model": "model", "paper": "paper", "truth": "plant truth (sim only)", "sanity": "sanity check",
+              "calibration": "plant calibration target (sim only)"}
 
 
 def _basis(m: dict) -> str:
     if m.get("limit") is None:
         return "—"
-    return BASIS_TEXT.get(m.get("basis"), "unspecified")
+    b = BASIS_TEXT.get(m.get("basis"), "unspecified")
+    return f"{b}, by construction" if m.get("by_construction") else b
 
 
 def _limit_cell(m: dict) -> str:
@@ -93,20 +99,52 @@ def _limit_cell(m: dict) -> str:
     return f"{lim} ({_basis(m)})" if lim else "— (info)"
 
 
-def _agreement(m: dict) -> str:
+def agreement_of(m: dict) -> str | None:
+    """A scores-file measurement's paper agreement (recomputed for files written before it was stored)."""
     a = m.get("paper_agreement")
-    if a is None:  # scores written before the agreement was recorded
-        a = paper_agreement(m.get("value"), m.get("paper"),
-                            (m.get("paper_tolerance_pct") or PAPER_TOLERANCE * 100) / 100)
-    if m.get("paper_consistent", True) is False:
-        a = "paper inconsistent"
+    if a is None and m.get("paper") is not None:
+        u = (m.get("uncertainty") or {}).get("combined")
+        a = paper_agreement(m.get("value"), m.get("paper"), u=u, half_width=m.get("paper_half_width") or 0.0,
+                            consistent=m.get("paper_consistent", True) is not False,
+                            by_construction=m.get("by_construction") or "")
+    return a
+
+
+def _agreement(m: dict) -> str:
+    a = agreement_of(m)
+    note = m.get("paper_note")
     if a == "paper inconsistent":  # the paper contradicts itself here (docs/paper-consistency.md)
-        return f"**paper inconsistent**: {m.get('paper_note') or 'docs/paper-consistency.md'}"
-    return a or "—"
+        return f"**paper inconsistent**: {note or 'docs/paper-consistency.md'}"
+    if a == "by construction":
+        text = f"by construction: {m.get('by_construction')}"
+    else:
+        text = a or "—"
+    return f"{text} ({note})" if note else text
 
 
-def _pct(v: float | None) -> str:
-    return "—" if v is None else f"{v:+.1f} %"
+def _value_cell(m: dict) -> str:
+    u = (m.get("uncertainty") or {}).get("combined")
+    v = _fmt(m.get("value"))
+    if u is None or v == "—":
+        return v
+    return f"{v} ± {_fmt(COVERAGE_K * u)}"
+
+
+def _paper_cell(m: dict) -> str:
+    h = m.get("paper_half_width") or 0.0
+    p = _fmt(m.get("paper"))
+    return f"{p} ± {_fmt(h)}" if h else p
+
+
+def agreement_counts(runs) -> dict[str, int]:
+    """How many compared rows agree, differ, are by construction, paper inconsistent, lack an uncertainty."""
+    out: dict[str, int] = {}
+    for s, _ in runs:
+        for m in s["measurements"]:
+            if m.get("paper") is not None:
+                a = agreement_of(m) or "—"
+                out[a] = out.get(a, 0) + 1
+    return out
 
 
 def truth_check(s: dict) -> str:
@@ -167,15 +205,20 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
                          f"{n['marginal']} | {n['fail']} | {n['info']} | {truth_check(s)} |")
     if preamble:
         lines += ["", preamble]
+    counts = agreement_counts(runs)
+    tally = ", ".join(f"{n} {a}" for a, n in sorted(counts.items(), key=lambda kv: -kv[1]))
     lines += ["", "## Paper vs this run", "", PAPER_TABLE_NOTE, "",
-              "| experiment | figure | paper | this run | unit | difference | agreement "
-              "| limit (compared with) | verdict |", "|---|---|---|---|---|---|---|---|---|"]
+              f"Rows: {sum(counts.values())} ({tally or 'none'}); evidence are only the rows that agree or "
+              "differ.", "",
+              "| experiment | figure | paper | this run | unit | difference | agreement | reading "
+              "| limit (compared with) | verdict |", "|---|---|---|---|---|---|---|---|---|---|"]
     for s, _ in runs:
         for m in s["measurements"]:
             if m.get("paper") is not None:
-                lines.append(f"| {s['label']} | {m['name']} | {_fmt(m['paper'])} | {_fmt(m['value'])} | "
+                lines.append(f"| {s['label']} | {m['name']} | {_paper_cell(m)} | {_value_cell(m)} | "
                              f"{m['unit']} | {_pct(paper_diff_pct(m.get('value'), m['paper']))} | "
-                             f"{_agreement(m)} | {_limit_cell(m)} | {m['verdict']} |")
+                             f"{_agreement(m)} | {m.get('reading') or '—'} | {_limit_cell(m)} | "
+                             f"{m['verdict']} |")
     for s, series in runs:
         name, label = s["experiment"], s["label"]
         exp = descriptor_of(name, series)
@@ -188,7 +231,7 @@ def write_report(d: str | Path, *, title: str = "continuum-bench report", preamb
                   "|---|---|---|---|---|---|---|"]
         for m in s["measurements"]:
             lim = (m.get("limit") or {}).get("text", "")
-            lines.append(f"| {m['name']} | {_fmt(m['value'])} | {m['unit']} | {lim} | {_basis(m)} | "
+            lines.append(f"| {m['name']} | {_value_cell(m)} | {m['unit']} | {lim} | {_basis(m)} | "
                          f"{m['verdict']} | {_fmt(m.get('paper'))} |")
         exp = descriptor_of(name, series)
         for table in exp.tables if exp is not None else ():

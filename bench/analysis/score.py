@@ -13,18 +13,31 @@ Every limited measurement also declares its *basis*, what it is compared with (`
 * ``"paper"``  — a number the paper published;
 * ``"truth"``  — the simulated plant's own truth (simulation only: it does not exist on hardware, so
   it never enters the experiment's verdict; it is reported as the bench's own check);
-* ``"sanity"`` — a physical sanity check (a sign, a range, a fit quality).
+* ``"sanity"`` — a physical sanity check (a sign, a range, a fit quality);
+* ``"calibration"`` — a calibration target of the simulated plant (its tuned readings were chosen to
+  give a published number: the check says the plant still gives it; simulation only, never
+  evidence and never in the verdict).
 
-A measurement may also carry the paper's published value (`paper`) with a relative tolerance: its
-*paper agreement* ("agrees" / "differs", or "paper inconsistent" when the paper's numbers contradict
-each other, see docs/paper-consistency.md) is shown beside the verdict and is not itself a verdict
-unless the measurement's limit has basis "paper".
+A measurement may also carry the paper's published value (`paper`, with its own half-width
+`paper_half_width`, e.g. the print rounding) and the reading under which it is compared
+(`reading`: which of the paper's ambiguous definitions, which metric, which protocol). Its *paper
+agreement* is not a verdict (unless a separate limit with basis "paper" makes one):
+
+* ``"agrees"`` / ``"differs"`` — the run's interval, value ± `COVERAGE_K` × the combined standard
+  uncertainty √(u_run² + u_plant²) (`u_run`: this run's, from sensor noise and seeds; `u_plant`:
+  the simulated plant's, from its tuned readings), overlaps the paper's interval (paper ±
+  `paper_half_width`) or not — no fixed percentage band;
+* ``"by construction"`` — the paper's number is a calibration target or an input of the
+  simulated plant (`by_construction` says which): never evidence;
+* ``"paper inconsistent"`` — only for a genuine internal contradiction of the paper
+  (docs/paper-consistency.md, `paper_note` says which);
+* ``"no uncertainty"`` — a compared number without an uncertainty is not a comparison.
 
 `Scores.to_json()` writes exactly the `NAME.scores.json` contract::
 
     {"experiment", "generated_at", "verdict",
      "measurements": [{"name", "value", "unit", "limit", "verdict", "basis", "paper",
-                       "paper_agreement", ...}, ...],
+                       "paper_agreement", "uncertainty", "reading", ...}, ...],
      "fits": {...}, "truth": {...}}
 
 ``verdict`` combines the measurements whose basis is not "truth".
@@ -43,9 +56,13 @@ from common.jsonsafe import json_safe
 
 VERDICTS = ("pass", "marginal", "fail")
 #: what a limited measurement is compared with (see the module docstring)
-BASES = ("model", "paper", "truth", "sanity")
-#: default relative tolerance of the paper agreement (|value − paper| ≤ 25 % of |paper|)
-PAPER_TOLERANCE = 0.25
+BASES = ("model", "paper", "truth", "sanity", "calibration")
+#: bases that never enter an experiment's verdict (simulation only: they do not exist on hardware)
+SIM_ONLY_BASES = ("truth", "calibration")
+#: coverage factor of the intervals the paper agreement compares (≈ 95 % for a normal error)
+COVERAGE_K = 2.0
+#: the paper agreements that are comparisons (evidence), and those that are not
+AGREEMENTS = ("agrees", "differs", "by construction", "paper inconsistent", "no uncertainty")
 
 
 @dataclass(frozen=True)
@@ -141,28 +158,60 @@ class Measurement:
     doc: str = ""
     paper: float | None = None  # the published number, for "paper vs this run"
     basis: str | None = None  # what the limit compares with: one of BASES (None: no limit)
-    paper_tolerance: float = PAPER_TOLERANCE  # relative, for the paper agreement
-    paper_note: str = ""  # why the paper's number is inconsistent (then paper_consistent is False)
-    paper_consistent: bool = True
+    paper_note: str = ""  # a misprint the comparison works around, or why the paper contradicts itself
+    paper_consistent: bool = True  # False: a genuine internal contradiction of the paper
+    u_run: float | None = None  # standard uncertainty (1σ) of this run: sensor noise, seeds
+    u_plant: float | None = None  # simulated bench: the plant's, from its tuned readings (1σ)
+    u_note: str = ""  # where the uncertainties come from
+    reading: str = ""  # the reading / metric / protocol under which `paper` is compared
+    paper_half_width: float = 0.0  # the published number's own half-width (print rounding)
+    paper_where: str = ""  # where the paper prints it ("000 Table 3")
+    by_construction: str = ""  # why the paper's number is a calibration target / plant input here
 
     def __post_init__(self) -> None:
         if self.basis is not None and self.basis not in BASES:
             raise ValueError(f"measurement {self.name!r}: basis {self.basis!r} is not one of "
                              f"{', '.join(BASES)}")
-        if not (self.paper_tolerance > 0):
-            raise ValueError(f"measurement {self.name!r}: paper_tolerance must be > 0")
+        for k in ("u_run", "u_plant"):
+            v = getattr(self, k)
+            if v is not None and not (isinstance(v, int | float) and not isinstance(v, bool) and v >= 0):
+                raise ValueError(f"measurement {self.name!r}: {k} must be a number >= 0 or None, got {v!r}")
+        if not self.paper_half_width >= 0:
+            raise ValueError(f"measurement {self.name!r}: paper_half_width must be >= 0")
 
     @property
     def verdict(self) -> str:
         return "info" if self.limit is None else self.limit.verdict(self.value)
 
     @property
+    def u_combined(self) -> float | None:
+        """√(u_run² + u_plant²); None when the run has no uncertainty (NaN ones count as missing)."""
+        return combined_uncertainty(self.u_run, self.u_plant)
+
+    @property
     def paper_agreement(self) -> str | None:
-        """"agrees" / "differs" with the published number, "paper inconsistent", or None (no number)."""
-        return paper_agreement(self.value, self.paper, self.paper_tolerance, self.paper_consistent)
+        """One of `AGREEMENTS` (see the module docstring), or None without a published number."""
+        return paper_agreement(self.value, self.paper, u=self.u_combined, half_width=self.paper_half_width,
+                               consistent=self.paper_consistent, by_construction=self.by_construction)
+
+    def interval(self) -> tuple[float, float] | None:
+        """value ± COVERAGE_K·u_combined (None without an uncertainty)."""
+        u = self.u_combined
+        if u is None or not math.isfinite(self.value):
+            return None
+        return self.value - COVERAGE_K * u, self.value + COVERAGE_K * u
+
+    def uncertainty_dict(self) -> dict | None:
+        if self.u_run is None and self.u_plant is None:
+            return None
+        iv = self.interval()
+        return {"run": _json_float(self.u_run), "plant": _json_float(self.u_plant),
+                "combined": _json_float(self.u_combined), "k": COVERAGE_K,
+                "interval": None if iv is None else [_json_float(iv[0]), _json_float(iv[1])],
+                "note": self.u_note or None}
 
     def as_dict(self) -> dict:
-        return {
+        d = {
             "name": self.name,
             "value": _json_float(self.value),
             "unit": self.unit,
@@ -171,27 +220,46 @@ class Measurement:
             "basis": self.basis,
             "paper": _json_float(self.paper),
             "paper_agreement": self.paper_agreement,
-            "paper_tolerance_pct": None if self.paper is None else self.paper_tolerance * 100.0,
             "paper_note": self.paper_note or None,
-            **({} if self.paper_consistent else {"paper_consistent": False}),
             "doc": self.doc,
-            **({} if self.paper_consistent else {"paper_consistent": False, "paper_note": self.paper_note}),
         }
+        unc = self.uncertainty_dict()
+        if unc is not None:
+            d["uncertainty"] = unc
+        if self.paper is not None:
+            d.update(paper_half_width=self.paper_half_width, paper_where=self.paper_where or None,
+                     reading=self.reading or None)
+        if self.by_construction:
+            d["by_construction"] = self.by_construction
+        if not self.paper_consistent:
+            d["paper_consistent"] = False
+        return d
 
 
-def paper_agreement(value: float | None, paper: float | None, tolerance: float = PAPER_TOLERANCE,
-                    consistent: bool = True) -> str | None:
-    """"agrees" when |value − paper| ≤ tolerance·|paper|, else "differs"; "paper inconsistent" when
-    the paper's number contradicts the paper's own data; None without a published number."""
+def combined_uncertainty(u_run: float | None, u_plant: float | None) -> float | None:
+    """√(u_run² + u_plant²) of the given parts; None when neither is a finite number."""
+    parts = [u for u in (u_run, u_plant) if u is not None and math.isfinite(u)]
+    return math.sqrt(sum(u * u for u in parts)) if parts else None
+
+
+def paper_agreement(value: float | None, paper: float | None, *, u: float | None = None,
+                    half_width: float = 0.0, consistent: bool = True, by_construction: str = "") -> str | None:
+    """The agreement of a run's `value` (combined standard uncertainty `u`) with a published `paper`
+    number (± `half_width`): "paper inconsistent" for a genuine contradiction of the paper, "by
+    construction" when the paper's number is a calibration target or an input here, "no uncertainty"
+    without `u`, else "agrees" when value ± COVERAGE_K·u overlaps paper ± half_width, "differs" when
+    not; None without a published number."""
     if paper is None:
         return None
     if not consistent:
         return "paper inconsistent"
+    if by_construction:
+        return "by construction"
     if value is None or not math.isfinite(value):
         return "differs"
-    ref = abs(paper)
-    tol = tolerance * ref if ref > 0 else tolerance
-    return "agrees" if abs(value - paper) <= tol else "differs"
+    if u is None or not math.isfinite(u):
+        return "no uncertainty"
+    return "agrees" if abs(value - paper) <= COVERAGE_K * u + half_width else "differs"
 
 
 def paper_diff_pct(value: float | None, paper: float | None) -> float | None:
@@ -199,6 +267,10 @@ def paper_diff_pct(value: float | None, paper: float | None) -> float | None:
     if value is None or paper is None or not paper or not math.isfinite(value):
         return None
     return (value - paper) / abs(paper) * 100.0
+
+
+def _opt_float(v: Any) -> float | None:
+    return None if v is None else float(v)
 
 
 def _json_float(v: Any) -> float | None:
@@ -227,20 +299,35 @@ class Scores:
 
     def add(self, name: str, value: float, unit: str, limit: Limit | None = None, *,
             doc: str = "", paper: float | None = None, basis: str | None = None,
-            paper_tolerance: float = PAPER_TOLERANCE, paper_consistent: bool | None = None,
-            paper_note: str = "") -> Measurement:
-        """Declare a measurement; a limit needs its `basis` (one of BASES); ``paper_consistent=False``
-        (or a ``paper_note`` alone) marks the paper's number as contradicting the paper's own data
-        (docs/paper-consistency.md), the note says why."""
+            paper_consistent: bool | None = None, paper_note: str = "", u_run: float | None = None,
+            u_plant: float | None = None, u_note: str = "", reading: str = "",
+            paper_half_width: float = 0.0, paper_where: str = "", by_construction: str = "") -> Measurement:
+        """Declare a measurement; a limit needs its `basis` (one of BASES). ``paper_consistent=False``
+        marks the paper's number as contradicting the paper's own data (docs/paper-consistency.md;
+        `paper_note` says why — a note alone is a misprint note, not an inconsistency). `u_run`,
+        `u_plant`: standard uncertainties (see the module docstring); `reading`: under which reading
+        the paper's number is compared; `by_construction`: why that comparison is no evidence."""
         if any(m.name == name for m in self.measurements):
             raise ValueError(f"measurement {name!r} declared twice")
         if basis is not None and limit is None:
             raise ValueError(f"measurement {name!r}: a basis without a limit compares with nothing")
-        consistent = (not paper_note) if paper_consistent is None else bool(paper_consistent)
-        m = Measurement(name, float(value), unit, limit, doc, paper, basis, paper_tolerance, paper_note,
-                        consistent)
+        m = Measurement(name, float(value), unit, limit, doc, paper, basis, paper_note,
+                        True if paper_consistent is None else bool(paper_consistent),
+                        _opt_float(u_run), _opt_float(u_plant), u_note, reading, float(paper_half_width),
+                        paper_where, by_construction)
         self.measurements.append(m)
         return m
+
+    def replace(self, name: str, **changes: Any) -> Measurement:
+        """Change fields of the measurement `name` (e.g. attach a published number or an uncertainty
+        after the analysis); returns the new measurement."""
+        import dataclasses
+
+        for i, m in enumerate(self.measurements):
+            if m.name == name:
+                self.measurements[i] = dataclasses.replace(m, **changes)
+                return self.measurements[i]
+        raise KeyError(name)
 
     def get(self, name: str) -> Measurement:
         for m in self.measurements:
@@ -250,8 +337,9 @@ class Scores:
 
     @property
     def verdict(self) -> str:
-        """The experiment's verdict: every limited measurement except the plant-truth checks."""
-        return combine(m.verdict for m in self.measurements if m.basis != "truth")
+        """The experiment's verdict: every limited measurement except the simulation-only checks
+        (plant truth, calibration targets)."""
+        return combine(m.verdict for m in self.measurements if m.basis not in SIM_ONLY_BASES)
 
     def verdict_of(self, basis: str) -> str | None:
         """The combined verdict of the measurements compared with `basis` (None: there are none)."""

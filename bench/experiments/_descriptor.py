@@ -13,6 +13,11 @@ given on the command line) that defines ``EXPERIMENT = Experiment(...)``:
   string; a field's own default is used when the TOML leaves it out;
 * ``plan(params, info)``: a generator of `bench.running.plan` steps (it never sees the backend);
 * ``analyse(run)``: `RunLog` (the closed log) → `bench.analysis.score.Scores`;
+* ``published``: the numbers the paper published that measurements are compared with, keyed by
+  measurement name (`Published`: value, where, print rounding, the reading of the comparison,
+  why it is "by construction" on the simulated bench, a misprint note, a genuine contradiction);
+  the scorer attaches them with the plant's uncertainty (``sensitivity``, the plant-sensitivity
+  table ``NAME.sensitivity.json`` beside the module, `bench.analysis.sensitivity`);
 * ``headline`` (fnmatch patterns of the measurements a summary shows), ``park`` (where the
   actuators go after an abort), ``plots`` (``fn(series, out_dir, stem) -> [png paths]``),
   ``tables`` (``fn(scores) -> Markdown lines``, e.g. a paper's table rebuilt), ``fits``
@@ -45,7 +50,7 @@ if TYPE_CHECKING:
     from bench.running.plan import Plan
     from bench.running.preflight import RigInfo
 
-__all__ = ["Experiment", "FitModel", "FitParameter", "Params", "ParamSpec", "Source", "param"]
+__all__ = ["Experiment", "FitModel", "FitParameter", "Params", "ParamSpec", "Published", "Source", "param"]
 
 P = TypeVar("P", bound="Params")
 
@@ -188,6 +193,45 @@ class FitModel:
 
 
 @dataclass(frozen=True)
+class Published:
+    """A number a paper published, as a measurement of an experiment is compared with it.
+
+    `value` in the measurement's unit; `where` ("000 Table 3"); `half_width`: its own half-width in
+    that unit (the print rounding: half the last printed digit, or a stated uncertainty);
+    `reading`: the reading, metric or protocol under which the measurement compares with it (the
+    paper's text is ambiguous where this matters: say which definition is used);
+    `by_construction`: on the simulated bench, why the number is no evidence there (a calibration
+    target of the plant, or an input of it) — "" when it is evidence; `note`: a misprint the
+    comparison works around (e.g. a "%" column compared through its absolute value);
+    `inconsistent`: a genuine internal contradiction of the paper (docs/paper-consistency.md) —
+    the row is then not compared; `condition`: parameter values the run must have for the
+    comparison to apply (e.g. ``{"length_m": 0.75}``); `check`: also add the verdict
+    ``NAME_vs_paper`` (basis "paper"; "calibration" for a by-construction number in simulation)
+    when the experiment's ``paper_checks`` parameter is on."""
+
+    value: float
+    where: str
+    half_width: float = 0.0
+    reading: str = ""
+    by_construction: str = ""
+    note: str = ""
+    inconsistent: str = ""
+    condition: Mapping[str, Any] = field(default_factory=dict)
+    check: bool = False
+
+    def applies(self, params: Any) -> bool:
+        """True when the run's parameters meet `condition` (numbers within 1e-9)."""
+        for k, want in self.condition.items():
+            have = params.get(k) if hasattr(params, "get") else None
+            if isinstance(want, (int, float)) and not isinstance(want, bool):
+                if not (isinstance(have, (int, float)) and abs(float(have) - float(want)) < 1e-9):
+                    return False
+            elif have != want:
+                return False
+        return True
+
+
+@dataclass(frozen=True)
 class Source:
     """Where a descriptor came from: "builtin" (module), "entry_point" (group entry), "file" (path)."""
 
@@ -221,12 +265,15 @@ class Experiment:
     demo_fit: tuple[str, tuple[str, ...]] | None = None
     validate: Callable[[Any], None] | None = None
     sim_camera: Mapping[str, Any] | None = None
+    published: Mapping[str, Published] = field(default_factory=dict)
     # filled in when the descriptor is loaded (`bench.experiments.load`): the TOML's values
     defaults: Mapping[str, Any] = field(default_factory=dict)
     demo: Mapping[str, Any] = field(default_factory=dict)
     calibration_demo: Mapping[str, Any] | None = None
     toml_path: Path | None = None
     source: Source | None = None
+    #: the plant-sensitivity table (``NAME.sensitivity.json`` beside the module), None: none
+    sensitivity: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.name, str) and self.name and self.name == self.name.strip()
@@ -243,6 +290,11 @@ class Experiment:
         object.__setattr__(self, "tables", tuple(self.tables))
         object.__setattr__(self, "fits", tuple(self.fits))
         object.__setattr__(self, "park", dict(self.park))
+        object.__setattr__(self, "published", dict(self.published))
+        for key, pub in self.published.items():
+            if not isinstance(pub, Published):
+                raise ConfigError(f"experiment {self.name!r}: published[{key!r}] must be a bench.api.Published, "
+                                  f"got {type(pub).__name__}")
         if self.demo_fit is not None:
             model, names = self.demo_fit
             fit = self.fit_model(model)
@@ -285,8 +337,11 @@ class Experiment:
         """Score a closed log: `analyse` on its `RunLog` (the same code live and on replay)."""
         from bench.experiments._common import RunLog
 
+        from bench.analysis.paper_compare import attach_published
+
         run = RunLog(log, params_override, experiment=self)
         scores = self.analyse(run)
+        attach_published(self, run, scores)
         scores.series.setdefault("params", dict(log.metadata.get("experiment", {}).get("params", {})))
         if self.source is not None:   # the report finds a file's plots again from here
             scores.series.setdefault("experiment_source", self.source.to_json())
@@ -440,9 +495,20 @@ def read_values(exp: Experiment, module: Any | None = None, path: Path | None = 
     defaults = dict(data.get("params", {}))
     demo = dict(data.get("demo", {}))
     cal = data.get("calibration_demo")
+    sens = None
+    if path is not None:
+        sp = path.with_name(path.stem + ".sensitivity.json")
+        if sp.is_file():
+            import json
+
+            try:
+                sens = json.loads(sp.read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise ConfigError(f"{sp}: not readable JSON ({exc}); recompute it with "
+                                  f"`bench plant-sensitivity {exp.name} --write`") from None
     out = dataclasses.replace(exp, defaults=defaults, demo=demo,
                               calibration_demo=None if cal is None else dict(cal),
-                              toml_path=toml_path)
+                              toml_path=toml_path, sensitivity=sens)
     who = f"experiment {exp.name!r}"
     out.build_params(defaults, where)   # every default typed and in range, no unknown key
     for table, over in (("demo", demo), ("calibration_demo", cal or {})):
