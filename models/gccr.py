@@ -61,6 +61,8 @@ __all__ = [
     "paper_shape",
     "exact_shape",
     "stiffness_kr",
+    "DX_READINGS",
+    "kr_of_reading",
     "stiffness_enhancement",
     "model_stiffness",
     "compensation_distance_m",
@@ -498,6 +500,37 @@ def stiffness_kr(tip_load_n, deflection_m):
                          f"{tip_load_n!r} N is not a stiffness (eq 22 k_r = F/ΔX > 0); "
                          "measure ΔX along the load from the unloaded shape")
     return _ret(F / dx)
+
+
+#: the two readings of ΔX in eq 22 (docs/errata.md#000-stiffness): "increment" — the extra tip
+#: deflection the end load causes, from the unloaded shape; "total" — the tip deflection of the
+#: loaded robot from the base axis (gravity sag included)
+DX_READINGS = ("increment", "total")
+
+
+@checked
+def kr_of_reading(length_m, params=None, *, tip_load_n=0.5, reading="total", model="paper", sam=True,
+                  extra_tip_load_n=0.0, **kw) -> float:
+    """k_r = F_cp/ΔX (000 eq 22) of a model, with ΔX read as `reading` (`DX_READINGS`):
+
+    * ``"increment"``: ΔX = a(F_cp) − a(0), the deflection due to the load;
+    * ``"total"``: ΔX = a(F_cp), the loaded robot's tip deflection below the base axis.
+
+    `model` "paper" (eq 8–21, P = ΞgL/2 + F) or "exact" (the distributed-weight elastica);
+    `extra_tip_load_n` a permanent tip weight (a weighed guided end) in both states. With the
+    nominal set at 0.75 m and 0.5 N: "total" gives 1.71 N/m (paper model) to 1.89 N/m (elastica)
+    — the paper's 1.77 N/m without SAM; "increment" gives 4.5 / 4.0 N/m, and no EI brings a
+    gravity-loaded elastica below 3.14 N/m under it (docs/errata.md#000-stiffness)."""
+    _choice(reading, DX_READINGS, "reading")
+    _choice(model, ("paper", "exact"), "model")
+    F = float(tip_load_n)
+    if not (math.isfinite(F) and F > 0):
+        raise ValueError(f"gccr: kr_of_reading needs a tip load > 0 N, got {tip_load_n!r}")
+    f = paper_shape if model == "paper" else exact_shape
+    e = float(extra_tip_load_n)
+    a1 = f(length_m, params, tip_load_n=F + e, sam=sam, n_points=2, **kw).a_m
+    a0 = f(length_m, params, tip_load_n=e, sam=sam, n_points=2, **kw).a_m if reading == "increment" else 0.0
+    return F / (a1 - a0)
 
 
 @checked

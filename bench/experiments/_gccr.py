@@ -33,6 +33,9 @@ class GccrRigParams(Params):
     marker_offset_mm: float = param(doc="marker dots on the robot's surface: its radius toward the camera")
     guided_end_mass_kg: float = param(min=0.0, doc="weighed guided end (end plate, rod/cable ends): "
                                                    "the fits add its weight")
+    position_uncertainty_mm: float = param(0.2, min=0.0, doc="standard uncertainty of one camera-measured "
+                                           "position (the camera's calibration; on the simulated bench it covers "
+                                           "the spread over seeds): the run's uncertainty of every shape figure")
 
 
 def check_lengths(name: str, lengths, p) -> None:
@@ -238,42 +241,47 @@ def paper_table(s: dict, title: str, suffixes: list[tuple[str, str]]) -> list[st
     return out
 
 
-# ------------------------------------------------------------------ paper consistency (000)
-# The computations behind docs/paper-consistency.md (tests/sim/test_plant_gccr.py recomputes
-# the numbers quoted there). Rows whose published numbers contradict each other are marked
-# `paper_consistent=False` in the experiments' measurement declarations.
+# ------------------------------------------------------------------ readings of 000 and uncertainties
+# The computations behind docs/paper-consistency.md and docs/errata.md#000-stiffness
+# (tests/sim/test_plant_gccr.py recomputes the numbers quoted there). The readings name what a
+# comparison with the paper assumes where 000's text is ambiguous; the paper is called
+# inconsistent only where its own numbers contradict each other (AE_L_MAX_NOTE).
 
 G = 9.81
 L_NORM = 0.75  # the Table 3/4 "%" normaliser (docs/errata.md#000-tables-3-and-4)
-#: k_r (eq 22) without SAM at 0.75 m, 0.5 N: the minimum over every EI (kr_secant_minimum), N/m
-KR_MIN_N_M = 3.14
-#: ae_bound_mm(L, EE_d of the table, sam): the largest AE_d (mm) the table's EE_d allows
-AE_BOUND_MM = {(0.20, True): 4.3, (0.35, True): 4.1, (0.45, True): 4.5, (0.60, True): 10.7,
-               (0.75, True): 28.6, (0.75, False): 20.9}
 DOC = "docs/paper-consistency.md"
-#: Table 4: the base-axis tip error one tip needs (table4_horizontal_needed_mm) and the most a
-#: cantilever allows (horizontal_bound_mm, with SAM / without), mm
-HORIZ_NEEDED_MM, HORIZ_BOUND_MM = 16.9, {True: 3.6, False: 6.4}
-EE_SAM_NOTE = (f"with EE_d 23 mm without SAM and CD_p − CD_e = 28 mm, a tip would be ≥ {HORIZ_NEEDED_MM} mm "
-               f"off along the base axis; a cantilever's is ≤ {HORIZ_BOUND_MM[True]} mm ({DOC})")
-KR_NOSAM_NOTE = f"1.77 N/m < {KR_MIN_N_M} N/m, the least k_r any EI gives with Ξ = 0.17 kg/m ({DOC})"
-KR_SAM_NOTE = f"3.18 N/m = 1.796 × the impossible 1.77 N/m ({DOC})"
+
+#: eq 22's ΔX under the two readings (models.gccr.DX_READINGS), as the report names them
+READING_TOTAL = ("ΔX = the total tip deflection of the loaded robot (eq 22 reading 'total', the one under "
+                 "which 000 is self-consistent: its nominal EI gives 1.71–1.89 N/m without SAM)")
+READING_INCREMENT = ("ΔX = the increment due to the load (eq 22 reading 'increment': then no EI reaches "
+                     "000's 1.77 N/m, every gravity-loaded beam gives ≥ 3.14 N/m)")
+PROTOCOL_FIG12 = "Fig 12 protocol: 0.5 N carried from Sta.(0.5 N, 0.2 m) while the robot grows"
+PROTOCOL_FIG13 = "Fig 13 protocol: grown unloaded to 0.75 m, then loaded 0 → 0.5 N"
+PROTOCOL_BENCH = "bench protocol: grown unloaded, loaded and unloaded at each length"
+#: the shape-error metrics (000 §5.2 does not say how the camera was registered to the robot)
+METRIC_IDEAL = "ideal registration (the bench's own camera–robot registration)"
+METRIC_OFFSET = ("rigid registration offset {o} mm (along the base axis, up) added to the measured shape: "
+                 "000's setup offset, read from Table 3 at 0.20 m")
+#: why a published number is no evidence on the simulated bench (docs/paper-consistency.md#calibration)
+BC_TIP_MASS = "the plant's guided-end mass (7 g) is tuned so its no-SAM tip is where Table 4 has it"
+BC_CD_E = "the plant's rod–disk friction share η is tuned to Table 4's CD_e"
+BC_GAPS = ("the plant's contact readings (μ_s/μ, ε_p, ε_p2, share_2, f_res) are tuned to Fig 13's "
+           "hysteresis gaps")
+BC_OFFSET = "the registration offset of this metric is read from this row"
+#: the one genuine contradiction a report row of 000 meets (docs/paper-consistency.md#1)
+AE_L_MAX_NOTE = ("the maximum error ratio is 5.65 % in the abstract, 5.57 % (5.56 %) in Tables 3 (4) and "
+                 f"6.82 % in the conclusion ({DOC})")
 
 
-def ae_note(length_m: float, sam: bool, ae_m: float, ee_m: float) -> str | None:
-    """The paper-inconsistency note of a printed AE_d, None when the table's EE_d allows it."""
-    b = AE_BOUND_MM.get((round(length_m, 2), bool(sam)))
-    if b is None or ae_m * 1000 <= b:
-        return None
-    return f"AE_d {ae_m * 1000:.0f} mm > {b} mm, the most any beam gives at EE_d {ee_m * 1000:.0f} mm ({DOC})"
-
-
-def pct_note(abs_m: float, pct: float) -> str | None:
-    """The paper-inconsistency note of a printed "%" that is neither the absolute error / 0.75 m
-    nor / L, None when it is abs / 0.75 m within the print rounding."""
+def pct_note(abs_m: float, pct: float) -> str:
+    """The note of a Table 3/4 "%" cell: compared through its absolute value (abs / 0.75 m), and,
+    when the printed "%" is not that within the print rounding, the misprint."""
+    want = abs_m / L_NORM * 100
     if percent_matches(abs_m, pct, L_NORM):
-        return None
-    return f"{pct} % ≠ {abs_m} m / 0.75 m = {abs_m / L_NORM * 100:.2f} % ({DOC})"
+        return f"compared as {abs_m * 1000:g} mm / 0.75 m = {want:.2f} % (printed {pct} %)"
+    return (f"misprint: printed {pct} %, but {abs_m * 1000:g} mm / 0.75 m = {want:.2f} %; compared "
+            f"through the absolute value")
 
 
 def at_paper_condition(value: float, paper: float) -> bool:
@@ -281,37 +289,26 @@ def at_paper_condition(value: float, paper: float) -> bool:
     return abs(float(value) - float(paper)) < 1e-9
 
 
-def add_paper_check(s, name: str, value: float, paper: float, tol_pct: float = 25.0) -> None:
-    """``NAME_vs_paper`` = |value − paper| / |paper| in %, limited to `tol_pct` (marginal 2×), basis
-    "paper": the experiment's verdict then compares with the published number, not only a sign."""
-    from bench.analysis.score import Limit
-
-    err = abs(value - paper) / abs(paper) * 100.0 if paper and np.isfinite(value) else float("nan")
-    s.add(f"{name}_vs_paper", err, "%", Limit.at_most(tol_pct, 2 * tol_pct), basis="paper",
-          doc=f"|{name} − paper {paper:.4g}| / paper (at the paper's condition)")
-
-
-def paper_flags(note: str | None) -> dict:
-    """Scores.add keywords marking a paper value inconsistent (`note` None: consistent)."""
-    return {} if note is None else {"paper_consistent": False, "paper_note": note}
-
-
 def kr_secant_nosam(ei_nm2: float, length_m: float = 0.75, xi_kg_per_m: float = 0.17,
-                    load_n: float = 0.5) -> float:
-    """k_r = F_cp/ΔX (000 eq 22) of a gravity-loaded cantilever (exact elastica, no SAM): ΔX the
-    tip deflection along gravity from the unloaded to the loaded shape."""
+                    load_n: float = 0.5, reading: str = "increment", tip_mass_kg: float = 0.0) -> float:
+    """k_r = F_cp/ΔX (000 eq 22) of a gravity-loaded cantilever (exact elastica, no SAM), ΔX under
+    `reading`: "increment" (from the unloaded to the loaded shape) or "total" (the loaded
+    robot's tip deflection below the base axis)."""
     from models.elastica import solve_cantilever
 
-    w = xi_kg_per_m * G
-    a0 = -solve_cantilever(length_m, ei_nm2, weight_n_per_m=w).y_m[-1]
-    a1 = -solve_cantilever(length_m, ei_nm2, weight_n_per_m=w, tip_force_n=(0.0, -load_n)).y_m[-1]
+    w, tip = xi_kg_per_m * G, tip_mass_kg * G
+    a1 = -solve_cantilever(length_m, ei_nm2, weight_n_per_m=w, tip_force_n=(0.0, -load_n - tip)).y_m[-1]
+    if reading == "total":
+        return load_n / a1
+    a0 = -solve_cantilever(length_m, ei_nm2, weight_n_per_m=w, tip_force_n=(0.0, -tip)).y_m[-1]
     return load_n / (a1 - a0)
 
 
 def kr_secant_minimum(length_m: float = 0.75, xi_kg_per_m: float = 0.17,
                       load_n: float = 0.5) -> tuple[float, float]:
-    """(k_min N/m, EI at the minimum N m²): the smallest secant stiffness any EI gives (a stiff beam
-    has k = 3EI/L³, a soft one hangs along gravity and hardly moves further: k has a minimum)."""
+    """(k_min N/m, EI at the minimum N m²) under the increment reading: the smallest secant stiffness
+    any EI gives (a stiff beam has k = 3EI/L³, a soft one hangs along gravity and hardly moves
+    further: k has a minimum)."""
     from scipy.optimize import minimize_scalar
 
     f = lambda x: kr_secant_nosam(math.exp(x), length_m, xi_kg_per_m, load_n)  # noqa: E731
@@ -320,6 +317,27 @@ def kr_secant_minimum(length_m: float = 0.75, xi_kg_per_m: float = 0.17,
     r = minimize_scalar(f, bracket=(grid[max(i - 1, 0)], grid[i], grid[min(i + 1, len(grid) - 1)]),
                         options={"xtol": 1e-6})
     return float(r.fun), float(math.exp(r.x))
+
+
+def ei_for_total_kr(k_n_m: float = 1.77, length_m: float = 0.75, tip_mass_kg: float = 0.0,
+                    model: str = "exact") -> float:
+    """The EI (N m²) whose k_r under the total reading is `k_n_m` at `length_m`, 0.5 N, no SAM:
+    the exact elastica (with a guided end of `tip_mass_kg`) or 000's own model (P = ΞgL/2 + F)."""
+    import dataclasses
+
+    from scipy.optimize import brentq
+
+    from models.gccr import kr_of_reading, load_gccr_params
+
+    base = load_gccr_params()
+
+    def k(ei: float) -> float:
+        if model == "exact":
+            return kr_secant_nosam(ei, length_m, reading="total", tip_mass_kg=tip_mass_kg)
+        return kr_of_reading(length_m, dataclasses.replace(base, ei_nm2=ei), reading="total", model="paper",
+                             sam=False, extra_tip_load_n=tip_mass_kg * G)
+
+    return float(brentq(lambda ei: k(ei) - k_n_m, 0.05, 5.0, xtol=1e-6))
 
 
 def percent_matches(abs_m: float, pct: float, norm_m: float, abs_step_m: float = 0.001,
@@ -331,71 +349,48 @@ def percent_matches(abs_m: float, pct: float, norm_m: float, abs_step_m: float =
     return lo - pct_step / 2 <= pct <= hi + pct_step / 2
 
 
-def ae_bound_mm(length_m: float = 0.75, ee_mm: float = 21.0, sam: bool = True,
-                ei_range: tuple[float, float] = (0.19, 0.46), m_max_nm: float = 0.6, n_ei: int = 12,
-                n_m: int = 13) -> float:
-    """The largest AE_d (mm, `models.metrics.shape_errors`) between the paper model's shape
-    (`models.gccr.paper_shape`, nominal set) and any gravity-loaded cantilever (exact elastica,
-    w = Ξg, EI in `ei_range` — the plausible 0.19–0.46 N m² of docs/errata.md#000-table-2 —, a resisting
-    tip moment
-    0–`m_max_nm`, with SAM; 0 without) whose tip lies within `ee_mm` of the model's tip: what an
-    average error can be, given the tip error EE_d."""
-    from models.elastica import solve_cantilever
-    from models.gccr import load_gccr_params, paper_shape
-    from models.metrics import shape_errors
-    from models.params import PARAMS_DIR, read_toml
+def table4_common_offset_mm(ee_n: float = 23.0, ee_s: float = 21.0, cd_p: float = 97.0, cd_e: float = 69.0,
+                            db_s: float = 0.0, db_n: float = 0.0) -> tuple[float, float]:
+    """Table 4 with a common registration offset o along the base axis (mm): the tip errors along
+    gravity obey Δa_n − Δa_s = CD_e − CD_p (Δa = measured − model sag, the offset cancels), the
+    base-axis errors are db + o (db: the beams' own base-axis tip errors). Returns (o, Δa_s):
+    the smallest |o| ≥ 0 for which both printed EE_d hold exactly, and the SAM tip's sag error
+    then (o = 0 is possible only when the beams themselves are ≥ 16.9 mm off along the base axis)."""
+    from scipy.optimize import brentq
 
-    raw, _ = read_toml(PARAMS_DIR / "gccr.toml")
-    pred = paper_shape(length_m, load_gccr_params(raw), tip_load_n=0.0, sam=sam, n_points=101).points_m
-    best = 0.0
-    for ei in np.geomspace(*ei_range, n_ei):
-        for m in np.linspace(0.0, m_max_nm, n_m) if sam else (0.0,):
-            try:
-                r = solve_cantilever(length_m, ei, weight_n_per_m=0.17 * G, tip_moment_nm=m, n_points=101)
-            except ValueError:  # no equilibrium (the moment lifts the beam over): not a shape
-                continue
-            meas = np.column_stack([-np.asarray(r.y_m), np.asarray(r.x_m)])
-            e = shape_errors(pred, meas, length_m)
-            if e["EE_d"] * 1000 <= ee_mm:
-                best = max(best, e["AE_d"] * 1000)
-    return best
-
-
-def table4_horizontal_needed_mm(ee_n: float = 23.0, ee_s: float = 21.0, cd_p: float = 97.0,
-                                cd_e: float = 69.0) -> float:
-    """Table 4 (mm): the tip errors along gravity obey Δa_n − Δa_s = CD_e − CD_p (Δa = measured −
-    model sag). With |Δa_n| ≤ EE_n and |Δa_s| ≤ EE_s, the smallest horizontal (base-axis) tip
-    error that one of the two tips must have so both EE_d are as printed: min over Δa_n of
-    max(√(EE_n² − Δa_n²), √(EE_s² − Δa_s²))."""
     d = cd_e - cd_p
-    x = np.linspace(-ee_n, ee_n, 20001)
-    a_s = x - d
-    ok = np.abs(a_s) <= ee_s
-    h = np.maximum(np.sqrt(np.maximum(ee_n ** 2 - x ** 2, 0.0)),
-                   np.sqrt(np.maximum(ee_s ** 2 - a_s ** 2, 0.0)))
-    return float(np.min(h[ok])) if np.any(ok) else float("inf")
+
+    def mismatch(o: float) -> float:
+        # Δa_s from |e_s| = EE_s (the larger root), then |e_n| − EE_n
+        bs, bn = db_s + o, db_n + o
+        if bs * bs > ee_s * ee_s:
+            return float("nan")
+        a_s = math.sqrt(ee_s * ee_s - bs * bs)
+        return math.hypot(a_s + d, bn) - ee_n
+
+    grid = np.linspace(0.0, ee_s, 2101)
+    vals = np.array([mismatch(o) for o in grid])
+    sign = np.where(np.isfinite(vals[:-1]) & np.isfinite(vals[1:]) & (np.sign(vals[:-1]) != np.sign(vals[1:])))[0]
+    if not len(sign):
+        return float("nan"), float("nan")
+    i = int(sign[0])
+    o = float(brentq(mismatch, grid[i], grid[i + 1], xtol=1e-9))
+    return o, math.sqrt(ee_s ** 2 - (db_s + o) ** 2)
 
 
-def horizontal_bound_mm(length_m: float = 0.75, ee_mm: float = 21.0, sam: bool = True,
-                        ei_range: tuple[float, float] = (0.19, 0.46), m_max_nm: float = 0.6,
-                        n_ei: int = 12, n_m: int = 13) -> float:
-    """The largest tip error along the base axis (mm) between the paper model's tip and any
-    cantilever of `ae_bound_mm`'s family whose tip lies within `ee_mm` of it: an inextensible
-    beam's horizontal reach is set by its sag, to a few mm."""
-    from models.elastica import solve_cantilever
-    from models.gccr import load_gccr_params, paper_shape
-    from models.params import PARAMS_DIR, read_toml
+# ------------------------------------------------------------------ uncertainty of camera-measured figures
+def u_difference(u_pos_mm: float) -> float:
+    """Standard uncertainty (mm) of the difference of two camera-measured positions."""
+    return math.sqrt(2.0) * u_pos_mm
 
-    raw, _ = read_toml(PARAMS_DIR / "gccr.toml")
-    pred = paper_shape(length_m, load_gccr_params(raw), tip_load_n=0.0, sam=sam, n_points=101).points_m
-    best = 0.0
-    for ei in np.geomspace(*ei_range, n_ei):
-        for m in np.linspace(0.0, m_max_nm, n_m) if sam else (0.0,):
-            try:
-                r = solve_cantilever(length_m, ei, weight_n_per_m=0.17 * G, tip_moment_nm=m, n_points=101)
-            except ValueError:
-                continue
-            da, db = -r.y_m[-1] - pred[-1, 0], r.x_m[-1] - pred[-1, 1]
-            if math.hypot(da, db) * 1000 <= ee_mm:
-                best = max(best, abs(db) * 1000)
-    return best
+
+def u_ratio(k: float, dx_mm: float, u_dx_mm: float) -> float:
+    """Standard uncertainty of k = F/ΔX from that of ΔX (the load is a weighed mass: exact)."""
+    return abs(k) * u_dx_mm / abs(dx_mm) if dx_mm else float("nan")
+
+
+def u_enhancement_pct(k1: float, u1: float, k2: float, u2: float) -> float:
+    """Standard uncertainty (percentage points) of (k1/k2 − 1)·100."""
+    if not (k1 and k2):
+        return float("nan")
+    return abs(k1 / k2) * math.hypot(u1 / k1, u2 / k2) * 100.0

@@ -1,11 +1,16 @@
-"""hysteresis — paper 000 Fig 13 (and the 3.18 / 1.77 N/m of §5.4).
+"""hysteresis — paper 000 Fig 13 (and the 3.18 / 1.77 N/m, +79.6 % of §5.4).
 
-At 0.75 m the end load is raised from 0 to F_max and back in equal steps, the
-tip sag measured at each; ΔX(F) = sag(F) − sag(0 at the start). With and
-without the SAM: the largest gap between the loading and unloading branches
-at equal load and the loop area (`models.metrics.hysteresis`; paper: 26.3 mm
-with SAM, 5.2 mm without), and the loading branch's linear stiffness above
-0.1 N (`models.metrics.linear_stiffness`; paper: 3.18 vs 1.77 N/m).
+At 0.75 m, grown unloaded (Sta.(0 N, 0.75 m)), the end load is raised from 0 to F_max and back
+in equal steps, the tip sag measured at each; ΔX(F) = sag(F) − sag(0 at the start). With and
+without the SAM: the largest gap between the loading and unloading branches at equal load and
+the loop area (`models.metrics.hysteresis`; paper: 26.3 mm with SAM, 5.2 mm without), and k_r
+under both readings of eq 22 (docs/errata.md#000-stiffness): "total" ``k_r_total_…`` = F_max /
+the loaded tip's deflection (the reading under which 000 is self-consistent, and the one its
+numbers are compared with) and "increment" ``k_r_…`` = the loading branch's linear slope above
+0.1 N (`models.metrics.linear_stiffness`; "an approximate linear stiffness ... when the end load
+is bigger than 0.1 N"). On the simulated bench the gaps are the plant's calibration targets (by
+construction); the stiffness figures are its predictions. Every figure carries the run's
+uncertainty from the camera's (`position_uncertainty_mm`).
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
-from bench.experiments._descriptor import Experiment, param
+from bench.experiments._descriptor import Experiment, Published, param
 from bench.running.plan import Checkpoint, Home, Mark
 
 NAME = "hysteresis"
@@ -67,6 +72,10 @@ def analyse(run: RunLog) -> Scores:
     series = {}
     res = {}
     steps = loads(p)
+    u = float(p["position_uncertainty_mm"])
+    unote = f"run: camera position ±{u:g} mm (position_uncertainty_mm)"
+    inc = f"{g.READING_INCREMENT}: the loading branch's slope above {p['min_fit_load_n']:g} N; {g.PROTOCOL_FIG13}"
+    tot = f"{g.READING_TOTAL}; {g.PROTOCOL_FIG13}"
     for engaged, key in ((True, "sam"), (False, "nosam")):
         sag = np.array([g.tip_sag_m(run.markers_with("load", sam=engaged, index=i))
                         for i in range(len(steps))])
@@ -82,40 +91,42 @@ def analyse(run: RunLog) -> Scores:
             k, icpt, r2 = linear_stiffness(lu, du, min_load=p["min_fit_load_n"])
         except ValueError:  # fewer than 3 loads above min_fit_load_n
             k = icpt = r2 = float("nan")
-        res[key] = (h, k)
+        sel = lu >= p["min_fit_load_n"]
+        sxx = float(np.sum((lu[sel] - lu[sel].mean()) ** 2)) if sel.sum() >= 2 else 0.0
+        # slope of ΔX vs F: each sag ±u (the common start sag moves no slope); k = 1 / slope
+        u_k = k * k * (u / 1000.0) / np.sqrt(sxx) if sxx > 0 and np.isfinite(k) else float("nan")
+        k_tot = float(lu[-1] / sag[n_up - 1]) if sag[n_up - 1] > 0 else float("nan")
+        u_tot = g.u_ratio(k_tot, sag[n_up - 1] * 1000, u)
         s.add(f"max_hysteresis_{key}", float(h["max_gap"]) * 1000, "mm",
-              doc="largest deflection gap between the branches at equal load", paper=GAP[key])
+              doc="largest deflection gap between the branches at equal load", u_run=g.u_difference(u),
+              u_note=unote, reading=g.PROTOCOL_FIG13)
         s.add(f"loop_area_{key}", float(h["loop_area"]) * 1000, "N·mm",
               doc="area of the load–deflection loop")
         s.add(f"k_r_{key}", float(k), "N/m", doc=f"loading-branch slope above {p['min_fit_load_n']:g} N",
-              paper=K[key], **g.paper_flags(g.KR_SAM_NOTE if engaged else g.KR_NOSAM_NOTE))
+              u_run=float(u_k), u_note=unote, reading=inc)
+        s.add(f"k_r_total_{key}", k_tot, "N/m", doc="F_max / the loaded tip's deflection below the base axis",
+              u_run=u_tot, u_note=unote, reading=tot)
         s.add(f"k_r_r2_{key}", float(r2), "", doc="R² of that fit")
         k_sec = float(lu[-1] / du[-1]) if du[-1] > 0 else float("nan")
-        s.add(f"k_r_secant_{key}", k_sec, "N/m", doc="F_max / ΔX(F_max) on the loading branch (eq 22)")
-        res[key] = (h, k, k_sec)
-        series[key] = {"load_n": f.tolist(), "dx_m": dx.tolist(), "up": up.tolist(),
-                       "k": float(k), "intercept": float(icpt)}
+        s.add(f"k_r_secant_{key}", k_sec, "N/m", doc="F_max / ΔX(F_max) on the loading branch (eq 22)",
+              u_run=g.u_ratio(k_sec, du[-1] * 1000, g.u_difference(u)), u_note=unote)
+        res[key] = (h, (k, u_k), (k_sec, g.u_ratio(k_sec, du[-1] * 1000, g.u_difference(u))), (k_tot, u_tot))
+        series[key] = {"load_n": f.tolist(), "dx_m": dx.tolist(), "up": up.tolist(), "sag_m": sag.tolist(),
+                       "k": float(k), "intercept": float(icpt), "k_total": k_tot}
     gs, gn = res["sam"][0]["max_gap"], res["nosam"][0]["max_gap"]
-    s.add("hysteresis_ratio", float(gs / gn) if gn > 0 else float("nan"), "", Limit.at_least(1.0),
-          basis="paper",
+    ratio = float(gs / gn) if gn > 0 else float("nan")
+    u_gap = g.u_difference(u) / 1000.0
+    s.add("hysteresis_ratio", ratio, "", Limit.at_least(1.0), basis="paper",
           doc="max hysteresis with SAM / without (paper 26.3/5.2 = 5.1: the SAM's friction adds hysteresis)",
-          paper=GAP["sam"] / GAP["nosam"])
-    ks, kn = res["sam"][1], res["nosam"][1]
-    s.add("enhancement", (ks / kn - 1) * 100 if kn > 0 else float("nan"), "%", Limit.at_least(0.0),
-          basis="paper",
-          doc="loading-branch slope with SAM / without − 1 (000 §5.4: the SAM must stiffen)", paper=79.6)
-    if p["paper_checks"] and g.at_paper_condition(p["length_m"], 0.75) \
-            and g.at_paper_condition(p["load_max_n"], 0.5):
-        # Fig 13's own condition: compare with the published loops where they are consistent (the
-        # k_r values are not: docs/paper-consistency.md); the ratio and the enhancement are
-        for key in ("sam", "nosam"):
-            g.add_paper_check(s, f"max_hysteresis_{key}", float(res[key][0]["max_gap"]) * 1000, GAP[key])
-        g.add_paper_check(s, "hysteresis_ratio", float(gs / gn) if gn > 0 else float("nan"),
-                          GAP["sam"] / GAP["nosam"])
-        g.add_paper_check(s, "enhancement", (ks / kn - 1) * 100 if kn > 0 else float("nan"), 79.6)
-    ks2, kn2 = res["sam"][2], res["nosam"][2]
-    s.add("enhancement_secant", (ks2 / kn2 - 1) * 100 if kn2 > 0 else float("nan"), "%",
-          doc="secant k_r (eq 22) with SAM / without − 1")
+          u_run=abs(ratio) * float(np.hypot(u_gap / gs, u_gap / gn)) if gs > 0 and gn > 0 else float("nan"),
+          u_note=unote)
+    for name, i, reading, lim in (("enhancement", 1, inc, True), ("enhancement_secant", 2, "", False),
+                                  ("enhancement_total", 3, tot, False)):
+        (ks, us), (kn, un) = res["sam"][i], res["nosam"][i]
+        lim_kw = {"limit": Limit.at_least(0.0), "basis": "paper"} if lim else {}
+        s.add(name, (ks / kn - 1) * 100 if kn > 0 else float("nan"), "%",
+              doc=f"k_r with SAM / without − 1 ({reading or 'secant F_max / ΔX(F_max)'})",
+              u_run=g.u_enhancement_pct(ks, us, kn, un), u_note=unote, reading=reading, **lim_kw)
     s.truth = run.truth
     s.series = series
     return s
@@ -142,8 +153,29 @@ def plot(series: dict, d, stem: str) -> list[str]:
     return [save(fig, d, stem + "-fig13.png")]
 
 
+_FIG13 = {"length_m": 0.75, "load_max_n": 0.5}
+_WHERE = "000 §5.4, Fig 13"
+#: Fig 13's numbers: the gaps are the simulated plant's calibration targets; k_r and the gain are compared
+#: under both readings, with a verdict under the total one (000's self-consistent reading)
+PUBLISHED = {
+    "max_hysteresis_sam": Published(GAP["sam"], _WHERE, 0.05, by_construction=g.BC_GAPS, condition=_FIG13,
+                                    check=True),
+    "max_hysteresis_nosam": Published(GAP["nosam"], _WHERE, 0.05, by_construction=g.BC_GAPS, condition=_FIG13,
+                                      check=True),
+    "hysteresis_ratio": Published(GAP["sam"] / GAP["nosam"], _WHERE,
+                                  GAP["sam"] / GAP["nosam"] * (0.05 / GAP["sam"] + 0.05 / GAP["nosam"]),
+                                  by_construction=g.BC_GAPS, condition=_FIG13, check=True),
+    "k_r_total_sam": Published(K["sam"], _WHERE, 0.005, condition=_FIG13, check=True),
+    "k_r_total_nosam": Published(K["nosam"], _WHERE, 0.005, condition=_FIG13, check=True),
+    "enhancement_total": Published(79.6, _WHERE, 0.05, condition=_FIG13, check=True),
+    "k_r_sam": Published(K["sam"], _WHERE, 0.005, condition=_FIG13),
+    "k_r_nosam": Published(K["nosam"], _WHERE, 0.005, condition=_FIG13),
+    "enhancement": Published(79.6, _WHERE, 0.05, condition=_FIG13),
+}
+
 EXPERIMENT = Experiment(
     name=NAME, title="Load–deflection hysteresis at 0.75 m (000 Fig 13)", paper="000", fixture="gccr",
     params=HysteresisParams, plan=plan, analyse=analyse, validate=validate,
-    headline=("max_hysteresis_sam", "max_hysteresis_nosam", "k_r_sam", "k_r_nosam", "enhancement"),
-    plots=(plot,), fits=(g.FIT,), demo_fit=("gccr", ("ei",)))
+    headline=("max_hysteresis_sam", "max_hysteresis_nosam", "k_r_total_sam", "k_r_total_nosam",
+              "enhancement_total", "enhancement"),
+    plots=(plot,), fits=(g.FIT,), demo_fit=("gccr", ("ei",)), published=PUBLISHED)
