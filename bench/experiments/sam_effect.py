@@ -12,7 +12,10 @@ the tip marker itself (the centreline passes through it).
 On the simulated bench the report adds a diagnostic (`friction_diagnostic`, plot
 ``sam-effect-friction.png``): the plant's rod–disk friction and sliding along the robot after
 growth, with and without the SAM — why the SAM holds back part of the sag.
-Rows where 000 contradicts itself are marked paper-inconsistent (docs/paper-consistency.md).
+The comparison with Table 4 is the descriptor's ``published`` table: both shape metrics (ideal,
+and a rigid registration offset, `shape_vs_length`), the "%" columns through their absolute
+values, and on the simulated bench the rows the plant is tuned to (CD_e, EE_d without SAM) marked
+"by construction" (docs/paper-consistency.md).
 """
 
 from __future__ import annotations
@@ -20,8 +23,8 @@ from __future__ import annotations
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
-from bench.experiments._descriptor import Experiment, param
-from bench.experiments.shape_vs_length import score_shapes
+from bench.experiments._descriptor import Experiment, Published, param
+from bench.experiments.shape_vs_length import published_rows, score_shapes
 from bench.running.plan import Checkpoint, Home, Mark
 
 NAME = "sam-effect"
@@ -39,6 +42,8 @@ class SamEffectParams(g.GccrRigParams):
     model: str = param(choices=g.MODELS, doc="scoring model: paper (eq 8–21) or exact (elastica)")
     ae_limit_pct: float = param(min=0.0, doc="AE_L pass band (marginal +2)")
     ee_limit_pct: float = param(min=0.0, doc="EE_L pass band (marginal +2)")
+    registration_offset_mm: list[float] = param([12.0, 0.0], doc="the offset metric's rigid camera–robot "
+                                                "registration offset (along the base axis, up), mm")
 
 
 def validate(p: SamEffectParams) -> None:
@@ -68,21 +73,22 @@ def analyse(run: RunLog) -> Scores:
     series = {}
     for engaged, suffix in ((True, "_sam"), (False, "_nosam")):
         series[suffix[1:]] = score_shapes(s, run, [L], engaged, p["model"], suffix=suffix,
-                                          ae_lim=p["ae_limit_pct"], ee_lim=p["ee_limit_pct"],
-                                          paper=TABLE4[engaged])
+                                          ae_lim=p["ae_limit_pct"], ee_lim=p["ee_limit_pct"])
     params = g.gccr_params(run)
     cd_p = compensation_distance_m(L, params, model=p["model"])
     sag_sam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=True))
     sag_nosam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=False))
     cd_e = sag_nosam - sag_sam
-    s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM", paper=CD_P * 1000)
-    s.add("CD_pL", cd_p / L_NORM * 100, "%", doc="CD_p / 0.75 m", paper=CD_PL)
+    u = g.u_difference(p["position_uncertainty_mm"])
+    unote = f"run: camera position ±{p['position_uncertainty_mm']:g} mm (position_uncertainty_mm), two tips"
+    model_note = "the model's value with the nominal parameter set: no measurement, no run uncertainty"
+    s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM", u_run=0.0, u_note=model_note,
+          reading=f"000's model (eq 8–21 corrected), {p['model']} shape, nominal parameter set")
+    s.add("CD_pL", cd_p / L_NORM * 100, "%", doc="CD_p / 0.75 m", u_run=0.0, u_note=model_note)
     s.add("CD_e", cd_e * 1000, "mm", Limit.at_least(0.0), basis="sanity",
-          doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)", paper=CD_E * 1000)
-    s.add("CD_eL", cd_e / L_NORM * 100, "%", doc="CD_e / 0.75 m", paper=CD_EL)
+          doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)", u_run=u, u_note=unote)
+    s.add("CD_eL", cd_e / L_NORM * 100, "%", doc="CD_e / 0.75 m", u_run=u / L_NORM / 10, u_note=unote)
     s.add("CD_e_minus_CD_p", (cd_e - cd_p) * 1000, "mm", doc="measured − predicted compensation")
-    if p["paper_checks"] and g.at_paper_condition(L, 0.75):  # Table 4: measured compensation vs paper
-        g.add_paper_check(s, "CD_e", cd_e * 1000, CD_E * 1000)
     s.truth = run.truth
     s.series = {**series, "cd_p_m": cd_p, "cd_e_m": cd_e, "length_m": L}
     state = friction_diagnostic(run.truth, p["l0_m"], L)
@@ -201,8 +207,23 @@ def table4(s: dict) -> list[str]:
     return g.paper_table(s, "Table 4", [("_sam", "with SAM"), ("_nosam", "no SAM")])
 
 
+_AT_075 = {"length_m": 0.75}
+#: Table 4 as the report compares it (see the module docstring)
+PUBLISHED = {
+    **published_rows(TABLE4[True], "_sam", "000 Table 4", condition=_AT_075),
+    **published_rows(TABLE4[False], "_nosam", "000 Table 4", {"EE_d@0.75m_nosam": g.BC_TIP_MASS,
+                                                             "EE_d_reg@0.75m_nosam": g.BC_TIP_MASS},
+                     condition=_AT_075),
+    "CD_p": Published(CD_P * 1000, "000 Table 4", 0.5, condition=_AT_075),
+    "CD_pL": Published(CD_P / L_NORM * 100, "000 Table 4", 0.5 / 7.5, note=g.pct_note(CD_P, CD_PL),
+                       condition=_AT_075),
+    "CD_e": Published(CD_E * 1000, "000 Table 4", 0.5, by_construction=g.BC_CD_E, condition=_AT_075, check=True),
+    "CD_eL": Published(CD_E / L_NORM * 100, "000 Table 4", 0.5 / 7.5, note=g.pct_note(CD_E, CD_EL),
+                       by_construction=g.BC_CD_E, condition=_AT_075),
+}
+
 EXPERIMENT = Experiment(
     name=NAME, title="Effect of the SAM at 0.75 m (000 §5.3, Table 4)", paper="000", fixture="gccr",
     params=SamEffectParams, plan=plan, analyse=analyse, validate=validate,
     headline=("CD_p", "CD_e", "AE_L@0.75m_sam", "AE_L@0.75m_nosam"), plots=(plot,), tables=(table4,),
-    fits=(g.FIT,), demo_fit=("gccr", ("ei",)))
+    fits=(g.FIT,), demo_fit=("gccr", ("ei",)), published=PUBLISHED)

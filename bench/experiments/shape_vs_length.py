@@ -6,6 +6,13 @@ marker dots; the measured shape is compared with the paper's static model
 EE_d (tip error), AE_d (mean error along the arc), and both normalisations of
 the "%" columns (docs/errata.md#000-tables-3-and-4: Table 3 divides by 0.75 m, the text by each L).
 
+Two metrics, named in every row (000 §5.2 does not say how the camera was registered to the
+robot): the *ideal* one (the bench's own registration) and the *offset* one (``_reg``: the
+measured shape shifted by a rigid registration offset, `registration_offset_mm`, 000's setup
+offset as read from Table 3 at 0.20 m, where its EE_d = 13 mm while the model sags ≈ 1 mm).
+Every shape figure carries the run's standard uncertainty from the camera's
+(`position_uncertainty_mm`); the comparison with Table 3 is the descriptor's ``published`` table.
+
 The measured shape is the vision centreline (`_gccr.measured_centreline`):
 the ordered markers (base point included) interpolated smoothly by arc length and
 resampled like the model, not the chord polyline through the markers — chords cut
@@ -20,7 +27,7 @@ import numpy as np
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
-from bench.experiments._descriptor import Experiment, param
+from bench.experiments._descriptor import Experiment, Published, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark
 
 NAME = "shape-vs-length"
@@ -40,6 +47,8 @@ class ShapeParams(g.GccrRigParams):
     ae_limit_pct: float = param(min=0.0, doc="AE_L pass band (marginal +2)")
     ee_limit_pct: float = param(min=0.0, doc="EE_L pass band (marginal +2)")
     imu: bool = param(doc="also read the tip angle from the tip IMU (MAVLink) at each length")
+    registration_offset_mm: list[float] = param([12.0, 0.0], doc="the offset metric's rigid camera–robot "
+                                                "registration offset (along the base axis, up), mm")
 
 
 def validate(p: ShapeParams) -> None:
@@ -61,8 +70,9 @@ def plan(p: dict, info):
 
 
 def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix: str = "",
-                 ae_lim: float = 6.0, ee_lim: float = 3.0, paper: dict | None = None) -> dict:
-    """Add EE/AE measurements for each length; returns the plot series."""
+                 ae_lim: float = 6.0, ee_lim: float = 3.0) -> dict:
+    """Add EE/AE measurements for each length (ideal and offset metric, with the run's
+    uncertainty); returns the plot series."""
     from models.gccr import exact_shape, paper_shape
     from models.metrics import shape_errors
 
@@ -72,50 +82,80 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
     # paper's model is always scored as published (000 eq 8–21: its P_s lumps weight at the tip)
     with_end = model == "exact" and run.params.get("exact_with_guided_end", False)
     tip_n = float(run.params.get("guided_end_mass_kg", 0.0)) * g.G if with_end else 0.0
+    u = float(run.params.get("position_uncertainty_mm", 0.0))
+    off_mm = [float(x) for x in run.params.get("registration_offset_mm", [0.0, 0.0])]
+    off_ab = np.array([-off_mm[1], off_mm[0]]) / 1000.0  # (along the base axis, up) → model (a, b)
+    unote = f"run: camera position ±{u:g} mm (position_uncertainty_mm)"
+    reg = g.METRIC_OFFSET.format(o=f"({off_mm[0]:g}, {off_mm[1]:g})")
     series = {"lengths_m": [], "measured": [], "measured_centreline": [], "predicted": [], "errors": []}
     for L in lengths:
         recs = run.markers_with("shape", length_m=L, sam=sam)
         meas = g.measured_shape(recs)
         pred = shape_fn(L, params, tip_load_n=tip_n, sam=sam, n_points=101).points_m
         centre = g.measured_centreline(recs, n=len(pred))
-        e = shape_errors(pred, centre, L, n=len(pred)) if len(centre) >= 2 else {}
+        ok = len(centre) >= 2
+        e = shape_errors(pred, centre, L, n=len(pred)) if ok else {}
+        er = shape_errors(pred, centre + off_ab, L, n=len(pred)) if ok else {}
         tag = f"{L:.2f}m{suffix}"
-        pv = (paper or {}).get(round(L, 2))
         ee_d, ae_d = float(e.get("EE_d", np.nan)), float(e.get("AE_d", np.nan))
+        kw = {"u_run": u, "u_note": unote}
         s.add(f"EE_d@{tag}", ee_d * 1000, "mm", doc="tip error |tip_measured − tip_model|",
-              paper=None if pv is None else pv[0] * 1000,
-              **g.paper_flags(g.EE_SAM_NOTE if pv is not None and sam and abs(L - 0.75) < 1e-9 else None))
+              reading=g.METRIC_IDEAL, **kw)
+        s.add(f"EE_d_reg@{tag}", float(er.get("EE_d", np.nan)) * 1000, "mm",
+              doc="tip error with the rigid registration offset", reading=reg, **kw)
         s.add(f"EE_L@{tag}", ee_d / L * 100, "%", Limit.at_most(ee_lim, ee_lim + 2), basis="model",
               doc="EE_d / L")
-        # rows where the paper contradicts itself (docs/paper-consistency.md)
-        ee_flag = g.paper_flags(None if pv is None else g.pct_note(pv[0], pv[1]))
-        ae_flag = g.paper_flags(None if pv is None else g.ae_note(L, sam, pv[2], pv[0]))
         s.add(f"EE_L075@{tag}", ee_d / L_NORM * 100, "%", Limit.at_most(ee_lim, ee_lim + 2), basis="model",
-              doc="EE_d / 0.75 m (Table 3's normalisation)", paper=None if pv is None else pv[1], **ee_flag)
+              doc="EE_d / 0.75 m (Table 3's normalisation)", u_run=u / L_NORM / 10, u_note=unote,
+              reading=g.METRIC_IDEAL)
         s.add(f"AE_d@{tag}", ae_d * 1000, "mm", doc="mean distance between the curves, paired by arc length",
-              paper=None if pv is None else pv[2] * 1000, **ae_flag)
+              reading=g.METRIC_IDEAL, **kw)
+        s.add(f"AE_d_reg@{tag}", float(er.get("AE_d", np.nan)) * 1000, "mm",
+              doc="mean distance with the rigid registration offset", reading=reg, **kw)
         s.add(f"AE_L@{tag}", ae_d / L * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), basis="model",
               doc="AE_d / L")
         s.add(f"AE_L075@{tag}", ae_d / L_NORM * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), basis="model",
-              doc="AE_d / 0.75 m (Table 3's normalisation)", paper=None if pv is None else pv[3], **ae_flag)
+              doc="AE_d / 0.75 m (Table 3's normalisation)", u_run=u / L_NORM / 10, u_note=unote,
+              reading=g.METRIC_IDEAL)
         series["lengths_m"].append(L)
         series["measured"].append(meas.tolist())
         series["measured_centreline"].append(centre.tolist())
         series["predicted"].append(np.asarray(pred).tolist())
-        series["errors"].append({"EE_d": ee_d, "AE_d": ae_d})
+        series["errors"].append({"EE_d": ee_d, "AE_d": ae_d, "EE_d_reg": float(er.get("EE_d", np.nan)),
+                                 "AE_d_reg": float(er.get("AE_d", np.nan))})
     return series
+
+
+def published_rows(table: dict, suffix: str = "", where: str = "000 Table 3",
+                   by_construction: dict | None = None, condition: dict | None = None) -> dict[str, Published]:
+    """The descriptor's published rows of a Table 3/4 block: per length EE_d, AE_d under both
+    metrics and the "%" columns through their absolute values (docs/errata.md#000-tables-3-and-4).
+    `by_construction`: {measurement name: why} for the simulated bench; `condition`: the run's
+    parameters the rows need (the paper's own model scores the shapes: model = "paper")."""
+    bc = by_construction or {}
+    cond = {"model": "paper", **(condition or {})}
+    out: dict[str, Published] = {}
+    mm = 0.5  # the absolute errors are printed to 1 mm
+    for L, (ee, eel, ae, ael) in table.items():
+        tag = f"{L:.2f}m{suffix}"
+        for name, v in ((f"EE_d@{tag}", ee), (f"EE_d_reg@{tag}", ee), (f"AE_d@{tag}", ae),
+                        (f"AE_d_reg@{tag}", ae)):
+            out[name] = Published(v * 1000, where, mm, by_construction=bc.get(name, ""), condition=cond)
+        for name, v, pct in ((f"EE_L075@{tag}", ee, eel), (f"AE_L075@{tag}", ae, ael)):
+            out[name] = Published(v / L_NORM * 100, where, mm / 1000 / L_NORM * 100, note=g.pct_note(v, pct),
+                                  by_construction=bc.get(name.replace("_L075", "_d"), ""), condition=cond)
+    return out
 
 
 def analyse(run: RunLog) -> Scores:
     p = run.params
     s = Scores(NAME)
     series = score_shapes(s, run, p["lengths_m"], p["sam"], p["model"], ae_lim=p["ae_limit_pct"],
-                          ee_lim=p["ee_limit_pct"], paper=TABLE3)
+                          ee_lim=p["ee_limit_pct"])
     ae = [e["AE_d"] / L for e, L in zip(series["errors"], series["lengths_m"])]
     lim = p["ae_limit_pct"]
     s.add("AE_L_max", float(np.nanmax(ae)) * 100, "%", Limit.at_most(lim, lim + 2), basis="model",
-          doc="largest AE_d / L over the lengths (paper: within 5.65 %)", paper=5.65,
-          **g.paper_flags(g.ae_note(0.75, True, 0.042, 0.021)))
+          doc="largest AE_d / L over the lengths (paper: within 5.65 %)")
     if p["imu"]:
         from models.gccr import exact_shape, paper_shape
 
@@ -192,7 +232,13 @@ def table3(s: dict) -> list[str]:
     return g.paper_table(s, "Table 3", [("", "with SAM")])
 
 
+#: Table 3 as the report compares it: both metrics; the "%" columns through their absolute values; the
+#: 0.20 m row sets the offset metric's offset; the abstract's 5.65 % contradicts the paper's tables
+PUBLISHED = {**published_rows(TABLE3, "", "000 Table 3", {"EE_d_reg@0.20m": g.BC_OFFSET}, {"sam": True}),
+             "AE_L_max": Published(5.65, "000 abstract", 0.005, inconsistent=g.AE_L_MAX_NOTE)}
+
 EXPERIMENT = Experiment(
     name=NAME, title="Shape vs length with SAM, no end load (000 §5.2, Table 3, Fig 9–10)", paper="000",
     fixture="gccr", params=ShapeParams, plan=plan, analyse=analyse, validate=validate,
-    headline=("AE_L_max", "EE_L@0.75m", "AE_L@0.75m"), plots=(plot,), tables=(table3,), fits=(g.FIT,))
+    headline=("AE_L_max", "EE_L@0.75m", "AE_L@0.75m"), plots=(plot,), tables=(table3,), fits=(g.FIT,),
+    published=PUBLISHED)
