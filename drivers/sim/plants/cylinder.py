@@ -12,7 +12,14 @@ with the screw term posture dependent, K_S = E π d_r² / (4 L_free), L_free =
 L_free,0 + x (004 eq 13 with docs/errata.md#004-eq-13), and K_c the contact stiffness of the load-cell
 fixture (a compliant pad by default, so that the bench's 20 µm steps stay below the
 load cell's range; set it to a large value for a stiff fixture).
-Truth defaults: the small-arm cylinder of 004 (models/params/arm.toml).
+Truth defaults: the small-arm cylinder of 004 (models/params/arm.toml) — the same equation and values as
+the scoring model, so a model comparison on this plant holds by construction unless a test changes
+the truth (e.g. a 30 % softer cylinder).
+
+Fixture calibration (operator action ``mount``, specimen "reference" / "test"): a reference cylinder of
+certified stiffness `reference_stiffness_n_per_um` (true value; its certificate is an experiment
+parameter) can take the place of the cylinder under test in the same fixture, so the fixture's
+compliance — 1/K_c, far larger than the cylinder's — is measured and calibrated out.
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ class CylinderTruth:
     contact_stiffness_n_per_um: float = 2.0   # K_c: load-cell fixture pad
     contact_mm: float = 3.0              # rod-end position where it touches the load cell
     backlash_um: float = 15.0            # nut play (dead band)
+    reference_stiffness_n_per_um: float = 500.0   # the reference cylinder of the fixture calibration
 
 
 class CylinderPlant(Plant):
@@ -48,24 +56,43 @@ class CylinderPlant(Plant):
                  k_bearing_n_per_um=t.k_bearing_n_per_um, screw_modulus_pa=t.screw_modulus_pa,
                  screw_root_diameter_m=t.screw_root_diameter_m,
                  screw_free_length_at_home_m=t.screw_free_length_at_home_m,
-                 contact_stiffness_n_per_um=t.contact_stiffness_n_per_um)
+                 contact_stiffness_n_per_um=t.contact_stiffness_n_per_um,
+                 reference_stiffness_n_per_um=t.reference_stiffness_n_per_um)
         non_negative(self.fixture, backlash_um=t.backlash_um)
         self.t = t
         self.seed = seed
         self._u_mm: float | None = None   # rod end position
         self._x_mm = 0.0
         self._force = 0.0
+        self.specimen = "test"            # "reference" while the reference cylinder is mounted
 
     def screw_stiffness_n_per_um(self, x_mm: float) -> float:
         t = self.t
         free = t.screw_free_length_at_home_m + max(x_mm, 0.0) / 1000.0
         return t.screw_modulus_pa * math.pi * t.screw_root_diameter_m**2 / (4.0 * free) / 1e6
 
-    def stiffness_n_per_um(self, x_mm: float) -> float:
+    def cylinder_stiffness_n_per_um(self, x_mm: float) -> float:
+        """The mounted cylinder alone: 004 eq 13 (the test unit) or the reference's true stiffness."""
         t = self.t
-        ks = (t.k_rod_n_per_um, t.k_nut_n_per_um, t.k_bearing_n_per_um, self.screw_stiffness_n_per_um(x_mm),
-              t.contact_stiffness_n_per_um)
+        if self.specimen == "reference":
+            return t.reference_stiffness_n_per_um
+        ks = (t.k_rod_n_per_um, t.k_nut_n_per_um, t.k_bearing_n_per_um, self.screw_stiffness_n_per_um(x_mm))
         return 1.0 / sum(1.0 / k for k in ks)
+
+    def stiffness_n_per_um(self, x_mm: float) -> float:
+        """The chain the load cell sees: the mounted cylinder in series with the fixture pad."""
+        return 1.0 / (1.0 / self.cylinder_stiffness_n_per_um(x_mm) + 1.0 / self.t.contact_stiffness_n_per_um)
+
+    def operator(self, action: str, **kw) -> None:
+        if action == "mount":
+            spec = kw.get("specimen")
+            if set(kw) != {"specimen"} or spec not in ("reference", "test"):
+                raise ValueError(f"plant 'cylinder': action 'mount' takes specimen = 'reference' or 'test', "
+                                 f"got {kw!r}")
+            self.specimen = spec
+            self._u_mm = None          # a remounted cylinder starts on its pushing flank
+        else:
+            super().operator(action, **kw)
 
     def step(self, t_s, dt_s, positions_mm) -> None:
         x = position(positions_mm, "cylinder", self.fixture)
@@ -91,7 +118,8 @@ class CylinderPlant(Plant):
         d = dataclasses.asdict(self.t)
         x = self.t.contact_mm
         d["k_screw_n_per_um"] = self.screw_stiffness_n_per_um(x)
+        spec, self.specimen = self.specimen, "test"   # the truth of the unit under test
         d["stiffness_n_per_um"] = self.stiffness_n_per_um(x)
-        d["cylinder_stiffness_n_per_um"] = 1.0 / (1.0 / self.stiffness_n_per_um(x)
-                                                   - 1.0 / self.t.contact_stiffness_n_per_um)
+        d["cylinder_stiffness_n_per_um"] = self.cylinder_stiffness_n_per_um(x)
+        self.specimen = spec
         return d
