@@ -6,7 +6,10 @@ rises, friction opposes the pull, tension F1), rests (balance), releases
 (unloading: tension F2) and rests again, `cycles` times. Per angle:
 f = (F1 − F2)/2 (eq 48, `models.notched.friction_force`) and μ from the loading
 force by eq 47 (`models.notched.friction_coefficient`, α1 = α2 = α_i), both
-averaged over the cycles; Fig 11: μ and f vs angle.
+averaged over the cycles; Fig 11: μ and f vs angle. Each μ carries the run's uncertainty from the
+cycle-to-cycle scatter of its loading force. On the simulated bench the rig's true μ law is an input
+(μ₀ = the paper's 0.15, rising with the angle): the mean μ and the rising slope are "by construction"
+there, evidence only on a real rig.
 """
 
 from __future__ import annotations
@@ -15,11 +18,14 @@ import numpy as np
 
 from bench.analysis.score import Limit, Scores
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
-from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
+from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, Published, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
 from common.errors import ConfigError
 
 NAME = "friction"
+#: why the simulated rig's μ figures are no evidence (docs/paper-consistency.md#calibration)
+BC_MU = "the simulated rig's true μ is set to the paper's 0.15 (at α₀ = 0.5 rad)"
+BC_SLOPE = "the simulated rig's true μ rises with the angle by construction (its mu_slope_per_rad)"
 ACT = "friction"
 TENSION = "tension"
 G = 9.81
@@ -91,15 +97,19 @@ def rig_alphas(run) -> np.ndarray:
     return np.asarray(rig_angles(load_params(raw, FrictionRigParams)).alpha_rad)
 
 
-def forces(run) -> tuple[np.ndarray, np.ndarray]:
-    """(F1, F2) per angle: the cycle-averaged medians of the loading and unloading slides."""
+def forces(run, with_uncertainty: bool = False):
+    """(F1, F2) per angle: the cycle-averaged medians of the loading and unloading slides; with
+    `with_uncertainty` also u(F1): the standard error of that mean over the cycles (NaN for one)."""
     p = run.params
-    F1, F2 = [], []
+    F1, F2, U1 = [], [], []
     for i in range(len(p["heights_m"])):
         f1 = [c.median(TENSION, p["middle"]) for c in run.captures_with("loading", angle=i)]
         f2 = [c.median(TENSION, p["middle"]) for c in run.captures_with("unloading", angle=i)]
         F1.append(np.mean(f1) if f1 else np.nan)
         F2.append(np.mean(f2) if f2 else np.nan)
+        U1.append(np.std(f1, ddof=1) / np.sqrt(len(f1)) if len(f1) > 1 else np.nan)
+    if with_uncertainty:
+        return np.array(F1), np.array(F2), np.array(U1)
     return np.array(F1), np.array(F2)
 
 
@@ -131,28 +141,40 @@ def analyse(run: RunLog) -> Scores:
     p = run.params
     W = p["mass_kg"] * G
     alpha = rig_alphas(run)
-    F1, F2 = forces(run)
+    F1, F2, U1 = forces(run, with_uncertainty=True)
     f = friction_force(F1, F2)
     mu = np.array([_mu(F, W, a) for F, a in zip(F1, alpha)])
+    # u(μ_i) from u(F1_i) through eq 47 (a central difference)
+    u_mu = np.array([abs(_mu(F + 1e-4, W, a) - _mu(F - 1e-4, W, a)) / 2e-4 * uf
+                     for F, a, uf in zip(F1, alpha, U1)])
+    sim_law = run.truth and truth_value(run.truth, "mu_slope_per_rad") is not None
+    unote = "run: the cycle-to-cycle scatter of the loading force F1"
     mu_un = np.array([_mu(F, W, a) for F, a in zip(F2, alpha)])
     s = Scores(NAME)
     deg = np.degrees(alpha)
     mu_true = truth_mu(run.truth, alpha, p["heights_m"])
     tol = p["mu_tolerance"]
     for i, a in enumerate(deg):
-        s.add(f"mu@{a:.1f}deg", mu[i], "", doc=f"eq 47 from the loading force F1 = {F1[i]:.4g} N")
+        s.add(f"mu@{a:.1f}deg", mu[i], "", doc=f"eq 47 from the loading force F1 = {F1[i]:.4g} N",
+              u_run=float(u_mu[i]), u_note=unote)
         s.add(f"f@{a:.1f}deg", f[i], "N", doc="friction force (F1 − F2)/2, eq 48")
         if mu_true is not None:
             s.add(f"mu_error@{a:.1f}deg", abs(mu[i] - mu_true[i]), "", Limit.at_most(tol, 2 * tol),
                   basis="truth", doc=f"|μ − plant truth {mu_true[i]:.4g}|")
     fit_mu = linear_fit(deg, mu)
     fit_f = linear_fit(deg, f)
+    ok = np.isfinite(u_mu)
     s.add("mu_mean", float(np.nanmean(mu)), "", doc="μ averaged over the angles (notched.toml reading 0.15)",
-          paper=0.15)
+          u_run=float(np.sqrt(np.sum(u_mu[ok] ** 2)) / max(ok.sum(), 1)) if ok.any() else None, u_note=unote,
+          reading="the mean of the per-angle eq-47 values over the rig's 13 angles")
+    bc = BC_SLOPE if sim_law else ""
     s.add("mu_slope", fit_mu["slope"], "1/deg", Limit.at_least(0.0), basis="paper",
-          doc="dμ/dα: the paper finds μ rising with the angle (002 Fig 11B)")
+          doc="dμ/dα: the paper finds μ rising with the angle (002 Fig 11B)", u_run=fit_mu["slope_stderr"],
+          u_note="run: the linear fit's standard error", by_construction=bc)
     s.add("f_slope", fit_f["slope"], "N/deg", Limit.at_least(0.0), basis="paper",
-          doc="df/dα: the paper finds the friction force rising with the angle (002 Fig 11A)")
+          doc="df/dα: the paper finds the friction force rising with the angle (002 Fig 11A; it rises for any "
+              "constant μ > 0 too: the normal force grows with the angle)", u_run=fit_f["slope_stderr"],
+          u_note="run: the linear fit's standard error")
     mu_un_mean = float(np.nanmean(mu_un))
     s.add("mu_unloading_mean", mu_un_mean, "", doc="μ from the unloading force F2 (check)")
     s.add("mu_loading_vs_unloading", rel_error_pct(mu_un_mean, float(np.nanmean(mu))), "%",
@@ -233,8 +255,10 @@ FIT = FitModel("notched", {"mu": FitParameter("notched", "mu", 0.0, 1.0),
                            "mu_slope": FitParameter("friction", "mu_slope_per_rad", -2.0, 2.0)},
                fit_problem, doc="μ (and dμ/dα) of eq 45–47 fitted to the measured loading forces")
 
+PUBLISHED = {"mu_mean": Published(0.15, "002 §5.1 (Fig 11B, read from the figure)", 0.005, by_construction=BC_MU)}
+
 EXPERIMENT = Experiment(
     name=NAME, title="Cable friction coefficient vs angle (002 §5.1, Fig 11)", paper="002",
     fixture="friction", params=FrictionParams, plan=plan, analyse=analyse, validate=validate,
     headline=("mu_mean", "mu_slope", "f_slope"), plots=(plot,), fits=(FIT,),
-    demo_fit=("notched", ("mu", "mu_slope")))
+    demo_fit=("notched", ("mu", "mu_slope")), published=PUBLISHED)

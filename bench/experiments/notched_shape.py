@@ -6,7 +6,11 @@ sensor reads the target (monotonically, so the cable stays on the loading —
 measures the feature points; they are compared with the static model
 (`models.notched.solve_static`, Algorithm 1) and with the PCC assumption of the
 same total bend (002 eq 33–37: every joint bends Θ/n), as feature-point RMSE
-(`models.metrics.feature_point_rmse`; paper: 0.1629 mm, 0.247 % of 66 mm).
+(`models.metrics.feature_point_rmse`; paper: 0.1629 mm, 0.247 % of 66 mm). 002 prints one RMSE for
+the curves of 3, 5 and 7 N: the report compares it under two named readings, each curve's own RMSE
+(``rmse_static@F``) and the RMSE over all their feature points (``rmse_static_all``). Every RMSE
+carries the run's uncertainty from the camera's (`position_uncertainty_mm`); on the simulated bench
+also the plant's (its true cable friction, a reading, ±30 %).
 """
 
 from __future__ import annotations
@@ -15,12 +19,14 @@ import numpy as np
 
 from bench.analysis.score import Limit, Scores
 from bench.experiments._common import RunLog
-from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
+from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, Published, param
 from bench.running.plan import Capture, CaptureImage, Checkpoint, Home, Mark, Move, Tare, Wait
 from common.errors import ConfigError
 
 NAME = "notched-shape"
 RMSE_MM, RMSE_PCT = 0.1629, 0.247
+READING_EACH = "the RMSE of each force's curve (002 prints one RMSE for the 3, 5 and 7 N curves)"
+READING_ALL = "the RMSE over the feature points of all the forces' curves"
 DRIVE = "notched_drive"
 TENSION = "tension"
 
@@ -38,6 +44,8 @@ class NotchedShapeParams(Params):
     frames: int = param(doc="camera frames averaged per shape")
     marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius")
     rmse_limit_pct: float = param(min=0.0, doc="static-model RMSE / length: pass band (marginal twice)")
+    position_uncertainty_mm: float = param(0.01, min=0.0, doc="standard uncertainty of one camera-measured "
+                                           "feature point (on the simulated bench it covers the spread over seeds)")
 
 
 def validate(p: NotchedShapeParams) -> None:
@@ -111,6 +119,9 @@ def analyse(run: RunLog) -> Scores:
     s = Scores(NAME)
     series = {"forces": []}
     ratios = []
+    u = float(p["position_uncertainty_mm"])
+    unote = f"run: camera position ±{u:g} mm (position_uncertainty_mm)"
+    all_sq, n_all = 0.0, 0
     for target in p["forces_n"]:
         fcap = run.captures_with("force", target_n=target)
         recs = run.markers_with("shape", target_n=target)
@@ -130,15 +141,23 @@ def analyse(run: RunLog) -> Scores:
         lim = p["rmse_limit_pct"]
         s.add(f"F_measured@{target:g}N", F, "N", doc="drive force measured by the tension sensor")
         s.add(f"rmse_static@{target:g}N", e_static * 1000, "mm", doc="feature-point RMSE vs the static model",
-              paper=RMSE_MM)
+              u_run=u, u_note=unote, reading=READING_EACH)
         s.add(f"rmse_static_pct@{target:g}N", e_static / length * 100, "%", Limit.at_most(lim, 2 * lim),
-              basis="model", doc="RMSE / robot length", paper=RMSE_PCT)
+              basis="model", doc="RMSE / robot length", u_run=u / (length * 1000) * 100, u_note=unote,
+              reading=READING_EACH)
+        all_sq += float(np.sum((pred - meas) ** 2))
+        n_all += len(meas)
         s.add(f"rmse_pcc@{target:g}N", e_pcc * 1000, "mm", doc="feature-point RMSE vs PCC of the same bend")
         s.add(f"tip_angle_model@{target:g}N", np.degrees(st.tip_angle_rad), "deg", doc="static model Σθ_i")
         ratios.append(e_static / e_pcc if e_pcc > 0 else np.nan)
         series["forces"].append({"target_n": target, "force_n": F, "measured": meas.tolist(),
                                  "static": pred.tolist(), "pcc": pcc.tolist(),
                                  "errors_static_mm": (np.linalg.norm(pred - meas, axis=1) * 1000).tolist()})
+    rmse_all = float(np.sqrt(all_sq / n_all)) if n_all else float("nan")
+    s.add("rmse_static_all", rmse_all * 1000, "mm", doc="feature-point RMSE over every force's points",
+          u_run=u, u_note=unote, reading=READING_ALL)
+    s.add("rmse_static_all_pct", rmse_all / length * 100, "%", doc="that over the robot length",
+          u_run=u / (length * 1000) * 100, u_note=unote, reading=READING_ALL)
     s.add("rmse_static_over_pcc", float(np.nanmax(ratios)), "", Limit.at_most(1.0), basis="paper",
           doc="worst RMSE(static) / RMSE(PCC): the static model must beat PCC (Fig 13A)")
     s.truth = run.truth
@@ -220,10 +239,22 @@ FIT = FitModel("notched", {"mu": FitParameter("notched", "mu", 0.0, 1.0),
                            "e": FitParameter("notched", "youngs_modulus_pa", 1e7, 1e12)},
                fit_problem, doc="the feature points vs the static model (Algorithm 1)")
 
+_WHERE = "002 §5.2 (Fig 13B)"
+#: 002's one RMSE, under both readings; the "%" through the absolute value (0.1629 mm / 66 mm)
+PUBLISHED = {
+    **{f"rmse_static@{f:g}N": Published(RMSE_MM, _WHERE, 0.00005) for f in (3.0, 5.0, 7.0)},
+    **{f"rmse_static_pct@{f:g}N": Published(RMSE_MM / 66.0 * 100, _WHERE, 0.00005 / 66.0 * 100,
+                                            note="compared as 0.1629 mm / 66 mm (printed 0.247 %)")
+       for f in (3.0, 5.0, 7.0)},
+    "rmse_static_all": Published(RMSE_MM, _WHERE, 0.00005),
+    "rmse_static_all_pct": Published(RMSE_MM / 66.0 * 100, _WHERE, 0.00005 / 66.0 * 100,
+                                     note="compared as 0.1629 mm / 66 mm (printed 0.247 %)"),
+}
+
 EXPERIMENT = Experiment(
     name=NAME, title="Notched robot shape under drive forces (002 §5.2, Fig 13)", paper="002",
     fixture="notched", params=NotchedShapeParams, plan=plan, analyse=analyse, validate=validate,
-    headline=("rmse_static@*", "rmse_static_over_pcc"),
+    headline=("rmse_static@*", "rmse_static_all", "rmse_static_over_pcc"), published=PUBLISHED,
     park={"notched_drive": 0.0},  # after an abort: release the cable
     # the simulated camera of this rig: a close-up of the 66 mm robot (the GCCR view would image
     # its 9 mm-spaced dots a few pixels apart); dots of 1.5 mm radius

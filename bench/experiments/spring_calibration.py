@@ -4,7 +4,10 @@ The "spring" actuator stretches the SAM's tension spring hooked to the
 "spring" load cell, in steps up and back down; at each step the force and the
 actuator position are sampled. k_s is the least-squares slope of force vs
 extension (both branches, slack points left out), scored against the model's
-k_s (`models/params/gccr.toml` spring_k_n_m, Table 2: 43.8 N/m).
+k_s (`models/params/gccr.toml` spring_k_n_m, Table 2: 43.8 N/m). On the simulated bench the spring's
+nominal rate is the paper's 43.8 N/m (with a seeded 2 % spread): the comparisons with the paper and
+the model then compare the plant with its own input ("by construction"); they are evidence only
+with a real spring.
 """
 
 from __future__ import annotations
@@ -13,12 +16,13 @@ import numpy as np
 
 from bench.analysis.score import Limit, Scores
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
-from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
+from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, Published, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 from common.errors import ConfigError
 
 NAME = "spring-calibration"
 PAPER_K_S = 43.8  # N/m, Table 2
+BC_KS = "the simulated spring's nominal rate is the paper's 43.8 N/m (2 % seeded spread)"
 
 ACT = "actuator.spring.position_mm"
 FORCE = "loadcell.spring"
@@ -73,11 +77,13 @@ def analyse(run: RunLog) -> Scores:
     k = fit["slope"]
     s = Scores(NAME)
     tol = p["tolerance_pct"]
+    bc = BC_KS if truth_value(run.truth, "k_nominal_n_per_m") is not None else ""
     s.add("k_s", k, "N/m", Limit.within(k_model, k_model * tol / 100, k_model * 2 * tol / 100),
-          basis="paper", doc="spring stiffness, slope of force vs extension (both branches)", paper=PAPER_K_S)
+          basis="paper", doc="spring stiffness, slope of force vs extension (both branches)",
+          u_run=fit["slope_stderr"], u_note="run: the linear fit's standard error", by_construction=bc)
     s.add("k_s_stderr", fit["slope_stderr"], "N/m", doc="standard error of k_s")
     s.add("k_s_vs_model", rel_error_pct(k, k_model), "%", Limit.at_most(tol, 2 * tol), basis="paper",
-          doc=f"|k_s − model k_s| / model k_s (model {k_model:g} N/m)")
+          doc=f"|k_s − model k_s| / model k_s (model {k_model:g} N/m)", by_construction=bc)
     s.add("r2", fit["r2"], "", Limit.at_least(0.999, 0.99), basis="sanity", doc="R² of the linear fit")
     s.add("preload", fit["intercept"], "N", doc="force at zero extension (after tare at home)")
     up = np.array([b == "loading" for b in branch])
@@ -151,4 +157,5 @@ EXPERIMENT = Experiment(
     params=SpringParams, plan=plan, analyse=analyse, validate=validate,
     headline=("k_s", "k_s_vs_model", "k_s_vs_truth"),
     park={"spring": 0.0},  # after an abort: slacken the spring
-    plots=(plot,), fits=(FIT,), demo_fit=("spring", ("ks",)))
+    plots=(plot,), fits=(FIT,), demo_fit=("spring", ("ks",)),
+    published={"k_s": Published(PAPER_K_S, "000 Table 2", 0.05, by_construction=BC_KS)})
