@@ -101,6 +101,25 @@ class RunLog:
                 raise RecordingError(f"{getattr(log, 'path', 'log')}: {exc} (a log of another version of "
                                      "the experiment?)") from None
 
+    @classmethod
+    def from_records(cls, experiment, params: dict, truth: dict, model_params: dict,
+                     captures: list[CaptureRec], markers: list[MarkersRec], events: list[dict]) -> RunLog:
+        """A RunLog of records made without a log (`bench.running.plant_only`: an experiment's plan
+        run on a plant alone), typed by `experiment`'s schema like a log's."""
+        run = cls.__new__(cls)
+        run.log = None
+        run.experiment = {"name": experiment.name, "params": dict(params)}
+        run.name = experiment.name
+        run.params = experiment.build_params(params, where="the plant-only run's parameters")
+        run.truth = dict(truth)
+        run.model_params_raw = copy.deepcopy(model_params)
+        run.rig = {}
+        run.override = {}
+        run.captures, run.markers, run.events = list(captures), list(markers), list(events)
+        run.truth_updates = []
+        run.complete, run.faulted = True, False
+        return run
+
     def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
         return _select(self.captures, label, tags)
 

@@ -119,6 +119,18 @@ class GccrTruth:
 class GccrPlant(Plant):
     fixture = "gccr"
     devices = ("rod_1", "rod_2", "rod_3", "tip")
+    #: the truth readings 000 does not give, tuned so the plant gives published numbers: field →
+    #: (symbol, what it is tuned to). Those numbers are this plant's calibration targets (no evidence
+    #: on the simulated bench); `bench plant-sensitivity` varies each reading by ±30 %.
+    READINGS = {
+        "friction_efficiency": ("η", "CD_e = 69 mm (Table 4)"),
+        "presliding_strain": ("ε_p", "the hysteresis gaps 26.3 / 5.2 mm (Fig 13)"),
+        "presliding_strain_2": ("ε_p2", "the hysteresis gaps (Fig 13)"),
+        "share_2": ("share_2", "the hysteresis gaps (Fig 13)"),
+        "static_friction_ratio": ("μ_s/μ", "the hysteresis gap with SAM, 26.3 mm (Fig 13)"),
+        "residual_friction_n": ("f_res", "the hysteresis gap without SAM, 5.2 mm (Fig 13)"),
+        "tip_mass_kg": ("m_end", "EE_d without SAM, 23 mm (Table 4)"),
+    }
 
     def __init__(self, truth: dict | None = None, seed: int = 0):
         truth = dict(truth or {})

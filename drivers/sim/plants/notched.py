@@ -46,6 +46,8 @@ class NotchedTruth:
 class NotchedPlant(Plant):
     fixture = "notched"
     devices = ("notched_drive", "tension")
+    #: the truth readings 002 does not give: field → (symbol, what it is set to) (see GccrPlant.READINGS)
+    READINGS = {"mu": ("μ", "not tuned: the true cable–hole friction, a reading (the model's is 0.15)")}
 
     def __init__(self, truth: dict | None = None, seed: int = 0):
         t = truth_from(NotchedTruth, self.fixture, truth)
