@@ -90,6 +90,8 @@ class OpenCVBackend:
         self.cap.release()
 
 
+#: ``[camera] source = "genicam:DEVICE"``: a GigE Vision / USB3 Vision camera through Aravis
+GENICAM_PREFIX = "genicam:"
 class Camera:
     def __init__(self, config: CameraConfig | None, backend: CameraBackend | GrabBackend, clock: Clock,
                  hub: EventHub):
@@ -122,6 +124,10 @@ class Camera:
         self.last_frame = frame
         if self.hub.subscribers:
             self.hub.emit("image", "/camera/image", frame.t_s, frame)
+            info = getattr(self.backend, "frame_info", None)
+            meta = info() if callable(info) else None
+            if meta:  # what the camera said about the frame: exposure, gain, trigger, its timestamps
+                self.hub.emit("state", "/camera/info", frame.t_s, dict(meta, t_s=frame.t_s))
         return frame
 
     def encode(self, image: np.ndarray) -> bytes:
