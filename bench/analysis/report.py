@@ -122,6 +122,10 @@ def _agreement(m: dict) -> str:
     return f"{text} ({note})" if note else text
 
 
+def _pct(v: float | None) -> str:
+    return "—" if v is None else f"{v:+.1f} %"
+
+
 def _value_cell(m: dict) -> str:
     u = (m.get("uncertainty") or {}).get("combined")
     v = _fmt(m.get("value"))

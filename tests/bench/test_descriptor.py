@@ -51,7 +51,7 @@ def test_every_builtin_is_a_complete_descriptor():
         assert isinstance(p, e.params) and p.as_dict() == {k: p[k] for k in p.keys()}
         assert set(e.demo) <= set(p.keys()) and e.headline
         for spec in e.params.schema():
-            assert spec.type in ("float", "int", "bool", "str", "list[float]"), (name, spec)
+            assert spec.type in ("float", "int", "bool", "str", "list[float]", "list[str]"), (name, spec)
     assert experiments.get("sam-effect").fit_model("gccr").params["ei"].key == "ei_nm2"
     assert experiments.get("notched-shape").sim_camera["distance_mm"] == 300.0
     assert experiments.get("cylinder-stiffness").park == {"cylinder": 0.0}

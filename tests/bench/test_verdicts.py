@@ -55,22 +55,34 @@ def test_verdict_never_rests_on_plant_truth():
 
 def test_paper_agreement_is_not_the_limit_verdict(tmp_path):
     s = Scores("sam-effect")
-    s.add("CD_e", 0.025, "mm", Limit.at_least(0.0), basis="sanity", paper=69.0)
-    s.add("enhancement", 50.7, "%", Limit.at_least(0.0), basis="paper", paper=79.6)
-    s.add("k_r", 3.4, "N/m", paper=1.77, paper_note="below the minimum secant stiffness of any EI")
-    s.add("close", 80.0, "%", paper=79.6)
+    s.add("CD_e", 0.025, "mm", Limit.at_least(0.0), basis="sanity", paper=69.0, u_run=0.3)
+    s.add("enhancement", 50.7, "%", Limit.at_least(0.0), basis="paper", paper=79.6, u_run=5.0)
+    s.add("k_r", 3.4, "N/m", paper=1.77, paper_consistent=False, paper_note="the abstract says otherwise")
+    s.add("close", 80.0, "%", paper=79.6, u_run=0.5)
+    s.add("bare", 80.0, "%", paper=79.6)
+    s.add("tuned", 69.0, "mm", paper=69.0, u_run=0.3, by_construction="the plant is tuned to it")
+    s.add("misprint", 2.75, "%", paper=2.80, u_run=0.01, paper_half_width=0.07, paper_note="printed 2.71 %")
     d = s.as_dict("2026-01-01T00:00:00Z")
     by = {m["name"]: m for m in d["measurements"]}
     assert by["CD_e"]["verdict"] == "pass" and by["CD_e"]["paper_agreement"] == "differs"
-    assert by["enhancement"]["paper_agreement"] == "differs"
+    assert by["enhancement"]["paper_agreement"] == "differs"          # 28.9 > 2 × 5.0
     assert by["k_r"]["paper_agreement"] == "paper inconsistent"
+    # "agrees": the intervals overlap (|80.0 − 79.6| ≤ 2 × 0.5), not a fixed band
     assert by["close"]["paper_agreement"] == "agrees" and by["CD_e"]["basis"] == "sanity"
+    assert by["bare"]["paper_agreement"] == "no uncertainty"           # no uncertainty, no comparison
+    assert by["tuned"]["paper_agreement"] == "by construction" and by["tuned"]["by_construction"]
+    assert by["misprint"]["paper_agreement"] == "agrees"              # within the paper's print rounding
+    assert by["close"]["uncertainty"]["interval"] == [79.0, 81.0]
+    # a misprint note is not an inconsistency
+    assert "paper_consistent" not in by["misprint"] and by["misprint"]["paper_note"] == "printed 2.71 %"
     s.write(tmp_path)
     text = write_report(tmp_path).read_text()
     row = next(line for line in text.splitlines() if line.startswith("| sam-effect | CD_e |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[5] == "-100.0 %" and cells[6] == "differs" and "sanity check" in cells[7]
-    assert "**paper inconsistent**: below the minimum" in text
+    assert cells[3] == "0.025 ± 0.6" and cells[5] == "-100.0 %" and cells[6] == "differs"
+    assert "sanity check" in cells[8]
+    assert "**paper inconsistent**: the abstract says otherwise" in text
+    assert "by construction: the plant is tuned to it" in text
     assert "Fits:" not in text or "| fit | quantity | value |" in text
 
 
