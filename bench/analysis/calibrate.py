@@ -6,7 +6,9 @@ demo's fits (`bench.campaigns.campaign.run_fits`, ``fits.json``) this module
 1. builds one fitted parameter set per recorded model set ([gccr], [notched],
    [arm]) from those fits only — never from the plant truth. Rule: for every
    parameter-set key that at least one successful fit estimates, take the fit
-   with the smallest standard error (ties: the order of the fits); keys that
+   with the smallest *block* standard error (`bench.analysis.fit`: the residuals'
+   correlation and the model-form misfit in it, so an overconfident s²·(JᵀJ)⁻¹ of
+   a fit with a smooth misfit is not picked for it; ties: the order of the fits); keys that
    no fit estimates keep the nominal value (they are not written). Fitted
    quantities that are no input of a recorded set (the cylinder's measured
    series stiffness and backlash, the friction slope dμ/dα) are listed as
@@ -28,8 +30,9 @@ from pathlib import Path
 #: the parameter sets a log records (and a ``--params`` file can override)
 RECORDED_SETS = ("gccr", "notched", "arm")
 
-RULE = ("for each parameter, the successful demo fit with the smallest standard error "
-        "(fits only, never the plant truth)")
+RULE = ("for each parameter, the successful demo fit with the smallest block standard error (the "
+        "residuals' correlation included, docs/paper-consistency.md#5-fit-uncertainties; fits only, never the "
+        "plant truth)")
 
 
 def _finite(x) -> bool:

@@ -3,8 +3,14 @@
 `fit_log(path, model, names)` reads a closed log, builds the residuals of the
 named model against the measured data, and solves with
 `scipy.optimize.least_squares`; the covariance is s²·(JᵀJ)⁻¹ at the optimum
-(s² = residual sum of squares / (m − n)), the standard errors its diagonal's
-roots. A fit also says when its parameters are not identified by the data
+(s² = residual sum of squares / (m − n)) — what white, independent residuals would give. A
+simulated or real bench's residuals are not white: the model-form error (a model that is not the
+robot) leaves smooth, correlated misfits, and s²·(JᵀJ)⁻¹ then misses the truth by many σ. The
+standard errors reported are the *block* ones (`block_covariance`): the linearised residual block
+bootstrap — the residual vector cut into `BLOCKS` contiguous blocks (a shape, a branch, a stretch of
+a sweep), the sandwich (JᵀJ)⁻¹ (Σ_k J_kᵀ r_k r_kᵀ J_k) (JᵀJ)⁻¹ · K/(K − n), never below the white
+one. tests/bench/test_fit_coverage.py checks that the truth lies inside value ± 1.96 stderr in
+≥ 90 % of fits on simulated logs (seeds and plants). A fit also says when its parameters are not identified by the data
 (`diagnose`): a parameter at a bound, a NaN/inf or huge standard error (≥ 50 % of
 the value), a strongly correlated pair (|ρ| ≥ 0.95), or a flat cost (the residuals do
 not change with the parameter). `FitResult.identifiable` is False then, the CLI says
@@ -54,10 +60,14 @@ class FitParam:
     stderr: float
     initial: float
     truth: float | None = None
+    #: the s²·(JᵀJ)⁻¹ standard error (independent residuals), beside the block one in `stderr`
+    stderr_white: float | None = None
 
     def as_dict(self) -> dict:
         d = {"key": f"{self.table}.{self.key}", "value": self.value, "stderr": self.stderr,
              "initial": self.initial}
+        if self.stderr_white is not None:
+            d["stderr_white"] = self.stderr_white
         if self.truth is not None:
             d["truth"] = self.truth
             d["error"] = self.value - self.truth
@@ -138,6 +148,43 @@ class Solution:
     message: str
     cov: np.ndarray | None
     cost_change: np.ndarray  # per parameter: relative change of the cost when it moves by 10 %
+    stderr_white: np.ndarray | None = None  # s²·(JᵀJ)⁻¹'s: what independent residuals would give
+
+
+#: contiguous residual blocks of the block covariance (fewer when there are fewer residuals)
+BLOCKS = 8
+
+
+def block_covariance(jz: np.ndarray, r: np.ndarray, n_blocks: int = BLOCKS) -> np.ndarray | None:
+    """The block (cluster-robust) covariance of a least-squares fit in the solver's variables: the
+    residuals cut into `n_blocks` contiguous blocks k, (JᵀJ)⁻¹ (Σ_k J_kᵀ r_k r_kᵀ J_k) (JᵀJ)⁻¹ scaled
+    by K/(K − n) — the variance a residual block bootstrap gives, to first order. None when there
+    are not more blocks than parameters."""
+    m, n = jz.shape
+    k = min(int(n_blocks), m)
+    if k <= n:
+        return None
+    bread = np.linalg.inv(jz.T @ jz)
+    meat = np.zeros((n, n))
+    for idx in np.array_split(np.arange(m), k):
+        g = jz[idx].T @ r[idx]
+        meat += np.outer(g, g)
+    return bread @ meat @ bread * (k / (k - n))
+
+
+def correlation_inflation(r: np.ndarray, n_params: int = 1) -> float:
+    """The variance inflation of correlated residuals: (1 + ρ)/(1 − ρ), ρ the largest of their
+    lag-1 to lag-3 autocorrelations (in the problem's order: along a shape, a branch, a sweep; lag 2
+    and 3 for residuals that interleave the coordinates of 2-D or 3-D points), as an AR(1) misfit
+    gives; 1 for white residuals, at most m − n (a misfit correlated over all m residuals: the
+    Cauchy–Schwarz bound of a model discrepancy as large as the residuals)."""
+    r = np.asarray(r, float)
+    m = len(r)
+    if m < 3 or not np.any(r):
+        return 1.0
+    rho = max(float(np.sum(r[k:] * r[:-k]) / np.sum(r * r)) for k in range(1, min(3, m - 1) + 1))
+    rho = min(max(rho, 0.0), 0.999)
+    return float(min((1 + rho) / (1 - rho), max(m - n_params, 1)))
 
 
 #: thresholds of `diagnose`
@@ -168,10 +215,19 @@ def solve(problem: Problem, lo, hi) -> Solution:
         if not np.all(np.isfinite(jtj)) or np.linalg.cond(jtj) > 1e14:
             raise np.linalg.LinAlgError("singular")
         cov_z = np.linalg.inv(jtj) * s2
+        white = np.sqrt(np.clip(np.diag(cov_z), 0, None)) * sc
+        r = np.asarray(res.fun, float)
+        d_w = np.diag(cov_z)
+        var = d_w * correlation_inflation(r, n)
+        blk = block_covariance(jz, r)
+        if blk is not None:
+            var = np.maximum(var, np.diag(blk))
+        scale = np.sqrt(np.maximum(var / np.where(d_w > 0, d_w, 1.0), 1.0))  # never below the white one
+        cov_z = cov_z * np.outer(scale, scale)
         cov = cov_z * np.outer(sc, sc)
         err = np.sqrt(np.clip(np.diag(cov_z), 0, None)) * sc
     except np.linalg.LinAlgError:
-        cov, err = None, np.full(n, np.nan)
+        cov, err, white = None, np.full(n, np.nan), np.full(n, np.nan)
     rms = float(np.sqrt(np.mean(res.fun ** 2))) if m else float("nan")
     x = res.x * sc
     cost = float(np.sum(res.fun ** 2))
@@ -186,7 +242,7 @@ def solve(problem: Problem, lo, hi) -> Solution:
             r = np.asarray(problem.residuals(xi), float)
             best = max(best, abs(float(np.sum(r ** 2)) - cost) / max(cost, 1e-300))
         change[i] = best
-    return Solution(x, err, rms, m, bool(res.success), str(res.message), cov, change)
+    return Solution(x, err, rms, m, bool(res.success), str(res.message), cov, change, white)
 
 
 def diagnose(names: list[str], sol: Solution, lo, hi) -> tuple[list[str], list[list[float]] | None]:
@@ -249,8 +305,10 @@ def fit_log(path, model: str, names: list[str], *, shape_model: str = "exact", e
     hi = [known[n].upper for n in names]
     sol = solve(problem, lo, hi)
     problems, corr = diagnose(names, sol, lo, hi)
-    params = [FitParam(n, known[n].table, known[n].key, float(v), float(e), float(x0), t)
-              for n, v, e, x0, t in zip(names, sol.x, sol.stderr, problem.x0, problem.truth)]
+    white = sol.stderr_white if sol.stderr_white is not None else [None] * len(names)
+    params = [FitParam(n, known[n].table, known[n].key, float(v), float(e), float(x0), t,
+                       None if w is None else float(w))
+              for n, v, e, x0, t, w in zip(names, sol.x, sol.stderr, problem.x0, problem.truth, white)]
     return FitResult(model, exp.name, params, sol.rms, sol.n_residuals, sol.success, sol.message,
                      dict(problem.extra), problems, corr)
 

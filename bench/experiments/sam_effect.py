@@ -20,6 +20,9 @@ values, and on the simulated bench the rows the plant is tuned to (CD_e, EE_d wi
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 from bench.analysis.score import Limit, Scores
 from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
@@ -31,6 +34,13 @@ NAME = "sam-effect"
 L_NORM = 0.75
 TABLE4 = {True: {0.75: (0.021, 2.71, 0.042, 5.56)}, False: {0.75: (0.023, 3.03, 0.051, 6.82)}}
 CD_P, CD_E = 0.097, 0.069  # m
+#: the plausible EI of 000's rods (docs/errata.md#000-table-2), N m²
+EI_PLAUSIBLE = (0.19, 0.46)
+#: eq 4's two readings (docs/errata.md#000-eq-4): the scoring model's and the simulated plant's
+READING_EQ4_PRINTED = ("eq 4 as printed, Δl_s = (L² − L0²)/3 in metres: F_c = 7.63 N at 0.75 m (the scoring "
+                       "model's reading)")
+READING_EQ4_CABLE = ("eq 4 as the built-in cable's length change (eq 23): F_c = 20.8 N at 0.75 m (the simulated "
+                     "plant's reading: 0.871 m of cable per m of growth, 21.2 N with its 5 mm pre-extension)")
 CD_PL, CD_EL = 12.91, 9.27  # %
 
 
@@ -65,7 +75,7 @@ def plan(p: dict, info):
 
 
 def analyse(run: RunLog) -> Scores:
-    from models.gccr import compensation_distance_m
+    from models.gccr import compensation_distance_m, spring_force_n
 
     p = run.params
     L = p["length_m"]
@@ -81,10 +91,22 @@ def analyse(run: RunLog) -> Scores:
     cd_e = sag_nosam - sag_sam
     u = g.u_difference(p["position_uncertainty_mm"])
     unote = f"run: camera position ±{p['position_uncertainty_mm']:g} mm (position_uncertainty_mm), two tips"
-    model_note = "the model's value with the nominal parameter set: no measurement, no run uncertainty"
-    s.add("CD_p", cd_p * 1000, "mm", doc="model: tip sag without SAM − with SAM", u_run=0.0, u_note=model_note,
-          reading=f"000's model (eq 8–21 corrected), {p['model']} shape, nominal parameter set")
-    s.add("CD_pL", cd_p / L_NORM * 100, "%", doc="CD_p / 0.75 m", u_run=0.0, u_note=model_note)
+    # CD_p is the model's number: its uncertainty is the model's EI, a calibration parameter with the
+    # plausible range 0.19–0.46 N m² (docs/errata.md#000-table-2), taken as uniform
+    ei_lo, ei_hi = EI_PLAUSIBLE
+    for dls, name, reading in (("printed", "CD_p", READING_EQ4_PRINTED), ("cable", "CD_p_cable", READING_EQ4_CABLE)):
+        q = dataclasses.replace(params, sam_dls=dls)
+        v = compensation_distance_m(L, q, model=p["model"])
+        ends = [compensation_distance_m(L, dataclasses.replace(q, ei_nm2=e), model=p["model"]) for e in (ei_lo, ei_hi)]
+        u_m = abs(ends[1] - ends[0]) / math.sqrt(12.0) * 1000
+        note = f"model: EI uniform on the plausible {ei_lo:g}–{ei_hi:g} N m² ({p['model']} shape)"
+        s.add(name, v * 1000, "mm", doc=f"model: tip sag without SAM − with SAM (eq 4 {dls})", u_run=u_m,
+              u_note=note, reading=reading)
+        if dls == "printed":
+            s.add("CD_pL", v / L_NORM * 100, "%", doc="CD_p / 0.75 m", u_run=u_m / L_NORM / 10, u_note=note,
+                  reading=reading)
+        s.add(f"spring_force_{dls}@{L:.2f}m", float(spring_force_n(L, q)), "N",
+              doc=f"model SAM spring force F_c = k_s Δl_s, eq 4 {dls}")
     s.add("CD_e", cd_e * 1000, "mm", Limit.at_least(0.0), basis="sanity",
           doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)", u_run=u, u_note=unote)
     s.add("CD_eL", cd_e / L_NORM * 100, "%", doc="CD_e / 0.75 m", u_run=u / L_NORM / 10, u_note=unote)
@@ -215,6 +237,7 @@ PUBLISHED = {
                                                              "EE_d_reg@0.75m_nosam": g.BC_TIP_MASS},
                      condition=_AT_075),
     "CD_p": Published(CD_P * 1000, "000 Table 4", 0.5, condition=_AT_075),
+    "CD_p_cable": Published(CD_P * 1000, "000 Table 4", 0.5, condition=_AT_075),
     "CD_pL": Published(CD_P / L_NORM * 100, "000 Table 4", 0.5 / 7.5, note=g.pct_note(CD_P, CD_PL),
                        condition=_AT_075),
     "CD_e": Published(CD_E * 1000, "000 Table 4", 0.5, by_construction=g.BC_CD_E, condition=_AT_075, check=True),

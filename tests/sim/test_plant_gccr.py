@@ -264,32 +264,56 @@ def test_operator_accepts_real_values():
 
 def test_paper_consistency_numbers_in_docs():
     """docs/paper-consistency.md: every number quoted there, recomputed."""
+    import dataclasses
+
     from bench.experiments import _gccr as g
     from bench.experiments.sam_effect import TABLE4
     from bench.experiments.shape_vs_length import TABLE3
+    from models.gccr import compensation_distance_m, kr_of_reading, load_gccr_params, paper_shape, spring_force_n
 
-    k_min, ei_min = g.kr_secant_minimum()
-    assert round(k_min, 2) == g.KR_MIN_N_M == 3.14 and round(ei_min, 3) == 0.218
-    for ei, k in ((0.19, 3.17), (0.2177, 3.14), (0.30, 3.30), (0.4565, 4.03), (1.0, 7.48)):
-        assert round(g.kr_secant_nosam(ei), 2) == k
-    assert 1.77 < k_min and 3.18 / k_min - 1 < 0.02         # 3.18 N/m would be a +1 % gain
-    bad_pct = {L for L, (ee, eel, _, _) in TABLE3.items() if g.pct_note(ee, eel)}
-    assert bad_pct == {0.20, 0.35, 0.75}
-    assert not any(g.pct_note(ae, ael) for _, _, ae, ael in TABLE3.values())
-    assert [bool(g.pct_note(*TABLE4[s][0.75][:2])) for s in (True, False)] == [True, False]
-    assert not g.pct_note(0.097, 12.91) and not g.pct_note(0.069, 9.27)
-    for (L, sam), bound in g.AE_BOUND_MM.items():
-        ee, _, ae, _ = (TABLE3 if sam else TABLE4[False])[L]
-        assert round(g.ae_bound_mm(L, ee_mm=ee * 1000, sam=sam), 1) == bound
-        assert g.ae_note(L, sam, ae, ee) is not None           # every printed AE_d is above it
-    assert round(g.table4_horizontal_needed_mm(23.0, 21.0, 97.0, 69.0), 1) == g.HORIZ_NEEDED_MM == 16.9
-    assert round(g.horizontal_bound_mm(0.75, 21.0, True), 1) == g.HORIZ_BOUND_MM[True] == 3.6
-    assert round(g.horizontal_bound_mm(0.75, 23.0, False), 1) == g.HORIZ_BOUND_MM[False] == 6.4
     doc = (Path(__file__).parents[2] / "docs" / "paper-consistency.md").read_text(encoding="utf-8")
-    for s in ("**3.14** (minimum)", "EI = 0.218", "| 0.75 m | yes | 21 mm | 42 mm | 28.6 mm |",
-              "| 0.75 m | no | 23 mm | 51 mm | 20.9 mm |", "| 0.60 m | yes | 17 mm | 29 mm | 10.7 mm |",
-              "at least **16.9 mm**", "at most **3.6 mm** with SAM and **6.4 mm** without"):
+    # 1: the maximum error ratio, 5.65 % (abstract) is neither table row over 0.75 m
+    assert round(0.042 / 0.75 * 100, 2) == 5.60 and round(0.051 / 0.75 * 100, 2) == 6.80
+    assert round(5 / 0.018 / 1000, 3) == 0.278
+    # 2.1: eq 22 under its two readings
+    k_min, ei_min = g.kr_secant_minimum()
+    assert round(k_min, 2) == 3.14 and round(ei_min, 3) == 0.218
+    for ei, k, kt in ((0.19, 3.17, 1.09), (0.2177, 3.14, 1.16), (0.30, 3.30, 1.40), (0.4565, 4.03, 1.89),
+                      (1.0, 7.48, 3.78)):
+        assert round(g.kr_secant_nosam(ei), 2) == k and round(g.kr_secant_nosam(ei, reading="total"), 2) == kt
+    p = load_gccr_params()
+    assert round(kr_of_reading(0.75, p, reading="total", model="paper", sam=False), 2) == 1.71
+    assert round(kr_of_reading(0.75, p, reading="total", model="exact", sam=False), 2) == 1.89
+    assert round(g.ei_for_total_kr(1.77), 2) == 0.42 and round(g.ei_for_total_kr(1.77, model="paper"), 2) == 0.48
+    assert round(g.ei_for_total_kr(1.77, tip_mass_kg=0.007), 2) == 0.45
+    # 2.3: the setup offset at 0.20 m, Table 4 with a common offset
+    assert round(paper_shape(0.20, p, tip_load_n=0.0, sam=True, n_points=11).a_m * 1000, 2) == 0.97
+    o, a_s = g.table4_common_offset_mm()
+    assert round(o, 1) == 16.9 and round(a_s, 1) == 12.4
+    # 2.4: the misprinted "%" cells (and only those)
+    bad_pct = {L for L, (ee, eel, _, _) in TABLE3.items() if g.pct_note(ee, eel).startswith("misprint")}
+    assert bad_pct == {0.20, 0.35, 0.75}
+    assert not any(g.pct_note(ae, ael).startswith("misprint") for _, _, ae, ael in TABLE3.values())
+    assert [g.pct_note(*TABLE4[s][0.75][:2]).startswith("misprint") for s in (True, False)] == [True, False]
+    # 2.5: eq 4 under its two readings
+    assert round(float(spring_force_n(0.75, p, dls="printed")), 2) == 7.63
+    assert round(float(spring_force_n(0.75, p, dls="cable")), 1) == 20.8
+    cds = [compensation_distance_m(0.75, dataclasses.replace(p, sam_dls=d)) * 1000 for d in ("printed", "cable")]
+    assert [round(c) for c in cds] == [81, 236]
+    for s in ("**3.14 N/m**", "EI = 0.218", "**1.71 N/m**", "**1.89 N/m**", "EI = **0.42**", "**0.48** N m²",
+              "o = **16.9 mm**", "Δa_s = 12.4 mm", "**7.63 N**", "**20.8 N**", "0.042 / 0.75 = 5.60 %",
+              "0.278 N/mm", "0.97 mm"):
         assert s in doc, s
+
+
+def test_only_genuine_contradictions_are_paper_inconsistent():
+    """The published tables mark "paper inconsistent" only where docs/paper-consistency.md §1 computes a
+    genuine internal contradiction; every other published row has a reading or is a plain number."""
+    from bench import experiments
+
+    marked = {(n, k) for n in experiments.names() for k, pub in (experiments.get(n).published or {}).items()
+              if pub.inconsistent}
+    assert marked == {("shape-vs-length", "AE_L_max")}
 
 
 def test_report_marks_paper_inconsistent_rows(tmp_path):
@@ -297,18 +321,18 @@ def test_report_marks_paper_inconsistent_rows(tmp_path):
     from bench.analysis.score import Scores
     from bench.experiments import _gccr as g
 
-    s = Scores("stiffness")
-    s.add("k_r@0.75m_nosam", 4.4, "N/m", paper=1.77, **g.paper_flags(g.KR_NOSAM_NOTE))
-    s.add("enhancement@0.75m", 80.0, "%", paper=79.6)
+    s = Scores("shape-vs-length")
+    s.add("AE_L_max", 0.66, "%", paper=5.65, paper_consistent=False, paper_note=g.AE_L_MAX_NOTE)
+    s.add("k_r_total@0.75m_nosam", 1.8, "N/m", paper=1.77, u_run=0.02, reading=g.READING_TOTAL)
     d = s.as_dict()
-    assert d["measurements"][0]["paper_consistent"] is False and "3.14" in d["measurements"][0]["paper_note"]
+    assert d["measurements"][0]["paper_consistent"] is False and "6.82 %" in d["measurements"][0]["paper_note"]
     assert "paper_consistent" not in d["measurements"][1]      # consistent rows keep their JSON shape
-    (tmp_path / "stiffness.scores.json").write_text(json.dumps(d), encoding="utf-8")
+    (tmp_path / "shape-vs-length.scores.json").write_text(json.dumps(d), encoding="utf-8")
     text = write_report(tmp_path).read_text(encoding="utf-8")
-    row = [ln for ln in text.splitlines() if ln.startswith("| stiffness | k_r@0.75m_nosam |")][0]
-    assert "**paper inconsistent**" in row and "3.14 N/m" in row
-    row = [ln for ln in text.splitlines() if ln.startswith("| stiffness | enhancement@0.75m |")][0]
-    assert "inconsistent" not in row
+    row = [ln for ln in text.splitlines() if ln.startswith("| shape-vs-length | AE_L_max |")][0]
+    assert "**paper inconsistent**" in row and "5.65 %" in row
+    row = [ln for ln in text.splitlines() if ln.startswith("| shape-vs-length | k_r_total@0.75m_nosam |")][0]
+    assert "inconsistent" not in row and "agrees" in row and "total tip deflection" in row
 
 
 def test_sam_effect_diagnostic_shows_the_friction_holding_the_sag(tmp_path):

@@ -1,0 +1,57 @@
+"""Fit uncertainties that cover the truth on the simulated bench (issue 21).
+
+`bench.analysis.fit` reports block standard errors (correlated-residual inflation and the block
+sandwich, never below s²·(JᵀJ)⁻¹): over 10 seeds of two plants — the GCCR (EI from one shape with and
+one without the SAM at 0.75 m: the model-form error of a frictionless elastica against a
+friction-stiffened robot) and the spring rig (k_s) — the plant's truth must lie inside value ± 1.96
+stderr in ≥ 90 % of the fits. The white s²·(JᵀJ)⁻¹ errors miss it on the GCCR (the test says so, so it
+fails if the block errors silently fall back to them). Bounded for CI: small demo logs, one fit
+each; `benchmarks/fit_coverage.py` runs the full check (every demo fit, more seeds).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.analysis.fit import fit_log
+from bench.running.runner import run_experiment
+
+SEEDS = range(1, 11)
+Z95 = 1.96
+#: (experiment, parameter overrides, fit model, fit parameters): a small, cheap run per plant
+CASES = {
+    "gccr": ("sam-effect", [], "gccr", ["ei"]),
+    "spring": ("spring-calibration", [], "spring", ["ks"]),
+}
+
+
+def fit_z(tmp_path, case, seed):
+    """(z with the block stderr, z with the white stderr) of one simulated run's fit."""
+    name, over, model, params = CASES[case]
+    out = run_experiment(name, sim=True, seed=seed, demo=True, out_dir=tmp_path / f"{case}-{seed}",
+                         overrides=over, print_fn=lambda *_: None)
+    r = fit_log(out.log_path, model, params)
+    assert r.success
+    p = r.params[0]
+    assert p.truth is not None
+    return abs(p.value - p.truth) / p.stderr, abs(p.value - p.truth) / p.stderr_white
+
+
+@pytest.fixture(scope="module")
+def zs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("coverage")
+    return {case: np.array([fit_z(tmp, case, s) for s in SEEDS]) for case in CASES}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_95pct_intervals_cover_the_truth_in_90pct_of_fits(zs, case):
+    z = zs[case][:, 0]
+    covered = float(np.mean(z <= Z95))
+    assert covered >= 0.9, f"{case}: truth inside the 95 % interval in {covered:.0%} of fits (z = {np.round(z, 2)})"
+
+
+def test_white_errors_would_not_cover_the_gccr_fit(zs):
+    """The s²·(JᵀJ)⁻¹ errors alone are overconfident on the GCCR (model-form error): the block errors
+    are what makes the coverage hold."""
+    assert float(np.mean(zs["gccr"][:, 1] <= Z95)) < 0.9
