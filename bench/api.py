@@ -50,6 +50,7 @@ from bench.running.preflight import ActuatorInfo, RigInfo
 __all__ = [
     "ActuatorInfo", "Capture", "CaptureImage", "CaptureRec", "CaptureResult", "Checkpoint", "Experiment",
     "FitModel", "FitParameter", "Home", "ImageResult", "Limit", "Mark", "MarkersRec", "Measurement", "Move",
-    "MoveMany", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "Published", "RigInfo", "RunLog", "Scores", "Step",
-    "Tare", "Wait", "WaitSettle", "linear_fit", "param", "pyplot", "rel_error_pct", "save", "truth_value",
+    "MoveMany", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "Published", "RigInfo", "RunLog",
+    "Scores", "Step", "Tare", "Wait", "WaitSettle", "linear_fit", "param", "pyplot", "rel_error_pct", "save",
+    "truth_value",
 ]

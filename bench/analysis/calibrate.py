@@ -31,7 +31,8 @@ from pathlib import Path
 RECORDED_SETS = ("gccr", "notched", "arm")
 
 RULE = ("for each parameter, the successful demo fit with the smallest block standard error (the "
-        "residuals' correlation included, docs/paper-consistency.md#5-fit-uncertainties; fits only, never the "
+        "residuals' correlation included, docs/paper-consistency.md#5-fit-uncertainties; fits only, never "
+        "the "
         "plant truth)")
 
 

@@ -6,16 +6,19 @@ named model against the measured data, and solves with
 (s² = residual sum of squares / (m − n)) — what white, independent residuals would give. A
 simulated or real bench's residuals are not white: the model-form error (a model that is not the
 robot) leaves smooth, correlated misfits, and s²·(JᵀJ)⁻¹ then misses the truth by many σ. The
-standard errors reported are the *block* ones (`block_covariance`): the linearised residual block
-bootstrap — the residual vector cut into `BLOCKS` contiguous blocks (a shape, a branch, a stretch of
-a sweep), the sandwich (JᵀJ)⁻¹ (Σ_k J_kᵀ r_k r_kᵀ J_k) (JᵀJ)⁻¹ · K/(K − n), never below the white
-one. tests/bench/test_fit_coverage.py checks that the truth lies inside value ± 1.96 stderr in
-≥ 90 % of fits on simulated logs (seeds and plants). A fit also says when its parameters are not identified by the data
-(`diagnose`): a parameter at a bound, a NaN/inf or huge standard error (≥ 50 % of
-the value), a strongly correlated pair (|ρ| ≥ 0.95), or a flat cost (the residuals do
-not change with the parameter). `FitResult.identifiable` is False then, the CLI says
-why and exits 1. `FitResult.override()` is the ``--params`` table that re-scores the log
-with the fitted set (`bench replay LOG --params FILE`, or `rescore`).
+standard errors reported are the *block* ones: the larger of a model-discrepancy term
+(`correlation_inflation`: the correlated share of the residuals read as a discrepancy over the whole
+data set) and the linearised residual block bootstrap (`block_covariance`: the residual vector cut
+into `BLOCKS` contiguous blocks — a shape, a branch, a stretch of a sweep —, the sandwich
+(JᵀJ)⁻¹ (Σ_k J_kᵀ r_k r_kᵀ J_k) (JᵀJ)⁻¹ · K/(K − n)), never below the white one
+(`stderr_white`). tests/bench/test_fit_coverage.py checks that the truth lies inside value ±
+1.96 stderr in ≥ 90 % of fits on simulated logs (seeds and plants; benchmarks/fit_coverage.py the
+full set). A fit also says when its parameters are not identified by the data (`diagnose`): a
+parameter at a bound, a NaN/inf or huge standard error (≥ 50 % of the value), a strongly
+correlated pair (|ρ| ≥ 0.95), or a flat cost (the residuals do not change with the parameter).
+`FitResult.identifiable` is False then, the CLI says why and exits 1. `FitResult.override()` is
+the ``--params`` table that re-scores the log with the fitted set (`bench replay LOG --params
+FILE`, or `rescore`).
 
 Models and parameters come from the experiments: each descriptor lists its fit models
 (`bench.api.FitModel`: command-line parameter names → parameter-set keys and bounds, and the
@@ -173,18 +176,20 @@ def block_covariance(jz: np.ndarray, r: np.ndarray, n_blocks: int = BLOCKS) -> n
 
 
 def correlation_inflation(r: np.ndarray, n_params: int = 1) -> float:
-    """The variance inflation of correlated residuals: (1 + ρ)/(1 − ρ), ρ the largest of their
-    lag-1 to lag-3 autocorrelations (in the problem's order: along a shape, a branch, a sweep; lag 2
-    and 3 for residuals that interleave the coordinates of 2-D or 3-D points), as an AR(1) misfit
-    gives; 1 for white residuals, at most m − n (a misfit correlated over all m residuals: the
-    Cauchy–Schwarz bound of a model discrepancy as large as the residuals)."""
+    """The variance inflation of a model-discrepancy term: the residuals read as white noise plus a
+    discrepancy δ correlated over the whole data set, a share ρ of their variance — ρ the largest of
+    their lag-1 to lag-3 autocorrelations, in the problem's order (along a shape, a branch, a sweep;
+    lags 2 and 3 for residuals that interleave the coordinates of 2-D or 3-D points). δ moves a
+    parameter by at most ‖δ‖·√((JᵀJ)⁻¹)ᵢᵢ (Cauchy–Schwarz), ‖δ‖² = ρ·RSS, so the variance is
+    s²(JᵀJ)⁻¹ᵢᵢ · ((1 − ρ) + ρ(m − n)): the white one for uncorrelated residuals, m − n times it
+    for a misfit that is all discrepancy."""
     r = np.asarray(r, float)
     m = len(r)
     if m < 3 or not np.any(r):
         return 1.0
     rho = max(float(np.sum(r[k:] * r[:-k]) / np.sum(r * r)) for k in range(1, min(3, m - 1) + 1))
-    rho = min(max(rho, 0.0), 0.999)
-    return float(min((1 + rho) / (1 - rho), max(m - n_params, 1)))
+    rho = min(max(rho, 0.0), 1.0)
+    return float((1.0 - rho) + rho * max(m - n_params, 1))
 
 
 #: thresholds of `diagnose`

@@ -106,8 +106,9 @@ def attach_published(experiment, run, scores: Scores) -> None:
         pub = pubs.get(m.name)
         if pub is None or not pub.applies(params):
             continue
-        changes: dict[str, Any] = dict(paper=pub.value, paper_half_width=pub.half_width, paper_where=pub.where,
-                                       reading=pub.reading or m.reading,
+        changes: dict[str, Any] = dict(paper=pub.value, paper_half_width=pub.half_width,
+                                       paper_where=pub.where,
+                                       reading=pub.reading or m.reading or f"as measured: {m.doc}",
                                        paper_note=pub.inconsistent or pub.note or m.paper_note)
         if pub.inconsistent:
             changes["paper_consistent"] = False

@@ -243,7 +243,8 @@ def combined_uncertainty(u_run: float | None, u_plant: float | None) -> float | 
 
 
 def paper_agreement(value: float | None, paper: float | None, *, u: float | None = None,
-                    half_width: float = 0.0, consistent: bool = True, by_construction: str = "") -> str | None:
+                    half_width: float = 0.0, consistent: bool = True,
+                    by_construction: str = "") -> str | None:
     """The agreement of a run's `value` (combined standard uncertainty `u`) with a published `paper`
     number (± `half_width`): "paper inconsistent" for a genuine contradiction of the paper, "by
     construction" when the paper's number is a calibration target or an input here, "no uncertainty"

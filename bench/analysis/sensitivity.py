@@ -41,7 +41,8 @@ def rows_of(experiment, scores) -> list[str]:
     """The figures a table keeps: the published rows and the headline of `scores`."""
     names = [m.name for m in scores.measurements]
     keep = [n for n in names if n in (experiment.published or {})]
-    keep += [n for n in names if any(fnmatch.fnmatchcase(n, pat) for pat in experiment.headline) and n not in keep]
+    keep += [n for n in names
+             if any(fnmatch.fnmatchcase(n, pat) for pat in experiment.headline) and n not in keep]
     return keep
 
 
@@ -131,7 +132,8 @@ def markdown(table: dict, rows: Iterable[str] | None = None) -> list[str]:
     rs = list(table["readings"])
     step = table["step"] * 100
     head = " | ".join(f"{table['readings'][r]['symbol']}" for r in rs)
-    out = [f"Plant sensitivity of `{table['experiment']}` ({table['plant']} plant): each figure at the default "
+    out = [f"Plant sensitivity of `{table['experiment']}` ({table['plant']} plant): each figure at the "
+           "default "
            f"truth and its change (−{step:g} % → +{step:g} %) with each tuned reading; u_plant is the "
            f"root-sum-square of the half changes.", "",
            f"| figure | nominal | {head} | u_plant |", "|---|---|" + "---|" * len(rs) + "---|"]

@@ -7,14 +7,19 @@ import json
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "plant-sensitivity", help="the simulated plant's uncertainty: each compared figure vs each tuned reading",
-        description="Run an experiment's plan on its simulated plant alone (noise free, no bus, no camera) with "
-                    "the plant's default truth and with each tuned reading (the plant's READINGS) at ±STEP, and "
+        "plant-sensitivity", help="the simulated plant's uncertainty: each compared figure vs each tuned "
+                                  "reading",
+        description="Run an experiment's plan on its simulated plant alone (noise free, no bus, no camera) "
+                    "with "
+                    "the plant's default truth and with each tuned reading (the plant's READINGS) at "
+                    "±STEP, and "
                     "print every figure the experiment compares with the paper and its headline; the plant's "
                     "standard uncertainty of a figure is the root-sum-square of the half changes. --write "
-                    "stores the table beside the experiment (NAME.sensitivity.json), which the scorer uses for "
+                    "stores the table beside the experiment (NAME.sensitivity.json), which the scorer uses "
+                    "for "
                     "logs of that plant. Minutes of CPU per GCCR experiment.")
-    p.add_argument("names", metavar="NAME", nargs="+", help="experiments with a simulated plant that has READINGS")
+    p.add_argument("names", metavar="NAME", nargs="+", help="experiments with a simulated plant that has "
+                                                            "READINGS")
     p.add_argument("--step", type=float, default=0.3, help="relative change of each reading (default 0.3)")
     p.add_argument("--jobs", type=int, default=1, help="processes for the plant runs (default 1)")
     p.add_argument("--write", action="store_true", help="write NAME.sensitivity.json beside the experiment")

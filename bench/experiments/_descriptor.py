@@ -306,7 +306,8 @@ class Experiment:
         object.__setattr__(self, "published", dict(self.published))
         for key, pub in self.published.items():
             if not isinstance(pub, Published):
-                raise ConfigError(f"experiment {self.name!r}: published[{key!r}] must be a bench.api.Published, "
+                raise ConfigError(f"experiment {self.name!r}: published[{key!r}] must be a "
+                                  "bench.api.Published, "
                                   f"got {type(pub).__name__}")
         if self.demo_fit is not None:
             model, names = self.demo_fit
@@ -356,9 +357,8 @@ class Experiment:
     # -- analysis
     def score(self, log: Any, params_override: dict | None = None) -> Scores:
         """Score a closed log: `analyse` on its `RunLog` (the same code live and on replay)."""
-        from bench.experiments._common import RunLog
-
         from bench.analysis.paper_compare import attach_published
+        from bench.experiments._common import RunLog
 
         run = RunLog(log, params_override, experiment=self)
         scores = self.analyse(run)

@@ -34,8 +34,10 @@ class GccrRigParams(Params):
     guided_end_mass_kg: float = param(min=0.0, doc="weighed guided end (end plate, rod/cable ends): "
                                                    "the fits add its weight")
     position_uncertainty_mm: float = param(0.2, min=0.0, doc="standard uncertainty of one camera-measured "
-                                           "position (the camera's calibration; on the simulated bench it covers "
-                                           "the spread over seeds): the run's uncertainty of every shape figure")
+                                           "position (the camera's calibration; on the simulated bench it "
+                                           "covers "
+                                           "the spread over seeds): the run's uncertainty of every shape "
+                                           "figure")
 
 
 def check_lengths(name: str, lengths, p) -> None:
@@ -394,7 +396,8 @@ def table4_common_offset_mm(ee_n: float = 23.0, ee_s: float = 21.0, cd_p: float 
 
     grid = np.linspace(0.0, ee_s, 2101)
     vals = np.array([mismatch(o) for o in grid])
-    sign = np.where(np.isfinite(vals[:-1]) & np.isfinite(vals[1:]) & (np.sign(vals[:-1]) != np.sign(vals[1:])))[0]
+    both = np.isfinite(vals[:-1]) & np.isfinite(vals[1:])
+    sign = np.where(both & (np.sign(vals[:-1]) != np.sign(vals[1:])))[0]
     if not len(sign):
         return float("nan"), float("nan")
     i = int(sign[0])

@@ -89,7 +89,8 @@ def plan(p: dict, info):
     yield Home((ACT,))
     yield Tare(("cylinder",))
     if p["fixture_calibration"] == "reference":
-        yield Prompt(f"mount the reference cylinder (certified {p['reference_stiffness_n_per_um']:g} N/µm) in "
+        yield Prompt(f"mount the reference cylinder (certified {p['reference_stiffness_n_per_um']:g} N/µm) "
+                     "in "
                      "the load-cell fixture", sim_action=("mount", {"specimen": "reference"}))
         yield from load_deflection(p, info, "reference")
         yield Prompt("mount the cylinder under test in the load-cell fixture",
@@ -229,8 +230,8 @@ def branch_fits(run, label: str = "point") -> dict:
     fit_u = linear_fit(xu[sel_u] * 1000, fu[sel_u])
     x0_l = -fit_l["intercept"] / fit_l["slope"]
     x0_u = -fit_u["intercept"] / fit_u["slope"]
-    return {"loading": fit_l, "unloading": fit_u, "backlash_um": x0_l - x0_u, "contact_um": x0_l, "fmax": fmax,
-            "xl": xl, "fl": fl, "xu": xu, "fu": fu}
+    return {"loading": fit_l, "unloading": fit_u, "backlash_um": x0_l - x0_u, "contact_um": x0_l,
+            "fmax": fmax, "xl": xl, "fl": fl, "xu": xu, "fu": fu}
 
 
 def fixture_compliance(run, p) -> tuple[float, float, str]:
@@ -265,9 +266,11 @@ def analyse(run: RunLog) -> Scores:
     bc = BC_MODEL if truth_value(run.truth, "k_nut_n_per_um") is not None else ""
     s = Scores(NAME)
     s.add("stiffness", k, "N/µm", doc="loading-branch slope of force vs drive position (the cylinder and the "
-                                      "fixture in series)", u_run=uk, u_note="run: the linear fit's standard error")
+                                      "fixture in series)", u_run=uk, u_note="run: the linear fit's "
+                                                                             "standard error")
     s.add("stiffness_unloading", fit_u["slope"], "N/µm", doc="unloading-branch slope")
-    s.add("stiffness_model", k_model, "N/µm", doc="004 eq 13 in series with the fixture parameter: " + ", ".join(
+    s.add("stiffness_model", k_model, "N/µm", doc="004 eq 13 in series with the fixture parameter: "
+                                                  "" + ", ".join(
         f"{n}={v:.4g}" for n, v in terms.items()))
     s.add("stiffness_vs_model", rel_error_pct(k, k_model), "%",
           doc="|K − model| / model of the chain: dominated by the fixture, it says little about the cylinder")
@@ -280,10 +283,13 @@ def analyse(run: RunLog) -> Scores:
     s.add("stiffness_cylinder_vs_model", rel_error_pct(k_cyl, k_cyl_model), "%",
           Limit.at_most(tol + COVERAGE_K * u_rel, 2 * tol + COVERAGE_K * u_rel) if np.isfinite(u_rel) else
           Limit.at_most(tol, 2 * tol), basis="model", by_construction=bc,
-          doc=f"|K_cylinder − eq 13| / eq 13: passes while it can be within {tol:g} % (+ {COVERAGE_K:g}σ of the "
+          doc=f"|K_cylinder − eq 13| / eq 13: passes while it can be within {tol:g} % (+ {COVERAGE_K:g}σ "
+              "of the "
               "measurement)")
-    s.add("stiffness_cylinder_resolution", COVERAGE_K * u_rel, "%", Limit.at_most(tol, 2 * tol), basis="sanity",
-          doc=f"{COVERAGE_K:g}σ of K_cylinder / eq 13: the bench must resolve the cylinder to the tolerance (a "
+    s.add("stiffness_cylinder_resolution", COVERAGE_K * u_rel, "%", Limit.at_most(tol, 2 * tol),
+          basis="sanity",
+          doc=f"{COVERAGE_K:g}σ of K_cylinder / eq 13: the bench must resolve the cylinder to the "
+              "tolerance (a "
               "fixture that dominates the chain cannot)")
     s.add("backlash", backlash, "µm", doc="offset of the loading and unloading branches at equal force")
     s.add("r2_loading", fit_l["r2"], "", Limit.at_least(0.99, 0.95), basis="sanity",
@@ -304,7 +310,8 @@ def analyse(run: RunLog) -> Scores:
         s.add("backlash_error", abs(backlash - float(b_true)), "µm", Limit.at_most(2.0, 5.0), basis="truth",
               doc=f"|backlash − truth {float(b_true):.4g} µm| (nut play + drive lost motion)")
     s.fits = {"cylinder": {"stiffness_n_per_um": {"value": k, "stderr": uk, "truth": k_true},
-                           "cylinder_stiffness_n_per_um": {"value": k_cyl, "stderr": u_k_cyl, "truth": kc_true},
+                           "cylinder_stiffness_n_per_um": {"value": k_cyl, "stderr": u_k_cyl,
+                                                           "truth": kc_true},
                            "backlash_um": {"value": backlash, "truth": b_true}}}
     s.truth = run.truth
     s.series = {"loading": {"x_mm": bf["xl"].tolist(), "f_n": bf["fl"].tolist()},
@@ -385,6 +392,7 @@ FIT = FitModel("cylinder", {"stiffness": FitParameter("cylinder", "stiffness_n_p
 EXPERIMENT = Experiment(
     name=NAME, title="Lead-screw cylinder stiffness and backlash (004 eq 13)", paper="004",
     fixture="cylinder", params=CylinderParams, plan=plan, analyse=analyse, validate=validate,
-    headline=("stiffness_cylinder", "stiffness_cylinder_vs_model", "stiffness_cylinder_resolution", "backlash"),
+    headline=("stiffness_cylinder", "stiffness_cylinder_vs_model", "stiffness_cylinder_resolution",
+              "backlash"),
     park={"cylinder": 0.0},  # after an abort: retract off the load cell
     plots=(plot,), fits=(FIT,), demo_fit=("cylinder", ("stiffness", "backlash")))

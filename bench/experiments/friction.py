@@ -172,7 +172,8 @@ def analyse(run: RunLog) -> Scores:
           doc="dμ/dα: the paper finds μ rising with the angle (002 Fig 11B)", u_run=fit_mu["slope_stderr"],
           u_note="run: the linear fit's standard error", by_construction=bc)
     s.add("f_slope", fit_f["slope"], "N/deg", Limit.at_least(0.0), basis="paper",
-          doc="df/dα: the paper finds the friction force rising with the angle (002 Fig 11A; it rises for any "
+          doc="df/dα: the paper finds the friction force rising with the angle (002 Fig 11A; it rises for "
+              "any "
               "constant μ > 0 too: the normal force grows with the angle)", u_run=fit_f["slope_stderr"],
           u_note="run: the linear fit's standard error")
     mu_un_mean = float(np.nanmean(mu_un))
@@ -255,7 +256,8 @@ FIT = FitModel("notched", {"mu": FitParameter("notched", "mu", 0.0, 1.0),
                            "mu_slope": FitParameter("friction", "mu_slope_per_rad", -2.0, 2.0)},
                fit_problem, doc="μ (and dμ/dα) of eq 45–47 fitted to the measured loading forces")
 
-PUBLISHED = {"mu_mean": Published(0.15, "002 §5.1 (Fig 11B, read from the figure)", 0.005, by_construction=BC_MU)}
+PUBLISHED = {"mu_mean": Published(0.15, "002 §5.1 (Fig 11B, read from the "
+                                        "figure)", 0.005, by_construction=BC_MU)}
 
 EXPERIMENT = Experiment(
     name=NAME, title="Cable friction coefficient vs angle (002 §5.1, Fig 11)", paper="002",

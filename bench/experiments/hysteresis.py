@@ -74,7 +74,8 @@ def analyse(run: RunLog) -> Scores:
     steps = loads(p)
     u = float(p["position_uncertainty_mm"])
     unote = f"run: camera position ±{u:g} mm (position_uncertainty_mm)"
-    inc = f"{g.READING_INCREMENT}: the loading branch's slope above {p['min_fit_load_n']:g} N; {g.PROTOCOL_FIG13}"
+    inc = (f"{g.READING_INCREMENT}: the loading branch's slope above {p['min_fit_load_n']:g} N; "
+           f"{g.PROTOCOL_FIG13}")
     tot = f"{g.READING_TOTAL}; {g.PROTOCOL_FIG13}"
     for engaged, key in ((True, "sam"), (False, "nosam")):
         sag = np.array([g.tip_sag_m(run.markers_with("load", sam=engaged, index=i))
@@ -164,7 +165,8 @@ PUBLISHED = {
                                       check=True),
     "hysteresis_ratio": Published(GAP["sam"] / GAP["nosam"], _WHERE,
                                   GAP["sam"] / GAP["nosam"] * (0.05 / GAP["sam"] + 0.05 / GAP["nosam"]),
-                                  by_construction=g.BC_GAPS, condition=_FIG13, check=True),
+                                  by_construction=g.BC_GAPS, condition=_FIG13, check=True,
+                                  reading=f"the two gaps' ratio; {g.PROTOCOL_FIG13}"),
     "k_r_total_sam": Published(K["sam"], _WHERE, 0.005, condition=_FIG13, check=True),
     "k_r_total_nosam": Published(K["nosam"], _WHERE, 0.005, condition=_FIG13, check=True),
     "enhancement_total": Published(79.6, _WHERE, 0.05, condition=_FIG13, check=True),

@@ -45,7 +45,8 @@ class NotchedShapeParams(Params):
     marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius")
     rmse_limit_pct: float = param(min=0.0, doc="static-model RMSE / length: pass band (marginal twice)")
     position_uncertainty_mm: float = param(0.01, min=0.0, doc="standard uncertainty of one camera-measured "
-                                           "feature point (on the simulated bench it covers the spread over seeds)")
+                                           "feature point (on the simulated bench it covers the spread "
+                                           "over seeds)")
 
 
 def validate(p: NotchedShapeParams) -> None:

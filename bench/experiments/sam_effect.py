@@ -36,10 +36,13 @@ TABLE4 = {True: {0.75: (0.021, 2.71, 0.042, 5.56)}, False: {0.75: (0.023, 3.03, 
 CD_P, CD_E = 0.097, 0.069  # m
 #: the plausible EI of 000's rods (docs/errata.md#000-table-2), N m²
 EI_PLAUSIBLE = (0.19, 0.46)
+READING_CD_E = ("the measured tip sag without SAM − with SAM at 0.75 m, each grown unloaded from L0 "
+                "(000 §5.3), ideal registration (a common offset cancels)")
 #: eq 4's two readings (docs/errata.md#000-eq-4): the scoring model's and the simulated plant's
 READING_EQ4_PRINTED = ("eq 4 as printed, Δl_s = (L² − L0²)/3 in metres: F_c = 7.63 N at 0.75 m (the scoring "
                        "model's reading)")
-READING_EQ4_CABLE = ("eq 4 as the built-in cable's length change (eq 23): F_c = 20.8 N at 0.75 m (the simulated "
+READING_EQ4_CABLE = ("eq 4 as the built-in cable's length change (eq 23): F_c = 20.8 N at 0.75 m (the "
+                     "simulated "
                      "plant's reading: 0.871 m of cable per m of growth, 21.2 N with its 5 mm pre-extension)")
 CD_PL, CD_EL = 12.91, 9.27  # %
 
@@ -94,10 +97,12 @@ def analyse(run: RunLog) -> Scores:
     # CD_p is the model's number: its uncertainty is the model's EI, a calibration parameter with the
     # plausible range 0.19–0.46 N m² (docs/errata.md#000-table-2), taken as uniform
     ei_lo, ei_hi = EI_PLAUSIBLE
-    for dls, name, reading in (("printed", "CD_p", READING_EQ4_PRINTED), ("cable", "CD_p_cable", READING_EQ4_CABLE)):
+    for dls, name, reading in (("printed", "CD_p", READING_EQ4_PRINTED),
+                               ("cable", "CD_p_cable", READING_EQ4_CABLE)):
         q = dataclasses.replace(params, sam_dls=dls)
         v = compensation_distance_m(L, q, model=p["model"])
-        ends = [compensation_distance_m(L, dataclasses.replace(q, ei_nm2=e), model=p["model"]) for e in (ei_lo, ei_hi)]
+        ends = [compensation_distance_m(L, dataclasses.replace(q, ei_nm2=e), model=p["model"])
+                for e in (ei_lo, ei_hi)]
         u_m = abs(ends[1] - ends[0]) / math.sqrt(12.0) * 1000
         note = f"model: EI uniform on the plausible {ei_lo:g}–{ei_hi:g} N m² ({p['model']} shape)"
         s.add(name, v * 1000, "mm", doc=f"model: tip sag without SAM − with SAM (eq 4 {dls})", u_run=u_m,
@@ -240,8 +245,10 @@ PUBLISHED = {
     "CD_p_cable": Published(CD_P * 1000, "000 Table 4", 0.5, condition=_AT_075),
     "CD_pL": Published(CD_P / L_NORM * 100, "000 Table 4", 0.5 / 7.5, note=g.pct_note(CD_P, CD_PL),
                        condition=_AT_075),
-    "CD_e": Published(CD_E * 1000, "000 Table 4", 0.5, by_construction=g.BC_CD_E, condition=_AT_075, check=True),
+    "CD_e": Published(CD_E * 1000, "000 Table 4", 0.5, by_construction=g.BC_CD_E, condition=_AT_075,
+                      check=True, reading=READING_CD_E),
     "CD_eL": Published(CD_E / L_NORM * 100, "000 Table 4", 0.5 / 7.5, note=g.pct_note(CD_E, CD_EL),
+                       reading=READING_CD_E + ", over 0.75 m",
                        by_construction=g.BC_CD_E, condition=_AT_075),
 }
 

@@ -127,7 +127,8 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
 
 
 def published_rows(table: dict, suffix: str = "", where: str = "000 Table 3",
-                   by_construction: dict | None = None, condition: dict | None = None) -> dict[str, Published]:
+                   by_construction: dict | None = None,
+                   condition: dict | None = None) -> dict[str, Published]:
     """The descriptor's published rows of a Table 3/4 block: per length EE_d, AE_d under both
     metrics and the "%" columns through their absolute values (docs/errata.md#000-tables-3-and-4).
     `by_construction`: {measurement name: why} for the simulated bench; `condition`: the run's
@@ -235,7 +236,8 @@ def table3(s: dict) -> list[str]:
 #: Table 3 as the report compares it: both metrics; the "%" columns through their absolute values; the
 #: 0.20 m row sets the offset metric's offset; the abstract's 5.65 % contradicts the paper's tables
 PUBLISHED = {**published_rows(TABLE3, "", "000 Table 3", {"EE_d_reg@0.20m": g.BC_OFFSET}, {"sam": True}),
-             "AE_L_max": Published(5.65, "000 abstract", 0.005, inconsistent=g.AE_L_MAX_NOTE)}
+             "AE_L_max": Published(5.65, "000 abstract", 0.005, inconsistent=g.AE_L_MAX_NOTE,
+                                   reading="the largest AE_d / L over the lengths, ideal registration")}
 
 EXPERIMENT = Experiment(
     name=NAME, title="Shape vs length with SAM, no end load (000 §5.2, Table 3, Fig 9–10)", paper="000",

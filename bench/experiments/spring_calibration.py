@@ -158,4 +158,6 @@ EXPERIMENT = Experiment(
     headline=("k_s", "k_s_vs_model", "k_s_vs_truth"),
     park={"spring": 0.0},  # after an abort: slacken the spring
     plots=(plot,), fits=(FIT,), demo_fit=("spring", ("ks",)),
-    published={"k_s": Published(PAPER_K_S, "000 Table 2", 0.05, by_construction=BC_KS)})
+    published={"k_s": Published(PAPER_K_S, "000 Table 2", 0.05, by_construction=BC_KS,
+                                reading="the slope of force vs extension, both branches, slack points "
+                                        "left out")})

@@ -40,7 +40,8 @@ class StiffnessParams(g.GccrRigParams):
     lengths_m: list[float] = param(doc="robot lengths (Fig 12)")
     load_n: float = param(min=0.0, min_exclusive=True, doc="end load F_cp")
     protocols: list[str] = param(["fig12", "bench"], choices=PROTOCOLS,
-                                 doc="fig12: the load carried from L0 while growing (000's); bench: loaded at "
+                                 doc="fig12: the load carried from L0 while growing (000's); bench: loaded "
+                                     "at "
                                      "each length")
     model: str = param(choices=g.MODELS, doc="model k_r for comparison: paper or exact")
     model_tolerance_pct: float = param(min=0.0,
@@ -154,7 +155,8 @@ def analyse(run: RunLog) -> Scores:
                 kts.append(k_t)
                 last[key] = (d, a1)
             fit_dx = linear_fit(p["lengths_m"], np.array(dx) * 1000)
-            s.add(f"dX_slope_{key}", fit_dx["slope"], "mm/m", doc="slope of the linear fit of ΔX vs L (Fig 12a)")
+            s.add(f"dX_slope_{key}", fit_dx["slope"], "mm/m", doc="slope of the linear fit of ΔX vs L (Fig "
+                                                                  "12a)")
             kr[key], kt[key] = ks, kts
             series[key] = {"dx_m": dx, "k_r": ks, "k_model": km, "k_r_total": kts, "fit_dx_mm": fit_dx}
         _add_enh(s, f"enhancement@{L_last:.2f}m", kr["sam"][-1], kr["nosam"][-1], u,
@@ -171,9 +173,11 @@ def analyse(run: RunLog) -> Scores:
                 a0 = g.tip_sag_m(run.markers_with("grown", length_m=L, sam=engaged))
                 a1 = g.tip_sag_m(run.markers_with("carried", length_m=L, sam=engaged))
                 s.add(f"dX_total_fig12@{L:.2f}m_{key}", a1 * 1000, "mm",
-                      doc=f"tip deflection carrying {F:g} N from L0 (Fig 12a)", u_run=u, u_note=unote, reading=tot12)
+                      doc=f"tip deflection carrying {F:g} N from L0 (Fig "
+                          "12a)", u_run=u, u_note=unote, reading=tot12)
                 kts.append(_add_kr(s, f"k_r_total_fig12@{L:.2f}m_{key}", F, a1, u, tot12, unote))
-                ks.append(_add_kr(s, f"k_r_fig12@{L:.2f}m_{key}", F, a1 - a0, g.u_difference(u), inc12, unote))
+                ks.append(_add_kr(s, f"k_r_fig12@{L:.2f}m_{key}", F, a1 - a0, g.u_difference(u), inc12,
+                                  unote))
                 dxs.append(a1 - a0)
                 totals.append(a1)
                 last[key] = (a1 - a0, a1)
@@ -202,12 +206,14 @@ def plot(series: dict, d, stem: str) -> list[str]:
             tot = np.asarray(f12["total_m"], float) * 1000
             a1.plot(L, tot, "o-", color=c, label=f"{lab}: carried 0.5 N, total (Fig 12)")
             a2.plot(L, np.asarray(f12["k_r_total"], float), "o-", color=c, label=f"{lab}: Fig 12, total")
-            a2.plot(L, np.asarray(f12["k_r"], float), "^:", color=c, mfc="none", label=f"{lab}: Fig 12, increment")
+            a2.plot(L, np.asarray(f12["k_r"], float), "^:", color=c, mfc="none", label=f"{lab}: Fig 12, "
+                                                                                       "increment")
         s = series.get(key)
         if s:
             dx = np.asarray(s["dx_m"], float) * 1000
             a1.plot(L, dx, "s--", color=c, mfc="none", label=f"{lab}: loaded at each L, increment")
-            a2.plot(L, np.asarray(s["k_r"], float), "s--", color=c, mfc="none", label=f"{lab}: bench, increment")
+            a2.plot(L, np.asarray(s["k_r"], float), "s--", color=c, mfc="none", label=f"{lab}: bench, "
+                                                                                      "increment")
             a2.plot(L, np.asarray(s["k_model"], float), "-", color=c, lw=0.8, alpha=0.6,
                     label=f"model {lab} (increment)")
     a1.set_xlabel("robot length (m)")

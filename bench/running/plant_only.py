@@ -99,7 +99,8 @@ class PlantOnly:
     def image(self, step: CaptureImage) -> ImageResult:
         m = np.asarray(self.plant.markers_robot_m(), float).reshape(-1, 3)
         robot_mm = m[:, :2] * 1000.0
-        self.markers.append(MarkersRec(self.t, step.label, dict(step.tags), robot_mm.copy(), robot_mm.copy(), 0))
+        self.markers.append(MarkersRec(self.t, step.label, dict(step.tags), robot_mm.copy(), robot_mm.copy(),
+                                       0))
         return ImageResult(self.t, robot_mm, robot_mm)
 
     def run(self, plan) -> None:

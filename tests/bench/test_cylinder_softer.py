@@ -60,4 +60,5 @@ def test_a_fixture_known_to_1_pct_cannot_resolve_the_cylinder(tmp_path):
     (its 2σ is far above the tolerance) instead of passing it."""
     m, _ = _run(tmp_path, fixture_calibration="given", step_um=20.0)
     assert "measured separately" in m["fixture_stiffness"].doc
-    assert m["stiffness_cylinder_resolution"].verdict == "fail" and m["stiffness_cylinder_resolution"].value > 100
+    res = m["stiffness_cylinder_resolution"]
+    assert res.verdict == "fail" and res.value > 100

@@ -1,12 +1,15 @@
 """Fit uncertainties that cover the truth on the simulated bench (issue 21).
 
-`bench.analysis.fit` reports block standard errors (correlated-residual inflation and the block
-sandwich, never below s²·(JᵀJ)⁻¹): over 10 seeds of two plants — the GCCR (EI from one shape with and
-one without the SAM at 0.75 m: the model-form error of a frictionless elastica against a
-friction-stiffened robot) and the spring rig (k_s) — the plant's truth must lie inside value ± 1.96
-stderr in ≥ 90 % of the fits. The white s²·(JᵀJ)⁻¹ errors miss it on the GCCR (the test says so, so it
-fails if the block errors silently fall back to them). Bounded for CI: small demo logs, one fit
-each; `benchmarks/fit_coverage.py` runs the full check (every demo fit, more seeds).
+`bench.analysis.fit` reports block standard errors (a model-discrepancy term from the residuals'
+correlation and the block sandwich, never below s²·(JᵀJ)⁻¹): over seeds of two plants — the GCCR (EI
+from one shape with and one without the SAM at 0.75 m: the model-form error of a frictionless
+elastica against a friction-stiffened robot) and the spring rig (k_s) — the plant's truth must lie
+inside value ± 1.96 stderr in ≥ 90 % of the fits. The white s²·(JᵀJ)⁻¹ errors miss it on the GCCR
+(the test says so, so it fails if the block errors silently fall back to them).
+
+Bounded for CI: a GCCR demo run costs ~10–20 s, so CI runs 3 GCCR seeds and 10 spring seeds;
+`benchmarks/fit_coverage.py` runs the full check (every demo fit — EI from three experiments, μ and
+dμ/dα, the cylinder's stiffness and backlash, k_s — over 10 seeds each).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import pytest
 from bench.analysis.fit import fit_log
 from bench.running.runner import run_experiment
 
-SEEDS = range(1, 11)
+SEEDS = {"gccr": range(1, 4), "spring": range(1, 11)}
 Z95 = 1.96
 #: (experiment, parameter overrides, fit model, fit parameters): a small, cheap run per plant
 CASES = {
@@ -41,14 +44,15 @@ def fit_z(tmp_path, case, seed):
 @pytest.fixture(scope="module")
 def zs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("coverage")
-    return {case: np.array([fit_z(tmp, case, s) for s in SEEDS]) for case in CASES}
+    return {case: np.array([fit_z(tmp, case, s) for s in SEEDS[case]]) for case in CASES}
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_95pct_intervals_cover_the_truth_in_90pct_of_fits(zs, case):
     z = zs[case][:, 0]
     covered = float(np.mean(z <= Z95))
-    assert covered >= 0.9, f"{case}: truth inside the 95 % interval in {covered:.0%} of fits (z = {np.round(z, 2)})"
+    assert covered >= 0.9, (f"{case}: truth inside the 95 % interval in {covered:.0%} of fits "
+                            f"(z = {np.round(z, 2)})")
 
 
 def test_white_errors_would_not_cover_the_gccr_fit(zs):

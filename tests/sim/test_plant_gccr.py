@@ -269,7 +269,13 @@ def test_paper_consistency_numbers_in_docs():
     from bench.experiments import _gccr as g
     from bench.experiments.sam_effect import TABLE4
     from bench.experiments.shape_vs_length import TABLE3
-    from models.gccr import compensation_distance_m, kr_of_reading, load_gccr_params, paper_shape, spring_force_n
+    from models.gccr import (
+        compensation_distance_m,
+        kr_of_reading,
+        load_gccr_params,
+        paper_shape,
+        spring_force_n,
+    )
 
     doc = (Path(__file__).parents[2] / "docs" / "paper-consistency.md").read_text(encoding="utf-8")
     # 1: the maximum error ratio, 5.65 % (abstract) is neither table row over 0.75 m
@@ -284,7 +290,8 @@ def test_paper_consistency_numbers_in_docs():
     p = load_gccr_params()
     assert round(kr_of_reading(0.75, p, reading="total", model="paper", sam=False), 2) == 1.71
     assert round(kr_of_reading(0.75, p, reading="total", model="exact", sam=False), 2) == 1.89
-    assert round(g.ei_for_total_kr(1.77), 2) == 0.42 and round(g.ei_for_total_kr(1.77, model="paper"), 2) == 0.48
+    assert round(g.ei_for_total_kr(1.77), 2) == 0.42
+    assert round(g.ei_for_total_kr(1.77, model="paper"), 2) == 0.48
     assert round(g.ei_for_total_kr(1.77, tip_mass_kg=0.007), 2) == 0.45
     # 2.3: the setup offset at 0.20 m, Table 4 with a common offset
     assert round(paper_shape(0.20, p, tip_load_n=0.0, sam=True, n_points=11).a_m * 1000, 2) == 0.97
@@ -298,7 +305,8 @@ def test_paper_consistency_numbers_in_docs():
     # 2.5: eq 4 under its two readings
     assert round(float(spring_force_n(0.75, p, dls="printed")), 2) == 7.63
     assert round(float(spring_force_n(0.75, p, dls="cable")), 1) == 20.8
-    cds = [compensation_distance_m(0.75, dataclasses.replace(p, sam_dls=d)) * 1000 for d in ("printed", "cable")]
+    cds = [compensation_distance_m(0.75, dataclasses.replace(p, sam_dls=d)) * 1000
+           for d in ("printed", "cable")]
     assert [round(c) for c in cds] == [81, 236]
     for s in ("**3.14 N/m**", "EI = 0.218", "**1.71 N/m**", "**1.89 N/m**", "EI = **0.42**", "**0.48** N m²",
               "o = **16.9 mm**", "Δa_s = 12.4 mm", "**7.63 N**", "**20.8 N**", "0.042 / 0.75 = 5.60 %",
@@ -325,7 +333,8 @@ def test_report_marks_paper_inconsistent_rows(tmp_path):
     s.add("AE_L_max", 0.66, "%", paper=5.65, paper_consistent=False, paper_note=g.AE_L_MAX_NOTE)
     s.add("k_r_total@0.75m_nosam", 1.8, "N/m", paper=1.77, u_run=0.02, reading=g.READING_TOTAL)
     d = s.as_dict()
-    assert d["measurements"][0]["paper_consistent"] is False and "6.82 %" in d["measurements"][0]["paper_note"]
+    first = d["measurements"][0]
+    assert first["paper_consistent"] is False and "6.82 %" in first["paper_note"]
     assert "paper_consistent" not in d["measurements"][1]      # consistent rows keep their JSON shape
     (tmp_path / "shape-vs-length.scores.json").write_text(json.dumps(d), encoding="utf-8")
     text = write_report(tmp_path).read_text(encoding="utf-8")

@@ -23,7 +23,7 @@ def test_every_gccr_experiment_has_a_current_table(name):
     assert e.sensitivity is not None, f"bench plant-sensitivity {name} --write"
     assert check_current(e.sensitivity, e) == []
     assert set(e.sensitivity["readings"]) == set(plant_readings("gccr")) and len(plant_readings("gccr")) == 7
-    for row, pub in e.published.items():  # every published figure the plant gives has a plant uncertainty
+    for row in e.published:  # every published figure the plant gives has a plant uncertainty
         if row in e.sensitivity["rows"]:
             assert plant_uncertainty(e.sensitivity, row) is not None
 
