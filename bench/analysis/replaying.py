@@ -115,24 +115,43 @@ def experiment_of_log(log, given=None):
 def analyse_log(path, override: dict | None = None, *, experiment=None):
     """(experiment name, Scores) of one log (`experiment`: see `experiment_of_log`)."""
     from bench.record import open_log
+    from bench.record.outcome import integrity, verify_log
+    from common.errors import RecordingError
 
     log = open_log(path)
     try:
         exp = experiment_of_log(log, experiment)
         md = log.metadata["experiment"]
+        verify_log(log)
+        state = integrity(log)
+        if state != "intact":
+            raise RecordingError(f"{path}: the file is {state}; not scored from part of its data: "
+                                 f"`bench recover {path} -o OUT` keeps what is intact, and "
+                                 "`bench replay OUT` scores that (marked partial)")
         try:
-            return md["name"], exp.score(log, params_override=override)
+            scores = exp.score(log, params_override=override)
         except BenchError:
             raise
         except (TypeError, KeyError, AttributeError, IndexError, ValueError, RecursionError) as exc:
             # a well-formed log whose messages or metadata do not have the recorded form
-            from common.errors import RecordingError
-
             raise RecordingError(f"{path}: the log's data does not have the form a {md['name']!r} run "
-                                 f"records ({type(exc).__name__}: {exc}); the log is damaged or was "
-                                 "written by another program (`bench info` checks it)") from exc
+                                 f"records ({exc}); the log is damaged or was written by another program "
+                                 "(`bench info` checks it)") from exc
+        rec = log.metadata.get("recovered")
+        if isinstance(rec, dict) and (rec.get("dropped") or rec.get("problem")):
+            lost = "; ".join(str(d) for d in rec.get("dropped") or []) or str(rec.get("problem"))
+            scores.partial = f"recovered by `bench recover` from a damaged log: {lost}"
+        return md["name"], scores
     finally:
         log.close()
+
+
+def replay_outputs(logs, out_dir) -> list[Path]:
+    """What `bench replay` of `logs` into `out_dir` writes: NAME.scores.json and NAME.series.json (NAME:
+    the log's file name, as `replay_log` names them) and summary.md."""
+    out = Path(out_dir)
+    return [out / "summary.md"] + [out / f"{Path(p).stem}.{kind}.json" for p in logs
+                                   for kind in ("scores", "series")]
 
 
 def replay_log(path, out_dir, override: dict | None = None, experiment=None) -> dict:
@@ -181,10 +200,34 @@ def summary_table(results: list[dict]) -> str:
             v = m["value"]
             head.append(f"{m['name']}={'nan' if v is None else f'{v:.4g}'}{m['unit'] and ' ' + m['unit']}"
                         + (f" ({m['verdict']})" if m["verdict"] != "info" else ""))
+        cause = verdict_cause(s, shown=[m["name"] for m in headline(s["experiment"], ms)])
         name = r.get("name", s["experiment"])
         rows.append(f"| {name} | **{s['verdict']}** | {n['pass']} | {n['marginal']} | {n['fail']} "
-                    f"| {'; '.join(head)} |")
+                    f"| {'; '.join(head + ([cause] if cause else []))} |")
     return "\n".join(rows)
+
+
+def verdict_cause(scores: dict, *, shown=(), most: int = 1) -> str:
+    """Why a verdict is not pass, for the headline: the measurements with the run's verdict
+    (``marginal: EE_L@0.75m_nosam=3.015 % (limit ≤ 3 %) and 1 more``); "" for a pass. `shown`: names the
+    headline lists with their values already (named only)."""
+    v = scores.get("verdict")
+    if v not in ("marginal", "fail"):
+        return ""
+    ms = [m for m in scores.get("measurements", []) if m.get("verdict") == v and m.get("basis") != "truth"]
+    parts = []
+    for m in ms[:most]:
+        if m["name"] in shown:
+            parts.append(m["name"])
+            continue
+        val = "nan" if m.get("value") is None else f"{m['value']:.4g}"
+        unit = f" {m['unit']}" if m.get("unit") else ""
+        lim = str((m.get("limit") or {}).get("text") or "").split(" (marginal")[0]
+        parts.append(f"{m['name']}={val}{unit}" + (f" (limit {lim})" if lim else ""))
+    more = f" and {len(ms) - most} more" if len(ms) > most else ""
+    partial = f"scored from partial data ({scores['partial']})" if scores.get("partial") else ""
+    why = "; ".join(x for x in (", ".join(parts) + more, partial) if x)
+    return f"{v}: {why}" if why else ""
 
 
 def headline(experiment: str, ms: list[dict]) -> list[dict]:
