@@ -33,13 +33,13 @@ CALIBRATION_TOLERANCE = (0.25, 0.5)
 
 
 def sim_plant(run) -> tuple[str | None, dict] | None:
-    """(fixture, plant truth) of a simulated run, None for a real bench's log (no plant truth)."""
+    """(fixture, plant truth) of a run on the simulated bench (its truth records ``plant``), None for
+    any other log — a real bench's (no truth), a test rig's or an older log's (a flat truth, no
+    plant): those are compared like a real bench's."""
     t = dict(getattr(run, "truth", None) or {})
-    if not t:
-        return None
     if isinstance(t.get("plant"), dict):
         return t.get("fixture"), dict(t["plant"])
-    return None, t  # an older log: the plant's truth recorded flat
+    return None
 
 
 def default_truth(fixture: str) -> dict:

@@ -74,7 +74,8 @@ def test_report_writes_markdown_and_plots(logs, tmp_path):
     assert main(["replay", str(logs), "--out", str(out)]) == 1  # the stiff log fails: exit 1, as `bench run`
     assert main(["report", str(out)]) == 0
     md = (out / "report.md").read_text()
-    assert "## Paper vs this run" in md and "| spring-calibration | k_s | 43.8 | 43 |" in md
+    # a test rig's log is compared like a real bench's: the value ± 2u, the paper ± its print rounding
+    assert "## Paper vs this run" in md and "| spring-calibration | k_s | 43.8 ± 0.05 | 43 ± " in md
     assert "Table 3" not in md  # only for shape-vs-length
     assert "![spring-calibration](spring-calibration.png)" in md
     assert "![spring-calibration](spring-calibration-stiff.png)" in md

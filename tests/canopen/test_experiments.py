@@ -12,7 +12,9 @@ from drivers.config import DRIVERS_DIR
 CANOPEN = str(DRIVERS_DIR / "bench.cia402.sim.toml")
 SHORT = {
     "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},
-    "cylinder-stiffness": {"settle_s": 0.05, "capture_s": 0.05, "max_force_n": 250.0},
+    # the cylinder behind the 2 N/µm fixture is resolved to the tolerance (stiffness_cylinder_resolution) with
+    # the default force range and 0.1 s captures; shorter ones leave it borderline on one protocol or the other
+    "cylinder-stiffness": {"settle_s": 0.05, "capture_s": 0.1},
 }
 #: scores compared: relative tolerance (a few times the sensors' noise over the captures)
 COMPARED = {
