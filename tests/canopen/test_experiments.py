@@ -12,8 +12,8 @@ from drivers.config import DRIVERS_DIR
 CANOPEN = str(DRIVERS_DIR / "bench.cia402.sim.toml")
 SHORT = {
     "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},
-    # the cylinder behind the 2 N/µm fixture is resolved to the tolerance (stiffness_cylinder_resolution) with
-    # the default force range and 0.1 s captures; shorter ones leave it borderline on one protocol or the other
+    # the cylinder behind the 2 N/µm fixture is resolved to the tolerance (stiffness_cylinder_resolution)
+    # with the default force range and 0.1 s captures; shorter ones leave it borderline on one protocol
     "cylinder-stiffness": {"settle_s": 0.05, "capture_s": 0.1},
 }
 #: scores compared: relative tolerance (a few times the sensors' noise over the captures)
