@@ -50,6 +50,9 @@ COMMANDS: dict[str, dict[int, str]] = {
     "fit": {OK: "converged, every parameter identified", NO: "not converged, or a parameter the data do "
             "not identify (said why)", USAGE: "bad input or output", **_BUG, **_SIGNALS},
     "report": {OK: "written", USAGE: "bad input or output", **_BUG, **_SIGNALS},
+    "plant-sensitivity": {OK: "printed (with --write: the table written)",
+                          USAGE: "not a built-in experiment with a simulated plant that declares tuned "
+                                 "readings, a bad --step", **_BUG, **_SIGNALS},
     "experiments": {OK: "listed", USAGE: "an unknown experiment, an experiment file that does not load",
                     **_BUG, **_SIGNALS},
     "runs": {OK: "done (index: every log read)", USAGE: "not a catalogue or a damaged one, a filter naming "

@@ -132,6 +132,8 @@ def _cases(e):
         ("layout", 2, ["layout", "--config", str(d / "none.toml")]),
         ("report", 0, ["report", str(d / "r0")]),
         ("report", 2, ["report", str(d / "nowhere")]),
+        ("plant-sensitivity", 0, ["plant-sensitivity", "notched-shape"]),
+        ("plant-sensitivity", 2, ["plant-sensitivity", "spring-calibration"]),
         ("experiments", 0, ["experiments"]),
         ("experiments", 2, ["experiments", "stifness"]),
         ("runs", 0, ["runs", "list", "--catalog", e["cat"]]),

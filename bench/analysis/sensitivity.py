@@ -26,6 +26,8 @@ import math
 from collections.abc import Callable, Iterable
 from typing import Any
 
+from common.errors import ConfigError
+
 FORMAT = 1
 DEFAULT_STEP = 0.3
 
@@ -66,10 +68,11 @@ def compute(experiment, *, step: float = DEFAULT_STEP, jobs: int = 1,
     from bench.running.plant_only import run_on_plant
 
     if experiment.fixture is None:
-        raise ValueError(f"experiment {experiment.name!r} has no fixture")
+        raise ConfigError(f"experiment {experiment.name!r} has no fixture: no simulated plant to vary")
     readings = plant_readings(experiment.fixture)
     if not readings:
-        raise ValueError(f"the {experiment.fixture!r} plant declares no tuned readings (READINGS)")
+        raise ConfigError(f"bench plant-sensitivity: the {experiment.fixture!r} plant declares no tuned "
+                          "readings (READINGS): its figures have no plant uncertainty to tabulate")
     nominal_scores, plant = run_on_plant(experiment)
     base = {k: v for k, v in plant.truth().items() if not k.endswith("_now") and not k.endswith("_now_n")}
     rows = rows_of(experiment, nominal_scores)
