@@ -134,6 +134,8 @@ def _cases(e):
         ("report", 2, ["report", str(d / "nowhere")]),
         ("plant-sensitivity", 0, ["plant-sensitivity", "notched-shape"]),
         ("plant-sensitivity", 2, ["plant-sensitivity", "spring-calibration"]),
+        ("new", 0, ["new", "experiment", "hold-check", "--dir", str(d / "new")]),
+        ("new", 2, ["new", "experiment", "friction", "--dir", str(d / "new2")]),
         ("experiments", 0, ["experiments"]),
         ("experiments", 2, ["experiments", "stifness"]),
         ("runs", 0, ["runs", "list", "--catalog", e["cat"]]),

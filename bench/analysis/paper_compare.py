@@ -7,12 +7,15 @@ descriptor's ``published`` table names (`bench.api.Published`) and whose conditi
 * the paper's value, its half-width (print rounding), where it is printed, the reading of the
   comparison and any misprint note go onto the measurement; a genuine internal contradiction
   of the paper marks it "paper inconsistent" (docs/paper-consistency.md);
+* only beside the paper's robot: a run whose recorded robot description (the log's model_params,
+  the set `PAPER_ROBOT` names for the experiment's fixture) is not the paper's prototype gets no
+  published number (`bench.experiments._gccr.paper_of`'s rule);
 * on the simulated bench the comparison is made only with the plant calibrated to the paper (the
   plant's default truth, `paper_calibrated`): with another plant truth (a sim preset, a sweep
   point) a published number says nothing about the run, and it is not attached. There, a number
   that is a calibration target or an input of the plant is marked "by construction", and the
   plant's standard uncertainty — its sensitivity to each tuned reading, the experiment's
-  ``NAME.sensitivity.json`` (`bench.analysis.sensitivity`) — joins the run's own;
+  ``NAME.sensitivity.json`` (`bench.campaigns.sensitivity`) — joins the run's own;
 * with ``check`` and the experiment's ``paper_checks`` parameter on, a verdict ``NAME_vs_paper``
   = |value − paper| / |paper| (%) is added: basis "paper", pass while the intervals overlap
   (|value − paper| ≤ 2u + half-width; marginal to 3u); for a by-construction number on the
@@ -27,6 +30,10 @@ import math
 from typing import Any
 
 from bench.analysis.score import COVERAGE_K, Limit, Scores, combined_uncertainty
+
+#: the robot description's set (models.robot.ROBOT_SETS) each fixture's paper measured
+PAPER_ROBOT = {"gccr": "gccr", "spring": "gccr", "notched": "notched", "friction": "notched",
+               "cylinder": "arm"}
 
 #: how closely a calibrated plant must still hit a calibration target (relative), pass / marginal
 CALIBRATION_TOLERANCE = (0.25, 0.5)
@@ -46,7 +53,8 @@ def default_truth(fixture: str) -> dict:
     """The defaults of a plant's truth dataclass (fields with a None default left out)."""
     from drivers.sim.plants import make_plant
 
-    t = make_plant(fixture).t
+    plant: Any = make_plant(fixture)  # every plant keeps its truth dataclass as .t
+    t = plant.t
     return {f.name: getattr(t, f.name) for f in dataclasses.fields(t) if f.default is not None}
 
 
@@ -87,10 +95,26 @@ def plant_uncertainty(table: dict | None, name: str) -> float | None:
     return math.sqrt(total)
 
 
+def paper_robot(experiment, run) -> bool:
+    """The run's robot (the description its log recorded, not a re-scoring's fitted values) is the
+    prototype the experiment's paper measured."""
+    from models.robot import is_prototype
+
+    name = PAPER_ROBOT.get(str(getattr(experiment, "fixture", "") or ""))
+    if name is None:
+        return True
+    tables = getattr(run, "model_params_raw", None) or {}
+    return is_prototype({name: tables.get(name) or {}}, name)
+
+
 def attach_published(experiment, run, scores: Scores) -> None:
     """See the module docstring."""
     pubs = dict(getattr(experiment, "published", None) or {})
     if not pubs:
+        return
+    if not paper_robot(experiment, run):
+        scores.series["paper_comparison"] = (
+            "not compared with the paper: the bench's robot description is not the paper's prototype")
         return
     params = run.params
     sim = sim_plant(run)

@@ -90,7 +90,7 @@ BASIS_TEXT = {"model": "model", "paper": "paper", "truth": "plant truth (sim onl
 def _basis(m: dict) -> str:
     if m.get("limit") is None:
         return "—"
-    b = BASIS_TEXT.get(m.get("basis"), "unspecified")
+    b = BASIS_TEXT.get(str(m.get("basis")), "unspecified")
     return f"{b}, by construction" if m.get("by_construction") else b
 
 

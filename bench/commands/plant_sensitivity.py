@@ -30,7 +30,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from bench import experiments
-    from bench.analysis.sensitivity import compute, markdown
+    from bench.campaigns.sensitivity import compute, markdown
     from common.errors import ConfigError
     from common.files import write_text_atomic
 

@@ -30,6 +30,7 @@ import numpy as np
 from bench.analysis.score import COVERAGE_K, Limit, Scores
 from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
+from bench.running.actions import MountSpecimen
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
 from common.errors import ConfigError
 
@@ -59,7 +60,9 @@ class CylinderParams(Params):
     arm: str = param(choices=tuple(GIVEN), doc="which cylinder of 004 eq 13 ([small_cylinder] of arm.toml)")
     fixture_stiffness_n_per_um: float = param(min=0.0, min_exclusive=True,
                                               doc="load-cell fixture pad in series with the cylinder (its "
-                                                  "separate calibration, for fixture_calibration = given)")
+                                                  "separate calibration, for fixture_calibration = given; "
+                                                  "default: the bench's robot description, [robot.arm])",
+                                              robot="arm.fixture_stiffness_n_per_um")
     fixture_calibration: str = param("reference", choices=("reference", "given"),
                                      doc="reference: measure a reference cylinder in the same fixture first; "
                                          "given: use fixture_stiffness_n_per_um")
@@ -89,12 +92,10 @@ def plan(p: dict, info):
     yield Home((ACT,))
     yield Tare(("cylinder",))
     if p["fixture_calibration"] == "reference":
-        yield Prompt(f"mount the reference cylinder (certified {p['reference_stiffness_n_per_um']:g} N/µm) "
-                     "in "
-                     "the load-cell fixture", sim_action=("mount", {"specimen": "reference"}))
+        yield Prompt(MountSpecimen("reference", f"the reference cylinder (certified "
+                                                f"{p['reference_stiffness_n_per_um']:g} N/µm)"))
         yield from load_deflection(p, info, "reference")
-        yield Prompt("mount the cylinder under test in the load-cell fixture",
-                     sim_action=("mount", {"specimen": "test"}))
+        yield Prompt(MountSpecimen("test", "the cylinder under test"))
     yield from load_deflection(p, info, "point")
 
 
@@ -327,7 +328,8 @@ def analyse(run: RunLog) -> Scores:
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model cylinder --params stiffness,backlash: both branches at once,
     F = K·(x − x0) loading and F = K·(x − x0 + b) unloading (x0 profiled out)."""
-    from bench.analysis.fit import Problem, truth_of
+    from bench.experiments._common import truth_of
+    from bench.experiments._descriptor import Problem
 
     names = [k for _, k, _, _ in keys]
     p = run.params
@@ -376,7 +378,7 @@ def plot(series: dict, d, stem: str) -> list[str]:
         ax.plot(np.asarray(ref["x_mm"]) * 1000, ref["f_n"], "^", ms=3, color="0.5",
                 label=f"reference cylinder: {ref['fit']['slope']:.4g} N/µm")
     kc, ukc = series.get("k_cylinder"), series.get("u_k_cylinder")
-    cyl = "" if kc is None else (f"; cylinder alone {kc:.3g} ± {2 * ukc:.2g} N/µm (eq 13: "
+    cyl = "" if kc is None or ukc is None else (f"; cylinder alone {kc:.3g} ± {2 * ukc:.2g} N/µm (eq 13: "
                                  f"{series.get('k_cylinder_model', float('nan')):.3g})")
     ax.set_xlabel("drive position (µm)")
     ax.set_ylabel("force (N)")

@@ -15,6 +15,8 @@ uncertainty from the camera's (`position_uncertainty_mm`).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
@@ -30,8 +32,10 @@ K = {"sam": 3.18, "nosam": 1.77}  # N/m
 
 class HysteresisParams(g.GccrRigParams):
     paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
-                                   "numbers")
-    length_m: float = param(doc="the robot length of Fig 13")
+                                   "numbers (default: only when the robot is the paper's prototype)",
+                               robot=g.is_paper_robot)
+    length_m: float = param(doc="the robot length of Fig 13 (default: the robot's longest)",
+                            robot="gccr.length_max_m")
     load_max_n: float = param(min=0.0, min_exclusive=True, doc="largest end load")
     load_steps: int = param(doc="steps from 0 to load_max_n (and back)")
     min_fit_load_n: float = param(min=0.0, doc="the linear stiffness is fitted above this load (000 §5.4)")
@@ -70,7 +74,7 @@ def analyse(run: RunLog) -> Scores:
     p = run.params
     s = Scores(NAME)
     series = {}
-    res = {}
+    res: dict[str, tuple] = {}
     steps = loads(p)
     u = float(p["position_uncertainty_mm"])
     unote = f"run: camera position ±{u:g} mm (position_uncertainty_mm)"
@@ -124,7 +128,7 @@ def analyse(run: RunLog) -> Scores:
     for name, i, reading, lim in (("enhancement", 1, inc, True), ("enhancement_secant", 2, "", False),
                                   ("enhancement_total", 3, tot, False)):
         (ks, us), (kn, un) = res["sam"][i], res["nosam"][i]
-        lim_kw = {"limit": Limit.at_least(0.0), "basis": "paper"} if lim else {}
+        lim_kw: dict[str, Any] = {"limit": Limit.at_least(0.0), "basis": "paper"} if lim else {}
         s.add(name, (ks / kn - 1) * 100 if kn > 0 else float("nan"), "%",
               doc=f"k_r with SAM / without − 1 ({reading or 'secant F_max / ΔX(F_max)'})",
               u_run=g.u_enhancement_pct(ks, us, kn, un), u_note=unote, reading=reading, **lim_kw)

@@ -15,6 +15,8 @@ also the plant's (its true cable friction, a reading, ±30 %).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
@@ -42,7 +44,8 @@ class NotchedShapeParams(Params):
     settle_s: float = param()
     capture_s: float = param(doc="tension sampling per move")
     frames: int = param(doc="camera frames averaged per shape")
-    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius")
+    marker_offset_mm: float = param(doc="dots on the robot's surface: its outer radius",
+                                    robot=lambda r: r["notched"]["outer_diameter_m"] * 500.0)
     rmse_limit_pct: float = param(min=0.0, doc="static-model RMSE / length: pass band (marginal twice)")
     position_uncertainty_mm: float = param(0.01, min=0.0, doc="standard uncertainty of one camera-measured "
                                            "feature point (on the simulated bench it covers the spread "
@@ -118,7 +121,7 @@ def analyse(run: RunLog) -> Scores:
     params = load_notched_params_from(run)
     length = params.length_m
     s = Scores(NAME)
-    series = {"forces": []}
+    series: dict[str, Any] = {"forces": []}
     ratios = []
     u = float(p["position_uncertainty_mm"])
     unote = f"run: camera position ±{u:g} mm (position_uncertainty_mm)"
@@ -177,7 +180,8 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
     import dataclasses
 
-    from bench.analysis.fit import Problem, truth_of
+    from bench.experiments._common import truth_of
+    from bench.experiments._descriptor import Problem
     from models.notched import solve_static
 
     base = load_notched_params_from(run)

@@ -9,13 +9,14 @@ The measured shape scored is the vision centreline through the markers
 (`shape_vs_length.score_shapes` → `_gccr.measured_centreline`); the tip sag is
 the tip marker itself (the centreline passes through it).
 
-On the simulated bench the report adds a diagnostic (`friction_diagnostic`, plot
-``sam-effect-friction.png``): the plant's rod–disk friction and sliding along the robot after
-growth, with and without the SAM — why the SAM holds back part of the sag.
-The comparison with Table 4 is the descriptor's ``published`` table: both shape metrics (ideal,
-and a rigid registration offset, `shape_vs_length`), the "%" columns through their absolute
-values, and on the simulated bench the rows the plant is tuned to (CD_e, EE_d without SAM) marked
-"by construction" (docs/paper-consistency.md).
+Where the backend knows the truth (the simulated bench) the report adds a diagnostic
+(`friction_diagnostic`, plot ``sam-effect-friction.png``): the plant's rod–disk friction and
+sliding along the robot after growth, with and without the SAM — why the SAM holds back part of
+the sag — from the truth snapshots the plan asks for (`RecordTruth`).
+The comparison with Table 4 is the descriptor's ``published`` table (only beside the paper's
+robot): both shape metrics (ideal, and a rigid registration offset, `shape_vs_length`), the "%"
+columns through their absolute values, and on the simulated bench the rows the plant is tuned to
+(CD_e, EE_d without SAM) marked "by construction" (docs/paper-consistency.md).
 """
 
 from __future__ import annotations
@@ -28,10 +29,10 @@ from bench.experiments import _gccr as g
 from bench.experiments._common import RunLog
 from bench.experiments._descriptor import Experiment, Published, param
 from bench.experiments.shape_vs_length import published_rows, score_shapes
-from bench.running.plan import Checkpoint, Home, Mark
+from bench.running.plan import Checkpoint, Home, Mark, RecordTruth
 
 NAME = "sam-effect"
-L_NORM = 0.75
+L_NORM = 0.75  # the paper's prototype's longest length: Table 4's "%" normaliser (the published rows)
 TABLE4 = {True: {0.75: (0.021, 2.71, 0.042, 5.56)}, False: {0.75: (0.023, 3.03, 0.051, 6.82)}}
 CD_P, CD_E = 0.097, 0.069  # m
 #: the plausible EI of 000's rods (docs/errata.md#000-table-2), N m²
@@ -49,8 +50,10 @@ CD_PL, CD_EL = 12.91, 9.27  # %
 
 class SamEffectParams(g.GccrRigParams):
     paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
-                                   "numbers")
-    length_m: float = param(doc="the robot length of Table 4")
+                                   "numbers (default: only when the robot is the paper's prototype)",
+                               robot=g.is_paper_robot)
+    length_m: float = param(doc="the robot length of Table 4 (default: the robot's longest)",
+                            robot="gccr.length_max_m")
     exact_with_guided_end: bool = param(doc='model = "exact": add the guided end\'s weight to the end load')
     model: str = param(choices=g.MODELS, doc="scoring model: paper (eq 8–21) or exact (elastica)")
     ae_limit_pct: float = param(min=0.0, doc="AE_L pass band (marginal +2)")
@@ -72,6 +75,7 @@ def plan(p: dict, info):
         yield from g.sam(engaged)
         yield from g.set_length(p["length_m"], p)
         yield from g.shape(p, "shape", length_m=p["length_m"], sam=engaged, load_n=0.0)
+        yield RecordTruth("after growth", {"length_m": p["length_m"], "sam": engaged})  # the diagnostic
         yield Checkpoint("sam" if engaged else "no sam")
     yield from g.set_length(p["l0_m"], p)
     yield from g.sam(True)
@@ -92,6 +96,7 @@ def analyse(run: RunLog) -> Scores:
     sag_sam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=True))
     sag_nosam = g.tip_sag_m(run.markers_with("shape", length_m=L, sam=False))
     cd_e = sag_nosam - sag_sam
+    l_norm = g.norm_length_m(run)   # Table 4's "%" normaliser: the robot's longest length
     u = g.u_difference(p["position_uncertainty_mm"])
     unote = f"run: camera position ±{p['position_uncertainty_mm']:g} mm (position_uncertainty_mm), two tips"
     # CD_p is the model's number: its uncertainty is the model's EI, a calibration parameter with the
@@ -108,55 +113,34 @@ def analyse(run: RunLog) -> Scores:
         s.add(name, v * 1000, "mm", doc=f"model: tip sag without SAM − with SAM (eq 4 {dls})", u_run=u_m,
               u_note=note, reading=reading)
         if dls == "printed":
-            s.add("CD_pL", v / L_NORM * 100, "%", doc="CD_p / 0.75 m", u_run=u_m / L_NORM / 10, u_note=note,
-                  reading=reading)
+            s.add("CD_pL", v / l_norm * 100, "%", doc=f"CD_p / {l_norm:g} m", u_run=u_m / l_norm / 10,
+                  u_note=note, reading=reading)
         s.add(f"spring_force_{dls}@{L:.2f}m", float(spring_force_n(L, q)), "N",
               doc=f"model SAM spring force F_c = k_s Δl_s, eq 4 {dls}")
     s.add("CD_e", cd_e * 1000, "mm", Limit.at_least(0.0), basis="sanity",
           doc="measured: tip sag without SAM − with SAM (the SAM must reduce the sag)", u_run=u, u_note=unote)
-    s.add("CD_eL", cd_e / L_NORM * 100, "%", doc="CD_e / 0.75 m", u_run=u / L_NORM / 10, u_note=unote)
+    s.add("CD_eL", cd_e / l_norm * 100, "%", doc=f"CD_e / {l_norm:g} m", u_run=u / l_norm / 10, u_note=unote)
     s.add("CD_e_minus_CD_p", (cd_e - cd_p) * 1000, "mm", doc="measured − predicted compensation")
     s.truth = run.truth
     s.series = {**series, "cd_p_m": cd_p, "cd_e_m": cd_e, "length_m": L}
-    state = friction_diagnostic(run.truth, p["l0_m"], L)
+    state = friction_diagnostic(run, L)
     if state:
         s.series["friction_state"] = state
     return s
 
 
-def friction_diagnostic(truth: dict, l0_m: float, length_m: float) -> dict:
-    """The simulated plant's rod–disk friction state along the robot after growing to `length_m`,
-    with and without the SAM (the diagnostic of the SAM's compensation): the GCCR plant re-run from the log's
-    recorded plant truth along the experiment's path (SAM set at L0, growth re-solved every
-    10 mm; the sim bench re-solves every 2 mm: the tip sag agrees within ~1 mm). {} for a log
-    without a GCCR plant truth (a real bench)."""
-    import dataclasses
-
-    import numpy as np
-
-    try:
-        from drivers.sim.plants.gccr import GccrPlant, GccrTruth
-    except ImportError:
-        return {}
-    keys = {f.name for f in dataclasses.fields(GccrTruth)}
-    truth = dict(truth or {})
-    if isinstance(truth.get("plant"), dict):  # the sim bench's record: {"fixture", "plant", ...}
-        if truth.get("fixture", "gccr") != "gccr":
-            return {}
-        truth = truth["plant"]
-    t = {k: v for k, v in truth.items() if k in keys}
-    if "friction_efficiency" not in t:
-        return {}
+def friction_diagnostic(run: RunLog, length_m: float) -> dict:
+    """The plant's rod–disk friction along the robot when each shape was measured, with and without
+    the SAM (why the SAM holds back part of the sag): the truth snapshots the plan asked the backend
+    for (`RecordTruth` "after growth"; the simulated GCCR plant records its `friction_state`). {} when
+    the backend had none (a real bench)."""
     out = {}
     for engaged, key in ((True, "sam"), (False, "nosam")):
-        plant = GccrPlant({**t, "sam_engaged": False, "l0_m": l0_m})
-        rods = ("rod_1", "rod_2", "rod_3")
-        plant.step(0.0, 0.01, dict.fromkeys(rods, 0.0))
-        plant.operator("sam", engaged=engaged)
-        for x in np.arange(0.0, (length_m - l0_m) * 1000, 10.0)[1:]:
-            plant.step(0.0, 0.01, dict.fromkeys(rods, float(x)))
-        plant.step(0.0, 0.01, dict.fromkeys(rods, (length_m - l0_m) * 1000))
-        out[key] = {**plant.friction_state(), "tip_sag_m": -plant.tip_m()[1]}
+        snaps = run.truth_snapshots("after growth", length_m=length_m, sam=engaged)
+        diag = (snaps[-1].get("diagnostics") or {}) if snaps else {}
+        if "friction_state" not in diag:
+            return {}
+        out[key] = {**diag["friction_state"], "tip_sag_m": diag["tip_sag_m"]}
     return out
 
 

@@ -22,6 +22,8 @@ marker points ("measured") beside the centreline ("measured_centreline").
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
@@ -31,16 +33,17 @@ from bench.experiments._descriptor import Experiment, Published, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark
 
 NAME = "shape-vs-length"
-L_NORM = 0.75
 #: Table 3: length → (EE_d m, EE_L %, AE_d m, AE_L %), "%" normalised by 0.75 m
 #: (docs/errata.md#000-tables-3-and-4)
 TABLE3 = {0.20: (0.013, 1.44, 0.011, 1.53), 0.35: (0.010, 1.17, 0.009, 1.22),
           0.45: (0.009, 1.23, 0.014, 1.81), 0.60: (0.017, 2.29, 0.029, 3.87),
           0.75: (0.021, 2.71, 0.042, 5.57)}
+L_NORM = 0.75  # the paper's prototype's longest length: Table 3's "%" normaliser (the published rows)
 
 
 class ShapeParams(g.GccrRigParams):
-    lengths_m: list[float] = param(doc="robot lengths (Table 3)")
+    lengths_m: list[float] = param(doc="robot lengths (Table 3; default: Table 3's on the robot's length "
+                                       "range)", robot=g.robot_lengths)
     exact_with_guided_end: bool = param(doc='model = "exact": add the guided end\'s weight to the end load')
     sam: bool = param(doc="SAM engaged (Table 3: with SAM)")
     model: str = param(choices=g.MODELS, doc="scoring model: paper (eq 8–21) or exact (elastica)")
@@ -87,7 +90,9 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
     off_ab = np.array([-off_mm[1], off_mm[0]]) / 1000.0  # (along the base axis, up) → model (a, b)
     unote = f"run: camera position ±{u:g} mm (position_uncertainty_mm)"
     reg = g.METRIC_OFFSET.format(o=f"({off_mm[0]:g}, {off_mm[1]:g})")
-    series = {"lengths_m": [], "measured": [], "measured_centreline": [], "predicted": [], "errors": []}
+    l_norm = g.norm_length_m(run)   # Table 3's "%" normaliser: the robot's longest length
+    series: dict[str, list] = {"lengths_m": [], "measured": [], "measured_centreline": [], "predicted": [],
+                               "errors": []}
     for L in lengths:
         recs = run.markers_with("shape", length_m=L, sam=sam)
         meas = g.measured_shape(recs)
@@ -98,15 +103,15 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
         er = shape_errors(pred, centre + off_ab, L, n=len(pred)) if ok else {}
         tag = f"{L:.2f}m{suffix}"
         ee_d, ae_d = float(e.get("EE_d", np.nan)), float(e.get("AE_d", np.nan))
-        kw = {"u_run": u, "u_note": unote}
+        kw: dict[str, Any] = {"u_run": u, "u_note": unote}
         s.add(f"EE_d@{tag}", ee_d * 1000, "mm", doc="tip error |tip_measured − tip_model|",
               reading=g.METRIC_IDEAL, **kw)
         s.add(f"EE_d_reg@{tag}", float(er.get("EE_d", np.nan)) * 1000, "mm",
               doc="tip error with the rigid registration offset", reading=reg, **kw)
         s.add(f"EE_L@{tag}", ee_d / L * 100, "%", Limit.at_most(ee_lim, ee_lim + 2), basis="model",
               doc="EE_d / L")
-        s.add(f"EE_L075@{tag}", ee_d / L_NORM * 100, "%", Limit.at_most(ee_lim, ee_lim + 2), basis="model",
-              doc="EE_d / 0.75 m (Table 3's normalisation)", u_run=u / L_NORM / 10, u_note=unote,
+        s.add(f"EE_L075@{tag}", ee_d / l_norm * 100, "%", Limit.at_most(ee_lim, ee_lim + 2), basis="model",
+              doc=f"EE_d / {l_norm:g} m (Table 3's normalisation)", u_run=u / l_norm / 10, u_note=unote,
               reading=g.METRIC_IDEAL)
         s.add(f"AE_d@{tag}", ae_d * 1000, "mm", doc="mean distance between the curves, paired by arc length",
               reading=g.METRIC_IDEAL, **kw)
@@ -114,8 +119,8 @@ def score_shapes(s: Scores, run: RunLog, lengths, sam: bool, model: str, suffix:
               doc="mean distance with the rigid registration offset", reading=reg, **kw)
         s.add(f"AE_L@{tag}", ae_d / L * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), basis="model",
               doc="AE_d / L")
-        s.add(f"AE_L075@{tag}", ae_d / L_NORM * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), basis="model",
-              doc="AE_d / 0.75 m (Table 3's normalisation)", u_run=u / L_NORM / 10, u_note=unote,
+        s.add(f"AE_L075@{tag}", ae_d / l_norm * 100, "%", Limit.at_most(ae_lim, ae_lim + 2), basis="model",
+              doc=f"AE_d / {l_norm:g} m (Table 3's normalisation)", u_run=u / l_norm / 10, u_note=unote,
               reading=g.METRIC_IDEAL)
         series["lengths_m"].append(L)
         series["measured"].append(meas.tolist())

@@ -48,7 +48,7 @@ def validate(p: SpringParams) -> None:
 
 def plan(p: dict, info):
     xs = np.linspace(p["extension_min_mm"], p["extension_max_mm"], p["points"])
-    k_nominal = 43.8
+    k_nominal = float((info.robot or {}).get("gccr", {}).get("spring_k_n_m", PAPER_K_S))  # the robot's k_s
     yield Mark("experiment", name=NAME, points=int(p["points"]))
     yield Home(("spring",))
     yield Tare(("spring",))
@@ -107,7 +107,8 @@ def analyse(run: RunLog) -> Scores:
 
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model spring --params ks: force = k_s · extension + preload (preload profiled out)."""
-    from bench.analysis.fit import Problem, truth_of
+    from bench.experiments._common import truth_of
+    from bench.experiments._descriptor import Problem
 
     pts = run.captures_with("point")
     x = np.array([c.mean[ACT] for c in pts]) / 1000.0

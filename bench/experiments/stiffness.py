@@ -21,6 +21,8 @@ carries the run's uncertainty from the camera's (`position_uncertainty_mm`).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
@@ -36,8 +38,10 @@ PROTOCOLS = ("fig12", "bench")
 
 class StiffnessParams(g.GccrRigParams):
     paper_checks: bool = param(doc="at the paper's condition (0.75 m): also compare with the published "
-                                   "numbers")
-    lengths_m: list[float] = param(doc="robot lengths (Fig 12)")
+                                   "numbers (default: only when the robot is the paper's prototype)",
+                               robot=g.is_paper_robot)
+    lengths_m: list[float] = param(doc="robot lengths (Fig 12; default: Table 3's on the robot's length "
+                                       "range)", robot=g.robot_lengths)
     load_n: float = param(min=0.0, min_exclusive=True, doc="end load F_cp")
     protocols: list[str] = param(["fig12", "bench"], choices=PROTOCOLS,
                                  doc="fig12: the load carried from L0 while growing (000's); bench: loaded "
@@ -113,7 +117,7 @@ def _add_enh(s: Scores, name: str, ks: float, kn: float, u_pos: float, dx: tuple
              u_dx: float, reading: str, unote: str, limit: bool = False) -> None:
     enh = (ks / kn - 1) * 100 if kn > 0 else float("nan")
     u = g.u_enhancement_pct(ks, g.u_ratio(ks, dx[0] * 1000, u_dx), kn, g.u_ratio(kn, dx[1] * 1000, u_dx))
-    lim = {"limit": Limit.at_least(0.0), "basis": "paper"} if limit else {}
+    lim: dict[str, Any] = {"limit": Limit.at_least(0.0), "basis": "paper"} if limit else {}
     s.add(name, enh, "%", doc="k_r with SAM / without − 1 at the longest length (the SAM must stiffen)",
           u_run=u, u_note=unote, reading=reading, **lim)
 

@@ -4,11 +4,13 @@ bench config reduced to the devices a plan uses (the simulated bench then emulat
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from bench.running.preflight import ActuatorInfo, RigInfo
+from common.jsonsafe import json_safe
 
 
 def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
@@ -32,24 +34,34 @@ def rig_info(rig, *, sim: bool | None = None) -> RigInfo:
     if rig.tension is not None:
         tension = _capacity(cfg.tension if cfg is not None else None)
     cam = _camera_frame(cfg.camera) if cfg is not None else {}
-    is_sim = (rig.sim is not None) if sim is None else sim
+    is_sim = (rig.capabilities.mode == "sim") if sim is None else sim
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=rig.camera is not None,
                    imu=rig.imu is not None, sim=is_sim,
                    config_path=str((cfg.path if cfg is not None else None) or "<sim config>"),
-                   camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {})
+                   camera_frame=cam, extra=dict(cfg.sim or {}) if is_sim and cfg is not None else {},
+                   robot=_robot(cfg))
 
 
 def rig_info_from_config(cfg, *, sim: bool) -> RigInfo:
     """`rig_info` from a bench config alone (before any device is opened)."""
-    acts = {n: ActuatorInfo(n, tuple(map(float, a.travel_mm)), float(a.max_speed_mm_s), float(a.travel_mm[0]),
-                            a.home_speed_mm_s, max_force_n=a.max_force_n) for n, a in cfg.actuators.items()}
+    acts = {n: ActuatorInfo(n, (float(a.travel_mm[0]), float(a.travel_mm[1])), float(a.max_speed_mm_s),
+                            float(a.travel_mm[0]), a.home_speed_mm_s, max_force_n=a.max_force_n)
+            for n, a in cfg.actuators.items()}
     cells = {n: _capacity(c) for n, c in cfg.loadcells.items()}
     tension: Any = False
     if cfg.tension is not None:
         tension = _capacity(cfg.tension)
     return RigInfo(actuators=acts, loadcells=cells, tension=tension, camera=cfg.camera is not None,
                    imu=cfg.imu is not None, sim=sim, config_path=str(cfg.path or "<sim config>"),
-                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {})
+                   camera_frame=_camera_frame(cfg.camera), extra=dict(cfg.sim or {}) if sim else {},
+                   robot=_robot(cfg))
+
+
+def _robot(cfg) -> dict:
+    """The robot description of the bench (`models.robot`), for plans that need its geometry."""
+    from bench.running.run_metadata import model_param_sets
+
+    return model_param_sets(cfg)
 
 
 def _capacity(sensor_cfg) -> float | None:
@@ -67,7 +79,7 @@ def _camera_frame(camera_cfg) -> dict:
 
 
 def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = None,
-                  sim_camera: dict | None = None):
+                  sim_camera: Mapping[str, Any] | None = None):
     """The bench config with only the devices a plan uses (the simulated bench then emulates
     only those: far fewer frames per virtual second)."""
     def edit(raw: dict) -> None:
@@ -88,3 +100,17 @@ def config_subset(cfg, used: dict[str, set], label: str, fixture: str | None = N
             sim_acts.setdefault(n, {}).setdefault("start_mm", float(t["travel_mm"][0]))
 
     return cfg.variant(f"devices of {label}", edit)
+
+def with_sim(base, plants: dict | None = None, faults=()):
+    """The bench config `base` with [sim.plants.FIXTURE] tables updated by `plants` and the
+    `faults` (dicts: kind, device, at_s, ...; drivers/sim/faults.py) added to [[sim.faults]]."""
+    def edit(raw: dict) -> None:
+        sim = raw.setdefault("sim", {})
+        tables = sim.setdefault("plants", {})
+        for fixture, truth in (plants or {}).items():
+            tables.setdefault(fixture, {}).update(json_safe(truth, default=str))
+        if faults:
+            sim["faults"] = list(sim.get("faults", [])) + [json_safe(dict(f), default=str) for f in faults]
+
+    what = " + ".join(w for w, on in (("plant truth", plants), ("faults", faults)) if on)
+    return base.variant(f"+ {what}", edit)

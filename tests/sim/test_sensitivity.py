@@ -1,6 +1,6 @@
 """The plant-sensitivity tables (bench/experiments/NAME.sensitivity.json) describe the current plant.
 
-A table is the plant's uncertainty of every compared figure (`bench.analysis.sensitivity`): stale, it
+A table is the plant's uncertainty of every compared figure (`bench.campaigns.sensitivity`): stale, it
 would put a wrong u_plant on the report's rows. Each stored table must be of the plant's default truth and
 READINGS, cover the experiment's published rows, and one of its rows is recomputed (the plant alone, the
 7 g end mass at ±30 %)."""
@@ -11,8 +11,8 @@ import pytest
 
 from bench import experiments
 from bench.analysis.paper_compare import plant_uncertainty
-from bench.analysis.sensitivity import check_current, plant_readings
-from bench.running.plant_only import run_on_plant
+from bench.campaigns.plant_only import run_on_plant
+from bench.campaigns.sensitivity import check_current, plant_readings
 
 GCCR = ["hysteresis", "sam-effect", "shape-vs-length", "stiffness"]
 

@@ -84,11 +84,11 @@ class CylinderPlant(Plant):
         return 1.0 / (1.0 / self.cylinder_stiffness_n_per_um(x_mm) + 1.0 / self.t.contact_stiffness_n_per_um)
 
     def operator(self, action: str, **kw) -> None:
-        if action == "mount":
+        if action == "mount_specimen":
             spec = kw.get("specimen")
             if set(kw) != {"specimen"} or spec not in ("reference", "test"):
-                raise ValueError(f"plant 'cylinder': action 'mount' takes specimen = 'reference' or 'test', "
-                                 f"got {kw!r}")
+                raise ValueError(f"plant 'cylinder': action 'mount_specimen' takes specimen = 'reference' or "
+                                 f"'test', got {kw!r}")
             self.specimen = spec
             self._u_mm = None          # a remounted cylinder starts on its pushing flank
         else:

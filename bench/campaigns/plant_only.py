@@ -5,13 +5,14 @@
 and analyses the result with the experiment's own `analyse`: the markers are the plant's true
 marker points, the captured signals its true forces, actuator positions and tip attitude. It is
 the noise-free "what does this plant give for this protocol" evaluation the plant-sensitivity
-table (`bench.analysis.sensitivity`) is built from: deterministic, and about a hundred times
+table (`bench.campaigns.sensitivity`) is built from: deterministic, and about a hundred times
 faster than a simulated run (no CAN traffic, no rendered images).
 
 Moves: every actuator goes to its target in increments of at most `max_step_mm` (the GCCR plant
 re-solves every 2 mm while its rods move, as on the simulated bench), then the plant is stepped
-twice at rest (a plant with static friction sees the stop). Operator prompts run their
-``sim_action`` on the plant, as the simulated bench does.
+twice at rest (a plant with static friction sees the stop). Operator prompts' actions
+(`bench.running.actions`) are done by the plant, as the simulated bench's operator capability does
+(`drivers.sim.control`); `RecordTruth` records the plant's truth and diagnostics.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from bench.running.plan import (
     Move,
     MoveMany,
     Prompt,
+    RecordTruth,
 )
 from bench.running.preflight import RigInfo
 from common.errors import ConfigError
@@ -57,6 +59,7 @@ class PlantOnly:
         self.captures: list[CaptureRec] = []
         self.markers: list[MarkersRec] = []
         self.events: list[dict] = []
+        self.truth_updates: list[dict] = []
 
     def _step(self) -> None:
         self.t += 0.01
@@ -118,10 +121,15 @@ class PlantOnly:
             elif isinstance(step, MoveMany):
                 self.move({m.actuator: float(m.position_mm) for m in step.moves})
             elif isinstance(step, Prompt):
-                if step.sim_action is not None:
-                    action, kw = step.sim_action
-                    self.plant.operator(action, **dict(kw))
+                kind, kw = step.operator_action.kind, step.operator_action.params()
+                if kind not in ("mount", "instruction"):   # the mounted plant is this one
+                    self.plant.operator(kind, **dict(kw))
                     self._step()
+            elif isinstance(step, RecordTruth):
+                self.truth_updates.append({"label": step.label, "tags": dict(step.tags),
+                                           "truth": {"fixture": self.plant.fixture,
+                                                     "plant": self.plant.truth(),
+                                                     "diagnostics": self.plant.diagnostics()}})
             elif isinstance(step, Capture):
                 reply = self.capture(step)
             elif isinstance(step, CaptureImage):
@@ -137,7 +145,7 @@ def run_on_plant(experiment, params: Any = None, truth: dict | None = None, *, d
 
     `params`: the experiment's parameters (a `Params`, a dict of overrides, or None: the TOML's,
     with its ``[demo]`` table when `demo`)."""
-    from bench.record.run_metadata import model_param_sets
+    from bench.running.run_metadata import model_param_sets
     from drivers.sim.plants import make_plant
 
     if experiment.fixture is None:
@@ -151,4 +159,5 @@ def run_on_plant(experiment, params: Any = None, truth: dict | None = None, *, d
     run = RunLog.from_records(experiment, params.as_dict(), {"fixture": plant.fixture, "plant": plant.truth(),
                                                              "seed": seed},
                               model_param_sets(), ex.captures, ex.markers, ex.events)
+    run.truth_updates = list(ex.truth_updates)
     return experiment.analyse(run), plant

@@ -4,7 +4,7 @@ A simulated plant is calibrated: some readings of its truth are not given by the
 chosen so that it gives published numbers (the GCCR plant's friction and guided-end readings,
 ``GccrPlant.READINGS``). A figure the plant gives is then uncertain by as much as those readings
 are: `compute(experiment)` runs the experiment's plan on the plant alone
-(`bench.running.plant_only`, noise free) with its default truth and with each reading at
+(`bench.campaigns.plant_only`, noise free) with its default truth and with each reading at
 (1 ∓ `step`) of its value, and tabulates the figures the experiment compares with the paper
 (its ``published`` rows) and its headline. `bench.analysis.paper_compare` turns a row into the
 plant's standard uncertainty (each reading's ±step taken as its 1σ range):
@@ -49,7 +49,7 @@ def rows_of(experiment, scores) -> list[str]:
 
 
 def _values(experiment, truth: dict) -> dict[str, float]:
-    from bench.running.plant_only import run_on_plant
+    from bench.campaigns.plant_only import run_on_plant
 
     scores, _ = run_on_plant(experiment, truth=truth)
     return {m.name: float(m.value) for m in scores.measurements}
@@ -65,7 +65,7 @@ def _job(args):
 def compute(experiment, *, step: float = DEFAULT_STEP, jobs: int = 1,
             progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The sensitivity table of `experiment` (a registered built-in: the runs may go to processes)."""
-    from bench.running.plant_only import run_on_plant
+    from bench.campaigns.plant_only import run_on_plant
 
     if experiment.fixture is None:
         raise ConfigError(f"experiment {experiment.name!r} has no fixture: no simulated plant to vary")
