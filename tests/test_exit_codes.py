@@ -132,6 +132,8 @@ def _cases(e):
         ("layout", 2, ["layout", "--config", str(d / "none.toml")]),
         ("report", 0, ["report", str(d / "r0")]),
         ("report", 2, ["report", str(d / "nowhere")]),
+        ("plant-sensitivity", 0, ["plant-sensitivity", "notched-shape"]),
+        ("plant-sensitivity", 2, ["plant-sensitivity", "spring-calibration"]),
         ("new", 0, ["new", "experiment", "hold-check", "--dir", str(d / "new")]),
         ("new", 2, ["new", "experiment", "friction", "--dir", str(d / "new2")]),
         ("experiments", 0, ["experiments"]),
