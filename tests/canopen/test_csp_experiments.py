@@ -24,6 +24,11 @@ COMPARED = {
     "spring-calibration": {"k_s": None, "r2": 1e-4},
     "cylinder-stiffness": {"stiffness": 0.02},
 }
+#: checks whose verdict is the sensors' noise against a threshold in these shortened runs (the cylinder's
+#: resolution, 2 × its relative uncertainty, sits at its limit: 16.0 % in one run, 11.2 % in another):
+#: two runs sampling the noise at other instants may fall on either side, so their values are compared
+#: through the stiffness above, not their verdicts
+NOISE_LIMITED = {"cylinder-stiffness": {"stiffness_cylinder_resolution", "stiffness_cylinder_vs_truth"}}
 
 
 def csp_config(tmp_path, period_ms: float = 4.0):
@@ -45,10 +50,14 @@ def test_same_verdicts_as_profile_position(name, tmp_path):
         runs[mode] = run_experiment(name, sim=True, config=str(config), seed=7, out_dir=tmp_path / mode,
                                     overrides=SHORT[name], progress=False, print_fn=lambda *a: None)
     csp, pp = runs["csp"].scores, runs["pp"].scores
-    assert csp.verdict == pp.verdict
+    noisy = NOISE_LIMITED.get(name, set())
     mc = {m.name: m for m in csp.measurements}
     mp = {m.name: m for m in pp.measurements}
-    assert {n: m.verdict for n, m in mc.items()} == {n: m.verdict for n, m in mp.items()}
+    assert mc.keys() == mp.keys()
+    assert {n: m.verdict for n, m in mc.items() if n not in noisy} == \
+        {n: m.verdict for n, m in mp.items() if n not in noisy}
+    if all(mc[n].verdict == mp[n].verdict for n in noisy if n in mc):
+        assert csp.verdict == pp.verdict
     for key, rel in COMPARED[name].items():
         if rel is None:
             se = math.hypot(mc[f"{key}_stderr"].value, mp[f"{key}_stderr"].value)
