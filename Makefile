@@ -4,6 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
+NODE_CLIENT := tests/live/node
+NODE_STAMP := $(NODE_CLIENT)/node_modules/.installed
+
 .PHONY: test demo lint bench-all clean
 
 $(BIN)/python:
@@ -15,7 +18,14 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q -e '.[test,dev,live,dask]'
 	touch $(STAMP)
 
-test: $(STAMP)
+# The stock Foxglove WebSocket client the live-view tests run (pinned by its lockfile; ~1 s, 1 MB).
+# Without Node/npm on the machine it is skipped here and its test says so.
+$(NODE_STAMP): $(NODE_CLIENT)/package-lock.json
+	@if command -v npm >/dev/null 2>&1; then \
+		npm ci --prefix $(NODE_CLIENT) --no-audit --no-fund --loglevel=error && touch $(NODE_STAMP); \
+	else echo "npm not found: the stock Foxglove client test will be skipped"; fi
+
+test: $(STAMP) $(NODE_STAMP)
 	$(BIN)/python -m pytest -q -n 2
 
 demo: $(STAMP)
@@ -28,4 +38,4 @@ bench-all: $(STAMP)
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info $(NODE_CLIENT)/node_modules

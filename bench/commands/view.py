@@ -34,7 +34,7 @@ def run(args) -> int:
         n = view_log(args.log, server, speed=args.speed, wait_s=args.wait,
                      say=lambda s: print(s, file=sys.stderr, flush=True))
     finally:
-        stats = server.close()
+        stats = server.close(stop_timeout_s=10.0)  # a reading viewer gets the end of the stream
     print(f"{args.log}: {n} messages streamed")
     print(stats.summary(), file=sys.stderr)
     return 0

@@ -3,14 +3,18 @@
 "Live and recorded views are one stream": a `LiveServer` is a recorder sink
 (`Recorder.sinks`), so it sees every message the recorder writes, with the same topic,
 schema (name, encoding, bytes) and payload bytes, and serves it with `foxglove-sdk`
-(`foxglove.start_server`, protocol subprotocol ``foxglove.sdk.v1``). Timestamps are the
-log times, i.e. the bench clock (virtual time in simulation).
+(`foxglove.start_server`) behind a `bench.live.gateway.Gateway` on the public address, which
+speaks both subprotocols (``foxglove.sdk.v1`` and the stock clients' ``foxglove.websocket.v1``,
+same data) and counts what each client received. Timestamps are the log times, i.e. the bench
+clock (virtual time in simulation).
 
 The live path never slows or endangers the run: `write` (called by the recorder with its
 lock held) only appends to a bounded queue and counts a drop when the queue is full; one
 server thread creates the channels and hands the messages to the SDK, whose per-client
 backlog (`backlog` messages) drops a slow client's oldest messages instead of blocking.
-A client that fell behind is noted (`slow_clients`, from the SDK's "outbox full" log record).
+Every loss is counted: the live queue's drops, messages of a topic that was not advertised
+before its first message (no client can have subscribed to it yet: `advertise` every topic
+first), and per client the messages it was sent but never received (`LiveStats.clients`).
 """
 
 from __future__ import annotations
@@ -18,9 +22,11 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from dataclasses import dataclass, field
 
 from bench.errors import ConfigError
+from bench.live.gateway import ClientStats, Gateway, HandedLog
 
 INSTALL_HINT = ("the live view needs the optional foxglove-sdk package: "
                 "pip install 'continuum-bench[live]' (or pip install foxglove-sdk)")
@@ -71,22 +77,40 @@ class LiveStats:
     offered: int = 0
     sent: int = 0
     dropped: int = 0
-    slow_clients: list[str] = field(default_factory=list)
+    #: messages that created their channel (not advertised before): lost to every connected client
+    unadvertised: int = 0
+    unadvertised_topics: list[str] = field(default_factory=list)
+    #: per client that subscribed: what it was sent and what it lost
+    clients: list[ClientStats] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
+
+    @property
+    def slow_clients(self) -> list[str]:
+        """The clients that lost messages (they read too slowly: the server dropped their oldest)."""
+        return [c.peer for c in self.clients if c.lost]
+
+    @property
+    def lost(self) -> int:
+        """Every message some subscribed client did not get (queue drops, unadvertised, per client)."""
+        return self.dropped + self.unadvertised + sum(c.lost for c in self.clients)
 
     def summary(self) -> str:
         s = (f"live view: {self.sent} of {self.offered} messages served, {self.dropped} dropped "
              f"(live queue full)")
-        if self.slow_clients:
-            s += (f"; {len(self.slow_clients)} slow client(s) lost their oldest messages "
-                  f"({', '.join(self.slow_clients)})")
+        if self.unadvertised:
+            s += (f", {self.unadvertised} lost to the viewers (not advertised before their first message: "
+                  f"{', '.join(self.unadvertised_topics[:5])})")
+        for c in self.clients:
+            s += f"; client {c.peer} ({c.subprotocol}) received {c.delivered} of {c.expected}"
+            if c.lost:
+                s += f" ({c.lost} lost: it read too slowly{', then stopped' if c.stalled else ''})"
         if self.errors:
             s += f"; errors: {'; '.join(self.errors[:3])}"
         return s + ". The recording is complete either way."
 
 
-class _SlowClientLog(logging.Handler):
-    """Notes the SDK's 'outbox for client X full' records (it then drops that client's oldest data)."""
+class _SdkLog(logging.Handler):
+    """Keeps the SDK's error records in the stats (its 'outbox full' drops are counted by the gateway)."""
 
     def __init__(self, stats: LiveStats):
         super().__init__(logging.INFO)
@@ -97,11 +121,7 @@ class _SlowClientLog(logging.Handler):
             text = record.getMessage()
         except Exception:
             return
-        if "outbox for client" in text and "full" in text:
-            who = text.split("outbox for client", 1)[1].replace("full", "").strip()
-            if who not in self.stats.slow_clients:
-                self.stats.slow_clients.append(who)
-        elif record.levelno >= logging.ERROR and len(self.stats.errors) < 10:
+        if record.levelno >= logging.ERROR and len(self.stats.errors) < 10:
             self.stats.errors.append(f"server: {text}")
 
 
@@ -138,7 +158,7 @@ class LiveServer:
         self._fg = fg
         self.stats = LiveStats()
         self._ctx = fg.Context()
-        self._log_handler = _SlowClientLog(self.stats)
+        self._log_handler = _SdkLog(self.stats)
         # the SDK logs through Python logging once enabled; its records stay out of the user's terminal
         # (a slow client's "outbox full" is counted, errors are kept in the stats)
         self._sdk_log = logging.getLogger("foxglove")
@@ -149,15 +169,25 @@ class LiveServer:
         self._sdk_log.addHandler(self._log_handler)
         fg.set_log_level("INFO")
         self._listener = _Listener()
+        self._handed = HandedLog()
         try:
-            self.server = fg.start_server(name=name, host=host, port=port, context=self._ctx,
+            # the SDK on a private loopback port; the gateway on the address asked for
+            self.server = fg.start_server(name=name, host="127.0.0.1", port=0, context=self._ctx,
                                           message_backlog_size=backlog, server_listener=self._listener)
-        except Exception as exc:  # address in use, no such interface, ...
+        except Exception as exc:
+            self._sdk_log.removeHandler(self._log_handler)
+            raise ConfigError(f"--live: cannot start the Foxglove server ({exc})") from None
+        try:
+            self.gateway = Gateway(host, port, ("127.0.0.1", self.server.port), handed=self._handed.handed,
+                                   index_of=self._handed.index_of)
+        except OSError as exc:  # address in use, no such interface, ...
+            self.server.stop()
             self._sdk_log.removeHandler(self._log_handler)
             raise ConfigError(f"--live: cannot serve on {host}:{port} ({exc}); choose another port "
                               "(--live=127.0.0.1:0 picks a free one)") from None
         self.host = host
-        self.port = self.server.port
+        self.port = self.gateway.port
+        self.backlog_size = backlog
         self._channels: dict[str, object] = {}
         self.queue_size = queue_size
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
@@ -193,9 +223,14 @@ class LiveServer:
         self._queue.put((topic, schema_name, schema_encoding, schema_data, message_encoding, None, None))
 
     # -- the server thread ---------------------------------------------------------------------
-    def _channel(self, topic, schema_name, schema_encoding, schema_data, message_encoding):
+    def _channel(self, topic, schema_name, schema_encoding, schema_data, message_encoding, first=None):
         ch = self._channels.get(topic)
         if ch is None:
+            if first is not None and self.gateway.connections:
+                # created by its first message: no connected client can have subscribed to it
+                self.stats.unadvertised += 1
+                if topic not in self.stats.unadvertised_topics:
+                    self.stats.unadvertised_topics.append(topic)
             schema = self._fg.Schema(name=schema_name, encoding=schema_encoding, data=schema_data)
             ch = self._fg.Channel(topic, schema=schema, message_encoding=message_encoding, context=self._ctx)
             self._channels[topic] = ch
@@ -208,8 +243,9 @@ class LiveServer:
                 return
             topic, sname, senc, sdata, menc, t_ns, data = item
             try:
-                ch = self._channel(topic, sname, senc, sdata, menc)
+                ch = self._channel(topic, sname, senc, sdata, menc, first=data)
                 if data is not None:
+                    self._handed.add(topic, t_ns)
                     ch.log(data, log_time=t_ns)
                     self.stats.sent += 1
                     if topic in ("/events", "/faults"):
@@ -243,8 +279,6 @@ class LiveServer:
         """Block (wall time, at most timeout_s) until a client subscribed to a channel; then, with
         `settle_s`, until its subscriptions stop coming for settle_s (a viewer subscribes to several
         channels one after the other)."""
-        import time
-
         if not self._listener.subscribed.wait(timeout_s):
             return False
         end = time.monotonic() + timeout_s
@@ -258,28 +292,38 @@ class LiveServer:
         """Messages waiting for the server thread."""
         return self._queue.qsize()
 
+    def pending(self, stall_s: float = 5.0) -> int:
+        """Messages not yet received by the slowest reading client, queued ones included (flow control
+        for an unpaced sender; a client that stopped reading for `stall_s` is no longer waited for)."""
+        return self._queue.qsize() + self.gateway.pending(stall_s)
+
     def drain(self, timeout_s: float = 5.0) -> None:
         """Wait (wall time, bounded) until the queued messages are handed to the server."""
-        import time
-
         end = time.monotonic() + timeout_s
         while not self._queue.empty() and time.monotonic() < end:
             time.sleep(0.005)
 
     def close(self, stop_timeout_s: float = 2.0) -> LiveStats:
-        """Stop serving (after the queued messages are handed over); the stats of the run."""
+        """Stop serving and return the stats of the run. The queued messages are handed over; then
+        each client has up to `stop_timeout_s` in all to read what was sent to it and answer the
+        closing handshake (one that stopped reading is cut off after that)."""
         if not self._closed:
             self._closed = True
+            end = time.monotonic() + stop_timeout_s
             try:
                 self._queue.put(_STOP, timeout=5)
             except queue.Full:
                 pass
             self._thread.join(timeout=5)
+            while self.gateway.pending(stall_s=0.5) and time.monotonic() < end:
+                time.sleep(0.01)  # what the server holds reaches the clients that keep reading
             # the SDK's stop waits for every client's closing handshake, which a stalled client
             # never completes: stop in the background and give it a bounded time
             stopper = threading.Thread(target=self.server.stop, name="live-server-stop", daemon=True)
             stopper.start()
-            stopper.join(timeout=stop_timeout_s)
+            stopper.join(timeout=max(0.0, end - time.monotonic()))
+            self.gateway.close(grace_s=max(0.0, end - time.monotonic()))
+            self.stats.clients = self.gateway.clients()
             self._sdk_log.removeHandler(self._log_handler)
         return self.stats
 

@@ -51,10 +51,10 @@ class LiveRecorder(Recorder):
 
 
 def advertise_config(server, bench_config) -> list[str]:
-    """Advertise every topic a run with this config writes (`bench.record.layout.expected_topics`)."""
-    from bench.record.layout import expected_topics
+    """Advertise every topic a run with this config may write (`bench.record.layout.run_topics`)."""
+    from bench.record.layout import run_topics
 
-    topics = expected_topics(bench_config) if bench_config else {}
+    topics = run_topics(bench_config) if bench_config else {}
     for topic, schema in topics.items():
         enc, data = schema_record(schema)
         server.advertise(topic, schema, enc, data, "protobuf" if enc == "protobuf" else "json")

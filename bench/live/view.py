@@ -1,7 +1,11 @@
 """`bench view LOG`: stream a recorded log over the live view at a chosen speed.
 
 The log's own channels (topic, schema name, encoding and bytes) and payloads are served, with
-their log times, exactly as the live run served them; pacing follows the log times.
+their log times, exactly as the live run served them; pacing follows the log times. Every
+channel is advertised before the first message. Unpaced (`speed=0`) the stream waits for its
+slowest reading client (`LiveServer.pending`), so a client that keeps reading gets every
+message; one that stops reading for a few seconds is no longer waited for, and what it lost is
+counted and reported.
 """
 
 from __future__ import annotations
@@ -22,9 +26,11 @@ def _messages(path: Path):
                    schema.data if schema else b"", channel.message_encoding, message.log_time, message.data)
 
 
-def view_log(path, server, *, speed: float = 1.0, wait_s: float = 0.0, say=print) -> int:
+def view_log(path, server, *, speed: float = 1.0, wait_s: float = 0.0, stall_s: float = 5.0,
+             say=print) -> int:
     """Serve the messages of `path` on `server` (a LiveServer); `speed` x real time (0: as fast as
-    the server takes them). Returns the number of messages served."""
+    the slowest reading client takes them; one that read nothing for `stall_s` is no longer waited
+    for). Returns the number of messages served."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such log")
@@ -37,13 +43,13 @@ def view_log(path, server, *, speed: float = 1.0, wait_s: float = 0.0, say=print
                           ) from None
     if first is None:
         raise ConfigError(f"{path}: the log has no messages")
+    # advertise every channel first so a viewer can subscribe before the stream starts
+    seen = set()
+    for m in _messages(path):
+        if m[0] not in seen:
+            seen.add(m[0])
+            server.advertise(*m[:5])
     if wait_s > 0:
-        # advertise every channel first so the viewer can subscribe before the stream starts
-        seen = set()
-        for m in _messages(path):
-            if m[0] not in seen:
-                seen.add(m[0])
-                server.advertise(*m[:5])
         say(f"view: waiting up to {wait_s:g} s for a viewer to subscribe ...")
         if not server.wait_for_subscriber(wait_s, settle_s=0.3):
             say("view: no viewer subscribed; streaming anyway")
@@ -57,8 +63,8 @@ def view_log(path, server, *, speed: float = 1.0, wait_s: float = 0.0, say=print
                 ahead = t0_wall + (t_ns - t0_log) / 1e9 / speed - time.monotonic()
                 if ahead > 0.002:
                     time.sleep(ahead)
-            else:
-                while server.backlog() > server.queue_size // 2:  # as fast as the server takes them
+            else:  # as fast as the slowest reading client takes them (its backlog never overflows)
+                while server.pending(stall_s) > server.backlog_size // 2:
                     time.sleep(0.001)
             server.write(*m)
             n += 1

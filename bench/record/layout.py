@@ -69,6 +69,19 @@ def expected_topics(cfg, *, captures_images: bool | None = None) -> dict[str, st
     return {t: schema_for_topic(t) for t in topics}
 
 
+#: topics any run may write besides its devices' (`expected_topics`): written when a plan captures,
+#: a fault trips, a score is recorded or a simulated plant is mounted
+RUN_TOPICS = ("/capture", "/faults", "/scores", "/truth")
+
+
+def run_topics(cfg) -> dict[str, str]:
+    """topic -> schema name of every topic a run with `cfg` may write (what a live view advertises
+    before the run starts, so a viewer can subscribe to each before its first message)."""
+    from bench.record.topics import schema_for_topic
+
+    return {**expected_topics(cfg), **{t: schema_for_topic(t) for t in RUN_TOPICS}}
+
+
 def _series(path: str, label: str, i: int) -> dict:
     return {"value": path, "enabled": True, "timestampMethod": "receiveTime", "label": label,
             "color": _COLOURS[i % len(_COLOURS)]}

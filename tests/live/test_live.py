@@ -1,16 +1,22 @@
 """The live view: a simulated run served over the Foxglove WebSocket protocol.
 
-A real `websockets` client speaks the protocol (subprotocol foxglove.sdk.v1): serverInfo,
-advertise, subscribe, binary message frames (opcode 0x01, u32 subscription id, u64 log time,
-payload). It subscribes to every advertised channel; the run's MCAP is the reference.
+A real `websockets` client speaks the protocol (subprotocol foxglove.sdk.v1, or exactly the stock
+client's handshake: only foxglove.websocket.v1): serverInfo, advertise, subscribe, binary message
+frames (opcode 0x01, u32 subscription id, u64 log time, payload). It subscribes to every advertised
+channel; the run's MCAP is the reference. The stock npm client (`@foxglove/ws-protocol`
+FoxgloveClient, tests/live/node, installed by `make test` from its lockfile) watches the same run.
 """
 
 import asyncio
 import base64
+import hashlib
 import json
+import shutil
 import struct
+import subprocess
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -26,14 +32,15 @@ from bench.live.session import live_recorder_factory  # noqa: E402
 from bench.running.runner import run_experiment  # noqa: E402
 
 EXPERIMENT = "notched-shape"  # camera (protobuf), tension, drive: the cheapest run with every kind
+NODE_CLIENT = Path(__file__).resolve().parent / "node"
 
 
 class FoxgloveClient(threading.Thread):
     """Connects, subscribes to every advertised channel; `read=False`: then stops reading."""
 
-    def __init__(self, port: int, read: bool = True):
+    def __init__(self, port: int, read: bool = True, subprotocol: str = "foxglove.sdk.v1"):
         super().__init__(daemon=True)
-        self.port, self.read = port, read
+        self.port, self.read, self.offer = port, read, subprotocol
         self.channels: dict[int, dict] = {}
         self.messages: list[tuple[str, int, bytes]] = []
         self.server_info: dict | None = None
@@ -52,7 +59,7 @@ class FoxgloveClient(threading.Thread):
 
     async def _main(self):
         url = f"ws://127.0.0.1:{self.port}"
-        async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None,
+        async with websockets.connect(url, subprotocols=[self.offer], max_size=None,
                                       close_timeout=0.5) as ws:
             self.subprotocol = ws.subprotocol
             subs: dict[int, int] = {}
@@ -91,6 +98,29 @@ class FoxgloveClient(threading.Thread):
                         await asyncio.sleep(0.05)
 
 
+def stock_client(url: str, limit_s: float = 60) -> subprocess.Popen | None:
+    """The stock npm FoxgloveClient watching `url` (None when Node is not installed)."""
+    node = shutil.which("node")
+    if node is None:
+        return None
+    if not (NODE_CLIENT / "node_modules" / "@foxglove" / "ws-protocol").is_dir():
+        pytest.fail("the stock Foxglove client is not installed: run `make test` (or "
+                    "`npm ci --prefix tests/live/node`)")
+    return subprocess.Popen([node, str(NODE_CLIENT / "client.mjs"), url, str(limit_s)], cwd=NODE_CLIENT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def stock_result(proc: subprocess.Popen, timeout_s: float = 30) -> dict:
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+    assert out, f"the stock client printed nothing (stderr: {err[-2000:]})"
+    return json.loads(out)
+
+
 def _recorded(path):
     """topic -> (schema name, schema encoding, schema data, message encoding); (topic, t_ns, bytes)."""
     with open(path, "rb") as f:
@@ -114,9 +144,15 @@ def runs(tmp_path_factory):
                            interactive=False, print_fn=lambda *a: None)
     server = LiveServer("127.0.0.1", 0)
     reader, stalled = FoxgloveClient(server.port), FoxgloveClient(server.port, read=False)
-    reader.start()
-    stalled.start()
+    legacy = FoxgloveClient(server.port, subprotocol="foxglove.websocket.v1")
+    node = stock_client(server.url)
+    for client in (reader, stalled, legacy):
+        client.start()
     try:
+        if node is not None:  # subscribed before the run starts (it reports on stderr)
+            assert node.stderr is not None
+            line = node.stderr.readline()
+            assert line.startswith("open foxglove.websocket.v1"), line + node.stderr.read(2000)
         live = run_experiment(EXPERIMENT, sim=True, demo=True, out_dir=tmp / "live", progress=False,
                               interactive=False, print_fn=lambda *a: None,
                               recorder_factory=live_recorder_factory(server, wait_s=20, say=lambda s: None))
@@ -126,10 +162,22 @@ def runs(tmp_path_factory):
         stalled.stop.set()
         stalled.join(5)
         stats = server.close()
-        reader.stop.set()
-        reader.join(5)
+        for client in (reader, legacy):
+            client.stop.set()
+            client.join(5)
+        stock = stock_result(node) if node is not None else None
     assert reader.error is None and stalled.error is None, (reader.error, stalled.error)
-    return plain, live, reader, stalled, stats
+    assert legacy.error is None, legacy.error
+    return Runs(plain, live, reader, stalled, stats, legacy, stock)
+
+
+class Runs(tuple):
+    """(plain, live, reader, stalled, stats) as before, plus the legacy and the stock clients."""
+
+    def __new__(cls, plain, live, reader, stalled, stats, legacy, stock):
+        self = super().__new__(cls, (plain, live, reader, stalled, stats))
+        self.legacy, self.stock = legacy, stock
+        return self
 
 
 def test_every_recorded_topic_is_advertised_with_its_recorded_schema(runs):
@@ -226,6 +274,10 @@ def test_a_full_live_queue_drops_and_counts_never_blocks():
     assert stats.offered == 3000 and stats.sent + stats.dropped == 3000
     assert stats.dropped > 0 and f"{stats.dropped} dropped" in stats.summary()
     assert stats.slow_clients, "the stalled client is reported"
+    # every message the server dropped for it is counted: it subscribed before the first was written
+    (c,) = stats.clients
+    assert c.expected == stats.sent and c.delivered + c.lost == stats.sent and c.lost > 0
+    assert f"{c.lost} lost" in stats.summary()
 
 
 def test_addresses_default_to_loopback_and_bad_ones_are_clear():
@@ -245,7 +297,7 @@ def test_bench_view_streams_a_recorded_log_as_it_was_recorded(runs):
 
     plain, live, reader, stalled, stats = runs
     recorded, messages = _recorded(plain.log_path)
-    server = LiveServer("127.0.0.1", 0, queue_size=100_000, backlog=1_000_000)  # a lossless test viewer
+    server = LiveServer("127.0.0.1", 0)
     client = FoxgloveClient(server.port)
     client.start()
     try:
@@ -365,3 +417,148 @@ def test_live_rate_paces_the_bench_clock_to_wall_time():
     assert 0.025 <= time.monotonic() - t0 < 0.5
     with pytest.raises(ValueError):
         Pacer(0)
+
+
+def _sha1s(messages):
+    return [(t, str(ns), hashlib.sha1(d).hexdigest()) for t, ns, d in messages]
+
+
+def test_the_stock_foxglove_client_watches_a_live_run(runs):
+    """@foxglove/ws-protocol's FoxgloveClient offers only foxglove.websocket.v1 (HTTP 400 from the SDK
+    alone): it is served the same channels and bytes as the MCAP, and what it missed is counted."""
+    if runs.stock is None:
+        pytest.skip("node is not installed (the Python client with its exact handshake is tested below)")
+    stock, stats = runs.stock, runs[4]
+    assert stock["errors"] == [] and stock["subprotocol"] == "foxglove.websocket.v1", stock["errors"]
+    assert stock["serverInfo"]["op"] == "serverInfo"
+    recorded, messages = _recorded(runs[1].log_path)
+    assert {ch["topic"] for ch in stock["channels"]} >= set(recorded)
+    got = [tuple(m) for m in stock["messages"]]
+    want = _sha1s(messages)
+    assert set(got) <= set(want), "a payload the MCAP does not hold"
+    mine = [c for c in stats.clients if c.subprotocol == "foxglove.websocket.v1" and c.delivered == len(got)]
+    assert mine, [(c.peer, c.subprotocol, c.delivered) for c in stats.clients]
+    assert len(want) - len(got) == mine[0].lost  # every message it missed is counted
+    assert stats.unadvertised == 0
+
+
+def test_a_client_speaking_exactly_the_stock_handshake_is_served(runs):
+    """Offered only foxglove.websocket.v1 (as the stock client and older Lichtblick do), the server answers
+    with that subprotocol and the same data as to a foxglove.sdk.v1 client."""
+    legacy, reader, stats = runs.legacy, runs[2], runs[4]
+    assert legacy.subprotocol == "foxglove.websocket.v1" and legacy.server_info["op"] == "serverInfo"
+    assert {ch["topic"]: ch for ch in legacy.channels.values()} == {
+        ch["topic"]: ch for ch in reader.channels.values()}
+    _, messages = _recorded(runs[1].log_path)
+    assert set(legacy.messages) <= set(messages)
+    clients = {c.subprotocol: c for c in stats.clients}
+    assert set(clients) >= {"foxglove.sdk.v1", "foxglove.websocket.v1"}
+    for client in (legacy, reader):
+        c = next(c for c in stats.clients if c.delivered == len(client.messages))
+        assert len(messages) - len(client.messages) == c.lost
+
+
+def test_the_first_capture_of_a_live_run_reaches_the_viewer(runs):
+    """Every topic the run writes is advertised before it starts: the first /capture message is served
+    to a client that subscribed on advertise (it was lost in every live run), and nothing is lost
+    uncounted."""
+    plain, live, reader, stalled, stats = runs
+    _, messages = _recorded(live.log_path)
+    captures = [m for m in messages if m[0] == "/capture"]
+    assert captures
+    first = captures[0]
+    assert stats.unadvertised == 0 and "/capture" in {ch["topic"] for ch in reader.channels.values()}
+    c = next(c for c in stats.clients if c.delivered == len(reader.messages))
+    assert first in reader.messages or c.lost > 0
+    assert c.lost == len(messages) - len(reader.messages)
+
+
+def test_a_message_of_a_topic_not_advertised_before_is_counted_lost():
+    server = LiveServer("127.0.0.1", 0)
+    client = FoxgloveClient(server.port)
+    client.start()
+    try:
+        server.advertise("/a", "bench.Message", "jsonschema", b"{}", "json")
+        assert server.wait_for_subscriber(10, settle_s=0.1)
+        server.write("/a", "bench.Message", "jsonschema", b"{}", "json", 1, b'{"a":1}')
+        server.write("/late", "bench.Message", "jsonschema", b"{}", "json", 2, b'{"late":1}')
+        server.drain()
+    finally:
+        stats = server.close()
+        client.stop.set()
+        client.join(5)
+    assert stats.unadvertised == 1 and stats.unadvertised_topics == ["/late"]
+    assert "1 lost to the viewers" in stats.summary() and "/late" in stats.summary()
+    assert stats.lost >= 1
+
+
+def _write_log(path, n_small: int, every: int, image_bytes: int) -> None:
+    """A log of small messages on three topics and one large "image" every `every` of them."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("bench.Message", "jsonschema", b"{}")
+        small = [w.register_channel(f"/small/{i}", "json", sid) for i in range(3)]
+        image = w.register_channel("/camera/image", "json", sid)
+        pad = "x" * image_bytes
+        for i in range(n_small):
+            t = 1_000_000 * i
+            w.add_message(small[i % 3], log_time=t, publish_time=t, data=json.dumps({"i": i}).encode())
+            if i % every == 0:
+                data = json.dumps({"i": i, "pad": pad}).encode()
+                w.add_message(image, log_time=t, publish_time=t, data=data)
+        w.finish()
+
+
+def test_bench_view_unpaced_gives_a_reading_client_every_message(tmp_path):
+    """`bench view LOG --speed 0` with the default server (live queue 4096, client backlog 1024): the
+    stream waits for its slowest reading client, which gets every message (a third of this log, a
+    quarter of a demo hysteresis log, was lost: the server dropped the client's oldest messages)."""
+    from bench.live.view import view_log
+
+    path = tmp_path / "camera.mcap"
+    _write_log(path, 12_000, 50, 40_000)
+    _, messages = _recorded(path)
+    server = LiveServer("127.0.0.1", 0)
+    reader = FoxgloveClient(server.port)
+    reader.start()
+    try:
+        n = view_log(path, server, speed=0, wait_s=20, say=lambda s: None)
+    finally:
+        stats = server.close(stop_timeout_s=10)  # the client reads to the end, then the connection closes
+        reader.join(10)
+        reader.stop.set()
+    assert n == len(messages)
+    assert sorted(reader.messages) == sorted(messages)  # every message, same log time and bytes
+    (c,) = stats.clients
+    assert c.lost == 0 and c.delivered == c.expected == n
+
+
+def test_bench_view_unpaced_stops_waiting_for_a_client_that_stopped_reading(tmp_path):
+    """A client that stops reading is waited for `stall_s`, then no longer: the stream ends in bounded
+    time, the reading client still gets every message and the stalled one's losses are reported."""
+    from bench.live.view import view_log
+
+    path = tmp_path / "big.mcap"
+    _write_log(path, 750, 1, 60_000)  # 45 MB: more than the sockets hold for a client that never reads
+    _, messages = _recorded(path)
+    server = LiveServer("127.0.0.1", 0, backlog=64)
+    reader, stalled = FoxgloveClient(server.port), FoxgloveClient(server.port, read=False)
+    reader.start()
+    stalled.start()
+    try:
+        t0 = time.monotonic()
+        n = view_log(path, server, speed=0, wait_s=20, stall_s=1.0, say=lambda s: None)
+        elapsed = time.monotonic() - t0
+    finally:
+        stats = server.close(stop_timeout_s=3)  # the stalled client never answers the closing handshake
+        reader.join(10)
+        for client in (reader, stalled):
+            client.stop.set()
+            client.join(5)
+    assert n == len(messages) == 1500 and sorted(reader.messages) == sorted(messages) and elapsed < 30
+    slow = next(c for c in stats.clients if c.stalled)
+    assert slow.lost > 0 and slow.delivered + slow.lost == slow.expected
+    assert f"{slow.lost} lost" in stats.summary()
