@@ -10,6 +10,9 @@ As python-can draws `can.BusABC` under every interface, a `Backend` is everythin
 * ``wrap_host_bus``      a hook around each host bus (the simulation injects bus errors there);
 * ``imu_connection()``   a ready pymavlink connection, or None to open ``[imu] connection``;
 * ``camera_backend(c)``  the `drivers.camera.CameraBackend` of ``[camera]``, or None;
+* ``operator_channel(c)`` who performs the operator's steps: the `drivers.operator.OperatorChannel`
+                         of ``[operator] channel``, or None (a person at the terminal; the simulated
+                         bench does them itself through ``rig.sim``; replay has none);
 * ``supervise``, ``host_heartbeat``  whether safety watches data loss and the host beats
                          (off in replay: the log holds the recorded heartbeats and faults);
 * ``pumps_rig``          the backend calls ``rig.pump()`` itself (the simulated bench's tick);
@@ -32,7 +35,8 @@ import can
 from drivers.camera import CameraBackend, OpenCVBackend
 from drivers.can_link import open_bus
 from drivers.clock import Clock, WallClock
-from drivers.config import BusConfig, CameraConfig
+from drivers.config import BenchConfig, BusConfig, CameraConfig
+from drivers.operator import OperatorChannel
 
 if TYPE_CHECKING:
     from drivers.rig import Rig
@@ -113,6 +117,12 @@ class Backend:
         if config is None or config.source == "sim":
             return None
         return OpenCVBackend(config.source, width=config.width, height=config.height, fps=config.fps)
+
+    def operator_channel(self, config: BenchConfig) -> OperatorChannel | None:
+        """The channel of ``[operator]`` (not in replay: the log's operator steps are history)."""
+        if config.operator is None or self.scheduling is Scheduling.LOG:
+            return None
+        return OperatorChannel(config.operator)
 
     # -- life cycle
     def attach(self, rig: Rig) -> None:

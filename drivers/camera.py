@@ -7,10 +7,19 @@ encoding``), or None. A backend is anything with ``read(t_s) -> Frame`` and
 simulated camera of `drivers/sim` and the replay camera of `bench/record` are
 just other backends. A backend may return its own ``t_s`` (replay) or encoded
 bytes (a JPEG-compressing simulator); otherwise the camera stamps and encodes.
+
+A live source (a capture device, a stream URL) keeps producing frames whether the bench reads
+them or not, and `cv2.VideoCapture` hands them out oldest first from its buffer: a frame read
+long after the last one would show the past. `OpenCVBackend` therefore reads a live source on
+a thread of its own and `read(t_s)` returns the first frame that arrived at or after `t_s`
+(stamped with its arrival time); a video file is read frame by frame as before.
 """
 
 from __future__ import annotations
 
+import re
+import threading
+import time
 from typing import Any, NamedTuple, Protocol, cast
 
 import cv2
@@ -63,11 +72,20 @@ def _quiet_open(src: Any) -> cv2.VideoCapture:
         log.setLogLevel(level)
 
 
+def is_live_source(source: int | str) -> bool:
+    """A capture device (index or /dev/video*) or a stream URL, not a video file."""
+    if isinstance(source, int) or (isinstance(source, str) and source.isdigit()):
+        return True
+    return isinstance(source, str) and (source.startswith("/dev/") or
+                                        re.match(r"^[a-zA-Z][a-zA-Z0-9+.-]*://", source) is not None)
+
+
 class OpenCVBackend:
-    """cv2.VideoCapture over a device index, a video file or a stream URL."""
+    """cv2.VideoCapture over a device index, a video file or a stream URL (`live`: read on a thread,
+    see the module docstring; default: for devices and URLs)."""
 
     def __init__(self, source: int | str, *, width: int | None = None, height: int | None = None,
-                 fps: float | None = None):
+                 fps: float | None = None, live: bool | None = None, frame_timeout_s: float = 2.0):
         src: Any = source
         if isinstance(source, str) and source.isdigit():
             src = int(source)
@@ -81,17 +99,70 @@ class OpenCVBackend:
             self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
         if fps:
             self.cap.set(cv2.CAP_PROP_FPS, fps)
+        self.live = is_live_source(source) if live is None else bool(live)
+        self.frame_timeout_s = float(frame_timeout_s)
+        #: frames the live reader received, and those nobody read before the next one came
+        self.received = 0
+        self.skipped = 0
+        self._latest: tuple[float, np.ndarray] | None = None
+        self._taken = True
+        self._error: str | None = None
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        if self.live:
+            self._thread = threading.Thread(target=self._reader, name=f"camera-{source}", daemon=True)
+            self._thread.start()
+
+    def _reader(self) -> None:
+        failures = 0
+        while not self._stop.is_set():
+            ok, image = self.cap.read()
+            t = time.time()
+            with self._cond:
+                if not ok or image is None:
+                    failures += 1
+                    if failures >= 3:
+                        self._error = "no frame (unplugged or stream lost)"
+                        self._cond.notify_all()
+                        self._stop.wait(0.05)
+                    continue
+                failures = 0
+                self._error = None
+                self.received += 1
+                if not self._taken:
+                    self.skipped += 1
+                self._latest, self._taken = (t, image), False
+                self._cond.notify_all()
 
     def read(self, t_s: float) -> Frame:
-        ok, image = self.cap.read()
-        if not ok or image is None:
-            raise CameraError(f"camera {self.source!r}: no frame (unplugged, stream lost or end of file)")
-        if image.ndim == 2:
-            image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-        return Frame(t_s, image, None, None)
+        if not self.live:
+            ok, image = self.cap.read()
+            if not ok or image is None:
+                raise CameraError(f"camera {self.source!r}: no frame (unplugged, stream lost or end of file)")
+            return Frame(t_s, _bgr(image), None, None)
+        with self._cond:
+            fresh = self._cond.wait_for(lambda: self._latest is not None and self._latest[0] >= t_s,
+                                        timeout=self.frame_timeout_s)
+            if not fresh:
+                why = self._error or f"none arrived within {self.frame_timeout_s:g} s"
+                raise CameraError(f"camera {self.source!r}: no new frame ({why})")
+            assert self._latest is not None
+            t, image = self._latest
+            self._taken = True
+        return Frame(t, _bgr(image), None, None)
 
     def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            if self._thread.is_alive():
+                return  # still inside cap.read() (a stalled stream): releasing under it is unsafe
         self.cap.release()
+
+
+def _bgr(image: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image
 
 
 class Camera:

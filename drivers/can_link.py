@@ -15,6 +15,17 @@ signal min/max, NaN, undecodable: rejected, counted, never passed on), error
 frames. An exception in receive or send never dies silently: it is handed to
 `on_bus_error` (the Rig turns it into `SafetyFault("bus", ...)`).
 
+Time of a received frame: on a wall clock, the interface's own receive timestamp when it is on
+the bench clock's time base (SocketCAN and udp_multicast stamp in the kernel, seconds since the
+epoch: the time the frame arrived, not when a busy or stalled process got to it); any other
+timestamp (an adapter's time since power-up, a simulated or replayed frame) is replaced by the
+bench clock at dispatch, as are all frames on a virtual clock.
+
+python-can's ``udp_multicast`` interface (the served simulated bench, `bench sim serve`, across
+processes) hands a bus its own frames back: multicast loopback delivers every datagram to
+every socket of the group on the machine, the sender's included. A CAN controller never
+receives its own frames, so `open_bus` wraps that interface in `EchoSuppressedBus`.
+
 Device firmware contract (what the drivers expect; `drivers/sim` emulates it)
 ----------------------------------------------------------------------------
 * Every node sends HEARTBEAT (0x700+node) at 10 Hz, ``hb_state`` OPERATIONAL (5),
@@ -44,6 +55,8 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -57,7 +70,7 @@ from drivers.events import EventHub
 from drivers.protocol import ESTOP_ID, NODE_MASK, TEMPLATE_MASK, Codec, check_and_decode, load_dbc
 
 __all__ = ["ESTOP_ID", "NODE_MASK", "TEMPLATE_MASK", "BusStats", "CanLink", "Codec", "DeviceStats",
-           "check_and_decode", "load_dbc", "open_bus"]
+           "EchoSuppressedBus", "check_and_decode", "load_dbc", "open_bus"]
 
 
 @dataclass
@@ -120,6 +133,8 @@ class CanLink:
         self.topic_tx = f"/can/{name}/tx"
         # replay: the log clock follows the recorded frame timestamps
         self._follow_frames = clock.advances == "log"
+        # hardware on the wall clock: keep the interface's receive timestamp (`_receive_time`)
+        self._interface_time = clock.advances == "wall"
         self._table: dict[int, tuple[Any, tuple, Handler, DeviceStats]] = {}
         self._known_templates = {m.frame_id for m in codec.db.messages}
         #: raw handlers (CANopen COB-IDs, drivers/canopen): frame id -> handler(msg, t)
@@ -197,6 +212,9 @@ class CanLink:
         if self._follow_frames:
             t = msg.timestamp
             self.clock.set(t)  # type: ignore[attr-defined]  # following frames: a log clock (advances "log")
+        elif self._interface_time:
+            t = _receive_time(msg.timestamp, self.clock.now())
+            msg.timestamp = t
         else:
             t = self.clock.now()
             msg.timestamp = t
@@ -296,10 +314,124 @@ class CanLink:
                 pass
 
 
+#: an interface timestamp is taken as the receive time when it lies this far before the bench clock
+#: at most (a frame that waited in the socket while the process was stalled) or this far after it
+_RECEIVE_TIME_WINDOW_S = (3600.0, 1.0)
+
+
+def _receive_time(stamp: float, now: float) -> float:
+    """The frame's receive time: the interface's timestamp when it is on the epoch time base of the
+    wall clock (see the module docstring), else `now`."""
+    before, after = _RECEIVE_TIME_WINDOW_S
+    return stamp if now - before <= stamp <= now + after else now
+
+
+class EchoSuppressedBus(can.BusABC):
+    """A python-can bus that drops the echoes of its own frames (udp_multicast's multicast loopback).
+
+    Every sent frame is remembered (identifier, flags and data) until its echo is received, which
+    is then dropped; an echo that never comes (a datagram lost) is forgotten after `forget_s`.
+    Frames of other senders pass unchanged, with the inner bus's receive timestamp. On a CAN bus
+    two nodes never send the same identifier, so an own frame cannot be mistaken for another's."""
+
+    def __init__(self, inner: can.BusABC, forget_s: float = 2.0):
+        self.inner = inner
+        self.forget_s = float(forget_s)
+        self._sent: deque[tuple[float, tuple]] = deque()
+        self._pending: dict[tuple, int] = {}
+        self._lock = threading.Lock()
+        #: own frames dropped, and own frames whose echo never came
+        self.echoes = 0
+        self.echoes_missing = 0
+        super().__init__(channel=str(getattr(inner, "channel_info", "")))
+        self.channel_info = f"{getattr(inner, 'channel_info', inner)} (own echoes dropped)"
+
+    @staticmethod
+    def _key(msg: can.Message) -> tuple:
+        return (msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, msg.is_fd, bytes(msg.data))
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        key = self._key(msg)
+        now = time.monotonic()
+        with self._lock:
+            self._expire(now)
+            self._sent.append((now, key))
+            self._pending[key] = self._pending.get(key, 0) + 1
+        self.inner.send(msg, timeout)
+
+    def _expire(self, now: float) -> None:
+        sent, pending = self._sent, self._pending
+        while sent and now - sent[0][0] > self.forget_s:
+            _, key = sent.popleft()
+            n = pending.get(key, 0)
+            if n:
+                self.echoes_missing += 1
+                if n == 1:
+                    del pending[key]
+                else:
+                    pending[key] = n - 1
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        end = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = None if end is None else max(0.0, end - time.monotonic())
+            msg = self.inner.recv(left)
+            if msg is None:
+                return None, False
+            key = self._key(msg)
+            with self._lock:
+                n = self._pending.get(key, 0)
+                if n:
+                    # an own frame: forget its oldest record (frames of a key echo in order)
+                    for i, (_, k) in enumerate(self._sent):
+                        if k == key:
+                            del self._sent[i]
+                            break
+                    if n == 1:
+                        del self._pending[key]
+                    else:
+                        self._pending[key] = n - 1
+                    self.echoes += 1
+                    continue
+            return msg, False
+
+    def fileno(self) -> int:
+        return self.inner.fileno()
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self.inner.shutdown()
+
+
+#: interfaces that return a bus's own frames to it (see `EchoSuppressedBus`)
+ECHOING_INTERFACES = ("udp_multicast",)
+#: receive buffer asked for on a udp_multicast socket (the kernel caps it at net.core.rmem_max): the
+#: default ~200 kB hold ~0.1 s of a busy bench's frames, so a host that stalls for a second would
+#: lose the frames of the stall instead of reading them late, with their arrival times
+UDP_RECEIVE_BUFFER_BYTES = 8 * 1024 * 1024
+
+
+def _enlarge_receive_buffer(bus: can.BusABC) -> None:
+    """python-can's udp_multicast does not expose its socket's SO_RCVBUF: set it on the socket."""
+    import socket
+
+    sock = getattr(getattr(bus, "_multicast", None), "_socket", None)
+    if isinstance(sock, socket.socket):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
+        except OSError:
+            pass
+
+
 def open_bus(cfg: BusConfig) -> can.BusABC:
-    """`can.Bus(interface=..., channel=..., bitrate=..., **extra)` from a [buses.NAME] table."""
+    """`can.Bus(interface=..., channel=..., bitrate=..., **extra)` from a [buses.NAME] table (own echoes
+    of ``udp_multicast`` dropped, `EchoSuppressedBus`)."""
     try:
-        return can.Bus(**cfg.bus_kwargs())
+        bus = can.Bus(**cfg.bus_kwargs())
+        if cfg.interface in ECHOING_INTERFACES:
+            _enlarge_receive_buffer(bus)
+            return EchoSuppressedBus(bus)
+        return bus
     except Exception as exc:  # python-can raises CanInterfaceNotImplementedError, OSError, ...
         raise ConfigError(
             f"[buses.{cfg.name}]: cannot open CAN bus interface={cfg.interface!r} channel={cfg.channel!r}: "

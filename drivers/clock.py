@@ -100,6 +100,10 @@ class VirtualClock(Clock):
 
         return cancel
 
+    def next_due(self) -> float | None:
+        """Time of the next scheduled callback (None: nothing scheduled)."""
+        return self._queue[0][0] if self._queue else None
+
     def advance_to(self, t_s: float) -> None:
         """Run all callbacks due up to and including `t_s`, then set time to `t_s`."""
         while self._queue and self._queue[0][0] <= t_s:

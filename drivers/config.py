@@ -16,6 +16,9 @@ Tables:
                   data_timeout_s, stuck_timeout_s
 ``[imu]``         connection ("udpin:HOST:PORT", "udpout:HOST:PORT", "/dev/ttyUSB0"), baud, system_id
 ``[camera]``      source (index | file | URL | "sim"), width, height, calibration, base_mm, ...
+``[operator]``    channel ("HOST:PORT"): a service that performs the operator's steps (mount a
+                  fixture, hang a weight, engage the SAM) when asked — the served simulated bench
+                  (`bench sim serve`) has one; timeout_s
 ``[sim]``         free-form, passed through as a dict to the simulated bench
 """
 
@@ -155,6 +158,18 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+class OperatorConfig:
+    """``[operator]``: where the operator's steps can be asked for (`drivers.operator`)."""
+
+    #: "HOST:PORT" of the operator channel (JSON lines over TCP)
+    channel: str
+    host: str
+    port: int
+    #: how long an operator step may take before the run stops with an error
+    timeout_s: float = 60.0
+
+
+@dataclass(frozen=True)
 class SafetyConfig:
     heartbeat_timeout_s: float = 0.5
     overload_action: str = "stop"
@@ -183,6 +198,8 @@ class BenchConfig:
     dbc_path: Path = DBC_PATH
     #: node id of the host's HEARTBEAT (0x700 + host_node), supervised by the devices' watchdogs
     host_node: int = DEFAULT_HOST_NODE
+    #: ``[operator]``: the channel that performs the operator's steps (None: a person at the terminal)
+    operator: OperatorConfig | None = None
 
     @property
     def force_sensors(self) -> dict[str, ForceSensorConfig]:
@@ -495,6 +512,28 @@ def _parse_camera(data: Any, source: str, base_dir: Path | None) -> CameraConfig
     return cfg
 
 
+def parse_host_port(text: str) -> tuple[str, int] | None:
+    """("HOST", PORT) of "HOST:PORT" / "[IPv6]:PORT", None when it is not of that form."""
+    host, sep, port = text.strip().rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) <= 65535:
+        return None
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    return host, int(port)
+
+
+def _parse_operator(data: Any, source: str) -> OperatorConfig:
+    t = _Table(data, "operator", source)
+    channel = t.string("channel")
+    addr = parse_host_port(channel)
+    if addr is None:
+        raise t._err("channel", f"expected HOST:PORT (e.g. '127.0.0.1:47800'), got {channel!r}")
+    cfg = OperatorConfig(channel=channel, host=addr[0], port=addr[1],
+                         timeout_s=t.number("timeout_s", 60.0, positive=True, hi=MAX_TIMEOUT_S))
+    t.done()
+    return cfg
+
+
 def _unit(t: _Table, key: str, default) -> tuple[float, float]:
     x, y = t.pair(key, default)
     n = math.hypot(x, y)
@@ -568,7 +607,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
     """Parse the tables of a bench config (already read from TOML)."""
     top = _Table(data, "top level", source)
     top.reject_unknown(
-        {"bench", "safety", "buses", "actuators", "loadcells", "tension", "imu", "camera", "sim"}
+        {"bench", "safety", "buses", "actuators", "loadcells", "tension", "imu", "camera", "operator", "sim"}
     )
     bench = _Table(data.get("bench", {}), "bench", source)
     name = bench.string("name", path.stem if path else "bench")
@@ -639,6 +678,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
     imu = _parse_imu(data["imu"], source) if "imu" in data else None
     base_dir = path.parent if path is not None else None
     camera = _parse_camera(data["camera"], source, base_dir) if "camera" in data else None
+    operator = _parse_operator(data["operator"], source) if "operator" in data else None
     sim = data.get("sim", {})
     if not isinstance(sim, dict):
         raise ConfigError(f"{source}: [sim] must be a table")
@@ -658,6 +698,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         raw=data,
         dbc_path=dbc_path,
         host_node=host_node,
+        operator=operator,
     )
 
 

@@ -22,7 +22,8 @@ class SafetyFault(BenchError):
     """The safety layer stopped the motion.
 
     `kind` is one of "overload", "heartbeat", "estop", "device", "bus",
-    "limit", "recorder", "operator"; `device` names the device that tripped.
+    "limit", "recorder", "operator", "host" (the bench process stalled); `device` names the
+    device that tripped.
     """
 
     exit_code = 3

@@ -124,6 +124,9 @@ class Rig:
         self.clock: Clock = backend.clock
         #: the simulated bench's controls (`SimControl`), set by the simulation backend; None otherwise
         self.sim: Any = None
+        #: who performs the operator's steps on hardware (`drivers.operator`, ``[operator] channel``);
+        #: None: a person at the terminal
+        self.operator = backend.operator_channel(self.config)
         self.closed = False
         self._lock = threading.RLock()
         self.hub = EventHub()
@@ -287,9 +290,17 @@ class Rig:
         hb = self.host_heartbeat
         if hb.running:
             period = min(period, 0.1 * hb.period_s)
+        # a host that did not run for longer than a device's heartbeat timeout (the process stopped,
+        # swapped out, a starved machine) stalled: the drives' own watchdogs may have stopped them
+        stall_s = self.config.safety.heartbeat_timeout_s
+        last = time.monotonic()
         while not self._stop_threads.wait(period):
+            now = time.monotonic()
+            gap, last = now - last, now
             try:
                 with self._lock:
+                    if gap > stall_s:
+                        self.safety.host_stalled(gap, stall_s)
                     hb.service(self.clock.now())
                     self.poll_imu()
                     self.safety.check()

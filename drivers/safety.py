@@ -3,7 +3,8 @@
 Trips on: overload of a load cell / the tension sensor, a stuck force sensor
 (raw counts frozen, `stuck`), a lost heartbeat
 (configurable timeout, measured on the bench clock), an ESTOP frame, a device
-fault code, a bus error (send or receive), a raising event subscriber, and
+fault code, a bus error (send or receive), a raising event subscriber, a stalled host
+(`host_stalled`: the bench process did not run for longer than the heartbeat timeout), and
 operator/limit faults raised by the engine. A trip:
 
 1. sends STOP to every actuator at once (``overload_action = "disable"``: STOP
@@ -290,6 +291,16 @@ class SafetySupervisor:
                   "bridge amplifier always shows a few counts of noise; check the amplifier, its supply "
                   "and the sensor cable",
                   device=device)
+
+    def host_stalled(self, gap_s: float, limit_s: float) -> None:
+        """The host itself did not run for `gap_s` (its supervisor found the gap): motion stops, the
+        fault says so, and the devices' heartbeats count again from now — what they sent during the
+        stall is still being received, their silence was the host's."""
+        self.trip("host", f"the bench process did not run for {gap_s:.2f} s (more than the heartbeat "
+                  f"timeout {limit_s:g} s: stopped, suspended or starved of CPU); its own HEARTBEAT stopped "
+                  "meanwhile, so the drives' watchdogs stopped any motion (COMMAND_TIMEOUT); motion "
+                  "stopped", device="host")
+        self.arm()
 
     def estop(self, bus: str, source: int) -> None:
         self.trip("estop", f"e-stop pressed (ESTOP frame from node {source} on bus {bus!r}); "

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import can
 
 from drivers.backend import Backend, Scheduling
-from drivers.config import CameraConfig
+from drivers.config import BenchConfig, CameraConfig
 from drivers.sim.control import SimControl
 
 if TYPE_CHECKING:
@@ -38,6 +38,9 @@ class SimBackend(Backend):
 
     def camera_backend(self, config: CameraConfig | None) -> None:
         return None  # the rendered camera is attached in `attach`, once the plant can be seen
+
+    def operator_channel(self, config: BenchConfig) -> None:
+        return None  # the simulated bench does the operator's steps itself (rig.sim)
 
     def attach(self, rig: Rig) -> None:
         calibrate = self.calibrator
