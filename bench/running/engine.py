@@ -505,12 +505,28 @@ class Engine:
             bad = [n for n, a in acts.items() if not a.state.enabled]
             raise SafetyFault("device", f"actuator(s) {', '.join(bad)} did not enable within 2 s",
                               device=bad[0], t_s=self.rig.clock.now())
+        clock = self.rig.clock
+        t_home = clock.now()
         for a in acts.values():
             a.home()
         timeout = 2.0 + max((abs(a.state.position_mm - a.limits_mm[0]) / a.max_speed_mm_s * 3.0
                              for a in acts.values()), default=0.0) + 30.0
-        ok = self.wait_until(lambda: all(a.state.homed and not a.state.moving for a in acts.values()),
-                              timeout)
+        # a drive homed by an earlier run still reports homed until it takes the HOME (which clears
+        # act_homed, docs/firmware.md): the wait ends on a homed status only once the drive was seen
+        # homing, or after HOME_TAKEN_S in which it would have been (a drive already at its switch)
+        grace = t_home + HOME_TAKEN_S
+        taken = dict.fromkeys(acts, False)
+
+        def homed() -> bool:
+            now = clock.now()
+            for n, a in acts.items():
+                st = a.state
+                if st.t_s > t_home and (not st.homed or st.moving):
+                    taken[n] = True
+            return all((taken[n] or now >= grace) and a.state.t_s > t_home and a.state.homed
+                       and not a.state.moving for n, a in acts.items())
+
+        ok = self.wait_until(homed, timeout)
         if not ok:
             bad = [n for n in names if not acts[n].state.homed]
             raise SafetyFault("device", f"homing did not complete within {timeout:.0f} s: {', '.join(bad)}",
@@ -620,20 +636,44 @@ class Engine:
                        action=None if step.sim_action is None else step.sim_action[0],
                        kwargs={} if step.sim_action is None else dict(step.sim_action[1]))
             return
-        if not self.interactive:
-            raise ConfigError(f"operator step {step.message!r} needs a person at the bench: run "
-                              "interactively (a terminal on stdin) or use --sim")
+        what: str | None = None
+        how: dict[str, Any] = {}
+        if step.sim_action is not None:
+            what, how = step.sim_action[0], dict(step.sim_action[1])
+        self._operator_step(step.message, lambda ch: ch.perform(what, how, text=step.message),
+                            action=what, kwargs=how)
+
+    def _operator_step(self, message: str, ask: Callable[[Any], Any], **data: Any) -> None:
+        """A step done by hand on hardware: asked on the terminal when there is one, then done by the
+        operator channel when the config has one (`rig.operator`, ``[operator] channel``: the served
+        simulated bench, a lab's automation); without a terminal only the channel can do it."""
+        channel = self.rig.operator
+        if not self.interactive and channel is None:
+            raise ConfigError(f"operator step {message!r} needs a person at the bench: run "
+                              "interactively (a terminal on stdin), give the config an [operator] channel, "
+                              "or use --sim")
         self.rig.stop_all("operator prompt")
-        self.event("operator", text=step.message, waiting=True)  # live viewers see the prompt now
-        try:
-            answer = self.prompt_input(f"\n[operator] {step.message} — press Enter when done, "
-                                       "or type 'abort': ")
-        except EOFError:
-            answer = "abort"
-        if answer.strip().lower().startswith("a"):
-            self.abort_requested = True
-            self.check()
-        self.event("prompt", message=step.message, automated=False)
+        self.event("operator", text=message, waiting=True)  # live viewers see the prompt now
+        if self.interactive:
+            then = f" (then done by the operator channel {channel.address})" if channel is not None else ""
+            try:
+                answer = self.prompt_input(f"\n[operator] {message}{then} — press Enter when done, "
+                                           "or type 'abort': ")
+            except EOFError:
+                answer = "abort"
+            if answer.strip().lower().startswith("a"):
+                self.abort_requested = True
+                self.check()
+        if channel is not None:
+            try:
+                ask(channel)
+            except BenchError as exc:
+                raise SafetyFault("operator", f"operator step {message!r}: {exc}", device="operator",
+                                  t_s=self.rig.clock.now()) from None
+            self.event("prompt", message=message, automated=not self.interactive, channel=channel.address,
+                       **data)
+            return
+        self.event("prompt", message=message, automated=False)
 
     def _mount(self, fixture: str) -> None:
         if self.rig.sim is not None:
@@ -641,8 +681,9 @@ class Engine:
             self.event("mount", fixture=fixture, automated=True)
             self.write("/truth", {"fixture": fixture, "truth": self.rig.sim.truth()})
         else:
-            self._prompt(Prompt(f"mount the {fixture!r} fixture"))
-            self.event("mount", fixture=fixture, automated=False)
+            self._operator_step(f"mount the {fixture!r} fixture", lambda ch: ch.mount(fixture))
+            automated = self.rig.operator is not None and not self.interactive
+            self.event("mount", fixture=fixture, automated=automated)
 
     def _checkpoint(self, step: Checkpoint) -> None:
         self.event("checkpoint", label=step.label)
@@ -672,6 +713,11 @@ class Engine:
             return input(text)
         finally:
             self._blocked = False
+
+
+#: after HOME, how long a drive may take to show it took the command (several status periods of a
+#: drive reporting at 10 Hz or more): until then an old "homed" status does not end the homing
+HOME_TAKEN_S = 0.5
 
 
 # --------------------------------------------------------------------- the step registry

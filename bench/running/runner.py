@@ -19,6 +19,7 @@ metadata and attachments).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from dataclasses import dataclass
@@ -97,17 +98,23 @@ def run_experiment(name: str, *, sim: bool = True, config: str | None = None, se
             rig = open_bench(config_subset(base, pre.used, name, exp.fixture,
                                            getattr(exp.module, "SIM_CAMERA", None)), mode="sim", seed=seed)
         else:
-            rig = open_bench(base, mode="hardware")  # the config read above
+            # the config read above; a camera the plan never grabs from is not opened (a live stream
+            # read for nothing costs the host a core's share of decoding)
+            hw = base if pre.used.get("camera") else dataclasses.replace(base, camera=None)
+            rig = open_bench(hw, mode="hardware")
     try:
         if rig is not None:
             info = rig_info(rig)
             checked = preflight(exp.plan(params, info), info)
             checked.raise_for_problems(name, info.config_path, sim=info.sim)
         engine_interactive = sys.stdin.isatty() if interactive is None else interactive
-        if not info.sim and checked.prompts and not engine_interactive and not dry_run:
+        operator_channel = rig is not None and rig.operator is not None  # [operator] channel
+        asked = not (engine_interactive or dry_run or operator_channel)
+        if not info.sim and checked.prompts and asked:
             raise ConfigError(
                 f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
-                f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
+                f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, give the "
+                "config an [operator] channel, or use --sim")
         outcome = Outcome(name, params, checked)
         if dry_run:
             print_fn(f"dry run of {name!r} ({exp.title}) on {info.config_path}")

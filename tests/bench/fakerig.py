@@ -167,6 +167,7 @@ class FakeRig:
         self.camera = None
         self.config = FakeConfig()
         self.sim = FakeSim(self) if sim else None
+        self.operator = None  # no [operator] channel: a person at the terminal
         self.faults: list[SafetyFault] = []
         self.safety = FakeSafety(self)
         self.subscribers = []
