@@ -119,9 +119,14 @@ def _rot(rvec) -> np.ndarray:
 
 def sim_calibration(rig):
     """The calibration of `rig`'s simulated camera (computed once, then cached)."""
+    return camera_calibration(rig.sim.camera)
+
+
+def camera_calibration(simcam):
+    """The calibration of a simulated camera (`drivers.sim.sim_camera.SimCamera`; computed once per
+    camera model, then cached)."""
     import vision
 
-    simcam = rig.sim.camera
     board = board_for(simcam.model)
     off = plane_board_offset_mm(simcam, board)
     path = cache_dir() / f"sim-calibration-{_key(simcam.model, board, off)}.json"

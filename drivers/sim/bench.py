@@ -250,6 +250,8 @@ class SimBench:
         self._positions: dict[str, float] = {}
         self.plant_failed = False
         self.failures: list[str] = []
+        #: (device, message, exception) of a failure when no rig is attached (the served bench)
+        self.on_failure: Callable[[str, str, BaseException], None] | None = None
         self._faults_from_config = list(sim.get("faults", [])) + list(opts.faults)
         fixture = opts.fixture if opts.fixture is not None else sim.get("fixture")
         if fixture and fixture != "none":
@@ -284,15 +286,7 @@ class SimBench:
             self.plant, self.fixture = fixture, fixture.fixture
             self._step_plant(self.clock.now(), 0.0)
         else:
-            if fixture not in FIXTURES:
-                raise ConfigError(f"sim: unknown fixture {fixture!r}; known: {', '.join(FIXTURES)}")
-            merged = {**dict(self.plant_params.get(fixture, {})), **params}
-            try:
-                self.plant = make_plant(fixture, truth=merged or None, seed=self.seed)
-            except ValueError as exc:
-                if isinstance(exc, ConfigError):
-                    raise
-                raise ConfigError(f"sim: cannot mount {fixture!r} ([sim.plants.{fixture}]): {exc}") from None
+            self.plant = self.build_plant(fixture, **params)
             self.fixture = fixture
             self._step_plant(self.clock.now(), 0.0)
         # a plant may ask for a slower step (`step_hz`, e.g. an expensive quasi-static solve)
@@ -302,6 +296,19 @@ class SimBench:
             self._plant_every = max(self._plant_every_default, int(round(self.tick_hz / float(hz))))
         self._apply_device_mode()
         return self.plant
+
+    def build_plant(self, fixture: str, **params) -> Plant:
+        """The plant of a fixture name with this bench's seed and [sim.plants.<fixture>] + `params`,
+        not mounted (`mount` it; a served bench builds it off its real-time loop)."""
+        if fixture not in FIXTURES:
+            raise ConfigError(f"sim: unknown fixture {fixture!r}; known: {', '.join(FIXTURES)}")
+        merged = {**dict(self.plant_params.get(fixture, {})), **params}
+        try:
+            return make_plant(fixture, truth=merged or None, seed=self.seed)
+        except ValueError as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(f"sim: cannot mount {fixture!r} ([sim.plants.{fixture}]): {exc}") from None
 
     def _apply_device_mode(self) -> None:
         mode = self.devices_mode
@@ -410,10 +417,13 @@ class SimBench:
 
     def _failure(self, device: str, message: str, exc: BaseException) -> None:
         """Report a failure of the simulation to the rig's safety layer (the run stops with a
-        clear fault); without a rig (bare SimBench), raise."""
+        clear fault); without a rig, to `on_failure` (the served bench) or raise (bare SimBench)."""
         self.failures.append(message)
         if self.rig is None:
-            raise exc
+            if self.on_failure is None:
+                raise exc
+            self.on_failure(device, message, exc)
+            return
         self.rig.safety.trip("device", message, device=device)
 
     def _tick_body(self) -> None:
@@ -475,13 +485,29 @@ class SimBench:
         if cam is not None and cam.source == "sim" and rig.camera is None:
             self.camera = SimCamera(self, cam)
             rig.attach_camera(self.camera)
+        self._arm_config_faults()
+        self.start()
+
+    def serve(self, imu_target: tuple[str, int] | None = None) -> None:
+        """Start without a Rig of its own (the served bench, `bench sim serve`: a host in another
+        process reaches the buses through bridges): the IMU emulator sends to `imu_target`, the
+        config's [[sim.faults]] are armed, the tick starts. The caller advances the clock."""
+        imu = self.config.imu
+        if imu is not None and imu_target is not None:
+            isim = {"raw_messages": (imu.raw_message,), **self.config.sim.get("imu", {})}
+            self.imu_emulator = MavlinkImuEmulator(imu_target, self.tip_rpy, device_rng(self.seed, "__imu__"),
+                                                   t0_s=self.t0_s, system_id=imu.system_id or 1, **isim)
+        self._arm_config_faults()
+        self._apply_device_mode()  # [sim] devices = "mounted" and nothing mounted yet: every device quiet
+        self.start()
+
+    def _arm_config_faults(self) -> None:
         for f in self._faults_from_config:
             f = dict(f)
             kind = f.pop("kind", None)
             if kind is None:
                 raise ConfigError(f"[[sim.faults]] entry {f!r} has no 'kind'")
             self.faults.inject(kind, **f)
-        self.start()
 
     def host_buses(self) -> dict[str, can.BusABC]:
         """The host's buses on this bench's channels (`SimHostBus`, closed with the bench)."""

@@ -25,8 +25,9 @@ height *toward the camera* (markers on the robot's surface sit at h = robot radi
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import cv2
 import numpy as np
@@ -271,20 +272,30 @@ class Shape:
         raise ValueError(f"unknown shape kind {self.kind!r}")
 
 
-def _paint_shape(img: np.ndarray, model: SimCameraModel, shape: Shape, s: int) -> None:
+def _shape_box(model: SimCameraModel, shape: Shape, pad: int = 0) -> tuple[int, int, int, int] | None:
+    """Pixel box (x0, y0, x1, y1) a shape covers (plus `pad` px), None when outside the image."""
     ext = shape.extent_mm()
     a = np.linspace(0, 2 * np.pi, 48, endpoint=False)
     ring = np.stack([shape.center_mm[0] + ext * np.cos(a), shape.center_mm[1] + ext * np.sin(a),
                      np.full(a.size, shape.h_mm)], axis=1)
     px = model.project(ring)
-    x0 = max(int(np.floor(px[:, 0].min())) - 2, 0)
-    y0 = max(int(np.floor(px[:, 1].min())) - 2, 0)
-    x1 = min(int(np.ceil(px[:, 0].max())) + 3, model.width)
-    y1 = min(int(np.ceil(px[:, 1].max())) + 3, model.height)
+    x0 = max(int(np.floor(px[:, 0].min())) - 2 - pad, 0)
+    y0 = max(int(np.floor(px[:, 1].min())) - 2 - pad, 0)
+    x1 = min(int(np.ceil(px[:, 0].max())) + 3 + pad, model.width)
+    y1 = min(int(np.ceil(px[:, 1].max())) + 3 + pad, model.height)
     if x1 <= x0 or y1 <= y0:
+        return None
+    return x0, y0, x1, y1
+
+
+def _paint_shape(img: np.ndarray, model: SimCameraModel, shape: Shape, s: int,
+                 normalized: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> None:
+    box = _shape_box(model, shape)
+    if box is None:
         return
+    x0, y0, x1, y1 = box
     uu, vv = model._subsample_grid(x0, y0, x1, y1, s)
-    xy = model._plane_hits(model._normalized(uu, vv), shape.h_mm)
+    xy = model._plane_hits((normalized or model._normalized)(uu, vv), shape.h_mm)
     roi = img[y0:y1, x0:x1]
     if shape.kind == "aruco":
         _paint_aruco(roi, shape, xy, (y1 - y0, x1 - x0), s)
@@ -435,6 +446,112 @@ def render_markers(model: SimCameraModel, points_mm, radius_mm: float, *, color_
     for sh in markers_as_shapes(points_mm, radius_mm, color_bgr):
         _paint_shape(img, model, sh, supersample)
     return _finish(img, blur_sigma_px, noise_sigma, seed)
+
+
+class MarkerStream:
+    """Frames of moving marker dots at a video rate (the served bench's camera stream).
+
+    The same picture as `render_markers` — dots painted with supersampled coverage, Gaussian blur,
+    Gaussian noise of ``noise_sigma`` DN, 8-bit — drawn only where it changes: the background is
+    one constant image, each dot is painted and blurred in its own box (which holds the blur's
+    whole support), and the noise of a frame is a window, at a seeded random offset, of one of two
+    noise fields drawn once. A frame then costs milliseconds, not the full-image noise draw and blur
+    of `render_markers`; only the frame-to-frame independence of the noise is traded (each frame's
+    noise is a fresh window of a larger field). No robot body band."""
+
+    def __init__(self, model: SimCameraModel, radius_mm: float, *, color_bgr=MARKER_RED_BGR,
+                 background_bgr=BACKGROUND_BGR, blur_sigma_px: float = 0.8, noise_sigma: float = 2.0,
+                 seed: int = 0, supersample: int = 4, fields: int = 2, margin_px: int = 64):
+        self.model, self.radius_mm, self.color_bgr = model, float(radius_mm), color_bgr
+        self.blur_sigma_px, self.noise_sigma, self.supersample = blur_sigma_px, noise_sigma, supersample
+        self.seed, self.margin = int(seed), int(margin_px)
+        h, w = model.height, model.width
+        self._background_f = np.empty((h, w, 3), dtype=np.float32)
+        self._background_f[:] = np.asarray(background_bgr, dtype=np.float32)
+        self._background = np.rint(self._background_f).astype(np.uint8)
+        rng = np.random.default_rng([self.seed, 0x5EED])
+        m = self.margin
+        self._noise: list[tuple[np.ndarray, np.ndarray]] = []  # (positive part, negative part), uint8
+        for _ in range(max(1, fields)):
+            n = np.rint(rng.standard_normal((h + m, w + m, 3), dtype=np.float32) * np.float32(noise_sigma))
+            self._noise.append((np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8)))
+        self._pad = int(math.ceil(4.0 * blur_sigma_px)) + 1 if blur_sigma_px > 0 else 0
+        # the undistorted ray on a grid of every RAY_STEP-th pixel, computed once; sub-pixel samples
+        # interpolate it (`cv2.remap`, bilinear: the map is smooth, the error far below the jitter)
+        k = self.RAY_STEP
+        gu = np.arange(-k, w + 2 * k, k, dtype=np.float64)
+        gv = np.arange(-k, h + 2 * k, k, dtype=np.float64)
+        u, v = np.meshgrid(gu, gv)
+        rays = model._normalized(u, v).reshape(len(gv), len(gu), 2)
+        self._ray_x = np.ascontiguousarray(rays[..., 0], dtype=np.float32)
+        self._ray_y = np.ascontiguousarray(rays[..., 1], dtype=np.float32)
+
+    #: pixel spacing of the precomputed ray grid
+    RAY_STEP = 4
+
+    def _normalized(self, uu: np.ndarray, vv: np.ndarray) -> np.ndarray:
+        k = float(self.RAY_STEP)
+        mu, mv = (uu.astype(np.float32) + k) / k, (vv.astype(np.float32) + k) / k
+        x = cv2.remap(self._ray_x, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        y = cv2.remap(self._ray_y, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return np.stack([x.ravel(), y.ravel()], axis=1).astype(np.float64)
+
+    def render(self, points_mm, index: int) -> np.ndarray:
+        """The frame `index` of the dots at plane points (N, 2|3) mm: (H, W, 3) uint8 BGR."""
+        img = self._background.copy()
+        for (x0, y0, x1, y1), shapes in self._groups(markers_as_shapes(points_mm, self.radius_mm,
+                                                                       self.color_bgr)):
+            roi = self._background_f[y0:y1, x0:x1].copy()
+            for sh in shapes:
+                _paint_shape(cast(np.ndarray, _RoiImage(roi, x0, y0)), self.model, sh, self.supersample,
+                             self._normalized)
+            if self.blur_sigma_px > 0:
+                roi = np.asarray(cv2.GaussianBlur(roi, (0, 0), self.blur_sigma_px,
+                                                  borderType=cv2.BORDER_REPLICATE), dtype=np.float32)
+            np.rint(roi, out=roi)
+            np.clip(roi, 0, 255, out=roi)
+            img[y0:y1, x0:x1] = roi.astype(np.uint8)
+        if self.noise_sigma > 0:
+            rng = np.random.default_rng([self.seed, 0xCA, int(index)])
+            k = int(rng.integers(len(self._noise)))
+            dy, dx = (int(v) for v in rng.integers(0, self.margin + 1, 2))
+            h, w = img.shape[:2]
+            up, down = self._noise[k]
+            img = np.asarray(cv2.subtract(cv2.add(img, up[dy:dy + h, dx:dx + w]), down[dy:dy + h, dx:dx + w]),
+                             dtype=np.uint8)
+        return img
+
+    def _groups(self, shapes) -> list[tuple[tuple[int, int, int, int], list[Shape]]]:
+        """Boxes (with the blur's support) of the shapes in view, overlapping ones merged."""
+        groups: list[tuple[tuple[int, int, int, int], list[Shape]]] = []
+        for sh in shapes:
+            box = _shape_box(self.model, sh, self._pad)
+            if box is None:
+                continue
+            members = [sh]
+            merged = True
+            while merged:
+                merged = False
+                for i, (b, ms) in enumerate(groups):
+                    if b[0] < box[2] and box[0] < b[2] and b[1] < box[3] and box[1] < b[3]:
+                        box = (min(b[0], box[0]), min(b[1], box[1]), max(b[2], box[2]), max(b[3], box[3]))
+                        members += ms
+                        del groups[i]
+                        merged = True
+                        break
+            groups.append((box, members))
+        return groups
+
+
+class _RoiImage:
+    """A crop of an image that `_paint_shape` indexes with full-image pixel coordinates."""
+
+    def __init__(self, roi: np.ndarray, x0: int, y0: int):
+        self.roi, self.x0, self.y0 = roi, x0, y0
+
+    def __getitem__(self, key):
+        ys, xs = key
+        return self.roi[ys.start - self.y0:ys.stop - self.y0, xs.start - self.x0:xs.stop - self.x0]
 
 
 def render_shapes(model: SimCameraModel, shapes: Sequence[Shape], **kw) -> np.ndarray:

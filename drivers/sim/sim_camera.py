@@ -63,7 +63,10 @@ class SimCamera:
         return self._simcam.robot_to_plane_mm(np.reshape(pts, (-1, 3)), c.base_mm, c.base_axis_plane,
                                               c.up_plane)
 
-    def render(self) -> np.ndarray:
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray | None, int]:
+        """What a frame shows, taken from the plant now: (marker centres in the plane frame, robot body
+        centreline in the plane frame or None, frame index). Cheap; `render_snapshot` draws it (a
+        served camera renders on a thread of its own while the plant moves on)."""
         c = self.config
         plant = self.bench.plant
         body = None
@@ -72,26 +75,39 @@ class SimCamera:
             if len(cl) >= 2:
                 cl3 = np.concatenate([cl, np.zeros((len(cl), 1))], axis=1)
                 body = self._simcam.robot_to_plane_mm(cl3, c.base_mm, c.base_axis_plane, c.up_plane)[:, :2]
-        seed = [self.bench.seed, 0xCA, self.frames]
+        index = self.frames
+        self.frames += 1
+        return self.plane_points_mm(), body, index
+
+    def render_snapshot(self, snap: tuple[np.ndarray, np.ndarray | None, int]) -> np.ndarray:
+        """The image of a `snapshot` (noise seeded from the bench seed and the frame index)."""
+        points, body, index = snap
+        seed = [self.bench.seed, 0xCA, index]
         return self._simcam.render_markers(
-            self.model, self.plane_points_mm(), self.marker_radius_mm, body_centerline_mm=body,
+            self.model, points, self.marker_radius_mm, body_centerline_mm=body,
             body_radius_mm=self.body_radius_mm, blur_sigma_px=self.blur_sigma_px,
             noise_sigma=self.noise_sigma, seed=int(np.random.SeedSequence(seed).generate_state(1)[0]),
             supersample=self.supersample)
+
+    def render(self) -> np.ndarray:
+        """The current plant state's image (one frame: advances the frame index)."""
+        return self.render_snapshot(self.snapshot())
+
+    def encode(self, img: np.ndarray) -> tuple[bytes | None, str | None]:
+        """(encoded bytes, format) per ``[camera] encoding``."""
+        if self.encoding == "jpeg":
+            return self._simcam.encode_jpeg(img, self.quality), "jpeg"
+        if self.encoding == "png":
+            ok, buf = cv2.imencode(".png", img)
+            return buf.tobytes(), "png"
+        return None, None
 
     def read(self, t_s: float | None = None):
         """A Frame (drivers/camera.py) of the current plant state, stamped with the bench clock
         (the `drivers.camera.CameraBackend` protocol)."""
         t = self.bench.clock.now() if t_s is None else t_s
         img = self.render()
-        self.frames += 1
-        if self.encoding == "jpeg":
-            data, fmt = self._simcam.encode_jpeg(img, self.quality), "jpeg"
-        elif self.encoding == "png":
-            ok, buf = cv2.imencode(".png", img)
-            data, fmt = buf.tobytes(), "png"
-        else:
-            data, fmt = None, None
+        data, fmt = self.encode(img)
         return Frame(t, img, data, fmt)
 
     def close(self) -> None:
