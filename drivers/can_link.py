@@ -54,6 +54,7 @@ Device firmware contract (what the drivers expect; `drivers/sim` emulates it)
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -135,6 +136,10 @@ class CanLink:
         self._follow_frames = clock.advances == "log"
         # hardware on the wall clock: keep the interface's receive timestamp (`_receive_time`)
         self._interface_time = clock.advances == "wall"
+        #: how long after its arrival the latest frame was handled, and when it arrived (interface
+        #: timestamps only): a host too slow for its bus falls behind here (the Rig's supervisor trips)
+        self.lag_s = 0.0
+        self.last_arrival_t = -math.inf
         self._table: dict[int, tuple[Any, tuple, Handler, DeviceStats]] = {}
         self._known_templates = {m.frame_id for m in codec.db.messages}
         #: raw handlers (CANopen COB-IDs, drivers/canopen): frame id -> handler(msg, t)
@@ -213,7 +218,9 @@ class CanLink:
             t = msg.timestamp
             self.clock.set(t)  # type: ignore[attr-defined]  # following frames: a log clock (advances "log")
         elif self._interface_time:
-            t = _receive_time(msg.timestamp, self.clock.now())
+            now = self.clock.now()
+            t = _receive_time(msg.timestamp, now)
+            self.lag_s, self.last_arrival_t = now - t, t
             msg.timestamp = t
         else:
             t = self.clock.now()

@@ -294,15 +294,28 @@ class Rig:
         # swapped out, a starved machine) stalled: the drives' own watchdogs may have stopped them
         stall_s = self.config.safety.heartbeat_timeout_s
         last = time.monotonic()
-        while not self._stop_threads.wait(period):
+        resumed_t = -math.inf  # after a stall, the frames that waited meanwhile are late, not the host
+
+        def ran_on() -> None:
+            nonlocal last, resumed_t
             now = time.monotonic()
             gap, last = now - last, now
+            if gap > stall_s:
+                self.safety.host_stalled(gap, stall_s)
+                resumed_t = self.clock.now()
+
+        while not self._stop_threads.wait(period):
             try:
                 with self._lock:
-                    if gap > stall_s:
-                        self.safety.host_stalled(gap, stall_s)
+                    ran_on()
                     hb.service(self.clock.now())
                     self.poll_imu()
+                    # again right before the checks: a stop that fell inside this turn must not reach
+                    # the watches as the devices' silence or the frames' lateness
+                    ran_on()
+                    for link in self._link_list:
+                        if link.lag_s > stall_s and link.last_arrival_t > resumed_t:
+                            self.safety.host_behind(link.name, link.lag_s, stall_s)
                     self.safety.check()
             except BaseException as exc:  # noqa: BLE001 - report, keep supervising
                 with self._lock:

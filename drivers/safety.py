@@ -302,6 +302,15 @@ class SafetySupervisor:
                   "stopped", device="host")
         self.arm()
 
+    def host_behind(self, bus: str, lag_s: float, limit_s: float) -> None:
+        """The host handles the frames of `bus` `lag_s` after they arrived (more than the heartbeat
+        timeout): it is too slow for its bus (starved of CPU, or the bus too busy for it), so what it
+        knows of the devices is that old; motion stops."""
+        self.trip("host", f"the bench process handles the frames of bus {bus!r} {lag_s:.2f} s after they "
+                  f"arrived (more than the heartbeat timeout {limit_s:g} s): it is too slow for the bus "
+                  "(CPU starved, or more frames than it can decode); what it knows of the devices is that "
+                  "old; motion stopped", device=f"host:{bus}")
+
     def estop(self, bus: str, source: int) -> None:
         self.trip("estop", f"e-stop pressed (ESTOP frame from node {source} on bus {bus!r}); "
                   "release it and clear the fault to continue", device=f"estop:{bus}")

@@ -265,7 +265,11 @@ class SimBench:
         fw.tx = self.buses[bus].send
         fw.attach_bus(self.buses[bus])  # CANopen nodes: host frames delivered synchronously
 
-    def firmware(self, name: str):
+    def firmware(self, name: str, kind: str | None = None):
+        """The emulator of a device by name; `kind` ("actuator" | "force") picks one of an actuator and a
+        force sensor that share a name (the spring rig's "spring")."""
+        if kind == "force":
+            return self.fw.forces.get(name) or self.fw.actuators.get(name)
         return self.fw.actuators.get(name) or self.fw.forces.get(name)
 
     def devices(self) -> list[str]:

@@ -587,7 +587,7 @@ class FaultInjector:
         if name is None:
             known = ", ".join(self._bench.devices())
             raise ConfigError(f"sim fault {kind!r}: 'device' is required (one of {known})")
-        fw = self._bench.firmware(name)
+        fw = self._bench.firmware(name, want)
         if fw is None:
             raise ConfigError(f"sim fault {kind!r}: unknown device {name!r}; "
                               f"known: {', '.join(self._bench.devices())}")

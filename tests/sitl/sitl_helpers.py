@@ -1,0 +1,158 @@
+"""Helpers of the served-bench (software-in-the-loop) tests: configs on private addresses, the
+`bench sim serve` process, and a listener on the wire.
+
+Every test config is the shipped one with its addresses replaced by free ones (a multicast port
+of its own, ephemeral TCP/UDP ports), so parallel tests and other users of the machine never
+cross-talk; every child process is ended by the fixture that started it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import queue
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import can
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+SITL = REPO / "drivers" / "bench.sitl.toml"
+SITL_CANOPEN = REPO / "drivers" / "bench.cia402.sitl.toml"
+BENCH = str(Path(sys.executable).with_name("bench"))
+_groups = itertools.count(1)
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _set(text: str, key: str, value: str, section: str) -> str:
+    """Replace `key = ...` in [section] (the first one after the header)."""
+    i = re.compile(rf"^\[{re.escape(section)}\]\s*$", re.M).search(text).end()
+    m = re.compile(rf"^{re.escape(key)}\s*=.*$", re.M).search(text, i)
+    assert m is not None, (key, section)
+    return text[:m.start()] + f"{key} = {value}" + text[m.end():]
+
+
+#: timeouts of the test configs: the served bench and the host share the machine with other test
+#: runs, whose load can hold a process off a core for a second (a bench's controllers never are)
+TIMEOUT_S = 3.0
+
+
+#: the force sensors' sample rate in the test configs (the shipped 500 Hz: benchmarks/sitl.py): a host
+#: sharing a loaded machine decodes a fifth of the frames
+RATE_HZ = 100.0
+
+
+def sitl_config(tmp: Path, base: Path = SITL, *, heartbeat_timeout_s: float = TIMEOUT_S,
+                host_timeout_s: float = TIMEOUT_S, rate_hz: float = RATE_HZ, extra: str = "") -> Path:
+    """The shipped SITL config on free addresses, with timeouts and rates for a machine shared with
+    other test runs."""
+    text = base.read_text()
+    text = re.sub(r"^rate_hz = 500\.0", f"rate_hz = {rate_hz}", text, flags=re.M)
+    group = f"239.74.{os.getpid() % 250 + 1}.{next(_groups) % 250 + 1}"
+    text = _set(text, "channel", f'"{group}"', "buses.can0")
+    text = _set(text, "port", str(free_port(socket.SOCK_DGRAM)), "buses.can0")
+    text = _set(text, "heartbeat_timeout_s", str(heartbeat_timeout_s), "safety")
+    text = _set(text, "connection", f'"udpin:127.0.0.1:{free_port(socket.SOCK_DGRAM)}"', "imu")
+    text = _set(text, "heartbeat_timeout_s", str(2 * heartbeat_timeout_s), "imu")
+    if "[camera]" in text:
+        text = _set(text, "source", f'"http://127.0.0.1:{free_port()}/camera.mjpg"', "camera")
+    text = _set(text, "channel", f'"127.0.0.1:{free_port()}"', "operator")
+    acts = re.findall(r"^\[actuators\.(\w+)\]", text, re.M)
+    text += "".join(f"\n[sim.actuators.{a}]\nhost_timeout_s = {host_timeout_s}\n" for a in acts)
+    path = tmp / base.name
+    path.write_text(text + extra)
+    return path
+
+
+class Served:
+    """`bench sim serve --config CONFIG` as a child process (ended by `stop`)."""
+
+    def __init__(self, config: Path, *args: str, ready_s: float = 180.0):
+        self.config = config
+        self.lines: list[str] = []
+        self._q: queue.Queue = queue.Queue()
+        self.proc = subprocess.Popen([BENCH, "sim", "serve", "--config", str(config), *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        threading.Thread(target=self._read, daemon=True).start()
+        self.wait_for("ready", ready_s)
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+            self._q.put(line)
+        self._q.put(None)
+
+    def wait_for(self, text: str, timeout_s: float) -> str:
+        end = time.monotonic() + timeout_s
+        while True:
+            try:
+                line = self._q.get(timeout=max(0.0, end - time.monotonic()))
+            except queue.Empty:
+                self.stop()
+                pytest.fail(f"`bench sim serve` did not say {text!r} within {timeout_s:g} s:\n" +
+                            "\n".join(self.lines[-30:]))
+            if line is None:
+                pytest.fail(f"`bench sim serve` ended (code {self.proc.wait()}) before {text!r}:\n" +
+                            "\n".join(self.lines[-30:]))
+            if text in line:
+                return line
+
+    def request(self, op: str, **fields):
+        from drivers.config import load_config
+        from drivers.operator import request
+
+        ch = load_config(self.config).operator
+        return request(ch.host, ch.port, {"op": op, **fields}, timeout_s=30.0)
+
+    def stop(self, timeout_s: float = 15.0) -> int | None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                return self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        return self.proc.returncode
+
+
+def bench_cmd(*args: str, timeout_s: float = 240.0, **kw) -> subprocess.CompletedProcess:
+    """`bench ARGS...` as a child process, bounded in time (killed at `timeout_s`)."""
+    return subprocess.run([BENCH, *args], capture_output=True, text=True, timeout=timeout_s, **kw)
+
+
+class WireListener:
+    """Another member of the config's bus (python-can udp_multicast): every frame on the wire."""
+
+    def __init__(self, config: Path, bus: str = "can0"):
+        from drivers.can_link import open_bus
+        from drivers.config import load_config
+
+        self.bus = open_bus(load_config(config).buses[bus])
+        self.frames: list[can.Message] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            msg = self.bus.recv(0.05)
+            if msg is not None:
+                self.frames.append(msg)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        self.bus.shutdown()
