@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import can
 
@@ -37,9 +37,6 @@ from drivers.can_link import open_bus
 from drivers.clock import Clock, WallClock
 from drivers.config import BenchConfig, BusConfig, CameraConfig
 from drivers.operator import OperatorChannel
-
-if TYPE_CHECKING:
-    from drivers.rig import Rig
 
 __all__ = ["Backend", "HardwareBackend", "Scheduling"]
 
@@ -125,8 +122,9 @@ class Backend:
         return OperatorChannel(config.operator)
 
     # -- life cycle
-    def attach(self, rig: Rig) -> None:
-        """Called once the rig's devices are open (wire emulators, start tasks)."""
+    def attach(self, rig: Any) -> None:
+        """Called once the rig's devices are open (wire emulators, start tasks); `rig` is the
+        `drivers.rig.Rig` (not imported here: the rig imports its backend, not the reverse)."""
 
     def close(self) -> None:
         """Called when the rig closes, after its devices and buses."""

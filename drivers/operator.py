@@ -23,8 +23,8 @@ import json
 import socket
 from typing import Any
 
+from common.errors import BenchError
 from drivers.config import OperatorConfig
-from drivers.errors import BenchError
 
 __all__ = ["OperatorChannel", "OperatorError", "request"]
 

@@ -136,8 +136,5 @@ def camera_calibration(simcam):
         except Exception:
             path.unlink(missing_ok=True)
     cal = compute(simcam, board)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
-    os.close(fd)
-    cal.save(tmp)
-    os.replace(tmp, path)
+    cal.save(path)  # atomic: a concurrent run reads the old file or the new one
     return cal

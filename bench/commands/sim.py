@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 
 def register(sub) -> None:

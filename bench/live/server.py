@@ -25,8 +25,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from bench.errors import ConfigError
 from bench.live.gateway import ClientStats, Gateway, HandedLog
+from common.errors import ConfigError
 
 INSTALL_HINT = ("the live view needs the optional foxglove-sdk package: "
                 "pip install 'continuum-bench[live]' (or pip install foxglove-sdk)")

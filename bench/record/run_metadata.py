@@ -8,8 +8,9 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bench.record.messages import ExperimentInfo, RunInfo, json_default
+from bench.record.messages import ExperimentInfo, RunInfo
 from bench.running.preflight import Preflight, RigInfo
+from common.jsonsafe import json_safe
 from drivers.config import DBC_PATH
 from models.params import PARAMS_DIR, read_toml
 
@@ -21,7 +22,7 @@ def calibration_json(cal: Calibration | None) -> dict | None:
     """The calibration as recorded (metadata record and attachment), None without one."""
     if cal is None:
         return None
-    return json.loads(json.dumps(cal.to_dict(), default=json_default))
+    return json_safe(cal.to_dict())
 
 
 def model_param_sets() -> dict:
@@ -32,13 +33,15 @@ def model_param_sets() -> dict:
     return out
 
 
-def run_metadata(exp, params: dict, *, demo: bool, rig, info: RigInfo, checked: Preflight, seed: int,
+def run_metadata(exp, params, *, demo: bool, rig, info: RigInfo, checked: Preflight, seed: int,
                  calibration: dict | None) -> dict[str, Any]:
     """The metadata records of a run of experiment `exp` on `rig` (the log's "experiment", "run", ...)."""
     sim = rig.sim
     return {
-        "experiment": ExperimentInfo(name=exp.name, title=exp.title, paper=exp.paper, fixture=exp.fixture,
-                                     params=params, demo=demo).to_json(),
+        "experiment": ExperimentInfo(
+            name=exp.name, title=exp.title, paper=exp.paper or "", fixture=exp.fixture,
+            params=params.as_dict(), demo=demo,
+            source=exp.source.to_json() if exp.source is not None else None).to_json(),
         "bench_config": config_dict(rig.config),
         "calibration": calibration or {},
         "model_params": model_param_sets(),

@@ -29,7 +29,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from bench.errors import ConfigError
+from common.errors import ConfigError
 
 
 def is_loopback(host: str) -> bool:

@@ -46,10 +46,10 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
-from bench.errors import ConfigError
 from bench.sitl.bridge import BusBridge
 from bench.sitl.camera_stream import CameraStream
 from bench.sitl.control import ControlServer, is_loopback
+from common.errors import ConfigError
 from drivers.can_link import open_bus
 from drivers.clock import VirtualClock
 from drivers.config import BenchConfig, load_config, parse_host_port

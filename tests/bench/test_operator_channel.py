@@ -12,10 +12,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fakerig import FakeRig  # noqa: E402
 
-from bench.errors import ConfigError, SafetyFault  # noqa: E402
 from bench.record import Recorder, open_log  # noqa: E402
 from bench.running.engine import Engine  # noqa: E402
 from bench.running.plan import Home, Mount, Prompt  # noqa: E402
+from common.errors import ConfigError, SafetyFault  # noqa: E402
 from drivers.operator import OperatorError  # noqa: E402
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 from canopen_testlib import config
 
+from common.errors import ConfigError
 from drivers.canopen.config import GENERIC_DRIVE_EDS, CanopenForceConfig, Cia402ActuatorConfig
 from drivers.config import ActuatorConfig, load_config
-from drivers.errors import ConfigError
 
 
 def test_cia402_and_amplifier_tables():
@@ -46,10 +46,11 @@ def test_cia402_and_amplifier_tables():
         ),
         ('home = "low"', 'home = "low"\nhoming_method = 99', r"homing_method: 99 not supported"),
         ('home = "low"', 'home = "low"\neds = "missing.eds"', r"eds: EDS file .*missing.eds' not found"),
-        ('home = "low"', 'home = "low"\nsign = 2', r"sign: must be 1 or -1"),
+        ('home = "low"', 'home = "low"\nsign = 2', r"sign: must be one of 1, -1, got 2"),
         ('home = "low"', 'home = "low"\nheartbeat_ms = 400', r"heartbeat_ms: 400 ms is more than half"),
         ('home = "low"', 'home = "low"\nnode = 6', r"node and node_id differ"),
-        ('home = "low"', 'home = "low"\nbogus = 1', r"\[actuators.x\] unknown key\(s\) bogus"),
+        ('home = "low"', 'home = "low"\nbogus = 1',
+         r"\[actuators.x\] unknown key 'bogus' .*; valid keys: .*counts_per_mm.*max_speed_mm_s"),
         ("rate_hz = 500.0", "rate_hz = 2000.0", r"rate_hz: 2000 Hz exceeds 1000 Hz"),
         ("node_id = 17", "node_id = 5", r"node 5 on bus 'can0' is already used by 'x'"),
     ],

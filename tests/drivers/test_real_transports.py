@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 import pytest
 
+from common.errors import ConfigError
 from drivers.can_link import EchoSuppressedBus, _receive_time, open_bus
 from drivers.config import BusConfig, parse_config
-from drivers.errors import ConfigError
 
 _groups = itertools.count(1)
 

@@ -21,7 +21,7 @@ import time
 
 from bench.backends.compose import open_bench
 from bench.record import Recorder
-from drivers.errors import SafetyFault
+from common.errors import SafetyFault
 
 
 def main() -> int:
