@@ -312,8 +312,8 @@ class Rig:
                     # again right before the checks: a stop that fell inside this turn must not reach
                     # the watches as the devices' silence or the frames' lateness
                     ran_on()
-                    for link in self._link_list:
-                        if link.lag_s > stall_s and link.last_arrival_t > resumed_t:
+                    for link in self._link_list:  # half the timeout late: said before the watches trip
+                        if link.lag_s > 0.5 * stall_s and link.last_arrival_t > resumed_t:
                             self.safety.host_behind(link.name, link.lag_s, stall_s)
                     self.safety.check()
             except BaseException as exc:  # noqa: BLE001 - report, keep supervising

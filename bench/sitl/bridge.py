@@ -50,12 +50,12 @@ class BusBridge:
     `now()` is the simulated bench's clock: a host frame reaches the devices stamped with it (the
     emulators schedule on their own clock; the wire's arrival time is kept in the stats); `wrap(name,
     member)` wraps the channel member for the host side's fault injection (the bench's `wrap_host_bus`);
-    `is_stop(msg)` says whether a host frame is a STOP command (for lost STOPs).
+    `is_stop(msg)` is the node a host frame sends a STOP command to, or None (for lost STOPs).
     """
 
     def __init__(self, name: str, channel: str, real: can.BusABC, *, now: Callable[[], float],
                  wrap: Callable[[str, can.BusABC], can.BusABC] | None = None,
-                 is_stop: Callable[[can.Message], bool] | None = None):
+                 is_stop: Callable[[can.Message], int | None] | None = None):
         self.name = name
         self._now = now
         self.real = real
@@ -63,9 +63,11 @@ class BusBridge:
         self._inject = wrap(name, self.member) if wrap is not None else self.member
         self._is_stop = is_stop
         self.stats = BridgeStats()
-        #: faults of the link itself: cut (both ways) until this wall time; STOP commands to lose
+        #: faults of the link itself: cut (both ways) until this wall time; STOP commands to lose, and
+        #: to which node (None: any)
         self.cut_until_s = 0.0
         self.lose_stops = 0
+        self.lose_stops_node: int | None = None
 
     def fileno(self) -> int:
         """The real bus's file descriptor (select() on it), -1 if it has none."""
@@ -118,10 +120,12 @@ class BusBridge:
             if self.cut:
                 st.cut += 1
                 continue
-            if self.lose_stops and self._is_stop is not None and self._is_stop(msg):
-                self.lose_stops -= 1
-                st.lost_stops += 1
-                continue
+            if self.lose_stops and self._is_stop is not None:
+                node = self._is_stop(msg)
+                if node is not None and self.lose_stops_node in (None, node):
+                    self.lose_stops -= 1
+                    st.lost_stops += 1
+                    continue
             now = time.time()
             st.received += 1
             st.last_received_s = now

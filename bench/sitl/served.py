@@ -66,7 +66,8 @@ IN_PROCESS_INTERFACES = ("virtual", "replay")
 #: faults of the link itself, only on the served bench (`BusBridge`)
 LINK_FAULTS = {
     "link_cut": "the cable is pulled: no frame passes either way on the bus (option bus; duration_s)",
-    "lost_stop": "the next STOP commands of the host never reach the drives (options count, default 1)",
+    "lost_stop": "the host's next STOP commands (to one actuator: option device) never reach the drives "
+                 "(option count, default 1)",
 }
 #: simulated-bench fault kinds that make no sense across processes
 NOT_SERVED = {"bus_error": "the host's own bus raising is the host's process: use link_cut"}
@@ -216,11 +217,14 @@ class ServedBench:
             data = encode_jpeg(self._stream.render(pts, index), 90)
         return data
 
-    def _is_stop(self, msg) -> bool:
+    def _is_stop(self, msg) -> int | None:
+        """The node a host frame sends STOP to (bench protocol), None for any other frame."""
         if (msg.arbitration_id & 0x780) != ACT_CMD:
-            return False
+            return None
         decoded = self.bench.codec.decode(msg)
-        return decoded is not None and decoded[0] == "ACT_CMD" and int(decoded[2]["act_command"]) == CMD_STOP
+        if decoded is not None and decoded[0] == "ACT_CMD" and int(decoded[2]["act_command"]) == CMD_STOP:
+            return int(decoded[1])
+        return None
 
     # -- what it serves ---------------------------------------------------------------------------
     def describe(self) -> list[str]:
@@ -419,10 +423,18 @@ class ServedBench:
             count = int(req.get("count", 1))
             if count < 1:
                 raise ConfigError(f"lost_stop: count must be >= 1, got {count}")
-            for b in self.bridges.values():
-                b.lose_stops += count
-            self._event("fault", None, fault=kind, count=count)
-            return {"kind": kind, "count": count}
+            device, node = req.get("device"), None
+            if device is not None:
+                fw = self.bench.fw.actuators.get(device)
+                if fw is None:
+                    raise ConfigError(f"lost_stop: unknown actuator {device!r}; actuators: "
+                                      f"{', '.join(self.bench.fw.actuators)}")
+                node = fw.node_id
+            for name, b in self.bridges.items():
+                if device is None or self.bench._bus_of[device] == name:
+                    b.lose_stops, b.lose_stops_node = b.lose_stops + count, node
+            self._event("fault", device, fault=kind, count=count)
+            return {"kind": kind, "device": device, "count": count}
         if kind not in FAULTS:
             raise ConfigError(f"unknown fault kind {kind!r}; kinds: {', '.join(served_fault_kinds())}")
         if "at_s" in req:  # relative to now on the served bench (it has run for a while)

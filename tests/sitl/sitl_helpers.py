@@ -49,9 +49,10 @@ def _set(text: str, key: str, value: str, section: str) -> str:
 TIMEOUT_S = 3.0
 
 
-#: the force sensors' sample rate in the test configs (the shipped 500 Hz: benchmarks/sitl.py): a host
-#: sharing a loaded machine decodes a fifth of the frames
+#: the force sensors' sample rate and the camera's frame rate in the test configs (the shipped 500 Hz
+#: and 30 fps: benchmarks/sitl.py): a host sharing a loaded machine decodes a fraction of the frames
 RATE_HZ = 100.0
+CAMERA_FPS = 10.0
 
 
 def sitl_config(tmp: Path, base: Path = SITL, *, heartbeat_timeout_s: float = TIMEOUT_S,
@@ -68,6 +69,7 @@ def sitl_config(tmp: Path, base: Path = SITL, *, heartbeat_timeout_s: float = TI
     text = _set(text, "heartbeat_timeout_s", str(2 * heartbeat_timeout_s), "imu")
     if "[camera]" in text:
         text = _set(text, "source", f'"http://127.0.0.1:{free_port()}/camera.mjpg"', "camera")
+        text = _set(text, "fps", str(CAMERA_FPS), "camera")
     text = _set(text, "channel", f'"127.0.0.1:{free_port()}"', "operator")
     acts = re.findall(r"^\[actuators\.(\w+)\]", text, re.M)
     text += "".join(f"\n[sim.actuators.{a}]\nhost_timeout_s = {host_timeout_s}\n" for a in acts)

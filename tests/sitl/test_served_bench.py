@@ -46,18 +46,27 @@ def _frames(log, topic):
     return out
 
 
-def test_spring_calibration_runs_on_the_hardware_path_against_the_served_bench(served, tmp_path):
+@pytest.fixture(scope="module")
+def spring_run(served, tmp_path_factory):
+    """spring-calibration on the hardware path against the served bench, a third member of the bus
+    listening: (the run, the frames on the wire, its output directory, its wall-clock span)."""
+    out = tmp_path_factory.mktemp("spring-hw")
     wire = WireListener(served.config)
     t0 = time.time()
     try:
-        run = bench_cmd("run", "spring-calibration", "--config", str(served.config), "--out", str(tmp_path),
+        run = bench_cmd("run", "spring-calibration", "--config", str(served.config), "--out", str(out),
                         "--no-progress", *SPRING)
     finally:
         t1 = time.time()
         wire.close()
+    return run, wire.frames, out, (t0, t1)
+
+
+def test_spring_calibration_runs_on_the_hardware_path_against_the_served_bench(served, spring_run):
+    run, wire_frames, out, (t0, t1) = spring_run
     assert run.returncode == 0, run.stdout + run.stderr
     assert "spring-calibration: pass" in run.stdout
-    log = open_log(tmp_path / "spring-calibration.mcap")
+    log = open_log(out / "spring-calibration.mcap")
     try:
         assert log.metadata["identity"]["sim"] is False            # the hardware path, not --sim
         rx = _frames(log, "/can/can0/rx")
@@ -70,7 +79,7 @@ def test_spring_calibration_runs_on_the_hardware_path_against_the_served_bench(s
     # frames as received on the wire: every recorded frame is one the listener saw, stamped with its
     # arrival (the receive thread's kernel timestamp, within ms of the listener's), never re-timed
     seen: dict = {}
-    for m in wire.frames:
+    for m in wire_frames:
         seen.setdefault((m.arbitration_id, bytes(m.data).hex()), []).append(m.timestamp)
     assert len(rx) > 1000 and all(t0 - 1 < t < t1 + 1 for t, _, _ in rx)
     off = []
@@ -86,16 +95,15 @@ def test_spring_calibration_runs_on_the_hardware_path_against_the_served_bench(s
     assert status["fixture"] == "spring" and status["buses"]["can0"]["received"] > 0
 
 
-def test_the_verdict_is_the_simulations_within_noise(served, tmp_path):
+def test_the_verdict_is_the_simulations_within_noise(spring_run, tmp_path):
     """Same experiment, same parameters: on the hardware path against the served bench and on the
     in-process simulated bench (--sim): same verdicts, k_s equal within their uncertainties."""
-    run = bench_cmd("run", "spring-calibration", "--config", str(served.config), "--out",
-                    str(tmp_path / "hw"), "--no-progress", *SPRING)
+    run, _, out, _ = spring_run
     assert run.returncode == 0, run.stderr
     sim = bench_cmd("run", "spring-calibration", "--sim", "--out", str(tmp_path / "sim"), "--no-progress",
                     *SPRING)
     assert sim.returncode == 0, sim.stderr
-    a = json.loads((tmp_path / "hw" / "spring-calibration.scores.json").read_text())
+    a = json.loads((out / "spring-calibration.scores.json").read_text())
     b = json.loads((tmp_path / "sim" / "spring-calibration.scores.json").read_text())
     va = {m["name"]: m for m in a["measurements"]}
     vb = {m["name"]: m for m in b["measurements"]}
@@ -170,7 +178,7 @@ def test_faults_at_run_time_and_a_stalled_host(served, tmp_path):
         say("clear", "CLEARED")
         # a lost STOP: the next STOP never arrives; the host escalates (STOP again) and the drive stops
         say("move 40 10", "MOVING")
-        fault("lost_stop", count=1)
+        fault("lost_stop", device="spring", count=1)
         fault("overload", device="spring", duration_s=0.3, force_n=70.0)
         out = say("wait_fault 5", "FAULT")
         assert out.startswith("FAULT overload loadcell:spring"), out
@@ -201,7 +209,7 @@ def test_faults_at_run_time_and_a_stalled_host(served, tmp_path):
         out = say("wait_fault 30 spring", "FAULT", 60)
         assert out.startswith("FAULT host host"), out              # the first fault: the host stalled
         assert "device spring" in out                              # then the drive's COMMAND_TIMEOUT
-        say("quit", "")
+        child.communicate("quit\n", timeout=60)
     finally:
         if child.poll() is None:
             try:
