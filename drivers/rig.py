@@ -83,6 +83,10 @@ if TYPE_CHECKING:
 
 __all__ = ["Backend", "Rig", "RigEvent", "Scheduling", "open_rig"]
 
+#: the host is behind its bus when it handles frames this fraction of the heartbeat timeout after they
+#: arrived: the fault then says so, before the heartbeat watches blame the devices for the same delay
+BEHIND_FRACTION = 0.8
+
 
 class Rig:
     """The device layer of one bench, on one `Backend`. Build with `open_rig` or `bench.backends.compose`."""
@@ -328,8 +332,8 @@ class Rig:
                     # again right before the checks: a stop that fell inside this turn must not reach
                     # the watches as the devices' silence or the frames' lateness
                     ran_on()
-                    for link in self._link_list:  # half the timeout late: said before the watches trip
-                        if link.lag_s > 0.5 * stall_s and link.last_arrival_t > resumed_t:
+                    for link in self._link_list:  # said before the watches trip on the same lateness
+                        if link.lag_s > BEHIND_FRACTION * stall_s and link.last_arrival_t > resumed_t:
                             self.safety.host_behind(link.name, link.lag_s, stall_s)
                     self.safety.check()
             except BaseException as exc:  # noqa: BLE001 - report, keep supervising

@@ -303,11 +303,11 @@ class SafetySupervisor:
         self.arm()
 
     def host_behind(self, bus: str, lag_s: float, limit_s: float) -> None:
-        """The host handles the frames of `bus` `lag_s` after they arrived (more than half the heartbeat
-        timeout): it is too slow for its bus (starved of CPU, or the bus too busy for it), so what it
+        """The host handles the frames of `bus` `lag_s` after they arrived (most of the heartbeat timeout
+        `limit_s`): it is too slow for its bus (starved of CPU, or the bus too busy for it), so what it
         knows of the devices is that old; motion stops before the watches blame the devices."""
         self.trip("host", f"the bench process handles the frames of bus {bus!r} {lag_s:.2f} s after they "
-                  f"arrived (more than half the heartbeat timeout {limit_s:g} s): it is too slow for the bus "
+                  f"arrived (the heartbeat timeout is {limit_s:g} s): it is too slow for the bus "
                   "(CPU starved, or more frames than it can decode); what it knows of the devices is that "
                   "old; motion stopped", device=f"host:{bus}")
 

@@ -46,12 +46,14 @@ def _set(text: str, key: str, value: str, section: str) -> str:
 
 #: timeouts of the test configs: the served bench and the host share the machine with other test
 #: runs, whose load can hold a process off a core for a second (a bench's controllers never are)
-TIMEOUT_S = 3.0
+TIMEOUT_S = 4.0
 
 
-#: the force sensors' sample rate and the camera's frame rate in the test configs (the shipped 500 Hz
-#: and 30 fps: benchmarks/sitl.py): a host sharing a loaded machine decodes a fraction of the frames
+#: the force sensors' sample rate, the actuators' status rate and the camera's frame rate in the test
+#: configs (the shipped 500 Hz, 100 Hz and 30 fps: benchmarks/sitl.py): a host sharing a loaded machine
+#: decodes a fraction of the frames
 RATE_HZ = 100.0
+STATUS_HZ = 50.0
 CAMERA_FPS = 10.0
 
 
@@ -61,6 +63,7 @@ def sitl_config(tmp: Path, base: Path = SITL, *, heartbeat_timeout_s: float = TI
     other test runs."""
     text = base.read_text()
     text = re.sub(r"^rate_hz = 500\.0", f"rate_hz = {rate_hz}", text, flags=re.M)
+    text = re.sub(r"^(role = .*)$", rf"\1\nstatus_rate_hz = {STATUS_HZ}", text, flags=re.M)
     group = f"239.74.{os.getpid() % 250 + 1}.{next(_groups) % 250 + 1}"
     text = _set(text, "channel", f'"{group}"', "buses.can0")
     text = _set(text, "port", str(free_port(socket.SOCK_DGRAM)), "buses.can0")
@@ -130,9 +133,23 @@ class Served:
         return self.proc.returncode
 
 
-def bench_cmd(*args: str, timeout_s: float = 240.0, **kw) -> subprocess.CompletedProcess:
-    """`bench ARGS...` as a child process, bounded in time (killed at `timeout_s`)."""
-    return subprocess.run([BENCH, *args], capture_output=True, text=True, timeout=timeout_s, **kw)
+def bench_cmd(*args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess:
+    """`bench ARGS...` as a child process, bounded in time: at `timeout_s` it is ended with SIGABRT
+    (its threads' stacks on stderr, faulthandler) and the test fails with them."""
+    env = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+    proc = subprocess.Popen([BENCH, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        try:
+            out, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+        pytest.fail(f"`bench {' '.join(args)}` did not end within {timeout_s:g} s:\n{err[-6000:]}")
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 class WireListener:
