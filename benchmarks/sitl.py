@@ -41,6 +41,8 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
 import can  # noqa: E402
 import numpy as np  # noqa: E402
 
+from bench.sitl.addresses import free_port, private_copy, set_key  # noqa: E402
+
 REPO = Path(_HERE).parent
 BENCH = str(Path(sys.executable).with_name("bench"))
 
@@ -59,35 +61,16 @@ while True:
 """
 
 
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _set(text: str, key: str, value: str, section: str) -> str:
-    i = re.compile(rf"^\[{re.escape(section)}\]\s*$", re.M).search(text).end()
-    m = re.compile(rf"^{re.escape(key)}\s*=.*$", re.M).search(text, i)
-    return text[:m.start()] + f"{key} = {value}" + text[m.end():]
-
-
-def config(tmp: Path) -> tuple[Path, str, int]:
+def config(tmp: Path) -> Path:
+    """drivers/bench.sitl.toml on free addresses, the spring drive's status at 1 kHz."""
     text = (REPO / "drivers" / "bench.sitl.toml").read_text()
-    group, port = f"239.74.{os.getpid() % 250 + 1}.250", free_port(socket.SOCK_DGRAM)
-    text = _set(text, "channel", f'"{group}"', "buses.can0")
-    text = _set(text, "port", str(port), "buses.can0")
-    text = _set(text, "connection", f'"udpin:127.0.0.1:{free_port(socket.SOCK_DGRAM)}"', "imu")
-    text = _set(text, "source", f'"http://127.0.0.1:{free_port()}/camera.mjpg"', "camera")
-    text = _set(text, "channel", f'"127.0.0.1:{free_port()}"', "operator")
     text = text.replace('role = "spring_stretch"', 'role = "spring_stretch"\nstatus_rate_hz = 1000.0')
     # timeouts that a machine shared with other work does not trip: this measures the timing (the
     # host's lag is one of the figures), it does not test the watches; the drives' watchdogs alike
-    text = _set(text, "heartbeat_timeout_s", "60.0", "safety")
+    text = set_key(text, "safety", "heartbeat_timeout_s", "60.0")
     acts = re.findall(r"^\[actuators\.(\w+)\]", text, re.M)
     text += "".join(f"\n[sim.actuators.{a}]\nhost_timeout_s = 60.0\n" for a in acts)
-    path = tmp / "bench.sitl.toml"
-    path.write_text(text)
-    return path, group, port
+    return private_copy(REPO / "drivers" / "bench.sitl.toml", tmp, text)
 
 
 def stats(xs) -> str:
@@ -140,8 +123,8 @@ def main() -> int:
     from bench.record import Recorder
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-sitl-"))
-    cfg, group, port = config(tmp)
-    rtt = transport_round_trip(group, free_port(socket.SOCK_DGRAM))
+    cfg = config(tmp)
+    rtt = transport_round_trip(f"239.74.{os.getpid() % 250 + 1}.251", free_port(socket.SOCK_DGRAM))
     served = subprocess.Popen([BENCH, "sim", "serve", "--config", str(cfg)], stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []

@@ -8,12 +8,10 @@ cross-talk; every child process is ended by the fixture that started it.
 
 from __future__ import annotations
 
-import itertools
 import os
 import queue
 import re
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -23,25 +21,12 @@ from pathlib import Path
 import can
 import pytest
 
+from bench.sitl.addresses import private_copy, set_key
+
 REPO = Path(__file__).resolve().parents[2]
 SITL = REPO / "drivers" / "bench.sitl.toml"
 SITL_CANOPEN = REPO / "drivers" / "bench.cia402.sitl.toml"
 BENCH = str(Path(sys.executable).with_name("bench"))
-_groups = itertools.count(1)
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _set(text: str, key: str, value: str, section: str) -> str:
-    """Replace `key = ...` in [section] (the first one after the header)."""
-    i = re.compile(rf"^\[{re.escape(section)}\]\s*$", re.M).search(text).end()
-    m = re.compile(rf"^{re.escape(key)}\s*=.*$", re.M).search(text, i)
-    assert m is not None, (key, section)
-    return text[:m.start()] + f"{key} = {value}" + text[m.end():]
 
 
 #: timeouts of the test configs: the served bench and the host share the machine with other test
@@ -59,26 +44,18 @@ CAMERA_FPS = 10.0
 
 def sitl_config(tmp: Path, base: Path = SITL, *, heartbeat_timeout_s: float = TIMEOUT_S,
                 host_timeout_s: float = TIMEOUT_S, rate_hz: float = RATE_HZ, extra: str = "") -> Path:
-    """The shipped SITL config on free addresses, with timeouts and rates for a machine shared with
-    other test runs."""
+    """The shipped SITL config on free addresses (`bench.sitl.addresses`), with timeouts and rates
+    for a machine shared with other test runs."""
     text = base.read_text()
     text = re.sub(r"^rate_hz = 500\.0", f"rate_hz = {rate_hz}", text, flags=re.M)
     text = re.sub(r"^(role = .*)$", rf"\1\nstatus_rate_hz = {STATUS_HZ}", text, flags=re.M)
-    group = f"239.74.{os.getpid() % 250 + 1}.{next(_groups) % 250 + 1}"
-    text = _set(text, "channel", f'"{group}"', "buses.can0")
-    text = _set(text, "port", str(free_port(socket.SOCK_DGRAM)), "buses.can0")
-    text = _set(text, "heartbeat_timeout_s", str(heartbeat_timeout_s), "safety")
-    text = _set(text, "connection", f'"udpin:127.0.0.1:{free_port(socket.SOCK_DGRAM)}"', "imu")
-    text = _set(text, "heartbeat_timeout_s", str(2 * heartbeat_timeout_s), "imu")
+    text = set_key(text, "safety", "heartbeat_timeout_s", str(heartbeat_timeout_s))
+    text = set_key(text, "imu", "heartbeat_timeout_s", str(2 * heartbeat_timeout_s))
     if "[camera]" in text:
-        text = _set(text, "source", f'"http://127.0.0.1:{free_port()}/camera.mjpg"', "camera")
-        text = _set(text, "fps", str(CAMERA_FPS), "camera")
-    text = _set(text, "channel", f'"127.0.0.1:{free_port()}"', "operator")
+        text = set_key(text, "camera", "fps", str(CAMERA_FPS))
     acts = re.findall(r"^\[actuators\.(\w+)\]", text, re.M)
     text += "".join(f"\n[sim.actuators.{a}]\nhost_timeout_s = {host_timeout_s}\n" for a in acts)
-    path = tmp / base.name
-    path.write_text(text + extra)
-    return path
+    return private_copy(base, tmp, text + extra)
 
 
 class Served:
