@@ -15,7 +15,7 @@ $(BIN)/python:
 # Re-install only when pyproject.toml changes (a second run costs seconds).
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test,dev,live,dask]'
+	$(BIN)/python -m pip install -q -e '.[test,dev,live,dask,genicam]'
 	touch $(STAMP)
 
 # The stock Foxglove WebSocket client the live-view tests run (pinned by its lockfile; ~1 s, 1 MB).

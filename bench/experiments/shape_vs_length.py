@@ -195,4 +195,5 @@ def table3(s: dict) -> list[str]:
 EXPERIMENT = Experiment(
     name=NAME, title="Shape vs length with SAM, no end load (000 §5.2, Table 3, Fig 9–10)", paper="000",
     fixture="gccr", params=ShapeParams, plan=plan, analyse=analyse, validate=validate,
-    headline=("AE_L_max", "EE_L@0.75m", "AE_L@0.75m"), plots=(plot,), tables=(table3,), fits=(g.FIT,))
+    headline=("AE_L_max", "EE_L@0.75m", "AE_L@0.75m"), plots=(plot,), tables=(table3,), fits=(g.FIT,),
+    model_shapes=g.model_shapes)

@@ -140,7 +140,6 @@ class _DriveKeys(_NodeKeys):
     #: the direction of the drive's counts
     sign: Sign = 1
     homing_method: int | None = None
-    host_timeout_s: Annotated[float, L.TIMEOUT_OR_OFF_S] = 0.5
     following_error_mm: Annotated[float, Range(0.0, 2 * L.PROTOCOL_POSITION_MM, lo_open=True,
                                                unit="mm")] = 0.5
     rated_current_a: Annotated[float, Range(0.0, 1000.0, lo_open=True, unit="A")] | None = None
@@ -287,7 +286,6 @@ def parse_actuator(name: str, kind: str, where: str, data: Any, source: str, bus
         homing_method=method,
         identity=_identity(own),
         heartbeat_ms=hb_ms,
-        host_timeout_s=own.host_timeout_s,
         following_error_mm=own.following_error_mm,
         rated_current_a=own.rated_current_a,
         allow_no_host_watchdog=own.allow_no_host_watchdog,
