@@ -1,18 +1,21 @@
 """Camera calibration files of other tools: OpenCV FileStorage YAML and ROS camera_info YAML.
 
-Both are written and read with OpenCV's `cv2.FileStorage` (YAML), temporary file + rename:
+* OpenCV (the layout of OpenCV's calibration sample), written and read with `cv2.FileStorage`:
+  ``image_width``, ``image_height``, ``camera_matrix`` and ``distortion_coefficients``
+  (``!!opencv-matrix``), ``avg_reprojection_error``, and the bench's measurement plane as extra
+  keys (``bench_plane_rvec``, ``bench_plane_tvec_mm``, ``bench_plane_rms_px``, ``bench_board``)
+  that OpenCV programs ignore;
+* ROS ``camera_info`` (the layout camera_calibration_parsers writes and Python ROS tooling loads
+  with ``yaml.safe_load``): plain YAML 1.1, no directive and no tags, only the camera_info keys
+  (``image_width``, ``image_height``, ``camera_name``, ``camera_matrix`` / ``distortion_coefficients``
+  / ``rectification_matrix`` / ``projection_matrix`` as ``{rows, cols, data}``,
+  ``distortion_model: plumb_bob``). The plane has no place in camera_info: it goes to a file of its
+  own next to it, ``NAME.bench_plane.yaml`` (plain lists, `plane_path`), which the import reads when
+  it is there.
 
-* OpenCV (the layout of OpenCV's calibration sample): ``image_width``, ``image_height``,
-  ``camera_matrix`` and ``distortion_coefficients`` (``!!opencv-matrix``),
-  ``avg_reprojection_error``;
-* ROS ``camera_info`` (camera_calibration_parsers): ``image_width``, ``image_height``,
-  ``camera_name``, ``camera_matrix`` / ``distortion_coefficients`` / ``rectification_matrix`` /
-  ``projection_matrix`` as ``{rows, cols, data}``, ``distortion_model: plumb_bob``.
-
-The bench's measurement plane (the board pose in the bending plane) has no place in either
-format; it is written as extra keys (``bench_plane_rvec``, ``bench_plane_tvec_mm``) that other
-tools ignore. A file without them (made by another tool) imports with ``plane=None``: set the
-plane from a view of the board (`vision.calibration.set_plane`) before measuring.
+Every file is written to a temporary name and renamed. A file without the plane (made by another
+tool) imports with ``plane=None``: set the plane from a view of the board
+(`vision.calibration.set_plane`) before measuring.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import yaml
 
 from common.errors import VisionError
 from common.files import atomic_write
@@ -46,15 +50,22 @@ def _plane(fs, cal: Calibration) -> None:
     fs.write("bench_board", cal.board)
 
 
-def _struct(fs, name: str, rows: int, cols: int, data) -> None:
-    fs.startWriteStruct(name, cv2.FileNode_MAP)
-    fs.write("rows", rows)
-    fs.write("cols", cols)
-    fs.startWriteStruct("data", cv2.FileNode_SEQ | cv2.FileNode_FLOW)
-    for v in np.asarray(data, float).ravel():
-        fs.write("", float(v))
-    fs.endWriteStruct()
-    fs.endWriteStruct()
+def plane_path(path) -> Path:
+    """Where the measurement plane of the ROS camera_info file `path` goes: ``NAME.bench_plane.yaml``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.bench_plane.yaml")
+
+
+def _ros_matrix(rows: int, cols: int, data) -> dict:
+    return {"rows": rows, "cols": cols, "data": [float(v) for v in np.asarray(data, float).ravel()]}
+
+
+def _write_yaml(path: Path, data: dict, comment: str = "") -> None:
+    """Plain YAML with PyYAML's safe dumper (what ROS Python tooling reads back with safe_load;
+    floats always carry a '.', so 1e-05 does not come back as a string)."""
+    text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=1000)
+    with atomic_write(path) as tmp:  # a finished file or none
+        Path(tmp).write_text(comment + text, encoding="utf-8")
 
 
 def export_calibration(cal: Calibration, path, fmt: str, camera_name: str = "bench_camera") -> None:
@@ -72,17 +83,20 @@ def export_calibration(cal: Calibration, path, fmt: str, camera_name: str = "ben
             _plane(fs, cal)
     elif fmt == "ros":
         p = np.hstack([k, np.zeros((3, 1))])
-
-        def fill(fs):
-            fs.write("image_width", w)
-            fs.write("image_height", h)
-            fs.write("camera_name", camera_name)
-            _struct(fs, "camera_matrix", 3, 3, k)
-            fs.write("distortion_model", "plumb_bob")
-            _struct(fs, "distortion_coefficients", 1, len(d), d)
-            _struct(fs, "rectification_matrix", 3, 3, np.eye(3))
-            _struct(fs, "projection_matrix", 3, 4, p)
-            _plane(fs, cal)
+        _write_yaml(Path(path), {
+            "image_width": w, "image_height": h, "camera_name": str(camera_name),
+            "camera_matrix": _ros_matrix(3, 3, k),
+            "distortion_model": "plumb_bob",
+            "distortion_coefficients": _ros_matrix(1, len(d), d),
+            "rectification_matrix": _ros_matrix(3, 3, np.eye(3)),
+            "projection_matrix": _ros_matrix(3, 4, p)})
+        _write_yaml(plane_path(path), {
+            "bench_plane_rvec": [float(v) for v in np.asarray(cal.plane_rvec, float).ravel()],
+            "bench_plane_tvec_mm": [float(v) for v in np.asarray(cal.plane_tvec_mm, float).ravel()],
+            "bench_plane_rms_px": float(cal.plane_rms_px),
+            "bench_board": str(cal.board)},
+            comment=f"# the bench's measurement plane of the camera in {Path(path).name} (continuum-bench)\n")
+        return
     else:
         raise VisionError(f"export format {fmt!r}: choose one of {', '.join(FORMATS)}")
     _write(Path(path), fill)
@@ -142,16 +156,36 @@ def import_calibration(path) -> tuple[Calibration, bool]:
         err = fs.getNode("avg_reprojection_error")
         prms = fs.getNode("bench_plane_rms_px")
         board = fs.getNode("bench_board")
-        cal = Calibration((int(w), int(h)), k, d,
-                          rvec.ravel() if has_plane else np.full(3, np.nan),
-                          tvec.ravel() if has_plane else np.full(3, np.nan),
-                          rms_px=err.real() if not err.empty() else float("nan"),
-                          plane_rms_px=prms.real() if not prms.empty() else float("nan"),
-                          board=board.string() if not board.empty() and board.isString() else "",
-                          views=[f"imported from {path.name}"])
+        plane_rms = prms.real() if not prms.empty() else float("nan")
+        rms = err.real() if not err.empty() else float("nan")
+        board_name = board.string() if not board.empty() and board.isString() else ""
     finally:
         fs.release()
+    if not has_plane and plane_path(path).is_file():  # a ROS camera_info file and its plane
+        rvec, tvec, plane_rms, board_name = _read_plane(plane_path(path))
+        has_plane = True
+    cal = Calibration((int(w), int(h)), k, d,
+                      np.asarray(rvec, float).ravel() if has_plane else np.full(3, np.nan),
+                      np.asarray(tvec, float).ravel() if has_plane else np.full(3, np.nan),
+                      rms_px=rms,
+                      plane_rms_px=plane_rms, board=board_name, views=[f"imported from {path.name}"])
     return cal, has_plane
+
+
+def _read_plane(path: Path) -> tuple[np.ndarray, np.ndarray, float, str]:
+    """The plane file written next to a ROS camera_info file (`plane_path`)."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        rvec = np.asarray(data["bench_plane_rvec"], float).ravel()
+        tvec = np.asarray(data["bench_plane_tvec_mm"], float).ravel()
+        rms = float(data.get("bench_plane_rms_px", float("nan")))
+        board = str(data.get("bench_board", ""))
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise VisionError(f"{path}: not a bench plane file (bench_plane_rvec, bench_plane_tvec_mm: "
+                          f"3 numbers each): {exc}") from None
+    if rvec.size != 3 or tvec.size != 3 or not (np.isfinite(rvec).all() and np.isfinite(tvec).all()):
+        raise VisionError(f"{path}: bench_plane_rvec and bench_plane_tvec_mm must be 3 finite numbers each")
+    return rvec, tvec, rms, board
 
 
 def calibration_summary(cal: Calibration) -> str:

@@ -54,7 +54,8 @@ def register(sub) -> None:
     c.add_argument("--plane", metavar="PLANE_IMAGE", help="view of the board lying in the bending plane")
     c.add_argument("-o", "--output", metavar="CAL.json", help="calibration file to write")
     c.add_argument("--export", nargs=2, metavar=("opencv|ros", "FILE"),
-                   help="also write the calibration as OpenCV FileStorage YAML or ROS camera_info YAML")
+                   help="also write the calibration as OpenCV FileStorage YAML or ROS camera_info YAML "
+                        "(ros: the plane next to it in FILE-STEM.bench_plane.yaml)")
     c.add_argument("--import", dest="import_file", metavar="FILE",
                    help="take the calibration from FILE (bench JSON, OpenCV or ROS YAML) instead of board "
                         "views; a file without the bench's plane needs --plane IMAGE and --board")
@@ -197,6 +198,10 @@ def run_calibrate(args) -> int:
 
         export_calibration(cal, args.export[1], args.export[0])
         print(f"exported ({args.export[0]}) {args.export[1]}")
+        if args.export[0] == "ros":
+            from vision.calibration_io import plane_path
+
+            print(f"the measurement plane (no place in camera_info): {plane_path(args.export[1])}")
     if args.import_file:
         print(f"imported {args.import_file}: image {cal.image_size[0]}x{cal.image_size[1]} px")
         if args.output:

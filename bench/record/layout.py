@@ -72,6 +72,9 @@ def expected_topics(cfg, *, captures_images: bool | None = None) -> dict[str, st
 #: topics any run may write besides its devices' (`expected_topics`): written when a plan captures,
 #: a fault trips, a score is recorded or a simulated plant is mounted
 RUN_TOPICS = ("/capture", "/faults", "/scores", "/truth")
+#: and with a camera: what the vision pipeline writes when its measurement has them (annotation
+#: groups, the measurement tools)
+RUN_CAMERA_TOPICS = ("/camera/annotations", "/shape/measures")
 
 
 def run_topics(cfg) -> dict[str, str]:
@@ -79,7 +82,8 @@ def run_topics(cfg) -> dict[str, str]:
     before the run starts, so a viewer can subscribe to each before its first message)."""
     from bench.record.topics import schema_for_topic
 
-    return {**expected_topics(cfg), **{t: schema_for_topic(t) for t in RUN_TOPICS}}
+    extra = RUN_TOPICS + (RUN_CAMERA_TOPICS if _cfg_parts(cfg)["camera"] else ())
+    return {**expected_topics(cfg), **{t: schema_for_topic(t) for t in extra}}
 
 
 def _series(path: str, label: str, i: int) -> dict:

@@ -12,7 +12,9 @@ then obeys one command per stdin line, answering with one line:
 * ``wait_fault S [DEVICE]`` → wait up to S s for a trip (and, with DEVICE, for a fault of that device
   too); ``FAULT kind device | kind device ...`` or ``NOFAULT``
 * ``wait_rest S``   → wait up to S s until the spring actuator is at rest; ``REST position fault``
-* ``clear``         → clear the faults (RESET_FAULT to the drives), re-home; ``CLEARED``
+* ``clear``         → clear the faults (RESET_FAULT to the drives), re-home; ``CLEARED``. After an
+  escalation that turned the host heartbeat off (it stays off until the rig is reopened,
+  docs/faults.md "After a trip") the rig is closed and opened again first: ``CLEARED reopened``
 * ``quit``          → close the log and exit 0
 """
 
@@ -28,7 +30,7 @@ def main() -> int:
     config, log = sys.argv[1], sys.argv[2]
     rig = open_bench(config, mode="hardware")
     rec = Recorder(log, metadata={"test": "sitl host child"})
-    rig.subscribe(rec.on_rig_event)
+    rig.subscribe(rec.on_rig_event, startup=True)
     act = rig.actuators["spring"]
     try:
         rig.operator.mount("spring")
@@ -39,11 +41,11 @@ def main() -> int:
             if cmd == "move":
                 t = rig.clock.now()
                 act.move_to(float(args[0]), float(args[1]))
-                moving = rig.wait_until(lambda t=t: act.state.t_s > t and act.state.moving, 2.0)
+                moving = rig.wait_until(lambda t=t, a=act: a.state.t_s > t and a.state.moving, 2.0)
                 print("MOVING" if moving else "NOT MOVING", flush=True)
             elif cmd == "wait_fault":
                 try:
-                    rig.wait_until(lambda: bool(rig.faults), float(args[0]))
+                    rig.wait_until(lambda r=rig: bool(r.faults), float(args[0]))
                 except SafetyFault:
                     pass
                 if rig.faults:  # the faults that follow the first one (the drives' own reports)
@@ -63,10 +65,19 @@ def main() -> int:
                     rig_wait(rig, 0.05)
                 print(f"REST {act.state.position_mm:.3f} {act.state.fault}", flush=True)
             elif cmd == "clear":
+                reopened = not rig.host_heartbeat.running
+                if reopened:
+                    rig.close()
+                    rig = open_bench(config, mode="hardware")
+                    rig.subscribe(rec.on_rig_event, startup=True)
+                    act = rig.actuators["spring"]
                 rig.clear_faults()
                 rig_wait(rig, 0.3)
+                for a in rig.actuators.values():  # an ESTOP broadcast latched a fault in every drive
+                    if a.state is not None and a.state.fault and a is not act:
+                        a.reset_fault()
                 home(rig, act)
-                print("CLEARED", flush=True)
+                print("CLEARED reopened" if reopened else "CLEARED", flush=True)
             elif cmd == "quit":
                 break
     finally:

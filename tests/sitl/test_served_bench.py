@@ -140,8 +140,8 @@ def test_a_camera_experiment_measures_markers_in_the_streamed_images(served, tmp
 def test_faults_at_run_time_and_a_stalled_host(served, tmp_path):
     """One scripted host on the hardware path (tests/sitl/host_child.py) and faults injected into the
     served bench while it moves: an overload, a lost STOP (then the escalation stops the drive), a
-    silent node, a cut link, and the host SIGSTOPped longer than the heartbeat timeout — the drive's
-    own watchdog stops it within its watchdog time, and the log says so when the host resumes."""
+    silent node, the host SIGSTOPped longer than the heartbeat timeout — the drive's own watchdog
+    stops it within its watchdog time, and the log says so when the host resumes — and a cut link."""
     log_path = tmp_path / "faults.mcap"
     script = Path(__file__).with_name("host_child.py")
     child = subprocess.Popen([sys.executable, str(script), str(served.config), str(log_path)],
@@ -192,12 +192,6 @@ def test_faults_at_run_time_and_a_stalled_host(served, tmp_path):
         assert "heartbeat tension" in say(f"wait_fault {TIMEOUT_S + 3}", "FAULT")
         time.sleep(1.0)
         say("clear", "CLEARED")
-        # the cable pulled: every node falls silent at once
-        fault("link_cut", duration_s=TIMEOUT_S + 1)
-        out = say(f"wait_fault {TIMEOUT_S + 3}", "FAULT")
-        assert out.startswith("FAULT heartbeat") or out.startswith("FAULT status"), out
-        time.sleep(1.0)
-        say("clear", "CLEARED")
         # the host stalls mid-move (SIGSTOP) longer than the heartbeat timeout and the drives' watchdog
         # (host_timeout_s), both TIMEOUT_S here
         since = len(served.request("events"))
@@ -209,6 +203,14 @@ def test_faults_at_run_time_and_a_stalled_host(served, tmp_path):
         out = say("wait_fault 30 spring", "FAULT", 60)
         assert out.startswith("FAULT host host"), out              # the first fault: the host stalled
         assert "device spring" in out                              # then the drive's COMMAND_TIMEOUT
+        time.sleep(0.5)
+        say("clear", "CLEARED")
+        # the cable pulled: every node falls silent at once. Last: the stop confirmation hears nothing
+        # from the drives, escalates to the host heartbeat off, and that stays off until the rig is
+        # reopened (docs/faults.md "After a trip")
+        fault("link_cut", duration_s=TIMEOUT_S + 1)
+        out = say(f"wait_fault {TIMEOUT_S + 3}", "FAULT")
+        assert out.startswith("FAULT heartbeat") or out.startswith("FAULT status"), out
         child.communicate("quit\n", timeout=60)
     finally:
         if child.poll() is None:

@@ -181,6 +181,39 @@ def test_export_import_round_trip(calibration, tmp_path, fmt):
     fs.release()
 
 
+def test_the_ros_file_is_plain_camera_info_that_pyyaml_loads(calibration, tmp_path):
+    """Python ROS tooling loads camera_info with PyYAML (camera_info_manager_py: yaml.safe_load, then
+    CameraInfo's fields): the file is plain YAML with exactly camera_info's keys and no OpenCV tags;
+    the bench's plane is in NAME.bench_plane.yaml next to it, and the import reads it from there."""
+    import yaml
+
+    from vision.calibration_io import export_calibration, import_calibration, plane_path
+
+    path = tmp_path / "camera_info.yaml"
+    export_calibration(calibration, path, "ros")
+    info = yaml.safe_load(path.read_text())
+    assert set(info) == {"image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+                         "distortion_coefficients", "rectification_matrix", "projection_matrix"}
+    assert (info["image_width"], info["image_height"]) == tuple(calibration.image_size)
+    cm = info["camera_matrix"]
+    k = np.reshape(cm["data"], (cm["rows"], cm["cols"]))
+    np.testing.assert_array_equal(k, calibration.camera_matrix)
+    matrices = ("camera_matrix", "distortion_coefficients", "rectification_matrix", "projection_matrix")
+    assert all(isinstance(v, float) for m in matrices for v in info[m]["data"])
+    np.testing.assert_array_equal(info["distortion_coefficients"]["data"], calibration.dist_coeffs)
+    assert len(info["projection_matrix"]["data"]) == 12 and info["distortion_model"] == "plumb_bob"
+    plane = yaml.safe_load(plane_path(path).read_text())
+    np.testing.assert_array_equal(plane["bench_plane_tvec_mm"], calibration.plane_tvec_mm)
+    back, has_plane = import_calibration(path)
+    assert has_plane
+    np.testing.assert_array_equal(back.plane_rvec, calibration.plane_rvec)
+    np.testing.assert_array_equal(back.camera_matrix, calibration.camera_matrix)
+    # without its plane file it is a camera_info like any other tool's: the plane must be given
+    plane_path(path).unlink()
+    back, has_plane = import_calibration(path)
+    assert not has_plane and np.isnan(back.plane_tvec_mm).all()
+
+
 def test_import_of_a_foreign_ros_file_needs_the_plane(tmp_path, board_files, calibration):
     from bench.cli import main
 
