@@ -18,12 +18,13 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -q -e '.[test,dev,live,dask,genicam]'
 	touch $(STAMP)
 
-# The stock Foxglove WebSocket client the live-view tests run (pinned by its lockfile; ~1 s, 1 MB).
-# Without Node/npm on the machine it is skipped here and its test says so.
+# The stock clients the tests run: the Foxglove WebSocket client (live view) and the TypeScript MCAP
+# readers of Foxglove/Lichtblick (logs), pinned by the lockfile (~10 s, 20 MB).
+# Without Node/npm on the machine it is skipped here and their tests say so.
 $(NODE_STAMP): $(NODE_CLIENT)/package-lock.json
 	@if command -v npm >/dev/null 2>&1; then \
 		npm ci --prefix $(NODE_CLIENT) --no-audit --no-fund --loglevel=error && touch $(NODE_STAMP); \
-	else echo "npm not found: the stock Foxglove client test will be skipped"; fi
+	else echo "npm not found: the stock Foxglove client and MCAP reader tests will be skipped"; fi
 
 test: $(STAMP) $(NODE_STAMP)
 	$(BIN)/python -m pytest -q -n 2

@@ -14,6 +14,7 @@ import json
 import shutil
 import struct
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -30,6 +31,9 @@ from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
 from bench.live.server import LiveServer, parse_address  # noqa: E402
 from bench.live.session import live_recorder_factory  # noqa: E402
 from bench.running.runner import run_experiment  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from stock_readers import assert_stock_reads  # noqa: E402
 
 EXPERIMENT = "notched-shape"  # camera (protobuf), tension, drive: the cheapest run with every kind
 NODE_CLIENT = Path(__file__).resolve().parent / "node"
@@ -562,3 +566,13 @@ def test_bench_view_unpaced_stops_waiting_for_a_client_that_stopped_reading(tmp_
     slow = next(c for c in stats.clients if c.stalled)
     assert slow.lost > 0 and slow.delivered + slow.lost == slow.expected
     assert f"{slow.lost} lost" in stats.summary()
+
+
+def test_the_runs_log_reads_in_the_stock_mcap_stack(runs):
+    """The log Foxglove/Lichtblick open: @mcap/core reads it indexed and streamed (CRCs checked) as the
+    official Python reader does, byte for byte per topic; every protobuf message decodes with the
+    schema as @mcap/support loads it, every JSON message is valid against its channel's jsonschema."""
+    stock = assert_stock_reads(runs[1].log_path)
+    assert {"/camera/image", "/camera/calibration", "/camera/annotations", "/tension"} <= set(stock["topics"])
+    assert stock["topics"]["/camera/image"]["messageEncoding"] == "protobuf"
+    assert {"bench.dbc", "layout.json"} <= set(stock["attachments"])

@@ -20,7 +20,9 @@ import pytest
 from bench.record import open_log
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "live"))
 from sitl_helpers import TIMEOUT_S, Served, WireListener, bench_cmd, sitl_config  # noqa: E402
+from stock_readers import assert_stock_reads  # noqa: E402
 
 pytestmark = pytest.mark.timeout(600)  # real time: a run takes as long as it takes on the bench
 
@@ -93,6 +95,8 @@ def test_spring_calibration_runs_on_the_hardware_path_against_the_served_bench(s
     assert {fid for _, fid, _ in tx} >= {0x77F, 0x208} and not {fid for _, fid, _ in rx} & {0x77F, 0x208}
     status = served.request("status")
     assert status["fixture"] == "spring" and status["buses"]["can0"]["received"] > 0
+    # a log from the wire opens in the stock MCAP stack (the TypeScript reader Foxglove/Lichtblick use)
+    assert_stock_reads(out / "spring-calibration.mcap")
 
 
 def test_the_verdict_is_the_simulations_within_noise(spring_run, tmp_path):

@@ -13,7 +13,9 @@ import pytest
 from bench.record import open_log
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "live"))
 from sitl_helpers import SITL_CANOPEN, Served, bench_cmd, sitl_config  # noqa: E402
+from stock_readers import assert_stock_reads  # noqa: E402
 
 pytestmark = pytest.mark.timeout(600)  # real time
 
@@ -44,3 +46,5 @@ def test_spring_calibration_on_cia402_drives_across_processes(served, tmp_path):
     assert any(0x200 <= fid < 0x580 for fid in tx)        # the host's RPDOs / commands
     # the host's start-up configuration (NMT, SDO writes and reads) reached the emulated nodes
     assert served.request("status")["frames_from_host"] > 100
+    # and the log opens in the stock MCAP stack (the TypeScript reader Foxglove/Lichtblick use)
+    assert_stock_reads(tmp_path / "spring-calibration.mcap")
