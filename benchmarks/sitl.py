@@ -42,9 +42,9 @@ import can  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bench.sitl.addresses import free_port, private_copy, set_key  # noqa: E402
+from bench.sitl.process import ServeError, ServeProcess  # noqa: E402
 
 REPO = Path(_HERE).parent
-BENCH = str(Path(sys.executable).with_name("bench"))
 
 ECHO = r"""
 import sys, can
@@ -125,22 +125,10 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="bench-sitl-"))
     cfg = config(tmp)
     rtt = transport_round_trip(f"239.74.{os.getpid() % 250 + 1}.251", free_port(socket.SOCK_DGRAM))
-    served = subprocess.Popen([BENCH, "sim", "serve", "--config", str(cfg)], stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
-    lines: list[str] = []
-
-    def read() -> None:
-        assert served.stdout is not None
-        for line in served.stdout:
-            lines.append(line.rstrip())
-
-    threading.Thread(target=read, daemon=True).start()
-    end = time.monotonic() + 300
-    while "ready" not in lines and time.monotonic() < end and served.poll() is None:
-        time.sleep(0.1)
-    if "ready" not in lines:
-        print("\n".join(lines[-20:]))
-        served.kill()
+    try:
+        served = ServeProcess(cfg, ready_s=300)
+    except ServeError as exc:
+        print(exc)
         return 1
     try:
         time.sleep(1.0)
@@ -181,7 +169,6 @@ def main() -> int:
         rig.wait_until(lambda: act.state.t_s > t_home and (act.state.moving or not act.state.homed), 2.0)
         rig.wait_until(lambda: act.state.homed and not act.state.moving, 60.0)
         from drivers.camera import OpenCVBackend
-        from drivers.operator import request
 
         camera = OpenCVBackend(bench_cfg.camera.source)
         cam_frames = [0]
@@ -216,16 +203,12 @@ def main() -> int:
         served_cpu = (proc_cpu_s(served.pid) - h0) / wall
         host_cpu = (time.process_time() - s0) / wall
         lost = sum(s.dropped for s in rig.force_sensors.values()) - lost0
-        served_cam = request(rig.config.operator.host, rig.config.operator.port, {"op": "status"})
+        served_cam = served.request("status")
         camera.close()
         rec.close()
         rig.close()
     finally:
-        served.terminate()
-        try:
-            served.wait(20)
-        except subprocess.TimeoutExpired:
-            served.kill()
+        served.stop(20)
 
     def periods(fid: int) -> list[float]:
         return list(np.diff(sorted(frames.get(fid, []))))

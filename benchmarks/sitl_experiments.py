@@ -24,7 +24,6 @@ import re
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -34,9 +33,9 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
 from mcap.reader import make_reader  # noqa: E402
 
 from bench.sitl.addresses import private_copy, set_key  # noqa: E402
+from bench.sitl.process import BENCH, ServeError, ServeProcess  # noqa: E402
 
 REPO = Path(_HERE).parent
-BENCH = str(Path(sys.executable).with_name("bench"))
 #: the experiment whose plan moves the in-process simulated camera (SIM_CAMERA): the served camera
 #: is the config's (docs/sitl.md "Known limits")
 NEEDS_ITS_OWN_CAMERA = {"notched-shape"}
@@ -83,22 +82,10 @@ def main() -> int:
     names = args.only or experiments()
     tmp = Path(tempfile.mkdtemp(prefix="bench-sitl-exp-"))
     cfg = config(tmp, args.timeout_s)
-    served = subprocess.Popen([BENCH, "sim", "serve", "--config", str(cfg)], stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
-    lines: list[str] = []
-
-    def read() -> None:
-        assert served.stdout is not None
-        for line in served.stdout:
-            lines.append(line.rstrip())
-
-    threading.Thread(target=read, daemon=True).start()
-    end = time.monotonic() + 300
-    while "ready" not in lines and time.monotonic() < end and served.poll() is None:
-        time.sleep(0.1)
-    if "ready" not in lines:
-        print("\n".join(lines[-20:]))
-        served.kill()
+    try:
+        served = ServeProcess(cfg, ready_s=300)
+    except ServeError as exc:
+        print(exc)
         return 1
     rows, same = [], 0
     try:
@@ -124,11 +111,7 @@ def main() -> int:
                   + ("  [its plan moves the simulated camera: see docs/sitl.md]"
                      if name in NEEDS_ITS_OWN_CAMERA else ""), flush=True)
     finally:
-        served.terminate()
-        try:
-            served.wait(20)
-        except subprocess.TimeoutExpired:
-            served.kill()
+        served.stop(20)
     print(f"same overall verdict served vs --sim: {same} of {len(rows)} experiments "
           f"(timeouts {'as shipped' if args.timeout_s is None else f'{args.timeout_s:g} s'}; logs in {tmp})")
     return 0

@@ -9,24 +9,21 @@ cross-talk; every child process is ended by the fixture that started it.
 from __future__ import annotations
 
 import os
-import queue
 import re
 import signal
 import subprocess
-import sys
 import threading
-import time
 from pathlib import Path
 
 import can
 import pytest
 
 from bench.sitl.addresses import private_copy, set_key
+from bench.sitl.process import BENCH, ServeError, ServeProcess
 
 REPO = Path(__file__).resolve().parents[2]
 SITL = REPO / "drivers" / "bench.sitl.toml"
 SITL_CANOPEN = REPO / "drivers" / "bench.cia402.sitl.toml"
-BENCH = str(Path(sys.executable).with_name("bench"))
 
 
 #: timeouts of the test configs: the served bench and the host share the machine with other test
@@ -58,56 +55,15 @@ def sitl_config(tmp: Path, base: Path = SITL, *, heartbeat_timeout_s: float = TI
     return private_copy(base, tmp, text + extra)
 
 
-class Served:
-    """`bench sim serve --config CONFIG` as a child process (ended by `stop`)."""
-
-    def __init__(self, config: Path, *args: str, ready_s: float = 180.0):
-        self.config = config
-        self.lines: list[str] = []
-        self._q: queue.Queue = queue.Queue()
-        self.proc = subprocess.Popen([BENCH, "sim", "serve", "--config", str(config), *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        threading.Thread(target=self._read, daemon=True).start()
-        self.wait_for("ready", ready_s)
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-            self._q.put(line)
-        self._q.put(None)
+class Served(ServeProcess):
+    """`bench sim serve --config CONFIG` as a child process (ended by `stop`); a test fails with its
+    output when it does not come up."""
 
     def wait_for(self, text: str, timeout_s: float) -> str:
-        end = time.monotonic() + timeout_s
-        while True:
-            try:
-                line = self._q.get(timeout=max(0.0, end - time.monotonic()))
-            except queue.Empty:
-                self.stop()
-                pytest.fail(f"`bench sim serve` did not say {text!r} within {timeout_s:g} s:\n" +
-                            "\n".join(self.lines[-30:]))
-            if line is None:
-                pytest.fail(f"`bench sim serve` ended (code {self.proc.wait()}) before {text!r}:\n" +
-                            "\n".join(self.lines[-30:]))
-            if text in line:
-                return line
-
-    def request(self, op: str, **fields):
-        from drivers.config import load_config
-        from drivers.operator import request
-
-        ch = load_config(self.config).operator
-        return request(ch.host, ch.port, {"op": op, **fields}, timeout_s=30.0)
-
-    def stop(self, timeout_s: float = 15.0) -> int | None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                return self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        return self.proc.returncode
+        try:
+            return super().wait_for(text, timeout_s)
+        except ServeError as exc:
+            pytest.fail(str(exc))
 
 
 def bench_cmd(*args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess:
