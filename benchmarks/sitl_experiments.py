@@ -7,7 +7,9 @@ MAVLink over UDP, the MJPEG camera, the operator steps through the control chann
 `bench run NAME --sim --config C` (the in-process simulated bench, virtual time: the baseline).
 Printed per experiment: the verdict of each, the measurements whose verdicts differ, the headline
 value both ways, the wall time of the served run and its ratio to the log's span (real time runs at
-1x: the ratio is the host's overhead), and the same-run baseline's wall time.
+1x: the ratio is the host's overhead), and the same-run baseline's wall time. After a served run
+that faulted the drives' latched faults are reset (`bench devices --reset-faults`), as an operator
+would before the next run.
 
     python benchmarks/sitl_experiments.py [--only NAME ...] [--timeout-s 0.5]
 
@@ -103,6 +105,9 @@ def main() -> int:
                 diff = [f"{n} {mh[n]['verdict']}/{ms[n]['verdict']}" for n in sorted(mh.keys() & ms.keys())
                         if mh[n]["verdict"] != ms[n]["verdict"]]
             same += v_h == v_s
+            if not hw or hw["verdict"] == "fault":  # as the operator would: the drives' latched faults reset
+                subprocess.run([BENCH, "devices", "--config", str(cfg), "--reset-faults", "--listen-s", "1"],
+                               capture_output=True, text=True)
             rows.append((name, v_h, v_s, wall_h, span, wall_s, diff, "" if hw else tail))
             print(f"{name:20s} served {v_h:9s} sim {v_s:9s} served run {wall_h:6.1f} s wall for "
                   f"{span:6.1f} s of log (x{wall_h / span:.2f}); --sim {wall_s:5.1f} s wall"

@@ -32,7 +32,11 @@ from drivers.stop_confirm import Drive, Stage
 FAULT_HINTS = {
     "COMMAND_TIMEOUT": "the drive stopped itself because the host's HEARTBEAT (0x700 + [bench] host_node) "
                        "was missing longer than its watchdog timeout (bus link cut, or the host stalled); "
-                       "check the link, then reset_fault() before moving again",
+                       "check the link, then reset the fault (reset_fault(), or `bench devices --config "
+                       "FILE --reset-faults`) before moving again",
+    "ESTOP": "latched by an ESTOP frame (the e-stop, or the host's stop escalation after a drive it could "
+             "not see stop: docs/faults.md); release the e-stop, then reset the drives' faults "
+             "(`bench devices --config FILE --reset-faults`)",
     "FOLLOWING_ERROR": "the motor lost steps: a stall (the axial load exceeded the drive's force capacity, "
                        "[actuators.NAME] max_force_n) or a jammed screw; remove the load, then "
                        "reset_fault() and home again",

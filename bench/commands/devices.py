@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 from bench.backends.compose import add_rig_arguments, open_rig_from_args
 from common.errors import SafetyFault
@@ -17,12 +18,45 @@ def register(sub) -> None:
         description="Open the bench (hardware config or --sim), listen for a moment and list every "
                     "configured device: name, kind, bus, node, state, last value, age, heartbeat and "
                     "error counters, then the counters of every bus. Exits 1 when a device faulted, "
-                    "a configured device never answered, or the camera's calibration file is missing.")
+                    "a configured device never answered, or the camera's calibration file is missing. "
+                    "--reset-faults: a drive that still reports a latched fault (an ESTOP, a watchdog "
+                    "stop of an earlier run) gets its fault reset, once the cause is fixed.")
     add_rig_arguments(p)
     p.add_argument("--listen-s", type=positive, default=0.5, metavar="S",
                    help="how long to listen before listing (default 0.5 s)")
     p.add_argument("--json", action="store_true", help="print one JSON document instead of a table")
+    p.add_argument("--reset-faults", action="store_true",
+                   help="reset the latched fault of every drive that reports one (RESET_FAULT; CiA 402: "
+                        "FAULT RESET), then listen again and list; fix the cause first")
     p.set_defaults(func=run)
+
+
+def reset_faults(rig, listen_s: float) -> SafetyFault | None:
+    """The fault reset of every drive that reports a latched fault, then `listen_s` more of listening
+    with the safety layer cleared: the fault that remains (None: every drive is clear). The statuses
+    the drives sent before they took the reset still carry the fault: the safety layer is cleared
+    until each drive reported without it (at most 2 s)."""
+    latched = [a for a in rig.actuators.values() if a.state is not None and a.state.fault]
+    rig.clear_faults()
+    t = rig.clock.now()
+    for act in latched:
+        print(f"{act.name}: reports fault {act.fault_name}: fault reset", file=sys.stderr)
+        act.reset_fault()
+    if not latched:
+        print("no drive reports a fault", file=sys.stderr)
+    for _ in range(100):
+        if all(a.state.t_s > t and not a.state.fault for a in latched) or rig.clock.now() > t + 2.0:
+            break
+        try:
+            rig.wait(0.02)
+        except SafetyFault:
+            rig.clear_faults()
+    rig.clear_faults()
+    try:
+        rig.wait(listen_s)
+    except SafetyFault as exc:
+        return exc
+    return None
 
 
 def _fmt_age(age):
@@ -39,6 +73,8 @@ def run(args) -> int:
             rig.wait(args.listen_s)
         except SafetyFault as exc:
             fault = exc
+        if args.reset_faults:
+            fault = reset_faults(rig, args.listen_s)
         rows = rig.devices()
         buses = rig.bus_stats()
         faults = [f.as_dict() for f in rig.faults]

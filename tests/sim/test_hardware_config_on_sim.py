@@ -64,3 +64,20 @@ def test_run_on_a_hardware_config_records_the_substitution(tmp_path):
     events = [m.data for m in log.messages("/events") if m.data.get("kind") == "note"]
     assert [e["text"] for e in events] == [f"simulation: {notes[0]}"]
     assert not log.metadata["calibration"] or "camera-cal.json" not in str(log.metadata["calibration"])
+
+
+def test_bench_devices_resets_the_faults_the_drives_latched(tmp_path, capsys):
+    """An ESTOP frame latches ESTOP in every drive (as the host's stop escalation does); the next run
+    would fault at its start. `bench devices` says so (exit 1); `--reset-faults` resets each drive
+    that reports a latched fault and lists them clear (exit 0)."""
+    from drivers.config import DRIVERS_DIR
+
+    cfg = tmp_path / "estop.toml"
+    cfg.write_text((DRIVERS_DIR / "bench.sim.toml").read_text()
+                   + '\n[[sim.faults]]\nkind = "estop"\nat_s = 0.05\ncount = 1\n')
+    assert main(["devices", "--sim", "--sim-config", str(cfg)]) == 1
+    assert "fault ESTOP" in capsys.readouterr().out
+    assert main(["devices", "--sim", "--sim-config", str(cfg), "--reset-faults"]) == 0
+    cap = capsys.readouterr()
+    assert "rod_1: reports fault ESTOP: fault reset" in cap.err
+    assert "FAULT" not in cap.out and "ESTOP" not in cap.out
