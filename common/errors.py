@@ -9,6 +9,7 @@ traceback::
     ├── LimitError (also a ValueError)    a command or plan step would exceed a travel/speed/load limit
     ├── ProtocolError                     a frame or message on a device link is malformed
     ├── SafetyFault (exit 3)              the safety layer stopped the motion (`kind`: a `SafetyKind`)
+    │   └── NoAnswer (exit 4)             a device never answered: nothing moved
     ├── RecordingError                    a log could not be written or read
     ├── OutputError                       an output location cannot be written / would overwrite a run
     ├── CameraError                       a camera frame could not be read
@@ -21,8 +22,9 @@ from __future__ import annotations
 
 from enum import StrEnum
 
-__all__ = ["BenchError", "CameraError", "ConfigError", "LimitError", "OutputError", "ProtocolError",
-           "RecordingError", "RunAborted", "RunTerminated", "SafetyFault", "SafetyKind", "VisionError"]
+__all__ = ["BenchError", "CameraError", "ConfigError", "LimitError", "NoAnswer", "OutputError",
+           "ProtocolError", "RecordingError", "RunAborted", "RunTerminated", "SafetyFault", "SafetyKind",
+           "VisionError"]
 
 
 class BenchError(Exception):
@@ -96,6 +98,13 @@ class SafetyFault(BenchError):
     def as_dict(self) -> dict:
         """What ``/faults`` records: kind (its string), device, t_s, message."""
         return {"kind": self.kind.value, "device": self.device, "t_s": self.t_s, "message": str(self)}
+
+
+class NoAnswer(SafetyFault):
+    """A device did not answer before anything moved (a silent bus, a drive without power): exit 4,
+    not a safety stop (bench/exit_codes.py)."""
+
+    exit_code = 4
 
 
 class RecordingError(BenchError):

@@ -30,9 +30,10 @@ __all__ = ["OperatorChannel", "OperatorError", "request"]
 
 
 class OperatorError(BenchError):
-    """The operator channel did not do the step (unreachable, refused, or it failed)."""
+    """The operator channel did not do the step (unreachable, refused, or it failed): like a device
+    that did not answer (bench/exit_codes.py NO_ANSWER)."""
 
-    exit_code = 1
+    exit_code = 4
 
 
 def request(host: str, port: int, message: dict[str, Any], *, timeout_s: float = 10.0) -> Any:

@@ -1,20 +1,21 @@
 """Camera calibration files of other tools: OpenCV FileStorage YAML and ROS camera_info YAML.
 
-* OpenCV (the layout of OpenCV's calibration sample), written and read with `cv2.FileStorage`:
-  ``image_width``, ``image_height``, ``camera_matrix`` and ``distortion_coefficients``
-  (``!!opencv-matrix``), ``avg_reprojection_error``, and the bench's measurement plane as extra
-  keys (``bench_plane_rvec``, ``bench_plane_tvec_mm``, ``bench_plane_rms_px``, ``bench_board``)
-  that OpenCV programs ignore;
-* ROS ``camera_info`` (the layout camera_calibration_parsers writes and Python ROS tooling loads
-  with ``yaml.safe_load``): plain YAML 1.1, no directive and no tags, only the camera_info keys
-  (``image_width``, ``image_height``, ``camera_name``, ``camera_matrix`` / ``distortion_coefficients``
-  / ``rectification_matrix`` / ``projection_matrix`` as ``{rows, cols, data}``,
-  ``distortion_model: plumb_bob``). The plane has no place in camera_info: it goes to a file of its
-  own next to it, ``NAME.bench_plane.yaml`` (plain lists, `plane_path`), which the import reads when
-  it is there.
+Both are written and read with OpenCV's `cv2.FileStorage` (YAML), temporary file + rename:
 
-Every file is written to a temporary name and renamed. A file without the plane (made by another
-tool) imports with ``plane=None``: set the plane from a view of the board
+* OpenCV (the layout of OpenCV's calibration sample): ``image_width``, ``image_height``,
+  ``camera_matrix`` and ``distortion_coefficients`` (``!!opencv-matrix``),
+  ``avg_reprojection_error``;
+* ROS ``camera_info`` (camera_calibration_parsers): ``image_width``, ``image_height``,
+  ``camera_name``, ``camera_matrix`` / ``distortion_coefficients`` / ``rectification_matrix`` /
+  ``projection_matrix`` as ``{rows, cols, data}``, ``distortion_model: plumb_bob``.
+
+The bench's measurement plane (the board pose in the bending plane) has no place in either
+format. The OpenCV file carries it as extra keys (``bench_plane_rvec``, ``bench_plane_tvec_mm``) that
+other tools ignore. The ROS file stays plain camera_info — written as text, as
+camera_calibration_parsers writes it, so any YAML loader (PyYAML's ``safe_load`` included) reads it
+— and the plane goes into a file of its own beside it, ``NAME.bench-plane.yaml`` (plain numbers and
+lists; `ros_plane_path`), which the import reads when it is there. A file without a plane (made by
+another tool) imports with ``plane=None``: set the plane from a view of the board
 (`vision.calibration.set_plane`) before measuring.
 """
 
@@ -25,10 +26,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from common.errors import VisionError
-from common.files import atomic_write
+from common.files import atomic_write, write_text_atomic
 from vision.calibration import Calibration
 
 FORMATS = ("opencv", "ros")
@@ -43,29 +43,56 @@ def _write(path: Path, fill) -> None:
         fs.release()
 
 
+def ros_plane_path(path) -> Path:
+    """The plane file beside a ROS camera_info export: ``cam.yaml`` → ``cam.bench-plane.yaml``."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}.bench-plane.yaml")
+
+
+def _num(v: float) -> str:
+    """A float as YAML 1.1 reads it back as a float: PyYAML's resolver wants a '.' in the mantissa
+    (``1e-05`` would load as the string '1e-05'), so ``repr``'s ``1e-05`` is written ``1.0e-05``."""
+    v = float(v)
+    if not np.isfinite(v):
+        return ".nan" if np.isnan(v) else (".inf" if v > 0 else "-.inf")
+    text = repr(v)
+    mantissa, e, exponent = text.partition("e")
+    return f"{mantissa}.0e{exponent}" if e and "." not in mantissa else text
+
+
+def _flow(values) -> str:
+    return "[" + ", ".join(_num(v) for v in np.asarray(values, float).ravel()) + "]"
+
+
+def _ros_text(cal: Calibration, camera_name: str) -> str:
+    """camera_info YAML as camera_calibration_parsers writes it: plain maps, numbers and lists."""
+    k = np.asarray(cal.camera_matrix, float)
+    d = np.asarray(cal.dist_coeffs, float).ravel()
+    w, h = (int(v) for v in cal.image_size)
+    p = np.hstack([k, np.zeros((3, 1))])
+
+    def matrix(name, rows, cols, data):
+        return f"{name}:\n  rows: {rows}\n  cols: {cols}\n  data: {_flow(data)}\n"
+
+    return (f"image_width: {w}\nimage_height: {h}\ncamera_name: {json.dumps(camera_name)}\n"
+            + matrix("camera_matrix", 3, 3, k) + "distortion_model: plumb_bob\n"
+            + matrix("distortion_coefficients", 1, d.size, d)
+            + matrix("rectification_matrix", 3, 3, np.eye(3))
+            + matrix("projection_matrix", 3, 4, p))
+
+
+def _plane_text(cal: Calibration, ros_name: str) -> str:
+    return (f"# the continuum-bench measurement plane of the camera_info {ros_name} (the board pose in the "
+            "bending plane;\n# `bench vision calibrate --import` reads it with that file)\n"
+            f"bench_plane_rvec: {_flow(cal.plane_rvec)}\nbench_plane_tvec_mm: {_flow(cal.plane_tvec_mm)}\n"
+            f"bench_plane_rms_px: {_num(cal.plane_rms_px)}\nbench_board: {json.dumps(cal.board)}\n")
+
+
 def _plane(fs, cal: Calibration) -> None:
     fs.write("bench_plane_rvec", np.asarray(cal.plane_rvec, float).reshape(3, 1))
     fs.write("bench_plane_tvec_mm", np.asarray(cal.plane_tvec_mm, float).reshape(3, 1))
     fs.write("bench_plane_rms_px", float(cal.plane_rms_px))
     fs.write("bench_board", cal.board)
-
-
-def plane_path(path) -> Path:
-    """Where the measurement plane of the ROS camera_info file `path` goes: ``NAME.bench_plane.yaml``."""
-    path = Path(path)
-    return path.with_name(f"{path.stem}.bench_plane.yaml")
-
-
-def _ros_matrix(rows: int, cols: int, data) -> dict:
-    return {"rows": rows, "cols": cols, "data": [float(v) for v in np.asarray(data, float).ravel()]}
-
-
-def _write_yaml(path: Path, data: dict, comment: str = "") -> None:
-    """Plain YAML with PyYAML's safe dumper (what ROS Python tooling reads back with safe_load;
-    floats always carry a '.', so 1e-05 does not come back as a string)."""
-    text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=1000)
-    with atomic_write(path) as tmp:  # a finished file or none
-        Path(tmp).write_text(comment + text, encoding="utf-8")
 
 
 def export_calibration(cal: Calibration, path, fmt: str, camera_name: str = "bench_camera") -> None:
@@ -81,21 +108,10 @@ def export_calibration(cal: Calibration, path, fmt: str, camera_name: str = "ben
             fs.write("distortion_coefficients", d.reshape(1, -1))
             fs.write("avg_reprojection_error", float(cal.rms_px))
             _plane(fs, cal)
-    elif fmt == "ros":
-        p = np.hstack([k, np.zeros((3, 1))])
-        _write_yaml(Path(path), {
-            "image_width": w, "image_height": h, "camera_name": str(camera_name),
-            "camera_matrix": _ros_matrix(3, 3, k),
-            "distortion_model": "plumb_bob",
-            "distortion_coefficients": _ros_matrix(1, len(d), d),
-            "rectification_matrix": _ros_matrix(3, 3, np.eye(3)),
-            "projection_matrix": _ros_matrix(3, 4, p)})
-        _write_yaml(plane_path(path), {
-            "bench_plane_rvec": [float(v) for v in np.asarray(cal.plane_rvec, float).ravel()],
-            "bench_plane_tvec_mm": [float(v) for v in np.asarray(cal.plane_tvec_mm, float).ravel()],
-            "bench_plane_rms_px": float(cal.plane_rms_px),
-            "bench_board": str(cal.board)},
-            comment=f"# the bench's measurement plane of the camera in {Path(path).name} (continuum-bench)\n")
+    elif fmt == "ros":   # plain camera_info; the plane in a file of its own beside it
+        path = Path(path)
+        write_text_atomic(ros_plane_path(path), _plane_text(cal, path.name))
+        write_text_atomic(path, _ros_text(cal, camera_name))
         return
     else:
         raise VisionError(f"export format {fmt!r}: choose one of {', '.join(FORMATS)}")
@@ -106,6 +122,8 @@ def _matrix(fs, name: str, path) -> np.ndarray | None:
     node = fs.getNode(name)
     if node.empty() or node.isNone():
         return None
+    if node.isSeq():  # a plain list
+        return np.asarray([node.at(i).real() for i in range(node.size())], float)
     if node.isMap():  # ROS {rows, cols, data}
         rows, cols = int(node.getNode("rows").real()), int(node.getNode("cols").real())
         data = node.getNode("data")
@@ -151,41 +169,28 @@ def import_calibration(path) -> tuple[Calibration, bool]:
             raise VisionError(f"{path}: camera_matrix must be 3x3 and distortion_coefficients 4 or 5 finite "
                               "values")
         d = np.concatenate([d, np.zeros(5 - d.size)])
-        rvec, tvec = _matrix(fs, "bench_plane_rvec", path), _matrix(fs, "bench_plane_tvec_mm", path)
+        plane_fs, src = fs, path
+        side = ros_plane_path(path)
+        if fs.getNode("bench_plane_rvec").empty() and side.is_file():   # a ROS export's plane file
+            plane_fs = cv2.FileStorage(str(side), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_FORMAT_YAML)
+            src = side
+        rvec, tvec = _matrix(plane_fs, "bench_plane_rvec", src), _matrix(plane_fs, "bench_plane_tvec_mm", src)
         has_plane = rvec is not None and tvec is not None and rvec.size == 3 and tvec.size == 3
         err = fs.getNode("avg_reprojection_error")
-        prms = fs.getNode("bench_plane_rms_px")
-        board = fs.getNode("bench_board")
-        plane_rms = prms.real() if not prms.empty() else float("nan")
-        rms = err.real() if not err.empty() else float("nan")
-        board_name = board.string() if not board.empty() and board.isString() else ""
+        prms = plane_fs.getNode("bench_plane_rms_px")
+        board = plane_fs.getNode("bench_board")
+        cal = Calibration((int(w), int(h)), k, d,
+                          rvec.ravel() if has_plane else np.full(3, np.nan),
+                          tvec.ravel() if has_plane else np.full(3, np.nan),
+                          rms_px=err.real() if not err.empty() else float("nan"),
+                          plane_rms_px=prms.real() if not prms.empty() else float("nan"),
+                          board=board.string() if not board.empty() and board.isString() else "",
+                          views=[f"imported from {path.name}"])
+        if plane_fs is not fs:
+            plane_fs.release()
     finally:
         fs.release()
-    if not has_plane and plane_path(path).is_file():  # a ROS camera_info file and its plane
-        rvec, tvec, plane_rms, board_name = _read_plane(plane_path(path))
-        has_plane = True
-    cal = Calibration((int(w), int(h)), k, d,
-                      np.asarray(rvec, float).ravel() if has_plane else np.full(3, np.nan),
-                      np.asarray(tvec, float).ravel() if has_plane else np.full(3, np.nan),
-                      rms_px=rms,
-                      plane_rms_px=plane_rms, board=board_name, views=[f"imported from {path.name}"])
     return cal, has_plane
-
-
-def _read_plane(path: Path) -> tuple[np.ndarray, np.ndarray, float, str]:
-    """The plane file written next to a ROS camera_info file (`plane_path`)."""
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        rvec = np.asarray(data["bench_plane_rvec"], float).ravel()
-        tvec = np.asarray(data["bench_plane_tvec_mm"], float).ravel()
-        rms = float(data.get("bench_plane_rms_px", float("nan")))
-        board = str(data.get("bench_board", ""))
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise VisionError(f"{path}: not a bench plane file (bench_plane_rvec, bench_plane_tvec_mm: "
-                          f"3 numbers each): {exc}") from None
-    if rvec.size != 3 or tvec.size != 3 or not (np.isfinite(rvec).all() and np.isfinite(tvec).all()):
-        raise VisionError(f"{path}: bench_plane_rvec and bench_plane_tvec_mm must be 3 finite numbers each")
-    return rvec, tvec, rms, board
 
 
 def calibration_summary(cal: Calibration) -> str:

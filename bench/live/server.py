@@ -83,6 +83,8 @@ class LiveStats:
     #: per client that subscribed: what it was sent and what it lost
     clients: list[ClientStats] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
+    #: a viewer subscribed to at least one channel (else nothing reached anyone: said so)
+    viewed: bool = False
 
     @property
     def slow_clients(self) -> list[str]:
@@ -95,6 +97,9 @@ class LiveStats:
         return self.dropped + self.unadvertised + sum(c.lost for c in self.clients)
 
     def summary(self) -> str:
+        if not self.viewed and not self.errors:
+            return (f"live view: no viewer subscribed, so none of the {self.offered} messages reached one. "
+                    "The recording is complete either way.")
         s = (f"live view: {self.sent} of {self.offered} messages served, {self.dropped} dropped "
              f"(live queue full)")
         if self.unadvertised:
@@ -325,6 +330,7 @@ class LiveServer:
             self.gateway.close(grace_s=max(0.0, end - time.monotonic()))
             self.stats.clients = self.gateway.clients()
             self._sdk_log.removeHandler(self._log_handler)
+            self.stats.viewed = self._listener.subscribed.is_set()
         return self.stats
 
     def __enter__(self) -> LiveServer:

@@ -24,7 +24,8 @@ def test_example_config_opens_on_the_sim_with_emulated_imu_and_camera():
         notes = rig.sim.notes
         assert len(notes) == 2
         assert "/dev/ttyACM0" in notes[0] and "MAVLink IMU emulator" in notes[0]
-        assert "source 0" in notes[1] and "simulated camera" in notes[1] and "camera-cal.json" in notes[1]
+        assert "source 0" in notes[1] and "simulated camera" in notes[1]
+        assert "camera-cal.example.json" in notes[1]
         rig.wait(0.5)
         assert rig.imu.attitude is not None                                   # the emulator talks
         assert isinstance(rig.sim.camera, SimCamera)
@@ -63,19 +64,21 @@ def test_run_on_a_hardware_config_records_the_substitution(tmp_path):
     assert len(notes) == 1 and "[camera] source 0 replaced by the simulated camera" in notes[0]  # no IMU used
     events = [m.data for m in log.messages("/events") if m.data.get("kind") == "note"]
     assert [e["text"] for e in events] == [f"simulation: {notes[0]}"]
-    assert not log.metadata["calibration"] or "camera-cal.json" not in str(log.metadata["calibration"])
+    cal = log.metadata["calibration"]
+    assert not cal or "camera-cal.example.json" not in str(cal)
 
 
 def test_bench_devices_resets_the_faults_the_drives_latched(tmp_path, capsys):
     """An ESTOP frame latches ESTOP in every drive (as the host's stop escalation does); the next run
-    would fault at its start. `bench devices` says so (exit 1); `--reset-faults` resets each drive
+    would fault at its start. `bench devices` says so (exit SAFETY_STOP); `--reset-faults` resets each drive
     that reports a latched fault and lists them clear (exit 0)."""
+    from bench.exit_codes import SAFETY_STOP
     from drivers.config import DRIVERS_DIR
 
     cfg = tmp_path / "estop.toml"
     cfg.write_text((DRIVERS_DIR / "bench.sim.toml").read_text()
                    + '\n[[sim.faults]]\nkind = "estop"\nat_s = 0.05\ncount = 1\n')
-    assert main(["devices", "--sim", "--sim-config", str(cfg)]) == 1
+    assert main(["devices", "--sim", "--sim-config", str(cfg)]) == SAFETY_STOP
     assert "fault ESTOP" in capsys.readouterr().out
     assert main(["devices", "--sim", "--sim-config", str(cfg), "--reset-faults"]) == 0
     cap = capsys.readouterr()

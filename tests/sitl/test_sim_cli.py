@@ -35,7 +35,7 @@ def test_a_control_channel_off_loopback_is_refused():
 
 def test_fault_and_status_without_a_served_bench_say_so(capsys):
     port = _closed_port()
-    assert main(["sim", "status", "--control", f"127.0.0.1:{port}"]) == 1
+    assert main(["sim", "status", "--control", f"127.0.0.1:{port}"]) == 4      # no answer
     err = capsys.readouterr().err
     assert "cannot reach it" in err and "bench sim serve" in err and "Traceback" not in err
     assert main(["sim", "fault", "overload", "--device", "tip", "--set", "force_n", "--control",

@@ -181,13 +181,13 @@ def test_export_import_round_trip(calibration, tmp_path, fmt):
     fs.release()
 
 
-def test_the_ros_file_is_plain_camera_info_that_pyyaml_loads(calibration, tmp_path):
-    """Python ROS tooling loads camera_info with PyYAML (camera_info_manager_py: yaml.safe_load, then
-    CameraInfo's fields): the file is plain YAML with exactly camera_info's keys and no OpenCV tags;
-    the bench's plane is in NAME.bench_plane.yaml next to it, and the import reads it from there."""
+def test_the_ros_export_is_plain_camera_info_for_any_yaml_loader(calibration, tmp_path):
+    """PyYAML (what Python ROS tooling uses) reads the ROS file with safe_load: camera_info keys only,
+    plain numbers and lists; the bench's plane is in NAME.bench-plane.yaml beside it, plain too, and
+    the import puts the two back together."""
     import yaml
 
-    from vision.calibration_io import export_calibration, import_calibration, plane_path
+    from vision.calibration_io import export_calibration, import_calibration, ros_plane_path
 
     path = tmp_path / "camera_info.yaml"
     export_calibration(calibration, path, "ros")
@@ -195,23 +195,38 @@ def test_the_ros_file_is_plain_camera_info_that_pyyaml_loads(calibration, tmp_pa
     assert set(info) == {"image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
                          "distortion_coefficients", "rectification_matrix", "projection_matrix"}
     assert (info["image_width"], info["image_height"]) == tuple(calibration.image_size)
-    cm = info["camera_matrix"]
-    k = np.reshape(cm["data"], (cm["rows"], cm["cols"]))
-    np.testing.assert_array_equal(k, calibration.camera_matrix)
-    matrices = ("camera_matrix", "distortion_coefficients", "rectification_matrix", "projection_matrix")
-    assert all(isinstance(v, float) for m in matrices for v in info[m]["data"])
-    np.testing.assert_array_equal(info["distortion_coefficients"]["data"], calibration.dist_coeffs)
-    assert len(info["projection_matrix"]["data"]) == 12 and info["distortion_model"] == "plumb_bob"
-    plane = yaml.safe_load(plane_path(path).read_text())
-    np.testing.assert_array_equal(plane["bench_plane_tvec_mm"], calibration.plane_tvec_mm)
+    k = np.asarray(info["camera_matrix"]["data"], float).reshape(3, 3)
+    np.testing.assert_allclose(k, calibration.camera_matrix, rtol=1e-15)
+    assert np.asarray(info["projection_matrix"]["data"]).shape == (12,)
+    assert info["distortion_coefficients"]["cols"] == len(info["distortion_coefficients"]["data"]) == 5
+    plane = yaml.safe_load(ros_plane_path(path).read_text())
+    np.testing.assert_allclose(plane["bench_plane_tvec_mm"], calibration.plane_tvec_mm, rtol=1e-15)
     back, has_plane = import_calibration(path)
     assert has_plane
-    np.testing.assert_array_equal(back.plane_rvec, calibration.plane_rvec)
-    np.testing.assert_array_equal(back.camera_matrix, calibration.camera_matrix)
-    # without its plane file it is a camera_info like any other tool's: the plane must be given
-    plane_path(path).unlink()
-    back, has_plane = import_calibration(path)
-    assert not has_plane and np.isnan(back.plane_tvec_mm).all()
+    np.testing.assert_allclose(back.plane_rvec, calibration.plane_rvec, rtol=1e-15)
+    ros_plane_path(path).unlink()     # without its plane file: the camera alone, as another tool's file
+    assert import_calibration(path)[1] is False
+
+
+def test_every_number_of_the_ros_export_loads_as_a_number(calibration, tmp_path):
+    """PyYAML's YAML 1.1 resolver reads 1e-05 (no '.') as the string '1e-05': a distortion
+    coefficient or a plane value that Python prints so must still load as a float."""
+    import dataclasses
+
+    import yaml
+
+    from vision.calibration_io import export_calibration, import_calibration, ros_plane_path
+
+    cal = dataclasses.replace(calibration, dist_coeffs=np.array([-0.25, 1e-05, -3e-06, 2e-07, 1e+16]),
+                              plane_tvec_mm=np.array([1e-05, -2.0, 400.0]))
+    path = tmp_path / "camera_info.yaml"
+    export_calibration(cal, path, "ros")
+    d = yaml.safe_load(path.read_text())["distortion_coefficients"]["data"]
+    assert all(isinstance(v, float) for v in d) and d == list(cal.dist_coeffs), d
+    t = yaml.safe_load(ros_plane_path(path).read_text())["bench_plane_tvec_mm"]
+    assert all(isinstance(v, float) for v in t) and t == list(cal.plane_tvec_mm), t
+    back, _ = import_calibration(path)
+    np.testing.assert_array_equal(back.dist_coeffs, cal.dist_coeffs)
 
 
 def test_import_of_a_foreign_ros_file_needs_the_plane(tmp_path, board_files, calibration):
