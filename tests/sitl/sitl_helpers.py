@@ -81,7 +81,7 @@ def bench_cmd(*args: str, timeout_s: float = 240.0) -> subprocess.CompletedProce
         except subprocess.TimeoutExpired:
             proc.kill()
             out, err = proc.communicate()
-        pytest.fail(f"`bench {' '.join(args)}` did not end within {timeout_s:g} s:\n{err[-6000:]}")
+        pytest.fail(f"`bench {' '.join(args)}` did not end within {timeout_s:g} s:\n{err[-20000:]}")
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
