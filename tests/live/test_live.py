@@ -231,12 +231,14 @@ def test_scores_identical_with_and_without_live(runs):
     assert _scores(plain) == _scores(live)
     _, a = _recorded(plain.log_path)
     _, b = _recorded(live.log_path)
-    # the same seed writes the same messages, live or not (CAN frames compared frame by frame: the
-    # recorder's wall-time flush may cut a 10 ms batch early on a loaded machine)
+    # the same seed writes the same messages, live or not (CAN frames compared frame by frame, per
+    # topic: the recorder's wall-time flush may cut a 10 ms batch early on a loaded machine, which also
+    # changes how the rx and tx batches interleave in the file)
     assert [m for m in a if not m[0].startswith("/can/")] == [m for m in b if not m[0].startswith("/can/")]
 
     def frames(msgs):
-        return [(t, f) for t, _, d in msgs if t.startswith("/can/") for f in json.loads(d)["frames"]]
+        out = [(t, f) for t, _, d in msgs if t.startswith("/can/") for f in json.loads(d)["frames"]]
+        return sorted(out, key=lambda tf: tf[0])  # stable: each topic's frames in their order
 
     assert frames(a) == frames(b)
 

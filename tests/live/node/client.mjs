@@ -38,7 +38,10 @@ client.on("error", (err) => { out.errors.push(String(err?.message ?? err)); });
 client.on("close", (event) => finish(`close ${event?.code ?? ""}`));
 const timer = setTimeout(() => finish("timeout"), limitS * 1000);
 
-function finish(reason) {
+let finished = false;
+function finish(reason) {  // once: "close" may come again (or the timer) before the write is flushed
+  if (finished) return;
+  finished = true;
   clearTimeout(timer);
   out.closed = reason;
   process.stdout.write(JSON.stringify(out), () => process.exit(0));
