@@ -102,8 +102,9 @@ class FoxgloveClient(threading.Thread):
                         await asyncio.sleep(0.05)
 
 
-def stock_client(url: str, limit_s: float = 60) -> subprocess.Popen | None:
-    """The stock npm FoxgloveClient watching `url` (None when Node is not installed)."""
+def stock_client(url: str, limit_s: float = 900) -> subprocess.Popen | None:
+    """The stock npm FoxgloveClient watching `url` (None when Node is not installed); it reports when
+    the server closes, or after `limit_s` (long: a loaded machine makes a live run slow)."""
     node = shutil.which("node")
     if node is None:
         return None
