@@ -12,7 +12,7 @@ Tables:
 ``[safety]``      heartbeat_timeout_s, overload_action ("stop" | "disable"), check_period_s,
                   host_heartbeat_hz (the host's own HEARTBEAT, which the devices' watchdogs supervise)
 ``[buses.NAME]``  interface, channel, bitrate + parameters of that python-can interface (checked
-                  against the interface's own parameters)
+                  against the interface's own parameters); sync_period_ms: the host's CANopen SYNC
 ``[actuators.NAME]`` bus, node, travel_mm = [lo, hi], max_speed_mm_s, max_accel_mm_s2, ...
 ``[loadcells.NAME]`` / ``[tension]`` bus, node, gain_n_per_count, offset_n, overload_n, rate_hz,
                   data_timeout_s, stuck_timeout_s
@@ -21,6 +21,9 @@ Tables:
 ``[operator]``    channel ("HOST:PORT"): a service that performs the operator's steps (mount a
                   fixture, hang a weight, engage the SAM) when asked — the served simulated bench
                   (`bench sim serve`) has one (`drivers.operator`); timeout_s
+``[robot]``       the lab's own robot: ``[robot.gccr]``, ``[robot.notched]``, ``[robot.arm]`` override the
+                  papers' prototypes (models/params/*.toml) key by key (`models.robot`): the models,
+                  the experiments and the simulated plants read that one description
 ``[sim]``         the simulated bench's options: kept as read, parsed and checked by the simulated
                   bench (drivers/sim/options.py) — the drivers never import the simulator
 
@@ -64,7 +67,8 @@ CAMERA_ENCODINGS = ("jpeg", "png", "none")
 #: samples of force history kept per sensor (rate_hz · history_s): bounds the memory
 MAX_HISTORY_SAMPLES = 2_000_000
 #: the top-level tables of a bench config
-TABLES = ("bench", "safety", "buses", "actuators", "loadcells", "tension", "imu", "camera", "operator", "sim")
+TABLES = ("bench", "safety", "buses", "actuators", "loadcells", "tension", "imu", "camera", "operator",
+          "robot", "sim")
 
 Position = Annotated[float, L.POSITION_MM]
 Speed = Annotated[float, L.SPEED_MM_S]
@@ -84,6 +88,9 @@ class BusConfig:
     interface: Annotated[str, Text(max_len=64, empty=False)]
     channel: Annotated[str, Text(max_len=200, empty=False)] | int | None = None
     bitrate: Annotated[int, L.BITRATE] | None = None
+    #: the host's CANopen SYNC on this bus (COB-ID 0x080) every this many ms, for the CANopen devices that
+    #: need it (cyclic synchronous position drives, TPDOs sent on SYNC; docs/canopen.md); None: no SYNC
+    sync_period_ms: Annotated[float, L.SYNC_PERIOD_MS] | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
 
     def bus_kwargs(self) -> dict[str, Any]:
@@ -345,6 +352,14 @@ class BenchConfig:
     host_node: int = DEFAULT_HOST_NODE
     #: ``[operator]``: the channel that performs the operator's steps (None: a person at the terminal)
     operator: OperatorConfig | None = None
+    #: the [robot] table as read (checked): overrides of the papers' prototypes, per parameter set
+    robot: dict[str, Any] = field(default_factory=dict)
+
+    def robot_tables(self) -> dict[str, dict[str, Any]]:
+        """The robot description: the prototypes with this config's [robot] overrides (`models.robot`)."""
+        from models.robot import robot_tables
+
+        return robot_tables(self.robot, str(self.path or "<config>"))
 
     @property
     def force_sensors(self) -> dict[str, ForceSensorConfig]:
@@ -419,7 +434,7 @@ def _parse_bus(name: str, data: Any, source: str) -> BusConfig:
     table = f"buses.{name}"
     if not isinstance(data, dict):
         raise _err(source, table, "", f"must be a table, got {data!r}")
-    own = ("interface", "channel", "bitrate")
+    own = ("interface", "channel", "bitrate", "sync_period_ms")
     rest = {k: v for k, v in data.items() if k not in own}
     cfg = from_dict(BusConfig, {k: v for k, v in data.items() if k in own}, source, table,
                     given={"name": name, "kwargs": rest})
@@ -602,6 +617,13 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
     if not isinstance(sim, dict):
         raise ConfigError(f"{source}: [sim] must be a table")
     _check_sim(sim, source)
+    robot = data.get("robot", {})
+    if not isinstance(robot, dict):
+        raise ConfigError(f"{source}: [robot] must be a table of parameter sets ([robot.gccr], ...)")
+    if robot:   # checked here: a bad description is an error of the config, before anything opens
+        from models.robot import robot_tables
+
+        robot_tables(robot, source)
     return BenchConfig(
         path=path,
         name=bench.name,
@@ -618,6 +640,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         dbc_path=dbc_path,
         host_node=host_node,
         operator=operator,
+        robot=dict(robot),
     )
 
 

@@ -2,7 +2,8 @@
 
 Some steps of an experiment are done by hand on the real bench: mount a fixture, hang a
 weight, engage the SAM. With ``[operator] channel = "HOST:PORT"`` in the bench config the
-hardware backend has an `OperatorChannel` (`Backend.operator`): the engine asks it to perform
+hardware backend has an `OperatorChannel` (its operator capability, `Backend.capabilities`): the
+engine asks it to perform
 each such step and goes on when it answers. The served simulated bench (`bench sim serve`)
 listens there and performs them on its plant; a lab can put any automation behind the same
 protocol. Without the key a person at the terminal does them.
@@ -65,19 +66,36 @@ def request(host: str, port: int, message: dict[str, Any], *, timeout_s: float =
 
 
 class OperatorChannel:
-    """The client of one ``[operator] channel``."""
+    """The client of one ``[operator] channel``: the hardware backend's operator capability
+    (`drivers.backend.OperatorCapability`: ``perform(action)``).
+
+    ``hands_on``: it acts on a real bench, so the engine stops the motion first and, when a person is
+    at the terminal, asks them first (bench/running/steps/operator.py)."""
+
+    hands_on = True
 
     def __init__(self, config: OperatorConfig):
         self.config = config
         self.address = config.channel
 
-    def perform(self, action: str | None, kwargs: dict[str, Any] | None = None, *, text: str = "") -> Any:
+    def perform(self, action: Any) -> dict[str, Any]:
+        """Have an operator action (bench.running.actions: ``kind``, ``params()``, ``instruction()``)
+        done: a mount asks for the fixture, an instruction is acknowledged, any other kind is asked
+        for with its params. Returns what the log records of the answer."""
+        kind, params = action.kind, action.params()
+        if kind == "mount":
+            self.mount(params["fixture"])
+        else:
+            self.step(None if kind == "instruction" else kind, params, text=action.instruction())
+        return {"automated": True, "channel": self.address}
+
+    def step(self, action: str | None, kwargs: dict[str, Any] | None = None, *, text: str = "") -> Any:
         """Ask for an operator step (`action` with `kwargs`; None: acknowledge `text`)."""
-        return request(self.config.host, self.config.port,
-                       {"op": "operator", "action": action, "kwargs": dict(kwargs or {}), "text": text},
-                       timeout_s=self.config.timeout_s)
+        return self._request({"op": "operator", "action": action, "kwargs": dict(kwargs or {}), "text": text})
 
     def mount(self, fixture: str | None) -> Any:
         """Ask for a fixture to be mounted (None: unmount)."""
-        return request(self.config.host, self.config.port, {"op": "mount", "fixture": fixture},
-                       timeout_s=self.config.timeout_s)
+        return self._request({"op": "mount", "fixture": fixture})
+
+    def _request(self, message: dict[str, Any]) -> Any:
+        return request(self.config.host, self.config.port, message, timeout_s=self.config.timeout_s)

@@ -10,7 +10,8 @@
     rig.subscribe(cb) -> unsubscribe   cb(RigEvent) for every frame, state, IMU message, image, command, fault
     rig.stop_all(reason)           every actuator gets STOP
     rig.faults                     list[SafetyFault], the first one is why the run stopped
-    rig.sim                        SimControl | None
+    rig.sim                        SimControl | None (the simulated bench's knobs: tests, `bench sim`)
+    rig.capabilities               what the backend answers itself (`drivers.backend.Capabilities`)
     rig.close()
 
 The Rig runs on one `drivers.backend.Backend` (clock, buses, IMU link, camera, scheduling,
@@ -67,7 +68,7 @@ import can
 
 from common.errors import ConfigError, SafetyFault
 from drivers.actuator import Actuator
-from drivers.backend import Backend, HardwareBackend, Scheduling
+from drivers.backend import Backend, Capabilities, HardwareBackend, Scheduling
 from drivers.camera import Camera, CameraBackend, GrabBackend
 from drivers.can_link import ESTOP_ID, CanLink, Codec, DeviceStats
 from drivers.clock import Clock, LogClock, VirtualClock, WallClock
@@ -144,6 +145,9 @@ class Rig:
         self.pump_period_s = float(pump_period_s)
         self.estop_stats = DeviceStats()
         self._startup_notes: list[str] = []
+        #: periodic tasks of the devices run by `pump` when nothing else schedules them (POLL scheduling,
+        #: e.g. a CANopen SYNC producer): fn(now)
+        self.services: list[Callable[[float], None]] = []
         self.links: dict[str, CanLink] = {}
         self.actuators: dict[str, Actuator] = {}
         self.loadcells: dict[str, ForceSensor] = {}
@@ -239,6 +243,11 @@ class Rig:
         return [n for dev in devs for n in dev.notes] + self._startup_notes
 
     @property
+    def capabilities(self) -> Capabilities:
+        """What the backend answers itself: operator actions, truth, camera calibration (`Capabilities`)."""
+        return self.backend.capabilities()
+
+    @property
     def force_sensors(self) -> dict[str, ForceSensor]:
         """Load cells and the tension sensor by name."""
         out: dict[str, ForceSensor] = dict(self.loadcells)
@@ -262,6 +271,8 @@ class Rig:
         hb = self.host_heartbeat
         if hb.running and self.scheduling in (Scheduling.LOG, Scheduling.POLL):
             hb.service(now)
+        for fn in self.services:
+            fn(now)
         imu = self.imu
         if imu is not None and now >= self._next_imu_poll:
             self._next_imu_poll = now + self._imu_period

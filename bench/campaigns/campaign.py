@@ -17,6 +17,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Any
 
 from bench import experiments
 from common.errors import BenchError
@@ -41,6 +42,9 @@ def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: s
 
         return {"name": name, "error": internal_error(exc), "wall_s": time.perf_counter() - t0,
                 "log": str(Path(out_dir) / f"{name}.mcap")}
+    if o.scores is None:  # a demo run always scores (not a dry run)
+        return {"name": name, "error": "the run produced no scores", "wall_s": time.perf_counter() - t0,
+                "log": str(o.log_path)}
     return {"name": name, "scores": o.scores.as_dict(), "wall_s": time.perf_counter() - t0,
             "log": str(o.log_path), "params": o.params,
             "virtual_s": o.preflight.duration_s}
@@ -49,7 +53,7 @@ def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: s
 def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = True,
                  names: list[str] | None = None, recorder_factory=None,
                  config: str | None = None, identity: dict | None = None, sim_preset: str | None = None,
-                 overrides: dict[str, list[str]] | None = None) -> list[dict]:
+                 overrides: dict[str, Any] | None = None) -> list[dict]:
     from bench.running.progress import progress_bar
 
     names = names or [n for n in experiments.names() if experiments.get(n).in_demo]
@@ -57,16 +61,16 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}
     bar = progress_bar(total=len(todo), desc="demo", unit="experiment", disable=not progress)
-    common = {"config": config, "identity": identity, "sim_preset": sim_preset}
     over = overrides or {}
     if jobs <= 1 or recorder_factory is not None:  # a live view (bench demo --live): in this process
         for n in todo:
-            results[n] = _one(n, str(out_dir), seed, recorder_factory=recorder_factory, **common,
-                              overrides=over.get(n))
+            results[n] = _one(n, str(out_dir), seed, recorder_factory=recorder_factory, config=config,
+                              identity=identity, sim_preset=sim_preset, overrides=over.get(n))
             bar.update(1)
     else:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = {pool.submit(_one, n, str(out_dir), seed, **common, overrides=over.get(n)): n
+            futs = {pool.submit(_one, n, str(out_dir), seed, config=config, identity=identity,
+                                sim_preset=sim_preset, overrides=over.get(n)): n
                     for n in todo}
             try:
                 for f in as_completed(futs):
@@ -106,19 +110,6 @@ def longest_first(names: list[str], config: str | None = None) -> list[str]:
     return sorted(names, key=lambda n: -est[n])
 
 
-def demo_params_text(results: list[dict]) -> str:
-    lines = ["### Demo parameters", "",
-             "The demo runs every experiment with the shortened `[demo]` parameters of its TOML "
-             "(`bench/experiments/*.toml`) so the whole campaign fits in 3 minutes; everything else "
-             "is the paper's value. `bench run NAME --sim` runs the full parameter set.", "",
-             "| experiment | demo overrides | virtual time (s) | wall time (s) |", "|---|---|---|---|"]
-    for r in results:
-        exp = experiments.get(r["name"])
-        over = ", ".join(f"`{k}={json.dumps(v)}`" for k, v in exp.demo.items()) or "—"
-        vt = r.get("virtual_s")
-        lines.append(f"| {r['name']} | {over} | {'—' if vt is None else f'{vt:.0f}'} | {r['wall_s']:.1f} |")
-    return "\n".join(lines)
-
 
 def run_fits(out_dir: Path, results: list[dict]) -> list[dict]:
     """Each experiment's demo fit (its descriptor's ``demo_fit``) on the campaign's logs
@@ -143,24 +134,6 @@ def run_fits(out_dir: Path, results: list[dict]) -> list[dict]:
     write_text_atomic(out_dir / "fits.json", json.dumps(out, indent=2) + "\n")
     return out
 
-
-def fits_text(fits: list[dict]) -> str:
-    lines = ["### Fits vs plant truth (`bench fit`)", "",
-             "Least-squares fits of model parameters to the demo's logs (standard errors from the "
-             "covariance); the simulated plant's truth is in each log's metadata.", "",
-             "| log | model | parameter | fitted | ± stderr | truth | error |",
-             "|---|---|---|---|---|---|---|"]
-    for f in fits:
-        if "error" in f:
-            lines.append(f"| {f['experiment']} | {f['model']} | — | fit failed: {f['error']} | | | |")
-            continue
-        for name, p in f["params"].items():
-            t = p.get("truth")
-            err = "—" if t is None else (f"{p['error_pct']:+.2f} %" if p.get("error_pct") is not None
-                                         else f"{p['error']:+.3g}")
-            lines.append(f"| {f['experiment']} | {f['model']} | {name} ({p['key']}) | {p['value']:.5g} | "
-                         f"{p['stderr']:.2g} | {'—' if t is None else f'{t:.5g}'} | {err} |")
-    return "\n".join(lines)
 
 
 # -- many logs: replay and fit on the executor ---------------------------------------------

@@ -62,7 +62,9 @@ class CameraStream:
         self._watchers = 0
         self.server = ThreadingHTTPServer((host, port), self._handler())
         self.server.daemon_threads = True
-        self.host, self.port = self.server.server_address[:2]
+        address, port = self.server.server_address[:2]
+        self.host: str = address.decode() if isinstance(address, bytes | bytearray) else address  # AF_INET
+        self.port: int = int(port)
         self._threads = [threading.Thread(target=self.server.serve_forever, name="camera-http", daemon=True),
                          threading.Thread(target=self._render_loop, name="camera-render", daemon=True)]
         for t in self._threads:

@@ -80,7 +80,9 @@ class ControlServer:
         except OSError as exc:
             raise ConfigError(f"[operator] channel {host}:{port}: cannot listen there ({exc}); another "
                               "`bench sim serve` may be running, or choose another port") from None
-        self.host, self.port = self.server.server_address[:2]
+        address, port = self.server.server_address[:2]
+        self.host: str = address.decode() if isinstance(address, bytes | bytearray) else address  # AF_INET
+        self.port: int = int(port)
         self._thread = threading.Thread(target=self.server.serve_forever, name="sitl-control", daemon=True)
         self._thread.start()
 

@@ -237,9 +237,9 @@ class ServedBench:
                          f"{' '.join(f'{k}={v}' for k, v in bc.kwargs.items())} — {len(devs)} devices: "
                          f"{', '.join(devs)}")
         target = imu_target(cfg)
-        if target is not None:
+        if target is not None and cfg.imu is not None:
             lines.append(f"  IMU: MAVLink 2 to udp {target[0]}:{target[1]} (system {cfg.imu.system_id or 1})")
-        if self.camera is not None:
+        if self.camera is not None and cfg.camera is not None:
             lines.append(f"  camera: MJPEG {self.camera.url} ({cfg.camera.fps or 30:g} fps), calibration "
                          f"http://{self.camera.host}:{self.camera.port}/calibration.json")
         if self.control is not None:

@@ -13,31 +13,31 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fakerig import FakeRig  # noqa: E402
 
 from bench.record import Recorder, open_log  # noqa: E402
+from bench.running.actions import HangWeight  # noqa: E402
 from bench.running.engine import Engine  # noqa: E402
 from bench.running.plan import Home, Mount, Prompt  # noqa: E402
 from common.errors import ConfigError, SafetyFault  # noqa: E402
-from drivers.operator import OperatorError  # noqa: E402
+from drivers.config import parse_config  # noqa: E402
+from drivers.operator import OperatorChannel, OperatorError  # noqa: E402
 
 
-class FakeChannel:
-    address = "127.0.0.1:9"
+class FakeChannel(OperatorChannel):
+    """The channel's client with its requests recorded instead of sent."""
 
     def __init__(self, fail: bool = False):
+        super().__init__(parse_config({"operator": {"channel": "127.0.0.1:9"}}).operator)
         self.calls: list[tuple] = []
         self.fail = fail
 
-    def perform(self, action, kwargs=None, *, text=""):
+    def _request(self, message):
         if self.fail:
             raise OperatorError("operator channel 127.0.0.1:9: cannot reach it")
-        self.calls.append(("operator", action, dict(kwargs or {}), text))
-
-    def mount(self, fixture):
-        self.calls.append(("mount", fixture))
+        self.calls.append(tuple(message.values()))
 
 
 def _plan():
     yield Mount("spring")
-    yield Prompt("hang 0.5 kg", sim_action=("hang_weight", {"mass_kg": 0.5}))
+    yield Prompt(HangWeight(0.5))
     yield Prompt("check the cable")
 
 
@@ -46,14 +46,15 @@ def test_a_scripted_hardware_run_has_its_operator_steps_done_by_the_channel(tmp_
     rig.operator = FakeChannel()
     with Recorder(tmp_path / "op.mcap", flush_thread=False) as rec:
         Engine(rig, recorder=rec, progress=False, interactive=False).run(_plan())
+    hang = "hang the 0.5 kg weight on the cable"
     assert rig.operator.calls == [("mount", "spring"),
-                                  ("operator", "hang_weight", {"mass_kg": 0.5}, "hang 0.5 kg"),
+                                  ("operator", "hang_weight", {"mass_kg": 0.5}, hang),
                                   ("operator", None, {}, "check the cable")]
     log = open_log(tmp_path / "op.mcap")
     events = [m.data for m in log.messages("/events")]
     log.close()
     prompts = [e for e in events if e.get("kind") == "prompt"]
-    assert [p["message"] for p in prompts] == ["mount the 'spring' fixture", "hang 0.5 kg", "check the cable"]
+    assert [p["message"] for p in prompts] == ["mount the 'spring' fixture", hang, "check the cable"]
     assert all(p["automated"] and p["channel"] == "127.0.0.1:9" for p in prompts)
 
 

@@ -112,10 +112,10 @@ def test_operator_channel_round_trip_and_refusal():
     try:
         port = srv.server_address[1]
         ch = OperatorChannel(parse_config({"operator": {"channel": f"127.0.0.1:{port}"}}).operator)
-        assert ch.perform("hang_weight", {"mass_kg": 0.5}, text="hang 0.5 kg") == "done"
+        assert ch.step("hang_weight", {"mass_kg": 0.5}, text="hang 0.5 kg") == "done"
         assert ch.mount("spring") == "done"
         with pytest.raises(OperatorError, match="no such step"):
-            ch.perform("explode")
+            ch.step("explode")
     finally:
         srv.shutdown()
         srv.server_close()

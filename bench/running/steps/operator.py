@@ -1,77 +1,82 @@
-"""Steps of the person at the bench: `Prompt` and `Mount` (automated on the simulated bench)."""
+"""Steps of the person at the bench: `Prompt`, `Mount` and `RecordTruth`, answered by the backend.
+
+The backend declares what it answers itself (`rig.capabilities`, drivers.backend.Capabilities):
+an operator capability (the simulated plant, the recorded answer on replay, the ``[operator]``
+channel of a hardware config) does the action; without one a person at the terminal is asked (the
+motion stops first). The truth capability, where there
+is one (simulation), records the world's true state on ``/truth``. No handler asks which backend
+runs it.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
-
-from bench.running.plan import Mount, Prompt
+from bench.running.actions import MountFixture, OperatorAction
+from bench.running.plan import Mount, Prompt, RecordTruth
 from bench.running.steps.context import StepContext, register_step
 from common.errors import BenchError, ConfigError, SafetyFault, SafetyKind
 
 
-@register_step(Prompt)
-def run_prompt(ctx: StepContext, step: Prompt) -> None:
-    """Simulation: run `sim_action` on ``rig.sim.operator``. Hardware: stop the motion, ask the
-    operator (Enter: done, 'abort': end the run) and/or the operator channel (`operator_step`);
-    with neither a terminal nor a channel the run cannot ask: an error."""
-    rig = ctx.rig
-    if rig.sim is not None:
-        if step.sim_action is not None:
-            action, kwargs = step.sim_action
-            rig.sim.operator(action, **dict(kwargs))
-        ctx.event("prompt", message=step.message, automated=True,
-                  action=None if step.sim_action is None else step.sim_action[0],
-                  kwargs={} if step.sim_action is None else dict(step.sim_action[1]))
-        return
-    what: str | None = None
-    how: dict[str, Any] = {}
-    if step.sim_action is not None:
-        what, how = step.sim_action[0], dict(step.sim_action[1])
-    operator_step(ctx, step.message, lambda ch: ch.perform(what, how, text=step.message), action=what,
-                  kwargs=how)
+def perform(ctx: StepContext, action: OperatorAction) -> bool:
+    """Have `action` done: by the backend's operator capability (True: automated) or by the person
+    at the bench (False; Enter: done, 'abort': end the run). Recorded on ``/events`` ("prompt").
 
-
-def operator_step(ctx: StepContext, message: str, ask: Callable[[Any], Any], **data: Any) -> None:
-    """A step done by hand on hardware: asked on the terminal when there is one, then done by the
-    operator channel when the config has one (``rig.operator``, ``[operator] channel``: the served
-    simulated bench, a lab's automation); without a terminal only the channel can do it."""
-    rig = ctx.rig
-    channel = rig.operator
-    if not ctx.interactive and channel is None:
+    A capability that is ``hands_on`` (the ``[operator]`` channel of a real or served bench,
+    `drivers.operator`) acts on moving hardware: the motion is stopped first and a person at the
+    terminal is asked first (then the channel does it; the step is automated only without one); a
+    channel that fails stops the run (SafetyFault "operator")."""
+    operator = ctx.rig.capabilities.operator
+    message = action.instruction()
+    hands_on = operator is not None and bool(getattr(operator, "hands_on", False))
+    if operator is None and not ctx.interactive:
         raise ConfigError(f"operator step {message!r} needs a person at the bench: run interactively "
                           "(a terminal on stdin), give the config an [operator] channel, or use --sim")
-    rig.stop_all("operator prompt")
-    ctx.event("operator", text=message, waiting=True)  # live viewers see the prompt now
-    if ctx.interactive:
-        then = f" (then done by the operator channel {channel.address})" if channel is not None else ""
+    asked = operator is None or (hands_on and ctx.interactive)
+    if operator is None or hands_on:
+        ctx.rig.stop_all("operator prompt")
+        ctx.event("operator", text=message, waiting=True, action=action.kind)  # live viewers see it now
+    if asked:
+        then = f" (then done by the operator channel {getattr(operator, 'address', '')})" if hands_on else ""
         try:
-            answer = ctx.ask(f"\n[operator] {message}{then} — press Enter when done, or type 'abort': ")
+            reply = ctx.ask(f"\n[operator] {message}{then} — press Enter when done, or type 'abort': ")
         except EOFError:
-            answer = "abort"
-        if answer.strip().lower().startswith("a"):
+            reply = "abort"
+        if reply.strip().lower().startswith("a"):
             ctx.abort()
-    if channel is not None:
-        try:
-            ask(channel)
-        except BenchError as exc:
-            raise SafetyFault(SafetyKind.OPERATOR, f"operator step {message!r}: {exc}", device="operator",
-                              t_s=ctx.now()) from None
-        ctx.event("prompt", message=message, automated=not ctx.interactive, channel=channel.address, **data)
-        return
-    ctx.event("prompt", message=message, automated=False)
+    if operator is None:
+        ctx.event("prompt", message=message, automated=False, action=action.kind, kwargs=action.params())
+        return False
+    try:
+        answer = dict(operator.perform(action) or {})
+    except ValueError as exc:  # e.g. a plant that does not know the action
+        raise ConfigError(f"operator step {message!r}: {exc}") from None
+    except BenchError as exc:  # the channel unreachable, refusing, or failing: the step was not done
+        raise SafetyFault(SafetyKind.OPERATOR, f"operator step {message!r}: {exc}", device="operator",
+                          t_s=ctx.now()) from None
+    answer.pop("automated", None)
+    ctx.event("prompt", message=message, automated=not asked, action=action.kind, kwargs=action.params(),
+              **answer)
+    return not asked
+
+
+@register_step(Prompt)
+def run_prompt(ctx: StepContext, step: Prompt) -> None:
+    perform(ctx, step.operator_action)
 
 
 @register_step(Mount)
 def run_mount(ctx: StepContext, step: Mount) -> None:
-    """Simulation: mount the fixture and record the plant's truth on ``/truth``; hardware: an operator
-    step (the operator channel mounts it when the config has one)."""
-    sim = ctx.rig.sim
-    if sim is not None:
-        sim.mount(step.fixture)
-        ctx.event("mount", fixture=step.fixture, automated=True)
-        ctx.write("/truth", {"fixture": step.fixture, "truth": sim.truth()})
-    else:
-        operator_step(ctx, f"mount the {step.fixture!r} fixture", lambda ch: ch.mount(step.fixture))
-        automated = ctx.rig.operator is not None and not ctx.interactive
-        ctx.event("mount", fixture=step.fixture, automated=automated)
+    """Mount the fixture (the operator capability or the person), then record the truth, if known."""
+    automated = perform(ctx, MountFixture(step.fixture))
+    ctx.event("mount", fixture=step.fixture, automated=automated)
+    truth = ctx.rig.capabilities.truth
+    if truth is not None:
+        ctx.write("/truth", {"fixture": step.fixture, "truth": truth()})
+
+
+@register_step(RecordTruth)
+def run_record_truth(ctx: StepContext, step: RecordTruth) -> None:
+    """The backend's truth snapshot on ``/truth`` with the step's label and tags; nothing without one."""
+    caps = ctx.rig.capabilities
+    snapshot = caps.truth_snapshot or caps.truth
+    if snapshot is not None:
+        ctx.write("/truth", {"label": step.label, "tags": dict(step.tags), "truth": snapshot()})
