@@ -20,21 +20,30 @@ from pathlib import Path
 from typing import Any
 
 from bench import experiments
-from common.errors import BenchError
+from common.errors import BenchError, RunAborted
 from common.files import write_text_atomic
 
 
 def _one(name: str, out_dir: str, seed: int, *, recorder_factory=None, config: str | None = None,
          identity: dict | None = None, sim_preset: str | None = None, overrides=None) -> dict:
+    """One experiment of the demo → its result (an error as text). A run ended by a signal: in a pool
+    worker a result, and the worker starts no further experiment; in the demo's own process the demo
+    ends there (bench.campaigns.interrupt)."""
+    from bench.campaigns.interrupt import busy, ended_by_signal, interrupted
     from bench.running.runner import run_experiment
 
     t0 = time.perf_counter()
+    if interrupted():   # queued to this worker before the Ctrl-C: never started
+        return {"name": name, "error": "not started: the demo was interrupted", "wall_s": 0.0}
     try:
-        o = run_experiment(name, sim=True, config=config, seed=seed, out_dir=out_dir, demo=True,
-                           progress=False, overrides=overrides, interactive=False, print_fn=lambda *a: None,
-                           recorder_factory=recorder_factory, identity={**(identity or {}), "source": "demo"},
-                           sim_preset=sim_preset)
+        with busy():
+            o = run_experiment(name, sim=True, config=config, seed=seed, out_dir=out_dir, demo=True,
+                               progress=False, overrides=overrides, interactive=False,
+                               print_fn=lambda *a: None, recorder_factory=recorder_factory,
+                               identity={**(identity or {}), "source": "demo"}, sim_preset=sim_preset)
     except BenchError as exc:
+        if isinstance(exc, RunAborted):   # a signal ended the run
+            ended_by_signal(exc)
         return {"name": name, "error": str(exc), "wall_s": time.perf_counter() - t0,
                 "log": str(Path(out_dir) / f"{name}.mcap")}
     except Exception as exc:  # a bug in one experiment must not lose the other seven
@@ -68,7 +77,9 @@ def run_campaign(out_dir: Path, seed: int = 1, jobs: int = 2, progress: bool = T
                               identity=identity, sim_preset=sim_preset, overrides=over.get(n))
             bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
+        from bench.campaigns.interrupt import worker_init
+
+        with ProcessPoolExecutor(max_workers=jobs, initializer=worker_init) as pool:
             futs = {pool.submit(_one, n, str(out_dir), seed, config=config, identity=identity,
                                 sim_preset=sim_preset, overrides=over.get(n)): n
                     for n in todo}
