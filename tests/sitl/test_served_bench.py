@@ -214,7 +214,10 @@ def test_faults_at_run_time_and_a_stalled_host(served, tmp_path):
         # reopened (docs/faults.md "After a trip")
         fault("link_cut", duration_s=TIMEOUT_S + 1)
         out = say(f"wait_fault {TIMEOUT_S + 3}", "FAULT")
-        assert out.startswith("FAULT heartbeat") or out.startswith("FAULT status"), out
+        # the silence is noticed (a heartbeat or status loss among the faults; under load a device's
+        # own fault report sent just before the cut may be listed first)
+        faults = [part.strip() for part in out.removeprefix("FAULT").split("|")]
+        assert any(f.startswith(("heartbeat", "status")) for f in faults), out
         child.communicate("quit\n", timeout=60)
     finally:
         if child.poll() is None:
