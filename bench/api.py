@@ -10,6 +10,8 @@ changelog one release ahead). Internal modules (``bench.running.*``, ``bench.exp
   `Mark`, `Prompt`, `RecordTruth`, `Checkpoint` (and their results `CaptureResult`, `ImageResult`),
   `RigInfo`; the operator actions a `Prompt` asks for: `HangLoad`, `HangWeight`, `SetHeight`,
   `EngageSam`, `MountFixture`, `Instruction` (and their base `OperatorAction`);
+  a lab's own step type: `Step`, `register_step` and the `StepContext` its handler gets
+  (docs/contracts.md "Steps");
 * analysis: `RunLog` (the closed log: captures, markers, events, parameters, model parameter sets,
   plant truth), `Scores`, `Limit`, the helpers `linear_fit`, `rel_error_pct`, `truth_value`;
   `Problem` (a fit's residuals); `pyplot`, `save` (plots); the errors `BenchError`, `ConfigError`.
@@ -56,7 +58,8 @@ from bench.running.plan import (
     Wait,
     WaitSettle,
 )
-from bench.running.preflight import ActuatorInfo, RigInfo
+from bench.running.rig_info import ActuatorInfo, RigInfo
+from bench.running.steps import StepContext, register_step
 from common.errors import BenchError, ConfigError
 
 __all__ = [
@@ -64,6 +67,6 @@ __all__ = [
     "ConfigError", "EngageSam", "Experiment", "FitModel", "FitParameter", "HangLoad", "HangWeight", "Home",
     "ImageResult", "Instruction", "Limit", "Mark", "MarkersRec", "Measurement", "MountFixture", "Move",
     "MoveMany", "OperatorAction", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "RecordTruth",
-    "RigInfo", "RunLog", "Scores", "SetHeight", "Step", "Tare", "Wait", "WaitSettle", "linear_fit", "param",
-    "pyplot", "rel_error_pct", "save", "truth_value",
+    "RigInfo", "RunLog", "Scores", "SetHeight", "Step", "StepContext", "Tare", "Wait", "WaitSettle",
+    "linear_fit", "param", "pyplot", "register_step", "rel_error_pct", "save", "truth_value",
 ]

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from bench import experiments
+from bench.backends.modes import add_bench_arguments, bench_mode
 
 
 def register(sub) -> None:
@@ -19,14 +19,8 @@ def register(sub) -> None:
                     "holds run NAME is refused unless --force; with --force the new run replaces the old "
                     f"files only when it completes.")
     p.add_argument("name", metavar="NAME|FILE", help=f"the experiment ({names}), or an experiment file")
-    src = p  # --config FILE --sim: the devices of that config on the simulated bench
-    src.add_argument("--sim", action="store_true", help="use the simulated bench (default without --config; "
-                                                        "with --config: that config's devices simulated)")
-    src.add_argument("--config", metavar="FILE", help="bench config (TOML) of real hardware")
-    p.add_argument("--seed", type=int, default=1, help="random seed of the simulated bench (default 1)")
-    p.add_argument("--sim-preset", metavar="NAME", default=None,
-                   help="simulated bench: a named plant truth (nominal = the papers' prototypes, "
-                        "the default; miscalibrated = GCCR true EI 0.30 vs nominal 0.4565)")
+    # --sim, --config FILE (hardware), --sim --config FILE (its devices simulated): docs/contracts.md
+    add_bench_arguments(p, modes=("hardware", "sim"), exclude=("--fixture",))  # the experiment mounts its own
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                    help="override an experiment parameter (TOML value; repeatable)")
     p.add_argument("--out", default=None, metavar="DIR",
@@ -58,15 +52,15 @@ def _runs_args(p) -> None:
 
 
 def run(args) -> int:
-    from bench.campaigns.catalog import catalogue_outcome, catalogue_runs, forget_logs, run_logs
+    from bench.campaigns.catalog import Cataloguer, catalogue_runs, run_logs
     from bench.live.cli import open_live
     from bench.record.identity import identity_from_args
-    from bench.record.outputs import promote, run_dir, set_aside_run
+    from bench.record.outputs import run_dir, set_aside_run
     from bench.running.runner import run_experiment
 
     exp = experiments.get(args.name)  # an unknown name is refused before any directory is chosen
     name = exp.name
-    sim = args.sim or args.config is None
+    sim = bench_mode(args).name == "sim"   # no bench given: an error naming the choices, nothing opened
     out_dir, replacing, staging = None, False, None
     if not args.dry_run:
         out_dir, replacing, aside = run_dir(args.out, name, force=args.force)
@@ -84,19 +78,24 @@ def run(args) -> int:
     created = target is not None and not target.exists()
     live = None if args.dry_run else open_live(args)
     try:
-        out = run_experiment(experiments.ref_of(exp), sim=sim, config=args.config, seed=args.seed,
+        seed = 1 if args.seed is None else args.seed
+        out = run_experiment(experiments.ref_of(exp), sim=sim, config=args.config, seed=seed,
                              overrides=args.param,
                              out_dir=target if target is not None else "logs", dry_run=args.dry_run,
                              demo=args.demo_params,
                              progress=not args.no_progress,  # plain lines when stderr is not a terminal
                              interactive=False if args.non_interactive else None,
                              recorder_factory=live.factory if live else None,
-                             identity=identity_from_args(args), sim_preset=args.sim_preset)
+                             identity=identity_from_args(args), sim_preset=args.sim_preset,
+                             # the catalogue subscribes to the run: it adds the run with its outcome
+                             # once its files sit where they stay (a completed --force rerun promoted
+                             # out of the staging directory, the run it replaced forgotten first)
+                             subscribers=[*(live.subscribers if live else []), Cataloguer(
+                                 args.catalog, replaces=out_dir / f"{name}.mcap"
+                                 if staging is not None and out_dir is not None else None)],
+                             promote_to=out_dir if staging is not None else None)
     except BaseException:
-        assert target is not None or args.dry_run
-        if target is not None and (target / f"{name}.mcap").is_file():
-            # the run left a log: catalogued with its outcome (aborted, safety stop, failed to start)
-            catalogue_runs([target / f"{name}.mcap"], args.catalog)
+        assert target is not None or args.dry_run   # a log it left is catalogued (the Cataloguer)
         if created and target is not None and target.is_dir() and not any(target.iterdir()):
             target.rmdir()  # nothing was recorded: leave no empty directory behind
         elif staging is not None and staging.exists():
@@ -111,12 +110,6 @@ def run(args) -> int:
             live.close()
     if args.dry_run:
         return 0
-    if staging is not None and out_dir is not None:
-        forget_logs([out_dir / f"{name}.mcap"], args.catalog, why="replaced by `bench run --force`")
-        moved = {p.name: p for p in promote(staging, out_dir)}
-        out.log_path = moved.get(Path(str(out.log_path)).name, out.log_path)
-        out.scores_path = moved.get(Path(str(out.scores_path)).name, out.scores_path)
-    catalogue_outcome(out, args)  # after the files sit where they stay
     s = out.scores
     assert s is not None
     print(f"{name}: {s.verdict}  ({out.log_path}, {out.scores_path})")

@@ -88,11 +88,8 @@ class MavlinkImuEmulator:
         self.host_datagrams = 0
 
     @property
-    def source_address(self) -> tuple[str, int]:
-        return self._file.sock.getsockname()
-
-    @property
     def datagrams_sent(self) -> int:
+        """Datagrams sent so far (the served bench's status: bench/sitl/served.py)."""
         return self._file.sent
 
     def _update_rates(self, t_s: float, rpy: tuple[float, float, float]) -> None:

@@ -2,7 +2,9 @@
 
 `Catalog(path)` (store.py) holds the runs; `record_of_log` / `record_from` (records.py) make the
 record of a log; `index_logs` (index.py) rebuilds from MCAP logs; `export_rows` (export.py) gives one
-row per measurement. `catalogue(records, ...)` is what `bench run`, `demo`, `replay` call after a run.
+row per measurement. `Cataloguer` is the catalogue as a subscriber of a run's event stream
+(`bench run` catalogues inside the run's pipeline; `bench demo` once its staging directory is in
+place, `catalogue_runs`); `catalogue(records, ...)` adds records (replay, index).
 """
 
 from __future__ import annotations
@@ -12,9 +14,10 @@ from pathlib import Path
 
 from bench.campaigns.catalog.records import record_from, record_of_log
 from bench.campaigns.catalog.store import Catalog, catalog_path
+from common.events import RUN_STOP
 
-__all__ = ["Catalog", "catalog_path", "resolve_catalog_arg", "record_from", "record_of_log", "catalogue",
-           "catalogue_logs", "add_catalog_arg", "catalogue_runs", "run_logs", "forget_logs"]
+__all__ = ["Catalog", "Cataloguer", "catalog_path", "resolve_catalog_arg", "record_from", "record_of_log",
+           "catalogue", "catalogue_logs", "add_catalog_arg", "catalogue_runs", "run_logs", "forget_logs"]
 
 
 def add_catalog_arg(parser) -> None:
@@ -57,12 +60,39 @@ def catalogue_logs(items, catalog=None, *, scored_by: str = "run", warn=None) ->
     return catalogue(records, catalog, scored_by=scored_by, warn=warn)
 
 
-def catalogue_outcome(outcome, args, scored_by: str = "run") -> bool:
-    """After `run_experiment`: its log and scores into the catalogue of args.catalog."""
-    if outcome is None or outcome.log_path is None or outcome.scores is None:
-        return False
-    return catalogue_logs([(outcome.log_path, outcome.scores.as_dict())], getattr(args, "catalog", None),
-                          scored_by=scored_by)
+class Cataloguer:
+    """The catalogue as a subscriber of a run's bus (`common.events`): on the run's ``run_stop``
+    (`bench.running.events.RunStop`, published once the run's files sit where they stay) it adds
+    the run. `record(stop)` is the one place that decides what a run's end puts into the
+    catalogue: every run that left a log, with its outcome (complete and scored; aborted, safety
+    stop, failed to start: unscored; bench/record/outcome.py). `replaces`: the log a completed run
+    replaced (`bench run --force`): that run is kept, forgotten by path first (`forget_logs`)."""
+
+    def __init__(self, catalog=None, *, scored_by: str = "run", warn=None, replaces: Path | None = None):
+        self.catalog = catalog
+        self.scored_by = scored_by
+        self.warn = warn
+        self.replaces = replaces
+        #: what the last run_stop did: True catalogued, False not (a warning said why), None nothing
+        self.catalogued: bool | None = None
+
+    def __call__(self, ev) -> None:
+        if ev.kind == RUN_STOP:
+            self.catalogued = self.record(ev.payload)
+
+    def record(self, stop) -> bool | None:
+        """Catalogue the run `stop` ended (None: it left no log)."""
+        out = stop.outcome
+        log = getattr(out, "log_path", None)
+        if log is None or not Path(log).is_file():
+            return None
+        if not stop.complete:
+            return catalogue_runs([log], self.catalog, scored_by=self.scored_by, warn=self.warn)
+        if self.replaces is not None:
+            forget_logs([self.replaces], self.catalog, why=f"replaced by `bench {self.scored_by} --force`",
+                        warn=self.warn)
+        return catalogue_runs([log], self.catalog, scores={log: out.scores.as_dict()},
+                              scored_by=self.scored_by, warn=self.warn)
 
 
 def run_logs(directory) -> list[Path]:
