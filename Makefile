@@ -4,6 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
+NODE_CLIENT := tests/live/node
+NODE_STAMP := $(NODE_CLIENT)/node_modules/.installed
+
 .PHONY: test demo lint bench-all clean
 
 $(BIN)/python:
@@ -17,7 +20,15 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	@$(BIN)/python -m pip install -qq --disable-pip-version-check -e '.[test,dev,live,dask,genicam]'
 	@touch $(STAMP)
 
-test: $(STAMP)
+# The stock clients the tests run: the Foxglove WebSocket client (live view) and the TypeScript MCAP
+# readers of Foxglove/Lichtblick (logs), pinned by the lockfile (~10 s, 20 MB).
+# Without Node/npm on the machine it is skipped here and their tests say so.
+$(NODE_STAMP): $(NODE_CLIENT)/package-lock.json
+	@if command -v npm >/dev/null 2>&1; then \
+		npm ci --prefix $(NODE_CLIENT) --no-audit --no-fund --loglevel=error && touch $(NODE_STAMP); \
+	else echo "npm not found: the stock Foxglove client and MCAP reader tests will be skipped"; fi
+
+test: $(STAMP) $(NODE_STAMP)
 	$(BIN)/python -m pytest -q -n 2
 
 demo: $(STAMP)
@@ -30,4 +41,4 @@ bench-all: $(STAMP)
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info $(NODE_CLIENT)/node_modules

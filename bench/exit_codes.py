@@ -80,6 +80,10 @@ COMMANDS: dict[str, dict[int, str]] = {
             "files that exist already, an unwritable --dir", **_BUG, **_SIGNALS},
     "view": {OK: "served", USAGE: "bad input (a missing or unreadable log), a bad address", **_BUG,
              **_SIGNALS},
+    "sim": {OK: "done (serve: until a stop request; SIGINT / SIGTERM: closed cleanly)",
+            USAGE: "bad arguments or config (serve: an in-process bus, no [operator] channel, an address in "
+                   "use)", NO_ANSWER: "the served bench did not answer or refused the request (said why)",
+            **_BUG, **_SIGNALS},
 }
 
 

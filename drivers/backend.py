@@ -10,6 +10,9 @@ As python-can draws `can.BusABC` under every interface, a `Backend` is everythin
 * ``wrap_host_bus``      a hook around each host bus (the simulation injects bus errors there);
 * ``imu_connection()``   a ready pymavlink connection, or None to open ``[imu] connection``;
 * ``camera_backend(c)``  the `drivers.camera.CameraBackend` of ``[camera]``, or None;
+* ``operator_channel(c)`` who performs the operator's steps: the `drivers.operator.OperatorChannel`
+                         of ``[operator] channel``, or None (a person at the terminal; the simulated
+                         bench does them itself through ``rig.sim``; replay has none);
 * ``supervise``, ``host_heartbeat``  whether safety watches data loss and the host beats
                          (off in replay: the log holds the recorded heartbeats and faults);
 * ``pumps_rig``          the backend calls ``rig.pump()`` itself (the simulated bench's tick);
@@ -36,7 +39,8 @@ import can
 from drivers.camera import GENICAM_PREFIX, CameraBackend, OpenCVBackend
 from drivers.can_link import open_bus
 from drivers.clock import Clock, WallClock
-from drivers.config import BusConfig, CameraConfig
+from drivers.config import BenchConfig, BusConfig, CameraConfig
+from drivers.operator import OperatorChannel
 
 __all__ = ["Backend", "Capabilities", "HardwareBackend", "OperatorCapability", "Scheduling"]
 
@@ -114,6 +118,8 @@ class Backend:
                  camera_backend: CameraBackend | None = None, supervise: bool | None = None,
                  host_heartbeat: bool | None = None, pumps_rig: bool = False):
         self.clock = clock
+        #: the ``[operator]`` channel once `operator_channel` made it (the operator capability)
+        self.channel: OperatorChannel | None = None
         self.given_buses: dict[str, can.BusABC] = dict(buses or {})
         self.scheduling = scheduling if scheduling is not None else Scheduling.for_clock(clock)
         replaying = self.scheduling is Scheduling.LOG
@@ -151,6 +157,13 @@ class Backend:
             return genicam_backend(config)
         return OpenCVBackend(config.source, width=config.width, height=config.height, fps=config.fps)
 
+    def operator_channel(self, config: BenchConfig) -> OperatorChannel | None:
+        """The channel of ``[operator]`` (not in replay: the log's operator steps are history)."""
+        if config.operator is None or self.scheduling is Scheduling.LOG:
+            return None
+        self.channel = OperatorChannel(config.operator)
+        return self.channel
+
     # -- life cycle
     def attach(self, rig: Any) -> None:
         """Called once the rig's devices are open (wire emulators, start tasks); `rig` is the
@@ -160,8 +173,9 @@ class Backend:
         """Called when the rig closes, after its devices and buses."""
 
     def capabilities(self) -> Capabilities:
-        """What this backend answers itself (default: nothing; a person answers the operator)."""
-        return Capabilities(mode=self.name)
+        """What this backend answers itself (default: the ``[operator]`` channel answers the operator
+        when the config has one, else a person)."""
+        return Capabilities(mode=self.name, operator=self.channel)
 
 
 class HardwareBackend(Backend):

@@ -18,6 +18,9 @@ Tables:
                   data_timeout_s, stuck_timeout_s
 ``[imu]``         connection ("udpin:HOST:PORT", "udpout:HOST:PORT", "/dev/ttyUSB0"), baud, system_id
 ``[camera]``      source (index | file | URL | "sim"), width, height, calibration, base_mm, ...
+``[operator]``    channel ("HOST:PORT"): a service that performs the operator's steps (mount a
+                  fixture, hang a weight, engage the SAM) when asked — the served simulated bench
+                  (`bench sim serve`) has one (`drivers.operator`); timeout_s
 ``[robot]``       the lab's own robot: ``[robot.gccr]``, ``[robot.notched]``, ``[robot.arm]`` override the
                   papers' prototypes (models/params/*.toml) key by key (`models.robot`): the models,
                   the experiments and the simulated plants read that one description
@@ -40,7 +43,7 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal, cast
 
 from common.errors import ConfigError
 from common.jsonsafe import json_safe
@@ -64,7 +67,8 @@ CAMERA_ENCODINGS = ("jpeg", "png", "none")
 #: samples of force history kept per sensor (rate_hz · history_s): bounds the memory
 MAX_HISTORY_SAMPLES = 2_000_000
 #: the top-level tables of a bench config
-TABLES = ("bench", "safety", "buses", "actuators", "loadcells", "tension", "imu", "camera", "robot", "sim")
+TABLES = ("bench", "safety", "buses", "actuators", "loadcells", "tension", "imu", "camera", "operator",
+          "robot", "sim")
 
 Position = Annotated[float, L.POSITION_MM]
 Speed = Annotated[float, L.SPEED_MM_S]
@@ -279,6 +283,38 @@ class SafetyConfig:
     host_heartbeat_format: Literal["auto", "bench", "cia301"] = "auto"
 
 
+def parse_host_port(text: str) -> tuple[str, int] | None:
+    """("HOST", PORT) of "HOST:PORT" / "[IPv6]:PORT", None when it is not of that form."""
+    host, sep, port = text.strip().rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) <= 65535:
+        return None
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    return host, int(port)
+
+
+@dataclass(frozen=True)
+class OperatorConfig:
+    """``[operator]``: where the operator's steps can be asked for (`drivers.operator`)."""
+
+    #: "HOST:PORT" of the operator channel (JSON lines over TCP)
+    channel: Annotated[str, Text(max_len=300, empty=False, hint="HOST:PORT, e.g. '127.0.0.1:47800'")]
+    #: how long an operator step may take before the run stops with an error
+    timeout_s: Timeout = 60.0
+
+    def __post_init__(self) -> None:
+        if parse_host_port(self.channel) is None:
+            raise Invalid("channel", f"expected HOST:PORT (e.g. '127.0.0.1:47800'), got {self.channel!r}")
+
+    @property
+    def host(self) -> str:
+        return cast(tuple[str, int], parse_host_port(self.channel))[0]
+
+    @property
+    def port(self) -> int:
+        return cast(tuple[str, int], parse_host_port(self.channel))[1]
+
+
 @dataclass(frozen=True)
 class BenchTable:
     """The ``[bench]`` table."""
@@ -314,6 +350,8 @@ class BenchConfig:
     dbc_path: Path = DBC_PATH
     #: node id of the host's HEARTBEAT (0x700 + host_node), supervised by the devices' watchdogs
     host_node: int = DEFAULT_HOST_NODE
+    #: ``[operator]``: the channel that performs the operator's steps (None: a person at the terminal)
+    operator: OperatorConfig | None = None
     #: the [robot] table as read (checked): overrides of the papers' prototypes, per parameter set
     robot: dict[str, Any] = field(default_factory=dict)
 
@@ -574,6 +612,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
             camera = _replace(camera, calibration=None)
         elif cal is not None and not cal.is_absolute() and path is not None:
             camera = _replace(camera, calibration=path.parent / cal)
+    operator = from_dict(OperatorConfig, data["operator"], source, "operator") if "operator" in data else None
     sim = data.get("sim", {})
     if not isinstance(sim, dict):
         raise ConfigError(f"{source}: [sim] must be a table")
@@ -600,6 +639,7 @@ def parse_config(data: dict[str, Any], *, source: str = "<config>", path: Path |
         raw=data,
         dbc_path=dbc_path,
         host_node=host_node,
+        operator=operator,
         robot=dict(robot),
     )
 

@@ -145,6 +145,8 @@ def _cases(e):
         ("view", 2, ["view", str(d / "missing.mcap")]),
         ("sweep", 2, ["sweep", "spring-calibration", "--out", str(d / "sw"), "--param", "nope=1:2:2"]),
         ("demo", 2, ["demo", "--out", str(d / "silent.toml" / "x")]),
+        ("sim", 2, ["sim", "events", "--config", str(SIM_CONFIG_PATH)]),        # no [operator] channel
+        ("sim", 4, ["sim", "status", "--control", f"127.0.0.1:{_closed_port()}"]),
     ]
 
 
@@ -153,7 +155,17 @@ ELSEWHERE = {
     ("demo", 0): "tests/bench/test_demo_outputs.py", ("demo", 1): "tests/bench/test_demo_report.py",
     ("sweep", 0): "tests/runs/test_sweep.py", ("sweep", 1): "tests/runs/test_dask_faults.py",
     ("vision", 0): "tests/vision/test_cli.py", ("view", 0): "tests/live/test_view_cli.py",
+    ("sim", 0): "tests/sitl/test_served_bench.py",
 }
+
+
+def _closed_port() -> int:
+    """A loopback TCP port nobody listens on."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def test_the_commands_exit_with_the_codes_of_their_rows(env, capsys):

@@ -50,7 +50,14 @@ def ros_plane_path(path) -> Path:
 
 
 def _num(v: float) -> str:
-    return repr(float(v)) if np.isfinite(v) else (".nan" if np.isnan(v) else (".inf" if v > 0 else "-.inf"))
+    """A float as YAML 1.1 reads it back as a float: PyYAML's resolver wants a '.' in the mantissa
+    (``1e-05`` would load as the string '1e-05'), so ``repr``'s ``1e-05`` is written ``1.0e-05``."""
+    v = float(v)
+    if not np.isfinite(v):
+        return ".nan" if np.isnan(v) else (".inf" if v > 0 else "-.inf")
+    text = repr(v)
+    mantissa, e, exponent = text.partition("e")
+    return f"{mantissa}.0e{exponent}" if e and "." not in mantissa else text
 
 
 def _flow(values) -> str:

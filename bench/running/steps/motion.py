@@ -13,6 +13,9 @@ from common.errors import SafetyFault, SafetyKind
 STALL_GRACE_S = 0.2
 #: enabling / the first status of an actuator to home must come within this
 ANSWER_S = 2.0
+#: after HOME, how long a drive may take to show it took the command (several status periods of a
+#: drive reporting at 10 Hz or more): until then an old "homed" status does not end the homing
+HOME_TAKEN_S = 0.5
 
 
 @register_step(Move)
@@ -103,11 +106,27 @@ def home(ctx: StepContext, names: Sequence[str]) -> None:
         bad = [n for n, a in acts.items() if not a.state.enabled]
         raise SafetyFault(SafetyKind.DEVICE, f"actuator(s) {', '.join(bad)} did not enable within "
                           f"{ANSWER_S:g} s", device=bad[0], t_s=ctx.now())
+    t_home = ctx.now()
     for a in acts.values():
         a.home()
     timeout = 2.0 + max((abs(a.state.position_mm - a.limits_mm[0]) / a.max_speed_mm_s * 3.0
                          for a in acts.values()), default=0.0) + 30.0
-    ok = ctx.wait_until(lambda: all(a.state.homed and not a.state.moving for a in acts.values()), timeout)
+    # a drive homed by an earlier run still reports homed until it takes the HOME (which clears
+    # act_homed, docs/firmware.md): the wait ends on a homed status only once the drive was seen
+    # homing, or after HOME_TAKEN_S in which it would have been (a drive already at its switch)
+    grace = t_home + HOME_TAKEN_S
+    taken = dict.fromkeys(acts, False)
+
+    def homed() -> bool:
+        now = ctx.now()
+        for n, a in acts.items():
+            st = a.state
+            if st.t_s > t_home and (not st.homed or st.moving):
+                taken[n] = True
+        return all((taken[n] or now >= grace) and a.state.t_s > t_home and a.state.homed
+                   and not a.state.moving for n, a in acts.items())
+
+    ok = ctx.wait_until(homed, timeout)
     if not ok:
         bad = [n for n in names if not acts[n].state.homed]
         raise SafetyFault(SafetyKind.DEVICE, f"homing did not complete within {timeout:.0f} s: "
