@@ -142,7 +142,7 @@ def main() -> int:
         # the camera is read below by a reader of its own (the rig would open a second one)
         rig = open_bench(dataclasses.replace(bench_cfg, camera=None), mode="hardware")
         rec = Recorder(tmp / "sitl.mcap", metadata={"benchmark": "sitl"})
-        rig.subscribe(rec.on_rig_event)
+        rig.subscribe(rec.on_event)
         frames: dict[int, list[float]] = {}
         moves: list[float] = []
         pending: list[float] = []  # the tx time of the MOVE waiting for its answer

@@ -15,6 +15,7 @@ from fakerig import FakeRig  # noqa: E402
 from bench.record import Recorder, open_log  # noqa: E402
 from bench.running.actions import HangWeight  # noqa: E402
 from bench.running.engine import Engine  # noqa: E402
+from bench.running.events import record_rig  # noqa: E402
 from bench.running.plan import Home, Mount, Prompt  # noqa: E402
 from common.errors import ConfigError, SafetyFault  # noqa: E402
 from drivers.config import parse_config  # noqa: E402
@@ -45,7 +46,8 @@ def test_a_scripted_hardware_run_has_its_operator_steps_done_by_the_channel(tmp_
     rig = FakeRig(sim=False)
     rig.operator = FakeChannel()
     with Recorder(tmp_path / "op.mcap", flush_thread=False) as rec:
-        Engine(rig, recorder=rec, progress=False, interactive=False).run(_plan())
+        record_rig(rig, rec)
+        Engine(rig, progress=False, interactive=False).run(_plan())
     hang = "hang the 0.5 kg weight on the cable"
     assert rig.operator.calls == [("mount", "spring"),
                                   ("operator", "hang_weight", {"mass_kg": 0.5}, hang),

@@ -187,8 +187,8 @@ def test_the_supervisor_notices_a_host_that_did_not_run(monkeypatch):
     """The rig's supervisor thread measures the gap between its own turns (CLOCK_MONOTONIC runs on
     while the process is stopped): a gap longer than the heartbeat timeout is a `host` fault, and the
     devices' watches count from the resume (what they sent meanwhile is still being received)."""
+    from common.events import EventHub
     from drivers.clock import WallClock
-    from drivers.events import EventHub
     from drivers.safety import SafetySupervisor
 
     cfg = parse_config({"safety": {"heartbeat_timeout_s": 0.5}})

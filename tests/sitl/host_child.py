@@ -30,7 +30,7 @@ def main() -> int:
     config, log = sys.argv[1], sys.argv[2]
     rig = open_bench(config, mode="hardware")
     rec = Recorder(log, metadata={"test": "sitl host child"})
-    rig.subscribe(rec.on_rig_event, startup=True)
+    rig.subscribe(rec.on_event, startup=True)
     act = rig.actuators["spring"]
     try:
         rig.operator.mount("spring")
@@ -69,7 +69,7 @@ def main() -> int:
                 if reopened:
                     rig.close()
                     rig = open_bench(config, mode="hardware")
-                    rig.subscribe(rec.on_rig_event, startup=True)
+                    rig.subscribe(rec.on_event, startup=True)
                     act = rig.actuators["spring"]
                 rig.clear_faults()
                 rig_wait(rig, 0.3)
