@@ -78,9 +78,9 @@ def test_bench_devices_resets_the_faults_the_drives_latched(tmp_path, capsys):
     cfg = tmp_path / "estop.toml"
     cfg.write_text((DRIVERS_DIR / "bench.sim.toml").read_text()
                    + '\n[[sim.faults]]\nkind = "estop"\nat_s = 0.05\ncount = 1\n')
-    assert main(["devices", "--sim", "--sim-config", str(cfg)]) == SAFETY_STOP
+    assert main(["devices", "--sim", "--config", str(cfg)]) == SAFETY_STOP
     assert "fault ESTOP" in capsys.readouterr().out
-    assert main(["devices", "--sim", "--sim-config", str(cfg), "--reset-faults"]) == 0
+    assert main(["devices", "--sim", "--config", str(cfg), "--reset-faults"]) == 0
     cap = capsys.readouterr()
     assert "rod_1: reports fault ESTOP: fault reset" in cap.err
     assert "FAULT" not in cap.out and "ESTOP" not in cap.out
