@@ -5,7 +5,7 @@ and their import path across versions (new names may be added; a removal is anno
 changelog one release ahead). Internal modules (``bench.running.*``, ``bench.experiments._*``,
 ...) may move; import from ``bench.api`` (experiments) and ``bench.testing`` (tests).
 
-* the descriptor: `Experiment`, `Params`, `param`, `FitModel`, `FitParameter`;
+* the descriptor: `Experiment`, `Params`, `param`, `FitModel`, `FitParameter`, `Published`;
 * plan steps: `Home`, `Move`, `MoveMany`, `Tare`, `Wait`, `WaitSettle`, `Capture`, `CaptureImage`,
   `Mark`, `Prompt`, `RecordTruth`, `Checkpoint` (and their results `CaptureResult`, `ImageResult`),
   `RigInfo`; the operator actions a `Prompt` asks for: `HangLoad`, `HangWeight`, `SetHeight`,
@@ -30,6 +30,7 @@ from bench.experiments._descriptor import (
     Params,
     ParamSpec,
     Problem,
+    Published,
     param,
 )
 from bench.running.actions import (
@@ -67,7 +68,7 @@ __all__ = [
     "ActuatorInfo", "BenchError", "Capture", "CaptureImage", "CaptureRec", "CaptureResult", "Checkpoint",
     "ConfigError", "EngageSam", "Experiment", "FitModel", "FitParameter", "HangLoad", "HangWeight", "Home",
     "ImageResult", "Instruction", "Limit", "Mark", "MarkersRec", "Measurement", "MountFixture", "Move",
-    "MoveMany", "OperatorAction", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "RecordTruth",
-    "RigInfo", "RunLog", "Scores", "SetHeight", "Step", "StepContext", "Tare", "Wait", "WaitSettle",
-    "linear_fit", "param", "pyplot", "register_step", "rel_error_pct", "save", "truth_value",
+    "MoveMany", "OperatorAction", "ParamSpec", "Params", "Plan", "Problem", "Prompt", "Published",
+    "RecordTruth", "RigInfo", "RunLog", "Scores", "SetHeight", "Step", "StepContext", "Tare", "Wait",
+    "WaitSettle", "linear_fit", "param", "pyplot", "register_step", "rel_error_pct", "save", "truth_value",
 ]

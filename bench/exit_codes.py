@@ -50,6 +50,9 @@ COMMANDS: dict[str, dict[int, str]] = {
     "fit": {OK: "converged, every parameter identified", NO: "not converged, or a parameter the data do "
             "not identify (said why)", USAGE: "bad input or output", **_BUG, **_SIGNALS},
     "report": {OK: "written", USAGE: "bad input or output", **_BUG, **_SIGNALS},
+    "plant-sensitivity": {OK: "printed (with --write: the table written)",
+                          USAGE: "not a built-in experiment with a simulated plant that declares tuned "
+                                 "readings, a bad --step", **_BUG, **_SIGNALS},
     "experiments": {OK: "listed", USAGE: "an unknown experiment, an experiment file that does not load",
                     **_BUG, **_SIGNALS},
     "runs": {OK: "done (index: every log read)", USAGE: "not a catalogue or a damaged one, a filter naming "
@@ -77,6 +80,10 @@ COMMANDS: dict[str, dict[int, str]] = {
             "files that exist already, an unwritable --dir", **_BUG, **_SIGNALS},
     "view": {OK: "served", USAGE: "bad input (a missing or unreadable log), a bad address", **_BUG,
              **_SIGNALS},
+    "sim": {OK: "done (serve: until a stop request; SIGINT / SIGTERM: closed cleanly)",
+            USAGE: "bad arguments or config (serve: an in-process bus, no [operator] channel, an address in "
+                   "use)", NO_ANSWER: "the served bench did not answer or refused the request (said why)",
+            **_BUG, **_SIGNALS},
 }
 
 

@@ -68,6 +68,11 @@ class SafetyKind(StrEnum):
     STOP = "stop"
     #: the recorder failed (or an event subscriber raised): the run must not go on unrecorded
     RECORDER = "recorder"
+    #: an operator step could not be done (the [operator] channel unreachable or refusing)
+    OPERATOR = "operator"
+    #: the bench process itself did not run for longer than the heartbeat timeout (stopped,
+    #: suspended, starved of CPU), or handles its frames that long after they arrived
+    HOST = "host"
 
 
 class SafetyFault(BenchError):

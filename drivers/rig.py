@@ -85,6 +85,10 @@ __all__ = ["STARTUP_EVENTS", "Backend", "Rig", "RigEvent", "Scheduling", "open_r
 #: the events a rig keeps from the start of its opening until a subscriber takes them
 STARTUP_EVENTS = 50_000
 
+#: the host is behind its bus when it handles frames this fraction of the heartbeat timeout after they
+#: arrived: the fault then says so, before the heartbeat watches blame the devices for the same delay
+BEHIND_FRACTION = 0.8
+
 
 class Rig:
     """The device layer of one bench, on one `Backend`. Build with `open_rig` or `bench.backends.compose`."""
@@ -109,6 +113,9 @@ class Rig:
         self.clock: Clock = backend.clock
         #: the simulated bench's controls (`SimControl`), set by the simulation backend; None otherwise
         self.sim: Any = None
+        #: who performs the operator's steps on hardware (`drivers.operator`, ``[operator] channel``);
+        #: None: a person at the terminal
+        self.operator = backend.operator_channel(self.config)
         self.closed = False
         self._lock = threading.RLock()
         #: the event stream the rig emits into: the run's bus when one was given (its subscribers
@@ -302,11 +309,32 @@ class Rig:
         hb = self.host_heartbeat
         if hb.running:
             period = min(period, 0.1 * hb.period_s)
+        # a host that did not run for longer than a device's heartbeat timeout (the process stopped,
+        # swapped out, a starved machine) stalled: the drives' own watchdogs may have stopped them
+        stall_s = self.config.safety.heartbeat_timeout_s
+        last = time.monotonic()
+        resumed_t = -math.inf  # after a stall, the frames that waited meanwhile are late, not the host
+
+        def ran_on() -> None:
+            nonlocal last, resumed_t
+            now = time.monotonic()
+            gap, last = now - last, now
+            if gap > stall_s:
+                self.safety.host_stalled(gap, stall_s)
+                resumed_t = self.clock.now()
+
         while not self._stop_threads.wait(period):
             try:
                 with self._lock:
+                    ran_on()
                     hb.service(self.clock.now())
                     self.poll_imu()
+                    # again right before the checks: a stop that fell inside this turn must not reach
+                    # the watches as the devices' silence or the frames' lateness
+                    ran_on()
+                    for link in self._link_list:  # said before the watches trip on the same lateness
+                        if link.lag_s > BEHIND_FRACTION * stall_s and link.last_arrival_t > resumed_t:
+                            self.safety.host_behind(link.name, link.lag_s, stall_s)
                     self.safety.check()
             except BaseException as exc:  # noqa: BLE001 - report, keep supervising
                 with self._lock:

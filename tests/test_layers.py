@@ -204,7 +204,7 @@ BENCH_LAYERS: tuple[tuple[str, ...], ...] = (
     ("live", "campaigns"),
     ("experiments",),
     ("running",),
-    ("analysis",),
+    ("analysis", "sitl"),
     ("backends",),
     ("record",),
     ("termination", "exit_codes"),

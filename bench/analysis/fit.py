@@ -3,13 +3,22 @@
 `fit_log(path, model, names)` reads a closed log, builds the residuals of the
 named model against the measured data, and solves with
 `scipy.optimize.least_squares`; the covariance is s²·(JᵀJ)⁻¹ at the optimum
-(s² = residual sum of squares / (m − n)), the standard errors its diagonal's
-roots. A fit also says when its parameters are not identified by the data
-(`diagnose`): a parameter at a bound, a NaN/inf or huge standard error (≥ 50 % of
-the value), a strongly correlated pair (|ρ| ≥ 0.95), or a flat cost (the residuals do
-not change with the parameter). `FitResult.identifiable` is False then, the CLI says
-why and exits 1. `FitResult.override()` is the ``--params`` table that re-scores the log
-with the fitted set (`bench replay LOG --params FILE`, or `rescore`).
+(s² = residual sum of squares / (m − n)) — what white, independent residuals would give. A
+simulated or real bench's residuals are not white: the model-form error (a model that is not the
+robot) leaves smooth, correlated misfits, and s²·(JᵀJ)⁻¹ then misses the truth by many σ. The
+standard errors reported are the *block* ones: the larger of a model-discrepancy term
+(`correlation_inflation`: the correlated share of the residuals read as a discrepancy over the whole
+data set) and the linearised residual block bootstrap (`block_covariance`: the residual vector cut
+into `BLOCKS` contiguous blocks — a shape, a branch, a stretch of a sweep —, the sandwich
+(JᵀJ)⁻¹ (Σ_k J_kᵀ r_k r_kᵀ J_k) (JᵀJ)⁻¹ · K/(K − n)), never below the white one
+(`stderr_white`). tests/bench/test_fit_coverage.py checks that the truth lies inside value ±
+1.96 stderr in ≥ 90 % of fits on simulated logs (seeds and plants; benchmarks/fit_coverage.py the
+full set). A fit also says when its parameters are not identified by the data (`diagnose`): a
+parameter at a bound, a NaN/inf or huge standard error (≥ 50 % of the value), a strongly
+correlated pair (|ρ| ≥ 0.95), or a flat cost (the residuals do not change with the parameter).
+`FitResult.identifiable` is False then, the CLI says why and exits 1. `FitResult.override()` is
+the ``--params`` table that re-scores the log with the fitted set (`bench replay LOG --params
+FILE`, or `rescore`).
 
 Models and parameters come from the experiments: each descriptor lists its fit models
 (`bench.api.FitModel`: command-line parameter names → parameter-set keys and bounds, and the
@@ -52,10 +61,14 @@ class FitParam:
     stderr: float
     initial: float
     truth: float | None = None
+    #: the s²·(JᵀJ)⁻¹ standard error (independent residuals), beside the block one in `stderr`
+    stderr_white: float | None = None
 
     def as_dict(self) -> dict:
         d = {"key": f"{self.table}.{self.key}", "value": self.value, "stderr": self.stderr,
              "initial": self.initial}
+        if self.stderr_white is not None:
+            d["stderr_white"] = self.stderr_white
         if self.truth is not None:
             d["truth"] = self.truth
             d["error"] = self.value - self.truth
@@ -145,8 +158,10 @@ def fit_log(path, model: str, names: list[str], *, shape_model: str = "exact", e
     hi = [known[n].upper for n in names]
     sol = solve(problem, lo, hi)
     problems, corr = diagnose(names, sol, lo, hi)
-    params = [FitParam(n, known[n].table, known[n].key, float(v), float(e), float(x0), t)
-              for n, v, e, x0, t in zip(names, sol.x, sol.stderr, problem.x0, problem.truth)]
+    white = sol.stderr_white if sol.stderr_white is not None else [None] * len(names)
+    params = [FitParam(n, known[n].table, known[n].key, float(v), float(e), float(x0), t,
+                       None if w is None else float(w))
+              for n, v, e, x0, t, w in zip(names, sol.x, sol.stderr, problem.x0, problem.truth, white)]
     return FitResult(model, exp.name, params, sol.rms, sol.n_residuals, sol.success, sol.message,
                      dict(problem.extra), problems, corr)
 

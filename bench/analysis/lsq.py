@@ -1,6 +1,7 @@
 """The least-squares toolbox of the fits: `solve` a `Problem` (the experiments' residuals of
 named parameters, `bench.experiments._descriptor.Problem`) with `scipy.optimize.least_squares` in
-scaled variables (standard errors from s²·(JᵀJ)⁻¹), `diagnose` which parameters the data does not
+scaled variables (block standard errors: a model-discrepancy term and a block sandwich, never below
+the white s²·(JᵀJ)⁻¹, which is kept as `stderr_white`), `diagnose` which parameters the data does not
 identify, and `finite`. `bench.analysis.fit` drives it over a log; the experiments build their
 problems with their own layer's helpers (`bench.experiments._common.nan_to_big`, `truth_of`).
 """
@@ -26,7 +27,8 @@ class Problem(Protocol):
     @property
     def x_scale(self) -> Any: ...
 
-__all__ = ["CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Solution", "diagnose", "finite", "solve"]
+__all__ = ["BLOCKS", "CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Solution", "block_covariance",
+           "correlation_inflation", "diagnose", "finite", "solve"]
 
 
 @dataclass
@@ -39,6 +41,45 @@ class Solution:
     message: str
     cov: np.ndarray | None
     cost_change: np.ndarray  # per parameter: relative change of the cost when it moves by 10 %
+    stderr_white: np.ndarray | None = None  # s²·(JᵀJ)⁻¹'s: what independent residuals would give
+
+
+#: contiguous residual blocks of the block covariance (fewer when there are fewer residuals)
+BLOCKS = 8
+
+
+def block_covariance(jz: np.ndarray, r: np.ndarray, n_blocks: int = BLOCKS) -> np.ndarray | None:
+    """The block (cluster-robust) covariance of a least-squares fit in the solver's variables: the
+    residuals cut into `n_blocks` contiguous blocks k, (JᵀJ)⁻¹ (Σ_k J_kᵀ r_k r_kᵀ J_k) (JᵀJ)⁻¹ scaled
+    by K/(K − n) — the variance a residual block bootstrap gives, to first order. None when there
+    are not more blocks than parameters."""
+    m, n = jz.shape
+    k = min(int(n_blocks), m)
+    if k <= n:
+        return None
+    bread = np.linalg.inv(jz.T @ jz)
+    meat = np.zeros((n, n))
+    for idx in np.array_split(np.arange(m), k):
+        g = jz[idx].T @ r[idx]
+        meat += np.outer(g, g)
+    return bread @ meat @ bread * (k / (k - n))
+
+
+def correlation_inflation(r: np.ndarray, n_params: int = 1) -> float:
+    """The variance inflation of a model-discrepancy term: the residuals read as white noise plus a
+    discrepancy δ correlated over the whole data set, a share ρ of their variance — ρ the largest of
+    their lag-1 to lag-3 autocorrelations, in the problem's order (along a shape, a branch, a sweep;
+    lags 2 and 3 for residuals that interleave the coordinates of 2-D or 3-D points). δ moves a
+    parameter by at most ‖δ‖·√((JᵀJ)⁻¹)ᵢᵢ (Cauchy–Schwarz), ‖δ‖² = ρ·RSS, so the variance is
+    s²(JᵀJ)⁻¹ᵢᵢ · ((1 − ρ) + ρ(m − n)): the white one for uncorrelated residuals, m − n times it
+    for a misfit that is all discrepancy."""
+    r = np.asarray(r, float)
+    m = len(r)
+    if m < 3 or not np.any(r):
+        return 1.0
+    rho = max(float(np.sum(r[k:] * r[:-k]) / np.sum(r * r)) for k in range(1, min(3, m - 1) + 1))
+    rho = min(max(rho, 0.0), 1.0)
+    return float((1.0 - rho) + rho * max(m - n_params, 1))
 
 
 #: thresholds of `diagnose`
@@ -69,10 +110,19 @@ def solve(problem: Problem, lo, hi) -> Solution:
         if not np.all(np.isfinite(jtj)) or np.linalg.cond(jtj) > 1e14:
             raise np.linalg.LinAlgError("singular")
         cov_z = np.linalg.inv(jtj) * s2
+        white = np.sqrt(np.clip(np.diag(cov_z), 0, None)) * sc
+        r = np.asarray(res.fun, float)
+        d_w = np.diag(cov_z)
+        var = d_w * correlation_inflation(r, n)
+        blk = block_covariance(jz, r)
+        if blk is not None:
+            var = np.maximum(var, np.diag(blk))
+        scale = np.sqrt(np.maximum(var / np.where(d_w > 0, d_w, 1.0), 1.0))  # never below the white one
+        cov_z = cov_z * np.outer(scale, scale)
         cov = cov_z * np.outer(sc, sc)
         err = np.sqrt(np.clip(np.diag(cov_z), 0, None)) * sc
     except np.linalg.LinAlgError:
-        cov, err = None, np.full(n, np.nan)
+        cov, err, white = None, np.full(n, np.nan), np.full(n, np.nan)
     rms = float(np.sqrt(np.mean(res.fun ** 2))) if m else float("nan")
     x = res.x * sc
     cost = float(np.sum(res.fun ** 2))
@@ -87,7 +137,7 @@ def solve(problem: Problem, lo, hi) -> Solution:
             r = np.asarray(problem.residuals(xi), float)
             best = max(best, abs(float(np.sum(r ** 2)) - cost) / max(cost, 1e-300))
         change[i] = best
-    return Solution(x, err, rms, m, bool(res.success), str(res.message), cov, change)
+    return Solution(x, err, rms, m, bool(res.success), str(res.message), cov, change, white)
 
 
 def diagnose(names: list[str], sol: Solution, lo, hi) -> tuple[list[str], list[list[float]] | None]:

@@ -69,10 +69,10 @@ class RunLog:
                                  "recorded by `bench run`")
         self.experiment = md["experiment"]
         self.name = self.experiment["name"]
-        recorded = dict(self.experiment.get("params", {}))
+        # a log of an older version reads with today's names (bench/record/legacy.py)
+        recorded = legacy.upgrade_params(self.name, dict(self.experiment.get("params", {})))
         #: the run's parameters: typed by the experiment's schema when it is given
         self.params: Any = recorded
-        # a log of an older version reads with today's names (bench/record/legacy.py)
         renames = legacy.signal_renames(md)
         self.truth = legacy.upgrade_truth(dict(md.get("truth") or {}), md)
         self.model_params_raw = legacy.upgrade_model_params(copy.deepcopy(md.get("model_params") or {}))
@@ -123,6 +123,25 @@ class RunLog:
             except ConfigError as exc:
                 raise RecordingError(f"{getattr(log, 'path', 'log')}: {exc} (a log of another version of "
                                      "the experiment?)") from None
+
+    @classmethod
+    def from_records(cls, experiment, params: dict, truth: dict, model_params: dict,
+                     captures: list[CaptureRec], markers: list[MarkersRec], events: list[dict]) -> RunLog:
+        """A RunLog of records made without a log (`bench.campaigns.plant_only`: an experiment's plan
+        run on a plant alone), typed by `experiment`'s schema like a log's."""
+        run = cls.__new__(cls)
+        run.log = None
+        run.experiment = {"name": experiment.name, "params": dict(params)}
+        run.name = experiment.name
+        run.params = experiment.build_params(params, where="the plant-only run's parameters")
+        run.truth = dict(truth)
+        run.model_params_raw = copy.deepcopy(model_params)
+        run.rig = {}
+        run.override = {}
+        run.captures, run.markers, run.events = list(captures), list(markers), list(events)
+        run.truth_updates = []
+        run.complete, run.faulted = True, False
+        return run
 
     def truth_snapshots(self, label: str | None = None, **tags) -> list[dict]:
         """The truth the plan asked the backend for (`RecordTruth`) with this label and these tags,

@@ -16,6 +16,10 @@ Renames, oldest first:
   ``linear_density_kg_m``, ``rod_offset_m`` are ``spring_k_n_per_m``, ``xi_kg_per_m``,
   ``rod_radius_m`` (`MODEL_PARAM_RENAMES`); the spring rig's truth ``k_n_per_m`` is
   ``spring_k_n_per_m``, and its copy ``k_s_n_m`` is gone (`PLANT_TRUTH_RENAMES`).
+* plan parameters added later whose default changes what the plan does: a log that did not record
+  one ran the plan without it (`PLAN_PARAMS_BEFORE`). cylinder-stiffness measured no reference
+  cylinder before `fixture_calibration` existed: its old logs are scored with the fixture's given
+  stiffness (``fixture_calibration = "given"``).
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ MODEL_PARAM_RENAMES = {"gccr": {"spring_k_n_m": "spring_k_n_per_m", "linear_dens
                                 "rod_offset_m": "rod_radius_m"}}
 #: recorded plant truth (by fixture) → {old key: key, or None: a copy of another key, dropped}
 PLANT_TRUTH_RENAMES = {"spring": {"k_n_per_m": "spring_k_n_per_m", "k_s_n_m": None}}
+#: experiment → {plan parameter: the value a log that did not record it ran with}
+PLAN_PARAMS_BEFORE = {"cylinder-stiffness": {"fixture_calibration": "given"}}
 
 
 def _renamed(values: dict[str, Any], renames: Mapping[str, str | None]) -> dict[str, Any]:
@@ -50,6 +56,13 @@ def upgrade_model_params(model_params: dict[str, Any]) -> dict[str, Any]:
     return {name: _renamed(values, MODEL_PARAM_RENAMES[name])
             if name in MODEL_PARAM_RENAMES and isinstance(values, dict) else values
             for name, values in model_params.items()}
+
+
+def upgrade_params(experiment: str, recorded: dict[str, Any]) -> dict[str, Any]:
+    """The recorded plan parameters of an `experiment`'s log, with what an older version ran without
+    a parameter it did not record (`PLAN_PARAMS_BEFORE`)."""
+    before = PLAN_PARAMS_BEFORE.get(experiment, {})
+    return {**{k: v for k, v in before.items() if k not in recorded}, **recorded}
 
 
 def load_cell_renames(metadata: dict[str, Any]) -> dict[str, str]:

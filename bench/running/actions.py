@@ -21,8 +21,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-__all__ = ["EngageSam", "HangLoad", "HangWeight", "Instruction", "MountFixture", "OperatorAction",
-           "SetHeight"]
+__all__ = ["EngageSam", "HangLoad", "HangWeight", "Instruction", "MountFixture", "MountSpecimen",
+           "OperatorAction", "SetHeight"]
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,22 @@ class EngageSam(OperatorAction):
 
     def text(self) -> str:
         return ("engage" if self.engaged else "disengage") + " the stiffness adjustment mechanism (SAM)"
+
+
+@dataclass(frozen=True)
+class MountSpecimen(OperatorAction):
+    """Mount `specimen` in the fixture already on the bench (e.g. the reference cylinder, then the
+    cylinder under test, in the same load-cell fixture); `what`: its description for the person."""
+
+    kind: ClassVar[str] = "mount_specimen"
+    specimen: str = ""
+    what: str = ""
+
+    def params(self) -> dict[str, Any]:
+        return {"specimen": self.specimen}
+
+    def text(self) -> str:
+        return f"mount {self.what or repr(self.specimen)} in the fixture"
 
 
 @dataclass(frozen=True)

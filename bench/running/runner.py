@@ -29,6 +29,7 @@ metadata and attachments), `bench.running.events` (the bus's subscribers and doc
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from collections.abc import Callable, Iterable
@@ -100,18 +101,26 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         # preflight on the config: a missing device, a limit or a dry run opens no device;
         # the simulated bench then emulates only the devices the plan uses
         base = _bench_config(sim, config, sim_preset, sim_plants, sim_faults)
+        assert base is not None
     info = rig_info_from_config(base, sim=sim) if own_rig else rig_info(rig)
     # the parameters of the bench's own robot (its config's [robot] description) unless given
     params = exp.resolve(overrides, demo=demo, robot=info.robot)
     # who does the operator's actions: the backend (its operator capability: the simulated bench's
     # plants, a replay's recorded answers), or a person, who mounts the fixture first (a prompt)
-    automated = sim if own_rig else rig.capabilities.operator is not None
+    # (an [operator] channel of a hardware config is `hands_on`: the recorded Mount step asks it after
+    # stopping the motion, as a person; the others mount the fixture before the recording starts)
+    if own_rig:
+        automated, premount = sim or getattr(base, "operator", None) is not None, sim
+    else:
+        operator = rig.capabilities.operator
+        automated = operator is not None
+        premount = automated and not getattr(operator, "hands_on", False)
     fixture = exp.fixture_of(params)
 
     def make_plan():
         """The plan (built here only): a fresh generator for the preflight and for the run."""
         plan = exp.plan(params, info)
-        return _with_mount(fixture, plan) if fixture and not automated else plan
+        return _with_mount(fixture, plan) if fixture and not premount else plan
 
     checked = preflight(make_plan(), info)
     checked.raise_for_problems(name, info.config_path, sim=info.sim)
@@ -129,7 +138,8 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     if not dry_run and not automated and checked.prompts and not engine_interactive:
         raise ConfigError(
             f"experiment {name!r} has {len(checked.prompts)} operator step(s) (e.g. "
-            f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, or use --sim")
+            f"{checked.prompts[0]!r}) and stdin is not a terminal: run it interactively, give the "
+            "config an [operator] channel, or use --sim")
     outcome = Outcome(name, params.as_dict(), checked)
     if dry_run:
         print_fn(f"dry run of {name!r} ({exp.title}) on {info.config_path}")
@@ -150,12 +160,16 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
             if sim_cfg is not None:
                 rig = open_bench(sim_cfg, mode="sim", seed=seed, hub=bus)
             else:
-                rig = open_bench(base, mode="hardware", hub=bus)  # the config read above
+                # the config read above; a camera the plan never grabs from is not opened (a live
+                # stream read for nothing costs the host a core's share of decoding)
+                assert base is not None
+                hw = base if checked.used.get("camera") else dataclasses.replace(base, camera=None)
+                rig = open_bench(hw, mode="hardware", hub=bus)
         _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, outcome,
                         seed=seed, demo=demo, identity=identity, progress=progress,
                         interactive=engine_interactive, pause_handler=pause_handler,
                         recorder_factory=recorder_factory or default_recorder,
-                        own_rig=own_rig, started=started, automated=automated)
+                        own_rig=own_rig, started=started, automated=premount)
         log = (open_log or bench.record.open_log)(log_path)
         try:
             scores = exp.score(log)

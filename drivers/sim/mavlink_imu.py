@@ -87,6 +87,11 @@ class MavlinkImuEmulator:
         self.counts = {"attitude": 0, "raw": 0, "heartbeat": 0}
         self.host_datagrams = 0
 
+    @property
+    def datagrams_sent(self) -> int:
+        """Datagrams sent so far (the served bench's status: bench/sitl/served.py)."""
+        return self._file.sent
+
     def _update_rates(self, t_s: float, rpy: tuple[float, float, float]) -> None:
         if self._last is not None and t_s > self._last[0]:
             dt = t_s - self._last[0]

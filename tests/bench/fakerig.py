@@ -191,6 +191,7 @@ class FakeRig:
         self.camera = None
         self.config = FakeConfig()
         self.sim = FakeSim(self) if sim else None
+        self.operator = None  # no [operator] channel: a person at the terminal
         self.faults: list[SafetyFault] = []
         self.safety = FakeSafety(self)
         #: the rig's event stream (the run's bus); a raising subscriber trips safety, as on a Rig
@@ -207,8 +208,8 @@ class FakeRig:
         """As a Rig's: the fake sim answers the operator and knows the truth; without it, a person."""
         from drivers.backend import Capabilities
 
-        if self.sim is None:
-            return Capabilities(mode="hardware")
+        if self.sim is None:  # the [operator] channel when a test gives one
+            return Capabilities(mode="hardware", operator=self.operator)
         return Capabilities(mode="sim", operator=self.sim, truth=self.sim.truth, check_devices_answer=False)
 
     def _spring_force(self):

@@ -78,7 +78,20 @@ def test_report_writes_markdown_and_plots(logs, tmp_path):
     assert main(["replay", str(logs), "--out", str(out)]) == 1  # the stiff log fails: exit 1, as `bench run`
     assert main(["report", str(out)]) == 0
     md = (out / "report.md").read_text()
-    assert "## Paper vs this run" in md and "| spring-calibration | k_s | 43.8 | 43 |" in md
+    # the fake rig records a plant truth that is not the simulated spring calibrated to the paper:
+    # no paper comparison for it
+    assert "## Paper vs this run" in md and "Rows: 0 (none)" in md
+    # a log without a plant truth (a real bench's) is compared with the paper: the value ± 2u, the paper ±
+    # its print rounding
+    from tests.bench.test_operator_channel import FakeChannel
+
+    real = tmp_path / "real"
+    rig = FakeRig(spring_k_n_per_m=43.0, sim=False)
+    rig.operator = FakeChannel()   # the [operator] channel mounts the fixture
+    run_experiment("spring-calibration", rig=rig, out_dir=real, overrides=SHORT, progress=False)
+    assert main(["report", str(real)]) == 0
+    real_md = (real / "report.md").read_text()
+    assert "| spring-calibration | k_s | 43.8 ± 0.05 | 43 ± " in real_md
     assert "Table 3" not in md  # only for shape-vs-length
     assert "![spring-calibration](spring-calibration.png)" in md
     assert "![spring-calibration](spring-calibration-stiff.png)" in md

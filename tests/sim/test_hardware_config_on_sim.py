@@ -66,3 +66,21 @@ def test_run_on_a_hardware_config_records_the_substitution(tmp_path):
     assert [e["text"] for e in events] == [f"simulation: {notes[0]}"]
     cal = log.metadata["calibration"]
     assert not cal or "camera-cal.example.json" not in str(cal)
+
+
+def test_bench_devices_resets_the_faults_the_drives_latched(tmp_path, capsys):
+    """An ESTOP frame latches ESTOP in every drive (as the host's stop escalation does); the next run
+    would fault at its start. `bench devices` says so (exit SAFETY_STOP); `--reset-faults` resets each drive
+    that reports a latched fault and lists them clear (exit 0)."""
+    from bench.exit_codes import SAFETY_STOP
+    from drivers.config import DRIVERS_DIR
+
+    cfg = tmp_path / "estop.toml"
+    cfg.write_text((DRIVERS_DIR / "bench.sim.toml").read_text()
+                   + '\n[[sim.faults]]\nkind = "estop"\nat_s = 0.05\ncount = 1\n')
+    assert main(["devices", "--sim", "--config", str(cfg)]) == SAFETY_STOP
+    assert "fault ESTOP" in capsys.readouterr().out
+    assert main(["devices", "--sim", "--config", str(cfg), "--reset-faults"]) == 0
+    cap = capsys.readouterr()
+    assert "rod_1: reports fault ESTOP: fault reset" in cap.err
+    assert "FAULT" not in cap.out and "ESTOP" not in cap.out

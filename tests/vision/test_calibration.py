@@ -208,6 +208,27 @@ def test_the_ros_export_is_plain_camera_info_for_any_yaml_loader(calibration, tm
     assert import_calibration(path)[1] is False
 
 
+def test_every_number_of_the_ros_export_loads_as_a_number(calibration, tmp_path):
+    """PyYAML's YAML 1.1 resolver reads 1e-05 (no '.') as the string '1e-05': a distortion
+    coefficient or a plane value that Python prints so must still load as a float."""
+    import dataclasses
+
+    import yaml
+
+    from vision.calibration_io import export_calibration, import_calibration, ros_plane_path
+
+    cal = dataclasses.replace(calibration, dist_coeffs=np.array([-0.25, 1e-05, -3e-06, 2e-07, 1e+16]),
+                              plane_tvec_mm=np.array([1e-05, -2.0, 400.0]))
+    path = tmp_path / "camera_info.yaml"
+    export_calibration(cal, path, "ros")
+    d = yaml.safe_load(path.read_text())["distortion_coefficients"]["data"]
+    assert all(isinstance(v, float) for v in d) and d == list(cal.dist_coeffs), d
+    t = yaml.safe_load(ros_plane_path(path).read_text())["bench_plane_tvec_mm"]
+    assert all(isinstance(v, float) for v in t) and t == list(cal.plane_tvec_mm), t
+    back, _ = import_calibration(path)
+    np.testing.assert_array_equal(back.dist_coeffs, cal.dist_coeffs)
+
+
 def test_import_of_a_foreign_ros_file_needs_the_plane(tmp_path, board_files, calibration):
     from bench.cli import main
 
