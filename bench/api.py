@@ -13,7 +13,8 @@ changelog one release ahead). Internal modules (``bench.running.*``, ``bench.exp
   a lab's own step type: `Step`, `register_step` and the `StepContext` its handler gets
   (docs/contracts.md "Steps");
 * analysis: `RunLog` (the closed log: captures, markers, events, parameters, model parameter sets,
-  plant truth), `Scores`, `Limit`, the helpers `linear_fit`, `rel_error_pct`, `truth_value`;
+  plant truth: `RunLog.plant_truth(key)`), `Scores`, `Limit`, the helpers `linear_fit`, `rel_error_pct`
+  (`truth_value`: kept for experiments written before `plant_truth`; its removal will be announced);
   `Problem` (a fit's residuals); `pyplot`, `save` (plots); the errors `BenchError`, `ConfigError`.
 """
 

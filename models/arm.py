@@ -38,7 +38,7 @@ import numpy as np
 
 from models.inputs import checked
 from models.params import ParamError, load_params, resolve_path
-from models.schema import Positive, Range
+from models.schema import Positive, Range, check
 from models.stiffness import CylinderParams, cylinder_stiffness_n_per_m
 
 __all__ = [
@@ -83,6 +83,9 @@ class ArmParams:
     small_cylinder: CylinderParams
     #: the load-cell fixture pad in series with a cylinder on the bench's cylinder test rig (not 004's)
     fixture_stiffness_n_per_um: Positive = 2.0
+
+    def __post_init__(self):
+        check(self)   # the field types' ranges, also for sets built with dataclasses.replace
 
 
 @checked

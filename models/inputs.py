@@ -5,9 +5,10 @@ against what the signature promises (by the parameter's default and name), so wr
 become a ValueError naming the function and the argument instead of a TypeError,
 OverflowError or MemoryError from deep inside numpy:
 
-* a parameter without a default or with a numeric default takes a number or an array of
-  numbers: None, non-numeric strings, dicts, objects and integers beyond the float range are
-  refused (numeric strings pass on, as for `float()`);
+* a parameter without a default or with a numeric default takes a finite number or an array of
+  finite numbers: NaN, ±inf, None, non-numeric strings, dicts, objects and integers beyond the
+  float range are refused (numeric strings pass on, as for `float()`); a function whose results
+  define ∞ (a rigid spring) names the parameters that take it (`checked(infinite=(...))`);
 * a parameter whose default is None also takes None; one whose default is a string takes a
   string; one whose default is a bool takes a bool (or 0/1);
 * a parameter annotated `float` takes one number (no array); `int` an integer (seeds);
@@ -15,13 +16,17 @@ OverflowError or MemoryError from deep inside numpy:
   (`MAX_COUNT`, or the per-function bound given to `checked`) — `n_points=1e9` is refused
   before anything is allocated;
 * parameter-set arguments (`params`, `cyl`, `rig`) must be an instance of the dataclass their
-  annotation names (without an annotation the function checks them itself),
+  annotation names (without an annotation the function checks them itself); any other argument
+  annotated with a class (a result of another model function, e.g. `BentTip`) an instance of it
+  whose numbers are all finite;
   `source` (of the loaders) a bundled name, a path or a dict.
 
 After the call (unless `finite_result=False`, for kernels that guarantee it themselves) every
 number of the result must be finite; a non-finite result from finite input means the input
-was outside the model's numeric range, and is a ValueError too. Domain checks (NaN, ∞,
-negative lengths, ranges of validity) stay in the functions, next to the equations.
+was outside the model's numeric range, and is a ValueError too. Domain checks (negative
+lengths, ranges of validity) stay in the functions, next to the equations.
+
+`tests/models/test_public_api.py` checks the contract over every public function of models/.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import functools
 import inspect
 import math
 import os
+import re
 from typing import Any
 
 import numpy as np
@@ -46,7 +52,9 @@ _COUNTS = {"n_points": MAX_POINTS, "n": MAX_COUNT, "n_samples": MAX_POINTS, "deg
 _PARAM_NAMES = ("params", "cyl", "rig")
 _FLOAT_MAX_INT = 2**1023
 
-_NUM, _OPT_NUM, _STR, _BOOL, _COUNT, _ANY, _SOURCE, _OPT_STR, _INT, _SCALAR = range(10)
+_NUM, _OPT_NUM, _STR, _BOOL, _COUNT, _ANY, _SOURCE, _OPT_STR, _INT, _SCALAR, _OBJ = range(11)
+#: an annotation naming one class (optionally `| None`): its instances are passed
+_CLASS_ANNOTATION = re.compile(r"([A-Z]\w+)( \| None)?$")
 
 
 def count(value: Any, name: str, where: str, lo: int = 1, hi: int = MAX_COUNT) -> int:
@@ -78,6 +86,8 @@ def _kind(p: inspect.Parameter, counts: dict) -> tuple[int, Any]:
         return _ANY, (cls, "None" in ann or d is None)
     if p.name == "source":
         return _SOURCE, None
+    if (m := _CLASS_ANNOTATION.match(ann)) and m.group(1) != "Any":
+        return _OBJ, (m.group(1), bool(m.group(2)) or d is None)
     if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
         return _NUM, None
     if "int" in ann and "float" not in ann:
@@ -95,8 +105,22 @@ def _kind(p: inspect.Parameter, counts: dict) -> tuple[int, Any]:
     return _NUM, None
 
 
+def _finite(where: str, name: str, v: Any, infinite: bool = False) -> None:
+    """NaN (and ±inf unless `infinite`) in a number or an array of numbers is a ValueError."""
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return  # not numbers: the type check names it
+    bad = np.isnan(a) if infinite else ~np.isfinite(a)
+    if bad.any():
+        raise ValueError(f"{where}: {name} must be {'a number (not NaN)' if infinite else 'finite'}, "
+                         f"got {v!r}")
+
+
 def _numeric(where: str, name: str, v: Any) -> None:
-    if isinstance(v, (float, np.floating, bool, np.bool_)):
+    if isinstance(v, (bool, np.bool_)):
+        return
+    if isinstance(v, (float, np.floating)):
         return
     if isinstance(v, (int, np.integer)):
         if abs(int(v)) >= _FLOAT_MAX_INT:
@@ -122,13 +146,15 @@ def _numeric(where: str, name: str, v: Any) -> None:
     raise ValueError(f"{where}: {name} must be a number, got {type(v).__name__} {v!r}")
 
 
-def _check(where: str, name: str, kind: int, extra: Any, v: Any) -> Any:
+def _check(where: str, name: str, kind: int, extra: Any, v: Any, infinite: bool = False) -> Any:
     """Raise ValueError for a bad argument; counts and integers come back as int, else None."""
     if kind == _NUM:
         _numeric(where, name, v)
+        _finite(where, name, v, infinite)
     elif kind == _OPT_NUM:
         if v is not None:
             _numeric(where, name, v)
+            _finite(where, name, v, infinite)
     elif kind == _OPT_STR:
         pass  # a choice among strings: the function names the allowed values
     elif kind == _INT:
@@ -140,6 +166,7 @@ def _check(where: str, name: str, kind: int, extra: Any, v: Any) -> Any:
         if isinstance(v, (list, tuple, dict)) or (isinstance(v, np.ndarray) and v.ndim != 0):
             raise ValueError(f"{where}: {name} must be a single number, got {v!r}")
         _numeric(where, name, v)
+        _finite(where, name, v, infinite)
     elif kind == _STR:
         if not isinstance(v, str):
             raise ValueError(f"{where}: {name} must be a string, got {v!r}")
@@ -151,8 +178,10 @@ def _check(where: str, name: str, kind: int, extra: Any, v: Any) -> Any:
     elif kind == _SOURCE:
         if not isinstance(v, (str, os.PathLike, dict)):
             raise ValueError(f"{where}: {name} must be a bundled name, a path or a dict, got {v!r}")
-    elif kind == _ANY and extra[0] and type(v).__name__ != extra[0] and not (v is None and extra[1]):
+    elif kind in (_ANY, _OBJ) and extra[0] and type(v).__name__ != extra[0] and not (v is None and extra[1]):
         raise ValueError(f"{where}: {name} must be a {extra[0]}{' or None' if extra[1] else ''}, got {v!r}")
+    elif kind == _OBJ and not _all_finite(v):
+        raise ValueError(f"{where}: {name} must hold finite numbers, got {v!r}")
 
 
 def _all_finite(x: Any, depth: int = 0) -> bool:
@@ -185,10 +214,11 @@ def finite_result(where: str, out: Any) -> Any:
     return out
 
 
-def checked(fn=None, *, finite: bool = True, counts: dict | None = None):
-    """Decorator: the input contract above for one public model function."""
+def checked(fn=None, *, finite: bool = True, counts: dict | None = None, infinite: tuple[str, ...] = ()):
+    """Decorator: the input contract above for one public model function (`infinite`: the
+    parameters that take ±inf, a documented value such as a rigid spring)."""
     if fn is None:
-        return functools.partial(checked, finite=finite, counts=counts)
+        return functools.partial(checked, finite=finite, counts=counts, infinite=infinite)
     bounds = dict(_COUNTS, **(counts or {}))
     sig = inspect.signature(fn)
     kinds = {p.name: _kind(p, bounds) for p in sig.parameters.values()}
@@ -212,24 +242,26 @@ def checked(fn=None, *, finite: bool = True, counts: dict | None = None):
                 name, (k, extra) = f"{var_pos}[{i - n_pos}]", var_spec
             else:
                 break  # too many arguments: the call itself raises TypeError
-            if type(v) is float and k in fast_kinds:
-                continue
-            r = _check(where, name, k, extra, v)
+            if type(v) is float and k in fast_kinds and v - v == 0.0:
+                continue   # a finite float: nothing to check
+            r = _check(where, name, k, extra, v, name.split("[")[0] in infinite)
             if k in ints and r is not None and type(v) is not int:
                 args = (*args[:i], r, *args[i + 1:])  # 10.0 → 10 for numpy
         for name, v in kw.items():
             ke = kinds.get(name)
-            if ke is not None and not (type(v) is float and name in fast):
-                r = _check(where, name, ke[0], ke[1], v)
+            if ke is not None and not (type(v) is float and name in fast and v - v == 0.0):
+                r = _check(where, name, ke[0], ke[1], v, name in infinite)
                 if ke[0] in ints and r is not None and type(v) is not int:
                     kw[name] = r
         return args
 
     @functools.wraps(fn)
     def wrapper(*args, **kw):
-        if kw or len(args) != 1 or type(args[0]) is not float or not first_fast:
+        if kw or len(args) != 1 or type(args[0]) is not float or not first_fast or args[0] - args[0] != 0.0:
             args = check_args(args, kw)
         out = fn(*args, **kw)
         return finite_result(where, out) if finite else out
 
+    wrapper.__checked__ = True  # type: ignore[attr-defined]  # tests/models/test_public_api.py
+    wrapper.__infinite__ = tuple(infinite)  # type: ignore[attr-defined]
     return wrapper

@@ -41,8 +41,8 @@ from typing import Annotated, Any, Literal, TypeVar
 
 from common.errors import ConfigError
 
-__all__ = ["Check", "Invalid", "Length", "NAME", "NON_NEGATIVE", "POSITIVE", "Name", "NonNegative",
-           "Positive", "Range", "Text", "describe", "did_you_mean", "field_names",
+__all__ = ["Check", "Invalid", "Length", "NAME", "OneOf", "NON_NEGATIVE", "POSITIVE", "Name", "NonNegative",
+           "Positive", "Range", "Text", "check", "describe", "did_you_mean", "field_names",
            "from_dict", "load_toml", "loads_toml", "replace", "unknown_keys_message"]
 
 T = TypeVar("T")
@@ -149,6 +149,19 @@ class Length:
         if self.hi == self.lo:
             return f"needs exactly {self.lo} item(s), got {n}"
         return f"needs {self.lo} to {self.hi:,} items, got {n}"
+
+
+@dataclass(frozen=True)
+class OneOf:
+    """The value is one of `values` (choices that are data, not a `Literal` type)."""
+
+    values: tuple[Any, ...]
+
+    def problem(self, v: Any) -> str | None:
+        bool_ok = not isinstance(v, bool) or any(isinstance(c, bool) for c in self.values)
+        if v in self.values and bool_ok:
+            return None
+        return f"must be one of {', '.join(map(repr, self.values))}, got {v!r}"
 
 
 @dataclass(frozen=True)
@@ -275,6 +288,8 @@ def _constrain(value: Any, extras: tuple, table: str, key: str) -> Any:
             problem = c.problem(value)
         elif isinstance(c, Length) and isinstance(value, list | tuple):
             problem = c.problem(len(value))
+        elif isinstance(c, OneOf):
+            problem = c.problem(value)
         elif isinstance(c, Check):
             problem = c.fn(value)
         if problem:
@@ -388,7 +403,7 @@ def from_dict(cls: type[T], data: Any, source: str = "", table: str = "", *,
 
 
 def _from_dict(cls, data, source, table, given, defaults):
-    if not isinstance(data, dict):
+    if not isinstance(data, Mapping):
         raise _Error(table, "", f"must be a table, got {data!r}")
     fields = [f for f in dataclasses.fields(cls) if f.init]
     keys = [f.name for f in fields if f.name not in given]
@@ -413,6 +428,22 @@ def _from_dict(cls, data, source, table, given, defaults):
         raise _Error(table, exc.key, exc.message) from None
     except (TypeError, ValueError) as exc:
         raise _Error(table, "", str(exc)) from None
+
+
+def check(obj: Any) -> None:
+    """Raise `Invalid` naming the first field of dataclass instance `obj` whose value is outside its
+    annotated type and constraints: the converter's checks for an instance built directly (e.g. by
+    ``dataclasses.replace``), called from ``__post_init__``."""
+    cls: type = type(obj)
+    hints = _hints(cls)
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            continue   # a nested set checks itself (its own __post_init__)
+        try:
+            _convert(hints[f.name], v, "", f.name, "")
+        except _Error as exc:
+            raise Invalid(exc.key or f.name, exc.message) from None
 
 
 def replace(obj: T, source: str = "", table: str = "", **changes: Any) -> T:

@@ -31,14 +31,15 @@ from bench.backends.modes import (
     mode_names,
     open_bench_from_args,
 )
+from bench.backends.sim import DEFAULT_SEED, sim_spec
 from common.errors import ConfigError
 from common.events import EventHub
 from drivers.config import SIM_CONFIG_PATH, BenchConfig
 from drivers.rig import Rig
 from drivers.sim.options import SimOptions
 
-__all__ = ["SimOptions", "add_bench_arguments", "bench_config", "bench_mode", "mode_names", "open_bench",
-           "open_bench_from_args"]
+__all__ = ["DEFAULT_SEED", "SimOptions", "add_bench_arguments", "bench_config", "bench_mode", "mode_names",
+           "open_bench", "open_bench_from_args", "sim_spec"]
 
 
 def open_bench(config: BenchConfig | str | Path | None = None, *, mode: str = "hardware",

@@ -4,7 +4,6 @@ drivers/bench.sim.toml, emulated on a virtual clock with the physics of `drivers
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -15,7 +14,17 @@ from common.events import EventHub
 from drivers.config import SIM_CONFIG_PATH, BenchConfig
 from drivers.rig import Rig
 from drivers.sim import bench as simbench
-from drivers.sim.options import SimOptions
+from drivers.sim.options import SimOptions, SimSpec, parse_sim
+
+#: the seed of a simulated run when neither --seed nor the config's [sim] seed gives one
+DEFAULT_SEED = 1
+
+
+def sim_spec(config: BenchConfig, *, seed: int | None = None) -> SimSpec:
+    """The simulated bench `config` describes, checked completely without building it (every
+    ``[sim]`` key, device table, plant truth and fault, `drivers.sim.options.parse_sim`): what a dry
+    run checks. The seed: `seed`, else ``[sim] seed``, else `DEFAULT_SEED`."""
+    return parse_sim(config, seed=seed, default_seed=DEFAULT_SEED)
 
 
 class SimMode(BackendMode):
@@ -29,8 +38,8 @@ class SimMode(BackendMode):
                                        f"drivers/{SIM_CONFIG_PATH.name}) emulated in virtual time"))
     options = (
         Flag("--seed", dict(type=int, default=None, metavar="N",
-                            help="--sim: random seed of the simulated bench (default 1; a sweep's "
-                                 "first seed)")),
+                            help=f"--sim: random seed of the simulated bench (default: the config's "
+                                 f"[sim] seed, else {DEFAULT_SEED}; a sweep's first seed)")),
         Flag("--fixture", dict(default=None, metavar="NAME",
                                help="--sim: mount this fixture (gccr, notched, friction, cylinder, spring); "
                                     "default: none")),
@@ -56,13 +65,14 @@ class SimMode(BackendMode):
         """The simulated bench of `config`. From a command line (`args`, a device command): its
         --seed and --fixture, nothing mounted without --fixture, the substitutions said on stderr."""
         if args is not None:
-            seed = getattr(args, "seed", None)
+            # the whole [sim] table is checked as a run checks it, also what this command does not use
+            seed = sim_spec(config, seed=getattr(args, "seed", None)).seed  # --seed, [sim] seed, DEFAULT_SEED
             fixture = getattr(args, "fixture", None)
-            options = SimOptions(seed=1 if seed is None else seed, fixture=fixture)
+            options = SimOptions(seed=seed, fixture=fixture)
             seed = fixture = None
             if options.fixture is None:  # a device command needs no plant: mount nothing
-                sim = {k: v for k, v in config.sim.items() if k != "fixture"}
-                config = dataclasses.replace(config, sim=sim)
+                config = config.variant("no fixture mounted",
+                                        lambda raw: raw.get("sim", {}).pop("fixture", None))
         rig = simbench.open_sim_rig(config, seed=seed, fixture=fixture, faults=faults, options=options,
                                     calibrator=sim_calibration, hub=hub)
         if args is not None:

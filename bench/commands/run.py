@@ -78,8 +78,8 @@ def run(args) -> int:
     created = target is not None and not target.exists()
     live = None if args.dry_run else open_live(args)
     try:
-        seed = 1 if args.seed is None else args.seed
-        out = run_experiment(experiments.ref_of(exp), sim=sim, config=args.config, seed=seed,
+        # --seed, else the config's [sim] seed, else 1 (the runner reads the config)
+        out = run_experiment(experiments.ref_of(exp), sim=sim, config=args.config, seed=args.seed,
                              overrides=args.param,
                              out_dir=target if target is not None else "logs", dry_run=args.dry_run,
                              demo=args.demo_params,

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.record import legacy
 from bench.record.messages import (
     CORRECTED_MARKERS_TOPIC,
     EVENTS_TOPIC,
@@ -68,11 +69,13 @@ class RunLog:
                                  "recorded by `bench run`")
         self.experiment = md["experiment"]
         self.name = self.experiment["name"]
-        recorded = dict(self.experiment.get("params", {}))
+        # a log of an older version reads with today's names (bench/record/legacy.py)
+        recorded = legacy.upgrade_params(self.name, dict(self.experiment.get("params", {})))
         #: the run's parameters: typed by the experiment's schema when it is given
         self.params: Any = recorded
-        self.truth = dict(md.get("truth") or {})
-        self.model_params_raw = copy.deepcopy(md.get("model_params") or {})
+        renames = legacy.signal_renames(md)
+        self.truth = legacy.upgrade_truth(dict(md.get("truth") or {}), md)
+        self.model_params_raw = legacy.upgrade_model_params(copy.deepcopy(md.get("model_params") or {}))
         self.rig = md.get("rig", {})
         self.override = params_override or {}
         self.captures: list[CaptureRec] = []
@@ -89,10 +92,10 @@ class RunLog:
                 c = CaptureMessage.from_json(d)
                 self.captures.append(CaptureRec(
                     m.t_s, c.label, c.tags, np.asarray(c.t_s, float),
-                    {k: np.asarray([np.nan if x is None else x for x in v], float)
+                    {renames.get(k, k): np.asarray([np.nan if x is None else x for x in v], float)
                      for k, v in c.values.items()},
-                    {k: (np.nan if v is None else v) for k, v in c.mean.items()},
-                    {k: (np.nan if v is None else v) for k, v in c.std.items()}))
+                    {renames.get(k, k): (np.nan if v is None else v) for k, v in c.mean.items()},
+                    {renames.get(k, k): (np.nan if v is None else v) for k, v in c.std.items()}))
             elif m.topic == self.markers_topic:
                 mk = MarkersMessage.from_json(d)
                 self.markers.append(MarkersRec(m.t_s, mk.label, mk.tags, mk.plane_array(), mk.robot_array(),
@@ -103,7 +106,7 @@ class RunLog:
                 self.truth_updates.append(d)
         mounts = [u for u in self.truth_updates if "label" not in u]   # the truth after a mount
         if mounts and not self.truth:
-            self.truth = dict(mounts[-1].get("truth", {}))
+            self.truth = legacy.upgrade_truth(dict(mounts[-1].get("truth", {})), md)
         self.complete = bool(getattr(log, "complete", True))
         self.faulted = any(e.get("kind") in ("run_faulted", "run_aborted") for e in self.events)
         outcome = outcome_of_events(self.events)
@@ -153,6 +156,11 @@ class RunLog:
     def markers_with(self, label: str | None = None, **tags) -> list[MarkersRec]:
         return _select(self.markers, label, tags)
 
+    def plant_truth(self, key: str) -> float | None:
+        """The simulated plant's recorded truth `key` (None: not a simulated run, or not a number)."""
+        v = (self.truth.get("plant") or {}).get(key)
+        return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+
     def model_params(self, name: str) -> dict:
         """The recorded parameter set `name` (e.g. "gccr"), with --params overrides merged in."""
         raw = copy.deepcopy(self.model_params_raw.get(name))
@@ -173,7 +181,9 @@ def _select(recs: list, label: str | None, tags: dict) -> list:
 
 
 def truth_value(truth: dict, *keys: str, default: Any = None) -> Any:
-    """First of `keys` found in `truth` (searching nested dicts too)."""
+    """First of `keys` found in `truth` (searching nested dicts too). Kept for experiment files
+    written against it (bench.api); the project's analyses read `RunLog.plant_truth(key)`, the
+    plant's own field."""
     for k in keys:
         if k in truth:
             return truth[k]
@@ -205,15 +215,6 @@ def rel_error_pct(value: float, reference: float) -> float:
     if reference is None or not np.isfinite(reference) or reference == 0:
         return float("nan")
     return float(abs(value - reference) / abs(reference) * 100.0)
-
-
-def truth_of(truth: dict, *keys: str) -> float | None:
-    """`truth_value` as a float (None: not in the truth, or not a number)."""
-    v = truth_value(truth, *keys)
-    try:
-        return None if v is None else float(v)
-    except (TypeError, ValueError):
-        return None
 
 
 def nan_to_big(r, big: float = 1e3) -> np.ndarray:

@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar, cast, dataclass_transform
 
 from common.errors import ConfigError
+from models.schema import loads_toml
 
 if TYPE_CHECKING:
     from bench.analysis.score import Scores
@@ -494,6 +495,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ConfigError(f"--param {text!r}: empty key")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
+    except RecursionError:
+        raise ConfigError(f"--param {key}: the value is nested too deep for the TOML parser") from None
     except tomllib.TOMLDecodeError:
         if "," in raw and not raw.startswith("["):
             try:
@@ -537,10 +540,7 @@ def read_values(exp: Experiment, module: Any | None = None, path: Path | None = 
         text, where = inline, f"{path} (TOML string)"
     data: dict[str, Any] = {}
     if text is not None:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+        data = loads_toml(text, where)
     unknown = sorted(set(data) - set(TOML_TABLES))
     if unknown:
         raise ConfigError(f"{where}: unknown table(s) {', '.join(unknown)} (an experiment's TOML has "

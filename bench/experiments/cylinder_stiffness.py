@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from bench.analysis.score import COVERAGE_K, Limit, Scores
-from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._common import RunLog, linear_fit, rel_error_pct
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, param
 from bench.running.actions import MountSpecimen
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
@@ -37,7 +37,8 @@ from common.errors import ConfigError
 NAME = "cylinder-stiffness"
 BC_MODEL = "the simulated cylinder is 004 eq 13 with the model's own values"
 ACT = "cylinder"
-FORCE = "loadcell.cylinder"
+CELL = "cylinder_cell"
+FORCE = f"loadcell.{CELL}"
 POS = "actuator.cylinder.position_mm"
 #: 004 eq 13 given values (N/µm): K_R, K_N, K_B of the small and the big arm cylinder
 GIVEN = {"small": (1416.0, 2210.0, 2650.0), "big": (1556.0, 2470.0, 3000.0)}
@@ -90,7 +91,7 @@ def validate(p: CylinderParams) -> None:
 def plan(p: dict, info):
     yield Mark("experiment", name=NAME)
     yield Home((ACT,))
-    yield Tare(("cylinder",))
+    yield Tare((CELL,))
     if p["fixture_calibration"] == "reference":
         yield Prompt(MountSpecimen("reference", f"the reference cylinder (certified "
                                                 f"{p['reference_stiffness_n_per_um']:g} N/µm)"))
@@ -106,7 +107,7 @@ def load_deflection(p: dict, info, label: str):
     cap = p["max_force_n"]
 
     def point(x, lab, **tags):
-        yield Move(ACT, x, p["speed_mm_s"], expected_loads_n={"cylinder": cap}, drive_force_n=cap)
+        yield Move(ACT, x, p["speed_mm_s"], expected_loads_n={CELL: cap}, drive_force_n=cap)
         yield Wait(p["settle_s"])
         r = yield Capture((FORCE, POS), p["capture_s"], p["rate_hz"], label=lab, tags=tags)
         return r.mean(FORCE)
@@ -207,7 +208,7 @@ def model_stiffness_n_per_um(run, x_contact_mm: float) -> tuple[float, float, di
 def backlash_truth_um(run) -> float | None:
     """Simulated runs: the nut play of the plant plus the drive's own lost motion (the drive
     position is what the bench reads)."""
-    b = truth_value(run.truth, "backlash_um")
+    b = run.plant_truth("backlash_um")
     act_bl = (run.truth.get("actuators") or {}).get(ACT, {}).get("backlash_mm")
     if b is not None and act_bl is not None:
         return float(b) + 1000.0 * float(act_bl)
@@ -264,7 +265,7 @@ def analyse(run: RunLog) -> Scores:
     u_k_cyl = k_cyl ** 2 * u_c_cyl if np.isfinite(k_cyl) else float("nan")
     tol = p["tolerance_pct"]
     u_rel = u_k_cyl / k_cyl_model * 100 if np.isfinite(u_k_cyl) else float("nan")
-    bc = BC_MODEL if truth_value(run.truth, "k_nut_n_per_um") is not None else ""
+    bc = BC_MODEL if run.plant_truth("k_nut_n_per_um") is not None else ""
     s = Scores(NAME)
     s.add("stiffness", k, "N/µm", doc="loading-branch slope of force vs drive position (the cylinder and the "
                                       "fixture in series)", u_run=uk, u_note="run: the linear fit's "
@@ -296,8 +297,8 @@ def analyse(run: RunLog) -> Scores:
     s.add("r2_loading", fit_l["r2"], "", Limit.at_least(0.99, 0.95), basis="sanity",
           doc="R² of the loading fit")
     s.add("max_force", fmax, "N", doc="largest force reached")
-    k_true = truth_value(run.truth, "stiffness_n_per_um", "k_total_n_per_um", "k_n_per_um")
-    kc_true = truth_value(run.truth, "cylinder_stiffness_n_per_um")
+    k_true = run.plant_truth("stiffness_n_per_um")
+    kc_true = run.plant_truth("cylinder_stiffness_n_per_um")
     b_true = backlash_truth_um(run)
     if k_true is not None:
         s.add("stiffness_vs_truth", rel_error_pct(k, float(k_true)), "%", Limit.at_most(2.0, 5.0),
@@ -328,7 +329,6 @@ def analyse(run: RunLog) -> Scores:
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model cylinder --params stiffness,backlash: both branches at once,
     F = K·(x − x0) loading and F = K·(x − x0 + b) unloading (x0 profiled out)."""
-    from bench.experiments._common import truth_of
     from bench.experiments._descriptor import Problem
 
     names = [k for _, k, _, _ in keys]
@@ -353,7 +353,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
         return q["stiffness_n_per_um"] * (u - x0) - f
 
     x0v = np.array([start[n] for n in names])
-    truth = {"stiffness_n_per_um": truth_of(run.truth, "stiffness_n_per_um", "k_total_n_per_um"),
+    truth = {"stiffness_n_per_um": run.plant_truth("stiffness_n_per_um"),
              "backlash_um": backlash_truth_um(run)}
     return Problem(residuals, x0v, np.maximum(np.abs(x0v), 1.0), [truth[n] for n in names])
 

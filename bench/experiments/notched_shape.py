@@ -180,7 +180,6 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model notched --params mu[,e]: the measured feature points vs Algorithm 1."""
     import dataclasses
 
-    from bench.experiments._common import truth_of
     from bench.experiments._descriptor import Problem
     from models.notched import solve_static
 
@@ -207,7 +206,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
         return np.concatenate(out)
 
     x0 = np.array([getattr(base, n) for n in names], float)
-    truth = {"mu": truth_of(run.truth, "mu"), "youngs_modulus_pa": truth_of(run.truth, "youngs_modulus_pa")}
+    truth = {"mu": run.plant_truth("mu"), "youngs_modulus_pa": run.plant_truth("youngs_modulus_pa")}
     return Problem(residuals, x0, np.where(x0 != 0, np.abs(x0), 1.0), [truth[n] for n in names])
 
 

@@ -1,10 +1,10 @@
 """spring-calibration — paper 000 §5.1: tension-spring force vs extension → k_s.
 
 The "spring" actuator stretches the SAM's tension spring hooked to the
-"spring" load cell, in steps up and back down; at each step the force and the
+"spring_cell" load cell, in steps up and back down; at each step the force and the
 actuator position are sampled. k_s is the least-squares slope of force vs
 extension (both branches, slack points left out), scored against the model's
-k_s (`models/params/gccr.toml` spring_k_n_m, Table 2: 43.8 N/m). On the simulated bench the spring's
+k_s (`models/params/gccr.toml` spring_k_n_per_m, Table 2: 43.8 N/m). On the simulated bench the spring's
 nominal rate is the paper's 43.8 N/m (with a seeded 2 % spread): the comparisons with the paper and
 the model then compare the plant with its own input ("by construction"); they are evidence only
 with a real spring.
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from bench.analysis.score import Limit, Scores
-from bench.experiments._common import RunLog, linear_fit, rel_error_pct, truth_value
+from bench.experiments._common import RunLog, linear_fit, rel_error_pct
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, Published, param
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Tare, Wait
 from common.errors import ConfigError
@@ -25,7 +25,8 @@ PAPER_K_S = 43.8  # N/m, Table 2
 BC_KS = "the simulated spring's nominal rate is the paper's 43.8 N/m (2 % seeded spread)"
 
 ACT = "actuator.spring.position_mm"
-FORCE = "loadcell.spring"
+CELL = "spring_cell"
+FORCE = f"loadcell.{CELL}"
 
 
 class SpringParams(Params):
@@ -48,15 +49,15 @@ def validate(p: SpringParams) -> None:
 
 def plan(p: dict, info):
     xs = np.linspace(p["extension_min_mm"], p["extension_max_mm"], p["points"])
-    k_nominal = float((info.robot or {}).get("gccr", {}).get("spring_k_n_m", PAPER_K_S))  # the robot's k_s
+    k_nominal = float((info.robot or {}).get("gccr", {}).get("spring_k_n_per_m", PAPER_K_S))  # robot k_s
     yield Mark("experiment", name=NAME, points=int(p["points"]))
     yield Home(("spring",))
-    yield Tare(("spring",))
+    yield Tare((CELL,))
     for cycle in range(p["cycles"]):
         for branch, seq in (("loading", xs), ("unloading", xs[::-1])):
             for x in seq:
                 yield Move("spring", float(x), p["speed_mm_s"],
-                           expected_loads_n={"spring": k_nominal * 2 * x / 1000.0})
+                           expected_loads_n={CELL: k_nominal * 2 * x / 1000.0})
                 yield Wait(p["settle_s"])
                 yield Capture((FORCE, ACT), p["capture_s"], p["rate_hz"], label="point",
                               tags={"cycle": cycle, "branch": branch, "target_mm": float(x)})
@@ -67,7 +68,7 @@ def plan(p: dict, info):
 def analyse(run: RunLog) -> Scores:
     p = run.params
     gccr = run.model_params("gccr")
-    k_model = float(gccr["spring_k_n_m"])
+    k_model = float(gccr["spring_k_n_per_m"])
     pts = run.captures_with("point")
     x_m = np.array([c.mean[ACT] for c in pts]) / 1000.0
     f_n = np.array([c.mean[FORCE] for c in pts])
@@ -77,7 +78,7 @@ def analyse(run: RunLog) -> Scores:
     k = fit["slope"]
     s = Scores(NAME)
     tol = p["tolerance_pct"]
-    bc = BC_KS if truth_value(run.truth, "k_nominal_n_per_m") is not None else ""
+    bc = BC_KS if run.plant_truth("k_nominal_n_per_m") is not None else ""
     s.add("k_s", k, "N/m", Limit.within(k_model, k_model * tol / 100, k_model * 2 * tol / 100),
           basis="paper", doc="spring stiffness, slope of force vs extension (both branches)",
           u_run=fit["slope_stderr"], u_note="run: the linear fit's standard error", by_construction=bc)
@@ -93,11 +94,11 @@ def analyse(run: RunLog) -> Scores:
             if c.tags["branch"] == "loading" and (c.tags["cycle"], c.tags["target_mm"]) in down]
     s.add("hysteresis", max(gaps) if gaps else float("nan"), "N",
           doc="largest force gap between loading and unloading at the same extension")
-    k_true = truth_value(run.truth, "k_n_per_m", "k_s_n_m", "spring_k_n_m", "k_n_m")
+    k_true = run.plant_truth("spring_k_n_per_m")
     if k_true is not None:
         s.add("k_s_vs_truth", rel_error_pct(k, float(k_true)), "%", Limit.at_most(1.0, 2.0), basis="truth",
               doc="|k_s − plant truth| / truth (simulated bench)")
-    s.fits = {"spring": {"k_s_n_m": {"value": k, "stderr": fit["slope_stderr"], "truth": k_true},
+    s.fits = {"spring": {"spring_k_n_per_m": {"value": k, "stderr": fit["slope_stderr"], "truth": k_true},
                          "preload_n": {"value": fit["intercept"], "stderr": fit["intercept_stderr"]}}}
     s.truth = run.truth
     s.series = {"extension_mm": (x_m * 1000).tolist(), "force_n": f_n.tolist(),
@@ -107,7 +108,6 @@ def analyse(run: RunLog) -> Scores:
 
 def fit_problem(run, keys, *, shape_model: str = "exact"):
     """bench fit --model spring --params ks: force = k_s · extension + preload (preload profiled out)."""
-    from bench.experiments._common import truth_of
     from bench.experiments._descriptor import Problem
 
     pts = run.captures_with("point")
@@ -121,9 +121,9 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
         pre = float(np.mean(f - k * x))  # the least-squares preload for this k
         return (k * x + pre) - f
 
-    k0 = float(run.model_params("gccr")["spring_k_n_m"])
+    k0 = float(run.model_params("gccr")["spring_k_n_per_m"])
     return Problem(residuals, np.array([k0]), np.array([max(k0, 1.0)]),
-                   [truth_of(run.truth, "k_n_per_m", "k_s_n_m", "spring_k_n_m", "k_n_m")])
+                   [run.plant_truth("spring_k_n_per_m")])
 
 
 def plot(series: dict, d, stem: str) -> list[str]:
@@ -150,7 +150,7 @@ def plot(series: dict, d, stem: str) -> list[str]:
     return [save(fig, d, stem + ".png")]
 
 
-FIT = FitModel("spring", {"ks": FitParameter("gccr", "spring_k_n_m", 0.0, 1e5)}, fit_problem,
+FIT = FitModel("spring", {"ks": FitParameter("gccr", "spring_k_n_per_m", 0.0, 1e5)}, fit_problem,
                doc="k_s: force vs extension")
 
 EXPERIMENT = Experiment(

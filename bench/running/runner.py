@@ -40,7 +40,7 @@ from pathlib import Path
 import bench.record
 from bench import experiments
 from bench.analysis.score import Scores
-from bench.backends.compose import open_bench
+from bench.backends.compose import DEFAULT_SEED, open_bench, sim_spec
 from bench.record import Recorder
 from bench.record.identity import new_identity
 from bench.record.messages import EventMessage
@@ -76,7 +76,7 @@ def default_recorder(path: Path, metadata: dict, attachments: dict) -> Recorder:
     return Recorder(path, metadata=metadata, attachments=attachments)
 
 
-def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: int = 1,
+def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: int | None = None,
                    overrides=None, out_dir: str | Path = "logs", dry_run: bool = False, demo: bool = False,
                    progress: bool = True, rig=None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
@@ -89,6 +89,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     `sim_plants`: {fixture: truth overrides} (sweeps); `sim_faults`: faults to inject (dicts of
     drivers/sim/faults.py: kind, device, at_s, ...; the pytest plugin's fault injection);
     `sim_preset`: a named plant truth of the simulated bench (drivers/sim/presets.py);
+    `seed`: of the simulated bench (None: the config's [sim] seed, else 1);
     `subscribers`: callables of the run's bus (`common.events`), subscribed before the rig opens
     (e.g. `bench.campaigns.catalog.Cataloguer`); `promote_to`: the directory the run's files move to
     once it is scored (`bench run --force`)."""
@@ -125,6 +126,14 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     checked.raise_for_problems(name, info.config_path, sim=info.sim)
     if own_rig:
         check_config_files(base, checked, sim=sim)   # what the real run would reject, also for a dry run
+    sim_cfg = None
+    if own_rig and sim:  # the whole [sim] table, then the bench of the plan's devices the run builds
+        assert base is not None  # read above for an own rig
+        seed = sim_spec(base, seed=seed).seed   # --seed, else the config's [sim] seed, else DEFAULT_SEED
+        sim_cfg = config_subset(base, checked.used, name, fixture, exp.sim_camera_of(params))
+        sim_spec(sim_cfg, seed=seed)
+    if seed is None:
+        seed = DEFAULT_SEED
     engine_interactive = sys.stdin.isatty() if interactive is None else interactive
     if not dry_run and not automated and checked.prompts and not engine_interactive:
         raise ConfigError(
@@ -148,9 +157,8 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
         out.mkdir(parents=True, exist_ok=True)
         log_path = out / f"{name}.mcap"
         if own_rig:  # on the run's bus: the rig holds its events until the recorder starts
-            if sim:
-                rig = open_bench(config_subset(base, checked.used, name, fixture, exp.sim_camera_of(params)),
-                                 mode="sim", seed=seed, hub=bus)
+            if sim_cfg is not None:
+                rig = open_bench(sim_cfg, mode="sim", seed=seed, hub=bus)
             else:
                 # the config read above; a camera the plan never grabs from is not opened (a live
                 # stream read for nothing costs the host a core's share of decoding)

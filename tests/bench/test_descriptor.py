@@ -22,12 +22,12 @@ class HoldParams(Params):
 def plan(p, info):
     yield Home(("spring",))
     yield Move("spring", p.position_mm, 5.0)
-    yield Capture(("loadcell.spring",), p.hold_s, p.rate_hz, label="hold")
+    yield Capture(("loadcell.spring_cell",), p.hold_s, p.rate_hz, label="hold")
 
 def analyse(run):
     s = Scores("{name}")
     c = run.captures_with("hold")[0]
-    s.add("force_mean", c.mean["loadcell.spring"], "N", Limit.at_least(0.0), basis="sanity")
+    s.add("force_mean", c.mean["loadcell.spring_cell"], "N", Limit.at_least(0.0), basis="sanity")
     return s
 
 EXPERIMENT = Experiment(name="{name}", title="Hold", fixture="spring", params=HoldParams, plan=plan,

@@ -39,7 +39,7 @@ def _commands(rig):
 
 
 def test_spring_calibration_end_to_end_and_replay(tmp_path):
-    rig = FakeRig(k_n_per_m=51.3, preload_n=0.4)
+    rig = FakeRig(spring_k_n_per_m=51.3, preload_n=0.4)
     out = run_experiment("spring-calibration", rig=rig, out_dir=tmp_path, overrides=SHORT, progress=False)
     s = out.scores
     assert s.get("k_s").value == pytest.approx(51.3, rel=1e-6)
@@ -50,7 +50,7 @@ def test_spring_calibration_end_to_end_and_replay(tmp_path):
     assert log.complete
     md = log.metadata
     assert md["experiment"]["params"]["points"] == 5
-    assert md["truth"]["spring"]["k_n_per_m"] == 51.3
+    assert md["truth"]["plant"]["spring_k_n_per_m"] == 51.3
     assert "gccr" in md["model_params"] and "software" in md
     kinds = [m.data["kind"] for m in log.messages("/events")]
     assert kinds[0] == "run_start" and kinds[-1] == "run_end"
@@ -65,9 +65,9 @@ def test_spring_calibration_end_to_end_and_replay(tmp_path):
 
 
 def test_replay_with_other_model_params_rescores(tmp_path):
-    rig = FakeRig(k_n_per_m=51.3)
+    rig = FakeRig(spring_k_n_per_m=51.3)
     out = run_experiment("spring-calibration", rig=rig, out_dir=tmp_path, overrides=SHORT, progress=False)
-    rep = replay_log(out.log_path, tmp_path / "r", {"gccr": {"spring_k_n_m": 51.0}})
+    rep = replay_log(out.log_path, tmp_path / "r", {"gccr": {"spring_k_n_per_m": 51.0}})
     assert rep["scores"]["verdict"] == "pass"
     with pytest.raises(ConfigError, match="no key 'nope'"):
         replay_log(out.log_path, tmp_path / "r", {"gccr": {"nope": 1.0}})
@@ -101,8 +101,8 @@ def test_limit_violation_stops_before_motion(tmp_path):
 
 def test_missing_device_stops_before_motion(tmp_path):
     rig = FakeRig()
-    del rig.loadcells["spring"]
-    with pytest.raises(ConfigError, match="load cell 'spring'"):
+    del rig.loadcells["spring_cell"]
+    with pytest.raises(ConfigError, match="load cell 'spring_cell'"):
         run_experiment("spring-calibration", rig=rig, out_dir=tmp_path, overrides=SHORT, progress=False)
     assert _commands(rig) == []
 
@@ -141,7 +141,7 @@ def _plan_with_checkpoints():
     yield Home(("spring",))
     for i in range(4):
         yield Move("spring", 10.0 * (i + 1), 10.0)
-        yield Capture(("loadcell.spring",), 0.1, 50.0, label="c", tags={"i": i})
+        yield Capture(("loadcell.spring_cell",), 0.1, 50.0, label="c", tags={"i": i})
         yield Checkpoint(f"c{i}")
     yield Mark("done")
 
@@ -211,7 +211,7 @@ def test_rig_fault_stops_records_and_reraises(tmp_path):
     rig = FakeRig()
     rig.fault_at = rig.clock.now() + 3.0
     eng, rec = _engine(rig, tmp_path)
-    with pytest.raises(SafetyFault, match=r"faulted at step \d+: load cell spring overload") as exc:
+    with pytest.raises(SafetyFault, match=r"faulted at step \d+: load cell spring_cell overload") as exc:
         eng.run(_plan_with_checkpoints(), name="x")
     rec.close()
     assert exc.value.kind == "overload" and exc.value.exit_code == 3
@@ -251,13 +251,13 @@ def test_prompts_on_hardware_need_an_operator(tmp_path):
 
 
 def test_capture_returns_samples_to_the_plan(tmp_path):
-    rig = FakeRig(k_n_per_m=40.0, preload_n=0.0)
+    rig = FakeRig(spring_k_n_per_m=40.0, preload_n=0.0)
     got = []
 
     def plan():
         yield Home(("spring",))
         yield Move("spring", 50.0, 10.0)
-        r = yield Capture(("loadcell.spring", "actuator.spring.position_mm"), 0.2, 100.0)
+        r = yield Capture(("loadcell.spring_cell", "actuator.spring.position_mm"), 0.2, 100.0)
         got.append(r)
 
     eng, rec = _engine(rig, tmp_path)
@@ -265,7 +265,7 @@ def test_capture_returns_samples_to_the_plan(tmp_path):
     rec.close()
     r = got[0]
     assert len(r.t_s) == 20 and np.all(np.diff(r.t_s) > 0)
-    assert r.mean("loadcell.spring") == pytest.approx(40.0 * 0.05, abs=1e-9)
+    assert r.mean("loadcell.spring_cell") == pytest.approx(40.0 * 0.05, abs=1e-9)
     assert r.mean("actuator.spring.position_mm") == pytest.approx(50.0)
 
 
@@ -320,12 +320,12 @@ def test_hardware_plan_with_operator_steps_needs_a_terminal(tmp_path):
 def test_wait_settle_waits_for_a_quiet_signal(tmp_path):
     from bench.running.plan import WaitSettle
 
-    rig = FakeRig(k_n_per_m=40.0, preload_n=0.0)
+    rig = FakeRig(spring_k_n_per_m=40.0, preload_n=0.0)
 
     def plan():
         yield Home(("spring",))
         yield Move("spring", 80.0, 10.0, wait=False)
-        yield WaitSettle("loadcell.spring", tolerance=1e-6, window_s=0.3, timeout_s=20.0)
+        yield WaitSettle("loadcell.spring_cell", tolerance=1e-6, window_s=0.3, timeout_s=20.0)
         yield WaitSettle("actuator.spring.position_mm", tolerance=1e-9, window_s=0.2, timeout_s=0.5)
 
     eng, rec = _engine(rig, tmp_path)

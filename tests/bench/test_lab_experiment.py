@@ -115,7 +115,7 @@ def test_a_file_experiment_shows_in_the_live_view(lab, tmp_path):
     finally:
         stats = server.close()
     assert o.scores.verdict == "pass" and stats.errors == []
-    assert {"/capture", "/events", "/loadcells/spring"} <= set(sent)
+    assert {"/capture", "/events", "/loadcells/spring_cell"} <= set(sent)
 
 
 def test_bench_new_refuses_bad_names_and_existing_files(tmp_path, capsys):

@@ -67,7 +67,7 @@ def test_the_description_sets_the_parameters_and_the_plant():
 def test_sim_plants_override_the_description():
     cfg = _with_robot({"gccr": {"ei_nm2": 0.3}}).variant(
         "plant", lambda raw: raw["sim"].setdefault("plants", {}).update({"gccr": {"ei_nm2": 0.35,
-                                                                                 "spring_k_n_m": 50.0}}))
+                                                                                 "spring_k_n_per_m": 50.0}}))
     rig = open_bench(cfg, mode="sim", seed=1)
     try:
         rig.sim.mount("gccr")

@@ -32,8 +32,8 @@ def test_the_plugin_serves_a_labs_tests(tmp_path):
 
     text = SIM_CONFIG_PATH.read_text(encoding="utf-8")
     keep = [b for b in text.split("\n[") if not b.startswith(("actuators.", "loadcells.", "tension", "imu",
-                                                               "camera"))
-            or b.startswith(("actuators.spring]", "loadcells.spring]"))]
+                                                               "camera", "sim.loadcells."))
+            or b.startswith(("actuators.spring]", "loadcells.spring_cell]", "sim.loadcells.spring_cell]"))]
     lab = "\n[".join(keep).replace('fixture = "gccr"', 'fixture = "spring"')
     (tmp_path / "lab.sim.toml").write_text(lab, encoding="utf-8")
     (tmp_path / "pytest.ini").write_text("[pytest]\nbench_sim_config = lab.sim.toml\n", encoding="utf-8")

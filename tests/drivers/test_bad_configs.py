@@ -28,8 +28,8 @@ def edited(table: str | None, line: str, *, replace: str | None = None) -> str:
         text = line + "\n" + text
     elif table.startswith("[["):
         text += f"\n{table}\n{line}\n"
-    elif f"[{table}]\n" in text:
-        text = text.replace(f"[{table}]\n", f"[{table}]\n{line}\n", 1)
+    elif re.search(header := rf"^\[{re.escape(table)}\]$", text, flags=re.M):
+        text = re.sub(header, lambda m: f"{m.group(0)}\n{line}", text, count=1, flags=re.M)
     else:
         text += f"\n[{table}]\n{line}\n"
     return text
@@ -81,12 +81,57 @@ CASES = [
     ("device name with a space", None, '[actuators."rod 9"]\nnode = 99\ntravel_mm = [0, 1]\n'
      "max_speed_mm_s = 1\nmax_accel_mm_s2 = 1", None,
      "[actuators.rod 9] 'rod 9' is not a name (letters, digits"),
+    # device names unique per bench: a fault, a plan step or `bench devices` names one device
+    ("load cell named like an actuator", None, "[loadcells.spring]", r"^\[loadcells\.spring_cell\]$",
+     "[loadcells.spring] the device name 'spring' is also [actuators.spring]: device names must be "
+     "unique per bench"),
+    ("tension named like a load cell", None, 'name = "tip"', r'^name = "tension"$',
+     "[tension] the device name 'tip' is also [loadcells.tip]: device names must be unique"),
     ("array nested 50 000 deep", None, "deep = " + "[" * 50_000 + "]" * 50_000, None,
      "not valid TOML: arrays or tables nested too deep for the parser"),
     ("speed beyond the protocol", None, "max_speed_mm_s = 301", r"^max_speed_mm_s = 20\.0$",
      "max_speed_mm_s: must be in (0, 300] mm/s, got 301 (the protocol's act_speed, bench.dbc)"),
     ("timeout beyond supervision", "safety", "check_period_s = 5", None,
      "[safety] check_period_s: must be in (0, 1] s, got 5"),
+    # the [sim] table and its faults: the dry run checks them as the simulated bench does
+    ("seed a word", None, 'seed = "one"', r"^seed = 1$", "[sim] seed: expected an integer, got 'one'"),
+    ("fixture -inf", None, "fixture = -inf", r'^fixture = "gccr"$',
+     "[sim] fixture: expected a string, got -inf"),
+    ("fixture unknown", None, 'fixture = "gcr"', r'^fixture = "gccr"$',
+     "[sim] fixture: unknown fixture 'gcr'"),
+    ("tick rate 0", "sim", "tick_hz = 0", None, "[sim] tick_hz: must be in (0, 20000] Hz, got 0"),
+    ("tick rate negative", "sim", "tick_hz = -100.0", None, "[sim] tick_hz: must be in (0, 20000] Hz"),
+    ("sim key typo", "sim", "plant_hzz = 50", None,
+     "[sim] unknown key 'plant_hzz' (did you mean 'plant_hz'?)"),
+    ("sim device table typo", "sim.actuators.sprin", "backlash_mm = 0.1", None,
+     "[sim.actuators] no actuator 'sprin' (did you mean 'spring'?); the actuators: cylinder,"),
+    ("sim device key typo", "sim.actuators.spring", "latency = 0.1", None,
+     "[sim.actuators.spring] unknown key 'latency' (did you mean 'latency_s'?)"),
+    ("plant truth typo", "sim.plants.spring", "k_n_per_mm = 40", None,
+     "[sim.plants.spring] unknown key 'k_n_per_mm'"),
+    ("plant truth negative", "sim.plants.gccr", "ei_nm2 = -0.4", None,
+     "[sim.plants.gccr] ei_nm2: must be > 0"),
+    ("estop source a word", "[[sim.faults]]", 'kind = "estop"\nsource = "x"', None,
+     "[[sim.faults]] entry 1 (estop): source: expected an integer, got 'x'"),
+    ("fault kind typo", "[[sim.faults]]", 'kind = "overlaod"\ndevice = "tip"', None,
+     "[[sim.faults]] entry 1: kind: unknown kind 'overlaod' (did you mean 'overload'?)"),
+    ("fault on an unknown device", "[[sim.faults]]", 'kind = "overload"\ndevice = "tipp"', None,
+     "(overload): device: unknown device 'tipp' (did you mean 'tip'?)"),
+    ("fault of the wrong kind", "[[sim.faults]]", 'kind = "jam"\ndevice = "tip"', None,
+     "(jam): device: 'tip' is a force sensor, not an actuator"),
+    ("fault option typo", "[[sim.faults]]", 'kind = "host_drop"\nmesage = "ACT_CMD"', None,
+     "(host_drop): unknown key 'mesage' (did you mean 'message'?)"),
+    ("fault at a NaN time", "[[sim.faults]]", 'kind = "silent"\ndevice = "tip"\nat_s = nan', None,
+     "(silent): at_s: must be a finite number, got nan"),
+    ("fault on an unknown bus", "[[sim.faults]]", 'kind = "bus_error"\nbus = "can1"', None,
+     "(bus_error): bus: unknown bus 'can1'; the buses: can0"),
+    ("fault of an unknown message", "[[sim.faults]]", 'kind = "drop"\ndevice = "tip"\nmessage = "FORCE"',
+     None,
+     "(drop): message: unknown DBC message 'FORCE'"),
+    ("CANopen fault on a bench drive", "[[sim.faults]]", 'kind = "nmt_state"\ndevice = "spring"', None,
+     "(nmt_state): device: 'spring' is not a CANopen node"),
+    ("delay without its time", "[[sim.faults]]", 'kind = "host_delay"', None,
+     "(host_delay): delay_s: missing (required: a number)"),
 ]
 
 
@@ -101,3 +146,14 @@ def test_bad_config_is_a_clear_error_with_exit_2(tmp_path, capsys, name, table, 
 def test_the_unedited_config_passes_the_dry_run(tmp_path, capsys):
     code, err = run_dry(tmp_path, BASE, capsys)
     assert code == 0, err
+
+
+@pytest.mark.parametrize("name, table, line, replace, fragment", CASES, ids=[c[0] for c in CASES])
+def test_devices_refuses_what_the_dry_run_refuses(tmp_path, capsys, name, table, line, replace, fragment):
+    """`bench devices --sim` reads the config as the run does: the same error, before any device opens."""
+    path = tmp_path / "bench.toml"
+    path.write_text(edited(table, line, replace=replace), encoding="utf-8")
+    code = main(["devices", "--sim", "--config", str(path), "--listen-s", "0.1"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert fragment in err and "Traceback" not in err, err

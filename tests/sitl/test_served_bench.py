@@ -177,15 +177,15 @@ def test_faults_at_run_time_and_a_stalled_host(served, tmp_path):
         say("", "READY", 60)
         # an overload on the spring's load cell mid-move: the host trips and stops the drive
         say("move 30 5", "MOVING")
-        fault("overload", device="spring", duration_s=0.3, force_n=70.0)
-        assert say("wait_fault 5", "FAULT").startswith("FAULT overload loadcell:spring")
+        fault("overload", device="spring_cell", duration_s=0.3, force_n=70.0)
+        assert say("wait_fault 5", "FAULT").startswith("FAULT overload loadcell:spring_cell")
         say("clear", "CLEARED")
         # a lost STOP: the next STOP never arrives; the host escalates (STOP again) and the drive stops
         say("move 40 10", "MOVING")
         fault("lost_stop", device="spring", count=1)
-        fault("overload", device="spring", duration_s=0.3, force_n=70.0)
+        fault("overload", device="spring_cell", duration_s=0.3, force_n=70.0)
         out = say("wait_fault 5", "FAULT")
-        assert out.startswith("FAULT overload loadcell:spring"), out
+        assert out.startswith("FAULT overload loadcell:spring_cell"), out
         rest = say("wait_rest 5", "REST").split()
         assert float(rest[1]) < 39.0                                 # stopped on the way, not at the target
         say("clear", "CLEARED")

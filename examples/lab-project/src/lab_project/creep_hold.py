@@ -1,7 +1,7 @@
 """creep-hold: stretch a spring fast, hold it, and fit the force's relaxation constant τ.
 
 The "spring" actuator stretches the specimen (a tension spring, a polymer strip...) hooked to the
-"spring" load cell to `position_mm` at full speed, then holds still for `hold_s` while the force is
+"spring_cell" load cell to `position_mm` at full speed, then holds still for `hold_s` while the force is
 sampled. A viscoelastic specimen relaxes as a standard linear solid: after the stretch
 
     F(t) = F∞ + ΔF · exp(−(t − t0) / τ)
@@ -34,11 +34,10 @@ from bench.api import (
     param,
     pyplot,
     save,
-    truth_value,
 )
 
 NAME = "creep-hold"
-ACTUATOR, FORCE = "spring", "loadcell.spring"
+ACTUATOR, FORCE = "spring", "loadcell.spring_cell"
 
 
 class CreepParams(Params):
@@ -58,7 +57,7 @@ def validate(p: CreepParams) -> None:
 
 def plan(p: CreepParams, info):
     yield Home((ACTUATOR,))
-    yield Tare((ACTUATOR,))
+    yield Tare(("spring_cell",))   # the load cell zeroed
     yield Move(ACTUATOR, p.position_mm, p.speed_mm_s)
     yield Wait(p.settle_s)
     yield Capture((FORCE,), p.hold_s, p.rate_hz, label="hold", tags={"position_mm": p.position_mm})
@@ -110,7 +109,7 @@ def analyse(run: RunLog) -> Scores:
           doc="ΔF / (F∞ + ΔF): the share of the force that relaxes")
     s.add("force_end_n", fit["f_inf_n"], "N", doc="F∞, the relaxed force")
     s.add("r2", fit["r2"], "", Limit.at_least(0.99, 0.95), basis="sanity", doc="R² of the exponential fit")
-    tau_true = truth_value(run.truth, "relax_tau_s")   # the simulated plant's; none on hardware
+    tau_true = run.plant_truth("relax_tau_s")   # the simulated plant's; none on hardware
     if tau_true is not None and float(tau_true) > 0:
         z = abs(fit["tau_s"] - float(tau_true)) / fit["tau_err"] if fit["tau_err"] > 0 else float("nan")
         s.add("tau_vs_truth_sigma", z, "", Limit.at_most(3.0, 4.0), basis="truth",
@@ -148,7 +147,7 @@ def fit_problem(run: RunLog, keys, *, shape_model: str = "exact") -> Problem:
         return a @ coef - f
 
     tau0 = fit["tau_s"] if np.isfinite(fit["tau_s"]) else float(t[-1]) / 5
-    return Problem(residuals, np.array([tau0]), np.array([tau0]), [truth_value(run.truth, "relax_tau_s")])
+    return Problem(residuals, np.array([tau0]), np.array([tau0]), [run.plant_truth("relax_tau_s")])
 
 
 EXPERIMENT = Experiment(
