@@ -153,6 +153,9 @@ class ForceSensor(CanNode):
                 f"(expected {self.rate_hz:g} Hz)"
             )
         self.tare_n = float(np.mean(buf[:n]))
+        #: the tare's standard error (the samples' spread / √n, N): every tared reading after it shares
+        #: this offset error (a systematic of absolute forces; `bench.running.steps.sensing` records it)
+        self.tare_stderr_n = float(np.std(buf[:n], ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
         st = self.state
         if st is not None:
             self.state = st._replace(force_n=st.raw_n - self.tare_n)

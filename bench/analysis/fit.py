@@ -11,11 +11,12 @@ standard errors reported are the *block* ones: the larger of a model-discrepancy
 data set) and the linearised residual block bootstrap (`block_covariance`: the residual vector cut
 into `BLOCKS` contiguous blocks — a shape, a branch, a stretch of a sweep —, the sandwich
 (JᵀJ)⁻¹ (Σ_k J_kᵀ r_k r_kᵀ J_k) (JᵀJ)⁻¹ · K/(K − n)), never below the white one
-(`stderr_white`). tests/bench/test_fit_coverage.py checks that the truth lies inside value ±
-1.96 stderr in ≥ 90 % of fits on simulated logs (seeds and plants; benchmarks/fit_coverage.py the
-full set). A fit also says when its parameters are not identified by the data (`diagnose`): a
-parameter at a bound, a NaN/inf or huge standard error (≥ 50 % of the value), a strongly
-correlated pair (|ρ| ≥ 0.95), or a flat cost (the residuals do not change with the parameter).
+(`stderr_white`), plus the problem's systematics (`bench.analysis.lsq.Systematic`: an error every
+residual shares, e.g. a tare's, propagated through the fit). tests/bench/test_fit_coverage.py checks
+that the truth lies inside value ± 1.96 stderr in ≥ 90 % of fits on simulated logs (seeds and plants;
+benchmarks/fit_coverage.py the full set). A fit also says when its parameters are not identified by the
+data (`diagnose`): a parameter at a bound, a NaN/inf or huge standard error (≥ 50 % of the value), a
+strongly correlated pair (|ρ| ≥ 0.95), or a flat cost (the residuals do not change with the parameter).
 `FitResult.identifiable` is False then, the CLI says why and exits 1. `FitResult.override()` is
 the ``--params`` table that re-scores the log with the fitted set (`bench replay LOG --params
 FILE`, or `rescore`).

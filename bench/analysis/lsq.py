@@ -1,8 +1,9 @@
 """The least-squares toolbox of the fits: `solve` a `Problem` (the experiments' residuals of
 named parameters, `bench.experiments._descriptor.Problem`) with `scipy.optimize.least_squares` in
 scaled variables (block standard errors: a model-discrepancy term and a block sandwich, never below
-the white s²·(JᵀJ)⁻¹, which is kept as `stderr_white`), `diagnose` which parameters the data does not
-identify, and `finite`. `bench.analysis.fit` drives it over a log; the experiments build their
+the white s²·(JᵀJ)⁻¹, which is kept as `stderr_white`; plus the problem's `Systematic` errors
+propagated through the fit), `diagnose` which parameters the data does not identify, and `finite`.
+`bench.analysis.fit` drives it over a log; the experiments build their
 problems with their own layer's helpers (`bench.experiments._common.nan_to_big`, `truth_of`).
 """
 
@@ -27,8 +28,21 @@ class Problem(Protocol):
     @property
     def x_scale(self) -> Any: ...
 
-__all__ = ["BLOCKS", "CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Solution", "block_covariance",
-           "correlation_inflation", "diagnose", "finite", "solve"]
+__all__ = ["BLOCKS", "CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Solution", "Systematic",
+           "block_covariance", "correlation_inflation", "diagnose", "finite", "solve",
+           "systematic_covariance"]
+
+
+@dataclass(frozen=True)
+class Systematic:
+    """An error every residual shares (a tare offset, a scale calibration): the residuals' change
+    per unit of it, `dr_db` (length m), and its standard uncertainty `sigma` (GUM Type B). No residual
+    statistic sees it; `solve` adds its propagation through the fit, σ²·(A g)(A g)ᵀ with
+    A = (JᵀJ)⁻¹Jᵀ and g = dr_db, to the covariance."""
+
+    name: str
+    dr_db: Any
+    sigma: float
 
 
 @dataclass
@@ -63,6 +77,17 @@ def block_covariance(jz: np.ndarray, r: np.ndarray, n_blocks: int = BLOCKS) -> n
         g = jz[idx].T @ r[idx]
         meat += np.outer(g, g)
     return bread @ meat @ bread * (k / (k - n))
+
+
+def systematic_covariance(jz: np.ndarray, sy: Systematic) -> np.ndarray:
+    """The covariance (solver variables) a systematic error adds: the fit moves by
+    δz = −(JᵀJ)⁻¹Jᵀ g·b for a shared error b (g = ∂r/∂b), so σ_b²·δz δzᵀ per unit."""
+    g = np.asarray(sy.dr_db, float).reshape(-1)
+    if g.shape[0] != jz.shape[0] or not (math.isfinite(sy.sigma) and sy.sigma >= 0):
+        raise ValueError(f"systematic {sy.name!r}: dr_db has {g.shape[0]} entries for {jz.shape[0]} "
+                         f"residuals, sigma {sy.sigma!r}")
+    dz = np.linalg.solve(jz.T @ jz, jz.T @ g) * sy.sigma
+    return np.outer(dz, dz)
 
 
 def correlation_inflation(r: np.ndarray, n_params: int = 1) -> float:
@@ -119,6 +144,8 @@ def solve(problem: Problem, lo, hi) -> Solution:
             var = np.maximum(var, np.diag(blk))
         scale = np.sqrt(np.maximum(var / np.where(d_w > 0, d_w, 1.0), 1.0))  # never below the white one
         cov_z = cov_z * np.outer(scale, scale)
+        for sy in getattr(problem, "systematics", ()) or ():
+            cov_z = cov_z + systematic_covariance(jz, sy)
         cov = cov_z * np.outer(sc, sc)
         err = np.sqrt(np.clip(np.diag(cov_z), 0, None)) * sc
     except np.linalg.LinAlgError:

@@ -150,6 +150,12 @@ class RunLog:
                 and (label is None or u["label"] == label)
                 and all((u.get("tags") or {}).get(k) == v for k, v in tags.items())]
 
+    def tare_stderr_n(self, sensor: str) -> float | None:
+        """The standard error of the last tare of `sensor` (its ``tare`` event, N), None when the
+        log records none (a log of an older version, or a sensor that does not give it)."""
+        u = [e.get("stderr_n") for e in self.events if e.get("kind") == "tare" and e.get("sensor") == sensor]
+        return float(u[-1]) if u and isinstance(u[-1], int | float) else None
+
     def captures_with(self, label: str | None = None, **tags) -> list[CaptureRec]:
         return _select(self.captures, label, tags)
 

@@ -215,14 +215,17 @@ def _type_name(tp: Any) -> str:
 @dataclass
 class Problem:
     """A fit's residuals r(x) of the named parameters x (in the parameter sets' units), its start
-    `x0` and scale, the plant truth of each parameter where known (None: not known), and extra
-    notes for the fit's record (`bench.analysis.fit.fit_log` solves it)."""
+    `x0` and scale, the plant truth of each parameter where known (None: not known), extra
+    notes for the fit's record, and the measurement's systematics (`bench.analysis.lsq.Systematic`:
+    an error every residual shares, e.g. a tare's, with its standard uncertainty, which no residual
+    statistic can see; `bench.analysis.fit.fit_log` solves it)."""
 
     residuals: Callable[[Any], Any]
     x0: Any
     x_scale: Any
     truth: list[float | None]
     extra: dict = field(default_factory=dict)
+    systematics: tuple = ()
 
 
 class FitParameter(NamedTuple):

@@ -7,9 +7,10 @@ rises, friction opposes the pull, tension F1), rests (balance), releases
 f = (F1 − F2)/2 (eq 48, `models.notched.friction_force`) and μ from the loading
 force by eq 47 (`models.notched.friction_coefficient`, α1 = α2 = α_i), both
 averaged over the cycles; Fig 11: μ and f vs angle. Each μ carries the run's uncertainty from the
-cycle-to-cycle scatter of its loading force. On the simulated bench the rig's true μ law is an input
-(μ₀ = the paper's 0.15, rising with the angle): the mean μ and the rising slope are "by construction"
-there, evidence only on a real rig.
+cycle-to-cycle scatter of its loading force and from the tension tare's standard error, an offset every
+force shares (`tare_uncertainty_n`; the μ fit propagates it as a `bench.analysis.lsq.Systematic`). On
+the simulated bench the rig's true μ law is an input (μ₀ = the paper's 0.15, rising with the angle): the
+mean μ and the rising slope are "by construction" there, evidence only on a real rig.
 """
 
 from __future__ import annotations
@@ -114,6 +115,26 @@ def forces(run, with_uncertainty: bool = False):
     return np.array(F1), np.array(F2)
 
 
+#: samples a Tare averages (bench.running.steps.sensing.TARE_SAMPLES), for a log without a tare event
+TARE_SAMPLES = 100
+
+
+def tare_uncertainty_n(run) -> tuple[float, str]:
+    """u(tare) of the tension sensor, N, and where it comes from: every F1 and F2 shares the tare's
+    offset error, a systematic of the absolute forces eq 47 reads. The log's ``tare`` event; for a log
+    without one (an older version), the sensor's noise in the balance phases (static: the cable sticks)
+    over √(the tare's samples)."""
+    u = run.tare_stderr_n(TENSION)
+    if u is not None:
+        return u, "the tare's standard error (its event)"
+    stds = [c.std[TENSION] for c in run.captures if c.label in ("balance_up", "balance_down")
+            and np.isfinite(c.std.get(TENSION, np.nan))]
+    if not stds:
+        return 0.0, "no tare uncertainty (no tare event, no balance phase)"
+    return (float(np.sqrt(np.mean(np.square(stds))) / np.sqrt(TARE_SAMPLES)),
+            f"the balance phases' noise / √{TARE_SAMPLES} (no tare event in the log)")
+
+
 def _mu(F, W, a):
     from models.notched import friction_coefficient
 
@@ -141,11 +162,13 @@ def analyse(run: RunLog) -> Scores:
     F1, F2, U1 = forces(run, with_uncertainty=True)
     f = friction_force(F1, F2)
     mu = np.array([_mu(F, W, a) for F, a in zip(F1, alpha)])
-    # u(μ_i) from u(F1_i) through eq 47 (a central difference)
-    u_mu = np.array([abs(_mu(F + 1e-4, W, a) - _mu(F - 1e-4, W, a)) / 2e-4 * uf
-                     for F, a, uf in zip(F1, alpha, U1)])
+    # u(μ_i) from u(F1_i) and the tare's u(b) (shared by every angle) through eq 47 (a central difference)
+    u_tare, tare_how = tare_uncertainty_n(run)
+    dmu = np.array([(_mu(F + 1e-4, W, a) - _mu(F - 1e-4, W, a)) / 2e-4 for F, a in zip(F1, alpha)])
+    u_mu = np.abs(dmu) * np.hypot(U1, u_tare)
     sim_law = run.plant_truth("mu_slope_per_rad") is not None
-    unote = "run: the cycle-to-cycle scatter of the loading force F1"
+    unote = (f"run: the cycle-to-cycle scatter of the loading force F1 and the tare's u = {u_tare:.2g} N "
+             f"({tare_how})")
     mu_un = np.array([_mu(F, W, a) for F, a in zip(F2, alpha)])
     s = Scores(NAME)
     deg = np.degrees(alpha)
@@ -161,8 +184,11 @@ def analyse(run: RunLog) -> Scores:
     fit_mu = linear_fit(deg, mu)
     fit_f = linear_fit(deg, f)
     ok = np.isfinite(u_mu)
+    # the mean's u: the angles' own scatter averages down, the shared tare does not
+    u_mean = (float(np.hypot(np.sqrt(np.sum((dmu[ok] * U1[ok]) ** 2)) / ok.sum(), np.mean(dmu[ok]) * u_tare))
+              if ok.any() else None)
     s.add("mu_mean", float(np.nanmean(mu)), "", doc="μ averaged over the angles (notched.toml reading 0.15)",
-          u_run=float(np.sqrt(np.sum(u_mu[ok] ** 2)) / max(ok.sum(), 1)) if ok.any() else None, u_note=unote,
+          u_run=u_mean, u_note=unote,
           reading="the mean of the per-angle eq-47 values over the rig's 13 angles")
     bc = BC_SLOPE if sim_law else ""
     s.add("mu_slope", fit_mu["slope"], "1/deg", Limit.at_least(0.0), basis="paper",
@@ -195,6 +221,7 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     (ᾱ the mean angle) fitted to the loading forces through eq 45–46:
     F1 = mg / k(α)², k = (1 − μ tan(α/2)) / (1 + μ tan(α/2)). Without mu_slope the slope s is
     the regression of the per-angle eq-47 values (the data's own trend), so μ is μ at ᾱ."""
+    from bench.analysis.lsq import Systematic
     from bench.experiments._descriptor import Problem
     from models.notched import tension_ratio
 
@@ -223,9 +250,14 @@ def fit_problem(run, keys, *, shape_model: str = "exact"):
     t_slope = run.plant_truth("mu_slope_per_rad")
     truth = {"mu": t_mu, "mu_slope_per_rad": None if t_slope is None else float(t_slope)}
     x0 = np.array([mu0 if n == "mu" else slope0 for n in names])
+    # the tare's offset b is in every F1: r = model − F1 moves by −b
+    u_tare, tare_how = tare_uncertainty_n(run)
+    tare = Systematic("tension tare", -np.ones(int(ok.sum())), u_tare)
     return Problem(residuals, x0, np.full(len(names), 0.1), [truth[n] for n in names],
                    {"mu_at_angle_deg": float(np.degrees(a_ref)), "slope_fixed_per_rad": None
-                    if "mu_slope_per_rad" in names else slope0})
+                    if "mu_slope_per_rad" in names else slope0,
+                    "systematics": {"tension tare": {"u_n": u_tare, "from": tare_how}}},
+                   systematics=(tare,))
 
 
 def plot(series: dict, d, stem: str) -> list[str]:

@@ -101,6 +101,7 @@ class FakeForce:
     def tare(self, n=10):
         self.tares += 1
         self.offset = self.fn()
+        return self.offset
 
 
 @dataclass

@@ -9,13 +9,25 @@ from bench.running.plan import Capture, CaptureImage, CaptureResult, ImageResult
 from bench.running.steps.context import LONG_STEP_S, StepContext, register_step
 from common.errors import ConfigError
 
+#: samples a `Tare` step averages (the drivers' default)
+TARE_SAMPLES = 100
+
 
 @register_step(Tare)
 def run_tare(ctx: StepContext, step: Tare) -> None:
+    """Tare each sensor; a ``tare`` event records its offset and, where the sensor gives it
+    (``tare_stderr_n``, the drivers' `ForceSensor`), the offset's standard error: every tared
+    reading after it shares that error (the analysis's systematic of an absolute force)."""
     for s in step.sensors:
         sensor = ctx.rig.tension if s == "tension" else ctx.rig.loadcells[s]
-        sensor.tare()
+        offset = sensor.tare(TARE_SAMPLES)
+        u = getattr(sensor, "tare_stderr_n", None)
+        ctx.event("tare", sensor=s, offset_n=_number(offset), samples=TARE_SAMPLES, stderr_n=_number(u))
     ctx.wait(0.05)
+
+
+def _number(x) -> float | None:
+    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x) else None
 
 
 @register_step(WaitSettle)
