@@ -42,6 +42,7 @@ from bench import experiments
 from bench.analysis.score import Scores
 from bench.backends.compose import DEFAULT_SEED, open_bench, sim_spec
 from bench.record import Recorder
+from bench.termination import signals_deferred
 from bench.record.identity import new_identity
 from bench.record.messages import EventMessage
 from bench.record.outputs import promote
@@ -221,7 +222,8 @@ def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, o
         atts.update(log_attachments(rig.config))  # per protocol: e.g. a CANopen node's EDS
         if records:  # the DBC from the mapping the nodes were given (else the recorder writes it)
             atts["bench-nodes.dbc"] = node_dbc_text(rig.config, records=records).encode()
-        rec = recorder_factory(log_path, metadata, atts)
+        with signals_deferred():   # a Ctrl-C now lands after the log is open (and is closed below)
+            rec = recorder_factory(log_path, metadata, atts)
         outcome.log_path = log_path
         detach.append(attach_safety(bus, rig))
         # the events since the rig started opening first (the devices' start-up), then live
@@ -238,12 +240,16 @@ def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, o
         started.append(True)
         engine.run(make_plan(), name=name, checked=checked)
     finally:
-        if own_rig:
-            rig.close()   # its last frames (the STOPs, NMT stop ...) are still recorded
-        for f in detach[::-1]:
-            f()
-        if rec is not None:
-            rec.close()
+        # a second Ctrl-C (or a SIGTERM) while closing is delivered once the log is whole
+        with signals_deferred():
+            try:
+                if own_rig:
+                    rig.close()   # its last frames (the STOPs, NMT stop ...) are still recorded
+            finally:
+                for f in detach[::-1]:
+                    f()
+                if rec is not None:
+                    rec.close()
 
 
 def _bench_config(sim: bool, config: str | None, sim_preset: str | None, sim_plants: dict | None,

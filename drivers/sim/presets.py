@@ -12,7 +12,9 @@ over the config's own (``[sim.plants.<fixture>]`` keys win over the config's), s
   mass included): true EI 0.30 N m² against the nominal 0.4565, the disks spreading along the
   rods during growth (so the SAM holds back none of the sag), one Jenkins contact share with
   kinetic = static friction. The static models scored with the nominal EI fail on it; a fit of
-  EI repairs it (bench demo, part 2). The notched plant of the same preset is a print softer than
+  EI repairs it (bench demo, part 2). A load carried through the growth (000 Fig 12's stiffness
+  protocol) gets no SAM gain on it: the sliding disks hold no friction moment (docs/paper-consistency.md
+  §2.2). The notched plant of the same preset is a print softer than
   the datasheet (E 1.4 GPa against the nominal 1.8) with rougher cable holes (μ 0.25 against the
   model's 0.15): what the closed loop of shape-tracking must absorb. The demo's part 2 runs only
   GCCR experiments, so its scores do not depend on the notched entry.

@@ -340,3 +340,44 @@ def test_ctrl_c_during_a_sweep_stops_every_worker_and_catalogues_every_log(tmp_p
     runs = _catalogued(cat)
     assert set(runs) == {str(p.resolve()) for p in logs}, (runs, logs)
     assert any(r["outcome"] == "aborted" for r in runs.values())
+
+
+# --------------------------------------------------------------------------- the log's opening and closing
+def test_a_signal_while_the_log_opens_or_closes_waits_for_it_to_be_whole():
+    from bench.termination import signals_deferred
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        done = []
+        with pytest.raises(KeyboardInterrupt):
+            with signals_deferred():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.01)   # the handler would run here (a real wait for the kernel's delivery)
+                done.append("closed")
+        assert done == ["closed"]
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def test_ctrl_c_during_the_recorders_close_leaves_a_complete_log(tmp_path):
+    """A second Ctrl-C that lands while the run closes its log (a demo worker's race: the log was left
+    incomplete): the close finishes, then the interrupt goes on."""
+    from bench.record import Recorder
+    from bench.running.runner import run_experiment
+
+    class Interrupted(Recorder):
+        def close(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)
+            super().close()
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_experiment("spring-calibration", rig=FakeRig(), out_dir=tmp_path, progress=False,
+                           overrides={"points": 3, "settle_s": 0.1, "capture_s": 0.1},
+                           recorder_factory=lambda p, md, at: Interrupted(p, metadata=md, attachments=at))
+    finally:
+        signal.signal(signal.SIGINT, old)
+    log = open_log(tmp_path / "spring-calibration.mcap")
+    assert log.complete
