@@ -42,7 +42,6 @@ from bench import experiments
 from bench.analysis.score import Scores
 from bench.backends.compose import DEFAULT_SEED, open_bench, sim_spec
 from bench.record import Recorder
-from bench.termination import signals_deferred
 from bench.record.identity import new_identity
 from bench.record.messages import EventMessage
 from bench.record.outputs import promote
@@ -54,6 +53,7 @@ from bench.running.plan import Mount
 from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config, with_sim
 from bench.running.run_metadata import attachments, calibration_json, run_metadata
+from bench.termination import signals_deferred
 from common.errors import ConfigError
 from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
 from drivers.config import load_config, load_sim_config
