@@ -221,30 +221,54 @@ BENCH_UPWARD: frozenset[tuple[str, str]] = frozenset({
     ("bench.analysis.report", "bench.experiments"),
     ("bench.analysis.vision_log", "bench.experiments"),
     ("bench.analysis.vision_log", "bench.experiments._common"),
-    # and two helpers of the experiments the analysis reads (to move below the experiments)
-    ("bench.analysis.fit", "bench.experiments._descriptor"),
-    ("bench.analysis.predictions", "bench.experiments._gccr"),
 })
 
 
-def bench_children(root: Path = ROOT) -> set[str]:
-    """The modules and packages directly inside bench/ (what the layers must list)."""
-    base = root / "bench"
+#: drivers' children, top → bottom (pyproject.toml's "drivers/ is layered" contract): the simulator,
+#: the Protocols and flag helpers, the Rig, the CANopen drivers, the device drivers and safety, their
+#: helpers, the camera and the CAN link, the bench protocol, the config, and the bottom
+DRIVERS_LAYERS: tuple[tuple[str, ...], ...] = (
+    ("sim", "interfaces", "cli_args"),
+    ("rig",),
+    ("canopen",),
+    ("actuator", "force", "backend", "imu", "host_heartbeat", "safety"),
+    ("genicam", "node", "stop_confirm", "operator"),
+    ("camera", "can_link"),
+    ("protocol",),
+    ("config",),
+    ("device_protocols", "limits", "clock", "fixtures"),
+)
+
+
+def children(container: str, root: Path = ROOT) -> set[str]:
+    """The modules and packages directly inside `container`/ (what the layers must list)."""
+    base = root / container
     out = {p.stem for p in base.glob("*.py") if p.name != "__init__.py"}
     out |= {p.name for p in base.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
     return out
 
 
-def bench_layer_problems(root: Path = ROOT, layers=BENCH_LAYERS, upward=BENCH_UPWARD) -> list[str]:
+def bench_children(root: Path = ROOT) -> set[str]:
+    return children("bench", root)
+
+
+def layer_problems(container: str, layers, upward=frozenset(), root: Path = ROOT,
+                   skip_type_checking: bool = False) -> list[str]:
+    """Every import of a child of `container` that goes to a higher layer or an independent sibling,
+    and every child in no layer."""
     rank = {child: (i, j) for i, layer in enumerate(layers) for j, child in enumerate(layer)}
-    problems = [f"bench/{c}: in no layer of BENCH_LAYERS" for c in sorted(bench_children(root) - set(rank))]
-    mods = {module_name(p, root) for p in (root / "bench").rglob("*.py")}
-    for path in sorted((root / "bench").rglob("*.py")):
+    problems = [f"{container}/{c}: in no layer of the declared layers"
+                for c in sorted(children(container, root) - set(rank))]
+    mods = {module_name(p, root) for p in (root / container).rglob("*.py")}
+    for path in sorted((root / container).rglob("*.py")):
         src = module_name(path, root)
         parts = src.split(".")
         if len(parts) < 2 or parts[1] not in rank:
             continue
+        skip = type_checking_lines(path) if skip_type_checking else set()
         for line, mod in imported_modules(path, root):
+            if line in skip:
+                continue
             while mod and mod not in mods:  # `from bench.x import name` → bench.x
                 mod = mod.rpartition(".")[0]
             dparts = mod.split(".")
@@ -255,6 +279,35 @@ def bench_layer_problems(root: Path = ROOT, layers=BENCH_LAYERS, upward=BENCH_UP
                 why = "a higher layer" if di < si else "an independent sibling"
                 problems.append(f"{path.relative_to(root)}:{line}: {src} imports {mod} ({why})")
     return problems
+
+
+def type_checking_lines(path: Path) -> set[int]:
+    """The lines inside `if TYPE_CHECKING:` blocks (for the type checker, not imports at run time)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    out: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            for sub in node.body:
+                out.update(range(sub.lineno, (sub.end_lineno or sub.lineno) + 1))
+    return out
+
+
+def bench_layer_problems(root: Path = ROOT, layers=BENCH_LAYERS, upward=BENCH_UPWARD) -> list[str]:
+    return layer_problems("bench", layers, upward, root)
+
+
+def test_drivers_are_layered_from_the_bench_to_the_bus():
+    problems = layer_problems("drivers", DRIVERS_LAYERS, skip_type_checking=True)
+    assert not problems, "drivers/ layer order broken (DRIVERS_LAYERS):\n" + "\n".join(problems)
+
+
+def test_import_linter_declares_the_same_drivers_layers():
+    import tomllib
+
+    tool = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["importlinter"]
+    (drv,) = [c for c in tool["contracts"] if c.get("containers") == ["drivers"]]
+    assert drv["type"] == "layers" and drv["exhaustive"] is True and not drv.get("ignored_imports")
+    assert [tuple(s.strip() for s in layer.split("|")) for layer in drv["layers"]] == list(DRIVERS_LAYERS)
 
 
 def test_bench_is_layered_along_the_run():

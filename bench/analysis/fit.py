@@ -32,8 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from bench.analysis.lsq import diagnose, solve
-from bench.experiments._descriptor import Problem
+from bench.analysis.lsq import Problem, diagnose, solve
 from common.errors import ConfigError
 
 

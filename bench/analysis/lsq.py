@@ -1,34 +1,39 @@
-"""The least-squares toolbox of the fits: `solve` a `Problem` (the experiments' residuals of
-named parameters, `bench.experiments._descriptor.Problem`) with `scipy.optimize.least_squares` in
-scaled variables (block standard errors: a model-discrepancy term and a block sandwich, never below
-the white s²·(JᵀJ)⁻¹, which is kept as `stderr_white`; plus the problem's `Systematic` errors
-propagated through the fit), `diagnose` which parameters the data does not identify, and `finite`.
-`bench.analysis.fit` drives it over a log; the experiments build their
-problems with their own layer's helpers (`bench.experiments._common.nan_to_big`, `truth_of`).
+"""The least-squares toolbox of the fits: `solve` a `Problem` (the experiments' residuals of named
+parameters; `bench.experiments._descriptor` and `bench.api` re-export it) with
+`scipy.optimize.least_squares` in scaled variables (block standard errors: a model-discrepancy term and
+a block sandwich, never below the white s²·(JᵀJ)⁻¹, which is kept as `stderr_white`; plus the problem's
+`Systematic` errors propagated through the fit), `diagnose` which parameters the data does not identify,
+and `finite`. `bench.analysis.fit` drives it over a log; the experiments build their problems with their
+own layer's helpers (`bench.experiments._common.nan_to_big`, `RunLog.plant_truth`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, Protocol
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 
-class Problem(Protocol):
-    """What `solve` reads of a fit's problem (the experiments' `bench.experiments._descriptor.Problem`;
-    analysis sits below the experiments' layer, so it names only the fields)."""
+@dataclass
+class Problem:
+    """A fit's residuals r(x) of the named parameters x (in the parameter sets' units), its start
+    `x0` and scale, the plant truth of each parameter where known (None: not known), extra
+    notes for the fit's record, and the measurement's systematics (`bench.analysis.lsq.Systematic`:
+    an error every residual shares, e.g. a tare's, with its standard uncertainty, which no residual
+    statistic can see; `bench.analysis.fit.fit_log` solves it)."""
 
-    @property
-    def residuals(self) -> Callable[[Any], Any]: ...
-    @property
-    def x0(self) -> Any: ...
-    @property
-    def x_scale(self) -> Any: ...
+    residuals: Callable[[Any], Any]
+    x0: Any
+    x_scale: Any
+    truth: list[float | None]
+    extra: dict = field(default_factory=dict)
+    systematics: tuple = ()
 
-__all__ = ["BLOCKS", "CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Solution", "Systematic",
+
+__all__ = ["BLOCKS", "CORRELATION_MAX", "FLAT_COST", "REL_STDERR_MAX", "Problem", "Solution", "Systematic",
            "block_covariance", "correlation_inflation", "diagnose", "finite", "solve",
            "systematic_covariance"]
 

@@ -25,10 +25,21 @@ from models import arm, gccr, notched, stiffness
 
 NOTCHED_FORCES_N = (3.0, 5.0, 7.0)  # 002 Fig 12B
 
+#: the lengths the paper measured (000 Table 3, Fig 12) on its 0.20–0.75 m prototype
+PAPER_LENGTHS_M = (0.20, 0.35, 0.45, 0.60, 0.75)
+
+
+def robot_lengths(robot) -> list[float]:
+    """The paper's measured lengths (Table 3) placed on the robot's own length range: the same
+    fractions of [length_min_m, length_max_m] as on the prototype's [0.20, 0.75] m (for the
+    prototype: Table 3's lengths)."""
+    r = robot["gccr"]
+    lo, hi = PAPER_LENGTHS_M[0], PAPER_LENGTHS_M[-1]
+    return [round(r["length_min_m"] + (L - lo) / (hi - lo) * (r["length_max_m"] - r["length_min_m"]), 6)
+            for L in PAPER_LENGTHS_M]
+
 
 def _gccr_lines(robot: dict) -> list[str]:
-    from bench.experiments._gccr import robot_lengths
-
     p = gccr.load_gccr_params(robot["gccr"])
     out = [f"GCCR with SAM (paper 000, docs/errata.md readings; EI = {p.ei_nm2:.4g} N·m²,"
            f" Ξ = {p.xi_kg_per_m:.3g} kg/m)"]

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar, cast, dataclass_transform
 
+from bench.analysis.lsq import Problem
 from common.errors import ConfigError
 from models.schema import loads_toml
 
@@ -210,22 +211,6 @@ def _type_name(tp: Any) -> str:
         args = [a for a in typing.get_args(tp) if a is not Ellipsis]
         return f"list[{_type_name(args[0]) if args else 'float'}]"
     return getattr(tp, "__name__", str(tp))
-
-
-@dataclass
-class Problem:
-    """A fit's residuals r(x) of the named parameters x (in the parameter sets' units), its start
-    `x0` and scale, the plant truth of each parameter where known (None: not known), extra
-    notes for the fit's record, and the measurement's systematics (`bench.analysis.lsq.Systematic`:
-    an error every residual shares, e.g. a tare's, with its standard uncertainty, which no residual
-    statistic can see; `bench.analysis.fit.fit_log` solves it)."""
-
-    residuals: Callable[[Any], Any]
-    x0: Any
-    x_scale: Any
-    truth: list[float | None]
-    extra: dict = field(default_factory=dict)
-    systematics: tuple = ()
 
 
 class FitParameter(NamedTuple):

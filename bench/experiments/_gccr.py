@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from bench.analysis.predictions import robot_lengths  # noqa: F401 - the experiments read g.robot_lengths
 from bench.experiments._descriptor import FitModel, FitParameter, Params, param
 from bench.running.actions import EngageSam, HangLoad
 from bench.running.plan import CaptureImage, Mark, Move, MoveMany, Prompt, Wait
@@ -22,20 +23,6 @@ from common.errors import ConfigError
 RODS = ("rod_1", "rod_2", "rod_3")
 #: the scoring models of the GCCR experiments: 000 eq 8–21 or the distributed-weight elastica
 MODELS = ("paper", "exact")
-
-
-#: the lengths the paper measured (000 Table 3, Fig 12) on its 0.20–0.75 m prototype
-PAPER_LENGTHS_M = (0.20, 0.35, 0.45, 0.60, 0.75)
-
-
-def robot_lengths(robot) -> list[float]:
-    """The paper's measured lengths (Table 3) placed on the robot's own length range: the same
-    fractions of [length_min_m, length_max_m] as on the prototype's [0.20, 0.75] m (for the
-    prototype: Table 3's lengths)."""
-    r = robot["gccr"]
-    lo, hi = PAPER_LENGTHS_M[0], PAPER_LENGTHS_M[-1]
-    return [round(r["length_min_m"] + (L - lo) / (hi - lo) * (r["length_max_m"] - r["length_min_m"]), 6)
-            for L in PAPER_LENGTHS_M]
 
 
 def norm_length_m(run) -> float:

@@ -58,6 +58,7 @@ from common.errors import ConfigError
 from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
 from drivers.config import load_config, load_sim_config
 from drivers.device_protocols import log_attachments
+from drivers.interfaces import RigApi
 from drivers.protocol import node_dbc_text
 
 __all__ = ["Outcome", "default_recorder", "run_experiment"]
@@ -79,7 +80,7 @@ def default_recorder(path: Path, metadata: dict, attachments: dict) -> Recorder:
 
 def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: int | None = None,
                    overrides=None, out_dir: str | Path = "logs", dry_run: bool = False, demo: bool = False,
-                   progress: bool = True, rig=None, recorder_factory=None, open_log=None,
+                   progress: bool = True, rig: RigApi | None = None, recorder_factory=None, open_log=None,
                    pause_handler=None, interactive: bool | None = None, print_fn=print,
                    identity: dict | None = None, sim_plants: dict | None = None,
                    sim_preset: str | None = None, sim_faults=(), subscribers: Iterable[Subscriber] = (),
@@ -110,7 +111,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     # plants, a replay's recorded answers), or a person, who mounts the fixture first (a prompt)
     # (an [operator] channel of a hardware config is `hands_on`: the recorded Mount step asks it after
     # stopping the motion, as a person; the others mount the fixture before the recording starts)
-    if own_rig:
+    if rig is None:
         automated, premount = sim or getattr(base, "operator", None) is not None, sim
     else:
         operator = rig.capabilities.operator
@@ -150,7 +151,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
                  f"(+ operator time for {len(checked.prompts)} prompt(s)); limits OK")
         return outcome
 
-    bus: EventHub = EventHub() if own_rig else rig.hub   # the run's one event stream
+    bus: EventHub = EventHub() if rig is None else rig.hub   # the run's one event stream
     off = [bus.subscribe(s) for s in subscribers]
     started: list[bool] = []
     try:
@@ -166,6 +167,7 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
                 assert base is not None
                 hw = base if checked.used.get("camera") else dataclasses.replace(base, camera=None)
                 rig = open_bench(hw, mode="hardware", hub=bus)
+        assert rig is not None   # given, or opened above
         _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, outcome,
                         seed=seed, demo=demo, identity=identity, progress=progress,
                         interactive=engine_interactive, pause_handler=pause_handler,
@@ -189,14 +191,14 @@ def run_experiment(name, *, sim: bool = True, config: str | None = None, seed: i
     return outcome
 
 
-def _stop(bus: EventHub, rig, stop: RunStop, off: list[Callable[[], None]]) -> None:
+def _stop(bus: EventHub, rig: RigApi | None, stop: RunStop, off: list[Callable[[], None]]) -> None:
     """Publish the run's `RunStop`, then detach the run's subscribers."""
     bus.emit(RUN_STOP, "", _now(rig), stop)
     for f in off:
         f()
 
 
-def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, outcome, *, seed, demo,
+def _record_and_run(exp, name, params, rig: RigApi, bus, log_path, make_plan, checked, outcome, *, seed, demo,
                     identity, progress, interactive, pause_handler, recorder_factory, own_rig,
                     started: list, automated: bool) -> None:
     """Steps 4-5 of the module docstring: the recorder on the bus, the engine, then closing."""
@@ -206,8 +208,8 @@ def _record_and_run(exp, name, params, rig, bus, log_path, make_plan, checked, o
         info = rig_info(rig)   # the opened bench: what the engine, the measurement and the metadata know
         caps = rig.capabilities
         fixture = exp.fixture_of(params)
-        if automated and fixture:  # the backend mounts it itself, before the recording starts
-            caps.operator.perform(MountFixture(fixture))   # so the log's truth is of that rig
+        if automated and fixture and caps.operator is not None:  # the backend mounts it itself,
+            caps.operator.perform(MountFixture(fixture))             # before the recording starts   # so the log's truth is of that rig
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
