@@ -208,8 +208,10 @@ def _record_and_run(exp, name, params, rig: RigApi, bus, log_path, make_plan, ch
         info = rig_info(rig)   # the opened bench: what the engine, the measurement and the metadata know
         caps = rig.capabilities
         fixture = exp.fixture_of(params)
-        if automated and fixture and caps.operator is not None:  # the backend mounts it itself,
-            caps.operator.perform(MountFixture(fixture))             # before the recording starts   # so the log's truth is of that rig
+        # the backend mounts the fixture itself, before the recording starts (so the log's truth is
+        # of that rig)
+        if automated and fixture and caps.operator is not None:
+            caps.operator.perform(MountFixture(fixture))
         calibration = camera_calibration(rig) if checked.used.get("camera") else None
         measurer = make_measurer(rig, info, calibration) if calibration is not None else None
         cal_json = calibration_json(calibration)
