@@ -5,7 +5,8 @@ friction rig; the series stiffness and the backlash on the cylinder rig; k_s on 
 ``--seeds`` simulated demo logs. Prints per fit the coverage of value ± 1.96·stderr with the block
 standard errors `bench fit` reports and, as the same-run baseline, with the white s²·(JᵀJ)⁻¹ ones
 (``stderr_white``), the largest |z| of each, and the ratio of the two coverages.
-tests/bench/test_fit_coverage.py runs a bounded part of it in CI (3 GCCR seeds, 10 spring seeds).
+tests/bench/test_fit_coverage.py runs a bounded part of it in CI (3 GCCR seeds, 10 spring seeds, 10 short
+friction runs).
 
     .venv/bin/python benchmarks/fit_coverage.py [--seeds 10] [--only sam-effect,friction]
 """

@@ -7,7 +7,10 @@ elastica against a friction-stiffened robot) and the spring rig (k_s) — the pl
 inside value ± 1.96 stderr in ≥ 90 % of the fits. The white s²·(JᵀJ)⁻¹ errors miss it on the GCCR
 (the test says so, so it fails if the block errors silently fall back to them).
 
-Bounded for CI: a GCCR demo run costs ~10–20 s, so CI runs 3 GCCR seeds and 10 spring seeds;
+The friction rig (μ, 10 short seeded runs) too: its error is the tension tare's, a systematic every
+force shares, which only the fit's `Systematic` term covers (the white errors do not).
+
+Bounded for CI: a GCCR demo run costs ~10–20 s, so CI runs 3 GCCR seeds, 10 spring and 10 friction seeds;
 `benchmarks/fit_coverage.py` runs the full check (every demo fit — EI from three experiments, μ and
 dμ/dα, the cylinder's stiffness and backlash, k_s — over 10 seeds each).
 """
@@ -20,12 +23,15 @@ import pytest
 from bench.analysis.fit import fit_log
 from bench.running.runner import run_experiment
 
-SEEDS = {"gccr": range(1, 4), "spring": range(1, 11)}
+SEEDS = {"gccr": range(1, 4), "spring": range(1, 11), "friction": range(1, 11)}
 Z95 = 1.96
 #: (experiment, parameter overrides, fit model, fit parameters): a small, cheap run per plant
 CASES = {
     "gccr": ("sam-effect", [], "gccr", ["ei"]),
     "spring": ("spring-calibration", [], "spring", ["ks"]),
+    # μ at the mean angle from 4 angles × 3 cycles: its error is the tension tare's, which every force
+    # shares (the fit's Systematic term)
+    "friction": ("friction", ["heights_m=[0.09, 0.15, 0.21, 0.27]", "cycles=3"], "notched", ["mu"]),
 }
 
 
@@ -59,3 +65,9 @@ def test_white_errors_would_not_cover_the_gccr_fit(zs):
     """The s²·(JᵀJ)⁻¹ errors alone are overconfident on the GCCR (model-form error): the block errors
     are what makes the coverage hold."""
     assert float(np.mean(zs["gccr"][:, 1] <= Z95)) < 0.9
+
+
+def test_white_errors_would_not_cover_the_friction_fit(zs):
+    """The tare's offset moves every residual alike: without its systematic term the μ errors are
+    overconfident."""
+    assert float(np.mean(zs["friction"][:, 1] <= Z95)) < 0.9
