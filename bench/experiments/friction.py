@@ -126,13 +126,13 @@ def tare_uncertainty_n(run) -> tuple[float, str]:
     over √(the tare's samples)."""
     u = run.tare_stderr_n(TENSION)
     if u is not None:
-        return u, "the tare's standard error (its event)"
+        return u, "its tare event"
     stds = [c.std[TENSION] for c in run.captures if c.label in ("balance_up", "balance_down")
             and np.isfinite(c.std.get(TENSION, np.nan))]
     if not stds:
         return 0.0, "no tare uncertainty (no tare event, no balance phase)"
     return (float(np.sqrt(np.mean(np.square(stds))) / np.sqrt(TARE_SAMPLES)),
-            f"the balance phases' noise / √{TARE_SAMPLES} (no tare event in the log)")
+            f"the balance phases' noise / √{TARE_SAMPLES}: no tare event in the log")
 
 
 def _mu(F, W, a):
@@ -167,8 +167,8 @@ def analyse(run: RunLog) -> Scores:
     dmu = np.array([(_mu(F + 1e-4, W, a) - _mu(F - 1e-4, W, a)) / 2e-4 for F, a in zip(F1, alpha)])
     u_mu = np.abs(dmu) * np.hypot(U1, u_tare)
     sim_law = run.plant_truth("mu_slope_per_rad") is not None
-    unote = (f"run: the cycle-to-cycle scatter of the loading force F1 and the tare's u = {u_tare:.2g} N "
-             f"({tare_how})")
+    unote = (f"run: the cycle-to-cycle scatter of the loading force F1 and the tension tare's u = "
+             f"{u_tare:.2g} N ({tare_how})")
     mu_un = np.array([_mu(F, W, a) for F, a in zip(F2, alpha)])
     s = Scores(NAME)
     deg = np.degrees(alpha)
