@@ -68,7 +68,8 @@ def test_the_friction_fit_carries_the_tension_tare(tmp_path):
     tares = [e for e in run.events if e.get("kind") == "tare"]
     assert [(e["sensor"], e["samples"]) for e in tares] == [("tension", 100)]
     noise = run.truth["force_sensors"]["tension"]["noise_n"]
-    assert run.tare_stderr_n("tension") == pytest.approx(noise / 10, rel=0.3)   # σ/√100
+    u_tare = run.tare_stderr_n("tension")
+    assert u_tare == pytest.approx(noise / 10, rel=0.3)   # σ/√100
     # a log of an older version (no tare event): the balance phases' noise / √100 stands in for it
     from bench.experiments.friction import tare_uncertainty_n
 
@@ -77,6 +78,6 @@ def test_the_friction_fit_carries_the_tension_tare(tmp_path):
     assert u == pytest.approx(noise / 10, rel=0.3) and "no tare event" in how
     r = fit_log(out.log_path, "notched", ["mu"])
     mu = r.params[0]
-    assert r.extra["systematics"]["tension tare"]["u_n"] == run.tare_stderr_n("tension")
+    assert r.extra["systematics"]["tension tare"]["u_n"] == u_tare
     assert mu.stderr > 3 * mu.stderr_white
     assert abs(mu.value - mu.truth) < 1.96 * mu.stderr
