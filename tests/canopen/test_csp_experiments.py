@@ -16,7 +16,10 @@ from drivers.config import DRIVERS_DIR, load_config
 CANOPEN = DRIVERS_DIR / "bench.cia402.sim.toml"
 SHORT = {
     "spring-calibration": {"points": 4, "settle_s": 0.1, "capture_s": 0.1},
-    "cylinder-stiffness": {"settle_s": 0.05, "capture_s": 0.05, "max_force_n": 250.0},
+    # the experiment's own captures: shortened, the cylinder's resolution (2 × its relative uncertainty
+    # through the fixture) sat at its limit, so two runs sampling the noise at other instants fell on
+    # either side of it (16.0 % and 9.0 %); at full length both resolve it (7.0 % and 6.6 %, limit 10 %)
+    "cylinder-stiffness": {},
 }
 #: scores compared: relative tolerance; None: within 3 combined standard errors (`<name>_stderr`: the two
 #: runs sample the sensors' noise at other instants, so their fits differ by that noise)
@@ -24,11 +27,6 @@ COMPARED = {
     "spring-calibration": {"k_s": None, "r2": 1e-4},
     "cylinder-stiffness": {"stiffness": 0.02},
 }
-#: checks whose verdict is the sensors' noise against a threshold in these shortened runs (the cylinder's
-#: resolution, 2 × its relative uncertainty, sits at its limit: 16.0 % in one run, 11.2 % in another):
-#: two runs sampling the noise at other instants may fall on either side, so their values are compared
-#: through the stiffness above, not their verdicts
-NOISE_LIMITED = {"cylinder-stiffness": {"stiffness_cylinder_resolution", "stiffness_cylinder_vs_truth"}}
 
 
 def csp_config(tmp_path, period_ms: float = 4.0):
@@ -50,14 +48,11 @@ def test_same_verdicts_as_profile_position(name, tmp_path):
         runs[mode] = run_experiment(name, sim=True, config=str(config), seed=7, out_dir=tmp_path / mode,
                                     overrides=SHORT[name], progress=False, print_fn=lambda *a: None)
     csp, pp = runs["csp"].scores, runs["pp"].scores
-    noisy = NOISE_LIMITED.get(name, set())
     mc = {m.name: m for m in csp.measurements}
     mp = {m.name: m for m in pp.measurements}
     assert mc.keys() == mp.keys()
-    assert {n: m.verdict for n, m in mc.items() if n not in noisy} == \
-        {n: m.verdict for n, m in mp.items() if n not in noisy}
-    if all(mc[n].verdict == mp[n].verdict for n in noisy if n in mc):
-        assert csp.verdict == pp.verdict
+    assert {n: m.verdict for n, m in mc.items()} == {n: m.verdict for n, m in mp.items()}
+    assert csp.verdict == pp.verdict
     for key, rel in COMPARED[name].items():
         if rel is None:
             se = math.hypot(mc[f"{key}_stderr"].value, mp[f"{key}_stderr"].value)
