@@ -149,7 +149,7 @@ def solve(problem: Problem, lo, hi) -> Solution:
             var = np.maximum(var, np.diag(blk))
         scale = np.sqrt(np.maximum(var / np.where(d_w > 0, d_w, 1.0), 1.0))  # never below the white one
         cov_z = cov_z * np.outer(scale, scale)
-        for sy in getattr(problem, "systematics", ()) or ():
+        for sy in problem.systematics:
             cov_z = cov_z + systematic_covariance(jz, sy)
         cov = cov_z * np.outer(sc, sc)
         err = np.sqrt(np.clip(np.diag(cov_z), 0, None)) * sc

@@ -24,6 +24,7 @@ from bench.experiments._common import RunLog, linear_fit, rel_error_pct
 from bench.experiments._descriptor import Experiment, FitModel, FitParameter, Params, Published, param
 from bench.running.actions import HangWeight, SetHeight
 from bench.running.plan import Capture, Checkpoint, Home, Mark, Move, Prompt, Tare, Wait
+from bench.running.steps.sensing import TARE_SAMPLES
 from common.errors import ConfigError
 
 NAME = "friction"
@@ -113,10 +114,6 @@ def forces(run, with_uncertainty: bool = False):
     if with_uncertainty:
         return np.array(F1), np.array(F2), np.array(U1)
     return np.array(F1), np.array(F2)
-
-
-#: samples a Tare averages (bench.running.steps.sensing.TARE_SAMPLES), for a log without a tare event
-TARE_SAMPLES = 100
 
 
 def tare_uncertainty_n(run) -> tuple[float, str]:

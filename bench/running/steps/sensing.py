@@ -21,13 +21,10 @@ def run_tare(ctx: StepContext, step: Tare) -> None:
     for s in step.sensors:
         sensor = ctx.rig.tension if s == "tension" else ctx.rig.loadcells[s]
         offset = sensor.tare(TARE_SAMPLES)
-        u = getattr(sensor, "tare_stderr_n", None)
-        ctx.event("tare", sensor=s, offset_n=_number(offset), samples=TARE_SAMPLES, stderr_n=_number(u))
+        # the event is written JSON-safe (common.jsonsafe: NaN / inf → null)
+        ctx.event("tare", sensor=s, offset_n=offset, samples=TARE_SAMPLES,
+                  stderr_n=getattr(sensor, "tare_stderr_n", None))
     ctx.wait(0.05)
-
-
-def _number(x) -> float | None:
-    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x) else None
 
 
 @register_step(WaitSettle)
