@@ -54,7 +54,7 @@ from bench.running.preflight import Preflight, check_config_files, preflight
 from bench.running.rig_info import config_subset, rig_info, rig_info_from_config, with_sim
 from bench.running.run_metadata import attachments, calibration_json, run_metadata
 from bench.termination import signals_deferred
-from common.errors import ConfigError
+from common.errors import ConfigError, RunAborted, RunTerminated
 from common.events import MESSAGE, RUN_START, RUN_STOP, EventHub, Subscriber
 from drivers.config import load_config, load_sim_config
 from drivers.device_protocols import log_attachments
@@ -226,12 +226,13 @@ def _record_and_run(exp, name, params, rig: RigApi, bus, log_path, make_plan, ch
         atts.update(log_attachments(rig.config))  # per protocol: e.g. a CANopen node's EDS
         if records:  # the DBC from the mapping the nodes were given (else the recorder writes it)
             atts["bench-nodes.dbc"] = node_dbc_text(rig.config, records=records).encode()
-        with signals_deferred():   # a Ctrl-C now lands after the log is open (and is closed below)
+        # a Ctrl-C now lands once the log is open and on the bus (then it is recorded and closed below)
+        with signals_deferred():
             rec = recorder_factory(log_path, metadata, atts)
-        outcome.log_path = log_path
-        detach.append(attach_safety(bus, rig))
-        # the events since the rig started opening first (the devices' start-up), then live
-        detach.append(attach_recorder(bus, rec, subscribe=partial(rig.subscribe, startup=True)))
+            outcome.log_path = log_path
+            detach.append(attach_safety(bus, rig))
+            # the events since the rig started opening first (the devices' start-up), then live
+            detach.append(attach_recorder(bus, rec, subscribe=partial(rig.subscribe, startup=True)))
         t = rig.clock.now()
         notes = [f"simulation: {n}" for n in metadata["run"]["sim_notes"]]   # what the simulation replaced
         for text in [*notes, *rig.notes]:   # ... and what the devices' start-up skipped or decided
@@ -243,6 +244,10 @@ def _record_and_run(exp, name, params, rig: RigApi, bus, log_path, make_plan, ch
                         park=exp.park or None)
         started.append(True)
         engine.run(make_plan(), name=name, checked=checked)
+    except BaseException as exc:
+        if rec is not None and not started:   # the engine, which records how a run ends, never ran
+            _record_early_end(bus, rig, exc)
+        raise
     finally:
         # a second Ctrl-C (or a SIGTERM) while closing is delivered once the log is whole
         with signals_deferred():
@@ -254,6 +259,21 @@ def _record_and_run(exp, name, params, rig: RigApi, bus, log_path, make_plan, ch
                     f()
                 if rec is not None:
                     rec.close()
+
+
+def _record_early_end(bus: EventHub, rig: RigApi, exc: BaseException) -> None:
+    """How a run ended between its log's opening and the engine's start, in the log's /events as the
+    engine would say it (`bench.record.outcome`): a Ctrl-C or SIGTERM is ``run_aborted`` (0 steps),
+    anything else ``run_faulted`` (an error before the first step: "failed to start")."""
+    fields: dict[str, object]
+    if isinstance(exc, KeyboardInterrupt | SystemExit | RunAborted):
+        sigterm = isinstance(exc, SystemExit | RunTerminated)
+        kind, fields = "run_aborted", {"steps": 0, "reason": "SIGTERM" if sigterm else "by the operator"}
+    else:
+        kind, fields = "run_faulted", {"fault_kind": "error", "device": None,
+                                       "message": f"{type(exc).__name__}: {exc}"}
+    t = _now(rig)
+    bus.emit(MESSAGE, EventMessage.TOPIC, t, EventMessage(kind=kind, t_s=t, fields=fields).to_json())
 
 
 def _bench_config(sim: bool, config: str | None, sim_preset: str | None, sim_plants: dict | None,

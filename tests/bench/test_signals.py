@@ -381,3 +381,22 @@ def test_ctrl_c_during_the_recorders_close_leaves_a_complete_log(tmp_path):
         signal.signal(signal.SIGINT, old)
     log = open_log(tmp_path / "spring-calibration.mcap")
     assert log.complete
+
+
+def test_ctrl_c_after_the_log_opens_and_before_the_engine_starts_is_an_aborted_run(tmp_path, monkeypatch):
+    """The window between the recorder's start and the engine's run_start event (a demo worker's race:
+    its log said "unfinished", as if the process had died): the log records the abort."""
+    import bench.running.runner as runner
+    from bench.record.outcome import run_outcome
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "Engine", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_experiment("spring-calibration", rig=FakeRig(), out_dir=tmp_path, progress=False,
+                              overrides={"points": 3, "settle_s": 0.1, "capture_s": 0.1})
+    log = open_log(tmp_path / "spring-calibration.mcap")
+    assert log.complete
+    outcome = run_outcome(log)
+    assert (outcome.word, outcome.detail) == ("aborted", "by the operator after 0 step(s)")
