@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.test_import_cycles import _is_type_checking
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("bench", "drivers", "vision", "models", "common")
 
@@ -286,7 +288,7 @@ def type_checking_lines(path: Path) -> set[int]:
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     out: set[int] = set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+        if _is_type_checking(node):   # the predicate of the import-cycle check
             for sub in node.body:
                 out.update(range(sub.lineno, (sub.end_lineno or sub.lineno) + 1))
     return out
